@@ -1,0 +1,233 @@
+//! The command line: `hiermap plan`, `hiermap validate`, `hiermap generate`, `hiermap bench`.
+
+mod bench;
+
+use crate::engine::pddl::{self, Domain, PddlError, Problem};
+use crate::engine::plan::PlanStatus;
+use crate::engine::validate::{self, StepRef};
+use crate::engine::{generate, plan_pddl, EngineError, Hooks, PlanOptions};
+use clap::{Parser, Subcommand, ValueEnum};
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+#[derive(Parser)]
+#[command(name = "hiermap", version, about = "HierMAP: hierarchical, case-based, multi-agent planning with a sign-based world model")]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Clone, Copy, ValueEnum, PartialEq)]
+enum Format {
+    Json,
+    Text,
+    Ipc,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Plan a task: a PDDL domain and problem.
+    Plan {
+        domain: PathBuf,
+        problem: PathBuf,
+        #[arg(long, value_enum, default_value = "text")]
+        format: Format,
+        /// Time limit for the whole planning run, in milliseconds.
+        #[arg(long, default_value_t = 60_000)]
+        time_limit_ms: u64,
+        /// Stop after expanding this many situations.
+        #[arg(long)]
+        node_limit: Option<u64>,
+        /// Plan from scratch, without the experience base.
+        #[arg(long, conflicts_with = "db")]
+        no_experience: bool,
+        /// Experience base (SQLite URL).
+        #[arg(long)]
+        db: Option<String>,
+        /// Keep the plan exactly as the search found it (no redundant-step removal).
+        #[arg(long)]
+        no_improve: bool,
+    },
+    /// Check a plan (plan JSON or IPC text, `-` for stdin) against a PDDL task.
+    Validate {
+        domain: PathBuf,
+        problem: PathBuf,
+        plan: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print a generated task.
+    Generate {
+        #[command(subcommand)]
+        what: Generated,
+    },
+    /// Run the benchmark sets and print figures per set (reads ../shared/benchmarks if present).
+    Bench(bench::BenchArgs),
+}
+
+#[derive(Subcommand)]
+enum Generated {
+    /// A random blocks-world problem (or, with --domain, hiermap's blocks domain).
+    Blocks {
+        #[arg(long, default_value_t = 20)]
+        blocks: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long)]
+        domain: bool,
+    },
+}
+
+/// Exit codes: 0 solved / valid, 1 not solved / invalid, 2 bad input.
+pub fn main() -> i32 {
+    let cli = Cli::parse();
+    match cli.command {
+        None => {
+            eprintln!("hiermap: no command given. Try `hiermap plan DOMAIN PROBLEM` or `hiermap --help`.");
+            2
+        }
+        Some(Command::Plan { domain, problem, format, time_limit_ms, node_limit, no_experience: _, db, no_improve }) => {
+            if db.is_some() {
+                eprintln!("hiermap: --db: the experience base is not available in this version yet; use --no-experience");
+                return 2;
+            }
+            run_plan(&domain, &problem, format, time_limit_ms, node_limit, !no_improve)
+        }
+        Some(Command::Validate { domain, problem, plan, json }) => run_validate(&domain, &problem, &plan, json),
+        Some(Command::Generate { what: Generated::Blocks { blocks, seed, domain } }) => {
+            if domain {
+                print!("{}", generate::BLOCKS_DOMAIN);
+            } else {
+                print!("{}", generate::blocks_problem(blocks, seed));
+            }
+            0
+        }
+        Some(Command::Bench(args)) => bench::run(args),
+    }
+}
+
+fn read(path: &Path) -> Result<String, String> {
+    if path == Path::new("-") {
+        let mut s = String::new();
+        std::io::Read::read_to_string(&mut std::io::stdin(), &mut s).map_err(|e| format!("stdin: {e}"))?;
+        return Ok(s);
+    }
+    std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+fn at(path: &Path, e: &PddlError) -> String {
+    format!("{}:{e}", path.display())
+}
+
+fn load(domain: &Path, problem: &Path) -> Result<(Domain, Problem), String> {
+    for p in [domain, problem] {
+        if p.extension().is_some_and(|e| e == "json") {
+            return Err(format!("{}: spatial (JSON) tasks are not supported by this version yet; give a PDDL domain and problem", p.display()));
+        }
+    }
+    let d = pddl::parse_domain(&read(domain)?).map_err(|e| at(domain, &e))?;
+    let p = pddl::parse_problem(&read(problem)?, &d).map_err(|e| at(problem, &e))?;
+    Ok((d, p))
+}
+
+/// Peak resident memory of this process (Linux), in KiB.
+fn peak_rss_kb() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    s.lines().find(|l| l.starts_with("VmHWM:"))?.split_whitespace().nth(1)?.parse().ok()
+}
+
+fn run_plan(domain: &Path, problem: &Path, format: Format, time_limit_ms: u64, node_limit: Option<u64>, improve: bool) -> i32 {
+    let (d, p) = match load(domain, problem) {
+        Ok(x) => x,
+        Err(e) => {
+            eprintln!("hiermap: {e}");
+            return 2;
+        }
+    };
+    let opts = PlanOptions { time_limit: Some(Duration::from_millis(time_limit_ms)), node_limit, improve };
+    let mut plan = match plan_pddl(&d, &p, &opts, Hooks::default()) {
+        Ok(plan) => plan,
+        Err(EngineError::Pddl(e)) => {
+            eprintln!("hiermap: {}", at(problem, &e));
+            return 2;
+        }
+        Err(e) => {
+            eprintln!("hiermap: {e}");
+            return 3;
+        }
+    };
+    plan.stats.peak_rss_kb = peak_rss_kb();
+    match format {
+        Format::Json => println!("{}", serde_json::to_string_pretty(&plan).expect("plan serialises")),
+        Format::Text => print!("{}", plan.to_text()),
+        Format::Ipc => print!("{}", plan.to_ipc()),
+    }
+    if plan.status == PlanStatus::Solved { 0 } else { 1 }
+}
+
+/// Reads plan JSON (`steps` with `action`, `args`; `communicate` steps skipped) or IPC text.
+pub fn read_plan_steps(text: &str) -> Result<Vec<StepRef>, String> {
+    let t = text.trim_start();
+    if t.starts_with('{') {
+        let v: serde_json::Value = serde_json::from_str(t).map_err(|e| format!("plan JSON: {e}"))?;
+        let steps = v.get("steps").and_then(|s| s.as_array()).ok_or("plan JSON: no \"steps\" array")?;
+        let mut out = vec![];
+        for (i, s) in steps.iter().enumerate() {
+            if s.get("kind").and_then(|k| k.as_str()) == Some("communicate") {
+                continue;
+            }
+            let action = s.get("action").and_then(|a| a.as_str()).ok_or(format!("plan JSON: $.steps[{i}].action is missing"))?;
+            let args = s
+                .get("args")
+                .and_then(|a| a.as_array())
+                .map(|a| a.iter().map(|x| x.as_str().unwrap_or_default().to_string()).collect())
+                .unwrap_or_default();
+            out.push(StepRef { action: action.to_string(), args });
+        }
+        return Ok(out);
+    }
+    let mut out = vec![];
+    for (n, line) in text.lines().enumerate() {
+        let line = line.split(';').next().unwrap_or("").trim();
+        if line.is_empty() {
+            continue;
+        }
+        let inner = line
+            .strip_prefix('(')
+            .and_then(|l| l.strip_suffix(')'))
+            .ok_or(format!("plan line {}: expected (action arg …)", n + 1))?;
+        let mut parts = inner.split_whitespace().map(str::to_string);
+        let action = parts.next().ok_or(format!("plan line {}: empty step", n + 1))?;
+        out.push(StepRef { action, args: parts.collect() });
+    }
+    Ok(out)
+}
+
+fn run_validate(domain: &Path, problem: &Path, plan: &Path, json: bool) -> i32 {
+    let (d, p) = match load(domain, problem) {
+        Ok(x) => x,
+        Err(e) => {
+            eprintln!("hiermap: {e}");
+            return 2;
+        }
+    };
+    let steps = match read(plan).and_then(|t| read_plan_steps(&t).map_err(|e| format!("{}: {e}", plan.display()))) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("hiermap: {e}");
+            return 2;
+        }
+    };
+    let report = validate::validate(&d, &p, &steps);
+    if json {
+        println!("{}", serde_json::to_string_pretty(&report).expect("report serialises"));
+    } else if let Some(f) = &report.failure {
+        match f.step {
+            Some(n) => println!("INVALID step {n}: {}{}", f.reason, if f.unsatisfied.is_empty() { String::new() } else { format!(": {}", f.unsatisfied.join(" ")) }),
+            None => println!("INVALID: {}: missing {}", f.reason, f.unsatisfied.join(" ")),
+        }
+    } else {
+        println!("VALID {} steps", report.steps);
+    }
+    if report.valid { 0 } else { 1 }
+}

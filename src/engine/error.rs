@@ -1,0 +1,13 @@
+//! The engine's error type.
+
+use super::pddl::PddlError;
+
+#[derive(Debug, thiserror::Error)]
+pub enum EngineError {
+    /// Bad input: the message names the place.
+    #[error(transparent)]
+    Pddl(#[from] PddlError),
+    /// The search returned a plan the independent validator rejects: a bug, never a plan.
+    #[error("internal error: the plan found fails validation at {0}")]
+    InvalidPlan(String),
+}

@@ -1,0 +1,534 @@
+//! Grounding: a PDDL task becomes a sign world model and a [`GroundTask`].
+//!
+//! Action meanings are instantiated only as activity spreading from the start situation
+//! reaches them (relaxed reachability): an action variant is (re)considered only when one of
+//! the predicate signs its significance links to gained new reachable facts, and its roles are
+//! bound by joining those facts, never by a cartesian product over all objects.
+
+mod model;
+pub mod normal;
+
+use super::pddl::ast::{ActionSchema, Domain, Effect, Formula, Problem, Term, TypedName};
+use super::pddl::{PddlError, Pos};
+use super::sign::MatrixId;
+use super::task::{CondEffect, GroundTask};
+use normal::{dnf, Env, LAtom, Lit, Names, T};
+use rustc_hash::{FxHashMap, FxHashSet};
+
+/// Upper bound on ground actions; beyond it grounding stops with a clear error.
+pub const MAX_GROUND_ACTIONS: usize = 2_000_000;
+
+pub(crate) struct Objects {
+    pub names: Vec<String>,
+    pub types: Vec<Vec<String>>,
+    pub index: FxHashMap<String, u32>,
+}
+
+struct Ctx<'a> {
+    domain: &'a Domain,
+    objects: Objects,
+    preds: FxHashMap<String, u32>,
+    type_cache: std::cell::RefCell<FxHashMap<Vec<String>, Vec<u32>>>,
+}
+
+impl Names for Ctx<'_> {
+    fn pred(&self, name: &str, pos: Pos) -> Result<u32, PddlError> {
+        self.preds.get(name).copied().ok_or_else(|| PddlError::invalid(pos, format!("unknown predicate '{name}'")))
+    }
+    fn object(&self, name: &str, pos: Pos) -> Result<u32, PddlError> {
+        self.objects.index.get(name).copied().ok_or_else(|| PddlError::invalid(pos, format!("unknown object '{name}'")))
+    }
+    fn objects_of(&self, ty: &[String]) -> Vec<u32> {
+        if let Some(v) = self.type_cache.borrow().get(ty) {
+            return v.clone();
+        }
+        let want = ty.to_vec();
+        let v: Vec<u32> = (0..self.objects.names.len() as u32)
+            .filter(|&o| self.domain.fits(&self.objects.types[o as usize], &want))
+            .collect();
+        self.type_cache.borrow_mut().insert(want, v.clone());
+        v
+    }
+}
+
+/// One effect of a schema, flattened: under `forall` variables and a `when` condition.
+struct FlatEffect {
+    forall: Vec<TypedName>,
+    cond: Vec<Formula>,
+    add: bool,
+    atom: super::pddl::ast::Atom,
+}
+
+fn flatten(e: &Effect, forall: &mut Vec<TypedName>, cond: &mut Vec<Formula>, out: &mut Vec<FlatEffect>) {
+    match e {
+        Effect::And(es) => es.iter().for_each(|x| flatten(x, forall, cond, out)),
+        Effect::Add(a) | Effect::Del(a) => out.push(FlatEffect {
+            forall: forall.clone(),
+            cond: cond.clone(),
+            add: matches!(e, Effect::Add(_)),
+            atom: a.clone(),
+        }),
+        Effect::Forall(vs, x) => {
+            let n = forall.len();
+            forall.extend(vs.iter().cloned());
+            flatten(x, forall, cond, out);
+            forall.truncate(n);
+        }
+        Effect::When(c, x) => {
+            cond.push(c.clone());
+            flatten(x, forall, cond, out);
+            cond.pop();
+        }
+        Effect::Cost => {}
+    }
+}
+
+/// An action schema under one disjunct of its precondition.
+struct Variant {
+    schema: u32,
+    /// Types of the variables: the schema's parameters first, then lifted existentials.
+    vars: Vec<Vec<String>>,
+    lits: Vec<Lit>,
+    /// Significance matrix of the action sign for this variant.
+    matrix: MatrixId,
+}
+
+/// Atoms seen so far, reachable or not, with per-predicate lists of the reachable ones.
+#[derive(Default)]
+struct Atoms {
+    index: FxHashMap<(u32, Box<[u32]>), u32>,
+    list: Vec<(u32, Box<[u32]>)>,
+    reachable: Vec<bool>,
+    by_pred: Vec<Vec<u32>>,
+}
+
+impl Atoms {
+    fn id(&mut self, pred: u32, args: &[u32]) -> u32 {
+        if let Some(&i) = self.index.get(&(pred, args.into())) {
+            return i;
+        }
+        let i = self.list.len() as u32;
+        self.list.push((pred, args.into()));
+        self.index.insert((pred, args.into()), i);
+        self.reachable.push(false);
+        i
+    }
+    fn get(&self, pred: u32, args: &[u32]) -> Option<u32> {
+        self.index.get(&(pred, Box::<[u32]>::from(args))).copied()
+    }
+    fn is_reachable(&self, pred: u32, args: &[u32]) -> bool {
+        self.get(pred, args).is_some_and(|i| self.reachable[i as usize])
+    }
+    /// Marks an atom reachable; true if it was not before.
+    fn reach(&mut self, pred: u32, args: &[u32]) -> bool {
+        let i = self.id(pred, args);
+        if self.reachable[i as usize] {
+            return false;
+        }
+        self.reachable[i as usize] = true;
+        self.by_pred[pred as usize].push(i);
+        true
+    }
+}
+
+/// A ground action as found by reachability, before fact ids exist.
+struct Pending {
+    variant: u32,
+    args: Vec<u32>,
+    pre: Vec<u32>,
+    pre_neg: Vec<u32>,
+    add: Vec<u32>,
+    del: Vec<u32>,
+    cond: Vec<(Vec<u32>, Vec<u32>, Vec<u32>, Vec<u32>)>,
+}
+
+/// Grounds a parsed task.
+pub fn ground(domain: &Domain, problem: &Problem) -> Result<GroundTask, PddlError> {
+    let mut objects = Objects { names: vec![], types: vec![], index: Default::default() };
+    for o in domain.constants.iter().chain(&problem.objects) {
+        if let Some(&i) = objects.index.get(&o.name) {
+            // Declared twice (MA-PDDL repeats objects in private blocks): keep the first type
+            // unless it was the default.
+            if objects.types[i as usize] == ["object"] {
+                objects.types[i as usize] = o.ty.clone();
+            }
+            continue;
+        }
+        objects.index.insert(o.name.clone(), objects.names.len() as u32);
+        objects.names.push(o.name.clone());
+        objects.types.push(o.ty.clone());
+    }
+    let preds: FxHashMap<String, u32> =
+        domain.predicates.iter().enumerate().map(|(i, p)| (p.name.clone(), i as u32)).collect();
+    let ctx = Ctx { domain, objects, preds, type_cache: Default::default() };
+    let npred = domain.predicates.len();
+
+    // Fluent predicates are those some action changes; the rest are static.
+    let mut fluent = vec![false; npred];
+    let mut flat_effects: Vec<Vec<FlatEffect>> = vec![];
+    for a in &domain.actions {
+        let mut out = vec![];
+        flatten(&a.effect, &mut vec![], &mut vec![], &mut out);
+        for e in &out {
+            fluent[ctx.pred(&e.atom.pred, e.atom.pos)? as usize] = true;
+        }
+        flat_effects.push(out);
+    }
+
+    let mut wm = model::Builder::new(domain, &ctx.objects);
+    let agents = agents_of(domain, &ctx);
+    wm.agents(&agents, &ctx.objects);
+
+    // Variants: one per disjunct of each schema's precondition.
+    let mut variants: Vec<Variant> = vec![];
+    for (si, a) in domain.actions.iter().enumerate() {
+        let mut vars: Vec<Vec<String>> = a.params.iter().map(|p| p.ty.clone()).collect();
+        let scope: Vec<(String, T)> =
+            a.params.iter().enumerate().map(|(i, p)| (p.name.clone(), T::Var(i as u32))).collect();
+        let disjuncts = {
+            let mut env = Env { scope, vars: &mut vars, lift: true };
+            dnf(&a.precondition, false, &mut env, &ctx, a.pos)?
+        };
+        for lits in disjuncts {
+            let matrix = wm.action_significance(a, si, &lits, &vars, &ctx);
+            variants.push(Variant { schema: si as u32, vars: vars.clone(), lits, matrix });
+        }
+    }
+    let variant_of_matrix: FxHashMap<MatrixId, u32> =
+        variants.iter().enumerate().map(|(i, v)| (v.matrix, i as u32)).collect();
+
+    // Relaxed reachability from the start situation.
+    let mut atoms = Atoms { by_pred: vec![vec![]; npred], ..Default::default() };
+    let mut init_atoms = vec![];
+    for g in &problem.init {
+        let p = ctx.pred(&g.pred, g.pos)?;
+        let args = g.args.iter().map(|x| ctx.object(x, g.pos)).collect::<Result<Vec<_>, _>>()?;
+        atoms.reach(p, &args);
+        init_atoms.push(atoms.id(p, &args));
+    }
+    let init_set: FxHashSet<u32> = init_atoms.iter().copied().collect();
+    let mut pending: Vec<Pending> = vec![];
+    let mut seen: FxHashSet<(u32, Box<[u32]>)> = Default::default();
+    let mut active: Vec<bool> = vec![true; variants.len()];
+    let mut first_round = true;
+    loop {
+        let before: Vec<usize> = atoms.by_pred.iter().map(Vec::len).collect();
+        for vi in 0..variants.len() {
+            if !active[vi] {
+                continue;
+            }
+            active[vi] = false;
+            let v = &variants[vi];
+            if !first_round && !v.lits.iter().any(|l| matches!(l, Lit::Pos(_))) {
+                continue;
+            }
+            let mut found: Vec<Vec<u32>> = vec![];
+            enumerate(&ctx, &atoms, &init_set, &fluent, v, &mut found);
+            for binding in found {
+                if !seen.insert((vi as u32, binding.clone().into())) {
+                    continue;
+                }
+                let p = instantiate(&ctx, &mut atoms, &init_set, &fluent, v, &binding, &flat_effects[v.schema as usize], &domain.actions[v.schema as usize])?;
+                if let Some(p) = p {
+                    for &a in p.add.iter().chain(p.cond.iter().flat_map(|c| c.2.iter())) {
+                        let (pr, args) = atoms.list[a as usize].clone();
+                        atoms.reach(pr, &args);
+                    }
+                    pending.push(Pending { variant: vi as u32, ..p });
+                }
+                if pending.len() > MAX_GROUND_ACTIONS {
+                    return Err(PddlError::unsupported(problem.pos, format!("the task grounds to more than {MAX_GROUND_ACTIONS} actions")));
+                }
+            }
+        }
+        first_round = false;
+        // Spread activity upward from the predicate signs that gained facts to the action
+        // significances that mention them: only those variants are reconsidered.
+        let mut any = false;
+        for (p, &n) in before.iter().enumerate() {
+            if atoms.by_pred[p].len() > n {
+                any = true;
+                for m in wm.action_significances_using(p as u32) {
+                    if let Some(&vi) = variant_of_matrix.get(&m) {
+                        active[vi as usize] = true;
+                    }
+                }
+            }
+        }
+        if !any {
+            break;
+        }
+    }
+
+    let caps = capabilities::Caps::new(problem, &ctx, &atoms, &init_set)?;
+    model::assemble(wm, domain, problem, &ctx, &atoms, &init_atoms, &fluent, &variants, pending, agents, &caps)
+}
+
+mod capabilities;
+
+fn agents_of(domain: &Domain, ctx: &Ctx) -> Vec<u32> {
+    if !domain.is_multi_agent() {
+        return vec![];
+    }
+    let mut types: Vec<Vec<String>> = domain
+        .actions
+        .iter()
+        .filter_map(|a| a.agent_param.map(|i| a.params[i].ty.clone()))
+        .collect();
+    if types.is_empty() {
+        types.push(vec!["agent".into()]);
+    }
+    let mut out: Vec<u32> = vec![];
+    for o in 0..ctx.objects.names.len() as u32 {
+        if types.iter().any(|t| domain.fits(&ctx.objects.types[o as usize], t)) {
+            out.push(o);
+        }
+    }
+    out
+}
+
+/// All bindings of a variant's variables under which its positive conditions are reachable.
+fn enumerate(ctx: &Ctx, atoms: &Atoms, init: &FxHashSet<u32>, fluent: &[bool], v: &Variant, out: &mut Vec<Vec<u32>>) {
+    let pos: Vec<&LAtom> = v.lits.iter().filter_map(|l| if let Lit::Pos(a) = l { Some(a) } else { None }).collect();
+    let nobj = ctx.objects.names.len();
+    // Which objects fit each variable's type.
+    let fits: Vec<Vec<bool>> = v
+        .vars
+        .iter()
+        .map(|t| {
+            let mut f = vec![false; nobj];
+            for o in ctx.objects_of(t) {
+                f[o as usize] = true;
+            }
+            f
+        })
+        .collect();
+    let used: Vec<bool> = (0..v.vars.len())
+        .map(|i| {
+            (i as u32) < ctx.domain.actions[v.schema as usize].params.len() as u32
+                || v.lits.iter().any(|l| lit_vars(l).contains(&(i as u32)))
+        })
+        .collect();
+    let mut binding: Vec<Option<u32>> = vec![None; v.vars.len()];
+    let mut done = vec![false; pos.len()];
+    join(ctx, atoms, init, fluent, v, &pos, &fits, &used, &mut done, &mut binding, out);
+}
+
+fn lit_vars(l: &Lit) -> Vec<u32> {
+    let ts: Vec<T> = match l {
+        Lit::Pos(a) | Lit::Neg(a) => a.args.clone(),
+        Lit::Eq(x, y) | Lit::Neq(x, y) => vec![*x, *y],
+    };
+    ts.into_iter().filter_map(|t| if let T::Var(v) = t { Some(v) } else { None }).collect()
+}
+
+fn resolve(t: T, b: &[Option<u32>]) -> Option<u32> {
+    match t {
+        T::Obj(o) => Some(o),
+        T::Var(v) => b[v as usize],
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn join(
+    ctx: &Ctx,
+    atoms: &Atoms,
+    init: &FxHashSet<u32>,
+    fluent: &[bool],
+    v: &Variant,
+    pos: &[&LAtom],
+    fits: &[Vec<bool>],
+    used: &[bool],
+    done: &mut [bool],
+    b: &mut Vec<Option<u32>>,
+    out: &mut Vec<Vec<u32>>,
+) {
+    // Pick the pending atom with the most bound arguments (then the fewest reachable facts).
+    let next = (0..pos.len()).filter(|&i| !done[i]).max_by_key(|&i| {
+        let bound = pos[i].args.iter().filter(|&&t| resolve(t, b).is_some()).count();
+        (bound, usize::MAX - atoms.by_pred[pos[i].pred as usize].len(), usize::MAX - i)
+    });
+    if let Some(i) = next {
+        let a = pos[i];
+        done[i] = true;
+        let bound: Vec<Option<u32>> = a.args.iter().map(|&t| resolve(t, b)).collect();
+        if bound.iter().all(Option::is_some) {
+            let args: Vec<u32> = bound.into_iter().map(Option::unwrap).collect();
+            if atoms.is_reachable(a.pred, &args) {
+                join(ctx, atoms, init, fluent, v, pos, fits, used, done, b, out);
+            }
+        } else {
+            for &fid in &atoms.by_pred[a.pred as usize] {
+                let args = &atoms.list[fid as usize].1;
+                let saved = b.clone();
+                let mut ok = true;
+                for (k, &t) in a.args.iter().enumerate() {
+                    let o = args[k];
+                    match t {
+                        T::Obj(x) => ok &= x == o,
+                        T::Var(x) => match b[x as usize] {
+                            Some(y) => ok &= y == o,
+                            None => {
+                                if fits[x as usize][o as usize] {
+                                    b[x as usize] = Some(o);
+                                } else {
+                                    ok = false;
+                                }
+                            }
+                        },
+                    }
+                    if !ok {
+                        break;
+                    }
+                }
+                if ok {
+                    join(ctx, atoms, init, fluent, v, pos, fits, used, done, b, out);
+                }
+                *b = saved;
+            }
+        }
+        done[i] = false;
+        return;
+    }
+    // Every positive condition holds: bind the remaining variables by type.
+    if let Some(x) = (0..b.len()).find(|&x| b[x].is_none() && used[x]) {
+        for o in ctx.objects_of(&v.vars[x]) {
+            b[x] = Some(o);
+            join(ctx, atoms, init, fluent, v, pos, fits, used, done, b, out);
+        }
+        b[x] = None;
+        return;
+    }
+    for l in &v.lits {
+        let ok = match l {
+            Lit::Eq(x, y) => resolve(*x, b) == resolve(*y, b),
+            Lit::Neq(x, y) => resolve(*x, b) != resolve(*y, b),
+            // A static negative condition is decided now; a fluent one stays a condition.
+            Lit::Neg(a) if !fluent[a.pred as usize] => {
+                let args: Vec<u32> = a.args.iter().map(|&t| resolve(t, b).unwrap_or(0)).collect();
+                !atoms.get(a.pred, &args).is_some_and(|i| init.contains(&i))
+            }
+            _ => true,
+        };
+        if !ok {
+            return;
+        }
+    }
+    out.push(b.iter().map(|x| x.unwrap_or(u32::MAX)).collect());
+}
+
+/// Builds the ground conditions and effects of one binding; `None` if an effect condition
+/// makes it useless.
+#[allow(clippy::too_many_arguments)]
+fn instantiate(
+    ctx: &Ctx,
+    atoms: &mut Atoms,
+    init: &FxHashSet<u32>,
+    fluent: &[bool],
+    v: &Variant,
+    binding: &[u32],
+    effects: &[FlatEffect],
+    schema: &ActionSchema,
+) -> Result<Option<Pending>, PddlError> {
+    let r = |t: T| match t {
+        T::Obj(o) => o,
+        T::Var(x) => binding[x as usize],
+    };
+    let mut p = Pending {
+        variant: 0,
+        args: binding[..schema.params.len()].to_vec(),
+        pre: vec![],
+        pre_neg: vec![],
+        add: vec![],
+        del: vec![],
+        cond: vec![],
+    };
+    for l in &v.lits {
+        match l {
+            Lit::Pos(a) if fluent[a.pred as usize] => {
+                let args: Vec<u32> = a.args.iter().map(|&t| r(t)).collect();
+                p.pre.push(atoms.id(a.pred, &args));
+            }
+            Lit::Neg(a) if fluent[a.pred as usize] => {
+                let args: Vec<u32> = a.args.iter().map(|&t| r(t)).collect();
+                p.pre_neg.push(atoms.id(a.pred, &args));
+            }
+            _ => {}
+        }
+    }
+    for e in effects {
+        let pred = ctx.pred(&e.atom.pred, e.atom.pos)?;
+        let fa: Vec<TypedName> = e.forall.clone();
+        for combo in normal::combos(&fa, ctx) {
+            let mut scope: Vec<(String, T)> = schema
+                .params
+                .iter()
+                .enumerate()
+                .map(|(i, prm)| (prm.name.clone(), T::Obj(binding[i])))
+                .collect();
+            for (var, o) in fa.iter().zip(&combo) {
+                scope.push((var.name.clone(), T::Obj(*o)));
+            }
+            let mut scratch = vec![];
+            let mut env = Env { scope, vars: &mut scratch, lift: false };
+            let args = e
+                .atom
+                .args
+                .iter()
+                .map(|t| match t {
+                    Term::Const(c) => ctx.object(c, e.atom.pos),
+                    Term::Var(name) => env
+                        .scope
+                        .iter()
+                        .rev()
+                        .find(|(n, _)| n == name)
+                        .map(|(_, t)| if let T::Obj(o) = t { *o } else { 0 })
+                        .ok_or_else(|| PddlError::invalid(e.atom.pos, format!("unbound variable '{name}'"))),
+                })
+                .collect::<Result<Vec<u32>, _>>()?;
+            let id = atoms.id(pred, &args);
+            if e.cond.is_empty() {
+                if e.add { p.add.push(id) } else { p.del.push(id) }
+                continue;
+            }
+            let cond = Formula::And(e.cond.clone());
+            for d in dnf(&cond, false, &mut env, ctx, e.atom.pos)? {
+                let (mut cp, mut cn) = (vec![], vec![]);
+                let mut possible = true;
+                for l in &d {
+                    match l {
+                        Lit::Pos(a) | Lit::Neg(a) => {
+                            let args: Vec<u32> = a.args.iter().map(|&t| r(t)).collect();
+                            let positive = matches!(l, Lit::Pos(_));
+                            if fluent[a.pred as usize] {
+                                let aid = atoms.id(a.pred, &args);
+                                if positive { cp.push(aid) } else { cn.push(aid) }
+                            } else {
+                                let holds = atoms.get(a.pred, &args).is_some_and(|i| init.contains(&i));
+                                possible &= holds == positive;
+                            }
+                        }
+                        Lit::Eq(..) | Lit::Neq(..) => {} // decided by dnf on ground terms
+                    }
+                }
+                if possible {
+                    let (ad, de) = if e.add { (vec![id], vec![]) } else { (vec![], vec![id]) };
+                    p.cond.push((cp, cn, ad, de));
+                }
+            }
+        }
+    }
+    Ok(Some(p))
+}
+
+pub(crate) fn to_cond(c: &(Vec<u32>, Vec<u32>, Vec<u32>, Vec<u32>), map: &dyn Fn(u32) -> Option<u32>) -> Option<CondEffect> {
+    // A conditional effect whose positive condition can never hold is dropped.
+    let pre: Option<Vec<u32>> = c.0.iter().map(|&a| map(a)).collect();
+    Some(CondEffect {
+        pre: pre?,
+        pre_neg: c.1.iter().filter_map(|&a| map(a)).collect(),
+        add: c.2.iter().filter_map(|&a| map(a)).collect(),
+        del: c.3.iter().filter_map(|&a| map(a)).collect(),
+    })
+}
+

@@ -1,0 +1,193 @@
+//! Normal forms for conditions: negation pushed to atoms, quantifiers expanded or lifted,
+//! and the result as a disjunction of conjunctions of literals (DNF).
+
+use super::super::pddl::ast::{Formula, Term, TypedName};
+use super::super::pddl::{PddlError, Pos};
+
+/// A term once names are resolved: a variable of the action variant, or an object.
+#[derive(Clone, Copy, PartialEq, Eq, Hash, Debug)]
+pub enum T {
+    Var(u32),
+    Obj(u32),
+}
+
+#[derive(Clone, PartialEq, Eq, Hash, Debug)]
+pub struct LAtom {
+    pub pred: u32,
+    pub args: Vec<T>,
+}
+
+#[derive(Clone, PartialEq, Eq, Hash, Debug)]
+pub enum Lit {
+    Pos(LAtom),
+    Neg(LAtom),
+    Eq(T, T),
+    Neq(T, T),
+}
+
+/// Most disjuncts one condition may expand to; beyond it the task is refused, not hung.
+pub const MAX_DISJUNCTS: usize = 4096;
+
+/// What normalisation needs to know of the task.
+pub trait Names {
+    fn pred(&self, name: &str, pos: Pos) -> Result<u32, PddlError>;
+    fn object(&self, name: &str, pos: Pos) -> Result<u32, PddlError>;
+    fn objects_of(&self, ty: &[String]) -> Vec<u32>;
+}
+
+/// Scoped variable environment: name → term; `vars` collects the types of lifted variables.
+pub struct Env<'a> {
+    pub scope: Vec<(String, T)>,
+    pub vars: &'a mut Vec<Vec<String>>,
+    /// Lift `exists` (and negated `forall`) into fresh variables instead of expanding them.
+    pub lift: bool,
+}
+
+impl Env<'_> {
+    fn lookup(&self, t: &Term, names: &dyn Names, pos: Pos) -> Result<T, PddlError> {
+        match t {
+            Term::Var(v) => self
+                .scope
+                .iter()
+                .rev()
+                .find(|(n, _)| n == v)
+                .map(|(_, t)| *t)
+                .ok_or_else(|| PddlError::invalid(pos, format!("unbound variable '{v}'"))),
+            Term::Const(c) => Ok(T::Obj(names.object(c, pos)?)),
+        }
+    }
+}
+
+fn and(parts: Vec<Vec<Vec<Lit>>>, pos: Pos) -> Result<Vec<Vec<Lit>>, PddlError> {
+    let mut acc: Vec<Vec<Lit>> = vec![vec![]];
+    for p in parts {
+        if p.is_empty() {
+            return Ok(vec![]); // a false conjunct
+        }
+        let mut next = Vec::with_capacity(acc.len() * p.len());
+        for a in &acc {
+            for b in &p {
+                let mut c = a.clone();
+                c.extend(b.iter().cloned());
+                next.push(c);
+            }
+        }
+        if next.len() > MAX_DISJUNCTS {
+            return Err(PddlError::unsupported(pos, format!("the condition expands to more than {MAX_DISJUNCTS} alternatives")));
+        }
+        acc = next;
+    }
+    Ok(acc)
+}
+
+/// DNF of `f` (negated if `neg`).
+pub fn dnf(f: &Formula, neg: bool, env: &mut Env, names: &dyn Names, pos: Pos) -> Result<Vec<Vec<Lit>>, PddlError> {
+    Ok(match (f, neg) {
+        (Formula::True, false) => vec![vec![]],
+        (Formula::True, true) => vec![],
+        (Formula::Atom(a), _) => {
+            let pred = names.pred(&a.pred, a.pos)?;
+            let args = a.args.iter().map(|t| env.lookup(t, names, a.pos)).collect::<Result<_, _>>()?;
+            let at = LAtom { pred, args };
+            vec![vec![if neg { Lit::Neg(at) } else { Lit::Pos(at) }]]
+        }
+        (Formula::Eq(x, y, p), _) => {
+            let (x, y) = (env.lookup(x, names, *p)?, env.lookup(y, names, *p)?);
+            match (x, y) {
+                (T::Obj(a), T::Obj(b)) => {
+                    if (a == b) != neg {
+                        vec![vec![]]
+                    } else {
+                        vec![]
+                    }
+                }
+                _ => vec![vec![if neg { Lit::Neq(x, y) } else { Lit::Eq(x, y) }]],
+            }
+        }
+        (Formula::Not(g), _) => dnf(g, !neg, env, names, pos)?,
+        (Formula::And(gs), false) | (Formula::Or(gs), true) => {
+            let parts = gs.iter().map(|g| dnf(g, neg, env, names, pos)).collect::<Result<Vec<_>, _>>()?;
+            and(parts, pos)?
+        }
+        (Formula::Or(gs), false) | (Formula::And(gs), true) => {
+            let mut out = vec![];
+            for g in gs {
+                out.extend(dnf(g, neg, env, names, pos)?);
+                if out.len() > MAX_DISJUNCTS {
+                    return Err(PddlError::unsupported(pos, format!("the condition expands to more than {MAX_DISJUNCTS} alternatives")));
+                }
+            }
+            out
+        }
+        (Formula::Imply(a, b), false) => {
+            // a → b  ≡  ¬a ∨ b
+            let mut out = dnf(a, true, env, names, pos)?;
+            out.extend(dnf(b, false, env, names, pos)?);
+            out
+        }
+        (Formula::Imply(a, b), true) => {
+            let parts = vec![dnf(a, false, env, names, pos)?, dnf(b, true, env, names, pos)?];
+            and(parts, pos)?
+        }
+        (Formula::Forall(vs, g), false) | (Formula::Exists(vs, g), true) => {
+            // Universal: one conjunct per combination of objects.
+            let mut parts = vec![];
+            for combo in combos(vs, names) {
+                let n = env.scope.len();
+                for (v, o) in vs.iter().zip(&combo) {
+                    env.scope.push((v.name.clone(), T::Obj(*o)));
+                }
+                let r = dnf(g, neg, env, names, pos);
+                env.scope.truncate(n);
+                parts.push(r?);
+            }
+            and(parts, pos)?
+        }
+        (Formula::Exists(vs, g), false) | (Formula::Forall(vs, g), true) => {
+            if env.lift {
+                let n = env.scope.len();
+                for v in vs {
+                    let id = env.vars.len() as u32;
+                    env.vars.push(v.ty.clone());
+                    env.scope.push((v.name.clone(), T::Var(id)));
+                }
+                let r = dnf(g, neg, env, names, pos);
+                env.scope.truncate(n);
+                r?
+            } else {
+                let mut out = vec![];
+                for combo in combos(vs, names) {
+                    let n = env.scope.len();
+                    for (v, o) in vs.iter().zip(&combo) {
+                        env.scope.push((v.name.clone(), T::Obj(*o)));
+                    }
+                    let r = dnf(g, neg, env, names, pos);
+                    env.scope.truncate(n);
+                    out.extend(r?);
+                    if out.len() > MAX_DISJUNCTS {
+                        return Err(PddlError::unsupported(pos, format!("the condition expands to more than {MAX_DISJUNCTS} alternatives")));
+                    }
+                }
+                out
+            }
+        }
+    })
+}
+
+/// Every combination of objects for typed variables, in declaration order.
+pub fn combos(vs: &[TypedName], names: &dyn Names) -> Vec<Vec<u32>> {
+    let mut acc: Vec<Vec<u32>> = vec![vec![]];
+    for v in vs {
+        let objs = names.objects_of(&v.ty);
+        let mut next = Vec::with_capacity(acc.len() * objs.len());
+        for a in &acc {
+            for &o in &objs {
+                let mut c = a.clone();
+                c.push(o);
+                next.push(c);
+            }
+        }
+        acc = next;
+    }
+    acc
+}

@@ -1,0 +1,179 @@
+//! The typed PDDL model the converter produces. Names are lower-cased strings; interning
+//! happens in grounding, so this model is also what the independent validator reads.
+
+use super::error::Pos;
+
+/// A type reference: one type, or the members of `(either …)`.
+pub type TypeRef = Vec<String>;
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct TypedName {
+    pub name: String,
+    pub ty: TypeRef,
+    pub pos: Pos,
+    /// MA-PDDL `(:private AGENT …)`: the agent this object or predicate is private to.
+    pub private_to: Option<String>,
+}
+
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+pub enum Term {
+    Var(String),
+    Const(String),
+}
+
+impl Term {
+    pub fn name(&self) -> &str {
+        match self {
+            Term::Var(s) | Term::Const(s) => s,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Atom {
+    pub pred: String,
+    pub args: Vec<Term>,
+    pub pos: Pos,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum Formula {
+    True,
+    Atom(Atom),
+    Eq(Term, Term, Pos),
+    Not(Box<Formula>),
+    And(Vec<Formula>),
+    Or(Vec<Formula>),
+    Imply(Box<Formula>, Box<Formula>),
+    Forall(Vec<TypedName>, Box<Formula>),
+    Exists(Vec<TypedName>, Box<Formula>),
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum Effect {
+    And(Vec<Effect>),
+    Add(Atom),
+    Del(Atom),
+    Forall(Vec<TypedName>, Box<Effect>),
+    When(Formula, Box<Effect>),
+    /// `(increase (total-cost) …)`: action costs are read and ignored (plans are unit cost).
+    Cost,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct PredicateDecl {
+    pub name: String,
+    pub params: Vec<TypedName>,
+    pub pos: Pos,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct ActionSchema {
+    pub name: String,
+    /// Parameters in plan order; an MA-PDDL `:agent` parameter comes first.
+    pub params: Vec<TypedName>,
+    /// Index in `params` of the acting agent (MA-PDDL `:agent`), if declared.
+    pub agent_param: Option<usize>,
+    pub precondition: Formula,
+    pub effect: Effect,
+    pub pos: Pos,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct TypeDecl {
+    pub name: String,
+    pub parents: TypeRef,
+    pub pos: Pos,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Domain {
+    pub name: String,
+    pub requirements: Vec<String>,
+    pub types: Vec<TypeDecl>,
+    pub constants: Vec<TypedName>,
+    pub predicates: Vec<PredicateDecl>,
+    pub actions: Vec<ActionSchema>,
+    pub pos: Pos,
+}
+
+impl Domain {
+    pub fn is_multi_agent(&self) -> bool {
+        self.requirements.iter().any(|r| r == ":multi-agent")
+            || self.actions.iter().any(|a| a.agent_param.is_some())
+    }
+
+    /// Direct parents of `ty` (`object` when undeclared).
+    pub fn parents_of(&self, ty: &str) -> Vec<&str> {
+        let mut out: Vec<&str> = self
+            .types
+            .iter()
+            .filter(|t| t.name == ty)
+            .flat_map(|t| t.parents.iter().map(String::as_str))
+            .collect();
+        if out.is_empty() && ty != "object" {
+            out.push("object");
+        }
+        out
+    }
+
+    /// Is type `ty` (transitively) a subtype of `want`?
+    pub fn is_subtype(&self, ty: &str, want: &str) -> bool {
+        if want == "object" || ty == want {
+            return true;
+        }
+        let mut seen = vec![ty.to_string()];
+        let mut frontier = vec![ty.to_string()];
+        while let Some(t) = frontier.pop() {
+            for p in self.parents_of(&t) {
+                if p == want {
+                    return true;
+                }
+                if !seen.iter().any(|s| s == p) {
+                    seen.push(p.to_string());
+                    frontier.push(p.to_string());
+                }
+            }
+        }
+        false
+    }
+
+    /// Does an object declared with `have` fit a slot of type `want` (either-lists on both)?
+    pub fn fits(&self, have: &TypeRef, want: &TypeRef) -> bool {
+        have.iter().all(|h| want.iter().any(|w| self.is_subtype(h, w)))
+    }
+}
+
+/// A ground atom of the initial situation.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GroundAtom {
+    pub pred: String,
+    pub args: Vec<String>,
+    pub pos: Pos,
+}
+
+/// The prototype's capability constraint
+/// `(always (forall (VARS) (implies COND (PRED … AGENT …))))`: whenever an atom of PRED holds
+/// and COND holds for it, the agent at `agent_pos` must be one the constraints allow.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Capability {
+    pub vars: Vec<TypedName>,
+    pub cond: Formula,
+    pub pred: String,
+    /// PRED's arguments; the one at `agent_pos` is the constant `agent`.
+    pub args: Vec<Term>,
+    pub agent_pos: usize,
+    pub agent: String,
+    pub pos: Pos,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Problem {
+    pub name: String,
+    pub domain: String,
+    pub objects: Vec<TypedName>,
+    pub init: Vec<GroundAtom>,
+    pub goal: Formula,
+    pub capabilities: Vec<Capability>,
+    pub pos: Pos,
+}

@@ -1,0 +1,52 @@
+//! The PDDL front end's error type: every error carries the line:column it is about.
+
+use std::fmt;
+
+/// A place in a PDDL file, 1-based.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct Pos {
+    pub line: u32,
+    pub col: u32,
+}
+
+impl fmt::Display for Pos {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}:{}", self.line, self.col)
+    }
+}
+
+#[derive(Debug, thiserror::Error, Clone, PartialEq)]
+pub enum PddlError {
+    #[error("{pos}: syntax error: {message}")]
+    Syntax { pos: Pos, message: String },
+    #[error("{pos}: {message}")]
+    Invalid { pos: Pos, message: String },
+    #[error("{pos}: unsupported: {message}")]
+    Unsupported { pos: Pos, message: String },
+}
+
+impl PddlError {
+    pub fn syntax(pos: Pos, message: impl Into<String>) -> Self {
+        Self::Syntax { pos, message: message.into() }
+    }
+    pub fn invalid(pos: Pos, message: impl Into<String>) -> Self {
+        Self::Invalid { pos, message: message.into() }
+    }
+    pub fn unsupported(pos: Pos, message: impl Into<String>) -> Self {
+        Self::Unsupported { pos, message: message.into() }
+    }
+    pub fn pos(&self) -> Option<Pos> {
+        match self {
+            Self::Syntax { pos, .. } | Self::Invalid { pos, .. } | Self::Unsupported { pos, .. } => {
+                Some(*pos)
+            }
+        }
+    }
+    pub fn message(&self) -> &str {
+        match self {
+            Self::Syntax { message, .. }
+            | Self::Invalid { message, .. }
+            | Self::Unsupported { message, .. } => message,
+        }
+    }
+}

@@ -1,0 +1,112 @@
+//! The plan JSON contract shared by the CLI, the server and the conformance tools.
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PlanStatus {
+    Solved,
+    Unsolvable,
+    Timeout,
+    Cancelled,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TaskKind {
+    Pddl,
+    Spatial,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum StepKind {
+    Action,
+    Communicate,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Step {
+    pub index: usize,
+    pub action: String,
+    pub args: Vec<String>,
+    pub agent: String,
+    pub kind: StepKind,
+    pub level: u32,
+    pub precedent: Option<String>,
+    pub explanation: String,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Subplan {
+    pub from: usize,
+    pub to: usize,
+    pub level: u32,
+    pub label: String,
+    pub precedent: Option<String>,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PlanStats {
+    /// Whole planning time: grounding, search, improvement, validation, explanation.
+    pub planning_ms: f64,
+    pub grounding_ms: f64,
+    pub search_ms: f64,
+    pub expanded: u64,
+    pub generated: u64,
+    pub evaluated: u64,
+    pub heuristic_calls: u64,
+    pub facts: usize,
+    pub actions: usize,
+    /// Steps removed by plan improvement after search.
+    pub improved_by: usize,
+    pub reused: bool,
+    pub precedents_used: Vec<String>,
+    /// Peak resident memory of the process, when the caller measured it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub peak_rss_kb: Option<u64>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Plan {
+    pub status: PlanStatus,
+    pub kind: TaskKind,
+    pub domain: String,
+    pub problem: String,
+    pub steps: Vec<Step>,
+    pub subplans: Vec<Subplan>,
+    pub explanation: String,
+    pub stats: PlanStats,
+}
+
+impl Plan {
+    /// IPC text: one `(action arg …)` per line (communication steps are left out).
+    pub fn to_ipc(&self) -> String {
+        self.steps
+            .iter()
+            .filter(|s| s.kind == StepKind::Action)
+            .map(|s| if s.args.is_empty() { format!("({})\n", s.action) } else { format!("({} {})\n", s.action, s.args.join(" ")) })
+            .collect()
+    }
+
+    /// A readable text rendering.
+    pub fn to_text(&self) -> String {
+        let mut s = format!("{} / {}: {:?}", self.domain, self.problem, self.status).to_lowercase();
+        s.push_str(&format!(
+            " — {} step(s), {:.1} ms, {} expanded, {} generated\n",
+            self.steps.len(),
+            self.stats.planning_ms,
+            self.stats.expanded,
+            self.stats.generated
+        ));
+        for sp in &self.subplans {
+            s.push_str(&format!("  [{}–{}] {}\n", sp.from, sp.to, sp.label));
+            for st in self.steps.iter().filter(|st| st.index >= sp.from && st.index <= sp.to) {
+                s.push_str(&format!("    {:>3}. ({} {})\n         {}\n", st.index, st.action, st.args.join(" "), st.explanation));
+            }
+        }
+        s.push_str(&self.explanation);
+        s.push('\n');
+        s
+    }
+}

@@ -1,0 +1,151 @@
+//! The engine's front door: task in, validated and explained plan out.
+
+use super::error::EngineError;
+use super::explain;
+use super::ground::ground;
+use super::pddl::{Domain, Problem};
+use super::plan::{Plan, PlanStats, PlanStatus, Step, StepKind, Subplan, TaskKind};
+use super::search::{self, improve, Limits, Progress, Status};
+use super::task::{ActionId, GroundTask};
+use super::validate::{self, StepRef};
+use std::sync::atomic::AtomicBool;
+use std::time::{Duration, Instant};
+
+/// What a caller may set for one planning run.
+#[derive(Clone, Debug)]
+pub struct PlanOptions {
+    pub time_limit: Option<Duration>,
+    pub node_limit: Option<u64>,
+    /// Remove redundant steps after search (on by default).
+    pub improve: bool,
+}
+
+impl Default for PlanOptions {
+    fn default() -> Self {
+        PlanOptions { time_limit: Some(Duration::from_secs(60)), node_limit: None, improve: true }
+    }
+}
+
+/// Hooks a caller may pass: a cancel flag and a progress callback.
+#[derive(Default)]
+pub struct Hooks<'a> {
+    pub cancel: Option<&'a AtomicBool>,
+    pub progress: Option<&'a mut dyn FnMut(&Progress)>,
+}
+
+/// Plans a parsed PDDL task.
+pub fn plan_pddl(domain: &Domain, problem: &Problem, opts: &PlanOptions, hooks: Hooks) -> Result<Plan, EngineError> {
+    let t0 = Instant::now();
+    let task = ground(domain, problem)?;
+    let grounding_ms = t0.elapsed().as_secs_f64() * 1000.0;
+    let remaining = opts.time_limit.map(|t| t.saturating_sub(t0.elapsed()));
+    let outcome = search::synthesize(
+        &task,
+        Limits { time: remaining, nodes: opts.node_limit, cancel: hooks.cancel, progress: hooks.progress, progress_every: 1000 },
+    );
+    let mut stats = PlanStats {
+        grounding_ms,
+        search_ms: outcome.stats.search_ms,
+        expanded: outcome.stats.expanded,
+        generated: outcome.stats.generated,
+        evaluated: outcome.stats.evaluated,
+        heuristic_calls: outcome.stats.heuristic_calls,
+        facts: task.facts.len(),
+        actions: task.actions.len(),
+        ..Default::default()
+    };
+    let status = match outcome.status {
+        Status::Solved => PlanStatus::Solved,
+        Status::Unsolvable => PlanStatus::Unsolvable,
+        Status::Timeout | Status::NodeLimit => PlanStatus::Timeout,
+        Status::Cancelled => PlanStatus::Cancelled,
+    };
+    let mut plan = outcome.plan;
+    if status == PlanStatus::Solved && opts.improve {
+        let better = improve::eliminate_redundant(&task, &plan);
+        stats.improved_by = plan.len() - better.len();
+        plan = better;
+    }
+    let steps = if status == PlanStatus::Solved { render(&task, &plan) } else { vec![] };
+    if status == PlanStatus::Solved {
+        // Every plan is checked by the independent simulator before anyone sees it.
+        let refs: Vec<StepRef> = steps.iter().map(|s| StepRef { action: s.action.clone(), args: s.args.clone() }).collect();
+        let report = validate::validate(domain, problem, &refs);
+        if let Some(f) = report.failure {
+            return Err(EngineError::InvalidPlan(format!(
+                "{}: {} {}",
+                f.step.map_or("the goal".to_string(), |s| format!("step {s}")),
+                f.reason,
+                f.unsatisfied.join(" ")
+            )));
+        }
+    }
+    let visible: Vec<ActionId> = plan.iter().copied().filter(|&a| !task.actions[a as usize].hidden).collect();
+    let subplans = if status == PlanStatus::Solved { segments(&task, &visible) } else { vec![] };
+    let explanation = match status {
+        PlanStatus::Solved => explain::explain(&task, &plan).1,
+        PlanStatus::Unsolvable => "The goal cannot be reached from the start situation: every way of spreading activity from it was tried.".into(),
+        PlanStatus::Timeout => format!("No plan within the limits ({} situations expanded).", stats.expanded),
+        PlanStatus::Cancelled => "Planning was cancelled.".into(),
+    };
+    stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
+    Ok(Plan {
+        status,
+        kind: TaskKind::Pddl,
+        domain: domain.name.clone(),
+        problem: problem.name.clone(),
+        steps,
+        subplans,
+        explanation,
+        stats,
+    })
+}
+
+fn render(task: &GroundTask, plan: &[ActionId]) -> Vec<Step> {
+    let (sentences, _) = explain::explain(task, plan);
+    let sy = &task.model.symbols;
+    plan.iter()
+        .zip(sentences)
+        .filter(|(a, _)| !task.actions[**a as usize].hidden)
+        .enumerate()
+        .map(|(i, (&a, explanation))| {
+            let act = &task.actions[a as usize];
+            Step {
+                index: i + 1,
+                action: sy.name(act.name).to_string(),
+                args: act.args.iter().map(|&x| sy.name(x).to_string()).collect(),
+                agent: explain::actor(task, a),
+                kind: StepKind::Action,
+                level: 0,
+                precedent: None,
+                explanation,
+            }
+        })
+        .collect()
+}
+
+/// Readable segments: each ends at a step that achieves goal facts.
+fn segments(task: &GroundTask, plan: &[ActionId]) -> Vec<Subplan> {
+    let links = explain::causal_links(task, plan);
+    let mut out = vec![];
+    let mut from = 1;
+    for (i, goals) in links.achieves.iter().enumerate() {
+        if goals.is_empty() {
+            continue;
+        }
+        let names: Vec<String> = goals
+            .iter()
+            .map(|&f| {
+                let fa = &task.facts[f as usize];
+                let args: Vec<&str> = fa.args.iter().map(|&x| task.model.symbols.name(x)).collect();
+                explain::fact_phrase(task.model.symbols.name(fa.pred), &args)
+            })
+            .collect();
+        out.push(Subplan { from, to: i + 1, level: 0, label: format!("so that {}", names.join(" and ")), precedent: None });
+        from = i + 2;
+    }
+    if from <= plan.len() {
+        out.push(Subplan { from, to: plan.len(), level: 0, label: "finish: the remaining steps keep the goal true".into(), precedent: None });
+    }
+    out
+}

@@ -1,0 +1,215 @@
+//! How close a predicted situation comes to the goal situation.
+//!
+//! Activity spreads from the situation's facts up through the conditions of action meanings
+//! to their effects (ignoring deletes) until the goal's facts are reached; then it spreads
+//! back down from the goal through the best supporting actions to the situation — a relaxed
+//! regression on the significance network. The number of actions activated on the way back
+//! (the FF relaxed plan) is the distance; those applicable now are "activated by the goal"
+//! and preferred.
+
+use super::situation::{has, true_facts, Bits};
+use crate::engine::task::{ActionId, GroundTask};
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
+
+pub const INFINITE: u32 = u32::MAX;
+
+/// One relaxed action: an action's conditions (plus, for a conditional effect, its own) and
+/// the facts it adds.
+struct RelaxedOp {
+    pre: (u32, u32),
+    add: (u32, u32),
+    action: ActionId,
+}
+
+pub struct Closeness {
+    ops: Vec<RelaxedOp>,
+    pre: Vec<u32>,
+    add: Vec<u32>,
+    /// CSR fact → ops having it as a condition.
+    uses_start: Vec<u32>,
+    uses: Vec<u32>,
+    no_pre: Vec<u32>,
+    goal: Vec<u32>,
+    goal_neg: Vec<u32>,
+    // Scratch, reused by every evaluation.
+    cost: Vec<u32>,
+    supporter: Vec<u32>,
+    unsat: Vec<u32>,
+    op_cost: Vec<u32>,
+    heap: BinaryHeap<Reverse<(u32, u32)>>,
+    marked_op: Vec<u32>,
+    marked_fact: Vec<u32>,
+    epoch: u32,
+    stack: Vec<u32>,
+    pub calls: u64,
+}
+
+impl Closeness {
+    pub fn new(task: &GroundTask) -> Self {
+        let mut ops = vec![];
+        let (mut pre, mut add) = (vec![], vec![]);
+        let mut push = |p: &mut dyn Iterator<Item = u32>, e: &[u32], action: ActionId, ops: &mut Vec<RelaxedOp>| {
+            if e.is_empty() {
+                return;
+            }
+            let ps = pre.len() as u32;
+            let mut ps_v: Vec<u32> = p.collect();
+            ps_v.sort_unstable();
+            ps_v.dedup();
+            pre.extend(ps_v);
+            let as_ = add.len() as u32;
+            add.extend_from_slice(e);
+            ops.push(RelaxedOp { pre: (ps, pre.len() as u32), add: (as_, add.len() as u32), action });
+        };
+        for (i, a) in task.actions.iter().enumerate() {
+            push(&mut a.pre.iter().copied(), &a.add, i as ActionId, &mut ops);
+            for c in &a.cond {
+                push(&mut a.pre.iter().chain(&c.pre).copied(), &c.add, i as ActionId, &mut ops);
+            }
+        }
+        let nf = task.facts.len();
+        let mut count = vec![0u32; nf + 1];
+        let mut no_pre = vec![];
+        for (k, op) in ops.iter().enumerate() {
+            if op.pre.0 == op.pre.1 {
+                no_pre.push(k as u32);
+            }
+            for &f in &pre[op.pre.0 as usize..op.pre.1 as usize] {
+                count[f as usize + 1] += 1;
+            }
+        }
+        for i in 1..count.len() {
+            count[i] += count[i - 1];
+        }
+        let uses_start = count.clone();
+        let mut fill = count;
+        let mut uses = vec![0; pre.len()];
+        for (k, op) in ops.iter().enumerate() {
+            for &f in &pre[op.pre.0 as usize..op.pre.1 as usize] {
+                uses[fill[f as usize] as usize] = k as u32;
+                fill[f as usize] += 1;
+            }
+        }
+        let nops = ops.len();
+        Closeness {
+            ops,
+            pre,
+            add,
+            uses_start,
+            uses,
+            no_pre,
+            goal: task.goal.clone(),
+            goal_neg: task.goal_neg.clone(),
+            cost: vec![INFINITE; nf],
+            supporter: vec![u32::MAX; nf],
+            unsat: vec![0; nops],
+            op_cost: vec![0; nops],
+            heap: BinaryHeap::new(),
+            marked_op: vec![0; nops],
+            marked_fact: vec![0; nf],
+            epoch: 0,
+            stack: vec![],
+            calls: 0,
+        }
+    }
+
+    /// Distance from `s` to the goal (INFINITE if the goal is unreachable even ignoring
+    /// deletes); the goal-activated actions applicable in `s` are appended to `preferred`.
+    pub fn estimate(&mut self, s: &Bits, preferred: &mut Vec<ActionId>) -> u32 {
+        self.calls += 1;
+        preferred.clear();
+        self.cost.fill(INFINITE);
+        for (k, op) in self.ops.iter().enumerate() {
+            self.unsat[k] = op.pre.1 - op.pre.0;
+            self.op_cost[k] = 0;
+        }
+        self.heap.clear();
+        for f in true_facts(s) {
+            if (f as usize) < self.cost.len() {
+                self.cost[f as usize] = 0;
+                self.heap.push(Reverse((0, f)));
+            }
+        }
+        for i in 0..self.no_pre.len() {
+            let k = self.no_pre[i];
+            self.fire(k, 0);
+        }
+        let mut goals_left = self.goal.iter().filter(|&&g| !has(s, g)).count();
+        while let Some(Reverse((c, f))) = self.heap.pop() {
+            if c > self.cost[f as usize] {
+                continue;
+            }
+            if c > 0 && self.goal.binary_search(&f).is_ok() {
+                goals_left -= 1;
+                if goals_left == 0 {
+                    break;
+                }
+            }
+            let (a, b) = (self.uses_start[f as usize] as usize, self.uses_start[f as usize + 1] as usize);
+            for i in a..b {
+                let k = self.uses[i] as usize;
+                self.op_cost[k] = self.op_cost[k].saturating_add(c);
+                self.unsat[k] -= 1;
+                if self.unsat[k] == 0 {
+                    let oc = self.op_cost[k];
+                    self.fire(k as u32, oc);
+                }
+            }
+        }
+        if goals_left > 0 {
+            return INFINITE;
+        }
+        // Spread back down from the goal through the best supporters.
+        self.epoch += 1;
+        let epoch = self.epoch;
+        let mut h = 0u32;
+        self.stack.clear();
+        for &g in &self.goal {
+            if self.cost[g as usize] > 0 && self.marked_fact[g as usize] != epoch {
+                self.marked_fact[g as usize] = epoch;
+                self.stack.push(g);
+            }
+        }
+        while let Some(f) = self.stack.pop() {
+            let k = self.supporter[f as usize] as usize;
+            if self.marked_op[k] == epoch {
+                continue;
+            }
+            self.marked_op[k] = epoch;
+            h += 1;
+            let op = &self.ops[k];
+            let mut all_true = true;
+            for &p in &self.pre[op.pre.0 as usize..op.pre.1 as usize] {
+                if self.cost[p as usize] > 0 {
+                    all_true = false;
+                    if self.marked_fact[p as usize] != epoch {
+                        self.marked_fact[p as usize] = epoch;
+                        self.stack.push(p);
+                    }
+                }
+            }
+            if all_true {
+                preferred.push(op.action);
+            }
+        }
+        preferred.sort_unstable();
+        preferred.dedup();
+        // Goal facts that must become false are not seen by the relaxation: count them.
+        h + self.goal_neg.iter().filter(|&&g| has(s, g)).count() as u32
+    }
+
+    #[inline]
+    fn fire(&mut self, k: u32, pre_cost: u32) {
+        let op = &self.ops[k as usize];
+        let c = pre_cost.saturating_add(1);
+        for i in op.add.0..op.add.1 {
+            let e = self.add[i as usize] as usize;
+            if c < self.cost[e] {
+                self.cost[e] = c;
+                self.supporter[e] = k;
+                self.heap.push(Reverse((c, e as u32)));
+            }
+        }
+    }
+}

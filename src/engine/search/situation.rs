@@ -1,0 +1,145 @@
+//! Situations as bitsets over fact ids, stored in one flat arena with a hash table on top
+//! for duplicate detection: no per-node allocation, no cloning of the world model.
+
+use crate::engine::task::{FactId, GroundAction};
+use hashbrown::HashTable;
+use std::hash::{BuildHasher, Hasher};
+
+/// A borrowed situation: the fact bits.
+pub type Bits = [u64];
+
+pub fn words_for(facts: usize) -> usize {
+    facts.div_ceil(64).max(1)
+}
+
+#[inline]
+pub fn has(bits: &Bits, f: FactId) -> bool {
+    bits[(f >> 6) as usize] >> (f & 63) & 1 == 1
+}
+
+#[inline]
+pub fn set(bits: &mut Bits, f: FactId) {
+    bits[(f >> 6) as usize] |= 1 << (f & 63);
+}
+
+#[inline]
+pub fn clear(bits: &mut Bits, f: FactId) {
+    bits[(f >> 6) as usize] &= !(1 << (f & 63));
+}
+
+pub fn from_facts(facts: &[FactId], words: usize) -> Vec<u64> {
+    let mut b = vec![0; words];
+    for &f in facts {
+        set(&mut b, f);
+    }
+    b
+}
+
+/// Is `a` applicable in `s` (all positive conditions true, all negative ones false)?
+#[inline]
+pub fn applicable(s: &Bits, a: &GroundAction) -> bool {
+    a.pre.iter().all(|&f| has(s, f)) && a.pre_neg.iter().all(|&f| !has(s, f))
+}
+
+/// The predicted next situation: `out` = result of applying `a` in `s` (deletes before adds;
+/// conditional effects evaluated in `s`).
+pub fn apply(s: &Bits, a: &GroundAction, out: &mut Vec<u64>) {
+    out.clear();
+    out.extend_from_slice(s);
+    if a.cond.is_empty() {
+        for &f in &a.del {
+            clear(out, f);
+        }
+        for &f in &a.add {
+            set(out, f);
+        }
+        return;
+    }
+    let fire: Vec<bool> = a
+        .cond
+        .iter()
+        .map(|c| c.pre.iter().all(|&f| has(s, f)) && c.pre_neg.iter().all(|&f| !has(s, f)))
+        .collect();
+    for f in a.del.iter().chain(a.cond.iter().zip(&fire).filter(|(_, x)| **x).flat_map(|(c, _)| c.del.iter())) {
+        clear(out, *f);
+    }
+    for f in a.add.iter().chain(a.cond.iter().zip(&fire).filter(|(_, x)| **x).flat_map(|(c, _)| c.add.iter())) {
+        set(out, *f);
+    }
+}
+
+pub fn true_facts(s: &Bits) -> impl Iterator<Item = FactId> + '_ {
+    s.iter().enumerate().flat_map(|(w, &word)| {
+        let mut x = word;
+        std::iter::from_fn(move || {
+            if x == 0 {
+                return None;
+            }
+            let t = x.trailing_zeros();
+            x &= x - 1;
+            Some((w as u32) * 64 + t)
+        })
+    })
+}
+
+/// The search space's memory: every situation reached, each once, by node id.
+pub struct SituationStore {
+    words: usize,
+    bits: Vec<u64>,
+    table: HashTable<u32>,
+    hasher: rustc_hash::FxBuildHasher,
+}
+
+impl SituationStore {
+    pub fn new(words: usize) -> Self {
+        SituationStore { words, bits: vec![], table: HashTable::new(), hasher: Default::default() }
+    }
+
+    fn hash(&self, s: &Bits) -> u64 {
+        let mut h = self.hasher.build_hasher();
+        for &w in s {
+            h.write_u64(w);
+        }
+        h.finish()
+    }
+
+    pub fn get(&self, id: u32) -> &Bits {
+        let i = id as usize * self.words;
+        &self.bits[i..i + self.words]
+    }
+
+    pub fn len(&self) -> usize {
+        self.bits.len() / self.words
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.bits.is_empty()
+    }
+
+    /// Inserts `s` unless present; returns (id, newly inserted).
+    pub fn insert(&mut self, s: &Bits) -> (u32, bool) {
+        let h = self.hash(s);
+        let words = self.words;
+        let bits = &self.bits;
+        let eq = |&id: &u32| &bits[id as usize * words..(id as usize + 1) * words] == s;
+        if let Some(&id) = self.table.find(h, eq) {
+            return (id, false);
+        }
+        let id = self.len() as u32;
+        self.bits.extend_from_slice(s);
+        let (bits, hasher) = (&self.bits, &self.hasher);
+        self.table.insert_unique(h, id, |&x| {
+            let mut hh = hasher.build_hasher();
+            for &w in &bits[x as usize * words..(x as usize + 1) * words] {
+                hh.write_u64(w);
+            }
+            hh.finish()
+        });
+        (id, true)
+    }
+
+    pub fn bytes(&self) -> usize {
+        self.bits.len() * 8 + self.table.capacity() * 4
+    }
+}
+
