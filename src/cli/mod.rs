@@ -5,6 +5,7 @@ mod bench;
 use crate::engine::pddl::{self, Domain, PddlError, Problem};
 use crate::engine::plan::PlanStatus;
 use crate::engine::validate::{self, StepRef};
+use crate::engine::search::Strategy;
 use crate::engine::{generate, plan_pddl, EngineError, Hooks, PlanOptions};
 use clap::{Parser, Subcommand, ValueEnum};
 use std::path::{Path, PathBuf};
@@ -47,6 +48,10 @@ enum Command {
         /// Keep the plan exactly as the search found it (no redundant-step removal).
         #[arg(long)]
         no_improve: bool,
+        /// Search strategy switches, comma-separated, each optionally prefixed with `no-`:
+        /// lazy, explore, newest-first, disturbance, climb (e.g. `no-explore,climb`).
+        #[arg(long, default_value = "")]
+        strategy: String,
     },
     /// Check a plan (plan JSON or IPC text, `-` for stdin) against a PDDL task.
     Validate {
@@ -86,12 +91,20 @@ pub fn main() -> i32 {
             eprintln!("hiermap: no command given. Try `hiermap plan DOMAIN PROBLEM` or `hiermap --help`.");
             2
         }
-        Some(Command::Plan { domain, problem, format, time_limit_ms, node_limit, no_experience: _, db, no_improve }) => {
+        Some(Command::Plan { domain, problem, format, time_limit_ms, node_limit, no_experience: _, db, no_improve, strategy }) => {
             if db.is_some() {
                 eprintln!("hiermap: --db: the experience base is not available in this version yet; use --no-experience");
                 return 2;
             }
-            run_plan(&domain, &problem, format, time_limit_ms, node_limit, !no_improve)
+            let strategy = match parse_strategy(&strategy) {
+                Ok(s) => s,
+                Err(e) => {
+                    eprintln!("hiermap: --strategy: {e}");
+                    return 2;
+                }
+            };
+            let opts = PlanOptions { time_limit: Some(Duration::from_millis(time_limit_ms)), node_limit, improve: !no_improve, strategy };
+            run_plan(&domain, &problem, format, &opts)
         }
         Some(Command::Validate { domain, problem, plan, json }) => run_validate(&domain, &problem, &plan, json),
         Some(Command::Generate { what: Generated::Blocks { blocks, seed, domain } }) => {
@@ -136,7 +149,26 @@ fn peak_rss_kb() -> Option<u64> {
     s.lines().find(|l| l.starts_with("VmHWM:"))?.split_whitespace().nth(1)?.parse().ok()
 }
 
-fn run_plan(domain: &Path, problem: &Path, format: Format, time_limit_ms: u64, node_limit: Option<u64>, improve: bool) -> i32 {
+fn parse_strategy(text: &str) -> Result<Strategy, String> {
+    let mut s = Strategy::default();
+    for item in text.split(',').map(str::trim).filter(|x| !x.is_empty()) {
+        let (on, name) = match item.strip_prefix("no-") {
+            Some(n) => (false, n),
+            None => (true, item),
+        };
+        match name {
+            "lazy" => s.lazy = on,
+            "explore" => s.explore = on,
+            "newest-first" => s.newest_first = on,
+            "disturbance" => s.disturbance = on,
+            "climb" => s.climb_first = on,
+            other => return Err(format!("unknown switch '{other}' (lazy, explore, newest-first, disturbance, climb)")),
+        }
+    }
+    Ok(s)
+}
+
+fn run_plan(domain: &Path, problem: &Path, format: Format, opts: &PlanOptions) -> i32 {
     let (d, p) = match load(domain, problem) {
         Ok(x) => x,
         Err(e) => {
@@ -144,8 +176,7 @@ fn run_plan(domain: &Path, problem: &Path, format: Format, time_limit_ms: u64, n
             return 2;
         }
     };
-    let opts = PlanOptions { time_limit: Some(Duration::from_millis(time_limit_ms)), node_limit, improve };
-    let mut plan = match plan_pddl(&d, &p, &opts, Hooks::default()) {
+    let mut plan = match plan_pddl(&d, &p, opts, Hooks::default()) {
         Ok(plan) => plan,
         Err(EngineError::Pddl(e)) => {
             eprintln!("hiermap: {}", at(problem, &e));

@@ -18,11 +18,12 @@ pub struct PlanOptions {
     pub node_limit: Option<u64>,
     /// Remove redundant steps after search (on by default).
     pub improve: bool,
+    pub strategy: search::Strategy,
 }
 
 impl Default for PlanOptions {
     fn default() -> Self {
-        PlanOptions { time_limit: Some(Duration::from_secs(60)), node_limit: None, improve: true }
+        PlanOptions { time_limit: Some(Duration::from_secs(60)), node_limit: None, improve: true, strategy: search::Strategy::default() }
     }
 }
 
@@ -41,7 +42,7 @@ pub fn plan_pddl(domain: &Domain, problem: &Problem, opts: &PlanOptions, hooks: 
     let remaining = opts.time_limit.map(|t| t.saturating_sub(t0.elapsed()));
     let outcome = search::synthesize(
         &task,
-        Limits { time: remaining, nodes: opts.node_limit, cancel: hooks.cancel, progress: hooks.progress, progress_every: 1000 },
+        Limits { strategy: opts.strategy, time: remaining, nodes: opts.node_limit, cancel: hooks.cancel, progress: hooks.progress, progress_every: 1000 },
     );
     let mut stats = PlanStats {
         grounding_ms,

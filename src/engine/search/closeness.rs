@@ -9,8 +9,6 @@
 
 use super::situation::{has, true_facts, Bits};
 use crate::engine::task::{ActionId, GroundTask};
-use std::cmp::Reverse;
-use std::collections::BinaryHeap;
 
 pub const INFINITE: u32 = u32::MAX;
 
@@ -37,12 +35,20 @@ pub struct Closeness {
     supporter: Vec<u32>,
     unsat: Vec<u32>,
     op_cost: Vec<u32>,
-    heap: BinaryHeap<Reverse<(u32, u32)>>,
+    /// Bucket queue: facts by activation cost (costs are small integers).
+    buckets: Vec<Vec<u32>>,
+    pre_len: Vec<u32>,
+    is_goal: Vec<bool>,
     marked_op: Vec<u32>,
     marked_fact: Vec<u32>,
     epoch: u32,
     stack: Vec<u32>,
     pub calls: u64,
+    /// How many actions of the last relaxed plan need each fact (for `disturbance`).
+    rp_uses: Vec<u32>,
+    rp_touched: Vec<u32>,
+    /// The additive activation cost of the goal from the last estimate (tie-breaker).
+    pub last_additive: u32,
 }
 
 impl Closeness {
@@ -92,7 +98,12 @@ impl Closeness {
             }
         }
         let nops = ops.len();
-        Closeness {
+        let pre_len: Vec<u32> = ops.iter().map(|o| o.pre.1 - o.pre.0).collect();
+        let mut is_goal = vec![false; nf];
+        for &g in &task.goal {
+            is_goal[g as usize] = true;
+        }
+        let mut c = Closeness {
             ops,
             pre,
             add,
@@ -105,13 +116,43 @@ impl Closeness {
             supporter: vec![u32::MAX; nf],
             unsat: vec![0; nops],
             op_cost: vec![0; nops],
-            heap: BinaryHeap::new(),
+            buckets: vec![],
+            rp_uses: vec![0; nf],
+            rp_touched: vec![],
+            pre_len: vec![],
+            is_goal: vec![],
             marked_op: vec![0; nops],
             marked_fact: vec![0; nf],
             epoch: 0,
             stack: vec![],
             calls: 0,
+            last_additive: 0,
+        };
+        c.pre_len = pre_len;
+        c.is_goal = is_goal;
+        c
+    }
+
+    /// How much `a` disturbs the goal-directed activity of the last estimate: the number of
+    /// other relaxed-plan actions whose conditions it deletes. Used to order equally close
+    /// candidates ("do not take away what the rest of the plan still needs").
+    pub fn disturbance(&self, a: &crate::engine::task::GroundAction) -> u32 {
+        a.del
+            .iter()
+            .map(|&f| {
+                let u = self.rp_uses[f as usize];
+                if u > 0 && a.pre.binary_search(&f).is_ok() { u - 1 } else { u }
+            })
+            .sum()
+    }
+
+    #[inline]
+    fn push(&mut self, c: u32, f: u32) {
+        let c = c as usize;
+        if c >= self.buckets.len() {
+            self.buckets.resize_with(c + 1, Vec::new);
         }
+        self.buckets[c].push(f);
     }
 
     /// Distance from `s` to the goal (INFINITE if the goal is unreachable even ignoring
@@ -120,15 +161,15 @@ impl Closeness {
         self.calls += 1;
         preferred.clear();
         self.cost.fill(INFINITE);
-        for (k, op) in self.ops.iter().enumerate() {
-            self.unsat[k] = op.pre.1 - op.pre.0;
-            self.op_cost[k] = 0;
+        self.unsat.copy_from_slice(&self.pre_len);
+        self.op_cost.fill(0);
+        for b in &mut self.buckets {
+            b.clear();
         }
-        self.heap.clear();
         for f in true_facts(s) {
             if (f as usize) < self.cost.len() {
                 self.cost[f as usize] = 0;
-                self.heap.push(Reverse((0, f)));
+                self.push(0, f);
             }
         }
         for i in 0..self.no_pre.len() {
@@ -136,31 +177,43 @@ impl Closeness {
             self.fire(k, 0);
         }
         let mut goals_left = self.goal.iter().filter(|&&g| !has(s, g)).count();
-        while let Some(Reverse((c, f))) = self.heap.pop() {
-            if c > self.cost[f as usize] {
-                continue;
-            }
-            if c > 0 && self.goal.binary_search(&f).is_ok() {
-                goals_left -= 1;
-                if goals_left == 0 {
-                    break;
+        let mut c = 0usize;
+        'outer: while c < self.buckets.len() {
+            let mut i = 0;
+            while i < self.buckets[c].len() {
+                let f = self.buckets[c][i];
+                i += 1;
+                if c as u32 > self.cost[f as usize] {
+                    continue;
+                }
+                if c > 0 && self.is_goal[f as usize] {
+                    goals_left -= 1;
+                    if goals_left == 0 {
+                        break 'outer;
+                    }
+                }
+                let (a, b) = (self.uses_start[f as usize] as usize, self.uses_start[f as usize + 1] as usize);
+                for j in a..b {
+                    let k = self.uses[j] as usize;
+                    self.op_cost[k] = self.op_cost[k].saturating_add(c as u32);
+                    self.unsat[k] -= 1;
+                    if self.unsat[k] == 0 {
+                        let oc = self.op_cost[k];
+                        self.fire(k as u32, oc);
+                    }
                 }
             }
-            let (a, b) = (self.uses_start[f as usize] as usize, self.uses_start[f as usize + 1] as usize);
-            for i in a..b {
-                let k = self.uses[i] as usize;
-                self.op_cost[k] = self.op_cost[k].saturating_add(c);
-                self.unsat[k] -= 1;
-                if self.unsat[k] == 0 {
-                    let oc = self.op_cost[k];
-                    self.fire(k as u32, oc);
-                }
-            }
+            c += 1;
         }
         if goals_left > 0 {
             return INFINITE;
         }
+        self.last_additive = self.goal.iter().fold(0u32, |acc, &g| acc.saturating_add(self.cost[g as usize]));
         // Spread back down from the goal through the best supporters.
+        for &f in &self.rp_touched {
+            self.rp_uses[f as usize] = 0;
+        }
+        self.rp_touched.clear();
         self.epoch += 1;
         let epoch = self.epoch;
         let mut h = 0u32;
@@ -181,6 +234,10 @@ impl Closeness {
             let op = &self.ops[k];
             let mut all_true = true;
             for &p in &self.pre[op.pre.0 as usize..op.pre.1 as usize] {
+                if self.rp_uses[p as usize] == 0 {
+                    self.rp_touched.push(p);
+                }
+                self.rp_uses[p as usize] += 1;
                 if self.cost[p as usize] > 0 {
                     all_true = false;
                     if self.marked_fact[p as usize] != epoch {
@@ -208,7 +265,7 @@ impl Closeness {
             if c < self.cost[e] {
                 self.cost[e] = c;
                 self.supporter[e] = k;
-                self.heap.push(Reverse((c, e as u32)));
+                self.push(c, e as u32);
             }
         }
     }

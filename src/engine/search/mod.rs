@@ -8,7 +8,9 @@
 //! stops at a time limit, a node limit or a cancel flag.
 
 pub mod activation;
+pub mod climb;
 pub mod closeness;
+pub mod explore;
 pub mod improve;
 pub mod situation;
 
@@ -23,8 +25,32 @@ use std::collections::BinaryHeap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
+/// How the best-first search orders its candidates. The defaults were chosen by measuring
+/// every benchmark set (see the engine issue's notes); each switch is a known technique.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Strategy {
+    /// Deferred evaluation: a situation's distance is computed when it is expanded, its
+    /// successors wait with their parent's distance (fewer evaluations, as in LAMA).
+    pub lazy: bool,
+    /// Mix in type-based exploration picks (every third expansion).
+    pub explore: bool,
+    /// Among equally close candidates, prefer the newest (depth-first on plateaus).
+    pub newest_first: bool,
+    /// Among equally close candidates, prefer the one that disturbs the relaxed plan least.
+    pub disturbance: bool,
+    /// Try the paper's hill-climbing loop first, the complete search if it gets stuck.
+    pub climb_first: bool,
+}
+
+impl Default for Strategy {
+    fn default() -> Self {
+        Strategy { lazy: true, explore: true, newest_first: true, disturbance: true, climb_first: false }
+    }
+}
+
 /// Bounds and hooks of one search.
 pub struct Limits<'a> {
+    pub strategy: Strategy,
     pub time: Option<Duration>,
     pub nodes: Option<u64>,
     pub cancel: Option<&'a AtomicBool>,
@@ -35,7 +61,7 @@ pub struct Limits<'a> {
 
 impl Default for Limits<'_> {
     fn default() -> Self {
-        Limits { time: None, nodes: None, cancel: None, progress: None, progress_every: 1000 }
+        Limits { strategy: Strategy::default(), time: None, nodes: None, cancel: None, progress: None, progress_every: 1000 }
     }
 }
 
@@ -86,6 +112,8 @@ const PREFERRED_BOOST: i64 = 1000;
 
 /// Finds a plan from the task's start situation to its goal.
 pub fn synthesize(task: &GroundTask, mut limits: Limits) -> Outcome {
+    let cfg = limits.strategy;
+    let lazy = cfg.lazy;
     let t0 = Instant::now();
     let mut stats = Stats::default();
     let deadline = limits.time.map(|d| t0 + d);
@@ -117,16 +145,29 @@ pub fn synthesize(task: &GroundTask, mut limits: Limits) -> Outcome {
     if h0 == INFINITE {
         return finish(Status::Unsolvable, vec![], stats, &closeness, &store);
     }
+    if cfg.climb_first {
+        match climb::climb(task, &index, &mut closeness, &limits, deadline, &mut stats) {
+            climb::Climb::Solved(plan) => return finish(Status::Solved, plan, stats, &closeness, &store),
+            climb::Climb::Stopped => {
+                let timed_out = deadline.is_some_and(|d| Instant::now() >= d);
+                let st = if timed_out { Status::Timeout } else if limits.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) { Status::Cancelled } else { Status::NodeLimit };
+                return finish(st, vec![], stats, &closeness, &store);
+            }
+            climb::Climb::Stuck => {}
+        }
+    }
     // Two open lists keyed by (distance, insertion order).
-    let mut open_all: BinaryHeap<Reverse<(u32, u64, u32)>> = BinaryHeap::new();
-    let mut open_pref: BinaryHeap<Reverse<(u32, u64, u32)>> = BinaryHeap::new();
+    let mut open_all: BinaryHeap<Reverse<(u32, u32, u64, u32)>> = BinaryHeap::new();
+    let mut open_pref: BinaryHeap<Reverse<(u32, u32, u64, u32)>> = BinaryHeap::new();
     let mut seq = 0u64;
-    open_all.push(Reverse((h0, seq, root)));
-    open_pref.push(Reverse((h0, seq, root)));
+    open_all.push(Reverse((h0, closeness.last_additive, seq, root)));
+    open_pref.push(Reverse((h0, closeness.last_additive, seq, root)));
     let mut expanded_flag: Vec<bool> = vec![false];
     let mut best = h0;
     let mut boost: i64 = 0;
     let mut turn = 0u64;
+    let explore_on = cfg.explore;
+    let mut explore = explore::TypeBuckets::new(task.facts.len() as u64 * 31 + task.actions.len() as u64);
     let mut succ = vec![];
     let mut scratch_pref = vec![];
     let mut next = Vec::with_capacity(words);
@@ -145,16 +186,20 @@ pub fn synthesize(task: &GroundTask, mut limits: Limits) -> Outcome {
             return finish(Status::NodeLimit, vec![], stats, &closeness, &store);
         }
         // Alternate between the lists, favouring the goal-activated one while boosted.
+        // Every third pick explores a random (distance, depth) group instead.
+        let explore_now = explore_on && turn % 3 == 2 && !explore.is_empty();
         let use_pref = !open_pref.is_empty() && (boost > 0 || turn % 2 == 1 || open_all.is_empty());
         turn += 1;
-        let popped = if use_pref {
+        let popped = if explore_now {
+            explore.pop()
+        } else if use_pref {
             boost -= 1;
-            open_pref.pop()
+            open_pref.pop().map(|Reverse(e)| e.3)
         } else {
-            open_all.pop()
+            open_all.pop().map(|Reverse(e)| e.3)
         };
-        let Some(Reverse((_, _, id))) = popped else {
-            if open_all.is_empty() && open_pref.is_empty() {
+        let Some(id) = popped else {
+            if open_all.is_empty() && open_pref.is_empty() && explore.is_empty() {
                 return finish(Status::Unsolvable, vec![], stats, &closeness, &store);
             }
             continue;
@@ -175,9 +220,18 @@ pub fn synthesize(task: &GroundTask, mut limits: Limits) -> Outcome {
             }
         }
         current.copy_from_slice(store.get(id));
-        // The preferred actions of this situation were computed when it was evaluated;
-        // recompute them here (cheap relative to storing them per node).
-        let _ = closeness.estimate(&current, &mut preferred);
+        // Evaluate the situation: its distance and the actions activated by the goal.
+        let h_here = closeness.estimate(&current, &mut preferred);
+        if lazy {
+            stats.evaluated += 1;
+            if h_here == INFINITE {
+                continue;
+            }
+            if h_here < best {
+                best = h_here;
+                boost += PREFERRED_BOOST;
+            }
+        }
         index.applicable(task, &current, &mut succ);
         let g = nodes[id as usize].g + 1;
         for &a in &succ {
@@ -192,19 +246,30 @@ pub fn synthesize(task: &GroundTask, mut limits: Limits) -> Outcome {
             if is_goal(&next) {
                 return finish(Status::Solved, extract(&nodes, nid), stats, &closeness, &store);
             }
-            let h = closeness.estimate(&next, &mut scratch_pref);
-            stats.evaluated += 1;
-            if h == INFINITE {
-                continue;
-            }
-            if h < best {
-                best = h;
-                boost += PREFERRED_BOOST;
-            }
+            let is_pref = preferred.binary_search(&a).is_ok();
+            let (h, tie) = if lazy {
+                let disturbance = if cfg.disturbance { closeness.disturbance(&task.actions[a as usize]).min(0xffff) } else { 0 };
+                (h_here, (u32::from(!is_pref) << 16) | disturbance)
+            } else {
+                let h = closeness.estimate(&next, &mut scratch_pref);
+                stats.evaluated += 1;
+                if h == INFINITE {
+                    continue;
+                }
+                if h < best {
+                    best = h;
+                    boost += PREFERRED_BOOST;
+                }
+                (h, closeness.last_additive)
+            };
             seq += 1;
-            open_all.push(Reverse((h, seq, nid)));
-            if preferred.binary_search(&a).is_ok() {
-                open_pref.push(Reverse((h, seq, nid)));
+            let order = if cfg.newest_first { u64::MAX - seq } else { seq };
+            open_all.push(Reverse((h, tie, order, nid)));
+            if explore_on {
+                explore.push(h, g, nid);
+            }
+            if is_pref {
+                open_pref.push(Reverse((h, tie, order, nid)));
             }
         }
     }

@@ -116,6 +116,12 @@ impl SituationStore {
         self.bits.is_empty()
     }
 
+    pub fn contains(&self, s: &Bits) -> bool {
+        let h = self.hash(s);
+        let words = self.words;
+        self.table.find(h, |&id| &self.bits[id as usize * words..(id as usize + 1) * words] == s).is_some()
+    }
+
     /// Inserts `s` unless present; returns (id, newly inserted).
     pub fn insert(&mut self, s: &Bits) -> (u32, bool) {
         let h = self.hash(s);
