@@ -49,7 +49,7 @@ enum Command {
         #[arg(long)]
         no_improve: bool,
         /// Search strategy switches, comma-separated, each optionally prefixed with `no-`:
-        /// lazy, explore, newest-first, disturbance, climb (e.g. `no-explore,climb`).
+        /// lazy, explore, newest-first, disturbance, climb, agenda (e.g. `no-explore,climb`).
         #[arg(long, default_value = "")]
         strategy: String,
     },
@@ -96,6 +96,7 @@ pub fn main() -> i32 {
                 eprintln!("hiermap: --db: the experience base is not available in this version yet; use --no-experience");
                 return 2;
             }
+            let strategy_text_empty = strategy.trim().is_empty();
             let strategy = match parse_strategy(&strategy) {
                 Ok(s) => s,
                 Err(e) => {
@@ -103,7 +104,9 @@ pub fn main() -> i32 {
                     return 2;
                 }
             };
-            let opts = PlanOptions { time_limit: Some(Duration::from_millis(time_limit_ms)), node_limit, improve: !no_improve, strategy };
+            // An explicit strategy is run alone; the default has the fallback behind it.
+            let fallback = if strategy_text_empty { Some(Strategy::fallback()) } else { None };
+            let opts = PlanOptions { time_limit: Some(Duration::from_millis(time_limit_ms)), node_limit, improve: !no_improve, strategy, fallback };
             run_plan(&domain, &problem, format, &opts)
         }
         Some(Command::Validate { domain, problem, plan, json }) => run_validate(&domain, &problem, &plan, json),
@@ -162,7 +165,8 @@ fn parse_strategy(text: &str) -> Result<Strategy, String> {
             "newest-first" => s.newest_first = on,
             "disturbance" => s.disturbance = on,
             "climb" => s.climb_first = on,
-            other => return Err(format!("unknown switch '{other}' (lazy, explore, newest-first, disturbance, climb)")),
+            "agenda" => s.agenda = on,
+            other => return Err(format!("unknown switch '{other}' (lazy, explore, newest-first, disturbance, climb, agenda)")),
         }
     }
     Ok(s)

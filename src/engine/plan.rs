@@ -60,6 +60,11 @@ pub struct PlanStats {
     pub actions: usize,
     /// Steps removed by plan improvement after search.
     pub improved_by: usize,
+    /// Groups of the goal agenda, when the goals had a useful order (0 otherwise).
+    pub agenda_entries: usize,
+    pub agenda_solved: bool,
+    /// The first search strategy did not finish in its share of the time; the fallback ran.
+    pub fallback_used: bool,
     pub reused: bool,
     pub precedents_used: Vec<String>,
     /// Peak resident memory of the process, when the caller measured it.

@@ -19,11 +19,12 @@ pub struct PlanOptions {
     /// Remove redundant steps after search (on by default).
     pub improve: bool,
     pub strategy: search::Strategy,
+    pub fallback: Option<search::Strategy>,
 }
 
 impl Default for PlanOptions {
     fn default() -> Self {
-        PlanOptions { time_limit: Some(Duration::from_secs(60)), node_limit: None, improve: true, strategy: search::Strategy::default() }
+        PlanOptions { time_limit: Some(Duration::from_secs(60)), node_limit: None, improve: true, strategy: search::Strategy::default(), fallback: Some(search::Strategy::fallback()) }
     }
 }
 
@@ -42,7 +43,7 @@ pub fn plan_pddl(domain: &Domain, problem: &Problem, opts: &PlanOptions, hooks: 
     let remaining = opts.time_limit.map(|t| t.saturating_sub(t0.elapsed()));
     let outcome = search::synthesize(
         &task,
-        Limits { strategy: opts.strategy, time: remaining, nodes: opts.node_limit, cancel: hooks.cancel, progress: hooks.progress, progress_every: 1000 },
+        Limits { strategy: opts.strategy, fallback: opts.fallback, time: remaining, nodes: opts.node_limit, memory_bytes: Some(search::DEFAULT_MEMORY_BYTES), cancel: hooks.cancel, progress: hooks.progress, progress_every: 1000 },
     );
     let mut stats = PlanStats {
         grounding_ms,
@@ -51,6 +52,9 @@ pub fn plan_pddl(domain: &Domain, problem: &Problem, opts: &PlanOptions, hooks: 
         generated: outcome.stats.generated,
         evaluated: outcome.stats.evaluated,
         heuristic_calls: outcome.stats.heuristic_calls,
+        agenda_entries: outcome.stats.agenda_entries,
+        agenda_solved: outcome.stats.agenda_solved,
+        fallback_used: outcome.stats.fallback_used,
         facts: task.facts.len(),
         actions: task.actions.len(),
         ..Default::default()
@@ -58,7 +62,7 @@ pub fn plan_pddl(domain: &Domain, problem: &Problem, opts: &PlanOptions, hooks: 
     let status = match outcome.status {
         Status::Solved => PlanStatus::Solved,
         Status::Unsolvable => PlanStatus::Unsolvable,
-        Status::Timeout | Status::NodeLimit => PlanStatus::Timeout,
+        Status::Timeout | Status::NodeLimit | Status::MemoryLimit => PlanStatus::Timeout,
         Status::Cancelled => PlanStatus::Cancelled,
     };
     let mut plan = outcome.plan;

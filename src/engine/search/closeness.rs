@@ -53,6 +53,11 @@ pub struct Closeness {
 
 impl Closeness {
     pub fn new(task: &GroundTask) -> Self {
+        Self::for_goal(task, &task.goal, &task.goal_neg)
+    }
+
+    /// Closeness to another goal than the task's (a step of the goal agenda).
+    pub fn for_goal(task: &GroundTask, goal: &[u32], goal_neg: &[u32]) -> Self {
         let mut ops = vec![];
         let (mut pre, mut add) = (vec![], vec![]);
         let mut push = |p: &mut dyn Iterator<Item = u32>, e: &[u32], action: ActionId, ops: &mut Vec<RelaxedOp>| {
@@ -100,7 +105,7 @@ impl Closeness {
         let nops = ops.len();
         let pre_len: Vec<u32> = ops.iter().map(|o| o.pre.1 - o.pre.0).collect();
         let mut is_goal = vec![false; nf];
-        for &g in &task.goal {
+        for &g in goal {
             is_goal[g as usize] = true;
         }
         let mut c = Closeness {
@@ -110,8 +115,8 @@ impl Closeness {
             uses_start,
             uses,
             no_pre,
-            goal: task.goal.clone(),
-            goal_neg: task.goal_neg.clone(),
+            goal: goal.to_vec(),
+            goal_neg: goal_neg.to_vec(),
             cost: vec![INFINITE; nf],
             supporter: vec![u32::MAX; nf],
             unsat: vec![0; nops],

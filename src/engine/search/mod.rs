@@ -8,6 +8,7 @@
 //! stops at a time limit, a node limit or a cancel flag.
 
 pub mod activation;
+pub mod agenda;
 pub mod climb;
 pub mod closeness;
 pub mod explore;
@@ -17,7 +18,7 @@ pub mod situation;
 pub use activation::ActivationIndex;
 pub use closeness::Closeness;
 
-use crate::engine::task::{ActionId, GroundTask};
+use crate::engine::task::{ActionId, FactId, GroundTask};
 use closeness::INFINITE;
 use situation::{apply, from_facts, has, words_for, SituationStore};
 use std::cmp::Reverse;
@@ -40,19 +41,37 @@ pub struct Strategy {
     pub disturbance: bool,
     /// Try the paper's hill-climbing loop first, the complete search if it gets stuck.
     pub climb_first: bool,
+    /// Reach ordered goals one group at a time (the goal agenda) before a single search.
+    pub agenda: bool,
 }
 
 impl Default for Strategy {
+    /// First choice: short plans fast on most tasks.
     fn default() -> Self {
-        Strategy { lazy: true, explore: true, newest_first: true, disturbance: true, climb_first: false }
+        Strategy { lazy: true, explore: true, newest_first: true, disturbance: true, climb_first: false, agenda: false }
     }
 }
+
+impl Strategy {
+    /// Second choice, for the tasks the first cannot finish quickly: goal agenda, plain
+    /// insertion order (more robust on plateaus, somewhat longer plans).
+    pub fn fallback() -> Self {
+        Strategy { lazy: true, explore: true, newest_first: false, disturbance: false, climb_first: false, agenda: true }
+    }
+}
+
+/// Share of the time limit the first strategy gets before the fallback takes over.
+pub const FIRST_SHARE: f64 = 0.25;
 
 /// Bounds and hooks of one search.
 pub struct Limits<'a> {
     pub strategy: Strategy,
+    /// Run when `strategy` fails within its share of the time (`None`: no second try).
+    pub fallback: Option<Strategy>,
     pub time: Option<Duration>,
     pub nodes: Option<u64>,
+    /// Stop (as with the time limit) when the search's memory would pass this many bytes.
+    pub memory_bytes: Option<usize>,
     pub cancel: Option<&'a AtomicBool>,
     /// Called every `progress_every` expansions (for live views).
     pub progress: Option<&'a mut dyn FnMut(&Progress)>,
@@ -61,7 +80,7 @@ pub struct Limits<'a> {
 
 impl Default for Limits<'_> {
     fn default() -> Self {
-        Limits { strategy: Strategy::default(), time: None, nodes: None, cancel: None, progress: None, progress_every: 1000 }
+        Limits { strategy: Strategy::default(), fallback: Some(Strategy::fallback()), time: None, nodes: None, memory_bytes: Some(DEFAULT_MEMORY_BYTES), cancel: None, progress: None, progress_every: 1000 }
     }
 }
 
@@ -79,6 +98,7 @@ pub enum Status {
     Unsolvable,
     Timeout,
     NodeLimit,
+    MemoryLimit,
     Cancelled,
 }
 
@@ -90,6 +110,12 @@ pub struct Stats {
     pub heuristic_calls: u64,
     pub search_ms: f64,
     pub store_bytes: usize,
+    /// Groups of the goal agenda (0 when it was not used).
+    pub agenda_entries: usize,
+    /// Whether the plan came from the agenda (else from the single complete search).
+    pub agenda_solved: bool,
+    /// Whether the fallback strategy ran.
+    pub fallback_used: bool,
 }
 
 #[derive(Clone, Debug)]
@@ -105,33 +131,133 @@ struct Node {
     g: u32,
 }
 
+/// Default bound on search memory: keeps the whole process well under 200 MB.
+pub const DEFAULT_MEMORY_BYTES: usize = 120 << 20;
+
 /// How often (in expansions) the clock and the cancel flag are read.
 const CHECK_EVERY: u64 = 64;
 /// Expansions the goal-activated list gets first after each improvement (as in FD's boost).
 const PREFERRED_BOOST: i64 = 1000;
 
-/// Finds a plan from the task's start situation to its goal.
+/// What a search must reach: facts that must hold and facts that must not.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Goal {
+    pub pos: Vec<FactId>,
+    pub neg: Vec<FactId>,
+}
+
+/// Finds a plan from the task's start situation to its goal with the first strategy and,
+/// if it does not finish within its share of the time, with the fallback.
 pub fn synthesize(task: &GroundTask, mut limits: Limits) -> Outcome {
+    let t0 = Instant::now();
+    let deadline = limits.time.map(|d| t0 + d);
+    let Some(fallback) = limits.fallback else {
+        return synthesize_with(task, &mut limits, t0, deadline);
+    };
+    let first_deadline = limits.time.map(|d| t0 + d.mul_f64(FIRST_SHARE));
+    let first = synthesize_with(task, &mut limits, t0, first_deadline);
+    if matches!(first.status, Status::Solved | Status::Unsolvable | Status::Cancelled) {
+        return first;
+    }
+    limits.strategy = fallback;
+    let mut second = synthesize_with(task, &mut limits, t0, deadline);
+    let mut total = first.stats.clone();
+    total.add(&second.stats);
+    total.agenda_entries = second.stats.agenda_entries;
+    total.agenda_solved = second.stats.agenda_solved;
+    total.fallback_used = true;
+    second.stats = total.done(t0);
+    second
+}
+
+/// One strategy: first along the goal agenda (when enabled and the goals have a natural
+/// order), then, if that fails, by one complete search.
+fn synthesize_with(task: &GroundTask, limits: &mut Limits, t0: Instant, deadline: Option<Instant>) -> Outcome {
+    if task.trivially_unsolvable {
+        return Outcome { status: Status::Unsolvable, plan: vec![], stats: Stats::default() };
+    }
+    let index = ActivationIndex::new(task);
+    let words = words_for(task.facts.len());
+    let start = from_facts(&task.init, words);
+    let full = Goal { pos: task.goal.clone(), neg: task.goal_neg.clone() };
+    let mut total = Stats::default();
+    let agenda = if limits.strategy.agenda { agenda::goal_agenda(task) } else { vec![] };
+    total.agenda_entries = if agenda.len() > 1 { agenda.len() } else { 0 };
+    if agenda.len() > 1 {
+        // The agenda gets half of the time; the complete search keeps the rest.
+        let half = deadline.map(|d| t0 + (d - t0) / 2);
+        let mut state = start.clone();
+        let mut plan = vec![];
+        let mut reached: Vec<FactId> = vec![];
+        let mut ok = true;
+        for (i, entry) in agenda.iter().enumerate() {
+            reached.extend(entry);
+            reached.sort_unstable();
+            let last = i + 1 == agenda.len();
+            let goal = Goal { pos: reached.clone(), neg: if last { task.goal_neg.clone() } else { vec![] } };
+            let out = best_first(task, &index, &state, &goal, limits, half, false);
+            total.add(&out.stats);
+            match out.status {
+                Status::Solved => {
+                    let mut next = vec![];
+                    for &a in &out.plan {
+                        apply(&state, &task.actions[a as usize], &mut next);
+                        std::mem::swap(&mut state, &mut next);
+                    }
+                    plan.extend(out.plan);
+                }
+                Status::Cancelled => return Outcome { status: Status::Cancelled, plan: vec![], stats: total.done(t0) },
+                _ => {
+                    ok = false;
+                    break;
+                }
+            }
+        }
+        if ok {
+            total.agenda_solved = true;
+            return Outcome { status: Status::Solved, plan, stats: total.done(t0) };
+        }
+    }
+    let climb_first = limits.strategy.climb_first;
+    let mut out = best_first(task, &index, &start, &full, limits, deadline, climb_first);
+    total.add(&out.stats);
+    out.stats = total.done(t0);
+    out
+}
+
+impl Stats {
+    fn add(&mut self, o: &Stats) {
+        self.expanded += o.expanded;
+        self.generated += o.generated;
+        self.evaluated += o.evaluated;
+        self.heuristic_calls += o.heuristic_calls;
+        self.store_bytes = self.store_bytes.max(o.store_bytes);
+    }
+    fn done(mut self, t0: Instant) -> Stats {
+        self.search_ms = t0.elapsed().as_secs_f64() * 1000.0;
+        self
+    }
+}
+
+/// Rough bytes per search node beyond its situation bits: node record, open-list entries.
+const NODE_OVERHEAD: usize = 16 + 2 * 24 + 8;
+
+/// Best-first search from `start` to `goal`.
+fn best_first(task: &GroundTask, index: &ActivationIndex, start: &[u64], goal: &Goal, limits: &mut Limits, deadline: Option<Instant>, climb_first: bool) -> Outcome {
     let cfg = limits.strategy;
     let lazy = cfg.lazy;
     let t0 = Instant::now();
     let mut stats = Stats::default();
-    let deadline = limits.time.map(|d| t0 + d);
-    if task.trivially_unsolvable {
-        return Outcome { status: Status::Unsolvable, plan: vec![], stats };
-    }
     let words = words_for(task.facts.len());
-    let index = ActivationIndex::new(task);
-    let mut closeness = Closeness::new(task);
+    let mut closeness = Closeness::for_goal(task, &goal.pos, &goal.neg);
     let mut store = SituationStore::new(words);
     let mut nodes: Vec<Node> = vec![];
     let mut preferred = vec![];
-    let is_goal = |s: &[u64]| task.goal.iter().all(|&f| has(s, f)) && task.goal_neg.iter().all(|&f| !has(s, f));
+    let is_goal = |s: &[u64]| goal.pos.iter().all(|&f| has(s, f)) && goal.neg.iter().all(|&f| !has(s, f));
 
-    let start = from_facts(&task.init, words);
-    let (root, _) = store.insert(&start);
+    let (root, _) = store.insert(start);
     nodes.push(Node { parent: u32::MAX, action: u32::MAX, g: 0 });
-    let h0 = closeness.estimate(&start, &mut preferred);
+    let h0 = closeness.estimate(start, &mut preferred);
     stats.evaluated += 1;
     let finish = |status, plan, mut stats: Stats, c: &Closeness, store: &SituationStore| {
         stats.heuristic_calls = c.calls;
@@ -139,14 +265,14 @@ pub fn synthesize(task: &GroundTask, mut limits: Limits) -> Outcome {
         stats.store_bytes = store.bytes();
         Outcome { status, plan, stats }
     };
-    if is_goal(&start) {
+    if is_goal(start) {
         return finish(Status::Solved, vec![], stats, &closeness, &store);
     }
     if h0 == INFINITE {
         return finish(Status::Unsolvable, vec![], stats, &closeness, &store);
     }
-    if cfg.climb_first {
-        match climb::climb(task, &index, &mut closeness, &limits, deadline, &mut stats) {
+    if climb_first {
+        match climb::climb(task, index, &mut closeness, limits, deadline, &mut stats) {
             climb::Climb::Solved(plan) => return finish(Status::Solved, plan, stats, &closeness, &store),
             climb::Climb::Stopped => {
                 let timed_out = deadline.is_some_and(|d| Instant::now() >= d);
@@ -180,6 +306,9 @@ pub fn synthesize(task: &GroundTask, mut limits: Limits) -> Outcome {
             }
             if deadline.is_some_and(|d| Instant::now() >= d) {
                 return finish(Status::Timeout, vec![], stats, &closeness, &store);
+            }
+            if limits.memory_bytes.is_some_and(|m| store.bytes() + nodes.len() * NODE_OVERHEAD > m) {
+                return finish(Status::MemoryLimit, vec![], stats, &closeness, &store);
             }
         }
         if limits.nodes.is_some_and(|n| stats.expanded >= n) {

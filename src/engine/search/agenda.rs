@@ -1,0 +1,166 @@
+//! The goal agenda (Koehler & Hoffmann): goal facts that must be reached before others —
+//! "b on c" before "a on b", since reaching the first once the second holds would undo it.
+//!
+//! `g2` comes before `g1` when `g2` is unreachable, even ignoring deletes, from a situation
+//! where `g1` holds and the facts every achiever of `g1` deletes are false, using only
+//! actions that keep `g1`. The orderings' strongly connected components, grouped by depth,
+//! are the agenda's entries.
+
+use crate::engine::task::{FactId, GroundTask};
+
+/// Above this many goal facts the pairwise test is skipped (it is quadratic).
+const MAX_GOALS: usize = 120;
+
+/// Ordered groups of goal facts; a single group means "no useful order".
+pub fn goal_agenda(task: &GroundTask) -> Vec<Vec<FactId>> {
+    let goals = &task.goal;
+    let k = goals.len();
+    if k < 2 || k > MAX_GOALS || task.actions.iter().any(|a| !a.cond.is_empty()) {
+        return vec![goals.clone()];
+    }
+    let nf = task.facts.len();
+    // The facts assumed false whenever g holds: deleted by every achiever of g.
+    let false_with: Vec<Vec<FactId>> = goals
+        .iter()
+        .map(|&g| {
+            let mut common: Option<Vec<FactId>> = None;
+            for a in task.actions.iter().filter(|a| a.add.contains(&g)) {
+                common = Some(match common {
+                    None => a.del.clone(),
+                    Some(c) => c.into_iter().filter(|f| a.del.contains(f)).collect(),
+                });
+            }
+            common.unwrap_or_default()
+        })
+        .collect();
+    let mut before = vec![vec![false; k]; k]; // before[i][j]: goal i before goal j
+    let mut reach = vec![false; nf];
+    let mut pending = vec![0u32; task.actions.len()];
+    for j in 0..k {
+        let g1 = goals[j];
+        reach.fill(false);
+        for &f in &task.init {
+            reach[f as usize] = true;
+        }
+        for &f in &false_with[j] {
+            reach[f as usize] = false;
+        }
+        reach[g1 as usize] = true;
+        relaxed_closure(task, &mut reach, &mut pending, g1);
+        for i in 0..k {
+            if i != j && !reach[goals[i] as usize] {
+                before[i][j] = true;
+            }
+        }
+    }
+    let comps = components(&before);
+    if comps.len() < 2 {
+        return vec![goals.clone()];
+    }
+    // Depth of each component in the order (longest chain of predecessors).
+    let nc = comps.len();
+    let mut comp_of = vec![0; k];
+    for (c, members) in comps.iter().enumerate() {
+        for &m in members {
+            comp_of[m] = c;
+        }
+    }
+    let mut depth = vec![0usize; nc];
+    // Tarjan emits components in reverse topological order: predecessors come later.
+    for c in (0..nc).rev() {
+        for &m in &comps[c] {
+            for j in 0..k {
+                if before[m][j] && comp_of[j] != c {
+                    depth[comp_of[j]] = depth[comp_of[j]].max(depth[c] + 1);
+                }
+            }
+        }
+    }
+    let levels = depth.iter().max().copied().unwrap_or(0) + 1;
+    let mut out = vec![vec![]; levels];
+    for (c, members) in comps.iter().enumerate() {
+        out[depth[c]].extend(members.iter().map(|&m| goals[m]));
+    }
+    for e in &mut out {
+        e.sort_unstable();
+    }
+    out.retain(|e| !e.is_empty());
+    out
+}
+
+/// Delete-relaxed closure of `reach` using the actions that do not delete `keep`.
+fn relaxed_closure(task: &GroundTask, reach: &mut [bool], pending: &mut [u32], keep: FactId) {
+    // Simple fixpoint; the agenda runs once per task, on at most MAX_GOALS goals.
+    let _ = pending;
+    loop {
+        let mut changed = false;
+        for a in &task.actions {
+            if a.del.contains(&keep) || !a.pre.iter().all(|&f| reach[f as usize]) {
+                continue;
+            }
+            for &f in &a.add {
+                if !reach[f as usize] {
+                    reach[f as usize] = true;
+                    changed = true;
+                }
+            }
+        }
+        if !changed {
+            return;
+        }
+    }
+}
+
+/// Strongly connected components of the graph `edge[i][j]` (Tarjan), in reverse
+/// topological order.
+fn components(edge: &[Vec<bool>]) -> Vec<Vec<usize>> {
+    struct T<'a> {
+        edge: &'a [Vec<bool>],
+        index: Vec<Option<usize>>,
+        low: Vec<usize>,
+        on: Vec<bool>,
+        stack: Vec<usize>,
+        next: usize,
+        out: Vec<Vec<usize>>,
+    }
+    fn visit(t: &mut T, v: usize) {
+        t.index[v] = Some(t.next);
+        t.low[v] = t.next;
+        t.next += 1;
+        t.stack.push(v);
+        t.on[v] = true;
+        for w in 0..t.edge.len() {
+            if !t.edge[v][w] {
+                continue;
+            }
+            match t.index[w] {
+                None => {
+                    visit(t, w);
+                    t.low[v] = t.low[v].min(t.low[w]);
+                }
+                Some(iw) if t.on[w] => t.low[v] = t.low[v].min(iw),
+                _ => {}
+            }
+        }
+        if Some(t.low[v]) == t.index[v] {
+            let mut comp = vec![];
+            while let Some(w) = t.stack.pop() {
+                t.on[w] = false;
+                comp.push(w);
+                if w == v {
+                    break;
+                }
+            }
+            comp.sort_unstable();
+            t.out.push(comp);
+        }
+    }
+    let n = edge.len();
+    let mut t = T { edge, index: vec![None; n], low: vec![0; n], on: vec![false; n], stack: vec![], next: 0, out: vec![] };
+    for v in 0..n {
+        if t.index[v].is_none() {
+            visit(&mut t, v);
+        }
+    }
+    t.out
+}

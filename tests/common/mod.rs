@@ -1,0 +1,104 @@
+//! Helpers shared by the integration tests: fixture loading, plan simulation on ground
+//! tasks, and conversions between engine plans and validator steps.
+#![allow(dead_code)]
+
+use hiermap::engine::ground::ground;
+use hiermap::engine::pddl::{parse_domain, parse_problem, Domain, Problem};
+use hiermap::engine::search::situation::{applicable, apply, from_facts, has, words_for};
+use hiermap::engine::task::{ActionId, GroundTask};
+use hiermap::engine::validate::StepRef;
+use hiermap::engine::Plan;
+use std::path::PathBuf;
+
+/// Absolute path of a file under `tests/fixtures/`.
+pub fn fixture_path(rel: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests").join("fixtures").join(rel)
+}
+
+/// The text of a fixture file.
+pub fn fixture(rel: &str) -> String {
+    let p = fixture_path(rel);
+    std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("cannot read {}: {e}", p.display()))
+}
+
+/// Parses a fixture domain and problem.
+pub fn load(domain: &str, problem: &str) -> (Domain, Problem) {
+    let d = parse_domain(&fixture(domain)).unwrap_or_else(|e| panic!("{domain}: {e}"));
+    let p = parse_problem(&fixture(problem), &d).unwrap_or_else(|e| panic!("{problem}: {e}"));
+    (d, p)
+}
+
+/// Parses and grounds a fixture task.
+pub fn load_task(domain: &str, problem: &str) -> (Domain, Problem, GroundTask) {
+    let (d, p) = load(domain, problem);
+    let t = ground(&d, &p).unwrap_or_else(|e| panic!("grounding {problem}: {e}"));
+    (d, p, t)
+}
+
+/// Runs `plan` on the task's bitset situations, asserting every step is applicable;
+/// returns the final situation.
+pub fn simulate(task: &GroundTask, plan: &[ActionId]) -> Vec<u64> {
+    let words = words_for(task.facts.len());
+    let mut s = from_facts(&task.init, words);
+    let mut next = vec![];
+    for (i, &a) in plan.iter().enumerate() {
+        let act = &task.actions[a as usize];
+        assert!(applicable(&s, act), "step {} {} is not applicable", i + 1, task.action_name(a));
+        apply(&s, act, &mut next);
+        std::mem::swap(&mut s, &mut next);
+    }
+    s
+}
+
+/// The bitset goal test of a ground task.
+pub fn is_goal(task: &GroundTask, s: &[u64]) -> bool {
+    task.goal.iter().all(|&f| has(s, f)) && task.goal_neg.iter().all(|&f| !has(s, f))
+}
+
+/// The visible steps of an engine plan (hidden helper actions left out) as validator steps.
+pub fn step_refs(task: &GroundTask, plan: &[ActionId]) -> Vec<StepRef> {
+    let sy = &task.model.symbols;
+    plan.iter()
+        .map(|&a| &task.actions[a as usize])
+        .filter(|a| !a.hidden)
+        .map(|a| StepRef { action: sy.name(a.name).to_string(), args: a.args.iter().map(|&x| sy.name(x).to_string()).collect() })
+        .collect()
+}
+
+/// The steps of a [`Plan`] as validator steps.
+pub fn plan_refs(plan: &Plan) -> Vec<StepRef> {
+    plan.steps.iter().map(|s| StepRef { action: s.action.clone(), args: s.args.clone() }).collect()
+}
+
+/// A validator step from text like `"pick ball1 rooma left"`.
+pub fn step(text: &str) -> StepRef {
+    let mut parts = text.split_whitespace().map(str::to_string);
+    let action = parts.next().expect("an action name");
+    StepRef { action, args: parts.collect() }
+}
+
+pub fn steps(texts: &[&str]) -> Vec<StepRef> {
+    texts.iter().map(|t| step(t)).collect()
+}
+
+/// The id of the ground action printed as `(name arg …)`.
+pub fn action_id(task: &GroundTask, text: &str) -> ActionId {
+    (0..task.actions.len() as ActionId)
+        .find(|&a| task.action_name(a) == text)
+        .unwrap_or_else(|| panic!("no ground action {text}"))
+}
+
+/// The id of the fact printed as `(pred arg …)`.
+pub fn fact_id(task: &GroundTask, text: &str) -> u32 {
+    (0..task.facts.len() as u32)
+        .find(|&f| task.fact_name(f) == text)
+        .unwrap_or_else(|| panic!("no fact {text}"))
+}
+
+pub fn has_fact(task: &GroundTask, text: &str) -> bool {
+    (0..task.facts.len() as u32).any(|f| task.fact_name(f) == text)
+}
+
+pub fn has_action(task: &GroundTask, text: &str) -> bool {
+    (0..task.actions.len() as ActionId).any(|a| task.action_name(a) == text)
+}
