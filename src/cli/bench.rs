@@ -147,6 +147,11 @@ impl Row {
 
 fn bench(args: &BenchArgs) -> Result<(), BenchError> {
     let exe = env::current_exe().map_err(io_error("cannot find this executable"))?;
+    println!(
+        "hiermap bench: each task runs as `{} plan DOMAIN PROBLEM --format json --time-limit-ms {} --no-experience`",
+        exe.display(),
+        args.time_limit_ms
+    );
     let shared = Shared::locate(&args.shared);
     let mut sets = shared.suites(&args.suite)?;
     let scratch = Scratch::new()?;
@@ -158,11 +163,6 @@ fn bench(args: &BenchArgs) -> Result<(), BenchError> {
     };
     let baselines = shared.baselines();
 
-    println!(
-        "hiermap bench: each task runs as `{} plan DOMAIN PROBLEM --format json --time-limit-ms {} --no-experience`",
-        exe.display(),
-        args.time_limit_ms
-    );
     let mut rows = vec![];
     let mut summaries = vec![];
     for set in &sets {
@@ -425,6 +425,11 @@ fn drain<R: Read + Send + 'static>(pipe: Option<R>) -> JoinHandle<String> {
     })
 }
 
+/// A process's exit code, or `signal` when a signal ended it.
+fn exit_label(code: Option<i32>) -> String {
+    code.map_or("signal".to_string(), |c| c.to_string())
+}
+
 fn deadline(limit_ms: u64) -> Duration {
     Duration::from_millis(limit_ms) + HUNG_GRACE
 }
@@ -451,10 +456,7 @@ fn run_hiermap(exe: &Path, set: &str, task: &Task, limit_ms: u64) -> Row {
 
 fn hiermap_row(set: &str, task: &str, done: &Finished) -> Row {
     let Ok(plan) = serde_json::from_str::<Value>(&done.stdout) else {
-        let status = format!(
-            "no-json(rc={})",
-            done.code.map_or("signal".to_string(), |c| c.to_string())
-        );
+        let status = format!("no-json(rc={})", exit_label(done.code));
         return Row {
             note: done.last_stderr_line(),
             ..Row::new(set, task, OURS, status, done.wall_ms)
@@ -555,12 +557,12 @@ fn fd_row(set: &str, task: &str, done: &Finished, plan: Option<String>) -> Row {
         (false, Some(12)) => "unsolved".to_string(),
         (false, Some(21 | 23)) => "timeout".to_string(),
         (false, Some(20 | 22)) => "out-of-memory".to_string(),
-        (false, code) => format!(
-            "error(rc={})",
-            code.map_or("signal".to_string(), |c| c.to_string())
-        ),
+        (false, code) => format!("error(rc={})", exit_label(code)),
     };
     let mut row = Row::new(set, task, FD, status, done.wall_ms);
+    if row.status.starts_with("error") {
+        row.note = done.last_stderr_line();
+    }
     if row.solved() {
         row.length = plan.map(|p| {
             p.lines()

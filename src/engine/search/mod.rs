@@ -48,7 +48,7 @@ pub struct Strategy {
 impl Default for Strategy {
     /// First choice: short plans fast on most tasks.
     fn default() -> Self {
-        Strategy { lazy: true, explore: true, newest_first: true, disturbance: true, climb_first: false, agenda: false }
+        Strategy { lazy: true, explore: false, newest_first: true, disturbance: true, climb_first: false, agenda: false }
     }
 }
 
