@@ -147,13 +147,22 @@ impl Row {
 
 fn bench(args: &BenchArgs) -> Result<(), BenchError> {
     let exe = env::current_exe().map_err(io_error("cannot find this executable"))?;
+    // Opened first, so that a bad path is told before the run rather than after it.
+    let json_out = args.json.as_deref().map(create_json).transpose()?;
+    let shared = Shared::locate(&args.shared);
+    let mut sets = shared.suites(&args.suite)?;
     println!(
         "hiermap bench: each task runs as `{} plan DOMAIN PROBLEM --format json --time-limit-ms {} --no-experience`",
         exe.display(),
         args.time_limit_ms
     );
-    let shared = Shared::locate(&args.shared);
-    let mut sets = shared.suites(&args.suite)?;
+    if shared.root.is_none() {
+        println!(
+            "note: no benchmark data at {} (no benchmarks/pddl there): running only the generated random blocks-world sets",
+            args.shared.display()
+        );
+    }
+    let baselines = shared.baselines();
     let scratch = Scratch::new()?;
     sets.extend(random_sets(&scratch, &args.random_blocks, &args.seeds)?);
     let fd = if args.fd {
@@ -161,37 +170,38 @@ fn bench(args: &BenchArgs) -> Result<(), BenchError> {
     } else {
         None
     };
-    let baselines = shared.baselines();
 
     let mut rows = vec![];
     let mut summaries = vec![];
     for set in &sets {
-        let n = set.tasks.len();
-        println!(
-            "\n== {} ({n} task{}) ==",
-            set.name,
-            if n == 1 { "" } else { "s" }
-        );
-        print_row_header(fd.is_some());
         let (ours, theirs) = run_set(set, &exe, fd.as_ref(), args.time_limit_ms);
-        let summary = Summary::of(&ours);
-        println!("{}: {}", set.name, summary.line());
-        if let Some(recorded) = baselines.get(&set.name) {
-            print_comparison("recorded in baselines.md", &ours, recorded);
-        }
-        if !theirs.is_empty() {
-            print_comparison("measured now", &ours, &baseline_of(&theirs));
-        }
-        summaries.push((set.name.clone(), summary));
+        summaries.push((set.name.clone(), Summary::of(&ours)));
+        print_set_summary(&set.name, &ours, &theirs, baselines.get(&set.name));
         rows.extend(ours);
         rows.extend(theirs);
     }
     print_summary_table(&summaries);
-    if let Some(out) = &args.json {
-        write_json(out, &rows)?;
+    if let Some((out, file)) = json_out {
+        write_json(&out, file, &rows)?;
         println!("\nrows written to {}", out.display());
     }
     Ok(())
+}
+
+/// Our figures for a set, then Fast Downward's (recorded, and measured now with `--fd`) beside them.
+fn print_set_summary(
+    set: &str,
+    ours: &[Row],
+    theirs: &[Row],
+    recorded: Option<&HashMap<String, Baseline>>,
+) {
+    println!("{set}: {}", Summary::of(ours).line());
+    if let Some(recorded) = recorded {
+        print_comparison("recorded in baselines.md", ours, recorded);
+    }
+    if !theirs.is_empty() {
+        print_comparison("measured now", ours, &baseline_of(theirs));
+    }
 }
 
 /// Where the benchmark data and the reference figures live, if they are there at all.
@@ -200,18 +210,12 @@ struct Shared {
 }
 
 impl Shared {
+    /// The root is made absolute: Fast Downward runs in a folder of its own.
     fn locate(root: &Path) -> Shared {
-        if root.join("benchmarks/pddl").is_dir() {
-            return Shared {
-                root: Some(root.to_path_buf()),
-            };
-        }
-        println!(
-            "note: no benchmark data at {} (no {}): running only the generated random blocks-world sets",
-            root.display(),
-            root.join("benchmarks/pddl").display()
-        );
-        Shared { root: None }
+        let root = Some(root)
+            .filter(|r| r.join("benchmarks/pddl").is_dir())
+            .and_then(|r| fs::canonicalize(r).ok());
+        Shared { root }
     }
 
     fn suites(&self, names: &[String]) -> Result<Vec<TaskSet>, BenchError> {
@@ -347,6 +351,13 @@ fn run_set(
     fd: Option<&FastDownward>,
     limit_ms: u64,
 ) -> (Vec<Row>, Vec<Row>) {
+    let n = set.tasks.len();
+    println!(
+        "\n== {} ({n} task{}) ==",
+        set.name,
+        if n == 1 { "" } else { "s" }
+    );
+    print_row_header(fd.is_some());
     let mut ours = vec![];
     let mut theirs = vec![];
     for task in &set.tasks {
@@ -690,6 +701,7 @@ fn mb(kb: Option<u64>) -> String {
 }
 
 /// Ours against Fast Downward's figures on the tasks both lists have.
+#[derive(Default)]
 struct Comparison {
     common: usize,
     fd_solved: usize,
@@ -705,18 +717,7 @@ struct Comparison {
 }
 
 fn compare(ours: &[Row], fd: &HashMap<String, Baseline>) -> Comparison {
-    let mut c = Comparison {
-        common: 0,
-        fd_solved: 0,
-        fd_length: 0,
-        ours_s: 0.0,
-        fd_s: 0.0,
-        both_solved: 0,
-        both_ours_length: 0,
-        both_fd_length: 0,
-        fd_only: vec![],
-        ours_only: vec![],
-    };
+    let mut c = Comparison::default();
     for row in ours {
         let Some(b) = fd.get(&row.task) else { continue };
         c.common += 1;
@@ -786,14 +787,18 @@ fn print_row_header(with_fd: bool) {
 
 fn print_row(row: &Row, fd: Option<&Row>) {
     let length = |r: &Row| r.length.map_or("-".to_string(), |l| l.to_string());
-    let fd = fd.map_or(String::new(), |f| {
-        format!("  | {:<12} {:>6} {:>9.1}", f.status, length(f), f.wall_ms)
-    });
-    let note = if row.note.is_empty() {
-        String::new()
-    } else {
-        format!("  ({})", row.note)
+    let note = |r: &Row| {
+        if r.note.is_empty() {
+            String::new()
+        } else {
+            format!("  ({})", r.note)
+        }
     };
+    let fd = fd.map_or(String::new(), |f| {
+        let (status, length, note) = (&f.status, length(f), note(f));
+        format!("  | {status:<12} {length:>6} {:>9.1}{note}", f.wall_ms)
+    });
+    let note = note(row);
     println!(
         "{:<18} {:<12} {:<12} {:>6} {:>9.1} {:>8}{fd}{note}",
         row.set,
@@ -828,10 +833,19 @@ fn print_summary_table(summaries: &[(String, Summary)]) {
     }
 }
 
-fn write_json(out: &Path, rows: &[Row]) -> Result<(), BenchError> {
-    let text =
-        serde_json::to_string_pretty(rows).map_err(|e| BenchError::Io(format!("rows: {e}")))?;
-    fs::write(out, text + "\n").map_err(io_error(&out.display().to_string()))
+fn create_json(out: &Path) -> Result<(PathBuf, fs::File), BenchError> {
+    let file = fs::File::create(out)
+        .map_err(|e| BenchError::Usage(format!("--json {}: {e}", out.display())))?;
+    Ok((out.to_path_buf(), file))
+}
+
+fn write_json(out: &Path, file: fs::File, rows: &[Row]) -> Result<(), BenchError> {
+    let mut writer = io::BufWriter::new(file);
+    serde_json::to_writer_pretty(&mut writer, rows)
+        .map_err(io::Error::from)
+        .and_then(|()| writeln!(writer))
+        .and_then(|()| writer.flush())
+        .map_err(io_error(&out.display().to_string()))
 }
 
 #[cfg(test)]

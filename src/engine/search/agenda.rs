@@ -19,7 +19,9 @@ pub fn goal_agenda(task: &GroundTask) -> Vec<Vec<FactId>> {
         return vec![goals.clone()];
     }
     let nf = task.facts.len();
-    // The facts assumed false whenever g holds: deleted by every achiever of g.
+    let mutex = super::mutex::Mutexes::compute(task);
+    // The facts false whenever g holds: mutex with g when mutexes are known, else those
+    // deleted by every achiever of g.
     let false_with: Vec<Vec<FactId>> = goals
         .iter()
         .map(|&g| {
@@ -30,10 +32,33 @@ pub fn goal_agenda(task: &GroundTask) -> Vec<Vec<FactId>> {
                     Some(c) => c.into_iter().filter(|f| a.del.contains(f)).collect(),
                 });
             }
-            common.unwrap_or_default()
+            let mut f = common.unwrap_or_default();
+            if let Some(m) = &mutex {
+                f.extend((0..nf as FactId).filter(|&x| x != g && !m.can(x, g)));
+                f.sort_unstable();
+                f.dedup();
+            }
+            f
         })
         .collect();
     let mut before = vec![vec![false; k]; k]; // before[i][j]: goal i before goal j
+    if let Some(m) = &mutex {
+        // With mutexes, the reasonable order itself: every way of reaching g_i either
+        // deletes g_j or needs something that cannot hold together with g_j.
+        let achievers: Vec<Vec<&crate::engine::task::GroundAction>> =
+            goals.iter().map(|&g| task.actions.iter().filter(|a| a.add.contains(&g)).collect()).collect();
+        for i in 0..k {
+            for j in 0..k {
+                if i != j && !achievers[i].is_empty() {
+                    let gj = goals[j];
+                    before[i][j] = achievers[i]
+                        .iter()
+                        .all(|a| a.del.binary_search(&gj).is_ok() || a.pre.iter().any(|&p| !m.can(p, gj)));
+                }
+            }
+        }
+        return order(goals, &before);
+    }
     let mut reach = vec![false; nf];
     let mut pending = vec![0u32; task.actions.len()];
     for j in 0..k {
@@ -46,16 +71,22 @@ pub fn goal_agenda(task: &GroundTask) -> Vec<Vec<FactId>> {
             reach[f as usize] = false;
         }
         reach[g1 as usize] = true;
-        relaxed_closure(task, &mut reach, &mut pending, g1);
+        relaxed_closure(task, &mut reach, &mut pending, g1, &false_with[j]);
         for i in 0..k {
             if i != j && !reach[goals[i] as usize] {
                 before[i][j] = true;
             }
         }
     }
-    let comps = components(&before);
+    order(goals, &before)
+}
+
+/// Groups the goals by their depth in the order's strongly connected components.
+fn order(goals: &[FactId], before: &[Vec<bool>]) -> Vec<Vec<FactId>> {
+    let k = goals.len();
+    let comps = components(before);
     if comps.len() < 2 {
-        return vec![goals.clone()];
+        return vec![goals.to_vec()];
     }
     // Depth of each component in the order (longest chain of predecessors).
     let nc = comps.len();
@@ -88,14 +119,18 @@ pub fn goal_agenda(task: &GroundTask) -> Vec<Vec<FactId>> {
     out
 }
 
-/// Delete-relaxed closure of `reach` using the actions that do not delete `keep`.
-fn relaxed_closure(task: &GroundTask, reach: &mut [bool], pending: &mut [u32], keep: FactId) {
-    // Simple fixpoint; the agenda runs once per task, on at most MAX_GOALS goals.
-    let _ = pending;
+/// Delete-relaxed closure of `reach` using the actions that keep `keep` and need nothing
+/// that is false while it holds.
+fn relaxed_closure(task: &GroundTask, reach: &mut [bool], usable: &mut [u32], keep: FactId, false_with: &[FactId]) {
+    // usable[a] == 1: the action may be used while `keep` holds.
+    for (i, a) in task.actions.iter().enumerate() {
+        let blocked = a.del.binary_search(&keep).is_ok() || a.pre.iter().any(|f| false_with.binary_search(f).is_ok());
+        usable[i] = u32::from(!blocked);
+    }
     loop {
         let mut changed = false;
-        for a in &task.actions {
-            if a.del.contains(&keep) || !a.pre.iter().all(|&f| reach[f as usize]) {
+        for (i, a) in task.actions.iter().enumerate() {
+            if usable[i] == 0 || !a.pre.iter().all(|&f| reach[f as usize]) {
                 continue;
             }
             for &f in &a.add {

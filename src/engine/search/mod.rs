@@ -13,6 +13,7 @@ pub mod climb;
 pub mod closeness;
 pub mod explore;
 pub mod improve;
+pub mod mutex;
 pub mod situation;
 
 pub use activation::ActivationIndex;
