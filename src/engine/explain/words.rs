@@ -18,7 +18,8 @@ pub fn fact_phrase(pred: &str, args: &[&str]) -> String {
         [a] if PREPOSITIONS.contains(&last) && w.len() > 1 => {
             format!("the {} is {} {a}", w[..w.len() - 1].join(" "), last)
         }
-        [a] if verbish => format!("something is {phrase} {a}"),
+        // A one-place "-ing" predicate belongs to the planning agent itself: "I am holding b".
+        [a] if verbish => format!("I am {phrase} {a}"),
         [a] => format!("{a} is {phrase}"),
         [a, b] if verbish || PREPOSITIONS.contains(&last) => format!("{a} is {phrase} {b}"),
         [a, b] => format!("the {phrase} of {a} is {b}"),
@@ -28,7 +29,9 @@ pub fn fact_phrase(pred: &str, args: &[&str]) -> String {
 
 /// The negation of a phrase: "b is no longer clear".
 pub fn negate(phrase: &str) -> String {
-    if let Some(i) = phrase.find(" is ") {
+    if let Some(rest) = phrase.strip_prefix("I am ") {
+        format!("I am no longer {rest}")
+    } else if let Some(i) = phrase.find(" is ") {
         format!("{} is no longer {}", &phrase[..i], &phrase[i + 4..])
     } else if let Some(p) = phrase.strip_suffix(" holds") {
         format!("{p} no longer holds")
@@ -49,6 +52,8 @@ mod tests {
         assert_eq!(fact_phrase("holding", &["a1", "b"]), "a1 is holding b");
         assert_eq!(fact_phrase("handempty", &[]), "handempty holds");
         assert_eq!(fact_phrase("origin", &["p1", "f3"]), "the origin of p1 is f3");
+        assert_eq!(fact_phrase("holding", &["b"]), "I am holding b");
+        assert_eq!(negate("I am holding b"), "I am no longer holding b");
         assert_eq!(negate("b is clear"), "b is no longer clear");
         assert_eq!(negate("handempty holds"), "handempty no longer holds");
     }

@@ -139,8 +139,11 @@ struct Pending {
     pre_neg: Vec<u32>,
     add: Vec<u32>,
     del: Vec<u32>,
-    cond: Vec<(Vec<u32>, Vec<u32>, Vec<u32>, Vec<u32>)>,
+    cond: Vec<PendingCond>,
 }
+
+/// A conditional effect before fact ids exist: (condition, negative condition, adds, deletes).
+type PendingCond = (Vec<u32>, Vec<u32>, Vec<u32>, Vec<u32>);
 
 /// Grounds a parsed task.
 pub fn ground(domain: &Domain, problem: &Problem) -> Result<GroundTask, PddlError> {
@@ -521,7 +524,7 @@ fn instantiate(
     Ok(Some(p))
 }
 
-pub(crate) fn to_cond(c: &(Vec<u32>, Vec<u32>, Vec<u32>, Vec<u32>), map: &dyn Fn(u32) -> Option<u32>) -> Option<CondEffect> {
+pub(crate) fn to_cond(c: &PendingCond, map: &dyn Fn(u32) -> Option<u32>) -> Option<CondEffect> {
     // A conditional effect whose positive condition can never hold is dropped.
     let pre: Option<Vec<u32>> = c.0.iter().map(|&a| map(a)).collect();
     Some(CondEffect {

@@ -305,10 +305,10 @@ pub fn domain(exprs: &[SExpr]) -> R<Domain> {
             }
             ":functions" => {
                 for f in body {
-                    if let Some(l) = f.list() {
-                        if l.first().and_then(SExpr::atom) != Some("total-cost") {
-                            return Err(numeric_refusal(f.pos(), "function declaration"));
-                        }
+                    if let Some(l) = f.list()
+                        && l.first().and_then(SExpr::atom) != Some("total-cost")
+                    {
+                        return Err(numeric_refusal(f.pos(), "function declaration"));
                     }
                 }
             }

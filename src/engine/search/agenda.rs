@@ -15,7 +15,7 @@ const MAX_GOALS: usize = 120;
 pub fn goal_agenda(task: &GroundTask) -> Vec<Vec<FactId>> {
     let goals = &task.goal;
     let k = goals.len();
-    if k < 2 || k > MAX_GOALS || task.actions.iter().any(|a| !a.cond.is_empty()) {
+    if !(2..=MAX_GOALS).contains(&k) || task.actions.iter().any(|a| !a.cond.is_empty()) {
         return vec![goals.clone()];
     }
     let nf = task.facts.len();

@@ -49,10 +49,10 @@ pub fn climb(task: &GroundTask, index: &ActivationIndex, closeness: &mut Closene
         let mut found: Option<(u32, u32, Vec<ActionId>)> = None;
         'bfs: while let Some(nid) = queue.pop_front() {
             stats.expanded += 1;
-            if stats.expanded % 64 == 0 {
-                if limits.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) || deadline.is_some_and(|d| Instant::now() >= d) {
-                    return Climb::Stopped;
-                }
+            if stats.expanded.is_multiple_of(64)
+                && (limits.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) || deadline.is_some_and(|d| Instant::now() >= d))
+            {
+                return Climb::Stopped;
             }
             if limits.nodes.is_some_and(|n| stats.expanded >= n) {
                 return Climb::Stopped;

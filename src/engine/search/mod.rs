@@ -301,7 +301,7 @@ fn best_first(task: &GroundTask, index: &ActivationIndex, start: &[u64], goal: &
     let mut current = vec![0u64; words];
 
     loop {
-        if stats.expanded % CHECK_EVERY == 0 {
+        if stats.expanded.is_multiple_of(CHECK_EVERY) {
             if limits.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
                 return finish(Status::Cancelled, vec![], stats, &closeness, &store);
             }
@@ -339,15 +339,15 @@ fn best_first(task: &GroundTask, index: &ActivationIndex, start: &[u64], goal: &
         }
         expanded_flag[id as usize] = true;
         stats.expanded += 1;
-        if let Some(p) = limits.progress.as_mut() {
-            if stats.expanded % limits.progress_every.max(1) == 0 {
-                p(&Progress {
-                    expanded: stats.expanded,
-                    generated: stats.generated,
-                    best_distance: best,
-                    elapsed_ms: t0.elapsed().as_secs_f64() * 1000.0,
-                });
-            }
+        if let Some(p) = limits.progress.as_mut()
+            && stats.expanded.is_multiple_of(limits.progress_every.max(1))
+        {
+            p(&Progress {
+                expanded: stats.expanded,
+                generated: stats.generated,
+                best_distance: best,
+                elapsed_ms: t0.elapsed().as_secs_f64() * 1000.0,
+            });
         }
         current.copy_from_slice(store.get(id));
         // Evaluate the situation: its distance and the actions activated by the goal.
