@@ -38,7 +38,7 @@ pub struct Hooks<'a> {
 /// Plans a parsed PDDL task.
 pub fn plan_pddl(domain: &Domain, problem: &Problem, opts: &PlanOptions, hooks: Hooks) -> Result<Plan, EngineError> {
     let t0 = Instant::now();
-    let task = ground(domain, problem)?;
+    let mut task = ground(domain, problem)?;
     let grounding_ms = t0.elapsed().as_secs_f64() * 1000.0;
     let remaining = opts.time_limit.map(|t| t.saturating_sub(t0.elapsed()));
     let outcome = search::synthesize(
@@ -85,6 +85,14 @@ pub fn plan_pddl(domain: &Domain, problem: &Problem, opts: &PlanOptions, hooks: 
             )));
         }
     }
+    if status == PlanStatus::Solved {
+        // The sign model's own goal test: the final situation's meaning includes the goal's.
+        let end = final_situation(&task, &plan);
+        let m = task.situation_meaning(&format!("situation-final-{}", problem.name), end);
+        if !task.model.includes(m, task.goal_situation) {
+            return Err(EngineError::InvalidPlan("the final situation does not include the goal situation".into()));
+        }
+    }
     let visible: Vec<ActionId> = plan.iter().copied().filter(|&a| !task.actions[a as usize].hidden).collect();
     let subplans = if status == PlanStatus::Solved { segments(&task, &visible) } else { vec![] };
     let explanation = match status {
@@ -104,6 +112,18 @@ pub fn plan_pddl(domain: &Domain, problem: &Problem, opts: &PlanOptions, hooks: 
         explanation,
         stats,
     })
+}
+
+fn final_situation(task: &GroundTask, plan: &[ActionId]) -> Vec<u32> {
+    use super::search::situation::{apply, from_facts, true_facts, words_for};
+    let words = words_for(task.facts.len());
+    let mut s = from_facts(&task.init, words);
+    let mut next = vec![];
+    for &a in plan {
+        apply(&s, &task.actions[a as usize], &mut next);
+        std::mem::swap(&mut s, &mut next);
+    }
+    true_facts(&s).collect()
 }
 
 fn render(task: &GroundTask, plan: &[ActionId]) -> Vec<Step> {

@@ -1,7 +1,7 @@
 //! The grounded task the search runs on: every fact and action keeps the sign-model matrix
 //! it stands for, so explanations and precedents can always go back to signs.
 
-use super::sign::{MatrixId, WorldModel};
+use super::sign::{EventSpec, Link, MatrixId, Network, SignKind, WorldModel};
 use super::symbol::Sym;
 
 /// Dense index of a fluent ground fact (an event "on b a").
@@ -88,6 +88,20 @@ impl GroundTask {
         }
         s.push(')');
         s
+    }
+
+    /// Materialises a situation (a set of true facts) as the meaning of a new situation sign,
+    /// one event per fact, so that sign operations (`includes`) can be applied to it.
+    pub fn situation_meaning(&mut self, name: &str, facts: impl IntoIterator<Item = FactId>) -> MatrixId {
+        let sign = self.model.add_sign(name, SignKind::Situation);
+        let events: Vec<EventSpec> = facts
+            .into_iter()
+            .map(|f| {
+                let m = self.facts[f as usize].matrix;
+                EventSpec::of(vec![Link::to(self.model.matrix(m).sign, m)])
+            })
+            .collect();
+        self.model.add_matrix(sign, Network::Meaning, &events, &[])
     }
 
     pub fn is_multi_agent(&self) -> bool {

@@ -274,10 +274,16 @@ impl WorldModel {
     }
 
     /// `a.includes(b)`: every cause event of `b` (ignoring those that mention `I`, the agent
-    /// itself) resonates with some cause event of `a`. The goal test and the precedent test.
+    /// itself) resonates with some cause event of `a`; a negated event of `b` ("x must not
+    /// hold") is matched when no positive event of `a` resonates with it. The goal test and
+    /// the precedent test.
     pub fn includes(&self, a: MatrixId, b: MatrixId) -> bool {
         self.cause(b).all(|(eb, nb)| {
-            eb.iter().any(|l| l.sign == self.i) || self.cause(a).any(|(ea, na)| na == nb && self.resonate(ea, eb))
+            if eb.iter().any(|l| l.sign == self.i) {
+                return true;
+            }
+            let found = self.cause(a).any(|(ea, na)| !na && self.resonate(ea, eb));
+            if nb { !found } else { found }
         })
     }
 }
