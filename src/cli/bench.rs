@@ -119,13 +119,7 @@ struct Row {
 }
 
 impl Row {
-    fn new(
-        set: &str,
-        task: &str,
-        planner: &'static str,
-        status: impl Into<String>,
-        wall_ms: f64,
-    ) -> Row {
+    fn new(set: &str, task: &str, planner: &'static str, status: impl Into<String>, wall_ms: f64) -> Row {
         Row {
             set: set.to_string(),
             task: task.to_string(),
@@ -165,11 +159,7 @@ fn bench(args: &BenchArgs) -> Result<(), BenchError> {
     let baselines = shared.baselines();
     let scratch = Scratch::new()?;
     sets.extend(random_sets(&scratch, &args.random_blocks, &args.seeds)?);
-    let fd = if args.fd {
-        FastDownward::find(&scratch)
-    } else {
-        None
-    };
+    let fd = if args.fd { FastDownward::find(&scratch) } else { None };
 
     let mut rows = vec![];
     let mut summaries = vec![];
@@ -189,12 +179,7 @@ fn bench(args: &BenchArgs) -> Result<(), BenchError> {
 }
 
 /// Our figures for a set, then Fast Downward's (recorded, and measured now with `--fd`) beside them.
-fn print_set_summary(
-    set: &str,
-    ours: &[Row],
-    theirs: &[Row],
-    recorded: Option<&HashMap<String, Baseline>>,
-) {
+fn print_set_summary(set: &str, ours: &[Row], theirs: &[Row], recorded: Option<&HashMap<String, Baseline>>) {
     println!("{set}: {}", Summary::of(ours).line());
     if let Some(recorded) = recorded {
         print_comparison("recorded in baselines.md", ours, recorded);
@@ -251,10 +236,7 @@ impl Shared {
 fn suite(dir: &Path, name: &str) -> Result<TaskSet, BenchError> {
     let domain = dir.join("domain.pddl");
     if !domain.is_file() {
-        return Err(BenchError::Usage(format!(
-            "--suite {name}: no {}",
-            domain.display()
-        )));
+        return Err(BenchError::Usage(format!("--suite {name}: no {}", domain.display())));
     }
     let entries = fs::read_dir(dir).map_err(io_error(name))?;
     let mut problems: Vec<PathBuf> = entries
@@ -286,11 +268,7 @@ fn file_stem(path: &Path) -> String {
 }
 
 /// One set per size, `random-blocks-N`, with one task per seed, written to the scratch folder.
-fn random_sets(
-    scratch: &Scratch,
-    sizes: &[usize],
-    seeds: &[u64],
-) -> Result<Vec<TaskSet>, BenchError> {
+fn random_sets(scratch: &Scratch, sizes: &[usize], seeds: &[u64]) -> Result<Vec<TaskSet>, BenchError> {
     if sizes.is_empty() {
         return Ok(vec![]);
     }
@@ -299,10 +277,7 @@ fn random_sets(
     for &n in sizes {
         let mut tasks = vec![];
         for &seed in seeds {
-            let problem = scratch.write(
-                &format!("blocks-{n}-seed{seed}.pddl"),
-                &blocks_problem(n, seed),
-            )?;
+            let problem = scratch.write(&format!("blocks-{n}-seed{seed}.pddl"), &blocks_problem(n, seed))?;
             tasks.push(Task {
                 name: format!("seed{seed}"),
                 domain: domain.clone(),
@@ -345,18 +320,9 @@ impl Drop for Scratch {
 }
 
 /// Runs every task of a set with our planner (and Fast Downward, if given), printing a row each.
-fn run_set(
-    set: &TaskSet,
-    exe: &Path,
-    fd: Option<&FastDownward>,
-    limit_ms: u64,
-) -> (Vec<Row>, Vec<Row>) {
+fn run_set(set: &TaskSet, exe: &Path, fd: Option<&FastDownward>, limit_ms: u64) -> (Vec<Row>, Vec<Row>) {
     let n = set.tasks.len();
-    println!(
-        "\n== {} ({n} task{}) ==",
-        set.name,
-        if n == 1 { "" } else { "s" }
-    );
+    println!("\n== {} ({n} task{}) ==", set.name, if n == 1 { "" } else { "s" });
     print_row_header(fd.is_some());
     let mut ours = vec![];
     let mut theirs = vec![];
@@ -485,10 +451,7 @@ fn hiermap_row(set: &str, task: &str, done: &Finished) -> Row {
 
 /// The plan's steps, communication between agents not counted.
 fn action_count(plan: &Value) -> usize {
-    let steps = plan["steps"]
-        .as_array()
-        .map(Vec::as_slice)
-        .unwrap_or_default();
+    let steps = plan["steps"].as_array().map(Vec::as_slice).unwrap_or_default();
     steps
         .iter()
         .filter(|s| s["kind"].as_str() != Some("communicate"))
@@ -521,10 +484,7 @@ impl FastDownward {
         let work = scratch.0.join("fast-downward");
         match driver.filter(|d| d.is_file()) {
             Some(driver) if fs::create_dir_all(&work).is_ok() => {
-                println!(
-                    "Fast Downward: python3 {} --alias lama-first",
-                    driver.display()
-                );
+                println!("Fast Downward: python3 {} --alias lama-first", driver.display());
                 Some(FastDownward { driver, work })
             }
             _ => {
@@ -542,13 +502,8 @@ impl FastDownward {
         let _ = fs::remove_file(&plan_file);
         let mut cmd = Command::new("python3");
         cmd.current_dir(&self.work).arg(&self.driver);
-        cmd.args([
-            "--overall-time-limit",
-            &format!("{}s", limit_ms.div_ceil(1000)),
-        ]);
-        cmd.arg("--plan-file")
-            .arg(&plan_file)
-            .args(["--alias", "lama-first"]);
+        cmd.args(["--overall-time-limit", &format!("{}s", limit_ms.div_ceil(1000))]);
+        cmd.arg("--plan-file").arg(&plan_file).args(["--alias", "lama-first"]);
         cmd.arg(&task.domain).arg(&task.problem);
         match run_timed(&mut cmd, deadline(limit_ms)) {
             Ok(done) => fd_row(set, &task.name, &done, fs::read_to_string(&plan_file).ok()),
@@ -575,11 +530,7 @@ fn fd_row(set: &str, task: &str, done: &Finished, plan: Option<String>) -> Row {
         row.note = done.last_stderr_line();
     }
     if row.solved() {
-        row.length = plan.map(|p| {
-            p.lines()
-                .filter(|l| l.trim_start().starts_with('('))
-                .count()
-        });
+        row.length = plan.map(|p| p.lines().filter(|l| l.trim_start().starts_with('(')).count());
     }
     row.peak_rss_kb = done.stdout.lines().filter_map(fd_peak_memory_kb).max();
     row
@@ -834,8 +785,7 @@ fn print_summary_table(summaries: &[(String, Summary)]) {
 }
 
 fn create_json(out: &Path) -> Result<(PathBuf, fs::File), BenchError> {
-    let file = fs::File::create(out)
-        .map_err(|e| BenchError::Usage(format!("--json {}: {e}", out.display())))?;
+    let file = fs::File::create(out).map_err(|e| BenchError::Usage(format!("--json {}: {e}", out.display())))?;
     Ok((out.to_path_buf(), file))
 }
 
@@ -911,12 +861,7 @@ mod tests {
         };
         let row = hiermap_row("s", "t", &done);
         assert_eq!(
-            (
-                row.status.as_str(),
-                row.length,
-                row.expanded,
-                row.peak_rss_kb
-            ),
+            (row.status.as_str(), row.length, row.expanded, row.peak_rss_kb),
             ("solved", Some(2), Some(4), Some(2048))
         );
     }
@@ -956,10 +901,7 @@ mod tests {
             (row.status.as_str(), row.length, row.peak_rss_kb),
             ("solved", Some(2), Some(10544))
         );
-        let timeout = Finished {
-            code: Some(23),
-            ..done
-        };
+        let timeout = Finished { code: Some(23), ..done };
         assert_eq!(fd_row("s", "t", &timeout, None).status, "timeout");
     }
 }

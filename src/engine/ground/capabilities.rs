@@ -24,7 +24,7 @@ struct Rule {
 }
 
 impl Caps {
-    pub fn new(problem: &Problem, ctx: &Ctx, _atoms: &Atoms, _init: &FxHashSet<u32>) -> Result<Self, PddlError> {
+    pub fn new(problem: &Problem, ctx: &Ctx) -> Result<Self, PddlError> {
         let mut rules = vec![];
         for (index, c) in problem.capabilities.iter().enumerate() {
             let pred = ctx.pred(&c.pred, c.pos)?;

@@ -180,7 +180,7 @@ pub fn ground(domain: &Domain, problem: &Problem) -> Result<GroundTask, PddlErro
 
     let mut wm = model::Builder::new(domain, &ctx.objects);
     let agents = agents_of(domain, &ctx);
-    wm.agents(&agents, &ctx.objects);
+    wm.agents(&agents);
 
     // Variants: one per disjunct of each schema's precondition.
     let mut variants: Vec<Variant> = vec![];
@@ -263,7 +263,7 @@ pub fn ground(domain: &Domain, problem: &Problem) -> Result<GroundTask, PddlErro
         }
     }
 
-    let caps = capabilities::Caps::new(problem, &ctx, &atoms, &init_set)?;
+    let caps = capabilities::Caps::new(problem, &ctx)?;
     model::assemble(wm, domain, problem, &ctx, &atoms, &init_atoms, &fluent, &variants, pending, agents, &caps)
 }
 

@@ -68,7 +68,7 @@ impl Builder {
     }
 
     /// The planning agent's sign links to `I`, the others' to `They` (whose meaning lists them).
-    pub fn agents(&mut self, agents: &[u32], _objects: &Objects) {
+    pub fn agents(&mut self, agents: &[u32]) {
         let (i, they) = (self.wm.i, self.wm.they);
         for (k, &a) in agents.iter().enumerate() {
             let who = if k == 0 { i } else { they };
@@ -239,7 +239,6 @@ pub(crate) fn assemble(
     }
     let trivially_unsolvable = disjuncts.is_empty();
 
-    let sym = |wm: &mut WorldModel, s: &str| wm.symbols.intern(s);
     let mut actions: Vec<GroundAction> = vec![];
     for p in pending {
         let v = &variants[p.variant as usize];
@@ -321,7 +320,7 @@ pub(crate) fn assemble(
             let owner = b.action_signs[si];
             b.wm.instantiate(v.matrix, owner, |l| links.get(l).copied().unwrap_or(*l))
         };
-        let name = sym(&mut b.wm, &schema.name);
+        let name = b.wm.symbols.intern(&schema.name);
         let args: Box<[_]> = p.args.iter().map(|&o| b.wm.symbols.intern(&ctx.objects.names[o as usize])).collect();
         let agent = agent.map(|o| b.wm.symbols.intern(&ctx.objects.names[o as usize]));
         actions.push(GroundAction { schema: v.schema, name, args, agent, pre, pre_neg, add, del, cond, matrix, hidden: false });

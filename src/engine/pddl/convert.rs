@@ -512,7 +512,7 @@ pub fn problem(exprs: &[SExpr], d: &Domain) -> R<Problem> {
             ":objects" => p.objects.extend(typed_list(body, false)?),
             ":init" => {
                 for a in body {
-                    init_atom(a, None, &mut p.init)?;
+                    init_atom(a, &mut p.init)?;
                 }
             }
             ":goal" => {
@@ -535,12 +535,13 @@ pub fn problem(exprs: &[SExpr], d: &Domain) -> R<Problem> {
     Ok(p)
 }
 
-fn init_atom(a: &SExpr, owner: Option<&str>, out: &mut Vec<GroundAtom>) -> R<()> {
+fn init_atom(a: &SExpr, out: &mut Vec<GroundAtom>) -> R<()> {
     let l = list_of(a, "an initial fact")?;
     match a.head() {
         Some(":private") => {
+            // (:private AGENT fact …): the facts hold like any other.
             for inner in l.iter().skip(2) {
-                init_atom(inner, l.get(1).and_then(SExpr::atom), out)?;
+                init_atom(inner, out)?;
             }
             Ok(())
         }
@@ -557,7 +558,6 @@ fn init_atom(a: &SExpr, owner: Option<&str>, out: &mut Vec<GroundAtom>) -> R<()>
             Err(PddlError::unsupported(a.pos(), "timed initial literals (requirement :timed-initial-literals) are not supported"))
         }
         _ => {
-            let _ = owner;
             if l.is_empty() {
                 return Err(PddlError::syntax(a.pos(), "empty initial fact"));
             }
