@@ -67,6 +67,9 @@ pub struct PlanStats {
     pub fallback_used: bool,
     pub reused: bool,
     pub precedents_used: Vec<String>,
+    /// For a `timeout`: which bound stopped the search ("time", "nodes" or "memory").
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stopped_by: Option<String>,
     /// Peak resident memory of the process, when the caller measured it.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub peak_rss_kb: Option<u64>,

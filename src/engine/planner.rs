@@ -65,6 +65,12 @@ pub fn plan_pddl(domain: &Domain, problem: &Problem, opts: &PlanOptions, hooks: 
         Status::Timeout | Status::NodeLimit | Status::MemoryLimit => PlanStatus::Timeout,
         Status::Cancelled => PlanStatus::Cancelled,
     };
+    stats.stopped_by = match outcome.status {
+        Status::Timeout => Some("time".into()),
+        Status::NodeLimit => Some("nodes".into()),
+        Status::MemoryLimit => Some("memory".into()),
+        _ => None,
+    };
     let mut plan = outcome.plan;
     if status == PlanStatus::Solved && opts.improve {
         let better = improve::eliminate_redundant(&task, &plan);
@@ -98,7 +104,11 @@ pub fn plan_pddl(domain: &Domain, problem: &Problem, opts: &PlanOptions, hooks: 
     let explanation = match status {
         PlanStatus::Solved => explain::explain(&task, &plan).1,
         PlanStatus::Unsolvable => "The goal cannot be reached from the start situation: every way of spreading activity from it was tried.".into(),
-        PlanStatus::Timeout => format!("No plan within the limits ({} situations expanded).", stats.expanded),
+        PlanStatus::Timeout => format!(
+            "No plan within the {} limit ({} situations expanded).",
+            stats.stopped_by.as_deref().unwrap_or("time"),
+            stats.expanded
+        ),
         PlanStatus::Cancelled => "Planning was cancelled.".into(),
     };
     stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;

@@ -120,20 +120,14 @@ pub fn explain(task: &GroundTask, plan: &[ActionId]) -> (Vec<String>, String) {
             s.push_str(": ");
             s.push_str(&list(&all));
         }
-        let from: Vec<String> = links.supports[i]
-            .iter()
-            .filter_map(|(_, p)| *p)
-            .fold(vec![], |mut v: Vec<usize>, p| {
-                if !v.contains(&p) {
-                    v.push(p);
-                }
-                v
-            })
-            .iter()
-            .map(|p| format!("step {}", p + 1))
-            .collect();
-        if !from.is_empty() {
-            s.push_str(&format!(" (thanks to {})", list(&from)));
+        let mut from: Vec<usize> = links.supports[i].iter().filter_map(|(_, p)| *p).collect();
+        from.sort_unstable();
+        from.dedup();
+        let from: Vec<String> = from.iter().map(|p| (p + 1).to_string()).collect();
+        match from.len() {
+            0 => {}
+            1 => s.push_str(&format!(" (thanks to step {})", from[0])),
+            _ => s.push_str(&format!(" (thanks to steps {})", list(&from))),
         }
         let mut changes: Vec<String> = act.add.iter().map(|&f| fact(task, f)).collect();
         changes.extend(act.del.iter().map(|&f| negate(&fact(task, f))));

@@ -263,7 +263,7 @@ fn check_requirements(items: &[SExpr]) -> R<Vec<String>> {
     for r in items {
         let name = atom_of(r, "a requirement")?;
         if let Some((_, why)) = REFUSED_REQUIREMENTS.iter().find(|(n, _)| *n == name) {
-            return Err(PddlError::unsupported(r.pos(), format!("requirement {name}: {why} is not supported")));
+            return Err(PddlError::unsupported(r.pos(), format!("requirement {name} ({why}) is not supported")));
         }
         if !SUPPORTED_REQUIREMENTS.contains(&name) {
             return Err(PddlError::unsupported(r.pos(), format!("unknown requirement {name}")));
