@@ -5,8 +5,8 @@ mod common;
 
 use common::{fixture, load};
 use hiermap::engine::pddl::ast::{Effect, Formula, Term};
-use hiermap::engine::pddl::sexpr::{read_all, SExpr};
-use hiermap::engine::pddl::{parse_domain, parse_problem, PddlError, Pos};
+use hiermap::engine::pddl::sexpr::{SExpr, read_all};
+use hiermap::engine::pddl::{PddlError, Pos, parse_domain, parse_problem};
 
 fn pos(line: u32, col: u32) -> Option<Pos> {
     Some(Pos { line, col })
@@ -108,10 +108,17 @@ fn typed_gripper_domain_is_read_completely() {
     let types: Vec<(&str, Vec<String>)> = d.types.iter().map(|t| (t.name.as_str(), t.parents.clone())).collect();
     assert_eq!(
         types,
-        vec![("room", vec!["object".to_string()]), ("ball", vec!["object".to_string()]), ("gripper", vec!["object".to_string()])]
+        vec![
+            ("room", vec!["object".to_string()]),
+            ("ball", vec!["object".to_string()]),
+            ("gripper", vec!["object".to_string()])
+        ]
     );
     let preds: Vec<(&str, usize)> = d.predicates.iter().map(|p| (p.name.as_str(), p.params.len())).collect();
-    assert_eq!(preds, vec![("at-robby", 1), ("at", 2), ("free", 1), ("carry", 2), ("door", 2)]);
+    assert_eq!(
+        preds,
+        vec![("at-robby", 1), ("at", 2), ("free", 1), ("carry", 2), ("door", 2)]
+    );
     let door = &d.predicates[4];
     assert_eq!(door.params[0].name, "?from");
     assert_eq!(door.params[1].ty, vec!["room"]);
@@ -123,7 +130,9 @@ fn typed_gripper_domain_is_read_completely() {
     assert_eq!(mv.agent_param, None);
     let params: Vec<(&str, &str)> = mv.params.iter().map(|p| (p.name.as_str(), p.ty[0].as_str())).collect();
     assert_eq!(params, vec![("?from", "room"), ("?to", "room")]);
-    let Formula::And(conds) = &mv.precondition else { panic!("{:?}", mv.precondition) };
+    let Formula::And(conds) = &mv.precondition else {
+        panic!("{:?}", mv.precondition)
+    };
     assert_eq!(conds.len(), 2);
     let Formula::Atom(a) = &conds[1] else { panic!() };
     assert_eq!(a.pred, "door");
@@ -148,7 +157,11 @@ fn workshop_domain_reads_adl_constructs() {
     assert!(d.fits(&vec!["part".into()], &vec!["robot".into(), "item".into()]));
     assert!(!d.fits(&vec!["station".into()], &vec!["robot".into(), "item".into()]));
     // Constants with their types.
-    let consts: Vec<(&str, &str)> = d.constants.iter().map(|c| (c.name.as_str(), c.ty[0].as_str())).collect();
+    let consts: Vec<(&str, &str)> = d
+        .constants
+        .iter()
+        .map(|c| (c.name.as_str(), c.ty[0].as_str()))
+        .collect();
     assert_eq!(consts, vec![("hammer", "tool"), ("bench", "station")]);
     // Either types in predicates and parameters.
     assert_eq!(d.predicates[0].params[0].ty, vec!["item", "robot"]);
@@ -158,28 +171,41 @@ fn workshop_domain_reads_adl_constructs() {
     // move: (not (= ?a ?b)).
     let mv = &d.actions[0];
     let Formula::And(c) = &mv.precondition else { panic!() };
-    assert!(matches!(&c[1], Formula::Not(inner) if matches!(**inner, Formula::Eq(Term::Var(ref x), Term::Var(ref y), _) if x == "?a" && y == "?b")));
+    assert!(
+        matches!(&c[1], Formula::Not(inner) if matches!(**inner, Formula::Eq(Term::Var(ref x), Term::Var(ref y), _) if x == "?a" && y == "?b"))
+    );
 
     // repair: a constant in an atom and an existential.
     let repair = d.actions.iter().find(|a| a.name == "repair").unwrap();
-    let Formula::And(c) = &repair.precondition else { panic!() };
+    let Formula::And(c) = &repair.precondition else {
+        panic!()
+    };
     assert!(matches!(&c[1], Formula::Atom(a) if a.args == vec![Term::Var("?r".into()), Term::Const("hammer".into())]));
-    let Formula::Exists(vars, body) = &c[2] else { panic!("{:?}", c[2]) };
+    let Formula::Exists(vars, body) = &c[2] else {
+        panic!("{:?}", c[2])
+    };
     assert_eq!(vars.len(), 1);
-    assert_eq!((vars[0].name.as_str(), vars[0].ty.clone()), ("?s", vec!["station".to_string()]));
+    assert_eq!(
+        (vars[0].name.as_str(), vars[0].ty.clone()),
+        ("?s", vec!["station".to_string()])
+    );
     assert!(matches!(**body, Formula::And(ref xs) if xs.len() == 2));
 
     // paint: or and imply.
     let paint = d.actions.iter().find(|a| a.name == "paint").unwrap();
     let Formula::And(c) = &paint.precondition else { panic!() };
     assert!(matches!(&c[4], Formula::Or(xs) if xs.len() == 2));
-    assert!(matches!(&c[5], Formula::Imply(a, b) if matches!(**a, Formula::Atom(ref x) if x.pred == "fragile") && matches!(**b, Formula::Atom(ref y) if y.pred == "lit")));
+    assert!(
+        matches!(&c[5], Formula::Imply(a, b) if matches!(**a, Formula::Atom(ref x) if x.pred == "fragile") && matches!(**b, Formula::Atom(ref y) if y.pred == "lit"))
+    );
     assert!(matches!(&paint.effect, Effect::Add(a) if a.pred == "painted"));
 
     // switch-on: forall / when effect.
     let sw = d.actions.iter().find(|a| a.name == "switch-on").unwrap();
     let Effect::And(e) = &sw.effect else { panic!() };
-    let Effect::Forall(vars, inner) = &e[1] else { panic!("{:?}", e[1]) };
+    let Effect::Forall(vars, inner) = &e[1] else {
+        panic!("{:?}", e[1])
+    };
     assert_eq!(vars[0].name, "?t");
     let Effect::When(cond, eff) = &**inner else { panic!() };
     assert!(matches!(cond, Formula::And(xs) if xs.len() == 2));
@@ -188,7 +214,9 @@ fn workshop_domain_reads_adl_constructs() {
     // cleanup: a universal precondition over parts.
     let cl = d.actions.iter().find(|a| a.name == "cleanup").unwrap();
     let Formula::And(c) = &cl.precondition else { panic!() };
-    assert!(matches!(&c[2], Formula::Forall(vs, body) if vs[0].ty == vec!["part"] && matches!(**body, Formula::Imply(..))));
+    assert!(
+        matches!(&c[2], Formula::Forall(vs, body) if vs[0].ty == vec!["part"] && matches!(**body, Formula::Imply(..)))
+    );
 }
 
 #[test]
@@ -209,14 +237,27 @@ fn ma_pddl_agent_parameter_comes_first_and_private_blocks_are_read() {
     assert!(d.is_multi_agent());
     let drive = &d.actions[0];
     assert_eq!(drive.agent_param, Some(0));
-    let params: Vec<(&str, &str)> = drive.params.iter().map(|x| (x.name.as_str(), x.ty[0].as_str())).collect();
+    let params: Vec<(&str, &str)> = drive
+        .params
+        .iter()
+        .map(|x| (x.name.as_str(), x.ty[0].as_str()))
+        .collect();
     assert_eq!(params, vec![("?t", "truck"), ("?a", "location"), ("?b", "location")]);
     // The private predicate is declared like any other.
-    let road = d.predicates.iter().find(|x| x.name == "road").expect("private predicate road");
+    let road = d
+        .predicates
+        .iter()
+        .find(|x| x.name == "road")
+        .expect("private predicate road");
     assert_eq!(road.params.len(), 3);
     assert_eq!(d.predicates.len(), 3);
     // Objects: private packages know their owner.
-    let owner = |n: &str| p.objects.iter().find(|o| o.name == n).map(|o| (o.ty.clone(), o.private_to.clone()));
+    let owner = |n: &str| {
+        p.objects
+            .iter()
+            .find(|o| o.name == n)
+            .map(|o| (o.ty.clone(), o.private_to.clone()))
+    };
     assert_eq!(owner("p1"), Some((vec!["package".to_string()], Some("t1".to_string()))));
     assert_eq!(owner("p2"), Some((vec!["package".to_string()], Some("t2".to_string()))));
     assert_eq!(owner("t1"), Some((vec!["truck".to_string()], None)));
@@ -231,7 +272,9 @@ fn agent_keyword_also_accepts_a_parenthesised_variable() {
     assert_eq!(d.actions[0].agent_param, Some(0));
     assert_eq!(d.actions[0].params.len(), 1);
     assert_eq!(d.actions[0].precondition, Formula::True);
-    let err = inline_domain_err("(define (domain ag)\n (:types robot)\n (:predicates (done ?r - robot))\n (:action work :agent (?r ?s - robot) :parameters () :effect (done ?r)))");
+    let err = inline_domain_err(
+        "(define (domain ag)\n (:types robot)\n (:predicates (done ?r - robot))\n (:action work :agent (?r ?s - robot) :parameters () :effect (done ?r)))",
+    );
     assert!(matches!(err, PddlError::Syntax { .. }));
     assert_eq!(err.pos(), pos(4, 23));
 }
@@ -248,8 +291,13 @@ fn prototype_capability_constraints_are_read_from_the_problem() {
     assert_eq!(c.agent_pos, 0);
     assert_eq!(c.args, vec![Term::Const("a1".into()), Term::Var("?x".into())]);
     assert_eq!(c.vars.len(), 1);
-    assert_eq!((c.vars[0].name.as_str(), c.vars[0].ty.clone()), ("?x", vec!["block".to_string()]));
-    assert!(matches!(&c.cond, Formula::Atom(a) if a.pred == "blocktype" && a.args == vec![Term::Const("big".into()), Term::Var("?x".into())]));
+    assert_eq!(
+        (c.vars[0].name.as_str(), c.vars[0].ty.clone()),
+        ("?x", vec!["block".to_string()])
+    );
+    assert!(
+        matches!(&c.cond, Formula::Atom(a) if a.pred == "blocktype" && a.args == vec![Term::Const("big".into()), Term::Var("?x".into())])
+    );
     assert_eq!(c.pos, Pos { line: 14, col: 5 });
     assert_eq!(p.capabilities[1].agent, "a2");
     assert_eq!(p.init.len(), 14);
@@ -278,14 +326,24 @@ fn problem_sections_are_read() {
     let objs: Vec<(&str, &str)> = p.objects.iter().map(|o| (o.name.as_str(), o.ty[0].as_str())).collect();
     assert_eq!(
         objs,
-        vec![("rooma", "room"), ("roomb", "room"), ("cellar", "room"), ("ball1", "ball"), ("ball2", "ball"), ("left", "gripper"), ("right", "gripper")]
+        vec![
+            ("rooma", "room"),
+            ("roomb", "room"),
+            ("cellar", "room"),
+            ("ball1", "ball"),
+            ("ball2", "ball"),
+            ("left", "gripper"),
+            ("right", "gripper")
+        ]
     );
     assert_eq!(p.init.len(), 7);
     assert_eq!(p.init[0].pred, "at-robby");
     assert_eq!(p.init[0].args, vec!["rooma"]);
     assert_eq!(p.init[0].pos, Pos { line: 7, col: 10 });
     let Formula::And(g) = &p.goal else { panic!() };
-    assert!(matches!(&g[1], Formula::Atom(a) if a.args == vec![Term::Const("ball2".into()), Term::Const("roomb".into())]));
+    assert!(
+        matches!(&g[1], Formula::Atom(a) if a.args == vec![Term::Const("ball2".into()), Term::Const("roomb".into())])
+    );
     assert!(p.capabilities.is_empty());
 }
 
@@ -293,7 +351,17 @@ fn problem_sections_are_read() {
 fn action_costs_are_read_and_ignored() {
     let dt = "(define (domain costly)\n (:requirements :strips :action-costs)\n (:predicates (p) (q))\n (:functions (total-cost) - number)\n (:action a :parameters () :precondition (p) :effect (and (q) (increase (total-cost) 1))))";
     let d = parse_domain(dt).unwrap();
-    assert_eq!(d.actions[0].effect, Effect::And(vec![Effect::Add(hiermap::engine::pddl::ast::Atom { pred: "q".into(), args: vec![], pos: Pos { line: 5, col: 59 } }), Effect::Cost]));
+    assert_eq!(
+        d.actions[0].effect,
+        Effect::And(vec![
+            Effect::Add(hiermap::engine::pddl::ast::Atom {
+                pred: "q".into(),
+                args: vec![],
+                pos: Pos { line: 5, col: 59 }
+            }),
+            Effect::Cost
+        ])
+    );
     let pt = "(define (problem c) (:domain costly) (:init (p) (= (total-cost) 0) (not (q))) (:goal (q)) (:metric minimize (total-cost)))";
     let p = parse_problem(pt, &d).unwrap();
     assert_eq!(p.init.len(), 1, "(= (total-cost) 0) and negative facts add nothing");
@@ -332,7 +400,11 @@ fn wrong_arity_names_its_atom() {
     let e = domain_err("bad/wrong-arity.pddl");
     assert!(matches!(e, PddlError::Invalid { .. }), "{e:?}");
     assert_eq!(e.pos(), pos(8, 13));
-    assert!(e.message().contains("'on' takes 2 argument(s), found 1"), "{}", e.message());
+    assert!(
+        e.message().contains("'on' takes 2 argument(s), found 1"),
+        "{}",
+        e.message()
+    );
 }
 
 #[test]
@@ -357,7 +429,11 @@ fn unknown_requirement_is_refused_at_its_name() {
     let e = domain_err("bad/unknown-requirement.pddl");
     assert!(matches!(e, PddlError::Unsupported { .. }), "{e:?}");
     assert_eq!(e.pos(), pos(3, 26));
-    assert!(e.message().contains("unknown requirement :teleportation"), "{}", e.message());
+    assert!(
+        e.message().contains("unknown requirement :teleportation"),
+        "{}",
+        e.message()
+    );
 }
 
 #[test]
@@ -379,7 +455,11 @@ fn problem_with_an_unknown_object_in_init() {
 fn problem_for_another_domain() {
     let e = problem_err("gripper/domain.pddl", "bad/problem-wrong-domain.pddl");
     assert_eq!(e.pos(), pos(2, 12));
-    assert!(e.message().contains("'logistics'") && e.message().contains("'gripper-typed'"), "{}", e.message());
+    assert!(
+        e.message().contains("'logistics'") && e.message().contains("'gripper-typed'"),
+        "{}",
+        e.message()
+    );
 }
 
 #[test]
@@ -437,11 +517,26 @@ fn every_supported_requirement_is_accepted() {
 #[test]
 fn numeric_conditions_and_effects_are_refused() {
     let cases = [
-        ("(define (domain n)\n (:predicates (p))\n (:action a :parameters () :precondition (> (fuel) 3) :effect (p)))", (3, 42)),
-        ("(define (domain n)\n (:predicates (p))\n (:action a :parameters () :precondition (= (fuel) 3) :effect (p)))", (3, 42)),
-        ("(define (domain n)\n (:predicates (p))\n (:action a :parameters () :precondition (p) :effect (decrease (fuel) 1)))", (3, 54)),
-        ("(define (domain n)\n (:predicates (p))\n (:action a :parameters () :precondition (p) :effect (increase (fuel) 1)))", (3, 54)),
-        ("(define (domain n)\n (:predicates (p))\n (:functions (fuel ?x)))", (3, 14)),
+        (
+            "(define (domain n)\n (:predicates (p))\n (:action a :parameters () :precondition (> (fuel) 3) :effect (p)))",
+            (3, 42),
+        ),
+        (
+            "(define (domain n)\n (:predicates (p))\n (:action a :parameters () :precondition (= (fuel) 3) :effect (p)))",
+            (3, 42),
+        ),
+        (
+            "(define (domain n)\n (:predicates (p))\n (:action a :parameters () :precondition (p) :effect (decrease (fuel) 1)))",
+            (3, 54),
+        ),
+        (
+            "(define (domain n)\n (:predicates (p))\n (:action a :parameters () :precondition (p) :effect (increase (fuel) 1)))",
+            (3, 54),
+        ),
+        (
+            "(define (domain n)\n (:predicates (p))\n (:functions (fuel ?x)))",
+            (3, 14),
+        ),
     ];
     for (text, (l, c)) in cases {
         let e = inline_domain_err(text);
@@ -454,11 +549,31 @@ fn numeric_conditions_and_effects_are_refused() {
 #[test]
 fn temporal_and_derived_constructs_are_refused() {
     let cases = [
-        ("(define (domain t)\n (:predicates (p))\n (:action a :parameters () :precondition (at start (p)) :effect (p)))", (3, 42), "durative"),
-        ("(define (domain t)\n (:predicates (p))\n (:action a :parameters () :precondition (p) :effect (at end (p))))", (3, 54), "durative"),
-        ("(define (domain t)\n (:predicates (p))\n (:derived (p) (p)))", (3, 2), "derived"),
-        ("(define (domain t)\n (:predicates (p))\n (:constraints (always (p))))", (3, 2), "constraints"),
-        ("(define (domain t)\n (:predicates (p))\n (:action a :parameters () :precondition (always (p)) :effect (p)))", (3, 42), "always"),
+        (
+            "(define (domain t)\n (:predicates (p))\n (:action a :parameters () :precondition (at start (p)) :effect (p)))",
+            (3, 42),
+            "durative",
+        ),
+        (
+            "(define (domain t)\n (:predicates (p))\n (:action a :parameters () :precondition (p) :effect (at end (p))))",
+            (3, 54),
+            "durative",
+        ),
+        (
+            "(define (domain t)\n (:predicates (p))\n (:derived (p) (p)))",
+            (3, 2),
+            "derived",
+        ),
+        (
+            "(define (domain t)\n (:predicates (p))\n (:constraints (always (p))))",
+            (3, 2),
+            "constraints",
+        ),
+        (
+            "(define (domain t)\n (:predicates (p))\n (:action a :parameters () :precondition (always (p)) :effect (p)))",
+            (3, 42),
+            "always",
+        ),
     ];
     for (text, (l, c), word) in cases {
         let e = inline_domain_err(text);
@@ -476,15 +591,33 @@ fn structural_syntax_errors_name_the_place() {
         ("(define (problem a))", (1, 9)),
         ("(foo (domain a))", (1, 1)),
         ("(define (domain a)\n  (:bogus x))", (2, 3)),
-        ("(define (domain a)\n  (:predicates (p))\n  (:action a :parameters () :when (p)))", (3, 29)),
+        (
+            "(define (domain a)\n  (:predicates (p))\n  (:action a :parameters () :when (p)))",
+            (3, 29),
+        ),
         ("(define (domain a)\n  (:types - t))", (2, 11)),
         ("(define (domain a)\n  (:predicates (p x)))", (2, 19)),
-        ("(define (domain a)\n  (:predicates (p))\n  (:action a :parameters (x) :effect (p)))", (3, 27)),
+        (
+            "(define (domain a)\n  (:predicates (p))\n  (:action a :parameters (x) :effect (p)))",
+            (3, 27),
+        ),
         ("(define (domain a)\n  (:constants ?c))", (2, 15)),
-        ("(define (domain a)\n  (:predicates (p))\n  (:action a :parameters () :precondition (not (p) (p)) :effect (p)))", (3, 43)),
-        ("(define (domain a)\n  (:predicates (p))\n  (:action a :parameters () :precondition (p) :effect (not)))", (3, 55)),
-        ("(define (domain a)\n  (:predicates (p))\n  (:action a :parameters () :precondition (p) :effect (when (p))))", (3, 55)),
-        ("(define (domain a)\n  (:predicates (p))\n  (:action a :parameters () :precondition (p) :effect))", (3, 47)),
+        (
+            "(define (domain a)\n  (:predicates (p))\n  (:action a :parameters () :precondition (not (p) (p)) :effect (p)))",
+            (3, 43),
+        ),
+        (
+            "(define (domain a)\n  (:predicates (p))\n  (:action a :parameters () :precondition (p) :effect (not)))",
+            (3, 55),
+        ),
+        (
+            "(define (domain a)\n  (:predicates (p))\n  (:action a :parameters () :precondition (p) :effect (when (p))))",
+            (3, 55),
+        ),
+        (
+            "(define (domain a)\n  (:predicates (p))\n  (:action a :parameters () :precondition (p) :effect))",
+            (3, 47),
+        ),
         ("(define (domain a)\n  (:types t - (oneof a b)))", (2, 15)),
     ];
     for (text, (l, c)) in cases {
@@ -496,7 +629,9 @@ fn structural_syntax_errors_name_the_place() {
 
 #[test]
 fn unknown_constant_in_an_action_is_invalid() {
-    let e = inline_domain_err("(define (domain a)\n  (:predicates (p ?x))\n  (:action a :parameters () :precondition (p nowhere) :effect (p nowhere)))");
+    let e = inline_domain_err(
+        "(define (domain a)\n  (:predicates (p ?x))\n  (:action a :parameters () :precondition (p nowhere) :effect (p nowhere)))",
+    );
     assert!(matches!(e, PddlError::Invalid { .. }), "{e:?}");
     assert_eq!(e.pos(), pos(3, 43));
     assert!(e.message().contains("unknown constant 'nowhere'"), "{}", e.message());
@@ -522,13 +657,41 @@ fn variables_bound_by_quantifiers_are_in_scope_only_inside() {
 #[test]
 fn problem_level_refusals_name_the_place() {
     let cases: [(&str, (u32, u32), &str); 7] = [
-        ("(define (problem x) (:domain tiny)\n (:objects o)\n (:init (q o o))\n (:goal (p)))", (3, 9), "'q' takes 1 argument(s), found 2"),
-        ("(define (problem x) (:domain tiny)\n (:objects o)\n (:init (zz o))\n (:goal (p)))", (3, 9), "unknown predicate 'zz' in :init"),
-        ("(define (problem x) (:domain tiny)\n (:objects o)\n (:init (p))\n (:goal (q nobody)))", (4, 9), "unknown object 'nobody' in the goal"),
-        ("(define (problem x) (:domain tiny)\n (:objects o)\n (:init (p))\n (:goal (q)))", (4, 9), "'q' takes 1 argument(s), found 0"),
-        ("(define (problem x) (:domain tiny)\n (:objects o)\n (:init (at 10 (p)))\n (:goal (p)))", (3, 9), "timed initial literals"),
-        ("(define (problem x) (:domain tiny)\n (:objects o)\n (:init (= (fuel) 3))\n (:goal (p)))", (3, 9), "numeric"),
-        ("(define (problem x) (:domain tiny)\n (:objects o)\n (:init (p))\n (:goal (p))\n (:extra))", (5, 2), "unknown problem section"),
+        (
+            "(define (problem x) (:domain tiny)\n (:objects o)\n (:init (q o o))\n (:goal (p)))",
+            (3, 9),
+            "'q' takes 1 argument(s), found 2",
+        ),
+        (
+            "(define (problem x) (:domain tiny)\n (:objects o)\n (:init (zz o))\n (:goal (p)))",
+            (3, 9),
+            "unknown predicate 'zz' in :init",
+        ),
+        (
+            "(define (problem x) (:domain tiny)\n (:objects o)\n (:init (p))\n (:goal (q nobody)))",
+            (4, 9),
+            "unknown object 'nobody' in the goal",
+        ),
+        (
+            "(define (problem x) (:domain tiny)\n (:objects o)\n (:init (p))\n (:goal (q)))",
+            (4, 9),
+            "'q' takes 1 argument(s), found 0",
+        ),
+        (
+            "(define (problem x) (:domain tiny)\n (:objects o)\n (:init (at 10 (p)))\n (:goal (p)))",
+            (3, 9),
+            "timed initial literals",
+        ),
+        (
+            "(define (problem x) (:domain tiny)\n (:objects o)\n (:init (= (fuel) 3))\n (:goal (p)))",
+            (3, 9),
+            "numeric",
+        ),
+        (
+            "(define (problem x) (:domain tiny)\n (:objects o)\n (:init (p))\n (:goal (p))\n (:extra))",
+            (5, 2),
+            "unknown problem section",
+        ),
     ];
     for (text, (l, c), msg) in cases {
         let e = inline_problem_err(text);
@@ -540,8 +703,16 @@ fn problem_level_refusals_name_the_place() {
 #[test]
 fn problem_goal_may_quantify_over_objects() {
     let d = parse_domain(TINY_DOMAIN).unwrap();
-    let p = parse_problem("(define (problem x) (:domain tiny) (:objects o1 o2) (:init (p)) (:goal (forall (?o) (q ?o))))", &d).unwrap();
+    let p = parse_problem(
+        "(define (problem x) (:domain tiny) (:objects o1 o2) (:init (p)) (:goal (forall (?o) (q ?o))))",
+        &d,
+    )
+    .unwrap();
     assert!(matches!(p.goal, Formula::Forall(ref v, _) if v.len() == 1));
-    let e = parse_problem("(define (problem x) (:domain tiny) (:objects o1 o2) (:init (p)) (:goal (q ?o)))", &d).unwrap_err();
+    let e = parse_problem(
+        "(define (problem x) (:domain tiny) (:objects o1 o2) (:init (p)) (:goal (q ?o)))",
+        &d,
+    )
+    .unwrap_err();
     assert!(e.message().contains("unbound variable '?o'"), "{}", e.message());
 }

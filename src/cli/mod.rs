@@ -4,15 +4,19 @@ mod bench;
 
 use crate::engine::pddl::{self, Domain, PddlError, Problem};
 use crate::engine::plan::PlanStatus;
-use crate::engine::validate::{self, StepRef};
 use crate::engine::search::Strategy;
-use crate::engine::{generate, plan_pddl, EngineError, Hooks, PlanOptions};
+use crate::engine::validate::{self, StepRef};
+use crate::engine::{EngineError, Hooks, PlanOptions, generate, plan_pddl};
 use clap::{Parser, Subcommand, ValueEnum};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 #[derive(Parser)]
-#[command(name = "hiermap", version, about = "HierMAP: hierarchical, case-based, multi-agent planning with a sign-based world model")]
+#[command(
+    name = "hiermap",
+    version,
+    about = "HierMAP: hierarchical, case-based, multi-agent planning with a sign-based world model"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
@@ -91,9 +95,21 @@ pub fn main() -> i32 {
             eprintln!("hiermap: no command given. Try `hiermap plan DOMAIN PROBLEM` or `hiermap --help`.");
             2
         }
-        Some(Command::Plan { domain, problem, format, time_limit_ms, node_limit, no_experience: _, db, no_improve, strategy }) => {
+        Some(Command::Plan {
+            domain,
+            problem,
+            format,
+            time_limit_ms,
+            node_limit,
+            no_experience: _,
+            db,
+            no_improve,
+            strategy,
+        }) => {
             if db.is_some() {
-                eprintln!("hiermap: --db: the experience base is not available in this version yet; use --no-experience");
+                eprintln!(
+                    "hiermap: --db: the experience base is not available in this version yet; use --no-experience"
+                );
                 return 2;
             }
             let strategy_text_empty = strategy.trim().is_empty();
@@ -105,12 +121,29 @@ pub fn main() -> i32 {
                 }
             };
             // An explicit strategy is run alone; the default has the fallback behind it.
-            let fallback = if strategy_text_empty { Some(Strategy::fallback()) } else { None };
-            let opts = PlanOptions { time_limit: Some(Duration::from_millis(time_limit_ms)), node_limit, improve: !no_improve, strategy, fallback };
+            let fallback = if strategy_text_empty {
+                Some(Strategy::fallback())
+            } else {
+                None
+            };
+            let opts = PlanOptions {
+                time_limit: Some(Duration::from_millis(time_limit_ms)),
+                node_limit,
+                improve: !no_improve,
+                strategy,
+                fallback,
+            };
             run_plan(&domain, &problem, format, &opts)
         }
-        Some(Command::Validate { domain, problem, plan, json }) => run_validate(&domain, &problem, &plan, json),
-        Some(Command::Generate { what: Generated::Blocks { blocks, seed, domain } }) => {
+        Some(Command::Validate {
+            domain,
+            problem,
+            plan,
+            json,
+        }) => run_validate(&domain, &problem, &plan, json),
+        Some(Command::Generate {
+            what: Generated::Blocks { blocks, seed, domain },
+        }) => {
             if domain {
                 print!("{}", generate::BLOCKS_DOMAIN);
             } else {
@@ -138,7 +171,10 @@ fn at(path: &Path, e: &PddlError) -> String {
 fn load(domain: &Path, problem: &Path) -> Result<(Domain, Problem), String> {
     for p in [domain, problem] {
         if p.extension().is_some_and(|e| e == "json") {
-            return Err(format!("{}: spatial (JSON) tasks are not supported by this version yet; give a PDDL domain and problem", p.display()));
+            return Err(format!(
+                "{}: spatial (JSON) tasks are not supported by this version yet; give a PDDL domain and problem",
+                p.display()
+            ));
         }
     }
     let d = pddl::parse_domain(&read(domain)?).map_err(|e| at(domain, &e))?;
@@ -149,7 +185,12 @@ fn load(domain: &Path, problem: &Path) -> Result<(Domain, Problem), String> {
 /// Peak resident memory of this process (Linux), in KiB.
 fn peak_rss_kb() -> Option<u64> {
     let s = std::fs::read_to_string("/proc/self/status").ok()?;
-    s.lines().find(|l| l.starts_with("VmHWM:"))?.split_whitespace().nth(1)?.parse().ok()
+    s.lines()
+        .find(|l| l.starts_with("VmHWM:"))?
+        .split_whitespace()
+        .nth(1)?
+        .parse()
+        .ok()
 }
 
 fn parse_strategy(text: &str) -> Result<Strategy, String> {
@@ -166,7 +207,11 @@ fn parse_strategy(text: &str) -> Result<Strategy, String> {
             "disturbance" => s.disturbance = on,
             "climb" => s.climb_first = on,
             "agenda" => s.agenda = on,
-            other => return Err(format!("unknown switch '{other}' (lazy, explore, newest-first, disturbance, climb, agenda)")),
+            other => {
+                return Err(format!(
+                    "unknown switch '{other}' (lazy, explore, newest-first, disturbance, climb, agenda)"
+                ));
+            }
         }
     }
     Ok(s)
@@ -205,19 +250,28 @@ pub fn read_plan_steps(text: &str) -> Result<Vec<StepRef>, String> {
     let t = text.trim_start();
     if t.starts_with('{') {
         let v: serde_json::Value = serde_json::from_str(t).map_err(|e| format!("plan JSON: {e}"))?;
-        let steps = v.get("steps").and_then(|s| s.as_array()).ok_or("plan JSON: no \"steps\" array")?;
+        let steps = v
+            .get("steps")
+            .and_then(|s| s.as_array())
+            .ok_or("plan JSON: no \"steps\" array")?;
         let mut out = vec![];
         for (i, s) in steps.iter().enumerate() {
             if s.get("kind").and_then(|k| k.as_str()) == Some("communicate") {
                 continue;
             }
-            let action = s.get("action").and_then(|a| a.as_str()).ok_or(format!("plan JSON: $.steps[{i}].action is missing"))?;
+            let action = s
+                .get("action")
+                .and_then(|a| a.as_str())
+                .ok_or(format!("plan JSON: $.steps[{i}].action is missing"))?;
             let args = s
                 .get("args")
                 .and_then(|a| a.as_array())
                 .map(|a| a.iter().map(|x| x.as_str().unwrap_or_default().to_string()).collect())
                 .unwrap_or_default();
-            out.push(StepRef { action: action.to_string(), args });
+            out.push(StepRef {
+                action: action.to_string(),
+                args,
+            });
         }
         return Ok(out);
     }
@@ -233,7 +287,10 @@ pub fn read_plan_steps(text: &str) -> Result<Vec<StepRef>, String> {
             .ok_or(format!("plan line {}: expected (action arg …)", n + 1))?;
         let mut parts = inner.split_whitespace().map(str::to_string);
         let action = parts.next().ok_or(format!("plan line {}: empty step", n + 1))?;
-        out.push(StepRef { action, args: parts.collect() });
+        out.push(StepRef {
+            action,
+            args: parts.collect(),
+        });
     }
     Ok(out)
 }
@@ -258,7 +315,15 @@ fn run_validate(domain: &Path, problem: &Path, plan: &Path, json: bool) -> i32 {
         println!("{}", serde_json::to_string_pretty(&report).expect("report serialises"));
     } else if let Some(f) = &report.failure {
         match f.step {
-            Some(n) => println!("INVALID step {n}: {}{}", f.reason, if f.unsatisfied.is_empty() { String::new() } else { format!(": {}", f.unsatisfied.join(" ")) }),
+            Some(n) => println!(
+                "INVALID step {n}: {}{}",
+                f.reason,
+                if f.unsatisfied.is_empty() {
+                    String::new()
+                } else {
+                    format!(": {}", f.unsatisfied.join(" "))
+                }
+            ),
             None => println!("INVALID: {}: missing {}", f.reason, f.unsatisfied.join(" ")),
         }
     } else {

@@ -79,7 +79,11 @@ pub fn blocks_problem(n: usize, seed: u64) -> String {
     }
     s.push_str(" - block)\n  (:init (handempty)");
     for t in &init {
-        s.push_str(&format!("\n    (ontable {}) (clear {})", name(t[0]), name(*t.last().unwrap())));
+        s.push_str(&format!(
+            "\n    (ontable {}) (clear {})",
+            name(t[0]),
+            name(*t.last().unwrap())
+        ));
         for w in t.windows(2) {
             s.push_str(&format!(" (on {} {})", name(w[1]), name(w[0])));
         }

@@ -1,18 +1,18 @@
 //! The HierMAP planning engine: a pure library (no I/O, no global state).
 
-pub mod pddl;
-pub mod symbol;
-pub mod ground;
-pub mod sign;
-pub mod task;
-pub mod search;
-pub mod validate;
-pub mod explain;
 pub mod error;
+pub mod explain;
+pub mod ground;
+pub mod pddl;
 pub mod plan;
 pub mod planner;
+pub mod search;
+pub mod sign;
+pub mod symbol;
+pub mod task;
+pub mod validate;
 
 pub use error::EngineError;
 pub use plan::Plan;
-pub use planner::{plan_pddl, Hooks, PlanOptions};
+pub use planner::{Hooks, PlanOptions, plan_pddl};
 pub mod generate;

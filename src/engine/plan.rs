@@ -93,7 +93,13 @@ impl Plan {
         self.steps
             .iter()
             .filter(|s| s.kind == StepKind::Action)
-            .map(|s| if s.args.is_empty() { format!("({})\n", s.action) } else { format!("({} {})\n", s.action, s.args.join(" ")) })
+            .map(|s| {
+                if s.args.is_empty() {
+                    format!("({})\n", s.action)
+                } else {
+                    format!("({} {})\n", s.action, s.args.join(" "))
+                }
+            })
             .collect()
     }
 
@@ -110,7 +116,12 @@ impl Plan {
         for sp in &self.subplans {
             s.push_str(&format!("  [{}–{}] {}\n", sp.from, sp.to, sp.label));
             for st in self.steps.iter().filter(|st| st.index >= sp.from && st.index <= sp.to) {
-                s.push_str(&format!("    {:>3}. ({} {})\n         {}\n", st.index, st.action, st.args.join(" "), st.explanation));
+                let call = if st.args.is_empty() {
+                    st.action.clone()
+                } else {
+                    format!("{} {}", st.action, st.args.join(" "))
+                };
+                s.push_str(&format!("    {:>3}. ({call})\n         {}\n", st.index, st.explanation));
             }
         }
         s.push_str(&self.explanation);

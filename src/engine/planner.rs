@@ -5,7 +5,7 @@ use super::explain;
 use super::ground::ground;
 use super::pddl::{Domain, Problem};
 use super::plan::{Plan, PlanStats, PlanStatus, Step, StepKind, Subplan, TaskKind};
-use super::search::{self, improve, Limits, Progress, Status};
+use super::search::{self, Limits, Progress, Status, improve};
 use super::task::{ActionId, GroundTask};
 use super::validate::{self, StepRef};
 use std::sync::atomic::AtomicBool;
@@ -24,7 +24,13 @@ pub struct PlanOptions {
 
 impl Default for PlanOptions {
     fn default() -> Self {
-        PlanOptions { time_limit: Some(Duration::from_secs(60)), node_limit: None, improve: true, strategy: search::Strategy::default(), fallback: Some(search::Strategy::fallback()) }
+        PlanOptions {
+            time_limit: Some(Duration::from_secs(60)),
+            node_limit: None,
+            improve: true,
+            strategy: search::Strategy::default(),
+            fallback: Some(search::Strategy::fallback()),
+        }
     }
 }
 
@@ -43,7 +49,16 @@ pub fn plan_pddl(domain: &Domain, problem: &Problem, opts: &PlanOptions, hooks: 
     let remaining = opts.time_limit.map(|t| t.saturating_sub(t0.elapsed()));
     let outcome = search::synthesize(
         &task,
-        Limits { strategy: opts.strategy, fallback: opts.fallback, time: remaining, nodes: opts.node_limit, memory_bytes: Some(search::DEFAULT_MEMORY_BYTES), cancel: hooks.cancel, progress: hooks.progress, progress_every: 1000 },
+        Limits {
+            strategy: opts.strategy,
+            fallback: opts.fallback,
+            time: remaining,
+            nodes: opts.node_limit,
+            memory_bytes: Some(search::DEFAULT_MEMORY_BYTES),
+            cancel: hooks.cancel,
+            progress: hooks.progress,
+            progress_every: 1000,
+        },
     );
     let mut stats = PlanStats {
         grounding_ms,
@@ -77,10 +92,20 @@ pub fn plan_pddl(domain: &Domain, problem: &Problem, opts: &PlanOptions, hooks: 
         stats.improved_by = plan.len() - better.len();
         plan = better;
     }
-    let steps = if status == PlanStatus::Solved { render(&task, &plan) } else { vec![] };
+    let steps = if status == PlanStatus::Solved {
+        render(&task, &plan)
+    } else {
+        vec![]
+    };
     if status == PlanStatus::Solved {
         // Every plan is checked by the independent simulator before anyone sees it.
-        let refs: Vec<StepRef> = steps.iter().map(|s| StepRef { action: s.action.clone(), args: s.args.clone() }).collect();
+        let refs: Vec<StepRef> = steps
+            .iter()
+            .map(|s| StepRef {
+                action: s.action.clone(),
+                args: s.args.clone(),
+            })
+            .collect();
         let report = validate::validate(domain, problem, &refs);
         if let Some(f) = report.failure {
             return Err(EngineError::InvalidPlan(format!(
@@ -96,14 +121,22 @@ pub fn plan_pddl(domain: &Domain, problem: &Problem, opts: &PlanOptions, hooks: 
         let end = final_situation(&task, &plan);
         let m = task.situation_meaning(&format!("situation-final-{}", problem.name), end);
         if !task.model.includes(m, task.goal_situation) {
-            return Err(EngineError::InvalidPlan("the final situation does not include the goal situation".into()));
+            return Err(EngineError::InvalidPlan(
+                "the final situation does not include the goal situation".into(),
+            ));
         }
     }
-    let visible: Vec<ActionId> = plan.iter().copied().filter(|&a| !task.actions[a as usize].hidden).collect();
-    let subplans = if status == PlanStatus::Solved { segments(&task, &visible) } else { vec![] };
+    let subplans = if status == PlanStatus::Solved {
+        segments(&task, &plan)
+    } else {
+        vec![]
+    };
     let explanation = match status {
         PlanStatus::Solved => explain::explain(&task, &plan).1,
-        PlanStatus::Unsolvable => "The goal cannot be reached from the start situation: every way of spreading activity from it was tried.".into(),
+        PlanStatus::Unsolvable => {
+            "The goal cannot be reached from the start situation: every way of spreading activity from it was tried."
+                .into()
+        }
         PlanStatus::Timeout => format!(
             "No plan within the {} limit ({} situations expanded).",
             stats.stopped_by.as_deref().unwrap_or("time"),
@@ -138,10 +171,11 @@ fn final_situation(task: &GroundTask, plan: &[ActionId]) -> Vec<u32> {
 
 fn render(task: &GroundTask, plan: &[ActionId]) -> Vec<Step> {
     let (sentences, _) = explain::explain(task, plan);
+    let (visible, _, _) = explain::visible_plan(task, plan);
     let sy = &task.model.symbols;
-    plan.iter()
+    visible
+        .iter()
         .zip(sentences)
-        .filter(|(a, _)| !task.actions[**a as usize].hidden)
         .enumerate()
         .map(|(i, (&a, explanation))| {
             let act = &task.actions[a as usize];
@@ -162,25 +196,40 @@ fn render(task: &GroundTask, plan: &[ActionId]) -> Vec<Step> {
 /// Readable segments: each ends at a step that achieves goal facts.
 fn segments(task: &GroundTask, plan: &[ActionId]) -> Vec<Subplan> {
     let links = explain::causal_links(task, plan);
+    let n = links.achieves.len();
+    let phrase = |f: u32| {
+        let fa = &task.facts[f as usize];
+        let args: Vec<&str> = fa.args.iter().map(|&x| task.model.symbols.name(x)).collect();
+        explain::fact_phrase(task.model.symbols.name(fa.pred), &args)
+    };
     let mut out = vec![];
     let mut from = 1;
-    for (i, goals) in links.achieves.iter().enumerate() {
-        if goals.is_empty() {
+    for i in 0..n {
+        let names: Vec<String> = links.achieves[i]
+            .iter()
+            .map(|&f| phrase(f))
+            .chain(links.achieves_neg[i].iter().map(|&f| explain::negate(&phrase(f))))
+            .collect();
+        if names.is_empty() {
             continue;
         }
-        let names: Vec<String> = goals
-            .iter()
-            .map(|&f| {
-                let fa = &task.facts[f as usize];
-                let args: Vec<&str> = fa.args.iter().map(|&x| task.model.symbols.name(x)).collect();
-                explain::fact_phrase(task.model.symbols.name(fa.pred), &args)
-            })
-            .collect();
-        out.push(Subplan { from, to: i + 1, level: 0, label: format!("so that {}", names.join(" and ")), precedent: None });
+        out.push(Subplan {
+            from,
+            to: i + 1,
+            level: 0,
+            label: format!("so that {}", names.join(" and ")),
+            precedent: None,
+        });
         from = i + 2;
     }
-    if from <= plan.len() {
-        out.push(Subplan { from, to: plan.len(), level: 0, label: "finish: the remaining steps keep the goal true".into(), precedent: None });
+    if from <= n {
+        out.push(Subplan {
+            from,
+            to: n,
+            level: 0,
+            label: "finish: the remaining steps keep the goal true".into(),
+            precedent: None,
+        });
     }
     out
 }

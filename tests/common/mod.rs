@@ -2,17 +2,20 @@
 //! tasks, and conversions between engine plans and validator steps.
 #![allow(dead_code)]
 
+use hiermap::engine::Plan;
 use hiermap::engine::ground::ground;
-use hiermap::engine::pddl::{parse_domain, parse_problem, Domain, Problem};
+use hiermap::engine::pddl::{Domain, Problem, parse_domain, parse_problem};
 use hiermap::engine::search::situation::{applicable, apply, from_facts, has, words_for};
 use hiermap::engine::task::{ActionId, GroundTask};
 use hiermap::engine::validate::StepRef;
-use hiermap::engine::Plan;
 use std::path::PathBuf;
 
 /// Absolute path of a file under `tests/fixtures/`.
 pub fn fixture_path(rel: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests").join("fixtures").join(rel)
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests")
+        .join("fixtures")
+        .join(rel)
 }
 
 /// The text of a fixture file.
@@ -43,7 +46,12 @@ pub fn simulate(task: &GroundTask, plan: &[ActionId]) -> Vec<u64> {
     let mut next = vec![];
     for (i, &a) in plan.iter().enumerate() {
         let act = &task.actions[a as usize];
-        assert!(applicable(&s, act), "step {} {} is not applicable", i + 1, task.action_name(a));
+        assert!(
+            applicable(&s, act),
+            "step {} {} is not applicable",
+            i + 1,
+            task.action_name(a)
+        );
         apply(&s, act, &mut next);
         std::mem::swap(&mut s, &mut next);
     }
@@ -61,20 +69,32 @@ pub fn step_refs(task: &GroundTask, plan: &[ActionId]) -> Vec<StepRef> {
     plan.iter()
         .map(|&a| &task.actions[a as usize])
         .filter(|a| !a.hidden)
-        .map(|a| StepRef { action: sy.name(a.name).to_string(), args: a.args.iter().map(|&x| sy.name(x).to_string()).collect() })
+        .map(|a| StepRef {
+            action: sy.name(a.name).to_string(),
+            args: a.args.iter().map(|&x| sy.name(x).to_string()).collect(),
+        })
         .collect()
 }
 
 /// The steps of a [`Plan`] as validator steps.
 pub fn plan_refs(plan: &Plan) -> Vec<StepRef> {
-    plan.steps.iter().map(|s| StepRef { action: s.action.clone(), args: s.args.clone() }).collect()
+    plan.steps
+        .iter()
+        .map(|s| StepRef {
+            action: s.action.clone(),
+            args: s.args.clone(),
+        })
+        .collect()
 }
 
 /// A validator step from text like `"pick ball1 rooma left"`.
 pub fn step(text: &str) -> StepRef {
     let mut parts = text.split_whitespace().map(str::to_string);
     let action = parts.next().expect("an action name");
-    StepRef { action, args: parts.collect() }
+    StepRef {
+        action,
+        args: parts.collect(),
+    }
 }
 
 pub fn steps(texts: &[&str]) -> Vec<StepRef> {

@@ -18,17 +18,39 @@ pub struct CausalLinks {
     pub enables: Vec<Vec<(FactId, usize)>>,
     /// For each step: goal facts it achieves (it is their last producer).
     pub achieves: Vec<Vec<FactId>>,
+    /// For each step: facts the goal wants false that it makes false (their last remover).
+    pub achieves_neg: Vec<Vec<FactId>>,
     /// For each step: facts it deletes that a later step needs false, with that step.
     pub clears: Vec<Vec<(FactId, usize)>>,
 }
 
-/// Computes the causal links of `plan` by simulating it.
+/// The steps a person sees (compiled helper actions left out) and the goal facts they serve:
+/// the task's goal, or for a disjunctive goal the alternative the plan reached.
+pub fn visible_plan(task: &GroundTask, plan: &[ActionId]) -> (Vec<ActionId>, Vec<FactId>, Vec<FactId>) {
+    let visible: Vec<ActionId> = plan
+        .iter()
+        .copied()
+        .filter(|&a| !task.actions[a as usize].hidden)
+        .collect();
+    match plan.iter().rev().find(|&&a| task.actions[a as usize].hidden) {
+        Some(&h) => {
+            let act = &task.actions[h as usize];
+            (visible, act.pre.clone(), act.pre_neg.clone())
+        }
+        None => (visible, task.goal.clone(), task.goal_neg.clone()),
+    }
+}
+
+/// Computes the causal links of the visible steps of `plan` by simulating them.
 pub fn causal_links(task: &GroundTask, plan: &[ActionId]) -> CausalLinks {
+    let (plan, goal, goal_neg) = visible_plan(task, plan);
+    let plan = &plan[..];
     let n = plan.len();
     let mut l = CausalLinks {
         supports: vec![vec![]; n],
         enables: vec![vec![]; n],
         achieves: vec![vec![]; n],
+        achieves_neg: vec![vec![]; n],
         clears: vec![vec![]; n],
     };
     let words = words_for(task.facts.len());
@@ -61,9 +83,14 @@ pub fn causal_links(task: &GroundTask, plan: &[ActionId]) -> CausalLinks {
         }
         std::mem::swap(&mut s, &mut next);
     }
-    for &g in &task.goal {
+    for &g in &goal {
         if let Some(j) = producer[g as usize] {
             l.achieves[j].push(g);
+        }
+    }
+    for &g in &goal_neg {
+        if let Some(j) = remover[g as usize] {
+            l.achieves_neg[j].push(g);
         }
     }
     l
@@ -105,9 +132,11 @@ fn fact(task: &GroundTask, f: FactId) -> String {
     fact_phrase(sy.name(fa.pred), &args)
 }
 
-/// One sentence per step, and a summary of the plan.
+/// One sentence per visible step, and a summary of the plan.
 pub fn explain(task: &GroundTask, plan: &[ActionId]) -> (Vec<String>, String) {
     let links = causal_links(task, plan);
+    let (plan, goal, goal_neg) = visible_plan(task, plan);
+    let plan = &plan[..];
     let mut out = vec![];
     for (i, &a) in plan.iter().enumerate() {
         let act = &task.actions[a as usize];
@@ -136,17 +165,37 @@ pub fn explain(task: &GroundTask, plan: &[ActionId]) -> (Vec<String>, String) {
             s.push_str(&list(&changes));
         }
         let mut why: Vec<String> = vec![];
-        let mut next_steps: Vec<usize> = links.enables[i].iter().map(|&(_, k)| k).chain(links.clears[i].iter().map(|&(_, k)| k)).collect();
+        let mut next_steps: Vec<usize> = links.enables[i]
+            .iter()
+            .map(|&(_, k)| k)
+            .chain(links.clears[i].iter().map(|&(_, k)| k))
+            .collect();
         next_steps.sort_unstable();
         next_steps.dedup();
         if let Some(&k) = next_steps.first() {
             let whok = actor(task, plan[k]);
-            let can = if whok == "I" { "I can".to_string() } else { format!("{whok} can") };
-            why.push(format!("so that in step {} {can} {}", k + 1, action_phrase(task, plan[k])));
+            let can = if whok == "I" {
+                "I can".to_string()
+            } else {
+                format!("{whok} can")
+            };
+            why.push(format!(
+                "so that in step {} {can} {}",
+                k + 1,
+                action_phrase(task, plan[k])
+            ));
         }
-        if !links.achieves[i].is_empty() {
-            let goals: Vec<String> = links.achieves[i].iter().map(|&f| fact(task, f)).collect();
-            let prefix = if why.is_empty() { "which achieves the goal that " } else { "and it achieves the goal that " };
+        if !links.achieves[i].is_empty() || !links.achieves_neg[i].is_empty() {
+            let goals: Vec<String> = links.achieves[i]
+                .iter()
+                .map(|&f| fact(task, f))
+                .chain(links.achieves_neg[i].iter().map(|&f| negate(&fact(task, f))))
+                .collect();
+            let prefix = if why.is_empty() {
+                "which achieves the goal that "
+            } else {
+                "and it achieves the goal that "
+            };
             why.push(format!("{prefix}{}", list(&goals)));
         }
         if !why.is_empty() {
@@ -156,14 +205,28 @@ pub fn explain(task: &GroundTask, plan: &[ActionId]) -> (Vec<String>, String) {
         s.push('.');
         out.push(s);
     }
-    let goals: Vec<String> = task.goal.iter().map(|&f| fact(task, f)).collect();
-    let used_start = links.supports.iter().flatten().filter(|(_, p)| p.is_none()).map(|(f, _)| *f).collect::<std::collections::BTreeSet<_>>();
+    let goals: Vec<String> = goal
+        .iter()
+        .map(|&f| fact(task, f))
+        .chain(goal_neg.iter().map(|&f| negate(&fact(task, f))))
+        .collect();
+    let used_start = links
+        .supports
+        .iter()
+        .flatten()
+        .filter(|(_, p)| p.is_none())
+        .map(|(f, _)| *f)
+        .collect::<std::collections::BTreeSet<_>>();
     let agents: std::collections::BTreeSet<String> = plan.iter().map(|&a| actor(task, a)).collect();
     let summary = if plan.is_empty() {
         "The goal already holds in the start situation: nothing to do.".to_string()
     } else {
         let who = list(&agents.into_iter().collect::<Vec<_>>());
-        let verb = if who == "I" || who.contains(" and ") { "reach" } else { "reaches" };
+        let verb = if who == "I" || who.contains(" and ") {
+            "reach"
+        } else {
+            "reaches"
+        };
         format!(
             "In {} step{} {who} {verb} the goal ({}), relying on {} fact{} of the start situation; the steps that achieve goal facts are {}.",
             plan.len(),
@@ -171,7 +234,12 @@ pub fn explain(task: &GroundTask, plan: &[ActionId]) -> (Vec<String>, String) {
             list(&goals),
             used_start.len(),
             if used_start.len() == 1 { "" } else { "s" },
-            list(&links.achieves.iter().enumerate().filter(|(_, g)| !g.is_empty()).map(|(i, _)| (i + 1).to_string()).collect::<Vec<_>>())
+            list(
+                &(0..plan.len())
+                    .filter(|&i| !links.achieves[i].is_empty() || !links.achieves_neg[i].is_empty())
+                    .map(|i| (i + 1).to_string())
+                    .collect::<Vec<_>>()
+            )
         )
     };
     (out, summary)

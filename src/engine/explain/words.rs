@@ -1,7 +1,9 @@
 //! Turning facts into words without a domain-specific template: the predicate's name and
 //! arity decide the phrase ("b is on a", "the lift is at f2", "I am holding b").
 
-const PREPOSITIONS: &[&str] = &["at", "in", "on", "to", "from", "above", "below", "near", "under", "inside", "with", "of"];
+const PREPOSITIONS: &[&str] = &[
+    "at", "in", "on", "to", "from", "above", "below", "near", "under", "inside", "with", "of",
+];
 
 fn words(pred: &str) -> Vec<&str> {
     pred.split(['-', '_']).filter(|w| !w.is_empty()).collect()

@@ -2,10 +2,10 @@
 //! an atom of PRED holds and COND holds for it, the agent at PRED's agent place must be one
 //! the constraints name. Grounding drops the actions that would break one.
 
-use super::normal::{dnf, Env, Lit, Names, T};
+use super::normal::{Env, Lit, Names, T, dnf};
 use super::{Atoms, Ctx};
-use crate::engine::pddl::ast::{Problem, Term};
 use crate::engine::pddl::PddlError;
+use crate::engine::pddl::ast::{Problem, Term};
 use rustc_hash::FxHashSet;
 
 pub(crate) struct Caps {
@@ -34,7 +34,11 @@ impl Caps {
                 arity: c.args.len(),
                 agent_pos: c.agent_pos,
                 agent,
-                places: c.args.iter().map(|t| if let Term::Var(v) = t { Some(v.clone()) } else { None }).collect(),
+                places: c
+                    .args
+                    .iter()
+                    .map(|t| if let Term::Var(v) = t { Some(v.clone()) } else { None })
+                    .collect(),
                 index,
             });
         }
@@ -47,7 +51,15 @@ impl Caps {
 
     /// Would an atom `pred(args)` break a capability constraint (its condition evaluated on
     /// the start situation's facts, which is exact for the static conditions these tasks use)?
-    pub fn forbids(&self, problem: &Problem, ctx: &Ctx, atoms: &Atoms, init: &FxHashSet<u32>, pred: u32, args: &[u32]) -> Result<bool, PddlError> {
+    pub fn forbids(
+        &self,
+        problem: &Problem,
+        ctx: &Ctx,
+        atoms: &Atoms,
+        init: &FxHashSet<u32>,
+        pred: u32,
+        args: &[u32],
+    ) -> Result<bool, PddlError> {
         let mut allowed: Vec<(usize, u32)> = vec![];
         for r in self.rules.iter().filter(|r| r.pred == pred && r.arity == args.len()) {
             // A constraint restricts only objects of the named agent's own type.
@@ -68,18 +80,31 @@ impl Caps {
             if !typed_ok {
                 continue;
             }
-            let free: Vec<_> = c.vars.iter().filter(|d| !scope.iter().any(|(n, _)| n == &d.name)).cloned().collect();
+            let free: Vec<_> = c
+                .vars
+                .iter()
+                .filter(|d| !scope.iter().any(|(n, _)| n == &d.name))
+                .cloned()
+                .collect();
             let cond = if free.is_empty() {
                 c.cond.clone()
             } else {
                 crate::engine::pddl::ast::Formula::Exists(free, Box::new(c.cond.clone()))
             };
             let mut scratch = vec![];
-            let mut env = Env { scope, vars: &mut scratch, lift: false };
+            let mut env = Env {
+                scope,
+                vars: &mut scratch,
+                lift: false,
+            };
             let holds = dnf(&cond, false, &mut env, ctx, c.pos)?.iter().any(|d| {
                 d.iter().all(|l| match l {
                     Lit::Pos(a) | Lit::Neg(a) => {
-                        let ga: Vec<u32> = a.args.iter().map(|t| if let T::Obj(o) = t { *o } else { u32::MAX }).collect();
+                        let ga: Vec<u32> = a
+                            .args
+                            .iter()
+                            .map(|t| if let T::Obj(o) = t { *o } else { u32::MAX })
+                            .collect();
                         let inn = atoms.get(a.pred, &ga).is_some_and(|i| init.contains(&i));
                         inn == matches!(l, Lit::Pos(_))
                     }
@@ -94,4 +119,3 @@ impl Caps {
         Ok(!allowed.is_empty() && allowed.iter().all(|&(pos, ag)| args[pos] != ag))
     }
 }
-

@@ -12,7 +12,7 @@ use super::pddl::ast::{ActionSchema, Domain, Effect, Formula, Problem, Term, Typ
 use super::pddl::{PddlError, Pos};
 use super::sign::MatrixId;
 use super::task::{CondEffect, GroundTask};
-use normal::{dnf, Env, LAtom, Lit, Names, T};
+use normal::{Env, LAtom, Lit, Names, T, dnf};
 use rustc_hash::{FxHashMap, FxHashSet};
 
 /// Upper bound on ground actions; beyond it grounding stops with a clear error.
@@ -33,10 +33,17 @@ struct Ctx<'a> {
 
 impl Names for Ctx<'_> {
     fn pred(&self, name: &str, pos: Pos) -> Result<u32, PddlError> {
-        self.preds.get(name).copied().ok_or_else(|| PddlError::invalid(pos, format!("unknown predicate '{name}'")))
+        self.preds
+            .get(name)
+            .copied()
+            .ok_or_else(|| PddlError::invalid(pos, format!("unknown predicate '{name}'")))
     }
     fn object(&self, name: &str, pos: Pos) -> Result<u32, PddlError> {
-        self.objects.index.get(name).copied().ok_or_else(|| PddlError::invalid(pos, format!("unknown object '{name}'")))
+        self.objects
+            .index
+            .get(name)
+            .copied()
+            .ok_or_else(|| PddlError::invalid(pos, format!("unknown object '{name}'")))
     }
     fn objects_of(&self, ty: &[String]) -> Vec<u32> {
         if let Some(v) = self.type_cache.borrow().get(ty) {
@@ -147,7 +154,11 @@ type PendingCond = (Vec<u32>, Vec<u32>, Vec<u32>, Vec<u32>);
 
 /// Grounds a parsed task.
 pub fn ground(domain: &Domain, problem: &Problem) -> Result<GroundTask, PddlError> {
-    let mut objects = Objects { names: vec![], types: vec![], index: Default::default() };
+    let mut objects = Objects {
+        names: vec![],
+        types: vec![],
+        index: Default::default(),
+    };
     for o in domain.constants.iter().chain(&problem.objects) {
         if let Some(&i) = objects.index.get(&o.name) {
             // Declared twice (MA-PDDL repeats objects in private blocks): keep the first type
@@ -161,9 +172,18 @@ pub fn ground(domain: &Domain, problem: &Problem) -> Result<GroundTask, PddlErro
         objects.names.push(o.name.clone());
         objects.types.push(o.ty.clone());
     }
-    let preds: FxHashMap<String, u32> =
-        domain.predicates.iter().enumerate().map(|(i, p)| (p.name.clone(), i as u32)).collect();
-    let ctx = Ctx { domain, objects, preds, type_cache: Default::default() };
+    let preds: FxHashMap<String, u32> = domain
+        .predicates
+        .iter()
+        .enumerate()
+        .map(|(i, p)| (p.name.clone(), i as u32))
+        .collect();
+    let ctx = Ctx {
+        domain,
+        objects,
+        preds,
+        type_cache: Default::default(),
+    };
     let npred = domain.predicates.len();
 
     // Fluent predicates are those some action changes; the rest are static.
@@ -186,26 +206,46 @@ pub fn ground(domain: &Domain, problem: &Problem) -> Result<GroundTask, PddlErro
     let mut variants: Vec<Variant> = vec![];
     for (si, a) in domain.actions.iter().enumerate() {
         let mut vars: Vec<Vec<String>> = a.params.iter().map(|p| p.ty.clone()).collect();
-        let scope: Vec<(String, T)> =
-            a.params.iter().enumerate().map(|(i, p)| (p.name.clone(), T::Var(i as u32))).collect();
+        let scope: Vec<(String, T)> = a
+            .params
+            .iter()
+            .enumerate()
+            .map(|(i, p)| (p.name.clone(), T::Var(i as u32)))
+            .collect();
         let disjuncts = {
-            let mut env = Env { scope, vars: &mut vars, lift: true };
+            let mut env = Env {
+                scope,
+                vars: &mut vars,
+                lift: true,
+            };
             dnf(&a.precondition, false, &mut env, &ctx, a.pos)?
         };
         for lits in disjuncts {
             let matrix = wm.action_significance(a, si, &lits, &vars, &ctx);
-            variants.push(Variant { schema: si as u32, vars: vars.clone(), lits, matrix });
+            variants.push(Variant {
+                schema: si as u32,
+                vars: vars.clone(),
+                lits,
+                matrix,
+            });
         }
     }
     let variant_of_matrix: FxHashMap<MatrixId, u32> =
         variants.iter().enumerate().map(|(i, v)| (v.matrix, i as u32)).collect();
 
     // Relaxed reachability from the start situation.
-    let mut atoms = Atoms { by_pred: vec![vec![]; npred], ..Default::default() };
+    let mut atoms = Atoms {
+        by_pred: vec![vec![]; npred],
+        ..Default::default()
+    };
     let mut init_atoms = vec![];
     for g in &problem.init {
         let p = ctx.pred(&g.pred, g.pos)?;
-        let args = g.args.iter().map(|x| ctx.object(x, g.pos)).collect::<Result<Vec<_>, _>>()?;
+        let args = g
+            .args
+            .iter()
+            .map(|x| ctx.object(x, g.pos))
+            .collect::<Result<Vec<_>, _>>()?;
         atoms.reach(p, &args);
         init_atoms.push(atoms.id(p, &args));
     }
@@ -231,16 +271,31 @@ pub fn ground(domain: &Domain, problem: &Problem) -> Result<GroundTask, PddlErro
                 if !seen.insert((vi as u32, binding.clone().into())) {
                     continue;
                 }
-                let p = instantiate(&ctx, &mut atoms, &init_set, &fluent, v, &binding, &flat_effects[v.schema as usize], &domain.actions[v.schema as usize])?;
+                let p = instantiate(
+                    &ctx,
+                    &mut atoms,
+                    &init_set,
+                    &fluent,
+                    v,
+                    &binding,
+                    &flat_effects[v.schema as usize],
+                    &domain.actions[v.schema as usize],
+                )?;
                 if let Some(p) = p {
                     for &a in p.add.iter().chain(p.cond.iter().flat_map(|c| c.2.iter())) {
                         let (pr, args) = atoms.list[a as usize].clone();
                         atoms.reach(pr, &args);
                     }
-                    pending.push(Pending { variant: vi as u32, ..p });
+                    pending.push(Pending {
+                        variant: vi as u32,
+                        ..p
+                    });
                 }
                 if pending.len() > MAX_GROUND_ACTIONS {
-                    return Err(PddlError::unsupported(problem.pos, format!("the task grounds to more than {MAX_GROUND_ACTIONS} actions")));
+                    return Err(PddlError::unsupported(
+                        problem.pos,
+                        format!("the task grounds to more than {MAX_GROUND_ACTIONS} actions"),
+                    ));
                 }
             }
         }
@@ -264,7 +319,19 @@ pub fn ground(domain: &Domain, problem: &Problem) -> Result<GroundTask, PddlErro
     }
 
     let caps = capabilities::Caps::new(problem, &ctx)?;
-    model::assemble(wm, domain, problem, &ctx, &atoms, &init_atoms, &fluent, &variants, pending, agents, &caps)
+    model::assemble(
+        wm,
+        domain,
+        problem,
+        &ctx,
+        &atoms,
+        &init_atoms,
+        &fluent,
+        &variants,
+        pending,
+        agents,
+        &caps,
+    )
 }
 
 mod capabilities;
@@ -292,7 +359,11 @@ fn agents_of(domain: &Domain, ctx: &Ctx) -> Vec<u32> {
 
 /// All bindings of a variant's variables under which its positive conditions are reachable.
 fn enumerate(ctx: &Ctx, atoms: &Atoms, init: &FxHashSet<u32>, fluent: &[bool], v: &Variant, out: &mut Vec<Vec<u32>>) {
-    let pos: Vec<&LAtom> = v.lits.iter().filter_map(|l| if let Lit::Pos(a) = l { Some(a) } else { None }).collect();
+    let pos: Vec<&LAtom> = v
+        .lits
+        .iter()
+        .filter_map(|l| if let Lit::Pos(a) = l { Some(a) } else { None })
+        .collect();
     let nobj = ctx.objects.names.len();
     // Which objects fit each variable's type.
     let fits: Vec<Vec<bool>> = v
@@ -314,7 +385,19 @@ fn enumerate(ctx: &Ctx, atoms: &Atoms, init: &FxHashSet<u32>, fluent: &[bool], v
         .collect();
     let mut binding: Vec<Option<u32>> = vec![None; v.vars.len()];
     let mut done = vec![false; pos.len()];
-    join(ctx, atoms, init, fluent, v, &pos, &fits, &used, &mut done, &mut binding, out);
+    join(
+        ctx,
+        atoms,
+        init,
+        fluent,
+        v,
+        &pos,
+        &fits,
+        &used,
+        &mut done,
+        &mut binding,
+        out,
+    );
 }
 
 fn lit_vars(l: &Lit) -> Vec<u32> {
@@ -322,7 +405,9 @@ fn lit_vars(l: &Lit) -> Vec<u32> {
         Lit::Pos(a) | Lit::Neg(a) => a.args.clone(),
         Lit::Eq(x, y) | Lit::Neq(x, y) => vec![*x, *y],
     };
-    ts.into_iter().filter_map(|t| if let T::Var(v) = t { Some(v) } else { None }).collect()
+    ts.into_iter()
+        .filter_map(|t| if let T::Var(v) = t { Some(v) } else { None })
+        .collect()
 }
 
 fn resolve(t: T, b: &[Option<u32>]) -> Option<u32> {
@@ -349,7 +434,11 @@ fn join(
     // Pick the pending atom with the most bound arguments (then the fewest reachable facts).
     let next = (0..pos.len()).filter(|&i| !done[i]).max_by_key(|&i| {
         let bound = pos[i].args.iter().filter(|&&t| resolve(t, b).is_some()).count();
-        (bound, usize::MAX - atoms.by_pred[pos[i].pred as usize].len(), usize::MAX - i)
+        (
+            bound,
+            usize::MAX - atoms.by_pred[pos[i].pred as usize].len(),
+            usize::MAX - i,
+        )
     });
     if let Some(i) = next {
         let a = pos[i];
@@ -473,7 +562,11 @@ fn instantiate(
                 scope.push((var.name.clone(), T::Obj(*o)));
             }
             let mut scratch = vec![];
-            let mut env = Env { scope, vars: &mut scratch, lift: false };
+            let mut env = Env {
+                scope,
+                vars: &mut scratch,
+                lift: false,
+            };
             let args = e
                 .atom
                 .args
@@ -491,7 +584,11 @@ fn instantiate(
                 .collect::<Result<Vec<u32>, _>>()?;
             let id = atoms.id(pred, &args);
             if e.cond.is_empty() {
-                if e.add { p.add.push(id) } else { p.del.push(id) }
+                if e.add {
+                    p.add.push(id)
+                } else {
+                    p.del.push(id)
+                }
                 continue;
             }
             let cond = Formula::And(e.cond.clone());
@@ -534,4 +631,3 @@ pub(crate) fn to_cond(c: &PendingCond, map: &dyn Fn(u32) -> Option<u32>) -> Opti
         del: c.3.iter().filter_map(|&a| map(a)).collect(),
     })
 }
-

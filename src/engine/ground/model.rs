@@ -2,10 +2,10 @@
 //! signs with their significances, then fact, action and situation meanings.
 
 use super::capabilities::Caps;
-use super::normal::{dnf, Env, LAtom, Lit, T};
-use super::{to_cond, Atoms, Ctx, Objects, Pending, Variant};
-use crate::engine::pddl::ast::{ActionSchema, Domain, Effect, Problem, Term};
+use super::normal::{Env, LAtom, Lit, T, dnf};
+use super::{Atoms, Ctx, Objects, Pending, Variant, to_cond};
 use crate::engine::pddl::PddlError;
+use crate::engine::pddl::ast::{ActionSchema, Domain, Effect, Problem, Term};
 use crate::engine::sign::{EventSpec, Link, MatrixId, Network, SignId, SignKind, WorldModel};
 use crate::engine::task::{Fact, GroundAction, GroundTask};
 use rustc_hash::{FxHashMap, FxHashSet};
@@ -22,7 +22,11 @@ pub(crate) struct Builder {
 }
 
 fn type_name(t: &[String]) -> String {
-    if t.len() == 1 { t[0].clone() } else { format!("either-{}", t.join("-")) }
+    if t.len() == 1 {
+        t[0].clone()
+    } else {
+        format!("either-{}", t.join("-"))
+    }
 }
 
 impl Builder {
@@ -33,7 +37,11 @@ impl Builder {
         wm.add_matrix(object_t, Network::Significance, &[], &[]);
         for t in &domain.types {
             let s = wm.add_sign(&t.name, SignKind::Type);
-            let parents: Vec<Link> = t.parents.iter().map(|p| Link::any(wm.add_sign(p, SignKind::Type))).collect();
+            let parents: Vec<Link> = t
+                .parents
+                .iter()
+                .map(|p| Link::any(wm.add_sign(p, SignKind::Type)))
+                .collect();
             wm.add_matrix(s, Network::Significance, &[EventSpec::of(parents)], &[]);
         }
         let mut obj_signs = vec![];
@@ -72,11 +80,18 @@ impl Builder {
         let (i, they) = (self.wm.i, self.wm.they);
         for (k, &a) in agents.iter().enumerate() {
             let who = if k == 0 { i } else { they };
-            self.wm.add_matrix(self.obj_signs[a as usize], Network::Meaning, &[EventSpec::of(vec![Link::any(who)])], &[]);
+            self.wm.add_matrix(
+                self.obj_signs[a as usize],
+                Network::Meaning,
+                &[EventSpec::of(vec![Link::any(who)])],
+                &[],
+            );
         }
         if agents.len() > 1 {
-            let others: Vec<EventSpec> =
-                agents[1..].iter().map(|&a| EventSpec::of(vec![Link::any(self.obj_signs[a as usize])])).collect();
+            let others: Vec<EventSpec> = agents[1..]
+                .iter()
+                .map(|&a| EventSpec::of(vec![Link::any(self.obj_signs[a as usize])]))
+                .collect();
             self.wm.add_matrix(they, Network::Meaning, &others, &[]);
         }
     }
@@ -98,19 +113,32 @@ impl Builder {
 
     /// The significance of an action sign for one disjunct of its precondition: a scenario
     /// whose roles are the parameters, cause = the conditions, effect = the plain effects.
-    pub fn action_significance(&mut self, a: &ActionSchema, si: usize, lits: &[Lit], vars: &[Vec<String>], ctx: &Ctx) -> MatrixId {
+    pub fn action_significance(
+        &mut self,
+        a: &ActionSchema,
+        si: usize,
+        lits: &[Lit],
+        vars: &[Vec<String>],
+        ctx: &Ctx,
+    ) -> MatrixId {
         let sign = self.wm.add_sign(&a.name, SignKind::Action);
         self.action_signs[si] = sign;
         let mut roles = vec![];
         for (i, ty) in vars.iter().enumerate() {
-            let vname = a.params.get(i).map(|p| p.name.clone()).unwrap_or_else(|| format!("?e{i}"));
+            let vname = a
+                .params
+                .get(i)
+                .map(|p| p.name.clone())
+                .unwrap_or_else(|| format!("?e{i}"));
             let r = self.wm.add_sign(&format!("{}{}", type_name(ty), vname), SignKind::Role);
             if i < a.params.len() {
                 self.role_var[si].insert(r, i as u32);
             }
             roles.push(r);
         }
-        let mut cause = vec![EventSpec::of(roles[..a.params.len()].iter().map(|&r| Link::any(r)).collect())];
+        let mut cause = vec![EventSpec::of(
+            roles[..a.params.len()].iter().map(|&r| Link::any(r)).collect(),
+        )];
         for l in lits {
             match l {
                 Lit::Pos(at) => cause.push(EventSpec::of(vec![self.lifted_atom(at, &roles)])),
@@ -123,10 +151,17 @@ impl Builder {
             Effect::And(es) => es.iter().collect(),
             e => vec![e],
         };
-        let scope: Vec<(String, u32)> = a.params.iter().enumerate().map(|(i, p)| (p.name.clone(), i as u32)).collect();
+        let scope: Vec<(String, u32)> = a
+            .params
+            .iter()
+            .enumerate()
+            .map(|(i, p)| (p.name.clone(), i as u32))
+            .collect();
         for e in plain {
             if let Effect::Add(at) | Effect::Del(at) = e {
-                let Some(pred) = ctx.preds.get(&at.pred).copied() else { continue };
+                let Some(pred) = ctx.preds.get(&at.pred).copied() else {
+                    continue;
+                };
                 let args: Option<Vec<T>> = at
                     .args
                     .iter()
@@ -137,7 +172,10 @@ impl Builder {
                     .collect();
                 let Some(args) = args else { continue };
                 let link = self.lifted_atom(&LAtom { pred, args }, &roles);
-                effect.push(EventSpec { links: vec![link], negated: matches!(e, Effect::Del(_)) });
+                effect.push(EventSpec {
+                    links: vec![link],
+                    negated: matches!(e, Effect::Del(_)),
+                });
             }
         }
         self.wm.add_matrix(sign, Network::Significance, &cause, &effect)
@@ -154,9 +192,12 @@ impl Builder {
     }
 
     fn fact_meaning(&mut self, pred: u32, args: &[u32]) -> MatrixId {
-        let events: Vec<EventSpec> =
-            args.iter().map(|&o| EventSpec::of(vec![Link::any(self.obj_signs[o as usize])])).collect();
-        self.wm.add_matrix(self.pred_signs[pred as usize], Network::Meaning, &events, &[])
+        let events: Vec<EventSpec> = args
+            .iter()
+            .map(|&o| EventSpec::of(vec![Link::any(self.obj_signs[o as usize])]))
+            .collect();
+        self.wm
+            .add_matrix(self.pred_signs[pred as usize], Network::Meaning, &events, &[])
     }
 }
 
@@ -191,7 +232,10 @@ pub(crate) fn assemble(
             fact_of_atom[i] = Some(facts.len() as u32);
             facts.push(Fact {
                 pred: b.wm.symbols.intern(&domain.predicates[*pred as usize].name),
-                args: args.iter().map(|&o| b.wm.symbols.intern(&ctx.objects.names[o as usize])).collect(),
+                args: args
+                    .iter()
+                    .map(|&o| b.wm.symbols.intern(&ctx.objects.names[o as usize]))
+                    .collect(),
                 matrix: m,
             });
         } else if init_set.contains(&(i as u32)) {
@@ -204,7 +248,11 @@ pub(crate) fn assemble(
 
     // Goal: a conjunction, or (for disjunctive goals) hidden goal actions.
     let mut scratch = vec![];
-    let mut env = Env { scope: vec![], vars: &mut scratch, lift: false };
+    let mut env = Env {
+        scope: vec![],
+        vars: &mut scratch,
+        lift: false,
+    };
     let mut disjuncts: Vec<(Vec<u32>, Vec<u32>)> = vec![];
     for d in dnf(&problem.goal, false, &mut env, ctx, problem.pos)? {
         let (mut pos, mut neg) = (vec![], vec![]);
@@ -240,6 +288,8 @@ pub(crate) fn assemble(
     let trivially_unsolvable = disjuncts.is_empty();
 
     let mut actions: Vec<GroundAction> = vec![];
+    type Key = (u32, Vec<u32>, Vec<u32>, Vec<u32>, Vec<u32>, Vec<u32>);
+    let mut seen_actions: FxHashSet<Key> = FxHashSet::default();
     for p in pending {
         let v = &variants[p.variant as usize];
         let schema = &domain.actions[v.schema as usize];
@@ -261,11 +311,24 @@ pub(crate) fn assemble(
         del.dedup();
         // Deletes come before adds, so an atom both deleted and added stays true.
         del.retain(|f| add.binary_search(f).is_err());
-        // Adding what the condition already requires (and nobody deletes) changes nothing.
-        add.retain(|f| pre.binary_search(f).is_err());
         let cond: Vec<_> = p.cond.iter().filter_map(|c| to_cond(c, &fid)).collect();
+        // Adding what the condition already requires changes nothing — unless a conditional
+        // effect deletes it, which the add (applied after deletes) must override.
+        add.retain(|f| pre.binary_search(f).is_err() || cond.iter().any(|c| c.del.contains(f)));
         if add.is_empty() && del.is_empty() && cond.iter().all(|c| c.add.is_empty() && c.del.is_empty()) {
             continue;
+        }
+        if cond.is_empty()
+            && !seen_actions.insert((
+                v.schema,
+                p.args.clone(),
+                pre.clone(),
+                pre_neg.clone(),
+                add.clone(),
+                del.clone(),
+            ))
+        {
+            continue; // the same ground action from another disjunct of the precondition
         }
         if !caps.is_empty() {
             let mut broken = false;
@@ -291,7 +354,11 @@ pub(crate) fn assemble(
             let obj_signs = &b.obj_signs;
             let mut unresolved: Vec<(u32, Vec<u32>)> = vec![];
             let mut links: FxHashMap<Link, Link> = Default::default();
-            let sig_links: Vec<Link> = b.wm.cause(v.matrix).chain(b.wm.effect(v.matrix)).flat_map(|(ls, _)| ls.iter().copied()).collect();
+            let sig_links: Vec<Link> =
+                b.wm.cause(v.matrix)
+                    .chain(b.wm.effect(v.matrix))
+                    .flat_map(|(ls, _)| ls.iter().copied())
+                    .collect();
             for l in sig_links {
                 let to = if let Some(m) = l.matrix {
                     let (pred, terms) = &atom_terms[&m];
@@ -321,9 +388,25 @@ pub(crate) fn assemble(
             b.wm.instantiate(v.matrix, owner, |l| links.get(l).copied().unwrap_or(*l))
         };
         let name = b.wm.symbols.intern(&schema.name);
-        let args: Box<[_]> = p.args.iter().map(|&o| b.wm.symbols.intern(&ctx.objects.names[o as usize])).collect();
+        let args: Box<[_]> = p
+            .args
+            .iter()
+            .map(|&o| b.wm.symbols.intern(&ctx.objects.names[o as usize]))
+            .collect();
         let agent = agent.map(|o| b.wm.symbols.intern(&ctx.objects.names[o as usize]));
-        actions.push(GroundAction { schema: v.schema, name, args, agent, pre, pre_neg, add, del, cond, matrix, hidden: false });
+        actions.push(GroundAction {
+            schema: v.schema,
+            name,
+            args,
+            agent,
+            pre,
+            pre_neg,
+            add,
+            del,
+            cond,
+            matrix,
+            hidden: false,
+        });
     }
 
     let (goal, goal_neg) = if disjuncts.len() == 1 {
@@ -336,10 +419,15 @@ pub(crate) fn assemble(
         let gm = b.wm.add_matrix(gs, Network::Meaning, &[], &[]);
         let g = facts.len() as u32;
         let gsym = b.wm.symbols.intern("goal-reached");
-        facts.push(Fact { pred: gsym, args: Box::new([]), matrix: gm });
+        facts.push(Fact {
+            pred: gsym,
+            args: Box::new([]),
+            matrix: gm,
+        });
         let reach = b.wm.add_sign("reach-goal", SignKind::Action);
         for (pos, neg) in disjuncts {
-            let m = b.wm.add_matrix(reach, Network::Meaning, &[], &[EventSpec::of(vec![Link::to(gs, gm)])]);
+            let m =
+                b.wm.add_matrix(reach, Network::Meaning, &[], &[EventSpec::of(vec![Link::to(gs, gm)])]);
             actions.push(GroundAction {
                 schema: u32::MAX,
                 name: b.wm.symbols.intern("reach-goal"),
@@ -360,7 +448,8 @@ pub(crate) fn assemble(
     let mut init: Vec<u32> = init_atoms.iter().filter_map(|&a| fid(a)).collect();
     init.sort_unstable();
     init.dedup();
-    let start_sign = b.wm.add_sign(&format!("situation-start-{}", problem.name), SignKind::Situation);
+    let start_sign =
+        b.wm.add_sign(&format!("situation-start-{}", problem.name), SignKind::Situation);
     let mut start_events: Vec<EventSpec> = vec![];
     let mut seen_atoms = FxHashSet::default();
     for &a in init_atoms {
@@ -372,14 +461,28 @@ pub(crate) fn assemble(
         }
     }
     let start_situation = b.wm.add_matrix(start_sign, Network::Meaning, &start_events, &[]);
-    let goal_sign = b.wm.add_sign(&format!("situation-goal-{}", problem.name), SignKind::Situation);
+    let goal_sign =
+        b.wm.add_sign(&format!("situation-goal-{}", problem.name), SignKind::Situation);
     let goal_events: Vec<EventSpec> = goal
         .iter()
-        .map(|&f| EventSpec::of(vec![Link::to(b.wm.matrix(facts[f as usize].matrix).sign, facts[f as usize].matrix)]))
-        .chain(goal_neg.iter().map(|&f| EventSpec::not(vec![Link::to(b.wm.matrix(facts[f as usize].matrix).sign, facts[f as usize].matrix)])))
+        .map(|&f| {
+            EventSpec::of(vec![Link::to(
+                b.wm.matrix(facts[f as usize].matrix).sign,
+                facts[f as usize].matrix,
+            )])
+        })
+        .chain(goal_neg.iter().map(|&f| {
+            EventSpec::not(vec![Link::to(
+                b.wm.matrix(facts[f as usize].matrix).sign,
+                facts[f as usize].matrix,
+            )])
+        }))
         .collect();
     let goal_situation = b.wm.add_matrix(goal_sign, Network::Meaning, &goal_events, &[]);
-    let agent_syms = agents.iter().map(|&o| b.wm.symbols.intern(&ctx.objects.names[o as usize])).collect();
+    let agent_syms = agents
+        .iter()
+        .map(|&o| b.wm.symbols.intern(&ctx.objects.names[o as usize]))
+        .collect();
     Ok(GroundTask {
         domain: domain.name.clone(),
         problem: problem.name.clone(),

@@ -73,7 +73,10 @@ fn and(parts: Vec<Vec<Vec<Lit>>>, pos: Pos) -> Result<Vec<Vec<Lit>>, PddlError> 
             }
         }
         if next.len() > MAX_DISJUNCTS {
-            return Err(PddlError::unsupported(pos, format!("the condition expands to more than {MAX_DISJUNCTS} alternatives")));
+            return Err(PddlError::unsupported(
+                pos,
+                format!("the condition expands to more than {MAX_DISJUNCTS} alternatives"),
+            ));
         }
         acc = next;
     }
@@ -87,7 +90,11 @@ pub fn dnf(f: &Formula, neg: bool, env: &mut Env, names: &dyn Names, pos: Pos) -
         (Formula::True, true) => vec![],
         (Formula::Atom(a), _) => {
             let pred = names.pred(&a.pred, a.pos)?;
-            let args = a.args.iter().map(|t| env.lookup(t, names, a.pos)).collect::<Result<_, _>>()?;
+            let args = a
+                .args
+                .iter()
+                .map(|t| env.lookup(t, names, a.pos))
+                .collect::<Result<_, _>>()?;
             let at = LAtom { pred, args };
             vec![vec![if neg { Lit::Neg(at) } else { Lit::Pos(at) }]]
         }
@@ -106,7 +113,10 @@ pub fn dnf(f: &Formula, neg: bool, env: &mut Env, names: &dyn Names, pos: Pos) -
         }
         (Formula::Not(g), _) => dnf(g, !neg, env, names, pos)?,
         (Formula::And(gs), false) | (Formula::Or(gs), true) => {
-            let parts = gs.iter().map(|g| dnf(g, neg, env, names, pos)).collect::<Result<Vec<_>, _>>()?;
+            let parts = gs
+                .iter()
+                .map(|g| dnf(g, neg, env, names, pos))
+                .collect::<Result<Vec<_>, _>>()?;
             and(parts, pos)?
         }
         (Formula::Or(gs), false) | (Formula::And(gs), true) => {
@@ -114,7 +124,10 @@ pub fn dnf(f: &Formula, neg: bool, env: &mut Env, names: &dyn Names, pos: Pos) -
             for g in gs {
                 out.extend(dnf(g, neg, env, names, pos)?);
                 if out.len() > MAX_DISJUNCTS {
-                    return Err(PddlError::unsupported(pos, format!("the condition expands to more than {MAX_DISJUNCTS} alternatives")));
+                    return Err(PddlError::unsupported(
+                        pos,
+                        format!("the condition expands to more than {MAX_DISJUNCTS} alternatives"),
+                    ));
                 }
             }
             out
@@ -165,7 +178,10 @@ pub fn dnf(f: &Formula, neg: bool, env: &mut Env, names: &dyn Names, pos: Pos) -
                     env.scope.truncate(n);
                     out.extend(r?);
                     if out.len() > MAX_DISJUNCTS {
-                        return Err(PddlError::unsupported(pos, format!("the condition expands to more than {MAX_DISJUNCTS} alternatives")));
+                        return Err(PddlError::unsupported(
+                            pos,
+                            format!("the condition expands to more than {MAX_DISJUNCTS} alternatives"),
+                        ));
                     }
                 }
                 out

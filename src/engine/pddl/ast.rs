@@ -99,8 +99,7 @@ pub struct Domain {
 
 impl Domain {
     pub fn is_multi_agent(&self) -> bool {
-        self.requirements.iter().any(|r| r == ":multi-agent")
-            || self.actions.iter().any(|a| a.agent_param.is_some())
+        self.requirements.iter().any(|r| r == ":multi-agent") || self.actions.iter().any(|a| a.agent_param.is_some())
     }
 
     /// Direct parents of `ty` (`object` when undeclared).

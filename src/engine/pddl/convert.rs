@@ -29,7 +29,10 @@ const REFUSED_REQUIREMENTS: &[(&str, &str)] = &[
     (":durative-actions", "durative actions (temporal planning)"),
     (":duration-inequalities", "duration inequalities (temporal planning)"),
     (":continuous-effects", "continuous effects"),
-    (":numeric-fluents", "numeric fluents (only total-cost action costs are read)"),
+    (
+        ":numeric-fluents",
+        "numeric fluents (only total-cost action costs are read)",
+    ),
     (":fluents", "numeric fluents (only total-cost action costs are read)"),
     (":object-fluents", "object fluents"),
     (":derived-predicates", "derived predicates (axioms)"),
@@ -44,7 +47,10 @@ fn atom_of<'a>(e: &'a SExpr, what: &str) -> R<&'a str> {
 
 fn list_of<'a>(e: &'a SExpr, what: &str) -> R<&'a [SExpr]> {
     e.list().ok_or_else(|| {
-        PddlError::syntax(e.pos(), format!("expected {what} in parentheses, found '{}'", e.atom().unwrap_or("")))
+        PddlError::syntax(
+            e.pos(),
+            format!("expected {what} in parentheses, found '{}'", e.atom().unwrap_or("")),
+        )
     })
 }
 
@@ -68,8 +74,14 @@ fn define<'a>(e: &'a SExpr, kind: &str) -> R<(String, &'a [SExpr])> {
 fn single<'a>(exprs: &'a [SExpr], kind: &str) -> R<&'a SExpr> {
     match exprs {
         [e] => Ok(e),
-        [] => Err(PddlError::syntax(Pos { line: 1, col: 1 }, format!("empty file: expected (define ({kind} …) …)"))),
-        [_, second, ..] => Err(PddlError::syntax(second.pos(), "unexpected text after the (define …) expression")),
+        [] => Err(PddlError::syntax(
+            Pos { line: 1, col: 1 },
+            format!("empty file: expected (define ({kind} …) …)"),
+        )),
+        [_, second, ..] => Err(PddlError::syntax(
+            second.pos(),
+            "unexpected text after the (define …) expression",
+        )),
     }
 }
 
@@ -80,7 +92,10 @@ fn type_ref(e: &SExpr) -> R<TypeRef> {
             if items.first().and_then(SExpr::atom) != Some("either") || items.len() < 2 {
                 return Err(PddlError::syntax(*pos, "expected a type name or (either T1 T2 …)"));
             }
-            items[1..].iter().map(|t| atom_of(t, "a type name").map(str::to_string)).collect()
+            items[1..]
+                .iter()
+                .map(|t| atom_of(t, "a type name").map(str::to_string))
+                .collect()
         }
     }
 }
@@ -119,7 +134,9 @@ fn typed_list_into(items: &[SExpr], vars: bool, private_to: Option<&str>, out: &
         }
         match it {
             SExpr::Atom(a, pos) if a == "-" => {
-                let t = items.get(i + 1).ok_or_else(|| PddlError::syntax(*pos, "'-' must be followed by a type"))?;
+                let t = items
+                    .get(i + 1)
+                    .ok_or_else(|| PddlError::syntax(*pos, "'-' must be followed by a type"))?;
                 if pending.is_empty() {
                     return Err(PddlError::syntax(*pos, "'-' with no names before it"));
                 }
@@ -128,10 +145,16 @@ fn typed_list_into(items: &[SExpr], vars: bool, private_to: Option<&str>, out: &
             }
             SExpr::Atom(a, pos) => {
                 if vars && !a.starts_with('?') {
-                    return Err(PddlError::syntax(*pos, format!("expected a variable (?name), found '{a}'")));
+                    return Err(PddlError::syntax(
+                        *pos,
+                        format!("expected a variable (?name), found '{a}'"),
+                    ));
                 }
                 if !vars && a.starts_with('?') {
-                    return Err(PddlError::syntax(*pos, format!("expected a name, found the variable '{a}'")));
+                    return Err(PddlError::syntax(
+                        *pos,
+                        format!("expected a name, found the variable '{a}'"),
+                    ));
                 }
                 pending.push((a.clone(), *pos));
                 i += 1;
@@ -147,13 +170,22 @@ fn typed_list_into(items: &[SExpr], vars: bool, private_to: Option<&str>, out: &
 
 fn flush(pending: &mut Vec<(String, Pos)>, ty: TypeRef, private_to: Option<&str>, out: &mut Vec<TypedName>) {
     for (name, pos) in pending.drain(..) {
-        out.push(TypedName { name, ty: ty.clone(), pos, private_to: private_to.map(str::to_string) });
+        out.push(TypedName {
+            name,
+            ty: ty.clone(),
+            pos,
+            private_to: private_to.map(str::to_string),
+        });
     }
 }
 
 fn term(e: &SExpr) -> R<Term> {
     let a = atom_of(e, "a variable or an object name")?;
-    Ok(if a.starts_with('?') { Term::Var(a.to_string()) } else { Term::Const(a.to_string()) })
+    Ok(if a.starts_with('?') {
+        Term::Var(a.to_string())
+    } else {
+        Term::Const(a.to_string())
+    })
 }
 
 fn atom(items: &[SExpr], pos: Pos) -> R<Atom> {
@@ -163,17 +195,27 @@ fn atom(items: &[SExpr], pos: Pos) -> R<Atom> {
 }
 
 fn numeric_refusal(pos: Pos, what: &str) -> PddlError {
-    PddlError::unsupported(pos, format!("{what}: numeric fluents (requirement :numeric-fluents) are not supported; only (increase (total-cost) …) is read and ignored"))
+    PddlError::unsupported(
+        pos,
+        format!(
+            "{what}: numeric fluents (requirement :numeric-fluents) are not supported; only (increase (total-cost) …) is read and ignored"
+        ),
+    )
 }
 
 fn formula(e: &SExpr) -> R<Formula> {
     let items = list_of(e, "a condition")?;
     let pos = e.pos();
-    let Some(head) = items.first() else { return Ok(Formula::True) };
+    let Some(head) = items.first() else {
+        return Ok(Formula::True);
+    };
     let h = atom_of(head, "a connective or predicate name")?;
     let arity = |n: usize| -> R<()> {
         if items.len() != n + 1 {
-            Err(PddlError::syntax(pos, format!("({h} …) takes {n} argument(s), found {}", items.len() - 1)))
+            Err(PddlError::syntax(
+                pos,
+                format!("({h} …) takes {n} argument(s), found {}", items.len() - 1),
+            ))
         } else {
             Ok(())
         }
@@ -193,7 +235,11 @@ fn formula(e: &SExpr) -> R<Formula> {
             arity(2)?;
             let vars = typed_list(list_of(&items[1], "the quantified variables")?, true)?;
             let body = Box::new(formula(&items[2])?);
-            if h == "forall" { Formula::Forall(vars, body) } else { Formula::Exists(vars, body) }
+            if h == "forall" {
+                Formula::Forall(vars, body)
+            } else {
+                Formula::Exists(vars, body)
+            }
         }
         "=" => {
             arity(2)?;
@@ -204,10 +250,18 @@ fn formula(e: &SExpr) -> R<Formula> {
         }
         "<" | ">" | "<=" | ">=" => return Err(numeric_refusal(pos, "numeric comparison")),
         "at" | "over" if matches!(items.get(1).and_then(SExpr::atom), Some("start" | "end" | "all")) => {
-            return Err(PddlError::unsupported(pos, format!("timed condition ({h} …) (requirement :durative-actions) is not supported")));
+            return Err(PddlError::unsupported(
+                pos,
+                format!("timed condition ({h} …) (requirement :durative-actions) is not supported"),
+            ));
         }
         "always" | "sometime" | "at-most-once" | "sometime-after" | "sometime-before" | "within" | "preference" => {
-            return Err(PddlError::unsupported(pos, format!("'{h}' (requirement :constraints/:preferences or :durative-actions) is not supported in conditions")));
+            return Err(PddlError::unsupported(
+                pos,
+                format!(
+                    "'{h}' (requirement :constraints/:preferences or :durative-actions) is not supported in conditions"
+                ),
+            ));
         }
         _ => Formula::Atom(atom(items, pos)?),
     })
@@ -216,7 +270,9 @@ fn formula(e: &SExpr) -> R<Formula> {
 fn effect(e: &SExpr) -> R<Effect> {
     let items = list_of(e, "an effect")?;
     let pos = e.pos();
-    let Some(head) = items.first() else { return Ok(Effect::And(vec![])) };
+    let Some(head) = items.first() else {
+        return Ok(Effect::And(vec![]));
+    };
     let h = atom_of(head, "an effect")?;
     Ok(match h {
         "and" => Effect::And(items[1..].iter().map(effect).collect::<R<_>>()?),
@@ -252,7 +308,10 @@ fn effect(e: &SExpr) -> R<Effect> {
             }
         }
         "at" if matches!(items.get(1).and_then(SExpr::atom), Some("start" | "end")) => {
-            return Err(PddlError::unsupported(pos, "timed effects (requirement :durative-actions) are not supported"));
+            return Err(PddlError::unsupported(
+                pos,
+                "timed effects (requirement :durative-actions) are not supported",
+            ));
         }
         _ => Effect::Add(atom(items, pos)?),
     })
@@ -263,7 +322,10 @@ fn check_requirements(items: &[SExpr]) -> R<Vec<String>> {
     for r in items {
         let name = atom_of(r, "a requirement")?;
         if let Some((_, why)) = REFUSED_REQUIREMENTS.iter().find(|(n, _)| *n == name) {
-            return Err(PddlError::unsupported(r.pos(), format!("requirement {name} ({why}) is not supported")));
+            return Err(PddlError::unsupported(
+                r.pos(),
+                format!("requirement {name} ({why}) is not supported"),
+            ));
         }
         if !SUPPORTED_REQUIREMENTS.contains(&name) {
             return Err(PddlError::unsupported(r.pos(), format!("unknown requirement {name}")));
@@ -288,13 +350,21 @@ pub fn domain(exprs: &[SExpr]) -> R<Domain> {
     };
     for s in sections {
         let items = list_of(s, "a domain section")?;
-        let head = items.first().map(|h| atom_of(h, "a section keyword")).transpose()?.unwrap_or("");
+        let head = items
+            .first()
+            .map(|h| atom_of(h, "a section keyword"))
+            .transpose()?
+            .unwrap_or("");
         let body = &items[1.min(items.len())..];
         match head {
             ":requirements" => d.requirements = check_requirements(body)?,
             ":types" => {
                 for t in typed_list(body, false)? {
-                    d.types.push(TypeDecl { name: t.name, parents: t.ty, pos: t.pos });
+                    d.types.push(TypeDecl {
+                        name: t.name,
+                        parents: t.ty,
+                        pos: t.pos,
+                    });
                 }
             }
             ":constants" => d.constants.extend(typed_list(body, false)?),
@@ -314,13 +384,22 @@ pub fn domain(exprs: &[SExpr]) -> R<Domain> {
             }
             ":action" => d.actions.push(action(s, items)?),
             ":durative-action" => {
-                return Err(PddlError::unsupported(s.pos(), "durative actions (requirement :durative-actions) are not supported"));
+                return Err(PddlError::unsupported(
+                    s.pos(),
+                    "durative actions (requirement :durative-actions) are not supported",
+                ));
             }
             ":derived" => {
-                return Err(PddlError::unsupported(s.pos(), "derived predicates (requirement :derived-predicates) are not supported"));
+                return Err(PddlError::unsupported(
+                    s.pos(),
+                    "derived predicates (requirement :derived-predicates) are not supported",
+                ));
             }
             ":constraints" => {
-                return Err(PddlError::unsupported(s.pos(), "domain-level :constraints are not supported (capability constraints belong in the problem)"));
+                return Err(PddlError::unsupported(
+                    s.pos(),
+                    "domain-level :constraints are not supported (capability constraints belong in the problem)",
+                ));
             }
             other => {
                 return Err(PddlError::syntax(s.pos(), format!("unknown domain section '{other}'")));
@@ -392,18 +471,37 @@ fn action(s: &SExpr, items: &[SExpr]) -> R<ActionSchema> {
                 i += 2;
             }
             other => {
-                return Err(PddlError::syntax(items[i].pos(), format!("unknown action keyword '{other}'")));
+                return Err(PddlError::syntax(
+                    items[i].pos(),
+                    format!("unknown action keyword '{other}'"),
+                ));
             }
         }
     }
     let agent_param = (!agent.is_empty()).then_some(0);
     agent.extend(params);
-    Ok(ActionSchema { name, params: agent, agent_param, precondition, effect: eff, pos: s.pos() })
+    Ok(ActionSchema {
+        name,
+        params: agent,
+        agent_param,
+        precondition,
+        effect: eff,
+        pos: s.pos(),
+    })
 }
 
 /// Checks that every atom names a declared predicate with the right arity and every variable
 /// is bound, so that grounding never meets an unknown name.
 fn check_domain(d: &Domain) -> R<()> {
+    for p in &d.predicates {
+        check_types(d, &p.params)?;
+    }
+    check_types(d, &d.constants)?;
+    for a in &d.actions {
+        check_types(d, &a.params)?;
+        check_formula_types(d, &a.precondition)?;
+        check_effect_types(d, &a.effect)?;
+    }
     for a in &d.actions {
         let mut scope: Vec<&str> = a.params.iter().map(|p| p.name.as_str()).collect();
         check_formula(d, &a.precondition, &mut scope, &a.name)?;
@@ -412,14 +510,69 @@ fn check_domain(d: &Domain) -> R<()> {
     Ok(())
 }
 
+/// Every type named must be declared (as a type or a parent) or be `object`.
+fn check_types(d: &Domain, names: &[TypedName]) -> R<()> {
+    for n in names {
+        for t in &n.ty {
+            let declared = t == "object" || d.types.iter().any(|x| &x.name == t || x.parents.contains(t));
+            if !declared {
+                return Err(PddlError::invalid(
+                    n.pos,
+                    format!("'{}' has undeclared type '{t}'", n.name),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+fn check_formula_types(d: &Domain, f: &Formula) -> R<()> {
+    match f {
+        Formula::Forall(vs, g) | Formula::Exists(vs, g) => {
+            check_types(d, vs)?;
+            check_formula_types(d, g)
+        }
+        Formula::Not(g) => check_formula_types(d, g),
+        Formula::And(gs) | Formula::Or(gs) => gs.iter().try_for_each(|g| check_formula_types(d, g)),
+        Formula::Imply(a, b) => {
+            check_formula_types(d, a)?;
+            check_formula_types(d, b)
+        }
+        Formula::True | Formula::Atom(_) | Formula::Eq(..) => Ok(()),
+    }
+}
+
+fn check_effect_types(d: &Domain, e: &Effect) -> R<()> {
+    match e {
+        Effect::And(es) => es.iter().try_for_each(|x| check_effect_types(d, x)),
+        Effect::Forall(vs, x) => {
+            check_types(d, vs)?;
+            check_effect_types(d, x)
+        }
+        Effect::When(c, x) => {
+            check_formula_types(d, c)?;
+            check_effect_types(d, x)
+        }
+        Effect::Add(_) | Effect::Del(_) | Effect::Cost => Ok(()),
+    }
+}
+
 fn check_atom(d: &Domain, at: &Atom, scope: &[&str], ctx: &str) -> R<()> {
     let Some(p) = d.predicates.iter().find(|p| p.name == at.pred) else {
-        return Err(PddlError::invalid(at.pos, format!("in {ctx}: unknown predicate '{}'", at.pred)));
+        return Err(PddlError::invalid(
+            at.pos,
+            format!("in {ctx}: unknown predicate '{}'", at.pred),
+        ));
     };
     if p.params.len() != at.args.len() {
         return Err(PddlError::invalid(
             at.pos,
-            format!("in {ctx}: '{}' takes {} argument(s), found {}", at.pred, p.params.len(), at.args.len()),
+            format!(
+                "in {ctx}: '{}' takes {} argument(s), found {}",
+                at.pred,
+                p.params.len(),
+                at.args.len()
+            ),
         ));
     }
     check_terms(d, at.args.iter(), scope, at.pos, ctx)
@@ -496,14 +649,26 @@ pub fn problem(exprs: &[SExpr], d: &Domain) -> R<Problem> {
     let mut saw_goal = false;
     for s in sections {
         let items = list_of(s, "a problem section")?;
-        let head = items.first().map(|h| atom_of(h, "a section keyword")).transpose()?.unwrap_or("");
+        let head = items
+            .first()
+            .map(|h| atom_of(h, "a section keyword"))
+            .transpose()?
+            .unwrap_or("");
         let body = &items[1.min(items.len())..];
         match head {
             ":domain" => {
-                let dn = body.first().ok_or_else(|| PddlError::syntax(s.pos(), "(:domain NAME)"))?;
+                let dn = body
+                    .first()
+                    .ok_or_else(|| PddlError::syntax(s.pos(), "(:domain NAME)"))?;
                 p.domain = atom_of(dn, "the domain's name")?.to_string();
                 if p.domain != d.name {
-                    return Err(PddlError::invalid(dn.pos(), format!("the problem is for domain '{}', but the domain file defines '{}'", p.domain, d.name)));
+                    return Err(PddlError::invalid(
+                        dn.pos(),
+                        format!(
+                            "the problem is for domain '{}', but the domain file defines '{}'",
+                            p.domain, d.name
+                        ),
+                    ));
                 }
             }
             ":requirements" => {
@@ -516,12 +681,16 @@ pub fn problem(exprs: &[SExpr], d: &Domain) -> R<Problem> {
                 }
             }
             ":goal" => {
-                let g = body.first().ok_or_else(|| PddlError::syntax(s.pos(), "(:goal CONDITION)"))?;
+                let g = body
+                    .first()
+                    .ok_or_else(|| PddlError::syntax(s.pos(), "(:goal CONDITION)"))?;
                 p.goal = formula(g)?;
                 saw_goal = true;
             }
             ":constraints" => {
-                let c = body.first().ok_or_else(|| PddlError::syntax(s.pos(), "(:constraints …)"))?;
+                let c = body
+                    .first()
+                    .ok_or_else(|| PddlError::syntax(s.pos(), "(:constraints …)"))?;
                 capabilities(c, &mut p.capabilities)?;
             }
             ":metric" => {}
@@ -555,15 +724,25 @@ fn init_atom(a: &SExpr, out: &mut Vec<GroundAtom>) -> R<()> {
         }
         Some("not") => Ok(()), // closed world: a negative initial fact says nothing new
         Some("at") if l.get(1).and_then(SExpr::atom).is_some_and(|t| t.parse::<f64>().is_ok()) => {
-            Err(PddlError::unsupported(a.pos(), "timed initial literals (requirement :timed-initial-literals) are not supported"))
+            Err(PddlError::unsupported(
+                a.pos(),
+                "timed initial literals (requirement :timed-initial-literals) are not supported",
+            ))
         }
         _ => {
             if l.is_empty() {
                 return Err(PddlError::syntax(a.pos(), "empty initial fact"));
             }
             let pred = atom_of(&l[0], "a predicate name")?.to_string();
-            let args = l[1..].iter().map(|x| atom_of(x, "an object name").map(str::to_string)).collect::<R<_>>()?;
-            out.push(GroundAtom { pred, args, pos: a.pos() });
+            let args = l[1..]
+                .iter()
+                .map(|x| atom_of(x, "an object name").map(str::to_string))
+                .collect::<R<_>>()?;
+            out.push(GroundAtom {
+                pred,
+                args,
+                pos: a.pos(),
+            });
             Ok(())
         }
     }
@@ -575,7 +754,10 @@ fn capabilities(c: &SExpr, out: &mut Vec<Capability>) -> R<()> {
         Some("and") => l[1..].iter().try_for_each(|x| capabilities(x, out)),
         Some("always") => {
             let unsupported = || {
-                PddlError::unsupported(c.pos(), "only capability constraints (always (forall (VARS) (implies COND (PRED … AGENT …)))) are supported")
+                PddlError::unsupported(
+                    c.pos(),
+                    "only capability constraints (always (forall (VARS) (implies COND (PRED … AGENT …)))) are supported",
+                )
             };
             let g = l.get(1).ok_or_else(unsupported)?;
             let gl = g.list().ok_or_else(unsupported)?;
@@ -588,10 +770,19 @@ fn capabilities(c: &SExpr, out: &mut Vec<Capability>) -> R<()> {
                 return Err(unsupported());
             }
             let cond = formula(&imp[1])?;
-            let Formula::Atom(conc) = formula(&imp[2])? else { return Err(unsupported()) };
-            let consts: Vec<usize> =
-                conc.args.iter().enumerate().filter(|(_, t)| matches!(t, Term::Const(_))).map(|(i, _)| i).collect();
-            let [agent_pos] = consts[..] else { return Err(unsupported()) };
+            let Formula::Atom(conc) = formula(&imp[2])? else {
+                return Err(unsupported());
+            };
+            let consts: Vec<usize> = conc
+                .args
+                .iter()
+                .enumerate()
+                .filter(|(_, t)| matches!(t, Term::Const(_)))
+                .map(|(i, _)| i)
+                .collect();
+            let [agent_pos] = consts[..] else {
+                return Err(unsupported());
+            };
             out.push(Capability {
                 vars,
                 cond,
@@ -603,7 +794,10 @@ fn capabilities(c: &SExpr, out: &mut Vec<Capability>) -> R<()> {
             });
             Ok(())
         }
-        _ => Err(PddlError::unsupported(c.pos(), "only (always …) capability constraints are supported (PDDL3 :constraints otherwise)")),
+        _ => Err(PddlError::unsupported(
+            c.pos(),
+            "only (always …) capability constraints are supported (PDDL3 :constraints otherwise)",
+        )),
     }
 }
 
@@ -611,17 +805,32 @@ fn check_problem(d: &Domain, p: &Problem) -> R<()> {
     let known = |n: &str| p.objects.iter().chain(&d.constants).any(|o| o.name == n);
     for o in &p.objects {
         for t in &o.ty {
-            if t != "object" && !d.types.iter().any(|x| &x.name == t) && !d.types.iter().any(|x| x.parents.contains(t)) {
-                return Err(PddlError::invalid(o.pos, format!("object '{}' has undeclared type '{t}'", o.name)));
+            if t != "object" && !d.types.iter().any(|x| &x.name == t) && !d.types.iter().any(|x| x.parents.contains(t))
+            {
+                return Err(PddlError::invalid(
+                    o.pos,
+                    format!("object '{}' has undeclared type '{t}'", o.name),
+                ));
             }
         }
     }
     for a in &p.init {
         let Some(decl) = d.predicates.iter().find(|x| x.name == a.pred) else {
-            return Err(PddlError::invalid(a.pos, format!("unknown predicate '{}' in :init", a.pred)));
+            return Err(PddlError::invalid(
+                a.pos,
+                format!("unknown predicate '{}' in :init", a.pred),
+            ));
         };
         if decl.params.len() != a.args.len() {
-            return Err(PddlError::invalid(a.pos, format!("'{}' takes {} argument(s), found {}", a.pred, decl.params.len(), a.args.len())));
+            return Err(PddlError::invalid(
+                a.pos,
+                format!(
+                    "'{}' takes {} argument(s), found {}",
+                    a.pred,
+                    decl.params.len(),
+                    a.args.len()
+                ),
+            ));
         }
         if let Some(x) = a.args.iter().find(|x| !known(x)) {
             return Err(PddlError::invalid(a.pos, format!("unknown object '{x}' in :init")));

@@ -27,26 +27,31 @@ pub enum PddlError {
 
 impl PddlError {
     pub fn syntax(pos: Pos, message: impl Into<String>) -> Self {
-        Self::Syntax { pos, message: message.into() }
+        Self::Syntax {
+            pos,
+            message: message.into(),
+        }
     }
     pub fn invalid(pos: Pos, message: impl Into<String>) -> Self {
-        Self::Invalid { pos, message: message.into() }
+        Self::Invalid {
+            pos,
+            message: message.into(),
+        }
     }
     pub fn unsupported(pos: Pos, message: impl Into<String>) -> Self {
-        Self::Unsupported { pos, message: message.into() }
+        Self::Unsupported {
+            pos,
+            message: message.into(),
+        }
     }
     pub fn pos(&self) -> Option<Pos> {
         match self {
-            Self::Syntax { pos, .. } | Self::Invalid { pos, .. } | Self::Unsupported { pos, .. } => {
-                Some(*pos)
-            }
+            Self::Syntax { pos, .. } | Self::Invalid { pos, .. } | Self::Unsupported { pos, .. } => Some(*pos),
         }
     }
     pub fn message(&self) -> &str {
         match self {
-            Self::Syntax { message, .. }
-            | Self::Invalid { message, .. }
-            | Self::Unsupported { message, .. } => message,
+            Self::Syntax { message, .. } | Self::Invalid { message, .. } | Self::Unsupported { message, .. } => message,
         }
     }
 }

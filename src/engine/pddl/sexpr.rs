@@ -101,10 +101,7 @@ pub fn read_all(text: &str) -> Result<Vec<SExpr>, PddlError> {
         }
     }
     if let Some((_, start)) = stack.pop() {
-        return Err(PddlError::syntax(
-            start,
-            "'(' is never closed (the file ends first)",
-        ));
+        return Err(PddlError::syntax(start, "'(' is never closed (the file ends first)"));
     }
     Ok(top)
 }

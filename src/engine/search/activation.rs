@@ -2,7 +2,7 @@
 //! satisfies: each action is indexed under one of its conditions (its trigger), so only
 //! actions triggered by a true fact of the situation are checked.
 
-use super::situation::{applicable, true_facts, Bits};
+use super::situation::{Bits, applicable, true_facts};
 use crate::engine::task::{ActionId, GroundTask};
 
 pub struct ActivationIndex {

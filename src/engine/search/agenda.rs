@@ -45,8 +45,10 @@ pub fn goal_agenda(task: &GroundTask) -> Vec<Vec<FactId>> {
     if let Some(m) = &mutex {
         // With mutexes, the reasonable order itself: every way of reaching g_i either
         // deletes g_j or needs something that cannot hold together with g_j.
-        let achievers: Vec<Vec<&crate::engine::task::GroundAction>> =
-            goals.iter().map(|&g| task.actions.iter().filter(|a| a.add.contains(&g)).collect()).collect();
+        let achievers: Vec<Vec<&crate::engine::task::GroundAction>> = goals
+            .iter()
+            .map(|&g| task.actions.iter().filter(|a| a.add.contains(&g)).collect())
+            .collect();
         for i in 0..k {
             for j in 0..k {
                 if i != j && !achievers[i].is_empty() {
@@ -191,7 +193,15 @@ fn components(edge: &[Vec<bool>]) -> Vec<Vec<usize>> {
         }
     }
     let n = edge.len();
-    let mut t = T { edge, index: vec![None; n], low: vec![0; n], on: vec![false; n], stack: vec![], next: 0, out: vec![] };
+    let mut t = T {
+        edge,
+        index: vec![None; n],
+        low: vec![0; n],
+        on: vec![false; n],
+        stack: vec![],
+        next: 0,
+        out: vec![],
+    };
     for v in 0..n {
         if t.index[v].is_none() {
             visit(&mut t, v);

@@ -5,7 +5,7 @@
 //! search takes over.
 
 use super::closeness::{Closeness, INFINITE};
-use super::situation::{apply, from_facts, has, words_for, SituationStore};
+use super::situation::{SituationStore, applicable, apply, from_facts, has, words_for};
 use super::{ActivationIndex, Limits, Stats};
 use crate::engine::task::{ActionId, GroundTask};
 use std::collections::VecDeque;
@@ -23,7 +23,14 @@ pub enum Climb {
 /// Most situations one plateau search may visit before the climb gives up.
 const PLATEAU_BUDGET: usize = 20_000;
 
-pub fn climb(task: &GroundTask, index: &ActivationIndex, closeness: &mut Closeness, limits: &Limits, deadline: Option<Instant>, stats: &mut Stats) -> Climb {
+pub fn climb(
+    task: &GroundTask,
+    index: &ActivationIndex,
+    closeness: &mut Closeness,
+    limits: &Limits,
+    deadline: Option<Instant>,
+    stats: &mut Stats,
+) -> Climb {
     let words = words_for(task.facts.len());
     let is_goal = |s: &[u64]| task.goal.iter().all(|&f| has(s, f)) && task.goal_neg.iter().all(|&f| !has(s, f));
     let mut current = from_facts(&task.init, words);
@@ -50,7 +57,8 @@ pub fn climb(task: &GroundTask, index: &ActivationIndex, closeness: &mut Closene
         'bfs: while let Some(nid) = queue.pop_front() {
             stats.expanded += 1;
             if stats.expanded.is_multiple_of(64)
-                && (limits.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) || deadline.is_some_and(|d| Instant::now() >= d))
+                && (limits.cancel.is_some_and(|c| c.load(Ordering::Relaxed))
+                    || deadline.is_some_and(|d| Instant::now() >= d))
             {
                 return Climb::Stopped;
             }
@@ -66,6 +74,11 @@ pub fn climb(task: &GroundTask, index: &ActivationIndex, closeness: &mut Closene
                 acts
             };
             for a in acts {
+                // Goal-activated actions come from the relaxation, which ignores negative
+                // conditions: check the real ones.
+                if !applicable(&s, &task.actions[a as usize]) {
+                    continue;
+                }
                 apply(&s, &task.actions[a as usize], &mut next);
                 if on_plan.contains(&next) {
                     continue;
@@ -77,7 +90,11 @@ pub fn climb(task: &GroundTask, index: &ActivationIndex, closeness: &mut Closene
                 stats.generated += 1;
                 parent.push((nid, a));
                 let mut p = vec![];
-                let hc = if is_goal(&next) { 0 } else { closeness.estimate(&next, &mut p) };
+                let hc = if is_goal(&next) {
+                    0
+                } else {
+                    closeness.estimate(&next, &mut p)
+                };
                 stats.evaluated += 1;
                 prefs.push(p.clone());
                 if hc < h {

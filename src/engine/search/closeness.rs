@@ -7,7 +7,7 @@
 //! (the FF relaxed plan) is the distance; those applicable now are "activated by the goal"
 //! and preferred.
 
-use super::situation::{has, true_facts, Bits};
+use super::situation::{Bits, has, true_facts};
 use crate::engine::task::{ActionId, GroundTask};
 
 pub const INFINITE: u32 = u32::MAX;
@@ -71,12 +71,21 @@ impl Closeness {
             pre.extend(ps_v);
             let as_ = add.len() as u32;
             add.extend_from_slice(e);
-            ops.push(RelaxedOp { pre: (ps, pre.len() as u32), add: (as_, add.len() as u32), action });
+            ops.push(RelaxedOp {
+                pre: (ps, pre.len() as u32),
+                add: (as_, add.len() as u32),
+                action,
+            });
         };
         for (i, a) in task.actions.iter().enumerate() {
             push(&mut a.pre.iter().copied(), &a.add, i as ActionId, &mut ops);
             for c in &a.cond {
-                push(&mut a.pre.iter().chain(&c.pre).copied(), &c.add, i as ActionId, &mut ops);
+                push(
+                    &mut a.pre.iter().chain(&c.pre).copied(),
+                    &c.add,
+                    i as ActionId,
+                    &mut ops,
+                );
             }
         }
         let nf = task.facts.len();
@@ -146,7 +155,11 @@ impl Closeness {
             .iter()
             .map(|&f| {
                 let u = self.rp_uses[f as usize];
-                if u > 0 && a.pre.binary_search(&f).is_ok() { u - 1 } else { u }
+                if u > 0 && a.pre.binary_search(&f).is_ok() {
+                    u - 1
+                } else {
+                    u
+                }
             })
             .sum()
     }
@@ -197,7 +210,10 @@ impl Closeness {
                         break 'outer;
                     }
                 }
-                let (a, b) = (self.uses_start[f as usize] as usize, self.uses_start[f as usize + 1] as usize);
+                let (a, b) = (
+                    self.uses_start[f as usize] as usize,
+                    self.uses_start[f as usize + 1] as usize,
+                );
                 for j in a..b {
                     let k = self.uses[j] as usize;
                     self.op_cost[k] = self.op_cost[k].saturating_add(c as u32);
@@ -213,7 +229,10 @@ impl Closeness {
         if goals_left > 0 {
             return INFINITE;
         }
-        self.last_additive = self.goal.iter().fold(0u32, |acc, &g| acc.saturating_add(self.cost[g as usize]));
+        self.last_additive = self
+            .goal
+            .iter()
+            .fold(0u32, |acc, &g| acc.saturating_add(self.cost[g as usize]));
         // Spread back down from the goal through the best supporters.
         for &f in &self.rp_touched {
             self.rp_uses[f as usize] = 0;

@@ -15,7 +15,12 @@ pub struct TypeBuckets {
 
 impl TypeBuckets {
     pub fn new(seed: u64) -> Self {
-        TypeBuckets { index: Default::default(), buckets: vec![], keys: vec![], rng: Rng::new(seed) }
+        TypeBuckets {
+            index: Default::default(),
+            buckets: vec![],
+            keys: vec![],
+            rng: Rng::new(seed),
+        }
     }
 
     pub fn push(&mut self, h: u32, g: u32, id: u32) {

@@ -21,7 +21,7 @@ pub use closeness::Closeness;
 
 use crate::engine::task::{ActionId, FactId, GroundTask};
 use closeness::INFINITE;
-use situation::{apply, from_facts, has, words_for, SituationStore};
+use situation::{SituationStore, apply, from_facts, has, words_for};
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -49,7 +49,14 @@ pub struct Strategy {
 impl Default for Strategy {
     /// First choice: short plans fast on most tasks.
     fn default() -> Self {
-        Strategy { lazy: true, explore: false, newest_first: true, disturbance: true, climb_first: false, agenda: false }
+        Strategy {
+            lazy: true,
+            explore: false,
+            newest_first: true,
+            disturbance: true,
+            climb_first: false,
+            agenda: false,
+        }
     }
 }
 
@@ -57,7 +64,14 @@ impl Strategy {
     /// Second choice, for the tasks the first cannot finish quickly: goal agenda, plain
     /// insertion order (more robust on plateaus, somewhat longer plans).
     pub fn fallback() -> Self {
-        Strategy { lazy: true, explore: true, newest_first: false, disturbance: false, climb_first: false, agenda: true }
+        Strategy {
+            lazy: true,
+            explore: true,
+            newest_first: false,
+            disturbance: false,
+            climb_first: false,
+            agenda: true,
+        }
     }
 }
 
@@ -81,7 +95,16 @@ pub struct Limits<'a> {
 
 impl Default for Limits<'_> {
     fn default() -> Self {
-        Limits { strategy: Strategy::default(), fallback: Some(Strategy::fallback()), time: None, nodes: None, memory_bytes: Some(DEFAULT_MEMORY_BYTES), cancel: None, progress: None, progress_every: 1000 }
+        Limits {
+            strategy: Strategy::default(),
+            fallback: Some(Strategy::fallback()),
+            time: None,
+            nodes: None,
+            memory_bytes: Some(DEFAULT_MEMORY_BYTES),
+            cancel: None,
+            progress: None,
+            progress_every: 1000,
+        }
     }
 }
 
@@ -175,14 +198,25 @@ pub fn synthesize(task: &GroundTask, mut limits: Limits) -> Outcome {
 /// order), then, if that fails, by one complete search.
 fn synthesize_with(task: &GroundTask, limits: &mut Limits, t0: Instant, deadline: Option<Instant>) -> Outcome {
     if task.trivially_unsolvable {
-        return Outcome { status: Status::Unsolvable, plan: vec![], stats: Stats::default() };
+        return Outcome {
+            status: Status::Unsolvable,
+            plan: vec![],
+            stats: Stats::default(),
+        };
     }
     let index = ActivationIndex::new(task);
     let words = words_for(task.facts.len());
     let start = from_facts(&task.init, words);
-    let full = Goal { pos: task.goal.clone(), neg: task.goal_neg.clone() };
+    let full = Goal {
+        pos: task.goal.clone(),
+        neg: task.goal_neg.clone(),
+    };
     let mut total = Stats::default();
-    let agenda = if limits.strategy.agenda { agenda::goal_agenda(task) } else { vec![] };
+    let agenda = if limits.strategy.agenda {
+        agenda::goal_agenda(task)
+    } else {
+        vec![]
+    };
     total.agenda_entries = if agenda.len() > 1 { agenda.len() } else { 0 };
     if agenda.len() > 1 {
         // The agenda gets half of the time; the complete search keeps the rest.
@@ -195,7 +229,10 @@ fn synthesize_with(task: &GroundTask, limits: &mut Limits, t0: Instant, deadline
             reached.extend(entry);
             reached.sort_unstable();
             let last = i + 1 == agenda.len();
-            let goal = Goal { pos: reached.clone(), neg: if last { task.goal_neg.clone() } else { vec![] } };
+            let goal = Goal {
+                pos: reached.clone(),
+                neg: if last { task.goal_neg.clone() } else { vec![] },
+            };
             let out = best_first(task, &index, &state, &goal, limits, half, false);
             total.add(&out.stats);
             match out.status {
@@ -207,7 +244,13 @@ fn synthesize_with(task: &GroundTask, limits: &mut Limits, t0: Instant, deadline
                     }
                     plan.extend(out.plan);
                 }
-                Status::Cancelled => return Outcome { status: Status::Cancelled, plan: vec![], stats: total.done(t0) },
+                Status::Cancelled => {
+                    return Outcome {
+                        status: Status::Cancelled,
+                        plan: vec![],
+                        stats: total.done(t0),
+                    };
+                }
                 _ => {
                     ok = false;
                     break;
@@ -216,7 +259,11 @@ fn synthesize_with(task: &GroundTask, limits: &mut Limits, t0: Instant, deadline
         }
         if ok {
             total.agenda_solved = true;
-            return Outcome { status: Status::Solved, plan, stats: total.done(t0) };
+            return Outcome {
+                status: Status::Solved,
+                plan,
+                stats: total.done(t0),
+            };
         }
     }
     let climb_first = limits.strategy.climb_first;
@@ -244,7 +291,15 @@ impl Stats {
 const NODE_OVERHEAD: usize = 16 + 2 * 24 + 8;
 
 /// Best-first search from `start` to `goal`.
-fn best_first(task: &GroundTask, index: &ActivationIndex, start: &[u64], goal: &Goal, limits: &mut Limits, deadline: Option<Instant>, climb_first: bool) -> Outcome {
+fn best_first(
+    task: &GroundTask,
+    index: &ActivationIndex,
+    start: &[u64],
+    goal: &Goal,
+    limits: &mut Limits,
+    deadline: Option<Instant>,
+    climb_first: bool,
+) -> Outcome {
     let cfg = limits.strategy;
     let lazy = cfg.lazy;
     let t0 = Instant::now();
@@ -257,7 +312,11 @@ fn best_first(task: &GroundTask, index: &ActivationIndex, start: &[u64], goal: &
     let is_goal = |s: &[u64]| goal.pos.iter().all(|&f| has(s, f)) && goal.neg.iter().all(|&f| !has(s, f));
 
     let (root, _) = store.insert(start);
-    nodes.push(Node { parent: u32::MAX, action: u32::MAX, g: 0 });
+    nodes.push(Node {
+        parent: u32::MAX,
+        action: u32::MAX,
+        g: 0,
+    });
     let h0 = closeness.estimate(start, &mut preferred);
     stats.evaluated += 1;
     let finish = |status, plan, mut stats: Stats, c: &Closeness, store: &SituationStore| {
@@ -277,7 +336,13 @@ fn best_first(task: &GroundTask, index: &ActivationIndex, start: &[u64], goal: &
             climb::Climb::Solved(plan) => return finish(Status::Solved, plan, stats, &closeness, &store),
             climb::Climb::Stopped => {
                 let timed_out = deadline.is_some_and(|d| Instant::now() >= d);
-                let st = if timed_out { Status::Timeout } else if limits.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) { Status::Cancelled } else { Status::NodeLimit };
+                let st = if timed_out {
+                    Status::Timeout
+                } else if limits.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
+                    Status::Cancelled
+                } else {
+                    Status::NodeLimit
+                };
                 return finish(st, vec![], stats, &closeness, &store);
             }
             climb::Climb::Stuck => {}
@@ -308,7 +373,10 @@ fn best_first(task: &GroundTask, index: &ActivationIndex, start: &[u64], goal: &
             if deadline.is_some_and(|d| Instant::now() >= d) {
                 return finish(Status::Timeout, vec![], stats, &closeness, &store);
             }
-            if limits.memory_bytes.is_some_and(|m| store.bytes() + nodes.len() * NODE_OVERHEAD > m) {
+            if limits
+                .memory_bytes
+                .is_some_and(|m| store.bytes() + nodes.len() * NODE_OVERHEAD > m)
+            {
                 return finish(Status::MemoryLimit, vec![], stats, &closeness, &store);
             }
         }
@@ -371,14 +439,22 @@ fn best_first(task: &GroundTask, index: &ActivationIndex, start: &[u64], goal: &
                 continue;
             }
             stats.generated += 1;
-            nodes.push(Node { parent: id, action: a, g });
+            nodes.push(Node {
+                parent: id,
+                action: a,
+                g,
+            });
             expanded_flag.push(false);
             if is_goal(&next) {
                 return finish(Status::Solved, extract(&nodes, nid), stats, &closeness, &store);
             }
             let is_pref = preferred.binary_search(&a).is_ok();
             let (h, tie) = if lazy {
-                let disturbance = if cfg.disturbance { closeness.disturbance(&task.actions[a as usize]).min(0xffff) } else { 0 };
+                let disturbance = if cfg.disturbance {
+                    closeness.disturbance(&task.actions[a as usize]).min(0xffff)
+                } else {
+                    0
+                };
                 (h_here, (u32::from(!is_pref) << 16) | disturbance)
             } else {
                 let h = closeness.estimate(&next, &mut scratch_pref);

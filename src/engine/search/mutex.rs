@@ -19,7 +19,10 @@ impl Mutexes {
         if n > MAX_FACTS || task.actions.iter().any(|a| !a.cond.is_empty()) {
             return None;
         }
-        let mut m = Mutexes { n, reach: vec![false; n * n] };
+        let mut m = Mutexes {
+            n,
+            reach: vec![false; n * n],
+        };
         for &p in &task.init {
             for &q in &task.init {
                 m.reach[p as usize * n + q as usize] = true;

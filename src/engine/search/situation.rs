@@ -60,10 +60,22 @@ pub fn apply(s: &Bits, a: &GroundAction, out: &mut Vec<u64>) {
         .iter()
         .map(|c| c.pre.iter().all(|&f| has(s, f)) && c.pre_neg.iter().all(|&f| !has(s, f)))
         .collect();
-    for f in a.del.iter().chain(a.cond.iter().zip(&fire).filter(|(_, x)| **x).flat_map(|(c, _)| c.del.iter())) {
+    for f in a.del.iter().chain(
+        a.cond
+            .iter()
+            .zip(&fire)
+            .filter(|(_, x)| **x)
+            .flat_map(|(c, _)| c.del.iter()),
+    ) {
         clear(out, *f);
     }
-    for f in a.add.iter().chain(a.cond.iter().zip(&fire).filter(|(_, x)| **x).flat_map(|(c, _)| c.add.iter())) {
+    for f in a.add.iter().chain(
+        a.cond
+            .iter()
+            .zip(&fire)
+            .filter(|(_, x)| **x)
+            .flat_map(|(c, _)| c.add.iter()),
+    ) {
         set(out, *f);
     }
 }
@@ -92,7 +104,12 @@ pub struct SituationStore {
 
 impl SituationStore {
     pub fn new(words: usize) -> Self {
-        SituationStore { words, bits: vec![], table: HashTable::new(), hasher: Default::default() }
+        SituationStore {
+            words,
+            bits: vec![],
+            table: HashTable::new(),
+            hasher: Default::default(),
+        }
     }
 
     fn hash(&self, s: &Bits) -> u64 {
@@ -119,7 +136,9 @@ impl SituationStore {
     pub fn contains(&self, s: &Bits) -> bool {
         let h = self.hash(s);
         let words = self.words;
-        self.table.find(h, |&id| &self.bits[id as usize * words..(id as usize + 1) * words] == s).is_some()
+        self.table
+            .find(h, |&id| &self.bits[id as usize * words..(id as usize + 1) * words] == s)
+            .is_some()
     }
 
     /// Inserts `s` unless present; returns (id, newly inserted).
@@ -148,4 +167,3 @@ impl SituationStore {
         self.bits.len() * 8 + self.table.capacity() * 4
     }
 }
-

@@ -59,7 +59,10 @@ impl Link {
         Link { sign, matrix: None }
     }
     pub fn to(sign: SignId, matrix: MatrixId) -> Self {
-        Link { sign, matrix: Some(matrix) }
+        Link {
+            sign,
+            matrix: Some(matrix),
+        }
     }
 }
 
@@ -160,7 +163,12 @@ impl WorldModel {
             return s;
         }
         let id = SignId(self.signs.len() as u32);
-        self.signs.push(Sign { name: sym, kind, matrices: Default::default(), used_in: Default::default() });
+        self.signs.push(Sign {
+            name: sym,
+            kind,
+            matrices: Default::default(),
+            used_in: Default::default(),
+        });
         self.by_name.insert(sym, id);
         id
     }
@@ -194,17 +202,32 @@ impl WorldModel {
     }
 
     /// Adds a causal matrix to `sign` on `network`, recording back-links in the linked signs.
-    pub fn add_matrix(&mut self, sign: SignId, network: Network, cause: &[EventSpec], effect: &[EventSpec]) -> MatrixId {
+    pub fn add_matrix(
+        &mut self,
+        sign: SignId,
+        network: Network,
+        cause: &[EventSpec],
+        effect: &[EventSpec],
+    ) -> MatrixId {
         let id = MatrixId(self.matrices.len() as u32);
         let c = self.push_events(cause);
         let e = self.push_events(effect);
-        let mut linked: Vec<SignId> = cause.iter().chain(effect).flat_map(|ev| ev.links.iter().map(|l| l.sign)).collect();
+        let mut linked: Vec<SignId> = cause
+            .iter()
+            .chain(effect)
+            .flat_map(|ev| ev.links.iter().map(|l| l.sign))
+            .collect();
         linked.sort_unstable();
         linked.dedup();
         for l in linked {
             self.signs[l.0 as usize].used_in[network as usize].push(id);
         }
-        self.matrices.push(CausalMatrix { sign, network, cause: c, effect: e });
+        self.matrices.push(CausalMatrix {
+            sign,
+            network,
+            cause: c,
+            effect: e,
+        });
         self.signs[sign.0 as usize].matrices[network as usize].push(id);
         id
     }
@@ -214,7 +237,10 @@ impl WorldModel {
         for ev in events {
             let ls = self.links.len() as u32;
             self.links.extend_from_slice(&ev.links);
-            self.events.push(EventData { links: ls..self.links.len() as u32, negated: ev.negated });
+            self.events.push(EventData {
+                links: ls..self.links.len() as u32,
+                negated: ev.negated,
+            });
         }
         start..self.events.len() as u32
     }
@@ -238,9 +264,19 @@ impl WorldModel {
     /// Instantiates a significance into a personal meaning: a copy of the matrix on the
     /// meaning network with every link to a role sign replaced by the object bound to it.
     /// `bind` maps a link to its replacement (role → object, lifted atom → fact meaning).
-    pub fn instantiate(&mut self, significance: MatrixId, owner: SignId, mut bind: impl FnMut(&Link) -> Link) -> MatrixId {
+    pub fn instantiate(
+        &mut self,
+        significance: MatrixId,
+        owner: SignId,
+        mut bind: impl FnMut(&Link) -> Link,
+    ) -> MatrixId {
         let copy = |w: &WorldModel, r: Range<u32>, bind: &mut dyn FnMut(&Link) -> Link| -> Vec<EventSpec> {
-            w.events_in(r).map(|(ls, neg)| EventSpec { links: ls.iter().map(&mut *bind).collect(), negated: neg }).collect()
+            w.events_in(r)
+                .map(|(ls, neg)| EventSpec {
+                    links: ls.iter().map(&mut *bind).collect(),
+                    negated: neg,
+                })
+                .collect()
         };
         let m = self.matrix(significance).clone();
         let cause = copy(self, m.cause, &mut bind);
@@ -269,8 +305,14 @@ impl WorldModel {
         mx.sign == my.sign
             && mx.cause.len() == my.cause.len()
             && mx.effect.len() == my.effect.len()
-            && self.cause(x).zip(self.cause(y)).all(|((a, na), (b, nb))| na == nb && self.resonate(a, b))
-            && self.effect(x).zip(self.effect(y)).all(|((a, na), (b, nb))| na == nb && self.resonate(a, b))
+            && self
+                .cause(x)
+                .zip(self.cause(y))
+                .all(|((a, na), (b, nb))| na == nb && self.resonate(a, b))
+            && self
+                .effect(x)
+                .zip(self.effect(y))
+                .all(|((a, na), (b, nb))| na == nb && self.resonate(a, b))
     }
 
     /// `a.includes(b)`: every cause event of `b` (ignoring those that mention `I`, the agent

@@ -37,7 +37,11 @@ struct Sim<'a> {
 }
 
 fn show_atom(a: &Atom) -> String {
-    if a.1.is_empty() { format!("({})", a.0) } else { format!("({} {})", a.0, a.1.join(" ")) }
+    if a.1.is_empty() {
+        format!("({})", a.0)
+    } else {
+        format!("({} {})", a.0, a.1.join(" "))
+    }
 }
 
 fn term<'b>(t: &'b Term, b: &'b HashMap<String, String>) -> &'b str {
@@ -49,7 +53,12 @@ fn term<'b>(t: &'b Term, b: &'b HashMap<String, String>) -> &'b str {
 
 impl<'a> Sim<'a> {
     fn objects_of(&self, ty: &TypeRef) -> Vec<&'a str> {
-        let mut v: Vec<&str> = self.objects.iter().filter(|(_, t)| self.d.fits(t, ty)).map(|(n, _)| *n).collect();
+        let mut v: Vec<&str> = self
+            .objects
+            .iter()
+            .filter(|(_, t)| self.d.fits(t, ty))
+            .map(|(n, _)| *n)
+            .collect();
         v.sort_unstable();
         v
     }
@@ -70,7 +79,15 @@ impl<'a> Sim<'a> {
         }
     }
 
-    fn quantify(&self, vs: &[crate::engine::pddl::ast::TypedName], i: usize, g: &Formula, s: &State, b: &mut HashMap<String, String>, universal: bool) -> bool {
+    fn quantify(
+        &self,
+        vs: &[crate::engine::pddl::ast::TypedName],
+        i: usize,
+        g: &Formula,
+        s: &State,
+        b: &mut HashMap<String, String>,
+        universal: bool,
+    ) -> bool {
         if i == vs.len() {
             return self.holds(g, s, b);
         }
@@ -91,12 +108,23 @@ impl<'a> Sim<'a> {
         result
     }
 
-    fn effects(&self, e: &Effect, s: &State, b: &mut HashMap<String, String>, add: &mut Vec<Atom>, del: &mut Vec<Atom>) {
+    fn effects(
+        &self,
+        e: &Effect,
+        s: &State,
+        b: &mut HashMap<String, String>,
+        add: &mut Vec<Atom>,
+        del: &mut Vec<Atom>,
+    ) {
         match e {
             Effect::And(es) => es.iter().for_each(|x| self.effects(x, s, b, add, del)),
             Effect::Add(a) | Effect::Del(a) => {
                 let atom = (a.pred.clone(), a.args.iter().map(|t| term(t, b).to_string()).collect());
-                if matches!(e, Effect::Add(_)) { add.push(atom) } else { del.push(atom) }
+                if matches!(e, Effect::Add(_)) {
+                    add.push(atom)
+                } else {
+                    del.push(atom)
+                }
             }
             Effect::Forall(vs, x) => self.forall_effects(vs, 0, x, s, b, add, del),
             Effect::When(c, x) => {
@@ -109,7 +137,16 @@ impl<'a> Sim<'a> {
     }
 
     #[allow(clippy::too_many_arguments)]
-    fn forall_effects(&self, vs: &[crate::engine::pddl::ast::TypedName], i: usize, e: &Effect, s: &State, b: &mut HashMap<String, String>, add: &mut Vec<Atom>, del: &mut Vec<Atom>) {
+    fn forall_effects(
+        &self,
+        vs: &[crate::engine::pddl::ast::TypedName],
+        i: usize,
+        e: &Effect,
+        s: &State,
+        b: &mut HashMap<String, String>,
+        add: &mut Vec<Atom>,
+        del: &mut Vec<Atom>,
+    ) {
         if i == vs.len() {
             return self.effects(e, s, b, add, del);
         }
@@ -134,7 +171,10 @@ impl<'a> Sim<'a> {
                 for (k, t) in c.args.iter().enumerate() {
                     if let Term::Var(v) = t {
                         if let Some(decl) = c.vars.iter().find(|x| &x.name == v) {
-                            fits &= self.objects.get(atom.1[k].as_str()).is_some_and(|ot| self.d.fits(ot, &decl.ty));
+                            fits &= self
+                                .objects
+                                .get(atom.1[k].as_str())
+                                .is_some_and(|ot| self.d.fits(ot, &decl.ty));
                         }
                         b.insert(v.clone(), atom.1[k].clone());
                     }
@@ -181,14 +221,23 @@ fn show(f: &Formula, b: &HashMap<String, String>) -> String {
 
 /// Simulates `plan` from the problem's initial state and checks every step and the goal.
 pub fn validate(d: &Domain, p: &Problem, plan: &[StepRef]) -> Report {
-    let objects: HashMap<&str, &TypeRef> =
-        d.constants.iter().chain(&p.objects).rev().map(|o| (o.name.as_str(), &o.ty)).collect();
+    let objects: HashMap<&str, &TypeRef> = d
+        .constants
+        .iter()
+        .chain(&p.objects)
+        .rev()
+        .map(|o| (o.name.as_str(), &o.ty))
+        .collect();
     let sim = Sim { d, objects };
     let mut s: State = p.init.iter().map(|a| (a.pred.clone(), a.args.clone())).collect();
     let fail = |step: Option<usize>, reason: String, unsatisfied: Vec<String>| Report {
         valid: false,
         steps: plan.len(),
-        failure: Some(Failure { step, reason, unsatisfied }),
+        failure: Some(Failure {
+            step,
+            reason,
+            unsatisfied,
+        }),
     };
     for (i, st) in plan.iter().enumerate() {
         let n = i + 1;
@@ -197,7 +246,11 @@ pub fn validate(d: &Domain, p: &Problem, plan: &[StepRef]) -> Report {
             return fail(Some(n), format!("unknown action '{}'", st.action), vec![]);
         };
         if a.params.len() != st.args.len() {
-            return fail(Some(n), format!("{} takes {} argument(s), got {}", a.name, a.params.len(), st.args.len()), vec![]);
+            return fail(
+                Some(n),
+                format!("{} takes {} argument(s), got {}", a.name, a.params.len(), st.args.len()),
+                vec![],
+            );
         }
         let mut b = HashMap::new();
         for (prm, arg) in a.params.iter().zip(&st.args) {
@@ -206,14 +259,25 @@ pub fn validate(d: &Domain, p: &Problem, plan: &[StepRef]) -> Report {
                 return fail(Some(n), format!("unknown object '{arg}'"), vec![]);
             };
             if !d.fits(ty, &prm.ty) {
-                return fail(Some(n), format!("'{arg}' is not of type {}", prm.ty.join(" or ")), vec![]);
+                return fail(
+                    Some(n),
+                    format!("'{arg}' is not of type {}", prm.ty.join(" or ")),
+                    vec![],
+                );
             }
             b.insert(prm.name.clone(), arg);
         }
         if !sim.holds(&a.precondition, &s, &mut b) {
-            let unsat: Vec<String> =
-                conjuncts(&a.precondition).into_iter().filter(|c| !sim.holds(c, &s, &mut b.clone())).map(|c| show(c, &b)).collect();
-            return fail(Some(n), format!("({} {}): precondition not satisfied", a.name, st.args.join(" ")), unsat);
+            let unsat: Vec<String> = conjuncts(&a.precondition)
+                .into_iter()
+                .filter(|c| !sim.holds(c, &s, &mut b.clone()))
+                .map(|c| show(c, &b))
+                .collect();
+            return fail(
+                Some(n),
+                format!("({} {}): precondition not satisfied", a.name, st.args.join(" ")),
+                unsat,
+            );
         }
         let (mut add, mut del) = (vec![], vec![]);
         sim.effects(&a.effect, &s, &mut b, &mut add, &mut del);
@@ -227,8 +291,16 @@ pub fn validate(d: &Domain, p: &Problem, plan: &[StepRef]) -> Report {
     }
     let mut b = HashMap::new();
     if !sim.holds(&p.goal, &s, &mut b) {
-        let unsat: Vec<String> = conjuncts(&p.goal).into_iter().filter(|c| !sim.holds(c, &s, &mut b.clone())).map(|c| show(c, &b)).collect();
+        let unsat: Vec<String> = conjuncts(&p.goal)
+            .into_iter()
+            .filter(|c| !sim.holds(c, &s, &mut b.clone()))
+            .map(|c| show(c, &b))
+            .collect();
         return fail(None, format!("goal not reached after {} step(s)", plan.len()), unsat);
     }
-    Report { valid: true, steps: plan.len(), failure: None }
+    Report {
+        valid: true,
+        steps: plan.len(),
+        failure: None,
+    }
 }

@@ -1,0 +1,558 @@
+//! Grounding: relaxed reachability, static facts, typing, ADL compilation, disjunctive
+//! goals, capability constraints, MA-PDDL agents, and the sign-model matrices every fact
+//! and action keeps.
+
+mod common;
+
+use common::*;
+use hiermap::engine::ground::ground;
+use hiermap::engine::pddl::{Pos, parse_domain, parse_problem};
+use hiermap::engine::sign::{Network, SignKind};
+use hiermap::engine::task::GroundTask;
+use std::collections::BTreeSet;
+
+fn fact_names(t: &GroundTask, fs: &[u32]) -> BTreeSet<String> {
+    fs.iter().map(|&f| t.fact_name(f)).collect()
+}
+
+fn set(names: &[&str]) -> BTreeSet<String> {
+    names.iter().map(|s| s.to_string()).collect()
+}
+
+fn all_fact_names(t: &GroundTask) -> BTreeSet<String> {
+    (0..t.facts.len() as u32).map(|f| t.fact_name(f)).collect()
+}
+
+fn actions_named<'a>(t: &'a GroundTask, name: &str) -> Vec<(u32, &'a hiermap::engine::task::GroundAction)> {
+    t.actions
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| t.action_name(*i as u32) == name)
+        .map(|(i, a)| (i as u32, a))
+        .collect()
+}
+
+fn ground_inline(domain: &str, problem: &str) -> GroundTask {
+    let d = parse_domain(domain).unwrap();
+    let p = parse_problem(problem, &d).unwrap();
+    ground(&d, &p).unwrap()
+}
+
+#[test]
+fn gripper_grounds_only_what_is_reachable() {
+    let (_, _, t) = load_task("gripper/domain.pddl", "gripper/p01.pddl");
+    assert_eq!(t.domain, "gripper-typed");
+    assert_eq!(t.problem, "gripper-two");
+    // 2 robot places, 4 ball places, 2 free grippers, 4 carry facts; the doors are static.
+    assert_eq!(t.facts.len(), 12);
+    assert_eq!(t.static_facts, 2);
+    // 2 moves, 4 picks and 4 drops in each of the two rooms.
+    assert_eq!(t.actions.len(), 18);
+    assert!(!t.trivially_unsolvable);
+    assert!(!t.is_multi_agent());
+    let names = all_fact_names(&t);
+    assert!(
+        names.iter().all(|n| !n.contains("cellar")),
+        "nothing reaches the cellar: {names:?}"
+    );
+    assert!(
+        names.iter().all(|n| !n.starts_with("(door")),
+        "static facts are not fluents"
+    );
+    let actions: BTreeSet<String> = (0..t.actions.len() as u32).map(|a| t.action_name(a)).collect();
+    assert_eq!(actions.len(), 18, "no duplicates");
+    assert!(actions.iter().all(|a| !a.contains("cellar")));
+    assert!(actions.contains("(move rooma roomb)") && actions.contains("(move roomb rooma)"));
+    assert!(
+        t.actions
+            .iter()
+            .all(|a| !a.hidden && a.agent.is_none() && a.cond.is_empty())
+    );
+}
+
+#[test]
+fn gripper_ground_action_has_exact_conditions_and_effects() {
+    let (_, _, t) = load_task("gripper/domain.pddl", "gripper/p01.pddl");
+    let a = &t.actions[action_id(&t, "(pick ball1 rooma left)") as usize];
+    assert_eq!(
+        fact_names(&t, &a.pre),
+        set(&["(at ball1 rooma)", "(at-robby rooma)", "(free left)"])
+    );
+    assert_eq!(fact_names(&t, &a.add), set(&["(carry ball1 left)"]));
+    assert_eq!(fact_names(&t, &a.del), set(&["(at ball1 rooma)", "(free left)"]));
+    assert!(a.pre_neg.is_empty());
+    // The static door is decided at grounding and is not a condition.
+    let m = &t.actions[action_id(&t, "(move rooma roomb)") as usize];
+    assert_eq!(fact_names(&t, &m.pre), set(&["(at-robby rooma)"]));
+    assert_eq!(fact_names(&t, &m.add), set(&["(at-robby roomb)"]));
+    assert_eq!(fact_names(&t, &m.del), set(&["(at-robby rooma)"]));
+    // Fact lists are sorted and free of duplicates.
+    for a in &t.actions {
+        for l in [&a.pre, &a.add, &a.del, &a.pre_neg] {
+            assert!(l.windows(2).all(|w| w[0] < w[1]), "{l:?}");
+        }
+    }
+}
+
+#[test]
+fn init_and_goal_are_fact_ids() {
+    let (_, _, t) = load_task("gripper/domain.pddl", "gripper/p01.pddl");
+    assert_eq!(
+        fact_names(&t, &t.init),
+        set(&[
+            "(at-robby rooma)",
+            "(at ball1 rooma)",
+            "(at ball2 rooma)",
+            "(free left)",
+            "(free right)"
+        ])
+    );
+    assert!(t.init.windows(2).all(|w| w[0] < w[1]), "init is sorted");
+    assert_eq!(fact_names(&t, &t.goal), set(&["(at ball1 roomb)", "(at ball2 roomb)"]));
+    assert!(t.goal_neg.is_empty());
+}
+
+#[test]
+fn an_unreachable_goal_is_found_during_grounding() {
+    let (_, _, t) = load_task("gripper/domain.pddl", "gripper/p02-cellar.pddl");
+    assert!(t.trivially_unsolvable);
+    assert!(!has_fact(&t, "(at ball1 cellar)"));
+    assert!(!has_fact(&t, "(at-robby cellar)"));
+    let (_, _, t) = load_task("workshop/domain.pddl", "workshop/p03-unreachable.pddl");
+    assert!(t.trivially_unsolvable, "the cog is never broken, so never fixed");
+    assert!(!has_fact(&t, "(fixed cog)"));
+    assert!(has_fact(&t, "(fixed gear)"));
+}
+
+#[test]
+fn a_goal_that_holds_is_recognised() {
+    let (_, _, t) = load_task("gripper/domain.pddl", "gripper/p03-done.pddl");
+    assert!(!t.trivially_unsolvable);
+    assert!(t.goal.iter().all(|g| t.init.contains(g)));
+}
+
+#[test]
+fn equality_removes_self_moves() {
+    let (_, _, t) = load_task("workshop/domain.pddl", "workshop/p01.pddl");
+    let moves: BTreeSet<String> = (0..t.actions.len() as u32)
+        .map(|a| t.action_name(a))
+        .filter(|n| n.starts_with("(move "))
+        .collect();
+    let expected = set(&[
+        "(move r1 bench shelf)",
+        "(move r1 bench booth)",
+        "(move r1 shelf bench)",
+        "(move r1 shelf booth)",
+        "(move r1 booth bench)",
+        "(move r1 booth shelf)",
+    ]);
+    assert_eq!(moves, expected);
+}
+
+#[test]
+fn either_types_and_subtypes_select_the_right_objects() {
+    let (_, _, t) = load_task("workshop/domain.pddl", "workshop/p01.pddl");
+    let sy = &t.model.symbols;
+    let mut picked = BTreeSet::new();
+    let mut dropped = BTreeSet::new();
+    for a in &t.actions {
+        match sy.name(a.name) {
+            "pick" => picked.insert(sy.name(a.args[1]).to_string()),
+            "drop" => dropped.insert(sy.name(a.args[1]).to_string()),
+            _ => false,
+        };
+    }
+    // (either part tool) and item: the hammer (a constant), the gear and the cog; never the robot.
+    assert_eq!(picked, set(&["cog", "gear", "hammer"]));
+    assert_eq!(dropped, set(&["cog", "gear", "hammer"]));
+    // Robots and items share the (either item robot) predicate.
+    assert!(has_fact(&t, "(at r1 shelf)") && has_fact(&t, "(at hammer shelf)"));
+}
+
+#[test]
+fn constants_and_existentials_are_grounded() {
+    let (_, _, t) = load_task("workshop/domain.pddl", "workshop/p01.pddl");
+    let repairs = actions_named(&t, "(repair r1 gear)");
+    // The existential station is lifted: one ground action per station where both can meet.
+    assert_eq!(repairs.len(), 3);
+    let mut stations = BTreeSet::new();
+    for (_, a) in &repairs {
+        let pre = fact_names(&t, &a.pre);
+        assert!(pre.contains("(holding r1 hammer)"), "the constant hammer: {pre:?}");
+        assert!(pre.contains("(broken gear)"));
+        let s: Vec<&str> = ["bench", "shelf", "booth"]
+            .into_iter()
+            .filter(|s| pre.contains(&format!("(at r1 {s})")) && pre.contains(&format!("(at gear {s})")))
+            .collect();
+        assert_eq!(s.len(), 1, "{pre:?}");
+        stations.insert(s[0]);
+        assert_eq!(fact_names(&t, &a.add), set(&["(fixed gear)"]));
+        assert_eq!(fact_names(&t, &a.del), set(&["(broken gear)"]));
+    }
+    assert_eq!(stations.len(), 3);
+    // The cog is not broken in the start situation and nothing breaks it: no repair.
+    assert!(!has_action(&t, "(repair r1 cog)"));
+}
+
+#[test]
+fn negative_disjunctive_and_implied_conditions() {
+    let (_, _, t) = load_task("workshop/domain.pddl", "workshop/p01.pddl");
+    let painted_gear = fact_id(&t, "(painted gear)");
+    let lit = |s: &str| fact_id(&t, &format!("(lit {s})"));
+    // The gear is fragile: every way of painting it needs the light; none needs power alone.
+    let gear = actions_named(&t, "(paint r1 gear shelf)");
+    assert!(!gear.is_empty());
+    for (_, a) in &gear {
+        assert!(a.pre_neg.contains(&painted_gear));
+        assert!(a.pre.contains(&lit("shelf")), "{:?}", fact_names(&t, &a.pre));
+    }
+    // The cog is not fragile and the booth is powered: one way needs no light at all.
+    let cog = actions_named(&t, "(paint r1 cog booth)");
+    assert!(cog.iter().any(|(_, a)| !a.pre.contains(&lit("booth"))));
+    // The shelf has no power: painting the cog there needs the light.
+    for (_, a) in actions_named(&t, "(paint r1 cog shelf)") {
+        assert!(a.pre.contains(&lit("shelf")));
+    }
+    // (not (lit ?s)) of switch-on.
+    let sw = &t.actions[action_id(&t, "(switch-on r1 shelf)") as usize];
+    assert_eq!(sw.pre_neg, vec![lit("shelf")]);
+}
+
+#[test]
+fn universal_preconditions_are_expanded_over_objects() {
+    let (_, _, t) = load_task("workshop/domain.pddl", "workshop/p01.pddl");
+    let cleanups = actions_named(&t, "(cleanup r1 booth)");
+    assert_eq!(cleanups.len(), 4, "two parts, each either absent or painted");
+    for (_, a) in &cleanups {
+        for part in ["gear", "cog"] {
+            let absent = a.pre_neg.contains(&fact_id(&t, &format!("(at {part} booth)")));
+            let painted = a.pre.contains(&fact_id(&t, &format!("(painted {part})")));
+            assert!(
+                absent ^ painted,
+                "{part}: {:?} / {:?}",
+                fact_names(&t, &a.pre),
+                fact_names(&t, &a.pre_neg)
+            );
+        }
+        assert_eq!(fact_names(&t, &a.add), set(&["(tidy booth)"]));
+    }
+}
+
+#[test]
+fn forall_when_effects_become_conditional_effects() {
+    let (_, _, t) = load_task("workshop/domain.pddl", "workshop/p01.pddl");
+    for s in ["bench", "shelf", "booth"] {
+        let a = &t.actions[action_id(&t, &format!("(switch-on r1 {s})")) as usize];
+        assert_eq!(fact_names(&t, &a.add), set(&[&format!("(lit {s})")]));
+        assert!(a.del.is_empty());
+        let mut turned_off = BTreeSet::new();
+        for c in &a.cond {
+            assert_eq!(c.pre.len(), 1);
+            assert_eq!(c.pre, c.del, "the light that is on goes off");
+            assert!(c.add.is_empty() && c.pre_neg.is_empty());
+            turned_off.insert(t.fact_name(c.del[0]));
+        }
+        let others: BTreeSet<String> = ["bench", "shelf", "booth"]
+            .into_iter()
+            .filter(|o| *o != s)
+            .map(|o| format!("(lit {o})"))
+            .collect();
+        assert_eq!(turned_off, others, "(= ?t ?s) keeps its own light out of the forall");
+    }
+}
+
+#[test]
+fn disjunctive_goals_become_hidden_goal_actions() {
+    let (_, _, t) = load_task("workshop/domain.pddl", "workshop/p02-or.pddl");
+    let hidden: Vec<_> = t.actions.iter().filter(|a| a.hidden).collect();
+    assert_eq!(hidden.len(), 2);
+    assert_eq!(t.goal.len(), 1);
+    assert!(t.goal_neg.is_empty());
+    let g = t.goal[0];
+    assert_eq!(t.fact_name(g), "(goal-reached)");
+    assert!(!t.init.contains(&g));
+    let alternatives: BTreeSet<BTreeSet<String>> = hidden
+        .iter()
+        .map(|a| {
+            assert_eq!(a.add, vec![g]);
+            assert!(a.del.is_empty() && a.pre_neg.is_empty());
+            fact_names(&t, &a.pre)
+        })
+        .collect();
+    let expected: BTreeSet<BTreeSet<String>> = [set(&["(painted cog)"]), set(&["(fixed gear)", "(tidy shelf)"])]
+        .into_iter()
+        .collect();
+    assert_eq!(alternatives, expected);
+    // Only the helper actions achieve the helper fact.
+    assert!(t.actions.iter().filter(|a| !a.hidden).all(|a| !a.add.contains(&g)));
+}
+
+#[test]
+fn negative_goals_are_kept_apart() {
+    let (_, _, t) = load_task("workshop/domain.pddl", "workshop/p04-lights-off.pddl");
+    assert_eq!(fact_names(&t, &t.goal), set(&["(lit shelf)"]));
+    assert_eq!(fact_names(&t, &t.goal_neg), set(&["(lit bench)"]));
+    assert!(t.init.contains(&fact_id(&t, "(lit bench)")));
+}
+
+#[test]
+fn capability_constraints_drop_forbidden_actions() {
+    let (_, _, t) = load_task("blocks-ma/domain.pddl", "blocks-ma/p01.pddl");
+    assert!(t.is_multi_agent());
+    let agents: Vec<&str> = t.agents.iter().map(|&a| t.model.symbols.name(a)).collect();
+    assert_eq!(agents, vec!["a1", "a2"]);
+    let adds = |t: &GroundTask, fact: &str| -> bool {
+        t.actions.iter().any(|a| a.add.iter().any(|&f| t.fact_name(f) == fact))
+    };
+    for (agent, blocks_ok, blocks_forbidden) in [("a1", ["a", "b"], ["c", "d"]), ("a2", ["c", "d"], ["a", "b"])] {
+        for b in blocks_ok {
+            assert!(adds(&t, &format!("(holding {agent} {b})")), "{agent} may hold {b}");
+        }
+        for b in blocks_forbidden {
+            assert!(
+                !adds(&t, &format!("(holding {agent} {b})")),
+                "{agent} must not hold {b}"
+            );
+        }
+    }
+    assert!(!has_action(&t, "(pick-up a2 a)"));
+    assert!(has_action(&t, "(pick-up a1 a)"));
+    // Without the constraints both agents may hold every block.
+    let (_, _, free) = load_task("blocks-ma/domain.pddl", "blocks-ma/p02-free.pddl");
+    for agent in ["a1", "a2"] {
+        for b in ["a", "b", "c", "d"] {
+            assert!(adds(&free, &format!("(holding {agent} {b})")));
+        }
+    }
+    assert!(free.actions.len() > t.actions.len());
+    // Each action's agent is the agent object among its arguments.
+    for a in &t.actions {
+        let agent = a.agent.expect("every blocks-ma action has an agent");
+        assert_eq!(agent, a.args[0]);
+    }
+}
+
+#[test]
+fn capability_naming_an_unknown_agent_is_refused_with_its_place() {
+    let d = parse_domain(&fixture("blocks-ma/domain.pddl")).unwrap();
+    let text = "(define (problem x) (:domain blocks-ma)\n (:objects a - block a1 - agent big - size)\n (:init (handempty a1) (ontable a) (clear a) (blocktype big a))\n (:goal (holding a1 a))\n (:constraints (always (forall (?x - block) (implies (blocktype big ?x) (holding a9 ?x))))))";
+    let p = parse_problem(text, &d).unwrap();
+    let e = ground(&d, &p).unwrap_err();
+    assert_eq!(e.pos(), Some(Pos { line: 5, col: 16 }));
+    assert!(e.message().contains("unknown object 'a9'"), "{}", e.message());
+}
+
+#[test]
+fn ma_pddl_agents_act_on_their_own_roads() {
+    let (_, _, t) = load_task("ma-logistics/domain.pddl", "ma-logistics/p01.pddl");
+    let sy = &t.model.symbols;
+    let agents: Vec<&str> = t.agents.iter().map(|&a| sy.name(a)).collect();
+    assert_eq!(agents, vec!["t1", "t2"]);
+    for a in &t.actions {
+        assert_eq!(a.agent, Some(a.args[0]), "the :agent parameter is the first argument");
+    }
+    let drives: BTreeSet<String> = (0..t.actions.len() as u32)
+        .map(|a| t.action_name(a))
+        .filter(|n| n.starts_with("(drive"))
+        .collect();
+    assert_eq!(
+        drives,
+        set(&[
+            "(drive t1 l1 l2)",
+            "(drive t1 l2 l1)",
+            "(drive t2 l2 l3)",
+            "(drive t2 l3 l2)"
+        ])
+    );
+    // Roads are static; trucks and packages are both locatable.
+    assert_eq!(t.static_facts, 4);
+    assert!(has_fact(&t, "(at t1 l2)") && has_fact(&t, "(at p1 l3)"));
+    assert!(!has_fact(&t, "(at t1 l3)"), "t1 has no road to l3");
+}
+
+#[test]
+fn facts_and_actions_keep_their_sign_matrices() {
+    let (_, _, t) = load_task("gripper/domain.pddl", "gripper/p01.pddl");
+    let wm = &t.model;
+    assert!(wm.sign_named("I").is_some() && wm.sign_named("They").is_some());
+    for (f, fact) in t.facts.iter().enumerate() {
+        let m = wm.matrix(fact.matrix);
+        assert_eq!(m.network, Network::Meaning);
+        assert_eq!(wm.sign(m.sign).kind, SignKind::Predicate);
+        assert_eq!(wm.name(m.sign), wm.symbols.name(fact.pred));
+        // One event per argument, linking to the object's sign.
+        let objs: Vec<&str> = wm
+            .cause(fact.matrix)
+            .map(|(ls, neg)| {
+                assert!(!neg);
+                assert_eq!(ls.len(), 1);
+                wm.name(ls[0].sign)
+            })
+            .collect();
+        let args: Vec<&str> = fact.args.iter().map(|&a| wm.symbols.name(a)).collect();
+        assert_eq!(objs, args, "fact {}", t.fact_name(f as u32));
+        assert!(!m.is_causal());
+    }
+    for (i, a) in t.actions.iter().enumerate() {
+        let m = wm.matrix(a.matrix);
+        assert_eq!(m.network, Network::Meaning);
+        assert_eq!(wm.sign(m.sign).kind, SignKind::Action);
+        assert_eq!(wm.name(m.sign), wm.symbols.name(a.name));
+        assert!(m.is_causal(), "an action meaning has effects");
+        // Every condition fact's meaning is linked from the action's cause.
+        let linked: BTreeSet<_> = wm
+            .cause(a.matrix)
+            .flat_map(|(ls, _)| ls.iter().filter_map(|l| l.matrix))
+            .collect();
+        for &f in &a.pre {
+            assert!(
+                linked.contains(&t.facts[f as usize].matrix),
+                "{}: {}",
+                t.action_name(i as u32),
+                t.fact_name(f)
+            );
+        }
+        // Every effect fact's meaning is linked from the action's effect, deletes negated.
+        let added: BTreeSet<_> = wm
+            .effect(a.matrix)
+            .filter(|(_, n)| !n)
+            .flat_map(|(ls, _)| ls.iter().filter_map(|l| l.matrix))
+            .collect();
+        let deleted: BTreeSet<_> = wm
+            .effect(a.matrix)
+            .filter(|(_, n)| *n)
+            .flat_map(|(ls, _)| ls.iter().filter_map(|l| l.matrix))
+            .collect();
+        for &f in &a.add {
+            assert!(added.contains(&t.facts[f as usize].matrix));
+        }
+        for &f in &a.del {
+            assert!(deleted.contains(&t.facts[f as usize].matrix));
+        }
+        // The roles are bound: the first cause event names the objects of the arguments.
+        let (roles, _) = wm.cause(a.matrix).next().unwrap();
+        let bound: Vec<&str> = roles.iter().map(|l| wm.name(l.sign)).collect();
+        let args: Vec<&str> = a.args.iter().map(|&x| wm.symbols.name(x)).collect();
+        assert_eq!(bound, args);
+    }
+}
+
+#[test]
+fn situations_are_meaning_matrices_of_their_facts() {
+    let (_, _, t) = load_task("gripper/domain.pddl", "gripper/p01.pddl");
+    let wm = &t.model;
+    let start = wm.matrix(t.start_situation);
+    assert_eq!(start.network, Network::Meaning);
+    assert_eq!(wm.sign(start.sign).kind, SignKind::Situation);
+    assert_eq!(wm.name(start.sign), "situation-start-gripper-two");
+    // The start situation names the fluent facts and the static ones.
+    let linked: BTreeSet<_> = wm
+        .cause(t.start_situation)
+        .flat_map(|(ls, _)| ls.iter().filter_map(|l| l.matrix))
+        .collect();
+    assert_eq!(linked.len(), t.init.len() + t.static_facts);
+    for &f in &t.init {
+        assert!(linked.contains(&t.facts[f as usize].matrix));
+    }
+    let goal: BTreeSet<_> = wm
+        .cause(t.goal_situation)
+        .flat_map(|(ls, _)| ls.iter().filter_map(|l| l.matrix))
+        .collect();
+    let want: BTreeSet<_> = t.goal.iter().map(|&g| t.facts[g as usize].matrix).collect();
+    assert_eq!(goal, want);
+    assert!(!wm.includes(t.start_situation, t.goal_situation));
+    assert!(wm.includes(t.start_situation, t.start_situation));
+    let (_, _, done) = load_task("gripper/domain.pddl", "gripper/p03-done.pddl");
+    assert!(done.model.includes(done.start_situation, done.goal_situation));
+    // Negative goal facts are negated events of the goal situation.
+    let (_, _, off) = load_task("workshop/domain.pddl", "workshop/p04-lights-off.pddl");
+    let negs: Vec<bool> = off.model.cause(off.goal_situation).map(|(_, n)| n).collect();
+    assert_eq!(negs.iter().filter(|n| **n).count(), 1);
+    assert_eq!(negs.len(), 2);
+}
+
+#[test]
+fn grounding_is_deterministic() {
+    let (_, _, a) = load_task("workshop/domain.pddl", "workshop/p01.pddl");
+    let (_, _, b) = load_task("workshop/domain.pddl", "workshop/p01.pddl");
+    let fa: Vec<String> = (0..a.facts.len() as u32).map(|f| a.fact_name(f)).collect();
+    let fb: Vec<String> = (0..b.facts.len() as u32).map(|f| b.fact_name(f)).collect();
+    assert_eq!(fa, fb);
+    assert_eq!(a.actions.len(), b.actions.len());
+    for (x, y) in a.actions.iter().zip(&b.actions) {
+        assert_eq!(
+            (&x.pre, &x.pre_neg, &x.add, &x.del, &x.cond),
+            (&y.pre, &y.pre_neg, &y.add, &y.del, &y.cond)
+        );
+    }
+    assert_eq!(a.init, b.init);
+    assert_eq!(a.goal, b.goal);
+}
+
+const SMALL: &str = "(define (domain small)
+  (:requirements :strips :typing :negative-preconditions)
+  (:types thing spot)
+  (:predicates (p) (q) (r ?t - thing) (blocked ?t - thing) (near ?t - thing ?s - spot))
+  (:action nothing :parameters () :precondition (p) :effect (p))
+  (:action impossible :parameters () :precondition (and (p) (not (p))) :effect (q))
+  (:action mark :parameters (?t - thing) :precondition (and (p) (not (blocked ?t))) :effect (r ?t))
+  (:action visit :parameters (?t - thing ?s - spot) :precondition (near ?t ?s) :effect (q)))";
+
+#[test]
+fn useless_contradictory_and_statically_blocked_actions_are_dropped() {
+    let t = ground_inline(
+        SMALL,
+        "(define (problem s) (:domain small) (:objects t1 t2 t3 - thing) (:init (p) (blocked t2)) (:goal (and (r t1) (r t3))))",
+    );
+    assert!(
+        !has_action(&t, "(nothing)"),
+        "an action that changes nothing is dropped"
+    );
+    assert!(!has_action(&t, "(impossible)"), "a contradictory condition is dropped");
+    assert!(has_action(&t, "(mark t1)") && has_action(&t, "(mark t3)"));
+    assert!(
+        !has_action(&t, "(mark t2)"),
+        "the static (blocked t2) decides at grounding"
+    );
+    // No spot objects: visit has no binding at all.
+    assert!(!(0..t.actions.len() as u32).any(|a| t.action_name(a).starts_with("(visit")));
+    // The static negative condition is not kept as a condition.
+    assert!(t.actions[action_id(&t, "(mark t1)") as usize].pre_neg.is_empty());
+    assert!(!t.trivially_unsolvable);
+    let t = ground_inline(
+        SMALL,
+        "(define (problem s) (:domain small) (:objects t1 t2 - thing) (:init (p) (blocked t2)) (:goal (r t2)))",
+    );
+    assert!(t.trivially_unsolvable);
+}
+
+#[test]
+fn static_goal_parts_are_decided_at_grounding() {
+    let ok = ground_inline(
+        SMALL,
+        "(define (problem s) (:domain small) (:objects t1 t2 - thing) (:init (p) (blocked t2)) (:goal (and (blocked t2) (not (blocked t1)) (r t1))))",
+    );
+    assert!(!ok.trivially_unsolvable);
+    assert_eq!(fact_names(&ok, &ok.goal), set(&["(r t1)"]));
+    let bad = ground_inline(
+        SMALL,
+        "(define (problem s) (:domain small) (:objects t1 t2 - thing) (:init (p) (blocked t2)) (:goal (and (blocked t1) (r t1))))",
+    );
+    assert!(bad.trivially_unsolvable);
+}
+
+#[test]
+fn quantified_goals_are_expanded() {
+    let t = ground_inline(
+        SMALL,
+        "(define (problem s) (:domain small) (:objects t1 t3 - thing) (:init (p)) (:goal (forall (?t - thing) (r ?t))))",
+    );
+    assert_eq!(fact_names(&t, &t.goal), set(&["(r t1)", "(r t3)"]));
+    let t = ground_inline(
+        SMALL,
+        "(define (problem s) (:domain small) (:objects t1 t3 - thing) (:init (p) (blocked t1)) (:goal (exists (?t - thing) (r ?t))))",
+    );
+    // One alternative is impossible (t1 is blocked), so a single conjunctive goal remains.
+    assert_eq!(fact_names(&t, &t.goal), set(&["(r t3)"]));
+    assert!(t.actions.iter().all(|a| !a.hidden));
+}

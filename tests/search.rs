@@ -1,0 +1,479 @@
+//! Plan synthesis: the search finds plans that really reach the goal, proves unsolvable
+//! tasks unsolvable, honours its limits and hooks, and is deterministic; the situation,
+//! activation, closeness and improvement parts behave as documented.
+
+mod common;
+
+use common::*;
+use hiermap::engine::generate::{BLOCKS_DOMAIN, Rng, blocks_problem};
+use hiermap::engine::ground::ground;
+use hiermap::engine::pddl::{parse_domain, parse_problem};
+use hiermap::engine::search::closeness::INFINITE;
+use hiermap::engine::search::situation::{
+    SituationStore, applicable, apply, clear, from_facts, has, set, true_facts, words_for,
+};
+use hiermap::engine::search::{ActivationIndex, Closeness, Limits, Progress, Status, Strategy, improve, synthesize};
+use hiermap::engine::task::{ActionId, CondEffect, GroundAction, GroundTask};
+use hiermap::engine::validate::validate;
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
+const SOLVABLE: &[(&str, &str)] = &[
+    ("gripper/domain.pddl", "gripper/p01.pddl"),
+    ("gripper/domain.pddl", "gripper/p04-six.pddl"),
+    ("workshop/domain.pddl", "workshop/p01.pddl"),
+    ("workshop/domain.pddl", "workshop/p02-or.pddl"),
+    ("workshop/domain.pddl", "workshop/p04-lights-off.pddl"),
+    ("exclusive/domain.pddl", "exclusive/p02-one.pddl"),
+    ("blocks-ma/domain.pddl", "blocks-ma/p01.pddl"),
+    ("blocks-ma/domain.pddl", "blocks-ma/p02-free.pddl"),
+    ("ma-logistics/domain.pddl", "ma-logistics/p01.pddl"),
+];
+
+fn blocks_task(n: usize, seed: u64) -> GroundTask {
+    let d = parse_domain(BLOCKS_DOMAIN).unwrap();
+    let p = parse_problem(&blocks_problem(n, seed), &d).unwrap();
+    ground(&d, &p).unwrap()
+}
+
+fn limits<'a>() -> Limits<'a> {
+    Limits {
+        time: Some(Duration::from_secs(30)),
+        ..Limits::default()
+    }
+}
+
+#[test]
+fn every_plan_found_reaches_the_goal_and_validates() {
+    for (dp, pp) in SOLVABLE {
+        let (d, p, t) = load_task(dp, pp);
+        let out = synthesize(&t, limits());
+        assert_eq!(out.status, Status::Solved, "{pp}");
+        assert!(!out.plan.is_empty(), "{pp}: the goal does not hold at the start");
+        let end = simulate(&t, &out.plan);
+        assert!(is_goal(&t, &end), "{pp}: the plan does not reach the goal");
+        let report = validate(&d, &p, &step_refs(&t, &out.plan));
+        assert!(report.valid, "{pp}: {:?}", report.failure);
+        assert!(
+            out.stats.expanded >= 1 && out.stats.generated >= out.plan.len() as u64 - 1,
+            "{pp}: {:?}",
+            out.stats
+        );
+        assert!(out.stats.evaluated >= 1);
+    }
+}
+
+#[test]
+fn the_goal_in_the_start_situation_needs_no_step() {
+    let (_, _, t) = load_task("gripper/domain.pddl", "gripper/p03-done.pddl");
+    let out = synthesize(&t, limits());
+    assert_eq!(out.status, Status::Solved);
+    assert!(out.plan.is_empty());
+    assert_eq!(out.stats.expanded, 0);
+}
+
+#[test]
+fn an_unreachable_goal_is_unsolvable_without_search() {
+    for (dp, pp) in [
+        ("gripper/domain.pddl", "gripper/p02-cellar.pddl"),
+        ("workshop/domain.pddl", "workshop/p03-unreachable.pddl"),
+    ] {
+        let (_, _, t) = load_task(dp, pp);
+        let out = synthesize(&t, limits());
+        assert_eq!(out.status, Status::Unsolvable, "{pp}");
+        assert!(out.plan.is_empty());
+        assert_eq!(out.stats.expanded, 0, "{pp}");
+    }
+}
+
+#[test]
+fn an_unsolvable_task_with_a_finite_distance_is_exhausted() {
+    let (_, _, t) = load_task("exclusive/domain.pddl", "exclusive/p01.pddl");
+    assert!(!t.trivially_unsolvable);
+    let mut c = Closeness::new(&t);
+    let mut pref = vec![];
+    let start = from_facts(&t.init, words_for(t.facts.len()));
+    assert_ne!(
+        c.estimate(&start, &mut pref),
+        INFINITE,
+        "deletes and negative conditions are ignored by the relaxation"
+    );
+    let out = synthesize(&t, limits());
+    assert_eq!(out.status, Status::Unsolvable);
+    assert!(out.plan.is_empty());
+    assert!(out.stats.expanded >= 1);
+}
+
+#[test]
+fn node_limit_stops_the_search() {
+    let t = blocks_task(12, 7);
+    let out = synthesize(
+        &t,
+        Limits {
+            nodes: Some(1),
+            ..limits()
+        },
+    );
+    assert_eq!(out.status, Status::NodeLimit);
+    assert!(out.plan.is_empty());
+    // The same task without the limit is solved.
+    let out = synthesize(&t, limits());
+    assert_eq!(out.status, Status::Solved);
+}
+
+#[test]
+fn time_limit_stops_the_search() {
+    let t = blocks_task(12, 7);
+    let out = synthesize(
+        &t,
+        Limits {
+            time: Some(Duration::ZERO),
+            ..Limits::default()
+        },
+    );
+    assert_eq!(out.status, Status::Timeout);
+    assert!(out.plan.is_empty());
+}
+
+#[test]
+fn cancel_flag_stops_the_search() {
+    let t = blocks_task(12, 7);
+    let cancel = AtomicBool::new(true);
+    let out = synthesize(
+        &t,
+        Limits {
+            cancel: Some(&cancel),
+            ..limits()
+        },
+    );
+    assert_eq!(out.status, Status::Cancelled);
+    assert!(out.plan.is_empty());
+    let cancel = AtomicBool::new(false);
+    let out = synthesize(
+        &t,
+        Limits {
+            cancel: Some(&cancel),
+            ..limits()
+        },
+    );
+    assert_eq!(out.status, Status::Solved);
+}
+
+#[test]
+fn progress_is_reported_while_expanding() {
+    let t = blocks_task(9, 3);
+    let mut seen: Vec<Progress> = vec![];
+    let mut record = |p: &Progress| seen.push(p.clone());
+    let out = synthesize(
+        &t,
+        Limits {
+            progress: Some(&mut record),
+            progress_every: 1,
+            ..limits()
+        },
+    );
+    assert_eq!(out.status, Status::Solved);
+    assert!(!seen.is_empty());
+    assert!(seen.len() as u64 <= out.stats.expanded);
+    for w in seen.windows(2) {
+        assert!(w[0].elapsed_ms <= w[1].elapsed_ms);
+    }
+    assert!(seen.iter().all(|p| p.expanded >= 1 && p.best_distance != INFINITE));
+}
+
+#[test]
+fn search_is_deterministic() {
+    for (dp, pp) in SOLVABLE {
+        let (_, _, a) = load_task(dp, pp);
+        let (_, _, b) = load_task(dp, pp);
+        let x = synthesize(&a, limits());
+        let y = synthesize(&b, limits());
+        let z = synthesize(&a, limits());
+        assert_eq!(x.plan, y.plan, "{pp}");
+        assert_eq!(x.plan, z.plan, "{pp}");
+        assert_eq!(
+            (x.stats.expanded, x.stats.generated),
+            (y.stats.expanded, y.stats.generated),
+            "{pp}"
+        );
+    }
+}
+
+#[test]
+fn every_strategy_finds_valid_plans() {
+    let d = parse_domain(BLOCKS_DOMAIN).unwrap();
+    let tasks: Vec<_> = [(6usize, 1u64), (8, 2)]
+        .into_iter()
+        .map(|(n, s)| {
+            let p = parse_problem(&blocks_problem(n, s), &d).unwrap();
+            let t = ground(&d, &p).unwrap();
+            (p, t)
+        })
+        .collect();
+    let (gd, gp, gt) = load_task("gripper/domain.pddl", "gripper/p04-six.pddl");
+    let (wd, wp, wt) = load_task("workshop/domain.pddl", "workshop/p01.pddl");
+    for bits in 0..64u32 {
+        let strategy = Strategy {
+            lazy: bits & 1 != 0,
+            explore: bits & 2 != 0,
+            newest_first: bits & 4 != 0,
+            disturbance: bits & 8 != 0,
+            climb_first: bits & 16 != 0,
+            agenda: bits & 32 != 0,
+        };
+        for (p, t) in &tasks {
+            let out = synthesize(t, Limits { strategy, ..limits() });
+            assert_eq!(out.status, Status::Solved, "{strategy:?} on {}", p.name);
+            assert!(is_goal(t, &simulate(t, &out.plan)));
+            assert!(
+                validate(&d, p, &step_refs(t, &out.plan)).valid,
+                "{strategy:?} on {}",
+                p.name
+            );
+        }
+        for (dd, pp, t) in [(&gd, &gp, &gt), (&wd, &wp, &wt)] {
+            let out = synthesize(t, Limits { strategy, ..limits() });
+            assert_eq!(out.status, Status::Solved, "{strategy:?} on {}", pp.name);
+            assert!(
+                validate(dd, pp, &step_refs(t, &out.plan)).valid,
+                "{strategy:?} on {}",
+                pp.name
+            );
+        }
+        // The exclusive task has no plan, whatever the strategy.
+        let (_, _, ex) = load_task("exclusive/domain.pddl", "exclusive/p01.pddl");
+        assert_eq!(
+            synthesize(&ex, Limits { strategy, ..limits() }).status,
+            Status::Unsolvable,
+            "{strategy:?}"
+        );
+    }
+}
+
+// ---------------------------------------------------------------- situations
+
+fn action(pre: &[u32], pre_neg: &[u32], add: &[u32], del: &[u32], cond: Vec<CondEffect>) -> GroundAction {
+    let (_, _, t) = load_task("gripper/domain.pddl", "gripper/p03-done.pddl");
+    let mut a = t.actions[0].clone();
+    a.pre = pre.to_vec();
+    a.pre_neg = pre_neg.to_vec();
+    a.add = add.to_vec();
+    a.del = del.to_vec();
+    a.cond = cond;
+    a
+}
+
+#[test]
+fn situation_bits() {
+    assert_eq!(words_for(0), 1);
+    assert_eq!(words_for(1), 1);
+    assert_eq!(words_for(64), 1);
+    assert_eq!(words_for(65), 2);
+    assert_eq!(words_for(200), 4);
+    let mut s = from_facts(&[0, 63, 64, 130], 3);
+    assert!(has(&s, 0) && has(&s, 63) && has(&s, 64) && has(&s, 130));
+    assert!(!has(&s, 1) && !has(&s, 65) && !has(&s, 129));
+    assert_eq!(true_facts(&s).collect::<Vec<_>>(), vec![0, 63, 64, 130]);
+    clear(&mut s, 63);
+    set(&mut s, 5);
+    set(&mut s, 5);
+    assert_eq!(true_facts(&s).collect::<Vec<_>>(), vec![0, 5, 64, 130]);
+    assert_eq!(true_facts(&[0u64, 0]).count(), 0);
+}
+
+#[test]
+fn applying_an_action_deletes_before_adding() {
+    let s = from_facts(&[1, 2], 1);
+    let a = action(&[1], &[3], &[2, 4], &[1, 2], vec![]);
+    assert!(applicable(&s, &a));
+    assert!(!applicable(&from_facts(&[1, 3], 1), &a), "a negative condition");
+    assert!(!applicable(&from_facts(&[2], 1), &a), "a positive condition");
+    let mut out = vec![];
+    apply(&s, &a, &mut out);
+    assert_eq!(
+        true_facts(&out).collect::<Vec<_>>(),
+        vec![2, 4],
+        "2 is deleted and added: it stays"
+    );
+    assert_eq!(true_facts(&s).collect::<Vec<_>>(), vec![1, 2], "the input is untouched");
+}
+
+#[test]
+fn conditional_effects_are_evaluated_in_the_old_situation() {
+    // Effect 1: when 5 holds, delete 5 and add 6; effect 2: when 6 holds (it does not yet), add 7.
+    let c1 = CondEffect {
+        pre: vec![5],
+        pre_neg: vec![],
+        add: vec![6],
+        del: vec![5],
+    };
+    let c2 = CondEffect {
+        pre: vec![6],
+        pre_neg: vec![],
+        add: vec![7],
+        del: vec![],
+    };
+    let c3 = CondEffect {
+        pre: vec![],
+        pre_neg: vec![8],
+        add: vec![9],
+        del: vec![],
+    };
+    let a = action(&[], &[], &[1], &[], vec![c1, c2, c3]);
+    let mut out = vec![];
+    apply(&from_facts(&[5], 1), &a, &mut out);
+    assert_eq!(true_facts(&out).collect::<Vec<_>>(), vec![1, 6, 9]);
+    apply(&from_facts(&[6, 8], 1), &a, &mut out);
+    assert_eq!(true_facts(&out).collect::<Vec<_>>(), vec![1, 6, 7, 8]);
+    // A conditional delete never beats an add of the same fact.
+    let c = CondEffect {
+        pre: vec![],
+        pre_neg: vec![],
+        add: vec![],
+        del: vec![1],
+    };
+    let a = action(&[], &[], &[1], &[], vec![c]);
+    apply(&from_facts(&[1], 1), &a, &mut out);
+    assert_eq!(true_facts(&out).collect::<Vec<_>>(), vec![1]);
+}
+
+#[test]
+fn situation_store_keeps_each_situation_once() {
+    let mut st = SituationStore::new(2);
+    assert!(st.is_empty());
+    let a = from_facts(&[1, 70], 2);
+    let b = from_facts(&[1], 2);
+    assert_eq!(st.insert(&a), (0, true));
+    assert_eq!(st.insert(&b), (1, true));
+    assert_eq!(st.insert(&from_facts(&[70, 1], 2)), (0, false));
+    assert_eq!(st.len(), 2);
+    assert_eq!(st.get(0), &a[..]);
+    assert_eq!(st.get(1), &b[..]);
+    assert!(st.contains(&b));
+    assert!(!st.contains(&from_facts(&[70], 2)));
+    assert!(st.bytes() >= 4 * 8);
+    for i in 0..1000u32 {
+        let s = from_facts(&[i % 128, (i / 128) % 128], 2);
+        st.insert(&s);
+    }
+    let distinct: std::collections::BTreeSet<Vec<u64>> = (0..st.len() as u32).map(|i| st.get(i).to_vec()).collect();
+    assert_eq!(distinct.len(), st.len());
+}
+
+/// Random situations reached from the start by random applicable actions.
+fn random_walk_states(t: &GroundTask, walks: usize, len: usize, seed: u64) -> Vec<Vec<u64>> {
+    let words = words_for(t.facts.len());
+    let mut rng = Rng::new(seed);
+    let mut out = vec![];
+    for _ in 0..walks {
+        let mut s = from_facts(&t.init, words);
+        out.push(s.clone());
+        for _ in 0..len {
+            let app: Vec<usize> = (0..t.actions.len())
+                .filter(|&a| applicable(&s, &t.actions[a]))
+                .collect();
+            if app.is_empty() {
+                break;
+            }
+            let a = app[rng.below(app.len())];
+            let mut next = vec![];
+            apply(&s, &t.actions[a], &mut next);
+            s = next;
+            out.push(s.clone());
+        }
+    }
+    out
+}
+
+#[test]
+fn activation_index_finds_exactly_the_applicable_actions() {
+    for (dp, pp) in SOLVABLE {
+        let (_, _, t) = load_task(dp, pp);
+        let index = ActivationIndex::new(&t);
+        let mut got = vec![];
+        for s in random_walk_states(&t, 5, 30, 11) {
+            index.applicable(&t, &s, &mut got);
+            let want: Vec<ActionId> = (0..t.actions.len() as ActionId)
+                .filter(|&a| applicable(&s, &t.actions[a as usize]))
+                .collect();
+            assert_eq!(got, want, "{pp}");
+        }
+    }
+}
+
+#[test]
+fn closeness_is_zero_exactly_at_goals_and_prefers_applicable_actions() {
+    for (dp, pp) in SOLVABLE {
+        let (_, _, t) = load_task(dp, pp);
+        let mut c = Closeness::new(&t);
+        let mut preferred = vec![];
+        for s in random_walk_states(&t, 4, 25, 5) {
+            let h = c.estimate(&s, &mut preferred);
+            if is_goal(&t, &s) {
+                assert_eq!(h, 0, "{pp}");
+            } else {
+                assert!(h >= 1, "{pp}: a non-goal situation is at distance 0");
+            }
+            if h != INFINITE && h > 0 {
+                assert!(
+                    !preferred.is_empty() || !t.goal_neg.is_empty(),
+                    "{pp}: no goal-activated action"
+                );
+            }
+            assert!(preferred.windows(2).all(|w| w[0] < w[1]));
+            for &a in &preferred {
+                assert!(
+                    applicable(&s, &t.actions[a as usize]) || !t.actions[a as usize].pre_neg.is_empty(),
+                    "{pp}: preferred {} is not applicable",
+                    t.action_name(a)
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn closeness_of_the_start_is_the_relaxed_plan_length() {
+    // Gripper, two balls: pick, pick, move, drop, drop (5 relaxed actions; no deletes are needed).
+    let (_, _, t) = load_task("gripper/domain.pddl", "gripper/p01.pddl");
+    let mut c = Closeness::new(&t);
+    let mut preferred = vec![];
+    let start = from_facts(&t.init, words_for(t.facts.len()));
+    assert_eq!(c.estimate(&start, &mut preferred), 5);
+    let names: Vec<String> = preferred.iter().map(|&a| t.action_name(a)).collect();
+    assert!(names.contains(&"(move rooma roomb)".to_string()), "{names:?}");
+    assert!(c.calls >= 1);
+    // The empty situation (no robot anywhere) is a dead end even for the relaxation.
+    let empty = vec![0u64; words_for(t.facts.len())];
+    assert_eq!(c.estimate(&empty, &mut preferred), INFINITE);
+    assert!(preferred.is_empty());
+    // At the goal the distance is zero.
+    let plan = synthesize(&t, limits()).plan;
+    assert_eq!(c.estimate(&simulate(&t, &plan), &mut preferred), 0);
+}
+
+#[test]
+fn redundant_steps_are_eliminated() {
+    let (d, p, t) = load_task("gripper/domain.pddl", "gripper/p01.pddl");
+    let detour = [
+        "(move rooma roomb)",
+        "(move roomb rooma)",
+        "(pick ball1 rooma left)",
+        "(drop ball1 rooma left)",
+    ];
+    let good = synthesize(&t, limits()).plan;
+    let mut plan: Vec<ActionId> = detour.iter().map(|a| action_id(&t, a)).collect();
+    plan.extend(&good);
+    assert!(is_goal(&t, &simulate(&t, &plan)));
+    let better = improve::eliminate_redundant(&t, &plan);
+    assert!(
+        better.len() <= good.len(),
+        "{:?}",
+        better.iter().map(|&a| t.action_name(a)).collect::<Vec<_>>()
+    );
+    assert!(is_goal(&t, &simulate(&t, &better)));
+    assert!(validate(&d, &p, &step_refs(&t, &better)).valid);
+    // A plan without redundancy is kept as it is.
+    assert_eq!(improve::eliminate_redundant(&t, &better), better);
+    assert!(improve::eliminate_redundant(&t, &[]).is_empty());
+}
