@@ -5,6 +5,7 @@ mod bench;
 use crate::engine::pddl::{self, Domain, PddlError, Problem};
 use crate::engine::plan::PlanStatus;
 use crate::engine::search::Strategy;
+use crate::engine::spatial;
 use crate::engine::validate::{self, StepRef};
 use crate::engine::{EngineError, Hooks, PlanOptions, generate, plan_pddl};
 use clap::{Parser, Subcommand, ValueEnum};
@@ -27,6 +28,8 @@ enum Format {
     Json,
     Text,
     Ipc,
+    /// A picture of a spatial plan (map, path, focus).
+    Svg,
 }
 
 #[derive(Subcommand)]
@@ -168,14 +171,13 @@ fn at(path: &Path, e: &PddlError) -> String {
     format!("{}:{e}", path.display())
 }
 
+fn is_spatial(domain: &Path) -> bool {
+    domain.extension().is_some_and(|e| e == "json")
+}
+
 fn load(domain: &Path, problem: &Path) -> Result<(Domain, Problem), String> {
-    for p in [domain, problem] {
-        if p.extension().is_some_and(|e| e == "json") {
-            return Err(format!(
-                "{}: spatial (JSON) tasks are not supported by this version yet; give a PDDL domain and problem",
-                p.display()
-            ));
-        }
+    if is_spatial(domain) {
+        return Err(format!("{}: a spatial (JSON) task: `hiermap validate` checks PDDL plans only", domain.display()));
     }
     let d = pddl::parse_domain(&read(domain)?).map_err(|e| at(domain, &e))?;
     let p = pddl::parse_problem(&read(problem)?, &d).map_err(|e| at(problem, &e))?;
@@ -217,7 +219,47 @@ fn parse_strategy(text: &str) -> Result<Strategy, String> {
     Ok(s)
 }
 
+fn run_spatial(domain: &Path, problem: &Path, format: Format, opts: &PlanOptions) -> i32 {
+    let task = match read(domain).and_then(|d| read(problem).map(|p| (d, p))).and_then(|(d, p)| {
+        spatial::load(&d, &p).map_err(|e| {
+            let file = if e.message.starts_with("domain:") { domain } else { problem };
+            format!("{}: {e}", file.display())
+        })
+    }) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("hiermap: {e}");
+            return 2;
+        }
+    };
+    let mut plan = spatial::plan_spatial(&task, opts.time_limit, opts.node_limit, None);
+    plan.stats.peak_rss_kb = peak_rss_kb();
+    match format {
+        Format::Json => println!("{}", serde_json::to_string_pretty(&plan).expect("plan serialises")),
+        Format::Text => print!("{}", plan.to_text()),
+        Format::Ipc => print!("{}", plan.to_ipc()),
+        Format::Svg => print!("{}", spatial::svg::draw(&task, &plan)),
+    }
+    if plan.status == PlanStatus::Solved { 0 } else { 1 }
+}
+
 fn run_plan(domain: &Path, problem: &Path, format: Format, opts: &PlanOptions) -> i32 {
+    match (is_spatial(domain), is_spatial(problem)) {
+        (true, true) => return run_spatial(domain, problem, format, opts),
+        (false, false) => {}
+        _ => {
+            eprintln!(
+                "hiermap: {} and {}: one is a spatial (JSON) file and the other PDDL; give two of a kind",
+                domain.display(),
+                problem.display()
+            );
+            return 2;
+        }
+    }
+    if format == Format::Svg {
+        eprintln!("hiermap: --format svg draws spatial tasks only");
+        return 2;
+    }
     let (d, p) = match load(domain, problem) {
         Ok(x) => x,
         Err(e) => {
@@ -241,6 +283,7 @@ fn run_plan(domain: &Path, problem: &Path, format: Format, opts: &PlanOptions) -
         Format::Json => println!("{}", serde_json::to_string_pretty(&plan).expect("plan serialises")),
         Format::Text => print!("{}", plan.to_text()),
         Format::Ipc => print!("{}", plan.to_ipc()),
+        Format::Svg => unreachable!("refused above"),
     }
     if plan.status == PlanStatus::Solved { 0 } else { 1 }
 }

@@ -16,3 +16,4 @@ pub use error::EngineError;
 pub use plan::Plan;
 pub use planner::{Hooks, PlanOptions, plan_pddl};
 pub mod generate;
+pub mod spatial;

@@ -35,6 +35,22 @@ pub struct Step {
     pub level: u32,
     pub precedent: Option<String>,
     pub explanation: String,
+    /// Spatial tasks: the acting agent's state after the step.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub state: Option<StepState>,
+}
+
+/// The agent's state after a spatial step.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StepState {
+    pub x: f64,
+    pub y: f64,
+    pub orientation: String,
+    pub holding: Option<String>,
+    /// The focus centre cell [x1, y1, x2, y2].
+    pub cell: [f64; 4],
+    pub region: String,
+    pub level: u32,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

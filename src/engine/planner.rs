@@ -188,6 +188,7 @@ fn render(task: &GroundTask, plan: &[ActionId]) -> Vec<Step> {
                 level: 0,
                 precedent: None,
                 explanation,
+                state: None,
             }
         })
         .collect()

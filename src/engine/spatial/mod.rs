@@ -1,0 +1,250 @@
+//! Spatial "smart relocation" tasks: a map with walls, tables and blocks, an agent with a
+//! focus of attention that it clarifies near obstacles and abstracts in open space.
+
+pub mod focus;
+pub mod geometry;
+pub mod search;
+pub mod svg;
+pub mod task;
+
+use super::plan::{Plan, PlanStats, PlanStatus, Step, StepKind, StepState, Subplan, TaskKind};
+use focus::{cell_of_direction, focus, Focus, SituationSigns};
+use search::{Act, Outcome, Space, State};
+use std::sync::atomic::AtomicBool;
+use std::time::{Duration, Instant};
+pub use task::{load, SpatialError, SpatialTask};
+use task::DIRECTIONS;
+
+fn action_name(a: &Act) -> &'static str {
+    match a {
+        Act::Move(_) => "move",
+        Act::Rotate(_) => "rotate",
+        Act::Clarify => "clarify",
+        Act::Abstract => "abstract",
+        Act::PickUp(_) => "pick-up",
+        Act::PutDown(..) => "put-down",
+    }
+}
+
+fn args(t: &SpatialTask, a: &Act) -> Vec<String> {
+    match a {
+        Act::Move(d) | Act::Rotate(d) => vec![DIRECTIONS[*d].to_string()],
+        Act::Clarify | Act::Abstract => vec![],
+        Act::PickUp(b) => vec![t.objects[*b].name.clone()],
+        Act::PutDown(b, tb) => vec![t.objects[*b].name.clone(), t.objects[*tb].name.clone()],
+    }
+}
+
+fn state_of(space: &Space, s: &State) -> StepState {
+    let f = focus(space, s);
+    let c = f.cells[4];
+    StepState {
+        x: s.pos.x,
+        y: s.pos.y,
+        orientation: DIRECTIONS[s.orientation].to_string(),
+        holding: s.holding.map(|b| space.task.objects[b].name.clone()),
+        cell: [c.min.x, c.min.y, c.max.x, c.max.y],
+        region: format!("region-{}", f.region),
+        level: s.level as u32,
+    }
+}
+
+/// The focus cells around the agent that hold something, in words.
+fn surroundings(f: &Focus) -> String {
+    let mut parts = vec![];
+    for k in (0..9).filter(|&k| k != 4) {
+        if f.contents[k] != focus::Content::Nothing {
+            parts.push(format!("{} {}", f.contents[k].describe(), focus::cell_direction(k)));
+        }
+    }
+    if parts.is_empty() { "nothing is around me".into() } else { format!("{} of me", parts.join(", ")) }
+}
+
+fn explain_step(space: &Space, before: &State, a: &Act, after: &State, next: Option<&Act>) -> String {
+    let t = space.task;
+    let f = focus(space, before);
+    let side = space.cell[before.level as usize].min();
+    let here = format!("I am in region-{} (focus cells of {:.0})", f.region, side);
+    match a {
+        Act::Move(d) => format!(
+            "{here}; {}; the {} cell ahead is free, so I move {}.",
+            surroundings(&f),
+            DIRECTIONS[*d],
+            DIRECTIONS[*d]
+        ),
+        Act::Rotate(d) => match next {
+            Some(Act::Move(m)) if m == d => {
+                format!("{here}; my way leads {}, so I turn to face {}.", DIRECTIONS[*d], DIRECTIONS[*d])
+            }
+            _ => format!("{here}; I am at my goal point, so I turn to face {} as the goal asks.", DIRECTIONS[*d]),
+        },
+        Act::Clarify => {
+            let blocked = (0..8).any(|d| {
+                let v = task::direction_vector(d);
+                let c = space.cell[before.level as usize];
+                let to = before.pos + nalgebra::Vector2::new(v.x * c.x, v.y * c.y);
+                !space.free_move(before, &before.pos, &to)
+            });
+            if blocked {
+                format!(
+                    "{here}; {}: the passage is too narrow for cells of {:.0}, so I clarify my focus to cells of {:.0}.",
+                    surroundings(&f),
+                    side,
+                    space.cell[after.level as usize].min()
+                )
+            } else {
+                format!(
+                    "{here}; my target is closer than one cell, so I clarify my focus to cells of {:.0}.",
+                    space.cell[after.level as usize].min()
+                )
+            }
+        }
+        Act::Abstract => {
+            let coarse = focus(space, after);
+            let empty = coarse.contents.iter().enumerate().all(|(k, c)| k == 4 || *c == focus::Content::Nothing);
+            if empty {
+                format!("{here}; the area ahead is empty, so I abstract my focus to cells of {:.0}.", space.cell[after.level as usize].min())
+            } else {
+                format!("{here}; the way ahead is long and open enough, so I abstract my focus to cells of {:.0}.", space.cell[after.level as usize].min())
+            }
+        }
+        Act::PickUp(b) => format!(
+            "{here}; {} is within my reach and my hands are empty, so I pick it up.",
+            t.objects[*b].name
+        ),
+        Act::PutDown(b, tb) => format!(
+            "{here}; {} is within my reach, so I put {} down on it{}.",
+            t.objects[*tb].name,
+            t.objects[*b].name,
+            if space.goal_tables.contains(&(*b, *tb)) { " — where the goal wants it" } else { "" }
+        ),
+    }
+}
+
+/// Readable segments: errands (go to a block, carry it to a table, go to the goal) split
+/// where the agent enters another region.
+fn segments(space: &Space, steps: &[(Act, State)], start: &State) -> Vec<Subplan> {
+    let t = space.task;
+    let mut out: Vec<Subplan> = vec![];
+    let mut from = 1;
+    let mut prev = start.clone();
+    let label = |s: &State, region: usize| -> String {
+        match s.holding {
+            Some(b) => format!("carry {} into region-{region}", t.objects[b].name),
+            None => format!("move into region-{region}"),
+        }
+    };
+    for (i, (a, s)) in steps.iter().enumerate() {
+        let r_prev = focus::region_of(t.size, &prev.pos);
+        let r_now = focus::region_of(t.size, &s.pos);
+        let boundary = matches!(a, Act::PickUp(_) | Act::PutDown(..)) || r_now != r_prev || i + 1 == steps.len();
+        if boundary {
+            let lvl = steps[from - 1..=i].iter().map(|(_, s)| s.level as u32).min().unwrap_or(0);
+            let text = match a {
+                Act::PickUp(b) => format!("reach {} and pick it up", t.objects[*b].name),
+                Act::PutDown(b, tb) => format!("carry {} to {} and put it down", t.objects[*b].name, t.objects[*tb].name),
+                _ if i + 1 == steps.len() => "reach the goal point".to_string(),
+                _ => label(s, r_now),
+            };
+            out.push(Subplan { from, to: i + 1, level: lvl, label: text, precedent: None });
+            from = i + 2;
+        }
+        prev = s.clone();
+    }
+    out
+}
+
+/// Plans a loaded spatial task.
+pub fn plan_spatial(task: &SpatialTask, time_limit: Option<Duration>, node_limit: Option<u64>, cancel: Option<&AtomicBool>) -> Plan {
+    let t0 = Instant::now();
+    let mut stats = PlanStats::default();
+    let mk = |status, steps, subplans, explanation, stats| Plan {
+        status,
+        kind: TaskKind::Spatial,
+        domain: task.domain.clone(),
+        problem: task.name.clone(),
+        steps,
+        subplans,
+        explanation,
+        stats,
+    };
+    let space = match Space::new(task) {
+        Ok(s) => s,
+        Err(why) => {
+            stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
+            return mk(PlanStatus::Unsolvable, vec![], vec![], format!("No plan: {why}."), stats);
+        }
+    };
+    let outcome = search::search(&space, time_limit, node_limit, cancel);
+    let found = match outcome {
+        Outcome::Solved(f) => f,
+        Outcome::Unsolvable { expanded, why } => {
+            stats.expanded = expanded;
+            stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
+            return mk(PlanStatus::Unsolvable, vec![], vec![], format!("No plan: {why}."), stats);
+        }
+        Outcome::Timeout { expanded } => {
+            stats.expanded = expanded;
+            stats.stopped_by = Some("time".into());
+            stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
+            return mk(PlanStatus::Timeout, vec![], vec![], "No plan within the limits.".into(), stats);
+        }
+        Outcome::Cancelled { expanded } => {
+            stats.expanded = expanded;
+            stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
+            return mk(PlanStatus::Cancelled, vec![], vec![], "Planning was cancelled.".into(), stats);
+        }
+    };
+    stats.expanded = found.expanded;
+    stats.generated = found.generated;
+    let start = space.start();
+    // Record every situation of the plan as sign meanings (focus and map situations).
+    let mut signs = SituationSigns::new();
+    let mut prev = start.clone();
+    signs.record("situation-start", &space, &start, &focus(&space, &start));
+    let mut steps = vec![];
+    for (i, (a, s)) in found.steps.iter().enumerate() {
+        let next = found.steps.get(i + 1).map(|x| &x.0);
+        let explanation = explain_step(&space, &prev, a, s, next);
+        signs.record(&format!("situation-{}", i + 1), &space, s, &focus(&space, s));
+        steps.push(Step {
+            index: i + 1,
+            action: action_name(a).to_string(),
+            args: args(task, a),
+            agent: task.agent_name.clone(),
+            kind: StepKind::Action,
+            level: s.level as u32,
+            precedent: None,
+            explanation,
+            state: Some(state_of(&space, s)),
+        });
+        prev = s.clone();
+    }
+    let subplans = segments(&space, &found.steps, &start);
+    let moves = found.steps.iter().filter(|(a, _)| matches!(a, Act::Move(_))).count();
+    let levels = found.steps.iter().map(|(_, s)| s.level).max().unwrap_or(0);
+    let end = found.steps.last().map(|(_, s)| s.clone()).unwrap_or(start);
+    let explanation = format!(
+        "In {} steps ({} moves, focus levels 0–{}) I go from region-{} to region-{}{}; I end {:.1} from my goal point facing {}.",
+        steps.len(),
+        moves,
+        levels,
+        focus::region_of(task.size, &task.agent().pos),
+        focus::region_of(task.size, &end.pos),
+        if space.goal_tables.is_empty() {
+            String::new()
+        } else {
+            format!(
+                ", placing {}",
+                space.goal_tables.iter().map(|&(b, tb)| format!("{} on {}", task.objects[b].name, task.objects[tb].name)).collect::<Vec<_>>().join(" and ")
+            )
+        },
+        task.goal_point.map_or(0.0, |g| (end.pos - g).norm()),
+        DIRECTIONS[end.orientation]
+    );
+    let _ = cell_of_direction;
+    stats.facts = signs.model.matrix_count();
+    stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
+    stats.search_ms = stats.planning_ms;
+    mk(PlanStatus::Solved, steps, subplans, explanation, stats)
+}

@@ -1,0 +1,363 @@
+//! Plan synthesis in space: best-first search (weighted A*) over the agent's situations —
+//! position, orientation, clarification level, what it holds and where the blocks are —
+//! with the paper's actions: move into the faced focus cell, rotate, clarify, abstract,
+//! pick-up, put-down. Closeness to the goal is the number of steps a straight-line trip
+//! through the remaining errands would take at the best level.
+
+use super::geometry::{point_segment_distance, segment_rect_distance, EPS};
+use super::task::{direction_vector, Kind, SpatialTask};
+use nalgebra::{Point2, Vector2};
+use rustc_hash::FxHashMap;
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum BlockAt {
+    /// Where the task put it at the start.
+    Start,
+    Held,
+    /// On this table (object index), at the table's centre.
+    Table(usize),
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct State {
+    pub pos: Point2<f64>,
+    pub orientation: usize,
+    pub level: u8,
+    pub holding: Option<usize>,
+    /// Per object index: where a block is (non-blocks: `Start`).
+    pub blocks: Vec<BlockAt>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Act {
+    Move(usize),
+    Rotate(usize),
+    Clarify,
+    Abstract,
+    PickUp(usize),
+    /// Block, table.
+    PutDown(usize, usize),
+}
+
+#[derive(Clone, Debug)]
+pub struct Found {
+    /// Each step with the state after it.
+    pub steps: Vec<(Act, State)>,
+    pub expanded: u64,
+    pub generated: u64,
+}
+
+#[derive(Clone, Debug)]
+pub enum Outcome {
+    Solved(Found),
+    Unsolvable { expanded: u64, why: String },
+    Timeout { expanded: u64 },
+    Cancelled { expanded: u64 },
+}
+
+/// The geometry and goal of one task, precomputed for the search.
+pub struct Space<'a> {
+    pub task: &'a SpatialTask,
+    /// Cell sides (x, y) per clarification level; level 0 is a map region.
+    pub cell: Vec<Vector2<f64>>,
+    /// The goal table of each goal block.
+    pub goal_tables: Vec<(usize, usize)>,
+    reach: f64,
+}
+
+/// Finest clarification level: cells stay at least this wide.
+const MIN_CELL: f64 = 1.0;
+const MAX_LEVELS: usize = 7;
+const WEIGHT: f64 = 2.0;
+
+impl<'a> Space<'a> {
+    pub fn new(task: &'a SpatialTask) -> Result<Self, String> {
+        let mut cell = vec![task.size / 3.0];
+        while cell.len() < MAX_LEVELS {
+            let next = cell.last().unwrap() / 3.0;
+            if next.x.min(next.y) < MIN_CELL {
+                break;
+            }
+            cell.push(next);
+        }
+        let mut goal_tables = vec![];
+        for &(b, p) in &task.goal_blocks {
+            let rb = task.objects[b].r;
+            let t = task
+                .objects
+                .iter()
+                .enumerate()
+                .filter(|(_, o)| o.kind == Kind::Table)
+                .find(|(_, o)| (o.pos - p).norm() <= rb + EPS)
+                .map(|(i, _)| i);
+            match t {
+                Some(t) => goal_tables.push((b, t)),
+                None if (task.objects[b].pos - p).norm() <= rb + EPS => {} // already there
+                None => {
+                    return Err(format!(
+                        "the goal puts {} at ({:.1}, {:.1}), where no table stands: a block can only rest on a table",
+                        task.objects[b].name, p.x, p.y
+                    ));
+                }
+            }
+        }
+        Ok(Space { task, cell, goal_tables, reach: 4.0 * task.agent().r })
+    }
+
+    pub fn start(&self) -> State {
+        let t = self.task;
+        let mut blocks = vec![BlockAt::Start; t.objects.len()];
+        if let Some(h) = t.start_holding {
+            blocks[h] = BlockAt::Held;
+        }
+        State { pos: t.agent().pos, orientation: t.start_orientation, level: 0, holding: t.start_holding, blocks }
+    }
+
+    pub fn block_pos(&self, s: &State, b: usize) -> Point2<f64> {
+        match s.blocks[b] {
+            BlockAt::Start => self.task.objects[b].pos,
+            BlockAt::Held => s.pos,
+            BlockAt::Table(t) => self.task.objects[t].pos,
+        }
+    }
+
+    /// Is the straight move of the agent's disc from `a` to `b` free?
+    pub fn free_move(&self, s: &State, a: &Point2<f64>, b: &Point2<f64>) -> bool {
+        let t = self.task;
+        let r = t.agent().r;
+        if b.x < -EPS || b.y < -EPS || b.x > t.size.x + EPS || b.y > t.size.y + EPS {
+            return false;
+        }
+        if t.walls.iter().any(|w| segment_rect_distance(a, b, w) < r - EPS) {
+            return false;
+        }
+        t.objects.iter().enumerate().skip(1).all(|(i, o)| {
+            let p = match o.kind {
+                Kind::Block if s.blocks[i] == BlockAt::Held => return true,
+                Kind::Block => self.block_pos(s, i),
+                _ => o.pos,
+            };
+            point_segment_distance(&p, a, b) >= r + o.r - EPS
+        })
+    }
+
+    fn gap(&self, s: &State, o: usize, p: &Point2<f64>) -> f64 {
+        (p - s.pos).norm() - self.task.agent().r - self.task.objects[o].r
+    }
+
+    pub fn is_goal(&self, s: &State) -> bool {
+        let t = self.task;
+        t.goal_point.is_none_or(|g| (s.pos - g).norm() <= t.tolerance + EPS)
+            && t.goal_orientation.is_none_or(|o| o == s.orientation)
+            && s.holding == t.goal_holding
+            && self.goal_tables.iter().all(|&(b, tb)| s.blocks[b] == BlockAt::Table(tb))
+    }
+
+    /// Steps to cover distance `d` starting at `level`, choosing the best level.
+    fn moves(&self, d: f64, level: u8) -> f64 {
+        if d <= 0.0 {
+            return 0.0;
+        }
+        (0..self.cell.len())
+            .map(|l| (l as f64 - level as f64).abs() + (d / (self.cell[l].min() * std::f64::consts::SQRT_2)).ceil())
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    /// Closeness: the steps of the remaining errands, each a straight trip.
+    pub fn closeness(&self, s: &State) -> f64 {
+        let t = self.task;
+        let r = t.agent().r;
+        let mut h = 0.0;
+        let mut at = s.pos;
+        let mut level = s.level;
+        let trip = |to: Point2<f64>, slack: f64, h: &mut f64, at: &mut Point2<f64>, level: &mut u8| {
+            let d = (to - *at).norm() - slack;
+            *h += self.moves(d, *level);
+            if d > 0.0 {
+                *level = 0;
+            }
+            *at = to;
+        };
+        let pending: Vec<(usize, usize)> =
+            self.goal_tables.iter().copied().filter(|&(b, tb)| s.blocks[b] != BlockAt::Table(tb)).collect();
+        if let Some(held) = s.holding {
+            match pending.iter().find(|(b, _)| *b == held) {
+                Some(&(_, tb)) => {
+                    trip(t.objects[tb].pos, r + t.objects[tb].r + self.reach, &mut h, &mut at, &mut level);
+                    h += 1.0;
+                }
+                None if t.goal_holding != Some(held) => h += 1.0, // put it down somewhere
+                None => {}
+            }
+        }
+        for &(b, tb) in pending.iter().filter(|(b, _)| Some(*b) != s.holding) {
+            trip(self.block_pos(s, b), r + t.objects[b].r + self.reach, &mut h, &mut at, &mut level);
+            trip(t.objects[tb].pos, r + t.objects[tb].r + self.reach, &mut h, &mut at, &mut level);
+            h += 2.0;
+        }
+        if let Some(g) = t.goal_point {
+            trip(g, t.tolerance, &mut h, &mut at, &mut level);
+        }
+        if t.goal_orientation.is_some_and(|o| o != s.orientation) {
+            h += 1.0;
+        }
+        h
+    }
+
+    fn key(&self, s: &State) -> (i64, i64, u8, u8, u8, Vec<BlockAt>) {
+        let q = |v: f64| (v * 1000.0).round() as i64;
+        let blocks = self.goal_tables.iter().map(|&(b, _)| s.blocks[b]).collect();
+        (q(s.pos.x), q(s.pos.y), s.orientation as u8, s.level, s.holding.map_or(255, |h| h as u8), blocks)
+    }
+
+    /// Successors: each a list of steps (rotate-then-move counts two) and the final state.
+    fn successors(&self, s: &State, out: &mut Vec<(Vec<(Act, State)>, u32)>) {
+        out.clear();
+        let t = self.task;
+        let step = self.cell[s.level as usize];
+        for d in 0..8 {
+            let v = direction_vector(d);
+            let to = s.pos + Vector2::new(v.x * step.x, v.y * step.y);
+            if !self.free_move(s, &s.pos, &to) {
+                continue;
+            }
+            let mut seq = vec![];
+            let mut cur = s.clone();
+            if d != s.orientation {
+                cur.orientation = d;
+                seq.push((Act::Rotate(d), cur.clone()));
+            }
+            cur.pos = to;
+            seq.push((Act::Move(d), cur));
+            let n = seq.len() as u32;
+            out.push((seq, n));
+        }
+        if (s.level as usize) + 1 < self.cell.len() {
+            let mut c = s.clone();
+            c.level += 1;
+            out.push((vec![(Act::Clarify, c)], 1));
+        }
+        if s.level > 0 {
+            let mut c = s.clone();
+            c.level -= 1;
+            out.push((vec![(Act::Abstract, c)], 1));
+        }
+        match s.holding {
+            None => {
+                for (b, o) in t.objects.iter().enumerate() {
+                    if o.kind == Kind::Block && s.blocks[b] != BlockAt::Held {
+                        let p = self.block_pos(s, b);
+                        if self.gap(s, b, &p) <= self.reach + EPS {
+                            let mut c = s.clone();
+                            c.holding = Some(b);
+                            c.blocks[b] = BlockAt::Held;
+                            out.push((vec![(Act::PickUp(b), c)], 1));
+                        }
+                    }
+                }
+            }
+            Some(b) => {
+                let nearest = t
+                    .objects
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, o)| o.kind == Kind::Table)
+                    .min_by(|x, y| (x.1.pos - s.pos).norm().total_cmp(&(y.1.pos - s.pos).norm()));
+                if let Some((tb, o)) = nearest {
+                    if self.gap(s, tb, &o.pos) <= self.reach + EPS {
+                        let mut c = s.clone();
+                        c.holding = None;
+                        c.blocks[b] = BlockAt::Table(tb);
+                        out.push((vec![(Act::PutDown(b, tb), c)], 1));
+                    }
+                }
+            }
+        }
+        if let (Some(o), Some(g)) = (t.goal_orientation, t.goal_point) {
+            if o != s.orientation && (s.pos - g).norm() <= t.tolerance + EPS {
+                let mut c = s.clone();
+                c.orientation = o;
+                out.push((vec![(Act::Rotate(o), c)], 1));
+            }
+        }
+    }
+}
+
+struct Node {
+    parent: u32,
+    steps: Vec<(Act, State)>,
+    g: u32,
+}
+
+/// Weighted A* from the start situation.
+pub fn search(space: &Space, time: Option<Duration>, node_limit: Option<u64>, cancel: Option<&AtomicBool>) -> Outcome {
+    let t0 = Instant::now();
+    let start = space.start();
+    let mut nodes: Vec<Node> = vec![Node { parent: u32::MAX, steps: vec![], g: 0 }];
+    let mut states: Vec<State> = vec![start.clone()];
+    let mut best_g: FxHashMap<(i64, i64, u8, u8, u8, Vec<BlockAt>), u32> = FxHashMap::default();
+    best_g.insert(space.key(&start), 0);
+    let mut open = BinaryHeap::new();
+    let key_f = |g: u32, h: f64| ((g as f64 + WEIGHT * h) * 1000.0) as u64;
+    let h0 = space.closeness(&start);
+    open.push(Reverse((key_f(0, h0), (h0 * 1000.0) as u64, 0u64, 0u32)));
+    let mut seq = 0u64;
+    let mut expanded = 0u64;
+    let mut generated = 0u64;
+    let mut succ = vec![];
+    while let Some(Reverse((_, _, _, id))) = open.pop() {
+        let s = states[id as usize].clone();
+        let g = nodes[id as usize].g;
+        if best_g.get(&space.key(&s)).is_some_and(|&bg| bg < g) {
+            continue;
+        }
+        if space.is_goal(&s) {
+            let mut steps = vec![];
+            let mut x = id;
+            while x != 0 {
+                let n = &nodes[x as usize];
+                steps.extend(n.steps.iter().rev().cloned());
+                x = n.parent;
+            }
+            steps.reverse();
+            return Outcome::Solved(Found { steps, expanded, generated });
+        }
+        expanded += 1;
+        if expanded.is_multiple_of(256) {
+            if cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
+                return Outcome::Cancelled { expanded };
+            }
+            if time.is_some_and(|tl| t0.elapsed() >= tl) {
+                return Outcome::Timeout { expanded };
+            }
+        }
+        if node_limit.is_some_and(|n| expanded >= n) {
+            return Outcome::Timeout { expanded };
+        }
+        space.successors(&s, &mut succ);
+        for (steps, cost) in succ.drain(..) {
+            let ns = steps.last().unwrap().1.clone();
+            let ng = g + cost;
+            let k = space.key(&ns);
+            if best_g.get(&k).is_some_and(|&bg| bg <= ng) {
+                continue;
+            }
+            best_g.insert(k, ng);
+            generated += 1;
+            let h = space.closeness(&ns);
+            seq += 1;
+            let nid = nodes.len() as u32;
+            nodes.push(Node { parent: id, steps, g: ng });
+            states.push(ns);
+            open.push(Reverse((key_f(ng, h), (h * 1000.0) as u64, seq, nid)));
+        }
+    }
+    Outcome::Unsolvable {
+        expanded,
+        why: format!("every situation reachable by moves of the focus cells was tried ({expanded} expanded)"),
+    }
+}

@@ -1,0 +1,330 @@
+//! Loading the prototype's spatial task format (`domain.json` + task file), with every
+//! variant the benchmark sets use, into a [`SpatialTask`]. A malformed file is refused with
+//! the JSON path of the fault.
+
+use super::geometry::Rect;
+use nalgebra::{Point2, Vector2};
+use serde_json::Value;
+
+#[derive(Debug, thiserror::Error, Clone, PartialEq)]
+#[error("{path}: {message}")]
+pub struct SpatialError {
+    /// Where the fault is, as a JSON path (`$.map.wall[3]`).
+    pub path: String,
+    pub message: String,
+}
+
+fn err(path: &str, message: impl Into<String>) -> SpatialError {
+    SpatialError { path: path.to_string(), message: message.into() }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Kind {
+    Agent,
+    Table,
+    Block,
+    /// Anything else on the map (an obstacle the agent must avoid).
+    Obstacle,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Object {
+    pub name: String,
+    pub kind: Kind,
+    pub pos: Point2<f64>,
+    pub r: f64,
+}
+
+/// The 8 orientations, in the order of the focus cells around the centre.
+pub const DIRECTIONS: [&str; 8] =
+    ["above-left", "left", "below-left", "above", "below", "above-right", "right", "below-right"];
+
+/// Unit step (x right, y down) of each orientation in [`DIRECTIONS`].
+pub fn direction_vector(d: usize) -> Vector2<f64> {
+    let (x, y) = match DIRECTIONS[d] {
+        "above-left" => (-1.0, -1.0),
+        "left" => (-1.0, 0.0),
+        "below-left" => (-1.0, 1.0),
+        "above" => (0.0, -1.0),
+        "below" => (0.0, 1.0),
+        "above-right" => (1.0, -1.0),
+        "right" => (1.0, 0.0),
+        _ => (1.0, 1.0),
+    };
+    Vector2::new(x, y)
+}
+
+pub fn direction_index(name: &str) -> Option<usize> {
+    DIRECTIONS.iter().position(|d| *d == name)
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct SpatialTask {
+    pub name: String,
+    pub domain: String,
+    pub size: Vector2<f64>,
+    /// Walls and vanished walls: all are obstacles.
+    pub walls: Vec<Rect>,
+    pub vanished: usize,
+    /// Every object at the start: the agent first.
+    pub objects: Vec<Object>,
+    /// The planning agent's name as the plan shows it ("I" for single-agent tasks).
+    pub agent_name: String,
+    pub start_orientation: usize,
+    pub start_holding: Option<usize>,
+    pub goal_point: Option<Point2<f64>>,
+    pub goal_orientation: Option<usize>,
+    pub goal_holding: Option<usize>,
+    /// Blocks the goal places, with their goal points.
+    pub goal_blocks: Vec<(usize, Point2<f64>)>,
+    pub tolerance: f64,
+    /// Named areas of the map (`locations`), for explanations.
+    pub locations: Vec<(String, Rect)>,
+}
+
+impl SpatialTask {
+    pub fn agent(&self) -> &Object {
+        &self.objects[0]
+    }
+    pub fn index_of(&self, name: &str) -> Option<usize> {
+        self.objects.iter().position(|o| o.name == name)
+    }
+}
+
+fn num(v: &Value, path: &str) -> Result<f64, SpatialError> {
+    v.as_f64().ok_or_else(|| err(path, format!("expected a number, found {v}")))
+}
+
+fn rect(v: &Value, path: &str) -> Result<Rect, SpatialError> {
+    let a = v.as_array().ok_or_else(|| err(path, "expected a rectangle [x1, y1, x2, y2]"))?;
+    if a.len() != 4 {
+        return Err(err(path, format!("expected 4 numbers [x1, y1, x2, y2], found {}", a.len())));
+    }
+    let n: Vec<f64> = a.iter().enumerate().map(|(i, x)| num(x, &format!("{path}[{i}]"))).collect::<Result<_, _>>()?;
+    Ok(Rect::new(n[0], n[1], n[2], n[3]))
+}
+
+fn rects(v: &Value, path: &str) -> Result<Vec<Rect>, SpatialError> {
+    let a = v.as_array().ok_or_else(|| err(path, "expected a list of rectangles"))?;
+    // A single rectangle may stand alone: [x1, y1, x2, y2].
+    if a.first().is_some_and(Value::is_number) {
+        return Ok(vec![rect(v, path)?]);
+    }
+    a.iter().enumerate().map(|(i, r)| rect(r, &format!("{path}[{i}]"))).collect()
+}
+
+fn object(name: &str, v: &Value, path: &str, kind: Kind) -> Result<Object, SpatialError> {
+    let o = v.as_object().ok_or_else(|| err(path, "expected an object {x, y, r}"))?;
+    let get = |k: &str| -> Result<f64, SpatialError> {
+        let p = format!("{path}.{k}");
+        num(o.get(k).ok_or_else(|| err(&p, format!("missing \"{k}\"")))?, &p)
+    };
+    let r = match o.get("r") {
+        Some(x) => num(x, &format!("{path}.r"))?,
+        None => 10.0,
+    };
+    if r <= 0.0 {
+        return Err(err(&format!("{path}.r"), "the radius must be positive"));
+    }
+    Ok(Object { name: name.to_string(), kind, pos: Point2::new(get("x")?, get("y")?), r })
+}
+
+/// The kind of an object: from the domain's type lists, else from its name ("table-7").
+fn kind_of(name: &str, is_agent: bool, typed: &[(String, Kind)]) -> Kind {
+    if is_agent {
+        return Kind::Agent;
+    }
+    if let Some((_, k)) = typed.iter().find(|(n, _)| n == name) {
+        return *k;
+    }
+    let stem = name.split(['-', '_']).next().unwrap_or(name);
+    match stem {
+        "table" => Kind::Table,
+        "block" => Kind::Block,
+        "agent" => Kind::Agent,
+        _ => Kind::Obstacle,
+    }
+}
+
+fn section<'a>(task: &'a Value, names: &[&str]) -> Result<(&'a Value, String), SpatialError> {
+    for n in names {
+        if let Some(v) = task.get(*n) {
+            return Ok((v, format!("$.{n}")));
+        }
+    }
+    Err(err("$", format!("the task has no {}", names.iter().map(|n| format!("\"{n}\"")).collect::<Vec<_>>().join(" or "))))
+}
+
+fn holding(entry: &Value, path: &str, objects: &[Object]) -> Result<Option<usize>, SpatialError> {
+    let Some(act) = entry.get("agent-actuator") else { return Ok(None) };
+    let act = act.as_object().ok_or_else(|| err(&format!("{path}.agent-actuator"), "expected an object"))?;
+    for (k, v) in act {
+        if k.starts_with("holding") {
+            let cause = v.get("cause").and_then(Value::as_array).cloned().unwrap_or_default();
+            for c in cause {
+                if let Some(name) = c.as_str() {
+                    if let Some(i) = objects.iter().position(|o| o.name == name && o.kind == Kind::Block) {
+                        return Ok(Some(i));
+                    }
+                }
+            }
+            return Err(err(&format!("{path}.agent-actuator.{k}"), "holding names no known block"));
+        }
+    }
+    Ok(None)
+}
+
+fn orientation(entry: &Value, path: &str) -> Result<Option<usize>, SpatialError> {
+    match entry.get("agent-orientation") {
+        None => Ok(None),
+        Some(Value::String(s)) => direction_index(s)
+            .map(Some)
+            .ok_or_else(|| err(&format!("{path}.agent-orientation"), format!("unknown orientation \"{s}\" (one of {})", DIRECTIONS.join(", ")))),
+        Some(v) => Err(err(&format!("{path}.agent-orientation"), format!("expected a string, found {v}"))),
+    }
+}
+
+/// Parses a domain file and a task file (their texts).
+pub fn load(domain_text: &str, task_text: &str) -> Result<SpatialTask, SpatialError> {
+    let domain: Value = serde_json::from_str(domain_text)
+        .map_err(|e| err("$", format!("domain: not JSON ({e} at line {} column {})", e.line(), e.column())))?;
+    let task: Value = serde_json::from_str(task_text)
+        .map_err(|e| err("$", format!("not JSON ({e} at line {} column {})", e.line(), e.column())))?;
+    if !domain.is_object() {
+        return Err(err("$", "domain: expected a JSON object"));
+    }
+    if !task.is_object() {
+        return Err(err("$", "expected a JSON object"));
+    }
+    // Names the domain's type lists give a kind to (e.g. "types": {"table": ["t1", …]}).
+    let mut typed: Vec<(String, Kind)> = vec![];
+    if let Some(types) = domain.get("types").and_then(Value::as_object) {
+        for (ty, members) in types {
+            let kind = match ty.as_str() {
+                "table" => Kind::Table,
+                "block" => Kind::Block,
+                "agent" => Kind::Agent,
+                _ => continue,
+            };
+            for m in members.as_array().into_iter().flatten().filter_map(Value::as_str) {
+                typed.push((m.to_string(), kind));
+            }
+        }
+    }
+    let map = task.get("map").ok_or_else(|| err("$", "the task has no \"map\""))?;
+    let map_obj = map.as_object().ok_or_else(|| err("$.map", "expected an object"))?;
+    let (size_v, size_key) = match (map.get("map-size"), map.get("map_size")) {
+        (Some(v), _) => (v, "map-size"),
+        (None, Some(v)) => (v, "map_size"),
+        _ => return Err(err("$.map", "no \"map-size\" (or \"map_size\")")),
+    };
+    let size_path = format!("$.map.{size_key}");
+    let sz = size_v.as_array().filter(|a| a.len() == 2).ok_or_else(|| err(&size_path, "expected [width, height]"))?;
+    let size = Vector2::new(num(&sz[0], &format!("{size_path}[0]"))?, num(&sz[1], &format!("{size_path}[1]"))?);
+    if size.x <= 0.0 || size.y <= 0.0 {
+        return Err(err(&size_path, "the map size must be positive"));
+    }
+    let mut walls = match map.get("wall") {
+        Some(w) => rects(w, "$.map.wall")?,
+        None => vec![],
+    };
+    let mut vanished = 0;
+    if let Some(v) = map.get("vanished") {
+        if let Some(w) = v.get("wall") {
+            let extra = rects(w, "$.map.vanished.wall")?;
+            vanished = extra.len();
+            walls.extend(extra);
+        } else if !v.is_object() {
+            return Err(err("$.map.vanished", "expected {\"wall\": [...]}"));
+        }
+    }
+    let (start, start_path) = section(&task, &["global-start", "start"])?;
+    let (finish, finish_path) = section(&task, &["global-finish", "finish"])?;
+    let agents: Vec<String> = match task.get("agents") {
+        None => vec!["I".into()],
+        Some(Value::Array(a)) if !a.is_empty() => a
+            .iter()
+            .enumerate()
+            .map(|(i, x)| x.as_str().map(str::to_string).ok_or_else(|| err(&format!("$.agents[{i}]"), "expected a name")))
+            .collect::<Result<_, _>>()?,
+        Some(_) => return Err(err("$.agents", "expected a non-empty list of agent names")),
+    };
+    let objs = start
+        .get("objects")
+        .and_then(Value::as_object)
+        .ok_or_else(|| err(&format!("{start_path}.objects"), "expected an object of {x, y, r}"))?;
+    let me = &agents[0];
+    let agent_key = if objs.contains_key(me) { me.clone() } else { "agent".to_string() };
+    let agent_v = objs
+        .get(&agent_key)
+        .ok_or_else(|| err(&format!("{start_path}.objects"), format!("no \"{agent_key}\" (the planning agent)")))?;
+    let mut objects = vec![object(&agent_key, agent_v, &format!("{start_path}.objects.{agent_key}"), Kind::Agent)?];
+    for (name, v) in objs {
+        if *name == agent_key {
+            continue;
+        }
+        let is_agent = agents.contains(name);
+        objects.push(object(name, v, &format!("{start_path}.objects.{name}"), kind_of(name, is_agent, &typed))?);
+    }
+    // Fixed objects under the map: "non-movable": {name: {x, y, r}}, or a bare "table-3": {...}.
+    for (k, v) in map_obj {
+        if k == "non-movable" {
+            let group = v.as_object().ok_or_else(|| err("$.map.non-movable", "expected an object of {x, y, r}"))?;
+            for (name, o) in group {
+                if !objects.iter().any(|x| &x.name == name) {
+                    objects.push(object(name, o, &format!("$.map.non-movable.{name}"), kind_of(name, false, &typed))?);
+                }
+            }
+        } else if v.get("x").is_some() && v.get("y").is_some() && !objects.iter().any(|x| &x.name == k) {
+            objects.push(object(k, v, &format!("$.map.{k}"), kind_of(k, false, &typed))?);
+        }
+    }
+    let mut locations = vec![];
+    if let Some(locs) = map.get("locations").and_then(Value::as_object) {
+        for (name, r) in locs {
+            locations.push((name.clone(), rect(r, &format!("$.map.locations.{name}"))?));
+        }
+    }
+    // Per-agent entries sit under the agent's name in multi-agent files.
+    let entry = |part: &Value| -> Value { part.get(me).filter(|x| x.is_object()).cloned().unwrap_or_else(|| part.clone()) };
+    let (start_e, finish_e) = (entry(start), entry(finish));
+    let start_orientation = orientation(&start_e, &start_path)?.unwrap_or(3);
+    let start_holding = holding(&start_e, &start_path, &objects)?;
+    let goal_orientation = orientation(&finish_e, &finish_path)?;
+    let goal_holding = holding(&finish_e, &finish_path, &objects)?;
+    let fobjs = finish.get("objects").and_then(Value::as_object).cloned().unwrap_or_default();
+    let goal_point = match fobjs.get(&agent_key) {
+        Some(v) => Some(object(&agent_key, v, &format!("{finish_path}.objects.{agent_key}"), Kind::Agent)?.pos),
+        None => None,
+    };
+    let mut goal_blocks = vec![];
+    for (name, v) in &fobjs {
+        if let Some(i) = objects.iter().position(|o| &o.name == name && o.kind == Kind::Block) {
+            let p = object(name, v, &format!("{finish_path}.objects.{name}"), Kind::Block)?.pos;
+            goal_blocks.push((i, p));
+        }
+    }
+    let tolerance = match task.get("goal-tolerance") {
+        Some(v) => num(v, "$.goal-tolerance")?,
+        None => 2.0 * objects[0].r,
+    };
+    let name = task.get("task-name").and_then(Value::as_str).unwrap_or("spatial task").to_string();
+    let domain_name = domain.get("domain-name").and_then(Value::as_str).unwrap_or("spatial").to_string();
+    Ok(SpatialTask {
+        name,
+        domain: domain_name,
+        size,
+        walls,
+        vanished,
+        objects,
+        agent_name: if agents.len() == 1 { "I".into() } else { me.clone() },
+        start_orientation,
+        start_holding,
+        goal_point,
+        goal_orientation,
+        goal_holding,
+        goal_blocks,
+        tolerance,
+        locations,
+    })
+}
