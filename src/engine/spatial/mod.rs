@@ -1,6 +1,7 @@
 //! Spatial "smart relocation" tasks: a map with walls, tables and blocks, an agent with a
 //! focus of attention that it clarifies near obstacles and abstracts in open space.
 
+pub mod field;
 pub mod focus;
 pub mod geometry;
 pub mod search;

@@ -5,6 +5,7 @@
 //! through the remaining errands would take at the best level.
 
 use super::geometry::{point_segment_distance, segment_rect_distance, EPS};
+use super::field::Grid;
 use super::task::{direction_vector, Kind, SpatialTask};
 use nalgebra::{Point2, Vector2};
 use rustc_hash::FxHashMap;
@@ -67,12 +68,20 @@ pub struct Space<'a> {
     /// The goal table of each goal block.
     pub goal_tables: Vec<(usize, usize)>,
     reach: f64,
+    grid: Grid,
+    /// Geodesic distance fields: to within reach of each object (by index), to the goal point.
+    reach_field: Vec<Option<Vec<f64>>>,
+    goal_field: Option<Vec<f64>>,
+    /// Geodesic distance between errands: from within reach of object a to within reach of b.
+    between: rustc_hash::FxHashMap<(usize, usize), f64>,
+    /// From within reach of object a to the goal point.
+    to_goal: Vec<f64>,
 }
 
 /// Finest clarification level: cells stay at least this wide.
 const MIN_CELL: f64 = 1.0;
 const MAX_LEVELS: usize = 7;
-const WEIGHT: f64 = 2.0;
+const WEIGHT: f64 = 4.0;
 
 impl<'a> Space<'a> {
     pub fn new(task: &'a SpatialTask) -> Result<Self, String> {
@@ -105,7 +114,46 @@ impl<'a> Space<'a> {
                 }
             }
         }
-        Ok(Space { task, cell, goal_tables, reach: 4.0 * task.agent().r })
+        let reach = 4.0 * task.agent().r;
+        let grid = Grid::new(task);
+        let r = task.agent().r;
+        let mut reach_field: Vec<Option<Vec<f64>>> = vec![None; task.objects.len()];
+        let mut wanted: Vec<usize> = vec![];
+        for &(b, tb) in &goal_tables {
+            wanted.push(b);
+            wanted.push(tb);
+        }
+        wanted.sort_unstable();
+        wanted.dedup();
+        for &o in &wanted {
+            let (c, ro) = (task.objects[o].pos, task.objects[o].r);
+            reach_field[o] = Some(grid.distances(|p| (p - c).norm() - r - ro <= reach));
+        }
+        let goal_field = task.goal_point.map(|g| grid.distances(|p| (p - g).norm() <= task.tolerance));
+        let mut between = rustc_hash::FxHashMap::default();
+        let mut to_goal = vec![0.0; task.objects.len()];
+        for &a in &wanted {
+            let (ca, ra) = (task.objects[a].pos, task.objects[a].r);
+            let near_a: Vec<usize> =
+                (0..grid.free.len()).filter(|&c| grid.free[c] && (grid.point(c) - ca).norm() - r - ra <= reach).collect();
+            let min_over = |f: &[f64]| near_a.iter().map(|&c| f[c]).fold(f64::INFINITY, f64::min);
+            for &b in &wanted {
+                if let Some(f) = &reach_field[b] {
+                    between.insert((a, b), min_over(f));
+                }
+            }
+            to_goal[a] = goal_field.as_ref().map_or(0.0, |f| min_over(f));
+        }
+        Ok(Space { task, cell, goal_tables, reach, grid, reach_field, goal_field, between, to_goal })
+    }
+
+    /// Geodesic distance from `p` to within reach of object `o` (straight line if unknown).
+    fn to_reach(&self, p: &Point2<f64>, o: usize) -> f64 {
+        let t = self.task;
+        match &self.reach_field[o] {
+            Some(f) => self.grid.at(f, p),
+            None => ((t.objects[o].pos - p).norm() - t.agent().r - t.objects[o].r - self.reach).max(0.0),
+        }
     }
 
     pub fn start(&self) -> State {
@@ -167,40 +215,59 @@ impl<'a> Space<'a> {
             .fold(f64::INFINITY, f64::min)
     }
 
-    /// Closeness: the steps of the remaining errands, each a straight trip.
+    /// Closeness: the steps of the remaining errands (reach a block, carry it to its table,
+    /// go to the goal point), each leg a shortest path through free space.
     pub fn closeness(&self, s: &State) -> f64 {
         let t = self.task;
-        let r = t.agent().r;
         let mut h = 0.0;
-        let mut at = s.pos;
         let mut level = s.level;
-        let trip = |to: Point2<f64>, slack: f64, h: &mut f64, at: &mut Point2<f64>, level: &mut u8| {
-            let d = (to - *at).norm() - slack;
-            *h += self.moves(d, *level);
-            if d > 0.0 {
-                *level = 0;
+        let mut leg = |d: f64, h: &mut f64| {
+            if !d.is_finite() {
+                *h += 1e6;
+                return;
             }
-            *at = to;
+            *h += self.moves(d, level);
+            if d > 0.0 {
+                level = 0;
+            }
         };
         let pending: Vec<(usize, usize)> =
             self.goal_tables.iter().copied().filter(|&(b, tb)| s.blocks[b] != BlockAt::Table(tb)).collect();
+        // Where the agent stands, as an errand: None = its own position.
+        let mut at: Option<usize> = None;
         if let Some(held) = s.holding {
             match pending.iter().find(|(b, _)| *b == held) {
                 Some(&(_, tb)) => {
-                    trip(t.objects[tb].pos, r + t.objects[tb].r + self.reach, &mut h, &mut at, &mut level);
+                    leg(self.to_reach(&s.pos, tb), &mut h);
                     h += 1.0;
+                    at = Some(tb);
                 }
-                None if t.goal_holding != Some(held) => h += 1.0, // put it down somewhere
+                None if t.goal_holding != Some(held) => h += 1.0,
                 None => {}
             }
         }
         for &(b, tb) in pending.iter().filter(|(b, _)| Some(*b) != s.holding) {
-            trip(self.block_pos(s, b), r + t.objects[b].r + self.reach, &mut h, &mut at, &mut level);
-            trip(t.objects[tb].pos, r + t.objects[tb].r + self.reach, &mut h, &mut at, &mut level);
+            // The block is where it started or on some other table.
+            let from = match s.blocks[b] {
+                BlockAt::Table(x) if self.reach_field[x].is_some() => x,
+                _ => b,
+            };
+            let d = match at {
+                None => self.to_reach(&s.pos, from),
+                Some(a) => self.between.get(&(a, from)).copied().unwrap_or(f64::INFINITY),
+            };
+            leg(d, &mut h);
+            leg(self.between.get(&(from, tb)).copied().unwrap_or(f64::INFINITY), &mut h);
             h += 2.0;
+            at = Some(tb);
         }
-        if let Some(g) = t.goal_point {
-            trip(g, t.tolerance, &mut h, &mut at, &mut level);
+        if t.goal_point.is_some() {
+            let d = match (at, &self.goal_field) {
+                (None, Some(f)) => self.grid.at(f, &s.pos),
+                (Some(a), _) => self.to_goal[a],
+                (None, None) => 0.0,
+            };
+            leg(d, &mut h);
         }
         if t.goal_orientation.is_some_and(|o| o != s.orientation) {
             h += 1.0;
