@@ -177,7 +177,10 @@ fn is_spatial(domain: &Path) -> bool {
 
 fn load(domain: &Path, problem: &Path) -> Result<(Domain, Problem), String> {
     if is_spatial(domain) {
-        return Err(format!("{}: a spatial (JSON) task: `hiermap validate` checks PDDL plans only", domain.display()));
+        return Err(format!(
+            "{}: a spatial (JSON) task: `hiermap validate` checks PDDL plans only",
+            domain.display()
+        ));
     }
     let d = pddl::parse_domain(&read(domain)?).map_err(|e| at(domain, &e))?;
     let p = pddl::parse_problem(&read(problem)?, &d).map_err(|e| at(problem, &e))?;
@@ -220,12 +223,18 @@ fn parse_strategy(text: &str) -> Result<Strategy, String> {
 }
 
 fn run_spatial(domain: &Path, problem: &Path, format: Format, opts: &PlanOptions) -> i32 {
-    let task = match read(domain).and_then(|d| read(problem).map(|p| (d, p))).and_then(|(d, p)| {
-        spatial::load(&d, &p).map_err(|e| {
-            let file = if e.message.starts_with("domain:") { domain } else { problem };
-            format!("{}: {e}", file.display())
-        })
-    }) {
+    let task = match read(domain)
+        .and_then(|d| read(problem).map(|p| (d, p)))
+        .and_then(|(d, p)| {
+            spatial::load(&d, &p).map_err(|e| {
+                let file = if e.message.starts_with("domain:") {
+                    domain
+                } else {
+                    problem
+                };
+                format!("{}: {e}", file.display())
+            })
+        }) {
         Ok(t) => t,
         Err(e) => {
             eprintln!("hiermap: {e}");

@@ -7,8 +7,6 @@
 use super::geometry::EPS;
 use super::task::{Kind, SpatialTask};
 use nalgebra::Point2;
-use std::cmp::Reverse;
-use std::collections::BinaryHeap;
 
 pub struct Grid {
     pub step: f64,
@@ -17,13 +15,15 @@ pub struct Grid {
     pub free: Vec<bool>,
 }
 
-/// Cells per map side (the finer, the more exact and the slower).
-const CELLS: f64 = 160.0;
+/// Cells per map side (the finer, the more exact and the slower); the cell side also stays
+/// between a quarter and a half of the agent's radius, so that passages it fits through
+/// show in the grid.
+const CELLS: f64 = 100.0;
 
 impl Grid {
     pub fn new(task: &SpatialTask) -> Self {
         let r = task.agent().r;
-        let step = (task.size.x.max(task.size.y) / CELLS).min(r / 2.0).max(0.5);
+        let step = (task.size.x.max(task.size.y) / CELLS).clamp(r / 4.0, r / 2.0).max(0.25);
         let nx = (task.size.x / step).floor() as usize + 1;
         let ny = (task.size.y / step).floor() as usize + 1;
         let mut free = vec![true; nx * ny];
@@ -32,7 +32,8 @@ impl Grid {
                 let p = Point2::new(i as f64 * step, j as f64 * step);
                 let blocked = task.walls.iter().any(|w| w.point_distance(&p) < r - EPS)
                     || task.objects.iter().skip(1).any(|o| {
-                        matches!(o.kind, Kind::Table | Kind::Obstacle | Kind::Agent | Kind::Block) && (o.pos - p).norm() < r + o.r - EPS
+                        matches!(o.kind, Kind::Table | Kind::Obstacle | Kind::Agent | Kind::Block)
+                            && (o.pos - p).norm() < r + o.r - EPS
                     });
                 free[j * nx + i] = !blocked;
             }
@@ -66,45 +67,62 @@ impl Grid {
         best.map(|(_, c)| c)
     }
 
-    /// Shortest path lengths from every free cell to the cells where `target` holds.
+    /// Shortest path lengths from every free cell to the cells where `target` holds
+    /// (octile metric: straight steps cost 5 units, diagonal 7; Dial's bucket queue).
     pub fn distances(&self, target: impl Fn(&Point2<f64>) -> bool) -> Vec<f64> {
         let n = self.nx * self.ny;
-        let mut dist = vec![f64::INFINITY; n];
-        let mut heap = BinaryHeap::new();
-        for c in 0..n {
+        let mut units = vec![u32::MAX; n];
+        let mut buckets: Vec<Vec<u32>> = vec![vec![]];
+        for (c, u) in units.iter_mut().enumerate() {
             if self.free[c] && target(&self.point(c)) {
-                dist[c] = 0.0;
-                heap.push(Reverse((0u64, c)));
+                *u = 0;
+                buckets[0].push(c as u32);
             }
         }
-        let diag = self.step * std::f64::consts::SQRT_2;
-        while let Some(Reverse((dq, c))) = heap.pop() {
-            let d = dq as f64 / 1000.0;
-            if d > dist[c] + 1e-9 {
-                continue;
+        let mut d = 0usize;
+        while d < buckets.len() {
+            let mut k = 0;
+            while k < buckets[d].len() {
+                let c = buckets[d][k] as usize;
+                k += 1;
+                if units[c] as usize != d {
+                    continue;
+                }
+                let (i, j) = ((c % self.nx) as i64, (c / self.nx) as i64);
+                for (di, dj) in [(-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1)] {
+                    let (a, b) = (i + di, j + dj);
+                    if a < 0 || b < 0 || a >= self.nx as i64 || b >= self.ny as i64 {
+                        continue;
+                    }
+                    let nc = b as usize * self.nx + a as usize;
+                    if !self.free[nc] {
+                        continue;
+                    }
+                    let diagonal = di != 0 && dj != 0;
+                    // A diagonal step must not cut a blocked corner.
+                    if diagonal
+                        && (!self.free[j as usize * self.nx + a as usize]
+                            || !self.free[b as usize * self.nx + i as usize])
+                    {
+                        continue;
+                    }
+                    let nd = d + if diagonal { 7 } else { 5 };
+                    if (nd as u32) < units[nc] {
+                        units[nc] = nd as u32;
+                        if nd >= buckets.len() {
+                            buckets.resize_with(nd + 1, Vec::new);
+                        }
+                        buckets[nd].push(nc as u32);
+                    }
+                }
             }
-            let (i, j) = ((c % self.nx) as i64, (c / self.nx) as i64);
-            for (di, dj) in [(-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1)] {
-                let (a, b) = (i + di, j + dj);
-                if a < 0 || b < 0 || a >= self.nx as i64 || b >= self.ny as i64 {
-                    continue;
-                }
-                let nc = b as usize * self.nx + a as usize;
-                if !self.free[nc] {
-                    continue;
-                }
-                // A diagonal step must not cut a blocked corner.
-                if di != 0 && dj != 0 && (!self.free[j as usize * self.nx + a as usize] || !self.free[b as usize * self.nx + i as usize]) {
-                    continue;
-                }
-                let nd = d + if di != 0 && dj != 0 { diag } else { self.step };
-                if nd + 1e-9 < dist[nc] {
-                    dist[nc] = nd;
-                    heap.push(Reverse(((nd * 1000.0) as u64, nc)));
-                }
-            }
+            d += 1;
         }
-        dist
+        let unit = self.step / 5.0;
+        units
+            .into_iter()
+            .map(|u| if u == u32::MAX { f64::INFINITY } else { u as f64 * unit })
+            .collect()
     }
 
     /// The distance field's value at `p` (infinite when `p` is nowhere near free space).

@@ -5,7 +5,7 @@
 
 use super::geometry::Rect;
 use super::search::{BlockAt, Space, State};
-use super::task::{Kind, DIRECTIONS};
+use super::task::{DIRECTIONS, Kind};
 use crate::engine::sign::{EventSpec, Link, MatrixId, Network, SignKind, WorldModel};
 use nalgebra::{Point2, Vector2};
 
@@ -114,10 +114,20 @@ pub fn focus(space: &Space, s: &State) -> Focus {
     let cells: [Rect; 9] = std::array::from_fn(|k| {
         let (di, dj) = ((k / 3) as f64 - 1.0, (k % 3) as f64 - 1.0);
         let centre = s.pos + Vector2::new(di * c.x, dj * c.y);
-        Rect::new(centre.x - c.x / 2.0, centre.y - c.y / 2.0, centre.x + c.x / 2.0, centre.y + c.y / 2.0)
+        Rect::new(
+            centre.x - c.x / 2.0,
+            centre.y - c.y / 2.0,
+            centre.x + c.x / 2.0,
+            centre.y + c.y / 2.0,
+        )
     });
     let contents = cells.iter().map(|r| content(space, s, r)).collect();
-    Focus { cells, contents, region: region_of(space.task.size, &s.pos), level: s.level }
+    Focus {
+        cells,
+        contents,
+        region: region_of(space.task.size, &s.pos),
+        level: s.level,
+    }
 }
 
 /// Distance relation of a map region to the agent's focus: include (the region holds the
@@ -137,8 +147,20 @@ pub fn region_distance(f: &Focus, region: &Rect, agent: &Point2<f64>) -> &'stati
 /// Direction of a point from the agent: one of the 8, or inside when (nearly) on it.
 pub fn direction_to(from: &Point2<f64>, to: &Point2<f64>, slack: f64) -> &'static str {
     let d = to - from;
-    let sx = if d.x > slack { 1 } else if d.x < -slack { -1 } else { 0 };
-    let sy = if d.y > slack { 1 } else if d.y < -slack { -1 } else { 0 };
+    let sx = if d.x > slack {
+        1
+    } else if d.x < -slack {
+        -1
+    } else {
+        0
+    };
+    let sy = if d.y > slack {
+        1
+    } else if d.y < -slack {
+        -1
+    } else {
+        0
+    };
     match (sx, sy) {
         (-1, -1) => "above-left",
         (-1, 0) => "left",
@@ -177,14 +199,21 @@ impl SituationSigns {
         for d in DIRECTIONS.iter().chain(["inside"].iter()) {
             model.add_sign(d, SignKind::Object);
         }
-        SituationSigns { model, location, content }
+        SituationSigns {
+            model,
+            location,
+            content,
+        }
     }
 
     fn content_links(&mut self, c: &Content) -> Vec<Link> {
         match c {
             Content::Nothing => vec![Link::any(self.model.add_sign("nothing", SignKind::Object))],
             Content::Wall => vec![Link::any(self.model.add_sign("wall", SignKind::Object))],
-            Content::Objects(names) => names.iter().map(|n| Link::any(self.model.add_sign(n, SignKind::Object))).collect(),
+            Content::Objects(names) => names
+                .iter()
+                .map(|n| Link::any(self.model.add_sign(n, SignKind::Object)))
+                .collect(),
         }
     }
 
@@ -200,21 +229,37 @@ impl SituationSigns {
             held.extend(self.content_links(&f.contents[k]));
             events.push(EventSpec::of(held));
             let dir = self.model.sign_named(cell_direction(k)).unwrap();
-            events.push(EventSpec::of(vec![Link::any(self.location), Link::any(closely), Link::any(cell), Link::any(dir)]));
+            events.push(EventSpec::of(vec![
+                Link::any(self.location),
+                Link::any(closely),
+                Link::any(cell),
+                Link::any(dir),
+            ]));
         }
         let centre = self.model.add_sign("cell-4", SignKind::Object);
         let i = self.model.i;
-        events.push(EventSpec::of(vec![Link::any(self.content), Link::any(centre), Link::any(i)]));
+        events.push(EventSpec::of(vec![
+            Link::any(self.content),
+            Link::any(centre),
+            Link::any(i),
+        ]));
         let orient = self.model.sign_named(DIRECTIONS[s.orientation]).unwrap();
         let orientation = self.model.add_sign("orientation", SignKind::Predicate);
-        events.push(EventSpec::of(vec![Link::any(orientation), Link::any(i), Link::any(orient)]));
+        events.push(EventSpec::of(vec![
+            Link::any(orientation),
+            Link::any(i),
+            Link::any(orient),
+        ]));
         let hand = match s.holding {
             Some(b) => {
                 let h = self.model.add_sign("holding", SignKind::Predicate);
                 let bs = self.model.add_sign(&space.task.objects[b].name, SignKind::Object);
                 vec![Link::any(h), Link::any(i), Link::any(bs)]
             }
-            None => vec![Link::any(self.model.add_sign("handempty", SignKind::Predicate)), Link::any(i)],
+            None => vec![
+                Link::any(self.model.add_sign("handempty", SignKind::Predicate)),
+                Link::any(i),
+            ],
         };
         events.push(EventSpec::of(hand));
         let focus_m = self.model.add_matrix(sign, Network::Meaning, &events, &[]);
@@ -227,8 +272,16 @@ impl SituationSigns {
             held.extend(self.content_links(&c));
             map_events.push(EventSpec::of(held));
             let dist = self.model.sign_named(region_distance(f, r, &s.pos)).unwrap();
-            let dir = self.model.sign_named(direction_to(&s.pos, &r.center(), r.max.x - r.min.x)).unwrap();
-            map_events.push(EventSpec::of(vec![Link::any(self.location), Link::any(rs), Link::any(dist), Link::any(dir)]));
+            let dir = self
+                .model
+                .sign_named(direction_to(&s.pos, &r.center(), r.max.x - r.min.x))
+                .unwrap();
+            map_events.push(EventSpec::of(vec![
+                Link::any(self.location),
+                Link::any(rs),
+                Link::any(dist),
+                Link::any(dir),
+            ]));
         }
         let map_m = self.model.add_matrix(sign, Network::Meaning, &map_events, &[]);
         (focus_m, map_m)

@@ -11,7 +11,10 @@ pub struct Rect {
 
 impl Rect {
     pub fn new(x1: f64, y1: f64, x2: f64, y2: f64) -> Self {
-        Rect { min: Point2::new(x1.min(x2), y1.min(y2)), max: Point2::new(x1.max(x2), y1.max(y2)) }
+        Rect {
+            min: Point2::new(x1.min(x2), y1.min(y2)),
+            max: Point2::new(x1.max(x2), y1.max(y2)),
+        }
     }
 
     pub fn contains(&self, p: &Point2<f64>) -> bool {
@@ -38,7 +41,11 @@ impl Rect {
 pub fn point_segment_distance(p: &Point2<f64>, a: &Point2<f64>, b: &Point2<f64>) -> f64 {
     let v = b - a;
     let l = v.norm_squared();
-    let t = if l == 0.0 { 0.0 } else { ((p - a).dot(&v) / l).clamp(0.0, 1.0) };
+    let t = if l == 0.0 {
+        0.0
+    } else {
+        ((p - a).dot(&v) / l).clamp(0.0, 1.0)
+    };
     (p - (a + v * t)).norm()
 }
 
@@ -46,7 +53,12 @@ pub fn point_segment_distance(p: &Point2<f64>, a: &Point2<f64>, b: &Point2<f64>)
 pub fn segment_hits_rect(a: &Point2<f64>, b: &Point2<f64>, r: &Rect) -> bool {
     let (mut t0, mut t1) = (0.0f64, 1.0f64);
     let d = b - a;
-    for (p, q) in [(-d.x, a.x - r.min.x), (d.x, r.max.x - a.x), (-d.y, a.y - r.min.y), (d.y, r.max.y - a.y)] {
+    for (p, q) in [
+        (-d.x, a.x - r.min.x),
+        (d.x, r.max.x - a.x),
+        (-d.y, a.y - r.min.y),
+        (d.y, r.max.y - a.y),
+    ] {
         if p == 0.0 {
             if q < 0.0 {
                 return false;
@@ -71,7 +83,12 @@ pub fn segment_rect_distance(a: &Point2<f64>, b: &Point2<f64>, r: &Rect) -> f64 
     if segment_hits_rect(a, b, r) {
         return 0.0;
     }
-    let corners = [r.min, Point2::new(r.min.x, r.max.y), Point2::new(r.max.x, r.min.y), r.max];
+    let corners = [
+        r.min,
+        Point2::new(r.min.x, r.max.y),
+        Point2::new(r.max.x, r.min.y),
+        r.max,
+    ];
     corners
         .iter()
         .map(|c| point_segment_distance(c, a, b))
@@ -90,12 +107,19 @@ mod tests {
         let r = Rect::new(10.0, 10.0, 20.0, 20.0);
         let (a, b) = (Point2::new(0.0, 0.0), Point2::new(30.0, 0.0));
         assert!((segment_rect_distance(&a, &b, &r) - 10.0).abs() < 1e-9);
-        assert_eq!(segment_rect_distance(&Point2::new(0.0, 15.0), &Point2::new(30.0, 15.0), &r), 0.0);
+        assert_eq!(
+            segment_rect_distance(&Point2::new(0.0, 15.0), &Point2::new(30.0, 15.0), &r),
+            0.0
+        );
         // Degenerate wall (a line) and a diagonal pass near its corner.
         let line = Rect::new(5.0, 0.0, 5.0, 10.0);
         let d = segment_rect_distance(&Point2::new(0.0, 20.0), &Point2::new(10.0, 12.0), &line);
         assert!(d > 0.0 && d < 10.0);
-        assert!((point_segment_distance(&Point2::new(5.0, 5.0), &Point2::new(0.0, 0.0), &Point2::new(10.0, 0.0)) - 5.0).abs() < 1e-9);
+        assert!(
+            (point_segment_distance(&Point2::new(5.0, 5.0), &Point2::new(0.0, 0.0), &Point2::new(10.0, 0.0)) - 5.0)
+                .abs()
+                < 1e-9
+        );
         assert!(r.intersects(&Rect::new(20.0, 20.0, 30.0, 30.0)));
         assert!(!r.intersects(&Rect::new(21.0, 20.0, 30.0, 30.0)));
     }

@@ -9,12 +9,12 @@ pub mod svg;
 pub mod task;
 
 use super::plan::{Plan, PlanStats, PlanStatus, Step, StepKind, StepState, Subplan, TaskKind};
-use focus::{cell_of_direction, focus, Focus, SituationSigns};
+use focus::{Focus, SituationSigns, cell_of_direction, focus};
 use search::{Act, Outcome, Space, State};
 use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
-pub use task::{load, SpatialError, SpatialTask};
 use task::DIRECTIONS;
+pub use task::{SpatialError, SpatialTask, load};
 
 fn action_name(a: &Act) -> &'static str {
     match a {
@@ -58,7 +58,11 @@ fn surroundings(f: &Focus) -> String {
             parts.push(format!("{} {}", f.contents[k].describe(), focus::cell_direction(k)));
         }
     }
-    if parts.is_empty() { "nothing is around me".into() } else { format!("{} of me", parts.join(", ")) }
+    if parts.is_empty() {
+        "nothing is around me".into()
+    } else {
+        format!("{} of me", parts.join(", "))
+    }
 }
 
 fn explain_step(space: &Space, before: &State, a: &Act, after: &State, next: Option<&Act>) -> String {
@@ -75,9 +79,15 @@ fn explain_step(space: &Space, before: &State, a: &Act, after: &State, next: Opt
         ),
         Act::Rotate(d) => match next {
             Some(Act::Move(m)) if m == d => {
-                format!("{here}; my way leads {}, so I turn to face {}.", DIRECTIONS[*d], DIRECTIONS[*d])
+                format!(
+                    "{here}; my way leads {}, so I turn to face {}.",
+                    DIRECTIONS[*d], DIRECTIONS[*d]
+                )
             }
-            _ => format!("{here}; I am at my goal point, so I turn to face {} as the goal asks.", DIRECTIONS[*d]),
+            _ => format!(
+                "{here}; I am at my goal point, so I turn to face {} as the goal asks.",
+                DIRECTIONS[*d]
+            ),
         },
         Act::Clarify => {
             let blocked = (0..8).any(|d| {
@@ -102,11 +112,21 @@ fn explain_step(space: &Space, before: &State, a: &Act, after: &State, next: Opt
         }
         Act::Abstract => {
             let coarse = focus(space, after);
-            let empty = coarse.contents.iter().enumerate().all(|(k, c)| k == 4 || *c == focus::Content::Nothing);
+            let empty = coarse
+                .contents
+                .iter()
+                .enumerate()
+                .all(|(k, c)| k == 4 || *c == focus::Content::Nothing);
             if empty {
-                format!("{here}; the area ahead is empty, so I abstract my focus to cells of {:.0}.", space.cell[after.level as usize].min())
+                format!(
+                    "{here}; the area ahead is empty, so I abstract my focus to cells of {:.0}.",
+                    space.cell[after.level as usize].min()
+                )
             } else {
-                format!("{here}; the way ahead is long and open enough, so I abstract my focus to cells of {:.0}.", space.cell[after.level as usize].min())
+                format!(
+                    "{here}; the way ahead is long and open enough, so I abstract my focus to cells of {:.0}.",
+                    space.cell[after.level as usize].min()
+                )
             }
         }
         Act::PickUp(b) => format!(
@@ -117,7 +137,11 @@ fn explain_step(space: &Space, before: &State, a: &Act, after: &State, next: Opt
             "{here}; {} is within my reach, so I put {} down on it{}.",
             t.objects[*tb].name,
             t.objects[*b].name,
-            if space.goal_tables.contains(&(*b, *tb)) { " — where the goal wants it" } else { "" }
+            if space.goal_tables.contains(&(*b, *tb)) {
+                " — where the goal wants it"
+            } else {
+                ""
+            }
         ),
     }
 }
@@ -140,14 +164,27 @@ fn segments(space: &Space, steps: &[(Act, State)], start: &State) -> Vec<Subplan
         let r_now = focus::region_of(t.size, &s.pos);
         let boundary = matches!(a, Act::PickUp(_) | Act::PutDown(..)) || r_now != r_prev || i + 1 == steps.len();
         if boundary {
-            let lvl = steps[from - 1..=i].iter().map(|(_, s)| s.level as u32).min().unwrap_or(0);
+            let lvl = steps[from - 1..=i]
+                .iter()
+                .map(|(_, s)| s.level as u32)
+                .min()
+                .unwrap_or(0);
             let text = match a {
                 Act::PickUp(b) => format!("reach {} and pick it up", t.objects[*b].name),
-                Act::PutDown(b, tb) => format!("carry {} to {} and put it down", t.objects[*b].name, t.objects[*tb].name),
+                Act::PutDown(b, tb) => format!(
+                    "carry {} to {} and put it down",
+                    t.objects[*b].name, t.objects[*tb].name
+                ),
                 _ if i + 1 == steps.len() => "reach the goal point".to_string(),
                 _ => label(s, r_now),
             };
-            out.push(Subplan { from, to: i + 1, level: lvl, label: text, precedent: None });
+            out.push(Subplan {
+                from,
+                to: i + 1,
+                level: lvl,
+                label: text,
+                precedent: None,
+            });
             from = i + 2;
         }
         prev = s.clone();
@@ -156,7 +193,12 @@ fn segments(space: &Space, steps: &[(Act, State)], start: &State) -> Vec<Subplan
 }
 
 /// Plans a loaded spatial task.
-pub fn plan_spatial(task: &SpatialTask, time_limit: Option<Duration>, node_limit: Option<u64>, cancel: Option<&AtomicBool>) -> Plan {
+pub fn plan_spatial(
+    task: &SpatialTask,
+    time_limit: Option<Duration>,
+    node_limit: Option<u64>,
+    cancel: Option<&AtomicBool>,
+) -> Plan {
     let t0 = Instant::now();
     let mut stats = PlanStats::default();
     let mk = |status, steps, subplans, explanation, stats| Plan {
@@ -173,7 +215,13 @@ pub fn plan_spatial(task: &SpatialTask, time_limit: Option<Duration>, node_limit
         Ok(s) => s,
         Err(why) => {
             stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
-            return mk(PlanStatus::Unsolvable, vec![], vec![], format!("No plan: {why}."), stats);
+            return mk(
+                PlanStatus::Unsolvable,
+                vec![],
+                vec![],
+                format!("No plan: {why}."),
+                stats,
+            );
         }
     };
     let outcome = search::search(&space, time_limit, node_limit, cancel);
@@ -182,18 +230,36 @@ pub fn plan_spatial(task: &SpatialTask, time_limit: Option<Duration>, node_limit
         Outcome::Unsolvable { expanded, why } => {
             stats.expanded = expanded;
             stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
-            return mk(PlanStatus::Unsolvable, vec![], vec![], format!("No plan: {why}."), stats);
+            return mk(
+                PlanStatus::Unsolvable,
+                vec![],
+                vec![],
+                format!("No plan: {why}."),
+                stats,
+            );
         }
         Outcome::Timeout { expanded } => {
             stats.expanded = expanded;
             stats.stopped_by = Some("time".into());
             stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
-            return mk(PlanStatus::Timeout, vec![], vec![], "No plan within the limits.".into(), stats);
+            return mk(
+                PlanStatus::Timeout,
+                vec![],
+                vec![],
+                "No plan within the limits.".into(),
+                stats,
+            );
         }
         Outcome::Cancelled { expanded } => {
             stats.expanded = expanded;
             stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
-            return mk(PlanStatus::Cancelled, vec![], vec![], "Planning was cancelled.".into(), stats);
+            return mk(
+                PlanStatus::Cancelled,
+                vec![],
+                vec![],
+                "Planning was cancelled.".into(),
+                stats,
+            );
         }
     };
     stats.expanded = found.expanded;
@@ -237,7 +303,12 @@ pub fn plan_spatial(task: &SpatialTask, time_limit: Option<Duration>, node_limit
         } else {
             format!(
                 ", placing {}",
-                space.goal_tables.iter().map(|&(b, tb)| format!("{} on {}", task.objects[b].name, task.objects[tb].name)).collect::<Vec<_>>().join(" and ")
+                space
+                    .goal_tables
+                    .iter()
+                    .map(|&(b, tb)| format!("{} on {}", task.objects[b].name, task.objects[tb].name))
+                    .collect::<Vec<_>>()
+                    .join(" and ")
             )
         },
         task.goal_point.map_or(0.0, |g| (end.pos - g).norm()),

@@ -4,9 +4,9 @@
 //! pick-up, put-down. Closeness to the goal is the number of steps a straight-line trip
 //! through the remaining errands would take at the best level.
 
-use super::geometry::{point_segment_distance, segment_rect_distance, EPS};
 use super::field::Grid;
-use super::task::{direction_vector, Kind, SpatialTask};
+use super::geometry::{EPS, point_segment_distance, segment_rect_distance};
+use super::task::{Kind, SpatialTask, direction_vector};
 use nalgebra::{Point2, Vector2};
 use rustc_hash::FxHashMap;
 use std::cmp::Reverse;
@@ -129,13 +129,16 @@ impl<'a> Space<'a> {
             let (c, ro) = (task.objects[o].pos, task.objects[o].r);
             reach_field[o] = Some(grid.distances(|p| (p - c).norm() - r - ro <= reach));
         }
-        let goal_field = task.goal_point.map(|g| grid.distances(|p| (p - g).norm() <= task.tolerance));
+        let goal_field = task
+            .goal_point
+            .map(|g| grid.distances(|p| (p - g).norm() <= task.tolerance));
         let mut between = rustc_hash::FxHashMap::default();
         let mut to_goal = vec![0.0; task.objects.len()];
         for &a in &wanted {
             let (ca, ra) = (task.objects[a].pos, task.objects[a].r);
-            let near_a: Vec<usize> =
-                (0..grid.free.len()).filter(|&c| grid.free[c] && (grid.point(c) - ca).norm() - r - ra <= reach).collect();
+            let near_a: Vec<usize> = (0..grid.free.len())
+                .filter(|&c| grid.free[c] && (grid.point(c) - ca).norm() - r - ra <= reach)
+                .collect();
             let min_over = |f: &[f64]| near_a.iter().map(|&c| f[c]).fold(f64::INFINITY, f64::min);
             for &b in &wanted {
                 if let Some(f) = &reach_field[b] {
@@ -144,7 +147,17 @@ impl<'a> Space<'a> {
             }
             to_goal[a] = goal_field.as_ref().map_or(0.0, |f| min_over(f));
         }
-        Ok(Space { task, cell, goal_tables, reach, grid, reach_field, goal_field, between, to_goal })
+        Ok(Space {
+            task,
+            cell,
+            goal_tables,
+            reach,
+            grid,
+            reach_field,
+            goal_field,
+            between,
+            to_goal,
+        })
     }
 
     /// Geodesic distance from `p` to within reach of object `o` (straight line if unknown).
@@ -162,7 +175,13 @@ impl<'a> Space<'a> {
         if let Some(h) = t.start_holding {
             blocks[h] = BlockAt::Held;
         }
-        State { pos: t.agent().pos, orientation: t.start_orientation, level: 0, holding: t.start_holding, blocks }
+        State {
+            pos: t.agent().pos,
+            orientation: t.start_orientation,
+            level: 0,
+            holding: t.start_holding,
+            blocks,
+        }
     }
 
     pub fn block_pos(&self, s: &State, b: usize) -> Point2<f64> {
@@ -202,7 +221,10 @@ impl<'a> Space<'a> {
         t.goal_point.is_none_or(|g| (s.pos - g).norm() <= t.tolerance + EPS)
             && t.goal_orientation.is_none_or(|o| o == s.orientation)
             && s.holding == t.goal_holding
-            && self.goal_tables.iter().all(|&(b, tb)| s.blocks[b] == BlockAt::Table(tb))
+            && self
+                .goal_tables
+                .iter()
+                .all(|&(b, tb)| s.blocks[b] == BlockAt::Table(tb))
     }
 
     /// Steps to cover distance `d` starting at `level`, choosing the best level.
@@ -231,8 +253,12 @@ impl<'a> Space<'a> {
                 level = 0;
             }
         };
-        let pending: Vec<(usize, usize)> =
-            self.goal_tables.iter().copied().filter(|&(b, tb)| s.blocks[b] != BlockAt::Table(tb)).collect();
+        let pending: Vec<(usize, usize)> = self
+            .goal_tables
+            .iter()
+            .copied()
+            .filter(|&(b, tb)| s.blocks[b] != BlockAt::Table(tb))
+            .collect();
         // Where the agent stands, as an errand: None = its own position.
         let mut at: Option<usize> = None;
         if let Some(held) = s.holding {
@@ -275,10 +301,17 @@ impl<'a> Space<'a> {
         h
     }
 
-    fn key(&self, s: &State) -> (i64, i64, u8, u8, u8, Vec<BlockAt>) {
+    fn key(&self, s: &State) -> Key {
         let q = |v: f64| (v * 1000.0).round() as i64;
         let blocks = self.goal_tables.iter().map(|&(b, _)| s.blocks[b]).collect();
-        (q(s.pos.x), q(s.pos.y), s.orientation as u8, s.level, s.holding.map_or(255, |h| h as u8), blocks)
+        (
+            q(s.pos.x),
+            q(s.pos.y),
+            s.orientation as u8,
+            s.level,
+            s.holding.map_or(255, |h| h as u8),
+            blocks,
+        )
     }
 
     /// Successors: each a list of steps (rotate-then-move counts two) and the final state.
@@ -334,25 +367,29 @@ impl<'a> Space<'a> {
                     .enumerate()
                     .filter(|(_, o)| o.kind == Kind::Table)
                     .min_by(|x, y| (x.1.pos - s.pos).norm().total_cmp(&(y.1.pos - s.pos).norm()));
-                if let Some((tb, o)) = nearest {
-                    if self.gap(s, tb, &o.pos) <= self.reach + EPS {
-                        let mut c = s.clone();
-                        c.holding = None;
-                        c.blocks[b] = BlockAt::Table(tb);
-                        out.push((vec![(Act::PutDown(b, tb), c)], 1));
-                    }
+                if let Some((tb, o)) = nearest
+                    && self.gap(s, tb, &o.pos) <= self.reach + EPS
+                {
+                    let mut c = s.clone();
+                    c.holding = None;
+                    c.blocks[b] = BlockAt::Table(tb);
+                    out.push((vec![(Act::PutDown(b, tb), c)], 1));
                 }
             }
         }
-        if let (Some(o), Some(g)) = (t.goal_orientation, t.goal_point) {
-            if o != s.orientation && (s.pos - g).norm() <= t.tolerance + EPS {
-                let mut c = s.clone();
-                c.orientation = o;
-                out.push((vec![(Act::Rotate(o), c)], 1));
-            }
+        if let (Some(o), Some(g)) = (t.goal_orientation, t.goal_point)
+            && o != s.orientation
+            && (s.pos - g).norm() <= t.tolerance + EPS
+        {
+            let mut c = s.clone();
+            c.orientation = o;
+            out.push((vec![(Act::Rotate(o), c)], 1));
         }
     }
 }
+
+/// Duplicate detection key: position (to 1/1000), orientation, level, holding, goal blocks.
+type Key = (i64, i64, u8, u8, u8, Vec<BlockAt>);
 
 struct Node {
     parent: u32,
@@ -364,9 +401,13 @@ struct Node {
 pub fn search(space: &Space, time: Option<Duration>, node_limit: Option<u64>, cancel: Option<&AtomicBool>) -> Outcome {
     let t0 = Instant::now();
     let start = space.start();
-    let mut nodes: Vec<Node> = vec![Node { parent: u32::MAX, steps: vec![], g: 0 }];
+    let mut nodes: Vec<Node> = vec![Node {
+        parent: u32::MAX,
+        steps: vec![],
+        g: 0,
+    }];
     let mut states: Vec<State> = vec![start.clone()];
-    let mut best_g: FxHashMap<(i64, i64, u8, u8, u8, Vec<BlockAt>), u32> = FxHashMap::default();
+    let mut best_g: FxHashMap<Key, u32> = FxHashMap::default();
     best_g.insert(space.key(&start), 0);
     let mut open = BinaryHeap::new();
     let key_f = |g: u32, h: f64| ((g as f64 + WEIGHT * h) * 1000.0) as u64;
@@ -391,7 +432,11 @@ pub fn search(space: &Space, time: Option<Duration>, node_limit: Option<u64>, ca
                 x = n.parent;
             }
             steps.reverse();
-            return Outcome::Solved(Found { steps, expanded, generated });
+            return Outcome::Solved(Found {
+                steps,
+                expanded,
+                generated,
+            });
         }
         expanded += 1;
         if expanded.is_multiple_of(256) {
@@ -418,7 +463,11 @@ pub fn search(space: &Space, time: Option<Duration>, node_limit: Option<u64>, ca
             let h = space.closeness(&ns);
             seq += 1;
             let nid = nodes.len() as u32;
-            nodes.push(Node { parent: id, steps, g: ng });
+            nodes.push(Node {
+                parent: id,
+                steps,
+                g: ng,
+            });
             states.push(ns);
             open.push(Reverse((key_f(ng, h), (h * 1000.0) as u64, seq, nid)));
         }

@@ -20,7 +20,10 @@ pub fn draw(task: &SpatialTask, plan: &Plan) -> String {
         (w + 2.0 * pad).min(900.0),
         ((h + 2.0 * pad) * (w + 2.0 * pad).min(900.0) / (w + 2.0 * pad)).round()
     );
-    let _ = writeln!(s, r##"<rect x="0" y="0" width="{w}" height="{h}" fill="#fbfbf8" stroke="#999"/>"##);
+    let _ = writeln!(
+        s,
+        r##"<rect x="0" y="0" width="{w}" height="{h}" fill="#fbfbf8" stroke="#999"/>"##
+    );
     let fs = (w.min(h) / 45.0).max(4.0);
     for (k, r) in regions(task.size).iter().enumerate() {
         let _ = writeln!(
@@ -53,9 +56,19 @@ pub fn draw(task: &SpatialTask, plan: &Plan) -> String {
             Kind::Agent => ("#9c9", true),
             Kind::Obstacle => ("#888", true),
         };
-        let _ = writeln!(s, r##"<circle cx="{}" cy="{}" r="{}" fill="{fill}" fill-opacity="0.8"/>"##, o.pos.x, o.pos.y, o.r);
+        let _ = writeln!(
+            s,
+            r##"<circle cx="{}" cy="{}" r="{}" fill="{fill}" fill-opacity="0.8"/>"##,
+            o.pos.x, o.pos.y, o.r
+        );
         if label {
-            let _ = writeln!(s, r##"<text x="{}" y="{}" font-size="{fs}" fill="#333">{}</text>"##, o.pos.x + o.r + 2.0, o.pos.y, o.name);
+            let _ = writeln!(
+                s,
+                r##"<text x="{}" y="{}" font-size="{fs}" fill="#333">{}</text>"##,
+                o.pos.x + o.r + 2.0,
+                o.pos.y,
+                o.name
+            );
         }
     }
     if let Some(g) = task.goal_point {
@@ -87,17 +100,38 @@ pub fn draw(task: &SpatialTask, plan: &Plan) -> String {
         }
     }
     let path: Vec<String> = pts.iter().map(|(x, y)| format!("{x:.1},{y:.1}")).collect();
-    let _ = writeln!(s, r##"<polyline points="{}" fill="none" stroke="#c33" stroke-width="2"/>"##, path.join(" "));
-    let _ = writeln!(s, r##"<circle cx="{}" cy="{}" r="{}" fill="#2a2" />"##, a.pos.x, a.pos.y, a.r);
+    let _ = writeln!(
+        s,
+        r##"<polyline points="{}" fill="none" stroke="#c33" stroke-width="2"/>"##,
+        path.join(" ")
+    );
+    let _ = writeln!(
+        s,
+        r##"<circle cx="{}" cy="{}" r="{}" fill="#2a2" />"##,
+        a.pos.x, a.pos.y, a.r
+    );
     let mut n = 0;
     for st in &plan.steps {
         if let (Some(state), "move") = (&st.state, st.action.as_str()) {
             n += 1;
-            let _ = writeln!(s, r##"<text x="{:.1}" y="{:.1}" font-size="{fs}" fill="#c33">{}</text>"##, state.x + 3.0, state.y - 3.0, st.index);
+            let _ = writeln!(
+                s,
+                r##"<text x="{:.1}" y="{:.1}" font-size="{fs}" fill="#c33">{}</text>"##,
+                state.x + 3.0,
+                state.y - 3.0,
+                st.index
+            );
         }
     }
     let _ = n;
-    let _ = writeln!(s, r##"<text x="0" y="{}" font-size="{fs}">{} — {:?}, {} steps</text>"##, h + fs + 6.0, task.name, plan.status, plan.steps.len());
+    let _ = writeln!(
+        s,
+        r##"<text x="0" y="{}" font-size="{fs}">{} — {:?}, {} steps</text>"##,
+        h + fs + 6.0,
+        task.name,
+        plan.status,
+        plan.steps.len()
+    );
     s.push_str("</svg>\n");
     s
 }

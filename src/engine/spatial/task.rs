@@ -15,7 +15,10 @@ pub struct SpatialError {
 }
 
 fn err(path: &str, message: impl Into<String>) -> SpatialError {
-    SpatialError { path: path.to_string(), message: message.into() }
+    SpatialError {
+        path: path.to_string(),
+        message: message.into(),
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -36,8 +39,16 @@ pub struct Object {
 }
 
 /// The 8 orientations, in the order of the focus cells around the centre.
-pub const DIRECTIONS: [&str; 8] =
-    ["above-left", "left", "below-left", "above", "below", "above-right", "right", "below-right"];
+pub const DIRECTIONS: [&str; 8] = [
+    "above-left",
+    "left",
+    "below-left",
+    "above",
+    "below",
+    "above-right",
+    "right",
+    "below-right",
+];
 
 /// Unit step (x right, y down) of each orientation in [`DIRECTIONS`].
 pub fn direction_vector(d: usize) -> Vector2<f64> {
@@ -92,15 +103,25 @@ impl SpatialTask {
 }
 
 fn num(v: &Value, path: &str) -> Result<f64, SpatialError> {
-    v.as_f64().ok_or_else(|| err(path, format!("expected a number, found {v}")))
+    v.as_f64()
+        .ok_or_else(|| err(path, format!("expected a number, found {v}")))
 }
 
 fn rect(v: &Value, path: &str) -> Result<Rect, SpatialError> {
-    let a = v.as_array().ok_or_else(|| err(path, "expected a rectangle [x1, y1, x2, y2]"))?;
+    let a = v
+        .as_array()
+        .ok_or_else(|| err(path, "expected a rectangle [x1, y1, x2, y2]"))?;
     if a.len() != 4 {
-        return Err(err(path, format!("expected 4 numbers [x1, y1, x2, y2], found {}", a.len())));
+        return Err(err(
+            path,
+            format!("expected 4 numbers [x1, y1, x2, y2], found {}", a.len()),
+        ));
     }
-    let n: Vec<f64> = a.iter().enumerate().map(|(i, x)| num(x, &format!("{path}[{i}]"))).collect::<Result<_, _>>()?;
+    let n: Vec<f64> = a
+        .iter()
+        .enumerate()
+        .map(|(i, x)| num(x, &format!("{path}[{i}]")))
+        .collect::<Result<_, _>>()?;
     Ok(Rect::new(n[0], n[1], n[2], n[3]))
 }
 
@@ -110,7 +131,10 @@ fn rects(v: &Value, path: &str) -> Result<Vec<Rect>, SpatialError> {
     if a.first().is_some_and(Value::is_number) {
         return Ok(vec![rect(v, path)?]);
     }
-    a.iter().enumerate().map(|(i, r)| rect(r, &format!("{path}[{i}]"))).collect()
+    a.iter()
+        .enumerate()
+        .map(|(i, r)| rect(r, &format!("{path}[{i}]")))
+        .collect()
 }
 
 fn object(name: &str, v: &Value, path: &str, kind: Kind) -> Result<Object, SpatialError> {
@@ -126,7 +150,12 @@ fn object(name: &str, v: &Value, path: &str, kind: Kind) -> Result<Object, Spati
     if r <= 0.0 {
         return Err(err(&format!("{path}.r"), "the radius must be positive"));
     }
-    Ok(Object { name: name.to_string(), kind, pos: Point2::new(get("x")?, get("y")?), r })
+    Ok(Object {
+        name: name.to_string(),
+        kind,
+        pos: Point2::new(get("x")?, get("y")?),
+        r,
+    })
 }
 
 /// The kind of an object: from the domain's type lists, else from its name ("table-7").
@@ -152,23 +181,40 @@ fn section<'a>(task: &'a Value, names: &[&str]) -> Result<(&'a Value, String), S
             return Ok((v, format!("$.{n}")));
         }
     }
-    Err(err("$", format!("the task has no {}", names.iter().map(|n| format!("\"{n}\"")).collect::<Vec<_>>().join(" or "))))
+    Err(err(
+        "$",
+        format!(
+            "the task has no {}",
+            names
+                .iter()
+                .map(|n| format!("\"{n}\""))
+                .collect::<Vec<_>>()
+                .join(" or ")
+        ),
+    ))
 }
 
 fn holding(entry: &Value, path: &str, objects: &[Object]) -> Result<Option<usize>, SpatialError> {
-    let Some(act) = entry.get("agent-actuator") else { return Ok(None) };
-    let act = act.as_object().ok_or_else(|| err(&format!("{path}.agent-actuator"), "expected an object"))?;
+    let Some(act) = entry.get("agent-actuator") else {
+        return Ok(None);
+    };
+    let act = act
+        .as_object()
+        .ok_or_else(|| err(&format!("{path}.agent-actuator"), "expected an object"))?;
     for (k, v) in act {
         if k.starts_with("holding") {
             let cause = v.get("cause").and_then(Value::as_array).cloned().unwrap_or_default();
             for c in cause {
-                if let Some(name) = c.as_str() {
-                    if let Some(i) = objects.iter().position(|o| o.name == name && o.kind == Kind::Block) {
-                        return Ok(Some(i));
-                    }
+                if let Some(name) = c.as_str()
+                    && let Some(i) = objects.iter().position(|o| o.name == name && o.kind == Kind::Block)
+                {
+                    return Ok(Some(i));
                 }
             }
-            return Err(err(&format!("{path}.agent-actuator.{k}"), "holding names no known block"));
+            return Err(err(
+                &format!("{path}.agent-actuator.{k}"),
+                "holding names no known block",
+            ));
         }
     }
     Ok(None)
@@ -177,19 +223,33 @@ fn holding(entry: &Value, path: &str, objects: &[Object]) -> Result<Option<usize
 fn orientation(entry: &Value, path: &str) -> Result<Option<usize>, SpatialError> {
     match entry.get("agent-orientation") {
         None => Ok(None),
-        Some(Value::String(s)) => direction_index(s)
-            .map(Some)
-            .ok_or_else(|| err(&format!("{path}.agent-orientation"), format!("unknown orientation \"{s}\" (one of {})", DIRECTIONS.join(", ")))),
-        Some(v) => Err(err(&format!("{path}.agent-orientation"), format!("expected a string, found {v}"))),
+        Some(Value::String(s)) => direction_index(s).map(Some).ok_or_else(|| {
+            err(
+                &format!("{path}.agent-orientation"),
+                format!("unknown orientation \"{s}\" (one of {})", DIRECTIONS.join(", ")),
+            )
+        }),
+        Some(v) => Err(err(
+            &format!("{path}.agent-orientation"),
+            format!("expected a string, found {v}"),
+        )),
     }
 }
 
 /// Parses a domain file and a task file (their texts).
 pub fn load(domain_text: &str, task_text: &str) -> Result<SpatialTask, SpatialError> {
-    let domain: Value = serde_json::from_str(domain_text)
-        .map_err(|e| err("$", format!("domain: not JSON ({e} at line {} column {})", e.line(), e.column())))?;
-    let task: Value = serde_json::from_str(task_text)
-        .map_err(|e| err("$", format!("not JSON ({e} at line {} column {})", e.line(), e.column())))?;
+    let domain: Value = serde_json::from_str(domain_text).map_err(|e| {
+        err(
+            "$",
+            format!("domain: not JSON ({e} at line {} column {})", e.line(), e.column()),
+        )
+    })?;
+    let task: Value = serde_json::from_str(task_text).map_err(|e| {
+        err(
+            "$",
+            format!("not JSON ({e} at line {} column {})", e.line(), e.column()),
+        )
+    })?;
     if !domain.is_object() {
         return Err(err("$", "domain: expected a JSON object"));
     }
@@ -219,8 +279,14 @@ pub fn load(domain_text: &str, task_text: &str) -> Result<SpatialTask, SpatialEr
         _ => return Err(err("$.map", "no \"map-size\" (or \"map_size\")")),
     };
     let size_path = format!("$.map.{size_key}");
-    let sz = size_v.as_array().filter(|a| a.len() == 2).ok_or_else(|| err(&size_path, "expected [width, height]"))?;
-    let size = Vector2::new(num(&sz[0], &format!("{size_path}[0]"))?, num(&sz[1], &format!("{size_path}[1]"))?);
+    let sz = size_v
+        .as_array()
+        .filter(|a| a.len() == 2)
+        .ok_or_else(|| err(&size_path, "expected [width, height]"))?;
+    let size = Vector2::new(
+        num(&sz[0], &format!("{size_path}[0]"))?,
+        num(&sz[1], &format!("{size_path}[1]"))?,
+    );
     if size.x <= 0.0 || size.y <= 0.0 {
         return Err(err(&size_path, "the map size must be positive"));
     }
@@ -245,7 +311,11 @@ pub fn load(domain_text: &str, task_text: &str) -> Result<SpatialTask, SpatialEr
         Some(Value::Array(a)) if !a.is_empty() => a
             .iter()
             .enumerate()
-            .map(|(i, x)| x.as_str().map(str::to_string).ok_or_else(|| err(&format!("$.agents[{i}]"), "expected a name")))
+            .map(|(i, x)| {
+                x.as_str()
+                    .map(str::to_string)
+                    .ok_or_else(|| err(&format!("$.agents[{i}]"), "expected a name"))
+            })
             .collect::<Result<_, _>>()?,
         Some(_) => return Err(err("$.agents", "expected a non-empty list of agent names")),
     };
@@ -254,25 +324,49 @@ pub fn load(domain_text: &str, task_text: &str) -> Result<SpatialTask, SpatialEr
         .and_then(Value::as_object)
         .ok_or_else(|| err(&format!("{start_path}.objects"), "expected an object of {x, y, r}"))?;
     let me = &agents[0];
-    let agent_key = if objs.contains_key(me) { me.clone() } else { "agent".to_string() };
-    let agent_v = objs
-        .get(&agent_key)
-        .ok_or_else(|| err(&format!("{start_path}.objects"), format!("no \"{agent_key}\" (the planning agent)")))?;
-    let mut objects = vec![object(&agent_key, agent_v, &format!("{start_path}.objects.{agent_key}"), Kind::Agent)?];
+    let agent_key = if objs.contains_key(me) {
+        me.clone()
+    } else {
+        "agent".to_string()
+    };
+    let agent_v = objs.get(&agent_key).ok_or_else(|| {
+        err(
+            &format!("{start_path}.objects"),
+            format!("no \"{agent_key}\" (the planning agent)"),
+        )
+    })?;
+    let mut objects = vec![object(
+        &agent_key,
+        agent_v,
+        &format!("{start_path}.objects.{agent_key}"),
+        Kind::Agent,
+    )?];
     for (name, v) in objs {
         if *name == agent_key {
             continue;
         }
         let is_agent = agents.contains(name);
-        objects.push(object(name, v, &format!("{start_path}.objects.{name}"), kind_of(name, is_agent, &typed))?);
+        objects.push(object(
+            name,
+            v,
+            &format!("{start_path}.objects.{name}"),
+            kind_of(name, is_agent, &typed),
+        )?);
     }
     // Fixed objects under the map: "non-movable": {name: {x, y, r}}, or a bare "table-3": {...}.
     for (k, v) in map_obj {
         if k == "non-movable" {
-            let group = v.as_object().ok_or_else(|| err("$.map.non-movable", "expected an object of {x, y, r}"))?;
+            let group = v
+                .as_object()
+                .ok_or_else(|| err("$.map.non-movable", "expected an object of {x, y, r}"))?;
             for (name, o) in group {
                 if !objects.iter().any(|x| &x.name == name) {
-                    objects.push(object(name, o, &format!("$.map.non-movable.{name}"), kind_of(name, false, &typed))?);
+                    objects.push(object(
+                        name,
+                        o,
+                        &format!("$.map.non-movable.{name}"),
+                        kind_of(name, false, &typed),
+                    )?);
                 }
             }
         } else if v.get("x").is_some() && v.get("y").is_some() && !objects.iter().any(|x| &x.name == k) {
@@ -286,15 +380,32 @@ pub fn load(domain_text: &str, task_text: &str) -> Result<SpatialTask, SpatialEr
         }
     }
     // Per-agent entries sit under the agent's name in multi-agent files.
-    let entry = |part: &Value| -> Value { part.get(me).filter(|x| x.is_object()).cloned().unwrap_or_else(|| part.clone()) };
+    let entry = |part: &Value| -> Value {
+        part.get(me)
+            .filter(|x| x.is_object())
+            .cloned()
+            .unwrap_or_else(|| part.clone())
+    };
     let (start_e, finish_e) = (entry(start), entry(finish));
     let start_orientation = orientation(&start_e, &start_path)?.unwrap_or(3);
     let start_holding = holding(&start_e, &start_path, &objects)?;
     let goal_orientation = orientation(&finish_e, &finish_path)?;
     let goal_holding = holding(&finish_e, &finish_path, &objects)?;
-    let fobjs = finish.get("objects").and_then(Value::as_object).cloned().unwrap_or_default();
+    let fobjs = finish
+        .get("objects")
+        .and_then(Value::as_object)
+        .cloned()
+        .unwrap_or_default();
     let goal_point = match fobjs.get(&agent_key) {
-        Some(v) => Some(object(&agent_key, v, &format!("{finish_path}.objects.{agent_key}"), Kind::Agent)?.pos),
+        Some(v) => Some(
+            object(
+                &agent_key,
+                v,
+                &format!("{finish_path}.objects.{agent_key}"),
+                Kind::Agent,
+            )?
+            .pos,
+        ),
         None => None,
     };
     let mut goal_blocks = vec![];
@@ -308,8 +419,16 @@ pub fn load(domain_text: &str, task_text: &str) -> Result<SpatialTask, SpatialEr
         Some(v) => num(v, "$.goal-tolerance")?,
         None => 2.0 * objects[0].r,
     };
-    let name = task.get("task-name").and_then(Value::as_str).unwrap_or("spatial task").to_string();
-    let domain_name = domain.get("domain-name").and_then(Value::as_str).unwrap_or("spatial").to_string();
+    let name = task
+        .get("task-name")
+        .and_then(Value::as_str)
+        .unwrap_or("spatial task")
+        .to_string();
+    let domain_name = domain
+        .get("domain-name")
+        .and_then(Value::as_str)
+        .unwrap_or("spatial")
+        .to_string();
     Ok(SpatialTask {
         name,
         domain: domain_name,
