@@ -241,7 +241,13 @@ fn run_spatial(domain: &Path, problem: &Path, format: Format, opts: &PlanOptions
             return 2;
         }
     };
-    let mut plan = spatial::plan_spatial(&task, opts.time_limit, opts.node_limit, None);
+    let mut plan = match spatial::plan_spatial(&task, opts.time_limit, opts.node_limit, None) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("hiermap: {e}");
+            return 3;
+        }
+    };
     plan.stats.peak_rss_kb = peak_rss_kb();
     match format {
         Format::Json => println!("{}", serde_json::to_string_pretty(&plan).expect("plan serialises")),

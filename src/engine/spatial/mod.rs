@@ -8,6 +8,7 @@ pub mod search;
 pub mod svg;
 pub mod task;
 
+use super::error::EngineError;
 use super::plan::{Plan, PlanStats, PlanStatus, Step, StepKind, StepState, Subplan, TaskKind};
 use focus::{Focus, SituationSigns, cell_of_direction, focus};
 use search::{Act, Outcome, Space, State};
@@ -198,7 +199,7 @@ pub fn plan_spatial(
     time_limit: Option<Duration>,
     node_limit: Option<u64>,
     cancel: Option<&AtomicBool>,
-) -> Plan {
+) -> Result<Plan, EngineError> {
     let t0 = Instant::now();
     let mut stats = PlanStats::default();
     let mk = |status, steps, subplans, explanation, stats| Plan {
@@ -215,13 +216,13 @@ pub fn plan_spatial(
         Ok(s) => s,
         Err(why) => {
             stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
-            return mk(
+            return Ok(mk(
                 PlanStatus::Unsolvable,
                 vec![],
                 vec![],
                 format!("No plan: {why}."),
                 stats,
-            );
+            ));
         }
     };
     let outcome = search::search(&space, time_limit, node_limit, cancel);
@@ -230,36 +231,36 @@ pub fn plan_spatial(
         Outcome::Unsolvable { expanded, why } => {
             stats.expanded = expanded;
             stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
-            return mk(
+            return Ok(mk(
                 PlanStatus::Unsolvable,
                 vec![],
                 vec![],
                 format!("No plan: {why}."),
                 stats,
-            );
+            ));
         }
         Outcome::Timeout { expanded } => {
             stats.expanded = expanded;
             stats.stopped_by = Some("time".into());
             stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
-            return mk(
+            return Ok(mk(
                 PlanStatus::Timeout,
                 vec![],
                 vec![],
                 "No plan within the limits.".into(),
                 stats,
-            );
+            ));
         }
         Outcome::Cancelled { expanded } => {
             stats.expanded = expanded;
             stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
-            return mk(
+            return Ok(mk(
                 PlanStatus::Cancelled,
                 vec![],
                 vec![],
                 "Planning was cancelled.".into(),
                 stats,
-            );
+            ));
         }
     };
     stats.expanded = found.expanded;
@@ -318,5 +319,8 @@ pub fn plan_spatial(
     stats.facts = signs.model.matrix_count();
     stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
     stats.search_ms = stats.planning_ms;
-    mk(PlanStatus::Solved, steps, subplans, explanation, stats)
+    let plan = mk(PlanStatus::Solved, steps, subplans, explanation, stats);
+    // Every plan is replayed by the independent checker before anyone sees it.
+    crate::engine::validate::spatial::validate_spatial(task, &plan).map_err(EngineError::InvalidPlan)?;
+    Ok(plan)
 }

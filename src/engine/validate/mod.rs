@@ -2,6 +2,8 @@
 //! model, with string states and direct formula evaluation. It shares no code path with
 //! grounding or search, so a bug there cannot hide here.
 
+pub mod spatial;
+
 use crate::engine::pddl::ast::{Capability, Domain, Effect, Formula, Problem, Term, TypeRef};
 use std::collections::{BTreeSet, HashMap};
 
