@@ -3,6 +3,7 @@
 
 pub mod field;
 pub mod focus;
+pub mod generate;
 pub mod geometry;
 pub mod search;
 pub mod svg;

@@ -3,8 +3,8 @@
 //! blocks; only moves change the position; reach for pick-up and put-down; the exact goal).
 
 use crate::engine::plan::{Plan, StepKind};
-use crate::engine::spatial::geometry::{point_segment_distance, segment_rect_distance, EPS};
-use crate::engine::spatial::task::{direction_index, Kind, SpatialTask};
+use crate::engine::spatial::geometry::{EPS, point_segment_distance, segment_rect_distance};
+use crate::engine::spatial::task::{Kind, SpatialTask, direction_index};
 use nalgebra::Point2;
 
 /// `Ok(())` if the plan is valid, else the first fault.
@@ -26,7 +26,11 @@ pub fn validate_spatial(task: &SpatialTask, plan: &Plan) -> Result<(), String> {
                 if to.x < -EPS || to.y < -EPS || to.x > task.size.x + EPS || to.y > task.size.y + EPS {
                     return Err(format!("step {n}: leaves the map"));
                 }
-                if let Some(w) = task.walls.iter().find(|w| segment_rect_distance(&pos, &to, w) < r - EPS) {
+                if let Some(w) = task
+                    .walls
+                    .iter()
+                    .find(|w| segment_rect_distance(&pos, &to, w) < r - EPS)
+                {
                     return Err(format!("step {n}: the move touches the wall {:?}", w));
                 }
                 for (i, o) in task.objects.iter().enumerate().skip(1) {
@@ -43,8 +47,14 @@ pub fn validate_spatial(task: &SpatialTask, plan: &Plan) -> Result<(), String> {
                 if held.is_some() {
                     return Err(format!("step {n}: pick-up with full hands"));
                 }
-                let name = s.holding.as_deref().ok_or(format!("step {n}: pick-up leaves nothing held"))?;
-                let b = task.index_of(name).filter(|&b| task.objects[b].kind == Kind::Block).ok_or(format!("step {n}: {name} is no block"))?;
+                let name = s
+                    .holding
+                    .as_deref()
+                    .ok_or(format!("step {n}: pick-up leaves nothing held"))?;
+                let b = task
+                    .index_of(name)
+                    .filter(|&b| task.objects[b].kind == Kind::Block)
+                    .ok_or(format!("step {n}: {name} is no block"))?;
                 if (at[b] - to).norm() - r - task.objects[b].r > 4.0 * r + EPS {
                     return Err(format!("step {n}: {name} is out of reach"));
                 }
