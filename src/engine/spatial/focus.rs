@@ -13,6 +13,8 @@ use nalgebra::{Point2, Vector2};
 #[derive(Clone, Debug, PartialEq)]
 pub enum Content {
     Nothing,
+    /// The cell lies beyond the edge of the map.
+    Outside,
     Wall,
     /// Names of objects whose centres lie in it (tables, blocks, other agents).
     Objects(Vec<String>),
@@ -22,6 +24,7 @@ impl Content {
     pub fn describe(&self) -> String {
         match self {
             Content::Nothing => "nothing".into(),
+            Content::Outside => "the edge of the map".into(),
             Content::Wall => "a wall".into(),
             Content::Objects(names) => names.join(" and "),
         }
@@ -102,6 +105,10 @@ fn content(space: &Space, s: &State, cell: &Rect) -> Content {
     }
     if !names.is_empty() {
         return Content::Objects(names);
+    }
+    let c = cell.center();
+    if c.x < 0.0 || c.y < 0.0 || c.x > t.size.x || c.y > t.size.y {
+        return Content::Outside;
     }
     if t.walls.iter().any(|w| w.intersects(cell)) {
         return Content::Wall;
@@ -209,6 +216,7 @@ impl SituationSigns {
     fn content_links(&mut self, c: &Content) -> Vec<Link> {
         match c {
             Content::Nothing => vec![Link::any(self.model.add_sign("nothing", SignKind::Object))],
+            Content::Outside => vec![Link::any(self.model.add_sign("outside", SignKind::Object))],
             Content::Wall => vec![Link::any(self.model.add_sign("wall", SignKind::Object))],
             Content::Objects(names) => names
                 .iter()

@@ -52,19 +52,53 @@ fn state_of(space: &Space, s: &State) -> StepState {
     }
 }
 
-/// The focus cells around the agent that hold something, in words.
+/// Where a focus cell lies, as a person says it.
+fn side(k: usize) -> &'static str {
+    match focus::cell_direction(k) {
+        "left" => "on my left",
+        "right" => "on my right",
+        "above" => "above me",
+        "below" => "below me",
+        "above-left" => "above-left of me",
+        "above-right" => "above-right of me",
+        "below-left" => "below-left of me",
+        _ => "below-right of me",
+    }
+}
+
+fn join(items: &[String]) -> String {
+    match items {
+        [] => String::new(),
+        [x] => x.clone(),
+        [rest @ .., last] => format!("{} and {last}", rest.join(", ")),
+    }
+}
+
+/// The focus cells around the agent that hold something, in words, grouped by content:
+/// "a wall is close above me and on my right; table-1 is close below me".
 fn surroundings(f: &Focus) -> String {
-    let mut parts = vec![];
+    let mut groups: Vec<(String, Vec<String>)> = vec![];
     for k in (0..9).filter(|&k| k != 4) {
-        if f.contents[k] != focus::Content::Nothing {
-            parts.push(format!("{} {}", f.contents[k].describe(), focus::cell_direction(k)));
+        if f.contents[k] == focus::Content::Nothing {
+            continue;
+        }
+        let what = f.contents[k].describe();
+        match groups.iter_mut().find(|(w, _)| *w == what) {
+            Some((_, sides)) => sides.push(side(k).to_string()),
+            None => groups.push((what, vec![side(k).to_string()])),
         }
     }
-    if parts.is_empty() {
-        "nothing is around me".into()
-    } else {
-        format!("{} of me", parts.join(", "))
+    if groups.is_empty() {
+        return "nothing is close around me".into();
     }
+    let parts: Vec<String> = groups
+        .into_iter()
+        .map(|(what, sides)| {
+            let verb = if what == "the edge of the map" { "is" } else { "is close" };
+            format!("{what} {verb} {}", join(&sides))
+        })
+        .collect();
+    parts.join("; ")
 }
 
 fn explain_step(space: &Space, before: &State, a: &Act, after: &State, next: Option<&Act>) -> String {
@@ -73,12 +107,9 @@ fn explain_step(space: &Space, before: &State, a: &Act, after: &State, next: Opt
     let side = space.cell[before.level as usize].min();
     let here = format!("I am in region-{} (focus cells of {:.0})", f.region, side);
     match a {
-        Act::Move(d) => format!(
-            "{here}; {}; the {} cell ahead is free, so I move {}.",
-            surroundings(&f),
-            DIRECTIONS[*d],
-            DIRECTIONS[*d]
-        ),
+        Act::Move(d) => {
+            format!("{here}; {}; the cell ahead ({}) is free, so I move {}.", surroundings(&f), DIRECTIONS[*d], DIRECTIONS[*d])
+        }
         Act::Rotate(d) => match next {
             Some(Act::Move(m)) if m == d => {
                 format!(
