@@ -94,7 +94,11 @@ fn surroundings(f: &Focus) -> String {
     let parts: Vec<String> = groups
         .into_iter()
         .map(|(what, sides)| {
-            let verb = if what == "the edge of the map" { "is" } else { "is close" };
+            let verb = match (what == "the edge of the map", what.contains(" and ")) {
+                (true, _) => "is",
+                (false, true) => "are close",
+                (false, false) => "is close",
+            };
             format!("{what} {verb} {}", join(&sides))
         })
         .collect();

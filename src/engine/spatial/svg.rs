@@ -86,11 +86,11 @@ pub fn draw(task: &SpatialTask, plan: &Plan) -> String {
             if st.action == "move" {
                 pts.push((state.x, state.y));
             }
-            if st.action == "clarify" || st.action == "abstract" {
+            if st.action == "clarify" {
                 let c = state.cell;
                 let _ = writeln!(
                     s,
-                    r##"<rect x="{}" y="{}" width="{}" height="{}" fill="none" stroke="#e69f00" stroke-width="1.5"/>"##,
+                    r##"<rect x="{}" y="{}" width="{}" height="{}" fill="none" stroke="#e69f00" stroke-opacity="0.7" stroke-width="1.5"/>"##,
                     c[0] - (c[2] - c[0]),
                     c[1] - (c[3] - c[1]),
                     3.0 * (c[2] - c[0]),
