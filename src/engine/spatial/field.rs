@@ -23,7 +23,7 @@ const CELLS: f64 = 100.0;
 impl Grid {
     pub fn new(task: &SpatialTask) -> Self {
         let r = task.agent().r;
-        let step = (task.size.x.max(task.size.y) / CELLS).clamp(r / 4.0, r / 2.0).max(0.25);
+        let step = (task.size.x.max(task.size.y) / CELLS).clamp(r / 4.0, 0.6 * r).max(0.25);
         let nx = (task.size.x / step).floor() as usize + 1;
         let ny = (task.size.y / step).floor() as usize + 1;
         let mut free = vec![true; nx * ny];
@@ -48,6 +48,13 @@ impl Grid {
     /// The free cell nearest to `p` (looking a few cells around), if any.
     pub fn cell_of(&self, p: &Point2<f64>) -> Option<usize> {
         let (ci, cj) = ((p.x / self.step).round() as i64, (p.y / self.step).round() as i64);
+        // The usual case: the nearest grid point itself is free.
+        if ci >= 0 && cj >= 0 && (ci as usize) < self.nx && (cj as usize) < self.ny {
+            let c = cj as usize * self.nx + ci as usize;
+            if self.free[c] {
+                return Some(c);
+            }
+        }
         let mut best: Option<(f64, usize)> = None;
         for dj in -2..=2i64 {
             for di in -2..=2i64 {

@@ -29,7 +29,8 @@ impl Rect {
     pub fn point_distance(&self, p: &Point2<f64>) -> f64 {
         let dx = (self.min.x - p.x).max(0.0).max(p.x - self.max.x);
         let dy = (self.min.y - p.y).max(0.0).max(p.y - self.max.y);
-        dx.hypot(dy)
+        // sqrt rather than hypot: no overflow is possible here, and hypot is several times slower.
+        (dx * dx + dy * dy).sqrt()
     }
 
     pub fn center(&self) -> Point2<f64> {

@@ -112,7 +112,12 @@ fn explain_step(space: &Space, before: &State, a: &Act, after: &State, next: Opt
     let here = format!("I am in region-{} (focus cells of {:.0})", f.region, side);
     match a {
         Act::Move(d) => {
-            format!("{here}; {}; the cell ahead ({}) is free, so I move {}.", surroundings(&f), DIRECTIONS[*d], DIRECTIONS[*d])
+            format!(
+                "{here}; {}; the cell ahead ({}) is free, so I move {}.",
+                surroundings(&f),
+                DIRECTIONS[*d],
+                DIRECTIONS[*d]
+            )
         }
         Act::Rotate(d) => match next {
             Some(Act::Move(m)) if m == d => {
@@ -261,7 +266,9 @@ pub fn plan_spatial(
             ));
         }
     };
+    stats.grounding_ms = t0.elapsed().as_secs_f64() * 1000.0;
     let outcome = search::search(&space, time_limit, node_limit, cancel);
+    stats.search_ms = t0.elapsed().as_secs_f64() * 1000.0 - stats.grounding_ms;
     let found = match outcome {
         Outcome::Solved(f) => f,
         Outcome::Unsolvable { expanded, why } => {
@@ -354,7 +361,6 @@ pub fn plan_spatial(
     let _ = cell_of_direction;
     stats.facts = signs.model.matrix_count();
     stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
-    stats.search_ms = stats.planning_ms;
     let plan = mk(PlanStatus::Solved, steps, subplans, explanation, stats);
     // Every plan is replayed by the independent checker before anyone sees it.
     crate::engine::validate::spatial::validate_spatial(task, &plan).map_err(EngineError::InvalidPlan)?;

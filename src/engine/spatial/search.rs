@@ -81,7 +81,7 @@ pub struct Space<'a> {
 /// Finest clarification level: cells stay at least this wide.
 const MIN_CELL: f64 = 1.0;
 const MAX_LEVELS: usize = 7;
-const WEIGHT: f64 = 4.0;
+const WEIGHT: f64 = 5.0;
 
 impl<'a> Space<'a> {
     pub fn new(task: &'a SpatialTask) -> Result<Self, String> {
@@ -199,7 +199,15 @@ impl<'a> Space<'a> {
         if b.x < -EPS || b.y < -EPS || b.x > t.size.x + EPS || b.y > t.size.y + EPS {
             return false;
         }
-        if t.walls.iter().any(|w| segment_rect_distance(a, b, w) < r - EPS) {
+        // Only walls near the swept box need the exact distance.
+        let (lo_x, hi_x, lo_y, hi_y) = (a.x.min(b.x) - r, a.x.max(b.x) + r, a.y.min(b.y) - r, a.y.max(b.y) + r);
+        let near =
+            |w: &&super::geometry::Rect| w.max.x >= lo_x && w.min.x <= hi_x && w.max.y >= lo_y && w.min.y <= hi_y;
+        if t.walls
+            .iter()
+            .filter(near)
+            .any(|w| segment_rect_distance(a, b, w) < r - EPS)
+        {
             return false;
         }
         t.objects.iter().enumerate().skip(1).all(|(i, o)| {
@@ -303,7 +311,23 @@ impl<'a> Space<'a> {
 
     fn key(&self, s: &State) -> Key {
         let q = |v: f64| (v * 1000.0).round() as i64;
-        let blocks = self.goal_tables.iter().map(|&(b, _)| s.blocks[b]).collect();
+        // Where each goal block is (Start 0, Held 1, Table t + 2), packed without allocation
+        // for up to 8 goal blocks.
+        let code = |b: usize| match s.blocks[b] {
+            BlockAt::Start => 0u16,
+            BlockAt::Held => 1,
+            BlockAt::Table(t) => t as u16 + 2,
+        };
+        let blocks = if self.goal_tables.len() <= 8 {
+            BlocksKey::Packed(
+                self.goal_tables
+                    .iter()
+                    .enumerate()
+                    .fold(0u128, |acc, (i, &(b, _))| acc | (code(b) as u128) << (16 * i)),
+            )
+        } else {
+            BlocksKey::Many(self.goal_tables.iter().map(|&(b, _)| code(b)).collect())
+        };
         (
             q(s.pos.x),
             q(s.pos.y),
@@ -389,7 +413,13 @@ impl<'a> Space<'a> {
 }
 
 /// Duplicate detection key: position (to 1/1000), orientation, level, holding, goal blocks.
-type Key = (i64, i64, u8, u8, u8, Vec<BlockAt>);
+type Key = (i64, i64, u8, u8, u8, BlocksKey);
+
+#[derive(Clone, PartialEq, Eq, Hash)]
+enum BlocksKey {
+    Packed(u128),
+    Many(Vec<u16>),
+}
 
 struct Node {
     parent: u32,
