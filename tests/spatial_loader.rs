@@ -141,3 +141,28 @@ fn a_goal_block_off_every_table_is_unsolvable_with_a_reason() {
     assert_eq!(plan.status, PlanStatus::Unsolvable);
     assert!(plan.explanation.contains("no table"), "{}", plan.explanation);
 }
+
+#[test]
+fn the_swept_disc_meets_walls_tables_and_floor_blocks() {
+    let text = r#"{
+      "map": { "wall": [[100, 0, 120, 100]], "map_size": [300, 300] },
+      "start": { "objects": {"agent": {"x": 50, "y": 150, "r": 10}, "table-1": {"x": 200, "y": 200, "r": 10},
+                             "block-a": {"x": 50, "y": 250, "r": 10}} },
+      "finish": { "objects": {"agent": {"x": 250, "y": 150, "r": 10}} }
+    }"#;
+    let t = load(DOMAIN_JSON, text).unwrap();
+    let space = Space::new(&t).unwrap();
+    let s = space.start();
+    let p = |x: f64, y: f64| nalgebra::Point2::new(x, y);
+    // Passing 10.5 below the wall's lower end (y = 100): free; 9.5: the disc touches it.
+    assert!(space.free_move(&s, &p(50.0, 110.5), &p(200.0, 110.5)));
+    assert!(!space.free_move(&s, &p(50.0, 109.5), &p(200.0, 109.5)));
+    // A diagonal sweep that clips the wall's corner is refused although both ends are free.
+    assert!(!space.free_move(&s, &p(90.0, 85.0), &p(135.0, 120.0)));
+    // The table and a block on the floor are obstacles: centres 20 apart is the limit.
+    assert!(!space.free_move(&s, &p(150.0, 215.0), &p(250.0, 215.0)));
+    assert!(space.free_move(&s, &p(150.0, 179.5), &p(250.0, 179.5)));
+    assert!(!space.free_move(&s, &p(20.0, 240.0), &p(80.0, 240.0)));
+    // Leaving the map is never a move.
+    assert!(!space.free_move(&s, &p(50.0, 150.0), &p(-5.0, 150.0)));
+}
