@@ -243,6 +243,10 @@ fn run_spatial(domain: &Path, problem: &Path, format: Format, opts: &PlanOptions
     };
     let mut plan = match spatial::plan_spatial(&task, opts.time_limit, opts.node_limit, None) {
         Ok(p) => p,
+        Err(e @ EngineError::Unsupported(_)) => {
+            eprintln!("hiermap: {}: {e}", problem.display());
+            return 2;
+        }
         Err(e) => {
             eprintln!("hiermap: {e}");
             return 3;

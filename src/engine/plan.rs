@@ -45,7 +45,8 @@ pub struct Step {
 pub struct StepState {
     pub x: f64,
     pub y: f64,
-    pub orientation: String,
+    /// `None` while the task has not said where the agent faces and it has not turned yet.
+    pub orientation: Option<String>,
     pub holding: Option<String>,
     /// The focus centre cell [x1, y1, x2, y2].
     pub cell: [f64; 4],

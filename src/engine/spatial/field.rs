@@ -16,14 +16,18 @@ pub struct Grid {
 }
 
 /// Cells per map side (the finer, the more exact and the slower); the cell side also stays
-/// between a quarter and a half of the agent's radius, so that passages it fits through
+/// between a quarter of the agent's radius and 0.6 of it, so that most passages it fits through
 /// show in the grid.
 const CELLS: f64 = 100.0;
+const MAX_CELLS: f64 = 250_000.0;
 
 impl Grid {
     pub fn new(task: &SpatialTask) -> Self {
         let r = task.agent().r;
-        let step = (task.size.x.max(task.size.y) / CELLS).clamp(r / 4.0, 0.6 * r).max(0.25);
+        // At most MAX_CELLS grid points, whatever the map and the agent.
+        let step = (task.size.x.max(task.size.y) / CELLS)
+            .clamp(r / 4.0, 0.6 * r)
+            .max((task.size.x * task.size.y / MAX_CELLS).sqrt());
         let nx = (task.size.x / step).floor() as usize + 1;
         let ny = (task.size.y / step).floor() as usize + 1;
         let mut free = vec![true; nx * ny];
@@ -139,4 +143,61 @@ impl Grid {
             None => f64::INFINITY,
         }
     }
+}
+
+/// A proof that a target cannot be reached: on a grid whose points count as free when the
+/// disc there keeps `r − step` from every wall and table (blocks can be moved away, so they
+/// are ignored), any real path of the disc passes near a chain of 8-adjacent free points. If
+/// no such chain joins the start to a target, no plan exists. Returns the index of the first
+/// target so cut off.
+pub fn cut_off(task: &SpatialTask, targets: &[(Point2<f64>, f64)]) -> Option<usize> {
+    let r = task.agent().r;
+    let step = (task.size.x.max(task.size.y) / CELLS)
+        .min(r / 2.0)
+        .max((task.size.x * task.size.y / MAX_CELLS).sqrt());
+    let clearance = r - step;
+    let nx = (task.size.x / step).ceil() as usize + 1;
+    let ny = (task.size.y / step).ceil() as usize + 1;
+    let point = |c: usize| Point2::new((c % nx) as f64 * step, (c / nx) as f64 * step);
+    let free: Vec<bool> = (0..nx * ny)
+        .map(|c| {
+            let p = point(c);
+            task.walls.iter().all(|w| w.point_distance(&p) >= clearance)
+                && task
+                    .objects
+                    .iter()
+                    .skip(1)
+                    .all(|o| o.kind != Kind::Table || (o.pos - p).norm() >= clearance + o.r)
+        })
+        .collect();
+    let start = task.agent().pos;
+    let nearest = |p: &Point2<f64>| {
+        let (i, j) = (
+            (p.x / step).round().clamp(0.0, (nx - 1) as f64) as usize,
+            (p.y / step).round().clamp(0.0, (ny - 1) as f64) as usize,
+        );
+        j * nx + i
+    };
+    let s = nearest(&start);
+    let mut seen = vec![false; nx * ny];
+    let mut stack = vec![s];
+    seen[s] = true;
+    while let Some(c) = stack.pop() {
+        let (i, j) = ((c % nx) as i64, (c / nx) as i64);
+        for (di, dj) in [(-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1)] {
+            let (a, b) = (i + di, j + dj);
+            if a < 0 || b < 0 || a >= nx as i64 || b >= ny as i64 {
+                continue;
+            }
+            let nc = b as usize * nx + a as usize;
+            if free[nc] && !seen[nc] {
+                seen[nc] = true;
+                stack.push(nc);
+            }
+        }
+    }
+    let slack = step * std::f64::consts::SQRT_2;
+    targets
+        .iter()
+        .position(|(t, within)| !(0..nx * ny).any(|c| seen[c] && (point(c) - t).norm() <= within + slack))
 }

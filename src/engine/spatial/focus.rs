@@ -110,7 +110,19 @@ fn content(space: &Space, s: &State, cell: &Rect) -> Content {
     if c.x < 0.0 || c.y < 0.0 || c.x > t.size.x || c.y > t.size.y {
         return Content::Outside;
     }
-    if t.walls.iter().any(|w| w.intersects(cell)) {
+    // Only the part of the cell inside the map counts: the border walls lie outside it.
+    let map = Rect::new(0.0, 0.0, t.size.x, t.size.y);
+    let inside = Rect::new(
+        cell.min.x.max(0.0),
+        cell.min.y.max(0.0),
+        cell.max.x.min(t.size.x),
+        cell.max.y.min(t.size.y),
+    );
+    if map.intersects(cell)
+        && t.walls.iter().any(|w| {
+            w.intersects(&inside) && !(w.max.x <= 0.0 || w.max.y <= 0.0 || w.min.x >= t.size.x || w.min.y >= t.size.y)
+        })
+    {
         return Content::Wall;
     }
     Content::Nothing
@@ -251,13 +263,15 @@ impl SituationSigns {
             Link::any(centre),
             Link::any(i),
         ]));
-        let orient = self.model.sign_named(DIRECTIONS[s.orientation]).unwrap();
-        let orientation = self.model.add_sign("orientation", SignKind::Predicate);
-        events.push(EventSpec::of(vec![
-            Link::any(orientation),
-            Link::any(i),
-            Link::any(orient),
-        ]));
+        if let Some(name) = super::task::orientation_name(s.orientation) {
+            let orient = self.model.sign_named(name).unwrap();
+            let orientation = self.model.add_sign("orientation", SignKind::Predicate);
+            events.push(EventSpec::of(vec![
+                Link::any(orientation),
+                Link::any(i),
+                Link::any(orient),
+            ]));
+        }
         let hand = match s.holding {
             Some(b) => {
                 let h = self.model.add_sign("holding", SignKind::Predicate);

@@ -44,7 +44,7 @@ fn state_of(space: &Space, s: &State) -> StepState {
     StepState {
         x: s.pos.x,
         y: s.pos.y,
-        orientation: DIRECTIONS[s.orientation].to_string(),
+        orientation: task::orientation_name(s.orientation).map(str::to_string),
         holding: s.holding.map(|b| space.task.objects[b].name.clone()),
         cell: [c.min.x, c.min.y, c.max.x, c.max.y],
         region: format!("region-{}", f.region),
@@ -132,7 +132,13 @@ fn explain_step(space: &Space, before: &State, a: &Act, after: &State, next: Opt
             ),
         },
         Act::Clarify => {
-            let blocked = (0..8).any(|d| {
+            // Narrow: the coarse move the plan takes next (or, without one, the move ahead)
+            // does not fit at the current cell size.
+            let heading = match next {
+                Some(Act::Move(d) | Act::Rotate(d)) => Some(*d),
+                _ => (before.orientation < 8).then_some(before.orientation),
+            };
+            let blocked = heading.is_some_and(|d| {
                 let v = task::direction_vector(d);
                 let c = space.cell[before.level as usize];
                 let to = before.pos + nalgebra::Vector2::new(v.x * c.x, v.y * c.y);
@@ -241,6 +247,13 @@ pub fn plan_spatial(
     node_limit: Option<u64>,
     cancel: Option<&AtomicBool>,
 ) -> Result<Plan, EngineError> {
+    if task.agents.len() > 1 {
+        return Err(EngineError::Unsupported(format!(
+            "this task has {} agents ({}); spatial planning for a coalition arrives with the coalitions issue",
+            task.agents.len(),
+            task.agents.join(", ")
+        )));
+    }
     let t0 = Instant::now();
     let mut stats = PlanStats::default();
     let mk = |status, steps, subplans, explanation, stats| Plan {
@@ -266,6 +279,39 @@ pub fn plan_spatial(
             ));
         }
     };
+    // Places the agent must reach: within reach of each goal block and its table, the goal.
+    let r = task.agent().r;
+    let mut targets: Vec<(nalgebra::Point2<f64>, f64, String)> = vec![];
+    let at_start = space.start();
+    for &(b, tb) in space
+        .goal_tables
+        .iter()
+        .filter(|&&(b, tb)| at_start.blocks[b] != search::BlockAt::Table(tb))
+    {
+        for o in [b, tb] {
+            let ob = &task.objects[o];
+            targets.push((ob.pos, r + ob.r + 4.0 * r, format!("within reach of {}", ob.name)));
+        }
+    }
+    if let Some(g) = task.goal_point {
+        targets.push((g, task.tolerance, format!("its goal point ({:.1}, {:.1})", g.x, g.y)));
+    }
+    let points: Vec<_> = targets.iter().map(|(p, w, _)| (*p, *w)).collect();
+    if let Some(k) = field::cut_off(task, &points) {
+        stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
+        let why = format!(
+            "walls and tables cut the agent off from {}: even a disc of radius r − {:.1} finds no way there, so no plan exists",
+            targets[k].2,
+            (task.size.x.max(task.size.y) / 100.0).min(r / 2.0)
+        );
+        return Ok(mk(
+            PlanStatus::Unsolvable,
+            vec![],
+            vec![],
+            format!("No plan: {why}."),
+            stats,
+        ));
+    }
     stats.grounding_ms = t0.elapsed().as_secs_f64() * 1000.0;
     let outcome = search::search(&space, time_limit, node_limit, cancel);
     stats.search_ms = t0.elapsed().as_secs_f64() * 1000.0 - stats.grounding_ms;
@@ -356,7 +402,7 @@ pub fn plan_spatial(
             )
         },
         task.goal_point.map_or(0.0, |g| (end.pos - g).norm()),
-        DIRECTIONS[end.orientation]
+        task::orientation_name(end.orientation).unwrap_or("as I started")
     );
     let _ = cell_of_direction;
     stats.facts = signs.model.matrix_count();

@@ -76,6 +76,8 @@ pub struct Space<'a> {
     between: rustc_hash::FxHashMap<(usize, usize), f64>,
     /// From within reach of object a to the goal point.
     to_goal: Vec<f64>,
+    /// Every block's object index.
+    block_ids: Vec<usize>,
 }
 
 /// Finest clarification level: cells stay at least this wide.
@@ -94,7 +96,7 @@ impl<'a> Space<'a> {
             cell.push(next);
         }
         let mut goal_tables = vec![];
-        for &(b, p) in &task.goal_blocks {
+        for &(b, p) in task.goal_blocks.iter().filter(|(b, _)| task.goal_holding != Some(*b)) {
             let rb = task.objects[b].r;
             let t = task
                 .objects
@@ -129,9 +131,9 @@ impl<'a> Space<'a> {
             let (c, ro) = (task.objects[o].pos, task.objects[o].r);
             reach_field[o] = Some(grid.distances(|p| (p - c).norm() - r - ro <= reach));
         }
-        let goal_field = task
-            .goal_point
-            .map(|g| grid.distances(|p| (p - g).norm() <= task.tolerance));
+        // Seeds within the tolerance, or at least the grid points around the goal point.
+        let seed = task.tolerance.max(grid.step * std::f64::consts::SQRT_2);
+        let goal_field = task.goal_point.map(|g| grid.distances(|p| (p - g).norm() <= seed));
         let mut between = rustc_hash::FxHashMap::default();
         let mut to_goal = vec![0.0; task.objects.len()];
         for &a in &wanted {
@@ -140,13 +142,24 @@ impl<'a> Space<'a> {
                 .filter(|&c| grid.free[c] && (grid.point(c) - ca).norm() - r - ra <= reach)
                 .collect();
             let min_over = |f: &[f64]| near_a.iter().map(|&c| f[c]).fold(f64::INFINITY, f64::min);
+            // Where the grid sees no way, the straight line stands in (see `to_reach`).
             for &b in &wanted {
                 if let Some(f) = &reach_field[b] {
-                    between.insert((a, b), min_over(f));
+                    let straight =
+                        ((task.objects[b].pos - ca).norm() - 2.0 * r - ra - task.objects[b].r - 2.0 * reach).max(0.0);
+                    between.insert((a, b), Some(min_over(f)).filter(|d| d.is_finite()).unwrap_or(straight));
                 }
             }
-            to_goal[a] = goal_field.as_ref().map_or(0.0, |f| min_over(f));
+            let straight_goal = task
+                .goal_point
+                .map_or(0.0, |g| ((g - ca).norm() - r - ra - reach - task.tolerance).max(0.0));
+            to_goal[a] = goal_field.as_ref().map_or(0.0, |f| {
+                Some(min_over(f)).filter(|d| d.is_finite()).unwrap_or(straight_goal)
+            });
         }
+        let block_ids = (0..task.objects.len())
+            .filter(|&i| task.objects[i].kind == Kind::Block)
+            .collect();
         Ok(Space {
             task,
             cell,
@@ -157,21 +170,33 @@ impl<'a> Space<'a> {
             goal_field,
             between,
             to_goal,
+            block_ids,
         })
     }
 
     /// Geodesic distance from `p` to within reach of object `o` (straight line if unknown).
     fn to_reach(&self, p: &Point2<f64>, o: usize) -> f64 {
         let t = self.task;
+        let straight = ((t.objects[o].pos - p).norm() - t.agent().r - t.objects[o].r - self.reach).max(0.0);
         match &self.reach_field[o] {
-            Some(f) => self.grid.at(f, p),
-            None => ((t.objects[o].pos - p).norm() - t.agent().r - t.objects[o].r - self.reach).max(0.0),
+            // Where the grid sees no way (a passage narrower than its cells), the straight line.
+            Some(f) => Some(self.grid.at(f, p)).filter(|d| d.is_finite()).unwrap_or(straight),
+            None => straight,
         }
     }
 
     pub fn start(&self) -> State {
         let t = self.task;
         let mut blocks = vec![BlockAt::Start; t.objects.len()];
+        for (b, o) in t.objects.iter().enumerate().filter(|(_, o)| o.kind == Kind::Block) {
+            if let Some(tb) = t
+                .objects
+                .iter()
+                .position(|x| x.kind == Kind::Table && (x.pos - o.pos).norm() <= o.r + EPS)
+            {
+                blocks[b] = BlockAt::Table(tb);
+            }
+        }
         if let Some(h) = t.start_holding {
             blocks[h] = BlockAt::Held;
         }
@@ -252,10 +277,13 @@ impl<'a> Space<'a> {
         let mut h = 0.0;
         let mut level = s.level;
         let mut leg = |d: f64, h: &mut f64| {
-            if !d.is_finite() {
-                *h += 1e6;
-                return;
-            }
+            // The grid may miss a passage only a little wider than the agent: count such a
+            // leg as long, not as impossible, so the estimate still orders situations.
+            let d = if d.is_finite() {
+                d
+            } else {
+                self.task.size.x + self.task.size.y
+            };
             *h += self.moves(d, level);
             if d > 0.0 {
                 level = 0;
@@ -297,7 +325,9 @@ impl<'a> Space<'a> {
         }
         if t.goal_point.is_some() {
             let d = match (at, &self.goal_field) {
-                (None, Some(f)) => self.grid.at(f, &s.pos),
+                (None, Some(f)) => Some(self.grid.at(f, &s.pos))
+                    .filter(|d| d.is_finite())
+                    .unwrap_or_else(|| ((t.goal_point.unwrap() - s.pos).norm() - t.tolerance).max(0.0)),
                 (Some(a), _) => self.to_goal[a],
                 (None, None) => 0.0,
             };
@@ -311,22 +341,22 @@ impl<'a> Space<'a> {
 
     fn key(&self, s: &State) -> Key {
         let q = |v: f64| (v * 1000.0).round() as i64;
-        // Where each goal block is (Start 0, Held 1, Table t + 2), packed without allocation
-        // for up to 8 goal blocks.
+        // Where every block is (Start 0, Held 1, Table t + 2) — moving a block that the goal
+        // does not name changes the situation too — packed without allocation for up to 8.
         let code = |b: usize| match s.blocks[b] {
             BlockAt::Start => 0u16,
             BlockAt::Held => 1,
             BlockAt::Table(t) => t as u16 + 2,
         };
-        let blocks = if self.goal_tables.len() <= 8 {
+        let blocks = if self.block_ids.len() <= 8 {
             BlocksKey::Packed(
-                self.goal_tables
+                self.block_ids
                     .iter()
                     .enumerate()
-                    .fold(0u128, |acc, (i, &(b, _))| acc | (code(b) as u128) << (16 * i)),
+                    .fold(0u128, |acc, (i, &b)| acc | (code(b) as u128) << (16 * i)),
             )
         } else {
-            BlocksKey::Many(self.goal_tables.iter().map(|&(b, _)| code(b)).collect())
+            BlocksKey::Many(self.block_ids.iter().map(|&b| code(b)).collect())
         };
         (
             q(s.pos.x),
@@ -401,13 +431,39 @@ impl<'a> Space<'a> {
                 }
             }
         }
-        if let (Some(o), Some(g)) = (t.goal_orientation, t.goal_point)
+        if let Some(o) = t.goal_orientation
             && o != s.orientation
-            && (s.pos - g).norm() <= t.tolerance + EPS
+            && t.goal_point.is_none_or(|g| (s.pos - g).norm() <= t.tolerance + EPS)
         {
             let mut c = s.clone();
             c.orientation = o;
             out.push((vec![(Act::Rotate(o), c)], 1));
+        }
+        // The goal point inside the focus cells but off the cells' lattice: one straight move
+        // onto it, in the orientation closest to its bearing.
+        if let Some(g) = t.goal_point {
+            let d = g - s.pos;
+            let dist = d.norm();
+            if dist > t.tolerance + EPS && dist <= step.norm() + EPS && self.free_move(s, &s.pos, &g) {
+                let dir = (0..8)
+                    .max_by(|&a, &b| {
+                        direction_vector(a)
+                            .normalize()
+                            .dot(&d)
+                            .total_cmp(&direction_vector(b).normalize().dot(&d))
+                    })
+                    .unwrap();
+                let mut seq = vec![];
+                let mut cur = s.clone();
+                if dir != s.orientation {
+                    cur.orientation = dir;
+                    seq.push((Act::Rotate(dir), cur.clone()));
+                }
+                cur.pos = g;
+                seq.push((Act::Move(dir), cur));
+                let n = seq.len() as u32;
+                out.push((seq, n));
+            }
         }
     }
 }
@@ -421,11 +477,17 @@ enum BlocksKey {
     Many(Vec<u16>),
 }
 
+/// A search node: its parent and the one or two actions (rotate, then move) that led here;
+/// the situation itself sits in `states` under the same index.
 struct Node {
     parent: u32,
-    steps: Vec<(Act, State)>,
+    acts: [Option<Act>; 2],
     g: u32,
 }
+
+/// Most situations one spatial search keeps (about 100 MB); beyond, it stops as at the time
+/// limit.
+pub const MAX_NODES: usize = 250_000;
 
 /// Weighted A* from the start situation.
 pub fn search(space: &Space, time: Option<Duration>, node_limit: Option<u64>, cancel: Option<&AtomicBool>) -> Outcome {
@@ -433,7 +495,7 @@ pub fn search(space: &Space, time: Option<Duration>, node_limit: Option<u64>, ca
     let start = space.start();
     let mut nodes: Vec<Node> = vec![Node {
         parent: u32::MAX,
-        steps: vec![],
+        acts: [None, None],
         g: 0,
     }];
     let mut states: Vec<State> = vec![start.clone()];
@@ -454,14 +516,24 @@ pub fn search(space: &Space, time: Option<Duration>, node_limit: Option<u64>, ca
             continue;
         }
         if space.is_goal(&s) {
-            let mut steps = vec![];
+            let mut path = vec![];
             let mut x = id;
             while x != 0 {
-                let n = &nodes[x as usize];
-                steps.extend(n.steps.iter().rev().cloned());
-                x = n.parent;
+                path.push(x);
+                x = nodes[x as usize].parent;
             }
-            steps.reverse();
+            let mut steps: Vec<(Act, State)> = vec![];
+            for &x in path.iter().rev() {
+                let n = &nodes[x as usize];
+                // A rotation before a move: the parent's situation with the new orientation.
+                if let [Some(Act::Rotate(d)), Some(_)] = n.acts {
+                    let mut mid = states[n.parent as usize].clone();
+                    mid.orientation = d;
+                    steps.push((Act::Rotate(d), mid));
+                }
+                let last = n.acts[1].or(n.acts[0]).expect("a node has an action");
+                steps.push((last, states[x as usize].clone()));
+            }
             return Outcome::Solved(Found {
                 steps,
                 expanded,
@@ -477,7 +549,7 @@ pub fn search(space: &Space, time: Option<Duration>, node_limit: Option<u64>, ca
                 return Outcome::Timeout { expanded };
             }
         }
-        if node_limit.is_some_and(|n| expanded >= n) {
+        if node_limit.is_some_and(|n| expanded >= n) || nodes.len() >= MAX_NODES {
             return Outcome::Timeout { expanded };
         }
         space.successors(&s, &mut succ);
@@ -493,9 +565,14 @@ pub fn search(space: &Space, time: Option<Duration>, node_limit: Option<u64>, ca
             let h = space.closeness(&ns);
             seq += 1;
             let nid = nodes.len() as u32;
+            let acts = match steps.as_slice() {
+                [(a, _)] => [Some(*a), None],
+                [(a, _), (b, _)] => [Some(*a), Some(*b)],
+                _ => unreachable!("successors are one or two steps"),
+            };
             nodes.push(Node {
                 parent: id,
-                steps,
+                acts,
                 g: ng,
             });
             states.push(ns);

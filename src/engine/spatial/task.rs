@@ -21,6 +21,17 @@ fn err(path: &str, message: impl Into<String>) -> SpatialError {
     }
 }
 
+/// The orientation of an agent whose file gives none.
+pub const NO_ORIENTATION: usize = 8;
+
+/// Orientation name, `None` while unknown.
+pub fn orientation_name(d: usize) -> Option<&'static str> {
+    DIRECTIONS.get(d).copied()
+}
+
+/// Largest map side accepted (the benchmark maps are 200–729).
+pub const MAX_SIDE: f64 = 100_000.0;
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Kind {
     Agent,
@@ -81,6 +92,8 @@ pub struct SpatialTask {
     pub objects: Vec<Object>,
     /// The planning agent's name as the plan shows it ("I" for single-agent tasks).
     pub agent_name: String,
+    /// Every agent the file names (`agents`); the first plans.
+    pub agents: Vec<String>,
     pub start_orientation: usize,
     pub start_holding: Option<usize>,
     pub goal_point: Option<Point2<f64>>,
@@ -166,12 +179,15 @@ fn kind_of(name: &str, is_agent: bool, typed: &[(String, Kind)]) -> Kind {
     if let Some((_, k)) = typed.iter().find(|(n, _)| n == name) {
         return *k;
     }
-    let stem = name.split(['-', '_']).next().unwrap_or(name);
-    match stem {
-        "table" => Kind::Table,
-        "block" => Kind::Block,
-        "agent" => Kind::Agent,
-        _ => Kind::Obstacle,
+    // By the name's beginning, as the validator reads it: "table-7", "table7", "block_c".
+    if name.starts_with("table") {
+        Kind::Table
+    } else if name.starts_with("block") {
+        Kind::Block
+    } else if name.starts_with("agent") {
+        Kind::Agent
+    } else {
+        Kind::Obstacle
     }
 }
 
@@ -290,6 +306,12 @@ pub fn load(domain_text: &str, task_text: &str) -> Result<SpatialTask, SpatialEr
     if size.x <= 0.0 || size.y <= 0.0 {
         return Err(err(&size_path, "the map size must be positive"));
     }
+    if size.x > MAX_SIDE || size.y > MAX_SIDE {
+        return Err(err(
+            &size_path,
+            format!("the map may be at most {MAX_SIDE} units a side"),
+        ));
+    }
     let mut walls = match map.get("wall") {
         Some(w) => rects(w, "$.map.wall")?,
         None => vec![],
@@ -387,15 +409,21 @@ pub fn load(domain_text: &str, task_text: &str) -> Result<SpatialTask, SpatialEr
             .unwrap_or_else(|| part.clone())
     };
     let (start_e, finish_e) = (entry(start), entry(finish));
-    let start_orientation = orientation(&start_e, &start_path)?.unwrap_or(3);
+    // Unknown (the file gives none): the first move or the goal's orientation needs a rotate.
+    let start_orientation = orientation(&start_e, &start_path)?.unwrap_or(NO_ORIENTATION);
     let start_holding = holding(&start_e, &start_path, &objects)?;
     let goal_orientation = orientation(&finish_e, &finish_path)?;
     let goal_holding = holding(&finish_e, &finish_path, &objects)?;
-    let fobjs = finish
-        .get("objects")
-        .and_then(Value::as_object)
-        .cloned()
-        .unwrap_or_default();
+    let fobjs = match finish.get("objects") {
+        None => Default::default(),
+        Some(Value::Object(o)) => o.clone(),
+        Some(_) => {
+            return Err(err(
+                &format!("{finish_path}.objects"),
+                "expected an object of {x, y, r}",
+            ));
+        }
+    };
     let goal_point = match fobjs.get(&agent_key) {
         Some(v) => Some(
             object(
@@ -419,6 +447,9 @@ pub fn load(domain_text: &str, task_text: &str) -> Result<SpatialTask, SpatialEr
         Some(v) => num(v, "$.goal-tolerance")?,
         None => 2.0 * objects[0].r,
     };
+    if tolerance < 0.0 {
+        return Err(err("$.goal-tolerance", "the tolerance must not be negative"));
+    }
     let name = task
         .get("task-name")
         .and_then(Value::as_str)
@@ -437,6 +468,7 @@ pub fn load(domain_text: &str, task_text: &str) -> Result<SpatialTask, SpatialEr
         vanished,
         objects,
         agent_name: if agents.len() == 1 { "I".into() } else { me.clone() },
+        agents: agents.clone(),
         start_orientation,
         start_holding,
         goal_point,

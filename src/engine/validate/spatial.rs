@@ -77,7 +77,9 @@ pub fn validate_spatial(task: &SpatialTask, plan: &Plan) -> Result<(), String> {
             }
             other => return Err(format!("step {n}: unknown action {other}")),
         }
-        orientation = direction_index(&s.orientation).ok_or(format!("step {n}: unknown orientation"))?;
+        if let Some(o) = &s.orientation {
+            orientation = direction_index(o).ok_or(format!("step {n}: unknown orientation"))?;
+        }
         pos = to;
         if let Some(b) = held {
             at[b] = pos;
