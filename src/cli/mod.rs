@@ -135,6 +135,7 @@ pub fn main() -> i32 {
                 improve: !no_improve,
                 strategy,
                 fallback,
+                precedents: vec![],
             };
             run_plan(&domain, &problem, format, &opts)
         }

@@ -15,5 +15,6 @@ pub mod validate;
 pub use error::EngineError;
 pub use plan::Plan;
 pub use planner::{Hooks, PlanOptions, plan_pddl};
+pub mod experience;
 pub mod generate;
 pub mod spatial;

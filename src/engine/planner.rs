@@ -1,6 +1,7 @@
 //! The engine's front door: task in, validated and explained plan out.
 
 use super::error::EngineError;
+use super::experience::{self, Precedent};
 use super::explain;
 use super::ground::ground;
 use super::pddl::{Domain, Problem};
@@ -20,6 +21,8 @@ pub struct PlanOptions {
     pub improve: bool,
     pub strategy: search::Strategy,
     pub fallback: Option<search::Strategy>,
+    /// Precedents to try before searching (the caller's experience base).
+    pub precedents: Vec<Precedent>,
 }
 
 impl Default for PlanOptions {
@@ -30,6 +33,7 @@ impl Default for PlanOptions {
             improve: true,
             strategy: search::Strategy::default(),
             fallback: Some(search::Strategy::fallback()),
+            precedents: vec![],
         }
     }
 }
@@ -46,20 +50,50 @@ pub fn plan_pddl(domain: &Domain, problem: &Problem, opts: &PlanOptions, hooks: 
     let t0 = Instant::now();
     let mut task = ground(domain, problem)?;
     let grounding_ms = t0.elapsed().as_secs_f64() * 1000.0;
+    // Activity spreads upward from the start situation to the precedents whose conditions
+    // it includes: the first that replays to the goal is the plan.
+    let mut reused: Option<(String, Vec<ActionId>)> = None;
+    if !opts.precedents.is_empty() {
+        let fingerprint = experience::domain_fingerprint(domain);
+        let types = experience::object_types(domain, problem);
+        let index = experience::ActionIndex::new(&task);
+        let goal_preds: std::collections::BTreeSet<String> = task
+            .goal
+            .iter()
+            .map(|&f| task.model.symbols.name(task.facts[f as usize].pred).to_string())
+            .collect();
+        for p in opts
+            .precedents
+            .iter()
+            .filter(|p| p.domain == fingerprint && p.keys().iter().all(|k| goal_preds.contains(k)))
+        {
+            if let Some(plan) = experience::reuse(&task, &index, p, &types) {
+                reused = Some((experience::precedent_id(p), plan));
+                break;
+            }
+        }
+    }
     let remaining = opts.time_limit.map(|t| t.saturating_sub(t0.elapsed()));
-    let outcome = search::synthesize(
-        &task,
-        Limits {
-            strategy: opts.strategy,
-            fallback: opts.fallback,
-            time: remaining,
-            nodes: opts.node_limit,
-            memory_bytes: Some(search::DEFAULT_MEMORY_BYTES),
-            cancel: hooks.cancel,
-            progress: hooks.progress,
-            progress_every: 1000,
+    let outcome = match &reused {
+        Some((_, plan)) => search::Outcome {
+            status: Status::Solved,
+            plan: plan.clone(),
+            stats: Default::default(),
         },
-    );
+        None => search::synthesize(
+            &task,
+            Limits {
+                strategy: opts.strategy,
+                fallback: opts.fallback,
+                time: remaining,
+                nodes: opts.node_limit,
+                memory_bytes: Some(search::DEFAULT_MEMORY_BYTES),
+                cancel: hooks.cancel,
+                progress: hooks.progress,
+                progress_every: 1000,
+            },
+        ),
+    };
     let mut stats = PlanStats {
         grounding_ms,
         search_ms: outcome.stats.search_ms,
@@ -86,17 +120,26 @@ pub fn plan_pddl(domain: &Domain, problem: &Problem, opts: &PlanOptions, hooks: 
         Status::MemoryLimit => Some("memory".into()),
         _ => None,
     };
+    if let Some((id, _)) = &reused {
+        stats.reused = true;
+        stats.precedents_used = vec![id.clone()];
+    }
     let mut plan = outcome.plan;
     if status == PlanStatus::Solved && opts.improve {
         let better = improve::eliminate_redundant(&task, &plan);
         stats.improved_by = plan.len() - better.len();
         plan = better;
     }
-    let steps = if status == PlanStatus::Solved {
+    let mut steps = if status == PlanStatus::Solved {
         render(&task, &plan)
     } else {
         vec![]
     };
+    if let Some((id, _)) = &reused {
+        for s in &mut steps {
+            s.precedent = Some(id.clone());
+        }
+    }
     if status == PlanStatus::Solved {
         // Every plan is checked by the independent simulator before anyone sees it.
         let refs: Vec<StepRef> = steps
@@ -233,4 +276,22 @@ fn segments(task: &GroundTask, plan: &[ActionId]) -> Vec<Subplan> {
         });
     }
     out
+}
+
+/// The precedent a solved plan leaves behind: the plan generalised into a complex-action sign.
+pub fn precedent_of(domain: &Domain, problem: &Problem, plan: &Plan) -> Result<Option<Precedent>, EngineError> {
+    if plan.status != PlanStatus::Solved || plan.steps.is_empty() {
+        return Ok(None);
+    }
+    let task = ground(domain, problem)?;
+    let index = experience::ActionIndex::new(&task);
+    let ids: Option<Vec<ActionId>> = plan.steps.iter().map(|s| index.get(&s.action, &s.args)).collect();
+    let Some(ids) = ids else { return Ok(None) };
+    let types = experience::object_types(domain, problem);
+    Ok(Precedent::from_plan(
+        &task,
+        &ids,
+        &experience::domain_fingerprint(domain),
+        &types,
+    ))
 }
