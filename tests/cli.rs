@@ -304,15 +304,23 @@ fn grounding_errors_name_the_problem_file() {
 fn other_bad_invocations_exit_2() {
     let d = fx("gripper/domain.pddl");
     let p = fx("gripper/p01.pddl");
-    // The experience base is refused.
+    // The experience base takes SQLite URLs only; the two experience flags conflict.
     let o = hiermap(&["plan", &d, &p, "--db", "x"]);
     assert_eq!(code(&o), 2);
     assert!(stderr(&o).contains("--db"), "{}", stderr(&o));
     assert!(stdout(&o).is_empty());
-    let o = hiermap(&["plan", &d, &p, "--db", "sqlite://x.db", "--format", "json"]);
-    assert_eq!(code(&o), 2);
-    let o = hiermap(&["plan", &d, &p, "--db", "x", "--no-experience"]);
+    let o = hiermap(&["plan", &d, &p, "--db", "sqlite:///x", "--no-experience"]);
     assert_eq!(code(&o), 2, "the two flags conflict");
+    // With a base: the first run feeds it, the second reuses the precedent.
+    let base = tempfile::tempdir().unwrap();
+    let url = format!("sqlite://{}/exp.db", base.path().display());
+    let first = hiermap(&["plan", &d, &p, "--db", &url, "--format", "json"]);
+    assert_eq!(code(&first), 0, "{}", stderr(&first));
+    assert!(base.path().join("exp.db").exists());
+    let second = hiermap(&["plan", &d, &p, "--db", &url, "--format", "json"]);
+    let v: serde_json::Value = serde_json::from_str(&stdout(&second)).unwrap();
+    assert_eq!(v["stats"]["reused"], true, "{}", stdout(&second));
+    assert_eq!(v["stats"]["precedents_used"].as_array().unwrap().len(), 1);
     // A missing file, a spatial task, an unknown strategy switch, no command.
     let o = hiermap(&["plan", &d, "/nonexistent/problem.pddl"]);
     assert_eq!(code(&o), 2);

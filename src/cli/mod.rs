@@ -49,8 +49,9 @@ enum Command {
         /// Plan from scratch, without the experience base.
         #[arg(long, conflicts_with = "db")]
         no_experience: bool,
-        /// Experience base (SQLite URL).
-        #[arg(long)]
+        /// Use and feed the experience base at this SQLite URL (`--db` alone:
+        /// sqlite://hiermap.db). Without it, plans are made from scratch and not kept.
+        #[arg(long, num_args = 0..=1, default_missing_value = crate::store::DEFAULT_URL)]
         db: Option<String>,
         /// Keep the plan exactly as the search found it (no redundant-step removal).
         #[arg(long)]
@@ -109,12 +110,6 @@ pub fn main() -> i32 {
             no_improve,
             strategy,
         }) => {
-            if db.is_some() {
-                eprintln!(
-                    "hiermap: --db: the experience base is not available in this version yet; use --no-experience"
-                );
-                return 2;
-            }
             let strategy_text_empty = strategy.trim().is_empty();
             let strategy = match parse_strategy(&strategy) {
                 Ok(s) => s,
@@ -137,7 +132,7 @@ pub fn main() -> i32 {
                 fallback,
                 precedents: vec![],
             };
-            run_plan(&domain, &problem, format, &opts)
+            run_plan(&domain, &problem, format, &opts, db.as_deref())
         }
         Some(Command::Validate {
             domain,
@@ -223,7 +218,13 @@ fn parse_strategy(text: &str) -> Result<Strategy, String> {
     Ok(s)
 }
 
-fn run_spatial(domain: &Path, problem: &Path, format: Format, opts: &PlanOptions) -> i32 {
+fn run_spatial(
+    domain: &Path,
+    problem: &Path,
+    format: Format,
+    opts: &PlanOptions,
+    experience: Option<&Experience>,
+) -> i32 {
     let task = match read(domain)
         .and_then(|d| read(problem).map(|p| (d, p)))
         .and_then(|(d, p)| {
@@ -253,6 +254,13 @@ fn run_spatial(domain: &Path, problem: &Path, format: Format, opts: &PlanOptions
             return 3;
         }
     };
+    // Spatial plans are kept in the base; spatial precedents are not made yet.
+    if let Some(x) = experience
+        && let Err(e) = x.rt.block_on(x.store.save("spatial", &plan, None))
+    {
+        eprintln!("hiermap: {e}");
+        return 3;
+    }
     plan.stats.peak_rss_kb = peak_rss_kb();
     match format {
         Format::Json => println!("{}", serde_json::to_string_pretty(&plan).expect("plan serialises")),
@@ -263,9 +271,53 @@ fn run_spatial(domain: &Path, problem: &Path, format: Format, opts: &PlanOptions
     if plan.status == PlanStatus::Solved { 0 } else { 1 }
 }
 
-fn run_plan(domain: &Path, problem: &Path, format: Format, opts: &PlanOptions) -> i32 {
+/// The experience base of one CLI run: a store on a small runtime of its own.
+struct Experience {
+    rt: tokio::runtime::Runtime,
+    store: crate::store::Store,
+}
+
+impl Experience {
+    fn open(url: &str) -> Result<Self, String> {
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .map_err(|e| e.to_string())?;
+        let store = rt.block_on(crate::store::Store::open(url)).map_err(|e| e.to_string())?;
+        Ok(Experience { rt, store })
+    }
+}
+
+fn goal_predicates(f: &crate::engine::pddl::ast::Formula, out: &mut Vec<String>) {
+    use crate::engine::pddl::ast::Formula;
+    match f {
+        Formula::Atom(a) => out.push(a.pred.clone()),
+        Formula::Not(g) | Formula::Forall(_, g) | Formula::Exists(_, g) => goal_predicates(g, out),
+        Formula::And(gs) | Formula::Or(gs) => gs.iter().for_each(|g| goal_predicates(g, out)),
+        Formula::Imply(a, b) => {
+            goal_predicates(a, out);
+            goal_predicates(b, out);
+        }
+        Formula::True | Formula::Eq(..) => {}
+    }
+}
+
+fn run_plan(domain: &Path, problem: &Path, format: Format, opts: &PlanOptions, db: Option<&str>) -> i32 {
+    if let Some(url) = db
+        && !url.starts_with("sqlite:")
+    {
+        eprintln!("hiermap: --db {url}: expected a SQLite URL such as sqlite://hiermap.db");
+        return 2;
+    }
+    let experience = match db.map(Experience::open).transpose() {
+        Ok(x) => x,
+        Err(e) => {
+            eprintln!("hiermap: --db: {e}");
+            return 2;
+        }
+    };
     match (is_spatial(domain), is_spatial(problem)) {
-        (true, true) => return run_spatial(domain, problem, format, opts),
+        (true, true) => return run_spatial(domain, problem, format, opts, experience.as_ref()),
         (false, false) => {}
         _ => {
             eprintln!(
@@ -287,7 +339,22 @@ fn run_plan(domain: &Path, problem: &Path, format: Format, opts: &PlanOptions) -
             return 2;
         }
     };
-    let mut plan = match plan_pddl(&d, &p, opts, Hooks::default()) {
+    let mut opts = opts.clone();
+    if let Some(x) = &experience {
+        let mut keys = vec![];
+        goal_predicates(&p.goal, &mut keys);
+        keys.sort();
+        keys.dedup();
+        let fingerprint = crate::engine::experience::domain_fingerprint(&d);
+        match x.rt.block_on(x.store.precedents_for(&fingerprint, &keys)) {
+            Ok(ps) => opts.precedents = ps,
+            Err(e) => {
+                eprintln!("hiermap: {e}");
+                return 2;
+            }
+        }
+    }
+    let mut plan = match plan_pddl(&d, &p, &opts, Hooks::default()) {
         Ok(plan) => plan,
         Err(EngineError::Pddl(e)) => {
             eprintln!("hiermap: {}", at(problem, &e));
@@ -298,6 +365,24 @@ fn run_plan(domain: &Path, problem: &Path, format: Format, opts: &PlanOptions) -
             return 3;
         }
     };
+    if let Some(x) = &experience {
+        // A reused plan raises its precedent's counters; a new one leaves a precedent.
+        let precedent = if plan.stats.reused {
+            None
+        } else {
+            match crate::engine::planner::precedent_of(&d, &p, &plan) {
+                Ok(pr) => pr,
+                Err(e) => {
+                    eprintln!("hiermap: {e}");
+                    return 3;
+                }
+            }
+        };
+        if let Err(e) = x.rt.block_on(x.store.save("pddl", &plan, precedent.as_ref())) {
+            eprintln!("hiermap: {e}");
+            return 3;
+        }
+    }
     plan.stats.peak_rss_kb = peak_rss_kb();
     match format {
         Format::Json => println!("{}", serde_json::to_string_pretty(&plan).expect("plan serialises")),

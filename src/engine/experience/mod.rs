@@ -146,6 +146,9 @@ pub fn object_types(d: &crate::engine::pddl::Domain, p: &crate::engine::pddl::Pr
         .collect()
 }
 
+/// Most role bindings tried (and replayed) per precedent.
+const BINDING_BUDGET: i64 = 64;
+
 /// Ground actions by (name, args), so a column bound to objects finds its action.
 pub struct ActionIndex(FxHashMap<(String, Vec<String>), ActionId>);
 
@@ -190,16 +193,36 @@ pub fn reuse(task: &GroundTask, index: &ActionIndex, p: &Precedent, types: &Obje
     };
     let goal: Vec<(String, Vec<String>)> = task.goal.iter().map(|&f| fact_atom(f)).collect();
     let start: std::collections::HashSet<(String, Vec<String>)> = task.init.iter().map(|&f| fact_atom(f)).collect();
-    // Every goal fact must be one of the precedent's effects under the binding.
-    if goal.len() > p.effects.len() {
+    // Every goal fact must be one of the precedent's effects under the binding: a cheap test
+    // on predicate counts first, so most precedents are turned away before any binding.
+    if goal.len() > p.effects.len() || p.conditions.len() > start.len() {
         return None;
     }
+    let mut need: FxHashMap<&str, i64> = FxHashMap::default();
+    for (pred, _) in &goal {
+        *need.entry(pred.as_str()).or_default() += 1;
+    }
+    for e in &p.effects {
+        if let Some(n) = need.get_mut(e.pred.as_str()) {
+            *n -= 1;
+        }
+    }
+    if need.values().any(|&n| n > 0) {
+        return None;
+    }
+    let mut budget = BINDING_BUDGET;
     let mut binding: Vec<Option<String>> = vec![None; p.roles.len()];
     let words = words_for(task.facts.len());
     let mut result = None;
-    bind_goals(&goal, 0, p, types, &mut binding, &mut |b| {
+    let steps = std::cell::Cell::new(0u32);
+    bind_goals(&steps, &goal, 0, p, types, &mut binding, &mut |b| {
         // Roles not fixed by the goal: bind through the conditions.
-        bind_conditions(&start, p, 0, types, b, &mut |b| {
+        bind_conditions(&steps, &start, p, 0, types, b, &mut |b| {
+            // Each full binding costs a replay; give up on a precedent after a few.
+            budget -= 1;
+            if budget < 0 {
+                return true;
+            }
             let mut s = from_facts(&task.init, words);
             let mut next = vec![];
             let mut plan = vec![];
@@ -226,11 +249,20 @@ pub fn reuse(task: &GroundTask, index: &ActionIndex, p: &Precedent, types: &Obje
     result
 }
 
+/// Most matching steps per precedent: past it the precedent is given up (returns "stop").
+const MATCH_BUDGET: u32 = 2_000;
+
+fn tick(steps: &std::cell::Cell<u32>) -> bool {
+    steps.set(steps.get() + 1);
+    steps.get() > MATCH_BUDGET
+}
+
 fn fits(types: &ObjectTypes, p: &Precedent, role: usize, obj: &str) -> bool {
     types.get(obj).is_some_and(|t| *t == p.roles[role])
 }
 
 fn bind_goals(
+    steps: &std::cell::Cell<u32>,
     goal: &[(String, Vec<String>)],
     i: usize,
     p: &Precedent,
@@ -241,6 +273,9 @@ fn bind_goals(
     if i == goal.len() {
         return done(b);
     }
+    if tick(steps) {
+        return true;
+    }
     let (pred, args) = &goal[i];
     for e in p
         .effects
@@ -248,7 +283,7 @@ fn bind_goals(
         .filter(|e| &e.pred == pred && e.roles.len() == args.len())
     {
         let saved = b.clone();
-        if unify(e, args, p, types, b) && bind_goals(goal, i + 1, p, types, b, done) {
+        if unify(e, args, p, types, b) && bind_goals(steps, goal, i + 1, p, types, b, done) {
             return true;
         }
         *b = saved;
@@ -274,6 +309,7 @@ fn unify(a: &RoleAtom, args: &[String], p: &Precedent, types: &ObjectTypes, b: &
 }
 
 fn bind_conditions(
+    steps: &std::cell::Cell<u32>,
     start: &std::collections::HashSet<(String, Vec<String>)>,
     p: &Precedent,
     i: usize,
@@ -284,10 +320,13 @@ fn bind_conditions(
     if i == p.conditions.len() {
         return b.iter().all(Option::is_some) && done(b);
     }
+    if tick(steps) {
+        return true;
+    }
     let c = &p.conditions[i];
     if c.roles.iter().all(|&r| b[r as usize].is_some()) {
         let args: Vec<String> = c.roles.iter().map(|&r| b[r as usize].clone().unwrap()).collect();
-        return start.contains(&(c.pred.clone(), args)) && bind_conditions(start, p, i + 1, types, b, done);
+        return start.contains(&(c.pred.clone(), args)) && bind_conditions(steps, start, p, i + 1, types, b, done);
     }
     let candidates: Vec<&(String, Vec<String>)> = start
         .iter()
@@ -297,7 +336,7 @@ fn bind_conditions(
     sorted.sort();
     for (_, args) in sorted {
         let saved = b.clone();
-        if unify(c, args, p, types, b) && bind_conditions(start, p, i + 1, types, b, done) {
+        if unify(c, args, p, types, b) && bind_conditions(steps, start, p, i + 1, types, b, done) {
             return true;
         }
         *b = saved;

@@ -1,0 +1,174 @@
+//! The experience base in SQLite (sqlx): tasks, plans and precedents, shared by every client
+//! of one file. WAL journal, a busy timeout, foreign keys, and writes in immediate
+//! transactions, so concurrent writers wait instead of failing with "database is locked".
+
+use crate::engine::experience::{Column, Precedent, RoleAtom, precedent_id};
+use crate::engine::plan::Plan;
+use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
+use sqlx::{Row, SqlitePool};
+use std::str::FromStr;
+use std::time::Duration;
+
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    #[error("experience base {url}: {source}")]
+    Open { url: String, source: sqlx::Error },
+    #[error("experience base: {0}")]
+    Sql(#[from] sqlx::Error),
+    #[error("experience base: migration failed: {0}")]
+    Migrate(#[from] sqlx::migrate::MigrateError),
+    #[error("experience base: a stored precedent is malformed: {0}")]
+    Corrupt(String),
+}
+
+pub const DEFAULT_URL: &str = "sqlite://hiermap.db";
+
+#[derive(Clone)]
+pub struct Store {
+    pool: SqlitePool,
+}
+
+impl Store {
+    /// Opens (creating if missing) the database at `url` and applies the migrations.
+    pub async fn open(url: &str) -> Result<Self, StoreError> {
+        let opts = SqliteConnectOptions::from_str(url)
+            .map_err(|source| StoreError::Open {
+                url: url.to_string(),
+                source,
+            })?
+            .create_if_missing(true)
+            .journal_mode(SqliteJournalMode::Wal)
+            .synchronous(SqliteSynchronous::Normal)
+            .busy_timeout(Duration::from_secs(30))
+            .foreign_keys(true);
+        let pool = SqlitePoolOptions::new()
+            .max_connections(4)
+            .connect_with(opts)
+            .await
+            .map_err(|source| StoreError::Open {
+                url: url.to_string(),
+                source,
+            })?;
+        sqlx::migrate!("./migrations").run(&pool).await?;
+        Ok(Store { pool })
+    }
+
+    /// Precedents of a domain whose effects name only predicates in `goal_keys`.
+    pub async fn precedents_for(&self, domain: &str, goal_keys: &[String]) -> Result<Vec<Precedent>, StoreError> {
+        let rows = sqlx::query(
+            "SELECT p.roles, p.conditions, p.effects, p.columns FROM precedents p
+             WHERE p.domain = ?1
+               AND NOT EXISTS (SELECT 1 FROM precedent_keys k WHERE k.precedent_id = p.id
+                               AND k.key NOT IN (SELECT value FROM json_each(?2)))
+             ORDER BY p.used DESC, p.saved DESC, p.id",
+        )
+        .bind(domain)
+        .bind(serde_json::to_string(goal_keys).expect("keys serialise"))
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter()
+            .map(|r| {
+                let parse =
+                    |col: &str| -> Result<String, StoreError> { r.try_get::<String, _>(col).map_err(StoreError::from) };
+                let roles: Vec<String> =
+                    serde_json::from_str(&parse("roles")?).map_err(|e| StoreError::Corrupt(e.to_string()))?;
+                let conditions: Vec<RoleAtom> =
+                    serde_json::from_str(&parse("conditions")?).map_err(|e| StoreError::Corrupt(e.to_string()))?;
+                let effects: Vec<RoleAtom> =
+                    serde_json::from_str(&parse("effects")?).map_err(|e| StoreError::Corrupt(e.to_string()))?;
+                let columns: Vec<Column> =
+                    serde_json::from_str(&parse("columns")?).map_err(|e| StoreError::Corrupt(e.to_string()))?;
+                Ok(Precedent {
+                    domain: domain.to_string(),
+                    roles,
+                    conditions,
+                    effects,
+                    columns,
+                })
+            })
+            .collect()
+    }
+
+    /// Saves a planned task, its plan and (if any) its precedent in one immediate
+    /// transaction; a precedent already stored has its counter raised instead.
+    pub async fn save(&self, kind: &str, plan: &Plan, precedent: Option<&Precedent>) -> Result<(), StoreError> {
+        let mut conn = self.pool.acquire().await?;
+        sqlx::query("BEGIN IMMEDIATE").execute(&mut *conn).await?;
+        let result = async {
+            let task_id: i64 = sqlx::query_scalar("INSERT INTO tasks (kind, domain, problem) VALUES (?1, ?2, ?3) RETURNING id")
+                .bind(kind)
+                .bind(&plan.domain)
+                .bind(&plan.problem)
+                .fetch_one(&mut *conn)
+                .await?;
+            sqlx::query("INSERT INTO plans (task_id, status, length, planning_ms, reused, body) VALUES (?1, ?2, ?3, ?4, ?5, ?6)")
+                .bind(task_id)
+                .bind(serde_json::to_value(plan.status).expect("status serialises").as_str().unwrap_or("").to_string())
+                .bind(plan.steps.len() as i64)
+                .bind(plan.stats.planning_ms)
+                .bind(plan.stats.reused)
+                .bind(serde_json::to_string(plan).expect("plan serialises"))
+                .execute(&mut *conn)
+                .await?;
+            for id in &plan.stats.precedents_used {
+                sqlx::query("UPDATE precedents SET used = used + 1 WHERE id = ?1").bind(id).execute(&mut *conn).await?;
+            }
+            if let Some(p) = precedent {
+                let id = precedent_id(p);
+                let j = |v: &dyn erased::Json| v.json();
+                let inserted = sqlx::query(
+                    "INSERT INTO precedents (id, domain, roles, conditions, effects, columns) VALUES (?1, ?2, ?3, ?4, ?5, ?6)
+                     ON CONFLICT(id) DO UPDATE SET saved = saved + 1",
+                )
+                .bind(&id)
+                .bind(&p.domain)
+                .bind(j(&p.roles))
+                .bind(j(&p.conditions))
+                .bind(j(&p.effects))
+                .bind(j(&p.columns))
+                .execute(&mut *conn)
+                .await?;
+                let _ = inserted;
+                for key in p.keys() {
+                    sqlx::query("INSERT OR IGNORE INTO precedent_keys (precedent_id, domain, key) VALUES (?1, ?2, ?3)")
+                        .bind(&id)
+                        .bind(&p.domain)
+                        .bind(key)
+                        .execute(&mut *conn)
+                        .await?;
+                }
+            }
+            Ok::<(), sqlx::Error>(())
+        }
+        .await;
+        match result {
+            Ok(()) => {
+                sqlx::query("COMMIT").execute(&mut *conn).await?;
+                Ok(())
+            }
+            Err(e) => {
+                let _ = sqlx::query("ROLLBACK").execute(&mut *conn).await;
+                Err(e.into())
+            }
+        }
+    }
+
+    /// Number of stored precedents.
+    pub async fn precedent_count(&self) -> Result<i64, StoreError> {
+        Ok(sqlx::query_scalar("SELECT COUNT(*) FROM precedents")
+            .fetch_one(&self.pool)
+            .await?)
+    }
+}
+
+mod erased {
+    /// Any serialisable value as JSON text (for the structural columns).
+    pub trait Json {
+        fn json(&self) -> String;
+    }
+    impl<T: serde::Serialize> Json for T {
+        fn json(&self) -> String {
+            serde_json::to_string(self).expect("serialisable")
+        }
+    }
+}
