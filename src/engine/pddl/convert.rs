@@ -557,6 +557,10 @@ fn check_effect_types(d: &Domain, e: &Effect) -> R<()> {
     }
 }
 
+fn arity_error(pos: Pos, ctx: &str, pred: &str, want: usize, got: usize) -> PddlError {
+    PddlError::invalid(pos, format!("{ctx}'{pred}' takes {want} argument(s), found {got}"))
+}
+
 fn check_atom(d: &Domain, at: &Atom, scope: &[&str], ctx: &str) -> R<()> {
     let Some(p) = d.predicates.iter().find(|p| p.name == at.pred) else {
         return Err(PddlError::invalid(
@@ -565,14 +569,12 @@ fn check_atom(d: &Domain, at: &Atom, scope: &[&str], ctx: &str) -> R<()> {
         ));
     };
     if p.params.len() != at.args.len() {
-        return Err(PddlError::invalid(
+        return Err(arity_error(
             at.pos,
-            format!(
-                "in {ctx}: '{}' takes {} argument(s), found {}",
-                at.pred,
-                p.params.len(),
-                at.args.len()
-            ),
+            &format!("in {ctx}: "),
+            &at.pred,
+            p.params.len(),
+            at.args.len(),
         ));
     }
     check_terms(d, at.args.iter(), scope, at.pos, ctx)
@@ -822,15 +824,7 @@ fn check_problem(d: &Domain, p: &Problem) -> R<()> {
             ));
         };
         if decl.params.len() != a.args.len() {
-            return Err(PddlError::invalid(
-                a.pos,
-                format!(
-                    "'{}' takes {} argument(s), found {}",
-                    a.pred,
-                    decl.params.len(),
-                    a.args.len()
-                ),
-            ));
+            return Err(arity_error(a.pos, "", &a.pred, decl.params.len(), a.args.len()));
         }
         if let Some(x) = a.args.iter().find(|x| !known(x)) {
             return Err(PddlError::invalid(a.pos, format!("unknown object '{x}' in :init")));

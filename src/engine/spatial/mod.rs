@@ -11,7 +11,7 @@ pub mod task;
 
 use super::error::EngineError;
 use super::plan::{Plan, PlanStats, PlanStatus, Step, StepKind, StepState, Subplan, TaskKind};
-use focus::{Focus, SituationSigns, cell_of_direction, focus};
+use focus::{Focus, SituationSigns, focus};
 use search::{Act, Outcome, Space, State};
 use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
@@ -266,17 +266,12 @@ pub fn plan_spatial(
         explanation,
         stats,
     };
+    let no_plan = |status, explanation: String, stats| mk(status, vec![], vec![], explanation, stats);
     let space = match Space::new(task) {
         Ok(s) => s,
         Err(why) => {
             stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
-            return Ok(mk(
-                PlanStatus::Unsolvable,
-                vec![],
-                vec![],
-                format!("No plan: {why}."),
-                stats,
-            ));
+            return Ok(no_plan(PlanStatus::Unsolvable, format!("No plan: {why}."), stats));
         }
     };
     // Places the agent must reach: within reach of each goal block and its table, the goal.
@@ -304,13 +299,7 @@ pub fn plan_spatial(
             targets[k].2,
             (task.size.x.max(task.size.y) / 100.0).min(r / 2.0)
         );
-        return Ok(mk(
-            PlanStatus::Unsolvable,
-            vec![],
-            vec![],
-            format!("No plan: {why}."),
-            stats,
-        ));
+        return Ok(no_plan(PlanStatus::Unsolvable, format!("No plan: {why}."), stats));
     }
     stats.grounding_ms = t0.elapsed().as_secs_f64() * 1000.0;
     let outcome = search::search(&space, time_limit, node_limit, cancel);
@@ -320,36 +309,18 @@ pub fn plan_spatial(
         Outcome::Unsolvable { expanded, why } => {
             stats.expanded = expanded;
             stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
-            return Ok(mk(
-                PlanStatus::Unsolvable,
-                vec![],
-                vec![],
-                format!("No plan: {why}."),
-                stats,
-            ));
+            return Ok(no_plan(PlanStatus::Unsolvable, format!("No plan: {why}."), stats));
         }
         Outcome::Timeout { expanded } => {
             stats.expanded = expanded;
             stats.stopped_by = Some("time".into());
             stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
-            return Ok(mk(
-                PlanStatus::Timeout,
-                vec![],
-                vec![],
-                "No plan within the limits.".into(),
-                stats,
-            ));
+            return Ok(no_plan(PlanStatus::Timeout, "No plan within the limits.".into(), stats));
         }
         Outcome::Cancelled { expanded } => {
             stats.expanded = expanded;
             stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
-            return Ok(mk(
-                PlanStatus::Cancelled,
-                vec![],
-                vec![],
-                "Planning was cancelled.".into(),
-                stats,
-            ));
+            return Ok(no_plan(PlanStatus::Cancelled, "Planning was cancelled.".into(), stats));
         }
     };
     stats.expanded = found.expanded;
@@ -404,7 +375,6 @@ pub fn plan_spatial(
         task.goal_point.map_or(0.0, |g| (end.pos - g).norm()),
         task::orientation_name(end.orientation).unwrap_or("as I started")
     );
-    let _ = cell_of_direction;
     stats.facts = signs.model.matrix_count();
     stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
     let plan = mk(PlanStatus::Solved, steps, subplans, explanation, stats);
