@@ -261,14 +261,7 @@ fn run_spatial(
         eprintln!("hiermap: {e}");
         return 3;
     }
-    plan.stats.peak_rss_kb = peak_rss_kb();
-    match format {
-        Format::Json => println!("{}", serde_json::to_string_pretty(&plan).expect("plan serialises")),
-        Format::Text => print!("{}", plan.to_text()),
-        Format::Ipc => print!("{}", plan.to_ipc()),
-        Format::Svg => print!("{}", spatial::svg::draw(&task, &plan)),
-    }
-    if plan.status == PlanStatus::Solved { 0 } else { 1 }
+    print_plan(&mut plan, format, Some(&task))
 }
 
 /// The experience base of one CLI run: a store on a small runtime of its own.
@@ -300,6 +293,19 @@ fn goal_predicates(f: &crate::engine::pddl::ast::Formula, out: &mut Vec<String>)
         }
         Formula::True | Formula::Eq(..) => {}
     }
+}
+
+/// Prints a plan in the chosen format (SVG needs the spatial task) and gives the exit code.
+fn print_plan(plan: &mut crate::engine::Plan, format: Format, task: Option<&spatial::SpatialTask>) -> i32 {
+    plan.stats.peak_rss_kb = peak_rss_kb();
+    match (format, task) {
+        (Format::Json, _) => println!("{}", serde_json::to_string_pretty(plan).expect("plan serialises")),
+        (Format::Text, _) => print!("{}", plan.to_text()),
+        (Format::Ipc, _) => print!("{}", plan.to_ipc()),
+        (Format::Svg, Some(t)) => print!("{}", spatial::svg::draw(t, plan)),
+        (Format::Svg, None) => unreachable!("svg of a PDDL plan is refused before planning"),
+    }
+    if plan.status == PlanStatus::Solved { 0 } else { 1 }
 }
 
 fn run_plan(domain: &Path, problem: &Path, format: Format, opts: &PlanOptions, db: Option<&str>) -> i32 {
@@ -383,14 +389,7 @@ fn run_plan(domain: &Path, problem: &Path, format: Format, opts: &PlanOptions, d
             return 3;
         }
     }
-    plan.stats.peak_rss_kb = peak_rss_kb();
-    match format {
-        Format::Json => println!("{}", serde_json::to_string_pretty(&plan).expect("plan serialises")),
-        Format::Text => print!("{}", plan.to_text()),
-        Format::Ipc => print!("{}", plan.to_ipc()),
-        Format::Svg => unreachable!("refused above"),
-    }
-    if plan.status == PlanStatus::Solved { 0 } else { 1 }
+    print_plan(&mut plan, format, None)
 }
 
 /// Reads plan JSON (`steps` with `action`, `args`; `communicate` steps skipped) or IPC text.

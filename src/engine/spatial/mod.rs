@@ -38,8 +38,7 @@ fn args(t: &SpatialTask, a: &Act) -> Vec<String> {
     }
 }
 
-fn state_of(space: &Space, s: &State) -> StepState {
-    let f = focus(space, s);
+fn state_of(space: &Space, s: &State, f: &Focus) -> StepState {
     let c = f.cells[4];
     StepState {
         x: s.pos.x,
@@ -105,16 +104,15 @@ fn surroundings(f: &Focus) -> String {
     parts.join("; ")
 }
 
-fn explain_step(space: &Space, before: &State, a: &Act, after: &State, next: Option<&Act>) -> String {
+fn explain_step(space: &Space, before: &State, f: &Focus, a: &Act, after: &State, next: Option<&Act>) -> String {
     let t = space.task;
-    let f = focus(space, before);
     let side = space.cell[before.level as usize].min();
     let here = format!("I am in region-{} (focus cells of {:.0})", f.region, side);
     match a {
         Act::Move(d) => {
             format!(
                 "{here}; {}; the cell ahead ({}) is free, so I move {}.",
-                surroundings(&f),
+                surroundings(f),
                 DIRECTIONS[*d],
                 DIRECTIONS[*d]
             )
@@ -147,7 +145,7 @@ fn explain_step(space: &Space, before: &State, a: &Act, after: &State, next: Opt
             if blocked {
                 format!(
                     "{here}; {}: the passage is too narrow for cells of {:.0}, so I clarify my focus to cells of {:.0}.",
-                    surroundings(&f),
+                    surroundings(f),
                     side,
                     space.cell[after.level as usize].min()
                 )
@@ -328,13 +326,16 @@ pub fn plan_spatial(
     let start = space.start();
     // Record every situation of the plan as sign meanings (focus and map situations).
     let mut signs = SituationSigns::new();
+    // Each situation's focus is computed once: it explains the next step and is recorded.
     let mut prev = start.clone();
-    signs.record("situation-start", &space, &start, &focus(&space, &start));
+    let mut prev_focus = focus(&space, &start);
+    signs.record("situation-start", &space, &start, &prev_focus);
     let mut steps = vec![];
     for (i, (a, s)) in found.steps.iter().enumerate() {
         let next = found.steps.get(i + 1).map(|x| &x.0);
-        let explanation = explain_step(&space, &prev, a, s, next);
-        signs.record(&format!("situation-{}", i + 1), &space, s, &focus(&space, s));
+        let explanation = explain_step(&space, &prev, &prev_focus, a, s, next);
+        let f = focus(&space, s);
+        signs.record(&format!("situation-{}", i + 1), &space, s, &f);
         steps.push(Step {
             index: i + 1,
             action: action_name(a).to_string(),
@@ -344,9 +345,10 @@ pub fn plan_spatial(
             level: s.level as u32,
             precedent: None,
             explanation,
-            state: Some(state_of(&space, s)),
+            state: Some(state_of(&space, s, &f)),
         });
         prev = s.clone();
+        prev_focus = f;
     }
     let subplans = segments(&space, &found.steps, &start);
     let moves = found.steps.iter().filter(|(a, _)| matches!(a, Act::Move(_))).count();

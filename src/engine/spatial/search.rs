@@ -376,19 +376,9 @@ impl<'a> Space<'a> {
         for d in 0..8 {
             let v = direction_vector(d);
             let to = s.pos + Vector2::new(v.x * step.x, v.y * step.y);
-            if !self.free_move(s, &s.pos, &to) {
-                continue;
+            if self.free_move(s, &s.pos, &to) {
+                out.push(turn_and_move(s, d, to));
             }
-            let mut seq = vec![];
-            let mut cur = s.clone();
-            if d != s.orientation {
-                cur.orientation = d;
-                seq.push((Act::Rotate(d), cur.clone()));
-            }
-            cur.pos = to;
-            seq.push((Act::Move(d), cur));
-            let n = seq.len() as u32;
-            out.push((seq, n));
         }
         if (s.level as usize) + 1 < self.cell.len() {
             let mut c = s.clone();
@@ -453,19 +443,25 @@ impl<'a> Space<'a> {
                             .total_cmp(&direction_vector(b).normalize().dot(&d))
                     })
                     .unwrap();
-                let mut seq = vec![];
-                let mut cur = s.clone();
-                if dir != s.orientation {
-                    cur.orientation = dir;
-                    seq.push((Act::Rotate(dir), cur.clone()));
-                }
-                cur.pos = g;
-                seq.push((Act::Move(dir), cur));
-                let n = seq.len() as u32;
-                out.push((seq, n));
+                out.push(turn_and_move(s, dir, g));
             }
         }
     }
+}
+
+/// A move in direction `d` to `to`, preceded by a rotation when the agent faces elsewhere;
+/// with its cost in steps.
+fn turn_and_move(s: &State, d: usize, to: Point2<f64>) -> (Vec<(Act, State)>, u32) {
+    let mut seq = vec![];
+    let mut cur = s.clone();
+    if d != s.orientation {
+        cur.orientation = d;
+        seq.push((Act::Rotate(d), cur.clone()));
+    }
+    cur.pos = to;
+    seq.push((Act::Move(d), cur));
+    let n = seq.len() as u32;
+    (seq, n)
 }
 
 /// Duplicate detection key: position (to 1/1000), orientation, level, holding, goal blocks.
