@@ -256,7 +256,7 @@ fn gripper_explanation_reads_as_expected() {
     let (s, summary) = explain(&t, &plan);
     assert_eq!(
         s[0],
-        "I pick ball1 rooma left: rooma is at robby, ball1 is at rooma and left is free; now the carry of ball1 is left, ball1 is no longer at rooma and left is no longer free, so that in step 3 I can drop ball1 roomb left."
+        "I pick ball1 rooma left: ball1 is at rooma, left is free and rooma is at robby; now the carry of ball1 is left, ball1 is no longer at rooma and left is no longer free, so that in step 3 I can drop ball1 roomb left."
     );
     assert_eq!(
         s[1],
@@ -325,7 +325,7 @@ fn multi_agent_explanations_name_the_actor() {
     assert_eq!(action_phrase(&b, a2), "pick up c");
     let (s, summary) = explain(&b, &[a2]);
     assert!(
-        s[0].starts_with("a2 pick up c: a2 is handempty, c is ontable and c is clear; now a2 is holding c"),
+        s[0].starts_with("a2 pick up c: a2 is handempty, c is clear and c is ontable; now a2 is holding c"),
         "{}",
         s[0]
     );

@@ -48,6 +48,9 @@ pub struct Hooks<'a> {
 /// Plans a parsed PDDL task.
 pub fn plan_pddl(domain: &Domain, problem: &Problem, opts: &PlanOptions, hooks: Hooks) -> Result<Plan, EngineError> {
     let t0 = Instant::now();
+    if let Some(plan) = reuse_without_grounding(domain, problem, opts, t0) {
+        return Ok(plan);
+    }
     let mut task = ground(domain, problem)?;
     let grounding_ms = t0.elapsed().as_secs_f64() * 1000.0;
     // Activity spreads upward from the start situation to the precedents whose conditions
@@ -66,6 +69,11 @@ pub fn plan_pddl(domain: &Domain, problem: &Problem, opts: &PlanOptions, hooks: 
             .precedents
             .iter()
             .filter(|p| p.domain == fingerprint && p.keys().iter().all(|k| goal_preds.contains(k)))
+            .filter(|p| {
+                p.has_agents()
+                    || domain.is_multi_agent()
+                    || experience::TaskAtoms::of_problem(problem, &experience::object_types(domain, problem)).is_none()
+            })
         {
             if let Some(plan) = experience::reuse(&task, &index, p, &types) {
                 reused = Some((experience::precedent_id(p), plan));
@@ -130,11 +138,8 @@ pub fn plan_pddl(domain: &Domain, problem: &Problem, opts: &PlanOptions, hooks: 
         stats.improved_by = plan.len() - better.len();
         plan = better;
     }
-    let mut steps = if status == PlanStatus::Solved {
-        render(&task, &plan)
-    } else {
-        vec![]
-    };
+    let trace = (status == PlanStatus::Solved).then(|| explain::Trace::from_ground(&task, &plan));
+    let (mut steps, summary) = trace.as_ref().map(render).unwrap_or_default();
     if let Some((id, _)) = &reused {
         for s in &mut steps {
             s.precedent = Some(id.clone());
@@ -169,13 +174,9 @@ pub fn plan_pddl(domain: &Domain, problem: &Problem, opts: &PlanOptions, hooks: 
             ));
         }
     }
-    let subplans = if status == PlanStatus::Solved {
-        segments(&task, &plan)
-    } else {
-        vec![]
-    };
+    let subplans = trace.as_ref().map(segments).unwrap_or_default();
     let explanation = match status {
-        PlanStatus::Solved => explain::explain(&task, &plan).1,
+        PlanStatus::Solved => summary,
         PlanStatus::Unsolvable => {
             "The goal cannot be reached from the start situation: every way of spreading activity from it was tried."
                 .into()
@@ -212,47 +213,40 @@ fn final_situation(task: &GroundTask, plan: &[ActionId]) -> Vec<u32> {
     true_facts(&s).collect()
 }
 
-fn render(task: &GroundTask, plan: &[ActionId]) -> Vec<Step> {
-    let (sentences, _) = explain::explain(task, plan);
-    let (visible, _, _) = explain::visible_plan(task, plan);
-    let sy = &task.model.symbols;
-    visible
+/// The plan's steps and its summary, from its trace.
+fn render(trace: &explain::Trace) -> (Vec<Step>, String) {
+    let (sentences, summary) = explain::explain_trace(trace);
+    let steps = trace
+        .steps
         .iter()
         .zip(sentences)
         .enumerate()
-        .map(|(i, (&a, explanation))| {
-            let act = &task.actions[a as usize];
-            Step {
-                index: i + 1,
-                action: sy.name(act.name).to_string(),
-                args: act.args.iter().map(|&x| sy.name(x).to_string()).collect(),
-                agent: explain::actor(task, a),
-                kind: StepKind::Action,
-                level: 0,
-                precedent: None,
-                explanation,
-                state: None,
-            }
+        .map(|(i, (st, explanation))| Step {
+            index: i + 1,
+            action: st.action.clone(),
+            args: st.args.clone(),
+            agent: st.actor.clone(),
+            kind: StepKind::Action,
+            level: 0,
+            precedent: None,
+            explanation,
+            state: None,
         })
-        .collect()
+        .collect();
+    (steps, summary)
 }
 
 /// Readable segments: each ends at a step that achieves goal facts.
-fn segments(task: &GroundTask, plan: &[ActionId]) -> Vec<Subplan> {
-    let links = explain::causal_links(task, plan);
+fn segments(trace: &explain::Trace) -> Vec<Subplan> {
+    let links = explain::links(trace);
     let n = links.achieves.len();
-    let phrase = |f: u32| {
-        let fa = &task.facts[f as usize];
-        let args: Vec<&str> = fa.args.iter().map(|&x| task.model.symbols.name(x)).collect();
-        explain::fact_phrase(task.model.symbols.name(fa.pred), &args)
-    };
     let mut out = vec![];
     let mut from = 1;
     for i in 0..n {
         let names: Vec<String> = links.achieves[i]
             .iter()
-            .map(|&f| phrase(f))
-            .chain(links.achieves_neg[i].iter().map(|&f| explain::negate(&phrase(f))))
+            .map(|&f| trace.fact(f))
+            .chain(links.achieves_neg[i].iter().map(|&f| explain::negate(&trace.fact(f))))
             .collect();
         if names.is_empty() {
             continue;
@@ -278,20 +272,72 @@ fn segments(task: &GroundTask, plan: &[ActionId]) -> Vec<Subplan> {
     out
 }
 
+/// Case-based planning without grounding: the first precedent whose roles bind to this
+/// task and whose replay in the validator reaches the goal is the plan. Single-agent
+/// precedents only (a coalition's plan needs the grounded agents).
+fn reuse_without_grounding(domain: &Domain, problem: &Problem, opts: &PlanOptions, t0: Instant) -> Option<Plan> {
+    if opts.precedents.is_empty() || domain.is_multi_agent() {
+        return None;
+    }
+    let fingerprint = experience::domain_fingerprint(domain);
+    let types = experience::object_types(domain, problem);
+    let atoms = experience::TaskAtoms::of_problem(problem, &types)?;
+    let (id, replayed) = opts
+        .precedents
+        .iter()
+        .filter(|p| p.domain == fingerprint && !p.has_agents())
+        .find_map(|p| experience::reuse_lifted(domain, problem, &atoms, p).map(|r| (experience::precedent_id(p), r)))?;
+    let trace = &replayed.trace;
+    let (mut steps, explanation) = render(trace);
+    for s in &mut steps {
+        s.precedent = Some(id.clone());
+    }
+    let stats = PlanStats {
+        reused: true,
+        precedents_used: vec![id],
+        planning_ms: t0.elapsed().as_secs_f64() * 1000.0,
+        ..Default::default()
+    };
+    let mut plan = Plan {
+        status: PlanStatus::Solved,
+        kind: TaskKind::Pddl,
+        domain: domain.name.clone(),
+        problem: problem.name.clone(),
+        steps,
+        subplans: segments(trace),
+        explanation,
+        stats,
+    };
+    plan.stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
+    debug_assert!(replayed.report.valid);
+    Some(plan)
+}
+
 /// The precedent a solved plan leaves behind: the plan generalised into a complex-action sign.
 pub fn precedent_of(domain: &Domain, problem: &Problem, plan: &Plan) -> Result<Option<Precedent>, EngineError> {
     if plan.status != PlanStatus::Solved || plan.steps.is_empty() {
         return Ok(None);
     }
+    let fingerprint = experience::domain_fingerprint(domain);
+    let types = experience::object_types(domain, problem);
+    if !domain.is_multi_agent() {
+        // Single agent: the validator's trace of the plan is all a precedent needs.
+        let refs: Vec<StepRef> = plan
+            .steps
+            .iter()
+            .map(|s| StepRef {
+                action: s.action.clone(),
+                args: s.args.clone(),
+            })
+            .collect();
+        return match validate::validate_traced(domain, problem, &refs) {
+            (r, Some(trace)) if r.valid => Ok(Precedent::from_trace(&trace, &fingerprint, &types)),
+            _ => Ok(None),
+        };
+    }
     let task = ground(domain, problem)?;
     let index = experience::ActionIndex::new(&task);
     let ids: Option<Vec<ActionId>> = plan.steps.iter().map(|s| index.get(&s.action, &s.args)).collect();
     let Some(ids) = ids else { return Ok(None) };
-    let types = experience::object_types(domain, problem);
-    Ok(Precedent::from_plan(
-        &task,
-        &ids,
-        &experience::domain_fingerprint(domain),
-        &types,
-    ))
+    Ok(Precedent::from_plan(&task, &ids, &fingerprint, &types))
 }

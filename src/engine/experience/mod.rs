@@ -8,9 +8,15 @@
 //! and the conditions against the new start situation, then replays the columns, checking
 //! every step against the situation as it goes.
 
-use super::task::{ActionId, FactId, GroundTask};
-use crate::engine::explain::causal_links;
+mod key;
+
+pub use key::{goal_key, shape_key};
+
+use super::task::{ActionId, GroundTask};
+use crate::engine::explain::{self, Trace};
+use crate::engine::pddl::ast::{Domain, Formula, Problem, Term};
 use crate::engine::search::situation::{applicable, apply, from_facts, has, words_for};
+use crate::engine::validate::{self, Report, StepRef};
 use rustc_hash::FxHashMap;
 use serde::{Deserialize, Serialize};
 
@@ -26,6 +32,9 @@ pub struct RoleAtom {
 pub struct Column {
     pub action: String,
     pub roles: Vec<u32>,
+    /// The role of the acting agent (multi-agent tasks); none = I.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub agent: Option<u32>,
 }
 
 /// The sign of a complex action, stored structurally.
@@ -49,38 +58,40 @@ pub type ObjectTypes = FxHashMap<String, String>;
 impl Precedent {
     /// Generalises a solved plan of `task` into a precedent.
     pub fn from_plan(task: &GroundTask, plan: &[ActionId], domain: &str, types: &ObjectTypes) -> Option<Self> {
-        if plan.is_empty() || plan.iter().any(|&a| task.actions[a as usize].hidden) {
+        if plan.iter().any(|&a| task.actions[a as usize].hidden) {
             return None;
         }
-        let sy = &task.model.symbols;
+        Self::from_trace(&Trace::from_ground(task, plan), domain, types)
+    }
+
+    /// Generalises a plan's trace: objects become roles in order of first mention.
+    pub fn from_trace(trace: &Trace, domain: &str, types: &ObjectTypes) -> Option<Self> {
+        if trace.steps.is_empty() {
+            return None;
+        }
         let mut role_of: FxHashMap<String, u32> = FxHashMap::default();
         let mut roles: Vec<String> = vec![];
-        let role = |name: &str, role_of: &mut FxHashMap<String, u32>, roles: &mut Vec<String>| -> u32 {
+        let mut role = |name: &str| -> u32 {
             *role_of.entry(name.to_string()).or_insert_with(|| {
                 roles.push(types.get(name).cloned().unwrap_or_else(|| "object".into()));
                 roles.len() as u32 - 1
             })
         };
-        let columns: Vec<Column> = plan
+        let columns: Vec<Column> = trace
+            .steps
             .iter()
-            .map(|&a| {
-                let act = &task.actions[a as usize];
-                Column {
-                    action: sy.name(act.name).to_string(),
-                    roles: act
-                        .args
-                        .iter()
-                        .map(|&x| role(sy.name(x), &mut role_of, &mut roles))
-                        .collect(),
-                }
+            .map(|st| Column {
+                action: st.action.clone(),
+                roles: st.args.iter().map(|x| role(x)).collect(),
+                agent: st.actor_arg.map(|k| role(&st.args[k])),
             })
             .collect();
-        let links = causal_links(task, plan);
-        let atom = |f: FactId, role_of: &mut FxHashMap<String, u32>, roles: &mut Vec<String>| {
-            let fact = &task.facts[f as usize];
+        let links = explain::links(trace);
+        let mut atom = |f: u32| {
+            let (pred, args) = &trace.names[f as usize];
             RoleAtom {
-                pred: sy.name(fact.pred).to_string(),
-                roles: fact.args.iter().map(|&x| role(sy.name(x), role_of, roles)).collect(),
+                pred: pred.clone(),
+                roles: args.iter().map(|x| role(x)).collect(),
             }
         };
         let mut conditions: Vec<RoleAtom> = links
@@ -88,11 +99,11 @@ impl Precedent {
             .iter()
             .flatten()
             .filter(|(_, p)| p.is_none())
-            .map(|&(f, _)| atom(f, &mut role_of, &mut roles))
+            .map(|&(f, _)| atom(f))
             .collect();
         conditions.sort();
         conditions.dedup();
-        let mut effects: Vec<RoleAtom> = task.goal.iter().map(|&f| atom(f, &mut role_of, &mut roles)).collect();
+        let mut effects: Vec<RoleAtom> = trace.goal.iter().map(|&f| atom(f)).collect();
         effects.sort();
         effects.dedup();
         Some(Precedent {
@@ -104,12 +115,27 @@ impl Precedent {
         })
     }
 
-    /// The signs its conditions and effects name (for the retrieval index).
+    /// The signs its effects name (for the retrieval index).
     pub fn keys(&self) -> Vec<String> {
         let mut k: Vec<String> = self.effects.iter().map(|a| a.pred.clone()).collect();
         k.sort();
         k.dedup();
         k
+    }
+
+    /// The shape of its effects, invariant under renaming (see [`goal_key`]).
+    pub fn goal_key(&self) -> String {
+        let atoms: Vec<(&str, Vec<u32>)> = self
+            .effects
+            .iter()
+            .map(|a| (a.pred.as_str(), a.roles.clone()))
+            .collect();
+        shape_key(&atoms, |r| self.roles[r as usize].as_str())
+    }
+
+    /// Does any column name an acting agent?
+    pub fn has_agents(&self) -> bool {
+        self.columns.iter().any(|c| c.agent.is_some())
     }
 }
 
@@ -126,7 +152,7 @@ pub fn precedent_id(p: &Precedent) -> String {
 
 /// The fingerprint of a domain: its predicates and actions with their arities, so that a
 /// precedent only meets tasks of the same domain.
-pub fn domain_fingerprint(d: &crate::engine::pddl::Domain) -> String {
+pub fn domain_fingerprint(d: &Domain) -> String {
     let mut parts: Vec<String> = d
         .predicates
         .iter()
@@ -138,7 +164,7 @@ pub fn domain_fingerprint(d: &crate::engine::pddl::Domain) -> String {
 }
 
 /// Declared object types of a task (constants and objects).
-pub fn object_types(d: &crate::engine::pddl::Domain, p: &crate::engine::pddl::Problem) -> ObjectTypes {
+pub fn object_types(d: &Domain, p: &Problem) -> ObjectTypes {
     d.constants
         .iter()
         .chain(&p.objects)
@@ -180,26 +206,124 @@ impl ActionIndex {
     }
 }
 
-/// Tries to apply `p` to `task`: binds its roles and replays its columns, checking each step.
-/// Returns the plan when the replay reaches the task's goal.
-pub fn reuse(task: &GroundTask, index: &ActionIndex, p: &Precedent, types: &ObjectTypes) -> Option<Vec<ActionId>> {
-    let sy = &task.model.symbols;
-    let fact_atom = |f: FactId| {
-        let fa = &task.facts[f as usize];
-        (
-            sy.name(fa.pred).to_string(),
-            fa.args.iter().map(|&x| sy.name(x).to_string()).collect::<Vec<_>>(),
-        )
-    };
-    let goal: Vec<(String, Vec<String>)> = task.goal.iter().map(|&f| fact_atom(f)).collect();
-    let start: std::collections::HashSet<(String, Vec<String>)> = task.init.iter().map(|&f| fact_atom(f)).collect();
+/// A task as the binder sees it: objects by dense id with their types, goal atoms, and the
+/// start atoms grouped by predicate (sorted, for a deterministic order of candidates).
+pub struct TaskAtoms {
+    objects: Vec<String>,
+    obj_types: Vec<String>,
+    goal: Vec<(String, Vec<u32>)>,
+    start: FxHashMap<String, Vec<Vec<u32>>>,
+    start_len: usize,
+}
+
+impl TaskAtoms {
+    fn build<'a>(
+        types: &ObjectTypes,
+        goal: impl Iterator<Item = (String, Vec<&'a str>)>,
+        start: impl Iterator<Item = (String, Vec<&'a str>)>,
+    ) -> Self {
+        let mut t = TaskAtoms {
+            objects: vec![],
+            obj_types: vec![],
+            goal: vec![],
+            start: FxHashMap::default(),
+            start_len: 0,
+        };
+        let mut ids: FxHashMap<&str, u32> = FxHashMap::default();
+        let mut id = |t: &mut TaskAtoms, name: &'a str| -> u32 {
+            *ids.entry(name).or_insert_with(|| {
+                t.objects.push(name.to_string());
+                t.obj_types
+                    .push(types.get(name).cloned().unwrap_or_else(|| "object".into()));
+                t.objects.len() as u32 - 1
+            })
+        };
+        for (pred, args) in goal {
+            let args = args.into_iter().map(|a| id(&mut t, a)).collect();
+            t.goal.push((pred, args));
+        }
+        for (pred, args) in start {
+            let args = args.into_iter().map(|a| id(&mut t, a)).collect();
+            t.start.entry(pred).or_default().push(args);
+            t.start_len += 1;
+        }
+        for v in t.start.values_mut() {
+            v.sort_unstable();
+            v.dedup();
+        }
+        t
+    }
+
+    /// From a parsed problem; `None` when the goal is not a conjunction of literals (only
+    /// its positive atoms bind roles; the replay checks the rest).
+    pub fn of_problem(p: &Problem, types: &ObjectTypes) -> Option<Self> {
+        let mut goal = vec![];
+        for c in conjuncts(&p.goal) {
+            match c {
+                Formula::Atom(a) => goal.push((
+                    a.pred.clone(),
+                    a.args
+                        .iter()
+                        .map(|t| match t {
+                            Term::Var(v) | Term::Const(v) => v.as_str(),
+                        })
+                        .collect(),
+                )),
+                Formula::Not(g) if matches!(**g, Formula::Atom(_)) => {}
+                Formula::True => {}
+                _ => return None,
+            }
+        }
+        let start = p
+            .init
+            .iter()
+            .map(|a| (a.pred.clone(), a.args.iter().map(String::as_str).collect()));
+        Some(Self::build(types, goal.into_iter(), start))
+    }
+
+    fn of_ground(task: &GroundTask, types: &ObjectTypes) -> Self {
+        let sy = &task.model.symbols;
+        let fact_atom = |f: &u32| {
+            let fa = &task.facts[*f as usize];
+            (
+                sy.name(fa.pred).to_string(),
+                fa.args.iter().map(|&x| sy.name(x)).collect::<Vec<_>>(),
+            )
+        };
+        Self::build(types, task.goal.iter().map(fact_atom), task.init.iter().map(fact_atom))
+    }
+
+    /// The renaming-invariant shape of the goal's positive atoms (matches [`Precedent::goal_key`]).
+    pub fn goal_key(&self) -> String {
+        let atoms: Vec<(&str, Vec<u32>)> = self.goal.iter().map(|(p, a)| (p.as_str(), a.clone())).collect();
+        shape_key(&atoms, |o| self.obj_types[o as usize].as_str())
+    }
+
+    fn in_start(&self, pred: &str, args: &[u32]) -> bool {
+        self.start
+            .get(pred)
+            .is_some_and(|v| v.binary_search_by(|x| x.as_slice().cmp(args)).is_ok())
+    }
+}
+
+fn conjuncts(f: &Formula) -> Vec<&Formula> {
+    match f {
+        Formula::And(gs) => gs.iter().flat_map(conjuncts).collect(),
+        g => vec![g],
+    }
+}
+
+/// Calls `replay` with each consistent binding of `p`'s roles to objects of the task (goal
+/// atoms first, then start atoms for the roles the goal leaves open), until it returns true
+/// or the budgets run out.
+fn for_each_binding(p: &Precedent, t: &TaskAtoms, replay: &mut dyn FnMut(&[String]) -> bool) {
     // Every goal fact must be one of the precedent's effects under the binding: a cheap test
     // on predicate counts first, so most precedents are turned away before any binding.
-    if goal.len() > p.effects.len() || p.conditions.len() > start.len() {
-        return None;
+    if t.goal.len() > p.effects.len() || p.conditions.len() > t.start_len {
+        return;
     }
     let mut need: FxHashMap<&str, i64> = FxHashMap::default();
-    for (pred, _) in &goal {
+    for (pred, _) in &t.goal {
         *need.entry(pred.as_str()).or_default() += 1;
     }
     for e in &p.effects {
@@ -208,138 +332,222 @@ pub fn reuse(task: &GroundTask, index: &ActionIndex, p: &Precedent, types: &Obje
         }
     }
     if need.values().any(|&n| n > 0) {
-        return None;
+        return;
     }
-    let mut budget = BINDING_BUDGET;
-    let mut binding: Vec<Option<String>> = vec![None; p.roles.len()];
-    let words = words_for(task.facts.len());
-    let mut result = None;
-    let steps = std::cell::Cell::new(0u32);
-    bind_goals(&steps, &goal, 0, p, types, &mut binding, &mut |b| {
-        // Roles not fixed by the goal: bind through the conditions.
-        bind_conditions(&steps, &start, p, 0, types, b, &mut |b| {
+    let mut b = Binder {
+        p,
+        t,
+        steps: 0,
+        budget: BINDING_BUDGET,
+        role_obj: vec![None; p.roles.len()],
+        obj_used: vec![false; t.objects.len()],
+        replay,
+    };
+    b.goals(0);
+}
+
+/// The search for a binding: roles to distinct objects of the right type.
+struct Binder<'a> {
+    p: &'a Precedent,
+    t: &'a TaskAtoms,
+    steps: u32,
+    budget: i64,
+    role_obj: Vec<Option<u32>>,
+    obj_used: Vec<bool>,
+    replay: &'a mut dyn FnMut(&[String]) -> bool,
+}
+
+impl Binder<'_> {
+    /// Counts a matching step; true = out of budget (stop).
+    fn tick(&mut self) -> bool {
+        self.steps += 1;
+        self.steps > MATCH_BUDGET
+    }
+
+    /// Binds the roles of `a` to `args`; returns the roles newly bound, or None on a clash.
+    fn unify(&mut self, roles: &[u32], args: &[u32]) -> Option<Vec<u32>> {
+        let mut fresh = vec![];
+        for (&r, &o) in roles.iter().zip(args) {
+            match self.role_obj[r as usize] {
+                Some(x) if x != o => {
+                    self.undo(&fresh);
+                    return None;
+                }
+                Some(_) => {}
+                None => {
+                    // Distinct roles stand for distinct objects, of the role's type.
+                    if self.obj_used[o as usize] || self.t.obj_types[o as usize] != self.p.roles[r as usize] {
+                        self.undo(&fresh);
+                        return None;
+                    }
+                    self.role_obj[r as usize] = Some(o);
+                    self.obj_used[o as usize] = true;
+                    fresh.push(r);
+                }
+            }
+        }
+        Some(fresh)
+    }
+
+    fn undo(&mut self, fresh: &[u32]) {
+        for &r in fresh {
+            if let Some(o) = self.role_obj[r as usize].take() {
+                self.obj_used[o as usize] = false;
+            }
+        }
+    }
+
+    fn goals(&mut self, i: usize) -> bool {
+        if i == self.t.goal.len() {
+            return self.conditions(0);
+        }
+        if self.tick() {
+            return true;
+        }
+        let (pred, args) = &self.t.goal[i];
+        let p = self.p;
+        for e in p
+            .effects
+            .iter()
+            .filter(|e| &e.pred == pred && e.roles.len() == args.len())
+        {
+            if let Some(fresh) = self.unify(&e.roles, args) {
+                if self.goals(i + 1) {
+                    return true;
+                }
+                self.undo(&fresh);
+            }
+        }
+        false
+    }
+
+    fn conditions(&mut self, i: usize) -> bool {
+        let p = self.p;
+        if i == p.conditions.len() {
+            return self.rest(0);
+        }
+        if self.tick() {
+            return true;
+        }
+        let c = &p.conditions[i];
+        let bound: Option<Vec<u32>> = c.roles.iter().map(|&r| self.role_obj[r as usize]).collect();
+        if let Some(args) = bound {
+            return self.t.in_start(&c.pred, &args) && self.conditions(i + 1);
+        }
+        let Some(cands) = self.t.start.get(&c.pred) else {
+            return false;
+        };
+        for args in cands.iter().filter(|a| a.len() == c.roles.len()) {
+            if let Some(fresh) = self.unify(&c.roles, args) {
+                if self.conditions(i + 1) {
+                    return true;
+                }
+                self.undo(&fresh);
+            }
+        }
+        false
+    }
+
+    /// Roles neither the goal nor the conditions fix: any unused object of their type.
+    fn rest(&mut self, r: usize) -> bool {
+        if r == self.role_obj.len() {
             // Each full binding costs a replay; give up on a precedent after a few.
-            budget -= 1;
-            if budget < 0 {
+            self.budget -= 1;
+            if self.budget < 0 {
                 return true;
             }
-            let mut s = from_facts(&task.init, words);
-            let mut next = vec![];
-            let mut plan = vec![];
-            for c in &p.columns {
-                let args: Option<Vec<String>> = c.roles.iter().map(|&r| b[r as usize].clone()).collect();
-                let Some(&a) = args.and_then(|args| index.0.get(&(c.action.clone(), args))) else {
-                    return false;
-                };
-                let act = &task.actions[a as usize];
-                if !applicable(&s, act) {
-                    return false;
+            let names: Vec<String> = self
+                .role_obj
+                .iter()
+                .map(|o| self.t.objects[o.expect("bound") as usize].clone())
+                .collect();
+            return (self.replay)(&names);
+        }
+        if self.role_obj[r].is_some() {
+            return self.rest(r + 1);
+        }
+        if self.tick() {
+            return true;
+        }
+        for o in 0..self.t.objects.len() as u32 {
+            if let Some(fresh) = self.unify(&[r as u32], &[o]) {
+                if self.rest(r + 1) {
+                    return true;
                 }
-                apply(&s, act, &mut next);
-                std::mem::swap(&mut s, &mut next);
-                plan.push(a);
+                self.undo(&fresh);
             }
-            let ok = task.goal.iter().all(|&f| has(&s, f)) && task.goal_neg.iter().all(|&f| !has(&s, f));
-            if ok {
-                result = Some(plan);
-            }
-            ok
+        }
+        false
+    }
+}
+
+/// The precedent's columns with its roles bound.
+fn bound_steps(p: &Precedent, b: &[String]) -> Vec<StepRef> {
+    p.columns
+        .iter()
+        .map(|c| StepRef {
+            action: c.action.clone(),
+            args: c.roles.iter().map(|&r| b[r as usize].clone()).collect(),
         })
+        .collect()
+}
+
+/// A precedent replayed on a parsed task: its steps, the validator's report and the trace.
+pub struct Replayed {
+    pub steps: Vec<StepRef>,
+    pub report: Report,
+    pub trace: Trace,
+}
+
+/// Tries to apply `p` to a parsed task without grounding it: binds the roles and replays the
+/// columns in the independent validator, which checks every step against the situation as
+/// it goes. Returns the replay when it reaches the goal.
+pub fn reuse_lifted(d: &Domain, prob: &Problem, t: &TaskAtoms, p: &Precedent) -> Option<Replayed> {
+    let mut out = None;
+    for_each_binding(p, t, &mut |b| {
+        let steps = bound_steps(p, b);
+        let (report, trace) = validate::validate_traced(d, prob, &steps);
+        match trace {
+            Some(trace) if report.valid => {
+                out = Some(Replayed { steps, report, trace });
+                true
+            }
+            _ => false,
+        }
+    });
+    out
+}
+
+/// Tries to apply `p` to a grounded task: binds its roles and replays its columns, checking
+/// each step. Returns the plan when the replay reaches the task's goal.
+pub fn reuse(task: &GroundTask, index: &ActionIndex, p: &Precedent, types: &ObjectTypes) -> Option<Vec<ActionId>> {
+    let t = TaskAtoms::of_ground(task, types);
+    let words = words_for(task.facts.len());
+    let mut result = None;
+    for_each_binding(p, &t, &mut |b| {
+        let mut s = from_facts(&task.init, words);
+        let mut next = vec![];
+        let mut plan = vec![];
+        for st in bound_steps(p, b) {
+            let Some(a) = index.get(&st.action, &st.args) else {
+                return false;
+            };
+            let act = &task.actions[a as usize];
+            if !applicable(&s, act) {
+                return false;
+            }
+            apply(&s, act, &mut next);
+            std::mem::swap(&mut s, &mut next);
+            plan.push(a);
+        }
+        let ok = task.goal.iter().all(|&f| has(&s, f)) && task.goal_neg.iter().all(|&f| !has(&s, f));
+        if ok {
+            result = Some(plan);
+        }
+        ok
     });
     result
 }
 
-/// Most matching steps per precedent: past it the precedent is given up (returns "stop").
+/// Most matching steps per precedent: past it the precedent is given up.
 const MATCH_BUDGET: u32 = 2_000;
-
-fn tick(steps: &std::cell::Cell<u32>) -> bool {
-    steps.set(steps.get() + 1);
-    steps.get() > MATCH_BUDGET
-}
-
-fn fits(types: &ObjectTypes, p: &Precedent, role: usize, obj: &str) -> bool {
-    types.get(obj).is_some_and(|t| *t == p.roles[role])
-}
-
-fn bind_goals(
-    steps: &std::cell::Cell<u32>,
-    goal: &[(String, Vec<String>)],
-    i: usize,
-    p: &Precedent,
-    types: &ObjectTypes,
-    b: &mut Vec<Option<String>>,
-    done: &mut dyn FnMut(&mut Vec<Option<String>>) -> bool,
-) -> bool {
-    if i == goal.len() {
-        return done(b);
-    }
-    if tick(steps) {
-        return true;
-    }
-    let (pred, args) = &goal[i];
-    for e in p
-        .effects
-        .iter()
-        .filter(|e| &e.pred == pred && e.roles.len() == args.len())
-    {
-        let saved = b.clone();
-        if unify(e, args, p, types, b) && bind_goals(steps, goal, i + 1, p, types, b, done) {
-            return true;
-        }
-        *b = saved;
-    }
-    false
-}
-
-fn unify(a: &RoleAtom, args: &[String], p: &Precedent, types: &ObjectTypes, b: &mut [Option<String>]) -> bool {
-    for (&r, obj) in a.roles.iter().zip(args) {
-        match &b[r as usize] {
-            Some(x) if x != obj => return false,
-            Some(_) => {}
-            None => {
-                // Distinct roles stand for distinct objects.
-                if !fits(types, p, r as usize, obj) || b.iter().flatten().any(|x| x == obj) {
-                    return false;
-                }
-                b[r as usize] = Some(obj.clone());
-            }
-        }
-    }
-    true
-}
-
-fn bind_conditions(
-    steps: &std::cell::Cell<u32>,
-    start: &std::collections::HashSet<(String, Vec<String>)>,
-    p: &Precedent,
-    i: usize,
-    types: &ObjectTypes,
-    b: &mut Vec<Option<String>>,
-    done: &mut dyn FnMut(&[Option<String>]) -> bool,
-) -> bool {
-    if i == p.conditions.len() {
-        return b.iter().all(Option::is_some) && done(b);
-    }
-    if tick(steps) {
-        return true;
-    }
-    let c = &p.conditions[i];
-    if c.roles.iter().all(|&r| b[r as usize].is_some()) {
-        let args: Vec<String> = c.roles.iter().map(|&r| b[r as usize].clone().unwrap()).collect();
-        return start.contains(&(c.pred.clone(), args)) && bind_conditions(steps, start, p, i + 1, types, b, done);
-    }
-    let candidates: Vec<&(String, Vec<String>)> = start
-        .iter()
-        .filter(|(pr, a)| *pr == c.pred && a.len() == c.roles.len())
-        .collect();
-    let mut sorted = candidates;
-    sorted.sort();
-    for (_, args) in sorted {
-        let saved = b.clone();
-        if unify(c, args, p, types, b) && bind_conditions(steps, start, p, i + 1, types, b, done) {
-            return true;
-        }
-        *b = saved;
-    }
-    false
-}

@@ -2,11 +2,12 @@
 //! allowed it (and who produced them), what it changes, and why it is there — which later
 //! step it enables or which goal fact it achieves.
 
+mod trace;
 mod words;
 
+pub use trace::{Atom, FactTable, Trace, TraceStep};
 pub use words::{fact_phrase, negate};
 
-use crate::engine::search::situation::{apply, from_facts, has, words_for};
 use crate::engine::task::{ActionId, FactId, GroundTask};
 
 /// The causal links of a plan.
@@ -41,11 +42,27 @@ pub fn visible_plan(task: &GroundTask, plan: &[ActionId]) -> (Vec<ActionId>, Vec
     }
 }
 
-/// Computes the causal links of the visible steps of `plan` by simulating them.
+/// Computes the causal links of the visible steps of `plan` by simulating them (fact ids
+/// are the task's).
 pub fn causal_links(task: &GroundTask, plan: &[ActionId]) -> CausalLinks {
-    let (plan, goal, goal_neg) = visible_plan(task, plan);
-    let plan = &plan[..];
-    let n = plan.len();
+    let trace = Trace::from_ground(task, plan);
+    let mut l = links(&trace);
+    let o = |f: &mut FactId| *f = trace.origin[*f as usize];
+    for v in l.supports.iter_mut() {
+        v.iter_mut().for_each(|(f, _)| o(f));
+    }
+    for v in l.enables.iter_mut().chain(l.clears.iter_mut()) {
+        v.iter_mut().for_each(|(f, _)| o(f));
+    }
+    for v in l.achieves.iter_mut().chain(l.achieves_neg.iter_mut()) {
+        v.iter_mut().for_each(o);
+    }
+    l
+}
+
+/// The causal links of a trace (fact ids are the trace's).
+pub fn links(trace: &Trace) -> CausalLinks {
+    let n = trace.steps.len();
     let mut l = CausalLinks {
         supports: vec![vec![]; n],
         enables: vec![vec![]; n],
@@ -53,47 +70,49 @@ pub fn causal_links(task: &GroundTask, plan: &[ActionId]) -> CausalLinks {
         achieves_neg: vec![vec![]; n],
         clears: vec![vec![]; n],
     };
-    let words = words_for(task.facts.len());
-    let mut s = from_facts(&task.init, words);
-    let mut next = vec![];
-    let mut producer: Vec<Option<usize>> = vec![None; task.facts.len()];
-    let mut remover: Vec<Option<usize>> = vec![None; task.facts.len()];
-    for (i, &a) in plan.iter().enumerate() {
-        let act = &task.actions[a as usize];
-        for &f in &act.pre {
+    let mut producer: Vec<Option<usize>> = vec![None; trace.names.len()];
+    let mut remover: Vec<Option<usize>> = vec![None; trace.names.len()];
+    for (i, st) in trace.steps.iter().enumerate() {
+        for &f in &st.pre {
             let p = producer[f as usize];
             l.supports[i].push((f, p));
             if let Some(j) = p {
                 l.enables[j].push((f, i));
             }
         }
-        for &f in &act.pre_neg {
+        for &f in &st.pre_neg {
             if let Some(j) = remover[f as usize] {
                 l.clears[j].push((f, i));
             }
         }
-        apply(&s, act, &mut next);
-        for f in 0..task.facts.len() as u32 {
-            let (was, now) = (has(&s, f), has(&next, f));
-            if !was && now {
-                producer[f as usize] = Some(i);
-            } else if was && !now {
-                remover[f as usize] = Some(i);
-            }
+        for &f in &st.made_true {
+            producer[f as usize] = Some(i);
         }
-        std::mem::swap(&mut s, &mut next);
+        for &f in &st.made_false {
+            remover[f as usize] = Some(i);
+        }
     }
-    for &g in &goal {
+    for &g in &trace.goal {
         if let Some(j) = producer[g as usize] {
             l.achieves[j].push(g);
         }
     }
-    for &g in &goal_neg {
+    for &g in &trace.goal_neg {
         if let Some(j) = remover[g as usize] {
             l.achieves_neg[j].push(g);
         }
     }
     l
+}
+
+/// Appends "a, b and c".
+fn push_list(s: &mut String, items: &[String]) {
+    for (k, x) in items.iter().enumerate() {
+        if k > 0 {
+            s.push_str(if k + 1 == items.len() { " and " } else { ", " });
+        }
+        s.push_str(x);
+    }
 }
 
 fn list(items: &[String]) -> String {
@@ -125,90 +144,94 @@ pub fn action_phrase(task: &GroundTask, a: ActionId) -> String {
     s
 }
 
-fn fact(task: &GroundTask, f: FactId) -> String {
-    let fa = &task.facts[f as usize];
-    let sy = &task.model.symbols;
-    let args: Vec<&str> = fa.args.iter().map(|&a| sy.name(a)).collect();
-    fact_phrase(sy.name(fa.pred), &args)
-}
-
 /// One sentence per visible step, and a summary of the plan.
 pub fn explain(task: &GroundTask, plan: &[ActionId]) -> (Vec<String>, String) {
-    let links = causal_links(task, plan);
-    let (plan, goal, goal_neg) = visible_plan(task, plan);
-    let plan = &plan[..];
-    let mut out = vec![];
-    for (i, &a) in plan.iter().enumerate() {
-        let act = &task.actions[a as usize];
-        let who = actor(task, a);
-        let mut s = format!("{who} {}", action_phrase(task, a));
-        let held: Vec<String> = act.pre.iter().map(|&f| fact(task, f)).collect();
-        let held_neg: Vec<String> = act.pre_neg.iter().map(|&f| negate(&fact(task, f))).collect();
-        let all: Vec<String> = held.into_iter().chain(held_neg).collect();
+    explain_trace(&Trace::from_ground(task, plan))
+}
+
+/// One sentence per step of a trace, and a summary of the plan.
+pub fn explain_trace(trace: &Trace) -> (Vec<String>, String) {
+    let links = links(trace);
+    let (goal, goal_neg) = (&trace.goal, &trace.goal_neg);
+    // Each fact's phrase, and its negation, once: a step names its conditions and effects,
+    // and later steps name them again.
+    let phrases: Vec<String> = (0..trace.names.len() as FactId).map(|f| trace.fact(f)).collect();
+    let mut negated: Vec<Option<String>> = vec![None; phrases.len()];
+    let mut neg = |f: FactId| -> String {
+        negated[f as usize]
+            .get_or_insert_with(|| negate(&phrases[f as usize]))
+            .clone()
+    };
+    let fact = |f: FactId| phrases[f as usize].clone();
+    let step_phrases: Vec<String> = (0..trace.steps.len()).map(|i| trace.phrase(i)).collect();
+    // Lists in a fixed order (positive before negated, then by words), so that a plan reads
+    // the same whether its trace came from the grounded task or from a replay.
+    let sorted = |mut v: Vec<String>| {
+        v.sort_unstable();
+        v
+    };
+    let mut out = Vec::with_capacity(trace.steps.len());
+    for (i, act) in trace.steps.iter().enumerate() {
+        let mut s = String::with_capacity(256);
+        s.push_str(&act.actor);
+        s.push(' ');
+        s.push_str(&step_phrases[i]);
+        let mut all = sorted(act.pre.iter().map(|&f| fact(f)).collect());
+        all.extend(sorted(act.pre_neg.iter().map(|&f| neg(f)).collect()));
         if !all.is_empty() {
             s.push_str(": ");
-            s.push_str(&list(&all));
+            push_list(&mut s, &all);
         }
         let mut from: Vec<usize> = links.supports[i].iter().filter_map(|(_, p)| *p).collect();
         from.sort_unstable();
         from.dedup();
-        let from: Vec<String> = from.iter().map(|p| (p + 1).to_string()).collect();
-        match from.len() {
-            0 => {}
-            1 => s.push_str(&format!(" (thanks to step {})", from[0])),
-            _ => s.push_str(&format!(" (thanks to steps {})", list(&from))),
+        if !from.is_empty() {
+            let from: Vec<String> = from.iter().map(|p| (p + 1).to_string()).collect();
+            s.push_str(if from.len() == 1 {
+                " (thanks to step "
+            } else {
+                " (thanks to steps "
+            });
+            push_list(&mut s, &from);
+            s.push(')');
         }
-        let mut changes: Vec<String> = act.add.iter().map(|&f| fact(task, f)).collect();
-        changes.extend(act.del.iter().map(|&f| negate(&fact(task, f))));
+        let mut changes = sorted(act.add.iter().map(|&f| fact(f)).collect());
+        changes.extend(sorted(act.del.iter().map(|&f| neg(f)).collect()));
         if !changes.is_empty() {
             s.push_str("; now ");
-            s.push_str(&list(&changes));
+            push_list(&mut s, &changes);
         }
-        let mut why: Vec<String> = vec![];
-        let mut next_steps: Vec<usize> = links.enables[i]
+        let next = links.enables[i]
             .iter()
             .map(|&(_, k)| k)
             .chain(links.clears[i].iter().map(|&(_, k)| k))
-            .collect();
-        next_steps.sort_unstable();
-        next_steps.dedup();
-        if let Some(&k) = next_steps.first() {
-            let whok = actor(task, plan[k]);
-            let can = if whok == "I" {
-                "I can".to_string()
-            } else {
-                format!("{whok} can")
-            };
-            why.push(format!(
-                "so that in step {} {can} {}",
-                k + 1,
-                action_phrase(task, plan[k])
-            ));
+            .min();
+        if let Some(k) = next {
+            let whok = &trace.steps[k].actor;
+            s.push_str(", so that in step ");
+            s.push_str(&(k + 1).to_string());
+            s.push(' ');
+            s.push_str(if whok == "I" { "I" } else { whok });
+            s.push_str(" can ");
+            s.push_str(&step_phrases[k]);
         }
         if !links.achieves[i].is_empty() || !links.achieves_neg[i].is_empty() {
-            let goals: Vec<String> = links.achieves[i]
-                .iter()
-                .map(|&f| fact(task, f))
-                .chain(links.achieves_neg[i].iter().map(|&f| negate(&fact(task, f))))
-                .collect();
-            let prefix = if why.is_empty() {
-                "which achieves the goal that "
+            let mut goals: Vec<String> = links.achieves[i].iter().map(|&f| fact(f)).collect();
+            goals.extend(links.achieves_neg[i].iter().map(|&f| neg(f)));
+            s.push_str(if next.is_none() {
+                ", which achieves the goal that "
             } else {
-                "and it achieves the goal that "
-            };
-            why.push(format!("{prefix}{}", list(&goals)));
-        }
-        if !why.is_empty() {
-            s.push_str(", ");
-            s.push_str(&why.join(", "));
+                ", and it achieves the goal that "
+            });
+            push_list(&mut s, &goals);
         }
         s.push('.');
         out.push(s);
     }
     let goals: Vec<String> = goal
         .iter()
-        .map(|&f| fact(task, f))
-        .chain(goal_neg.iter().map(|&f| negate(&fact(task, f))))
+        .map(|&f| fact(f))
+        .chain(goal_neg.iter().map(|&f| neg(f)))
         .collect();
     let used_start = links
         .supports
@@ -217,8 +240,9 @@ pub fn explain(task: &GroundTask, plan: &[ActionId]) -> (Vec<String>, String) {
         .filter(|(_, p)| p.is_none())
         .map(|(f, _)| *f)
         .collect::<std::collections::BTreeSet<_>>();
-    let agents: std::collections::BTreeSet<String> = plan.iter().map(|&a| actor(task, a)).collect();
-    let summary = if plan.is_empty() {
+    let agents: std::collections::BTreeSet<String> = trace.steps.iter().map(|st| st.actor.clone()).collect();
+    let n = trace.steps.len();
+    let summary = if n == 0 {
         "The goal already holds in the start situation: nothing to do.".to_string()
     } else {
         let who = list(&agents.into_iter().collect::<Vec<_>>());
@@ -229,13 +253,13 @@ pub fn explain(task: &GroundTask, plan: &[ActionId]) -> (Vec<String>, String) {
         };
         format!(
             "In {} step{} {who} {verb} the goal ({}), relying on {} fact{} of the start situation; the steps that achieve goal facts are {}.",
-            plan.len(),
-            if plan.len() == 1 { "" } else { "s" },
+            n,
+            if n == 1 { "" } else { "s" },
             list(&goals),
             used_start.len(),
             if used_start.len() == 1 { "" } else { "s" },
             list(
-                &(0..plan.len())
+                &(0..n)
                     .filter(|&i| !links.achieves[i].is_empty() || !links.achieves_neg[i].is_empty())
                     .map(|i| (i + 1).to_string())
                     .collect::<Vec<_>>()

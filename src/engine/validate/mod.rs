@@ -1,14 +1,119 @@
 //! An independent plan validator: a plain simulator of PDDL semantics over the parsed
-//! model, with string states and direct formula evaluation. It shares no code path with
-//! grounding or search, so a bug there cannot hide here.
+//! model, with direct formula evaluation. It shares no code path with grounding or search,
+//! so a bug there cannot hide here. Names are interned once per run (predicates, objects,
+//! constants), so a state is a set of small id arrays and checking an atom allocates nothing.
 
 pub mod spatial;
 
-use crate::engine::pddl::ast::{Capability, Domain, Effect, Formula, Problem, Term, TypeRef};
-use std::collections::{BTreeSet, HashMap};
+use crate::engine::explain::{Trace, TraceStep};
+use crate::engine::pddl::ast::{Capability, Domain, Effect, Formula, Problem, Term, TypeRef, TypedName};
+use rustc_hash::{FxHashMap, FxHashSet};
+use std::cell::RefCell;
 
-type Atom = (String, Vec<String>);
-type State = BTreeSet<Atom>;
+type Id = u32;
+/// A name the task never declared: it matches nothing.
+const UNKNOWN: Id = u32::MAX;
+/// An atom: predicate id, then argument ids.
+type Key = Box<[Id]>;
+
+/// Interned names of one run.
+#[derive(Default)]
+struct Names<'a> {
+    id: FxHashMap<&'a str, Id>,
+    name: Vec<&'a str>,
+}
+
+impl<'a> Names<'a> {
+    fn intern(&mut self, s: &'a str) -> Id {
+        if let Some(&i) = self.id.get(s) {
+            return i;
+        }
+        let i = self.name.len() as Id;
+        self.id.insert(s, i);
+        self.name.push(s);
+        i
+    }
+
+    fn get(&self, s: &str) -> Id {
+        self.id.get(s).copied().unwrap_or(UNKNOWN)
+    }
+
+    fn of(&self, i: Id) -> &'a str {
+        self.name.get(i as usize).copied().unwrap_or("?")
+    }
+
+    fn formula(&mut self, f: &'a Formula) {
+        match f {
+            Formula::True => {}
+            Formula::Atom(a) => self.atom(&a.pred, &a.args),
+            Formula::Eq(x, y, _) => {
+                self.term(x);
+                self.term(y)
+            }
+            Formula::Not(g) | Formula::Forall(_, g) | Formula::Exists(_, g) => self.formula(g),
+            Formula::And(gs) | Formula::Or(gs) => gs.iter().for_each(|g| self.formula(g)),
+            Formula::Imply(x, y) => {
+                self.formula(x);
+                self.formula(y)
+            }
+        }
+    }
+
+    fn effect(&mut self, e: &'a Effect) {
+        match e {
+            Effect::And(es) => es.iter().for_each(|x| self.effect(x)),
+            Effect::Add(a) | Effect::Del(a) => self.atom(&a.pred, &a.args),
+            Effect::Forall(_, x) => self.effect(x),
+            Effect::When(c, x) => {
+                self.formula(c);
+                self.effect(x)
+            }
+            Effect::Cost => {}
+        }
+    }
+
+    fn atom(&mut self, pred: &'a str, args: &'a [Term]) {
+        self.intern(pred);
+        args.iter().for_each(|t| self.term(t));
+    }
+
+    fn term(&mut self, t: &'a Term) {
+        if let Term::Const(c) = t {
+            self.intern(c);
+        }
+    }
+}
+
+/// The true atoms.
+#[derive(Default)]
+struct State {
+    set: FxHashSet<Key>,
+    scratch: RefCell<Vec<Id>>,
+}
+
+impl State {
+    fn has(&self, pred: Id, args: impl Iterator<Item = Id>) -> bool {
+        let mut buf = self.scratch.borrow_mut();
+        buf.clear();
+        buf.push(pred);
+        buf.extend(args);
+        self.set.contains(buf.as_slice())
+    }
+
+    fn contains(&self, k: &[Id]) -> bool {
+        self.set.contains(k)
+    }
+
+    /// Every true atom, in a fixed order (for messages that must not depend on hashing).
+    fn sorted(&self) -> Vec<&Key> {
+        let mut v: Vec<&Key> = self.set.iter().collect();
+        v.sort();
+        v
+    }
+}
+
+/// Variable bindings: the latest binding of a name wins (quantifiers push and pop).
+type Binding<'a> = Vec<(&'a str, Id)>;
 
 /// One step to check: an action name and its arguments.
 #[derive(Clone, Debug, PartialEq)]
@@ -35,100 +140,155 @@ pub struct Report {
 
 struct Sim<'a> {
     d: &'a Domain,
-    objects: HashMap<&'a str, &'a TypeRef>,
-}
-
-fn show_atom(a: &Atom) -> String {
-    if a.1.is_empty() {
-        format!("({})", a.0)
-    } else {
-        format!("({} {})", a.0, a.1.join(" "))
-    }
-}
-
-fn term<'b>(t: &'b Term, b: &'b HashMap<String, String>) -> &'b str {
-    match t {
-        Term::Var(v) => b.get(v).map(String::as_str).unwrap_or(v),
-        Term::Const(c) => c,
-    }
+    names: Names<'a>,
+    /// Declared type of each object or constant, by id.
+    types: FxHashMap<Id, &'a TypeRef>,
+    /// Objects and constants, sorted by name (the order quantifiers go through them).
+    objects: Vec<Id>,
 }
 
 impl<'a> Sim<'a> {
-    fn objects_of(&self, ty: &TypeRef) -> Vec<&'a str> {
-        let mut v: Vec<&str> = self
-            .objects
-            .iter()
-            .filter(|(_, t)| self.d.fits(t, ty))
-            .map(|(n, _)| *n)
-            .collect();
-        v.sort_unstable();
-        v
+    fn new(d: &'a Domain, p: &'a Problem) -> Self {
+        let mut names = Names::default();
+        let mut types = FxHashMap::default();
+        // Problem objects shadow domain constants of the same name.
+        for o in d.constants.iter().chain(&p.objects) {
+            let i = names.intern(&o.name);
+            types.insert(i, &o.ty);
+        }
+        for pr in &d.predicates {
+            names.intern(&pr.name);
+        }
+        for a in &d.actions {
+            names.formula(&a.precondition);
+            names.effect(&a.effect);
+        }
+        for a in &p.init {
+            names.intern(&a.pred);
+            a.args.iter().for_each(|x| {
+                names.intern(x);
+            });
+        }
+        names.formula(&p.goal);
+        for c in &p.capabilities {
+            names.intern(&c.pred);
+            names.intern(&c.agent);
+            names.formula(&c.cond);
+            c.args.iter().for_each(|t| names.term(t));
+        }
+        let mut objects: Vec<Id> = types.keys().copied().collect();
+        objects.sort_unstable_by_key(|&i| names.of(i));
+        Sim {
+            d,
+            names,
+            types,
+            objects,
+        }
     }
 
-    fn holds(&self, f: &Formula, s: &State, b: &mut HashMap<String, String>) -> bool {
+    fn term(&self, t: &Term, b: &Binding) -> Id {
+        match t {
+            Term::Var(v) => b
+                .iter()
+                .rev()
+                .find(|(n, _)| n == v)
+                .map_or_else(|| self.names.get(v), |&(_, i)| i),
+            Term::Const(c) => self.names.get(c),
+        }
+    }
+
+    fn key(&self, pred: &str, args: &[Term], b: &Binding) -> Key {
+        std::iter::once(self.names.get(pred))
+            .chain(args.iter().map(|t| self.term(t, b)))
+            .collect()
+    }
+
+    fn show_key(&self, k: &[Id]) -> String {
+        let words: Vec<&str> = k.iter().map(|&i| self.names.of(i)).collect();
+        format!("({})", words.join(" "))
+    }
+
+    fn show(&self, f: &Formula, b: &Binding) -> String {
+        match f {
+            Formula::True => "true".into(),
+            Formula::Atom(a) => self.show_key(&self.key(&a.pred, &a.args, b)),
+            Formula::Eq(x, y, _) => format!(
+                "(= {} {})",
+                self.names.of(self.term(x, b)),
+                self.names.of(self.term(y, b))
+            ),
+            Formula::Not(g) => format!("(not {})", self.show(g, b)),
+            Formula::And(gs) => format!("(and {})", self.show_all(gs, b)),
+            Formula::Or(gs) => format!("(or {})", self.show_all(gs, b)),
+            Formula::Imply(x, y) => format!("(imply {} {})", self.show(x, b), self.show(y, b)),
+            Formula::Forall(..) => "(forall …)".into(),
+            Formula::Exists(..) => "(exists …)".into(),
+        }
+    }
+
+    fn show_all(&self, gs: &[Formula], b: &Binding) -> String {
+        gs.iter().map(|g| self.show(g, b)).collect::<Vec<_>>().join(" ")
+    }
+
+    fn objects_of(&self, ty: &TypeRef) -> Vec<Id> {
+        self.objects
+            .iter()
+            .copied()
+            .filter(|o| self.d.fits(self.types[o], ty))
+            .collect()
+    }
+
+    fn holds(&self, f: &'a Formula, s: &State, b: &mut Binding<'a>) -> bool {
         match f {
             Formula::True => true,
-            Formula::Atom(a) => s.contains(&(a.pred.clone(), a.args.iter().map(|t| term(t, b).to_string()).collect())),
-            Formula::Eq(x, y, _) => term(x, b) == term(y, b),
+            Formula::Atom(a) => s.has(self.names.get(&a.pred), a.args.iter().map(|t| self.term(t, b))),
+            Formula::Eq(x, y, _) => self.term(x, b) == self.term(y, b),
             Formula::Not(g) => !self.holds(g, s, b),
             Formula::And(gs) => gs.iter().all(|g| self.holds(g, s, b)),
             Formula::Or(gs) => gs.iter().any(|g| self.holds(g, s, b)),
             Formula::Imply(x, y) => !self.holds(x, s, b) || self.holds(y, s, b),
             Formula::Forall(vs, g) | Formula::Exists(vs, g) => {
                 let universal = matches!(f, Formula::Forall(..));
-                self.quantify(vs, 0, g, s, b, universal)
+                let vs: Vec<&TypedName> = vs.iter().collect();
+                self.quantify(&vs, 0, g, s, b, universal)
             }
         }
     }
 
     fn quantify(
         &self,
-        vs: &[crate::engine::pddl::ast::TypedName],
+        vs: &[&'a TypedName],
         i: usize,
-        g: &Formula,
+        g: &'a Formula,
         s: &State,
-        b: &mut HashMap<String, String>,
+        b: &mut Binding<'a>,
         universal: bool,
     ) -> bool {
         if i == vs.len() {
             return self.holds(g, s, b);
         }
-        let saved = b.get(&vs[i].name).cloned();
         let mut result = universal;
         for o in self.objects_of(&vs[i].ty) {
-            b.insert(vs[i].name.clone(), o.to_string());
+            b.push((&vs[i].name, o));
             let r = self.quantify(vs, i + 1, g, s, b, universal);
+            b.pop();
             if r != universal {
                 result = r;
                 break;
             }
         }
-        match saved {
-            Some(x) => b.insert(vs[i].name.clone(), x),
-            None => b.remove(&vs[i].name),
-        };
         result
     }
 
-    fn effects(
-        &self,
-        e: &Effect,
-        s: &State,
-        b: &mut HashMap<String, String>,
-        add: &mut Vec<Atom>,
-        del: &mut Vec<Atom>,
-    ) {
+    fn effects(&self, e: &'a Effect, s: &State, b: &mut Binding<'a>, add: &mut Vec<Key>, del: &mut Vec<Key>) {
         match e {
             Effect::And(es) => es.iter().for_each(|x| self.effects(x, s, b, add, del)),
-            Effect::Add(a) | Effect::Del(a) => {
-                let atom = (a.pred.clone(), a.args.iter().map(|t| term(t, b).to_string()).collect());
-                if matches!(e, Effect::Add(_)) {
-                    add.push(atom)
-                } else {
-                    del.push(atom)
-                }
+            Effect::Add(a) => add.push(self.key(&a.pred, &a.args, b)),
+            Effect::Del(a) => del.push(self.key(&a.pred, &a.args, b)),
+            Effect::Forall(vs, x) => {
+                let vs: Vec<&TypedName> = vs.iter().collect();
+                self.forall_effects(&vs, 0, x, s, b, add, del)
             }
-            Effect::Forall(vs, x) => self.forall_effects(vs, 0, x, s, b, add, del),
             Effect::When(c, x) => {
                 if self.holds(c, s, b) {
                     self.effects(x, s, b, add, del)
@@ -141,59 +301,63 @@ impl<'a> Sim<'a> {
     #[allow(clippy::too_many_arguments)]
     fn forall_effects(
         &self,
-        vs: &[crate::engine::pddl::ast::TypedName],
+        vs: &[&'a TypedName],
         i: usize,
-        e: &Effect,
+        e: &'a Effect,
         s: &State,
-        b: &mut HashMap<String, String>,
-        add: &mut Vec<Atom>,
-        del: &mut Vec<Atom>,
+        b: &mut Binding<'a>,
+        add: &mut Vec<Key>,
+        del: &mut Vec<Key>,
     ) {
         if i == vs.len() {
             return self.effects(e, s, b, add, del);
         }
         for o in self.objects_of(&vs[i].ty) {
-            b.insert(vs[i].name.clone(), o.to_string());
+            b.push((&vs[i].name, o));
             self.forall_effects(vs, i + 1, e, s, b, add, del);
+            b.pop();
         }
-        b.remove(&vs[i].name);
     }
 
     /// The first capability constraint `s` breaks, as text.
-    fn broken_capability(&self, caps: &[Capability], s: &State) -> Option<String> {
-        for atom in s {
+    fn broken_capability(&self, caps: &'a [Capability], s: &State) -> Option<String> {
+        if caps.is_empty() {
+            return None;
+        }
+        for atom in s.sorted() {
+            let (pred, args) = (atom[0], &atom[1..]);
             let mut allowed: Vec<(usize, &str)> = vec![];
-            for c in caps.iter().filter(|c| c.pred == atom.0 && c.args.len() == atom.1.len()) {
-                let (holder, agent) = (&atom.1[c.agent_pos], c.agent.as_str());
-                if self.objects.get(holder.as_str()) != self.objects.get(agent) {
+            for c in caps
+                .iter()
+                .filter(|c| self.names.get(&c.pred) == pred && c.args.len() == args.len())
+            {
+                let (holder, agent) = (args[c.agent_pos], self.names.get(&c.agent));
+                if self.types.get(&holder) != self.types.get(&agent) {
                     continue;
                 }
-                let mut b = HashMap::new();
+                let mut b: Binding = vec![];
                 let mut fits = true;
                 for (k, t) in c.args.iter().enumerate() {
                     if let Term::Var(v) = t {
                         if let Some(decl) = c.vars.iter().find(|x| &x.name == v) {
-                            fits &= self
-                                .objects
-                                .get(atom.1[k].as_str())
-                                .is_some_and(|ot| self.d.fits(ot, &decl.ty));
+                            fits &= self.types.get(&args[k]).is_some_and(|ot| self.d.fits(ot, &decl.ty));
                         }
-                        b.insert(v.clone(), atom.1[k].clone());
+                        b.push((v, args[k]));
                     }
                 }
                 if !fits {
                     continue;
                 }
-                let free: Vec<_> = c.vars.iter().filter(|v| !b.contains_key(&v.name)).cloned().collect();
+                let free: Vec<&TypedName> = c.vars.iter().filter(|v| !b.iter().any(|(n, _)| *n == v.name)).collect();
                 if self.quantify(&free, 0, &c.cond, s, &mut b, false) {
-                    allowed.push((c.agent_pos, agent));
+                    allowed.push((c.agent_pos, c.agent.as_str()));
                 }
             }
-            if !allowed.is_empty() && allowed.iter().all(|(p, a)| atom.1[*p] != *a) {
+            if !allowed.is_empty() && allowed.iter().all(|(p, a)| args[*p] != self.names.get(a)) {
                 let mut names: Vec<&str> = allowed.iter().map(|(_, a)| *a).collect();
                 names.sort_unstable();
                 names.dedup();
-                return Some(format!("{} but only {} may", show_atom(atom), names.join(", ")));
+                return Some(format!("{} but only {} may", self.show_key(atom), names.join(", ")));
             }
         }
         None
@@ -207,31 +371,83 @@ fn conjuncts(f: &Formula) -> Vec<&Formula> {
     }
 }
 
-fn show(f: &Formula, b: &HashMap<String, String>) -> String {
-    match f {
-        Formula::True => "true".into(),
-        Formula::Atom(a) => show_atom(&(a.pred.clone(), a.args.iter().map(|t| term(t, b).to_string()).collect())),
-        Formula::Eq(x, y, _) => format!("(= {} {})", term(x, b), term(y, b)),
-        Formula::Not(g) => format!("(not {})", show(g, b)),
-        Formula::And(gs) => format!("(and {})", gs.iter().map(|g| show(g, b)).collect::<Vec<_>>().join(" ")),
-        Formula::Or(gs) => format!("(or {})", gs.iter().map(|g| show(g, b)).collect::<Vec<_>>().join(" ")),
-        Formula::Imply(x, y) => format!("(imply {} {})", show(x, b), show(y, b)),
-        Formula::Forall(..) => "(forall …)".into(),
-        Formula::Exists(..) => "(exists …)".into(),
+/// Simulates `plan` from the problem's initial state and checks every step and the goal.
+pub fn validate(d: &Domain, p: &Problem, plan: &[StepRef]) -> Report {
+    run(d, p, plan, None)
+}
+
+/// Validates `plan` and, when it is valid, records its trace for explanations: each step's
+/// fluent conditions (the atoms among the precondition's conjuncts), its effects and what
+/// changed. The goal must be a conjunction of literals for the trace to name its facts.
+pub fn validate_traced(d: &Domain, p: &Problem, plan: &[StepRef]) -> (Report, Option<Trace>) {
+    let mut rec = Recorder::default();
+    let report = run(d, p, plan, Some(&mut rec));
+    if !report.valid {
+        return (report, None);
+    }
+    (
+        report,
+        rec.goal.map(|(goal, goal_neg)| Trace {
+            names: rec.names,
+            steps: rec.steps,
+            goal,
+            goal_neg,
+            origin: vec![],
+        }),
+    )
+}
+
+fn effect_preds<'a>(e: &'a Effect, out: &mut Vec<&'a str>) {
+    match e {
+        Effect::And(es) => es.iter().for_each(|x| effect_preds(x, out)),
+        Effect::Add(a) | Effect::Del(a) => out.push(a.pred.as_str()),
+        Effect::Forall(_, x) | Effect::When(_, x) => effect_preds(x, out),
+        Effect::Cost => {}
     }
 }
 
-/// Simulates `plan` from the problem's initial state and checks every step and the goal.
-pub fn validate(d: &Domain, p: &Problem, plan: &[StepRef]) -> Report {
-    let objects: HashMap<&str, &TypeRef> = d
-        .constants
-        .iter()
-        .chain(&p.objects)
-        .rev()
-        .map(|o| (o.name.as_str(), &o.ty))
-        .collect();
-    let sim = Sim { d, objects };
-    let mut s: State = p.init.iter().map(|a| (a.pred.clone(), a.args.clone())).collect();
+/// What `validate_traced` keeps: the trace's facts by name and its steps.
+#[derive(Default)]
+struct Recorder {
+    ids: FxHashMap<Key, u32>,
+    names: Vec<(String, Vec<String>)>,
+    steps: Vec<TraceStep>,
+    /// The goal's facts (true, false), when the goal is a conjunction of literals.
+    goal: Option<(Vec<u32>, Vec<u32>)>,
+}
+
+impl Recorder {
+    fn id(&mut self, sim: &Sim, k: &Key) -> u32 {
+        if let Some(&i) = self.ids.get(k) {
+            return i;
+        }
+        let i = self.names.len() as u32;
+        self.names.push((
+            sim.names.of(k[0]).to_string(),
+            k[1..].iter().map(|&x| sim.names.of(x).to_string()).collect(),
+        ));
+        self.ids.insert(k.clone(), i);
+        i
+    }
+}
+
+fn run(d: &Domain, p: &Problem, plan: &[StepRef], mut rec: Option<&mut Recorder>) -> Report {
+    let sim = Sim::new(d, p);
+    // Predicates some effect names: the others are static and left out of a trace.
+    let fluent: FxHashSet<Id> = if rec.is_some() {
+        let mut v = vec![];
+        d.actions.iter().for_each(|a| effect_preds(&a.effect, &mut v));
+        v.into_iter().map(|x| sim.names.get(x)).collect()
+    } else {
+        FxHashSet::default()
+    };
+    let mut s = State::default();
+    for a in &p.init {
+        let k: Key = std::iter::once(sim.names.get(&a.pred))
+            .chain(a.args.iter().map(|x| sim.names.get(x)))
+            .collect();
+        s.set.insert(k);
+    }
     let fail = |step: Option<usize>, reason: String, unsatisfied: Vec<String>| Report {
         valid: false,
         steps: plan.len(),
@@ -241,6 +457,7 @@ pub fn validate(d: &Domain, p: &Problem, plan: &[StepRef]) -> Report {
             unsatisfied,
         }),
     };
+    let (mut add, mut del) = (vec![], vec![]);
     for (i, st) in plan.iter().enumerate() {
         let n = i + 1;
         let name = st.action.to_ascii_lowercase();
@@ -254,10 +471,11 @@ pub fn validate(d: &Domain, p: &Problem, plan: &[StepRef]) -> Report {
                 vec![],
             );
         }
-        let mut b = HashMap::new();
+        let mut b: Binding = Vec::with_capacity(a.params.len());
         for (prm, arg) in a.params.iter().zip(&st.args) {
             let arg = arg.to_ascii_lowercase();
-            let Some(ty) = sim.objects.get(arg.as_str()) else {
+            let o = sim.names.get(&arg);
+            let Some(ty) = sim.types.get(&o) else {
                 return fail(Some(n), format!("unknown object '{arg}'"), vec![]);
             };
             if !d.fits(ty, &prm.ty) {
@@ -267,13 +485,13 @@ pub fn validate(d: &Domain, p: &Problem, plan: &[StepRef]) -> Report {
                     vec![],
                 );
             }
-            b.insert(prm.name.clone(), arg);
+            b.push((&prm.name, o));
         }
         if !sim.holds(&a.precondition, &s, &mut b) {
             let unsat: Vec<String> = conjuncts(&a.precondition)
                 .into_iter()
                 .filter(|c| !sim.holds(c, &s, &mut b.clone()))
-                .map(|c| show(c, &b))
+                .map(|c| sim.show(c, &b))
                 .collect();
             return fail(
                 Some(n),
@@ -281,24 +499,81 @@ pub fn validate(d: &Domain, p: &Problem, plan: &[StepRef]) -> Report {
                 unsat,
             );
         }
-        let (mut add, mut del) = (vec![], vec![]);
+        add.clear();
+        del.clear();
         sim.effects(&a.effect, &s, &mut b, &mut add, &mut del);
-        for x in del {
-            s.remove(&x);
+        if let Some(r) = rec.as_deref_mut() {
+            let mut t = TraceStep {
+                action: a.name.clone(),
+                args: st.args.iter().map(|x| x.to_ascii_lowercase()).collect(),
+                actor: "I".into(),
+                ..Default::default()
+            };
+            for c in conjuncts(&a.precondition) {
+                let (atom, neg) = match c {
+                    Formula::Atom(x) => (x, false),
+                    Formula::Not(g) => match &**g {
+                        Formula::Atom(x) => (x, true),
+                        _ => continue,
+                    },
+                    _ => continue,
+                };
+                if !fluent.contains(&sim.names.get(&atom.pred)) {
+                    continue;
+                }
+                let f = r.id(&sim, &sim.key(&atom.pred, &atom.args, &b));
+                if neg { t.pre_neg.push(f) } else { t.pre.push(f) }
+            }
+            for x in &add {
+                let f = r.id(&sim, x);
+                t.add.push(f);
+                if !s.contains(x) {
+                    t.made_true.push(f);
+                }
+            }
+            for x in &del {
+                let f = r.id(&sim, x);
+                t.del.push(f);
+                if s.contains(x) && !add.contains(x) {
+                    t.made_false.push(f);
+                }
+            }
+            r.steps.push(t);
         }
-        s.extend(add);
+        for x in &del {
+            s.set.remove(x);
+        }
+        for x in add.drain(..) {
+            s.set.insert(x);
+        }
         if let Some(why) = sim.broken_capability(&p.capabilities, &s) {
             return fail(Some(n), format!("capability constraint broken: {why}"), vec![]);
         }
     }
-    let mut b = HashMap::new();
+    let mut b: Binding = vec![];
     if !sim.holds(&p.goal, &s, &mut b) {
         let unsat: Vec<String> = conjuncts(&p.goal)
             .into_iter()
             .filter(|c| !sim.holds(c, &s, &mut b.clone()))
-            .map(|c| show(c, &b))
+            .map(|c| sim.show(c, &b))
             .collect();
         return fail(None, format!("goal not reached after {} step(s)", plan.len()), unsat);
+    }
+    if let Some(r) = rec {
+        let (mut goal, mut goal_neg) = (vec![], vec![]);
+        let mut simple = true;
+        for c in conjuncts(&p.goal) {
+            match c {
+                Formula::Atom(a) => goal.push(r.id(&sim, &sim.key(&a.pred, &a.args, &b))),
+                Formula::Not(g) => match &**g {
+                    Formula::Atom(a) => goal_neg.push(r.id(&sim, &sim.key(&a.pred, &a.args, &b))),
+                    _ => simple = false,
+                },
+                Formula::True => {}
+                _ => simple = false,
+            }
+        }
+        r.goal = simple.then_some((goal, goal_neg));
     }
     Report {
         valid: true,
