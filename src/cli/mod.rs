@@ -1,6 +1,8 @@
-//! The command line: `hiermap plan`, `hiermap validate`, `hiermap generate`, `hiermap bench`.
+//! The command line: `hiermap plan`, `hiermap validate`, `hiermap generate`, `hiermap bench`,
+//! `hiermap experience`.
 
 mod bench;
+mod experience;
 
 use crate::engine::pddl::{self, Domain, PddlError, Problem};
 use crate::engine::plan::PlanStatus;
@@ -76,6 +78,8 @@ enum Command {
     },
     /// Run the benchmark sets and print figures per set (reads ../shared/benchmarks if present).
     Bench(bench::BenchArgs),
+    /// Look after the experience base: list, show, export, import, prune or delete precedents.
+    Experience(experience::ExperienceArgs),
 }
 
 #[derive(Subcommand)]
@@ -151,6 +155,7 @@ pub fn main() -> i32 {
             0
         }
         Some(Command::Bench(args)) => bench::run(args),
+        Some(Command::Experience(args)) => experience::run(args),
     }
 }
 

@@ -9,6 +9,12 @@ use sqlx::{Row, SqlitePool};
 use std::str::FromStr;
 use std::time::Duration;
 
+mod admin;
+pub use admin::{
+    EXPORT_FORMAT, EXPORT_VERSION, ExperienceDoc, FormatError, ImportReport, ListQuery, PlanRecord, PlanUse,
+    PrecedentDetail, PrecedentPage, PrecedentSummary, PruneOptions, PruneReport, StoredPrecedent,
+};
+
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
     #[error("experience base {url}: {source}")]

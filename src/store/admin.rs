@@ -1,0 +1,779 @@
+//! Administration of the experience base: listing, showing, deleting and pruning precedents,
+//! and the versioned JSON export form (`docs/experience-format.md`) with its import.
+//!
+//! Precedents travel through serde: an exported precedent is its `Precedent` JSON with the
+//! base's counters beside it, so fields the engine adds later (with `#[serde(default)]`)
+//! are exported and imported without any change here. The structural columns are written
+//! exactly as [`Store::save`] writes them.
+
+use super::{Store, StoreError};
+use crate::engine::experience::{Precedent, precedent_id};
+use serde::{Deserialize, Serialize};
+use serde_json::{Map, Value};
+
+/// The `format` field of an export document.
+pub const EXPORT_FORMAT: &str = "hiermap-experience";
+/// The version of the export document this build writes and reads.
+pub const EXPORT_VERSION: u64 = 1;
+/// Keys an exported precedent carries beside the `Precedent` fields.
+const META_KEYS: [&str; 4] = ["id", "saved", "used", "created_at"];
+/// Timestamps as the base writes them.
+const NOW: &str = "strftime('%Y-%m-%dT%H:%M:%fZ', 'now')";
+
+/// One line of `list`: a precedent's id, domain, size and counters.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
+pub struct PrecedentSummary {
+    pub id: String,
+    pub domain: String,
+    pub role_count: i64,
+    pub column_count: i64,
+    pub saved: i64,
+    pub used: i64,
+    pub created_at: String,
+}
+
+/// What to list: an optional domain (its full fingerprint or just its name), a page size and
+/// the cursor of the page before (the last id it showed).
+#[derive(Clone, Debug)]
+pub struct ListQuery {
+    pub domain: Option<String>,
+    pub limit: u32,
+    pub cursor: Option<String>,
+}
+
+/// A page of precedents in id order, and the cursor of the next page if there is one.
+#[derive(Clone, Debug, Serialize)]
+pub struct PrecedentPage {
+    pub precedents: Vec<PrecedentSummary>,
+    pub next_cursor: Option<String>,
+}
+
+/// A stored precedent with its counters.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StoredPrecedent {
+    pub id: String,
+    pub precedent: Precedent,
+    /// Times a plan produced it.
+    pub saved: i64,
+    /// Times it was reused.
+    pub used: i64,
+    pub created_at: String,
+}
+
+impl StoredPrecedent {
+    /// The export form: `id`, `saved`, `used`, `created_at`, then every field of the
+    /// precedent as serde writes it.
+    pub fn to_json(&self) -> Value {
+        let mut m = Map::new();
+        m.insert("id".into(), Value::String(self.id.clone()));
+        m.insert("saved".into(), Value::from(self.saved));
+        m.insert("used".into(), Value::from(self.used));
+        m.insert("created_at".into(), Value::String(self.created_at.clone()));
+        let Value::Object(fields) = serde_json::to_value(&self.precedent).expect("precedents serialise") else {
+            unreachable!("a struct with named fields serialises to a JSON object")
+        };
+        for (k, v) in fields {
+            debug_assert!(
+                !META_KEYS.contains(&k.as_str()),
+                "precedent field {k} collides with a counter"
+            );
+            m.insert(k, v);
+        }
+        Value::Object(m)
+    }
+}
+
+/// A plan that reused a precedent.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
+pub struct PlanUse {
+    pub plan: i64,
+    pub problem: String,
+    pub created_at: String,
+}
+
+/// A precedent with the plans that reused it.
+#[derive(Clone, Debug)]
+pub struct PrecedentDetail {
+    pub stored: StoredPrecedent,
+    pub used_by: Vec<PlanUse>,
+}
+
+/// Which precedents `prune` removes: those that meet *every* criterion given.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct PruneOptions {
+    /// Never reused (`used = 0`).
+    pub unused: bool,
+    /// Created more than this many days ago.
+    pub older_than_days: Option<u32>,
+    /// Outside the first N by `used` (then `saved`, then id).
+    pub keep_top: Option<u32>,
+}
+
+impl PruneOptions {
+    pub fn is_empty(&self) -> bool {
+        !self.unused && self.older_than_days.is_none() && self.keep_top.is_none()
+    }
+}
+
+/// What `prune` did.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PruneReport {
+    pub removed: u64,
+    pub kept: i64,
+}
+
+/// A stored plan with its task, as exported.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PlanRecord {
+    pub kind: String,
+    pub domain: String,
+    pub problem: String,
+    pub created_at: String,
+    pub status: String,
+    pub length: i64,
+    pub planning_ms: f64,
+    pub reused: bool,
+    /// The plan JSON as the base keeps it.
+    pub body: Value,
+}
+
+/// An export document: precedents with counters and, optionally, plans.
+#[derive(Clone, Debug)]
+pub struct ExperienceDoc {
+    pub exported_at: Option<String>,
+    pub precedents: Vec<StoredPrecedent>,
+    pub plans: Option<Vec<PlanRecord>>,
+    /// Precedents whose id in the file was not the id of their structure: (file id, id).
+    pub rekeyed: Vec<(String, String)>,
+}
+
+/// A malformed export document; the message starts with the JSON path of the fault.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct FormatError(pub String);
+
+/// What `import` did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ImportReport {
+    /// Precedents new to the base.
+    pub imported: usize,
+    /// Precedents already present, whose counters were added.
+    pub merged: usize,
+    pub plans_added: usize,
+    /// Plans already present (same task and body), skipped.
+    pub plans_present: usize,
+}
+
+impl ExperienceDoc {
+    /// The document as JSON.
+    pub fn to_json(&self) -> Value {
+        let mut m = Map::new();
+        m.insert("format".into(), Value::String(EXPORT_FORMAT.into()));
+        m.insert("version".into(), Value::from(EXPORT_VERSION));
+        if let Some(at) = &self.exported_at {
+            m.insert("exported_at".into(), Value::String(at.clone()));
+        }
+        m.insert(
+            "precedents".into(),
+            Value::Array(self.precedents.iter().map(StoredPrecedent::to_json).collect()),
+        );
+        if let Some(plans) = &self.plans {
+            m.insert(
+                "plans".into(),
+                serde_json::to_value(plans).expect("plan records serialise"),
+            );
+        }
+        Value::Object(m)
+    }
+
+    /// Reads and checks an export document. Every precedent's id is recomputed from its
+    /// structure; a different id in the file is recorded in `rekeyed`.
+    pub fn parse(text: &str) -> Result<Self, FormatError> {
+        let err = |path: &str, msg: String| FormatError(format!("{path}: {msg}"));
+        let root: Value = serde_json::from_str(text).map_err(|e| err("$", format!("not JSON: {e}")))?;
+        let Value::Object(root) = root else {
+            return Err(err("$", "expected an object".into()));
+        };
+        match root.get("format") {
+            Some(Value::String(f)) if f == EXPORT_FORMAT => {}
+            Some(Value::String(f)) => {
+                return Err(err("format", format!("expected \"{EXPORT_FORMAT}\", found \"{f}\"")));
+            }
+            Some(_) => return Err(err("format", "expected a string".into())),
+            None => return Err(err("format", format!("missing (expected \"{EXPORT_FORMAT}\")"))),
+        }
+        match root.get("version") {
+            Some(v) if v.as_u64() == Some(EXPORT_VERSION) => {}
+            Some(v) if v.as_u64().is_some() => {
+                return Err(err(
+                    "version",
+                    format!("this hiermap reads version {EXPORT_VERSION}; the file is version {v}"),
+                ));
+            }
+            Some(_) => return Err(err("version", "expected an integer".into())),
+            None => return Err(err("version", "missing".into())),
+        }
+        let exported_at = match root.get("exported_at") {
+            None | Some(Value::Null) => None,
+            Some(Value::String(s)) => Some(s.clone()),
+            Some(_) => return Err(err("exported_at", "expected a string".into())),
+        };
+        let entries = match root.get("precedents") {
+            Some(Value::Array(a)) => a,
+            Some(_) => return Err(err("precedents", "expected an array".into())),
+            None => return Err(err("precedents", "missing".into())),
+        };
+        let mut precedents = Vec::with_capacity(entries.len());
+        let mut rekeyed = vec![];
+        for (i, entry) in entries.iter().enumerate() {
+            let at = format!("precedents[{i}]");
+            if !entry.is_object() {
+                return Err(err(&at, "expected an object".into()));
+            }
+            let meta: Meta = typed(entry, &at)?;
+            let precedent: Precedent = typed(entry, &at)?;
+            check_roles(&precedent, &at)?;
+            let id = precedent_id(&precedent);
+            if let Some(file_id) = meta.id
+                && file_id != id
+            {
+                rekeyed.push((file_id, id.clone()));
+            }
+            let counter = |n: u64, name: &str| {
+                i64::try_from(n).map_err(|_| err(&format!("{at}.{name}"), format!("{n} is too large")))
+            };
+            if let Some(t) = &meta.created_at
+                && !is_timestamp(t)
+            {
+                return Err(err(
+                    &format!("{at}.created_at"),
+                    format!("expected a UTC time such as 2026-01-31T12:00:00.000Z, found \"{t}\""),
+                ));
+            }
+            precedents.push(StoredPrecedent {
+                id,
+                precedent,
+                saved: counter(meta.saved, "saved")?,
+                used: counter(meta.used, "used")?,
+                created_at: meta.created_at.unwrap_or_default(),
+            });
+        }
+        let plans = match root.get("plans") {
+            None | Some(Value::Null) => None,
+            Some(Value::Array(a)) => Some(
+                a.iter()
+                    .enumerate()
+                    .map(|(i, p)| {
+                        let at = format!("plans[{i}]");
+                        let r: PlanRecord = typed(p, &at)?;
+                        if !is_timestamp(&r.created_at) {
+                            return Err(err(
+                                &format!("{at}.created_at"),
+                                format!(
+                                    "expected a UTC time such as 2026-01-31T12:00:00.000Z, found \"{}\"",
+                                    r.created_at
+                                ),
+                            ));
+                        }
+                        Ok(r)
+                    })
+                    .collect::<Result<Vec<_>, _>>()?,
+            ),
+            Some(_) => return Err(err("plans", "expected an array".into())),
+        };
+        Ok(ExperienceDoc {
+            exported_at,
+            precedents,
+            plans,
+            rekeyed,
+        })
+    }
+}
+
+/// The counters and id of an exported precedent (its other keys are the precedent's).
+#[derive(Deserialize)]
+struct Meta {
+    id: Option<String>,
+    #[serde(default = "one")]
+    saved: u64,
+    #[serde(default)]
+    used: u64,
+    created_at: Option<String>,
+}
+
+fn one() -> u64 {
+    1
+}
+
+/// Deserialises `v` as a `T`, naming the JSON path of a fault below `at`.
+fn typed<T: serde::de::DeserializeOwned>(v: &Value, at: &str) -> Result<T, FormatError> {
+    serde_path_to_error::deserialize(v.clone()).map_err(|e| {
+        let inner = e.path().to_string();
+        let path = if inner == "." {
+            at.to_string()
+        } else if inner.starts_with('[') {
+            format!("{at}{inner}")
+        } else {
+            format!("{at}.{inner}")
+        };
+        FormatError(format!("{path}: {}", e.inner()))
+    })
+}
+
+/// Every role index of the atoms and columns names one of the precedent's roles (replay
+/// binds roles by index).
+fn check_roles(p: &Precedent, at: &str) -> Result<(), FormatError> {
+    let n = p.roles.len();
+    let lists = [
+        ("conditions", p.conditions.iter().map(|a| &a.roles).collect::<Vec<_>>()),
+        ("effects", p.effects.iter().map(|a| &a.roles).collect()),
+        ("columns", p.columns.iter().map(|c| &c.roles).collect()),
+    ];
+    for (name, list) in lists {
+        for (j, roles) in list.into_iter().enumerate() {
+            if let Some((k, r)) = roles.iter().enumerate().find(|&(_, &r)| r as usize >= n) {
+                return Err(FormatError(format!(
+                    "{at}.{name}[{j}].roles[{k}]: role {r} is not one of the precedent's {n} roles"
+                )));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// `YYYY-MM-DDTHH:MM:SS[.fff…]Z`, the form the base writes.
+fn is_timestamp(t: &str) -> bool {
+    let b = t.as_bytes();
+    let digits = |r: std::ops::Range<usize>| b.get(r).is_some_and(|s| s.iter().all(u8::is_ascii_digit));
+    b.len() >= 20
+        && digits(0..4)
+        && b[4] == b'-'
+        && digits(5..7)
+        && b[7] == b'-'
+        && digits(8..10)
+        && b[10] == b'T'
+        && digits(11..13)
+        && b[13] == b':'
+        && digits(14..16)
+        && b[16] == b':'
+        && digits(17..19)
+        && b[b.len() - 1] == b'Z'
+        && (b.len() == 20 || (b[19] == b'.' && b.len() > 21 && digits(20..b.len() - 1)))
+}
+
+/// The structural columns of a precedent, exactly as `save` writes them.
+fn structural(p: &Precedent) -> [String; 4] {
+    let j = |v: &dyn super::erased::Json| v.json();
+    [j(&p.roles), j(&p.conditions), j(&p.effects), j(&p.columns)]
+}
+
+/// A precedent from its stored columns, through serde (fields it lacks take their defaults).
+fn precedent_from_columns(
+    id: &str,
+    domain: String,
+    [roles, conditions, effects, columns]: [String; 4],
+) -> Result<Precedent, StoreError> {
+    let mut m = Map::new();
+    m.insert("domain".into(), Value::String(domain));
+    for (name, text) in [
+        ("roles", roles),
+        ("conditions", conditions),
+        ("effects", effects),
+        ("columns", columns),
+    ] {
+        let v: Value = serde_json::from_str(&text).map_err(|e| StoreError::Corrupt(format!("{id}.{name}: {e}")))?;
+        m.insert(name.into(), v);
+    }
+    serde_json::from_value(Value::Object(m)).map_err(|e| StoreError::Corrupt(format!("{id}: {e}")))
+}
+
+type PrecedentRow = (String, String, String, String, String, String, i64, i64, String);
+
+type PlanRow = (String, String, String, String, String, i64, f64, bool, String);
+
+const PRECEDENT_COLUMNS: &str = "id, domain, roles, conditions, effects, columns, saved, used, created_at";
+
+fn stored_from_row(
+    (id, domain, roles, conditions, effects, columns, saved, used, created_at): PrecedentRow,
+) -> Result<StoredPrecedent, StoreError> {
+    let precedent = precedent_from_columns(&id, domain, [roles, conditions, effects, columns])?;
+    Ok(StoredPrecedent {
+        id,
+        precedent,
+        saved,
+        used,
+        created_at,
+    })
+}
+
+impl Store {
+    /// A page of precedents in id order, after `q.cursor`, of `q.domain` if given (its full
+    /// fingerprint or its name: the fingerprint's part before `[`).
+    pub async fn list_precedents(&self, q: &ListQuery) -> Result<PrecedentPage, StoreError> {
+        let limit = q.limit.max(1);
+        let rows: Vec<(String, String, i64, i64, i64, i64, String)> = sqlx::query_as(
+            "SELECT id, domain, json_array_length(roles), json_array_length(columns), saved, used, created_at
+             FROM precedents
+             WHERE (?1 IS NULL OR domain = ?1 OR substr(domain, 1, length(?1) + 1) = ?1 || '[')
+               AND (?2 IS NULL OR id > ?2)
+             ORDER BY id
+             LIMIT ?3",
+        )
+        .bind(q.domain.as_deref())
+        .bind(q.cursor.as_deref())
+        .bind(i64::from(limit) + 1)
+        .fetch_all(&self.pool)
+        .await?;
+        let mut precedents: Vec<PrecedentSummary> = rows
+            .into_iter()
+            .map(
+                |(id, domain, role_count, column_count, saved, used, created_at)| PrecedentSummary {
+                    id,
+                    domain,
+                    role_count,
+                    column_count,
+                    saved,
+                    used,
+                    created_at,
+                },
+            )
+            .collect();
+        let next_cursor = if precedents.len() > limit as usize {
+            precedents.truncate(limit as usize);
+            precedents.last().map(|p| p.id.clone())
+        } else {
+            None
+        };
+        Ok(PrecedentPage {
+            precedents,
+            next_cursor,
+        })
+    }
+
+    /// One precedent with its counters and the plans that reused it; `None` if unknown.
+    pub async fn precedent(&self, id: &str) -> Result<Option<PrecedentDetail>, StoreError> {
+        let row: Option<PrecedentRow> =
+            sqlx::query_as(&format!("SELECT {PRECEDENT_COLUMNS} FROM precedents WHERE id = ?1"))
+                .bind(id)
+                .fetch_optional(&self.pool)
+                .await?;
+        let Some(row) = row else { return Ok(None) };
+        let stored = stored_from_row(row)?;
+        let used_by: Vec<(i64, String, String)> = sqlx::query_as(
+            "SELECT pl.id, t.problem, t.created_at FROM plans pl JOIN tasks t ON t.id = pl.task_id
+             WHERE CASE WHEN json_valid(pl.body) THEN
+                   EXISTS (SELECT 1 FROM json_each(pl.body, '$.stats.precedents_used') j WHERE j.value = ?1)
+                   ELSE 0 END
+             ORDER BY pl.id",
+        )
+        .bind(id)
+        .fetch_all(&self.pool)
+        .await?;
+        Ok(Some(PrecedentDetail {
+            stored,
+            used_by: used_by
+                .into_iter()
+                .map(|(plan, problem, created_at)| PlanUse {
+                    plan,
+                    problem,
+                    created_at,
+                })
+                .collect(),
+        }))
+    }
+
+    /// Removes one precedent (its retrieval keys go with it); false if it was not there.
+    pub async fn delete_precedent(&self, id: &str) -> Result<bool, StoreError> {
+        let done = sqlx::query("DELETE FROM precedents WHERE id = ?1")
+            .bind(id)
+            .execute(&self.pool)
+            .await?;
+        Ok(done.rows_affected() > 0)
+    }
+
+    /// Removes the precedents that meet every criterion of `opts` (none given: none removed).
+    pub async fn prune(&self, opts: &PruneOptions) -> Result<PruneReport, StoreError> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let removed = if opts.is_empty() {
+            0
+        } else {
+            sqlx::query(
+                "DELETE FROM precedents WHERE id IN (
+                   SELECT id FROM (SELECT id, used, created_at,
+                                          ROW_NUMBER() OVER (ORDER BY used DESC, saved DESC, id) AS rank
+                                   FROM precedents)
+                   WHERE (?1 = 0 OR used = 0)
+                     AND (?2 IS NULL OR created_at < strftime('%Y-%m-%dT%H:%M:%fZ', 'now', '-' || ?2 || ' days'))
+                     AND (?3 IS NULL OR rank > ?3))",
+            )
+            .bind(opts.unused)
+            .bind(opts.older_than_days.map(i64::from))
+            .bind(opts.keep_top.map(i64::from))
+            .execute(&mut *tx)
+            .await?
+            .rows_affected()
+        };
+        let kept: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM precedents")
+            .fetch_one(&mut *tx)
+            .await?;
+        tx.commit().await?;
+        Ok(PruneReport { removed, kept })
+    }
+
+    /// Every precedent (in id order) with its counters and, if `with_plans`, every plan.
+    pub async fn export(&self, with_plans: bool) -> Result<ExperienceDoc, StoreError> {
+        // One read transaction, so precedents and plans are of one moment.
+        let mut tx = self.pool.begin().await?;
+        let exported_at: String = sqlx::query_scalar(&format!("SELECT {NOW}")).fetch_one(&mut *tx).await?;
+        let rows: Vec<PrecedentRow> =
+            sqlx::query_as(&format!("SELECT {PRECEDENT_COLUMNS} FROM precedents ORDER BY id"))
+                .fetch_all(&mut *tx)
+                .await?;
+        let precedents = rows.into_iter().map(stored_from_row).collect::<Result<Vec<_>, _>>()?;
+        let plans = if with_plans {
+            let rows: Vec<PlanRow> = sqlx::query_as(
+                "SELECT t.kind, t.domain, t.problem, t.created_at, pl.status, pl.length, pl.planning_ms, pl.reused, pl.body
+                 FROM plans pl JOIN tasks t ON t.id = pl.task_id ORDER BY pl.id",
+            )
+            .fetch_all(&mut *tx)
+            .await?;
+            Some(
+                rows.into_iter()
+                    .map(
+                        |(kind, domain, problem, created_at, status, length, planning_ms, reused, body)| {
+                            let body = serde_json::from_str(&body)
+                                .map_err(|e| StoreError::Corrupt(format!("plan of {problem}: {e}")))?;
+                            Ok(PlanRecord {
+                                kind,
+                                domain,
+                                problem,
+                                created_at,
+                                status,
+                                length,
+                                planning_ms,
+                                reused,
+                                body,
+                            })
+                        },
+                    )
+                    .collect::<Result<Vec<_>, StoreError>>()?,
+            )
+        } else {
+            None
+        };
+        tx.commit().await?;
+        Ok(ExperienceDoc {
+            exported_at: Some(exported_at),
+            precedents,
+            plans,
+            rekeyed: vec![],
+        })
+    }
+
+    /// Imports a document in one immediate transaction: a precedent already present has the
+    /// file's counters added (and the earlier creation time kept), a new one is inserted; the
+    /// retrieval keys of each are rebuilt. A plan already present (same task kind, domain,
+    /// problem, creation time and body) is skipped.
+    pub async fn import(&self, doc: &ExperienceDoc) -> Result<ImportReport, StoreError> {
+        let mut report = ImportReport::default();
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        for sp in &doc.precedents {
+            let p = &sp.precedent;
+            let present: Option<i64> = sqlx::query_scalar("SELECT 1 FROM precedents WHERE id = ?1")
+                .bind(&sp.id)
+                .fetch_optional(&mut *tx)
+                .await?;
+            let [roles, conditions, effects, columns] = structural(p);
+            sqlx::query(&format!(
+                "INSERT INTO precedents (id, domain, roles, conditions, effects, columns, saved, used, created_at)
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, COALESCE(NULLIF(?9, ''), {NOW}))
+                 ON CONFLICT(id) DO UPDATE SET saved = saved + excluded.saved, used = used + excluded.used,
+                                               created_at = min(created_at, excluded.created_at)"
+            ))
+            .bind(&sp.id)
+            .bind(&p.domain)
+            .bind(roles)
+            .bind(conditions)
+            .bind(effects)
+            .bind(columns)
+            .bind(sp.saved)
+            .bind(sp.used)
+            .bind(&sp.created_at)
+            .execute(&mut *tx)
+            .await?;
+            sqlx::query("DELETE FROM precedent_keys WHERE precedent_id = ?1")
+                .bind(&sp.id)
+                .execute(&mut *tx)
+                .await?;
+            for key in p.keys() {
+                sqlx::query("INSERT OR IGNORE INTO precedent_keys (precedent_id, domain, key) VALUES (?1, ?2, ?3)")
+                    .bind(&sp.id)
+                    .bind(&p.domain)
+                    .bind(key)
+                    .execute(&mut *tx)
+                    .await?;
+            }
+            if present.is_some() {
+                report.merged += 1;
+            } else {
+                report.imported += 1;
+            }
+        }
+        for r in doc.plans.iter().flatten() {
+            let body = serde_json::to_string(&r.body).expect("JSON values serialise");
+            let present: Option<i64> = sqlx::query_scalar(
+                "SELECT 1 FROM plans pl JOIN tasks t ON t.id = pl.task_id
+                 WHERE t.kind = ?1 AND t.domain = ?2 AND t.problem = ?3 AND t.created_at = ?4 AND pl.body = ?5",
+            )
+            .bind(&r.kind)
+            .bind(&r.domain)
+            .bind(&r.problem)
+            .bind(&r.created_at)
+            .bind(&body)
+            .fetch_optional(&mut *tx)
+            .await?;
+            if present.is_some() {
+                report.plans_present += 1;
+                continue;
+            }
+            let task_id: i64 = sqlx::query_scalar(
+                "INSERT INTO tasks (kind, domain, problem, created_at) VALUES (?1, ?2, ?3, ?4) RETURNING id",
+            )
+            .bind(&r.kind)
+            .bind(&r.domain)
+            .bind(&r.problem)
+            .bind(&r.created_at)
+            .fetch_one(&mut *tx)
+            .await?;
+            sqlx::query(
+                "INSERT INTO plans (task_id, status, length, planning_ms, reused, body) VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
+            )
+            .bind(task_id)
+            .bind(&r.status)
+            .bind(r.length)
+            .bind(r.planning_ms)
+            .bind(r.reused)
+            .bind(body)
+            .execute(&mut *tx)
+            .await?;
+            report.plans_added += 1;
+        }
+        tx.commit().await?;
+        Ok(report)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::engine::experience::{Column, RoleAtom};
+
+    fn sample() -> Precedent {
+        Precedent {
+            domain: "blocks[clear/1,on/2,unstack:2]".into(),
+            roles: vec!["block".into(), "block".into()],
+            conditions: vec![RoleAtom {
+                pred: "on".into(),
+                roles: vec![0, 1],
+            }],
+            effects: vec![RoleAtom {
+                pred: "clear".into(),
+                roles: vec![1],
+            }],
+            columns: vec![Column {
+                action: "unstack".into(),
+                roles: vec![0, 1],
+            }],
+        }
+    }
+
+    fn doc_text(entries: Value) -> String {
+        serde_json::json!({"format": EXPORT_FORMAT, "version": 1, "precedents": entries}).to_string()
+    }
+
+    #[test]
+    fn precedent_fields_do_not_collide_with_the_counters() {
+        let Value::Object(fields) = serde_json::to_value(sample()).unwrap() else {
+            panic!("a precedent serialises to an object")
+        };
+        assert!(fields.keys().all(|k| !META_KEYS.contains(&k.as_str())));
+    }
+
+    #[test]
+    fn a_document_round_trips() {
+        let p = sample();
+        let sp = StoredPrecedent {
+            id: precedent_id(&p),
+            precedent: p,
+            saved: 2,
+            used: 5,
+            created_at: "2026-01-31T12:00:00.000Z".into(),
+        };
+        let doc = ExperienceDoc {
+            exported_at: None,
+            precedents: vec![sp.clone()],
+            plans: None,
+            rekeyed: vec![],
+        };
+        let back = ExperienceDoc::parse(&doc.to_json().to_string()).unwrap();
+        assert_eq!(back.precedents, vec![sp]);
+        assert!(back.rekeyed.is_empty());
+    }
+
+    #[test]
+    fn faults_are_named_by_their_json_path() {
+        let mut entry = StoredPrecedent {
+            id: "x".into(),
+            precedent: sample(),
+            saved: 1,
+            used: 0,
+            created_at: "2026-01-31T12:00:00Z".into(),
+        }
+        .to_json();
+        let good = entry.clone();
+        entry["columns"][0]["action"] = Value::from(5);
+        let e = ExperienceDoc::parse(&doc_text(serde_json::json!([good.clone(), entry]))).unwrap_err();
+        assert!(e.0.starts_with("precedents[1].columns[0].action: "), "{e}");
+        assert!(e.0.contains("expected a string"), "{e}");
+        let mut bad = good.clone();
+        bad.as_object_mut().unwrap().remove("effects");
+        let e = ExperienceDoc::parse(&doc_text(serde_json::json!([bad]))).unwrap_err();
+        assert!(e.0.starts_with("precedents[0]: missing field `effects`"), "{e}");
+        let mut bad = good.clone();
+        bad["used"] = Value::from(-1);
+        let e = ExperienceDoc::parse(&doc_text(serde_json::json!([bad]))).unwrap_err();
+        assert!(e.0.starts_with("precedents[0].used: "), "{e}");
+        let mut bad = good.clone();
+        bad["created_at"] = Value::from("yesterday");
+        let e = ExperienceDoc::parse(&doc_text(serde_json::json!([bad]))).unwrap_err();
+        assert!(e.0.starts_with("precedents[0].created_at: "), "{e}");
+        let mut bad = good.clone();
+        bad["effects"][0]["roles"][0] = Value::from(2);
+        let e = ExperienceDoc::parse(&doc_text(serde_json::json!([bad]))).unwrap_err();
+        assert!(
+            e.0.starts_with("precedents[0].effects[0].roles[0]: role 2 is not one"),
+            "{e}"
+        );
+        let e =
+            ExperienceDoc::parse(r#"{"format": "hiermap-experience", "version": 2, "precedents": []}"#).unwrap_err();
+        assert!(e.0.starts_with("version: "), "{e}");
+        let e = ExperienceDoc::parse(r#"{"version": 1, "precedents": []}"#).unwrap_err();
+        assert!(e.0.starts_with("format: "), "{e}");
+        let e = ExperienceDoc::parse("[1,").unwrap_err();
+        assert!(e.0.starts_with("$: not JSON"), "{e}");
+        // A wrong id is re-keyed to the id of the structure.
+        let doc = ExperienceDoc::parse(&doc_text(serde_json::json!([good]))).unwrap();
+        assert_eq!(doc.rekeyed, vec![("x".to_string(), precedent_id(&sample()))]);
+        assert_eq!(doc.precedents[0].id, precedent_id(&sample()));
+    }
+
+    #[test]
+    fn timestamps() {
+        assert!(is_timestamp("2026-01-31T12:00:00Z"));
+        assert!(is_timestamp("2026-01-31T12:00:00.123Z"));
+        assert!(!is_timestamp("2026-01-31T12:00:00."));
+        assert!(!is_timestamp("2026-01-31 12:00:00Z"));
+        assert!(!is_timestamp("2026-01-31T12:00:00.Z"));
+        assert!(!is_timestamp("2026-01-31"));
+    }
+}
