@@ -104,11 +104,9 @@ fn run_inner(args: ExperienceArgs) -> Result<(), Failure> {
             "--db {url}: expected a SQLite URL such as sqlite://hiermap.db"
         )));
     }
-    // Only `import` may create a base; the others read or trim one that exists.
-    if !matches!(args.command, ExperienceCommand::Import { .. }) {
-        must_exist(url)?;
-    }
-    let x = Experience::open(url).map_err(|e| Failure(3, e))?;
+    // Only `import` may create a base, and only from a well-formed document; the other
+    // commands read or trim a base that exists.
+    let existing = || must_exist(url).and_then(|()| Experience::open(url).map_err(|e| Failure(3, e)));
     match args.command {
         ExperienceCommand::List {
             domain,
@@ -116,6 +114,7 @@ fn run_inner(args: ExperienceArgs) -> Result<(), Failure> {
             cursor,
             format,
         } => {
+            let x = existing()?;
             let page =
                 x.rt.block_on(x.store.list_precedents(&ListQuery { domain, limit, cursor }))?;
             match format {
@@ -124,15 +123,16 @@ fn run_inner(args: ExperienceArgs) -> Result<(), Failure> {
             }
         }
         ExperienceCommand::Show { id, format } => {
-            let detail =
-                x.rt.block_on(x.store.precedent(&id))?
-                    .ok_or_else(|| bad(format!("no precedent {id} in {url}")))?;
+            let x = existing()?;
+            let detail = x.rt.block_on(x.store.precedent(&id))?;
+            let detail = detail.ok_or_else(|| bad(format!("no precedent {id} in {url}")))?;
             match format {
                 OutFormat::Json => println!("{}", serde_json::to_string_pretty(&show_json(&detail)).expect("JSON")),
                 OutFormat::Text => print!("{}", show_text(&detail)),
             }
         }
         ExperienceCommand::Export { file, plans } => {
+            let x = existing()?;
             let doc = x.rt.block_on(x.store.export(plans))?;
             let text = serde_json::to_string_pretty(&doc.to_json()).expect("documents serialise") + "\n";
             write_out(&file, &text)?;
@@ -149,13 +149,14 @@ fn run_inner(args: ExperienceArgs) -> Result<(), Failure> {
             }
         }
         ExperienceCommand::Import { file } => {
-            let text = read(&file).map_err(bad)?;
             let name = if file == Path::new("-") {
                 "stdin".to_string()
             } else {
                 file.display().to_string()
             };
+            let text = read(&file).map_err(bad)?;
             let doc = ExperienceDoc::parse(&text).map_err(|e| bad(format!("{name}: {e}")))?;
+            let x = Experience::open(url).map_err(|e| Failure(3, e))?;
             let r = x.rt.block_on(x.store.import(&doc))?;
             for (from, to) in &doc.rekeyed {
                 eprintln!("hiermap: experience: {name}: precedent {from} re-keyed to {to} (the id of its structure)");
@@ -177,6 +178,7 @@ fn run_inner(args: ExperienceArgs) -> Result<(), Failure> {
             older_than_days,
             keep_top,
         } => {
+            let x = existing()?;
             let opts = PruneOptions {
                 unused,
                 older_than_days,
@@ -186,6 +188,7 @@ fn run_inner(args: ExperienceArgs) -> Result<(), Failure> {
             println!("removed {} precedent(s), {} kept", r.removed, r.kept);
         }
         ExperienceCommand::Delete { id } => {
+            let x = existing()?;
             if !x.rt.block_on(x.store.delete_precedent(&id))? {
                 return Err(bad(format!("no precedent {id} in {url}")));
             }

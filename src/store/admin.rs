@@ -341,24 +341,33 @@ fn check_roles(p: &Precedent, at: &str) -> Result<(), FormatError> {
     Ok(())
 }
 
-/// `YYYY-MM-DDTHH:MM:SS[.fff…]Z`, the form the base writes.
+/// `YYYY-MM-DDTHH:MM:SS[.fff…]Z` (UTC), the form the base writes.
 fn is_timestamp(t: &str) -> bool {
     let b = t.as_bytes();
-    let digits = |r: std::ops::Range<usize>| b.get(r).is_some_and(|s| s.iter().all(u8::is_ascii_digit));
+    let num = |r: std::ops::Range<usize>, max: u32| {
+        b.get(r)
+            .filter(|s| s.iter().all(u8::is_ascii_digit))
+            .and_then(|s| std::str::from_utf8(s).ok()?.parse::<u32>().ok())
+            .is_some_and(|n| n <= max)
+    };
+    let month = b.get(5..7).is_some_and(|m| m != b"00");
+    let day = b.get(8..10).is_some_and(|d| d != b"00");
     b.len() >= 20
-        && digits(0..4)
+        && num(0..4, 9999)
         && b[4] == b'-'
-        && digits(5..7)
+        && num(5..7, 12)
+        && month
         && b[7] == b'-'
-        && digits(8..10)
+        && num(8..10, 31)
+        && day
         && b[10] == b'T'
-        && digits(11..13)
+        && num(11..13, 23)
         && b[13] == b':'
-        && digits(14..16)
+        && num(14..16, 59)
         && b[16] == b':'
-        && digits(17..19)
+        && num(17..19, 59)
         && b[b.len() - 1] == b'Z'
-        && (b.len() == 20 || (b[19] == b'.' && b.len() > 21 && digits(20..b.len() - 1)))
+        && (b.len() == 20 || (b[19] == b'.' && b.len() > 21 && b[20..b.len() - 1].iter().all(u8::is_ascii_digit)))
 }
 
 /// The structural columns of a precedent, exactly as `save` writes them.
@@ -586,7 +595,7 @@ impl Store {
             let [roles, conditions, effects, columns] = structural(p);
             sqlx::query(&format!(
                 "INSERT INTO precedents (id, domain, roles, conditions, effects, columns, saved, used, created_at)
-                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, COALESCE(NULLIF(?9, ''), {NOW}))
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, COALESCE(strftime('%Y-%m-%dT%H:%M:%fZ', NULLIF(?9, '')), {NOW}))
                  ON CONFLICT(id) DO UPDATE SET saved = saved + excluded.saved, used = used + excluded.used,
                                                created_at = min(created_at, excluded.created_at)"
             ))
@@ -623,7 +632,7 @@ impl Store {
             let body = serde_json::to_string(&r.body).expect("JSON values serialise");
             let present: Option<i64> = sqlx::query_scalar(
                 "SELECT 1 FROM plans pl JOIN tasks t ON t.id = pl.task_id
-                 WHERE t.kind = ?1 AND t.domain = ?2 AND t.problem = ?3 AND t.created_at = ?4 AND pl.body = ?5",
+                 WHERE t.kind = ?1 AND t.domain = ?2 AND t.problem = ?3 AND t.created_at = strftime('%Y-%m-%dT%H:%M:%fZ', ?4) AND pl.body = ?5",
             )
             .bind(&r.kind)
             .bind(&r.domain)
@@ -637,7 +646,8 @@ impl Store {
                 continue;
             }
             let task_id: i64 = sqlx::query_scalar(
-                "INSERT INTO tasks (kind, domain, problem, created_at) VALUES (?1, ?2, ?3, ?4) RETURNING id",
+                "INSERT INTO tasks (kind, domain, problem, created_at)
+                 VALUES (?1, ?2, ?3, strftime('%Y-%m-%dT%H:%M:%fZ', ?4)) RETURNING id",
             )
             .bind(&r.kind)
             .bind(&r.domain)
@@ -775,5 +785,8 @@ mod tests {
         assert!(!is_timestamp("2026-01-31 12:00:00Z"));
         assert!(!is_timestamp("2026-01-31T12:00:00.Z"));
         assert!(!is_timestamp("2026-01-31"));
+        assert!(!is_timestamp("2026-13-01T12:00:00Z"));
+        assert!(!is_timestamp("2026-00-01T12:00:00Z"));
+        assert!(!is_timestamp("2026-01-31T24:00:00Z"));
     }
 }
