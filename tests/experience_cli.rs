@@ -538,3 +538,27 @@ fn unknown_ids_missing_bases_and_broken_files() {
     let text = ok(&["experience", "list", "--db", &a]);
     assert!(text.contains("1 precedent(s)"), "{text}");
 }
+
+/// The text of the first fenced block (opened by `fence`) after `marker` in `doc`.
+fn fenced_after(doc: &str, marker: &str, fence: &str) -> String {
+    let from = doc.find(marker).unwrap_or_else(|| panic!("no {marker:?}")) + marker.len();
+    let start = from + doc[from..].find(fence).unwrap() + fence.len();
+    let end = start + doc[start..].find("\n```\n").unwrap();
+    doc[start..end].to_string() + "\n"
+}
+
+#[test]
+fn the_documented_example_imports_and_shows_as_documented() {
+    let doc = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/experience-format.md")).unwrap();
+    let example = fenced_after(&doc, "## Example", "```json\n");
+    let b = Bench::new();
+    let url = b.url("example.db");
+    let o = hiermap_stdin(&["experience", "--db", &url, "import", "-"], &example);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    assert_eq!(
+        stdout(&o),
+        "imported 1 precedent(s), merged 0 (re-keyed 0); plans: 1 added, 0 already present\n"
+    );
+    let shown = ok(&["experience", "--db", &url, "show", "p837728c2f8431487"]);
+    assert_eq!(shown, fenced_after(&doc, "prints the same precedent as text:", "```\n"));
+}

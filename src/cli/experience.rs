@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 #[derive(Args)]
 pub struct ExperienceArgs {
     /// The experience base (a SQLite URL).
-    #[arg(long, global = true, default_value = crate::store::DEFAULT_URL)]
+    #[arg(long, global = true, value_name = "URL", default_value = crate::store::DEFAULT_URL)]
     db: String,
     #[command(subcommand)]
     command: ExperienceCommand,
