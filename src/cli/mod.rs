@@ -9,7 +9,8 @@ use crate::engine::plan::PlanStatus;
 use crate::engine::search::Strategy;
 use crate::engine::spatial;
 use crate::engine::validate::{self, StepRef};
-use crate::engine::{EngineError, Hooks, PlanOptions, generate, plan_pddl};
+use crate::engine::{EngineError, Hooks, PlanOptions, generate};
+use crate::planning::{self, PlanningError, Use};
 use clap::{Parser, Subcommand, ValueEnum};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -248,9 +249,16 @@ fn run_spatial(
             return 2;
         }
     };
-    let mut plan = match spatial::plan_spatial(&task, opts.time_limit, opts.node_limit, None) {
+    let base = experience.map(|x| &x.base);
+    let mut plan = match planning::plan_task(
+        base,
+        planning::Task::Spatial(&task),
+        opts.clone(),
+        Use::default(),
+        Hooks::default(),
+    ) {
         Ok(p) => p,
-        Err(e @ EngineError::Unsupported(_)) => {
+        Err(PlanningError::Engine(e @ EngineError::Unsupported(_))) => {
             eprintln!("hiermap: {}: {e}", problem.display());
             return 2;
         }
@@ -259,13 +267,6 @@ fn run_spatial(
             return 3;
         }
     };
-    // Spatial plans are kept in the base; spatial precedents are not made yet.
-    if let Some(x) = experience
-        && let Err(e) = x.rt.block_on(x.store.save("spatial", &plan, None))
-    {
-        eprintln!("hiermap: {e}");
-        return 3;
-    }
     print_plan(&mut plan, format, Some(&task))
 }
 
@@ -273,6 +274,8 @@ fn run_spatial(
 struct Experience {
     rt: tokio::runtime::Runtime,
     store: crate::store::Store,
+    /// The same store and runtime, for the planning flow.
+    base: planning::Experience,
 }
 
 impl Experience {
@@ -282,21 +285,11 @@ impl Experience {
             .build()
             .map_err(|e| e.to_string())?;
         let store = rt.block_on(crate::store::Store::open(url)).map_err(|e| e.to_string())?;
-        Ok(Experience { rt, store })
-    }
-}
-
-fn goal_predicates(f: &crate::engine::pddl::ast::Formula, out: &mut Vec<String>) {
-    use crate::engine::pddl::ast::Formula;
-    match f {
-        Formula::Atom(a) => out.push(a.pred.clone()),
-        Formula::Not(g) | Formula::Forall(_, g) | Formula::Exists(_, g) => goal_predicates(g, out),
-        Formula::And(gs) | Formula::Or(gs) => gs.iter().for_each(|g| goal_predicates(g, out)),
-        Formula::Imply(a, b) => {
-            goal_predicates(a, out);
-            goal_predicates(b, out);
-        }
-        Formula::True | Formula::Eq(..) => {}
+        let base = planning::Experience {
+            store: store.clone(),
+            rt: rt.handle().clone(),
+        };
+        Ok(Experience { rt, store, base })
     }
 }
 
@@ -350,24 +343,14 @@ fn run_plan(domain: &Path, problem: &Path, format: Format, opts: &PlanOptions, d
             return 2;
         }
     };
-    let mut opts = opts.clone();
-    if let Some(x) = &experience {
-        let mut keys = vec![];
-        goal_predicates(&p.goal, &mut keys);
-        keys.sort();
-        keys.dedup();
-        let fingerprint = crate::engine::experience::domain_fingerprint(&d);
-        match x.rt.block_on(x.store.precedents_for(&fingerprint, &keys)) {
-            Ok(ps) => opts.precedents = ps,
-            Err(e) => {
-                eprintln!("hiermap: {e}");
-                return 2;
-            }
-        }
-    }
-    let mut plan = match plan_pddl(&d, &p, &opts, Hooks::default()) {
+    let base = experience.as_ref().map(|x| &x.base);
+    let task = planning::Task::Pddl {
+        domain: &d,
+        problem: &p,
+    };
+    let mut plan = match planning::plan_task(base, task, opts.clone(), Use::default(), Hooks::default()) {
         Ok(plan) => plan,
-        Err(EngineError::Pddl(e)) => {
+        Err(PlanningError::Engine(EngineError::Pddl(e))) => {
             eprintln!("hiermap: {}", at(problem, &e));
             return 2;
         }
@@ -376,24 +359,6 @@ fn run_plan(domain: &Path, problem: &Path, format: Format, opts: &PlanOptions, d
             return 3;
         }
     };
-    if let Some(x) = &experience {
-        // A reused plan raises its precedent's counters; a new one leaves a precedent.
-        let precedent = if plan.stats.reused {
-            None
-        } else {
-            match crate::engine::planner::precedent_of(&d, &p, &plan) {
-                Ok(pr) => pr,
-                Err(e) => {
-                    eprintln!("hiermap: {e}");
-                    return 3;
-                }
-            }
-        };
-        if let Err(e) = x.rt.block_on(x.store.save("pddl", &plan, precedent.as_ref())) {
-            eprintln!("hiermap: {e}");
-            return 3;
-        }
-    }
     print_plan(&mut plan, format, None)
 }
 

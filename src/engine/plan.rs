@@ -84,6 +84,12 @@ pub struct PlanStats {
     pub fallback_used: bool,
     pub reused: bool,
     pub precedents_used: Vec<String>,
+    /// Time spent fetching candidate precedents from the experience base (outside
+    /// `planning_ms`), and how many it offered.
+    #[serde(default)]
+    pub retrieval_ms: f64,
+    #[serde(default)]
+    pub precedents_offered: usize,
     /// For a `timeout`: which bound stopped the search ("time", "nodes" or "memory").
     #[serde(skip_serializing_if = "Option::is_none")]
     pub stopped_by: Option<String>,

@@ -594,8 +594,8 @@ impl Store {
                 .await?;
             let [roles, conditions, effects, columns] = structural(p);
             sqlx::query(&format!(
-                "INSERT INTO precedents (id, domain, roles, conditions, effects, columns, saved, used, created_at)
-                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, COALESCE(strftime('%Y-%m-%dT%H:%M:%fZ', NULLIF(?9, '')), {NOW}))
+                "INSERT INTO precedents (id, domain, roles, conditions, effects, columns, saved, used, created_at, goal_key)
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, COALESCE(strftime('%Y-%m-%dT%H:%M:%fZ', NULLIF(?9, '')), {NOW}), ?10)
                  ON CONFLICT(id) DO UPDATE SET saved = saved + excluded.saved, used = used + excluded.used,
                                                created_at = min(created_at, excluded.created_at)"
             ))
@@ -608,6 +608,7 @@ impl Store {
             .bind(sp.saved)
             .bind(sp.used)
             .bind(&sp.created_at)
+            .bind(p.goal_key())
             .execute(&mut *tx)
             .await?;
             sqlx::query("DELETE FROM precedent_keys WHERE precedent_id = ?1")
@@ -693,6 +694,7 @@ mod tests {
             columns: vec![Column {
                 action: "unstack".into(),
                 roles: vec![0, 1],
+                agent: None,
             }],
         }
     }

@@ -2,7 +2,7 @@
 //! of one file. WAL journal, a busy timeout, foreign keys, and writes in immediate
 //! transactions, so concurrent writers wait instead of failing with "database is locked".
 
-use crate::engine::experience::{Column, Precedent, RoleAtom, precedent_id};
+use crate::engine::experience::{Precedent, precedent_id};
 use crate::engine::plan::Plan;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
 use sqlx::{Row, SqlitePool};
@@ -56,7 +56,47 @@ impl Store {
                 source,
             })?;
         sqlx::migrate!("./migrations").run(&pool).await?;
-        Ok(Store { pool })
+        let store = Store { pool };
+        store.key_unkeyed().await?;
+        Ok(store)
+    }
+
+    /// Gives precedents stored before goal keys existed (or imported without one) their key.
+    async fn key_unkeyed(&self) -> Result<(), StoreError> {
+        let rows =
+            sqlx::query("SELECT id, domain, roles, conditions, effects, columns FROM precedents WHERE goal_key = ''")
+                .fetch_all(&self.pool)
+                .await?;
+        for r in &rows {
+            let id: String = r.try_get("id")?;
+            let p = precedent_of_row(r, &r.try_get::<String, _>("domain")?)?;
+            sqlx::query("UPDATE precedents SET goal_key = ?1 WHERE id = ?2")
+                .bind(p.goal_key())
+                .bind(id)
+                .execute(&self.pool)
+                .await?;
+        }
+        Ok(())
+    }
+
+    /// Precedents of a domain whose effects have the shape `goal_key` (the task's goal
+    /// shape), most used first: an indexed lookup, whatever the size of the base.
+    pub async fn precedents_with_goal(
+        &self,
+        domain: &str,
+        goal_key: &str,
+        limit: u32,
+    ) -> Result<Vec<Precedent>, StoreError> {
+        let rows = sqlx::query(
+            "SELECT roles, conditions, effects, columns FROM precedents
+             WHERE domain = ?1 AND goal_key = ?2 ORDER BY used DESC, saved DESC, id LIMIT ?3",
+        )
+        .bind(domain)
+        .bind(goal_key)
+        .bind(limit as i64)
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter().map(|r| precedent_of_row(r, domain)).collect()
     }
 
     /// Precedents of a domain whose effects name only predicates in `goal_keys`.
@@ -72,27 +112,7 @@ impl Store {
         .bind(serde_json::to_string(goal_keys).expect("keys serialise"))
         .fetch_all(&self.pool)
         .await?;
-        rows.iter()
-            .map(|r| {
-                let parse =
-                    |col: &str| -> Result<String, StoreError> { r.try_get::<String, _>(col).map_err(StoreError::from) };
-                let roles: Vec<String> =
-                    serde_json::from_str(&parse("roles")?).map_err(|e| StoreError::Corrupt(e.to_string()))?;
-                let conditions: Vec<RoleAtom> =
-                    serde_json::from_str(&parse("conditions")?).map_err(|e| StoreError::Corrupt(e.to_string()))?;
-                let effects: Vec<RoleAtom> =
-                    serde_json::from_str(&parse("effects")?).map_err(|e| StoreError::Corrupt(e.to_string()))?;
-                let columns: Vec<Column> =
-                    serde_json::from_str(&parse("columns")?).map_err(|e| StoreError::Corrupt(e.to_string()))?;
-                Ok(Precedent {
-                    domain: domain.to_string(),
-                    roles,
-                    conditions,
-                    effects,
-                    columns,
-                })
-            })
-            .collect()
+        rows.iter().map(|r| precedent_of_row(r, domain)).collect()
     }
 
     /// Saves a planned task, its plan and (if any) its precedent in one immediate
@@ -123,7 +143,8 @@ impl Store {
                 let id = precedent_id(p);
                 let j = |v: &dyn erased::Json| v.json();
                 let inserted = sqlx::query(
-                    "INSERT INTO precedents (id, domain, roles, conditions, effects, columns) VALUES (?1, ?2, ?3, ?4, ?5, ?6)
+                    "INSERT INTO precedents (id, domain, roles, conditions, effects, columns, goal_key)
+                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)
                      ON CONFLICT(id) DO UPDATE SET saved = saved + 1",
                 )
                 .bind(&id)
@@ -132,6 +153,7 @@ impl Store {
                 .bind(j(&p.conditions))
                 .bind(j(&p.effects))
                 .bind(j(&p.columns))
+                .bind(p.goal_key())
                 .execute(&mut *conn)
                 .await?;
                 let _ = inserted;
@@ -165,6 +187,21 @@ impl Store {
             .fetch_one(&self.pool)
             .await?)
     }
+}
+
+/// A precedent from a row holding its structural columns.
+fn precedent_of_row(r: &sqlx::sqlite::SqliteRow, domain: &str) -> Result<Precedent, StoreError> {
+    fn col<T: serde::de::DeserializeOwned>(r: &sqlx::sqlite::SqliteRow, name: &str) -> Result<T, StoreError> {
+        let text: String = r.try_get(name)?;
+        serde_json::from_str(&text).map_err(|e| StoreError::Corrupt(format!("{name}: {e}")))
+    }
+    Ok(Precedent {
+        domain: domain.to_string(),
+        roles: col(r, "roles")?,
+        conditions: col(r, "conditions")?,
+        effects: col(r, "effects")?,
+        columns: col(r, "columns")?,
+    })
 }
 
 mod erased {

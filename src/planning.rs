@@ -1,0 +1,115 @@
+//! Planning against an experience base: fetch the precedents a task may reuse, plan with
+//! the engine, and keep the plan and the precedent it leaves. One flow for the CLI, the
+//! benchmarks and the server, so that all of them reuse and feed the base the same way.
+//!
+//! The engine stays pure: this layer does the storage around it.
+
+use crate::engine::experience::{self, Precedent, TaskAtoms};
+use crate::engine::pddl::{Domain, Problem};
+use crate::engine::plan::{Plan, PlanStatus};
+use crate::engine::spatial::{self, SpatialTask};
+use crate::engine::{EngineError, Hooks, PlanOptions, plan_pddl, planner};
+use crate::store::{Store, StoreError};
+use std::time::{Duration, Instant};
+
+/// Precedents fetched per task: the most used of its goal's shape.
+pub const CANDIDATES: u32 = 16;
+
+#[derive(Debug, thiserror::Error)]
+pub enum PlanningError {
+    #[error(transparent)]
+    Engine(#[from] EngineError),
+    #[error(transparent)]
+    Store(#[from] StoreError),
+}
+
+/// A parsed task of either kind.
+pub enum Task<'a> {
+    Pddl { domain: &'a Domain, problem: &'a Problem },
+    Spatial(&'a SpatialTask),
+}
+
+/// What the caller wants of the experience base for one run.
+#[derive(Clone, Copy, Debug)]
+pub struct Use {
+    pub reuse: bool,
+    pub save: bool,
+}
+
+impl Default for Use {
+    fn default() -> Self {
+        Use {
+            reuse: true,
+            save: true,
+        }
+    }
+}
+
+/// The experience base of a caller that plans on plain threads: the store and a handle to
+/// the runtime its connections live on (store calls block the calling thread, never an
+/// async worker).
+#[derive(Clone)]
+pub struct Experience {
+    pub store: Store,
+    pub rt: tokio::runtime::Handle,
+}
+
+impl Experience {
+    fn block<T>(&self, f: impl std::future::Future<Output = T>) -> T {
+        self.rt.block_on(f)
+    }
+
+    /// Candidate precedents for a PDDL task: those whose effects have its goal's shape.
+    pub fn candidates(&self, domain: &Domain, problem: &Problem) -> Result<Vec<Precedent>, StoreError> {
+        let types = experience::object_types(domain, problem);
+        let Some(atoms) = TaskAtoms::of_problem(problem, &types) else {
+            return Ok(vec![]);
+        };
+        let fingerprint = experience::domain_fingerprint(domain);
+        self.block(
+            self.store
+                .precedents_with_goal(&fingerprint, &atoms.goal_key(), CANDIDATES),
+        )
+    }
+}
+
+/// Plans `task`, reusing and feeding `base` as `usage` says.
+pub fn plan_task(
+    base: Option<&Experience>,
+    task: Task,
+    mut opts: PlanOptions,
+    usage: Use,
+    hooks: Hooks,
+) -> Result<Plan, PlanningError> {
+    match task {
+        Task::Pddl { domain, problem } => {
+            let mut retrieval = Duration::ZERO;
+            if let Some(x) = base.filter(|_| usage.reuse) {
+                let t0 = Instant::now();
+                opts.precedents = x.candidates(domain, problem)?;
+                retrieval = t0.elapsed();
+            }
+            let offered = opts.precedents.len();
+            let mut plan = plan_pddl(domain, problem, &opts, hooks)?;
+            plan.stats.retrieval_ms = retrieval.as_secs_f64() * 1000.0;
+            plan.stats.precedents_offered = offered;
+            if let Some(x) = base.filter(|_| usage.save) {
+                // A reused plan raises its precedent's counters; a new one leaves a precedent.
+                let precedent = if plan.stats.reused || plan.status != PlanStatus::Solved {
+                    None
+                } else {
+                    planner::precedent_of(domain, problem, &plan)?
+                };
+                x.block(x.store.save("pddl", &plan, precedent.as_ref()))?;
+            }
+            Ok(plan)
+        }
+        Task::Spatial(t) => {
+            let plan = spatial::plan_spatial(t, opts.time_limit, opts.node_limit, hooks.cancel)?;
+            if let Some(x) = base.filter(|_| usage.save) {
+                x.block(x.store.save("spatial", &plan, None))?;
+            }
+            Ok(plan)
+        }
+    }
+}
