@@ -105,9 +105,26 @@ pub fn plan_task(
             Ok(plan)
         }
         Task::Spatial(t) => {
-            let plan = spatial::plan_spatial(t, opts.time_limit, opts.node_limit, hooks.cancel)?;
+            let mut candidates = vec![];
+            let mut retrieval = Duration::ZERO;
+            if let Some(x) = base.filter(|_| usage.reuse)
+                && let Ok(space) = spatial::search::Space::for_replay(t)
+            {
+                let t0 = Instant::now();
+                let key = spatial::precedent::goal_key(&space);
+                candidates = x.block(x.store.precedents_with_goal(
+                    &spatial::precedent::domain_of(t),
+                    &key,
+                    CANDIDATES,
+                ))?;
+                retrieval = t0.elapsed();
+            }
+            let (mut plan, left) =
+                spatial::plan_spatial_with(t, opts.time_limit, opts.node_limit, hooks.cancel, &candidates)?;
+            plan.stats.retrieval_ms = retrieval.as_secs_f64() * 1000.0;
+            plan.stats.precedents_offered = candidates.len();
             if let Some(x) = base.filter(|_| usage.save) {
-                x.block(x.store.save("spatial", &plan, None))?;
+                x.block(x.store.save("spatial", &plan, left.as_ref()))?;
             }
             Ok(plan)
         }

@@ -695,6 +695,7 @@ mod tests {
                 action: "unstack".into(),
                 roles: vec![0, 1],
                 agent: None,
+                params: vec![],
             }],
         }
     }

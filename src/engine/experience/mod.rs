@@ -35,6 +35,10 @@ pub struct Column {
     /// The role of the acting agent (multi-agent tasks); none = I.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub agent: Option<u32>,
+    /// Literal parameters in the agent's own terms (spatial: the direction of a move or a
+    /// turn, "goal" for a move onto the goal point).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub params: Vec<String>,
 }
 
 /// The sign of a complex action, stored structurally.
@@ -84,6 +88,7 @@ impl Precedent {
                 action: st.action.clone(),
                 roles: st.args.iter().map(|x| role(x)).collect(),
                 agent: st.actor_arg.map(|k| role(&st.args[k])),
+                params: vec![],
             })
             .collect();
         let links = explain::links(trace);

@@ -105,8 +105,15 @@ pub fn links(trace: &Trace) -> CausalLinks {
     l
 }
 
+/// Lists in a fixed order (positive before negated, then by words), so that a plan reads
+/// the same whether its trace came from the grounded task or from a replay.
+fn sorted_strs(mut v: Vec<&str>) -> Vec<&str> {
+    v.sort_unstable();
+    v
+}
+
 /// Appends "a, b and c".
-fn push_list(s: &mut String, items: &[String]) {
+fn push_list(s: &mut String, items: &[&str]) {
     for (k, x) in items.iter().enumerate() {
         if k > 0 {
             s.push_str(if k + 1 == items.len() { " and " } else { ", " });
@@ -156,28 +163,29 @@ pub fn explain_trace(trace: &Trace) -> (Vec<String>, String) {
     // Each fact's phrase, and its negation, once: a step names its conditions and effects,
     // and later steps name them again.
     let phrases: Vec<String> = (0..trace.names.len() as FactId).map(|f| trace.fact(f)).collect();
-    let mut negated: Vec<Option<String>> = vec![None; phrases.len()];
-    let mut neg = |f: FactId| -> String {
-        negated[f as usize]
-            .get_or_insert_with(|| negate(&phrases[f as usize]))
-            .clone()
-    };
-    let fact = |f: FactId| phrases[f as usize].clone();
+    let mut negated: Vec<String> = vec![String::new(); phrases.len()];
+    let negs = trace
+        .steps
+        .iter()
+        .flat_map(|st| st.pre_neg.iter().chain(&st.del))
+        .chain(goal_neg)
+        .chain(links.achieves_neg.iter().flatten());
+    for &f in negs {
+        if negated[f as usize].is_empty() {
+            negated[f as usize] = negate(&phrases[f as usize]);
+        }
+    }
+    let fact = |f: FactId| phrases[f as usize].as_str();
+    let neg = |f: FactId| negated[f as usize].as_str();
     let step_phrases: Vec<String> = (0..trace.steps.len()).map(|i| trace.phrase(i)).collect();
-    // Lists in a fixed order (positive before negated, then by words), so that a plan reads
-    // the same whether its trace came from the grounded task or from a replay.
-    let sorted = |mut v: Vec<String>| {
-        v.sort_unstable();
-        v
-    };
     let mut out = Vec::with_capacity(trace.steps.len());
     for (i, act) in trace.steps.iter().enumerate() {
         let mut s = String::with_capacity(256);
         s.push_str(&act.actor);
         s.push(' ');
         s.push_str(&step_phrases[i]);
-        let mut all = sorted(act.pre.iter().map(|&f| fact(f)).collect());
-        all.extend(sorted(act.pre_neg.iter().map(|&f| neg(f)).collect()));
+        let mut all = sorted_strs(act.pre.iter().map(|&f| fact(f)).collect());
+        all.extend(sorted_strs(act.pre_neg.iter().map(|&f| neg(f)).collect()));
         if !all.is_empty() {
             s.push_str(": ");
             push_list(&mut s, &all);
@@ -187,6 +195,7 @@ pub fn explain_trace(trace: &Trace) -> (Vec<String>, String) {
         from.dedup();
         if !from.is_empty() {
             let from: Vec<String> = from.iter().map(|p| (p + 1).to_string()).collect();
+            let from: Vec<&str> = from.iter().map(String::as_str).collect();
             s.push_str(if from.len() == 1 {
                 " (thanks to step "
             } else {
@@ -195,8 +204,8 @@ pub fn explain_trace(trace: &Trace) -> (Vec<String>, String) {
             push_list(&mut s, &from);
             s.push(')');
         }
-        let mut changes = sorted(act.add.iter().map(|&f| fact(f)).collect());
-        changes.extend(sorted(act.del.iter().map(|&f| neg(f)).collect()));
+        let mut changes = sorted_strs(act.add.iter().map(|&f| fact(f)).collect());
+        changes.extend(sorted_strs(act.del.iter().map(|&f| neg(f)).collect()));
         if !changes.is_empty() {
             s.push_str("; now ");
             push_list(&mut s, &changes);
@@ -216,7 +225,7 @@ pub fn explain_trace(trace: &Trace) -> (Vec<String>, String) {
             s.push_str(&step_phrases[k]);
         }
         if !links.achieves[i].is_empty() || !links.achieves_neg[i].is_empty() {
-            let mut goals: Vec<String> = links.achieves[i].iter().map(|&f| fact(f)).collect();
+            let mut goals: Vec<&str> = links.achieves[i].iter().map(|&f| fact(f)).collect();
             goals.extend(links.achieves_neg[i].iter().map(|&f| neg(f)));
             s.push_str(if next.is_none() {
                 ", which achieves the goal that "
@@ -230,8 +239,8 @@ pub fn explain_trace(trace: &Trace) -> (Vec<String>, String) {
     }
     let goals: Vec<String> = goal
         .iter()
-        .map(|&f| fact(f))
-        .chain(goal_neg.iter().map(|&f| neg(f)))
+        .map(|&f| fact(f).to_string())
+        .chain(goal_neg.iter().map(|&f| neg(f).to_string()))
         .collect();
     let used_start = links
         .supports

@@ -22,6 +22,16 @@ const CELLS: f64 = 100.0;
 const MAX_CELLS: f64 = 250_000.0;
 
 impl Grid {
+    /// No cells: for a space that only replays steps and never estimates distances.
+    pub fn empty() -> Self {
+        Grid {
+            step: 1.0,
+            nx: 0,
+            ny: 0,
+            free: vec![],
+        }
+    }
+
     pub fn new(task: &SpatialTask) -> Self {
         let r = task.agent().r;
         // At most MAX_CELLS grid points, whatever the map and the agent.

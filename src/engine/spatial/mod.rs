@@ -5,11 +5,13 @@ pub mod field;
 pub mod focus;
 pub mod generate;
 pub mod geometry;
+pub mod precedent;
 pub mod search;
 pub mod svg;
 pub mod task;
 
 use super::error::EngineError;
+use super::experience::Precedent;
 use super::plan::{Plan, PlanStats, PlanStatus, Step, StepKind, StepState, Subplan, TaskKind};
 use focus::{Focus, SituationSigns, focus};
 use search::{Act, Outcome, Space, State};
@@ -245,6 +247,19 @@ pub fn plan_spatial(
     node_limit: Option<u64>,
     cancel: Option<&AtomicBool>,
 ) -> Result<Plan, EngineError> {
+    plan_spatial_with(task, time_limit, node_limit, cancel, &[]).map(|(plan, _)| plan)
+}
+
+/// Plans a loaded spatial task, first trying `precedents` (candidates of the same goal shape,
+/// the most resembling start situation first). Returns the plan and, for a plan made by
+/// search, the precedent it leaves.
+pub fn plan_spatial_with(
+    task: &SpatialTask,
+    time_limit: Option<Duration>,
+    node_limit: Option<u64>,
+    cancel: Option<&AtomicBool>,
+    precedents: &[Precedent],
+) -> Result<(Plan, Option<Precedent>), EngineError> {
     if task.agents.len() > 1 {
         return Err(EngineError::Unsupported(format!(
             "this task has {} agents ({}); spatial planning for a coalition arrives with the coalitions issue",
@@ -264,12 +279,40 @@ pub fn plan_spatial(
         explanation,
         stats,
     };
-    let no_plan = |status, explanation: String, stats| mk(status, vec![], vec![], explanation, stats);
+    let no_plan = |status, explanation: String, stats| Ok((mk(status, vec![], vec![], explanation, stats), None));
+    // Case-based first: a precedent replayed by the domain's rules needs no distance fields.
+    if !precedents.is_empty()
+        && let Ok(space) = Space::for_replay(task)
+    {
+        let start = space.start();
+        let key = precedent::goal_key(&space);
+        let domain = precedent::domain_of(task);
+        let mut candidates: Vec<(usize, &Precedent)> = precedents
+            .iter()
+            .filter(|p| p.domain == domain && p.goal_key() == key)
+            .map(|p| (precedent::resemblance(&space, &start, p), p))
+            .collect();
+        candidates.sort_by_key(|(r, _)| std::cmp::Reverse(*r));
+        for (_, p) in candidates {
+            if let Some(steps) = precedent::replay(&space, &start, p) {
+                let id = crate::engine::experience::precedent_id(p);
+                let found = search::Found {
+                    steps,
+                    expanded: 0,
+                    generated: 0,
+                };
+                stats.reused = true;
+                stats.precedents_used = vec![id.clone()];
+                let plan = render(&space, &found, stats, t0, Some(&id))?;
+                return Ok((plan, None));
+            }
+        }
+    }
     let space = match Space::new(task) {
         Ok(s) => s,
         Err(why) => {
             stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
-            return Ok(no_plan(PlanStatus::Unsolvable, format!("No plan: {why}."), stats));
+            return no_plan(PlanStatus::Unsolvable, format!("No plan: {why}."), stats);
         }
     };
     // Places the agent must reach: within reach of each goal block and its table, the goal.
@@ -297,7 +340,7 @@ pub fn plan_spatial(
             targets[k].2,
             (task.size.x.max(task.size.y) / 100.0).min(r / 2.0)
         );
-        return Ok(no_plan(PlanStatus::Unsolvable, format!("No plan: {why}."), stats));
+        return no_plan(PlanStatus::Unsolvable, format!("No plan: {why}."), stats);
     }
     stats.grounding_ms = t0.elapsed().as_secs_f64() * 1000.0;
     let outcome = search::search(&space, time_limit, node_limit, cancel);
@@ -307,20 +350,36 @@ pub fn plan_spatial(
         Outcome::Unsolvable { expanded, why } => {
             stats.expanded = expanded;
             stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
-            return Ok(no_plan(PlanStatus::Unsolvable, format!("No plan: {why}."), stats));
+            return no_plan(PlanStatus::Unsolvable, format!("No plan: {why}."), stats);
         }
         Outcome::Timeout { expanded } => {
             stats.expanded = expanded;
             stats.stopped_by = Some("time".into());
             stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
-            return Ok(no_plan(PlanStatus::Timeout, "No plan within the limits.".into(), stats));
+            return no_plan(PlanStatus::Timeout, "No plan within the limits.".into(), stats);
         }
         Outcome::Cancelled { expanded } => {
             stats.expanded = expanded;
             stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
-            return Ok(no_plan(PlanStatus::Cancelled, "Planning was cancelled.".into(), stats));
+            return no_plan(PlanStatus::Cancelled, "Planning was cancelled.".into(), stats);
         }
     };
+    let start = space.start();
+    let left = precedent::precedent_of(&space, &start, &found.steps);
+    let plan = render(&space, &found, stats, t0, None)?;
+    Ok((plan, left))
+}
+
+/// The plan of found steps: explanations, states, sub-plans, the summary; checked by the
+/// independent spatial validator before it is returned.
+fn render(
+    space: &Space,
+    found: &search::Found,
+    mut stats: PlanStats,
+    t0: Instant,
+    precedent: Option<&str>,
+) -> Result<Plan, EngineError> {
+    let task = space.task;
     stats.expanded = found.expanded;
     stats.generated = found.generated;
     let start = space.start();
@@ -328,14 +387,14 @@ pub fn plan_spatial(
     let mut signs = SituationSigns::new();
     // Each situation's focus is computed once: it explains the next step and is recorded.
     let mut prev = start.clone();
-    let mut prev_focus = focus(&space, &start);
-    signs.record("situation-start", &space, &start, &prev_focus);
+    let mut prev_focus = focus(space, &start);
+    signs.record("situation-start", space, &start, &prev_focus);
     let mut steps = vec![];
     for (i, (a, s)) in found.steps.iter().enumerate() {
         let next = found.steps.get(i + 1).map(|x| &x.0);
-        let explanation = explain_step(&space, &prev, &prev_focus, a, s, next);
-        let f = focus(&space, s);
-        signs.record(&format!("situation-{}", i + 1), &space, s, &f);
+        let explanation = explain_step(space, &prev, &prev_focus, a, s, next);
+        let f = focus(space, s);
+        signs.record(&format!("situation-{}", i + 1), space, s, &f);
         steps.push(Step {
             index: i + 1,
             action: action_name(a).to_string(),
@@ -343,14 +402,17 @@ pub fn plan_spatial(
             agent: task.agent_name.clone(),
             kind: StepKind::Action,
             level: s.level as u32,
-            precedent: None,
+            precedent: precedent.map(str::to_string),
             explanation,
-            state: Some(state_of(&space, s, &f)),
+            state: Some(state_of(space, s, &f)),
         });
         prev = s.clone();
         prev_focus = f;
     }
-    let subplans = segments(&space, &found.steps, &start);
+    let mut subplans = segments(space, &found.steps, &start);
+    for sp in &mut subplans {
+        sp.precedent = precedent.map(str::to_string);
+    }
     let moves = found.steps.iter().filter(|(a, _)| matches!(a, Act::Move(_))).count();
     let levels = found.steps.iter().map(|(_, s)| s.level).max().unwrap_or(0);
     let end = found.steps.last().map(|(_, s)| s.clone()).unwrap_or(start);
@@ -379,7 +441,16 @@ pub fn plan_spatial(
     );
     stats.facts = signs.model.matrix_count();
     stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
-    let plan = mk(PlanStatus::Solved, steps, subplans, explanation, stats);
+    let plan = Plan {
+        status: PlanStatus::Solved,
+        kind: TaskKind::Spatial,
+        domain: task.domain.clone(),
+        problem: task.name.clone(),
+        steps,
+        subplans,
+        explanation,
+        stats,
+    };
     // Every plan is replayed by the independent checker before anyone sees it.
     crate::engine::validate::spatial::validate_spatial(task, &plan).map_err(EngineError::InvalidPlan)?;
     Ok(plan)

@@ -86,7 +86,17 @@ const MAX_LEVELS: usize = 7;
 const WEIGHT: f64 = 5.0;
 
 impl<'a> Space<'a> {
+    /// The space without distance fields: enough to replay and check steps (a precedent),
+    /// not to search (closeness falls back to straight lines).
+    pub fn for_replay(task: &'a SpatialTask) -> Result<Self, String> {
+        Self::build(task, false)
+    }
+
     pub fn new(task: &'a SpatialTask) -> Result<Self, String> {
+        Self::build(task, true)
+    }
+
+    fn build(task: &'a SpatialTask, fields: bool) -> Result<Self, String> {
         let mut cell = vec![task.size / 3.0];
         while cell.len() < MAX_LEVELS {
             let next = cell.last().unwrap() / 3.0;
@@ -117,6 +127,23 @@ impl<'a> Space<'a> {
             }
         }
         let reach = 4.0 * task.agent().r;
+        let block_ids = (0..task.objects.len())
+            .filter(|&i| task.objects[i].kind == Kind::Block)
+            .collect();
+        if !fields {
+            return Ok(Space {
+                task,
+                cell,
+                goal_tables,
+                reach,
+                grid: Grid::empty(),
+                reach_field: vec![None; task.objects.len()],
+                goal_field: None,
+                between: Default::default(),
+                to_goal: vec![0.0; task.objects.len()],
+                block_ids,
+            });
+        }
         let grid = Grid::new(task);
         let r = task.agent().r;
         let mut reach_field: Vec<Option<Vec<f64>>> = vec![None; task.objects.len()];
@@ -157,9 +184,6 @@ impl<'a> Space<'a> {
                 Some(min_over(f)).filter(|d| d.is_finite()).unwrap_or(straight_goal)
             });
         }
-        let block_ids = (0..task.objects.len())
-            .filter(|&i| task.objects[i].kind == Kind::Block)
-            .collect();
         Ok(Space {
             task,
             cell,
@@ -368,6 +392,84 @@ impl<'a> Space<'a> {
         )
     }
 
+    /// Can the agent, empty-handed, pick up block `b`?
+    fn can_pick(&self, s: &State, b: usize) -> bool {
+        s.holding.is_none()
+            && self.task.objects[b].kind == Kind::Block
+            && s.blocks[b] != BlockAt::Held
+            && self.gap(s, b, &self.block_pos(s, b)) <= self.reach + EPS
+    }
+
+    /// The table the held block would go on: the nearest, if within reach.
+    fn put_table(&self, s: &State) -> Option<usize> {
+        let (tb, o) = self
+            .task
+            .objects
+            .iter()
+            .enumerate()
+            .filter(|(_, o)| o.kind == Kind::Table)
+            .min_by(|x, y| (x.1.pos - s.pos).norm().total_cmp(&(y.1.pos - s.pos).norm()))?;
+        (self.gap(s, tb, &o.pos) <= self.reach + EPS).then_some(tb)
+    }
+
+    /// One step by the domain's rules, or `None` where it does not apply. `to_goal` marks a
+    /// move onto the goal point (off the cells' lattice).
+    pub fn apply(&self, s: &State, a: Act, to_goal: bool) -> Option<State> {
+        let mut c = s.clone();
+        match a {
+            Act::Move(d) => {
+                // The agent moves into the cell it faces.
+                if s.orientation != d {
+                    return None;
+                }
+                let to = if to_goal {
+                    let g = self.task.goal_point?;
+                    ((g - s.pos).norm() <= self.cell[s.level as usize].norm() + EPS).then_some(g)?
+                } else {
+                    let (v, step) = (direction_vector(d), self.cell[s.level as usize]);
+                    s.pos + Vector2::new(v.x * step.x, v.y * step.y)
+                };
+                if !self.free_move(s, &s.pos, &to) {
+                    return None;
+                }
+                c.pos = to;
+            }
+            Act::Rotate(d) => c.orientation = d,
+            Act::Clarify => {
+                if (s.level as usize) + 1 >= self.cell.len() {
+                    return None;
+                }
+                c.level += 1;
+            }
+            Act::Abstract => c.level = s.level.checked_sub(1)?,
+            Act::PickUp(b) => {
+                if !self.can_pick(s, b) {
+                    return None;
+                }
+                c.holding = Some(b);
+                c.blocks[b] = BlockAt::Held;
+            }
+            Act::PutDown(b, tb) => {
+                if s.holding != Some(b) || self.put_table(s) != Some(tb) {
+                    return None;
+                }
+                c.holding = None;
+                c.blocks[b] = BlockAt::Table(tb);
+            }
+        }
+        Some(c)
+    }
+
+    /// Is this move's target the goal point rather than a lattice cell?
+    pub fn onto_goal(&self, before: &State, after: &State) -> bool {
+        let step = self.cell[before.level as usize];
+        let lattice = (0..8).any(|d| {
+            let v = direction_vector(d);
+            (before.pos + Vector2::new(v.x * step.x, v.y * step.y) - after.pos).norm() < 1e-6
+        });
+        !lattice && self.task.goal_point.is_some_and(|g| (g - after.pos).norm() < 1e-6)
+    }
+
     /// Successors: each a list of steps (rotate-then-move counts two) and the final state.
     fn successors(&self, s: &State, out: &mut Vec<(Vec<(Act, State)>, u32)>) {
         out.clear();
@@ -392,28 +494,17 @@ impl<'a> Space<'a> {
         }
         match s.holding {
             None => {
-                for (b, o) in t.objects.iter().enumerate() {
-                    if o.kind == Kind::Block && s.blocks[b] != BlockAt::Held {
-                        let p = self.block_pos(s, b);
-                        if self.gap(s, b, &p) <= self.reach + EPS {
-                            let mut c = s.clone();
-                            c.holding = Some(b);
-                            c.blocks[b] = BlockAt::Held;
-                            out.push((vec![(Act::PickUp(b), c)], 1));
-                        }
+                for b in 0..t.objects.len() {
+                    if self.can_pick(s, b) {
+                        let mut c = s.clone();
+                        c.holding = Some(b);
+                        c.blocks[b] = BlockAt::Held;
+                        out.push((vec![(Act::PickUp(b), c)], 1));
                     }
                 }
             }
             Some(b) => {
-                let nearest = t
-                    .objects
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, o)| o.kind == Kind::Table)
-                    .min_by(|x, y| (x.1.pos - s.pos).norm().total_cmp(&(y.1.pos - s.pos).norm()));
-                if let Some((tb, o)) = nearest
-                    && self.gap(s, tb, &o.pos) <= self.reach + EPS
-                {
+                if let Some(tb) = self.put_table(s) {
                     let mut c = s.clone();
                     c.holding = None;
                     c.blocks[b] = BlockAt::Table(tb);
