@@ -237,11 +237,11 @@ pub fn explain_trace(trace: &Trace) -> (Vec<String>, String) {
         s.push('.');
         out.push(s);
     }
-    let goals: Vec<String> = goal
-        .iter()
-        .map(|&f| fact(f).to_string())
-        .chain(goal_neg.iter().map(|&f| neg(f).to_string()))
+    let mut goals: Vec<String> = sorted_strs(goal.iter().map(|&f| fact(f)).collect())
+        .into_iter()
+        .map(str::to_string)
         .collect();
+    goals.extend(sorted_strs(goal_neg.iter().map(|&f| neg(f)).collect()).into_iter().map(str::to_string));
     let used_start = links
         .supports
         .iter()

@@ -1,0 +1,107 @@
+//! Reuse without grounding: a precedent replayed on the parsed task gives the same plan,
+//! explanations and sub-plans as the search that made it; spatial precedents replay in the
+//! agent's terms on the same map, with renamed objects, and with start and goal shifted
+//! together over the same local structure.
+
+mod common;
+
+use common::{fixture, load};
+use hiermap::engine::generate::{BLOCKS_DOMAIN, blocks_problem};
+use hiermap::engine::pddl::{parse_domain, parse_problem};
+use hiermap::engine::plan::{Plan, PlanStatus};
+use hiermap::engine::planner::precedent_of;
+use hiermap::engine::spatial::{load as load_spatial, plan_spatial_with};
+use hiermap::engine::{Hooks, PlanOptions, plan_pddl};
+
+/// The plan as a person reads it: actions, explanations, sub-plans, summary.
+fn story(p: &Plan) -> (Vec<(String, Vec<String>, String)>, Vec<(usize, usize, String)>, String) {
+    (
+        p.steps
+            .iter()
+            .map(|s| (s.action.clone(), s.args.clone(), s.explanation.clone()))
+            .collect(),
+        p.subplans.iter().map(|s| (s.from, s.to, s.label.clone())).collect(),
+        p.explanation.clone(),
+    )
+}
+
+fn cold_then_warm(d: &hiermap::engine::pddl::Domain, p: &hiermap::engine::pddl::Problem) -> (Plan, Plan) {
+    let cold = plan_pddl(d, p, &PlanOptions::default(), Hooks::default()).unwrap();
+    assert_eq!(cold.status, PlanStatus::Solved);
+    let precedent = precedent_of(d, p, &cold).unwrap().expect("a precedent");
+    let opts = PlanOptions {
+        precedents: vec![precedent],
+        ..PlanOptions::default()
+    };
+    let warm = plan_pddl(d, p, &opts, Hooks::default()).unwrap();
+    (cold, warm)
+}
+
+#[test]
+fn a_replayed_precedent_reads_exactly_like_the_search_that_made_it() {
+    let d = parse_domain(BLOCKS_DOMAIN).unwrap();
+    for seed in 1..=6 {
+        let p = parse_problem(&blocks_problem(8, seed), &d).unwrap();
+        let (cold, warm) = cold_then_warm(&d, &p);
+        assert!(warm.stats.reused, "seed {seed}");
+        // Nothing was grounded for the warm run: the replay ran on the parsed task.
+        assert_eq!((warm.stats.facts, warm.stats.actions), (0, 0), "seed {seed}");
+        assert_eq!(story(&cold), story(&warm), "seed {seed}");
+    }
+    // A domain with negative preconditions.
+    let (d, p) = load("lamp/domain.pddl", "lamp/p01.pddl");
+    let (cold, warm) = cold_then_warm(&d, &p);
+    assert!(warm.stats.reused);
+    assert_eq!(story(&cold), story(&warm));
+    // Gripper's balls and grippers are interchangeable: the binding may swap them, so the
+    // warm plan is the cold one up to renaming (static predicates stay out of the conditions).
+    let (d, p) = load("gripper/domain.pddl", "gripper/p01.pddl");
+    let (cold, warm) = cold_then_warm(&d, &p);
+    assert!(warm.stats.reused);
+    assert_eq!(cold.steps.len(), warm.steps.len());
+    let actions = |p: &Plan| p.steps.iter().map(|s| s.action.clone()).collect::<Vec<_>>();
+    assert_eq!(actions(&cold), actions(&warm));
+}
+
+fn spatial(task_text: &str) -> hiermap::engine::spatial::SpatialTask {
+    load_spatial(&fixture("../../examples/spatial/domain.json"), task_text).unwrap()
+}
+
+#[test]
+fn spatial_precedents_replay_on_the_same_renamed_and_shifted_task() {
+    for file in ["../../examples/spatial/two-rooms.json", "spatial/open_hall.json"] {
+        let text = fixture(file);
+        let task = spatial(&text);
+        let (cold, left) = plan_spatial_with(&task, None, None, None, &[]).unwrap();
+        assert_eq!(cold.status, PlanStatus::Solved, "{file}");
+        let precedent = left.expect("a solved spatial plan leaves a precedent");
+        assert_eq!(precedent.columns.len(), cold.steps.len());
+        let ps = vec![precedent];
+        let (warm, none) = plan_spatial_with(&task, None, None, None, &ps).unwrap();
+        assert!(warm.stats.reused && none.is_none(), "{file}");
+        assert_eq!(story(&cold), story(&warm), "{file}");
+        assert!(warm.steps.iter().all(|s| s.precedent == Some(warm.stats.precedents_used[0].clone())));
+        // Objects renamed: roles bind to the new names.
+        // (Kinds come from the name's prefix: a table stays "table-…", a block "block-…".)
+        let renamed = text.replace("table-1", "table-west").replace("block-a", "block-z");
+        let (again, _) = plan_spatial_with(&spatial(&renamed), None, None, None, &ps).unwrap();
+        assert!(again.stats.reused, "{file} renamed");
+        assert_eq!(again.steps.len(), cold.steps.len());
+    }
+    // Start and goal shifted together in the open hall: the same moves, elsewhere.
+    let text = fixture("spatial/open_hall.json");
+    let (_, left) = plan_spatial_with(&spatial(&text), None, None, None, &[]).unwrap();
+    let ps = vec![left.unwrap()];
+    let shifted = text
+        .replace("\"x\": 120, \"y\": 120", "\"x\": 60, \"y\": 90")
+        .replace("\"x\": 420, \"y\": 440", "\"x\": 360, \"y\": 410");
+    let (moved, _) = plan_spatial_with(&spatial(&shifted), None, None, None, &ps).unwrap();
+    assert_eq!(moved.status, PlanStatus::Solved);
+    assert!(moved.stats.reused, "{}", moved.explanation);
+    // A goal elsewhere (not shifted with the start) is not reached by the old moves: the
+    // replay fails and the task is planned by search.
+    let elsewhere = text.replace("\"x\": 420, \"y\": 440", "\"x\": 60, \"y\": 560");
+    let (fresh, _) = plan_spatial_with(&spatial(&elsewhere), None, None, None, &ps).unwrap();
+    assert_eq!(fresh.status, PlanStatus::Solved);
+    assert!(!fresh.stats.reused);
+}
