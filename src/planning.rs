@@ -47,7 +47,8 @@ impl Default for Use {
 
 /// The experience base of a caller that plans on plain threads: the store and a handle to
 /// the runtime its connections live on (store calls block the calling thread, never an
-/// async worker).
+/// async worker). The runtime must be a multi-thread one: `Handle::block_on` cannot drive
+/// a current-thread runtime's I/O, and a store call would wait for ever.
 #[derive(Clone)]
 pub struct Experience {
     pub store: Store,
@@ -66,10 +67,17 @@ impl Experience {
             return Ok(vec![]);
         };
         let fingerprint = experience::domain_fingerprint(domain);
-        self.block(
-            self.store
-                .precedents_with_goal(&fingerprint, &atoms.goal_key(), CANDIDATES),
-        )
+        let mut keys = atoms.goal_preds();
+        keys.sort();
+        keys.dedup();
+        self.block(async {
+            let mut v = self
+                .store
+                .precedents_with_goal(&fingerprint, &atoms.goal_key(), CANDIDATES)
+                .await?;
+            v.extend(self.store.parts_for(&fingerprint, &keys, CANDIDATES).await?);
+            Ok(v)
+        })
     }
 }
 
@@ -94,13 +102,15 @@ pub fn plan_task(
             plan.stats.retrieval_ms = retrieval.as_secs_f64() * 1000.0;
             plan.stats.precedents_offered = offered;
             if let Some(x) = base.filter(|_| usage.save) {
-                // A reused plan raises its precedent's counters; a new one leaves a precedent.
-                let precedent = if plan.stats.reused || plan.status != PlanStatus::Solved {
-                    None
+                // A plan replayed whole raises its precedent's counters; any other solved
+                // plan leaves its precedents (the whole plan and its parts).
+                let whole_reuse = plan.stats.reused && plan.steps.iter().all(|s| s.precedent.is_some());
+                let precedents = if whole_reuse || plan.status != PlanStatus::Solved {
+                    vec![]
                 } else {
-                    planner::precedent_of(domain, problem, &plan)?
+                    planner::precedents_of(domain, problem, &plan)?
                 };
-                x.block(x.store.save("pddl", &plan, precedent.as_ref()))?;
+                x.block(x.store.save_all("pddl", &plan, &precedents))?;
             }
             Ok(plan)
         }

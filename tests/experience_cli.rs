@@ -4,7 +4,7 @@
 mod common;
 
 use common::fixture_path;
-use hiermap::engine::generate::{BLOCKS_DOMAIN, blocks_problem};
+use hiermap::engine::generate::BLOCKS_DOMAIN;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
@@ -58,6 +58,16 @@ fn json(text: &str) -> Value {
     serde_json::from_str(text).unwrap_or_else(|e| panic!("not JSON ({e}): {text}"))
 }
 
+/// a from b onto c: unstack, stack.
+const ONE_MOVE: &str = "(define (problem one-move) (:domain blocks) (:objects a b c - block)
+  (:init (handempty) (on a b) (ontable b) (ontable c) (clear a) (clear c))
+  (:goal (on a c)))";
+
+/// b, under a, onto c: unstack a, put it down, pick up b, stack it.
+const FREE_THE_BOTTOM: &str = "(define (problem free-the-bottom) (:domain blocks) (:objects a b c - block)
+  (:init (handempty) (on a b) (ontable b) (ontable c) (clear a) (clear c))
+  (:goal (on b c)))";
+
 /// A temporary folder with the blocks domain, two blocks problems and a base URL.
 struct Bench {
     dir: TempDir,
@@ -71,10 +81,12 @@ impl Bench {
         let dir = tempfile::tempdir().unwrap();
         let domain = dir.path().join("domain.pddl");
         std::fs::write(&domain, BLOCKS_DOMAIN).unwrap();
+        // Two tasks whose plans are each one sub-plan (a single goal fact, reached by the
+        // last step), so that each leaves exactly one precedent: the whole plan's.
         let p1 = dir.path().join("p1.pddl");
-        std::fs::write(&p1, blocks_problem(6, 1)).unwrap();
+        std::fs::write(&p1, ONE_MOVE).unwrap();
         let p2 = dir.path().join("p2.pddl");
-        std::fs::write(&p2, blocks_problem(6, 2)).unwrap();
+        std::fs::write(&p2, FREE_THE_BOTTOM).unwrap();
         Bench { dir, domain, p1, p2 }
     }
 
@@ -240,7 +252,14 @@ fn list_and_show_describe_the_stored_precedents() {
         "--format",
         "json",
     ]));
-    assert_eq!(gripper["precedents"].as_array().unwrap().len(), 1);
+    // The gripper plan leaves its whole plan's precedent and those of its sub-plans.
+    let listed = gripper["precedents"].as_array().unwrap();
+    assert!(!listed.is_empty());
+    assert!(
+        listed
+            .iter()
+            .all(|p| p["domain"].as_str().unwrap().starts_with("gripper-typed["))
+    );
     // show: what it applies to, what it achieves, its steps over roles, its counters.
     let text = ok(&["experience", "--db", &url, "show", &used]);
     for part in [
@@ -250,7 +269,7 @@ fn list_and_show_describe_the_stored_precedents() {
         "steps".into(),
         "block?0".into(),
         "saved 1 time(s), reused 1 time(s)".into(),
-        "reused by plans: #3 (blocks-6-1".into(),
+        "reused by plans: #3 (one-move".into(),
     ] {
         assert!(text.contains(&part), "{part:?} missing from:\n{text}");
     }
@@ -339,7 +358,7 @@ fn an_exported_base_imported_into_an_empty_one_is_reused_and_merges_on_reimport(
     let said = ok(&["experience", "--db", &third, "import", s(&with_plans)]);
     assert!(said.contains("plans: 0 added, 3 already present"), "{said}");
     let show = ok(&["experience", "--db", &third, "show", &used]);
-    assert!(show.contains("reused by plans: #3 (blocks-6-1"), "{show}");
+    assert!(show.contains("reused by plans: #3 (one-move"), "{show}");
 
     // A precedent whose id in the file is not the id of its structure is re-keyed.
     let mut edited = doc.clone();

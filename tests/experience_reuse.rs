@@ -13,8 +13,11 @@ use hiermap::engine::planner::precedent_of;
 use hiermap::engine::spatial::{load as load_spatial, plan_spatial_with};
 use hiermap::engine::{Hooks, PlanOptions, plan_pddl};
 
-/// The plan as a person reads it: actions, explanations, sub-plans, summary.
-fn story(p: &Plan) -> (Vec<(String, Vec<String>, String)>, Vec<(usize, usize, String)>, String) {
+/// A plan as a person reads it: (action, args, explanation) per step, (from, to, label) per
+/// sub-plan, the summary.
+type Story = (Vec<(String, Vec<String>, String)>, Vec<(usize, usize, String)>, String);
+
+fn story(p: &Plan) -> Story {
     (
         p.steps
             .iter()
@@ -80,7 +83,11 @@ fn spatial_precedents_replay_on_the_same_renamed_and_shifted_task() {
         let (warm, none) = plan_spatial_with(&task, None, None, None, &ps).unwrap();
         assert!(warm.stats.reused && none.is_none(), "{file}");
         assert_eq!(story(&cold), story(&warm), "{file}");
-        assert!(warm.steps.iter().all(|s| s.precedent == Some(warm.stats.precedents_used[0].clone())));
+        assert!(
+            warm.steps
+                .iter()
+                .all(|s| s.precedent == Some(warm.stats.precedents_used[0].clone()))
+        );
         // Objects renamed: roles bind to the new names.
         // (Kinds come from the name's prefix: a table stays "table-…", a block "block-…".)
         let renamed = text.replace("table-1", "table-west").replace("block-a", "block-z");

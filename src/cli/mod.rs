@@ -280,7 +280,10 @@ struct Experience {
 
 impl Experience {
     fn open(url: &str) -> Result<Self, String> {
-        let rt = tokio::runtime::Builder::new_current_thread()
+        // A worker thread drives the store's I/O: `Handle::block_on` (the planning flow's
+        // way in) cannot drive a current-thread runtime, and would wait for ever.
+        let rt = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(1)
             .enable_all()
             .build()
             .map_err(|e| e.to_string())?;

@@ -81,14 +81,65 @@ pub fn plan_pddl(domain: &Domain, problem: &Problem, opts: &PlanOptions, hooks: 
             }
         }
     }
+    // No whole precedent fits: chain parts of earlier plans from the start situation, then
+    // search on from where they lead.
+    let mut prefix: Vec<Option<String>> = vec![];
+    let mut composed: Option<search::Outcome> = None;
+    if reused.is_none() {
+        let fingerprint = experience::domain_fingerprint(domain);
+        let parts: Vec<&Precedent> = opts
+            .precedents
+            .iter()
+            .filter(|p| p.is_part() && p.domain == fingerprint)
+            .collect();
+        if !parts.is_empty() {
+            let types = experience::object_types(domain, problem);
+            let index = experience::ActionIndex::new(&task);
+            let (steps, used) = experience::compose(&task, &index, &parts, &types);
+            if !steps.is_empty() {
+                for (k, n) in used {
+                    prefix.extend(std::iter::repeat_n(Some(experience::precedent_id(parts[k])), n));
+                }
+                let after = final_situation(&task, &steps);
+                let start = std::mem::replace(&mut task.init, after);
+                let remaining = opts.time_limit.map(|t| t.saturating_sub(t0.elapsed()));
+                let mut rest = search::synthesize(
+                    &task,
+                    Limits {
+                        strategy: opts.strategy,
+                        fallback: opts.fallback,
+                        time: remaining,
+                        nodes: opts.node_limit,
+                        memory_bytes: Some(search::DEFAULT_MEMORY_BYTES),
+                        cancel: hooks.cancel,
+                        progress: None,
+                        progress_every: 1000,
+                    },
+                );
+                if rest.status == Status::Solved && opts.improve {
+                    rest.plan = improve::eliminate_redundant(&task, &rest.plan);
+                }
+                task.init = start;
+                if rest.status == Status::Solved {
+                    let mut plan = steps;
+                    plan.append(&mut rest.plan);
+                    rest.plan = plan;
+                    composed = Some(rest);
+                } else {
+                    prefix.clear();
+                }
+            }
+        }
+    }
     let remaining = opts.time_limit.map(|t| t.saturating_sub(t0.elapsed()));
-    let outcome = match &reused {
-        Some((_, plan)) => search::Outcome {
+    let outcome = match (&reused, composed) {
+        (Some((_, plan)), _) => search::Outcome {
             status: Status::Solved,
             plan: plan.clone(),
             stats: Default::default(),
         },
-        None => search::synthesize(
+        (None, Some(c)) => c,
+        (None, None) => search::synthesize(
             &task,
             Limits {
                 strategy: opts.strategy,
@@ -132,8 +183,16 @@ pub fn plan_pddl(domain: &Domain, problem: &Problem, opts: &PlanOptions, hooks: 
         stats.reused = true;
         stats.precedents_used = vec![id.clone()];
     }
+    for id in prefix.iter().flatten() {
+        if !stats.precedents_used.contains(id) {
+            stats.precedents_used.push(id.clone());
+        }
+    }
+    stats.reused |= !prefix.is_empty();
     let mut plan = outcome.plan;
-    if status == PlanStatus::Solved && opts.improve {
+    // Steps that came from parts keep their place, so improvement runs only on a plan made
+    // entirely by search.
+    if status == PlanStatus::Solved && opts.improve && prefix.is_empty() {
         let better = improve::eliminate_redundant(&task, &plan);
         stats.improved_by = plan.len() - better.len();
         plan = better;
@@ -144,6 +203,9 @@ pub fn plan_pddl(domain: &Domain, problem: &Problem, opts: &PlanOptions, hooks: 
         for s in &mut steps {
             s.precedent = Some(id.clone());
         }
+    }
+    for (s, id) in steps.iter_mut().zip(&prefix) {
+        s.precedent = id.clone();
     }
     if status == PlanStatus::Solved {
         // Every plan is checked by the independent simulator before anyone sees it.
@@ -311,6 +373,35 @@ fn reuse_without_grounding(domain: &Domain, problem: &Problem, opts: &PlanOption
     plan.stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
     debug_assert!(replayed.report.valid);
     Some(plan)
+}
+
+/// The precedents a solved plan leaves: the whole plan, and each of its sub-plans that
+/// achieves goal facts (so that a later task can reuse part of it).
+pub fn precedents_of(domain: &Domain, problem: &Problem, plan: &Plan) -> Result<Vec<Precedent>, EngineError> {
+    let Some(whole) = precedent_of(domain, problem, plan)? else {
+        return Ok(vec![]);
+    };
+    let mut out = vec![whole];
+    if !domain.is_multi_agent() {
+        let refs: Vec<StepRef> = plan
+            .steps
+            .iter()
+            .map(|s| StepRef {
+                action: s.action.clone(),
+                args: s.args.clone(),
+            })
+            .collect();
+        if let (r, Some(trace)) = validate::validate_traced(domain, problem, &refs)
+            && r.valid
+        {
+            let ranges: Vec<(usize, usize, String)> =
+                plan.subplans.iter().map(|s| (s.from, s.to, s.label.clone())).collect();
+            let fingerprint = experience::domain_fingerprint(domain);
+            let types = experience::object_types(domain, problem);
+            out.extend(Precedent::parts_of(&trace, &ranges, &fingerprint, &types));
+        }
+    }
+    Ok(out)
 }
 
 /// The precedent a solved plan leaves behind: the plan generalised into a complex-action sign.

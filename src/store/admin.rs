@@ -380,10 +380,12 @@ fn structural(p: &Precedent) -> [String; 4] {
 fn precedent_from_columns(
     id: &str,
     domain: String,
+    label: String,
     [roles, conditions, effects, columns]: [String; 4],
 ) -> Result<Precedent, StoreError> {
     let mut m = Map::new();
     m.insert("domain".into(), Value::String(domain));
+    m.insert("label".into(), Value::String(label));
     for (name, text) in [
         ("roles", roles),
         ("conditions", conditions),
@@ -396,16 +398,16 @@ fn precedent_from_columns(
     serde_json::from_value(Value::Object(m)).map_err(|e| StoreError::Corrupt(format!("{id}: {e}")))
 }
 
-type PrecedentRow = (String, String, String, String, String, String, i64, i64, String);
+type PrecedentRow = (String, String, String, String, String, String, i64, i64, String, String);
 
 type PlanRow = (String, String, String, String, String, i64, f64, bool, String);
 
-const PRECEDENT_COLUMNS: &str = "id, domain, roles, conditions, effects, columns, saved, used, created_at";
+const PRECEDENT_COLUMNS: &str = "id, domain, roles, conditions, effects, columns, saved, used, created_at, label";
 
 fn stored_from_row(
-    (id, domain, roles, conditions, effects, columns, saved, used, created_at): PrecedentRow,
+    (id, domain, roles, conditions, effects, columns, saved, used, created_at, label): PrecedentRow,
 ) -> Result<StoredPrecedent, StoreError> {
-    let precedent = precedent_from_columns(&id, domain, [roles, conditions, effects, columns])?;
+    let precedent = precedent_from_columns(&id, domain, label, [roles, conditions, effects, columns])?;
     Ok(StoredPrecedent {
         id,
         precedent,
@@ -594,8 +596,8 @@ impl Store {
                 .await?;
             let [roles, conditions, effects, columns] = structural(p);
             sqlx::query(&format!(
-                "INSERT INTO precedents (id, domain, roles, conditions, effects, columns, saved, used, created_at, goal_key)
-                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, COALESCE(strftime('%Y-%m-%dT%H:%M:%fZ', NULLIF(?9, '')), {NOW}), ?10)
+                "INSERT INTO precedents (id, domain, roles, conditions, effects, columns, saved, used, created_at, goal_key, label)
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, COALESCE(strftime('%Y-%m-%dT%H:%M:%fZ', NULLIF(?9, '')), {NOW}), ?10, ?11)
                  ON CONFLICT(id) DO UPDATE SET saved = saved + excluded.saved, used = used + excluded.used,
                                                created_at = min(created_at, excluded.created_at)"
             ))
@@ -609,6 +611,7 @@ impl Store {
             .bind(sp.used)
             .bind(&sp.created_at)
             .bind(p.goal_key())
+            .bind(&p.label)
             .execute(&mut *tx)
             .await?;
             sqlx::query("DELETE FROM precedent_keys WHERE precedent_id = ?1")
@@ -697,6 +700,7 @@ mod tests {
                 agent: None,
                 params: vec![],
             }],
+            label: String::new(),
         }
     }
 

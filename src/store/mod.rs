@@ -63,10 +63,11 @@ impl Store {
 
     /// Gives precedents stored before goal keys existed (or imported without one) their key.
     async fn key_unkeyed(&self) -> Result<(), StoreError> {
-        let rows =
-            sqlx::query("SELECT id, domain, roles, conditions, effects, columns FROM precedents WHERE goal_key = ''")
-                .fetch_all(&self.pool)
-                .await?;
+        let rows = sqlx::query(
+            "SELECT id, domain, roles, conditions, effects, columns, label FROM precedents WHERE goal_key = ''",
+        )
+        .fetch_all(&self.pool)
+        .await?;
         for r in &rows {
             let id: String = r.try_get("id")?;
             let p = precedent_of_row(r, &r.try_get::<String, _>("domain")?)?;
@@ -88,7 +89,7 @@ impl Store {
         limit: u32,
     ) -> Result<Vec<Precedent>, StoreError> {
         let rows = sqlx::query(
-            "SELECT roles, conditions, effects, columns FROM precedents
+            "SELECT roles, conditions, effects, columns, label FROM precedents
              WHERE domain = ?1 AND goal_key = ?2 ORDER BY used DESC, saved DESC, id LIMIT ?3",
         )
         .bind(domain)
@@ -99,17 +100,24 @@ impl Store {
         rows.iter().map(|r| precedent_of_row(r, domain)).collect()
     }
 
-    /// Precedents of a domain whose effects name only predicates in `goal_keys`.
-    pub async fn precedents_for(&self, domain: &str, goal_keys: &[String]) -> Result<Vec<Precedent>, StoreError> {
+    /// Precedents of parts of plans in a domain whose effects name only predicates in
+    /// `goal_keys`, most used first.
+    pub async fn parts_for(
+        &self,
+        domain: &str,
+        goal_keys: &[String],
+        limit: u32,
+    ) -> Result<Vec<Precedent>, StoreError> {
         let rows = sqlx::query(
-            "SELECT p.roles, p.conditions, p.effects, p.columns FROM precedents p
-             WHERE p.domain = ?1
+            "SELECT p.roles, p.conditions, p.effects, p.columns, p.label FROM precedents p
+             WHERE p.domain = ?1 AND p.label != ''
                AND NOT EXISTS (SELECT 1 FROM precedent_keys k WHERE k.precedent_id = p.id
                                AND k.key NOT IN (SELECT value FROM json_each(?2)))
-             ORDER BY p.used DESC, p.saved DESC, p.id",
+             ORDER BY p.used DESC LIMIT ?3",
         )
         .bind(domain)
         .bind(serde_json::to_string(goal_keys).expect("keys serialise"))
+        .bind(limit as i64)
         .fetch_all(&self.pool)
         .await?;
         rows.iter().map(|r| precedent_of_row(r, domain)).collect()
@@ -118,6 +126,14 @@ impl Store {
     /// Saves a planned task, its plan and (if any) its precedent in one immediate
     /// transaction; a precedent already stored has its counter raised instead.
     pub async fn save(&self, kind: &str, plan: &Plan, precedent: Option<&Precedent>) -> Result<(), StoreError> {
+        self.save_all(kind, plan, &precedent.into_iter().cloned().collect::<Vec<_>>())
+            .await
+    }
+
+    /// Saves a planned task, its plan and the precedents it leaves (the whole plan's and its
+    /// parts') in one immediate transaction; each precedent already stored has its counter
+    /// raised instead.
+    pub async fn save_all(&self, kind: &str, plan: &Plan, precedents: &[Precedent]) -> Result<(), StoreError> {
         let mut conn = self.pool.acquire().await?;
         sqlx::query("BEGIN IMMEDIATE").execute(&mut *conn).await?;
         let result = async {
@@ -139,12 +155,12 @@ impl Store {
             for id in &plan.stats.precedents_used {
                 sqlx::query("UPDATE precedents SET used = used + 1 WHERE id = ?1").bind(id).execute(&mut *conn).await?;
             }
-            if let Some(p) = precedent {
+            for p in precedents {
                 let id = precedent_id(p);
                 let j = |v: &dyn erased::Json| v.json();
                 let inserted = sqlx::query(
-                    "INSERT INTO precedents (id, domain, roles, conditions, effects, columns, goal_key)
-                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)
+                    "INSERT INTO precedents (id, domain, roles, conditions, effects, columns, goal_key, label)
+                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)
                      ON CONFLICT(id) DO UPDATE SET saved = saved + 1",
                 )
                 .bind(&id)
@@ -154,6 +170,7 @@ impl Store {
                 .bind(j(&p.effects))
                 .bind(j(&p.columns))
                 .bind(p.goal_key())
+                .bind(&p.label)
                 .execute(&mut *conn)
                 .await?;
                 let _ = inserted;
@@ -201,6 +218,7 @@ fn precedent_of_row(r: &sqlx::sqlite::SqliteRow, domain: &str) -> Result<Precede
         conditions: col(r, "conditions")?,
         effects: col(r, "effects")?,
         columns: col(r, "columns")?,
+        label: r.try_get("label")?,
     })
 }
 

@@ -54,6 +54,10 @@ pub struct Precedent {
     pub effects: Vec<RoleAtom>,
     /// Image: the ordered actions.
     pub columns: Vec<Column>,
+    /// For a precedent of part of a plan (a sub-plan), what that part achieves; empty for a
+    /// whole plan.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub label: String,
 }
 
 /// Typing information the generaliser needs: each object's declared type.
@@ -117,7 +121,43 @@ impl Precedent {
             conditions,
             effects,
             columns,
+            label: String::new(),
         })
+    }
+
+    /// Precedents of the parts of a plan: each range of steps (1-based, inclusive) with the
+    /// goal facts it achieves; its conditions are what it used of the situation before it.
+    pub fn parts_of(trace: &Trace, ranges: &[(usize, usize, String)], domain: &str, types: &ObjectTypes) -> Vec<Self> {
+        let links = explain::links(trace);
+        ranges
+            .iter()
+            .filter(|(from, to, _)| {
+                *from >= 1 && from < to && *to <= trace.steps.len() && to - from + 1 < trace.steps.len()
+            })
+            .filter_map(|(from, to, label)| {
+                let goal: Vec<u32> = (from - 1..*to)
+                    .flat_map(|i| links.achieves[i].iter().copied())
+                    .collect();
+                if goal.is_empty() {
+                    return None;
+                }
+                let part = Trace {
+                    names: trace.names.clone(),
+                    steps: trace.steps[from - 1..*to].to_vec(),
+                    goal,
+                    goal_neg: vec![],
+                    origin: vec![],
+                };
+                let mut p = Self::from_trace(&part, domain, types)?;
+                p.label = label.clone();
+                Some(p)
+            })
+            .collect()
+    }
+
+    /// Is this the precedent of a part of a plan?
+    pub fn is_part(&self) -> bool {
+        !self.label.is_empty()
     }
 
     /// The signs its effects name (for the retrieval index).
@@ -222,7 +262,7 @@ pub struct TaskAtoms {
 }
 
 impl TaskAtoms {
-    fn build<'a>(
+    pub(crate) fn build<'a>(
         types: &ObjectTypes,
         goal: impl Iterator<Item = (String, Vec<&'a str>)>,
         start: impl Iterator<Item = (String, Vec<&'a str>)>,
@@ -298,6 +338,11 @@ impl TaskAtoms {
         Self::build(types, task.goal.iter().map(fact_atom), task.init.iter().map(fact_atom))
     }
 
+    /// The predicates the goal names.
+    pub fn goal_preds(&self) -> Vec<String> {
+        self.goal.iter().map(|(p, _)| p.clone()).collect()
+    }
+
     /// The renaming-invariant shape of the goal's positive atoms (matches [`Precedent::goal_key`]).
     pub fn goal_key(&self) -> String {
         let atoms: Vec<(&str, Vec<u32>)> = self.goal.iter().map(|(p, a)| (p.as_str(), a.clone())).collect();
@@ -349,6 +394,24 @@ fn for_each_binding(p: &Precedent, t: &TaskAtoms, replay: &mut dyn FnMut(&[Strin
         replay,
     };
     b.goals(0);
+}
+
+/// Like [`for_each_binding`] for a part: each of `p`'s effects must bind to one of the
+/// task's goal atoms (the part achieves some of the goal), its conditions to the situation.
+fn for_each_part_binding(p: &Precedent, t: &TaskAtoms, replay: &mut dyn FnMut(&[String]) -> bool) {
+    if p.effects.len() > t.goal.len() || p.conditions.len() > t.start_len {
+        return;
+    }
+    let mut b = Binder {
+        p,
+        t,
+        steps: 0,
+        budget: BINDING_BUDGET,
+        role_obj: vec![None; p.roles.len()],
+        obj_used: vec![false; t.objects.len()],
+        replay,
+    };
+    b.effects_into_goal(0);
 }
 
 /// The search for a binding: roles to distinct objects of the right type.
@@ -418,6 +481,31 @@ impl Binder<'_> {
         {
             if let Some(fresh) = self.unify(&e.roles, args) {
                 if self.goals(i + 1) {
+                    return true;
+                }
+                self.undo(&fresh);
+            }
+        }
+        false
+    }
+
+    fn effects_into_goal(&mut self, i: usize) -> bool {
+        let p = self.p;
+        if i == p.effects.len() {
+            return self.conditions(0);
+        }
+        if self.tick() {
+            return true;
+        }
+        let e = &p.effects[i];
+        let t = self.t;
+        for (_, args) in t
+            .goal
+            .iter()
+            .filter(|(pred, a)| *pred == e.pred && a.len() == e.roles.len())
+        {
+            if let Some(fresh) = self.unify(&e.roles, args) {
+                if self.effects_into_goal(i + 1) {
                     return true;
                 }
                 self.undo(&fresh);
@@ -552,6 +640,80 @@ pub fn reuse(task: &GroundTask, index: &ActionIndex, p: &Precedent, types: &Obje
         ok
     });
     result
+}
+
+/// Parts of earlier plans chained from the start situation of a grounded task: each part
+/// whose conditions the current situation includes and whose effects are goal facts not yet
+/// true is replayed (every step checked); goal facts already reached must stay true. Returns
+/// the steps and, per part used, its index in `parts` and how many steps it gave.
+pub fn compose(
+    task: &GroundTask,
+    index: &ActionIndex,
+    parts: &[&Precedent],
+    types: &ObjectTypes,
+) -> (Vec<ActionId>, Vec<(usize, usize)>) {
+    let words = words_for(task.facts.len());
+    let mut s = from_facts(&task.init, words);
+    let mut plan: Vec<ActionId> = vec![];
+    let mut used: Vec<(usize, usize)> = vec![];
+    let sy = &task.model.symbols;
+    let atom = |f: u32| {
+        let fa = &task.facts[f as usize];
+        (
+            sy.name(fa.pred).to_string(),
+            fa.args.iter().map(|&x| sy.name(x)).collect::<Vec<_>>(),
+        )
+    };
+    loop {
+        let open_goal: Vec<u32> = task.goal.iter().copied().filter(|&f| !has(&s, f)).collect();
+        if open_goal.is_empty() {
+            break;
+        }
+        let reached: Vec<u32> = task.goal.iter().copied().filter(|&f| has(&s, f)).collect();
+        let now: Vec<u32> = crate::engine::search::situation::true_facts(&s).collect();
+        let t = TaskAtoms::build(types, open_goal.iter().map(|&f| atom(f)), now.iter().map(|&f| atom(f)));
+        let mut progressed = false;
+        for (k, p) in parts.iter().enumerate() {
+            if used.iter().any(|&(u, _)| u == k) {
+                continue;
+            }
+            let mut got: Option<(Vec<ActionId>, Vec<u64>)> = None;
+            for_each_part_binding(p, &t, &mut |b| {
+                let mut cur = s.clone();
+                let mut next = vec![];
+                let mut steps = vec![];
+                for st in bound_steps(p, b) {
+                    let Some(a) = index.get(&st.action, &st.args) else {
+                        return false;
+                    };
+                    let act = &task.actions[a as usize];
+                    if !applicable(&cur, act) {
+                        return false;
+                    }
+                    apply(&cur, act, &mut next);
+                    std::mem::swap(&mut cur, &mut next);
+                    steps.push(a);
+                }
+                let gained = open_goal.iter().any(|&f| has(&cur, f));
+                let kept = reached.iter().all(|&f| has(&cur, f));
+                if gained && kept {
+                    got = Some((steps, cur));
+                }
+                gained && kept
+            });
+            if let Some((steps, cur)) = got {
+                used.push((k, steps.len()));
+                plan.extend(steps);
+                s = cur;
+                progressed = true;
+                break;
+            }
+        }
+        if !progressed {
+            break;
+        }
+    }
+    (plan, used)
 }
 
 /// Most matching steps per precedent: past it the precedent is given up.

@@ -241,7 +241,11 @@ pub fn explain_trace(trace: &Trace) -> (Vec<String>, String) {
         .into_iter()
         .map(str::to_string)
         .collect();
-    goals.extend(sorted_strs(goal_neg.iter().map(|&f| neg(f)).collect()).into_iter().map(str::to_string));
+    goals.extend(
+        sorted_strs(goal_neg.iter().map(|&f| neg(f)).collect())
+            .into_iter()
+            .map(str::to_string),
+    );
     let used_start = links
         .supports
         .iter()

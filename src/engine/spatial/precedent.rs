@@ -144,6 +144,7 @@ pub fn precedent_of(space: &Space, start: &State, steps: &[(Act, State)]) -> Opt
         conditions,
         effects,
         columns,
+        label: String::new(),
     })
 }
 
