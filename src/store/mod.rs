@@ -7,7 +7,7 @@ use crate::engine::plan::Plan;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
 use sqlx::{Row, SqlitePool};
 use std::str::FromStr;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
@@ -22,6 +22,9 @@ pub enum StoreError {
 }
 
 pub const DEFAULT_URL: &str = "sqlite://hiermap.db";
+
+/// How long a client waits for another's lock before failing.
+const BUSY_TIMEOUT: Duration = Duration::from_secs(30);
 
 #[derive(Clone)]
 pub struct Store {
@@ -39,17 +42,48 @@ impl Store {
             .create_if_missing(true)
             .journal_mode(SqliteJournalMode::Wal)
             .synchronous(SqliteSynchronous::Normal)
-            .busy_timeout(Duration::from_secs(30))
+            .busy_timeout(BUSY_TIMEOUT)
             .foreign_keys(true);
-        let pool = SqlitePoolOptions::new()
-            .max_connections(4)
-            .connect_with(opts)
-            .await
-            .map_err(|source| StoreError::Open {
-                url: url.to_string(),
-                source,
-            })?;
-        sqlx::migrate!("./migrations").run(&pool).await?;
+        // Switching a file not yet in WAL mode (a new one) to WAL promotes a read transaction
+        // to write the header, and SQLite answers a contended promotion with SQLITE_BUSY at
+        // once, without the busy handler (it could deadlock): clients creating the file
+        // together can fail to connect. The switch is a no-op once the file is in WAL mode, so
+        // connecting is retried on SQLITE_BUSY, within the busy timeout.
+        let started = Instant::now();
+        let pool = loop {
+            match SqlitePoolOptions::new()
+                .max_connections(4)
+                .connect_with(opts.clone())
+                .await
+            {
+                Err(sqlx::Error::Database(e))
+                    if e.code()
+                        .and_then(|c| c.parse::<i32>().ok())
+                        .is_some_and(|c| c & 0xff == 5)
+                        && started.elapsed() < BUSY_TIMEOUT =>
+                {
+                    tokio::time::sleep(Duration::from_millis(10)).await;
+                }
+                r => {
+                    break r.map_err(|source| StoreError::Open {
+                        url: url.to_string(),
+                        source,
+                    })?;
+                }
+            }
+        };
+        let migrator = sqlx::migrate!("./migrations");
+        // sqlx's SQLite migrator takes no lock: clients opening a fresh file at once all find
+        // the migration pending, and all but the first fail on `_sqlx_migrations`' primary key
+        // (or on a stale snapshot). A failed run is retried inside an immediate transaction,
+        // which holds the write lock from the check to the commit (waiting out the busy
+        // timeout for the other migrator), so it finds the migration applied, or applies it
+        // alone; a genuine error recurs and is returned.
+        if migrator.run(&pool).await.is_err() {
+            let mut tx = pool.begin_with("BEGIN IMMEDIATE").await?;
+            migrator.run(&mut *tx).await?;
+            tx.commit().await?;
+        }
         Ok(Store { pool })
     }
 
