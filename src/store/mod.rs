@@ -168,8 +168,9 @@ impl Store {
     /// parts') in one immediate transaction; each precedent already stored has its counter
     /// raised instead.
     pub async fn save_all(&self, kind: &str, plan: &Plan, precedents: &[Precedent]) -> Result<(), StoreError> {
-        let mut conn = self.pool.acquire().await?;
-        sqlx::query("BEGIN IMMEDIATE").execute(&mut *conn).await?;
+        // A transaction object rolls back if it is dropped (an error, a cancelled future),
+        // so a connection never returns to the pool inside an open transaction.
+        let mut conn = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let result = async {
             let task_id: i64 = sqlx::query_scalar("INSERT INTO tasks (kind, domain, problem) VALUES (?1, ?2, ?3) RETURNING id")
                 .bind(kind)
@@ -221,12 +222,9 @@ impl Store {
         }
         .await;
         match result {
-            Ok(()) => {
-                sqlx::query("COMMIT").execute(&mut *conn).await?;
-                Ok(())
-            }
+            Ok(()) => Ok(conn.commit().await?),
             Err(e) => {
-                let _ = sqlx::query("ROLLBACK").execute(&mut *conn).await;
+                conn.rollback().await?;
                 Err(e.into())
             }
         }
