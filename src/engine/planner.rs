@@ -198,7 +198,7 @@ pub fn plan_pddl(domain: &Domain, problem: &Problem, opts: &PlanOptions, hooks: 
         plan = better;
     }
     let trace = (status == PlanStatus::Solved).then(|| explain::Trace::from_ground(&task, &plan));
-    let (mut steps, summary) = trace.as_ref().map(render).unwrap_or_default();
+    let (mut steps, summary, subplans) = trace.as_ref().map(render).unwrap_or_default();
     if let Some((id, _)) = &reused {
         for s in &mut steps {
             s.precedent = Some(id.clone());
@@ -236,7 +236,6 @@ pub fn plan_pddl(domain: &Domain, problem: &Problem, opts: &PlanOptions, hooks: 
             ));
         }
     }
-    let subplans = trace.as_ref().map(segments).unwrap_or_default();
     let explanation = match status {
         PlanStatus::Solved => summary,
         PlanStatus::Unsolvable => {
@@ -275,13 +274,13 @@ fn final_situation(task: &GroundTask, plan: &[ActionId]) -> Vec<u32> {
     true_facts(&s).collect()
 }
 
-/// The plan's steps and its summary, from its trace.
-fn render(trace: &explain::Trace) -> (Vec<Step>, String) {
-    let (sentences, summary) = explain::explain_trace(trace);
+/// The plan's steps, its summary and its sub-plans, from its trace.
+fn render(trace: &explain::Trace) -> (Vec<Step>, String, Vec<Subplan>) {
+    let e = explain::explain_all(trace);
     let steps = trace
         .steps
         .iter()
-        .zip(sentences)
+        .zip(e.steps)
         .enumerate()
         .map(|(i, (st, explanation))| Step {
             index: i + 1,
@@ -295,43 +294,18 @@ fn render(trace: &explain::Trace) -> (Vec<Step>, String) {
             state: None,
         })
         .collect();
-    (steps, summary)
-}
-
-/// Readable segments: each ends at a step that achieves goal facts.
-fn segments(trace: &explain::Trace) -> Vec<Subplan> {
-    let links = explain::links(trace);
-    let n = links.achieves.len();
-    let mut out = vec![];
-    let mut from = 1;
-    for i in 0..n {
-        let names: Vec<String> = links.achieves[i]
-            .iter()
-            .map(|&f| trace.fact(f))
-            .chain(links.achieves_neg[i].iter().map(|&f| explain::negate(&trace.fact(f))))
-            .collect();
-        if names.is_empty() {
-            continue;
-        }
-        out.push(Subplan {
+    let subplans = e
+        .parts
+        .into_iter()
+        .map(|(from, to, label)| Subplan {
             from,
-            to: i + 1,
+            to,
             level: 0,
-            label: format!("so that {}", names.join(" and ")),
+            label,
             precedent: None,
-        });
-        from = i + 2;
-    }
-    if from <= n {
-        out.push(Subplan {
-            from,
-            to: n,
-            level: 0,
-            label: "finish: the remaining steps keep the goal true".into(),
-            precedent: None,
-        });
-    }
-    out
+        })
+        .collect();
+    (steps, e.summary, subplans)
 }
 
 /// Case-based planning without grounding: the first precedent whose roles bind to this
@@ -350,7 +324,7 @@ fn reuse_without_grounding(domain: &Domain, problem: &Problem, opts: &PlanOption
         .filter(|p| p.domain == fingerprint && !p.has_agents())
         .find_map(|p| experience::reuse_lifted(domain, problem, &atoms, p).map(|r| (experience::precedent_id(p), r)))?;
     let trace = &replayed.trace;
-    let (mut steps, explanation) = render(trace);
+    let (mut steps, explanation, subplans) = render(trace);
     for s in &mut steps {
         s.precedent = Some(id.clone());
     }
@@ -366,7 +340,7 @@ fn reuse_without_grounding(domain: &Domain, problem: &Problem, opts: &PlanOption
         domain: domain.name.clone(),
         problem: problem.name.clone(),
         steps,
-        subplans: segments(trace),
+        subplans,
         explanation,
         stats,
     };

@@ -186,13 +186,23 @@ impl Precedent {
 
 /// A stable short id of a precedent (FNV-1a over its JSON form).
 pub fn precedent_id(p: &Precedent) -> String {
-    let text = serde_json::to_string(p).expect("precedents serialise");
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in text.bytes() {
-        h ^= b as u64;
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    /// Hashes the JSON bytes as they are written, without building the text.
+    struct Fnv(u64);
+    impl std::io::Write for Fnv {
+        fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+            for &b in buf {
+                self.0 ^= b as u64;
+                self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
+            }
+            Ok(buf.len())
+        }
+        fn flush(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
     }
-    format!("p{h:016x}")
+    let mut h = Fnv(0xcbf2_9ce4_8422_2325);
+    serde_json::to_writer(&mut h, p).expect("precedents serialise");
+    format!("p{:016x}", h.0)
 }
 
 /// The fingerprint of a domain: its predicates and actions with their arities, so that a

@@ -158,11 +158,26 @@ pub fn explain(task: &GroundTask, plan: &[ActionId]) -> (Vec<String>, String) {
 
 /// One sentence per step of a trace, and a summary of the plan.
 pub fn explain_trace(trace: &Trace) -> (Vec<String>, String) {
+    let e = explain_all(trace);
+    (e.steps, e.summary)
+}
+
+/// A plan in words: a sentence per step, the summary, and the readable sub-plans — each run
+/// of steps that ends where goal facts are achieved, as (from, to, label), 1-based.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Explained {
+    pub steps: Vec<String>,
+    pub summary: String,
+    pub parts: Vec<(usize, usize, String)>,
+}
+
+/// Explains a trace: sentences, summary and sub-plans from one pass over its causal links.
+pub fn explain_all(trace: &Trace) -> Explained {
     let links = links(trace);
     let (goal, goal_neg) = (&trace.goal, &trace.goal_neg);
     // Each fact's phrase, and its negation, once: a step names its conditions and effects,
     // and later steps name them again.
-    let phrases: Vec<String> = (0..trace.names.len() as FactId).map(|f| trace.fact(f)).collect();
+    let phrases = trace.phrases();
     let mut negated: Vec<String> = vec![String::new(); phrases.len()];
     let negs = trace
         .steps
@@ -279,5 +294,24 @@ pub fn explain_trace(trace: &Trace) -> (Vec<String>, String) {
             )
         )
     };
-    (out, summary)
+    // Readable segments: each ends at a step that achieves goal facts.
+    let mut parts = vec![];
+    let mut from = 1;
+    for i in 0..n {
+        if links.achieves[i].is_empty() && links.achieves_neg[i].is_empty() {
+            continue;
+        }
+        let mut names: Vec<&str> = links.achieves[i].iter().map(|&f| fact(f)).collect();
+        names.extend(links.achieves_neg[i].iter().map(|&f| neg(f)));
+        parts.push((from, i + 1, format!("so that {}", names.join(" and "))));
+        from = i + 2;
+    }
+    if from <= n {
+        parts.push((from, n, "finish: the remaining steps keep the goal true".into()));
+    }
+    Explained {
+        steps: out,
+        summary,
+        parts,
+    }
 }

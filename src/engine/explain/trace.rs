@@ -147,4 +147,18 @@ impl Trace {
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
         super::fact_phrase(pred, &args)
     }
+
+    /// Every fact's phrase, each predicate's words worked out once.
+    pub fn phrases(&self) -> Vec<String> {
+        let mut shapes: FxHashMap<(&str, usize), super::words::Shape> = FxHashMap::default();
+        self.names
+            .iter()
+            .map(|(pred, args)| {
+                shapes
+                    .entry((pred.as_str(), args.len()))
+                    .or_insert_with(|| super::words::Shape::of(pred, args.len()))
+                    .render(args)
+            })
+            .collect()
+    }
 }

@@ -9,24 +9,64 @@ fn words(pred: &str) -> Vec<&str> {
     pred.split(['-', '_']).filter(|w| !w.is_empty()).collect()
 }
 
+/// The words around a fact's arguments, fixed by its predicate and arity: the phrase is
+/// `parts[0] a parts[1] b parts[2]` ("" around a missing argument).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Shape {
+    parts: Vec<String>,
+    /// More than two arguments: `phrase(a, b, c)`.
+    listed: bool,
+}
+
+impl Shape {
+    pub fn of(pred: &str, arity: usize) -> Self {
+        let w = words(pred);
+        let last = w.last().copied().unwrap_or("");
+        let phrase = w.join(" ");
+        let verbish = last.ends_with("ing");
+        let parts = |v: &[&str]| v.iter().map(|x| x.to_string()).collect();
+        let (parts, listed) = match arity {
+            0 => (vec![format!("{phrase} holds")], false),
+            1 if PREPOSITIONS.contains(&last) && w.len() > 1 => (
+                parts(&[&format!("the {} is {} ", w[..w.len() - 1].join(" "), last), ""]),
+                false,
+            ),
+            // A one-place "-ing" predicate belongs to the planning agent itself: "I am holding b".
+            1 if verbish => (parts(&[&format!("I am {phrase} "), ""]), false),
+            1 => (parts(&["", &format!(" is {phrase}")]), false),
+            2 if verbish || PREPOSITIONS.contains(&last) => (parts(&["", &format!(" is {phrase} "), ""]), false),
+            2 => (parts(&[&format!("the {phrase} of "), " is ", ""]), false),
+            _ => (parts(&[&format!("{phrase}(")]), true),
+        };
+        Shape { parts, listed }
+    }
+
+    pub fn render(&self, args: &[impl AsRef<str>]) -> String {
+        let mut s = String::with_capacity(32);
+        if self.listed {
+            s.push_str(&self.parts[0]);
+            for (k, a) in args.iter().enumerate() {
+                if k > 0 {
+                    s.push_str(", ");
+                }
+                s.push_str(a.as_ref());
+            }
+            s.push(')');
+            return s;
+        }
+        for (k, part) in self.parts.iter().enumerate() {
+            if k > 0 {
+                s.push_str(args[k - 1].as_ref());
+            }
+            s.push_str(part);
+        }
+        s
+    }
+}
+
 /// "b is on a" for `(on b a)`, "b is clear" for `(clear b)`, "handempty holds" for `(handempty)`.
 pub fn fact_phrase(pred: &str, args: &[&str]) -> String {
-    let w = words(pred);
-    let last = w.last().copied().unwrap_or("");
-    let phrase = w.join(" ");
-    let verbish = last.ends_with("ing");
-    match args {
-        [] => format!("{phrase} holds"),
-        [a] if PREPOSITIONS.contains(&last) && w.len() > 1 => {
-            format!("the {} is {} {a}", w[..w.len() - 1].join(" "), last)
-        }
-        // A one-place "-ing" predicate belongs to the planning agent itself: "I am holding b".
-        [a] if verbish => format!("I am {phrase} {a}"),
-        [a] => format!("{a} is {phrase}"),
-        [a, b] if verbish || PREPOSITIONS.contains(&last) => format!("{a} is {phrase} {b}"),
-        [a, b] => format!("the {phrase} of {a} is {b}"),
-        _ => format!("{phrase}({})", args.join(", ")),
-    }
+    Shape::of(pred, args.len()).render(args)
 }
 
 /// The negation of a phrase: "b is no longer clear".
