@@ -6,8 +6,9 @@
 //! The figures are figures, not a verdict: the exit code is 0 whenever the run completed,
 //! 2 on bad arguments and 1 when the run itself could not be carried out (I/O).
 
+use super::bench_experience::{self, ExperienceBenchArgs};
 use crate::engine::generate::{BLOCKS_DOMAIN, blocks_problem};
-use clap::Args;
+use clap::{Args, Subcommand};
 use serde::Serialize;
 use serde_json::Value;
 use std::collections::HashMap;
@@ -19,7 +20,10 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use std::{env, fs, process};
 
 #[derive(Args)]
+#[command(args_conflicts_with_subcommands = true)]
 pub struct BenchArgs {
+    #[command(subcommand)]
+    what: Option<BenchCommand>,
     /// The shared folder holding benchmarks/ and reference/.
     #[arg(long, default_value = "../shared")]
     shared: PathBuf,
@@ -44,6 +48,13 @@ pub struct BenchArgs {
     json: Option<PathBuf>,
 }
 
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// The experience base's benchmark: same task twice, similar tasks, retrieval at scale and
+    /// the paper's Fig. 2, in one process on temporary SQLite bases (prints figures).
+    Experience(ExperienceBenchArgs),
+}
+
 fn positive(s: &str) -> Result<usize, String> {
     match s.parse::<usize>() {
         Ok(n) if n > 0 => Ok(n),
@@ -56,7 +67,10 @@ const HUNG_GRACE: Duration = Duration::from_secs(30);
 const OURS: &str = "hiermap";
 const FD: &str = "fast-downward";
 
-pub fn run(args: BenchArgs) -> i32 {
+pub fn run(mut args: BenchArgs) -> i32 {
+    if let Some(BenchCommand::Experience(x)) = args.what.take() {
+        return bench_experience::run(x);
+    }
     match bench(&args) {
         Ok(()) => 0,
         Err(e) => {

@@ -2,6 +2,7 @@
 //! `hiermap experience`.
 
 mod bench;
+mod bench_experience;
 mod experience;
 
 use crate::engine::pddl::{self, Domain, PddlError, Problem};

@@ -10,6 +10,7 @@ use std::str::FromStr;
 use std::time::Duration;
 
 mod admin;
+mod bulk;
 pub use admin::{
     EXPORT_FORMAT, EXPORT_VERSION, ExperienceDoc, FormatError, ImportReport, ListQuery, PlanRecord, PlanUse,
     PrecedentDetail, PrecedentPage, PrecedentSummary, PruneOptions, PruneReport, StoredPrecedent,

@@ -1,0 +1,101 @@
+//! Many precedents at once, for filling a base (benchmarks, seeding): the rows
+//! [`Store::save`] writes for a precedent — the same id, structural columns, goal key and
+//! retrieval keys, and the same merge of a precedent already stored — in one immediate
+//! transaction instead of one per precedent. No task or plan rows: these precedents come
+//! without the plans that made them, as an import without plans does.
+
+use super::{Store, StoreError};
+use crate::engine::experience::{Precedent, precedent_id};
+
+impl Store {
+    /// Inserts `precedents` in one transaction; a precedent already stored (same id) has its
+    /// `saved` counter raised, as [`Store::save`] does. Returns how many were new.
+    pub async fn save_precedents(&self, precedents: &[Precedent]) -> Result<usize, StoreError> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let mut new = 0;
+        for p in precedents {
+            let id = precedent_id(p);
+            let j = |v: &dyn super::erased::Json| v.json();
+            let inserted: Option<i64> = sqlx::query_scalar(
+                "INSERT INTO precedents (id, domain, roles, conditions, effects, columns, goal_key)
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)
+                 ON CONFLICT(id) DO UPDATE SET saved = saved + 1
+                 RETURNING saved",
+            )
+            .bind(&id)
+            .bind(&p.domain)
+            .bind(j(&p.roles))
+            .bind(j(&p.conditions))
+            .bind(j(&p.effects))
+            .bind(j(&p.columns))
+            .bind(p.goal_key())
+            .fetch_optional(&mut *tx)
+            .await?;
+            if inserted == Some(1) {
+                new += 1;
+            }
+            for key in p.keys() {
+                sqlx::query("INSERT OR IGNORE INTO precedent_keys (precedent_id, domain, key) VALUES (?1, ?2, ?3)")
+                    .bind(&id)
+                    .bind(&p.domain)
+                    .bind(key)
+                    .execute(&mut *tx)
+                    .await?;
+            }
+        }
+        tx.commit().await?;
+        Ok(new)
+    }
+
+    /// Closes the base's connections (waiting for them), so that its files may be removed.
+    pub async fn close(&self) {
+        self.pool.close().await;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::engine::experience::{Column, RoleAtom};
+
+    fn precedent(pred: &str) -> Precedent {
+        Precedent {
+            domain: "d[p/1]".into(),
+            roles: vec!["block".into()],
+            conditions: vec![],
+            effects: vec![RoleAtom {
+                pred: pred.into(),
+                roles: vec![0],
+            }],
+            columns: vec![Column {
+                action: "a".into(),
+                roles: vec![0],
+                agent: None,
+            }],
+        }
+    }
+
+    #[tokio::test]
+    async fn bulk_rows_are_those_save_writes() {
+        let dir = tempfile::tempdir().unwrap();
+        let url = format!("sqlite://{}", dir.path().join("b.db").display());
+        let store = Store::open(&url).await.unwrap();
+        let (p, q) = (precedent("p"), precedent("q"));
+        assert_eq!(
+            store.save_precedents(&[p.clone(), q.clone(), p.clone()]).await.unwrap(),
+            2
+        );
+        assert_eq!(store.precedent_count().await.unwrap(), 2);
+        let found = store.precedents_with_goal("d[p/1]", &p.goal_key(), 16).await.unwrap();
+        assert_eq!(found, vec![p.clone()]);
+        let by_keys = store.precedents_for("d[p/1]", &["q".to_string()]).await.unwrap();
+        assert_eq!(by_keys, vec![q]);
+        let saved: i64 = sqlx::query_scalar("SELECT saved FROM precedents WHERE id = ?1")
+            .bind(precedent_id(&p))
+            .fetch_one(&store.pool)
+            .await
+            .unwrap();
+        assert_eq!(saved, 2);
+        store.close().await;
+    }
+}
