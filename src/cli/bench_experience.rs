@@ -1531,14 +1531,32 @@ fn fig2(lab: &mut Lab, pairs: u64, svg_out: &Path) -> Result<Fig2, BenchError> {
     })
 }
 
+/// A tick's label: 0.01, 0.2, 5, 100.
+fn fmt_tick(v: f64) -> String {
+    let text = format!("{v:.3}");
+    text.trim_end_matches('0').trim_end_matches('.').to_string()
+}
+
+/// A label cut at the space nearest its middle, when it is long.
+fn two_lines(text: &str) -> Vec<&str> {
+    if text.len() <= 18 {
+        return vec![text];
+    }
+    let mid = text.len() / 2;
+    match text.match_indices(' ').map(|(i, _)| i).min_by_key(|&i| i.abs_diff(mid)) {
+        Some(i) => vec![&text[..i], &text[i + 1..]],
+        None => vec![text],
+    }
+}
+
 fn xml(s: &str) -> String {
     s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
 }
 
 /// Grouped bars (cold black, warm grey, as in the paper's figure), log-scale time axis, values on the bars.
 fn fig2_svg(rows: &[Fig2Row], pairs: u64) -> String {
-    let (w, h) = (860.0, 480.0);
-    let (left, right, top, bottom) = (80.0, 20.0, 70.0, 100.0);
+    let (w, h) = (860.0, 490.0);
+    let (left, right, top, bottom) = (80.0, 20.0, 90.0, 90.0);
     let (pw, ph) = (w - left - right, h - top - bottom);
     let values: Vec<f64> = rows
         .iter()
@@ -1550,7 +1568,8 @@ fn fig2_svg(rows: &[Fig2Row], pairs: u64) -> String {
     let (mut lo, mut hi) = if values.is_empty() {
         (0.0, 1.0)
     } else {
-        (lo_v.log10().floor(), hi_v.log10().ceil())
+        // Half a decade of room below the shortest bar, so that it shows.
+        ((lo_v / 3.0).log10().floor(), hi_v.log10().ceil())
     };
     if hi <= lo {
         hi = lo + 1.0;
@@ -1578,11 +1597,7 @@ fn fig2_svg(rows: &[Fig2Row], pairs: u64) -> String {
     while e <= hi + 1e-9 {
         let v = 10f64.powf(e);
         let yy = y(v);
-        let label = if e >= 0.0 {
-            format!("{v:.0}")
-        } else {
-            format!("{v:.*}", (-e) as usize)
-        };
+        let label = fmt_tick(v);
         let _ = writeln!(
             s,
             r##"<line x1="{left}" y1="{yy:.1}" x2="{}" y2="{yy:.1}" stroke="#e3e3e3"/><text x="{}" y="{:.1}" font-size="12" text-anchor="end">{label}</text>"##,
@@ -1590,6 +1605,20 @@ fn fig2_svg(rows: &[Fig2Row], pairs: u64) -> String {
             left - 6.0,
             yy + 4.0
         );
+        // Minor lines at 2 and 5 where the axis spans few decades.
+        if hi - lo <= 3.0 && e < hi {
+            for m in [2.0, 5.0] {
+                let ym = y(m * v);
+                let _ = writeln!(
+                    s,
+                    r##"<line x1="{left}" y1="{ym:.1}" x2="{}" y2="{ym:.1}" stroke="#f1f1f1"/><text x="{}" y="{:.1}" font-size="10" fill="#777" text-anchor="end">{}</text>"##,
+                    left + pw,
+                    left - 6.0,
+                    ym + 3.0,
+                    fmt_tick(m * v)
+                );
+            }
+        }
         e += 1.0;
     }
     let _ = writeln!(
@@ -1640,28 +1669,33 @@ fn fig2_svg(rows: &[Fig2Row], pairs: u64) -> String {
         let cx = gx + group / 2.0;
         let _ = writeln!(
             s,
-            r##"<text x="{cx:.1}" y="{:.1}" font-size="13" text-anchor="middle">{}</text><text x="{cx:.1}" y="{:.1}" font-size="10" text-anchor="middle" fill="#555">{}</text>"##,
+            r##"<text x="{cx:.1}" y="{:.1}" font-size="13" text-anchor="middle">{}</text>"##,
             top + ph + 18.0,
-            r.task,
-            top + ph + 34.0,
-            xml(r.title)
+            r.task
         );
+        for (k, line) in two_lines(r.title).iter().enumerate() {
+            let _ = writeln!(
+                s,
+                r##"<text x="{cx:.1}" y="{:.1}" font-size="10" text-anchor="middle" fill="#555">{}</text>"##,
+                top + ph + 33.0 + 12.0 * k as f64,
+                xml(line)
+            );
+        }
     }
-    let lx = left + pw - 250.0;
+    // The legend, between the subtitle and the plot.
+    let (lx, ly) = (w / 2.0 - 150.0, 62.0);
     let _ = writeln!(
         s,
-        r##"<rect x="{lx}" y="{}" width="12" height="12" fill="#222222"/><text x="{}" y="{}" font-size="12">cold (no experience)</text>"##,
-        top - 4.0,
+        r##"<rect x="{lx}" y="{ly}" width="12" height="12" fill="#222222"/><text x="{}" y="{}" font-size="12">cold (no experience)</text>"##,
         lx + 18.0,
-        top + 6.0
+        ly + 10.0
     );
     let _ = writeln!(
         s,
-        r##"<rect x="{}" y="{}" width="12" height="12" fill="#9a9a9a"/><text x="{}" y="{}" font-size="12">warm (with experience)</text>"##,
-        lx + 135.0,
-        top - 4.0,
-        lx + 153.0,
-        top + 6.0
+        r##"<rect x="{}" y="{ly}" width="12" height="12" fill="#9a9a9a"/><text x="{}" y="{}" font-size="12">warm (with experience)</text>"##,
+        lx + 160.0,
+        lx + 178.0,
+        ly + 10.0
     );
     s.push_str("</svg>\n");
     s
@@ -1851,6 +1885,12 @@ mod tests {
             },
         };
         let s = fig2_svg(&[row(1, 12.0, 0.4), row(2, f64::NAN, 3.0)], 3);
+        assert_eq!(fmt_tick(0.01), "0.01");
+        assert_eq!(fmt_tick(100.0), "100");
+        assert_eq!(
+            two_lines("out of a corridor into a large room"),
+            ["out of a corridor", "into a large room"]
+        );
         assert!(s.starts_with("<svg") && s.trim_end().ends_with("</svg>"));
         assert!(s.contains("HierMAP Fig. 2 reproduced") && s.contains("a &amp; b") && s.contains("n/a"));
     }
