@@ -13,7 +13,7 @@ use crate::store::{Store, StoreError};
 use std::time::{Duration, Instant};
 
 /// Precedents fetched per task: the most used of its goal's shape.
-pub const CANDIDATES: u32 = 16;
+pub const CANDIDATES: u32 = 8;
 
 #[derive(Debug, thiserror::Error)]
 pub enum PlanningError {
@@ -70,14 +70,10 @@ impl Experience {
         let mut keys = atoms.goal_preds();
         keys.sort();
         keys.dedup();
-        self.block(async {
-            let mut v = self
-                .store
-                .precedents_with_goal(&fingerprint, &atoms.goal_key(), CANDIDATES)
-                .await?;
-            v.extend(self.store.parts_for(&fingerprint, &keys, CANDIDATES).await?);
-            Ok(v)
-        })
+        self.block(
+            self.store
+                .candidates(&fingerprint, &atoms.goal_key(), &keys, CANDIDATES),
+        )
     }
 }
 
@@ -122,11 +118,10 @@ pub fn plan_task(
             {
                 let t0 = Instant::now();
                 let key = spatial::precedent::goal_key(&space);
-                candidates = x.block(x.store.precedents_with_goal(
-                    &spatial::precedent::domain_of(t),
-                    &key,
-                    CANDIDATES,
-                ))?;
+                candidates = x.block(
+                    x.store
+                        .candidates(&spatial::precedent::domain_of(t), &key, &[], CANDIDATES),
+                )?;
                 retrieval = t0.elapsed();
             }
             let (mut plan, left) =

@@ -1068,8 +1068,10 @@ fn permuted(p: &Precedent, rng: &mut Rng) -> Precedent {
                 action: c.action.clone(),
                 roles: c.roles.iter().map(|&r| perm[r as usize] as u32).collect(),
                 agent: c.agent.map(|a| perm[a as usize] as u32),
+                params: c.params.clone(),
             })
             .collect(),
+        label: p.label.clone(),
     }
 }
 
@@ -1211,7 +1213,12 @@ fn scale(lab: &mut Lab, n: usize, quick: bool) -> Result<Scale, BenchError> {
     let mut rng = Rng::new(2024);
     let (mut n_perm, mut n_red, mut n_for) = (0, 0, 0);
     let mut batch: Vec<Precedent> = vec![];
-    let need = n.saturating_sub(seen.len());
+    // The real plans also left the precedents of their parts: the base is filled up to n.
+    let stored = lab
+        .rt
+        .block_on(big.x.store.precedent_count())
+        .map_err(|e| BenchError::Io(e.to_string()))?;
+    let need = n.saturating_sub(stored.max(0) as usize);
     let mut made = 0;
     let mut attempts = 0;
     while made < need && attempts < need * 50 + 1000 {
@@ -1264,9 +1271,10 @@ fn scale(lab: &mut Lab, n: usize, quick: bool) -> Result<Scale, BenchError> {
         .sum::<f64>()
         / 1e6;
     println!(
-        "base: {count} precedents ({} real from planning random blocks tasks through plan_task, {n_perm} with roles \
-         renumbered, {n_red} with reduced goals, {n_for} under {} made-up domain fingerprints); filled in {:.2} s, {:.1} MB",
+        "base: {count} precedents ({} real from planning random blocks tasks through plan_task and {} of their parts, \
+         {n_perm} with roles renumbered, {n_red} with reduced goals, {n_for} under {} made-up domain fingerprints); filled in {:.2} s, {:.1} MB",
         reals.len(),
+        stored as usize - reals.len().min(stored as usize),
         60.min(n_for),
         fill_ms / 1000.0,
         file_mb
@@ -1359,7 +1367,8 @@ fn scale(lab: &mut Lab, n: usize, quick: bool) -> Result<Scale, BenchError> {
     );
     let retrieval_pass = fa.p99_ms <= RETRIEVAL_P99_TARGET_MS;
     println!("retrieval p99 {:.3} ms: {}", fa.p99_ms, verdict(retrieval_pass));
-    // An unrelated task (its goal shape is in neither base): with the big base and with an empty one.
+    // An unrelated task (no whole plan of its goal's shape in either base): with the big base
+    // and with an empty one.
     let empty = lab.fresh("scale-empty")?;
     let mut unrelated = None;
     for s in 0..50u64 {
@@ -1367,7 +1376,13 @@ fn scale(lab: &mut Lab, n: usize, quick: bool) -> Result<Scale, BenchError> {
         let Job::Pddl { problem, .. } = &t.job else {
             unreachable!()
         };
-        if big.x.candidates(&domain, problem).is_ok_and(|c| c.is_empty()) {
+        // No whole plan of its goal's shape in the base (parts of plans of the domain may
+        // still be offered: the base holds blocks plans).
+        if big
+            .x
+            .candidates(&domain, problem)
+            .is_ok_and(|c| c.iter().all(|p| p.is_part()))
+        {
             unrelated = Some(t);
             break;
         }

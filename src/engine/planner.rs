@@ -96,11 +96,15 @@ pub fn plan_pddl(domain: &Domain, problem: &Problem, opts: &PlanOptions, hooks: 
             let types = experience::object_types(domain, problem);
             let index = experience::ActionIndex::new(&task);
             let (steps, used) = experience::compose(&task, &index, &parts, &types);
-            if !steps.is_empty() {
+            // Parts that reach only a little of the goal tend to leave a situation that is
+            // no easier than the start (measured: a slower search and a longer plan): they
+            // are used only when they reach at least half of the goal facts.
+            let after = final_situation(&task, &steps);
+            let reached = task.goal.iter().filter(|f| after.binary_search(f).is_ok()).count();
+            if !steps.is_empty() && 2 * reached >= task.goal.len() {
                 for (k, n) in used {
                     prefix.extend(std::iter::repeat_n(Some(experience::precedent_id(parts[k])), n));
                 }
-                let after = final_situation(&task, &steps);
                 let start = std::mem::replace(&mut task.init, after);
                 let remaining = opts.time_limit.map(|t| t.saturating_sub(t0.elapsed()));
                 let mut rest = search::synthesize(

@@ -17,8 +17,8 @@ impl Store {
             let id = precedent_id(p);
             let j = |v: &dyn super::erased::Json| v.json();
             let inserted: Option<i64> = sqlx::query_scalar(
-                "INSERT INTO precedents (id, domain, roles, conditions, effects, columns, goal_key)
-                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)
+                "INSERT INTO precedents (id, domain, roles, conditions, effects, columns, goal_key, label)
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)
                  ON CONFLICT(id) DO UPDATE SET saved = saved + 1
                  RETURNING saved",
             )
@@ -29,6 +29,7 @@ impl Store {
             .bind(j(&p.effects))
             .bind(j(&p.columns))
             .bind(p.goal_key())
+            .bind(&p.label)
             .fetch_optional(&mut *tx)
             .await?;
             if inserted == Some(1) {
@@ -71,7 +72,9 @@ mod tests {
                 action: "a".into(),
                 roles: vec![0],
                 agent: None,
+                params: vec![],
             }],
+            label: String::new(),
         }
     }
 
@@ -88,8 +91,17 @@ mod tests {
         assert_eq!(store.precedent_count().await.unwrap(), 2);
         let found = store.precedents_with_goal("d[p/1]", &p.goal_key(), 16).await.unwrap();
         assert_eq!(found, vec![p.clone()]);
-        let by_keys = store.precedents_for("d[p/1]", &["q".to_string()]).await.unwrap();
-        assert_eq!(by_keys, vec![q]);
+        // A part of a plan is found by its keys; a whole plan by its goal's shape.
+        let mut part = q.clone();
+        part.label = "so that q".into();
+        store.save_precedents(std::slice::from_ref(&part)).await.unwrap();
+        let by_keys = store.parts_for("d[p/1]", &["q".to_string()], 16).await.unwrap();
+        assert_eq!(by_keys, vec![part.clone()]);
+        let both = store
+            .candidates("d[p/1]", &q.goal_key(), &["q".to_string()], 16)
+            .await
+            .unwrap();
+        assert_eq!(both, vec![q, part]);
         let saved: i64 = sqlx::query_scalar("SELECT saved FROM precedents WHERE id = ?1")
             .bind(precedent_id(&p))
             .fetch_one(&store.pool)

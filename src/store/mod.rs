@@ -36,7 +36,13 @@ const BUSY_TIMEOUT: Duration = Duration::from_secs(30);
 #[derive(Clone)]
 pub struct Store {
     pool: SqlitePool,
+    /// Decoded precedents by id. A precedent's id is the hash of its structure, so an entry
+    /// can never go stale; only the counters change, and planning does not read them.
+    cache: std::sync::Arc<std::sync::Mutex<rustc_hash::FxHashMap<String, Precedent>>>,
 }
+
+/// Most decoded precedents kept in memory (the cache is emptied when it would grow past).
+const CACHE_LIMIT: usize = 4096;
 
 impl Store {
     /// Opens (creating if missing) the database at `url` and applies the migrations.
@@ -91,7 +97,10 @@ impl Store {
             migrator.run(&mut *tx).await?;
             tx.commit().await?;
         }
-        let store = Store { pool };
+        let store = Store {
+            pool,
+            cache: Default::default(),
+        };
         store.key_unkeyed().await?;
         Ok(store)
     }
@@ -133,6 +142,60 @@ impl Store {
         .fetch_all(&self.pool)
         .await?;
         rows.iter().map(|r| precedent_of_row(r, domain)).collect()
+    }
+
+    /// The candidates for a task: whole plans of its goal's shape, then parts of plans whose
+    /// effects name only predicates in `goal_keys` (each kind most used first, at most
+    /// `limit` of each). One indexed query for their ids; the structure of those not decoded
+    /// before is read in a second.
+    pub async fn candidates(
+        &self,
+        domain: &str,
+        goal_key: &str,
+        goal_keys: &[String],
+        limit: u32,
+    ) -> Result<Vec<Precedent>, StoreError> {
+        let ids: Vec<String> = sqlx::query_scalar(
+            "SELECT id FROM (SELECT id FROM precedents WHERE domain = ?1 AND goal_key = ?2 AND label = ''
+                             ORDER BY used DESC, saved DESC, id LIMIT ?4)
+             UNION ALL
+             SELECT id FROM (SELECT p.id FROM precedents p
+                             WHERE p.domain = ?1 AND p.label != ''
+                               AND NOT EXISTS (SELECT 1 FROM precedent_keys k WHERE k.precedent_id = p.id
+                                               AND k.key NOT IN (SELECT value FROM json_each(?3)))
+                             ORDER BY p.used DESC LIMIT ?4)",
+        )
+        .bind(domain)
+        .bind(goal_key)
+        .bind(serde_json::to_string(goal_keys).expect("keys serialise"))
+        .bind(limit as i64)
+        .fetch_all(&self.pool)
+        .await?;
+        let missing: Vec<&String> = {
+            let cache = self.cache.lock().expect("cache lock");
+            ids.iter().filter(|id| !cache.contains_key(*id)).collect()
+        };
+        if !missing.is_empty() {
+            let rows = sqlx::query(
+                "SELECT id, roles, conditions, effects, columns, label FROM precedents
+                 WHERE id IN (SELECT value FROM json_each(?1))",
+            )
+            .bind(serde_json::to_string(&missing).expect("ids serialise"))
+            .fetch_all(&self.pool)
+            .await?;
+            let decoded: Vec<(String, Precedent)> = rows
+                .iter()
+                .map(|r| Ok((r.try_get::<String, _>("id")?, precedent_of_row(r, domain)?)))
+                .collect::<Result<_, StoreError>>()?;
+            let mut cache = self.cache.lock().expect("cache lock");
+            if cache.len() + decoded.len() > CACHE_LIMIT {
+                cache.clear();
+            }
+            cache.extend(decoded);
+        }
+        let cache = self.cache.lock().expect("cache lock");
+        // A precedent deleted between the two queries is simply not offered.
+        Ok(ids.iter().filter_map(|id| cache.get(id).cloned()).collect())
     }
 
     /// Precedents of parts of plans in a domain whose effects name only predicates in
