@@ -199,6 +199,24 @@ pub struct SituationSigns {
     pub model: WorldModel,
     location: crate::engine::sign::SignId,
     content: crate::engine::sign::SignId,
+    /// Signs every situation names, made once: the focus cells, the map regions, the
+    /// relations and the contents.
+    cells: [crate::engine::sign::SignId; 9],
+    regions: [crate::engine::sign::SignId; 9],
+    fixed: Fixed,
+    /// The map situation's contents while the blocks stay where they are.
+    map_contents: Option<(Vec<BlockAt>, Vec<Content>)>,
+}
+
+/// Sign ids of the words a situation uses.
+struct Fixed {
+    closely: crate::engine::sign::SignId,
+    nothing: crate::engine::sign::SignId,
+    outside: crate::engine::sign::SignId,
+    wall: crate::engine::sign::SignId,
+    orientation: crate::engine::sign::SignId,
+    holding: crate::engine::sign::SignId,
+    handempty: crate::engine::sign::SignId,
 }
 
 impl Default for SituationSigns {
@@ -218,18 +236,33 @@ impl SituationSigns {
         for d in DIRECTIONS.iter().chain(["inside"].iter()) {
             model.add_sign(d, SignKind::Object);
         }
+        let cells = std::array::from_fn(|k| model.add_sign(&format!("cell-{k}"), SignKind::Object));
+        let regions = std::array::from_fn(|k| model.add_sign(&format!("region-{k}"), SignKind::Object));
+        let fixed = Fixed {
+            closely: model.sign_named("closely").expect("made above"),
+            nothing: model.add_sign("nothing", SignKind::Object),
+            outside: model.add_sign("outside", SignKind::Object),
+            wall: model.add_sign("wall", SignKind::Object),
+            orientation: model.add_sign("orientation", SignKind::Predicate),
+            holding: model.add_sign("holding", SignKind::Predicate),
+            handempty: model.add_sign("handempty", SignKind::Predicate),
+        };
         SituationSigns {
             model,
             location,
             content,
+            cells,
+            regions,
+            fixed,
+            map_contents: None,
         }
     }
 
     fn content_links(&mut self, c: &Content) -> Vec<Link> {
         match c {
-            Content::Nothing => vec![Link::any(self.model.add_sign("nothing", SignKind::Object))],
-            Content::Outside => vec![Link::any(self.model.add_sign("outside", SignKind::Object))],
-            Content::Wall => vec![Link::any(self.model.add_sign("wall", SignKind::Object))],
+            Content::Nothing => vec![Link::any(self.fixed.nothing)],
+            Content::Outside => vec![Link::any(self.fixed.outside)],
+            Content::Wall => vec![Link::any(self.fixed.wall)],
             Content::Objects(names) => names
                 .iter()
                 .map(|n| Link::any(self.model.add_sign(n, SignKind::Object)))
@@ -241,10 +274,10 @@ impl SituationSigns {
     /// of `s`, as meanings of a new situation sign; returns (focus, map) matrices.
     pub fn record(&mut self, name: &str, space: &Space, s: &State, f: &Focus) -> (MatrixId, MatrixId) {
         let sign = self.model.add_sign(name, SignKind::Situation);
-        let closely = self.model.sign_named("closely").unwrap();
+        let closely = self.fixed.closely;
         let mut events = vec![];
         for k in (0..9).filter(|&k| k != 4) {
-            let cell = self.model.add_sign(&format!("cell-{k}"), SignKind::Object);
+            let cell = self.cells[k];
             let mut held = vec![Link::any(self.content), Link::any(cell)];
             held.extend(self.content_links(&f.contents[k]));
             events.push(EventSpec::of(held));
@@ -256,7 +289,7 @@ impl SituationSigns {
                 Link::any(dir),
             ]));
         }
-        let centre = self.model.add_sign("cell-4", SignKind::Object);
+        let centre = self.cells[4];
         let i = self.model.i;
         events.push(EventSpec::of(vec![
             Link::any(self.content),
@@ -265,7 +298,7 @@ impl SituationSigns {
         ]));
         if let Some(name) = super::task::orientation_name(s.orientation) {
             let orient = self.model.sign_named(name).unwrap();
-            let orientation = self.model.add_sign("orientation", SignKind::Predicate);
+            let orientation = self.fixed.orientation;
             events.push(EventSpec::of(vec![
                 Link::any(orientation),
                 Link::any(i),
@@ -274,24 +307,25 @@ impl SituationSigns {
         }
         let hand = match s.holding {
             Some(b) => {
-                let h = self.model.add_sign("holding", SignKind::Predicate);
+                let h = self.fixed.holding;
                 let bs = self.model.add_sign(&space.task.objects[b].name, SignKind::Object);
                 vec![Link::any(h), Link::any(i), Link::any(bs)]
             }
-            None => vec![
-                Link::any(self.model.add_sign("handempty", SignKind::Predicate)),
-                Link::any(i),
-            ],
+            None => vec![Link::any(self.fixed.handempty), Link::any(i)],
         };
         events.push(EventSpec::of(hand));
         let focus_m = self.model.add_matrix(sign, Network::Meaning, &events, &[]);
         let regs = regions(space.task.size);
+        // What the regions hold changes only when a block moves.
+        let contents = match self.map_contents.take() {
+            Some((blocks, c)) if blocks == s.blocks => c,
+            _ => regs.iter().map(|r| content(space, s, r)).collect(),
+        };
         let mut map_events = vec![];
         for (k, r) in regs.iter().enumerate() {
-            let rs = self.model.add_sign(&format!("region-{k}"), SignKind::Object);
-            let c = content(space, s, r);
+            let rs = self.regions[k];
             let mut held = vec![Link::any(self.content), Link::any(rs)];
-            held.extend(self.content_links(&c));
+            held.extend(self.content_links(&contents[k]));
             map_events.push(EventSpec::of(held));
             let dist = self.model.sign_named(region_distance(f, r, &s.pos)).unwrap();
             let dir = self
@@ -306,6 +340,7 @@ impl SituationSigns {
             ]));
         }
         let map_m = self.model.add_matrix(sign, Network::Meaning, &map_events, &[]);
+        self.map_contents = Some((s.blocks.clone(), contents));
         (focus_m, map_m)
     }
 }
