@@ -6,3 +6,5 @@ CREATE INDEX IF NOT EXISTS precedents_parts ON precedents(domain, used DESC) WHE
 -- of a shape, which would read each one's structure).
 DROP INDEX IF EXISTS precedents_by_goal;
 CREATE INDEX IF NOT EXISTS precedents_by_goal_order ON precedents(domain, goal_key, used DESC, saved DESC, id);
+-- A whole plan's explanation in role terms (engine::experience::Words as JSON), '' if none.
+ALTER TABLE precedents ADD COLUMN words TEXT NOT NULL DEFAULT '';

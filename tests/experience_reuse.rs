@@ -41,6 +41,42 @@ fn cold_then_warm(d: &hiermap::engine::pddl::Domain, p: &hiermap::engine::pddl::
 }
 
 #[test]
+fn a_precedents_own_words_are_the_words_a_fresh_explanation_gives() {
+    // The same precedent replayed with its stored words and without them (explained afresh
+    // from the replay's trace): on the same task, on the task with its objects renamed, and
+    // on the task with one more block the goal does not mention.
+    let d = parse_domain(BLOCKS_DOMAIN).unwrap();
+    for seed in 1..=8 {
+        let text = blocks_problem(9, seed);
+        let p = parse_problem(&text, &d).unwrap();
+        let cold = plan_pddl(&d, &p, &PlanOptions::default(), Hooks::default()).unwrap();
+        let with = precedent_of(&d, &p, &cold).unwrap().unwrap();
+        assert!(with.words.is_some(), "a single agent's whole plan keeps its words");
+        let mut without = with.clone();
+        without.words = None;
+        let renamed = (1..=9).rev().fold(text.clone(), |t, i| {
+            t.replace(&format!("b{i}"), &format!("k{}", 10 - i))
+        });
+        let extra = text
+            .replace(" - block)", " extra - block)")
+            .replace("(:init (handempty)", "(:init (handempty) (ontable extra) (clear extra)");
+        for variant in [text.clone(), renamed, extra] {
+            let v = parse_problem(&variant, &d).unwrap();
+            let run = |pr: &hiermap::engine::experience::Precedent| {
+                let opts = PlanOptions {
+                    precedents: vec![pr.clone()],
+                    ..PlanOptions::default()
+                };
+                plan_pddl(&d, &v, &opts, Hooks::default()).unwrap()
+            };
+            let (a, b) = (run(&with), run(&without));
+            assert!(a.stats.reused && b.stats.reused, "seed {seed}: {variant}");
+            assert_eq!(story(&a), story(&b), "seed {seed}: {variant}");
+        }
+    }
+}
+
+#[test]
 fn a_replayed_precedent_reads_exactly_like_the_search_that_made_it() {
     let d = parse_domain(BLOCKS_DOMAIN).unwrap();
     for seed in 1..=6 {

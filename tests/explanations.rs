@@ -256,7 +256,7 @@ fn gripper_explanation_reads_as_expected() {
     let (s, summary) = explain(&t, &plan);
     assert_eq!(
         s[0],
-        "I pick ball1 rooma left: ball1 is at rooma, left is free and rooma is at robby; now the carry of ball1 is left, ball1 is no longer at rooma and left is no longer free, so that in step 3 I can drop ball1 roomb left."
+        "I pick ball1 rooma left: ball1 is at rooma, rooma is at robby and left is free; now the carry of ball1 is left, ball1 is no longer at rooma and left is no longer free, so that in step 3 I can drop ball1 roomb left."
     );
     assert_eq!(
         s[1],

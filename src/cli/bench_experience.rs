@@ -1072,6 +1072,8 @@ fn permuted(p: &Precedent, rng: &mut Rng) -> Precedent {
             })
             .collect(),
         label: p.label.clone(),
+        // Its words name roles by the old numbering: a renumbered precedent explains afresh.
+        words: None,
     }
 }
 

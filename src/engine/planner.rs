@@ -327,8 +327,40 @@ fn reuse_without_grounding(domain: &Domain, problem: &Problem, opts: &PlanOption
         .iter()
         .filter(|p| p.domain == fingerprint && !p.has_agents())
         .find_map(|p| experience::reuse_lifted(domain, problem, &atoms, p).map(|r| (experience::precedent_id(p), r)))?;
-    let trace = &replayed.trace;
-    let (mut steps, explanation, subplans) = render(trace);
+    let (mut steps, explanation, subplans) = match (replayed.words, &replayed.trace) {
+        (Some((sentences, summary, parts)), _) => {
+            let steps = replayed
+                .steps
+                .iter()
+                .zip(sentences)
+                .enumerate()
+                .map(|(i, (st, explanation))| Step {
+                    index: i + 1,
+                    action: st.action.clone(),
+                    args: st.args.clone(),
+                    agent: "I".into(),
+                    kind: StepKind::Action,
+                    level: 0,
+                    precedent: None,
+                    explanation,
+                    state: None,
+                })
+                .collect();
+            let subplans = parts
+                .into_iter()
+                .map(|(from, to, label)| Subplan {
+                    from,
+                    to,
+                    level: 0,
+                    label,
+                    precedent: None,
+                })
+                .collect();
+            (steps, summary, subplans)
+        }
+        (None, Some(trace)) => render(trace),
+        (None, None) => return None,
+    };
     for s in &mut steps {
         s.precedent = Some(id.clone());
     }

@@ -380,12 +380,16 @@ fn structural(p: &Precedent) -> [String; 4] {
 fn precedent_from_columns(
     id: &str,
     domain: String,
-    label: String,
+    (label, words): (String, String),
     [roles, conditions, effects, columns]: [String; 4],
 ) -> Result<Precedent, StoreError> {
     let mut m = Map::new();
     m.insert("domain".into(), Value::String(domain));
     m.insert("label".into(), Value::String(label));
+    if !words.is_empty() {
+        let v: Value = serde_json::from_str(&words).map_err(|e| StoreError::Corrupt(format!("{id}.words: {e}")))?;
+        m.insert("words".into(), v);
+    }
     for (name, text) in [
         ("roles", roles),
         ("conditions", conditions),
@@ -398,16 +402,29 @@ fn precedent_from_columns(
     serde_json::from_value(Value::Object(m)).map_err(|e| StoreError::Corrupt(format!("{id}: {e}")))
 }
 
-type PrecedentRow = (String, String, String, String, String, String, i64, i64, String, String);
+type PrecedentRow = (
+    String,
+    String,
+    String,
+    String,
+    String,
+    String,
+    i64,
+    i64,
+    String,
+    String,
+    String,
+);
 
 type PlanRow = (String, String, String, String, String, i64, f64, bool, String);
 
-const PRECEDENT_COLUMNS: &str = "id, domain, roles, conditions, effects, columns, saved, used, created_at, label";
+const PRECEDENT_COLUMNS: &str =
+    "id, domain, roles, conditions, effects, columns, saved, used, created_at, label, words";
 
 fn stored_from_row(
-    (id, domain, roles, conditions, effects, columns, saved, used, created_at, label): PrecedentRow,
+    (id, domain, roles, conditions, effects, columns, saved, used, created_at, label, words): PrecedentRow,
 ) -> Result<StoredPrecedent, StoreError> {
-    let precedent = precedent_from_columns(&id, domain, label, [roles, conditions, effects, columns])?;
+    let precedent = precedent_from_columns(&id, domain, (label, words), [roles, conditions, effects, columns])?;
     Ok(StoredPrecedent {
         id,
         precedent,
@@ -596,8 +613,8 @@ impl Store {
                 .await?;
             let [roles, conditions, effects, columns] = structural(p);
             sqlx::query(&format!(
-                "INSERT INTO precedents (id, domain, roles, conditions, effects, columns, saved, used, created_at, goal_key, label)
-                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, COALESCE(strftime('%Y-%m-%dT%H:%M:%fZ', NULLIF(?9, '')), {NOW}), ?10, ?11)
+                "INSERT INTO precedents (id, domain, roles, conditions, effects, columns, saved, used, created_at, goal_key, label, words)
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, COALESCE(strftime('%Y-%m-%dT%H:%M:%fZ', NULLIF(?9, '')), {NOW}), ?10, ?11, ?12)
                  ON CONFLICT(id) DO UPDATE SET saved = saved + excluded.saved, used = used + excluded.used,
                                                created_at = min(created_at, excluded.created_at)"
             ))
@@ -612,6 +629,7 @@ impl Store {
             .bind(&sp.created_at)
             .bind(p.goal_key())
             .bind(&p.label)
+            .bind(p.words.as_ref().map(|w| serde_json::to_string(w).expect("words serialise")).unwrap_or_default())
             .execute(&mut *tx)
             .await?;
             sqlx::query("DELETE FROM precedent_keys WHERE precedent_id = ?1")
@@ -701,6 +719,7 @@ mod tests {
                 params: vec![],
             }],
             label: String::new(),
+            words: None,
         }
     }
 

@@ -17,8 +17,8 @@ impl Store {
             let id = precedent_id(p);
             let j = |v: &dyn super::erased::Json| v.json();
             let inserted: Option<i64> = sqlx::query_scalar(
-                "INSERT INTO precedents (id, domain, roles, conditions, effects, columns, goal_key, label)
-                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)
+                "INSERT INTO precedents (id, domain, roles, conditions, effects, columns, goal_key, label, words)
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)
                  ON CONFLICT(id) DO UPDATE SET saved = saved + 1
                  RETURNING saved",
             )
@@ -30,6 +30,7 @@ impl Store {
             .bind(j(&p.columns))
             .bind(p.goal_key())
             .bind(&p.label)
+            .bind(p.words.as_ref().map(|w| j(w)).unwrap_or_default())
             .fetch_optional(&mut *tx)
             .await?;
             if inserted == Some(1) {
@@ -75,6 +76,7 @@ mod tests {
                 params: vec![],
             }],
             label: String::new(),
+            words: None,
         }
     }
 

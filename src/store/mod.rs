@@ -108,7 +108,7 @@ impl Store {
     /// Gives precedents stored before goal keys existed (or imported without one) their key.
     async fn key_unkeyed(&self) -> Result<(), StoreError> {
         let rows = sqlx::query(
-            "SELECT id, domain, roles, conditions, effects, columns, label FROM precedents WHERE goal_key = ''",
+            "SELECT id, domain, roles, conditions, effects, columns, label, words FROM precedents WHERE goal_key = ''",
         )
         .fetch_all(&self.pool)
         .await?;
@@ -133,7 +133,7 @@ impl Store {
         limit: u32,
     ) -> Result<Vec<Precedent>, StoreError> {
         let rows = sqlx::query(
-            "SELECT roles, conditions, effects, columns, label FROM precedents
+            "SELECT roles, conditions, effects, columns, label, words FROM precedents
              WHERE domain = ?1 AND goal_key = ?2 ORDER BY used DESC, saved DESC, id LIMIT ?3",
         )
         .bind(domain)
@@ -177,7 +177,7 @@ impl Store {
         };
         if !missing.is_empty() {
             let rows = sqlx::query(
-                "SELECT id, roles, conditions, effects, columns, label FROM precedents
+                "SELECT id, roles, conditions, effects, columns, label, words FROM precedents
                  WHERE id IN (SELECT value FROM json_each(?1))",
             )
             .bind(serde_json::to_string(&missing).expect("ids serialise"))
@@ -207,7 +207,7 @@ impl Store {
         limit: u32,
     ) -> Result<Vec<Precedent>, StoreError> {
         let rows = sqlx::query(
-            "SELECT p.roles, p.conditions, p.effects, p.columns, p.label FROM precedents p
+            "SELECT p.roles, p.conditions, p.effects, p.columns, p.label, p.words FROM precedents p
              WHERE p.domain = ?1 AND p.label != ''
                AND NOT EXISTS (SELECT 1 FROM precedent_keys k WHERE k.precedent_id = p.id
                                AND k.key NOT IN (SELECT value FROM json_each(?2)))
@@ -258,8 +258,8 @@ impl Store {
                 let id = precedent_id(p);
                 let j = |v: &dyn erased::Json| v.json();
                 let inserted = sqlx::query(
-                    "INSERT INTO precedents (id, domain, roles, conditions, effects, columns, goal_key, label)
-                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)
+                    "INSERT INTO precedents (id, domain, roles, conditions, effects, columns, goal_key, label, words)
+                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)
                      ON CONFLICT(id) DO UPDATE SET saved = saved + 1",
                 )
                 .bind(&id)
@@ -270,6 +270,7 @@ impl Store {
                 .bind(j(&p.columns))
                 .bind(p.goal_key())
                 .bind(&p.label)
+                .bind(p.words.as_ref().map(|w| j(w)).unwrap_or_default())
                 .execute(&mut *conn)
                 .await?;
                 let _ = inserted;
@@ -315,6 +316,14 @@ fn precedent_of_row(r: &sqlx::sqlite::SqliteRow, domain: &str) -> Result<Precede
         effects: col(r, "effects")?,
         columns: col(r, "columns")?,
         label: r.try_get("label")?,
+        words: {
+            let text: String = r.try_get("words")?;
+            if text.is_empty() {
+                None
+            } else {
+                Some(serde_json::from_str(&text).map_err(|e| StoreError::Corrupt(format!("words: {e}")))?)
+            }
+        },
     })
 }
 

@@ -58,6 +58,105 @@ pub struct Precedent {
     /// whole plan.
     #[serde(default, skip_serializing_if = "String::is_empty")]
     pub label: String,
+    /// The plan's explanation in role terms (part of its image), for replays that meet the
+    /// facts it touches as the original did.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub words: Option<Words>,
+}
+
+/// A whole plan's explanation with roles for objects (U+0001 `0` U+0002 stands for role 0): its
+/// sentences, its summary and its sub-plans' labels. It holds for a replay whose start
+/// situation agrees with the original's on every fact the plan touches (`touched`, with the
+/// truth each had at the start): the replay then runs through the same situations, up to the
+/// renaming, and its causal links and so its words are the same.
+#[derive(Clone, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub struct Words {
+    pub steps: Vec<String>,
+    pub summary: String,
+    pub parts: Vec<(usize, usize, String)>,
+    pub touched: Vec<(RoleAtom, bool)>,
+}
+
+/// Marks around a role's index in a template (control characters, which no name or phrase
+/// holds, so that finding them is a plain byte search).
+const OPEN: char = '\u{1}';
+const CLOSE: char = '\u{2}';
+
+/// Role k written into a template.
+fn placeholder(k: u32) -> String {
+    format!("{OPEN}{k}{CLOSE}")
+}
+
+/// A template filled with the objects of a binding.
+fn fill(template: &str, binding: &[String]) -> String {
+    let mut out = String::with_capacity(template.len() + 16);
+    let mut pieces = template.split(OPEN);
+    out.push_str(pieces.next().unwrap_or(""));
+    for piece in pieces {
+        // Each piece after a mark starts with the role's index and its closing mark.
+        let (k, text) = piece.split_once(CLOSE).unwrap_or(("", piece));
+        if let Some(obj) = k.parse::<usize>().ok().and_then(|k| binding.get(k)) {
+            out.push_str(obj);
+        }
+        out.push_str(text);
+    }
+    out
+}
+
+/// A precedent's words filled for a binding: sentences, summary, sub-plans (from, to, label).
+pub type Filled = (Vec<String>, String, Vec<(usize, usize, String)>);
+
+impl Words {
+    /// The explanation of `p` for a binding: (sentences, summary, sub-plans). The summary's
+    /// goal list is made from the effects, ordered as a fresh explanation orders it.
+    pub fn fill(&self, p: &Precedent, binding: &[String]) -> Filled {
+        let mut first: Vec<Option<usize>> = vec![None; p.roles.len()];
+        let mut n = 0;
+        for &r in p.columns.iter().flat_map(|c| c.roles.iter()) {
+            if first[r as usize].is_none() {
+                first[r as usize] = Some(n);
+                n += 1;
+            }
+        }
+        let goals: Vec<(String, String)> = p
+            .effects
+            .iter()
+            .map(|e| {
+                let args: Vec<&str> = e.roles.iter().map(|&r| binding[r as usize].as_str()).collect();
+                (
+                    explain::place_key(&e.pred, e.roles.iter().map(|&r| first[r as usize])),
+                    explain::fact_phrase(&e.pred, &args),
+                )
+            })
+            .collect();
+        (
+            self.steps.iter().map(|t| fill(t, binding)).collect(),
+            fill(&self.summary, binding).replace(explain::GOALS, &explain::goal_list(goals)),
+            self.parts.iter().map(|(a, b, t)| (*a, *b, fill(t, binding))).collect(),
+        )
+    }
+}
+
+/// Each fact's truth at the start of a trace, as far as the steps reveal it (a goal fact no
+/// step touches held all along).
+fn start_truth(trace: &Trace) -> Vec<bool> {
+    let mut known: Vec<Option<bool>> = vec![None; trace.names.len()];
+    let mut set = |f: u32, v: bool| {
+        let k = &mut known[f as usize];
+        if k.is_none() {
+            *k = Some(v);
+        }
+    };
+    for st in &trace.steps {
+        st.pre.iter().for_each(|&f| set(f, true));
+        st.pre_neg.iter().for_each(|&f| set(f, false));
+        // Changed by the step: it was the opposite before; named but unchanged: as named.
+        st.made_true.iter().for_each(|&f| set(f, false));
+        st.made_false.iter().for_each(|&f| set(f, true));
+        st.add.iter().for_each(|&f| set(f, true));
+        st.del.iter().for_each(|&f| set(f, false));
+    }
+    known.into_iter().map(|k| k.unwrap_or(true)).collect()
 }
 
 /// Typing information the generaliser needs: each object's declared type.
@@ -115,6 +214,43 @@ impl Precedent {
         let mut effects: Vec<RoleAtom> = trace.goal.iter().map(|&f| atom(f)).collect();
         effects.sort();
         effects.dedup();
+        // The explanation in role terms, for a single agent's plan (a coalition's names its
+        // agents, which the replay binds differently).
+        let touched_atoms: Vec<RoleAtom> = (0..trace.names.len() as u32).map(&mut atom).collect();
+        let words = trace
+            .steps
+            .iter()
+            .all(|st| st.actor_arg.is_none() && st.actor == "I")
+            .then(|| {
+                let truth = start_truth(trace);
+                let touched = touched_atoms.into_iter().zip(truth).collect();
+                let placeholder = |x: &String| placeholder(role_of[x]);
+                let role_trace = Trace {
+                    names: trace
+                        .names
+                        .iter()
+                        .map(|(p, args)| (p.clone(), args.iter().map(placeholder).collect()))
+                        .collect(),
+                    steps: trace
+                        .steps
+                        .iter()
+                        .map(|st| explain::TraceStep {
+                            args: st.args.iter().map(placeholder).collect(),
+                            ..st.clone()
+                        })
+                        .collect(),
+                    goal: trace.goal.clone(),
+                    goal_neg: trace.goal_neg.clone(),
+                    origin: vec![],
+                };
+                let e = explain::explain_all(&role_trace);
+                Words {
+                    steps: e.steps,
+                    summary: e.frame,
+                    parts: e.parts,
+                    touched,
+                }
+            });
         Some(Precedent {
             domain: domain.to_string(),
             roles,
@@ -122,6 +258,7 @@ impl Precedent {
             effects,
             columns,
             label: String::new(),
+            words: if trace.goal_neg.is_empty() { words } else { None },
         })
     }
 
@@ -150,6 +287,7 @@ impl Precedent {
                 };
                 let mut p = Self::from_trace(&part, domain, types)?;
                 p.label = label.clone();
+                p.words = None;
                 Some(p)
             })
             .collect()
@@ -186,6 +324,19 @@ impl Precedent {
 
 /// A stable short id of a precedent (FNV-1a over its JSON form).
 pub fn precedent_id(p: &Precedent) -> String {
+    /// The precedent's structure: everything but its words (an explanation of the same
+    /// complex action, which a newer engine may phrase differently). Same JSON as before
+    /// words existed, so ids stay what they were.
+    #[derive(Serialize)]
+    struct Structure<'a> {
+        domain: &'a str,
+        roles: &'a [String],
+        conditions: &'a [RoleAtom],
+        effects: &'a [RoleAtom],
+        columns: &'a [Column],
+        #[serde(skip_serializing_if = "str::is_empty")]
+        label: &'a str,
+    }
     /// Hashes the JSON bytes as they are written, without building the text.
     struct Fnv(u64);
     impl std::io::Write for Fnv {
@@ -201,7 +352,15 @@ pub fn precedent_id(p: &Precedent) -> String {
         }
     }
     let mut h = Fnv(0xcbf2_9ce4_8422_2325);
-    serde_json::to_writer(&mut h, p).expect("precedents serialise");
+    let structure = Structure {
+        domain: &p.domain,
+        roles: &p.roles,
+        conditions: &p.conditions,
+        effects: &p.effects,
+        columns: &p.columns,
+        label: &p.label,
+    };
+    serde_json::to_writer(&mut h, &structure).expect("precedents serialise");
     format!("p{:016x}", h.0)
 }
 
@@ -264,6 +423,9 @@ impl ActionIndex {
 /// A task as the binder sees it: objects by dense id with their types, goal atoms, and the
 /// start atoms grouped by predicate (sorted, for a deterministic order of candidates).
 pub struct TaskAtoms {
+    ids: FxHashMap<String, u32>,
+    /// Negative literals of the goal (they bind nothing; the replay checks them).
+    goal_neg: usize,
     objects: Vec<String>,
     obj_types: Vec<String>,
     goal: Vec<(String, Vec<u32>)>,
@@ -278,6 +440,8 @@ impl TaskAtoms {
         start: impl Iterator<Item = (String, Vec<&'a str>)>,
     ) -> Self {
         let mut t = TaskAtoms {
+            ids: FxHashMap::default(),
+            goal_neg: 0,
             objects: vec![],
             obj_types: vec![],
             goal: vec![],
@@ -306,13 +470,21 @@ impl TaskAtoms {
             v.sort_unstable();
             v.dedup();
         }
+        t.ids = ids.into_iter().map(|(k, v)| (k.to_string(), v)).collect();
         t
+    }
+
+    /// Does the start situation hold this atom (by object names)?
+    fn start_has(&self, pred: &str, args: &[&str]) -> bool {
+        let ids: Option<Vec<u32>> = args.iter().map(|a| self.ids.get(*a).copied()).collect();
+        ids.is_some_and(|ids| self.in_start(pred, &ids))
     }
 
     /// From a parsed problem; `None` when the goal is not a conjunction of literals (only
     /// its positive atoms bind roles; the replay checks the rest).
     pub fn of_problem(p: &Problem, types: &ObjectTypes) -> Option<Self> {
         let mut goal = vec![];
+        let mut neg = 0;
         for c in conjuncts(&p.goal) {
             match c {
                 Formula::Atom(a) => goal.push((
@@ -324,7 +496,7 @@ impl TaskAtoms {
                         })
                         .collect(),
                 )),
-                Formula::Not(g) if matches!(**g, Formula::Atom(_)) => {}
+                Formula::Not(g) if matches!(**g, Formula::Atom(_)) => neg += 1,
                 Formula::True => {}
                 _ => return None,
             }
@@ -333,7 +505,9 @@ impl TaskAtoms {
             .init
             .iter()
             .map(|a| (a.pred.clone(), a.args.iter().map(String::as_str).collect()));
-        Some(Self::build(types, goal.into_iter(), start))
+        let mut t = Self::build(types, goal.into_iter(), start);
+        t.goal_neg = neg;
+        Some(t)
     }
 
     fn of_ground(task: &GroundTask, types: &ObjectTypes) -> Self {
@@ -599,7 +773,10 @@ fn bound_steps(p: &Precedent, b: &[String]) -> Vec<StepRef> {
 pub struct Replayed {
     pub steps: Vec<StepRef>,
     pub report: Report,
-    pub trace: Trace,
+    /// The precedent's words filled for this binding (sentences, summary, sub-plans), or
+    /// the replay's trace to explain it afresh.
+    pub words: Option<Filled>,
+    pub trace: Option<Trace>,
 }
 
 /// Tries to apply `p` to a parsed task without grounding it: binds the roles and replays the
@@ -609,10 +786,38 @@ pub fn reuse_lifted(d: &Domain, prob: &Problem, t: &TaskAtoms, p: &Precedent) ->
     let mut out = None;
     for_each_binding(p, t, &mut |b| {
         let steps = bound_steps(p, b);
+        // The precedent's own words hold when the start agrees with the original's on every
+        // fact the plan touches and the goal is the precedent's: then only the check of every
+        // step is left to do.
+        if let Some(w) = p
+            .words
+            .as_ref()
+            .filter(|_| t.goal.len() == p.effects.len() && t.goal_neg == 0)
+            && w.touched.iter().all(|(a, was)| {
+                let args: Vec<&str> = a.roles.iter().map(|&r| b[r as usize].as_str()).collect();
+                t.start_has(&a.pred, &args) == *was
+            })
+        {
+            let report = validate::validate(d, prob, &steps);
+            if report.valid {
+                out = Some(Replayed {
+                    steps,
+                    report,
+                    words: Some(w.fill(p, b)),
+                    trace: None,
+                });
+            }
+            return out.is_some();
+        }
         let (report, trace) = validate::validate_traced(d, prob, &steps);
         match trace {
             Some(trace) if report.valid => {
-                out = Some(Replayed { steps, report, trace });
+                out = Some(Replayed {
+                    steps,
+                    report,
+                    words: None,
+                    trace: Some(trace),
+                });
                 true
             }
             _ => false,

@@ -105,11 +105,42 @@ pub fn links(trace: &Trace) -> CausalLinks {
     l
 }
 
-/// Lists in a fixed order (positive before negated, then by words), so that a plan reads
-/// the same whether its trace came from the grounded task or from a replay.
-fn sorted_strs(mut v: Vec<&str>) -> Vec<&str> {
-    v.sort_unstable();
-    v
+/// Per fact, its phrase with each object written as the place it first appears in the plan
+/// (its steps' arguments in order, then the facts): a sort key that renaming leaves alone.
+fn renaming_free_keys(trace: &Trace) -> Vec<String> {
+    let order = first_mentions(trace.steps.iter().map(|st| st.args.as_slice()));
+    trace
+        .names
+        .iter()
+        .map(|(pred, args)| place_key(pred, args.iter().map(|a| order.get(a.as_str()).copied())))
+        .collect()
+}
+
+/// Each object's place of first appearance among the steps' arguments.
+pub fn first_mentions<'a, S: AsRef<str> + 'a>(
+    steps: impl Iterator<Item = &'a [S]>,
+) -> rustc_hash::FxHashMap<&'a str, usize> {
+    let mut order: rustc_hash::FxHashMap<&str, usize> = rustc_hash::FxHashMap::default();
+    for x in steps.flatten() {
+        let n = order.len();
+        order.entry(x.as_ref()).or_insert(n);
+    }
+    order
+}
+
+/// A fact's sort key: its phrase over the places of its objects (objects no step names all
+/// share one place, and such facts then go by their words).
+pub fn place_key(pred: &str, places: impl Iterator<Item = Option<usize>>) -> String {
+    let places: Vec<String> = places.map(|p| format!("{:05}", p.unwrap_or(99_999))).collect();
+    let places: Vec<&str> = places.iter().map(String::as_str).collect();
+    fact_phrase(pred, &places)
+}
+
+/// The goal facts, in words, in the renaming-free order of [`renaming_free_keys`].
+pub fn goal_list(mut facts: Vec<(String, String)>) -> String {
+    facts.sort();
+    let words: Vec<String> = facts.into_iter().map(|(_, phrase)| phrase).collect();
+    list(&words)
 }
 
 /// Appends "a, b and c".
@@ -168,8 +199,13 @@ pub fn explain_trace(trace: &Trace) -> (Vec<String>, String) {
 pub struct Explained {
     pub steps: Vec<String>,
     pub summary: String,
+    /// The summary with [`GOALS`] where the list of goal facts goes.
+    pub frame: String,
     pub parts: Vec<(usize, usize, String)>,
 }
+
+/// Where a summary's list of goal facts goes in its frame.
+pub const GOALS: &str = "⟨goals⟩";
 
 /// Explains a trace: sentences, summary and sub-plans from one pass over its causal links.
 pub fn explain_all(trace: &Trace) -> Explained {
@@ -192,6 +228,14 @@ pub fn explain_all(trace: &Trace) -> Explained {
     }
     let fact = |f: FactId| phrases[f as usize].as_str();
     let neg = |f: FactId| negated[f as usize].as_str();
+    // Lists go in an order that does not depend on the objects' names: each fact's phrase
+    // with its objects written as the place they first appear in the plan. A plan and the
+    // same plan with its objects renamed (a replayed precedent) then read alike.
+    let keys = renaming_free_keys(trace);
+    let by_key = |mut v: Vec<FactId>| {
+        v.sort_by(|a, b| (&keys[*a as usize], &phrases[*a as usize]).cmp(&(&keys[*b as usize], &phrases[*b as usize])));
+        v
+    };
     let step_phrases: Vec<String> = (0..trace.steps.len()).map(|i| trace.phrase(i)).collect();
     let mut out = Vec::with_capacity(trace.steps.len());
     for (i, act) in trace.steps.iter().enumerate() {
@@ -199,8 +243,8 @@ pub fn explain_all(trace: &Trace) -> Explained {
         s.push_str(&act.actor);
         s.push(' ');
         s.push_str(&step_phrases[i]);
-        let mut all = sorted_strs(act.pre.iter().map(|&f| fact(f)).collect());
-        all.extend(sorted_strs(act.pre_neg.iter().map(|&f| neg(f)).collect()));
+        let mut all: Vec<&str> = by_key(act.pre.clone()).into_iter().map(fact).collect();
+        all.extend(by_key(act.pre_neg.clone()).into_iter().map(neg));
         if !all.is_empty() {
             s.push_str(": ");
             push_list(&mut s, &all);
@@ -219,8 +263,8 @@ pub fn explain_all(trace: &Trace) -> Explained {
             push_list(&mut s, &from);
             s.push(')');
         }
-        let mut changes = sorted_strs(act.add.iter().map(|&f| fact(f)).collect());
-        changes.extend(sorted_strs(act.del.iter().map(|&f| neg(f)).collect()));
+        let mut changes: Vec<&str> = by_key(act.add.clone()).into_iter().map(fact).collect();
+        changes.extend(by_key(act.del.clone()).into_iter().map(neg));
         if !changes.is_empty() {
             s.push_str("; now ");
             push_list(&mut s, &changes);
@@ -252,15 +296,14 @@ pub fn explain_all(trace: &Trace) -> Explained {
         s.push('.');
         out.push(s);
     }
-    let mut goals: Vec<String> = sorted_strs(goal.iter().map(|&f| fact(f)).collect())
-        .into_iter()
-        .map(str::to_string)
+    // The goals go in one list ordered by (key, words), so that a replayed precedent can
+    // order them the same way from its effects alone.
+    let goal_facts: Vec<(String, String)> = goal
+        .iter()
+        .map(|&f| (keys[f as usize].clone(), fact(f).to_string()))
+        .chain(goal_neg.iter().map(|&f| (keys[f as usize].clone(), neg(f).to_string())))
         .collect();
-    goals.extend(
-        sorted_strs(goal_neg.iter().map(|&f| neg(f)).collect())
-            .into_iter()
-            .map(str::to_string),
-    );
+    let goals_text = goal_list(goal_facts);
     let used_start = links
         .supports
         .iter()
@@ -270,7 +313,7 @@ pub fn explain_all(trace: &Trace) -> Explained {
         .collect::<std::collections::BTreeSet<_>>();
     let agents: std::collections::BTreeSet<String> = trace.steps.iter().map(|st| st.actor.clone()).collect();
     let n = trace.steps.len();
-    let summary = if n == 0 {
+    let frame = if n == 0 {
         "The goal already holds in the start situation: nothing to do.".to_string()
     } else {
         let who = list(&agents.into_iter().collect::<Vec<_>>());
@@ -283,7 +326,7 @@ pub fn explain_all(trace: &Trace) -> Explained {
             "In {} step{} {who} {verb} the goal ({}), relying on {} fact{} of the start situation; the steps that achieve goal facts are {}.",
             n,
             if n == 1 { "" } else { "s" },
-            list(&goals),
+            GOALS,
             used_start.len(),
             if used_start.len() == 1 { "" } else { "s" },
             list(
@@ -294,6 +337,7 @@ pub fn explain_all(trace: &Trace) -> Explained {
             )
         )
     };
+    let summary = frame.replace(GOALS, &goals_text);
     // Readable segments: each ends at a step that achieves goal facts.
     let mut parts = vec![];
     let mut from = 1;
@@ -312,6 +356,7 @@ pub fn explain_all(trace: &Trace) -> Explained {
     Explained {
         steps: out,
         summary,
+        frame,
         parts,
     }
 }

@@ -145,6 +145,7 @@ pub fn precedent_of(space: &Space, start: &State, steps: &[(Act, State)]) -> Opt
         effects,
         columns,
         label: String::new(),
+        words: None,
     })
 }
 
