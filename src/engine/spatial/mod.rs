@@ -384,17 +384,24 @@ fn render(
     stats.generated = found.generated;
     let start = space.start();
     // Record every situation of the plan as sign meanings (focus and map situations).
-    let mut signs = SituationSigns::new();
+    // A plan found by search records each of its situations as sign meanings; a replayed
+    // precedent does not rebuild them: the precedent's own sign holds its situations (as a
+    // replayed PDDL precedent builds no grounded model).
+    let mut signs = precedent.is_none().then(SituationSigns::new);
     // Each situation's focus is computed once: it explains the next step and is recorded.
     let mut prev = start.clone();
     let mut prev_focus = focus(space, &start);
-    signs.record("situation-start", space, &start, &prev_focus);
+    if let Some(signs) = signs.as_mut() {
+        signs.record("situation-start", space, &start, &prev_focus);
+    }
     let mut steps = vec![];
     for (i, (a, s)) in found.steps.iter().enumerate() {
         let next = found.steps.get(i + 1).map(|x| &x.0);
         let explanation = explain_step(space, &prev, &prev_focus, a, s, next);
         let f = focus(space, s);
-        signs.record(&format!("situation-{}", i + 1), space, s, &f);
+        if let Some(signs) = signs.as_mut() {
+            signs.record(&format!("situation-{}", i + 1), space, s, &f);
+        }
         steps.push(Step {
             index: i + 1,
             action: action_name(a).to_string(),
@@ -439,7 +446,7 @@ fn render(
         task.goal_point.map_or(0.0, |g| (end.pos - g).norm()),
         task::orientation_name(end.orientation).unwrap_or("as I started")
     );
-    stats.facts = signs.model.matrix_count();
+    stats.facts = signs.map_or(0, |s| s.model.matrix_count());
     stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
     let plan = Plan {
         status: PlanStatus::Solved,
