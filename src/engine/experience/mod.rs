@@ -64,43 +64,71 @@ pub struct Precedent {
     pub words: Option<Words>,
 }
 
-/// A whole plan's explanation with roles for objects (U+0001 `0` U+0002 stands for role 0): its
-/// sentences, its summary and its sub-plans' labels. It holds for a replay whose start
-/// situation agrees with the original's on every fact the plan touches (`touched`, with the
-/// truth each had at the start): the replay then runs through the same situations, up to the
-/// renaming, and its causal links and so its words are the same.
+/// A whole plan's explanation with roles for objects: its sentences, its summary and its
+/// sub-plans' labels, each a [`Template`]. It holds for a replay whose start situation agrees
+/// with the original's on every fact the plan touches (`touched`, with the truth each had at
+/// the start): the replay then runs through the same situations, up to the renaming, and its
+/// causal links and so its words are the same.
 #[derive(Clone, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub struct Words {
-    pub steps: Vec<String>,
-    pub summary: String,
-    pub parts: Vec<(usize, usize, String)>,
+    pub steps: Vec<Template>,
+    pub summary: Template,
+    pub parts: Vec<(usize, usize, Template)>,
     pub touched: Vec<(RoleAtom, bool)>,
 }
 
-/// Marks around a role's index in a template (control characters, which no name or phrase
-/// holds, so that finding them is a plain byte search).
+/// Text with roles in it: `["I unstack ", 0, " ", 1, "."]` (a number is a role's index).
+#[derive(Clone, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub struct Template(pub Vec<Piece>);
+
+#[derive(Clone, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Piece {
+    Text(String),
+    Role(u32),
+}
+
+/// Marks around a role's index while a template is being written (control characters, which
+/// no name or phrase holds).
 const OPEN: char = '\u{1}';
 const CLOSE: char = '\u{2}';
 
-/// Role k written into a template.
+/// Role k written into text that becomes a template.
 fn placeholder(k: u32) -> String {
     format!("{OPEN}{k}{CLOSE}")
 }
 
-/// A template filled with the objects of a binding.
-fn fill(template: &str, binding: &[String]) -> String {
-    let mut out = String::with_capacity(template.len() + 16);
-    let mut pieces = template.split(OPEN);
-    out.push_str(pieces.next().unwrap_or(""));
-    for piece in pieces {
-        // Each piece after a mark starts with the role's index and its closing mark.
-        let (k, text) = piece.split_once(CLOSE).unwrap_or(("", piece));
-        if let Some(obj) = k.parse::<usize>().ok().and_then(|k| binding.get(k)) {
-            out.push_str(obj);
+impl Template {
+    /// The template of text holding [`placeholder`]s.
+    fn parse(text: &str) -> Self {
+        let mut pieces = vec![];
+        let mut parts = text.split(OPEN);
+        if let Some(first) = parts.next().filter(|t| !t.is_empty()) {
+            pieces.push(Piece::Text(first.to_string()));
         }
-        out.push_str(text);
+        for part in parts {
+            let (k, rest) = part.split_once(CLOSE).unwrap_or(("", part));
+            if let Ok(k) = k.parse::<u32>() {
+                pieces.push(Piece::Role(k));
+            }
+            if !rest.is_empty() {
+                pieces.push(Piece::Text(rest.to_string()));
+            }
+        }
+        Template(pieces)
     }
-    out
+
+    /// The text with each role's object.
+    pub fn fill(&self, binding: &[String]) -> String {
+        let mut out = String::with_capacity(128);
+        for piece in &self.0 {
+            match piece {
+                Piece::Text(t) => out.push_str(t),
+                Piece::Role(k) => out.push_str(binding.get(*k as usize).map_or("?", String::as_str)),
+            }
+        }
+        out
+    }
 }
 
 /// A precedent's words filled for a binding: sentences, summary, sub-plans (from, to, label).
@@ -130,9 +158,11 @@ impl Words {
             })
             .collect();
         (
-            self.steps.iter().map(|t| fill(t, binding)).collect(),
-            fill(&self.summary, binding).replace(explain::GOALS, &explain::goal_list(goals)),
-            self.parts.iter().map(|(a, b, t)| (*a, *b, fill(t, binding))).collect(),
+            self.steps.iter().map(|t| t.fill(binding)).collect(),
+            self.summary
+                .fill(binding)
+                .replace(explain::GOALS, &explain::goal_list(goals)),
+            self.parts.iter().map(|(a, b, t)| (*a, *b, t.fill(binding))).collect(),
         )
     }
 }
@@ -245,9 +275,9 @@ impl Precedent {
                 };
                 let e = explain::explain_all(&role_trace);
                 Words {
-                    steps: e.steps,
-                    summary: e.frame,
-                    parts: e.parts,
+                    steps: e.steps.iter().map(|t| Template::parse(t)).collect(),
+                    summary: Template::parse(&e.frame),
+                    parts: e.parts.iter().map(|(a, b, t)| (*a, *b, Template::parse(t))).collect(),
                     touched,
                 }
             });
