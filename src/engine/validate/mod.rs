@@ -364,6 +364,15 @@ impl<'a> Sim<'a> {
     }
 }
 
+/// PDDL names ignore case; the parser lowers them, so a plan's names usually are already.
+fn lower(s: &str) -> std::borrow::Cow<'_, str> {
+    if s.bytes().any(|b| b.is_ascii_uppercase()) {
+        std::borrow::Cow::Owned(s.to_ascii_lowercase())
+    } else {
+        std::borrow::Cow::Borrowed(s)
+    }
+}
+
 fn conjuncts(f: &Formula) -> Vec<&Formula> {
     match f {
         Formula::And(gs) => gs.iter().flat_map(conjuncts).collect(),
@@ -460,7 +469,7 @@ fn run(d: &Domain, p: &Problem, plan: &[StepRef], mut rec: Option<&mut Recorder>
     let (mut add, mut del) = (vec![], vec![]);
     for (i, st) in plan.iter().enumerate() {
         let n = i + 1;
-        let name = st.action.to_ascii_lowercase();
+        let name = lower(&st.action);
         let Some(a) = d.actions.iter().find(|a| a.name == name) else {
             return fail(Some(n), format!("unknown action '{}'", st.action), vec![]);
         };
@@ -473,7 +482,7 @@ fn run(d: &Domain, p: &Problem, plan: &[StepRef], mut rec: Option<&mut Recorder>
         }
         let mut b: Binding = Vec::with_capacity(a.params.len());
         for (prm, arg) in a.params.iter().zip(&st.args) {
-            let arg = arg.to_ascii_lowercase();
+            let arg = lower(arg);
             let o = sim.names.get(&arg);
             let Some(ty) = sim.types.get(&o) else {
                 return fail(Some(n), format!("unknown object '{arg}'"), vec![]);
