@@ -60,6 +60,9 @@ pub fn plan_pddl(domain: &Domain, problem: &Problem, opts: &PlanOptions, hooks: 
         let fingerprint = experience::domain_fingerprint(domain);
         let types = experience::object_types(domain, problem);
         let index = experience::ActionIndex::new(&task);
+        // Grounded replay is for what the lifted one left: coalitions' precedents, and goals
+        // that are not conjunctions of literals.
+        let lifted_goal = experience::TaskAtoms::of_problem(problem, &types).is_some();
         let goal_preds: std::collections::BTreeSet<String> = task
             .goal
             .iter()
@@ -69,11 +72,7 @@ pub fn plan_pddl(domain: &Domain, problem: &Problem, opts: &PlanOptions, hooks: 
             .precedents
             .iter()
             .filter(|p| p.domain == fingerprint && p.keys().iter().all(|k| goal_preds.contains(k)))
-            .filter(|p| {
-                p.has_agents()
-                    || domain.is_multi_agent()
-                    || experience::TaskAtoms::of_problem(problem, &experience::object_types(domain, problem)).is_none()
-            })
+            .filter(|p| p.has_agents() || domain.is_multi_agent() || !lifted_goal)
         {
             if let Some(plan) = experience::reuse(&task, &index, p, &types) {
                 reused = Some((experience::precedent_id(p), plan));
@@ -213,13 +212,7 @@ pub fn plan_pddl(domain: &Domain, problem: &Problem, opts: &PlanOptions, hooks: 
     }
     if status == PlanStatus::Solved {
         // Every plan is checked by the independent simulator before anyone sees it.
-        let refs: Vec<StepRef> = steps
-            .iter()
-            .map(|s| StepRef {
-                action: s.action.clone(),
-                args: s.args.clone(),
-            })
-            .collect();
+        let refs = step_refs(&steps);
         let report = validate::validate(domain, problem, &refs);
         if let Some(f) = report.failure {
             return Err(EngineError::InvalidPlan(format!(
@@ -385,32 +378,42 @@ fn reuse_without_grounding(domain: &Domain, problem: &Problem, opts: &PlanOption
     Some(plan)
 }
 
+/// A step list as the validator reads it.
+fn step_refs(steps: &[Step]) -> Vec<StepRef> {
+    steps
+        .iter()
+        .map(|s| StepRef {
+            action: s.action.clone(),
+            args: s.args.clone(),
+        })
+        .collect()
+}
+
+/// The validator's trace of a valid single-agent plan (all a precedent needs).
+fn trace_of(domain: &Domain, problem: &Problem, plan: &Plan) -> Option<explain::Trace> {
+    match validate::validate_traced(domain, problem, &step_refs(&plan.steps)) {
+        (r, Some(trace)) if r.valid => Some(trace),
+        _ => None,
+    }
+}
+
 /// The precedents a solved plan leaves: the whole plan, and each of its sub-plans that
 /// achieves goal facts (so that a later task can reuse part of it).
 pub fn precedents_of(domain: &Domain, problem: &Problem, plan: &Plan) -> Result<Vec<Precedent>, EngineError> {
-    let Some(whole) = precedent_of(domain, problem, plan)? else {
+    if domain.is_multi_agent() || plan.status != PlanStatus::Solved || plan.steps.is_empty() {
+        return Ok(precedent_of(domain, problem, plan)?.into_iter().collect());
+    }
+    let Some(trace) = trace_of(domain, problem, plan) else {
         return Ok(vec![]);
     };
+    let fingerprint = experience::domain_fingerprint(domain);
+    let types = experience::object_types(domain, problem);
+    let Some(whole) = Precedent::from_trace(&trace, &fingerprint, &types) else {
+        return Ok(vec![]);
+    };
+    let ranges: Vec<(usize, usize, String)> = plan.subplans.iter().map(|s| (s.from, s.to, s.label.clone())).collect();
     let mut out = vec![whole];
-    if !domain.is_multi_agent() {
-        let refs: Vec<StepRef> = plan
-            .steps
-            .iter()
-            .map(|s| StepRef {
-                action: s.action.clone(),
-                args: s.args.clone(),
-            })
-            .collect();
-        if let (r, Some(trace)) = validate::validate_traced(domain, problem, &refs)
-            && r.valid
-        {
-            let ranges: Vec<(usize, usize, String)> =
-                plan.subplans.iter().map(|s| (s.from, s.to, s.label.clone())).collect();
-            let fingerprint = experience::domain_fingerprint(domain);
-            let types = experience::object_types(domain, problem);
-            out.extend(Precedent::parts_of(&trace, &ranges, &fingerprint, &types));
-        }
-    }
+    out.extend(Precedent::parts_of(&trace, &ranges, &fingerprint, &types));
     Ok(out)
 }
 
@@ -422,19 +425,7 @@ pub fn precedent_of(domain: &Domain, problem: &Problem, plan: &Plan) -> Result<O
     let fingerprint = experience::domain_fingerprint(domain);
     let types = experience::object_types(domain, problem);
     if !domain.is_multi_agent() {
-        // Single agent: the validator's trace of the plan is all a precedent needs.
-        let refs: Vec<StepRef> = plan
-            .steps
-            .iter()
-            .map(|s| StepRef {
-                action: s.action.clone(),
-                args: s.args.clone(),
-            })
-            .collect();
-        return match validate::validate_traced(domain, problem, &refs) {
-            (r, Some(trace)) if r.valid => Ok(Precedent::from_trace(&trace, &fingerprint, &types)),
-            _ => Ok(None),
-        };
+        return Ok(trace_of(domain, problem, plan).and_then(|t| Precedent::from_trace(&t, &fingerprint, &types)));
     }
     let task = ground(domain, problem)?;
     let index = experience::ActionIndex::new(&task);

@@ -5,7 +5,7 @@
 //! without the plans that made them, as an import without plans does.
 
 use super::{Store, StoreError};
-use crate::engine::experience::{Precedent, precedent_id};
+use crate::engine::experience::Precedent;
 
 impl Store {
     /// Inserts `precedents` in one transaction; a precedent already stored (same id) has its
@@ -14,35 +14,8 @@ impl Store {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let mut new = 0;
         for p in precedents {
-            let id = precedent_id(p);
-            let j = |v: &dyn super::erased::Json| v.json();
-            let inserted: Option<i64> = sqlx::query_scalar(
-                "INSERT INTO precedents (id, domain, roles, conditions, effects, columns, goal_key, label, words)
-                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)
-                 ON CONFLICT(id) DO UPDATE SET saved = saved + 1
-                 RETURNING saved",
-            )
-            .bind(&id)
-            .bind(&p.domain)
-            .bind(j(&p.roles))
-            .bind(j(&p.conditions))
-            .bind(j(&p.effects))
-            .bind(j(&p.columns))
-            .bind(p.goal_key())
-            .bind(&p.label)
-            .bind(p.words.as_ref().map(|w| j(w)).unwrap_or_default())
-            .fetch_optional(&mut *tx)
-            .await?;
-            if inserted == Some(1) {
+            if super::insert_precedent(&mut tx, p).await? == 1 {
                 new += 1;
-            }
-            for key in p.keys() {
-                sqlx::query("INSERT OR IGNORE INTO precedent_keys (precedent_id, domain, key) VALUES (?1, ?2, ?3)")
-                    .bind(&id)
-                    .bind(&p.domain)
-                    .bind(key)
-                    .execute(&mut *tx)
-                    .await?;
             }
         }
         tx.commit().await?;
@@ -58,6 +31,7 @@ impl Store {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::engine::experience::precedent_id;
     use crate::engine::experience::{Column, RoleAtom};
 
     fn precedent(pred: &str) -> Precedent {

@@ -255,33 +255,7 @@ impl Store {
                 sqlx::query("UPDATE precedents SET used = used + 1 WHERE id = ?1").bind(id).execute(&mut *conn).await?;
             }
             for p in precedents {
-                let id = precedent_id(p);
-                let j = |v: &dyn erased::Json| v.json();
-                let inserted = sqlx::query(
-                    "INSERT INTO precedents (id, domain, roles, conditions, effects, columns, goal_key, label, words)
-                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)
-                     ON CONFLICT(id) DO UPDATE SET saved = saved + 1",
-                )
-                .bind(&id)
-                .bind(&p.domain)
-                .bind(j(&p.roles))
-                .bind(j(&p.conditions))
-                .bind(j(&p.effects))
-                .bind(j(&p.columns))
-                .bind(p.goal_key())
-                .bind(&p.label)
-                .bind(p.words.as_ref().map(|w| j(w)).unwrap_or_default())
-                .execute(&mut *conn)
-                .await?;
-                let _ = inserted;
-                for key in p.keys() {
-                    sqlx::query("INSERT OR IGNORE INTO precedent_keys (precedent_id, domain, key) VALUES (?1, ?2, ?3)")
-                        .bind(&id)
-                        .bind(&p.domain)
-                        .bind(key)
-                        .execute(&mut *conn)
-                        .await?;
-                }
+                insert_precedent(&mut conn, p).await?;
             }
             Ok::<(), sqlx::Error>(())
         }
@@ -301,6 +275,39 @@ impl Store {
             .fetch_one(&self.pool)
             .await?)
     }
+}
+
+/// Writes a precedent's row (or raises `saved` of the one already there) and its retrieval
+/// keys; returns `saved` after the write (1: it is new).
+pub(crate) async fn insert_precedent(conn: &mut sqlx::SqliteConnection, p: &Precedent) -> Result<i64, sqlx::Error> {
+    let id = precedent_id(p);
+    let j = |v: &dyn erased::Json| v.json();
+    let saved: i64 = sqlx::query_scalar(
+        "INSERT INTO precedents (id, domain, roles, conditions, effects, columns, goal_key, label, words)
+         VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)
+         ON CONFLICT(id) DO UPDATE SET saved = saved + 1
+         RETURNING saved",
+    )
+    .bind(&id)
+    .bind(&p.domain)
+    .bind(j(&p.roles))
+    .bind(j(&p.conditions))
+    .bind(j(&p.effects))
+    .bind(j(&p.columns))
+    .bind(p.goal_key())
+    .bind(&p.label)
+    .bind(p.words.as_ref().map(|w| j(w)).unwrap_or_default())
+    .fetch_one(&mut *conn)
+    .await?;
+    for key in p.keys() {
+        sqlx::query("INSERT OR IGNORE INTO precedent_keys (precedent_id, domain, key) VALUES (?1, ?2, ?3)")
+            .bind(&id)
+            .bind(&p.domain)
+            .bind(key)
+            .execute(&mut *conn)
+            .await?;
+    }
+    Ok(saved)
 }
 
 /// A precedent from a row holding its structural columns.

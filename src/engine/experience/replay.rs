@@ -99,28 +99,42 @@ pub fn reuse_lifted(d: &Domain, prob: &Problem, t: &TaskAtoms, p: &Precedent) ->
     out
 }
 
+/// `p`'s columns bound by `b`, replayed on a grounded task from situation `s`, every step
+/// checked: the actions and the situation they lead to, or `None` where a step does not apply.
+fn replay_ground(
+    task: &GroundTask,
+    index: &ActionIndex,
+    p: &Precedent,
+    b: &[String],
+    s: &[u64],
+) -> Option<(Vec<ActionId>, Vec<u64>)> {
+    let mut cur = s.to_vec();
+    let mut next = vec![];
+    let mut plan = vec![];
+    for st in bound_steps(p, b) {
+        let a = index.get(&st.action, &st.args)?;
+        let act = &task.actions[a as usize];
+        if !applicable(&cur, act) {
+            return None;
+        }
+        apply(&cur, act, &mut next);
+        std::mem::swap(&mut cur, &mut next);
+        plan.push(a);
+    }
+    Some((plan, cur))
+}
+
 /// Tries to apply `p` to a grounded task: binds its roles and replays its columns, checking
 /// each step. Returns the plan when the replay reaches the task's goal.
 pub fn reuse(task: &GroundTask, index: &ActionIndex, p: &Precedent, types: &ObjectTypes) -> Option<Vec<ActionId>> {
     let t = TaskAtoms::of_ground(task, types);
     let words = words_for(task.facts.len());
     let mut result = None;
+    let start = from_facts(&task.init, words);
     for_each_binding(p, &t, &mut |b| {
-        let mut s = from_facts(&task.init, words);
-        let mut next = vec![];
-        let mut plan = vec![];
-        for st in bound_steps(p, b) {
-            let Some(a) = index.get(&st.action, &st.args) else {
-                return false;
-            };
-            let act = &task.actions[a as usize];
-            if !applicable(&s, act) {
-                return false;
-            }
-            apply(&s, act, &mut next);
-            std::mem::swap(&mut s, &mut next);
-            plan.push(a);
-        }
+        let Some((plan, s)) = replay_ground(task, index, p, b, &start) else {
+            return false;
+        };
         let ok = task.goal.iter().all(|&f| has(&s, f)) && task.goal_neg.iter().all(|&f| !has(&s, f));
         if ok {
             result = Some(plan);
@@ -167,21 +181,9 @@ pub fn compose(
             }
             let mut got: Option<(Vec<ActionId>, Vec<u64>)> = None;
             for_each_part_binding(p, &t, &mut |b| {
-                let mut cur = s.clone();
-                let mut next = vec![];
-                let mut steps = vec![];
-                for st in bound_steps(p, b) {
-                    let Some(a) = index.get(&st.action, &st.args) else {
-                        return false;
-                    };
-                    let act = &task.actions[a as usize];
-                    if !applicable(&cur, act) {
-                        return false;
-                    }
-                    apply(&cur, act, &mut next);
-                    std::mem::swap(&mut cur, &mut next);
-                    steps.push(a);
-                }
+                let Some((steps, cur)) = replay_ground(task, index, p, b, &s) else {
+                    return false;
+                };
                 let gained = open_goal.iter().any(|&f| has(&cur, f));
                 let kept = reached.iter().all(|&f| has(&cur, f));
                 if gained && kept {

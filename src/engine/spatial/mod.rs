@@ -240,6 +240,27 @@ fn segments(space: &Space, steps: &[(Act, State)], start: &State) -> Vec<Subplan
     out
 }
 
+/// A spatial task's plan JSON.
+fn spatial_plan(
+    task: &SpatialTask,
+    status: PlanStatus,
+    steps: Vec<Step>,
+    subplans: Vec<Subplan>,
+    explanation: String,
+    stats: PlanStats,
+) -> Plan {
+    Plan {
+        status,
+        kind: TaskKind::Spatial,
+        domain: task.domain.clone(),
+        problem: task.name.clone(),
+        steps,
+        subplans,
+        explanation,
+        stats,
+    }
+}
+
 /// Plans a loaded spatial task.
 pub fn plan_spatial(
     task: &SpatialTask,
@@ -269,17 +290,8 @@ pub fn plan_spatial_with(
     }
     let t0 = Instant::now();
     let mut stats = PlanStats::default();
-    let mk = |status, steps, subplans, explanation, stats| Plan {
-        status,
-        kind: TaskKind::Spatial,
-        domain: task.domain.clone(),
-        problem: task.name.clone(),
-        steps,
-        subplans,
-        explanation,
-        stats,
-    };
-    let no_plan = |status, explanation: String, stats| Ok((mk(status, vec![], vec![], explanation, stats), None));
+    let no_plan =
+        |status, explanation: String, stats| Ok((spatial_plan(task, status, vec![], vec![], explanation, stats), None));
     // Case-based first: a precedent replayed by the domain's rules needs no distance fields.
     if !precedents.is_empty()
         && let Ok(space) = Space::for_replay(task)
@@ -448,16 +460,7 @@ fn render(
     );
     stats.facts = signs.map_or(0, |s| s.model.matrix_count());
     stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
-    let plan = Plan {
-        status: PlanStatus::Solved,
-        kind: TaskKind::Spatial,
-        domain: task.domain.clone(),
-        problem: task.name.clone(),
-        steps,
-        subplans,
-        explanation,
-        stats,
-    };
+    let plan = spatial_plan(task, PlanStatus::Solved, steps, subplans, explanation, stats);
     // Every plan is replayed by the independent checker before anyone sees it.
     crate::engine::validate::spatial::validate_spatial(task, &plan).map_err(EngineError::InvalidPlan)?;
     Ok(plan)
