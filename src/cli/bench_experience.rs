@@ -1074,6 +1074,7 @@ fn permuted(p: &Precedent, rng: &mut Rng) -> Precedent {
         label: p.label.clone(),
         // Its words name roles by the old numbering: a renumbered precedent explains afresh.
         words: None,
+        known_id: Default::default(),
     }
 }
 
@@ -1096,6 +1097,8 @@ fn foreign(p: &Precedent, k: usize) -> Precedent {
     let tail = p.domain.find('[').map_or("[]", |i| &p.domain[i..]);
     Precedent {
         domain: format!("{}-{}{tail}", NAMES[k % NAMES.len()], k / NAMES.len()),
+        // Another structure: another id.
+        known_id: Default::default(),
         ..p.clone()
     }
 }

@@ -320,17 +320,18 @@ fn reuse_without_grounding(domain: &Domain, problem: &Problem, opts: &PlanOption
         .iter()
         .filter(|p| p.domain == fingerprint && !p.has_agents())
         .find_map(|p| experience::reuse_lifted(domain, problem, &atoms, p).map(|r| (experience::precedent_id(p), r)))?;
+    debug_assert!(replayed.report.valid);
     let (mut steps, explanation, subplans) = match (replayed.words, &replayed.trace) {
         (Some((sentences, summary, parts)), _) => {
             let steps = replayed
                 .steps
-                .iter()
+                .into_iter()
                 .zip(sentences)
                 .enumerate()
                 .map(|(i, (st, explanation))| Step {
                     index: i + 1,
-                    action: st.action.clone(),
-                    args: st.args.clone(),
+                    action: st.action,
+                    args: st.args,
                     agent: "I".into(),
                     kind: StepKind::Action,
                     level: 0,
@@ -374,7 +375,6 @@ fn reuse_without_grounding(domain: &Domain, problem: &Problem, opts: &PlanOption
         stats,
     };
     plan.stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
-    debug_assert!(replayed.report.valid);
     Some(plan)
 }
 

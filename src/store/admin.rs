@@ -7,7 +7,7 @@
 //! exactly as [`Store::save`] writes them.
 
 use super::{Store, StoreError};
-use crate::engine::experience::{Precedent, precedent_id};
+use crate::engine::experience::Precedent;
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
@@ -233,7 +233,7 @@ impl ExperienceDoc {
             let meta: Meta = typed(entry, &at)?;
             let precedent: Precedent = typed(entry, &at)?;
             check_roles(&precedent, &at)?;
-            let id = precedent_id(&precedent);
+            let id = crate::engine::experience::structure_id(&precedent);
             if let Some(file_id) = meta.id
                 && file_id != id
             {
@@ -698,7 +698,7 @@ impl Store {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::experience::{Column, RoleAtom};
+    use crate::engine::experience::{Column, RoleAtom, precedent_id};
 
     fn sample() -> Precedent {
         Precedent {
@@ -720,6 +720,7 @@ mod tests {
             }],
             label: String::new(),
             words: None,
+            known_id: Default::default(),
         }
     }
 

@@ -51,6 +51,7 @@ mod tests {
             }],
             label: String::new(),
             words: None,
+            known_id: Default::default(),
         }
     }
 

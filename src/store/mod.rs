@@ -2,7 +2,7 @@
 //! of one file. WAL journal, a busy timeout, foreign keys, and writes in immediate
 //! transactions, so concurrent writers wait instead of failing with "database is locked".
 
-use crate::engine::experience::{Precedent, precedent_id};
+use crate::engine::experience::{KnownId, Precedent, precedent_id};
 use crate::engine::plan::Plan;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
 use sqlx::{Row, SqlitePool};
@@ -331,6 +331,9 @@ fn precedent_of_row(r: &sqlx::sqlite::SqliteRow, domain: &str) -> Result<Precede
                 Some(serde_json::from_str(&text).map_err(|e| StoreError::Corrupt(format!("words: {e}")))?)
             }
         },
+        // Rows are keyed by the structure's id (saves and imports compute it), so a replay
+        // can report it without hashing the structure again.
+        known_id: r.try_get::<String, _>("id").map(KnownId::new).unwrap_or_default(),
     })
 }
 

@@ -65,10 +65,9 @@ impl TaskAtoms {
         t
     }
 
-    /// Does the start situation hold this atom (by object names)?
-    pub(super) fn start_has(&self, pred: &str, args: &[&str]) -> bool {
-        let ids: Option<Vec<u32>> = args.iter().map(|a| self.ids.get(*a).copied()).collect();
-        ids.is_some_and(|ids| self.in_start(pred, &ids))
+    /// Does the start situation hold this atom (by the objects' ids)?
+    pub(super) fn start_has(&self, pred: &str, args: &[u32]) -> bool {
+        self.in_start(pred, args)
     }
 
     /// From a parsed problem; `None` when the goal is not a conjunction of literals (only
@@ -141,7 +140,7 @@ fn conjuncts(f: &Formula) -> Vec<&Formula> {
 /// Calls `replay` with each consistent binding of `p`'s roles to objects of the task (goal
 /// atoms first, then start atoms for the roles the goal leaves open), until it returns true
 /// or the budgets run out.
-pub(super) fn for_each_binding(p: &Precedent, t: &TaskAtoms, replay: &mut dyn FnMut(&[String]) -> bool) {
+pub(super) fn for_each_binding(p: &Precedent, t: &TaskAtoms, replay: &mut dyn FnMut(&[String], &[u32]) -> bool) {
     // Every goal fact must be one of the precedent's effects under the binding: a cheap test
     // on predicate counts first, so most precedents are turned away before any binding.
     if t.goal.len() > p.effects.len() || p.conditions.len() > t.start_len {
@@ -173,7 +172,7 @@ pub(super) fn for_each_binding(p: &Precedent, t: &TaskAtoms, replay: &mut dyn Fn
 
 /// Like [`for_each_binding`] for a part: each of `p`'s effects must bind to one of the
 /// task's goal atoms (the part achieves some of the goal), its conditions to the situation.
-pub(super) fn for_each_part_binding(p: &Precedent, t: &TaskAtoms, replay: &mut dyn FnMut(&[String]) -> bool) {
+pub(super) fn for_each_part_binding(p: &Precedent, t: &TaskAtoms, replay: &mut dyn FnMut(&[String], &[u32]) -> bool) {
     if p.effects.len() > t.goal.len() || p.conditions.len() > t.start_len {
         return;
     }
@@ -197,7 +196,7 @@ struct Binder<'a> {
     budget: i64,
     role_obj: Vec<Option<u32>>,
     obj_used: Vec<bool>,
-    replay: &'a mut dyn FnMut(&[String]) -> bool,
+    replay: &'a mut dyn FnMut(&[String], &[u32]) -> bool,
 }
 
 impl Binder<'_> {
@@ -324,12 +323,9 @@ impl Binder<'_> {
             if self.budget < 0 {
                 return true;
             }
-            let names: Vec<String> = self
-                .role_obj
-                .iter()
-                .map(|o| self.t.objects[o.expect("bound") as usize].clone())
-                .collect();
-            return (self.replay)(&names);
+            let ids: Vec<u32> = self.role_obj.iter().map(|o| o.expect("bound")).collect();
+            let names: Vec<String> = ids.iter().map(|&o| self.t.objects[o as usize].clone()).collect();
+            return (self.replay)(&names, &ids);
         }
         if self.role_obj[r].is_some() {
             return self.rest(r + 1);

@@ -67,6 +67,32 @@ pub struct Precedent {
     /// facts it touches as the original did.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub words: Option<Words>,
+    /// Its id, when whoever made it already knew it (the store, which keys rows by id), so
+    /// a replay need not hash the structure again. Not part of the structure.
+    #[serde(skip)]
+    pub known_id: KnownId,
+}
+
+/// A precedent's id as its maker knew it: ignored by comparison and hashing, so two
+/// precedents of the same structure are equal whether or not one knows its id.
+#[derive(Clone, Debug, Default)]
+pub struct KnownId(Option<String>);
+
+impl KnownId {
+    /// The id of a precedent with this structure, as stored (see [`precedent_id`]).
+    pub fn new(id: String) -> Self {
+        KnownId(Some(id))
+    }
+}
+
+impl PartialEq for KnownId {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+impl Eq for KnownId {}
+impl std::hash::Hash for KnownId {
+    fn hash<H: std::hash::Hasher>(&self, _: &mut H) {}
 }
 
 /// Typing information the generaliser needs: each object's declared type.
@@ -159,9 +185,10 @@ impl Precedent {
                     summary: Template::parse(&e.frame),
                     parts: e.parts.iter().map(|(a, b, t)| (*a, *b, Template::parse(t))).collect(),
                     touched,
+                    goal_order: vec![],
                 }
             });
-        Some(Precedent {
+        let mut p = Precedent {
             domain: domain.to_string(),
             roles,
             conditions,
@@ -169,7 +196,13 @@ impl Precedent {
             columns,
             label: String::new(),
             words: if trace.goal_neg.is_empty() { words } else { None },
-        })
+            known_id: Default::default(),
+        };
+        let order = words::goal_order(&p);
+        if let Some(w) = &mut p.words {
+            w.goal_order = order;
+        }
+        Some(p)
     }
 
     /// Precedents of the parts of a plan: each range of steps (1-based, inclusive) with the
@@ -234,6 +267,14 @@ impl Precedent {
 
 /// A stable short id of a precedent (FNV-1a over its JSON form).
 pub fn precedent_id(p: &Precedent) -> String {
+    if let Some(id) = &p.known_id.0 {
+        return id.clone();
+    }
+    structure_id(p)
+}
+
+/// The id computed from the structure, whatever id the precedent says it has.
+pub fn structure_id(p: &Precedent) -> String {
     /// The precedent's structure: everything but its words (an explanation of the same
     /// complex action, which a newer engine may phrase differently). Same JSON as before
     /// words existed, so ids stay what they were.

@@ -57,7 +57,7 @@ pub struct Replayed {
 /// it goes. Returns the replay when it reaches the goal.
 pub fn reuse_lifted(d: &Domain, prob: &Problem, t: &TaskAtoms, p: &Precedent) -> Option<Replayed> {
     let mut out = None;
-    for_each_binding(p, t, &mut |b| {
+    for_each_binding(p, t, &mut |b, ids| {
         let steps = bound_steps(p, b);
         // The precedent's own words hold when the start agrees with the original's on every
         // fact the plan touches and the goal is the precedent's: then only the check of every
@@ -67,7 +67,7 @@ pub fn reuse_lifted(d: &Domain, prob: &Problem, t: &TaskAtoms, p: &Precedent) ->
             .as_ref()
             .filter(|_| t.goal.len() == p.effects.len() && t.goal_neg == 0)
             && w.touched.iter().all(|(a, was)| {
-                let args: Vec<&str> = a.roles.iter().map(|&r| b[r as usize].as_str()).collect();
+                let args: smallvec::SmallVec<[u32; 4]> = a.roles.iter().map(|&r| ids[r as usize]).collect();
                 t.start_has(&a.pred, &args) == *was
             })
         {
@@ -131,7 +131,7 @@ pub fn reuse(task: &GroundTask, index: &ActionIndex, p: &Precedent, types: &Obje
     let words = words_for(task.facts.len());
     let mut result = None;
     let start = from_facts(&task.init, words);
-    for_each_binding(p, &t, &mut |b| {
+    for_each_binding(p, &t, &mut |b, _| {
         let Some((plan, s)) = replay_ground(task, index, p, b, &start) else {
             return false;
         };
@@ -180,7 +180,7 @@ pub fn compose(
                 continue;
             }
             let mut got: Option<(Vec<ActionId>, Vec<u64>)> = None;
-            for_each_part_binding(p, &t, &mut |b| {
+            for_each_part_binding(p, &t, &mut |b, _| {
                 let Some((steps, cur)) = replay_ground(task, index, p, b, &s) else {
                     return false;
                 };

@@ -16,6 +16,11 @@ pub struct Words {
     pub summary: Template,
     pub parts: Vec<(usize, usize, Template)>,
     pub touched: Vec<(RoleAtom, bool)>,
+    /// The order in which the summary lists the effects (indices), when it is the same for
+    /// every binding: the renaming-free order depends on the roles only, unless two effects
+    /// tie on it. Empty: worked out at each fill.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub goal_order: Vec<u32>,
 }
 
 /// Text with roles in it: `["I unstack ", 0, " ", 1, "."]` (a number is a role's index).
@@ -79,33 +84,56 @@ impl Words {
     /// The explanation of `p` for a binding: (sentences, summary, sub-plans). The summary's
     /// goal list is made from the effects, ordered as a fresh explanation orders it.
     pub fn fill(&self, p: &Precedent, binding: &[String]) -> Filled {
-        let mut first: Vec<Option<usize>> = vec![None; p.roles.len()];
-        let mut n = 0;
-        for &r in p.columns.iter().flat_map(|c| c.roles.iter()) {
-            if first[r as usize].is_none() {
-                first[r as usize] = Some(n);
-                n += 1;
-            }
-        }
-        let goals: Vec<(String, String)> = p
-            .effects
-            .iter()
-            .map(|e| {
-                let args: Vec<&str> = e.roles.iter().map(|&r| binding[r as usize].as_str()).collect();
-                (
-                    explain::place_key(&e.pred, e.roles.iter().map(|&r| first[r as usize])),
-                    explain::fact_phrase(&e.pred, &args),
-                )
-            })
-            .collect();
+        let phrase = |e: &RoleAtom| {
+            let args: Vec<&str> = e.roles.iter().map(|&r| binding[r as usize].as_str()).collect();
+            explain::fact_phrase(&e.pred, &args)
+        };
+        let goals = if self.goal_order.len() == p.effects.len() && !p.effects.is_empty() {
+            let phrases: Vec<String> = self
+                .goal_order
+                .iter()
+                .map(|&k| phrase(&p.effects[k as usize]))
+                .collect();
+            explain::list(&phrases)
+        } else {
+            let keys = place_keys(p);
+            explain::goal_list(keys.into_iter().zip(p.effects.iter().map(phrase)).collect())
+        };
         (
             self.steps.iter().map(|t| t.fill(binding)).collect(),
-            self.summary
-                .fill(binding)
-                .replace(explain::GOALS, &explain::goal_list(goals)),
+            self.summary.fill(binding).replace(explain::GOALS, &goals),
             self.parts.iter().map(|(a, b, t)| (*a, *b, t.fill(binding))).collect(),
         )
     }
+}
+
+/// Each effect's place in the renaming-free order of a fresh explanation: its predicate
+/// and where its roles first appear in the columns.
+fn place_keys(p: &Precedent) -> Vec<String> {
+    let mut first: Vec<Option<usize>> = vec![None; p.roles.len()];
+    let mut n = 0;
+    for &r in p.columns.iter().flat_map(|c| c.roles.iter()) {
+        if first[r as usize].is_none() {
+            first[r as usize] = Some(n);
+            n += 1;
+        }
+    }
+    p.effects
+        .iter()
+        .map(|e| explain::place_key(&e.pred, e.roles.iter().map(|&r| first[r as usize])))
+        .collect()
+}
+
+/// The order of `p`'s effects in its summary when no two tie on their place (then it holds
+/// for every binding); empty otherwise.
+pub(super) fn goal_order(p: &Precedent) -> Vec<u32> {
+    let keys = place_keys(p);
+    let mut order: Vec<u32> = (0..keys.len() as u32).collect();
+    order.sort_by(|&a, &b| keys[a as usize].cmp(&keys[b as usize]));
+    if order.windows(2).any(|w| keys[w[0] as usize] == keys[w[1] as usize]) {
+        return vec![];
+    }
+    order
 }
 
 /// Each fact's truth at the start of a trace, as far as the steps reveal it (a goal fact no

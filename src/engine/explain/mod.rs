@@ -153,7 +153,8 @@ fn push_list(s: &mut String, items: &[&str]) {
     }
 }
 
-fn list(items: &[String]) -> String {
+/// "a, b and c".
+pub fn list(items: &[String]) -> String {
     match items {
         [] => String::new(),
         [x] => x.clone(),

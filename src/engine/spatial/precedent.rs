@@ -146,6 +146,7 @@ pub fn precedent_of(space: &Space, start: &State, steps: &[(Act, State)]) -> Opt
         columns,
         label: String::new(),
         words: None,
+        known_id: Default::default(),
     })
 }
 

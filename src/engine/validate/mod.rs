@@ -3,18 +3,21 @@
 //! so a bug there cannot hide here. Names are interned once per run (predicates, objects,
 //! constants), so a state is a set of small id arrays and checking an atom allocates nothing.
 
+mod compiled;
 pub mod spatial;
 
 use crate::engine::explain::{Trace, TraceStep};
 use crate::engine::pddl::ast::{Capability, Domain, Effect, Formula, Problem, Term, TypeRef, TypedName};
+use compiled::Compiled;
 use rustc_hash::{FxHashMap, FxHashSet};
 use std::cell::RefCell;
 
 type Id = u32;
 /// A name the task never declared: it matches nothing.
 const UNKNOWN: Id = u32::MAX;
-/// An atom: predicate id, then argument ids.
-type Key = Box<[Id]>;
+/// An atom: predicate id, then argument ids (inline up to three arguments, the common
+/// case, so applying an effect allocates nothing).
+type Key = smallvec::SmallVec<[Id; 4]>;
 
 /// Interned names of one run.
 #[derive(Default)]
@@ -440,7 +443,13 @@ impl Recorder {
     }
 }
 
-fn run(d: &Domain, p: &Problem, plan: &[StepRef], mut rec: Option<&mut Recorder>) -> Report {
+fn run(d: &Domain, p: &Problem, plan: &[StepRef], rec: Option<&mut Recorder>) -> Report {
+    run_with(d, p, plan, rec, true)
+}
+
+/// `lowered`: check steps of STRIPS-shaped schemas on their lowered form (else always by
+/// interpreting the formulas; the two must agree, which a test checks).
+fn run_with(d: &Domain, p: &Problem, plan: &[StepRef], mut rec: Option<&mut Recorder>, lowered: bool) -> Report {
     let sim = Sim::new(d, p);
     // Predicates some effect names: the others are static and left out of a trace.
     let fluent: FxHashSet<Id> = if rec.is_some() {
@@ -467,12 +476,15 @@ fn run(d: &Domain, p: &Problem, plan: &[StepRef], mut rec: Option<&mut Recorder>
         }),
     };
     let (mut add, mut del) = (vec![], vec![]);
+    // Schemas lowered on first use (`None` inside: left to the interpreter).
+    let mut compiled: Vec<Option<Option<Compiled>>> = vec![None; d.actions.len()];
     for (i, st) in plan.iter().enumerate() {
         let n = i + 1;
         let name = lower(&st.action);
-        let Some(a) = d.actions.iter().find(|a| a.name == name) else {
+        let Some(ai) = d.actions.iter().position(|a| a.name == name) else {
             return fail(Some(n), format!("unknown action '{}'", st.action), vec![]);
         };
+        let a = &d.actions[ai];
         if a.params.len() != st.args.len() {
             return fail(
                 Some(n),
@@ -496,7 +508,15 @@ fn run(d: &Domain, p: &Problem, plan: &[StepRef], mut rec: Option<&mut Recorder>
             }
             b.push((&prm.name, o));
         }
-        if !sim.holds(&a.precondition, &s, &mut b) {
+        let ids: smallvec::SmallVec<[Id; 8]> = b.iter().map(|&(_, o)| o).collect();
+        let fast = compiled[ai]
+            .get_or_insert_with(|| Compiled::of(a, &sim.names).filter(|_| lowered))
+            .as_ref();
+        let holds = match fast {
+            Some(c) => c.holds(&s, &ids),
+            None => sim.holds(&a.precondition, &s, &mut b),
+        };
+        if !holds {
             let unsat: Vec<String> = conjuncts(&a.precondition)
                 .into_iter()
                 .filter(|c| !sim.holds(c, &s, &mut b.clone()))
@@ -510,7 +530,10 @@ fn run(d: &Domain, p: &Problem, plan: &[StepRef], mut rec: Option<&mut Recorder>
         }
         add.clear();
         del.clear();
-        sim.effects(&a.effect, &s, &mut b, &mut add, &mut del);
+        match fast {
+            Some(c) => c.effects(&ids, &mut add, &mut del),
+            None => sim.effects(&a.effect, &s, &mut b, &mut add, &mut del),
+        }
         if let Some(r) = rec.as_deref_mut() {
             let mut t = TraceStep {
                 action: a.name.clone(),
@@ -588,5 +611,74 @@ fn run(d: &Domain, p: &Problem, plan: &[StepRef], mut rec: Option<&mut Recorder>
         valid: true,
         steps: plan.len(),
         failure: None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::engine::generate::{BLOCKS_DOMAIN, Rng, blocks_problem};
+    use crate::engine::pddl::{parse_domain, parse_problem};
+
+    /// Random step sequences (mostly applicable, some not) in the blocks domain and in a
+    /// domain with equality, constants and negative preconditions: the lowered schemas and
+    /// the interpreter give the same report and the same trace.
+    #[test]
+    fn lowered_schemas_agree_with_the_interpreter() {
+        const EQ_DOMAIN: &str = "(define (domain rooms) (:requirements :strips :typing :equality :negative-preconditions)
+            (:types room key) (:constants hall - room)
+            (:predicates (at ?r - room) (open ?r - room) (has ?k - key) (fits ?k - key ?r - room))
+            (:action move :parameters (?a ?b - room)
+               :precondition (and (at ?a) (open ?b) (not (= ?a ?b)))
+               :effect (and (not (at ?a)) (at ?b)))
+            (:action unlock :parameters (?k - key ?r - room)
+               :precondition (and (has ?k) (fits ?k ?r) (not (open ?r)))
+               :effect (open ?r))
+            (:action home :parameters (?a - room)
+               :precondition (and (at ?a) (not (= ?a hall)))
+               :effect (and (not (at ?a)) (at hall))))";
+        const EQ_PROBLEM: &str = "(define (problem p) (:domain rooms) (:objects r1 r2 r3 - room k1 k2 - key)
+            (:init (at hall) (open hall) (has k1) (fits k1 r1) (fits k2 r2) (fits k1 r3))
+            (:goal (and (at r3) (open r1))))";
+        let mut cases = vec![(parse_domain(EQ_DOMAIN).unwrap(), EQ_PROBLEM.to_string())];
+        for seed in 0..6 {
+            cases.push((parse_domain(BLOCKS_DOMAIN).unwrap(), blocks_problem(4 + seed as usize, seed)));
+        }
+        let mut rng = Rng::new(7);
+        let (mut compared, mut applied) = (0, 0);
+        for (d, text) in &cases {
+            let p = parse_problem(text, d).unwrap();
+            let objects: Vec<String> = d.constants.iter().chain(&p.objects).map(|o| o.name.clone()).collect();
+            let random_step = |rng: &mut Rng| {
+                let a = &d.actions[rng.below(d.actions.len())];
+                StepRef {
+                    action: a.name.clone(),
+                    args: a.params.iter().map(|_| objects[rng.below(objects.len())].clone()).collect(),
+                }
+            };
+            for _ in 0..8 {
+                // Grow a plan step by step, keeping the steps that apply: every candidate
+                // (applicable or not) is checked both ways.
+                let mut plan: Vec<StepRef> = vec![];
+                for _ in 0..12 {
+                    for _ in 0..40 {
+                        plan.push(random_step(&mut rng));
+                        let (mut r1, mut r2) = (Recorder::default(), Recorder::default());
+                        let fast = run_with(d, &p, &plan, Some(&mut r1), true);
+                        let slow = run_with(d, &p, &plan, Some(&mut r2), false);
+                        assert_eq!(format!("{fast:?}"), format!("{slow:?}"), "{plan:?}");
+                        assert_eq!(r1.names, r2.names);
+                        assert_eq!(format!("{:?}", r1.steps), format!("{:?}", r2.steps));
+                        compared += 1;
+                        if fast.failure.as_ref().is_none_or(|f| f.step.is_none()) {
+                            applied += 1;
+                            break;
+                        }
+                        plan.pop();
+                    }
+                }
+            }
+        }
+        assert!(applied > 300 && compared > applied, "{compared} plans compared, {applied} steps applied");
     }
 }
