@@ -613,10 +613,10 @@ impl Store {
                 .await?;
             let [roles, conditions, effects, columns] = structural(p);
             sqlx::query(&format!(
-                "INSERT INTO precedents (id, domain, roles, conditions, effects, columns, saved, used, created_at, goal_key, label, words)
-                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, COALESCE(strftime('%Y-%m-%dT%H:%M:%fZ', NULLIF(?9, '')), {NOW}), ?10, ?11, ?12)
+                "INSERT INTO precedents (id, domain, roles, conditions, effects, columns, saved, used, created_at, goal_key, label, words, keyset)
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, COALESCE(strftime('%Y-%m-%dT%H:%M:%fZ', NULLIF(?9, '')), {NOW}), ?10, ?11, ?12, ?13)
                  ON CONFLICT(id) DO UPDATE SET saved = saved + excluded.saved, used = used + excluded.used,
-                                               created_at = min(created_at, excluded.created_at)"
+                                               created_at = min(created_at, excluded.created_at), keyset = excluded.keyset"
             ))
             .bind(&sp.id)
             .bind(&p.domain)
@@ -630,20 +630,14 @@ impl Store {
             .bind(p.goal_key())
             .bind(&p.label)
             .bind(p.words.as_ref().map(|w| serde_json::to_string(w).expect("words serialise")).unwrap_or_default())
+            .bind(serde_json::to_string(&p.keys()).expect("keys serialise"))
             .execute(&mut *tx)
             .await?;
             sqlx::query("DELETE FROM precedent_keys WHERE precedent_id = ?1")
                 .bind(&sp.id)
                 .execute(&mut *tx)
                 .await?;
-            for key in p.keys() {
-                sqlx::query("INSERT OR IGNORE INTO precedent_keys (precedent_id, domain, key) VALUES (?1, ?2, ?3)")
-                    .bind(&sp.id)
-                    .bind(&p.domain)
-                    .bind(key)
-                    .execute(&mut *tx)
-                    .await?;
-            }
+            super::index_keys(&mut tx, &sp.id, p).await?;
             if present.is_some() {
                 report.merged += 1;
             } else {

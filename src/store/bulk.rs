@@ -6,6 +6,7 @@
 
 use super::{Store, StoreError};
 use crate::engine::experience::Precedent;
+use sqlx::Connection;
 
 impl Store {
     /// Inserts `precedents` in one transaction; a precedent already stored (same id) has its
@@ -24,6 +25,9 @@ impl Store {
 
     /// Closes the base's connections (waiting for them), so that its files may be removed.
     pub async fn close(&self) {
+        if let Some(reader) = self.reader.lock().await.take() {
+            let _ = reader.close().await;
+        }
         self.pool.close().await;
     }
 }

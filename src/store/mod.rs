@@ -5,9 +5,24 @@
 use crate::engine::experience::{Precedent, precedent_id};
 use crate::engine::plan::Plan;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
-use sqlx::{Row, SqlitePool};
+use sqlx::{Connection, Row, SqliteConnection, SqlitePool};
 use std::str::FromStr;
 use std::time::{Duration, Instant};
+
+/// The parts of plans of domain ?1 whose keys are all in the JSON array ?3, at most ?4, most
+/// used first: rowid `r` and the order columns. The domain's key sets are few; each within
+/// ?3 gives its most used parts from the index `precedents_parts_by_keyset`.
+macro_rules! parts_sql {
+    () => {
+        "SELECT q.rowid AS r, q.used, q.saved, q.id FROM part_keysets s
+         JOIN precedents q ON q.rowid IN (SELECT x.rowid FROM precedents x
+                                           WHERE x.domain = s.domain AND x.keyset = s.keyset AND x.label != ''
+                                           ORDER BY x.used DESC, x.saved DESC, x.id LIMIT ?4)
+         WHERE s.domain = ?1
+           AND NOT EXISTS (SELECT 1 FROM json_each(s.keyset) e WHERE e.value NOT IN (SELECT value FROM json_each(?3)))
+         ORDER BY q.used DESC, q.saved DESC, q.id LIMIT ?4"
+    };
+}
 
 mod admin;
 mod bulk;
@@ -39,6 +54,13 @@ pub struct Store {
     /// Decoded precedents by id. A precedent's id is the hash of its structure, so an entry
     /// can never go stale; only the counters change, and planning does not read them.
     cache: std::sync::Arc<std::sync::Mutex<rustc_hash::FxHashMap<String, Precedent>>>,
+    /// A connection of its own for retrieval, the one read of every planning call: one round
+    /// trip to its SQLite thread per call, where a pooled connection costs a ping before it is
+    /// handed out and a task (and another ping) on the runtime to take it back, and the pool
+    /// opens its connections lazily, in the middle of planning calls. A caller that finds it
+    /// busy (another thread retrieving) uses the pool. It reads in autocommit mode, so it
+    /// sees what other clients of the file committed before each call. `None` once closed.
+    reader: std::sync::Arc<tokio::sync::Mutex<Option<SqliteConnection>>>,
 }
 
 /// Most decoded precedents kept in memory (the cache is emptied when it would grow past).
@@ -97,9 +119,16 @@ impl Store {
             migrator.run(&mut *tx).await?;
             tx.commit().await?;
         }
+        let reader = SqliteConnection::connect_with(&opts)
+            .await
+            .map_err(|source| StoreError::Open {
+                url: url.to_string(),
+                source,
+            })?;
         let store = Store {
             pool,
             cache: Default::default(),
+            reader: std::sync::Arc::new(tokio::sync::Mutex::new(Some(reader))),
         };
         store.key_unkeyed().await?;
         Ok(store)
@@ -146,8 +175,11 @@ impl Store {
 
     /// The candidates for a task: whole plans of its goal's shape, then parts of plans whose
     /// effects name only predicates in `goal_keys` (each kind most used first, at most
-    /// `limit` of each). One indexed query for their ids; the structure of those not decoded
-    /// before is read in a second.
+    /// `limit` of each). One query, index-driven whatever the size of the base: whole plans
+    /// by their goal shape; parts through the key sets of the domain's parts
+    /// (`part_keysets`), each set within `goal_keys` read most used first from its index,
+    /// `limit` at most per set. It returns the structure of each candidate too, decoded only
+    /// for those not decoded before (a precedent's id is the hash of its structure).
     pub async fn candidates(
         &self,
         domain: &str,
@@ -155,47 +187,32 @@ impl Store {
         goal_keys: &[String],
         limit: u32,
     ) -> Result<Vec<Precedent>, StoreError> {
-        let ids: Vec<String> = sqlx::query_scalar(
-            "SELECT id FROM (SELECT id FROM precedents WHERE domain = ?1 AND goal_key = ?2 AND label = ''
-                             ORDER BY used DESC, saved DESC, id LIMIT ?4)
-             UNION ALL
-             SELECT id FROM (SELECT p.id FROM precedents p
-                             WHERE p.domain = ?1 AND p.label != ''
-                               AND NOT EXISTS (SELECT 1 FROM precedent_keys k WHERE k.precedent_id = p.id
-                                               AND k.key NOT IN (SELECT value FROM json_each(?3)))
-                             ORDER BY p.used DESC LIMIT ?4)",
-        )
-        .bind(domain)
-        .bind(goal_key)
-        .bind(serde_json::to_string(goal_keys).expect("keys serialise"))
-        .bind(limit as i64)
-        .fetch_all(&self.pool)
-        .await?;
-        let missing: Vec<&String> = {
-            let cache = self.cache.lock().expect("cache lock");
-            ids.iter().filter(|id| !cache.contains_key(*id)).collect()
+        let query = sqlx::query(CANDIDATES_SQL)
+            .bind(domain)
+            .bind(goal_key)
+            .bind(serde_json::to_string(goal_keys).expect("keys serialise"))
+            .bind(limit as i64);
+        let rows = match self.reader.try_lock() {
+            Ok(mut reader) if reader.is_some() => query.fetch_all(reader.as_mut().expect("open")).await?,
+            _ => query.fetch_all(&self.pool).await?,
         };
-        if !missing.is_empty() {
-            let rows = sqlx::query(
-                "SELECT id, roles, conditions, effects, columns, label, words FROM precedents
-                 WHERE id IN (SELECT value FROM json_each(?1))",
-            )
-            .bind(serde_json::to_string(&missing).expect("ids serialise"))
-            .fetch_all(&self.pool)
-            .await?;
-            let decoded: Vec<(String, Precedent)> = rows
-                .iter()
-                .map(|r| Ok((r.try_get::<String, _>("id")?, precedent_of_row(r, domain)?)))
-                .collect::<Result<_, StoreError>>()?;
-            let mut cache = self.cache.lock().expect("cache lock");
-            if cache.len() + decoded.len() > CACHE_LIMIT {
-                cache.clear();
+        let mut cache = self.cache.lock().expect("cache lock");
+        let mut out = Vec::with_capacity(rows.len());
+        for r in &rows {
+            let id: &str = r.try_get("id")?;
+            match cache.get(id) {
+                Some(p) => out.push(p.clone()),
+                None => {
+                    let p = precedent_of_row(r, domain)?;
+                    if cache.len() >= CACHE_LIMIT {
+                        cache.clear();
+                    }
+                    cache.insert(id.to_string(), p.clone());
+                    out.push(p);
+                }
             }
-            cache.extend(decoded);
         }
-        let cache = self.cache.lock().expect("cache lock");
-        // A precedent deleted between the two queries is simply not offered.
-        Ok(ids.iter().filter_map(|id| cache.get(id).cloned()).collect())
+        Ok(out)
     }
 
     /// Precedents of parts of plans in a domain whose effects name only predicates in
@@ -206,14 +223,13 @@ impl Store {
         goal_keys: &[String],
         limit: u32,
     ) -> Result<Vec<Precedent>, StoreError> {
-        let rows = sqlx::query(
-            "SELECT p.roles, p.conditions, p.effects, p.columns, p.label, p.words FROM precedents p
-             WHERE p.domain = ?1 AND p.label != ''
-               AND NOT EXISTS (SELECT 1 FROM precedent_keys k WHERE k.precedent_id = p.id
-                               AND k.key NOT IN (SELECT value FROM json_each(?2)))
-             ORDER BY p.used DESC LIMIT ?3",
-        )
+        let rows = sqlx::query(concat!(
+            "SELECT p.roles, p.conditions, p.effects, p.columns, p.label, p.words FROM (",
+            parts_sql!(),
+            ") c JOIN precedents p ON p.rowid = c.r ORDER BY c.used DESC, c.saved DESC, c.id"
+        ))
         .bind(domain)
+        .bind("") // ?2: not used
         .bind(serde_json::to_string(goal_keys).expect("keys serialise"))
         .bind(limit as i64)
         .fetch_all(&self.pool)
@@ -277,14 +293,28 @@ impl Store {
     }
 }
 
+/// [`Store::candidates`]' query: domain ?1, goal shape ?2, goal keys ?3 (a JSON array), limit
+/// ?4; whole plans first.
+const CANDIDATES_SQL: &str = concat!(
+    "SELECT p.id, p.roles, p.conditions, p.effects, p.columns, p.label, p.words FROM (
+         SELECT 0 AS kind, r, used, saved, id FROM (
+             SELECT rowid AS r, used, saved, id FROM precedents WHERE domain = ?1 AND goal_key = ?2 AND label = ''
+             ORDER BY used DESC, saved DESC, id LIMIT ?4)
+         UNION ALL
+         SELECT 1, r, used, saved, id FROM (",
+    parts_sql!(),
+    ")) c JOIN precedents p ON p.rowid = c.r
+     ORDER BY c.kind, c.used DESC, c.saved DESC, c.id"
+);
+
 /// Writes a precedent's row (or raises `saved` of the one already there) and its retrieval
 /// keys; returns `saved` after the write (1: it is new).
 pub(crate) async fn insert_precedent(conn: &mut sqlx::SqliteConnection, p: &Precedent) -> Result<i64, sqlx::Error> {
     let id = precedent_id(p);
     let j = |v: &dyn erased::Json| v.json();
     let saved: i64 = sqlx::query_scalar(
-        "INSERT INTO precedents (id, domain, roles, conditions, effects, columns, goal_key, label, words)
-         VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)
+        "INSERT INTO precedents (id, domain, roles, conditions, effects, columns, goal_key, label, words, keyset)
+         VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)
          ON CONFLICT(id) DO UPDATE SET saved = saved + 1
          RETURNING saved",
     )
@@ -297,17 +327,33 @@ pub(crate) async fn insert_precedent(conn: &mut sqlx::SqliteConnection, p: &Prec
     .bind(p.goal_key())
     .bind(&p.label)
     .bind(p.words.as_ref().map(|w| j(w)).unwrap_or_default())
+    .bind(j(&p.keys()))
     .fetch_one(&mut *conn)
     .await?;
-    for key in p.keys() {
+    index_keys(conn, &id, p).await?;
+    Ok(saved)
+}
+
+/// Writes the retrieval keys of the precedent `id` (whose row holds its key set), and its key
+/// set among its domain's part key sets if it is a part.
+pub(crate) async fn index_keys(conn: &mut sqlx::SqliteConnection, id: &str, p: &Precedent) -> Result<(), sqlx::Error> {
+    let keys = p.keys();
+    for key in &keys {
         sqlx::query("INSERT OR IGNORE INTO precedent_keys (precedent_id, domain, key) VALUES (?1, ?2, ?3)")
-            .bind(&id)
+            .bind(id)
             .bind(&p.domain)
             .bind(key)
             .execute(&mut *conn)
             .await?;
     }
-    Ok(saved)
+    if p.is_part() {
+        sqlx::query("INSERT OR IGNORE INTO part_keysets (domain, keyset) VALUES (?1, ?2)")
+            .bind(&p.domain)
+            .bind(serde_json::to_string(&keys).expect("keys serialise"))
+            .execute(&mut *conn)
+            .await?;
+    }
+    Ok(())
 }
 
 /// A precedent from a row holding its structural columns.
@@ -343,5 +389,205 @@ mod erased {
         fn json(&self) -> String {
             serde_json::to_string(self).expect("serialisable")
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::engine::experience::{Column, RoleAtom};
+
+    const DOMAIN: &str = "d[p/1,q/1,r/1]";
+
+    /// A precedent whose effects name `preds` (a part if `label` is not empty).
+    fn precedent(preds: &[&str], label: &str, salt: &str) -> Precedent {
+        Precedent {
+            domain: DOMAIN.into(),
+            roles: vec!["block".into()],
+            conditions: vec![],
+            effects: preds
+                .iter()
+                .map(|p| RoleAtom {
+                    pred: p.to_string(),
+                    roles: vec![0],
+                })
+                .collect(),
+            columns: vec![Column {
+                action: format!("a-{salt}"),
+                roles: vec![0],
+                agent: None,
+                params: vec![],
+            }],
+            label: label.into(),
+            words: None,
+        }
+    }
+
+    async fn set_used(store: &Store, p: &Precedent, used: i64) {
+        sqlx::query("UPDATE precedents SET used = ?1 WHERE id = ?2")
+            .bind(used)
+            .bind(precedent_id(p))
+            .execute(&store.pool)
+            .await
+            .unwrap();
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 1)]
+    async fn parts_offered_are_those_whose_keys_are_within_the_goals() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(&format!("sqlite://{}", dir.path().join("k.db").display()))
+            .await
+            .unwrap();
+        let sets: [&[&str]; 7] = [&["p"], &["q"], &["r"], &["p", "q"], &["q", "r"], &["p", "q", "r"], &[]];
+        let mut parts = vec![];
+        for (i, set) in sets.iter().enumerate() {
+            for k in 0..3 {
+                parts.push((precedent(set, "so that", &format!("{i}-{k}")), (i * 3 + k) as i64 % 5));
+            }
+        }
+        let whole = precedent(&["p", "q"], "", "whole");
+        let mut all: Vec<Precedent> = parts.iter().map(|(p, _)| p.clone()).collect();
+        all.push(whole.clone());
+        store.save_precedents(&all).await.unwrap();
+        for (p, used) in &parts {
+            set_used(&store, p, *used).await;
+        }
+        let goals: [&[&str]; 6] = [&[], &["p"], &["q"], &["p", "q"], &["p", "r"], &["p", "q", "r", "s"]];
+        for goal in goals {
+            let keys: Vec<String> = goal.iter().map(|s| s.to_string()).collect();
+            // Every part whose keys are all among the goal's, most used first (ties: saved,
+            // then id).
+            let mut expected: Vec<&(Precedent, i64)> = parts
+                .iter()
+                .filter(|(p, _)| p.keys().iter().all(|k| keys.contains(k)))
+                .collect();
+            expected.sort_by(|a, b| b.1.cmp(&a.1).then_with(|| precedent_id(&a.0).cmp(&precedent_id(&b.0))));
+            let expected: Vec<Precedent> = expected.into_iter().map(|(p, _)| p.clone()).collect();
+            for limit in [1, 2, 4, 100] {
+                let want: Vec<Precedent> = expected.iter().take(limit).cloned().collect();
+                assert_eq!(
+                    store.parts_for(DOMAIN, &keys, limit as u32).await.unwrap(),
+                    want,
+                    "goal {goal:?}, limit {limit}"
+                );
+                let got = store
+                    .candidates(DOMAIN, &whole.goal_key(), &keys, limit as u32)
+                    .await
+                    .unwrap();
+                assert_eq!(got[0], whole);
+                assert_eq!(got[1..], want[..], "goal {goal:?}, limit {limit}");
+            }
+        }
+        // Another domain's parts are not offered.
+        let mut other = precedent(&["p"], "so that", "other");
+        other.domain = "e[p/1]".into();
+        store.save_precedents(std::slice::from_ref(&other)).await.unwrap();
+        assert_eq!(
+            store.parts_for("e[p/1]", &["p".to_string()], 8).await.unwrap(),
+            vec![other]
+        );
+        // The retrieval connection answers, and so does the pool when it is busy.
+        let busy = store.reader.lock().await;
+        let got = store.candidates(DOMAIN, &whole.goal_key(), &[], 8).await.unwrap();
+        drop(busy);
+        assert_eq!(got, store.candidates(DOMAIN, &whole.goal_key(), &[], 8).await.unwrap());
+        store.close().await;
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 1)]
+    async fn a_base_from_before_key_sets_is_given_them() {
+        // A file migrated up to 0003 only, with precedents written as that version did.
+        let dir = tempfile::tempdir().unwrap();
+        let old = dir.path().join("migrations");
+        std::fs::create_dir(&old).unwrap();
+        for name in ["0001_experience.sql", "0002_goal_key.sql", "0003_precedent_label.sql"] {
+            std::fs::copy(
+                std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                    .join("migrations")
+                    .join(name),
+                old.join(name),
+            )
+            .unwrap();
+        }
+        let url = format!("sqlite://{}", dir.path().join("old.db").display());
+        let pool = SqlitePool::connect_with(SqliteConnectOptions::from_str(&url).unwrap().create_if_missing(true))
+            .await
+            .unwrap();
+        sqlx::migrate::Migrator::new(old.as_path())
+            .await
+            .unwrap()
+            .run(&pool)
+            .await
+            .unwrap();
+        let part = precedent(&["q", "p"], "so that", "old part");
+        let other = precedent(&["r"], "so that", "old other");
+        let whole = precedent(&["p"], "", "old whole");
+        for p in [&part, &other, &whole] {
+            let id = precedent_id(p);
+            let j = |v: &dyn erased::Json| v.json();
+            sqlx::query(
+                "INSERT INTO precedents (id, domain, roles, conditions, effects, columns, goal_key, label)
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
+            )
+            .bind(&id)
+            .bind(&p.domain)
+            .bind(j(&p.roles))
+            .bind(j(&p.conditions))
+            .bind(j(&p.effects))
+            .bind(j(&p.columns))
+            .bind(p.goal_key())
+            .bind(&p.label)
+            .execute(&pool)
+            .await
+            .unwrap();
+            for key in p.keys() {
+                sqlx::query("INSERT INTO precedent_keys (precedent_id, domain, key) VALUES (?1, ?2, ?3)")
+                    .bind(&id)
+                    .bind(&p.domain)
+                    .bind(key)
+                    .execute(&pool)
+                    .await
+                    .unwrap();
+            }
+        }
+        pool.close().await;
+        let store = Store::open(&url).await.unwrap();
+        let keysets: Vec<(String, String)> = sqlx::query_as("SELECT id, keyset FROM precedents ORDER BY id")
+            .fetch_all(&store.pool)
+            .await
+            .unwrap();
+        for (id, keyset) in keysets {
+            let p = [&part, &other, &whole]
+                .into_iter()
+                .find(|p| precedent_id(p) == id)
+                .unwrap();
+            // The key set the writers of this version store.
+            assert_eq!(keyset, serde_json::to_string(&p.keys()).unwrap());
+        }
+        let sets: Vec<String> = sqlx::query_scalar("SELECT keyset FROM part_keysets ORDER BY keyset")
+            .fetch_all(&store.pool)
+            .await
+            .unwrap();
+        assert_eq!(sets, [r#"["p","q"]"#, r#"["r"]"#]);
+        let keys = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        assert_eq!(
+            store
+                .candidates(DOMAIN, &whole.goal_key(), &keys(&["p", "q"]), 8)
+                .await
+                .unwrap(),
+            vec![whole.clone(), part.clone()]
+        );
+        assert_eq!(
+            store.parts_for(DOMAIN, &keys(&["p"]), 8).await.unwrap(),
+            Vec::<Precedent>::new()
+        );
+        // A part saved after the migration joins the old ones of its key set.
+        let new = precedent(&["p", "q"], "so that", "new part");
+        store.save_precedents(std::slice::from_ref(&new)).await.unwrap();
+        assert_eq!(
+            store.parts_for(DOMAIN, &keys(&["p", "q", "r"]), 8).await.unwrap().len(),
+            3
+        );
+        store.close().await;
     }
 }
