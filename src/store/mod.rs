@@ -187,32 +187,45 @@ impl Store {
         goal_keys: &[String],
         limit: u32,
     ) -> Result<Vec<Precedent>, StoreError> {
-        let query = sqlx::query(CANDIDATES_SQL)
+        // One row (the ids in order) for the common case where every candidate was decoded
+        // before: a result of many rows comes back from SQLite's thread row by row, and each
+        // row can cost the caller a wake-up, which on busy cores is what makes retrieval slow.
+        let query = sqlx::query_scalar::<_, String>(CANDIDATES_SQL)
             .bind(domain)
             .bind(goal_key)
             .bind(serde_json::to_string(goal_keys).expect("keys serialise"))
             .bind(limit as i64);
-        let rows = match self.reader.try_lock() {
-            Ok(mut reader) if reader.is_some() => query.fetch_all(reader.as_mut().expect("open")).await?,
-            _ => query.fetch_all(&self.pool).await?,
+        let ids = match self.reader.try_lock() {
+            Ok(mut reader) if reader.is_some() => query.fetch_one(reader.as_mut().expect("open")).await?,
+            _ => query.fetch_one(&self.pool).await?,
         };
-        let mut cache = self.cache.lock().expect("cache lock");
-        let mut out = Vec::with_capacity(rows.len());
-        for r in &rows {
-            let id: &str = r.try_get("id")?;
-            match cache.get(id) {
-                Some(p) => out.push(p.clone()),
-                None => {
-                    let p = precedent_of_row(r, domain)?;
-                    if cache.len() >= CACHE_LIMIT {
-                        cache.clear();
-                    }
-                    cache.insert(id.to_string(), p.clone());
-                    out.push(p);
-                }
+        let ids: Vec<String> =
+            serde_json::from_str(&ids).map_err(|e| StoreError::Corrupt(format!("candidate ids: {e}")))?;
+        let missing: Vec<&String> = {
+            let cache = self.cache.lock().expect("cache lock");
+            ids.iter().filter(|id| !cache.contains_key(*id)).collect()
+        };
+        if !missing.is_empty() {
+            let rows = sqlx::query(
+                "SELECT id, roles, conditions, effects, columns, label, words FROM precedents
+                 WHERE id IN (SELECT value FROM json_each(?1))",
+            )
+            .bind(serde_json::to_string(&missing).expect("ids serialise"))
+            .fetch_all(&self.pool)
+            .await?;
+            let decoded: Vec<(String, Precedent)> = rows
+                .iter()
+                .map(|r| Ok((r.try_get::<String, _>("id")?, precedent_of_row(r, domain)?)))
+                .collect::<Result<_, StoreError>>()?;
+            let mut cache = self.cache.lock().expect("cache lock");
+            if cache.len() + decoded.len() > CACHE_LIMIT {
+                cache.clear();
             }
+            cache.extend(decoded);
         }
-        Ok(out)
+        let cache = self.cache.lock().expect("cache lock");
+        // A precedent deleted between the two queries is simply not offered.
+        Ok(ids.iter().filter_map(|id| cache.get(id).cloned()).collect())
     }
 
     /// Precedents of parts of plans in a domain whose effects name only predicates in
@@ -294,17 +307,16 @@ impl Store {
 }
 
 /// [`Store::candidates`]' query: domain ?1, goal shape ?2, goal keys ?3 (a JSON array), limit
-/// ?4; whole plans first.
+/// ?4; one row, the candidates' ids as a JSON array, whole plans first.
 const CANDIDATES_SQL: &str = concat!(
-    "SELECT p.id, p.roles, p.conditions, p.effects, p.columns, p.label, p.words FROM (
-         SELECT 0 AS kind, r, used, saved, id FROM (
-             SELECT rowid AS r, used, saved, id FROM precedents WHERE domain = ?1 AND goal_key = ?2 AND label = ''
+    "SELECT json_group_array(id ORDER BY kind, used DESC, saved DESC, id) FROM (
+         SELECT 0 AS kind, used, saved, id FROM (
+             SELECT used, saved, id FROM precedents WHERE domain = ?1 AND goal_key = ?2 AND label = ''
              ORDER BY used DESC, saved DESC, id LIMIT ?4)
          UNION ALL
-         SELECT 1, r, used, saved, id FROM (",
+         SELECT 1, used, saved, id FROM (",
     parts_sql!(),
-    ")) c JOIN precedents p ON p.rowid = c.r
-     ORDER BY c.kind, c.used DESC, c.saved DESC, c.id"
+    "))"
 );
 
 /// Writes a precedent's row (or raises `saved` of the one already there) and its retrieval
@@ -423,6 +435,7 @@ mod tests {
             }],
             label: label.into(),
             words: None,
+            known_id: Default::default(),
         }
     }
 

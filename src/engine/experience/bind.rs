@@ -14,7 +14,6 @@ const BINDING_BUDGET: i64 = 64;
 /// A task as the binder sees it: objects by dense id with their types, goal atoms, and the
 /// start atoms grouped by predicate (sorted, for a deterministic order of candidates).
 pub struct TaskAtoms {
-    ids: FxHashMap<String, u32>,
     /// Negative literals of the goal (they bind nothing; the replay checks them).
     pub(super) goal_neg: usize,
     objects: Vec<String>,
@@ -31,7 +30,6 @@ impl TaskAtoms {
         start: impl Iterator<Item = (String, Vec<&'a str>)>,
     ) -> Self {
         let mut t = TaskAtoms {
-            ids: FxHashMap::default(),
             goal_neg: 0,
             objects: vec![],
             obj_types: vec![],
@@ -61,7 +59,6 @@ impl TaskAtoms {
             v.sort_unstable();
             v.dedup();
         }
-        t.ids = ids.into_iter().map(|(k, v)| (k.to_string(), v)).collect();
         t
     }
 

@@ -318,14 +318,33 @@ pub fn structure_id(p: &Precedent) -> String {
 /// The fingerprint of a domain: its predicates and actions with their arities, so that a
 /// precedent only meets tasks of the same domain.
 pub fn domain_fingerprint(d: &Domain) -> String {
-    let mut parts: Vec<String> = d
+    use std::fmt::Write;
+    // "name/arity" of each predicate and "name:arity" of each action, sorted; written into
+    // one buffer (every planning call with experience computes it).
+    let mut buf = String::with_capacity(16 * (d.predicates.len() + d.actions.len()));
+    let mut spans = Vec::with_capacity(d.predicates.len() + d.actions.len());
+    for (name, sep, arity) in d
         .predicates
         .iter()
-        .map(|p| format!("{}/{}", p.name, p.params.len()))
-        .collect();
-    parts.extend(d.actions.iter().map(|a| format!("{}:{}", a.name, a.params.len())));
-    parts.sort();
-    format!("{}[{}]", d.name, parts.join(","))
+        .map(|p| (&p.name, '/', p.params.len()))
+        .chain(d.actions.iter().map(|a| (&a.name, ':', a.params.len())))
+    {
+        let from = buf.len();
+        let _ = write!(buf, "{name}{sep}{arity}");
+        spans.push(from..buf.len());
+    }
+    spans.sort_by(|a, b| buf[a.clone()].cmp(&buf[b.clone()]));
+    let mut out = String::with_capacity(d.name.len() + buf.len() + spans.len() + 2);
+    out.push_str(&d.name);
+    out.push('[');
+    for (k, span) in spans.into_iter().enumerate() {
+        if k > 0 {
+            out.push(',');
+        }
+        out.push_str(&buf[span]);
+    }
+    out.push(']');
+    out
 }
 
 /// Declared object types of a task (constants and objects).
@@ -335,4 +354,38 @@ pub fn object_types(d: &Domain, p: &Problem) -> ObjectTypes {
         .chain(&p.objects)
         .map(|o| (o.name.clone(), o.ty.join("|")))
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::engine::pddl::parse_domain;
+
+    /// Stored precedents name their domain by its fingerprint: the text must stay what it
+    /// was (predicates and actions with their arities, sorted as text).
+    #[test]
+    fn the_fingerprint_is_the_sorted_list_of_signatures() {
+        let d = parse_domain(
+            "(define (domain dock) (:predicates (on-table ?x) (on ?x ?y) (clear ?x) (at ?x ?y ?z))
+               (:action on :parameters (?x) :precondition (clear ?x) :effect (on-table ?x))
+               (:action move-to :parameters (?x ?y ?z) :precondition (clear ?x) :effect (on ?x ?y)))",
+        )
+        .unwrap();
+        assert_eq!(
+            domain_fingerprint(&d),
+            "dock[at/3,clear/1,move-to:3,on-table/1,on/2,on:1]"
+        );
+        let blocks = parse_domain(crate::engine::generate::BLOCKS_DOMAIN).unwrap();
+        let mut parts: Vec<String> = blocks
+            .predicates
+            .iter()
+            .map(|p| format!("{}/{}", p.name, p.params.len()))
+            .chain(blocks.actions.iter().map(|a| format!("{}:{}", a.name, a.params.len())))
+            .collect();
+        parts.sort();
+        assert_eq!(
+            domain_fingerprint(&blocks),
+            format!("{}[{}]", blocks.name, parts.join(","))
+        );
+    }
 }

@@ -625,7 +625,8 @@ mod tests {
     /// the interpreter give the same report and the same trace.
     #[test]
     fn lowered_schemas_agree_with_the_interpreter() {
-        const EQ_DOMAIN: &str = "(define (domain rooms) (:requirements :strips :typing :equality :negative-preconditions)
+        const EQ_DOMAIN: &str =
+            "(define (domain rooms) (:requirements :strips :typing :equality :negative-preconditions)
             (:types room key) (:constants hall - room)
             (:predicates (at ?r - room) (open ?r - room) (has ?k - key) (fits ?k - key ?r - room))
             (:action move :parameters (?a ?b - room)
@@ -642,7 +643,10 @@ mod tests {
             (:goal (and (at r3) (open r1))))";
         let mut cases = vec![(parse_domain(EQ_DOMAIN).unwrap(), EQ_PROBLEM.to_string())];
         for seed in 0..6 {
-            cases.push((parse_domain(BLOCKS_DOMAIN).unwrap(), blocks_problem(4 + seed as usize, seed)));
+            cases.push((
+                parse_domain(BLOCKS_DOMAIN).unwrap(),
+                blocks_problem(4 + seed as usize, seed),
+            ));
         }
         let mut rng = Rng::new(7);
         let (mut compared, mut applied) = (0, 0);
@@ -653,7 +657,11 @@ mod tests {
                 let a = &d.actions[rng.below(d.actions.len())];
                 StepRef {
                     action: a.name.clone(),
-                    args: a.params.iter().map(|_| objects[rng.below(objects.len())].clone()).collect(),
+                    args: a
+                        .params
+                        .iter()
+                        .map(|_| objects[rng.below(objects.len())].clone())
+                        .collect(),
                 }
             };
             for _ in 0..8 {
@@ -679,6 +687,9 @@ mod tests {
                 }
             }
         }
-        assert!(applied > 300 && compared > applied, "{compared} plans compared, {applied} steps applied");
+        assert!(
+            applied > 300 && compared > applied,
+            "{compared} plans compared, {applied} steps applied"
+        );
     }
 }
