@@ -81,14 +81,41 @@ impl Experience {
 pub fn plan_task(
     base: Option<&Experience>,
     task: Task,
-    mut opts: PlanOptions,
+    opts: PlanOptions,
     usage: Use,
     hooks: Hooks,
 ) -> Result<Plan, PlanningError> {
+    let kind = match task {
+        Task::Pddl { .. } => "pddl",
+        Task::Spatial(_) => "spatial",
+    };
+    let Learned { plan, precedents } = plan_learning(base.filter(|_| usage.reuse), task, opts, hooks)?;
+    if let Some(x) = base.filter(|_| usage.save) {
+        x.block(x.store.save_all(kind, &plan, &precedents))?;
+    }
+    Ok(plan)
+}
+
+/// A plan and the precedents it leaves for the experience base.
+pub struct Learned {
+    pub plan: Plan,
+    /// Empty when the plan was replayed whole from a precedent (saving it raises that
+    /// precedent's counters instead) or was not solved.
+    pub precedents: Vec<Precedent>,
+}
+
+/// Plans `task` with the precedents `base` offers (none without a base), and says what the
+/// plan would leave in the base; saving is the caller's.
+pub fn plan_learning(
+    base: Option<&Experience>,
+    task: Task,
+    mut opts: PlanOptions,
+    hooks: Hooks,
+) -> Result<Learned, PlanningError> {
     match task {
         Task::Pddl { domain, problem } => {
             let mut retrieval = Duration::ZERO;
-            if let Some(x) = base.filter(|_| usage.reuse) {
+            if let Some(x) = base {
                 let t0 = Instant::now();
                 opts.precedents = x.candidates(domain, problem)?;
                 retrieval = t0.elapsed();
@@ -97,23 +124,20 @@ pub fn plan_task(
             let mut plan = plan_pddl(domain, problem, &opts, hooks)?;
             plan.stats.retrieval_ms = retrieval.as_secs_f64() * 1000.0;
             plan.stats.precedents_offered = offered;
-            if let Some(x) = base.filter(|_| usage.save) {
-                // A plan replayed whole raises its precedent's counters; any other solved
-                // plan leaves its precedents (the whole plan and its parts).
-                let whole_reuse = plan.stats.reused && plan.steps.iter().all(|s| s.precedent.is_some());
-                let precedents = if whole_reuse || plan.status != PlanStatus::Solved {
-                    vec![]
-                } else {
-                    planner::precedents_of(domain, problem, &plan)?
-                };
-                x.block(x.store.save_all("pddl", &plan, &precedents))?;
-            }
-            Ok(plan)
+            // A plan replayed whole raises its precedent's counters; any other solved plan
+            // leaves its precedents (the whole plan and its parts).
+            let whole_reuse = plan.stats.reused && plan.steps.iter().all(|s| s.precedent.is_some());
+            let precedents = if whole_reuse || plan.status != PlanStatus::Solved {
+                vec![]
+            } else {
+                planner::precedents_of(domain, problem, &plan)?
+            };
+            Ok(Learned { plan, precedents })
         }
         Task::Spatial(t) => {
             let mut candidates = vec![];
             let mut retrieval = Duration::ZERO;
-            if let Some(x) = base.filter(|_| usage.reuse)
+            if let Some(x) = base
                 && let Ok(space) = spatial::search::Space::for_replay(t)
             {
                 let t0 = Instant::now();
@@ -128,10 +152,10 @@ pub fn plan_task(
                 spatial::plan_spatial_with(t, opts.time_limit, opts.node_limit, hooks.cancel, &candidates)?;
             plan.stats.retrieval_ms = retrieval.as_secs_f64() * 1000.0;
             plan.stats.precedents_offered = candidates.len();
-            if let Some(x) = base.filter(|_| usage.save) {
-                x.block(x.store.save("spatial", &plan, left.as_ref()))?;
-            }
-            Ok(plan)
+            Ok(Learned {
+                plan,
+                precedents: left.into_iter().collect(),
+            })
         }
     }
 }

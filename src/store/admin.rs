@@ -6,7 +6,7 @@
 //! are exported and imported without any change here. The structural columns are written
 //! exactly as [`Store::save`] writes them.
 
-use super::{Store, StoreError};
+use super::{NOW, Store, StoreError};
 use crate::engine::experience::Precedent;
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
@@ -18,7 +18,6 @@ pub const EXPORT_VERSION: u64 = 1;
 /// Keys an exported precedent carries beside the `Precedent` fields.
 const META_KEYS: [&str; 4] = ["id", "saved", "used", "created_at"];
 /// Timestamps as the base writes them.
-const NOW: &str = "strftime('%Y-%m-%dT%H:%M:%fZ', 'now')";
 
 /// One line of `list`: a precedent's id, domain, size and counters.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize)]
@@ -561,7 +560,7 @@ impl Store {
         let plans = if with_plans {
             let rows: Vec<PlanRow> = sqlx::query_as(
                 "SELECT t.kind, t.domain, t.problem, t.created_at, pl.status, pl.length, pl.planning_ms, pl.reused, pl.body
-                 FROM plans pl JOIN tasks t ON t.id = pl.task_id ORDER BY pl.id",
+                 FROM plans pl JOIN tasks t ON t.id = pl.task_id WHERE pl.body != '' ORDER BY pl.id",
             )
             .fetch_all(&mut *tx)
             .await?;
@@ -672,7 +671,8 @@ impl Store {
             .fetch_one(&mut *tx)
             .await?;
             sqlx::query(
-                "INSERT INTO plans (task_id, status, length, planning_ms, reused, body) VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
+                "INSERT INTO plans (task_id, status, length, planning_ms, reused, body, kind, name, created_at, finished_at)
+                 SELECT ?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, t.created_at, t.created_at FROM tasks t WHERE t.id = ?1",
             )
             .bind(task_id)
             .bind(&r.status)
@@ -680,6 +680,8 @@ impl Store {
             .bind(r.planning_ms)
             .bind(r.reused)
             .bind(body)
+            .bind(&r.kind)
+            .bind(&r.problem)
             .execute(&mut *tx)
             .await?;
             report.plans_added += 1;

@@ -26,6 +26,11 @@ macro_rules! parts_sql {
 
 mod admin;
 mod bulk;
+mod plans;
+pub use plans::{Finished, NewPlan, PlanFilter, PlanRow, PlanSummaryRow};
+
+/// The current time as stored (UTC, ISO 8601 with milliseconds).
+pub(crate) const NOW: &str = "strftime('%Y-%m-%dT%H:%M:%fZ', 'now')";
 pub use admin::{
     EXPORT_FORMAT, EXPORT_VERSION, ExperienceDoc, FormatError, ImportReport, ListQuery, PlanRecord, PlanUse,
     PrecedentDetail, PrecedentPage, PrecedentSummary, PruneOptions, PruneReport, StoredPrecedent,
@@ -271,13 +276,18 @@ impl Store {
                 .bind(&plan.problem)
                 .fetch_one(&mut *conn)
                 .await?;
-            sqlx::query("INSERT INTO plans (task_id, status, length, planning_ms, reused, body) VALUES (?1, ?2, ?3, ?4, ?5, ?6)")
+            sqlx::query(&format!(
+                "INSERT INTO plans (task_id, status, length, planning_ms, reused, body, kind, name, created_at, finished_at)
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, {NOW}, {NOW})"
+            ))
                 .bind(task_id)
                 .bind(serde_json::to_value(plan.status).expect("status serialises").as_str().unwrap_or("").to_string())
                 .bind(plan.steps.len() as i64)
                 .bind(plan.stats.planning_ms)
                 .bind(plan.stats.reused)
                 .bind(serde_json::to_string(plan).expect("plan serialises"))
+                .bind(kind)
+                .bind(&plan.problem)
                 .execute(&mut *conn)
                 .await?;
             for id in &plan.stats.precedents_used {

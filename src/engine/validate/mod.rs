@@ -383,6 +383,56 @@ fn conjuncts(f: &Formula) -> Vec<&Formula> {
     }
 }
 
+/// Reads plan JSON (`steps` with `action`, `args`; `communicate` steps skipped) or IPC text.
+pub fn read_plan_steps(text: &str) -> Result<Vec<StepRef>, String> {
+    let t = text.trim_start();
+    if t.starts_with('{') {
+        let v: serde_json::Value = serde_json::from_str(t).map_err(|e| format!("plan JSON: {e}"))?;
+        let steps = v
+            .get("steps")
+            .and_then(|s| s.as_array())
+            .ok_or("plan JSON: no \"steps\" array")?;
+        let mut out = vec![];
+        for (i, s) in steps.iter().enumerate() {
+            if s.get("kind").and_then(|k| k.as_str()) == Some("communicate") {
+                continue;
+            }
+            let action = s
+                .get("action")
+                .and_then(|a| a.as_str())
+                .ok_or(format!("plan JSON: $.steps[{i}].action is missing"))?;
+            let args = s
+                .get("args")
+                .and_then(|a| a.as_array())
+                .map(|a| a.iter().map(|x| x.as_str().unwrap_or_default().to_string()).collect())
+                .unwrap_or_default();
+            out.push(StepRef {
+                action: action.to_string(),
+                args,
+            });
+        }
+        return Ok(out);
+    }
+    let mut out = vec![];
+    for (n, line) in text.lines().enumerate() {
+        let line = line.split(';').next().unwrap_or("").trim();
+        if line.is_empty() {
+            continue;
+        }
+        let inner = line
+            .strip_prefix('(')
+            .and_then(|l| l.strip_suffix(')'))
+            .ok_or(format!("plan line {}: expected (action arg …)", n + 1))?;
+        let mut parts = inner.split_whitespace().map(str::to_string);
+        let action = parts.next().ok_or(format!("plan line {}: empty step", n + 1))?;
+        out.push(StepRef {
+            action,
+            args: parts.collect(),
+        });
+    }
+    Ok(out)
+}
+
 /// Simulates `plan` from the problem's initial state and checks every step and the goal.
 pub fn validate(d: &Domain, p: &Problem, plan: &[StepRef]) -> Report {
     run(d, p, plan, None)

@@ -1,0 +1,63 @@
+//! Request extractors whose failures are API errors: a JSON body (400 when it is not JSON,
+//! 422 with the JSON path when it has the wrong shape, 413 over the limit) and a path id.
+
+use super::{ApiError, AppState};
+use axum::body::Bytes;
+use axum::extract::rejection::BytesRejection;
+use axum::extract::{FromRequest, FromRequestParts, Path, Request};
+use axum::http::request::Parts;
+use serde::de::DeserializeOwned;
+
+/// A JSON body of type `T`.
+pub struct ApiJson<T>(pub T, pub Bytes);
+
+impl<T: DeserializeOwned> FromRequest<AppState> for ApiJson<T> {
+    type Rejection = ApiError;
+
+    async fn from_request(req: Request, state: &AppState) -> Result<Self, ApiError> {
+        let bytes = body(req, state).await?;
+        Ok(ApiJson(parse_json(&bytes)?, bytes))
+    }
+}
+
+/// The request body, within the limit.
+pub async fn body(req: Request, state: &AppState) -> Result<Bytes, ApiError> {
+    Bytes::from_request(req, state).await.map_err(|e| match e {
+        BytesRejection::FailedToBufferBody(_) if e.status() == axum::http::StatusCode::PAYLOAD_TOO_LARGE => {
+            ApiError::TooLarge(state.cfg.body_limit)
+        }
+        other => ApiError::BadRequest(other.body_text()),
+    })
+}
+
+/// Parses JSON text into `T`: syntax faults are 400 with line:column, shape faults 422 with
+/// the JSON path.
+pub fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
+    let value: serde_json::Value = serde_json::from_slice(bytes)
+        .map_err(|e| ApiError::MalformedJson(format!("{e}")))?;
+    serde_path_to_error::deserialize(value).map_err(|e| {
+        let path = e.path().to_string();
+        ApiError::InvalidJson {
+            path: if path == "." { "$".into() } else { format!("$.{path}") },
+            message: e.into_inner().to_string(),
+        }
+    })
+}
+
+/// A numeric id in the path (404 when it is not one: no such resource).
+pub struct PlanId(pub i64);
+
+impl<S: Send + Sync> FromRequestParts<S> for PlanId {
+    type Rejection = ApiError;
+
+    async fn from_request_parts(parts: &mut Parts, state: &S) -> Result<Self, ApiError> {
+        let Path(raw) = Path::<String>::from_request_parts(parts, state)
+            .await
+            .map_err(|e| ApiError::BadRequest(e.body_text()))?;
+        raw.parse::<i64>()
+            .ok()
+            .filter(|&n| n > 0)
+            .map(PlanId)
+            .ok_or_else(|| ApiError::NotFound(format!("no plan '{raw}'")))
+    }
+}

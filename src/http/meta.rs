@@ -1,0 +1,98 @@
+//! Health, Prometheus metrics, the OpenAPI document, and the JSON answers of unknown routes.
+
+use super::{ApiError, AppState};
+use crate::service::{PLANNING_BUCKETS, Status};
+use axum::extract::State;
+use axum::http::{StatusCode, Uri, header};
+use axum::response::{IntoResponse, Response};
+use serde_json::json;
+use std::fmt::Write;
+use std::sync::atomic::Ordering;
+
+pub async fn health(State(s): State<AppState>) -> Response {
+    let (waiting, running) = s.service.load();
+    let stopping = s.service.is_stopping();
+    let body = json!({
+        "status": if stopping { "stopping" } else { "ok" },
+        "version": env!("CARGO_PKG_VERSION"),
+        "uptime_s": s.inner.started.map_or(0.0, |t| t.elapsed().as_secs_f64()),
+        "queue": { "waiting": waiting, "running": running, "capacity": s.service.config().queue },
+        "workers": s.service.config().workers,
+    });
+    let code = if stopping { StatusCode::SERVICE_UNAVAILABLE } else { StatusCode::OK };
+    (code, axum::Json(body)).into_response()
+}
+
+/// Prometheus text: requests by route and status, planning time, precedent reuse, queue.
+pub async fn metrics(State(s): State<AppState>) -> Response {
+    let mut out = String::new();
+    let _ = writeln!(out, "# HELP hiermap_http_requests_total HTTP requests by method, route and status.");
+    let _ = writeln!(out, "# TYPE hiermap_http_requests_total counter");
+    let mut rows: Vec<_> = s
+        .inner
+        .requests
+        .lock()
+        .expect("request counts")
+        .iter()
+        .map(|((m, r, c), n)| (m.to_string(), r.clone(), *c, *n))
+        .collect();
+    rows.sort();
+    for (m, r, c, n) in rows {
+        let _ = writeln!(
+            out,
+            "hiermap_http_requests_total{{method=\"{m}\",route=\"{}\",status=\"{c}\"}} {n}",
+            r.replace('\\', "\\\\").replace('"', "\\\"")
+        );
+    }
+    let m = s.service.metrics();
+    let _ = writeln!(out, "# HELP hiermap_plans_total Plans finished, by status.");
+    let _ = writeln!(out, "# TYPE hiermap_plans_total counter");
+    for (k, st) in Status::ALL.iter().enumerate() {
+        let _ = writeln!(
+            out,
+            "hiermap_plans_total{{status=\"{}\"}} {}",
+            st.name(),
+            m.finished[k].load(Ordering::Relaxed)
+        );
+    }
+    let _ = writeln!(out, "# HELP hiermap_precedent_hits_total Plans that reused a precedent.");
+    let _ = writeln!(out, "# TYPE hiermap_precedent_hits_total counter");
+    let _ = writeln!(out, "hiermap_precedent_hits_total {}", m.reused.load(Ordering::Relaxed));
+    let _ = writeln!(out, "# HELP hiermap_planning_ms Planning time of finished plans (stats.planning_ms).");
+    let _ = writeln!(out, "# TYPE hiermap_planning_ms histogram");
+    for (k, b) in PLANNING_BUCKETS.iter().enumerate() {
+        let _ = writeln!(
+            out,
+            "hiermap_planning_ms_bucket{{le=\"{b}\"}} {}",
+            m.planning_ms_buckets[k].load(Ordering::Relaxed)
+        );
+    }
+    let count = m.planning_ms_count.load(Ordering::Relaxed);
+    let _ = writeln!(out, "hiermap_planning_ms_bucket{{le=\"+Inf\"}} {count}");
+    let _ = writeln!(
+        out,
+        "hiermap_planning_ms_sum {}",
+        m.planning_us_sum.load(Ordering::Relaxed) as f64 / 1000.0
+    );
+    let _ = writeln!(out, "hiermap_planning_ms_count {count}");
+    let (waiting, running) = s.service.load();
+    let _ = writeln!(out, "# HELP hiermap_queue_depth Tasks waiting for a planning thread.");
+    let _ = writeln!(out, "# TYPE hiermap_queue_depth gauge");
+    let _ = writeln!(out, "hiermap_queue_depth {waiting}");
+    let _ = writeln!(out, "# HELP hiermap_plans_running Plans being planned now.");
+    let _ = writeln!(out, "# TYPE hiermap_plans_running gauge");
+    let _ = writeln!(out, "hiermap_plans_running {running}");
+    ([(header::CONTENT_TYPE, "text/plain; version=0.0.4; charset=utf-8")], out).into_response()
+}
+
+pub async fn openapi() -> Response {
+    axum::Json(super::openapi::document()).into_response()
+}
+
+pub async fn not_found(uri: Uri) -> ApiError {
+    ApiError::NotFound(format!("no route {}", uri.path()))
+}
+
+pub async fn method_not_allowed(uri: Uri) -> ApiError {
+    ApiError::MethodNotAllowed(uri.path().to_string())
+}

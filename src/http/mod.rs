@@ -1,0 +1,226 @@
+//! The HTTP JSON API (axum): `app(state)` builds the router, `serve` runs it on a listener
+//! until a shutdown signal. Handlers are thin: the service plans, the store keeps.
+
+mod error;
+mod extract;
+mod meta;
+pub mod openapi;
+mod plans;
+mod precedents;
+mod tasks;
+mod validate;
+
+pub use error::ApiError;
+
+use crate::service::Service;
+use axum::Router;
+use axum::extract::{DefaultBodyLimit, MatchedPath, Request, State};
+use axum::http::{HeaderValue, Method, header};
+use axum::middleware::{self, Next};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use rustc_hash::FxHashMap;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// Settings of the HTTP layer.
+#[derive(Clone, Debug)]
+pub struct HttpConfig {
+    /// Largest request body, in bytes.
+    pub body_limit: usize,
+    /// Write routes need `Authorization: Bearer <token>` when set.
+    pub api_token: Option<String>,
+    /// Time limit of the routes that do not plan.
+    pub request_timeout: Duration,
+}
+
+impl Default for HttpConfig {
+    fn default() -> Self {
+        HttpConfig {
+            body_limit: 2 * 1024 * 1024,
+            api_token: None,
+            request_timeout: Duration::from_secs(10),
+        }
+    }
+}
+
+/// What every handler shares.
+#[derive(Clone)]
+pub struct AppState {
+    pub service: Service,
+    pub cfg: Arc<HttpConfig>,
+    pub(crate) inner: Arc<Shared>,
+}
+
+#[derive(Default)]
+pub(crate) struct Shared {
+    pub started: Option<Instant>,
+    /// Requests by (method, route, status).
+    pub requests: Mutex<FxHashMap<(Method, String, u16), u64>>,
+    pub next_request_id: AtomicU64,
+    /// Finished plans' response bodies by id: a finished plan never changes (it can only be
+    /// deleted, which removes it here).
+    pub finished: Mutex<FxHashMap<i64, axum::body::Bytes>>,
+}
+
+/// Finished plans kept in memory for `GET /api/plans/{id}`, at most.
+pub(crate) const FINISHED_CACHE: usize = 4096;
+
+impl AppState {
+    pub fn new(service: Service, cfg: HttpConfig) -> Self {
+        AppState {
+            service,
+            cfg: Arc::new(cfg),
+            inner: Arc::new(Shared {
+                started: Some(Instant::now()),
+                ..Default::default()
+            }),
+        }
+    }
+}
+
+/// The router of the whole API, with its limits and logging.
+pub fn app(state: AppState) -> Router {
+    let timed = Router::new()
+        .route("/api/plans", get(plans::list))
+        .route("/api/plans/{id}", get(plans::get_plan).delete(plans::delete))
+        .route("/api/plans/{id}/cancel", post(plans::cancel))
+        .route("/api/precedents", get(precedents::list))
+        .route("/api/precedents/{id}", get(precedents::get_one).delete(precedents::delete))
+        .route("/api/experience/export", get(precedents::export))
+        .route("/api/experience/import", post(precedents::import))
+        .route("/api/validate", post(validate::validate))
+        .route("/api/health", get(meta::health))
+        .route("/metrics", get(meta::metrics))
+        .route("/api/openapi.json", get(meta::openapi))
+        .layer(middleware::from_fn_with_state(state.clone(), time_limit));
+    // Planning routes wait on their own bounds (`wait_ms`, the event stream's life).
+    let planning = Router::new()
+        .route("/api/tasks", post(tasks::create))
+        .route("/api/plans/{id}/events", get(plans::events));
+    Router::new()
+        .merge(timed)
+        .merge(planning)
+        .fallback(meta::not_found)
+        .method_not_allowed_fallback(meta::method_not_allowed)
+        .layer(middleware::from_fn_with_state(state.clone(), authorize))
+        .layer(DefaultBodyLimit::max(state.cfg.body_limit))
+        .layer(middleware::from_fn_with_state(state.clone(), observe))
+        .with_state(state)
+}
+
+/// Logs each request (id, method, path, status, latency), counts it for `/metrics`, and
+/// gives it an `x-request-id` (the client's, or a new one).
+async fn observe(State(s): State<AppState>, req: Request, next: Next) -> Response {
+    let started = Instant::now();
+    let method = req.method().clone();
+    let path = req.uri().path().to_string();
+    let route = req
+        .extensions()
+        .get::<MatchedPath>()
+        .map_or_else(|| "unmatched".to_string(), |m| m.as_str().to_string());
+    let id = req
+        .headers()
+        .get("x-request-id")
+        .and_then(|v| v.to_str().ok())
+        .filter(|v| !v.is_empty() && v.len() <= 128)
+        .map(str::to_string)
+        .unwrap_or_else(|| format!("{:x}", s.inner.next_request_id.fetch_add(1, Ordering::Relaxed)));
+    let mut res = next.run(req).await;
+    let status = res.status().as_u16();
+    let ms = started.elapsed().as_secs_f64() * 1000.0;
+    tracing::info!(request_id = %id, %method, %path, status, latency_ms = format_args!("{ms:.2}"), "request");
+    if let Ok(v) = HeaderValue::from_str(&id) {
+        res.headers_mut().insert("x-request-id", v);
+    }
+    *s.inner
+        .requests
+        .lock()
+        .expect("request counts")
+        .entry((method, route, status))
+        .or_default() += 1;
+    res
+}
+
+/// With an API token, every route that writes (any method but GET, HEAD and OPTIONS) needs
+/// `Authorization: Bearer <token>`.
+async fn authorize(State(s): State<AppState>, req: Request, next: Next) -> Response {
+    if let Some(token) = &s.cfg.api_token
+        && !matches!(*req.method(), Method::GET | Method::HEAD | Method::OPTIONS)
+    {
+        let given = req
+            .headers()
+            .get(header::AUTHORIZATION)
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.strip_prefix("Bearer "))
+            .map(str::trim);
+        if !given.is_some_and(|g| constant_time_eq(g.as_bytes(), token.as_bytes())) {
+            return ApiError::Unauthorized.into_response();
+        }
+    }
+    next.run(req).await
+}
+
+/// Compares without stopping at the first difference (the token's length is not secret).
+fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+}
+
+async fn time_limit(State(s): State<AppState>, req: Request, next: Next) -> Response {
+    let limit = s.cfg.request_timeout;
+    match tokio::time::timeout(limit, next.run(req)).await {
+        Ok(r) => r,
+        Err(_) => ApiError::Timeout(limit.as_millis() as u64).into_response(),
+    }
+}
+
+/// Serves `app` on `listener` until `shutdown` resolves, then lets the service finish or
+/// cancel its running plans (within its grace period).
+pub async fn serve(
+    listener: tokio::net::TcpListener,
+    state: AppState,
+    shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+) -> std::io::Result<()> {
+    let service = state.service.clone();
+    let router = app(state);
+    let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+    let stopping = service.clone();
+    tokio::spawn(async move {
+        shutdown.await;
+        tracing::info!("shutting down: no new tasks; running plans get the grace period");
+        let _ = stop_tx.send(true);
+        stopping.shutdown().await;
+    });
+    let mut rx = stop_rx.clone();
+    axum::serve(listener, router)
+        .with_graceful_shutdown(async move {
+            let _ = rx.wait_for(|s| *s).await;
+        })
+        .await?;
+    // Open event streams end when their plans do; make sure the service is done too.
+    service.shutdown().await;
+    Ok(())
+}
+
+/// Resolves on SIGINT or SIGTERM.
+pub async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        _ = ctrl_c => {},
+        _ = term => {},
+    }
+}

@@ -1,0 +1,278 @@
+//! Plans: read one (the CLI's plan JSON plus id, name, created_at, status), list them,
+//! follow one's events, cancel or delete it.
+
+use super::extract::PlanId;
+use super::{ApiError, AppState, FINISHED_CACHE};
+use crate::service::{Job, Snapshot, Status};
+use crate::store::{PlanFilter, PlanRow};
+use axum::body::Bytes;
+use axum::extract::{Query, State};
+use axum::http::{StatusCode, header};
+use axum::response::sse::{Event, KeepAlive, Sse};
+use axum::response::{IntoResponse, Response};
+use futures_util::Stream;
+use serde_json::{Value, json};
+use std::collections::HashMap;
+use std::convert::Infallible;
+use std::sync::Arc;
+
+/// A plan's JSON with the fields the API adds.
+fn with_fields(mut plan: Value, id: i64, name: &str, created_at: &str, status: Status, error: Option<&str>) -> Value {
+    if !plan.is_object() {
+        plan = json!({});
+    }
+    plan["id"] = json!(id);
+    plan["name"] = json!(name);
+    plan["created_at"] = json!(created_at);
+    plan["status"] = json!(status);
+    if let Some(e) = error {
+        plan["error"] = json!(e);
+    }
+    plan
+}
+
+/// A live (queued or running) plan: its state so far.
+pub(super) fn live_json(job: &Job, s: &Snapshot) -> Value {
+    let mut v = match &s.plan {
+        Some(p) => serde_json::to_value(&**p).expect("plans serialise"),
+        None => json!({ "kind": job.kind }),
+    };
+    if let Some(p) = &s.progress {
+        v["progress"] = json!(p);
+    }
+    with_fields(v, job.id, &job.name, &job.created_at, s.status, s.error.as_deref())
+}
+
+fn cache_put(s: &AppState, id: i64, body: &Bytes) {
+    let mut c = s.inner.finished.lock().expect("plan cache");
+    if c.len() >= FINISHED_CACHE {
+        c.clear();
+    }
+    c.insert(id, body.clone());
+}
+
+/// The response body of a plan that has just finished (kept for later reads).
+pub(super) fn finished_body(s: &AppState, job: &Job, snap: &Snapshot) -> Bytes {
+    let body = Bytes::from(serde_json::to_vec(&live_json(job, snap)).expect("JSON serialises"));
+    cache_put(s, job.id, &body);
+    body
+}
+
+fn row_json(r: &PlanRow) -> Result<Value, ApiError> {
+    let status = Status::parse(&r.status).unwrap_or(Status::Failed);
+    let plan = match &r.body {
+        Some(b) => serde_json::from_str(b).map_err(|e| ApiError::Internal(format!("stored plan {}: {e}", r.id)))?,
+        None => json!({ "kind": r.kind }),
+    };
+    let mut v = with_fields(plan, r.id, &r.name, &r.created_at, status, r.error.as_deref());
+    if let Some(f) = &r.finished_at {
+        v["finished_at"] = json!(f);
+    }
+    Ok(v)
+}
+
+fn json_response(body: Bytes) -> Response {
+    ([(header::CONTENT_TYPE, "application/json")], body).into_response()
+}
+
+pub async fn get_plan(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Response, ApiError> {
+    if let Some(b) = s.inner.finished.lock().expect("plan cache").get(&id) {
+        return Ok(json_response(b.clone()));
+    }
+    if let Some(job) = s.service.live(id) {
+        let snap = job.snapshot();
+        if !snap.status.is_final() {
+            return Ok(axum::Json(live_json(&job, &snap)).into_response());
+        }
+    }
+    let row = s
+        .service
+        .store()
+        .plan_row(id)
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("no plan {id}")))?;
+    let status = Status::parse(&row.status).unwrap_or(Status::Failed);
+    let body = Bytes::from(serde_json::to_vec(&row_json(&row)?).expect("JSON serialises"));
+    if status.is_final() {
+        cache_put(&s, id, &body);
+    }
+    Ok(json_response(body))
+}
+
+fn query_error(param: &str, message: String) -> ApiError {
+    ApiError::InvalidJson {
+        path: format!("query.{param}"),
+        message,
+    }
+}
+
+/// Plans newest first: `status`, `kind` (pddl, spatial, multi-agent), `q` (part of the
+/// name), `limit` (1–100, 20), `cursor` (the `next_cursor` of the page before).
+pub async fn list(State(s): State<AppState>, Query(q): Query<HashMap<String, String>>) -> Result<Response, ApiError> {
+    let status = match q.get("status").filter(|v| !v.is_empty()) {
+        None => None,
+        Some(v) => Some(
+            Status::parse(v)
+                .ok_or_else(|| query_error("status", format!("unknown status '{v}'")))?
+                .name()
+                .to_string(),
+        ),
+    };
+    let kind = match q.get("kind").filter(|v| !v.is_empty()).map(String::as_str) {
+        None => None,
+        Some(k @ ("pddl" | "spatial" | "multi-agent")) => Some(k.to_string()),
+        Some(k) => return Err(query_error("kind", format!("unknown kind '{k}' (pddl, spatial or multi-agent)"))),
+    };
+    let limit = match q.get("limit") {
+        None => 20,
+        Some(v) => v
+            .parse::<u32>()
+            .ok()
+            .filter(|n| (1..=100).contains(n))
+            .ok_or_else(|| query_error("limit", format!("'{v}' is not a number from 1 to 100")))?,
+    };
+    let before = match q.get("cursor").filter(|v| !v.is_empty()) {
+        None => None,
+        Some(v) => Some(
+            v.parse::<i64>()
+                .ok()
+                .filter(|n| *n > 0)
+                .ok_or_else(|| query_error("cursor", format!("'{v}' is not a cursor this API gave")))?,
+        ),
+    };
+    let filter = PlanFilter {
+        status,
+        kind,
+        q: q.get("q").filter(|v| !v.is_empty()).cloned(),
+        limit,
+        before,
+    };
+    let (plans, next) = s.service.store().list_plans(&filter).await?;
+    Ok(axum::Json(json!({
+        "plans": plans,
+        "next_cursor": next.map(|n| n.to_string()),
+    }))
+    .into_response())
+}
+
+pub async fn cancel(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Response, ApiError> {
+    if let Some(job) = s.service.live(id)
+        && s.service.cancel(id).await?
+    {
+        let snap = job.snapshot();
+        return Ok((StatusCode::ACCEPTED, axum::Json(json!({ "id": id, "status": snap.status }))).into_response());
+    }
+    match s.service.store().plan_row(id).await? {
+        None => Err(ApiError::NotFound(format!("no plan {id}"))),
+        Some(r) => Err(ApiError::Conflict(format!("plan {id} is already {}", r.status))),
+    }
+}
+
+pub async fn delete(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Response, ApiError> {
+    if s.service.live(id).is_some() {
+        s.service.cancel(id).await?;
+    }
+    let existed = s.service.store().delete_plan(id).await?;
+    s.inner.finished.lock().expect("plan cache").remove(&id);
+    if existed {
+        Ok(StatusCode::NO_CONTENT.into_response())
+    } else {
+        Err(ApiError::NotFound(format!("no plan {id}")))
+    }
+}
+
+fn event_of(kind: &str, v: &Value) -> Event {
+    Event::default().event(kind).data(v.to_string())
+}
+
+fn state_json(id: i64, s: &Snapshot) -> Value {
+    let mut v = json!({ "id": id, "status": s.status });
+    if let Some(p) = &s.progress {
+        v["progress"] = json!(p);
+    }
+    v
+}
+
+fn done_json(id: i64, status: Status, plan: Option<&Value>, error: Option<&str>) -> Value {
+    let mut v = json!({ "id": id, "status": status });
+    if let Some(p) = plan {
+        v["length"] = json!(p["steps"].as_array().map_or(0, Vec::len));
+        v["planning_ms"] = p["stats"]["planning_ms"].clone();
+        v["reused"] = p["stats"]["reused"].clone();
+    }
+    if let Some(e) = error {
+        v["error"] = json!(e);
+    }
+    v
+}
+
+/// Server-sent events of a plan: `state` first (the status and progress now), `progress`
+/// while it plans, `done` with the final status; a finished plan sends `state` and `done`.
+pub async fn events(
+    State(s): State<AppState>,
+    PlanId(id): PlanId,
+) -> Result<Sse<impl Stream<Item = Result<Event, Infallible>>>, ApiError> {
+    enum Source {
+        Live(Arc<Job>, tokio::sync::watch::Receiver<Snapshot>),
+        Done(Vec<Event>),
+    }
+    let source = match s.service.live(id) {
+        Some(job) => {
+            let rx = job.subscribe();
+            Source::Live(job, rx)
+        }
+        None => {
+            let row = s
+                .service
+                .store()
+                .plan_row(id)
+                .await?
+                .ok_or_else(|| ApiError::NotFound(format!("no plan {id}")))?;
+            let status = Status::parse(&row.status).unwrap_or(Status::Failed);
+            let plan = row.body.as_deref().and_then(|b| serde_json::from_str::<Value>(b).ok());
+            let state = json!({ "id": id, "status": status });
+            let mut evs = vec![event_of("state", &state)];
+            if status.is_final() {
+                evs.push(event_of("done", &done_json(id, status, plan.as_ref(), row.error.as_deref())));
+            }
+            Source::Done(evs)
+        }
+    };
+    let stream = futures_util::stream::unfold((source, true, false), move |(source, first, over)| async move {
+        if over {
+            return None;
+        }
+        match source {
+            Source::Done(mut evs) => {
+                if evs.is_empty() {
+                    return None;
+                }
+                let e = evs.remove(0);
+                Some((Ok(e), (Source::Done(evs), false, false)))
+            }
+            Source::Live(job, mut rx) => {
+                if !first && rx.changed().await.is_err() {
+                    return None;
+                }
+                let snap = rx.borrow_and_update().clone();
+                let ev = if snap.status.is_final() {
+                    let plan = snap.plan.as_ref().map(|p| serde_json::to_value(&**p).expect("plans serialise"));
+                    if first {
+                        // A late client still gets the state first.
+                        let st = event_of("state", &state_json(id, &snap));
+                        let done = event_of("done", &done_json(id, snap.status, plan.as_ref(), snap.error.as_deref()));
+                        return Some((Ok(st), (Source::Done(vec![done]), false, false)));
+                    }
+                    event_of("done", &done_json(id, snap.status, plan.as_ref(), snap.error.as_deref()))
+                } else if first {
+                    event_of("state", &state_json(id, &snap))
+                } else {
+                    event_of("progress", &state_json(id, &snap))
+                };
+                let over = snap.status.is_final();
+                Some((Ok(ev), (Source::Live(job, rx), false, over)))
+            }
+        }
+    });
+    Ok(Sse::new(stream).keep_alive(KeepAlive::default()))
+}

@@ -1,0 +1,549 @@
+//! The planning service behind the HTTP API: a bounded queue of posted tasks, a pool of
+//! planning threads (CPU-bound work never runs on the async threads), the state of each
+//! live plan for waiting clients and event streams, and the plan rows in the store.
+
+pub mod task;
+
+use crate::engine::plan::{Plan, PlanStatus};
+use crate::engine::search::Progress as EngineProgress;
+use crate::engine::{Hooks, PlanOptions};
+use crate::planning::{self, Experience, Learned};
+use crate::store::{Finished, NewPlan, Store, StoreError};
+use rustc_hash::FxHashMap;
+use serde::Serialize;
+use std::collections::VecDeque;
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::{Duration, Instant};
+use task::Parsed;
+use tokio::sync::watch;
+
+/// Limits and defaults of the service.
+#[derive(Clone, Debug)]
+pub struct Config {
+    /// Planning threads.
+    pub workers: usize,
+    /// Tasks waiting for a planning thread, at most (then 503).
+    pub queue: usize,
+    pub default_time_limit: Duration,
+    pub max_time_limit: Duration,
+    /// How long `POST /api/tasks` waits for the plan by default, and at most.
+    pub default_wait: Duration,
+    pub max_wait: Duration,
+    /// How long a stopping server lets running plans finish before cancelling them.
+    pub grace: Duration,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            workers: std::thread::available_parallelism().map_or(2, |n| n.get()),
+            queue: 1024,
+            default_time_limit: Duration::from_secs(10),
+            max_time_limit: Duration::from_secs(120),
+            default_wait: Duration::from_millis(2000),
+            max_wait: Duration::from_secs(60),
+            grace: Duration::from_secs(10),
+        }
+    }
+}
+
+/// A plan's status as the API reports it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Status {
+    Queued,
+    Running,
+    Solved,
+    Unsolvable,
+    Timeout,
+    Cancelled,
+    Failed,
+    /// The server stopped (or died) before the plan was done.
+    Interrupted,
+}
+
+impl Status {
+    pub const ALL: [Status; 8] = [
+        Status::Queued,
+        Status::Running,
+        Status::Solved,
+        Status::Unsolvable,
+        Status::Timeout,
+        Status::Cancelled,
+        Status::Failed,
+        Status::Interrupted,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Status::Queued => "queued",
+            Status::Running => "running",
+            Status::Solved => "solved",
+            Status::Unsolvable => "unsolvable",
+            Status::Timeout => "timeout",
+            Status::Cancelled => "cancelled",
+            Status::Failed => "failed",
+            Status::Interrupted => "interrupted",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Status> {
+        Status::ALL.into_iter().find(|x| x.name() == s)
+    }
+
+    pub fn is_final(self) -> bool {
+        !matches!(self, Status::Queued | Status::Running)
+    }
+
+    fn of_plan(s: PlanStatus) -> Status {
+        match s {
+            PlanStatus::Solved => Status::Solved,
+            PlanStatus::Unsolvable => Status::Unsolvable,
+            PlanStatus::Timeout => Status::Timeout,
+            PlanStatus::Cancelled => Status::Cancelled,
+        }
+    }
+}
+
+/// Search progress of a running plan.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct Progress {
+    pub expanded: u64,
+    pub generated: u64,
+    /// Goal facts still missing in the best situation so far (lower is closer).
+    pub best_distance: u32,
+    /// Clarification level of the focus of attention (spatial tasks), when known.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub level: Option<u32>,
+    pub elapsed_ms: f64,
+}
+
+/// What is known of a live plan now.
+#[derive(Clone, Debug)]
+pub struct Snapshot {
+    pub status: Status,
+    pub progress: Option<Progress>,
+    pub plan: Option<Arc<Plan>>,
+    pub error: Option<String>,
+}
+
+/// The options a client may give with a task.
+#[derive(Clone, Debug)]
+pub struct TaskOptions {
+    pub time_limit: Duration,
+    pub use_experience: bool,
+    pub save_experience: bool,
+}
+
+/// A task accepted by the service, while it is queued or running.
+pub struct Job {
+    pub id: i64,
+    pub created_at: String,
+    pub name: String,
+    pub kind: &'static str,
+    cancel: AtomicBool,
+    state: watch::Sender<Snapshot>,
+    work: Mutex<Option<(Parsed, TaskOptions)>>,
+}
+
+impl Job {
+    pub fn snapshot(&self) -> Snapshot {
+        self.state.borrow().clone()
+    }
+
+    pub fn subscribe(&self) -> watch::Receiver<Snapshot> {
+        self.state.subscribe()
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ServiceError {
+    #[error("the planning queue is full ({0} tasks waiting); retry later")]
+    QueueFull(usize),
+    #[error("the server is shutting down")]
+    ShuttingDown,
+    #[error(transparent)]
+    Store(#[from] StoreError),
+}
+
+/// Planning figures for `/metrics`.
+#[derive(Default)]
+pub struct Metrics {
+    pub finished: [AtomicU64; 8],
+    pub reused: AtomicU64,
+    /// Planning time histogram: counts of plans at or under each bound (ms), and the sum.
+    pub planning_ms_buckets: [AtomicU64; PLANNING_BUCKETS.len()],
+    pub planning_ms_count: AtomicU64,
+    pub planning_us_sum: AtomicU64,
+}
+
+/// Bounds of the planning time histogram, in milliseconds.
+pub const PLANNING_BUCKETS: [f64; 12] = [0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 25.0, 100.0, 1000.0, 10_000.0, 60_000.0];
+
+impl Metrics {
+    fn observe(&self, status: Status, plan: Option<&Plan>) {
+        let i = Status::ALL.iter().position(|&s| s == status).expect("a status");
+        self.finished[i].fetch_add(1, Ordering::Relaxed);
+        if let Some(p) = plan {
+            if p.stats.reused {
+                self.reused.fetch_add(1, Ordering::Relaxed);
+            }
+            let ms = p.stats.planning_ms;
+            for (k, b) in PLANNING_BUCKETS.iter().enumerate() {
+                if ms <= *b {
+                    self.planning_ms_buckets[k].fetch_add(1, Ordering::Relaxed);
+                }
+            }
+            self.planning_ms_count.fetch_add(1, Ordering::Relaxed);
+            self.planning_us_sum.fetch_add((ms * 1000.0) as u64, Ordering::Relaxed);
+        }
+    }
+}
+
+struct Inner {
+    store: Store,
+    rt: tokio::runtime::Handle,
+    cfg: Config,
+    instance: String,
+    queue: Mutex<VecDeque<Arc<Job>>>,
+    ready: Condvar,
+    /// Tasks accepted and not yet picked up (the queue bound).
+    waiting: AtomicUsize,
+    running: AtomicUsize,
+    live: Mutex<FxHashMap<i64, Arc<Job>>>,
+    stopping: AtomicBool,
+    metrics: Metrics,
+    threads: Mutex<Vec<std::thread::JoinHandle<()>>>,
+}
+
+/// The planning service: cheap to clone, shared by every request.
+#[derive(Clone)]
+pub struct Service(Arc<Inner>);
+
+impl Service {
+    /// Starts the planning threads on `store`; `rt` is the multi-thread runtime the store's
+    /// connections live on. Marks interrupted the unfinished plans of servers no longer alive.
+    pub async fn start(store: Store, rt: tokio::runtime::Handle, cfg: Config) -> Result<Service, StoreError> {
+        let instance = format!(
+            "{:x}-{:x}",
+            std::process::id(),
+            std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_nanos())
+        );
+        store.heartbeat(&instance, std::process::id()).await?;
+        let n = store
+            .mark_interrupted(None, HEARTBEAT_STALE.as_secs_f64(), "the server stopped before the plan was done")
+            .await?;
+        if n > 0 {
+            tracing::info!(plans = n, "marked plans of a stopped server interrupted");
+        }
+        let workers = cfg.workers.max(1);
+        let s = Service(Arc::new(Inner {
+            store,
+            rt,
+            cfg,
+            instance,
+            queue: Mutex::new(VecDeque::new()),
+            ready: Condvar::new(),
+            waiting: AtomicUsize::new(0),
+            running: AtomicUsize::new(0),
+            live: Mutex::new(FxHashMap::default()),
+            stopping: AtomicBool::new(false),
+            metrics: Metrics::default(),
+            threads: Mutex::new(vec![]),
+        }));
+        for k in 0..workers {
+            let me = s.clone();
+            let t = std::thread::Builder::new()
+                .name(format!("planner-{k}"))
+                .spawn(move || me.work())
+                .expect("a planning thread starts");
+            s.0.threads.lock().expect("threads").push(t);
+        }
+        let me = s.clone();
+        s.0.rt.spawn(async move {
+            let mut tick = tokio::time::interval(HEARTBEAT);
+            loop {
+                tick.tick().await;
+                if me.0.stopping.load(Ordering::Relaxed) {
+                    break;
+                }
+                if let Err(e) = me.0.store.heartbeat(&me.0.instance, std::process::id()).await {
+                    tracing::warn!(error = %e, "heartbeat");
+                }
+            }
+        });
+        Ok(s)
+    }
+
+    pub fn store(&self) -> &Store {
+        &self.0.store
+    }
+
+    pub fn config(&self) -> &Config {
+        &self.0.cfg
+    }
+
+    pub fn metrics(&self) -> &Metrics {
+        &self.0.metrics
+    }
+
+    /// Tasks waiting for a planning thread, and plans running.
+    pub fn load(&self) -> (usize, usize) {
+        (
+            self.0.waiting.load(Ordering::Relaxed),
+            self.0.running.load(Ordering::Relaxed),
+        )
+    }
+
+    pub fn is_stopping(&self) -> bool {
+        self.0.stopping.load(Ordering::Relaxed)
+    }
+
+    /// The live (queued or running) plan `id`, if any.
+    pub fn live(&self, id: i64) -> Option<Arc<Job>> {
+        self.0.live.lock().expect("live").get(&id).cloned()
+    }
+
+    /// Accepts a task: its row in the store (queued) and a place in the queue.
+    pub async fn submit(
+        &self,
+        parsed: Parsed,
+        name: String,
+        opts: TaskOptions,
+        request: &str,
+    ) -> Result<Arc<Job>, ServiceError> {
+        if self.is_stopping() {
+            return Err(ServiceError::ShuttingDown);
+        }
+        let cap = self.0.cfg.queue;
+        if self.0.waiting.fetch_add(1, Ordering::SeqCst) >= cap {
+            self.0.waiting.fetch_sub(1, Ordering::SeqCst);
+            return Err(ServiceError::QueueFull(cap));
+        }
+        let kind = parsed.kind();
+        let (domain, problem) = parsed.names();
+        let created = self
+            .0
+            .store
+            .create_plan(&NewPlan {
+                kind,
+                name: &name,
+                domain: &domain,
+                problem: &problem,
+                request,
+                owner: &self.0.instance,
+            })
+            .await;
+        let (id, created_at) = match created {
+            Ok(x) => x,
+            Err(e) => {
+                self.0.waiting.fetch_sub(1, Ordering::SeqCst);
+                return Err(e.into());
+            }
+        };
+        let (state, _) = watch::channel(Snapshot {
+            status: Status::Queued,
+            progress: None,
+            plan: None,
+            error: None,
+        });
+        let job = Arc::new(Job {
+            id,
+            created_at,
+            name,
+            kind,
+            cancel: AtomicBool::new(false),
+            state,
+            work: Mutex::new(Some((parsed, opts))),
+        });
+        self.0.live.lock().expect("live").insert(id, job.clone());
+        self.0.queue.lock().expect("queue").push_back(job.clone());
+        self.0.ready.notify_one();
+        Ok(job)
+    }
+
+    /// Asks the live plan `id` to stop; a queued one is finished as cancelled at once.
+    /// Returns false when no plan `id` is live.
+    pub async fn cancel(&self, id: i64) -> Result<bool, StoreError> {
+        let Some(job) = self.live(id) else {
+            return Ok(false);
+        };
+        job.cancel.store(true, Ordering::SeqCst);
+        let queued = {
+            let mut q = self.0.queue.lock().expect("queue");
+            let before = q.len();
+            q.retain(|j| j.id != id);
+            before != q.len()
+        };
+        if queued {
+            self.0.waiting.fetch_sub(1, Ordering::SeqCst);
+            self.finish(&job, Status::Cancelled, None, Some("cancelled before it started".into()), vec![], false)
+                .await?;
+        }
+        Ok(true)
+    }
+
+    /// Stops taking work: queued tasks are marked interrupted, running plans get `grace` to
+    /// finish and are then cancelled; returns when every planning thread has stopped.
+    pub async fn shutdown(&self) {
+        self.0.stopping.store(true, Ordering::SeqCst);
+        let queued: Vec<Arc<Job>> = self.0.queue.lock().expect("queue").drain(..).collect();
+        for job in queued {
+            self.0.waiting.fetch_sub(1, Ordering::SeqCst);
+            let why = "the server stopped before the plan started".to_string();
+            if let Err(e) = self.finish(&job, Status::Interrupted, None, Some(why), vec![], false).await {
+                tracing::warn!(error = %e, plan = job.id, "marking a queued plan interrupted");
+            }
+        }
+        self.0.ready.notify_all();
+        let deadline = Instant::now() + self.0.cfg.grace;
+        while self.0.running.load(Ordering::SeqCst) > 0 && Instant::now() < deadline {
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+        for job in self.0.live.lock().expect("live").values() {
+            job.cancel.store(true, Ordering::SeqCst);
+        }
+        let threads: Vec<_> = self.0.threads.lock().expect("threads").drain(..).collect();
+        let _ = tokio::task::spawn_blocking(move || {
+            for t in threads {
+                let _ = t.join();
+            }
+        })
+        .await;
+        let left = self
+            .0
+            .store
+            .mark_interrupted(Some(&self.0.instance), HEARTBEAT_STALE.as_secs_f64(), "the server stopped before the plan was done")
+            .await;
+        if let Err(e) = left {
+            tracing::warn!(error = %e, "marking unfinished plans interrupted");
+        }
+    }
+
+    /// A planning thread: takes tasks until the service stops.
+    fn work(&self) {
+        loop {
+            let job = {
+                let mut q = self.0.queue.lock().expect("queue");
+                loop {
+                    if let Some(j) = q.pop_front() {
+                        break Some(j);
+                    }
+                    if self.is_stopping() {
+                        break None;
+                    }
+                    q = self.0.ready.wait(q).expect("queue");
+                }
+            };
+            let Some(job) = job else { return };
+            self.0.waiting.fetch_sub(1, Ordering::SeqCst);
+            self.0.running.fetch_add(1, Ordering::SeqCst);
+            self.run(&job);
+            self.0.running.fetch_sub(1, Ordering::SeqCst);
+        }
+    }
+
+    fn run(&self, job: &Arc<Job>) {
+        let Some((parsed, opts)) = job.work.lock().expect("work").take() else {
+            return;
+        };
+        let rt = self.0.rt.clone();
+        job.state.send_modify(|s| s.status = Status::Running);
+        if let Err(e) = rt.block_on(self.0.store.start_plan(job.id)) {
+            tracing::warn!(error = %e, plan = job.id, "recording a plan as running");
+        }
+        let experience = Experience {
+            store: self.0.store.clone(),
+            rt: rt.clone(),
+        };
+        let started = Instant::now();
+        let mut last = Instant::now();
+        let mut on_progress = |p: &EngineProgress| {
+            // Waiting clients and event streams need a few updates a second, not one per node.
+            if last.elapsed() >= PROGRESS_EVERY {
+                last = Instant::now();
+                job.state.send_modify(|s| {
+                    s.progress = Some(Progress {
+                        expanded: p.expanded,
+                        generated: p.generated,
+                        best_distance: p.best_distance,
+                        level: None,
+                        elapsed_ms: started.elapsed().as_secs_f64() * 1000.0,
+                    })
+                });
+            }
+        };
+        let plan_opts = PlanOptions {
+            time_limit: Some(opts.time_limit),
+            ..PlanOptions::default()
+        };
+        let hooks = Hooks {
+            cancel: Some(&job.cancel),
+            progress: Some(&mut on_progress),
+        };
+        let base = opts.use_experience.then_some(&experience);
+        let task = match &parsed {
+            Parsed::Pddl { domain, problem } => planning::Task::Pddl { domain, problem },
+            Parsed::Spatial(t) => planning::Task::Spatial(t),
+        };
+        // A panic in the engine is a bug; it fails this plan, not the planning thread.
+        let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            planning::plan_learning(base, task, plan_opts, hooks)
+        }));
+        let (status, plan, error, precedents) = match outcome {
+            Ok(Ok(Learned { plan, precedents })) => (Status::of_plan(plan.status), Some(plan), None, precedents),
+            Ok(Err(e)) => (Status::Failed, None, Some(e.to_string()), vec![]),
+            Err(_) => (Status::Failed, None, Some("internal error: the planner panicked".into()), vec![]),
+        };
+        let save = opts.save_experience;
+        let precedents = if save { precedents } else { vec![] };
+        if let Err(e) = rt.block_on(self.finish(job, status, plan, error, precedents, save)) {
+            tracing::error!(error = %e, plan = job.id, "saving a finished plan");
+        }
+    }
+
+    /// Writes the end of a plan and tells its watchers; the plan leaves the live set.
+    async fn finish(
+        &self,
+        job: &Arc<Job>,
+        status: Status,
+        plan: Option<Plan>,
+        error: Option<String>,
+        precedents: Vec<crate::engine::experience::Precedent>,
+        learn: bool,
+    ) -> Result<(), StoreError> {
+        let result = self
+            .0
+            .store
+            .finish_plan(
+                job.id,
+                &Finished {
+                    status: status.name(),
+                    plan: plan.as_ref(),
+                    error: error.as_deref(),
+                    precedents: &precedents,
+                    count_uses: learn,
+                },
+            )
+            .await;
+        self.0.metrics.observe(status, plan.as_ref());
+        let plan = plan.map(Arc::new);
+        job.state.send_modify(|s| {
+            s.status = status;
+            s.plan = plan;
+            s.error = error;
+        });
+        self.0.live.lock().expect("live").remove(&job.id);
+        result.map(|_| ())
+    }
+}
+
+/// How often a server says it is alive, and after how long without it its unfinished plans
+/// count as interrupted.
+const HEARTBEAT: Duration = Duration::from_secs(5);
+const HEARTBEAT_STALE: Duration = Duration::from_secs(20);
+/// Progress updates of a running plan, at most one per this long.
+const PROGRESS_EVERY: Duration = Duration::from_millis(100);
