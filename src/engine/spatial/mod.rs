@@ -305,18 +305,45 @@ pub fn plan_spatial_with(
             .map(|p| (precedent::resemblance(&space, &start, p), p))
             .collect();
         candidates.sort_by_key(|(r, _)| std::cmp::Reverse(*r));
-        for (_, p) in candidates {
+        for &(_, p) in &candidates {
             if let Some(steps) = precedent::replay(&space, &start, p) {
                 let id = crate::engine::experience::precedent_id(p);
                 let found = search::Found {
                     steps,
                     expanded: 0,
                     generated: 0,
+                    seeded: 0,
                 };
                 stats.reused = true;
                 stats.precedents_used = vec![id.clone()];
-                let plan = render(&space, &found, stats, t0, Some(&id))?;
+                let reused = vec![true; found.steps.len()];
+                let plan = render(&space, &found, stats, t0, Some((&id, &reused)))?;
                 return Ok((plan, None));
+            }
+        }
+        // No precedent applies whole: the most resembling one whose steps partly apply,
+        // joined by a short search (a bounded attempt, then the search from scratch).
+        let mut budget = mend_budget(&candidates);
+        for &(_, p) in &candidates {
+            if budget == 0 {
+                break;
+            }
+            // A plan none of whose steps are the precedent's is no reuse of it.
+            if let Some(m) = precedent::mend(&space, &start, p, &mut budget)
+                && m.reused.iter().any(|&r| r)
+            {
+                let id = crate::engine::experience::precedent_id(p);
+                let found = search::Found {
+                    steps: m.steps,
+                    expanded: m.expanded,
+                    generated: m.generated,
+                    seeded: 0,
+                };
+                stats.reused = true;
+                stats.precedents_used = vec![id.clone()];
+                let plan = render(&space, &found, stats, t0, Some((&id, &m.reused)))?;
+                let left = precedent::precedent_of(&space, &start, &found.steps);
+                return Ok((plan, left));
             }
         }
     }
@@ -382,6 +409,14 @@ pub fn plan_spatial_with(
     Ok((plan, left))
 }
 
+/// Situations a partial reuse may expand in all, joining the parts of the precedents
+/// offered: a few per step of the longest (a detour around what blocks its way), far fewer
+/// than a search from scratch spends on a task of that length.
+fn mend_budget(candidates: &[(usize, &Precedent)]) -> u64 {
+    let longest = candidates.iter().map(|(_, p)| p.columns.len()).max().unwrap_or(0) as u64;
+    48 + 12 * longest
+}
+
 /// The plan of found steps: explanations, states, sub-plans, the summary; checked by the
 /// independent spatial validator before it is returned.
 fn render(
@@ -389,7 +424,7 @@ fn render(
     found: &search::Found,
     mut stats: PlanStats,
     t0: Instant,
-    precedent: Option<&str>,
+    precedent: Option<(&str, &[bool])>,
 ) -> Result<Plan, EngineError> {
     let task = space.task;
     stats.expanded = found.expanded;
@@ -421,7 +456,7 @@ fn render(
             agent: task.agent_name.clone(),
             kind: StepKind::Action,
             level: s.level as u32,
-            precedent: precedent.map(str::to_string),
+            precedent: precedent.filter(|(_, r)| r[i]).map(|(id, _)| id.to_string()),
             explanation,
             state: Some(state_of(space, s, &f)),
         });
@@ -429,8 +464,11 @@ fn render(
         prev_focus = f;
     }
     let mut subplans = segments(space, &found.steps, &start);
+    // A sub-plan is the precedent's when all its steps are.
     for sp in &mut subplans {
-        sp.precedent = precedent.map(str::to_string);
+        sp.precedent = precedent
+            .filter(|(_, r)| r[sp.from - 1..sp.to].iter().all(|&x| x))
+            .map(|(id, _)| id.to_string());
     }
     let moves = found.steps.iter().filter(|(a, _)| matches!(a, Act::Move(_))).count();
     let levels = found.steps.iter().map(|(_, s)| s.level).max().unwrap_or(0);

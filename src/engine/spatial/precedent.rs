@@ -7,9 +7,13 @@
 //! Its conditions are the start situation as the agent saw it (what each focus cell held,
 //! the region, the orientation); they rank candidates. Its effects are the goal relations
 //! (block on table, at the goal point, facing the goal orientation); they bind its roles.
+//!
+//! Where some of its steps are blocked (the same layout, start and goal moved so that its
+//! way grazes a wall or a table), it is reused in part ([`mend`]): its steps where they
+//! apply, short detours found by search where they do not.
 
 use super::focus::{self, Content, cell_direction};
-use super::search::{Act, Space, State};
+use super::search::{self, Act, Space, State};
 use super::task::{DIRECTIONS, Kind, SpatialTask, direction_index};
 use crate::engine::experience::{Column, Precedent, RoleAtom, shape_key};
 
@@ -207,24 +211,378 @@ fn bind(
     false
 }
 
+/// The step a precedent's column means under binding `b`, and whether it moves onto the
+/// goal point.
+fn step_of(c: &Column, b: &[Option<usize>]) -> Option<(Act, bool)> {
+    let obj = |k: usize| c.roles.get(k).and_then(|&r| b[r as usize]);
+    let dir = || c.params.first().and_then(|d| direction_index(d));
+    let a = match c.action.as_str() {
+        "move" => Act::Move(dir()?),
+        "rotate" => Act::Rotate(dir()?),
+        "clarify" => Act::Clarify,
+        "abstract" => Act::Abstract,
+        "pick-up" => Act::PickUp(obj(0)?),
+        "put-down" => Act::PutDown(obj(0)?, obj(1)?),
+        _ => return None,
+    };
+    Some((a, c.params.get(1).is_some_and(|x| x == "goal")))
+}
+
 fn run(space: &Space, start: &State, p: &Precedent, b: &[Option<usize>]) -> Option<Vec<(Act, State)>> {
-    let obj = |k: usize, c: &Column| c.roles.get(k).and_then(|&r| b[r as usize]);
-    let dir = |c: &Column| c.params.first().and_then(|d| direction_index(d));
     let mut s = start.clone();
     let mut steps = Vec::with_capacity(p.columns.len());
     for c in &p.columns {
-        let a = match c.action.as_str() {
-            "move" => Act::Move(dir(c)?),
-            "rotate" => Act::Rotate(dir(c)?),
-            "clarify" => Act::Clarify,
-            "abstract" => Act::Abstract,
-            "pick-up" => Act::PickUp(obj(0, c)?),
-            "put-down" => Act::PutDown(obj(0, c)?, obj(1, c)?),
-            _ => return None,
-        };
-        let to_goal = c.params.get(1).is_some_and(|x| x == "goal");
+        let (a, to_goal) = step_of(c, b)?;
         s = space.apply(&s, a, to_goal)?;
         steps.push((a, s.clone()));
     }
     space.is_goal(&s).then_some(steps)
+}
+
+/// A plan made partly of a precedent's steps.
+#[derive(Clone, Debug)]
+pub struct Mended {
+    /// Each step with the state after it.
+    pub steps: Vec<(Act, State)>,
+    /// Per step: taken from the precedent (else found by the search that joins its parts).
+    pub reused: Vec<bool>,
+    pub expanded: u64,
+    pub generated: u64,
+}
+
+/// Partial reuse, where [`replay`] fails because some of the precedent's steps are blocked
+/// here (the start and the goal moved over the same layout, an obstacle on its way). The
+/// precedent's way from `start` is its steps as if each applied; the agent follows it while
+/// its steps apply (each checked by the domain's rules). Where the next one is blocked, a
+/// short search — from the situation reached or any passed since the last detour — goes
+/// round to one of the next few free situations of the way where its following step
+/// applies, guided by the steps still to go along the way; then the way goes on. At the
+/// end, detours that come back to a situation already passed are cut and stretches a
+/// straight way covers in fewer steps are straightened. The searches expand at most
+/// `budget` situations in all (what they spend is taken off `budget`); `None` when the
+/// precedent does not reach the goal here or the detours find no way within the budget.
+pub fn mend(space: &Space, start: &State, p: &Precedent, budget: &mut u64) -> Option<Mended> {
+    let goal = goal_atoms(space);
+    if goal.len() != p.effects.len() {
+        return None;
+    }
+    let mut binding: Vec<Option<usize>> = vec![None; p.roles.len()];
+    let mut result = None;
+    bind(space, &goal, p, 0, &mut binding, &mut |b| {
+        if *budget > 0 {
+            result = mend_bound(space, start, p, b, budget);
+        }
+        result.is_some()
+    });
+    result
+}
+
+/// Situations of the precedent's way a detour may rejoin: the next so many, free, where its
+/// following step applies. A detour is local: farther ones would draw it by straight lines
+/// that know no walls, away from the way.
+const REJOIN: usize = 4;
+
+/// Steps a blocked step of the precedent's way counts for, when a detour weighs rejoining
+/// before it (a way around what blocks it).
+const BLOCKED: f64 = 2.0;
+
+/// The weight of a detour's estimate: lower than the planner's, for a short detour.
+const DETOUR_WEIGHT: f64 = 2.0;
+
+fn mend_bound(space: &Space, start: &State, p: &Precedent, b: &[Option<usize>], budget: &mut u64) -> Option<Mended> {
+    // The precedent's way from here: each step and the situation after it, as if every
+    // step applied.
+    let mut way: Vec<(Act, bool, State)> = Vec::with_capacity(p.columns.len());
+    let mut s = start.clone();
+    for c in &p.columns {
+        let (a, to_goal) = step_of(c, b)?;
+        s = space.effect(&s, a, to_goal)?;
+        way.push((a, to_goal, s.clone()));
+    }
+    let n = way.len();
+    let at = |k: usize| if k == 0 { start } else { &way[k - 1].2 };
+    if !space.is_goal(at(n)) {
+        return None;
+    }
+    // Where the way is blocked, and how many blocked steps lie ahead of each situation.
+    let applies: Vec<bool> = (0..n)
+        .map(|k| space.apply(at(k), way[k].0, way[k].1).is_some())
+        .collect();
+    if applies.iter().all(|&x| x) {
+        return None; // the whole precedent applies: that is a replay
+    }
+    let mut blocked_after = vec![0usize; n + 1];
+    for k in (0..n).rev() {
+        blocked_after[k] = blocked_after[k + 1] + (!applies[k]) as usize;
+    }
+    let mut steps: Vec<(Act, State)> = vec![];
+    let mut reused: Vec<bool> = vec![];
+    let (mut expanded, mut generated) = (0, 0);
+    let mut s = start.clone();
+    // The situation of the way the agent stands at (place, holding and blocks as there).
+    let mut k = 0;
+    // Where the steps taken along the way since the last detour begin.
+    let mut stretch = 0;
+    loop {
+        // Along the way while its steps apply.
+        while k < n
+            && let Some(x) = space.apply(&s, way[k].0, way[k].1)
+        {
+            s = x;
+            steps.push((way[k].0, s.clone()));
+            reused.push(true);
+            k += 1;
+        }
+        if space.is_goal(&s) {
+            break;
+        }
+        // A detour: from the situation reached, or from one passed since the last detour,
+        // to a situation ahead on the way where its next step applies.
+        let targets: Vec<(usize, &State)> = (k + 1..=n)
+            .filter(|&m| (m == n || applies[m]) && space.free_move(at(m), &at(m).pos, &at(m).pos))
+            .take(REJOIN)
+            .map(|m| (m, at(m)))
+            .collect();
+        let estimate = |x: &State| {
+            if targets.is_empty() {
+                return space.closeness(x);
+            }
+            targets
+                .iter()
+                .map(|&(m, t)| {
+                    let differ = (x.holding != t.holding) as usize
+                        + x.blocks.iter().zip(&t.blocks).filter(|(u, v)| u != v).count();
+                    space.steps_between(x, t) + (n - m) as f64 + BLOCKED * blocked_after[m] as f64 + differ as f64
+                })
+                .fold(f64::INFINITY, f64::min)
+        };
+        let joins = |x: &State| {
+            targets
+                .iter()
+                .rev()
+                .find(|(_, t)| space.same_place(x, t))
+                .map(|&(m, _)| m)
+        };
+        let from = if stretch == 0 {
+            start.clone()
+        } else {
+            steps[stretch - 1].1.clone()
+        };
+        let limits = search::Limits {
+            nodes: Some(*budget),
+            weight: Some(DETOUR_WEIGHT),
+            ..Default::default()
+        };
+        let outcome = search::best_first(
+            space,
+            &from,
+            &steps[stretch..],
+            estimate,
+            |x| space.is_goal(x) || joins(x).is_some(),
+            limits,
+        );
+        let found = match outcome {
+            search::Outcome::Solved(f) => f,
+            search::Outcome::Timeout { expanded } | search::Outcome::Unsolvable { expanded, .. } => {
+                *budget = budget.saturating_sub(expanded);
+                return None;
+            }
+            search::Outcome::Cancelled { .. } => return None,
+        };
+        *budget = budget.saturating_sub(found.expanded.max(1));
+        expanded += found.expanded;
+        generated += found.generated;
+        // The way left at the found.seeded-th step of the stretch.
+        steps.truncate(stretch + found.seeded);
+        reused.truncate(stretch + found.seeded);
+        let detour = found.steps.len() - found.seeded;
+        steps.extend(found.steps.into_iter().skip(found.seeded));
+        reused.extend(std::iter::repeat_n(false, detour));
+        s = steps.last().map_or_else(|| start.clone(), |(_, x)| x.clone());
+        if space.is_goal(&s) {
+            break;
+        }
+        k = joins(&s)?;
+        // Face the way's orientation where a move of the way comes before a turn of it.
+        let want = at(k).orientation;
+        let moves_first = way[k..]
+            .iter()
+            .map(|(a, ..)| a)
+            .find(|a| matches!(a, Act::Move(_) | Act::Rotate(_)))
+            .is_some_and(|a| matches!(a, Act::Move(_)));
+        if s.orientation != want && want < DIRECTIONS.len() && moves_first {
+            s = space.apply(&s, Act::Rotate(want), false)?;
+            steps.push((Act::Rotate(want), s.clone()));
+            reused.push(false);
+        }
+        stretch = steps.len();
+    }
+    let (steps, reused) = without_loops(space, start, steps, reused)?;
+    let (steps, reused) = straightened(space, start, steps, reused)?;
+    Some(Mended {
+        steps,
+        reused,
+        expanded,
+        generated,
+    })
+}
+
+/// Steps, each with the state after it, and per step whether it is the precedent's.
+type Flagged = (Vec<(Act, State)>, Vec<bool>);
+
+/// The steps without the detours that come back to a situation already passed (a way in
+/// and out of the precedent may touch the same place twice), re-checked by the rules.
+fn without_loops(space: &Space, start: &State, steps: Vec<(Act, State)>, reused: Vec<bool>) -> Option<Flagged> {
+    // Situations passed so far: the start, then after each kept step.
+    let mut passed: Vec<State> = vec![start.clone()];
+    let mut kept: Vec<(Act, bool)> = vec![];
+    for ((a, s), r) in steps.into_iter().zip(reused) {
+        match passed.iter().position(|x| space.same(x, &s)) {
+            Some(i) => {
+                passed.truncate(i + 1);
+                kept.truncate(i);
+            }
+            None => {
+                passed.push(s);
+                kept.push((a, r));
+            }
+        }
+    }
+    // Re-apply what is kept (a move onto the goal point is the one off the lattice).
+    let mut s = start.clone();
+    let mut out = Vec::with_capacity(kept.len());
+    let mut flags = Vec::with_capacity(kept.len());
+    for (i, (a, r)) in kept.into_iter().enumerate() {
+        let next = space.apply(&s, a, false).filter(|x| space.same(x, &passed[i + 1]));
+        s = next.or_else(|| space.apply(&s, a, true).filter(|x| space.same(x, &passed[i + 1])))?;
+        out.push((a, s.clone()));
+        flags.push(r);
+    }
+    space.is_goal(&s).then_some((out, flags))
+}
+
+/// Does anything after step `j` (0 = the start) need the orientation the agent has there:
+/// a move before any turn, or the goal's orientation at the end?
+fn needs_orientation(space: &Space, steps: &[(Act, State)], j: usize) -> bool {
+    match steps[j..]
+        .iter()
+        .find(|(a, _)| matches!(a, Act::Move(_) | Act::Rotate(_)))
+    {
+        Some((a, _)) => matches!(a, Act::Move(_)),
+        None => space.task.goal_orientation.is_some(),
+    }
+}
+
+/// A straight way from `s` to the place of `t` (same holding and blocks): to some level,
+/// a turn, moves in one direction (or one move onto the goal point), back to `t`'s level,
+/// a turn to `t`'s orientation if `turn` — each step checked by the rules; `None` unless
+/// it takes fewer than `fewer` steps.
+fn straight(space: &Space, s: &State, t: &State, turn: bool, fewer: usize) -> Option<Vec<(Act, State)>> {
+    if s.holding != t.holding || s.blocks != t.blocks {
+        return None;
+    }
+    let d = t.pos - s.pos;
+    let onto_goal = space.task.goal_point.is_some_and(|g| (g - t.pos).norm() < 1e-6);
+    let mut best: Option<(usize, usize, usize, usize, bool)> = None; // cost, level, direction, count, to goal
+    for (l, c) in space.cell.iter().enumerate() {
+        let (a, b) = (d.x / c.x, d.y / c.y);
+        let lattice = |v: f64| (v - v.round()).abs() < 1e-6;
+        let run = if lattice(a) && lattice(b) {
+            let (a, b) = (a.round() as i64, b.round() as i64);
+            (a == 0 || b == 0 || a.abs() == b.abs()).then(|| {
+                let v = nalgebra::Vector2::new(a.signum() as f64, b.signum() as f64);
+                let dir = (0..8).find(|&k| super::task::direction_vector(k) == v);
+                (dir, a.abs().max(b.abs()) as usize, false)
+            })
+        } else if onto_goal && d.norm() <= c.norm() + super::geometry::EPS {
+            // One move onto the goal point, in the orientation closest to its bearing.
+            let dir = (0..8).max_by(|&x, &y| {
+                let (u, v) = (super::task::direction_vector(x), super::task::direction_vector(y));
+                u.normalize().dot(&d).total_cmp(&v.normalize().dot(&d))
+            });
+            Some((dir, 1, true))
+        } else {
+            None
+        };
+        let Some((Some(dir), count, to_goal)) = run else {
+            continue;
+        };
+        if count == 0 {
+            continue;
+        }
+        let end_turn = turn && t.orientation != dir;
+        let cost = (s.level as usize).abs_diff(l)
+            + (s.orientation != dir) as usize
+            + count
+            + l.abs_diff(t.level as usize)
+            + end_turn as usize;
+        if cost < fewer && best.is_none_or(|b| cost < b.0) {
+            best = Some((cost, l, dir, count, to_goal));
+        }
+    }
+    let (_, l, dir, count, to_goal) = best?;
+    let mut out = vec![];
+    let mut x = s.clone();
+    let step = |x: &mut State, a: Act, to_goal: bool, out: &mut Vec<(Act, State)>| -> Option<()> {
+        *x = space.apply(x, a, to_goal)?;
+        out.push((a, x.clone()));
+        Some(())
+    };
+    while (x.level as usize) < l {
+        step(&mut x, Act::Clarify, false, &mut out)?;
+    }
+    while (x.level as usize) > l {
+        step(&mut x, Act::Abstract, false, &mut out)?;
+    }
+    if x.orientation != dir {
+        step(&mut x, Act::Rotate(dir), false, &mut out)?;
+    }
+    for _ in 0..count {
+        step(&mut x, Act::Move(dir), to_goal, &mut out)?;
+    }
+    while x.level < t.level {
+        step(&mut x, Act::Clarify, false, &mut out)?;
+    }
+    while x.level > t.level {
+        step(&mut x, Act::Abstract, false, &mut out)?;
+    }
+    if turn && x.orientation != t.orientation {
+        step(&mut x, Act::Rotate(t.orientation), false, &mut out)?;
+    }
+    (space.same_place(&x, t) && out.len() < fewer).then_some(out)
+}
+
+/// The steps with every stretch that a straight way covers in fewer steps replaced by it
+/// (a detour and the precedent's way may meet at an angle), farthest first; re-checked.
+fn straightened(space: &Space, start: &State, steps: Vec<(Act, State)>, reused: Vec<bool>) -> Option<Flagged> {
+    let n = steps.len();
+    let at = |k: usize| if k == 0 { start } else { &steps[k - 1].1 };
+    let mut out: Vec<(Act, State)> = Vec::with_capacity(n);
+    let mut flags = Vec::with_capacity(n);
+    let mut i = 0;
+    while i < n {
+        let from = out.last().map_or(start, |(_, s)| s);
+        let short = (i + 2..=n).rev().find_map(|j| {
+            let turn = needs_orientation(space, &steps, j);
+            straight(space, from, at(j), turn, j - i).map(|w| (j, w))
+        });
+        match short {
+            Some((j, w)) => {
+                flags.extend(std::iter::repeat_n(false, w.len()));
+                out.extend(w);
+                i = j;
+            }
+            None => {
+                // The step from where the agent now stands (its orientation may differ).
+                let (a, s) = &steps[i];
+                let to_goal = space.onto_goal(at(i), s);
+                let x = space.apply(from, *a, to_goal)?;
+                out.push((*a, x));
+                flags.push(reused[i]);
+                i += 1;
+            }
+        }
+    }
+    let end = out.last().map_or(start, |(_, s)| s);
+    space.is_goal(end).then_some((out, flags))
 }

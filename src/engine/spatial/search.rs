@@ -50,6 +50,9 @@ pub struct Found {
     pub steps: Vec<(Act, State)>,
     pub expanded: u64,
     pub generated: u64,
+    /// How many of the first steps were given to the search rather than found by it (see
+    /// [`best_first`]).
+    pub seeded: usize,
 }
 
 #[derive(Clone, Debug)]
@@ -83,7 +86,7 @@ pub struct Space<'a> {
 /// Finest clarification level: cells stay at least this wide.
 const MIN_CELL: f64 = 1.0;
 const MAX_LEVELS: usize = 7;
-const WEIGHT: f64 = 5.0;
+pub const WEIGHT: f64 = 5.0;
 
 impl<'a> Space<'a> {
     /// The space without distance fields: enough to replay and check steps (a precedent),
@@ -347,13 +350,15 @@ impl<'a> Space<'a> {
             h += 2.0;
             at = Some(tb);
         }
-        if t.goal_point.is_some() {
+        if let Some(g) = t.goal_point {
+            let straight = ((g - s.pos).norm() - t.tolerance).max(0.0);
             let d = match (at, &self.goal_field) {
                 (None, Some(f)) => Some(self.grid.at(f, &s.pos))
                     .filter(|d| d.is_finite())
-                    .unwrap_or_else(|| ((t.goal_point.unwrap() - s.pos).norm() - t.tolerance).max(0.0)),
+                    .unwrap_or(straight),
                 (Some(a), _) => self.to_goal[a],
-                (None, None) => 0.0,
+                // A space without distance fields: the straight line.
+                (None, None) => straight,
             };
             leg(d, &mut h);
         }
@@ -415,24 +420,35 @@ impl<'a> Space<'a> {
     /// One step by the domain's rules, or `None` where it does not apply. `to_goal` marks a
     /// move onto the goal point (off the cells' lattice).
     pub fn apply(&self, s: &State, a: Act, to_goal: bool) -> Option<State> {
+        let c = self.effect(s, a, to_goal)?;
+        let applies = match a {
+            // The agent moves into the cell it faces, along a free line; a move onto the
+            // goal point ends within the focus cell's reach.
+            Act::Move(d) => {
+                s.orientation == d
+                    && (!to_goal || (c.pos - s.pos).norm() <= self.cell[s.level as usize].norm() + EPS)
+                    && self.free_move(s, &s.pos, &c.pos)
+            }
+            Act::Rotate(_) | Act::Clarify | Act::Abstract => true,
+            Act::PickUp(b) => self.can_pick(s, b),
+            Act::PutDown(b, tb) => s.holding == Some(b) && self.put_table(s) == Some(tb),
+        };
+        applies.then_some(c)
+    }
+
+    /// What a step would change, whether or not its conditions hold (the situation a
+    /// precedent's step would lead to, to see where the precedent could be rejoined); `None`
+    /// only where the step means nothing here (no finer or coarser level, no goal point).
+    pub fn effect(&self, s: &State, a: Act, to_goal: bool) -> Option<State> {
         let mut c = s.clone();
         match a {
             Act::Move(d) => {
-                // The agent moves into the cell it faces.
-                if s.orientation != d {
-                    return None;
-                }
-                let to = if to_goal {
-                    let g = self.task.goal_point?;
-                    ((g - s.pos).norm() <= self.cell[s.level as usize].norm() + EPS).then_some(g)?
+                c.pos = if to_goal {
+                    self.task.goal_point?
                 } else {
                     let (v, step) = (direction_vector(d), self.cell[s.level as usize]);
                     s.pos + Vector2::new(v.x * step.x, v.y * step.y)
                 };
-                if !self.free_move(s, &s.pos, &to) {
-                    return None;
-                }
-                c.pos = to;
             }
             Act::Rotate(d) => c.orientation = d,
             Act::Clarify => {
@@ -443,14 +459,14 @@ impl<'a> Space<'a> {
             }
             Act::Abstract => c.level = s.level.checked_sub(1)?,
             Act::PickUp(b) => {
-                if !self.can_pick(s, b) {
+                if self.task.objects[b].kind != Kind::Block {
                     return None;
                 }
                 c.holding = Some(b);
                 c.blocks[b] = BlockAt::Held;
             }
             Act::PutDown(b, tb) => {
-                if s.holding != Some(b) || self.put_table(s) != Some(tb) {
+                if self.task.objects[tb].kind != Kind::Table {
                     return None;
                 }
                 c.holding = None;
@@ -458,6 +474,34 @@ impl<'a> Space<'a> {
             }
         }
         Some(c)
+    }
+
+    /// Does `s` stand where `t` does, holding and placing the same (orientation aside)?
+    pub fn same_place(&self, s: &State, t: &State) -> bool {
+        let (a, b) = (self.key(s), self.key(t));
+        (a.0, a.1, a.3, a.4) == (b.0, b.1, b.3, b.4) && a.5 == b.5
+    }
+
+    /// Are two situations the same for the search (position to 1/1000, orientation, level,
+    /// holding, blocks)?
+    pub fn same(&self, s: &State, t: &State) -> bool {
+        self.key(s) == self.key(t)
+    }
+
+    /// Steps from `s` to the place of `t` over open floor: the level changes and the moves
+    /// at the best level (a diagonal move covers a cell in x and in y).
+    pub fn steps_between(&self, s: &State, t: &State) -> f64 {
+        let d = t.pos - s.pos;
+        if d.x.abs() < 1e-6 && d.y.abs() < 1e-6 {
+            return (s.level as f64 - t.level as f64).abs();
+        }
+        (0..self.cell.len())
+            .map(|l| {
+                let c = self.cell[l];
+                let moves = (d.x.abs() / c.x - 1e-6).ceil().max((d.y.abs() / c.y - 1e-6).ceil());
+                (l as f64 - s.level as f64).abs() + (l as f64 - t.level as f64).abs() + moves
+            })
+            .fold(f64::INFINITY, f64::min)
     }
 
     /// Is this move's target the goal point rather than a lattice cell?
@@ -578,8 +622,45 @@ pub const MAX_NODES: usize = 250_000;
 
 /// Weighted A* from the start situation.
 pub fn search(space: &Space, time: Option<Duration>, node_limit: Option<u64>, cancel: Option<&AtomicBool>) -> Outcome {
+    let limits = Limits {
+        time,
+        nodes: node_limit,
+        cancel,
+        weight: None,
+    };
+    best_first(
+        space,
+        &space.start(),
+        &[],
+        |s| space.closeness(s),
+        |s| space.is_goal(s),
+        limits,
+    )
+}
+
+/// The bounds of one search.
+#[derive(Clone, Copy, Default)]
+pub struct Limits<'c> {
+    pub time: Option<Duration>,
+    pub nodes: Option<u64>,
+    pub cancel: Option<&'c AtomicBool>,
+    /// The estimate's weight (`None`: the planner's, [`WEIGHT`]).
+    pub weight: Option<f64>,
+}
+
+/// Weighted A* from `start` and from every situation of `prefix` (steps already taken from
+/// `start`, each with the state after it; entering the search at the k-th costs k steps) to
+/// a situation where `done` holds, ordered by `estimate` (steps still to go). The found
+/// steps begin with the prefix steps the way leaves from ([`Found::seeded`] of them).
+pub fn best_first(
+    space: &Space,
+    start: &State,
+    prefix: &[(Act, State)],
+    estimate: impl Fn(&State) -> f64,
+    done: impl Fn(&State) -> bool,
+    limits: Limits,
+) -> Outcome {
     let t0 = Instant::now();
-    let start = space.start();
     let mut nodes: Vec<Node> = vec![Node {
         parent: u32::MAX,
         acts: [None, None],
@@ -587,12 +668,32 @@ pub fn search(space: &Space, time: Option<Duration>, node_limit: Option<u64>, ca
     }];
     let mut states: Vec<State> = vec![start.clone()];
     let mut best_g: FxHashMap<Key, u32> = FxHashMap::default();
-    best_g.insert(space.key(&start), 0);
+    best_g.insert(space.key(start), 0);
     let mut open = BinaryHeap::new();
-    let key_f = |g: u32, h: f64| ((g as f64 + WEIGHT * h) * 1000.0) as u64;
-    let h0 = space.closeness(&start);
+    let weight = limits.weight.unwrap_or(WEIGHT);
+    let key_f = |g: u32, h: f64| ((g as f64 + weight * h) * 1000.0) as u64;
+    let h0 = estimate(start);
     open.push(Reverse((key_f(0, h0), (h0 * 1000.0) as u64, 0u64, 0u32)));
     let mut seq = 0u64;
+    // The prefix: a chain of nodes, each open as a place to leave the given way from.
+    for (a, s) in prefix {
+        let id = nodes.len() as u32;
+        let g = id;
+        let k = space.key(s);
+        if best_g.get(&k).is_none_or(|&bg| bg > g) {
+            best_g.insert(k, g);
+        }
+        nodes.push(Node {
+            parent: id - 1,
+            acts: [Some(*a), None],
+            g,
+        });
+        states.push(s.clone());
+        let h = estimate(s);
+        seq += 1;
+        open.push(Reverse((key_f(g, h), (h * 1000.0) as u64, seq, id)));
+    }
+    let seeds = prefix.len() as u32;
     let mut expanded = 0u64;
     let mut generated = 0u64;
     let mut succ = vec![];
@@ -602,13 +703,14 @@ pub fn search(space: &Space, time: Option<Duration>, node_limit: Option<u64>, ca
         if best_g.get(&space.key(&s)).is_some_and(|&bg| bg < g) {
             continue;
         }
-        if space.is_goal(&s) {
+        if done(&s) {
             let mut path = vec![];
             let mut x = id;
             while x != 0 {
                 path.push(x);
                 x = nodes[x as usize].parent;
             }
+            let seeded = path.iter().filter(|&&x| x <= seeds).count();
             let mut steps: Vec<(Act, State)> = vec![];
             for &x in path.iter().rev() {
                 let n = &nodes[x as usize];
@@ -625,18 +727,19 @@ pub fn search(space: &Space, time: Option<Duration>, node_limit: Option<u64>, ca
                 steps,
                 expanded,
                 generated,
+                seeded,
             });
         }
         expanded += 1;
         if expanded.is_multiple_of(256) {
-            if cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
+            if limits.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
                 return Outcome::Cancelled { expanded };
             }
-            if time.is_some_and(|tl| t0.elapsed() >= tl) {
+            if limits.time.is_some_and(|tl| t0.elapsed() >= tl) {
                 return Outcome::Timeout { expanded };
             }
         }
-        if node_limit.is_some_and(|n| expanded >= n) || nodes.len() >= MAX_NODES {
+        if limits.nodes.is_some_and(|n| expanded >= n) || nodes.len() >= MAX_NODES {
             return Outcome::Timeout { expanded };
         }
         space.successors(&s, &mut succ);
@@ -649,7 +752,7 @@ pub fn search(space: &Space, time: Option<Duration>, node_limit: Option<u64>, ca
             }
             best_g.insert(k, ng);
             generated += 1;
-            let h = space.closeness(&ns);
+            let h = estimate(&ns);
             seq += 1;
             let nid = nodes.len() as u32;
             let acts = match steps.as_slice() {
