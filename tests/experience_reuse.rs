@@ -148,3 +148,103 @@ fn spatial_precedents_replay_on_the_same_renamed_and_shifted_task() {
     assert_eq!(fresh.status, PlanStatus::Solved);
     assert!(!fresh.stats.reused);
 }
+
+/// The task with start and goal moved together by (dx, dy), over the same layout.
+fn moved(task: &hiermap::engine::spatial::SpatialTask, dx: f64, dy: f64) -> hiermap::engine::spatial::SpatialTask {
+    let mut v = task.clone();
+    v.objects[0].pos += nalgebra::Vector2::new(dx, dy);
+    v.goal_point = task.goal_point.map(|g| g + nalgebra::Vector2::new(dx, dy));
+    v
+}
+
+#[test]
+fn a_spatial_precedent_blocked_on_a_moved_task_is_reused_in_part() {
+    use hiermap::engine::spatial::precedent;
+    use hiermap::engine::spatial::search::Space;
+    // The way between the tables grazes one of them once start and goal move 8 to the
+    // right: the whole replay fails, the precedent is followed where its steps apply.
+    let task = spatial(&fixture("spatial/three_tables.json"));
+    let (cold, left) = plan_spatial_with(&task, None, None, None, &[]).unwrap();
+    assert_eq!(cold.status, PlanStatus::Solved);
+    let p = left.expect("a precedent");
+    let id = hiermap::engine::experience::precedent_id(&p);
+    let v = moved(&task, 8.0, 0.0);
+    let space = Space::for_replay(&v).unwrap();
+    assert!(
+        precedent::replay(&space, &space.start(), &p).is_none(),
+        "the test needs a precedent that does not replay whole"
+    );
+    let (from_scratch, _) = plan_spatial_with(&v, None, None, None, &[]).unwrap();
+    let (warm, left) = plan_spatial_with(&v, None, None, None, std::slice::from_ref(&p)).unwrap();
+    assert_eq!(warm.status, PlanStatus::Solved, "{}", warm.explanation);
+    assert!(warm.stats.reused);
+    assert_eq!(warm.stats.precedents_used, vec![id.clone()]);
+    // Some steps are the precedent's (and say so), some were found around what blocks it.
+    let ours = warm
+        .steps
+        .iter()
+        .filter(|s| s.precedent.as_deref() == Some(id.as_str()))
+        .count();
+    assert!(
+        ours > 0 && ours < warm.steps.len(),
+        "{ours} of {} steps",
+        warm.steps.len()
+    );
+    assert!(
+        warm.steps
+            .iter()
+            .all(|s| s.precedent.is_none() || s.precedent.as_deref() == Some(&id))
+    );
+    // The precedent's steps come in its order: a subsequence of its columns.
+    let mut cols = p.columns.iter();
+    for s in warm.steps.iter().filter(|s| s.precedent.is_some()) {
+        assert!(
+            cols.any(|c| c.action == s.action),
+            "step {} {} is not the precedent's",
+            s.index,
+            s.action
+        );
+    }
+    // Valid by the independent checker, and no longer than planning from scratch by more
+    // than a detour's turns.
+    hiermap::engine::validate::spatial::validate_spatial(&v, &warm).unwrap();
+    assert!(
+        warm.steps.len() <= from_scratch.steps.len() + 2,
+        "{} vs {}",
+        warm.steps.len(),
+        from_scratch.steps.len()
+    );
+    // A sub-plan is the precedent's only when all its steps are.
+    for sp in warm.subplans.iter().filter(|sp| sp.precedent.is_some()) {
+        assert!(warm.steps[sp.from - 1..sp.to].iter().all(|s| s.precedent.is_some()));
+    }
+    // The plan leaves its own precedent, which replays whole on the moved task.
+    let again = left.expect("a partly reused plan leaves a precedent");
+    let (twice, _) = plan_spatial_with(&v, None, None, None, &[again]).unwrap();
+    assert!(twice.stats.reused && twice.steps.iter().all(|s| s.precedent.is_some()));
+    assert_eq!(twice.steps.len(), warm.steps.len());
+}
+
+#[test]
+fn partial_spatial_reuse_is_deterministic_and_claims_only_its_own_steps() {
+    let task = spatial(&fixture("spatial/three_tables.json"));
+    let (_, left) = plan_spatial_with(&task, None, None, None, &[]).unwrap();
+    let ps = vec![left.unwrap()];
+    let v = moved(&task, 8.0, 0.0);
+    let a = plan_spatial_with(&v, None, None, None, &ps).unwrap().0;
+    let b = plan_spatial_with(&v, None, None, None, &ps).unwrap().0;
+    assert_eq!(story(&a), story(&b));
+    let flags = |p: &Plan| p.steps.iter().map(|s| s.precedent.is_some()).collect::<Vec<_>>();
+    assert_eq!(flags(&a), flags(&b));
+    // Only the start moved: the precedent's last move, onto the goal point, still ends at
+    // the goal, so its way is followed in part or not at all; either way the plan is valid
+    // and claims the precedent only for steps that are its.
+    let mut start_only = task.clone();
+    start_only.objects[0].pos.y += 60.0;
+    let (other, _) = plan_spatial_with(&start_only, None, None, None, &ps).unwrap();
+    assert_eq!(other.status, PlanStatus::Solved);
+    hiermap::engine::validate::spatial::validate_spatial(&start_only, &other).unwrap();
+    let claimed = other.steps.iter().any(|s| s.precedent.is_some());
+    assert_eq!(claimed, other.stats.reused);
+    assert_eq!(claimed, !other.stats.precedents_used.is_empty());
+}

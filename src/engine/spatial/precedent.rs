@@ -586,3 +586,74 @@ fn straightened(space: &Space, start: &State, steps: Vec<(Act, State)>, reused: 
     let end = out.last().map_or(start, |(_, s)| s);
     space.is_goal(end).then_some((out, flags))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::engine::spatial::load;
+    use crate::engine::spatial::search::{Outcome, search};
+
+    const DOMAIN: &str = include_str!("../../../examples/spatial/domain.json");
+
+    /// Three tables in a row; the way from left to right squeezes between two of them.
+    fn task(dx: f64) -> SpatialTask {
+        let mut t = load(
+            DOMAIN,
+            include_str!("../../../tests/fixtures/spatial/three_tables.json"),
+        )
+        .unwrap();
+        t.objects[0].pos.x += dx;
+        t.goal_point = t.goal_point.map(|g| g + nalgebra::Vector2::new(dx, 0.0));
+        t
+    }
+
+    fn precedent_for(t: &SpatialTask) -> Precedent {
+        let space = Space::new(t).unwrap();
+        let Outcome::Solved(f) = search(&space, None, None, None) else {
+            panic!("solvable")
+        };
+        precedent_of(&space, &space.start(), &f.steps).unwrap()
+    }
+
+    #[test]
+    fn a_way_blocked_in_the_middle_is_mended_by_a_detour() {
+        let p = precedent_for(&task(0.0));
+        // Start and goal moved right: the old way between the tables now grazes one.
+        for dx in [8.0, 4.0, 16.0] {
+            let t = task(dx);
+            let space = Space::for_replay(&t).unwrap();
+            let start = space.start();
+            if replay(&space, &start, &p).is_some() {
+                continue;
+            }
+            let mut budget = 10_000;
+            let m = mend(&space, &start, &p, &mut budget).expect("mended");
+            assert!(budget < 10_000, "the detours spent from the budget");
+            assert_eq!(m.steps.len(), m.reused.len());
+            assert!(
+                m.reused.iter().any(|&r| r) && m.reused.iter().any(|&r| !r),
+                "{:?}",
+                m.reused
+            );
+            // Each step applies by the rules and the last reaches the goal.
+            let mut s = start.clone();
+            for (a, after) in &m.steps {
+                let to_goal = space.onto_goal(&s, after);
+                s = space.apply(&s, *a, to_goal).expect("applies");
+                assert!(space.same(&s, after));
+            }
+            assert!(space.is_goal(&s));
+            // No situation twice.
+            let mut seen = vec![start.clone()];
+            for (_, x) in &m.steps {
+                assert!(!seen.iter().any(|y| space.same(x, y)), "a loop");
+                seen.push(x.clone());
+            }
+            // Without budget, no detour.
+            let mut none = 0;
+            assert!(mend(&space, &start, &p, &mut none).is_none());
+            return;
+        }
+        panic!("no moved variant where the replay fails");
+    }
+}
