@@ -1,6 +1,6 @@
 pub mod cli;
 pub mod engine;
+pub mod http;
 pub mod planning;
 pub mod service;
-pub mod http;
 pub mod store;

@@ -4,6 +4,7 @@
 mod bench;
 mod bench_experience;
 mod experience;
+mod serve;
 
 use crate::engine::pddl::{self, Domain, PddlError, Problem};
 use crate::engine::plan::PlanStatus;
@@ -82,6 +83,8 @@ enum Command {
     Bench(bench::BenchArgs),
     /// Look after the experience base: list, show, export, import, prune or delete precedents.
     Experience(experience::ExperienceArgs),
+    /// Serve the HTTP API and the web page (what `hiermap` with no command does).
+    Serve(serve::ServeArgs),
 }
 
 #[derive(Subcommand)]
@@ -101,10 +104,10 @@ enum Generated {
 pub fn main() -> i32 {
     let cli = Cli::parse();
     match cli.command {
-        None => {
-            eprintln!("hiermap: no command given. Try `hiermap plan DOMAIN PROBLEM` or `hiermap --help`.");
-            2
-        }
+        // `cargo run --release` with no arguments: the server with its defaults (and the
+        // HIERMAP_* environment).
+        None => serve::run(serve::ServeArgs::default()),
+        Some(Command::Serve(args)) => serve::run(args),
         Some(Command::Plan {
             domain,
             problem,

@@ -33,8 +33,8 @@ pub async fn body(req: Request, state: &AppState) -> Result<Bytes, ApiError> {
 /// Parses JSON text into `T`: syntax faults are 400 with line:column, shape faults 422 with
 /// the JSON path.
 pub fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
-    let value: serde_json::Value = serde_json::from_slice(bytes)
-        .map_err(|e| ApiError::MalformedJson(format!("{e}")))?;
+    let value: serde_json::Value =
+        serde_json::from_slice(bytes).map_err(|e| ApiError::MalformedJson(format!("{e}")))?;
     serde_path_to_error::deserialize(value).map_err(|e| {
         let path = e.path().to_string();
         ApiError::InvalidJson {

@@ -19,14 +19,21 @@ pub async fn health(State(s): State<AppState>) -> Response {
         "queue": { "waiting": waiting, "running": running, "capacity": s.service.config().queue },
         "workers": s.service.config().workers,
     });
-    let code = if stopping { StatusCode::SERVICE_UNAVAILABLE } else { StatusCode::OK };
+    let code = if stopping {
+        StatusCode::SERVICE_UNAVAILABLE
+    } else {
+        StatusCode::OK
+    };
     (code, axum::Json(body)).into_response()
 }
 
 /// Prometheus text: requests by route and status, planning time, precedent reuse, queue.
 pub async fn metrics(State(s): State<AppState>) -> Response {
     let mut out = String::new();
-    let _ = writeln!(out, "# HELP hiermap_http_requests_total HTTP requests by method, route and status.");
+    let _ = writeln!(
+        out,
+        "# HELP hiermap_http_requests_total HTTP requests by method, route and status."
+    );
     let _ = writeln!(out, "# TYPE hiermap_http_requests_total counter");
     let mut rows: Vec<_> = s
         .inner
@@ -55,10 +62,16 @@ pub async fn metrics(State(s): State<AppState>) -> Response {
             m.finished[k].load(Ordering::Relaxed)
         );
     }
-    let _ = writeln!(out, "# HELP hiermap_precedent_hits_total Plans that reused a precedent.");
+    let _ = writeln!(
+        out,
+        "# HELP hiermap_precedent_hits_total Plans that reused a precedent."
+    );
     let _ = writeln!(out, "# TYPE hiermap_precedent_hits_total counter");
     let _ = writeln!(out, "hiermap_precedent_hits_total {}", m.reused.load(Ordering::Relaxed));
-    let _ = writeln!(out, "# HELP hiermap_planning_ms Planning time of finished plans (stats.planning_ms).");
+    let _ = writeln!(
+        out,
+        "# HELP hiermap_planning_ms Planning time of finished plans (stats.planning_ms)."
+    );
     let _ = writeln!(out, "# TYPE hiermap_planning_ms histogram");
     for (k, b) in PLANNING_BUCKETS.iter().enumerate() {
         let _ = writeln!(
@@ -82,7 +95,11 @@ pub async fn metrics(State(s): State<AppState>) -> Response {
     let _ = writeln!(out, "# HELP hiermap_plans_running Plans being planned now.");
     let _ = writeln!(out, "# TYPE hiermap_plans_running gauge");
     let _ = writeln!(out, "hiermap_plans_running {running}");
-    ([(header::CONTENT_TYPE, "text/plain; version=0.0.4; charset=utf-8")], out).into_response()
+    (
+        [(header::CONTENT_TYPE, "text/plain; version=0.0.4; charset=utf-8")],
+        out,
+    )
+        .into_response()
 }
 
 pub async fn openapi() -> Response {

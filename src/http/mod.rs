@@ -87,7 +87,10 @@ pub fn app(state: AppState) -> Router {
         .route("/api/plans/{id}", get(plans::get_plan).delete(plans::delete))
         .route("/api/plans/{id}/cancel", post(plans::cancel))
         .route("/api/precedents", get(precedents::list))
-        .route("/api/precedents/{id}", get(precedents::get_one).delete(precedents::delete))
+        .route(
+            "/api/precedents/{id}",
+            get(precedents::get_one).delete(precedents::delete),
+        )
         .route("/api/experience/export", get(precedents::export))
         .route("/api/experience/import", post(precedents::import))
         .route("/api/validate", post(validate::validate))

@@ -121,7 +121,12 @@ pub async fn list(State(s): State<AppState>, Query(q): Query<HashMap<String, Str
     let kind = match q.get("kind").filter(|v| !v.is_empty()).map(String::as_str) {
         None => None,
         Some(k @ ("pddl" | "spatial" | "multi-agent")) => Some(k.to_string()),
-        Some(k) => return Err(query_error("kind", format!("unknown kind '{k}' (pddl, spatial or multi-agent)"))),
+        Some(k) => {
+            return Err(query_error(
+                "kind",
+                format!("unknown kind '{k}' (pddl, spatial or multi-agent)"),
+            ));
+        }
     };
     let limit = match q.get("limit") {
         None => 20,
@@ -160,7 +165,11 @@ pub async fn cancel(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Res
         && s.service.cancel(id).await?
     {
         let snap = job.snapshot();
-        return Ok((StatusCode::ACCEPTED, axum::Json(json!({ "id": id, "status": snap.status }))).into_response());
+        return Ok((
+            StatusCode::ACCEPTED,
+            axum::Json(json!({ "id": id, "status": snap.status })),
+        )
+            .into_response());
     }
     match s.service.store().plan_row(id).await? {
         None => Err(ApiError::NotFound(format!("no plan {id}"))),
@@ -233,7 +242,10 @@ pub async fn events(
             let state = json!({ "id": id, "status": status });
             let mut evs = vec![event_of("state", &state)];
             if status.is_final() {
-                evs.push(event_of("done", &done_json(id, status, plan.as_ref(), row.error.as_deref())));
+                evs.push(event_of(
+                    "done",
+                    &done_json(id, status, plan.as_ref(), row.error.as_deref()),
+                ));
             }
             Source::Done(evs)
         }
@@ -256,14 +268,23 @@ pub async fn events(
                 }
                 let snap = rx.borrow_and_update().clone();
                 let ev = if snap.status.is_final() {
-                    let plan = snap.plan.as_ref().map(|p| serde_json::to_value(&**p).expect("plans serialise"));
+                    let plan = snap
+                        .plan
+                        .as_ref()
+                        .map(|p| serde_json::to_value(&**p).expect("plans serialise"));
                     if first {
                         // A late client still gets the state first.
                         let st = event_of("state", &state_json(id, &snap));
-                        let done = event_of("done", &done_json(id, snap.status, plan.as_ref(), snap.error.as_deref()));
+                        let done = event_of(
+                            "done",
+                            &done_json(id, snap.status, plan.as_ref(), snap.error.as_deref()),
+                        );
                         return Some((Ok(st), (Source::Done(vec![done]), false, false)));
                     }
-                    event_of("done", &done_json(id, snap.status, plan.as_ref(), snap.error.as_deref()))
+                    event_of(
+                        "done",
+                        &done_json(id, snap.status, plan.as_ref(), snap.error.as_deref()),
+                    )
                 } else if first {
                     event_of("state", &state_json(id, &snap))
                 } else {

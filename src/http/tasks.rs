@@ -93,7 +93,10 @@ pub async fn create(State(s): State<AppState>, ApiJson(req, raw): ApiJson<TaskRe
         let body = finished_body(&s, &job, &snapshot);
         return Ok((
             StatusCode::CREATED,
-            [(header::LOCATION, location), (header::CONTENT_TYPE, HeaderValue::from_static("application/json"))],
+            [
+                (header::LOCATION, location),
+                (header::CONTENT_TYPE, HeaderValue::from_static("application/json")),
+            ],
             body,
         )
             .into_response());

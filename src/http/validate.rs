@@ -20,7 +20,10 @@ pub struct ValidateRequest {
     pub plan: Value,
 }
 
-pub async fn validate(State(_): State<AppState>, ApiJson(req, _): ApiJson<ValidateRequest>) -> Result<Response, ApiError> {
+pub async fn validate(
+    State(_): State<AppState>,
+    ApiJson(req, _): ApiJson<ValidateRequest>,
+) -> Result<Response, ApiError> {
     let out = tokio::task::spawn_blocking(move || -> Result<Value, ApiError> {
         let parsed = task::parse(&req.domain, &req.problem).map_err(ApiError::InvalidTask)?;
         match parsed {
@@ -50,10 +53,11 @@ pub async fn validate(State(_): State<AppState>, ApiJson(req, _): ApiJson<Valida
                 }))
             }
             Parsed::Spatial(t) => {
-                let plan: Plan = serde_path_to_error::deserialize(req.plan.clone()).map_err(|e| ApiError::InvalidJson {
-                    path: format!("$.plan.{}", e.path()),
-                    message: e.into_inner().to_string(),
-                })?;
+                let plan: Plan =
+                    serde_path_to_error::deserialize(req.plan.clone()).map_err(|e| ApiError::InvalidJson {
+                        path: format!("$.plan.{}", e.path()),
+                        message: e.into_inner().to_string(),
+                    })?;
                 let r = validate_spatial(&t, &plan);
                 Ok(json!({
                     "valid": r.is_ok(),

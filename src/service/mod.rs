@@ -179,7 +179,9 @@ pub struct Metrics {
 }
 
 /// Bounds of the planning time histogram, in milliseconds.
-pub const PLANNING_BUCKETS: [f64; 12] = [0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 25.0, 100.0, 1000.0, 10_000.0, 60_000.0];
+pub const PLANNING_BUCKETS: [f64; 12] = [
+    0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 25.0, 100.0, 1000.0, 10_000.0, 60_000.0,
+];
 
 impl Metrics {
     fn observe(&self, status: Status, plan: Option<&Plan>) {
@@ -234,7 +236,11 @@ impl Service {
         );
         store.heartbeat(&instance, std::process::id()).await?;
         let n = store
-            .mark_interrupted(None, HEARTBEAT_STALE.as_secs_f64(), "the server stopped before the plan was done")
+            .mark_interrupted(
+                None,
+                HEARTBEAT_STALE.as_secs_f64(),
+                "the server stopped before the plan was done",
+            )
             .await?;
         if n > 0 {
             tracing::info!(plans = n, "marked plans of a stopped server interrupted");
@@ -380,8 +386,15 @@ impl Service {
         };
         if queued {
             self.0.waiting.fetch_sub(1, Ordering::SeqCst);
-            self.finish(&job, Status::Cancelled, None, Some("cancelled before it started".into()), vec![], false)
-                .await?;
+            self.finish(
+                &job,
+                Status::Cancelled,
+                None,
+                Some("cancelled before it started".into()),
+                vec![],
+                false,
+            )
+            .await?;
         }
         Ok(true)
     }
@@ -394,7 +407,10 @@ impl Service {
         for job in queued {
             self.0.waiting.fetch_sub(1, Ordering::SeqCst);
             let why = "the server stopped before the plan started".to_string();
-            if let Err(e) = self.finish(&job, Status::Interrupted, None, Some(why), vec![], false).await {
+            if let Err(e) = self
+                .finish(&job, Status::Interrupted, None, Some(why), vec![], false)
+                .await
+            {
                 tracing::warn!(error = %e, plan = job.id, "marking a queued plan interrupted");
             }
         }
@@ -416,7 +432,11 @@ impl Service {
         let left = self
             .0
             .store
-            .mark_interrupted(Some(&self.0.instance), HEARTBEAT_STALE.as_secs_f64(), "the server stopped before the plan was done")
+            .mark_interrupted(
+                Some(&self.0.instance),
+                HEARTBEAT_STALE.as_secs_f64(),
+                "the server stopped before the plan was done",
+            )
             .await;
         if let Err(e) = left {
             tracing::warn!(error = %e, "marking unfinished plans interrupted");
@@ -496,7 +516,12 @@ impl Service {
         let (status, plan, error, precedents) = match outcome {
             Ok(Ok(Learned { plan, precedents })) => (Status::of_plan(plan.status), Some(plan), None, precedents),
             Ok(Err(e)) => (Status::Failed, None, Some(e.to_string()), vec![]),
-            Err(_) => (Status::Failed, None, Some("internal error: the planner panicked".into()), vec![]),
+            Err(_) => (
+                Status::Failed,
+                None,
+                Some("internal error: the planner panicked".into()),
+                vec![],
+            ),
         };
         let save = opts.save_experience;
         let precedents = if save { precedents } else { vec![] };

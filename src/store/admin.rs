@@ -17,7 +17,6 @@ pub const EXPORT_FORMAT: &str = "hiermap-experience";
 pub const EXPORT_VERSION: u64 = 1;
 /// Keys an exported precedent carries beside the `Precedent` fields.
 const META_KEYS: [&str; 4] = ["id", "saved", "used", "created_at"];
-/// Timestamps as the base writes them.
 
 /// One line of `list`: a precedent's id, domain, size and counters.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize)]

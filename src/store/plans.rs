@@ -74,12 +74,13 @@ impl Store {
     /// Creates the row of a posted task (status `queued`); returns its id and creation time.
     pub async fn create_plan(&self, p: &NewPlan<'_>) -> Result<(i64, String), StoreError> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        let task_id: i64 = sqlx::query_scalar("INSERT INTO tasks (kind, domain, problem) VALUES (?1, ?2, ?3) RETURNING id")
-            .bind(p.kind)
-            .bind(p.domain)
-            .bind(p.problem)
-            .fetch_one(&mut *tx)
-            .await?;
+        let task_id: i64 =
+            sqlx::query_scalar("INSERT INTO tasks (kind, domain, problem) VALUES (?1, ?2, ?3) RETURNING id")
+                .bind(p.kind)
+                .bind(p.domain)
+                .bind(p.problem)
+                .fetch_one(&mut *tx)
+                .await?;
         let row: (i64, String) = sqlx::query_as(&format!(
             "INSERT INTO plans (task_id, status, length, planning_ms, reused, body, name, kind, created_at, request, owner)
              VALUES (?1, 'queued', 0, 0, 0, '', ?2, ?3, {NOW}, ?4, ?5) RETURNING id, created_at"
