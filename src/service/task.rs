@@ -74,6 +74,26 @@ fn pddl_error(field: &'static str, e: &PddlError) -> TaskError {
     }
 }
 
+/// Most ground instances the action schemas may have over the task's objects (each
+/// parameter over the objects of its type) before grounding is tried: above it, a task would
+/// take the server's memory rather than be planned, and is refused at once. Grounding keeps
+/// only the reachable instances and has its own, lower, limit on those.
+pub const MAX_GROUND_BOUND: u128 = 50_000_000;
+
+/// Σ over schemas of Π over parameters of the objects fitting the parameter's type.
+pub fn ground_bound(d: &Domain, p: &Problem) -> u128 {
+    let objects: Vec<&crate::engine::pddl::ast::TypedName> = d.constants.iter().chain(&p.objects).collect();
+    d.actions
+        .iter()
+        .map(|a| {
+            a.params.iter().fold(1u128, |n, prm| {
+                let fits = objects.iter().filter(|o| d.fits(&o.ty, &prm.ty)).count() as u128;
+                n.saturating_mul(fits)
+            })
+        })
+        .fold(0u128, u128::saturating_add)
+}
+
 /// Reads a posted (domain, problem) pair: two strings are PDDL, two objects a spatial task.
 pub fn parse(domain: &Value, problem: &Value) -> Result<Parsed, TaskError> {
     let bad = |field: &'static str, message: &str| TaskError {
@@ -87,6 +107,19 @@ pub fn parse(domain: &Value, problem: &Value) -> Result<Parsed, TaskError> {
         (Value::String(d), Value::String(p)) => {
             let domain = pddl::parse_domain(d).map_err(|e| pddl_error("domain", &e))?;
             let problem = pddl::parse_problem(p, &domain).map_err(|e| pddl_error("problem", &e))?;
+            let bound = ground_bound(&domain, &problem);
+            if bound > MAX_GROUND_BOUND {
+                return Err(TaskError {
+                    field: "problem",
+                    line: Some(problem.pos.line),
+                    column: Some(problem.pos.col),
+                    path: None,
+                    message: format!(
+                        "too large: its action schemas have up to {bound} ground instances over its objects \
+                         (the limit is {MAX_GROUND_BOUND}); split the task or use fewer objects"
+                    ),
+                });
+            }
             Ok(Parsed::Pddl { domain, problem })
         }
         (Value::Object(_), Value::Object(_)) => {
@@ -118,5 +151,55 @@ pub fn parse(domain: &Value, problem: &Value) -> Result<Parsed, TaskError> {
             "domain",
             "expected PDDL text (a string) or a spatial domain (a JSON object)",
         )),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::engine::generate::{BLOCKS_DOMAIN, blocks_problem};
+    use serde_json::json;
+
+    #[test]
+    fn pddl_faults_name_their_field_line_and_column() {
+        let e = parse(&json!(BLOCKS_DOMAIN), &json!("(define (problem p)\n  (:domain blocks)\n  (:objects a - block)\n  (:init (ontable a) (clear a) (handempty))\n  (:goal (holding b)))"))
+            .err()
+            .expect("an unknown object is refused");
+        assert_eq!((e.field, e.line, e.column), ("problem", Some(5), Some(10)), "{e}");
+        assert!(e.message.contains('b'), "{e}");
+        let e = parse(&json!("(define (domain d)"), &json!(""))
+            .err()
+            .expect("unbalanced");
+        assert_eq!(e.field, "domain");
+        assert!(e.line.is_some() && e.column.is_some(), "{e}");
+    }
+
+    #[test]
+    fn spatial_faults_name_their_json_path_and_kinds_must_match() {
+        let e = parse(&json!({"types": {}}), &json!({"map": {"map-size": [10]}}))
+            .err()
+            .expect("a bad map size");
+        assert_eq!(e.field, "problem");
+        assert!(e.path.as_deref().is_some_and(|p| p.starts_with("$.map")), "{e}");
+        let e = parse(&json!(BLOCKS_DOMAIN), &json!({})).err().expect("mixed kinds");
+        assert_eq!(e.field, "problem");
+        let e = parse(&json!(3), &json!("x")).err().expect("a number is no domain");
+        assert_eq!(e.field, "domain");
+    }
+
+    #[test]
+    fn a_task_too_large_to_ground_is_refused_before_planning() {
+        let ok = parse(&json!(BLOCKS_DOMAIN), &json!(blocks_problem(10, 1))).expect("ten blocks");
+        assert_eq!(ok.kind(), "pddl");
+        let d = pddl::parse_domain(BLOCKS_DOMAIN).unwrap();
+        let small = pddl::parse_problem(&blocks_problem(10, 1), &d).unwrap();
+        // pick-up, put-down: 10 each; stack, unstack: 10 × 10 each.
+        assert_eq!(ground_bound(&d, &small), 220);
+        let objects: String = (0..8000).map(|i| format!("o{i} ")).collect();
+        let huge = format!(
+            "(define (problem big) (:domain blocks) (:objects {objects}- block) (:init (handempty)) (:goal (holding o1)))"
+        );
+        let e = parse(&json!(BLOCKS_DOMAIN), &json!(huge)).err().expect("too large");
+        assert!(e.message.starts_with("too large"), "{e}");
     }
 }
