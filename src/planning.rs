@@ -47,7 +47,8 @@ impl Default for Use {
 
 /// The experience base of a caller that plans on plain threads: the store and a handle to
 /// the runtime its connections live on (store calls block the calling thread, never an
-/// async worker). The runtime must be a multi-thread one: `Handle::block_on` cannot drive
+/// async worker). Retrieval reads on the calling thread itself
+/// ([`Store::candidates_blocking`]); saves go through the runtime. The runtime must be a multi-thread one: `Handle::block_on` cannot drive
 /// a current-thread runtime's I/O, and a store call would wait for ever.
 #[derive(Clone)]
 pub struct Experience {
@@ -70,10 +71,8 @@ impl Experience {
         let mut keys = atoms.goal_preds();
         keys.sort();
         keys.dedup();
-        self.block(
-            self.store
-                .candidates(&fingerprint, &atoms.goal_key(), &keys, CANDIDATES),
-        )
+        self.store
+            .candidates_blocking(&fingerprint, &atoms.goal_key(), &keys, CANDIDATES)
     }
 }
 
@@ -118,10 +117,9 @@ pub fn plan_task(
             {
                 let t0 = Instant::now();
                 let key = spatial::precedent::goal_key(&space);
-                candidates = x.block(
-                    x.store
-                        .candidates(&spatial::precedent::domain_of(t), &key, &[], CANDIDATES),
-                )?;
+                candidates = x
+                    .store
+                    .candidates_blocking(&spatial::precedent::domain_of(t), &key, &[], CANDIDATES)?;
                 retrieval = t0.elapsed();
             }
             let (mut plan, left) =

@@ -25,6 +25,7 @@ impl Store {
 
     /// Closes the base's connections (waiting for them), so that its files may be removed.
     pub async fn close(&self) {
+        self.readers.close();
         if let Some(reader) = self.reader.lock().await.take() {
             let _ = reader.close().await;
         }

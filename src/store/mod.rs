@@ -26,6 +26,7 @@ macro_rules! parts_sql {
 
 mod admin;
 mod bulk;
+mod reader;
 pub use admin::{
     EXPORT_FORMAT, EXPORT_VERSION, ExperienceDoc, FormatError, ImportReport, ListQuery, PlanRecord, PlanUse,
     PrecedentDetail, PrecedentPage, PrecedentSummary, PruneOptions, PruneReport, StoredPrecedent,
@@ -41,6 +42,8 @@ pub enum StoreError {
     Migrate(#[from] sqlx::migrate::MigrateError),
     #[error("experience base: a stored precedent is malformed: {0}")]
     Corrupt(String),
+    #[error("experience base (reader): {0}")]
+    Read(#[from] rusqlite::Error),
 }
 
 pub const DEFAULT_URL: &str = "sqlite://hiermap.db";
@@ -61,6 +64,9 @@ pub struct Store {
     /// busy (another thread retrieving) uses the pool. It reads in autocommit mode, so it
     /// sees what other clients of the file committed before each call. `None` once closed.
     reader: std::sync::Arc<tokio::sync::Mutex<Option<SqliteConnection>>>,
+    /// Read-only connections for [`Store::candidates_blocking`], which reads on the calling
+    /// thread (see `reader.rs`).
+    readers: std::sync::Arc<reader::Readers>,
 }
 
 /// Most decoded precedents kept in memory (the cache is emptied when it would grow past).
@@ -129,6 +135,7 @@ impl Store {
             pool,
             cache: Default::default(),
             reader: std::sync::Arc::new(tokio::sync::Mutex::new(Some(reader))),
+            readers: std::sync::Arc::new(reader::Readers::new(url, &opts)),
         };
         store.key_unkeyed().await?;
         Ok(store)
@@ -201,31 +208,41 @@ impl Store {
         };
         let ids: Vec<String> =
             serde_json::from_str(&ids).map_err(|e| StoreError::Corrupt(format!("candidate ids: {e}")))?;
-        let missing: Vec<&String> = {
-            let cache = self.cache.lock().expect("cache lock");
-            ids.iter().filter(|id| !cache.contains_key(*id)).collect()
-        };
+        let missing = self.missing(&ids);
         if !missing.is_empty() {
-            let rows = sqlx::query(
-                "SELECT id, roles, conditions, effects, columns, label, words FROM precedents
-                 WHERE id IN (SELECT value FROM json_each(?1))",
-            )
-            .bind(serde_json::to_string(&missing).expect("ids serialise"))
-            .fetch_all(&self.pool)
-            .await?;
+            let rows = sqlx::query(MISSING_SQL)
+                .bind(serde_json::to_string(&missing).expect("ids serialise"))
+                .fetch_all(&self.pool)
+                .await?;
             let decoded: Vec<(String, Precedent)> = rows
                 .iter()
                 .map(|r| Ok((r.try_get::<String, _>("id")?, precedent_of_row(r, domain)?)))
                 .collect::<Result<_, StoreError>>()?;
-            let mut cache = self.cache.lock().expect("cache lock");
-            if cache.len() + decoded.len() > CACHE_LIMIT {
-                cache.clear();
-            }
-            cache.extend(decoded);
+            self.remember(decoded);
         }
+        Ok(self.from_cache(&ids))
+    }
+
+    /// The ids among `ids` not decoded yet.
+    fn missing<'a>(&self, ids: &'a [String]) -> Vec<&'a String> {
         let cache = self.cache.lock().expect("cache lock");
-        // A precedent deleted between the two queries is simply not offered.
-        Ok(ids.iter().filter_map(|id| cache.get(id).cloned()).collect())
+        ids.iter().filter(|id| !cache.contains_key(*id)).collect()
+    }
+
+    /// Keeps decoded precedents by id (emptying the cache when it would grow past its limit).
+    fn remember(&self, decoded: Vec<(String, Precedent)>) {
+        let mut cache = self.cache.lock().expect("cache lock");
+        if cache.len() + decoded.len() > CACHE_LIMIT {
+            cache.clear();
+        }
+        cache.extend(decoded);
+    }
+
+    /// The decoded precedents of `ids`, in order. A precedent deleted between the two
+    /// queries (or evicted since) is simply not offered.
+    fn from_cache(&self, ids: &[String]) -> Vec<Precedent> {
+        let cache = self.cache.lock().expect("cache lock");
+        ids.iter().filter_map(|id| cache.get(id).cloned()).collect()
     }
 
     /// Precedents of parts of plans in a domain whose effects name only predicates in
@@ -319,6 +336,10 @@ const CANDIDATES_SQL: &str = concat!(
     "))"
 );
 
+/// The structural columns of the precedents whose ids are in the JSON array ?1.
+const MISSING_SQL: &str = "SELECT id, roles, conditions, effects, columns, label, words FROM precedents
+                           WHERE id IN (SELECT value FROM json_each(?1))";
+
 /// Writes a precedent's row (or raises `saved` of the one already there) and its retrieval
 /// keys; returns `saved` after the write (1: it is new).
 pub(crate) async fn insert_precedent(conn: &mut sqlx::SqliteConnection, p: &Precedent) -> Result<i64, sqlx::Error> {
@@ -370,28 +391,42 @@ pub(crate) async fn index_keys(conn: &mut sqlx::SqliteConnection, id: &str, p: &
 
 /// A precedent from a row holding its structural columns.
 fn precedent_of_row(r: &sqlx::sqlite::SqliteRow, domain: &str) -> Result<Precedent, StoreError> {
-    fn col<T: serde::de::DeserializeOwned>(r: &sqlx::sqlite::SqliteRow, name: &str) -> Result<T, StoreError> {
-        let text: String = r.try_get(name)?;
-        serde_json::from_str(&text).map_err(|e| StoreError::Corrupt(format!("{name}: {e}")))
+    // Rows are keyed by the structure's id (saves and imports compute it), so a replay can
+    // report it without hashing the structure again.
+    let known_id = r.try_get::<String, _>("id").map(KnownId::new).unwrap_or_default();
+    precedent_of(domain, known_id, &|name| Ok(r.try_get::<String, _>(name)?))
+}
+
+/// A precedent of `domain` from its structural columns as stored (JSON text), which `col`
+/// reads by name.
+fn precedent_of(
+    domain: &str,
+    known_id: KnownId,
+    col: &dyn Fn(&str) -> Result<String, StoreError>,
+) -> Result<Precedent, StoreError> {
+    fn json<T: serde::de::DeserializeOwned>(text: &str, name: &str) -> Result<T, StoreError> {
+        serde_json::from_str(text).map_err(|e| StoreError::Corrupt(format!("{name}: {e}")))
+    }
+    type Col<'a> = &'a dyn Fn(&str) -> Result<String, StoreError>;
+    fn field<T: serde::de::DeserializeOwned>(col: Col, name: &str) -> Result<T, StoreError> {
+        json(&col(name)?, name)
     }
     Ok(Precedent {
         domain: domain.to_string(),
-        roles: col(r, "roles")?,
-        conditions: col(r, "conditions")?,
-        effects: col(r, "effects")?,
-        columns: col(r, "columns")?,
-        label: r.try_get("label")?,
+        roles: field(col, "roles")?,
+        conditions: field(col, "conditions")?,
+        effects: field(col, "effects")?,
+        columns: field(col, "columns")?,
+        label: col("label")?,
         words: {
-            let text: String = r.try_get("words")?;
+            let text = col("words")?;
             if text.is_empty() {
                 None
             } else {
-                Some(serde_json::from_str(&text).map_err(|e| StoreError::Corrupt(format!("words: {e}")))?)
+                Some(json(&text, "words")?)
             }
         },
-        // Rows are keyed by the structure's id (saves and imports compute it), so a replay
-        // can report it without hashing the structure again.
-        known_id: r.try_get::<String, _>("id").map(KnownId::new).unwrap_or_default(),
+        known_id,
     })
 }
 
@@ -508,6 +543,106 @@ mod tests {
         drop(busy);
         assert_eq!(got, store.candidates(DOMAIN, &whole.goal_key(), &[], 8).await.unwrap());
         store.close().await;
+    }
+
+    /// `store.candidates_blocking(...)` on a blocking thread, as a planning caller runs it.
+    async fn blocking(store: &Store, goal_key: &str, keys: &[String], limit: u32) -> Vec<Precedent> {
+        let (store, goal_key, keys) = (store.clone(), goal_key.to_string(), keys.to_vec());
+        tokio::task::spawn_blocking(move || store.candidates_blocking(DOMAIN, &goal_key, &keys, limit))
+            .await
+            .unwrap()
+            .unwrap()
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn blocking_and_async_candidates_agree() {
+        let dir = tempfile::tempdir().unwrap();
+        let url = format!("sqlite://{}", dir.path().join("r.db").display());
+        let store = Store::open(&url).await.unwrap();
+        // Whole plans of two goal shapes and parts of several key sets, with used counts that
+        // tie and that differ.
+        let mut all = vec![];
+        for k in 0..5 {
+            all.push((precedent(&["p", "q"], "", &format!("pq-{k}")), k % 3));
+            all.push((precedent(&["r"], "", &format!("r-{k}")), k % 2));
+        }
+        let sets: [&[&str]; 5] = [&["p"], &["q"], &["p", "q"], &["q", "r"], &[]];
+        for (i, set) in sets.iter().enumerate() {
+            for k in 0..4 {
+                all.push((precedent(set, "so that", &format!("{i}-{k}")), (i + k) as i64 % 3));
+            }
+        }
+        let precedents: Vec<Precedent> = all.iter().map(|(p, _)| p.clone()).collect();
+        store.save_precedents(&precedents).await.unwrap();
+        for (p, used) in &all {
+            set_used(&store, p, *used).await;
+        }
+        let shapes = [
+            precedent(&["p", "q"], "", "").goal_key(),
+            precedent(&["r"], "", "").goal_key(),
+            "no such shape".to_string(),
+        ];
+        let goals: [&[&str]; 5] = [&[], &["p"], &["p", "q"], &["q", "r"], &["p", "q", "r"]];
+        // Cold: each store decodes what it has not seen (the async one through sqlx, the
+        // blocking one through its reader); then warm, from their caches.
+        let other = Store::open(&url).await.unwrap();
+        for round in ["cold", "warm"] {
+            for shape in &shapes {
+                for goal in goals {
+                    let keys: Vec<String> = goal.iter().map(|s| s.to_string()).collect();
+                    for limit in [1, 3, 8] {
+                        let want = store.candidates(DOMAIN, shape, &keys, limit).await.unwrap();
+                        let got = blocking(&other, shape, &keys, limit).await;
+                        assert_eq!(got, want, "{round}: shape {shape}, goal {goal:?}, limit {limit}");
+                        assert_eq!(blocking(&store, shape, &keys, limit).await, want);
+                        // Decoded with the row's id, as sqlx's path does.
+                        for p in &got {
+                            assert_eq!(
+                                format!("{:?}", p.known_id),
+                                format!("{:?}", KnownId::new(crate::engine::experience::structure_id(p)))
+                            );
+                        }
+                        assert!(!want.is_empty() || (shape == "no such shape" && goal.is_empty()));
+                    }
+                }
+            }
+        }
+        other.close().await;
+        // A closed store's readers are gone; a read fails as the closed pool does.
+        store.close().await;
+        let closed = store.clone();
+        let r = tokio::task::spawn_blocking(move || closed.candidates_blocking(DOMAIN, &shapes[0], &[], 8))
+            .await
+            .unwrap();
+        assert!(matches!(r, Err(StoreError::Sql(sqlx::Error::PoolClosed))), "{r:?}");
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn blocking_retrieval_sees_another_clients_commit_at_once() {
+        let dir = tempfile::tempdir().unwrap();
+        let url = format!("sqlite://{}", dir.path().join("c.db").display());
+        let reader = Store::open(&url).await.unwrap();
+        let writer = Store::open(&url).await.unwrap();
+        let shape = precedent(&["p"], "", "").goal_key();
+        let keys = vec!["p".to_string()];
+        assert_eq!(blocking(&reader, &shape, &keys, 8).await, vec![]);
+        let mut seen = vec![];
+        for k in 0..6 {
+            // Alternately a whole plan and a part, each written by the other client.
+            let label = if k % 2 == 0 { "" } else { "so that" };
+            let p = precedent(&["p"], label, &format!("other-{k}"));
+            writer.save_precedents(std::slice::from_ref(&p)).await.unwrap();
+            seen.push(p);
+            let got = blocking(&reader, &shape, &keys, 8).await;
+            let mut want: Vec<&Precedent> = seen.iter().collect();
+            want.sort_by_key(|p| (p.is_part(), precedent_id(p)));
+            assert_eq!(got.iter().collect::<Vec<_>>(), want, "after write {k}");
+        }
+        // Two threads reading at once each take a reader of their own.
+        let (a, b) = tokio::join!(blocking(&reader, &shape, &keys, 8), blocking(&reader, &shape, &keys, 8));
+        assert_eq!(a, b);
+        writer.close().await;
+        reader.close().await;
     }
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 1)]
