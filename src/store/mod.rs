@@ -220,7 +220,7 @@ impl Store {
                 .collect::<Result<_, StoreError>>()?;
             self.remember(decoded);
         }
-        Ok(self.from_cache(&ids))
+        Ok(self.cached(&ids))
     }
 
     /// The ids among `ids` not decoded yet.
@@ -240,7 +240,7 @@ impl Store {
 
     /// The decoded precedents of `ids`, in order. A precedent deleted between the two
     /// queries (or evicted since) is simply not offered.
-    fn from_cache(&self, ids: &[String]) -> Vec<Precedent> {
+    fn cached(&self, ids: &[String]) -> Vec<Precedent> {
         let cache = self.cache.lock().expect("cache lock");
         ids.iter().filter_map(|id| cache.get(id).cloned()).collect()
     }

@@ -124,6 +124,6 @@ impl Store {
             }
             self.remember(decoded);
         }
-        Ok(self.from_cache(&ids))
+        Ok(self.cached(&ids))
     }
 }
