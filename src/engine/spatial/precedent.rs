@@ -339,22 +339,24 @@ fn mend_bound(space: &Space, start: &State, p: &Precedent, b: &[Option<usize>], 
         }
         // A detour: from the situation reached, or from one passed since the last detour,
         // to a situation ahead on the way where its next step applies.
-        let targets: Vec<(usize, &State)> = (k + 1..=n)
+        let mut targets: Vec<(usize, &State)> = (k + 1..=n)
             .filter(|&m| (m == n || applies[m]) && space.free_move(at(m), &at(m).pos, &at(m).pos))
             .take(REJOIN)
             .map(|m| (m, at(m)))
             .collect();
+        // Only those in the same errand as the first: a detour does not skip a pick-up or a
+        // put-down of the way (its straight lines would draw it across the map).
+        if let Some(&(_, first)) = targets.first() {
+            let phase = (first.holding, first.blocks.clone());
+            targets.retain(|(_, t)| (t.holding, &t.blocks) == (phase.0, &phase.1));
+        }
         let estimate = |x: &State| {
             if targets.is_empty() {
                 return space.closeness(x);
             }
             targets
                 .iter()
-                .map(|&(m, t)| {
-                    let differ = (x.holding != t.holding) as usize
-                        + x.blocks.iter().zip(&t.blocks).filter(|(u, v)| u != v).count();
-                    space.steps_between(x, t) + (n - m) as f64 + BLOCKED * blocked_after[m] as f64 + differ as f64
-                })
+                .map(|&(m, t)| space.errands_between(x, t) + (n - m) as f64 + BLOCKED * blocked_after[m] as f64)
                 .fold(f64::INFINITY, f64::min)
         };
         let joins = |x: &State| {

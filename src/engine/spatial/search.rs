@@ -504,6 +504,55 @@ impl<'a> Space<'a> {
             .fold(f64::INFINITY, f64::min)
     }
 
+    /// Steps from `s` to the place of `t` when what the agent holds or where the blocks are
+    /// differ: the errands in between (the held block to the table `t` has it on, each
+    /// other block that differs fetched from where it is and, unless `t` holds it, put on
+    /// its table; each errand a pick-up or a put-down within reach), then the way to `t` —
+    /// each leg a straight line at the best level. Equal to [`Self::steps_between`] where
+    /// nothing differs.
+    pub fn errands_between(&self, s: &State, t: &State) -> f64 {
+        let r = self.task.agent().r;
+        let mut h = 0.0;
+        let mut at = s.pos;
+        let mut level = s.level;
+        let mut leg = |to: Point2<f64>, gap: f64, h: &mut f64, at: &mut Point2<f64>| {
+            let d = ((to - *at).norm() - gap).max(0.0);
+            *h += self.moves(d, level) + 1.0;
+            if d > 0.0 {
+                level = 0;
+                *at = to + (*at - to) * (gap / (to - *at).norm().max(EPS)).min(1.0);
+            }
+        };
+        let within = |o: usize| r + self.task.objects[o].r + self.reach;
+        let table_of = |b: usize| match t.blocks[b] {
+            BlockAt::Table(tb) => Some(tb),
+            _ => None,
+        };
+        // The block held now, if `t` does not hold it: onto its table there.
+        if let Some(b) = s.holding
+            && t.holding != Some(b)
+            && let Some(tb) = table_of(b)
+        {
+            leg(self.task.objects[tb].pos, within(tb), &mut h, &mut at);
+        }
+        for &b in &self.block_ids {
+            if s.blocks[b] == t.blocks[b] || s.blocks[b] == BlockAt::Held {
+                continue;
+            }
+            leg(self.block_pos(s, b), within(b), &mut h, &mut at);
+            if let Some(tb) = table_of(b) {
+                leg(self.task.objects[tb].pos, within(tb), &mut h, &mut at);
+            }
+        }
+        if h == 0.0 {
+            return self.steps_between(s, t);
+        }
+        let mut x = t.clone();
+        x.pos = at;
+        x.level = level;
+        h + self.steps_between(&x, t)
+    }
+
     /// Is this move's target the goal point rather than a lattice cell?
     pub fn onto_goal(&self, before: &State, after: &State) -> bool {
         let step = self.cell[before.level as usize];
