@@ -7,6 +7,7 @@
 //! 2 on bad arguments and 1 when the run itself could not be carried out (I/O).
 
 use super::bench_experience::{self, ExperienceBenchArgs};
+use super::bench_http::{self, HttpBenchArgs};
 use crate::engine::generate::{BLOCKS_DOMAIN, blocks_problem};
 use clap::{Args, Subcommand};
 use serde::Serialize;
@@ -53,6 +54,9 @@ enum BenchCommand {
     /// The experience base's benchmark: same task twice, similar tasks, retrieval at scale and
     /// the paper's Fig. 2, in one process on temporary SQLite bases (prints figures).
     Experience(ExperienceBenchArgs),
+    /// The HTTP API under load: concurrent clients posting small spatial tasks to a warm base,
+    /// then reading plans (requests/s, latency percentiles, errors, against issue 5's targets).
+    Http(HttpBenchArgs),
 }
 
 fn positive(s: &str) -> Result<usize, String> {
@@ -68,8 +72,10 @@ const OURS: &str = "hiermap";
 const FD: &str = "fast-downward";
 
 pub fn run(mut args: BenchArgs) -> i32 {
-    if let Some(BenchCommand::Experience(x)) = args.what.take() {
-        return bench_experience::run(x);
+    match args.what.take() {
+        Some(BenchCommand::Experience(x)) => return bench_experience::run(x),
+        Some(BenchCommand::Http(x)) => return bench_http::run(x),
+        None => {}
     }
     match bench(&args) {
         Ok(()) => 0,

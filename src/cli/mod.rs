@@ -3,6 +3,7 @@
 
 mod bench;
 mod bench_experience;
+mod bench_http;
 mod experience;
 mod serve;
 

@@ -1,0 +1,742 @@
+//! `hiermap bench http`: the HTTP API under load, measured from outside the router the way
+//! clients see it. It starts the real server in this process (the router of [`http::app`]
+//! served by [`http::serve`] on 127.0.0.1:0, a [`Service`] on a temporary SQLite file), or
+//! loads one already running (`--addr`); warms the experience base by posting each small
+//! spatial task once (the five tasks of examples/fig2, and with `--shared` the spatial
+//! benchmark sets' tasks); then
+//!
+//! 1. `POST /api/tasks`: N clients (default 64), each on one keep-alive HTTP/1.1 connection,
+//!    post the tasks round-robin for D seconds (default 30): requests per second, latency
+//!    p50/p90/p99/max, errors (a status other than 201, or a plan not solved);
+//! 2. `GET /api/plans/{id}`: the same clients read the plans just made, for a few seconds.
+//!
+//! The clients are a minimal HTTP/1.1 client over tokio's `TcpStream`, on a thread of their
+//! own (a current-thread runtime): they share the machine's cores with the server.
+//!
+//! Figures, not a verdict: each target is reported as met or missed and the exit code is 0,
+//! unless `--strict` is given (then 1 when any target is missed).
+
+use crate::http::{self, AppState, HttpConfig};
+use crate::service::{Config, Service};
+use crate::store::Store;
+use clap::Args;
+use serde::{Deserialize, Serialize};
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::{env, fs, process};
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::net::TcpStream;
+
+#[derive(Args)]
+pub struct HttpBenchArgs {
+    /// Concurrent clients, each on its own keep-alive connection.
+    #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u64).range(1..=10_000))]
+    clients: u64,
+    /// Seconds of posting tasks.
+    #[arg(long, default_value_t = 30, value_parser = clap::value_parser!(u64).range(1..))]
+    duration_s: u64,
+    /// Seconds of reading plans.
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(1..))]
+    get_duration_s: u64,
+    /// A few seconds of each phase: a check that the program runs, not figures.
+    #[arg(long)]
+    quick: bool,
+    /// Also post the tasks of SHARED/benchmarks/spatial/{cellsigns,simple} (read at run time).
+    #[arg(long, value_name = "SHARED")]
+    shared: Option<PathBuf>,
+    /// Load the server at this address (host:port) instead of starting one in this process.
+    #[arg(long)]
+    addr: Option<String>,
+    /// Planning threads of the server started here (default: the service's default).
+    #[arg(long)]
+    workers: Option<usize>,
+    /// Async (tokio) worker threads of the server started here (default: one per core).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Also write every figure to this JSON file.
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
+    /// Exit 1 when any target is missed.
+    #[arg(long)]
+    strict: bool,
+}
+
+/// Targets of issue 5.
+const POST_RPS_TARGET: f64 = 1_000.0;
+const POST_P99_TARGET_MS: f64 = 50.0;
+const GET_RPS_TARGET: f64 = 10_000.0;
+
+const FIG2_DOMAIN: &str = include_str!("../../examples/fig2/domain.json");
+const FIG2: [(&str, &str); 5] = [
+    ("fig2-1", include_str!("../../examples/fig2/task1.json")),
+    ("fig2-2", include_str!("../../examples/fig2/task2.json")),
+    ("fig2-3", include_str!("../../examples/fig2/task3.json")),
+    ("fig2-4", include_str!("../../examples/fig2/task4.json")),
+    ("fig2-5", include_str!("../../examples/fig2/task5.json")),
+];
+const SHARED_SETS: [&str; 2] = ["cellsigns", "simple"];
+
+pub fn run(args: HttpBenchArgs) -> i32 {
+    match bench(&args) {
+        Ok(missed) if args.strict && missed > 0 => 1,
+        Ok(_) => 0,
+        Err(e) => {
+            eprintln!("hiermap bench http: {e}");
+            1
+        }
+    }
+}
+
+/// A task to post: its name and the whole HTTP request, ready to write.
+struct Posted {
+    name: String,
+    request: Vec<u8>,
+}
+
+fn task_body(domain: &str, problem: &str, name: &str) -> Result<String, String> {
+    let d: serde_json::Value = serde_json::from_str(domain).map_err(|e| format!("{name}: domain: {e}"))?;
+    let p: serde_json::Value = serde_json::from_str(problem).map_err(|e| format!("{name}: task: {e}"))?;
+    Ok(serde_json::json!({ "domain": d, "problem": p, "name": name }).to_string())
+}
+
+fn post_request(host: &str, path: &str, body: &str) -> Vec<u8> {
+    format!(
+        "POST {path} HTTP/1.1\r\nHost: {host}\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}",
+        body.len()
+    )
+    .into_bytes()
+}
+
+fn get_request(host: &str, path: &str) -> Vec<u8> {
+    format!("GET {path} HTTP/1.1\r\nHost: {host}\r\n\r\n").into_bytes()
+}
+
+fn read(path: &Path) -> Result<String, String> {
+    fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// The tasks: Fig. 2's five, and the shared spatial sets' when asked.
+fn tasks(args: &HttpBenchArgs, host: &str) -> Result<Vec<Posted>, String> {
+    let mut out = vec![];
+    for (name, text) in FIG2 {
+        out.push(Posted {
+            name: name.to_string(),
+            request: post_request(host, "/api/tasks", &task_body(FIG2_DOMAIN, text, name)?),
+        });
+    }
+    if let Some(shared) = &args.shared {
+        for set in SHARED_SETS {
+            let dir = shared.join("benchmarks/spatial").join(set);
+            let domain = read(&dir.join("domain.json"))?;
+            let mut files: Vec<PathBuf> = fs::read_dir(&dir)
+                .map_err(|e| format!("{}: {e}", dir.display()))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| {
+                    p.extension().is_some_and(|x| x == "json")
+                        && p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("task"))
+                })
+                .collect();
+            files.sort();
+            for f in files {
+                let name = format!("{set}/{}", f.file_stem().unwrap_or_default().to_string_lossy());
+                out.push(Posted {
+                    request: post_request(host, "/api/tasks", &task_body(&domain, &read(&f)?, &name)?),
+                    name,
+                });
+            }
+        }
+    }
+    Ok(out)
+}
+
+// ---------------------------------------------------------------- the client
+
+/// One keep-alive HTTP/1.1 connection.
+struct Conn {
+    addr: SocketAddr,
+    stream: Option<TcpStream>,
+    buf: Vec<u8>,
+}
+
+/// A response: its status and body.
+struct Reply {
+    status: u16,
+    body: Vec<u8>,
+}
+
+fn find(hay: &[u8], needle: &[u8]) -> Option<usize> {
+    hay.windows(needle.len()).position(|w| w == needle)
+}
+
+impl Conn {
+    fn new(addr: SocketAddr) -> Conn {
+        Conn {
+            addr,
+            stream: None,
+            buf: Vec::with_capacity(16 * 1024),
+        }
+    }
+
+    /// Sends a request and reads its response; on any fault the connection is dropped (the
+    /// next request opens another).
+    async fn call(&mut self, request: &[u8]) -> Result<Reply, String> {
+        let r = self.exchange(request).await;
+        if r.is_err() {
+            self.stream = None;
+        }
+        r
+    }
+
+    async fn exchange(&mut self, request: &[u8]) -> Result<Reply, String> {
+        if self.stream.is_none() {
+            let s = TcpStream::connect(self.addr)
+                .await
+                .map_err(|e| format!("connect: {e}"))?;
+            s.set_nodelay(true).map_err(|e| format!("nodelay: {e}"))?;
+            self.stream = Some(s);
+            self.buf.clear();
+        }
+        let s = self.stream.as_mut().expect("connected");
+        s.write_all(request).await.map_err(|e| format!("write: {e}"))?;
+        // The head.
+        let head_end = loop {
+            if let Some(i) = find(&self.buf, b"\r\n\r\n") {
+                break i + 4;
+            }
+            if self.buf.len() > 64 * 1024 {
+                return Err("a response head over 64 KiB".into());
+            }
+            let mut chunk = [0u8; 16 * 1024];
+            let n = s.read(&mut chunk).await.map_err(|e| format!("read: {e}"))?;
+            if n == 0 {
+                return Err("the server closed the connection".into());
+            }
+            self.buf.extend_from_slice(&chunk[..n]);
+        };
+        let head = std::str::from_utf8(&self.buf[..head_end]).map_err(|_| "a response head not UTF-8")?;
+        let status: u16 = head
+            .split(' ')
+            .nth(1)
+            .and_then(|c| c.parse().ok())
+            .ok_or_else(|| format!("a bad status line: {}", head.lines().next().unwrap_or("")))?;
+        let mut length = None;
+        let mut close = false;
+        for line in head.split("\r\n").skip(1) {
+            if let Some((k, v)) = line.split_once(':') {
+                let (k, v) = (k.trim(), v.trim());
+                if k.eq_ignore_ascii_case("content-length") {
+                    length = v.parse::<usize>().ok();
+                } else if k.eq_ignore_ascii_case("transfer-encoding") {
+                    return Err(format!("transfer-encoding {v} is not supported by this client"));
+                } else if k.eq_ignore_ascii_case("connection") && v.eq_ignore_ascii_case("close") {
+                    close = true;
+                }
+            }
+        }
+        let length = length.ok_or("a response without content-length")?;
+        while self.buf.len() < head_end + length {
+            let mut chunk = [0u8; 16 * 1024];
+            let n = s.read(&mut chunk).await.map_err(|e| format!("read: {e}"))?;
+            if n == 0 {
+                return Err("the server closed the connection within a body".into());
+            }
+            self.buf.extend_from_slice(&chunk[..n]);
+        }
+        let body = self.buf[head_end..head_end + length].to_vec();
+        self.buf.drain(..head_end + length);
+        if close {
+            self.stream = None;
+        }
+        Ok(Reply { status, body })
+    }
+}
+
+/// The fields of a plan response the benchmark checks.
+#[derive(Deserialize)]
+struct PlanReply {
+    id: i64,
+    status: String,
+    #[serde(default)]
+    stats: Option<StatsReply>,
+}
+
+#[derive(Deserialize)]
+struct StatsReply {
+    #[serde(default)]
+    reused: bool,
+}
+
+/// What one client saw in a phase.
+#[derive(Default)]
+struct Tally {
+    /// Latencies of the requests of the phase, in microseconds.
+    latencies_us: Vec<u32>,
+    errors: u64,
+    reused: u64,
+    ids: Vec<i64>,
+    first_error: Option<String>,
+}
+
+impl Tally {
+    fn error(&mut self, e: String) {
+        self.errors += 1;
+        if self.first_error.is_none() {
+            self.first_error = Some(e);
+        }
+    }
+
+    fn merge(&mut self, o: Tally) {
+        self.latencies_us.extend(o.latencies_us);
+        self.errors += o.errors;
+        self.reused += o.reused;
+        self.ids.extend(o.ids);
+        if self.first_error.is_none() {
+            self.first_error = o.first_error;
+        }
+    }
+}
+
+/// Checks a `POST /api/tasks` reply: 201 with a solved plan.
+fn check_post(r: &Reply, t: &mut Tally, name: &str) {
+    if r.status != 201 {
+        return t.error(format!(
+            "{name}: status {}: {}",
+            r.status,
+            String::from_utf8_lossy(&r.body[..r.body.len().min(300)])
+        ));
+    }
+    match serde_json::from_slice::<PlanReply>(&r.body) {
+        Ok(p) if p.status == "solved" => {
+            t.ids.push(p.id);
+            if p.stats.is_some_and(|s| s.reused) {
+                t.reused += 1;
+            }
+        }
+        Ok(p) => t.error(format!("{name}: plan {} is {}", p.id, p.status)),
+        Err(e) => t.error(format!("{name}: a reply that is not a plan: {e}")),
+    }
+}
+
+/// Posts `requests` round-robin (client `k` starting at task `k`) until `end`.
+async fn post_client(addr: SocketAddr, tasks: std::rc::Rc<Vec<Posted>>, k: usize, end: Instant) -> Tally {
+    let mut c = Conn::new(addr);
+    let mut t = Tally::default();
+    let mut i = k;
+    while Instant::now() < end {
+        let task = &tasks[i % tasks.len()];
+        i += 1;
+        let started = Instant::now();
+        match c.call(&task.request).await {
+            Ok(r) => {
+                t.latencies_us
+                    .push(started.elapsed().as_micros().min(u32::MAX as u128) as u32);
+                check_post(&r, &mut t, &task.name);
+            }
+            Err(e) => {
+                t.latencies_us
+                    .push(started.elapsed().as_micros().min(u32::MAX as u128) as u32);
+                t.error(format!("{}: {e}", task.name));
+                // A refused connection would otherwise spin.
+                tokio::time::sleep(Duration::from_millis(10)).await;
+            }
+        }
+    }
+    t
+}
+
+/// Reads plans `requests` round-robin until `end`.
+async fn get_client(addr: SocketAddr, requests: std::rc::Rc<Vec<Vec<u8>>>, k: usize, end: Instant) -> Tally {
+    let mut c = Conn::new(addr);
+    let mut t = Tally::default();
+    let mut i = k;
+    while Instant::now() < end {
+        let req = &requests[i % requests.len()];
+        i += 1;
+        let started = Instant::now();
+        let r = c.call(req).await;
+        t.latencies_us
+            .push(started.elapsed().as_micros().min(u32::MAX as u128) as u32);
+        match r {
+            Ok(r) if r.status == 200 => {}
+            Ok(r) => t.error(format!("GET: status {}", r.status)),
+            Err(e) => {
+                t.error(format!("GET: {e}"));
+                tokio::time::sleep(Duration::from_millis(10)).await;
+            }
+        }
+    }
+    t
+}
+
+// ---------------------------------------------------------------- figures
+
+#[derive(Serialize)]
+struct Phase {
+    route: &'static str,
+    clients: u64,
+    seconds: f64,
+    requests: u64,
+    errors: u64,
+    requests_per_s: f64,
+    p50_ms: f64,
+    p90_ms: f64,
+    p99_ms: f64,
+    max_ms: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    reused: Option<u64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    first_error: Option<String>,
+}
+
+fn percentile_ms(sorted: &[u32], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let rank = ((q / 100.0) * sorted.len() as f64).ceil().max(1.0) as usize;
+    sorted[rank.min(sorted.len()) - 1] as f64 / 1000.0
+}
+
+fn phase(route: &'static str, clients: u64, seconds: f64, mut t: Tally, reused: bool) -> Phase {
+    t.latencies_us.sort_unstable();
+    let l = &t.latencies_us;
+    Phase {
+        route,
+        clients,
+        seconds,
+        requests: l.len() as u64,
+        errors: t.errors,
+        requests_per_s: l.len() as f64 / seconds,
+        p50_ms: percentile_ms(l, 50.0),
+        p90_ms: percentile_ms(l, 90.0),
+        p99_ms: percentile_ms(l, 99.0),
+        max_ms: l.last().map_or(f64::NAN, |&x| x as f64 / 1000.0),
+        reused: reused.then_some(t.reused),
+        first_error: t.first_error,
+    }
+}
+
+#[derive(Serialize)]
+struct Target {
+    what: String,
+    target: String,
+    measured: String,
+    met: bool,
+}
+
+#[derive(Serialize)]
+struct Figures {
+    cores: usize,
+    load_before: String,
+    load_after: String,
+    tasks: Vec<String>,
+    server: String,
+    planning_threads: Option<usize>,
+    async_threads: Option<usize>,
+    warm_ms: Vec<f64>,
+    post: Phase,
+    get: Phase,
+    targets: Vec<Target>,
+}
+
+/// The load averages of the machine (`/proc/loadavg`), for the record.
+fn loadavg() -> String {
+    fs::read_to_string("/proc/loadavg")
+        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_else(|_| "unknown".into())
+}
+
+fn cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// The server started in this process: its runtime, address, stop signal and folder.
+struct Local {
+    rt: tokio::runtime::Runtime,
+    addr: SocketAddr,
+    stop: Option<tokio::sync::oneshot::Sender<()>>,
+    done: Option<tokio::task::JoinHandle<std::io::Result<()>>>,
+    dir: PathBuf,
+}
+
+impl Local {
+    fn start(args: &HttpBenchArgs) -> Result<Local, String> {
+        let mut b = tokio::runtime::Builder::new_multi_thread();
+        b.enable_all();
+        if let Some(n) = args.threads {
+            b.worker_threads(n.max(1));
+        }
+        let rt = b.build().map_err(|e| format!("cannot start a runtime: {e}"))?;
+        let nanos = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map(|d| d.as_nanos())
+            .unwrap_or_default();
+        let dir = env::temp_dir().join(format!("hiermap-bench-http-{}-{nanos}", process::id()));
+        fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        let url = format!("sqlite://{}", dir.join("bench.db").display());
+        let workers = args.workers;
+        let (addr, stop, done) = rt.block_on(async move {
+            let store = Store::open(&url).await.map_err(|e| e.to_string())?;
+            let mut cfg = Config::default();
+            if let Some(w) = workers {
+                cfg.workers = w.max(1);
+            }
+            let service = Service::start(store, tokio::runtime::Handle::current(), cfg)
+                .await
+                .map_err(|e| e.to_string())?;
+            let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+                .await
+                .map_err(|e| format!("cannot listen: {e}"))?;
+            let addr = listener.local_addr().map_err(|e| e.to_string())?;
+            let state = AppState::new(service, HttpConfig::default());
+            let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+            let done = tokio::spawn(http::serve(listener, state, async move {
+                let _ = rx.await;
+            }));
+            Ok::<_, String>((addr, tx, done))
+        })?;
+        Ok(Local {
+            rt,
+            addr,
+            stop: Some(stop),
+            done: Some(done),
+            dir,
+        })
+    }
+}
+
+impl Drop for Local {
+    fn drop(&mut self) {
+        if let Some(s) = self.stop.take() {
+            let _ = s.send(());
+        }
+        if let Some(d) = self.done.take() {
+            let _ = self
+                .rt
+                .block_on(async { tokio::time::timeout(Duration::from_secs(15), d).await });
+        }
+        let _ = fs::remove_dir_all(&self.dir);
+    }
+}
+
+fn flush() {
+    use std::io::Write;
+    let _ = std::io::stdout().flush();
+}
+
+fn bench(args: &HttpBenchArgs) -> Result<usize, String> {
+    let load_before = loadavg();
+    let (post_s, get_s) = if args.quick {
+        (args.duration_s.min(3), args.get_duration_s.min(2))
+    } else {
+        (args.duration_s, args.get_duration_s)
+    };
+    let local = match &args.addr {
+        Some(_) => None,
+        None => Some(Local::start(args)?),
+    };
+    let addr: SocketAddr = match (&args.addr, &local) {
+        (Some(a), _) => {
+            use std::net::ToSocketAddrs;
+            a.to_socket_addrs()
+                .map_err(|e| format!("--addr {a}: {e}"))?
+                .next()
+                .ok_or_else(|| format!("--addr {a}: no address"))?
+        }
+        (None, Some(l)) => l.addr,
+        (None, None) => unreachable!("a server is started when no address is given"),
+    };
+    let host = addr.to_string();
+    let tasks = tasks(args, &host)?;
+    let server = match &args.addr {
+        Some(a) => format!("external at {a}"),
+        None => format!("in-process at {addr}, temporary SQLite file"),
+    };
+    println!(
+        "hiermap bench http: {server}; {} cores, load average {load_before}",
+        cores()
+    );
+    println!(
+        "  {} tasks, {} clients, POST {post_s} s, GET {get_s} s",
+        tasks.len(),
+        args.clients
+    );
+    flush();
+    let clients = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| format!("cannot start the clients' runtime: {e}"))?;
+    // Warm the base: each task once, then once more (its plan reused).
+    let mut warm_ms = vec![];
+    clients.block_on(async {
+        let mut c = Conn::new(addr);
+        for round in 0..2 {
+            for t in &tasks {
+                let started = Instant::now();
+                let r = c
+                    .call(&t.request)
+                    .await
+                    .map_err(|e| format!("warming {}: {e}", t.name))?;
+                let mut tally = Tally::default();
+                check_post(&r, &mut tally, &t.name);
+                if let Some(e) = tally.first_error {
+                    return Err(format!("warming: {e}"));
+                }
+                if round == 1 {
+                    warm_ms.push(started.elapsed().as_secs_f64() * 1000.0);
+                }
+            }
+        }
+        Ok::<(), String>(())
+    })?;
+    let fmt_list = |v: &[f64]| v.iter().map(|x| format!("{x:.2}")).collect::<Vec<_>>().join(" ");
+    println!(
+        "  warm: each task posted twice; second post latency (ms): {}",
+        fmt_list(&warm_ms)
+    );
+    flush();
+    let n = args.clients as usize;
+    let tasks = std::rc::Rc::new(tasks);
+    let post = clients.block_on(async {
+        let local_set = tokio::task::LocalSet::new();
+        let started = Instant::now();
+        let end = started + Duration::from_secs(post_s);
+        let handles: Vec<_> = (0..n)
+            .map(|k| local_set.spawn_local(post_client(addr, tasks.clone(), k, end)))
+            .collect();
+        let mut all = Tally::default();
+        local_set
+            .run_until(async {
+                for h in handles {
+                    if let Ok(t) = h.await {
+                        all.merge(t);
+                    }
+                }
+            })
+            .await;
+        (all, started.elapsed().as_secs_f64())
+    });
+    let (post_tally, post_secs) = post;
+    let mut ids = post_tally.ids.clone();
+    ids.sort_unstable();
+    ids.dedup();
+    let post = phase("POST /api/tasks", args.clients, post_secs, post_tally, true);
+    print_phase(&post);
+    if ids.is_empty() {
+        return Err("no plan was made: nothing to read".into());
+    }
+    // Read at most the last 1000 plans made (the server keeps a few thousand finished bodies).
+    let reads: Vec<Vec<u8>> = ids
+        .iter()
+        .rev()
+        .take(1000)
+        .map(|id| get_request(&host, &format!("/api/plans/{id}")))
+        .collect();
+    let reads = std::rc::Rc::new(reads);
+    let get = clients.block_on(async {
+        let local_set = tokio::task::LocalSet::new();
+        let started = Instant::now();
+        let end = started + Duration::from_secs(get_s);
+        let handles: Vec<_> = (0..n)
+            .map(|k| local_set.spawn_local(get_client(addr, reads.clone(), k, end)))
+            .collect();
+        let mut all = Tally::default();
+        local_set
+            .run_until(async {
+                for h in handles {
+                    if let Ok(t) = h.await {
+                        all.merge(t);
+                    }
+                }
+            })
+            .await;
+        (all, started.elapsed().as_secs_f64())
+    });
+    let get = phase("GET /api/plans/{id}", args.clients, get.1, get.0, false);
+    print_phase(&get);
+    drop(local);
+    let load_after = loadavg();
+    let targets = vec![
+        Target {
+            what: "POST errors".into(),
+            target: "0".into(),
+            measured: post.errors.to_string(),
+            met: post.errors == 0,
+        },
+        Target {
+            what: "POST requests/s".into(),
+            target: format!(">= {POST_RPS_TARGET:.0}"),
+            measured: format!("{:.0}", post.requests_per_s),
+            met: post.requests_per_s >= POST_RPS_TARGET,
+        },
+        Target {
+            what: "POST p99 latency (ms)".into(),
+            target: format!("<= {POST_P99_TARGET_MS:.0}"),
+            measured: format!("{:.2}", post.p99_ms),
+            met: post.p99_ms <= POST_P99_TARGET_MS,
+        },
+        Target {
+            what: "GET errors".into(),
+            target: "0".into(),
+            measured: get.errors.to_string(),
+            met: get.errors == 0,
+        },
+        Target {
+            what: "GET requests/s".into(),
+            target: format!(">= {GET_RPS_TARGET:.0}"),
+            measured: format!("{:.0}", get.requests_per_s),
+            met: get.requests_per_s >= GET_RPS_TARGET,
+        },
+    ];
+    println!();
+    println!("  {:<24} {:>12} {:>12}  verdict", "target", "wanted", "measured");
+    for t in &targets {
+        println!(
+            "  {:<24} {:>12} {:>12}  {}",
+            t.what,
+            t.target,
+            t.measured,
+            if t.met { "pass" } else { "FAIL" }
+        );
+    }
+    println!("  load average before {load_before}, after {load_after}");
+    let missed = targets.iter().filter(|t| !t.met).count();
+    if let Some(path) = &args.json {
+        let figures = Figures {
+            cores: cores(),
+            load_before,
+            load_after,
+            tasks: tasks.iter().map(|t| t.name.clone()).collect(),
+            server,
+            planning_threads: args.workers,
+            async_threads: args.threads,
+            warm_ms,
+            post,
+            get,
+            targets,
+        };
+        let text = serde_json::to_string_pretty(&figures).expect("figures serialise");
+        fs::write(path, text + "\n").map_err(|e| format!("{}: {e}", path.display()))?;
+        println!("  figures written to {}", path.display());
+    }
+    Ok(missed)
+}
+
+fn print_phase(p: &Phase) {
+    println!();
+    println!(
+        "  {}: {} clients, {:.1} s: {} requests, {} errors, {:.0} requests/s",
+        p.route, p.clients, p.seconds, p.requests, p.errors, p.requests_per_s
+    );
+    println!(
+        "    latency ms: p50 {:.2}  p90 {:.2}  p99 {:.2}  max {:.2}",
+        p.p50_ms, p.p90_ms, p.p99_ms, p.max_ms
+    );
+    if let Some(r) = p.reused {
+        println!("    plans that reused a precedent: {r}");
+    }
+    if let Some(e) = &p.first_error {
+        println!("    first error: {e}");
+    }
+    flush();
+}
