@@ -152,7 +152,14 @@ pub async fn list(State(s): State<AppState>, Query(q): Query<HashMap<String, Str
         limit,
         before,
     };
-    let (plans, next) = s.service.store().list_plans(&filter).await?;
+    let (mut plans, next) = s.service.store().list_plans(&filter).await?;
+    // A plan of this server still live has its status here (a short plan's row stays
+    // `queued` until it is finished).
+    for p in plans.iter_mut().filter(|p| p.status == Status::Queued.name()) {
+        if let Some(job) = s.service.live(p.id) {
+            p.status = job.snapshot().status.name().to_string();
+        }
+    }
     Ok(axum::Json(json!({
         "plans": plans,
         "next_cursor": next.map(|n| n.to_string()),

@@ -33,6 +33,9 @@ pub struct OptionsRequest {
     pub wait_ms: Option<u64>,
 }
 
+/// Tasks posted in at most this many bytes are parsed on the async thread.
+const PARSE_INLINE: usize = 16 * 1024;
+
 /// Longest task name kept.
 const NAME_LIMIT: usize = 200;
 
@@ -68,12 +71,17 @@ pub async fn create(State(s): State<AppState>, ApiJson(req, raw): ApiJson<TaskRe
             message: format!("longer than {NAME_LIMIT} characters"),
         });
     }
-    // Parsing a large PDDL text is CPU work: off the async threads.
+    // Parsing a large PDDL text is CPU work: off the async threads. A small task parses in
+    // microseconds, less than the trip to a blocking thread and back costs.
     let (domain, problem) = (req.domain, req.problem);
-    let parsed = tokio::task::spawn_blocking(move || task::parse(&domain, &problem))
-        .await
-        .map_err(|e| ApiError::Internal(format!("parsing a task: {e}")))?
-        .map_err(ApiError::InvalidTask)?;
+    let parsed = if raw.len() <= PARSE_INLINE {
+        task::parse(&domain, &problem)
+    } else {
+        tokio::task::spawn_blocking(move || task::parse(&domain, &problem))
+            .await
+            .map_err(|e| ApiError::Internal(format!("parsing a task: {e}")))?
+    }
+    .map_err(ApiError::InvalidTask)?;
     let name = if name.is_empty() { parsed.names().1 } else { name };
     let opts = TaskOptions {
         time_limit,

@@ -472,9 +472,18 @@ impl Service {
         };
         let rt = self.0.rt.clone();
         job.state.send_modify(|s| s.status = Status::Running);
-        if let Err(e) = rt.block_on(self.0.store.start_plan(job.id)) {
-            tracing::warn!(error = %e, plan = job.id, "recording a plan as running");
-        }
+        // Most plans are done in well under a millisecond: their row goes from queued to
+        // finished in one write. Only a plan still running after a while is recorded as
+        // running (for other servers on the file; this one reports the live status).
+        let (store, id, mut done) = (self.0.store.clone(), job.id, job.subscribe());
+        rt.spawn(async move {
+            let late = tokio::time::timeout(RECORD_RUNNING_AFTER, done.wait_for(|s| s.status.is_final()))
+                .await
+                .is_err();
+            if late && let Err(e) = store.start_plan(id).await {
+                tracing::warn!(error = %e, plan = id, "recording a plan as running");
+            }
+        });
         let experience = Experience {
             store: self.0.store.clone(),
             rt: rt.clone(),
@@ -570,5 +579,7 @@ impl Service {
 /// count as interrupted.
 const HEARTBEAT: Duration = Duration::from_secs(5);
 const HEARTBEAT_STALE: Duration = Duration::from_secs(20);
+/// A plan still running after this long is recorded as running in the store.
+const RECORD_RUNNING_AFTER: Duration = Duration::from_millis(50);
 /// Progress updates of a running plan, at most one per this long.
 const PROGRESS_EVERY: Duration = Duration::from_millis(100);

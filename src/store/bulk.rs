@@ -25,6 +25,10 @@ impl Store {
 
     /// Closes the base's connections (waiting for them), so that its files may be removed.
     pub async fn close(&self) {
+        let (tx, rx) = tokio::sync::oneshot::channel();
+        if self.writer.send(super::writer::Op::Close(tx)).is_ok() {
+            let _ = rx.await;
+        }
         if let Some(reader) = self.reader.lock().await.take() {
             let _ = reader.close().await;
         }

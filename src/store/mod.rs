@@ -27,6 +27,7 @@ macro_rules! parts_sql {
 mod admin;
 mod bulk;
 mod plans;
+mod writer;
 pub use plans::{Finished, NewPlan, PlanFilter, PlanRow, PlanSummaryRow};
 
 /// The current time as stored (UTC, ISO 8601 with milliseconds).
@@ -66,6 +67,8 @@ pub struct Store {
     /// busy (another thread retrieving) uses the pool. It reads in autocommit mode, so it
     /// sees what other clients of the file committed before each call. `None` once closed.
     reader: std::sync::Arc<tokio::sync::Mutex<Option<SqliteConnection>>>,
+    /// The writer of plan rows (a task owning a connection; see `writer`).
+    writer: tokio::sync::mpsc::UnboundedSender<writer::Op>,
 }
 
 /// Most decoded precedents kept in memory (the cache is emptied when it would grow past).
@@ -130,10 +133,17 @@ impl Store {
                 url: url.to_string(),
                 source,
             })?;
+        let writer = SqliteConnection::connect_with(&opts)
+            .await
+            .map_err(|source| StoreError::Open {
+                url: url.to_string(),
+                source,
+            })?;
         let store = Store {
             pool,
             cache: Default::default(),
             reader: std::sync::Arc::new(tokio::sync::Mutex::new(Some(reader))),
+            writer: writer::spawn(writer),
         };
         store.key_unkeyed().await?;
         Ok(store)

@@ -1,11 +1,12 @@
 //! Plans as the server keeps them: a row from the moment a task is posted, finished in place,
 //! listed newest first with a cursor, and the server instances that own unfinished ones.
 
-use super::{NOW, Store, StoreError, insert_precedent};
+use super::{NOW, Store, StoreError, writer};
 use crate::engine::experience::Precedent;
 use crate::engine::plan::Plan;
 use serde::Serialize;
 use sqlx::Row;
+use tokio::sync::oneshot;
 
 /// A plan row: what the API returns about a plan besides the plan itself.
 #[derive(Clone, Debug, Serialize)]
@@ -72,44 +73,37 @@ pub struct Finished<'a> {
 
 impl Store {
     /// Creates the row of a posted task (status `queued`); returns its id and creation time.
+    /// Written by the store's writer, in a transaction shared with the writes gathered meanwhile.
     pub async fn create_plan(&self, p: &NewPlan<'_>) -> Result<(i64, String), StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        let task_id: i64 =
-            sqlx::query_scalar("INSERT INTO tasks (kind, domain, problem) VALUES (?1, ?2, ?3) RETURNING id")
-                .bind(p.kind)
-                .bind(p.domain)
-                .bind(p.problem)
-                .fetch_one(&mut *tx)
-                .await?;
-        let row: (i64, String) = sqlx::query_as(&format!(
-            "INSERT INTO plans (task_id, status, length, planning_ms, reused, body, name, kind, created_at, request, owner)
-             VALUES (?1, 'queued', 0, 0, 0, '', ?2, ?3, {NOW}, ?4, ?5) RETURNING id, created_at"
-        ))
-        .bind(task_id)
-        .bind(p.name)
-        .bind(p.kind)
-        .bind(p.request)
-        .bind(p.owner)
-        .fetch_one(&mut *tx)
-        .await?;
-        tx.commit().await?;
-        Ok(row)
+        let op = writer::Create {
+            kind: p.kind.to_string(),
+            name: p.name.to_string(),
+            domain: p.domain.to_string(),
+            problem: p.problem.to_string(),
+            request: p.request.to_string(),
+            owner: p.owner.to_string(),
+        };
+        let (tx, rx) = oneshot::channel();
+        self.writer
+            .send(writer::Op::Create(op, tx))
+            .map_err(|_| writer::gone())?;
+        rx.await.map_err(|_| writer::gone())?
     }
 
     /// Records that a plan started (only a row still queued).
     pub async fn start_plan(&self, id: i64) -> Result<(), StoreError> {
-        sqlx::query("UPDATE plans SET status = 'running' WHERE id = ?1 AND status = 'queued'")
-            .bind(id)
-            .execute(&self.pool)
-            .await?;
-        Ok(())
+        let (tx, rx) = oneshot::channel();
+        self.writer
+            .send(writer::Op::Start(id, tx))
+            .map_err(|_| writer::gone())?;
+        rx.await.map_err(|_| writer::gone())?
     }
 
-    /// Finishes a plan row in one immediate transaction: status, body, the counters of the
-    /// precedents it reused and the precedents it leaves. Returns false when the row is gone
-    /// (deleted meanwhile): nothing is written then.
+    /// Finishes a plan row in one immediate transaction (the writer's, shared with the
+    /// writes gathered meanwhile): status, body, the counters of the precedents it reused
+    /// and the precedents it leaves. Returns false when the row is gone (deleted meanwhile):
+    /// nothing is written then.
     pub async fn finish_plan(&self, id: i64, f: &Finished<'_>) -> Result<bool, StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let (length, planning_ms, reused, body) = match f.plan {
             Some(p) => (
                 p.steps.len() as i64,
@@ -119,37 +113,26 @@ impl Store {
             ),
             None => (0, 0.0, false, String::new()),
         };
-        let done = sqlx::query(&format!(
-            "UPDATE plans SET status = ?2, length = ?3, planning_ms = ?4, reused = ?5, body = ?6, error = ?7,
-                              finished_at = {NOW}, owner = NULL
-             WHERE id = ?1"
-        ))
-        .bind(id)
-        .bind(f.status)
-        .bind(length)
-        .bind(planning_ms)
-        .bind(reused)
-        .bind(body)
-        .bind(f.error)
-        .execute(&mut *tx)
-        .await?
-        .rows_affected()
-            == 1;
-        if done {
-            if let Some(p) = f.plan.filter(|_| f.count_uses) {
-                for used in &p.stats.precedents_used {
-                    sqlx::query("UPDATE precedents SET used = used + 1 WHERE id = ?1")
-                        .bind(used)
-                        .execute(&mut *tx)
-                        .await?;
-                }
-            }
-            for p in f.precedents {
-                insert_precedent(&mut tx, p).await?;
-            }
-        }
-        tx.commit().await?;
-        Ok(done)
+        let used = match f.plan.filter(|_| f.count_uses) {
+            Some(p) => p.stats.precedents_used.clone(),
+            None => vec![],
+        };
+        let op = writer::Finish {
+            id,
+            status: f.status.to_string(),
+            length,
+            planning_ms,
+            reused,
+            body,
+            error: f.error.map(str::to_string),
+            used,
+            precedents: f.precedents.to_vec(),
+        };
+        let (tx, rx) = oneshot::channel();
+        self.writer
+            .send(writer::Op::Finish(Box::new(op), tx))
+            .map_err(|_| writer::gone())?;
+        rx.await.map_err(|_| writer::gone())?
     }
 
     pub async fn plan_row(&self, id: i64) -> Result<Option<PlanRow>, StoreError> {
