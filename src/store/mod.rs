@@ -28,6 +28,7 @@ mod admin;
 mod bulk;
 mod plans;
 mod reader;
+mod writer;
 pub use plans::{Finished, NewPlan, PlanFilter, PlanRow, PlanSummaryRow};
 
 /// The current time as stored (UTC, ISO 8601 with milliseconds).
@@ -72,6 +73,8 @@ pub struct Store {
     /// Read-only connections for [`Store::candidates_blocking`], which reads on the calling
     /// thread (see `reader.rs`).
     readers: std::sync::Arc<reader::Readers>,
+    /// The writer of plan rows (a task owning a connection; see `writer`).
+    writer: tokio::sync::mpsc::UnboundedSender<writer::Op>,
 }
 
 /// Most decoded precedents kept in memory (the cache is emptied when it would grow past).
@@ -136,11 +139,18 @@ impl Store {
                 url: url.to_string(),
                 source,
             })?;
+        let writer = SqliteConnection::connect_with(&opts)
+            .await
+            .map_err(|source| StoreError::Open {
+                url: url.to_string(),
+                source,
+            })?;
         let store = Store {
             pool,
             cache: Default::default(),
             reader: std::sync::Arc::new(tokio::sync::Mutex::new(Some(reader))),
             readers: std::sync::Arc::new(reader::Readers::new(url, &opts)),
+            writer: writer::spawn(writer),
         };
         store.key_unkeyed().await?;
         Ok(store)
