@@ -1,5 +1,5 @@
 //! The command line: `hiermap plan`, `hiermap validate`, `hiermap generate`, `hiermap bench`,
-//! `hiermap experience`.
+//! `hiermap experience`, `hiermap serve`, `hiermap openapi`.
 
 mod bench;
 mod bench_experience;
@@ -85,6 +85,8 @@ enum Command {
     Experience(experience::ExperienceArgs),
     /// Serve the HTTP API and the web page (what `hiermap` with no command does).
     Serve(serve::ServeArgs),
+    /// Print the API's OpenAPI document (`hiermap openapi > api/openapi.json`).
+    Openapi,
 }
 
 #[derive(Subcommand)]
@@ -108,6 +110,10 @@ pub fn main() -> i32 {
         // HIERMAP_* environment).
         None => serve::run(serve::ServeArgs::default()),
         Some(Command::Serve(args)) => serve::run(args),
+        Some(Command::Openapi) => {
+            print!("{}", crate::http::openapi::document_text());
+            0
+        }
         Some(Command::Plan {
             domain,
             problem,

@@ -1,6 +1,7 @@
 //! The HTTP layer's errors: every failure is `{"error": {"code", "message", "details"?}}`
 //! with its status.
 
+use super::schema::{ErrorBody, ErrorCode, ErrorDetail};
 use crate::service::ServiceError;
 use crate::service::task::TaskError;
 use crate::store::StoreError;
@@ -62,23 +63,35 @@ impl ApiError {
         }
     }
 
-    pub fn code(&self) -> &'static str {
+    pub fn code(&self) -> ErrorCode {
         match self {
-            ApiError::MalformedJson(_) => "malformed_json",
-            ApiError::InvalidJson { .. } => "invalid_json",
-            ApiError::InvalidTask(_) => "invalid_task",
-            ApiError::BadRequest(_) => "bad_request",
-            ApiError::Unprocessable(_) => "unprocessable",
-            ApiError::TooLarge(_) => "payload_too_large",
-            ApiError::NotFound(_) => "not_found",
-            ApiError::MethodNotAllowed(_) => "method_not_allowed",
-            ApiError::Conflict(_) => "conflict",
-            ApiError::Unauthorized => "unauthorized",
-            ApiError::UnsupportedMediaType(_) => "unsupported_media_type",
-            ApiError::Unavailable { .. } => "unavailable",
-            ApiError::Timeout(_) => "timeout",
-            ApiError::Internal(_) => "internal",
+            ApiError::MalformedJson(_) => ErrorCode::MalformedJson,
+            ApiError::InvalidJson { .. } => ErrorCode::InvalidJson,
+            ApiError::InvalidTask(_) => ErrorCode::InvalidTask,
+            ApiError::BadRequest(_) => ErrorCode::BadRequest,
+            ApiError::Unprocessable(_) => ErrorCode::Unprocessable,
+            ApiError::TooLarge(_) => ErrorCode::PayloadTooLarge,
+            ApiError::NotFound(_) => ErrorCode::NotFound,
+            ApiError::MethodNotAllowed(_) => ErrorCode::MethodNotAllowed,
+            ApiError::Conflict(_) => ErrorCode::Conflict,
+            ApiError::Unauthorized => ErrorCode::Unauthorized,
+            ApiError::UnsupportedMediaType(_) => ErrorCode::UnsupportedMediaType,
+            ApiError::Unavailable { .. } => ErrorCode::Unavailable,
+            ApiError::Timeout(_) => ErrorCode::Timeout,
+            ApiError::Internal(_) => ErrorCode::Internal,
         }
+    }
+
+    /// The response body: `{"error": {"code", "message", "details"?}}`.
+    pub fn body(&self) -> Value {
+        serde_json::to_value(ErrorBody {
+            error: ErrorDetail {
+                code: self.code(),
+                message: self.to_string(),
+                details: self.details(),
+            },
+        })
+        .expect("error bodies serialise")
     }
 
     fn details(&self) -> Option<Value> {
@@ -96,11 +109,7 @@ impl IntoResponse for ApiError {
         if let ApiError::Internal(m) = &self {
             tracing::error!(error = %m, "internal error");
         }
-        let mut error = json!({ "code": self.code(), "message": self.to_string() });
-        if let Some(d) = self.details() {
-            error["details"] = d;
-        }
-        let mut r = (self.status(), axum::Json(json!({ "error": error }))).into_response();
+        let mut r = (self.status(), axum::Json(self.body())).into_response();
         if let ApiError::Unavailable { retry_after_s, .. } = self {
             r.headers_mut()
                 .insert(header::RETRY_AFTER, HeaderValue::from(retry_after_s));

@@ -1,24 +1,43 @@
 //! Health, Prometheus metrics, the OpenAPI document, and the JSON answers of unknown routes.
 
+use super::schema::{ErrorBody, Health, HealthStatus, QueueLoad};
 use super::{ApiError, AppState};
 use crate::service::{PLANNING_BUCKETS, Status};
 use axum::extract::State;
 use axum::http::{StatusCode, Uri, header};
 use axum::response::{IntoResponse, Response};
-use serde_json::json;
 use std::fmt::Write;
 use std::sync::atomic::Ordering;
 
+#[utoipa::path(
+    get,
+    operation_id = "health",
+    path = "/api/health",
+    tag = "meta",
+    responses(
+        (status = 200, description = "Serving", body = Health),
+        (status = 405, description = "The path does not take this method", body = ErrorBody),
+        (status = 503, description = "Stopping (the body still says how)", body = Health),
+    )
+)]
 pub async fn health(State(s): State<AppState>) -> Response {
     let (waiting, running) = s.service.load();
     let stopping = s.service.is_stopping();
-    let body = json!({
-        "status": if stopping { "stopping" } else { "ok" },
-        "version": env!("CARGO_PKG_VERSION"),
-        "uptime_s": s.inner.started.map_or(0.0, |t| t.elapsed().as_secs_f64()),
-        "queue": { "waiting": waiting, "running": running, "capacity": s.service.config().queue },
-        "workers": s.service.config().workers,
-    });
+    let body = Health {
+        status: if stopping {
+            HealthStatus::Stopping
+        } else {
+            HealthStatus::Ok
+        },
+        version: env!("CARGO_PKG_VERSION").to_string(),
+        uptime_s: s.inner.started.map_or(0.0, |t| t.elapsed().as_secs_f64()),
+        queue: QueueLoad {
+            waiting: waiting as u64,
+            running: running as u64,
+            capacity: s.service.config().queue as u64,
+        },
+        workers: s.service.config().workers as u64,
+    };
     let code = if stopping {
         StatusCode::SERVICE_UNAVAILABLE
     } else {
@@ -27,6 +46,17 @@ pub async fn health(State(s): State<AppState>) -> Response {
     (code, axum::Json(body)).into_response()
 }
 
+#[utoipa::path(
+    get,
+    operation_id = "metrics",
+    path = "/metrics",
+    tag = "meta",
+    responses(
+        (status = 200, description = "Prometheus text exposition (version 0.0.4)", content_type = "text/plain", body = String),
+        (status = 405, description = "The path does not take this method", body = ErrorBody),
+        (status = 408, description = "The request took too long", body = ErrorBody),
+    )
+)]
 /// Prometheus text: requests by route and status, planning time, precedent reuse, queue.
 pub async fn metrics(State(s): State<AppState>) -> Response {
     let mut out = String::new();
@@ -102,6 +132,17 @@ pub async fn metrics(State(s): State<AppState>) -> Response {
         .into_response()
 }
 
+#[utoipa::path(
+    get,
+    operation_id = "openapi",
+    path = "/api/openapi.json",
+    tag = "meta",
+    responses(
+        (status = 200, description = "This document (OpenAPI 3.1)", body = Object),
+        (status = 405, description = "The path does not take this method", body = ErrorBody),
+        (status = 408, description = "The request took too long", body = ErrorBody),
+    )
+)]
 pub async fn openapi() -> Response {
     axum::Json(super::openapi::document()).into_response()
 }

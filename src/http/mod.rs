@@ -7,6 +7,7 @@ mod meta;
 pub mod openapi;
 mod plans;
 mod precedents;
+pub mod schema;
 mod tasks;
 mod validate;
 

@@ -1,18 +1,18 @@
 //! Plans: read one (the CLI's plan JSON plus id, name, created_at, status), list them,
 //! follow one's events, cancel or delete it.
 
-use super::extract::PlanId;
+use super::extract::{Params, PlanId};
+use super::schema::{CancelAccepted, ErrorBody, JobKind, PlanList, PlanResult, PlanState};
 use super::{ApiError, AppState, FINISHED_CACHE};
 use crate::service::{Job, Snapshot, Status};
 use crate::store::{PlanFilter, PlanRow};
 use axum::body::Bytes;
-use axum::extract::{Query, State};
+use axum::extract::State;
 use axum::http::{StatusCode, header};
 use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};
 use futures_util::Stream;
 use serde_json::{Value, json};
-use std::collections::HashMap;
 use std::convert::Infallible;
 use std::sync::Arc;
 
@@ -33,14 +33,19 @@ fn with_fields(mut plan: Value, id: i64, name: &str, created_at: &str, status: S
 
 /// A live (queued or running) plan: its state so far.
 pub(super) fn live_json(job: &Job, s: &Snapshot) -> Value {
+    snapshot_json(job.id, &job.name, &job.created_at, job.kind, s)
+}
+
+/// The JSON of plan `id` (of task `kind`) in state `s`.
+pub(super) fn snapshot_json(id: i64, name: &str, created_at: &str, kind: &str, s: &Snapshot) -> Value {
     let mut v = match &s.plan {
         Some(p) => serde_json::to_value(&**p).expect("plans serialise"),
-        None => json!({ "kind": job.kind }),
+        None => json!({ "kind": kind }),
     };
     if let Some(p) = &s.progress {
         v["progress"] = json!(p);
     }
-    with_fields(v, job.id, &job.name, &job.created_at, s.status, s.error.as_deref())
+    with_fields(v, id, name, created_at, s.status, s.error.as_deref())
 }
 
 fn cache_put(s: &AppState, id: i64, body: &Bytes) {
@@ -58,7 +63,7 @@ pub(super) fn finished_body(s: &AppState, job: &Job, snap: &Snapshot) -> Bytes {
     body
 }
 
-fn row_json(r: &PlanRow) -> Result<Value, ApiError> {
+pub(super) fn row_json(r: &PlanRow) -> Result<Value, ApiError> {
     let status = Status::parse(&r.status).unwrap_or(Status::Failed);
     let plan = match &r.body {
         Some(b) => serde_json::from_str(b).map_err(|e| ApiError::Internal(format!("stored plan {}: {e}", r.id)))?,
@@ -75,6 +80,22 @@ fn json_response(body: Bytes) -> Response {
     ([(header::CONTENT_TYPE, "application/json")], body).into_response()
 }
 
+/// A plan: its engine JSON with `id`, `name`, `created_at`, `status` (and `finished_at`,
+/// `error`, `progress` when known); a plan still planning has no engine JSON yet.
+#[utoipa::path(
+    get,
+    operation_id = "get_plan",
+    path = "/api/plans/{id}",
+    tag = "plans",
+    params(("id" = i64, Path, minimum = 1, description = "The plan's id")),
+    responses(
+        (status = 200, description = "The plan", body = PlanResult),
+        (status = 400, description = "The path cannot be read", body = ErrorBody),
+        (status = 404, description = "No such plan", body = ErrorBody),
+        (status = 405, description = "The path does not take this method", body = ErrorBody),
+        (status = 408, description = "The request took too long", body = ErrorBody),
+    )
+)]
 pub async fn get_plan(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Response, ApiError> {
     if let Some(b) = s.inner.finished.lock().expect("plan cache").get(&id) {
         return Ok(json_response(b.clone()));
@@ -108,7 +129,27 @@ fn query_error(param: &str, message: String) -> ApiError {
 
 /// Plans newest first: `status`, `kind` (pddl, spatial, multi-agent), `q` (part of the
 /// name), `limit` (1–100, 20), `cursor` (the `next_cursor` of the page before).
-pub async fn list(State(s): State<AppState>, Query(q): Query<HashMap<String, String>>) -> Result<Response, ApiError> {
+#[utoipa::path(
+    get,
+    operation_id = "list_plans",
+    path = "/api/plans",
+    tag = "plans",
+    params(
+        ("status" = Option<PlanState>, Query, description = "Only plans of this status"),
+        ("kind" = Option<JobKind>, Query, description = "Only tasks of this kind"),
+        ("q" = Option<String>, Query, description = "Part of the name (case-insensitive)"),
+        ("limit" = Option<u32>, Query, minimum = 1, maximum = 100, description = "Page size (default 20)"),
+        ("cursor" = Option<String>, Query, description = "The `next_cursor` of the page before"),
+    ),
+    responses(
+        (status = 200, description = "A page of plan summaries, newest first", body = PlanList),
+        (status = 400, description = "The query cannot be read", body = ErrorBody),
+        (status = 405, description = "The path does not take this method", body = ErrorBody),
+        (status = 408, description = "The request took too long", body = ErrorBody),
+        (status = 422, description = "A parameter is out of range (`details.path` names it)", body = ErrorBody),
+    )
+)]
+pub async fn list(State(s): State<AppState>, Params(q): Params) -> Result<Response, ApiError> {
     let status = match q.get("status").filter(|v| !v.is_empty()) {
         None => None,
         Some(v) => Some(
@@ -160,6 +201,24 @@ pub async fn list(State(s): State<AppState>, Query(q): Query<HashMap<String, Str
     .into_response())
 }
 
+/// Asks a queued or running plan to stop.
+#[utoipa::path(
+    post,
+    operation_id = "cancel_plan",
+    path = "/api/plans/{id}/cancel",
+    tag = "plans",
+    params(("id" = i64, Path, minimum = 1, description = "The plan's id")),
+    security((), ("bearer" = [])),
+    responses(
+        (status = 202, description = "Cancellation asked; the plan ends `cancelled`", body = CancelAccepted),
+        (status = 400, description = "The path cannot be read", body = ErrorBody),
+        (status = 401, description = "A token is configured and the request lacks it", body = ErrorBody),
+        (status = 404, description = "No such plan", body = ErrorBody),
+        (status = 405, description = "The path does not take this method", body = ErrorBody),
+        (status = 408, description = "The request took too long", body = ErrorBody),
+        (status = 409, description = "The plan has already finished", body = ErrorBody),
+    )
+)]
 pub async fn cancel(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Response, ApiError> {
     if let Some(job) = s.service.live(id)
         && s.service.cancel(id).await?
@@ -177,6 +236,23 @@ pub async fn cancel(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Res
     }
 }
 
+/// Deletes a plan (cancelling it first if it is live).
+#[utoipa::path(
+    delete,
+    operation_id = "delete_plan",
+    path = "/api/plans/{id}",
+    tag = "plans",
+    params(("id" = i64, Path, minimum = 1, description = "The plan's id")),
+    security((), ("bearer" = [])),
+    responses(
+        (status = 204, description = "Deleted"),
+        (status = 400, description = "The path cannot be read", body = ErrorBody),
+        (status = 401, description = "A token is configured and the request lacks it", body = ErrorBody),
+        (status = 404, description = "No such plan", body = ErrorBody),
+        (status = 405, description = "The path does not take this method", body = ErrorBody),
+        (status = 408, description = "The request took too long", body = ErrorBody),
+    )
+)]
 pub async fn delete(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Response, ApiError> {
     if s.service.live(id).is_some() {
         s.service.cancel(id).await?;
@@ -217,6 +293,20 @@ fn done_json(id: i64, status: Status, plan: Option<&Value>, error: Option<&str>)
 
 /// Server-sent events of a plan: `state` first (the status and progress now), `progress`
 /// while it plans, `done` with the final status; a finished plan sends `state` and `done`.
+#[utoipa::path(
+    get,
+    operation_id = "plan_events",
+    path = "/api/plans/{id}/events",
+    tag = "plans",
+    params(("id" = i64, Path, minimum = 1, description = "The plan's id")),
+    responses(
+        (status = 200, description = "Server-sent events: `state` (`{id, status, progress?}`) first, `progress` while planning, \
+`done` (`{id, status, length?, planning_ms?, reused?, error?}`) last", content_type = "text/event-stream", body = String),
+        (status = 400, description = "The path cannot be read", body = ErrorBody),
+        (status = 404, description = "No such plan", body = ErrorBody),
+        (status = 405, description = "The path does not take this method", body = ErrorBody),
+    )
+)]
 pub async fn events(
     State(s): State<AppState>,
     PlanId(id): PlanId,

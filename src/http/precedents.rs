@@ -1,16 +1,34 @@
 //! Precedents (the experience base): list, read, delete; export and import the base.
 
-use super::extract::body;
+use super::extract::{Params, PathText, body};
+use super::schema::{ErrorBody, ExperienceExport, ExperienceImport, ImportResult, PrecedentDetail, PrecedentList};
 use super::{ApiError, AppState};
 use crate::store::{ExperienceDoc, ListQuery};
-use axum::extract::{Path, Query, Request, State};
+use axum::extract::{Request, State};
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 use serde_json::json;
-use std::collections::HashMap;
 
 /// `domain` (a fingerprint or a domain name), `limit` (1–500, 50), `cursor`.
-pub async fn list(State(s): State<AppState>, Query(q): Query<HashMap<String, String>>) -> Result<Response, ApiError> {
+#[utoipa::path(
+    get,
+    operation_id = "list_precedents",
+    path = "/api/precedents",
+    tag = "experience",
+    params(
+        ("domain" = Option<String>, Query, description = "A domain fingerprint, or a domain name"),
+        ("limit" = Option<u32>, Query, minimum = 1, maximum = 500, description = "Page size (default 50)"),
+        ("cursor" = Option<String>, Query, description = "The `next_cursor` of the page before"),
+    ),
+    responses(
+        (status = 200, description = "A page of precedents in id order", body = PrecedentList),
+        (status = 400, description = "The query cannot be read", body = ErrorBody),
+        (status = 405, description = "The path does not take this method", body = ErrorBody),
+        (status = 408, description = "The request took too long", body = ErrorBody),
+        (status = 422, description = "A parameter is out of range (`details.path` names it)", body = ErrorBody),
+    )
+)]
+pub async fn list(State(s): State<AppState>, Params(q): Params) -> Result<Response, ApiError> {
     let limit = match q.get("limit") {
         None => 50,
         Some(v) => v
@@ -35,7 +53,21 @@ pub async fn list(State(s): State<AppState>, Query(q): Query<HashMap<String, Str
 }
 
 /// A precedent: its conditions, effects, columns and counters, and the plans that used it.
-pub async fn get_one(State(s): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
+#[utoipa::path(
+    get,
+    operation_id = "get_precedent",
+    path = "/api/precedents/{id}",
+    tag = "experience",
+    params(("id" = String, Path, description = "The precedent's id")),
+    responses(
+        (status = 200, description = "The precedent", body = PrecedentDetail),
+        (status = 400, description = "The path cannot be read", body = ErrorBody),
+        (status = 404, description = "No such precedent", body = ErrorBody),
+        (status = 405, description = "The path does not take this method", body = ErrorBody),
+        (status = 408, description = "The request took too long", body = ErrorBody),
+    )
+)]
+pub async fn get_one(State(s): State<AppState>, PathText(id): PathText) -> Result<Response, ApiError> {
     let d = s
         .service
         .store()
@@ -47,7 +79,24 @@ pub async fn get_one(State(s): State<AppState>, Path(id): Path<String>) -> Resul
     Ok(axum::Json(v).into_response())
 }
 
-pub async fn delete(State(s): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
+/// Removes a precedent from the experience base.
+#[utoipa::path(
+    delete,
+    operation_id = "delete_precedent",
+    path = "/api/precedents/{id}",
+    tag = "experience",
+    params(("id" = String, Path, description = "The precedent's id")),
+    security((), ("bearer" = [])),
+    responses(
+        (status = 204, description = "Deleted"),
+        (status = 400, description = "The path cannot be read", body = ErrorBody),
+        (status = 401, description = "A token is configured and the request lacks it", body = ErrorBody),
+        (status = 404, description = "No such precedent", body = ErrorBody),
+        (status = 405, description = "The path does not take this method", body = ErrorBody),
+        (status = 408, description = "The request took too long", body = ErrorBody),
+    )
+)]
+pub async fn delete(State(s): State<AppState>, PathText(id): PathText) -> Result<Response, ApiError> {
     if s.service.store().delete_precedent(&id).await? {
         Ok(StatusCode::NO_CONTENT.into_response())
     } else {
@@ -57,25 +106,57 @@ pub async fn delete(State(s): State<AppState>, Path(id): Path<String>) -> Result
 
 /// The whole base in the export format (docs/experience-format.md); `plans=false` leaves the
 /// plans out.
-pub async fn export(State(s): State<AppState>, Query(q): Query<HashMap<String, String>>) -> Result<Response, ApiError> {
+#[utoipa::path(
+    get,
+    operation_id = "export_experience",
+    path = "/api/experience/export",
+    tag = "experience",
+    params(
+        ("plans" = Option<String>, Query, description = "`false` or `0` leaves the plans out"),
+    ),
+    responses(
+        (status = 200, description = "The experience base in the export format", body = ExperienceExport),
+        (status = 400, description = "The query cannot be read", body = ErrorBody),
+        (status = 405, description = "The path does not take this method", body = ErrorBody),
+        (status = 408, description = "The request took too long", body = ErrorBody),
+    )
+)]
+pub async fn export(State(s): State<AppState>, Params(q): Params) -> Result<Response, ApiError> {
     let with_plans = !matches!(q.get("plans").map(String::as_str), Some("false" | "0"));
     let doc = s.service.store().export(with_plans).await?;
     Ok(axum::Json(doc.to_json()).into_response())
 }
 
 /// Adds an exported base to this one: new precedents inserted, known ones' counters added.
+#[utoipa::path(
+    post,
+    operation_id = "import_experience",
+    path = "/api/experience/import",
+    tag = "experience",
+    request_body = ExperienceImport,
+    security((), ("bearer" = [])),
+    responses(
+        (status = 200, description = "What the import did", body = ImportResult),
+        (status = 400, description = "The body is not JSON", body = ErrorBody),
+        (status = 401, description = "A token is configured and the request lacks it", body = ErrorBody),
+        (status = 405, description = "The path does not take this method", body = ErrorBody),
+        (status = 408, description = "The request took too long", body = ErrorBody),
+        (status = 413, description = "The body is over the limit", body = ErrorBody),
+        (status = 422, description = "Not an export document (the message starts with the JSON path of the fault)", body = ErrorBody),
+    )
+)]
 pub async fn import(State(s): State<AppState>, req: Request) -> Result<Response, ApiError> {
     let bytes = body(req, &s).await?;
     let text = std::str::from_utf8(&bytes).map_err(|_| ApiError::MalformedJson("the body is not UTF-8".into()))?;
     serde_json::from_str::<serde_json::Value>(text).map_err(|e| ApiError::MalformedJson(e.to_string()))?;
     let doc = ExperienceDoc::parse(text).map_err(|e| ApiError::Unprocessable(e.to_string()))?;
     let r = s.service.store().import(&doc).await?;
-    Ok(axum::Json(json!({
-        "imported": r.imported,
-        "merged": r.merged,
-        "plans_added": r.plans_added,
-        "plans_present": r.plans_present,
-        "rekeyed": doc.rekeyed.len(),
-    }))
+    Ok(axum::Json(ImportResult {
+        imported: r.imported as u64,
+        merged: r.merged as u64,
+        plans_added: r.plans_added as u64,
+        plans_present: r.plans_present as u64,
+        rekeyed: doc.rekeyed.len() as u64,
+    })
     .into_response())
 }

@@ -3,6 +3,7 @@
 
 use super::extract::ApiJson;
 use super::plans::{finished_body, live_json};
+use super::schema::{self, ErrorBody, PlanPending, PlanResult};
 use super::{ApiError, AppState};
 use crate::service::TaskOptions;
 use crate::service::task;
@@ -12,30 +13,66 @@ use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
 use serde_json::{Value, json};
 use std::time::Duration;
+use utoipa::ToSchema;
 
-#[derive(Deserialize)]
+/// A task to plan: two PDDL texts, or a spatial domain and task (two JSON objects).
+#[derive(Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct TaskRequest {
     /// PDDL domain text, or a spatial domain object.
+    #[schema(schema_with = schema::task_text_or_object)]
     pub domain: Value,
     /// PDDL problem text, or a spatial task object.
+    #[schema(schema_with = schema::task_text_or_object)]
     pub problem: Value,
+    /// A name for the plan (default: the problem's name).
+    #[schema(max_length = 200)]
     pub name: Option<String>,
     pub options: Option<OptionsRequest>,
 }
 
-#[derive(Deserialize, Default)]
+#[derive(Deserialize, Default, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct OptionsRequest {
+    /// Time limit of the planning run, in ms (default 10000; at most the server's
+    /// `--max-time-limit-ms`, 120000 by default).
+    #[schema(minimum = 1)]
     pub time_limit_ms: Option<u64>,
+    /// Reuse precedents of the experience base (default true).
     pub use_experience: Option<bool>,
+    /// Keep the plan's precedents in the base (default true).
     pub save_experience: Option<bool>,
+    /// How long to wait for the plan before answering 202 (default 2000, at most 60000).
+    #[schema(maximum = 60000)]
     pub wait_ms: Option<u64>,
 }
 
 /// Longest task name kept.
 const NAME_LIMIT: usize = 200;
 
+/// Posts a task: it is read at once (422 with the place of a fault), then planned on the
+/// worker pool. Done within `wait_ms` → 201 with the plan; else 202 with its id to follow.
+#[utoipa::path(
+    post,
+    operation_id = "create_task",
+    path = "/api/tasks",
+    tag = "tasks",
+    request_body = TaskRequest,
+    security((), ("bearer" = [])),
+    responses(
+        (status = 201, description = "Planned within `wait_ms`: the plan (any final status)", body = PlanResult,
+            headers(("Location" = String, description = "The plan's URL"))),
+        (status = 202, description = "Accepted, still queued or running: follow it at `Location`", body = PlanPending,
+            headers(("Location" = String, description = "The plan's URL"))),
+        (status = 400, description = "The body is not JSON", body = ErrorBody),
+        (status = 401, description = "A token is configured and the request lacks it", body = ErrorBody),
+        (status = 405, description = "The path does not take this method", body = ErrorBody),
+        (status = 413, description = "The body is over the limit", body = ErrorBody),
+        (status = 422, description = "JSON of the wrong shape, or a task the engine cannot read (its place in `details`)", body = ErrorBody),
+        (status = 503, description = "The queue is full, or the server is stopping", body = ErrorBody,
+            headers(("Retry-After" = u32, description = "Seconds to wait"))),
+    )
+)]
 pub async fn create(State(s): State<AppState>, ApiJson(req, raw): ApiJson<TaskRequest>) -> Result<Response, ApiError> {
     let cfg = s.service.config().clone();
     let o = req.options.unwrap_or_default();

@@ -1,6 +1,7 @@
 //! `POST /api/validate`: a plan checked against a task by the independent validators.
 
 use super::extract::ApiJson;
+use super::schema::{self, ErrorBody, ValidateResult};
 use super::{ApiError, AppState};
 use crate::engine::plan::Plan;
 use crate::engine::validate::read_plan_steps;
@@ -9,22 +10,45 @@ use crate::service::task::{self, Parsed};
 use axum::extract::State;
 use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
-use serde_json::{Value, json};
+use serde_json::Value;
+use utoipa::ToSchema;
 
-#[derive(Deserialize)]
+/// A plan to check against a task.
+#[derive(Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ValidateRequest {
+    #[schema(schema_with = schema::task_text_or_object)]
     pub domain: Value,
+    #[schema(schema_with = schema::task_text_or_object)]
     pub problem: Value,
     /// Plan JSON (an object with `steps`), or IPC text (one `(action args…)` per line).
+    #[schema(schema_with = schema::plan_json_or_ipc)]
     pub plan: Value,
 }
 
+/// Checks a plan against a task with the independent validators.
+#[utoipa::path(
+    post,
+    operation_id = "validate_plan",
+    path = "/api/validate",
+    tag = "tasks",
+    request_body = ValidateRequest,
+    security((), ("bearer" = [])),
+    responses(
+        (status = 200, description = "The verdict", body = ValidateResult),
+        (status = 400, description = "The body is not JSON", body = ErrorBody),
+        (status = 401, description = "A token is configured and the request lacks it", body = ErrorBody),
+        (status = 405, description = "The path does not take this method", body = ErrorBody),
+        (status = 408, description = "The request took too long", body = ErrorBody),
+        (status = 413, description = "The body is over the limit", body = ErrorBody),
+        (status = 422, description = "JSON of the wrong shape, a task the engine cannot read, or a plan that cannot be read", body = ErrorBody),
+    )
+)]
 pub async fn validate(
-    State(_): State<AppState>,
-    ApiJson(req, _): ApiJson<ValidateRequest>,
+    State(_state): State<AppState>,
+    ApiJson(req, _raw): ApiJson<ValidateRequest>,
 ) -> Result<Response, ApiError> {
-    let out = tokio::task::spawn_blocking(move || -> Result<Value, ApiError> {
+    let out = tokio::task::spawn_blocking(move || -> Result<ValidateResult, ApiError> {
         let parsed = task::parse(&req.domain, &req.problem).map_err(ApiError::InvalidTask)?;
         match parsed {
             Parsed::Pddl { domain, problem } => {
@@ -44,13 +68,13 @@ pub async fn validate(
                 })?;
                 let r = crate::engine::validate::validate(&domain, &problem, &steps);
                 let f = r.failure.as_ref();
-                Ok(json!({
-                    "valid": r.valid,
-                    "steps": r.steps,
-                    "failed_step": f.and_then(|f| f.step),
-                    "reason": f.map(|f| f.reason.clone()),
-                    "unsatisfied": f.map(|f| f.unsatisfied.clone()).unwrap_or_default(),
-                }))
+                Ok(ValidateResult {
+                    valid: r.valid,
+                    steps: r.steps as u64,
+                    failed_step: f.and_then(|f| f.step).map(|n| n as u64),
+                    reason: f.map(|f| f.reason.clone()),
+                    unsatisfied: f.map(|f| f.unsatisfied.clone()).unwrap_or_default(),
+                })
             }
             Parsed::Spatial(t) => {
                 let plan: Plan =
@@ -59,13 +83,13 @@ pub async fn validate(
                         message: e.into_inner().to_string(),
                     })?;
                 let r = validate_spatial(&t, &plan);
-                Ok(json!({
-                    "valid": r.is_ok(),
-                    "steps": plan.steps.len(),
-                    "failed_step": Value::Null,
-                    "reason": r.err(),
-                    "unsatisfied": [],
-                }))
+                Ok(ValidateResult {
+                    valid: r.is_ok(),
+                    steps: plan.steps.len() as u64,
+                    failed_step: None,
+                    reason: r.err(),
+                    unsatisfied: vec![],
+                })
             }
         }
     })

@@ -1,0 +1,831 @@
+//! The JSON shapes of the API as OpenAPI schemas.
+//!
+//! The engine and the store know nothing of HTTP: their JSON (the plan, a precedent, the
+//! export document) is mirrored here by structs that derive `ToSchema`. The tests below
+//! serialise real engine and store values, read them back into the mirrors (which deny
+//! unknown fields) and write them again: a field added, removed or renamed on either side
+//! fails them, so the document cannot drift from what the server sends. The API's own
+//! answers (health, lists, cancel, validate, import) are built from the structs here.
+
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+use utoipa::ToSchema;
+use utoipa::openapi::RefOr;
+use utoipa::openapi::schema::{ObjectBuilder, OneOfBuilder, Schema, Type};
+
+// ---------------------------------------------------------------------------------------
+// Errors
+
+/// Every failure: `{"error": {"code", "message", "details"?}}`.
+#[derive(Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ErrorBody {
+    pub error: ErrorDetail,
+}
+
+#[derive(Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ErrorDetail {
+    pub code: ErrorCode,
+    /// What went wrong, for people.
+    pub message: String,
+    /// Where it went wrong: `{"path"}` for JSON of the wrong shape, the task's fault
+    /// (`field`, `line`, `column`, `path`, `message`) for a task the engine cannot read,
+    /// `{"retry_after_s"}` when the service is busy.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<Object>, additional_properties)]
+    pub details: Option<Value>,
+}
+
+/// The machine-readable kind of an error.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum ErrorCode {
+    MalformedJson,
+    InvalidJson,
+    InvalidTask,
+    BadRequest,
+    Unprocessable,
+    PayloadTooLarge,
+    NotFound,
+    MethodNotAllowed,
+    Conflict,
+    Unauthorized,
+    UnsupportedMediaType,
+    Unavailable,
+    Timeout,
+    Internal,
+}
+
+// ---------------------------------------------------------------------------------------
+// Requests
+
+/// PDDL text, or a spatial domain or task object.
+pub(crate) fn task_text_or_object() -> impl Into<RefOr<Schema>> {
+    OneOfBuilder::new()
+        .item(
+            ObjectBuilder::new()
+                .schema_type(Type::String)
+                .description(Some("PDDL text")),
+        )
+        .item(
+            ObjectBuilder::new()
+                .schema_type(Type::Object)
+                .description(Some("A spatial domain or task (docs/spatial-format.md)")),
+        )
+}
+
+/// Plan JSON (an object with `steps`), or IPC text (one `(action args…)` per line).
+pub(crate) fn plan_json_or_ipc() -> impl Into<RefOr<Schema>> {
+    OneOfBuilder::new()
+        .item(
+            ObjectBuilder::new()
+                .schema_type(Type::String)
+                .description(Some("IPC text: one `(action arg …)` per line")),
+        )
+        .item(
+            ObjectBuilder::new()
+                .schema_type(Type::Object)
+                .description(Some("Plan JSON: an object with `steps` (the shape of a `Plan`)")),
+        )
+}
+
+// ---------------------------------------------------------------------------------------
+// Plans
+
+/// A plan's status as the API reports it.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum PlanState {
+    Queued,
+    Running,
+    Solved,
+    Unsolvable,
+    Timeout,
+    Cancelled,
+    Failed,
+    Interrupted,
+}
+
+/// The kind of a posted task.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum JobKind {
+    #[serde(rename = "pddl")]
+    Pddl,
+    #[serde(rename = "spatial")]
+    Spatial,
+    #[serde(rename = "multi-agent")]
+    MultiAgent,
+}
+
+/// The kind of task a plan's engine JSON reports.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum PlanKind {
+    Pddl,
+    Spatial,
+}
+
+#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum StepKind {
+    Action,
+    Communicate,
+}
+
+/// Search progress of a running plan.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Progress {
+    pub expanded: u64,
+    pub generated: u64,
+    /// Goal facts still missing in the best situation so far (lower is closer).
+    pub best_distance: u32,
+    /// Clarification level of the focus of attention (spatial tasks), when known.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub level: Option<u32>,
+    pub elapsed_ms: f64,
+}
+
+/// A plan with its engine JSON (the CLI's `--format json`) and the fields the API adds:
+/// `id`, `name`, `created_at`, `status`, and when known `finished_at`, `error`, `progress`.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Plan {
+    pub id: i64,
+    pub name: String,
+    pub created_at: String,
+    pub status: PlanState,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub finished_at: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub progress: Option<Progress>,
+    pub kind: PlanKind,
+    pub domain: String,
+    pub problem: String,
+    pub steps: Vec<Step>,
+    pub subplans: Vec<Subplan>,
+    pub explanation: String,
+    pub stats: PlanStats,
+}
+
+/// A plan without engine JSON yet (queued or running), or without any (failed,
+/// interrupted): what is known of it.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PlanPending {
+    pub id: i64,
+    pub name: String,
+    pub created_at: String,
+    pub status: PlanState,
+    pub kind: JobKind,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub finished_at: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub progress: Option<Progress>,
+}
+
+/// A plan as `GET /api/plans/{id}` and `POST /api/tasks` answer it.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(untagged)]
+pub enum PlanResult {
+    Plan(Plan),
+    Pending(PlanPending),
+}
+
+/// The engine's plan JSON (the CLI's `--format json`), as the experience export keeps it.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct EnginePlan {
+    pub status: EnginePlanStatus,
+    pub kind: PlanKind,
+    pub domain: String,
+    pub problem: String,
+    pub steps: Vec<Step>,
+    pub subplans: Vec<Subplan>,
+    pub explanation: String,
+    pub stats: PlanStats,
+}
+
+#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum EnginePlanStatus {
+    Solved,
+    Unsolvable,
+    Timeout,
+    Cancelled,
+}
+
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Step {
+    pub index: u64,
+    pub action: String,
+    pub args: Vec<String>,
+    pub agent: String,
+    pub kind: StepKind,
+    pub level: u32,
+    /// The precedent the step was replayed from.
+    #[schema(required)]
+    pub precedent: Option<String>,
+    pub explanation: String,
+    /// Spatial tasks: the acting agent's state after the step.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub state: Option<StepState>,
+}
+
+/// The agent's state after a spatial step.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct StepState {
+    pub x: f64,
+    pub y: f64,
+    #[schema(required)]
+    pub orientation: Option<String>,
+    #[schema(required)]
+    pub holding: Option<String>,
+    /// The focus centre cell [x1, y1, x2, y2].
+    pub cell: [f64; 4],
+    pub region: String,
+    pub level: u32,
+}
+
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Subplan {
+    pub from: u64,
+    pub to: u64,
+    pub level: u32,
+    pub label: String,
+    #[schema(required)]
+    pub precedent: Option<String>,
+}
+
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PlanStats {
+    pub planning_ms: f64,
+    pub grounding_ms: f64,
+    pub search_ms: f64,
+    pub expanded: u64,
+    pub generated: u64,
+    pub evaluated: u64,
+    pub heuristic_calls: u64,
+    pub facts: u64,
+    pub actions: u64,
+    pub improved_by: u64,
+    pub agenda_entries: u64,
+    pub agenda_solved: bool,
+    pub fallback_used: bool,
+    pub reused: bool,
+    pub precedents_used: Vec<String>,
+    pub retrieval_ms: f64,
+    pub precedents_offered: u64,
+    /// For a `timeout`: which bound stopped the search ("time", "nodes" or "memory").
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stopped_by: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub peak_rss_kb: Option<u64>,
+}
+
+/// One line of the plans list.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PlanSummary {
+    pub id: i64,
+    pub name: String,
+    pub kind: JobKind,
+    pub status: PlanState,
+    pub created_at: String,
+    pub length: i64,
+    pub planning_ms: f64,
+    pub reused: bool,
+}
+
+/// A page of plans, newest first.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PlanList {
+    pub plans: Vec<PlanSummary>,
+    /// The `cursor` of the next page; null on the last.
+    #[schema(required)]
+    pub next_cursor: Option<String>,
+}
+
+/// A cancellation asked for: the plan's status now (it ends `cancelled` soon after).
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct CancelAccepted {
+    pub id: i64,
+    pub status: PlanState,
+}
+
+// ---------------------------------------------------------------------------------------
+// Validation
+
+/// What the validator found.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ValidateResult {
+    pub valid: bool,
+    /// Steps read from the plan.
+    pub steps: u64,
+    /// 1-based number of the first step that does not apply; null when all apply.
+    #[schema(required)]
+    pub failed_step: Option<u64>,
+    #[schema(required)]
+    pub reason: Option<String>,
+    /// The conditions (or goal parts) that do not hold, as PDDL text.
+    pub unsatisfied: Vec<String>,
+}
+
+// ---------------------------------------------------------------------------------------
+// Health
+
+#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum HealthStatus {
+    Ok,
+    Stopping,
+}
+
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Health {
+    pub status: HealthStatus,
+    pub version: String,
+    pub uptime_s: f64,
+    pub queue: QueueLoad,
+    pub workers: u64,
+}
+
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct QueueLoad {
+    pub waiting: u64,
+    pub running: u64,
+    pub capacity: u64,
+}
+
+// ---------------------------------------------------------------------------------------
+// Precedents and the experience base
+
+/// One atom over roles: a predicate and role indices.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RoleAtom {
+    pub pred: String,
+    pub roles: Vec<u32>,
+}
+
+/// One column of a precedent's image: an action over roles.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Column {
+    pub action: String,
+    pub roles: Vec<u32>,
+    /// The role of the acting agent (multi-agent tasks).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub agent: Option<u32>,
+    /// Literal parameters in the agent's own terms.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub params: Vec<String>,
+}
+
+/// Text with roles in it: `["I unstack ", 0, " ", 1, "."]` (a number is a role's index).
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+pub struct Template(pub Vec<Piece>);
+
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(untagged)]
+pub enum Piece {
+    Text(String),
+    Role(u32),
+}
+
+/// A plan's explanation in role terms.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Words {
+    pub steps: Vec<Template>,
+    pub summary: Template,
+    /// Sub-plans: [from, to, label].
+    pub parts: Vec<(u64, u64, Template)>,
+    /// Facts the plan touches, with their truth at the start.
+    pub touched: Vec<(RoleAtom, bool)>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub goal_order: Vec<u32>,
+}
+
+/// A precedent as the base keeps and exports it: its id and counters, then its structure.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Precedent {
+    pub id: String,
+    /// Times a plan produced it.
+    pub saved: i64,
+    /// Times it was reused.
+    pub used: i64,
+    pub created_at: String,
+    /// The domain's fingerprint.
+    pub domain: String,
+    /// Role types, by role index.
+    pub roles: Vec<String>,
+    pub conditions: Vec<RoleAtom>,
+    pub effects: Vec<RoleAtom>,
+    pub columns: Vec<Column>,
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub label: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub words: Option<Words>,
+}
+
+/// A plan that reused a precedent.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PlanUse {
+    pub plan: i64,
+    pub problem: String,
+    pub created_at: String,
+}
+
+/// A precedent with the plans that reused it.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PrecedentDetail {
+    pub id: String,
+    pub saved: i64,
+    pub used: i64,
+    pub created_at: String,
+    pub domain: String,
+    pub roles: Vec<String>,
+    pub conditions: Vec<RoleAtom>,
+    pub effects: Vec<RoleAtom>,
+    pub columns: Vec<Column>,
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub label: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub words: Option<Words>,
+    pub used_by: Vec<PlanUse>,
+}
+
+/// One line of the precedents list.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PrecedentSummary {
+    pub id: String,
+    pub domain: String,
+    pub role_count: i64,
+    pub column_count: i64,
+    pub saved: i64,
+    pub used: i64,
+    pub created_at: String,
+}
+
+/// A page of precedents in id order.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PrecedentList {
+    pub precedents: Vec<PrecedentSummary>,
+    #[schema(required)]
+    pub next_cursor: Option<String>,
+}
+
+#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ExportFormat {
+    #[serde(rename = "hiermap-experience")]
+    HiermapExperience,
+}
+
+/// A finished plan's status, as the experience base keeps it.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum FinalState {
+    Solved,
+    Unsolvable,
+    Timeout,
+    Cancelled,
+    Failed,
+    Interrupted,
+}
+
+/// A stored plan with its task, as exported.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PlanRecord {
+    pub kind: JobKind,
+    pub domain: String,
+    pub problem: String,
+    /// UTC, such as 2026-01-31T12:00:00.000Z.
+    #[schema(pattern = r"^[0-9]{4}-[0-9]{2}-[0-9]{2}T[0-9]{2}:[0-9]{2}:[0-9]{2}(\.[0-9]+)?Z$")]
+    pub created_at: String,
+    pub status: FinalState,
+    pub length: i64,
+    pub planning_ms: f64,
+    pub reused: bool,
+    pub body: EnginePlan,
+}
+
+/// The experience base in the export format (docs/experience-format.md).
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ExperienceExport {
+    pub format: ExportFormat,
+    #[schema(minimum = 1, maximum = 1)]
+    pub version: u64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub exported_at: Option<String>,
+    pub precedents: Vec<Precedent>,
+    /// Left out with `plans=false`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plans: Option<Vec<PlanRecord>>,
+}
+
+/// An exported precedent to import: its structure, and optionally its id (recomputed from
+/// the structure), counters and creation time.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+pub struct ImportPrecedent {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub id: Option<String>,
+    /// Default 1.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(maximum = 9007199254740991_i64)]
+    pub saved: Option<u64>,
+    /// Default 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(maximum = 9007199254740991_i64)]
+    pub used: Option<u64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(pattern = r"^[0-9]{4}-[0-9]{2}-[0-9]{2}T[0-9]{2}:[0-9]{2}:[0-9]{2}(\.[0-9]+)?Z$")]
+    pub created_at: Option<String>,
+    pub domain: String,
+    pub roles: Vec<String>,
+    pub conditions: Vec<RoleAtom>,
+    pub effects: Vec<RoleAtom>,
+    pub columns: Vec<Column>,
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub label: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub words: Option<Words>,
+}
+
+/// An export document to add to this base.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+pub struct ExperienceImport {
+    pub format: ExportFormat,
+    #[schema(minimum = 1, maximum = 1)]
+    pub version: u64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub exported_at: Option<String>,
+    pub precedents: Vec<ImportPrecedent>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plans: Option<Vec<PlanRecord>>,
+}
+
+/// What an import did.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ImportResult {
+    /// Precedents new to the base.
+    pub imported: u64,
+    /// Precedents already present, whose counters were added.
+    pub merged: u64,
+    pub plans_added: u64,
+    /// Plans already present (same task and body), skipped.
+    pub plans_present: u64,
+    /// Precedents whose id in the file was not the id of their structure.
+    pub rekeyed: u64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::engine::plan::Plan as EnginePlanValue;
+    use crate::engine::{Hooks, PlanOptions, generate, pddl, spatial};
+    use crate::planning::{self, Learned};
+    use crate::service::{Progress as ServiceProgress, Snapshot, Status};
+    use crate::store::{PlanRecord as StorePlanRecord, PlanRow, PlanSummaryRow, PrecedentPage, StoredPrecedent};
+    use serde::de::DeserializeOwned;
+    use serde_json::json;
+    use std::sync::Arc;
+    use std::time::Duration;
+
+    /// `value` reads into `T` (which denies unknown fields) and writes back unchanged.
+    fn round_trips<T: DeserializeOwned + Serialize>(value: &Value) {
+        let name = std::any::type_name::<T>();
+        let typed: T = serde_path_to_error::deserialize(value.clone())
+            .unwrap_or_else(|e| panic!("it does not read as {name}: {e}\n{value:#}"));
+        let back = serde_json::to_value(&typed).unwrap();
+        assert_eq!(&back, value, "{name} does not write it back the same");
+    }
+
+    fn opts() -> PlanOptions {
+        PlanOptions {
+            time_limit: Some(Duration::from_secs(20)),
+            ..PlanOptions::default()
+        }
+    }
+
+    /// Real plans with the precedents they leave: a blocks task and a spatial one.
+    fn learned() -> Vec<Learned> {
+        let d = pddl::parse_domain(generate::BLOCKS_DOMAIN).unwrap();
+        let p = pddl::parse_problem(&generate::blocks_problem(5, 3), &d).unwrap();
+        let blocks = planning::plan_learning(
+            None,
+            planning::Task::Pddl {
+                domain: &d,
+                problem: &p,
+            },
+            opts(),
+            Hooks::default(),
+        )
+        .unwrap();
+        let t = spatial::load(
+            include_str!("../../examples/spatial/domain.json"),
+            include_str!("../../examples/spatial/two-rooms.json"),
+        )
+        .unwrap();
+        let room = planning::plan_learning(None, planning::Task::Spatial(&t), opts(), Hooks::default()).unwrap();
+        assert!(room.plan.steps.iter().any(|s| s.state.is_some()));
+        assert!(!blocks.precedents.is_empty() && !room.precedents.is_empty());
+        assert!(blocks.precedents.iter().any(|p| p.words.is_some()));
+        vec![blocks, room]
+    }
+
+    fn engine_json(p: &EnginePlanValue) -> Value {
+        serde_json::to_value(p).unwrap()
+    }
+
+    #[test]
+    fn plans_match_their_schemas() {
+        let progress = ServiceProgress {
+            expanded: 10,
+            generated: 30,
+            best_distance: 2,
+            level: Some(1),
+            elapsed_ms: 1.5,
+        };
+        for l in learned() {
+            let mut plan = l.plan.clone();
+            round_trips::<EnginePlan>(&engine_json(&plan));
+            plan.stats.stopped_by = Some("time".into());
+            plan.stats.peak_rss_kb = Some(1000);
+            round_trips::<EnginePlan>(&engine_json(&plan));
+            // A finished plan, as the store gives it back.
+            for (finished_at, error) in [(None, None), (Some("2026-01-31T12:00:01.000Z"), Some("why"))] {
+                let row = PlanRow {
+                    id: 7,
+                    name: "n".into(),
+                    kind: "pddl".into(),
+                    status: "solved".into(),
+                    created_at: "2026-01-31T12:00:00.000Z".into(),
+                    finished_at: finished_at.map(str::to_string),
+                    error: error.map(str::to_string),
+                    body: Some(serde_json::to_string(&plan).unwrap()),
+                    request: String::new(),
+                };
+                let v = super::super::plans::row_json(&row).unwrap();
+                round_trips::<Plan>(&v);
+                round_trips::<PlanResult>(&v);
+            }
+            // A plan just finished, and one still planning, as the service holds them.
+            for (status, with_plan) in [
+                (Status::Solved, true),
+                (Status::Running, false),
+                (Status::Queued, false),
+            ] {
+                let snap = Snapshot {
+                    status,
+                    progress: Some(progress.clone()),
+                    plan: with_plan.then(|| Arc::new(plan.clone())),
+                    error: None,
+                };
+                let v = super::super::plans::snapshot_json(3, "n", "2026-01-31T12:00:00.000Z", "multi-agent", &snap);
+                if with_plan {
+                    round_trips::<Plan>(&v);
+                } else {
+                    round_trips::<PlanPending>(&v);
+                }
+                round_trips::<PlanResult>(&v);
+            }
+        }
+        // A failed plan has no engine JSON.
+        let row = PlanRow {
+            id: 8,
+            name: "n".into(),
+            kind: "spatial".into(),
+            status: "failed".into(),
+            created_at: "2026-01-31T12:00:00.000Z".into(),
+            finished_at: Some("2026-01-31T12:00:00.000Z".into()),
+            error: Some("boom".into()),
+            body: None,
+            request: String::new(),
+        };
+        round_trips::<PlanPending>(&super::super::plans::row_json(&row).unwrap());
+        round_trips::<Progress>(&json!(progress));
+        for s in Status::ALL {
+            round_trips::<PlanState>(&json!(s));
+            round_trips::<CancelAccepted>(&json!({ "id": 1, "status": s }));
+        }
+        let summary = PlanSummaryRow {
+            id: 1,
+            name: "n".into(),
+            kind: "multi-agent".into(),
+            status: "timeout".into(),
+            created_at: "2026-01-31T12:00:00.000Z".into(),
+            length: 3,
+            planning_ms: 1.25,
+            reused: true,
+        };
+        round_trips::<PlanList>(&json!({ "plans": [summary], "next_cursor": "1" }));
+        round_trips::<PlanList>(&json!({ "plans": [], "next_cursor": null }));
+    }
+
+    #[test]
+    fn precedents_and_the_export_match_their_schemas() {
+        let mut stored = vec![];
+        let mut records = vec![];
+        for l in learned() {
+            for (k, p) in l.precedents.into_iter().enumerate() {
+                stored.push(StoredPrecedent {
+                    id: crate::engine::experience::structure_id(&p),
+                    precedent: p,
+                    saved: 1 + k as i64,
+                    used: k as i64,
+                    created_at: "2026-01-31T12:00:00.000Z".into(),
+                });
+            }
+            records.push(StorePlanRecord {
+                kind: "spatial".into(),
+                domain: l.plan.domain.clone(),
+                problem: l.plan.problem.clone(),
+                created_at: "2026-01-31T12:00:00.000Z".into(),
+                status: "solved".into(),
+                length: l.plan.steps.len() as i64,
+                planning_ms: l.plan.stats.planning_ms,
+                reused: false,
+                body: engine_json(&l.plan),
+            });
+        }
+        for sp in &stored {
+            round_trips::<Precedent>(&sp.to_json());
+            round_trips::<ImportPrecedent>(&sp.to_json());
+            let mut v = sp.to_json();
+            v["used_by"] = json!([crate::store::PlanUse {
+                plan: 1,
+                problem: "p".into(),
+                created_at: "2026-01-31T12:00:00.000Z".into(),
+            }]);
+            round_trips::<PrecedentDetail>(&v);
+        }
+        let page = PrecedentPage {
+            precedents: vec![crate::store::PrecedentSummary {
+                id: "x".into(),
+                domain: "d".into(),
+                role_count: 2,
+                column_count: 3,
+                saved: 1,
+                used: 0,
+                created_at: "2026-01-31T12:00:00.000Z".into(),
+            }],
+            next_cursor: Some("x".into()),
+        };
+        round_trips::<PrecedentList>(&json!(page));
+        for plans in [None, Some(records)] {
+            let doc = crate::store::ExperienceDoc {
+                exported_at: Some("2026-01-31T12:00:00.000Z".into()),
+                precedents: stored.clone(),
+                plans,
+                rekeyed: vec![],
+            };
+            round_trips::<ExperienceExport>(&doc.to_json());
+            round_trips::<ExperienceImport>(&doc.to_json());
+        }
+    }
+
+    #[test]
+    fn error_bodies_match_their_schema() {
+        use crate::http::ApiError;
+        use crate::service::task;
+        let task_error = task::parse(&json!("(define"), &json!("")).err().unwrap();
+        for e in [
+            ApiError::InvalidJson {
+                path: "$.a".into(),
+                message: "m".into(),
+            },
+            ApiError::InvalidTask(task_error),
+            ApiError::NotFound("x".into()),
+            ApiError::Unauthorized,
+            ApiError::Unavailable {
+                message: "busy".into(),
+                retry_after_s: 1,
+            },
+        ] {
+            round_trips::<ErrorBody>(&e.body());
+        }
+    }
+}
