@@ -144,7 +144,11 @@ pub async fn metrics(State(s): State<AppState>) -> Response {
     )
 )]
 pub async fn openapi() -> Response {
-    axum::Json(super::openapi::document()).into_response()
+    (
+        [(header::CONTENT_TYPE, "application/json")],
+        super::openapi::document_bytes(),
+    )
+        .into_response()
 }
 
 pub async fn not_found(uri: Uri) -> ApiError {

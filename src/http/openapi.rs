@@ -62,13 +62,53 @@ impl Modify for BearerToken {
 }
 
 /// The document as `/api/openapi.json` serves it (and `api/openapi.json` holds it).
-pub fn document() -> utoipa::openapi::OpenApi {
-    ApiDoc::openapi()
+pub fn document() -> serde_json::Value {
+    let mut doc = serde_json::to_value(ApiDoc::openapi()).expect("the OpenAPI document serialises");
+    fix_links(&mut doc);
+    doc
+}
+
+/// utoipa 5 writes the fields of a Link object in snake case (`operation_id`); OpenAPI
+/// names them in camel case (`operationId`).
+fn fix_links(v: &mut serde_json::Value) {
+    match v {
+        serde_json::Value::Object(m) => {
+            if let Some(serde_json::Value::Object(links)) = m.get_mut("links") {
+                for link in links.values_mut() {
+                    if let serde_json::Value::Object(l) = link {
+                        for (from, to) in [
+                            ("operation_id", "operationId"),
+                            ("operation_ref", "operationRef"),
+                            ("request_body", "requestBody"),
+                        ] {
+                            if let Some(x) = l.shift_remove(from) {
+                                l.insert(to.to_string(), x);
+                            }
+                        }
+                    }
+                }
+            }
+            m.values_mut().for_each(fix_links);
+        }
+        serde_json::Value::Array(a) => a.iter_mut().for_each(fix_links),
+        _ => {}
+    }
 }
 
 /// The document as committed in `api/openapi.json`: pretty-printed, with a final newline.
 pub fn document_text() -> String {
-    let mut s = document().to_pretty_json().expect("the OpenAPI document serialises");
+    let mut s = serde_json::to_string_pretty(&document()).expect("the OpenAPI document serialises");
     s.push('\n');
     s
+}
+
+/// The document's compact JSON, made once.
+pub(crate) fn document_bytes() -> axum::body::Bytes {
+    static DOC: std::sync::OnceLock<axum::body::Bytes> = std::sync::OnceLock::new();
+    DOC.get_or_init(|| {
+        serde_json::to_vec(&document())
+            .expect("the OpenAPI document serialises")
+            .into()
+    })
+    .clone()
 }

@@ -2,7 +2,7 @@
 //! follow one's events, cancel or delete it.
 
 use super::extract::{Params, PlanId};
-use super::schema::{CancelAccepted, ErrorBody, JobKind, PlanList, PlanResult, PlanState};
+use super::schema::{CancelAccepted, ErrorBody, JobKind, PlanList, PlanResult, PlanState, SseEvent};
 use super::{ApiError, AppState, FINISHED_CACHE};
 use crate::service::{Job, Snapshot, Status};
 use crate::store::{PlanFilter, PlanRow};
@@ -87,7 +87,7 @@ fn json_response(body: Bytes) -> Response {
     operation_id = "get_plan",
     path = "/api/plans/{id}",
     tag = "plans",
-    params(("id" = i64, Path, minimum = 1, description = "The plan's id")),
+    params(("id" = i64, Path, minimum = 1, example = 1, description = "The plan's id")),
     responses(
         (status = 200, description = "The plan", body = PlanResult),
         (status = 400, description = "The path cannot be read", body = ErrorBody),
@@ -142,7 +142,11 @@ fn query_error(param: &str, message: String) -> ApiError {
         ("cursor" = Option<String>, Query, description = "The `next_cursor` of the page before"),
     ),
     responses(
-        (status = 200, description = "A page of plan summaries, newest first", body = PlanList),
+        (status = 200, description = "A page of plan summaries, newest first", body = PlanList,
+            links(
+                ("first" = (operation_id = "get_plan", parameters(("id" = "$response.body#/plans/0/id")))),
+                ("cancel_first" = (operation_id = "cancel_plan", parameters(("id" = "$response.body#/plans/0/id")))),
+            )),
         (status = 400, description = "The query cannot be read", body = ErrorBody),
         (status = 405, description = "The path does not take this method", body = ErrorBody),
         (status = 408, description = "The request took too long", body = ErrorBody),
@@ -207,7 +211,7 @@ pub async fn list(State(s): State<AppState>, Params(q): Params) -> Result<Respon
     operation_id = "cancel_plan",
     path = "/api/plans/{id}/cancel",
     tag = "plans",
-    params(("id" = i64, Path, minimum = 1, description = "The plan's id")),
+    params(("id" = i64, Path, minimum = 1, example = 1, description = "The plan's id")),
     security((), ("bearer" = [])),
     responses(
         (status = 202, description = "Cancellation asked; the plan ends `cancelled`", body = CancelAccepted),
@@ -242,7 +246,7 @@ pub async fn cancel(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Res
     operation_id = "delete_plan",
     path = "/api/plans/{id}",
     tag = "plans",
-    params(("id" = i64, Path, minimum = 1, description = "The plan's id")),
+    params(("id" = i64, Path, minimum = 1, example = 1, description = "The plan's id")),
     security((), ("bearer" = [])),
     responses(
         (status = 204, description = "Deleted"),
@@ -298,10 +302,10 @@ fn done_json(id: i64, status: Status, plan: Option<&Value>, error: Option<&str>)
     operation_id = "plan_events",
     path = "/api/plans/{id}/events",
     tag = "plans",
-    params(("id" = i64, Path, minimum = 1, description = "The plan's id")),
+    params(("id" = i64, Path, minimum = 1, example = 1, description = "The plan's id")),
     responses(
-        (status = 200, description = "Server-sent events: `state` (`{id, status, progress?}`) first, `progress` while planning, \
-`done` (`{id, status, length?, planning_ms?, reused?, error?}`) last", content_type = "text/event-stream", body = String),
+        (status = 200, description = "Server-sent events: `state` first, `progress` while planning, `done` last",
+            content_type = "text/event-stream", body = SseEvent),
         (status = 400, description = "The path cannot be read", body = ErrorBody),
         (status = 404, description = "No such plan", body = ErrorBody),
         (status = 405, description = "The path does not take this method", body = ErrorBody),

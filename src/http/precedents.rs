@@ -21,7 +21,11 @@ use serde_json::json;
         ("cursor" = Option<String>, Query, description = "The `next_cursor` of the page before"),
     ),
     responses(
-        (status = 200, description = "A page of precedents in id order", body = PrecedentList),
+        (status = 200, description = "A page of precedents in id order", body = PrecedentList,
+            links(
+                ("first" = (operation_id = "get_precedent", parameters(("id" = "$response.body#/precedents/0/id")))),
+                ("delete_first" = (operation_id = "delete_precedent", parameters(("id" = "$response.body#/precedents/0/id")))),
+            )),
         (status = 400, description = "The query cannot be read", body = ErrorBody),
         (status = 405, description = "The path does not take this method", body = ErrorBody),
         (status = 408, description = "The request took too long", body = ErrorBody),

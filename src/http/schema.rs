@@ -90,6 +90,24 @@ pub(crate) fn plan_json_or_ipc() -> impl Into<RefOr<Schema>> {
         )
 }
 
+/// A small blocks task: the example of the API document.
+pub(crate) const EXAMPLE_DOMAIN: &str = "(define (domain blocks)\n  (:requirements :strips :typing)\n  (:types block)\n  (:predicates (on ?x - block ?y - block) (ontable ?x - block) (clear ?x - block)\n               (handempty) (holding ?x - block))\n  (:action pick-up\n    :parameters (?x - block)\n    :precondition (and (clear ?x) (ontable ?x) (handempty))\n    :effect (and (holding ?x) (not (ontable ?x)) (not (clear ?x)) (not (handempty))))\n  (:action put-down\n    :parameters (?x - block)\n    :precondition (holding ?x)\n    :effect (and (ontable ?x) (clear ?x) (handempty) (not (holding ?x))))\n  (:action stack\n    :parameters (?x - block ?y - block)\n    :precondition (and (holding ?x) (clear ?y))\n    :effect (and (on ?x ?y) (clear ?x) (handempty) (not (holding ?x)) (not (clear ?y))))\n  (:action unstack\n    :parameters (?x - block ?y - block)\n    :precondition (and (on ?x ?y) (clear ?x) (handempty))\n    :effect (and (holding ?x) (clear ?y) (not (on ?x ?y)) (not (clear ?x)) (not (handempty)))))";
+pub(crate) const EXAMPLE_PROBLEM: &str = "(define (problem blocks-3-1)\n  (:domain blocks)\n  (:objects b1 b2 b3 - block)\n  (:init (handempty)\n    (ontable b3) (clear b2) (on b2 b3)\n    (ontable b1) (clear b1))\n  (:goal (and (on b1 b3) (ontable b2))))";
+pub(crate) const EXAMPLE_PLAN: &str = "(unstack b2 b3)\n(put-down b2)\n(pick-up b1)\n(stack b1 b3)\n";
+
+pub(crate) fn task_example() -> Value {
+    serde_json::json!({
+        "domain": EXAMPLE_DOMAIN,
+        "problem": EXAMPLE_PROBLEM,
+        "name": "blocks example",
+        "options": { "time_limit_ms": 5000, "wait_ms": 2000 },
+    })
+}
+
+pub(crate) fn validate_example() -> Value {
+    serde_json::json!({ "domain": EXAMPLE_DOMAIN, "problem": EXAMPLE_PROBLEM, "plan": EXAMPLE_PLAN })
+}
+
 // ---------------------------------------------------------------------------------------
 // Plans
 
@@ -322,6 +340,24 @@ pub struct PlanList {
 pub struct CancelAccepted {
     pub id: i64,
     pub status: PlanState,
+}
+
+/// One server-sent event of `GET /api/plans/{id}/events`.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SseEvent {
+    pub event: SseEventKind,
+    /// JSON text: `{id, status, progress?}` for `state` and `progress`;
+    /// `{id, status, length?, planning_ms?, reused?, error?}` for `done`.
+    pub data: String,
+}
+
+#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum SseEventKind {
+    State,
+    Progress,
+    Done,
 }
 
 // ---------------------------------------------------------------------------------------

@@ -18,6 +18,7 @@ use utoipa::ToSchema;
 /// A task to plan: two PDDL texts, or a spatial domain and task (two JSON objects).
 #[derive(Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
+#[schema(example = schema::task_example)]
 pub struct TaskRequest {
     /// PDDL domain text, or a spatial domain object.
     #[schema(schema_with = schema::task_text_or_object)]
@@ -61,9 +62,21 @@ const NAME_LIMIT: usize = 200;
     security((), ("bearer" = [])),
     responses(
         (status = 201, description = "Planned within `wait_ms`: the plan (any final status)", body = PlanResult,
-            headers(("Location" = String, description = "The plan's URL"))),
+            headers(("Location" = String, description = "The plan's URL")),
+            links(
+                ("plan" = (operation_id = "get_plan", parameters(("id" = "$response.body#/id")))),
+                ("events" = (operation_id = "plan_events", parameters(("id" = "$response.body#/id")))),
+                ("cancel" = (operation_id = "cancel_plan", parameters(("id" = "$response.body#/id")))),
+                ("delete" = (operation_id = "delete_plan", parameters(("id" = "$response.body#/id")))),
+            )),
         (status = 202, description = "Accepted, still queued or running: follow it at `Location`", body = PlanPending,
-            headers(("Location" = String, description = "The plan's URL"))),
+            headers(("Location" = String, description = "The plan's URL")),
+            links(
+                ("plan" = (operation_id = "get_plan", parameters(("id" = "$response.body#/id")))),
+                ("events" = (operation_id = "plan_events", parameters(("id" = "$response.body#/id")))),
+                ("cancel" = (operation_id = "cancel_plan", parameters(("id" = "$response.body#/id")))),
+                ("delete" = (operation_id = "delete_plan", parameters(("id" = "$response.body#/id")))),
+            )),
         (status = 400, description = "The body is not JSON", body = ErrorBody),
         (status = 401, description = "A token is configured and the request lacks it", body = ErrorBody),
         (status = 405, description = "The path does not take this method", body = ErrorBody),

@@ -16,6 +16,7 @@ use utoipa::ToSchema;
 /// A plan to check against a task.
 #[derive(Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
+#[schema(example = schema::validate_example)]
 pub struct ValidateRequest {
     #[schema(schema_with = schema::task_text_or_object)]
     pub domain: Value,
