@@ -15,6 +15,10 @@ use serde_json::{Map, Value};
 pub const EXPORT_FORMAT: &str = "hiermap-experience";
 /// The version of the export document this build writes and reads.
 pub const EXPORT_VERSION: u64 = 1;
+/// The task kinds of an exported plan.
+const PLAN_KINDS: [&str; 3] = ["pddl", "spatial", "multi-agent"];
+/// The statuses of an exported (finished) plan.
+const FINAL_STATUSES: [&str; 6] = ["solved", "unsolvable", "timeout", "cancelled", "failed", "interrupted"];
 /// Keys an exported precedent carries beside the `Precedent` fields.
 const META_KEYS: [&str; 4] = ["id", "saved", "used", "created_at"];
 
@@ -264,6 +268,20 @@ impl ExperienceDoc {
                     .map(|(i, p)| {
                         let at = format!("plans[{i}]");
                         let r: PlanRecord = typed(p, &at)?;
+                        if !PLAN_KINDS.contains(&r.kind.as_str()) {
+                            return Err(err(
+                                &format!("{at}.kind"),
+                                format!("expected one of {}, found \"{}\"", PLAN_KINDS.join(", "), r.kind),
+                            ));
+                        }
+                        if !FINAL_STATUSES.contains(&r.status.as_str()) {
+                            return Err(err(
+                                &format!("{at}.status"),
+                                format!("expected one of {}, found \"{}\"", FINAL_STATUSES.join(", "), r.status),
+                            ));
+                        }
+                        // The body is what `GET /api/plans/{id}` serves: it must be a plan.
+                        typed::<crate::engine::plan::Plan>(&r.body, &format!("{at}.body"))?;
                         if !is_timestamp(&r.created_at) {
                             return Err(err(
                                 &format!("{at}.created_at"),
@@ -415,6 +433,13 @@ type PrecedentRow = (
 );
 
 type PlanRow = (String, String, String, String, String, i64, f64, bool, String);
+
+/// The counters of a precedent imported again: added, but never past the largest integer
+/// SQLite keeps (beyond it, SQLite would make the sum a float).
+const SATURATING_SAVED: &str =
+    "CASE WHEN excluded.saved > 9223372036854775807 - saved THEN 9223372036854775807 ELSE saved + excluded.saved END";
+const SATURATING_USED: &str =
+    "CASE WHEN excluded.used > 9223372036854775807 - used THEN 9223372036854775807 ELSE used + excluded.used END";
 
 const PRECEDENT_COLUMNS: &str =
     "id, domain, roles, conditions, effects, columns, saved, used, created_at, label, words";
@@ -613,7 +638,7 @@ impl Store {
             sqlx::query(&format!(
                 "INSERT INTO precedents (id, domain, roles, conditions, effects, columns, saved, used, created_at, goal_key, label, words, keyset)
                  VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, COALESCE(strftime('%Y-%m-%dT%H:%M:%fZ', NULLIF(?9, '')), {NOW}), ?10, ?11, ?12, ?13)
-                 ON CONFLICT(id) DO UPDATE SET saved = saved + excluded.saved, used = used + excluded.used,
+                 ON CONFLICT(id) DO UPDATE SET saved = {SATURATING_SAVED}, used = {SATURATING_USED},
                                                created_at = min(created_at, excluded.created_at), keyset = excluded.keyset"
             ))
             .bind(&sp.id)
@@ -797,6 +822,66 @@ mod tests {
         let doc = ExperienceDoc::parse(&doc_text(serde_json::json!([good]))).unwrap();
         assert_eq!(doc.rekeyed, vec![("x".to_string(), precedent_id(&sample()))]);
         assert_eq!(doc.precedents[0].id, precedent_id(&sample()));
+    }
+
+    #[test]
+    fn exported_plans_are_checked() {
+        let plan = crate::engine::plan::Plan {
+            status: crate::engine::plan::PlanStatus::Solved,
+            kind: crate::engine::plan::TaskKind::Pddl,
+            domain: "d".into(),
+            problem: "p".into(),
+            steps: vec![],
+            subplans: vec![],
+            explanation: String::new(),
+            stats: Default::default(),
+        };
+        let record = |kind: &str, status: &str, body: Value| {
+            serde_json::json!({"format": EXPORT_FORMAT, "version": 1, "precedents": [], "plans": [{
+                "kind": kind, "domain": "d", "problem": "p", "created_at": "2026-01-31T12:00:00Z",
+                "status": status, "length": 0, "planning_ms": 0.5, "reused": false, "body": body,
+            }]})
+            .to_string()
+        };
+        let good = serde_json::to_value(&plan).unwrap();
+        assert!(ExperienceDoc::parse(&record("multi-agent", "interrupted", good.clone())).is_ok());
+        let e = ExperienceDoc::parse(&record("weird", "solved", good.clone())).unwrap_err();
+        assert!(e.0.starts_with("plans[0].kind: "), "{e}");
+        let e = ExperienceDoc::parse(&record("pddl", "queued", good)).unwrap_err();
+        assert!(e.0.starts_with("plans[0].status: "), "{e}");
+        let e = ExperienceDoc::parse(&record("pddl", "solved", serde_json::json!({"foo": 1}))).unwrap_err();
+        assert!(e.0.starts_with("plans[0].body"), "{e}");
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 1)]
+    async fn counters_imported_again_saturate() {
+        let dir = tempfile::tempdir().unwrap();
+        let url = format!("sqlite://{}", dir.path().join("x.db").display());
+        let store = Store::open(&url).await.unwrap();
+        let mut entry = StoredPrecedent {
+            id: String::new(),
+            precedent: sample(),
+            saved: i64::MAX,
+            used: i64::MAX,
+            created_at: "2026-01-31T12:00:00Z".into(),
+        }
+        .to_json();
+        entry.as_object_mut().unwrap().remove("id");
+        let doc = ExperienceDoc::parse(&doc_text(serde_json::json!([entry]))).unwrap();
+        store.import(&doc).await.unwrap();
+        store.import(&doc).await.unwrap();
+        let page = store
+            .list_precedents(&ListQuery {
+                domain: None,
+                limit: 10,
+                cursor: None,
+            })
+            .await
+            .unwrap();
+        assert_eq!(
+            (page.precedents[0].saved, page.precedents[0].used),
+            (i64::MAX, i64::MAX)
+        );
     }
 
     #[test]

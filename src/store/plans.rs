@@ -138,7 +138,7 @@ impl Store {
         if done {
             if let Some(p) = f.plan.filter(|_| f.count_uses) {
                 for used in &p.stats.precedents_used {
-                    sqlx::query("UPDATE precedents SET used = used + 1 WHERE id = ?1")
+                    sqlx::query("UPDATE precedents SET used = used + 1 WHERE id = ?1 AND used < 9223372036854775807")
                         .bind(used)
                         .execute(&mut *tx)
                         .await?;
