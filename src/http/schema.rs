@@ -211,7 +211,7 @@ pub struct PlanPending {
 #[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
 #[serde(untagged)]
 pub enum PlanResult {
-    Plan(Plan),
+    Plan(Box<Plan>),
     Pending(PlanPending),
 }
 
