@@ -1,15 +1,114 @@
-//! The OpenAPI document of the API, generated from the code.
+//! The OpenAPI document of the API, generated from the code (the handlers' `#[utoipa::path]`
+//! and the schemas of `schema.rs`). `api/openapi.json` holds it; `hiermap openapi` prints it.
 
-use utoipa::OpenApi;
+use super::schema;
+use utoipa::openapi::security::{Http, HttpAuthScheme, SecurityScheme};
+use utoipa::{Modify, OpenApi};
 
 #[derive(OpenApi)]
-#[openapi(info(
-    title = "hiermap",
-    description = "HierMAP planning service: tasks in, explained plans out, a shared experience base."
-))]
+#[openapi(
+    info(
+        title = "hiermap",
+        description = "HierMAP planning service: tasks in, explained plans out, a shared experience base.\n\n\
+Every error is `{\"error\": {\"code\", \"message\", \"details\"?}}` with its status; unknown routes answer 404 \
+and known paths 405 for methods they do not take, in the same shape. When the server has an API token \
+(`--api-token`), the routes that write (every method but GET, HEAD and OPTIONS) need `Authorization: Bearer <token>`.",
+        license(name = "MIT", identifier = "MIT"),
+    ),
+    paths(
+        super::tasks::create,
+        super::plans::list,
+        super::plans::get_plan,
+        super::plans::delete,
+        super::plans::events,
+        super::plans::cancel,
+        super::precedents::list,
+        super::precedents::get_one,
+        super::precedents::delete,
+        super::precedents::export,
+        super::precedents::import,
+        super::validate::validate,
+        super::meta::health,
+        super::meta::metrics,
+        super::meta::openapi,
+    ),
+    components(schemas(schema::EnginePlan)),
+    modifiers(&BearerToken),
+    tags(
+        (name = "tasks", description = "Posting tasks and checking plans"),
+        (name = "plans", description = "Plans: read, list, follow, cancel, delete"),
+        (name = "experience", description = "The shared experience base: precedents, export, import"),
+        (name = "meta", description = "Health, metrics and this document"),
+    )
+)]
 struct ApiDoc;
 
+/// The `bearer` security scheme of the write routes.
+struct BearerToken;
+
+impl Modify for BearerToken {
+    fn modify(&self, doc: &mut utoipa::openapi::OpenApi) {
+        let components = doc.components.get_or_insert_with(Default::default);
+        components.add_security_scheme(
+            "bearer",
+            SecurityScheme::Http(
+                Http::builder()
+                    .scheme(HttpAuthScheme::Bearer)
+                    .description(Some("The server's `--api-token`, when it has one"))
+                    .build(),
+            ),
+        );
+    }
+}
+
 /// The document as `/api/openapi.json` serves it (and `api/openapi.json` holds it).
-pub fn document() -> utoipa::openapi::OpenApi {
-    ApiDoc::openapi()
+pub fn document() -> serde_json::Value {
+    let mut doc = serde_json::to_value(ApiDoc::openapi()).expect("the OpenAPI document serialises");
+    fix_links(&mut doc);
+    doc
+}
+
+/// utoipa 5 writes the fields of a Link object in snake case (`operation_id`); OpenAPI
+/// names them in camel case (`operationId`).
+fn fix_links(v: &mut serde_json::Value) {
+    match v {
+        serde_json::Value::Object(m) => {
+            if let Some(serde_json::Value::Object(links)) = m.get_mut("links") {
+                for link in links.values_mut() {
+                    if let serde_json::Value::Object(l) = link {
+                        for (from, to) in [
+                            ("operation_id", "operationId"),
+                            ("operation_ref", "operationRef"),
+                            ("request_body", "requestBody"),
+                        ] {
+                            if let Some(x) = l.shift_remove(from) {
+                                l.insert(to.to_string(), x);
+                            }
+                        }
+                    }
+                }
+            }
+            m.values_mut().for_each(fix_links);
+        }
+        serde_json::Value::Array(a) => a.iter_mut().for_each(fix_links),
+        _ => {}
+    }
+}
+
+/// The document as committed in `api/openapi.json`: pretty-printed, with a final newline.
+pub fn document_text() -> String {
+    let mut s = serde_json::to_string_pretty(&document()).expect("the OpenAPI document serialises");
+    s.push('\n');
+    s
+}
+
+/// The document's compact JSON, made once.
+pub(crate) fn document_bytes() -> axum::body::Bytes {
+    static DOC: std::sync::OnceLock<axum::body::Bytes> = std::sync::OnceLock::new();
+    DOC.get_or_init(|| {
+        serde_json::to_vec(&document())
+            .expect("the OpenAPI document serialises")
+            .into()
+    })
+    .clone()
 }

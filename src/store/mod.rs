@@ -318,7 +318,7 @@ impl Store {
                 .execute(&mut *conn)
                 .await?;
             for id in &plan.stats.precedents_used {
-                sqlx::query("UPDATE precedents SET used = used + 1 WHERE id = ?1").bind(id).execute(&mut *conn).await?;
+                sqlx::query("UPDATE precedents SET used = used + 1 WHERE id = ?1 AND used < 9223372036854775807").bind(id).execute(&mut *conn).await?;
             }
             for p in precedents {
                 insert_precedent(&mut conn, p).await?;

@@ -213,7 +213,11 @@ impl Text {
                 for used in &f.used {
                     q.push_str("UPDATE precedents SET used = used + 1 WHERE id = ");
                     literal(q, used);
-                    let _ = writeln!(q, " AND EXISTS (SELECT 1 FROM plans WHERE id = {});", f.id);
+                    let _ = writeln!(
+                        q,
+                        " AND used < 9223372036854775807 AND EXISTS (SELECT 1 FROM plans WHERE id = {});",
+                        f.id
+                    );
                 }
             }
             Op::Close(_) => unreachable!("a close is not written"),
@@ -325,7 +329,7 @@ async fn one(conn: &mut SqliteConnection, op: &Op) -> Result<Done, sqlx::Error> 
                 == 1;
             if done {
                 for used in &f.used {
-                    sqlx::query("UPDATE precedents SET used = used + 1 WHERE id = ?1")
+                    sqlx::query("UPDATE precedents SET used = used + 1 WHERE id = ?1 AND used < 9223372036854775807")
                         .bind(used)
                         .execute(&mut *conn)
                         .await?;
