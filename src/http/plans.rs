@@ -43,8 +43,12 @@ pub(super) fn live_json(job: &Job, s: &Snapshot) -> Value {
     with_fields(v, job.id, &job.name, &job.created_at, s.status, s.error.as_deref())
 }
 
-fn cache_put(s: &AppState, id: i64, body: &Bytes) {
+fn cache_put(s: &AppState, id: i64, body: &Bytes, job: Option<&Job>) {
     let mut c = s.inner.finished.lock().expect("plan cache");
+    // Checked under the lock: `delete` forgets the job before it clears the entry.
+    if job.is_some_and(Job::is_forgotten) {
+        return;
+    }
     if c.len() >= FINISHED_CACHE {
         c.clear();
     }
@@ -54,7 +58,7 @@ fn cache_put(s: &AppState, id: i64, body: &Bytes) {
 /// The response body of a plan that has just finished (kept for later reads).
 pub(super) fn finished_body(s: &AppState, job: &Job, snap: &Snapshot) -> Bytes {
     let body = Bytes::from(serde_json::to_vec(&live_json(job, snap)).expect("JSON serialises"));
-    cache_put(s, job.id, &body);
+    cache_put(s, job.id, &body, Some(job));
     body
 }
 
@@ -94,7 +98,7 @@ pub async fn get_plan(State(s): State<AppState>, PlanId(id): PlanId) -> Result<R
     let status = Status::parse(&row.status).unwrap_or(Status::Failed);
     let body = Bytes::from(serde_json::to_vec(&row_json(&row)?).expect("JSON serialises"));
     if status.is_final() {
-        cache_put(&s, id, &body);
+        cache_put(&s, id, &body, None);
     }
     Ok(json_response(body))
 }
@@ -178,9 +182,7 @@ pub async fn cancel(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Res
 }
 
 pub async fn delete(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Response, ApiError> {
-    if s.service.live(id).is_some() {
-        s.service.cancel(id).await?;
-    }
+    s.service.forget(id).await?;
     let existed = s.service.store().delete_plan(id).await?;
     s.inner.finished.lock().expect("plan cache").remove(&id);
     if existed {

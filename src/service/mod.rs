@@ -143,6 +143,8 @@ pub struct Job {
     pub name: String,
     pub kind: &'static str,
     cancel: AtomicBool,
+    /// Deleted while live: no longer to be found, nor kept once finished.
+    forgotten: AtomicBool,
     state: watch::Sender<Snapshot>,
     work: Mutex<Option<(Parsed, TaskOptions)>>,
 }
@@ -154,6 +156,11 @@ impl Job {
 
     pub fn subscribe(&self) -> watch::Receiver<Snapshot> {
         self.state.subscribe()
+    }
+
+    /// Whether the plan was deleted while live.
+    pub fn is_forgotten(&self) -> bool {
+        self.forgotten.load(Ordering::SeqCst)
     }
 }
 
@@ -208,6 +215,10 @@ struct Inner {
     rt: tokio::runtime::Handle,
     cfg: Config,
     instance: String,
+    /// This host's identity (see `host_id`), when known.
+    host: Option<String>,
+    /// Set once the service has stopped (`shutdown` runs once; later calls wait for it).
+    stopped: tokio::sync::OnceCell<()>,
     queue: Mutex<VecDeque<Arc<Job>>>,
     ready: Condvar,
     /// Tasks accepted and not yet picked up (the queue bound).
@@ -234,7 +245,17 @@ impl Service {
                 .duration_since(std::time::UNIX_EPOCH)
                 .map_or(0, |d| d.as_nanos())
         );
-        store.heartbeat(&instance, std::process::id()).await?;
+        let host = host_id();
+        store.heartbeat(&instance, std::process::id(), host.as_deref()).await?;
+        // Servers on this host whose process is gone (killed, crashed) are dead now; others
+        // count as dead once their heartbeat is stale.
+        if let Some(h) = &host {
+            for (id, pid) in store.instances_on(h).await? {
+                if id != instance && (pid == i64::from(std::process::id()) || !process_alive(pid)) {
+                    store.forget_instance(&id).await?;
+                }
+            }
+        }
         let n = store
             .mark_interrupted(
                 None,
@@ -251,6 +272,8 @@ impl Service {
             rt,
             cfg,
             instance,
+            host,
+            stopped: tokio::sync::OnceCell::new(),
             queue: Mutex::new(VecDeque::new()),
             ready: Condvar::new(),
             waiting: AtomicUsize::new(0),
@@ -276,7 +299,10 @@ impl Service {
                 if me.0.stopping.load(Ordering::Relaxed) {
                     break;
                 }
-                if let Err(e) = me.0.store.heartbeat(&me.0.instance, std::process::id()).await {
+                let beat =
+                    me.0.store
+                        .heartbeat(&me.0.instance, std::process::id(), me.0.host.as_deref());
+                if let Err(e) = beat.await {
                     tracing::warn!(error = %e, "heartbeat");
                 }
             }
@@ -362,6 +388,7 @@ impl Service {
             name,
             kind,
             cancel: AtomicBool::new(false),
+            forgotten: AtomicBool::new(false),
             state,
             work: Mutex::new(Some((parsed, opts))),
         });
@@ -372,9 +399,9 @@ impl Service {
     }
 
     /// Asks the live plan `id` to stop; a queued one is finished as cancelled at once.
-    /// Returns false when no plan `id` is live.
+    /// Returns false when no plan `id` is live (or it has just finished).
     pub async fn cancel(&self, id: i64) -> Result<bool, StoreError> {
-        let Some(job) = self.live(id) else {
+        let Some(job) = self.live(id).filter(|j| !j.snapshot().status.is_final()) else {
             return Ok(false);
         };
         job.cancel.store(true, Ordering::SeqCst);
@@ -399,9 +426,25 @@ impl Service {
         Ok(true)
     }
 
+    /// Forgets the live plan `id` (it is being deleted): it is cancelled and leaves the live
+    /// set at once, though its planning thread may take a moment to stop.
+    pub async fn forget(&self, id: i64) -> Result<(), StoreError> {
+        if let Some(job) = self.live(id) {
+            job.forgotten.store(true, Ordering::SeqCst);
+            self.cancel(id).await?;
+            self.0.live.lock().expect("live").remove(&id);
+        }
+        Ok(())
+    }
+
     /// Stops taking work: queued tasks are marked interrupted, running plans get `grace` to
-    /// finish and are then cancelled; returns when every planning thread has stopped.
+    /// finish and are then cancelled; returns when every planning thread has stopped and the
+    /// plans left are marked. Runs once: a second call waits for the first to be done.
     pub async fn shutdown(&self) {
+        self.0.stopped.get_or_init(|| self.stop()).await;
+    }
+
+    async fn stop(&self) {
         self.0.stopping.store(true, Ordering::SeqCst);
         let queued: Vec<Arc<Job>> = self.0.queue.lock().expect("queue").drain(..).collect();
         for job in queued {
@@ -563,6 +606,32 @@ impl Service {
         });
         self.0.live.lock().expect("live").remove(&job.id);
         result.map(|_| ())
+    }
+}
+
+/// Who can tell whether a process id is alive: the same boot of the same host, in the same
+/// process namespace (Linux); `None` elsewhere (staleness alone then tells).
+fn host_id() -> Option<String> {
+    #[cfg(target_os = "linux")]
+    {
+        let boot = std::fs::read_to_string("/proc/sys/kernel/random/boot_id").ok()?;
+        let ns = std::fs::read_link("/proc/self/ns/pid").ok()?;
+        Some(format!("{}/{}", boot.trim(), ns.display()))
+    }
+    #[cfg(not(target_os = "linux"))]
+    None
+}
+
+/// Whether process `pid` of this host (see `host_id`) runs: it exists and is no zombie.
+#[cfg_attr(not(target_os = "linux"), allow(dead_code))]
+fn process_alive(pid: i64) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        // The state follows the command name in parentheses.
+        Ok(stat) => stat
+            .rsplit_once(')')
+            .and_then(|(_, rest)| rest.trim_start().chars().next())
+            .is_none_or(|state| !matches!(state, 'Z' | 'X')),
+        Err(_) => false,
     }
 }
 

@@ -231,16 +231,35 @@ impl Store {
         Ok(task.is_some())
     }
 
-    /// Says that server instance `id` is alive (called at start and every few seconds).
-    pub async fn heartbeat(&self, id: &str, pid: u32) -> Result<(), StoreError> {
+    /// Says that server instance `id` (process `pid` on `host`) is alive (called at start and
+    /// every few seconds).
+    pub async fn heartbeat(&self, id: &str, pid: u32, host: Option<&str>) -> Result<(), StoreError> {
         sqlx::query(
-            "INSERT INTO instances (id, pid, seen_at) VALUES (?1, ?2, unixepoch('subsec'))
+            "INSERT INTO instances (id, pid, seen_at, host) VALUES (?1, ?2, unixepoch('subsec'), ?3)
              ON CONFLICT(id) DO UPDATE SET seen_at = excluded.seen_at",
         )
         .bind(id)
         .bind(pid)
+        .bind(host)
         .execute(&self.pool)
         .await?;
+        Ok(())
+    }
+
+    /// The server instances recorded on `host`: their ids and process ids.
+    pub async fn instances_on(&self, host: &str) -> Result<Vec<(String, i64)>, StoreError> {
+        Ok(sqlx::query_as("SELECT id, pid FROM instances WHERE host = ?1")
+            .bind(host)
+            .fetch_all(&self.pool)
+            .await?)
+    }
+
+    /// Forgets instance `id`, known to be gone: its unfinished plans count as interrupted.
+    pub async fn forget_instance(&self, id: &str) -> Result<(), StoreError> {
+        sqlx::query("DELETE FROM instances WHERE id = ?1")
+            .bind(id)
+            .execute(&self.pool)
+            .await?;
         Ok(())
     }
 
