@@ -2,6 +2,8 @@
 //! tasks, and conversions between engine plans and validator steps.
 #![allow(dead_code)]
 
+pub mod server;
+
 use hiermap::engine::Plan;
 use hiermap::engine::ground::ground;
 use hiermap::engine::pddl::{Domain, Problem, parse_domain, parse_problem};

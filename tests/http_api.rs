@@ -1,0 +1,933 @@
+//! The HTTP API end to end: the real `hiermap serve` on a random port and a temporary SQLite
+//! file, talked to over HTTP/1.1 — every endpoint, every error status, event streams,
+//! cancellation, the time limit, the token, restart persistence and shared experience.
+
+mod common;
+
+use common::fixture;
+use common::server::{Response, Server, metric, temp_db};
+use serde_json::{Value, json};
+use std::collections::BTreeSet;
+use std::time::{Duration, Instant};
+
+const LONG: Duration = Duration::from_secs(20);
+
+fn blocks_domain() -> String {
+    fixture("http/blocks-domain.pddl")
+}
+
+/// A PDDL task body on the blocks domain.
+fn blocks_task(problem: &str) -> Value {
+    json!({ "domain": blocks_domain(), "problem": problem })
+}
+
+fn tower() -> Value {
+    blocks_task(&fixture("http/tower-4.pddl"))
+}
+
+fn tower_renamed() -> Value {
+    blocks_task(&fixture("http/tower-4-renamed.pddl"))
+}
+
+fn spatial_task() -> Value {
+    let parse = |rel: &str| -> Value { serde_json::from_str(&fixture(rel)).unwrap() };
+    json!({ "domain": parse("http/spatial-domain.json"), "problem": parse("http/spatial-room.json") })
+}
+
+/// A random 60-block problem (as `hiermap generate blocks` prints it): many seconds of search.
+fn hard_problem(seed: u64) -> String {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_hiermap"))
+        .args(["generate", "blocks", "--blocks", "60", "--seed", &seed.to_string()])
+        .output()
+        .expect("hiermap generate runs");
+    assert!(out.status.success());
+    String::from_utf8(out.stdout).unwrap()
+}
+
+/// A hard task that must not finish by itself during a test.
+fn hard_task(seed: u64) -> Value {
+    json!({
+        "domain": blocks_domain(),
+        "problem": hard_problem(seed),
+        "name": format!("hard-{seed}"),
+        "options": { "time_limit_ms": 60_000, "wait_ms": 0, "use_experience": false },
+    })
+}
+
+fn with_options(mut task: Value, options: Value) -> Value {
+    task["options"] = options;
+    task
+}
+
+/// The id a 201/202 answer gives, checked against its Location header.
+fn created_id(r: &Response) -> i64 {
+    let v = r.json();
+    let id = v["id"].as_i64().unwrap_or_else(|| panic!("an id: {v}"));
+    assert_eq!(r.header("location"), Some(format!("/api/plans/{id}").as_str()));
+    id
+}
+
+/// Posts a task that must be planned within the default wait: 201 and the plan.
+fn plan_now(s: &Server, task: &Value) -> Value {
+    let r = s.post_json("/api/tasks", task);
+    assert_eq!(r.status, 201, "{}", r.text());
+    assert_eq!(r.header("content-type"), Some("application/json"));
+    created_id(&r);
+    r.json()
+}
+
+/// Posts a hard task (202) and waits until a planning thread runs it; its id.
+fn start_hard(s: &Server, seed: u64) -> i64 {
+    let r = s.post_json("/api/tasks", &hard_task(seed));
+    assert_eq!(r.status, 202, "{}", r.text());
+    let id = created_id(&r);
+    assert!(matches!(r.json()["status"].as_str(), Some("queued" | "running")));
+    s.poll(&format!("/api/plans/{id}"), LONG, |v| v["status"] == "running");
+    id
+}
+
+fn precedent_ids(s: &Server) -> BTreeSet<String> {
+    let r = s.get("/api/precedents?limit=500");
+    assert_eq!(r.status, 200, "{}", r.text());
+    let v = r.json();
+    assert!(v["next_cursor"].is_null(), "one page holds them all: {v}");
+    v["precedents"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["id"].as_str().unwrap().to_string())
+        .collect()
+}
+
+fn used_precedents(plan: &Value) -> BTreeSet<String> {
+    plan["stats"]["precedents_used"]
+        .as_array()
+        .unwrap_or_else(|| panic!("stats.precedents_used: {plan}"))
+        .iter()
+        .map(|p| p.as_str().unwrap().to_string())
+        .collect()
+}
+
+#[test]
+fn tasks_of_every_kind_are_planned_and_read_back() {
+    let (_dir, db) = temp_db();
+    let s = Server::start(&db, &["--workers", "2"]);
+
+    let p = plan_now(&s, &tower());
+    assert_eq!(p["status"], "solved");
+    assert_eq!(p["kind"], "pddl");
+    assert_eq!(p["name"], "tower-4", "the problem's name by default");
+    assert_eq!(p["steps"].as_array().unwrap().len(), 6);
+    assert!(p["created_at"].as_str().is_some_and(|t| t.starts_with("20")), "{p}");
+    assert_eq!(p["stats"]["reused"], false, "an empty base has nothing to reuse");
+    let id = p["id"].as_i64().unwrap();
+
+    let r = s.get(&format!("/api/plans/{id}"));
+    assert_eq!(r.status, 200);
+    let g = r.json();
+    for k in [
+        "id",
+        "name",
+        "created_at",
+        "status",
+        "kind",
+        "steps",
+        "subplans",
+        "explanation",
+        "stats",
+    ] {
+        assert_eq!(g[k], p[k], "GET gives the posted plan's {k}");
+    }
+    assert!(g["steps"][0]["explanation"].as_str().is_some_and(|e| !e.is_empty()));
+
+    let sp = plan_now(&s, &with_options(spatial_task(), json!({ "save_experience": false })));
+    assert_eq!(sp["status"], "solved", "{sp}");
+    assert_eq!(sp["kind"], "spatial");
+    assert_eq!(sp["name"], "room: past one table to the window");
+    assert!(!sp["steps"].as_array().unwrap().is_empty());
+    assert_eq!(s.get(&format!("/api/plans/{}", sp["id"])).json()["kind"], "spatial");
+
+    let ma = plan_now(
+        &s,
+        &json!({
+            "domain": fixture("blocks-ma/domain.pddl"),
+            "problem": fixture("blocks-ma/p01.pddl"),
+            "name": "two agents",
+        }),
+    );
+    assert_eq!(ma["status"], "solved", "{ma}");
+    assert_eq!(ma["name"], "two agents");
+    // The plan JSON keeps the CLI's kind (pddl); the API's summaries tell multi-agent apart.
+    assert_eq!(ma["kind"], "pddl");
+    let listed = s.get("/api/plans?kind=multi-agent").json();
+    assert_eq!(listed["plans"].as_array().unwrap().len(), 1, "{listed}");
+    assert_eq!(listed["plans"][0]["id"], ma["id"]);
+    // Big blocks only a1 may hold, small ones only a2: both act (a1 speaks as "I").
+    let steps = ma["steps"].as_array().unwrap();
+    let actors: BTreeSet<&str> = steps.iter().filter_map(|st| st["args"][0].as_str()).collect();
+    assert_eq!(actors, BTreeSet::from(["a1", "a2"]), "{ma}");
+    let agents: BTreeSet<&str> = steps.iter().filter_map(|st| st["agent"].as_str()).collect();
+    assert_eq!(agents.len(), 2, "{agents:?}");
+
+    // Not done within `wait_ms: 0`: 202 with the id and Location, then polled until done.
+    let r = s.post_json(
+        "/api/tasks",
+        &with_options(
+            blocks_task(&hard_problem(3)),
+            json!({ "wait_ms": 0, "time_limit_ms": 300 }),
+        ),
+    );
+    assert_eq!(r.status, 202, "{}", r.text());
+    let late = created_id(&r);
+    assert!(matches!(r.json()["status"].as_str(), Some("queued" | "running")));
+    let done = s.wait_final(late, LONG);
+    assert_eq!(done["status"], "timeout", "a 300 ms limit on a 60-block task: {done}");
+    assert!(done["finished_at"].is_string() || done["stats"].is_object(), "{done}");
+
+    let r = s.get("/api/plans/999999");
+    assert_eq!(r.status, 404);
+    assert_eq!(r.error()["code"], "not_found");
+    assert_eq!(s.get("/api/plans/not-a-number").status, 404);
+}
+
+#[test]
+fn plans_are_listed_newest_first_filtered_and_paginated() {
+    let (_dir, db) = temp_db();
+    let s = Server::start(&db, &[]);
+    let mut posted = vec![];
+    for k in 0..7 {
+        let name = if k % 2 == 0 {
+            format!("Alpha job {k}")
+        } else {
+            format!("beta job {k}")
+        };
+        let mut t = tower();
+        t["name"] = json!(name);
+        posted.push(plan_now(&s, &t)["id"].as_i64().unwrap());
+    }
+    let spatial = plan_now(&s, &spatial_task())["id"].as_i64().unwrap();
+    posted.push(spatial);
+
+    // Pages of 3, following next_cursor: every plan once, newest first.
+    let mut seen = vec![];
+    let mut cursor: Option<String> = None;
+    let mut pages = 0;
+    loop {
+        let path = match &cursor {
+            Some(c) => format!("/api/plans?limit=3&cursor={c}"),
+            None => "/api/plans?limit=3".to_string(),
+        };
+        let r = s.get(&path);
+        assert_eq!(r.status, 200, "{}", r.text());
+        let v = r.json();
+        let page = v["plans"].as_array().unwrap();
+        assert!(page.len() <= 3);
+        for p in page {
+            for k in [
+                "id",
+                "name",
+                "kind",
+                "status",
+                "created_at",
+                "length",
+                "planning_ms",
+                "reused",
+            ] {
+                assert!(!p[k].is_null(), "summary field {k}: {p}");
+            }
+            seen.push(p["id"].as_i64().unwrap());
+        }
+        pages += 1;
+        match v["next_cursor"].as_str() {
+            Some(c) => cursor = Some(c.to_string()),
+            None => break,
+        }
+        assert!(pages < 10, "pagination does not end");
+    }
+    assert_eq!(pages, 3, "8 plans in pages of 3");
+    let mut expected = posted.clone();
+    expected.reverse();
+    assert_eq!(seen, expected, "newest first, each plan once");
+
+    let ids = |path: &str| -> Vec<i64> {
+        let r = s.get(path);
+        assert_eq!(r.status, 200, "{path}: {}", r.text());
+        r.json()["plans"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| p["id"].as_i64().unwrap())
+            .collect()
+    };
+    assert_eq!(ids("/api/plans?kind=spatial"), vec![spatial]);
+    assert_eq!(ids("/api/plans?kind=pddl&limit=100").len(), 7);
+    assert_eq!(ids("/api/plans?status=solved&limit=100").len(), 8);
+    assert!(ids("/api/plans?status=timeout").is_empty());
+    // `q`: part of the name, case-insensitive.
+    let alpha: Vec<i64> = [6, 4, 2, 0].iter().map(|&k| posted[k]).collect();
+    assert_eq!(ids("/api/plans?q=alpha&limit=100"), alpha);
+    assert_eq!(ids("/api/plans?q=BETA&kind=pddl&status=solved&limit=2").len(), 2);
+
+    for bad in ["status=done", "kind=lisp", "limit=0", "limit=x", "cursor=-4"] {
+        let r = s.get(&format!("/api/plans?{bad}"));
+        assert_eq!(r.status, 422, "{bad}: {}", r.text());
+        assert!(r.error()["details"]["path"].as_str().unwrap().starts_with("query."));
+    }
+}
+
+#[test]
+fn events_stream_state_progress_then_done_and_a_late_client_gets_state_then_done() {
+    let (_dir, db) = temp_db();
+    let s = Server::start(&db, &[]);
+    let task = with_options(
+        blocks_task(&hard_problem(5)),
+        json!({ "wait_ms": 0, "time_limit_ms": 1200, "use_experience": false }),
+    );
+    let r = s.post_json("/api/tasks", &task);
+    assert_eq!(r.status, 202, "{}", r.text());
+    let id = created_id(&r);
+
+    let started = Instant::now();
+    let (r, events) = s.events(&format!("/api/plans/{id}/events"));
+    assert_eq!(r.status, 200);
+    assert!(r.header("content-type").unwrap().starts_with("text/event-stream"));
+    let names: Vec<&str> = events.iter().map(|e| e.event.as_str()).collect();
+    assert!(names.len() >= 3, "state, progress…, done: {names:?}");
+    assert_eq!(names[0], "state");
+    assert_eq!(*names.last().unwrap(), "done");
+    assert!(names[1..names.len() - 1].iter().all(|n| *n == "progress"), "{names:?}");
+    let first = events[0].json();
+    assert_eq!(first["id"], id);
+    assert!(
+        matches!(first["status"].as_str(), Some("queued" | "running")),
+        "{first}"
+    );
+    // Progress in time order, with the search's figures (the first event after `state` may
+    // only say that the plan now runs; each search phase counts its own expansions).
+    let (mut last_ms, mut expanded, mut updates) = (0.0, 0, 0);
+    for e in &events[1..events.len() - 1] {
+        let v = e.json();
+        assert_eq!(v["status"], "running");
+        let p = &v["progress"];
+        if p.is_null() && updates == 0 {
+            continue;
+        }
+        let ms = p["elapsed_ms"].as_f64().unwrap_or_else(|| panic!("{v}"));
+        assert!(ms >= last_ms, "progress in time order: {v}");
+        assert!(p["best_distance"].is_u64() && p["generated"].is_u64(), "{v}");
+        expanded = expanded.max(p["expanded"].as_u64().unwrap());
+        last_ms = ms;
+        updates += 1;
+    }
+    assert!(updates >= 2 && expanded > 0, "progress while planning: {names:?}");
+    let done = events.last().unwrap().json();
+    assert_eq!(done["status"], "timeout", "{done}");
+    assert!(
+        started.elapsed() < Duration::from_secs(15),
+        "the stream ends with the plan"
+    );
+
+    // A late client: the state now, then done, then the stream ends.
+    let (_, late) = s.events(&format!("/api/plans/{id}/events"));
+    let names: Vec<&str> = late.iter().map(|e| e.event.as_str()).collect();
+    assert_eq!(names, ["state", "done"]);
+    assert_eq!(late[0].json()["status"], "timeout");
+    assert_eq!(late[1].json()["status"], "timeout");
+
+    // A quick solved plan: done carries its length.
+    let p = plan_now(&s, &tower());
+    let (_, evs) = s.events(&format!("/api/plans/{}/events", p["id"]));
+    assert_eq!(evs.len(), 2);
+    let d = evs[1].json();
+    assert_eq!((d["status"].as_str(), d["length"].as_u64()), (Some("solved"), Some(6)));
+
+    let r = s.get("/api/plans/424242/events");
+    assert_eq!(r.status, 404);
+    assert_eq!(r.error()["code"], "not_found");
+}
+
+#[test]
+fn a_long_plan_is_cancelled_quickly_then_deleted() {
+    let (_dir, db) = temp_db();
+    let s = Server::start(&db, &["--workers", "1"]);
+    let id = start_hard(&s, 7);
+    let asked = Instant::now();
+    let r = s.request("POST", &format!("/api/plans/{id}/cancel"), &[], None);
+    assert_eq!(r.status, 202, "{}", r.text());
+    assert_eq!(r.json()["id"], id);
+    let p = s.wait_final(id, LONG);
+    let took = asked.elapsed();
+    assert_eq!(p["status"], "cancelled", "{p}");
+    assert!(took < Duration::from_secs(3), "cancelled in {took:?}");
+
+    let r = s.request("POST", &format!("/api/plans/{id}/cancel"), &[], None);
+    assert_eq!(r.status, 409, "cancelling a finished plan: {}", r.text());
+    assert_eq!(r.error()["code"], "conflict");
+    let r = s.request("POST", "/api/plans/777777/cancel", &[], None);
+    assert_eq!(r.status, 404);
+
+    // A solved plan cannot be cancelled either; deleting it: 204, then it is gone.
+    let solved = plan_now(&s, &tower())["id"].as_i64().unwrap();
+    assert_eq!(
+        s.request("POST", &format!("/api/plans/{solved}/cancel"), &[], None)
+            .status,
+        409
+    );
+    for gone in [id, solved] {
+        let r = s.delete(&format!("/api/plans/{gone}"));
+        assert_eq!(r.status, 204, "{}", r.text());
+        assert!(r.body.is_empty());
+        assert_eq!(s.get(&format!("/api/plans/{gone}")).status, 404);
+        assert_eq!(s.get(&format!("/api/plans/{gone}/events")).status, 404);
+        let r = s.delete(&format!("/api/plans/{gone}"));
+        assert_eq!(r.status, 404);
+        assert_eq!(r.error()["code"], "not_found");
+    }
+    assert!(s.get("/api/plans").json()["plans"].as_array().unwrap().is_empty());
+    // A deleted plan's id is never given again.
+    let next = plan_now(&s, &tower())["id"].as_i64().unwrap();
+    assert!(next > id.max(solved), "{next} after deleting {id} and {solved}");
+    assert_eq!(s.delete(&format!("/api/plans/{next}")).status, 204);
+
+    // Deleting a running plan stops it too, and it is gone at once.
+    let running = start_hard(&s, 8);
+    assert_eq!(s.delete(&format!("/api/plans/{running}")).status, 204);
+    assert_eq!(s.get(&format!("/api/plans/{running}")).status, 404);
+    assert_eq!(s.get(&format!("/api/plans/{running}/events")).status, 404);
+    // Even while its poster still waits for it (the answer it gets is not kept).
+    let addr = s.addr.clone();
+    let mut waiting = hard_task(9);
+    waiting["options"]["wait_ms"] = json!(30_000);
+    let poster = std::thread::spawn(move || {
+        common::server::request(
+            &addr,
+            "POST",
+            "/api/tasks",
+            &[("Content-Type", "application/json")],
+            Some(waiting.to_string().as_bytes()),
+        )
+    });
+    let listed = s.poll("/api/plans?status=running", LONG, |v| v["plans"][0]["name"] == "hard-9");
+    let doomed = listed["plans"][0]["id"].as_i64().unwrap();
+    assert_eq!(s.delete(&format!("/api/plans/{doomed}")).status, 204);
+    let r = poster.join().unwrap();
+    assert_eq!(r.status, 201, "{}", r.text());
+    assert_eq!(r.json()["status"], "cancelled");
+    assert_eq!(s.get(&format!("/api/plans/{doomed}")).status, 404);
+    let idle = s.poll("/api/health", LONG, |h| h["queue"]["running"] == 0);
+    assert_eq!(idle["queue"]["waiting"], 0);
+}
+
+#[test]
+fn precedents_are_listed_read_deleted_exported_and_imported() {
+    let (_dir, db) = temp_db();
+    let a = Server::start(&db, &[]);
+    let first = plan_now(&a, &tower());
+    assert_eq!(first["stats"]["reused"], false);
+    let saved = precedent_ids(&a);
+    assert!(!saved.is_empty(), "a solved plan leaves precedents");
+
+    // A second client's similar task (objects renamed) reuses the first's precedents.
+    let second = plan_now(&a, &tower_renamed());
+    assert_eq!(second["status"], "solved");
+    assert_eq!(second["stats"]["reused"], true, "{}", second["stats"]);
+    let used = used_precedents(&second);
+    assert!(!used.is_empty() && used.is_subset(&saved), "{used:?} of {saved:?}");
+    assert_eq!(
+        second["steps"][0]["args"][0], "blue",
+        "the plan is in the new task's names"
+    );
+    // Without experience, nothing is reused.
+    let cold = plan_now(&a, &with_options(tower_renamed(), json!({ "use_experience": false })));
+    assert_eq!(cold["stats"]["reused"], false);
+    let saved = precedent_ids(&a);
+
+    let list = a.get("/api/precedents?limit=1");
+    assert_eq!(list.status, 200);
+    let page = list.json();
+    assert_eq!(page["precedents"].as_array().unwrap().len(), 1);
+    assert!(page["next_cursor"].is_string(), "{page}");
+    let next = a.get(&format!(
+        "/api/precedents?limit=500&cursor={}",
+        page["next_cursor"].as_str().unwrap()
+    ));
+    assert_eq!(next.json()["precedents"].as_array().unwrap().len(), saved.len() - 1);
+    let by_domain = a.get("/api/precedents?domain=blocks").json();
+    assert_eq!(by_domain["precedents"].as_array().unwrap().len(), saved.len());
+    assert!(
+        a.get("/api/precedents?domain=nosuchdomain").json()["precedents"]
+            .as_array()
+            .unwrap()
+            .is_empty()
+    );
+    assert_eq!(a.get("/api/precedents?limit=0").status, 422);
+
+    let one = used.iter().next().unwrap();
+    let r = a.get(&format!("/api/precedents/{one}"));
+    assert_eq!(r.status, 200, "{}", r.text());
+    let p = r.json();
+    assert_eq!(p["id"], one.as_str());
+    for k in ["conditions", "effects", "columns", "used_by"] {
+        assert!(p[k].as_array().is_some_and(|a| !a.is_empty()), "{k}: {p}");
+    }
+    assert!(p["used"].as_u64().unwrap() >= 1);
+    assert!(
+        p["used_by"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|u| u["plan"] == second["id"]),
+        "used_by names the plan that reused it: {}",
+        p["used_by"]
+    );
+
+    // Export, then import into a second server on an empty file: the same task reuses there.
+    let r = a.get("/api/experience/export");
+    assert_eq!(r.status, 200);
+    let doc = r.json();
+    assert_eq!(doc["format"], "hiermap-experience");
+    assert_eq!(doc["precedents"].as_array().unwrap().len(), saved.len());
+    let (_dir2, db2) = temp_db();
+    let b = Server::start(&db2, &[]);
+    assert!(precedent_ids(&b).is_empty());
+    let r = b.post_raw("/api/experience/import", &r.body);
+    assert_eq!(r.status, 200, "{}", r.text());
+    assert_eq!(r.json()["imported"].as_u64(), Some(saved.len() as u64));
+    assert_eq!(precedent_ids(&b), saved);
+    let again = b.post_raw(
+        "/api/experience/import",
+        &a.get("/api/experience/export?plans=false").body,
+    );
+    assert_eq!(again.status, 200);
+    assert_eq!(again.json()["imported"], 0, "known precedents are merged, not added");
+    assert_eq!(again.json()["merged"].as_u64(), Some(saved.len() as u64));
+    let there = plan_now(&b, &tower_renamed());
+    assert_eq!(there["stats"]["reused"], true);
+    assert!(used_precedents(&there).is_subset(&saved));
+    assert_eq!(b.post_raw("/api/experience/import", b"{not json").status, 400);
+    let r = b.post_json("/api/experience/import", &json!({ "format": "something else" }));
+    assert_eq!(r.status, 422, "{}", r.text());
+
+    // Delete: 204, then 404 for reading and deleting it.
+    let r = a.delete(&format!("/api/precedents/{one}"));
+    assert_eq!(r.status, 204, "{}", r.text());
+    assert_eq!(a.get(&format!("/api/precedents/{one}")).status, 404);
+    let r = a.delete(&format!("/api/precedents/{one}"));
+    assert_eq!(r.status, 404);
+    assert_eq!(r.error()["code"], "not_found");
+    assert!(!precedent_ids(&a).contains(one));
+}
+
+#[test]
+fn two_servers_on_one_file_share_plans_and_precedents() {
+    let (_dir, db) = temp_db();
+    let a = Server::start(&db, &["--workers", "1"]);
+    // A plan running on A is not taken for a dead server's when B starts.
+    let running = start_hard(&a, 11);
+    let b = Server::start(&db, &["--workers", "1"]);
+    assert_eq!(b.get(&format!("/api/plans/{running}")).json()["status"], "running");
+    assert_eq!(a.get(&format!("/api/plans/{running}")).json()["status"], "running");
+    assert_eq!(
+        a.request("POST", &format!("/api/plans/{running}/cancel"), &[], None)
+            .status,
+        202
+    );
+    assert_eq!(a.wait_final(running, LONG)["status"], "cancelled");
+
+    let first = plan_now(&a, &tower());
+    let from_a = precedent_ids(&a);
+    assert_eq!(precedent_ids(&b), from_a, "B sees A's precedents");
+    let second = plan_now(&b, &tower_renamed());
+    assert_eq!(second["stats"]["reused"], true, "{}", second["stats"]);
+    assert!(used_precedents(&second).is_subset(&from_a));
+    // Each sees the other's plans.
+    assert_eq!(
+        b.get(&format!("/api/plans/{}", first["id"])).json()["steps"],
+        first["steps"]
+    );
+    assert_eq!(
+        a.get(&format!("/api/plans/{}", second["id"])).json()["status"],
+        "solved"
+    );
+    assert_eq!(
+        a.get("/api/plans?limit=100").json()["plans"].as_array().unwrap().len(),
+        3
+    );
+}
+
+#[test]
+fn plans_are_validated() {
+    let (_dir, db) = temp_db();
+    let s = Server::start(&db, &[]);
+    let validate = |plan: Value| {
+        let mut body = tower();
+        body["plan"] = plan;
+        s.post_json("/api/validate", &body)
+    };
+    let r = validate(json!(fixture("http/plan-ok.txt")));
+    assert_eq!(r.status, 200, "{}", r.text());
+    let v = r.json();
+    assert_eq!(v["valid"], true, "{v}");
+    assert!(v["failed_step"].is_null() && v["reason"].is_null());
+    assert_eq!(v["steps"], 6);
+
+    let r = validate(json!(fixture("http/plan-bad.txt")));
+    assert_eq!(r.status, 200);
+    let v = r.json();
+    assert_eq!(v["valid"], false);
+    assert_eq!(v["failed_step"], 3, "(stack b c) without holding b: {v}");
+    assert!(v["reason"].as_str().is_some_and(|m| !m.is_empty()), "{v}");
+
+    // The server's own plan JSON validates, PDDL and spatial.
+    let plan = plan_now(&s, &tower());
+    assert_eq!(validate(plan).json()["valid"], true);
+    let mut sp = spatial_task();
+    let sp_plan = plan_now(&s, &sp);
+    sp["plan"] = sp_plan;
+    let r = s.post_json("/api/validate", &sp);
+    assert_eq!(r.status, 200, "{}", r.text());
+    assert_eq!(r.json()["valid"], true, "{}", r.text());
+
+    // Bad input.
+    let r = validate(json!(42));
+    assert_eq!(r.status, 422);
+    assert_eq!(r.error()["details"]["path"], "$.plan");
+    let r = validate(json!("(fly away)"));
+    assert!(matches!(r.status, 200 | 422), "{}", r.text());
+    if r.status == 200 {
+        assert_eq!(r.json()["valid"], false);
+    }
+    let r = s.post_json("/api/validate", &tower());
+    assert_eq!(r.status, 422, "no plan: {}", r.text());
+    assert_eq!(s.post_raw("/api/validate", b"{\"domain\": ").status, 400);
+    let mut bad = blocks_task(&fixture("http/bad-problem.pddl"));
+    bad["plan"] = json!("");
+    let r = s.post_json("/api/validate", &bad);
+    assert_eq!(r.status, 422);
+    assert_eq!(r.error()["details"]["line"], 4);
+}
+
+#[test]
+fn health_metrics_and_openapi() {
+    let (_dir, db) = temp_db();
+    let s = Server::start(&db, &["--workers", "2", "--queue", "7"]);
+    let r = s.get("/api/health");
+    assert_eq!(r.status, 200);
+    let h = r.json();
+    assert_eq!(h["status"], "ok");
+    assert_eq!(h["version"], env!("CARGO_PKG_VERSION"));
+    assert_eq!(h["workers"], 2);
+    assert_eq!(h["queue"], json!({ "waiting": 0, "running": 0, "capacity": 7 }));
+
+    plan_now(&s, &tower());
+    let reused = plan_now(&s, &tower_renamed());
+    assert_eq!(reused["stats"]["reused"], true);
+    let r = s.request("GET", "/api/health", &[("X-Request-Id", "trace-me-42")], None);
+    assert_eq!(r.header("x-request-id"), Some("trace-me-42"));
+    assert!(
+        s.get("/api/health")
+            .header("x-request-id")
+            .is_some_and(|v| !v.is_empty())
+    );
+    s.get("/nope");
+
+    // The planning thread counts itself idle just after it answers.
+    s.poll("/api/health", LONG, |h| h["queue"]["running"] == 0);
+    let r = s.get("/metrics");
+    assert_eq!(r.status, 200);
+    assert!(r.header("content-type").unwrap().starts_with("text/plain"));
+    let m = r.text();
+    for name in [
+        "hiermap_http_requests_total",
+        "hiermap_plans_total",
+        "hiermap_precedent_hits_total",
+        "hiermap_planning_ms",
+        "hiermap_queue_depth",
+        "hiermap_plans_running",
+    ] {
+        assert!(m.contains(&format!("# TYPE {name} ")), "{name} in:\n{m}");
+    }
+    let get = |name: &str| metric(&m, name).unwrap_or_else(|| panic!("{name} in:\n{m}"));
+    assert_eq!(
+        get(r#"hiermap_http_requests_total{method="POST",route="/api/tasks",status="201"}"#),
+        2.0
+    );
+    assert_eq!(
+        get(r#"hiermap_http_requests_total{method="GET",route="unmatched",status="404"}"#),
+        1.0
+    );
+    assert!(get(r#"hiermap_http_requests_total{method="GET",route="/api/health",status="200"}"#) >= 3.0);
+    assert_eq!(get(r#"hiermap_plans_total{status="solved"}"#), 2.0);
+    assert_eq!(get(r#"hiermap_plans_total{status="failed"}"#), 0.0);
+    assert_eq!(get("hiermap_precedent_hits_total"), 1.0);
+    assert_eq!(get("hiermap_planning_ms_count"), 2.0);
+    assert_eq!(get(r#"hiermap_planning_ms_bucket{le="+Inf"}"#), 2.0);
+    assert!(get(r#"hiermap_planning_ms_bucket{le="60000"}"#) <= 2.0);
+    assert!(get("hiermap_planning_ms_sum") > 0.0);
+    assert_eq!(get("hiermap_queue_depth"), 0.0);
+    assert_eq!(get("hiermap_plans_running"), 0.0);
+
+    let r = s.get("/api/openapi.json");
+    assert_eq!(r.status, 200);
+    assert_eq!(r.header("content-type"), Some("application/json"));
+    let doc = r.json();
+    assert!(doc["openapi"].as_str().is_some_and(|v| v.starts_with("3.")), "{doc}");
+    assert_eq!(doc["info"]["title"], "hiermap");
+}
+
+#[test]
+fn every_error_status_has_the_error_shape() {
+    let (_dir, db) = temp_db();
+    let s = Server::start(&db, &["--max-time-limit-ms", "5000"]);
+
+    // 400: not JSON.
+    let r = s.post_raw("/api/tasks", b"{\"domain\": \"(define\", ");
+    assert_eq!(r.status, 400);
+    assert_eq!(r.error()["code"], "malformed_json");
+
+    // 422: bad PDDL, with the line and column of the fault.
+    let r = s.post_json("/api/tasks", &blocks_task(&fixture("http/bad-problem.pddl")));
+    assert_eq!(r.status, 422, "{}", r.text());
+    let e = r.error();
+    assert_eq!(e["code"], "invalid_task");
+    assert_eq!(e["details"]["field"], "problem");
+    assert_eq!(
+        (e["details"]["line"].as_u64(), e["details"]["column"].as_u64()),
+        (Some(4), Some(13))
+    );
+    assert!(e["message"].as_str().unwrap().contains("brick"), "{e}");
+    let r = s.post_json("/api/tasks", &json!({ "domain": "(define (domain", "problem": "" }));
+    assert_eq!(r.status, 422);
+    let d = &r.error()["details"];
+    assert_eq!(d["field"], "domain");
+    assert!(d["line"].is_u64() && d["column"].is_u64(), "{d}");
+
+    // 422: JSON of the wrong structure, with the JSON path of the fault.
+    let r = s.post_json("/api/tasks", &with_options(tower(), json!({ "time_limit_ms": "soon" })));
+    assert_eq!(r.status, 422);
+    let e = r.error();
+    assert_eq!(e["code"], "invalid_json");
+    assert_eq!(e["details"]["path"], "$.options.time_limit_ms");
+    let r = s.post_json("/api/tasks", &json!({ "problem": "" }));
+    assert_eq!(r.status, 422, "{}", r.text());
+    assert_eq!(r.error()["details"]["path"], "$");
+    let mut sp = spatial_task();
+    sp["problem"]["global-start"]["objects"]["agent"]["x"] = json!("left");
+    let r = s.post_json("/api/tasks", &sp);
+    assert_eq!(r.status, 422, "{}", r.text());
+    let e = r.error();
+    assert_eq!(e["details"]["field"], "problem");
+    let path = e["details"]["path"].as_str().unwrap();
+    assert!(path.contains("global-start") && path.contains("agent"), "{e}");
+    let r = s.post_json("/api/tasks", &json!({ "domain": blocks_domain(), "problem": {} }));
+    assert_eq!(r.status, 422);
+    assert_eq!(r.error()["details"]["field"], "problem");
+
+    // 422: the time limit out of range (1 ms to --max-time-limit-ms).
+    for ms in [0, 5001, 10_000_000] {
+        let r = s.post_json("/api/tasks", &with_options(tower(), json!({ "time_limit_ms": ms })));
+        assert_eq!(r.status, 422, "{ms}: {}", r.text());
+        assert_eq!(r.error()["details"]["path"], "$.options.time_limit_ms");
+    }
+    let r = s.post_json("/api/tasks", &with_options(tower(), json!({ "wait_ms": 3_600_000 })));
+    assert_eq!(r.status, 422);
+    assert_eq!(r.error()["details"]["path"], "$.options.wait_ms");
+
+    // 404 for unknown routes, 405 for known routes with the wrong method, both as JSON.
+    for path in ["/nope", "/api", "/api/plans/1/nothing"] {
+        let r = s.get(path);
+        assert_eq!(r.status, 404, "{path}");
+        assert_eq!(r.error()["code"], "not_found");
+    }
+    let r = s.request("PUT", "/api/plans", &[], None);
+    assert_eq!(r.status, 405);
+    assert_eq!(r.error()["code"], "method_not_allowed");
+    let r = s.request("GET", "/api/tasks", &[], None);
+    assert_eq!(r.status, 405);
+    assert_eq!(r.error()["code"], "method_not_allowed");
+    assert_eq!(s.request("DELETE", "/api/health", &[], None).status, 405);
+    // No plan was created by any of these.
+    assert!(s.get("/api/plans").json()["plans"].as_array().unwrap().is_empty());
+}
+
+#[test]
+fn a_token_guards_write_routes_and_the_body_limit_holds() {
+    let (_dir, db) = temp_db();
+    let s = Server::start(&db, &["--api-token", "s3cret", "--body-limit", "8192"]);
+    let auth = [("Authorization", "Bearer s3cret"), ("Content-Type", "application/json")];
+    let body = tower().to_string();
+    assert!(body.len() < 8192);
+
+    let r = s.post_json("/api/tasks", &tower());
+    assert_eq!(r.status, 401);
+    assert_eq!(r.error()["code"], "unauthorized");
+    assert_eq!(r.header("www-authenticate"), Some("Bearer"));
+    for wrong in ["Bearer s3cre", "Bearer s3cretx", "s3cret", "Basic czNjcmV0"] {
+        let r = s.request("POST", "/api/tasks", &[("Authorization", wrong)], Some(body.as_bytes()));
+        assert_eq!(r.status, 401, "{wrong}");
+    }
+    let r = s.request("POST", "/api/tasks", &auth, Some(body.as_bytes()));
+    assert_eq!(r.status, 201, "{}", r.text());
+    let id = created_id(&r);
+
+    // Reading needs no token.
+    assert_eq!(s.get(&format!("/api/plans/{id}")).status, 200);
+    assert_eq!(s.get("/api/plans").status, 200);
+    assert_eq!(s.get("/api/precedents").status, 200);
+    assert_eq!(s.get("/api/health").status, 200);
+    // Every other write route needs it.
+    let one = precedent_ids(&s).into_iter().next().unwrap();
+    for (method, path) in [
+        ("DELETE", format!("/api/plans/{id}")),
+        ("POST", format!("/api/plans/{id}/cancel")),
+        ("DELETE", format!("/api/precedents/{one}")),
+        ("POST", "/api/experience/import".to_string()),
+        ("POST", "/api/validate".to_string()),
+    ] {
+        let r = s.request(method, &path, &[], Some(b"{}"));
+        assert_eq!(r.status, 401, "{method} {path}");
+        assert_eq!(r.error()["code"], "unauthorized");
+    }
+    let mut v = tower();
+    v["plan"] = json!(fixture("http/plan-ok.txt"));
+    let r = s.request("POST", "/api/validate", &auth, Some(v.to_string().as_bytes()));
+    assert_eq!(r.status, 200);
+    assert_eq!(r.json()["valid"], true);
+    assert_eq!(
+        s.request("POST", &format!("/api/plans/{id}/cancel"), &auth, None)
+            .status,
+        409
+    );
+    assert_eq!(
+        s.request("DELETE", &format!("/api/precedents/{one}"), &auth, None)
+            .status,
+        204
+    );
+    assert_eq!(
+        s.request("DELETE", &format!("/api/plans/{id}"), &auth, None).status,
+        204
+    );
+
+    // 413 over the body limit (with the token: the limit, not the token, refuses it).
+    let mut big = tower();
+    big["name"] = json!("x".repeat(10_000));
+    let r = s.request("POST", "/api/tasks", &auth, Some(big.to_string().as_bytes()));
+    assert_eq!(r.status, 413, "{}", r.text());
+    assert_eq!(r.error()["code"], "payload_too_large");
+    let r = s.request("POST", "/api/validate", &auth, Some(big.to_string().as_bytes()));
+    assert_eq!(r.status, 413);
+    let r = s.request("POST", "/api/experience/import", &auth, Some(&[b' '; 9000]));
+    assert_eq!(r.status, 413);
+    assert!(s.get("/api/plans").json()["plans"].as_array().unwrap().is_empty());
+}
+
+#[test]
+fn a_full_queue_answers_503_with_retry_after() {
+    let (_dir, db) = temp_db();
+    let s = Server::start(&db, &["--queue", "1", "--workers", "1"]);
+    let running = start_hard(&s, 21);
+    let r = s.post_json("/api/tasks", &hard_task(22));
+    assert_eq!(r.status, 202, "{}", r.text());
+    let queued = created_id(&r);
+    assert_eq!(r.json()["status"], "queued");
+    let h = s.get("/api/health").json();
+    assert_eq!(h["queue"], json!({ "waiting": 1, "running": 1, "capacity": 1 }));
+
+    for _ in 0..3 {
+        let r = s.post_json("/api/tasks", &hard_task(23));
+        assert_eq!(r.status, 503, "{}", r.text());
+        assert_eq!(r.header("retry-after"), Some("1"));
+        let e = r.error();
+        assert_eq!(e["code"], "unavailable");
+        assert_eq!(e["details"]["retry_after_s"], 1);
+    }
+    assert_eq!(metric(&s.get("/metrics").text(), "hiermap_queue_depth"), Some(1.0));
+    assert_eq!(
+        s.get("/api/plans?limit=100").json()["plans"].as_array().unwrap().len(),
+        2,
+        "refused tasks leave no plan"
+    );
+
+    // A queued plan cancelled is done at once; then the running one.
+    let r = s.request("POST", &format!("/api/plans/{queued}/cancel"), &[], None);
+    assert_eq!(r.status, 202);
+    assert_eq!(s.get(&format!("/api/plans/{queued}")).json()["status"], "cancelled");
+    assert_eq!(
+        s.request("POST", &format!("/api/plans/{running}/cancel"), &[], None)
+            .status,
+        202
+    );
+    assert_eq!(s.wait_final(running, LONG)["status"], "cancelled");
+    // Room again.
+    let p = plan_now(&s, &tower());
+    assert_eq!(p["status"], "solved");
+}
+
+#[test]
+fn plans_and_precedents_survive_a_restart_and_plans_cut_short_are_marked() {
+    let (_dir, db) = temp_db();
+    let mut s = Server::start(&db, &["--workers", "1", "--grace-s", "0"]);
+    let solved = plan_now(&s, &tower());
+    let id = solved["id"].as_i64().unwrap();
+    let precedents = precedent_ids(&s);
+    let running = start_hard(&s, 31);
+    let r = s.post_json("/api/tasks", &hard_task(32));
+    assert_eq!(r.status, 202);
+    let queued = created_id(&r);
+
+    let asked = Instant::now();
+    s.terminate();
+    assert!(
+        asked.elapsed() < Duration::from_secs(5),
+        "stopped in {:?}",
+        asked.elapsed()
+    );
+
+    let s = Server::start(&db, &["--workers", "1"]);
+    let again = s.get(&format!("/api/plans/{id}"));
+    assert_eq!(again.status, 200);
+    let again = again.json();
+    for k in ["id", "name", "created_at", "status", "steps", "explanation"] {
+        assert_eq!(again[k], solved[k], "{k} after a restart");
+    }
+    assert_eq!(precedent_ids(&s), precedents);
+    // Running at shutdown with no grace: cancelled; still queued: interrupted.
+    let r = s.get(&format!("/api/plans/{running}")).json();
+    assert_eq!(r["status"], "cancelled", "{r}");
+    let q = s.get(&format!("/api/plans/{queued}")).json();
+    assert_eq!(q["status"], "interrupted", "{q}");
+    assert!(q["error"].as_str().is_some_and(|e| e.contains("stopped")), "{q}");
+    let (_, evs) = s.events(&format!("/api/plans/{queued}/events"));
+    assert_eq!(
+        evs.iter().map(|e| e.event.as_str()).collect::<Vec<_>>(),
+        ["state", "done"]
+    );
+    assert_eq!(evs[1].json()["status"], "interrupted");
+    // And the restarted server reuses the old precedents.
+    assert_eq!(plan_now(&s, &tower_renamed())["stats"]["reused"], true);
+}
+
+#[test]
+fn a_killed_servers_plan_is_interrupted_at_the_next_start() {
+    let (_dir, db) = temp_db();
+    let mut s = Server::start(&db, &["--workers", "1"]);
+    let done = plan_now(&s, &tower())["id"].as_i64().unwrap();
+    let running = start_hard(&s, 41);
+    s.kill9();
+
+    let started = Instant::now();
+    let s = Server::start(&db, &[]);
+    let p = s.get(&format!("/api/plans/{running}")).json();
+    assert_eq!(p["status"], "interrupted", "{p}");
+    assert!(p["error"].is_string(), "{p}");
+    assert!(
+        started.elapsed() < Duration::from_secs(5),
+        "marked without waiting for a stale heartbeat: {:?}",
+        started.elapsed()
+    );
+    assert_eq!(s.get(&format!("/api/plans/{done}")).json()["status"], "solved");
+    let r = s.request("POST", &format!("/api/plans/{running}/cancel"), &[], None);
+    assert_eq!(r.status, 409, "an interrupted plan is finished");
+    let listed = s.get("/api/plans?status=interrupted").json();
+    assert_eq!(listed["plans"][0]["id"], running);
+}
