@@ -321,7 +321,7 @@ fn other_bad_invocations_exit_2() {
     let v: serde_json::Value = serde_json::from_str(&stdout(&second)).unwrap();
     assert_eq!(v["stats"]["reused"], true, "{}", stdout(&second));
     assert_eq!(v["stats"]["precedents_used"].as_array().unwrap().len(), 1);
-    // A missing file, a spatial task, an unknown strategy switch, no command.
+    // A missing file, a spatial task, an unknown strategy switch, an unknown command.
     let o = hiermap(&["plan", &d, "/nonexistent/problem.pddl"]);
     assert_eq!(code(&o), 2);
     assert!(stderr(&o).contains("/nonexistent/problem.pddl"), "{}", stderr(&o));
@@ -333,7 +333,8 @@ fn other_bad_invocations_exit_2() {
     let o = hiermap(&["plan", &d, &p, "--strategy", "teleport"]);
     assert_eq!(code(&o), 2);
     assert!(stderr(&o).contains("teleport"), "{}", stderr(&o));
-    let o = hiermap(&[]);
+    // (No command at all serves the HTTP API now: see tests/http_api.rs.)
+    let o = hiermap(&["no-such-command"]);
     assert_eq!(code(&o), 2);
     let o = hiermap(&["plan", &d, &p, "--format", "yaml"]);
     assert_eq!(code(&o), 2);
