@@ -525,7 +525,9 @@ fn two_servers_on_one_file_share_plans_and_precedents() {
     // A plan running on A is not taken for a dead server's when B starts.
     let running = start_hard(&a, 11);
     let b = Server::start(&db, &["--workers", "1"]);
-    assert_eq!(b.get(&format!("/api/plans/{running}")).json()["status"], "running");
+    // A records a plan as running once it has run 50 ms; B reads the file.
+    let seen = b.poll(&format!("/api/plans/{running}"), LONG, |v| v["status"] != "queued");
+    assert_eq!(seen["status"], "running");
     assert_eq!(a.get(&format!("/api/plans/{running}")).json()["status"], "running");
     assert_eq!(
         a.request("POST", &format!("/api/plans/{running}/cancel"), &[], None)
