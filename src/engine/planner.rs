@@ -277,13 +277,26 @@ fn render(trace: &explain::Trace) -> (Vec<Step>, String, Vec<Subplan>) {
     let steps = trace
         .steps
         .iter()
-        .zip(e.steps)
+        .map(|st| (st.action.clone(), st.args.clone(), st.actor.clone()));
+    let (steps, subplans) = assemble(steps, e.steps, e.parts);
+    (steps, e.summary, subplans)
+}
+
+/// Plan steps from (action, args, agent) and their sentences, and top-level sub-plans from
+/// (from, to, label): what both a fresh explanation and a precedent's words give.
+fn assemble(
+    steps: impl Iterator<Item = (String, Vec<String>, String)>,
+    sentences: Vec<String>,
+    parts: Vec<(usize, usize, String)>,
+) -> (Vec<Step>, Vec<Subplan>) {
+    let steps = steps
+        .zip(sentences)
         .enumerate()
-        .map(|(i, (st, explanation))| Step {
+        .map(|(i, ((action, args, agent), explanation))| Step {
             index: i + 1,
-            action: st.action.clone(),
-            args: st.args.clone(),
-            agent: st.actor.clone(),
+            action,
+            args,
+            agent,
             kind: StepKind::Action,
             level: 0,
             precedent: None,
@@ -291,8 +304,7 @@ fn render(trace: &explain::Trace) -> (Vec<Step>, String, Vec<Subplan>) {
             state: None,
         })
         .collect();
-    let subplans = e
-        .parts
+    let subplans = parts
         .into_iter()
         .map(|(from, to, label)| Subplan {
             from,
@@ -302,7 +314,7 @@ fn render(trace: &explain::Trace) -> (Vec<Step>, String, Vec<Subplan>) {
             precedent: None,
         })
         .collect();
-    (steps, e.summary, subplans)
+    (steps, subplans)
 }
 
 /// Case-based planning without grounding: the first precedent whose roles bind to this
@@ -326,30 +338,8 @@ fn reuse_without_grounding(domain: &Domain, problem: &Problem, opts: &PlanOption
             let steps = replayed
                 .steps
                 .into_iter()
-                .zip(sentences)
-                .enumerate()
-                .map(|(i, (st, explanation))| Step {
-                    index: i + 1,
-                    action: st.action,
-                    args: st.args,
-                    agent: "I".into(),
-                    kind: StepKind::Action,
-                    level: 0,
-                    precedent: None,
-                    explanation,
-                    state: None,
-                })
-                .collect();
-            let subplans = parts
-                .into_iter()
-                .map(|(from, to, label)| Subplan {
-                    from,
-                    to,
-                    level: 0,
-                    label,
-                    precedent: None,
-                })
-                .collect();
+                .map(|st| (st.action, st.args, "I".to_string()));
+            let (steps, subplans) = assemble(steps, sentences, parts);
             (steps, summary, subplans)
         }
         (None, Some(trace)) => render(trace),

@@ -62,11 +62,6 @@ impl TaskAtoms {
         t
     }
 
-    /// Does the start situation hold this atom (by the objects' ids)?
-    pub(super) fn start_has(&self, pred: &str, args: &[u32]) -> bool {
-        self.in_start(pred, args)
-    }
-
     /// From a parsed problem; `None` when the goal is not a conjunction of literals (only
     /// its positive atoms bind roles; the replay checks the rest).
     pub fn of_problem(p: &Problem, types: &ObjectTypes) -> Option<Self> {
@@ -120,7 +115,8 @@ impl TaskAtoms {
         shape_key(&atoms, |o| self.obj_types[o as usize].as_str())
     }
 
-    fn in_start(&self, pred: &str, args: &[u32]) -> bool {
+    /// Does the start situation hold this atom (by the objects' ids)?
+    pub(super) fn in_start(&self, pred: &str, args: &[u32]) -> bool {
         self.start
             .get(pred)
             .is_some_and(|v| v.binary_search_by(|x| x.as_slice().cmp(args)).is_ok())

@@ -68,7 +68,7 @@ pub fn reuse_lifted(d: &Domain, prob: &Problem, t: &TaskAtoms, p: &Precedent) ->
             .filter(|_| t.goal.len() == p.effects.len() && t.goal_neg == 0)
             && w.touched.iter().all(|(a, was)| {
                 let args: smallvec::SmallVec<[u32; 4]> = a.roles.iter().map(|&r| ids[r as usize]).collect();
-                t.start_has(&a.pred, &args) == *was
+                t.in_start(&a.pred, &args) == *was
             })
         {
             let report = validate::validate(d, prob, &steps);
