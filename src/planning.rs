@@ -4,11 +4,11 @@
 //!
 //! The engine stays pure: this layer does the storage around it.
 
-use crate::engine::experience::{self, Precedent, TaskAtoms};
+use crate::engine::experience::{Lifted, Precedent};
 use crate::engine::pddl::{Domain, Problem};
 use crate::engine::plan::{Plan, PlanStatus};
 use crate::engine::spatial::{self, SpatialTask};
-use crate::engine::{EngineError, Hooks, PlanOptions, plan_pddl, planner};
+use crate::engine::{EngineError, Hooks, PlanOptions, planner};
 use crate::store::{Store, StoreError};
 use std::time::{Duration, Instant};
 
@@ -63,16 +63,19 @@ impl Experience {
 
     /// Candidate precedents for a PDDL task: those whose effects have its goal's shape.
     pub fn candidates(&self, domain: &Domain, problem: &Problem) -> Result<Vec<Precedent>, StoreError> {
-        let types = experience::object_types(domain, problem);
-        let Some(atoms) = TaskAtoms::of_problem(problem, &types) else {
+        self.candidates_of(&Lifted::new(domain, problem))
+    }
+
+    /// [`Experience::candidates`] of a task whose [`Lifted`] form the caller has.
+    pub fn candidates_of(&self, lifted: &Lifted) -> Result<Vec<Precedent>, StoreError> {
+        let Some(atoms) = &lifted.atoms else {
             return Ok(vec![]);
         };
-        let fingerprint = experience::domain_fingerprint(domain);
         let mut keys = atoms.goal_preds();
         keys.sort();
         keys.dedup();
         self.store
-            .candidates_blocking(&fingerprint, &atoms.goal_key(), &keys, CANDIDATES)
+            .candidates_blocking(&lifted.fingerprint, &atoms.goal_key(), &keys, CANDIDATES)
     }
 }
 
@@ -114,13 +117,16 @@ pub fn plan_learning(
     match task {
         Task::Pddl { domain, problem } => {
             let mut retrieval = Duration::ZERO;
+            let mut lifted = None;
             if let Some(x) = base {
                 let t0 = Instant::now();
-                opts.precedents = x.candidates(domain, problem)?;
+                let l = Lifted::new(domain, problem);
+                opts.precedents = x.candidates_of(&l)?;
+                lifted = Some(l);
                 retrieval = t0.elapsed();
             }
             let offered = opts.precedents.len();
-            let mut plan = plan_pddl(domain, problem, &opts, hooks)?;
+            let mut plan = planner::plan_pddl_with(domain, problem, lifted.as_ref(), &opts, hooks)?;
             plan.stats.retrieval_ms = retrieval.as_secs_f64() * 1000.0;
             plan.stats.precedents_offered = offered;
             // A plan replayed whole raises its precedent's counters; any other solved plan

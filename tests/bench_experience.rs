@@ -109,9 +109,12 @@ fn a_quick_run_prints_every_section_and_writes_the_figure() {
         "{tmp}"
     );
 
-    // --strict: exit 1 exactly when a target was missed.
-    let missed = !figures["missed"].as_array().unwrap().is_empty();
-    let strict = quick(&svg, &json, &["--strict"]);
+    // --strict: exit 1 exactly when a target of that run was missed (timings differ from
+    // run to run, so its own figures tell).
+    let strict_json = dir.path().join("strict.json");
+    let strict = quick(&svg, &strict_json, &["--strict"]);
+    let strict_figures: Value = serde_json::from_str(&std::fs::read_to_string(&strict_json).unwrap()).unwrap();
+    let missed = !strict_figures["missed"].as_array().unwrap().is_empty();
     assert_eq!(
         strict.status.code(),
         Some(i32::from(missed)),

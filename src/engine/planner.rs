@@ -47,8 +47,31 @@ pub struct Hooks<'a> {
 
 /// Plans a parsed PDDL task.
 pub fn plan_pddl(domain: &Domain, problem: &Problem, opts: &PlanOptions, hooks: Hooks) -> Result<Plan, EngineError> {
+    plan_pddl_with(domain, problem, None, opts, hooks)
+}
+
+/// Plans a parsed PDDL task; `lifted` is the task's [`experience::Lifted`] when the caller
+/// already has it (from retrieval), worked out here when precedents need it.
+pub fn plan_pddl_with(
+    domain: &Domain,
+    problem: &Problem,
+    lifted: Option<&experience::Lifted>,
+    opts: &PlanOptions,
+    hooks: Hooks,
+) -> Result<Plan, EngineError> {
     let t0 = Instant::now();
-    if let Some(plan) = reuse_without_grounding(domain, problem, opts, t0) {
+    let own;
+    let lifted = match lifted {
+        Some(l) => Some(l),
+        None if !opts.precedents.is_empty() => {
+            own = experience::Lifted::new(domain, problem);
+            Some(&own)
+        }
+        None => None,
+    };
+    if let Some(l) = lifted
+        && let Some(plan) = reuse_without_grounding(domain, problem, l, opts, t0)
+    {
         return Ok(plan);
     }
     let mut task = ground(domain, problem)?;
@@ -56,13 +79,12 @@ pub fn plan_pddl(domain: &Domain, problem: &Problem, opts: &PlanOptions, hooks: 
     // Activity spreads upward from the start situation to the precedents whose conditions
     // it includes: the first that replays to the goal is the plan.
     let mut reused: Option<(String, Vec<ActionId>)> = None;
-    if !opts.precedents.is_empty() {
-        let fingerprint = experience::domain_fingerprint(domain);
-        let types = experience::object_types(domain, problem);
+    if let Some(l) = lifted {
+        let (fingerprint, types) = (&l.fingerprint, &l.types);
         let index = experience::ActionIndex::new(&task);
         // Grounded replay is for what the lifted one left: coalitions' precedents, and goals
         // that are not conjunctions of literals.
-        let lifted_goal = experience::TaskAtoms::of_problem(problem, &types).is_some();
+        let lifted_goal = l.atoms.is_some();
         let goal_preds: std::collections::BTreeSet<String> = task
             .goal
             .iter()
@@ -71,10 +93,10 @@ pub fn plan_pddl(domain: &Domain, problem: &Problem, opts: &PlanOptions, hooks: 
         for p in opts
             .precedents
             .iter()
-            .filter(|p| p.domain == fingerprint && p.keys().iter().all(|k| goal_preds.contains(k)))
+            .filter(|p| &p.domain == fingerprint && p.keys().iter().all(|k| goal_preds.contains(k)))
             .filter(|p| p.has_agents() || domain.is_multi_agent() || !lifted_goal)
         {
-            if let Some(plan) = experience::reuse(&task, &index, p, &types) {
+            if let Some(plan) = experience::reuse(&task, &index, p, types) {
                 reused = Some((experience::precedent_id(p), plan));
                 break;
             }
@@ -84,17 +106,17 @@ pub fn plan_pddl(domain: &Domain, problem: &Problem, opts: &PlanOptions, hooks: 
     // search on from where they lead.
     let mut prefix: Vec<Option<String>> = vec![];
     let mut composed: Option<search::Outcome> = None;
-    if reused.is_none() {
-        let fingerprint = experience::domain_fingerprint(domain);
+    if reused.is_none()
+        && let Some(l) = lifted
+    {
         let parts: Vec<&Precedent> = opts
             .precedents
             .iter()
-            .filter(|p| p.is_part() && p.domain == fingerprint)
+            .filter(|p| p.is_part() && p.domain == l.fingerprint)
             .collect();
         if !parts.is_empty() {
-            let types = experience::object_types(domain, problem);
             let index = experience::ActionIndex::new(&task);
-            let (steps, used) = experience::compose(&task, &index, &parts, &types);
+            let (steps, used) = experience::compose(&task, &index, &parts, &l.types);
             // Parts that reach only a little of the goal tend to leave a situation that is
             // no easier than the start (measured: a slower search and a longer plan): they
             // are used only when they reach at least half of the goal facts.
@@ -152,7 +174,9 @@ pub fn plan_pddl(domain: &Domain, problem: &Problem, opts: &PlanOptions, hooks: 
                 memory_bytes: Some(search::DEFAULT_MEMORY_BYTES),
                 cancel: hooks.cancel,
                 progress: hooks.progress,
-                progress_every: 1000,
+                // Expansions of a large task can take milliseconds each: a live view gets
+                // an update every few expansions and throttles by time itself.
+                progress_every: 64,
             },
         ),
     };
@@ -320,18 +344,22 @@ fn assemble(
 /// Case-based planning without grounding: the first precedent whose roles bind to this
 /// task and whose replay in the validator reaches the goal is the plan. Single-agent
 /// precedents only (a coalition's plan needs the grounded agents).
-fn reuse_without_grounding(domain: &Domain, problem: &Problem, opts: &PlanOptions, t0: Instant) -> Option<Plan> {
+fn reuse_without_grounding(
+    domain: &Domain,
+    problem: &Problem,
+    lifted: &experience::Lifted,
+    opts: &PlanOptions,
+    t0: Instant,
+) -> Option<Plan> {
     if opts.precedents.is_empty() || domain.is_multi_agent() {
         return None;
     }
-    let fingerprint = experience::domain_fingerprint(domain);
-    let types = experience::object_types(domain, problem);
-    let atoms = experience::TaskAtoms::of_problem(problem, &types)?;
+    let atoms = lifted.atoms.as_ref()?;
     let (id, replayed) = opts
         .precedents
         .iter()
-        .filter(|p| p.domain == fingerprint && !p.has_agents())
-        .find_map(|p| experience::reuse_lifted(domain, problem, &atoms, p).map(|r| (experience::precedent_id(p), r)))?;
+        .filter(|p| p.domain == lifted.fingerprint && !p.has_agents())
+        .find_map(|p| experience::reuse_lifted(domain, problem, atoms, p).map(|r| (experience::precedent_id(p), r)))?;
     debug_assert!(replayed.report.valid);
     let (mut steps, explanation, subplans) = match (replayed.words, &replayed.trace) {
         (Some((sentences, summary, parts)), _) => {

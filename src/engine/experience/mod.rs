@@ -347,6 +347,26 @@ pub fn domain_fingerprint(d: &Domain) -> String {
     out
 }
 
+/// What experience reads of a parsed PDDL task, worked out once per task: retrieval takes
+/// its keys from it and reuse binds precedents to it (each is a walk over the task's text).
+pub struct Lifted {
+    pub fingerprint: String,
+    pub types: ObjectTypes,
+    /// `None` when the goal is not a conjunction of literals (no lifted binding).
+    pub atoms: Option<TaskAtoms>,
+}
+
+impl Lifted {
+    pub fn new(d: &Domain, p: &Problem) -> Self {
+        let types = object_types(d, p);
+        Lifted {
+            fingerprint: domain_fingerprint(d),
+            atoms: TaskAtoms::of_problem(p, &types),
+            types,
+        }
+    }
+}
+
 /// Declared object types of a task (constants and objects).
 pub fn object_types(d: &Domain, p: &Problem) -> ObjectTypes {
     d.constants

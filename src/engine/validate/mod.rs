@@ -152,8 +152,13 @@ struct Sim<'a> {
 
 impl<'a> Sim<'a> {
     fn new(d: &'a Domain, p: &'a Problem) -> Self {
-        let mut names = Names::default();
-        let mut types = FxHashMap::default();
+        // Sized up front: growing the tables costs more than a replay's checks.
+        let objects = d.constants.len() + p.objects.len();
+        let mut names = Names {
+            id: FxHashMap::with_capacity_and_hasher(objects + d.predicates.len() + 8, Default::default()),
+            name: Vec::with_capacity(objects + d.predicates.len() + 8),
+        };
+        let mut types = FxHashMap::with_capacity_and_hasher(objects, Default::default());
         // Problem objects shadow domain constants of the same name.
         for o in d.constants.iter().chain(&p.objects) {
             let i = names.intern(&o.name);
@@ -509,7 +514,10 @@ fn run_with(d: &Domain, p: &Problem, plan: &[StepRef], mut rec: Option<&mut Reco
     } else {
         FxHashSet::default()
     };
-    let mut s = State::default();
+    let mut s = State {
+        set: FxHashSet::with_capacity_and_hasher(2 * p.init.len() + 8, Default::default()),
+        scratch: Default::default(),
+    };
     for a in &p.init {
         let k: Key = std::iter::once(sim.names.get(&a.pred))
             .chain(a.args.iter().map(|x| sim.names.get(x)))
