@@ -147,9 +147,14 @@ pub fn plan_learning(
             {
                 let t0 = Instant::now();
                 let key = spatial::precedent::goal_key(&space);
-                candidates = x
-                    .store
-                    .candidates_blocking(&spatial::precedent::domain_of(t), &key, &[], CANDIDATES)?;
+                let start = spatial::precedent::start_key(&space, &space.start());
+                candidates = x.store.candidates_blocking_from(
+                    &spatial::precedent::domain_of(t),
+                    &key,
+                    Some(&start),
+                    &[],
+                    CANDIDATES,
+                )?;
                 retrieval = t0.elapsed();
             }
             let (mut plan, left) =

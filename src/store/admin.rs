@@ -636,8 +636,8 @@ impl Store {
                 .await?;
             let [roles, conditions, effects, columns] = structural(p);
             sqlx::query(&format!(
-                "INSERT INTO precedents (id, domain, roles, conditions, effects, columns, saved, used, created_at, goal_key, label, words, keyset)
-                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, COALESCE(strftime('%Y-%m-%dT%H:%M:%fZ', NULLIF(?9, '')), {NOW}), ?10, ?11, ?12, ?13)
+                "INSERT INTO precedents (id, domain, roles, conditions, effects, columns, saved, used, created_at, goal_key, label, words, keyset, start_key)
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, COALESCE(strftime('%Y-%m-%dT%H:%M:%fZ', NULLIF(?9, '')), {NOW}), ?10, ?11, ?12, ?13, ?14)
                  ON CONFLICT(id) DO UPDATE SET saved = {SATURATING_SAVED}, used = {SATURATING_USED},
                                                created_at = min(created_at, excluded.created_at), keyset = excluded.keyset"
             ))
@@ -654,6 +654,7 @@ impl Store {
             .bind(&p.label)
             .bind(p.words.as_ref().map(|w| serde_json::to_string(w).expect("words serialise")).unwrap_or_default())
             .bind(serde_json::to_string(&p.keys()).expect("keys serialise"))
+            .bind(p.start_key())
             .execute(&mut *tx)
             .await?;
             sqlx::query("DELETE FROM precedent_keys WHERE precedent_id = ?1")

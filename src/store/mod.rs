@@ -48,8 +48,10 @@ pub enum StoreError {
     Migrate(#[from] sqlx::migrate::MigrateError),
     #[error("experience base: a stored precedent is malformed: {0}")]
     Corrupt(String),
-    #[error("experience base (reader): {0}")]
-    Read(#[from] rusqlite::Error),
+    #[error("experience base: {0}")]
+    Sqlite(#[from] rusqlite::Error),
+    #[error("experience base: cannot start the writer thread: {0}")]
+    Thread(#[from] std::io::Error),
 }
 
 pub const DEFAULT_URL: &str = "sqlite://hiermap.db";
@@ -73,7 +75,7 @@ pub struct Store {
     /// Read-only connections for [`Store::candidates_blocking`], which reads on the calling
     /// thread (see `reader.rs`).
     readers: std::sync::Arc<reader::Readers>,
-    /// The writer of plan rows (a task owning a connection; see `writer`).
+    /// The writer of plan rows (a thread owning a connection; see `writer`).
     writer: tokio::sync::mpsc::UnboundedSender<writer::Op>,
 }
 
@@ -139,18 +141,15 @@ impl Store {
                 url: url.to_string(),
                 source,
             })?;
-        let writer = SqliteConnection::connect_with(&opts)
-            .await
-            .map_err(|source| StoreError::Open {
-                url: url.to_string(),
-                source,
-            })?;
+        let in_memory = url.contains(":memory:") || url.contains("mode=memory");
+        let writer = writer::connect(&opts, in_memory)?;
+        let writer = writer::spawn(writer)?;
         let store = Store {
             pool,
             cache: Default::default(),
             reader: std::sync::Arc::new(tokio::sync::Mutex::new(Some(reader))),
             readers: std::sync::Arc::new(reader::Readers::new(url, &opts)),
-            writer: writer::spawn(writer),
+            writer,
         };
         store.key_unkeyed().await?;
         Ok(store)
@@ -168,6 +167,20 @@ impl Store {
             let p = precedent_of_row(r, &r.try_get::<String, _>("domain")?)?;
             sqlx::query("UPDATE precedents SET goal_key = ?1 WHERE id = ?2")
                 .bind(p.goal_key())
+                .bind(id)
+                .execute(&self.pool)
+                .await?;
+        }
+        let rows = sqlx::query(
+            "SELECT id, domain, roles, conditions, effects, columns, label, words FROM precedents WHERE start_key = ''",
+        )
+        .fetch_all(&self.pool)
+        .await?;
+        for r in &rows {
+            let id: String = r.try_get("id")?;
+            let p = precedent_of_row(r, &r.try_get::<String, _>("domain")?)?;
+            sqlx::query("UPDATE precedents SET start_key = ?1 WHERE id = ?2")
+                .bind(p.start_key())
                 .bind(id)
                 .execute(&self.pool)
                 .await?;
@@ -209,6 +222,19 @@ impl Store {
         goal_keys: &[String],
         limit: u32,
     ) -> Result<Vec<Precedent>, StoreError> {
+        self.candidates_from(domain, goal_key, None, goal_keys, limit).await
+    }
+
+    /// [`Store::candidates`], offering first (before the most used) the whole plans whose
+    /// conditions have the shape `start_key` of the task's start ([`Precedent::start_key`]).
+    pub async fn candidates_from(
+        &self,
+        domain: &str,
+        goal_key: &str,
+        start_key: Option<&str>,
+        goal_keys: &[String],
+        limit: u32,
+    ) -> Result<Vec<Precedent>, StoreError> {
         // One row (the ids in order) for the common case where every candidate was decoded
         // before: a result of many rows comes back from SQLite's thread row by row, and each
         // row can cost the caller a wake-up, which on busy cores is what makes retrieval slow.
@@ -216,7 +242,8 @@ impl Store {
             .bind(domain)
             .bind(goal_key)
             .bind(serde_json::to_string(goal_keys).expect("keys serialise"))
-            .bind(limit as i64);
+            .bind(limit as i64)
+            .bind(start_key);
         let ids = match self.reader.try_lock() {
             Ok(mut reader) if reader.is_some() => query.fetch_one(reader.as_mut().expect("open")).await?,
             _ => query.fetch_one(&self.pool).await?,
@@ -344,12 +371,20 @@ impl Store {
 }
 
 /// [`Store::candidates`]' query: domain ?1, goal shape ?2, goal keys ?3 (a JSON array), limit
-/// ?4; one row, the candidates' ids as a JSON array, whole plans first.
+/// ?4, start shape ?5 (NULL: none); one row, the candidates' ids as a JSON array: whole plans
+/// of the start's shape (at most two), then the most used whole plans, then parts.
 const CANDIDATES_SQL: &str = concat!(
     "SELECT json_group_array(id ORDER BY kind, used DESC, saved DESC, id) FROM (
-         SELECT 0 AS kind, used, saved, id FROM (
-             SELECT used, saved, id FROM precedents WHERE domain = ?1 AND goal_key = ?2 AND label = ''
-             ORDER BY used DESC, saved DESC, id LIMIT ?4)
+         SELECT min(kind) AS kind, used, saved, id FROM (
+             SELECT -1 AS kind, used, saved, id FROM (
+                 SELECT used, saved, id FROM precedents
+                 WHERE domain = ?1 AND goal_key = ?2 AND start_key = ?5 AND label = ''
+                 ORDER BY used DESC, saved DESC, id LIMIT 2)
+             UNION ALL
+             SELECT 0, used, saved, id FROM (
+                 SELECT used, saved, id FROM precedents WHERE domain = ?1 AND goal_key = ?2 AND label = ''
+                 ORDER BY used DESC, saved DESC, id LIMIT ?4))
+         GROUP BY id
          UNION ALL
          SELECT 1, used, saved, id FROM (",
     parts_sql!(),
@@ -360,29 +395,35 @@ const CANDIDATES_SQL: &str = concat!(
 const MISSING_SQL: &str = "SELECT id, roles, conditions, effects, columns, label, words FROM precedents
                            WHERE id IN (SELECT value FROM json_each(?1))";
 
+/// A precedent's row (or `saved` raised of the one already there), giving `saved`.
+const INSERT_PRECEDENT_SQL: &str = "INSERT INTO precedents (id, domain, roles, conditions, effects, columns, goal_key, label, words, keyset, start_key)
+     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11)
+     ON CONFLICT(id) DO UPDATE SET saved = saved + 1
+     RETURNING saved";
+/// A retrieval key of a precedent: (id, domain, key).
+const INSERT_KEY_SQL: &str = "INSERT OR IGNORE INTO precedent_keys (precedent_id, domain, key) VALUES (?1, ?2, ?3)";
+/// A key set among a domain's part key sets: (domain, keyset).
+const INSERT_KEYSET_SQL: &str = "INSERT OR IGNORE INTO part_keysets (domain, keyset) VALUES (?1, ?2)";
+
 /// Writes a precedent's row (or raises `saved` of the one already there) and its retrieval
 /// keys; returns `saved` after the write (1: it is new).
 pub(crate) async fn insert_precedent(conn: &mut sqlx::SqliteConnection, p: &Precedent) -> Result<i64, sqlx::Error> {
     let id = precedent_id(p);
     let j = |v: &dyn erased::Json| v.json();
-    let saved: i64 = sqlx::query_scalar(
-        "INSERT INTO precedents (id, domain, roles, conditions, effects, columns, goal_key, label, words, keyset)
-         VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)
-         ON CONFLICT(id) DO UPDATE SET saved = saved + 1
-         RETURNING saved",
-    )
-    .bind(&id)
-    .bind(&p.domain)
-    .bind(j(&p.roles))
-    .bind(j(&p.conditions))
-    .bind(j(&p.effects))
-    .bind(j(&p.columns))
-    .bind(p.goal_key())
-    .bind(&p.label)
-    .bind(p.words.as_ref().map(|w| j(w)).unwrap_or_default())
-    .bind(j(&p.keys()))
-    .fetch_one(&mut *conn)
-    .await?;
+    let saved: i64 = sqlx::query_scalar(INSERT_PRECEDENT_SQL)
+        .bind(&id)
+        .bind(&p.domain)
+        .bind(j(&p.roles))
+        .bind(j(&p.conditions))
+        .bind(j(&p.effects))
+        .bind(j(&p.columns))
+        .bind(p.goal_key())
+        .bind(&p.label)
+        .bind(p.words.as_ref().map(|w| j(w)).unwrap_or_default())
+        .bind(j(&p.keys()))
+        .bind(p.start_key())
+        .fetch_one(&mut *conn)
+        .await?;
     index_keys(conn, &id, p).await?;
     Ok(saved)
 }
@@ -392,7 +433,7 @@ pub(crate) async fn insert_precedent(conn: &mut sqlx::SqliteConnection, p: &Prec
 pub(crate) async fn index_keys(conn: &mut sqlx::SqliteConnection, id: &str, p: &Precedent) -> Result<(), sqlx::Error> {
     let keys = p.keys();
     for key in &keys {
-        sqlx::query("INSERT OR IGNORE INTO precedent_keys (precedent_id, domain, key) VALUES (?1, ?2, ?3)")
+        sqlx::query(INSERT_KEY_SQL)
             .bind(id)
             .bind(&p.domain)
             .bind(key)
@@ -400,7 +441,7 @@ pub(crate) async fn index_keys(conn: &mut sqlx::SqliteConnection, id: &str, p: &
             .await?;
     }
     if p.is_part() {
-        sqlx::query("INSERT OR IGNORE INTO part_keysets (domain, keyset) VALUES (?1, ?2)")
+        sqlx::query(INSERT_KEYSET_SQL)
             .bind(&p.domain)
             .bind(serde_json::to_string(&keys).expect("keys serialise"))
             .execute(&mut *conn)

@@ -86,14 +86,26 @@ impl Store {
         goal_keys: &[String],
         limit: u32,
     ) -> Result<Vec<Precedent>, StoreError> {
+        self.candidates_blocking_from(domain, goal_key, None, goal_keys, limit)
+    }
+
+    /// [`Store::candidates_from`] on the calling thread (see [`Store::candidates_blocking`]).
+    pub fn candidates_blocking_from(
+        &self,
+        domain: &str,
+        goal_key: &str,
+        start_key: Option<&str>,
+        goal_keys: &[String],
+        limit: u32,
+    ) -> Result<Vec<Precedent>, StoreError> {
         let Some(path) = &self.readers.path else {
             return self
                 .readers
                 .rt
-                .block_on(self.candidates(domain, goal_key, goal_keys, limit));
+                .block_on(self.candidates_from(domain, goal_key, start_key, goal_keys, limit));
         };
         let conn = self.readers.checkout(path)?;
-        let result = self.candidates_on(&conn, domain, goal_key, goal_keys, limit);
+        let result = self.candidates_on(&conn, domain, goal_key, start_key, goal_keys, limit);
         self.readers.give_back(conn);
         result
     }
@@ -103,13 +115,15 @@ impl Store {
         conn: &Connection,
         domain: &str,
         goal_key: &str,
+        start_key: Option<&str>,
         goal_keys: &[String],
         limit: u32,
     ) -> Result<Vec<Precedent>, StoreError> {
         let keys = serde_json::to_string(goal_keys).expect("keys serialise");
-        let ids: String = conn
-            .prepare_cached(CANDIDATES_SQL)?
-            .query_row(rusqlite::params![domain, goal_key, keys, limit as i64], |r| r.get(0))?;
+        let ids: String = conn.prepare_cached(CANDIDATES_SQL)?.query_row(
+            rusqlite::params![domain, goal_key, keys, limit as i64, start_key],
+            |r| r.get(0),
+        )?;
         let ids: Vec<String> =
             serde_json::from_str(&ids).map_err(|e| StoreError::Corrupt(format!("candidate ids: {e}")))?;
         let missing = self.missing(&ids);

@@ -1,4 +1,4 @@
-//! The one writer of the server's plan rows: a task owning a connection of its own that
+//! The one writer of the server's plan rows: a thread owning a connection of its own that
 //! takes the writes of every request (plans created, started, finished) from a channel and
 //! commits whatever has gathered in one immediate transaction (group commit).
 //!
@@ -7,18 +7,22 @@
 //! process writing the same file is waited for as before (busy timeout). When a batch fails,
 //! it is rolled back and each write is made again in a transaction of its own, so that one
 //! bad write fails alone.
+//!
+//! The connection is rusqlite's (the same bundled SQLite as sqlx's, through the one
+//! `libsqlite3-sys`), driven on the writer's own thread: each statement is prepared once
+//! and bound, with no hand-off to another thread per statement and no SQL text to parse per
+//! write (a plan's body and request are kilobytes).
 
-use super::{NOW, StoreError, insert_precedent};
-use crate::engine::experience::Precedent;
-use sqlx::{Connection, Row, SqliteConnection};
-use std::fmt::Write as _;
+use super::{INSERT_KEY_SQL, INSERT_KEYSET_SQL, INSERT_PRECEDENT_SQL, NOW, StoreError};
+use crate::engine::experience::{Precedent, precedent_id};
+use rusqlite::{Connection, OptionalExtension, TransactionBehavior, params};
 use std::sync::LazyLock;
 use tokio::sync::{mpsc, oneshot};
 
 /// Writes gathered into one transaction, at most.
 const BATCH: usize = 256;
 
-/// A new plan row, owned (it crosses to the writer task).
+/// A new plan row, owned (it crosses to the writer thread).
 pub(crate) struct Create {
     pub kind: String,
     pub name: String,
@@ -72,19 +76,21 @@ enum Done {
     Finished(bool),
 }
 
-/// Starts the writer on the current runtime; it runs until [`Op::Close`] or until every
+/// Starts the writer on a thread of its own; it runs until [`Op::Close`] or until every
 /// sender is gone.
-pub(crate) fn spawn(conn: SqliteConnection) -> mpsc::UnboundedSender<Op> {
+pub(crate) fn spawn(conn: Connection) -> std::io::Result<mpsc::UnboundedSender<Op>> {
     let (tx, rx) = mpsc::unbounded_channel();
-    tokio::spawn(run(conn, rx));
-    tx
+    std::thread::Builder::new()
+        .name("store-writer".into())
+        .spawn(move || run(conn, rx))?;
+    Ok(tx)
 }
 
-async fn run(mut conn: SqliteConnection, mut rx: mpsc::UnboundedReceiver<Op>) {
+fn run(mut conn: Connection, mut rx: mpsc::UnboundedReceiver<Op>) {
     let mut batch = Vec::with_capacity(BATCH);
     let mut closing = None;
     while closing.is_none() {
-        let Some(op) = rx.recv().await else { break };
+        let Some(op) = rx.blocking_recv() else { break };
         let mut next = Some(op);
         while let Some(op) = next.take() {
             match op {
@@ -99,18 +105,18 @@ async fn run(mut conn: SqliteConnection, mut rx: mpsc::UnboundedReceiver<Op>) {
             }
         }
         if !batch.is_empty() {
-            write(&mut conn, std::mem::take(&mut batch)).await;
+            write(&mut conn, std::mem::take(&mut batch));
         }
     }
-    let _ = conn.close().await;
+    drop(conn);
     if let Some(reply) = closing {
         let _ = reply.send(());
     }
 }
 
-async fn write(conn: &mut SqliteConnection, batch: Vec<Op>) {
+fn write(conn: &mut Connection, batch: Vec<Op>) {
     if batch.len() > 1 {
-        match all(conn, &batch).await {
+        match all(conn, &batch) {
             Ok(done) => {
                 for (op, d) in batch.into_iter().zip(done) {
                     answer(op, Ok(d));
@@ -121,227 +127,93 @@ async fn write(conn: &mut SqliteConnection, batch: Vec<Op>) {
         }
     }
     for op in batch {
-        let r = all(conn, std::slice::from_ref(&op)).await.map(|mut d| d.remove(0));
-        answer(op, r);
+        let r = all(conn, std::slice::from_ref(&op)).map(|mut d| d.remove(0));
+        answer(op, r.map_err(StoreError::from));
     }
 }
 
-/// Makes `ops` in one immediate transaction. The plan rows' writes go to SQLite as one
-/// text of many statements, their values written as SQL literals ([`literal`]): one trip to
-/// the connection's thread for the whole batch, where each bound statement costs a trip
-/// there and back (two thread switches). A finish that leaves precedents is written with
-/// bound statements, in its place.
-async fn all(conn: &mut SqliteConnection, ops: &[Op]) -> Result<Vec<Done>, StoreError> {
-    // A transaction object rolls back if it is dropped (an error).
-    let mut tx = conn.begin_with("BEGIN IMMEDIATE").await?;
-    let mut done: Vec<Option<Done>> = (0..ops.len()).map(|_| None).collect();
-    let mut text = Text::default();
-    for (i, op) in ops.iter().enumerate() {
-        match op {
-            Op::Finish(f, _) if !f.precedents.is_empty() => {
-                text.run(&mut tx, ops, &mut done).await?;
-                done[i] = Some(one(&mut tx, op).await?);
-            }
-            Op::Start(..) => {
-                text.add(op);
-                done[i] = Some(Done::Started);
-            }
-            op => {
-                text.add(op);
-                text.rows.push(i);
-            }
-        }
-    }
-    text.run(&mut tx, ops, &mut done).await?;
-    tx.commit().await?;
-    Ok(done.into_iter().map(|d| d.expect("every write done")).collect())
+/// Makes `ops` in one immediate transaction (rolled back, if any fails, when it is dropped).
+fn all(conn: &mut Connection, ops: &[Op]) -> rusqlite::Result<Vec<Done>> {
+    let tx = conn.transaction_with_behavior(TransactionBehavior::Immediate)?;
+    let done = ops
+        .iter()
+        .map(|op| one(&tx, op))
+        .collect::<rusqlite::Result<Vec<Done>>>()?;
+    tx.commit()?;
+    Ok(done)
 }
 
-/// Writes gathered as one SQL text, and the writes that give a row back (in order).
-#[derive(Default)]
-struct Text {
-    sql: String,
-    rows: Vec<usize>,
-}
-
-impl Text {
-    fn add(&mut self, op: &Op) {
-        let q = &mut self.sql;
-        match op {
-            Op::Create(p, _) => {
-                q.push_str("INSERT INTO tasks (kind, domain, problem) VALUES (");
-                literal(q, &p.kind);
-                q.push(',');
-                literal(q, &p.domain);
-                q.push(',');
-                literal(q, &p.problem);
-                q.push_str(");\nINSERT INTO plans (task_id, status, length, planning_ms, reused, body, name, kind, created_at, request, owner) VALUES (last_insert_rowid(), 'queued', 0, 0, 0, '', ");
-                literal(q, &p.name);
-                q.push(',');
-                literal(q, &p.kind);
-                q.push(',');
-                q.push_str(NOW);
-                q.push(',');
-                literal(q, &p.request);
-                q.push(',');
-                literal(q, &p.owner);
-                q.push_str(") RETURNING id, created_at;\n");
-            }
-            Op::Start(id, _) => {
-                let _ = writeln!(
-                    q,
-                    "UPDATE plans SET status = 'running' WHERE id = {id} AND status = 'queued';"
-                );
-            }
-            Op::Finish(f, _) => {
-                q.push_str("UPDATE plans SET status = ");
-                literal(q, &f.status);
-                let ms = if f.planning_ms.is_finite() { f.planning_ms } else { 0.0 };
-                let _ = write!(
-                    q,
-                    ", length = {}, planning_ms = {ms:?}, reused = {}, body = ",
-                    f.length, f.reused as i64
-                );
-                literal(q, &f.body);
-                q.push_str(", error = ");
-                match &f.error {
-                    Some(e) => literal(q, e),
-                    None => q.push_str("NULL"),
-                }
-                let _ = writeln!(q, ", finished_at = {NOW}, owner = NULL WHERE id = {};", f.id);
-                q.push_str("SELECT changes();\n");
-                for used in &f.used {
-                    q.push_str("UPDATE precedents SET used = used + 1 WHERE id = ");
-                    literal(q, used);
-                    let _ = writeln!(
-                        q,
-                        " AND used < 9223372036854775807 AND EXISTS (SELECT 1 FROM plans WHERE id = {});",
-                        f.id
-                    );
-                }
-            }
-            Op::Close(_) => unreachable!("a close is not written"),
-        }
-    }
-
-    /// Runs the text gathered so far, and empties it.
-    async fn run(
-        &mut self,
-        conn: &mut SqliteConnection,
-        ops: &[Op],
-        done: &mut [Option<Done>],
-    ) -> Result<(), StoreError> {
-        if self.sql.is_empty() {
-            return Ok(());
-        }
-        let rows = fetch_text(conn, &self.sql).await?;
-        if rows.len() != self.rows.len() {
-            return Err(StoreError::Corrupt(format!(
-                "a batch of writes gave {} rows for {}",
-                rows.len(),
-                self.rows.len()
-            )));
-        }
-        for (&i, r) in self.rows.iter().zip(&rows) {
-            done[i] = Some(match &ops[i] {
-                Op::Create(..) => Done::Created((r.try_get(0)?, r.try_get(1)?)),
-                Op::Finish(..) => Done::Finished(r.try_get::<i64, _>(0)? == 1),
-                _ => unreachable!("only creates and finishes give rows"),
-            });
-        }
-        self.sql.clear();
-        self.rows.clear();
-        Ok(())
-    }
-}
-
-/// Runs a text of statements, giving the rows of all. (Through `Executor`, whose future is
-/// boxed: the raw query's own async method, borrowed across the writer's awaits, is not seen
-/// to be `Send` for every lifetime.)
-fn fetch_text<'c>(
-    conn: &'c mut SqliteConnection,
-    sql: &'c str,
-) -> futures_util::future::BoxFuture<'c, Result<Vec<sqlx::sqlite::SqliteRow>, sqlx::Error>> {
-    sqlx::Executor::fetch_all(conn, sqlx::raw_sql(sql))
-}
-
-/// `s` as an SQL string literal: quoted, quotes doubled; a text holding NUL (which would end
-/// SQLite's reading of a quoted literal) as the cast of its bytes in hex.
-fn literal(out: &mut String, s: &str) {
-    if s.contains('\0') {
-        out.push_str("CAST(X'");
-        for b in s.bytes() {
-            let _ = write!(out, "{b:02X}");
-        }
-        out.push_str("' AS TEXT)");
-        return;
-    }
-    out.reserve(s.len() + 2);
-    out.push('\'');
-    for (k, part) in s.split('\'').enumerate() {
-        if k > 0 {
-            out.push_str("''");
-        }
-        out.push_str(part);
-    }
-    out.push('\'');
-}
-
-async fn one(conn: &mut SqliteConnection, op: &Op) -> Result<Done, sqlx::Error> {
+fn one(conn: &Connection, op: &Op) -> rusqlite::Result<Done> {
     match op {
         Op::Create(p, _) => {
-            let task_id: i64 =
-                sqlx::query_scalar("INSERT INTO tasks (kind, domain, problem) VALUES (?1, ?2, ?3) RETURNING id")
-                    .bind(&p.kind)
-                    .bind(&p.domain)
-                    .bind(&p.problem)
-                    .fetch_one(&mut *conn)
-                    .await?;
-            let row: (i64, String) = sqlx::query_as(&CREATE_SQL)
-                .bind(task_id)
-                .bind(&p.name)
-                .bind(&p.kind)
-                .bind(&p.request)
-                .bind(&p.owner)
-                .fetch_one(&mut *conn)
-                .await?;
+            let task_id: i64 = conn
+                .prepare_cached("INSERT INTO tasks (kind, domain, problem) VALUES (?1, ?2, ?3) RETURNING id")?
+                .query_row(params![p.kind, p.domain, p.problem], |r| r.get(0))?;
+            let row = conn
+                .prepare_cached(&CREATE_SQL)?
+                .query_row(params![task_id, p.name, p.kind, p.request, p.owner], |r| {
+                    Ok((r.get(0)?, r.get(1)?))
+                })?;
             Ok(Done::Created(row))
         }
         Op::Start(id, _) => {
-            sqlx::query("UPDATE plans SET status = 'running' WHERE id = ?1 AND status = 'queued'")
-                .bind(id)
-                .execute(&mut *conn)
-                .await?;
+            conn.prepare_cached("UPDATE plans SET status = 'running' WHERE id = ?1 AND status = 'queued'")?
+                .execute([id])?;
             Ok(Done::Started)
         }
         Op::Finish(f, _) => {
-            let done = sqlx::query(&FINISH_SQL)
-                .bind(f.id)
-                .bind(&f.status)
-                .bind(f.length)
-                .bind(f.planning_ms)
-                .bind(f.reused)
-                .bind(&f.body)
-                .bind(&f.error)
-                .execute(&mut *conn)
-                .await?
-                .rows_affected()
+            let ms = if f.planning_ms.is_finite() { f.planning_ms } else { 0.0 };
+            let done = conn
+                .prepare_cached(&FINISH_SQL)?
+                .execute(params![f.id, f.status, f.length, ms, f.reused, f.body, f.error])?
                 == 1;
             if done {
+                let mut bump = conn.prepare_cached(
+                    "UPDATE precedents SET used = used + 1 WHERE id = ?1 AND used < 9223372036854775807",
+                )?;
                 for used in &f.used {
-                    sqlx::query("UPDATE precedents SET used = used + 1 WHERE id = ?1 AND used < 9223372036854775807")
-                        .bind(used)
-                        .execute(&mut *conn)
-                        .await?;
+                    bump.execute([used])?;
                 }
                 for p in &f.precedents {
-                    insert_precedent(conn, p).await?;
+                    insert_precedent(conn, p)?;
                 }
             }
             Ok(Done::Finished(done))
         }
         Op::Close(_) => unreachable!("a close is not written"),
     }
+}
+
+/// [`super::insert_precedent`] on the writer's connection: the same statements.
+fn insert_precedent(conn: &Connection, p: &Precedent) -> rusqlite::Result<i64> {
+    let id = precedent_id(p);
+    let j = |v: &dyn super::erased::Json| v.json();
+    let saved: i64 = conn.prepare_cached(INSERT_PRECEDENT_SQL)?.query_row(
+        params![
+            id,
+            p.domain,
+            j(&p.roles),
+            j(&p.conditions),
+            j(&p.effects),
+            j(&p.columns),
+            p.goal_key(),
+            p.label,
+            p.words.as_ref().map(|w| j(w)).unwrap_or_default(),
+            j(&p.keys()),
+            p.start_key(),
+        ],
+        |r| r.get(0),
+    )?;
+    let keys = p.keys();
+    let mut key = conn.prepare_cached(INSERT_KEY_SQL)?;
+    for k in &keys {
+        key.execute(params![id, p.domain, k])?;
+    }
+    if p.is_part() {
+        conn.prepare_cached(INSERT_KEYSET_SQL)?
+            .execute(params![p.domain, serde_json::to_string(&keys).expect("keys serialise")])?;
+    }
+    Ok(saved)
 }
 
 fn answer(op: Op, r: Result<Done, StoreError>) {
@@ -359,6 +231,22 @@ fn answer(op: Op, r: Result<Done, StoreError>) {
 /// The error of a write sent to a writer that has stopped (the store was closed).
 pub(crate) fn gone() -> StoreError {
     StoreError::Sql(sqlx::Error::PoolClosed)
+}
+
+/// Opens the writer's connection to the base sqlx's `opts` open (the same file, or the same
+/// shared in-memory database), set as sqlx sets its own.
+pub(crate) fn connect(opts: &sqlx::sqlite::SqliteConnectOptions, in_memory: bool) -> rusqlite::Result<Connection> {
+    use rusqlite::OpenFlags as F;
+    let mut flags = F::SQLITE_OPEN_READ_WRITE | F::SQLITE_OPEN_CREATE | F::SQLITE_OPEN_URI | F::SQLITE_OPEN_NO_MUTEX;
+    if in_memory {
+        flags |= F::SQLITE_OPEN_MEMORY | F::SQLITE_OPEN_SHARED_CACHE;
+    }
+    let conn = Connection::open_with_flags(opts.get_filename(), flags)?;
+    conn.busy_timeout(super::BUSY_TIMEOUT)?;
+    conn.pragma_update(None, "foreign_keys", "ON")?;
+    conn.pragma_update(None, "synchronous", "NORMAL")?;
+    let _: Option<String> = conn.query_row("PRAGMA journal_mode", [], |r| r.get(0)).optional()?;
+    Ok(conn)
 }
 
 #[cfg(test)]

@@ -259,6 +259,17 @@ impl Precedent {
         shape_key(&atoms, |r| self.roles[r as usize].as_str())
     }
 
+    /// The shape of its conditions, invariant under renaming: a task whose start has this
+    /// shape in the same terms is likely the same situation (see [`shape_key`]).
+    pub fn start_key(&self) -> String {
+        let atoms: Vec<(&str, Vec<u32>)> = self
+            .conditions
+            .iter()
+            .map(|a| (a.pred.as_str(), a.roles.clone()))
+            .collect();
+        shape_key(&atoms, |r| self.roles[r as usize].as_str())
+    }
+
     /// Does any column name an acting agent?
     pub fn has_agents(&self) -> bool {
         self.columns.iter().any(|c| c.agent.is_some())

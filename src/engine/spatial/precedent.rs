@@ -154,6 +154,16 @@ pub fn precedent_of(space: &Space, start: &State, steps: &[(Act, State)]) -> Opt
     })
 }
 
+/// The start situation's key in the terms of a precedent's conditions: equal to
+/// [`Precedent::start_key`] of the precedent a plan from this situation leaves.
+pub fn start_key(space: &Space, start: &State) -> String {
+    let mut atoms: Vec<(String, Vec<usize>)> = situation_words(space, start).into_iter().map(|w| (w, vec![])).collect();
+    if let Some(h) = space.task.start_holding {
+        atoms.push(("holding".into(), vec![h]));
+    }
+    shape_key(&atoms, |o: usize| kind_name(space.task.objects[o].kind))
+}
+
 /// How many of a precedent's conditions the start situation shows (to try the closest first).
 pub fn resemblance(space: &Space, start: &State, p: &Precedent) -> usize {
     let words = situation_words(space, start);
