@@ -34,15 +34,35 @@ pub async fn body(req: Request, state: &AppState) -> Result<Bytes, ApiError> {
 /// Parses JSON text into `T`: syntax faults are 400 with line:column, shape faults 422 with
 /// the JSON path.
 pub fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
-    let value: serde_json::Value =
-        serde_json::from_slice(bytes).map_err(|e| ApiError::MalformedJson(format!("{e}")))?;
-    serde_path_to_error::deserialize(value).map_err(|e| {
-        let path = e.path().to_string();
-        ApiError::InvalidJson {
-            path: if path == "." { "$".into() } else { format!("$.{path}") },
-            message: e.into_inner().to_string(),
+    // One pass from the text into `T` (no JSON tree in between: a task's map is large).
+    let mut de = serde_json::Deserializer::from_slice(bytes);
+    let read = serde_path_to_error::deserialize(&mut de);
+    let malformed = |e: &serde_json::Error| ApiError::MalformedJson(format!("{e}"));
+    match read {
+        Ok(v) => {
+            de.end().map_err(|e| malformed(&e))?;
+            Ok(v)
         }
-    })
+        Err(e) if !e.inner().is_data() => Err(malformed(e.inner())),
+        Err(e) => {
+            // A shape fault before a syntax fault later in the text: the text is not JSON (400).
+            if let Err(syntax) = serde_json::from_slice::<serde::de::IgnoredAny>(bytes) {
+                return Err(malformed(&syntax));
+            }
+            let path = e.path().to_string();
+            let inner = e.into_inner();
+            // The message without serde_json's " at line L column C" (the path says where).
+            let message = inner.to_string();
+            let message = match message.rsplit_once(" at line ") {
+                Some((m, _)) if inner.line() > 0 => m.to_string(),
+                _ => message,
+            };
+            Err(ApiError::InvalidJson {
+                path: if path == "." { "$".into() } else { format!("$.{path}") },
+                message,
+            })
+        }
+    }
 }
 
 /// The query string's parameters (400 in the API's shape when it cannot be read).

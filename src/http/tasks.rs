@@ -11,7 +11,8 @@ use axum::extract::State;
 use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
-use serde_json::{Value, json};
+use serde_json::json;
+use serde_json::value::RawValue;
 use std::time::Duration;
 use utoipa::ToSchema;
 
@@ -22,10 +23,10 @@ use utoipa::ToSchema;
 pub struct TaskRequest {
     /// PDDL domain text, or a spatial domain object.
     #[schema(schema_with = schema::task_text_or_object)]
-    pub domain: Value,
+    pub domain: Box<RawValue>,
     /// PDDL problem text, or a spatial task object.
     #[schema(schema_with = schema::task_text_or_object)]
-    pub problem: Value,
+    pub problem: Box<RawValue>,
     /// A name for the plan (default: the problem's name).
     #[schema(max_length = 200)]
     pub name: Option<String>,
@@ -125,9 +126,9 @@ pub async fn create(State(s): State<AppState>, ApiJson(req, raw): ApiJson<TaskRe
     // microseconds, less than the trip to a blocking thread and back costs.
     let (domain, problem) = (req.domain, req.problem);
     let parsed = if raw.len() <= PARSE_INLINE {
-        task::parse(&domain, &problem)
+        task::parse_raw(&domain, &problem)
     } else {
-        tokio::task::spawn_blocking(move || task::parse(&domain, &problem))
+        tokio::task::spawn_blocking(move || task::parse_raw(&domain, &problem))
             .await
             .map_err(|e| ApiError::Internal(format!("parsing a task: {e}")))?
     }

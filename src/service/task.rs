@@ -94,8 +94,48 @@ pub fn ground_bound(d: &Domain, p: &Problem) -> u128 {
         .fold(0u128, u128::saturating_add)
 }
 
+/// A posted field, as read: PDDL text, a JSON object's text, or anything else.
+enum Field<'a> {
+    Text(std::borrow::Cow<'a, str>),
+    Object(std::borrow::Cow<'a, str>),
+    Other,
+}
+
+impl<'a> Field<'a> {
+    fn of_value(v: &'a Value) -> Self {
+        match v {
+            Value::String(s) => Field::Text(s.as_str().into()),
+            Value::Object(_) => Field::Object(v.to_string().into()),
+            _ => Field::Other,
+        }
+    }
+
+    /// From the field's JSON text as posted: an object's text goes to the spatial loader as
+    /// it is, without a detour through a JSON tree.
+    fn of_raw(v: &'a serde_json::value::RawValue) -> Self {
+        let text = v.get();
+        match text.as_bytes().first() {
+            Some(b'{') => Field::Object(text.into()),
+            Some(b'"') => serde_json::from_str::<std::borrow::Cow<'a, str>>(text).map_or(Field::Other, Field::Text),
+            _ => Field::Other,
+        }
+    }
+}
+
 /// Reads a posted (domain, problem) pair: two strings are PDDL, two objects a spatial task.
 pub fn parse(domain: &Value, problem: &Value) -> Result<Parsed, TaskError> {
+    parse_fields(Field::of_value(domain), Field::of_value(problem))
+}
+
+/// [`parse`] of the two fields' JSON texts as posted.
+pub fn parse_raw(
+    domain: &serde_json::value::RawValue,
+    problem: &serde_json::value::RawValue,
+) -> Result<Parsed, TaskError> {
+    parse_fields(Field::of_raw(domain), Field::of_raw(problem))
+}
+
+fn parse_fields(domain: Field, problem: Field) -> Result<Parsed, TaskError> {
     let bad = |field: &'static str, message: &str| TaskError {
         field,
         line: None,
@@ -104,9 +144,9 @@ pub fn parse(domain: &Value, problem: &Value) -> Result<Parsed, TaskError> {
         message: message.to_string(),
     };
     match (domain, problem) {
-        (Value::String(d), Value::String(p)) => {
-            let domain = pddl::parse_domain(d).map_err(|e| pddl_error("domain", &e))?;
-            let problem = pddl::parse_problem(p, &domain).map_err(|e| pddl_error("problem", &e))?;
+        (Field::Text(d), Field::Text(p)) => {
+            let domain = pddl::parse_domain(&d).map_err(|e| pddl_error("domain", &e))?;
+            let problem = pddl::parse_problem(&p, &domain).map_err(|e| pddl_error("problem", &e))?;
             let bound = ground_bound(&domain, &problem);
             if bound > MAX_GROUND_BOUND {
                 return Err(TaskError {
@@ -122,8 +162,8 @@ pub fn parse(domain: &Value, problem: &Value) -> Result<Parsed, TaskError> {
             }
             Ok(Parsed::Pddl { domain, problem })
         }
-        (Value::Object(_), Value::Object(_)) => {
-            let t = spatial::task::load(&domain.to_string(), &problem.to_string()).map_err(|e| {
+        (Field::Object(d), Field::Object(p)) => {
+            let t = spatial::task::load(&d, &p).map_err(|e| {
                 // The loader names domain faults "domain: …" at "$".
                 let (field, message) = match e.message.strip_prefix("domain: ") {
                     Some(m) => ("domain", m.to_string()),
@@ -139,11 +179,11 @@ pub fn parse(domain: &Value, problem: &Value) -> Result<Parsed, TaskError> {
             })?;
             Ok(Parsed::Spatial(t))
         }
-        (Value::String(_), _) => Err(bad(
+        (Field::Text(_), _) => Err(bad(
             "problem",
             "expected PDDL text (a string), as the domain is PDDL text",
         )),
-        (Value::Object(_), _) => Err(bad(
+        (Field::Object(_), _) => Err(bad(
             "problem",
             "expected a spatial task (a JSON object), as the domain is a spatial domain object",
         )),

@@ -544,6 +544,67 @@ mod tests {
             .unwrap();
     }
 
+    /// Whole plans of one goal shape, more than a query offers by use: the one whose
+    /// conditions have the task's start shape comes first however little it was used.
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_precedent_of_the_tasks_start_is_offered_before_more_used_ones() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(&format!("sqlite://{}", dir.path().join("s.db").display()))
+            .await
+            .unwrap();
+        let with_start = |salt: &str, cond: &str| {
+            let mut p = precedent(&["p"], "", salt);
+            p.conditions = vec![RoleAtom {
+                pred: cond.into(),
+                roles: vec![0],
+            }];
+            p
+        };
+        let popular: Vec<Precedent> = (0..12).map(|k| with_start(&format!("pop{k}"), "q")).collect();
+        let mine = with_start("mine", "r");
+        store.save_precedents(&popular).await.unwrap();
+        store.save_precedents(std::slice::from_ref(&mine)).await.unwrap();
+        for (k, p) in popular.iter().enumerate() {
+            set_used(&store, p, 10 + k as i64).await;
+        }
+        let key = mine.goal_key();
+        let by_use = store.candidates(DOMAIN, &key, &[], 8).await.unwrap();
+        assert_eq!(by_use.len(), 8);
+        assert!(!by_use.contains(&mine), "by use alone it is not offered");
+        let start = mine.start_key();
+        let got = store.candidates_from(DOMAIN, &key, Some(&start), &[], 8).await.unwrap();
+        assert_eq!(got[0], mine, "the precedent of the task's start comes first");
+        assert_eq!(got.len(), 9, "then the most used, as before");
+        assert_eq!(&got[1..], &by_use[..]);
+        let blocking = {
+            let (store, key, start) = (store.clone(), key.clone(), start.clone());
+            tokio::task::spawn_blocking(move || store.candidates_blocking_from(DOMAIN, &key, Some(&start), &[], 8))
+                .await
+                .unwrap()
+                .unwrap()
+        };
+        assert_eq!(blocking, got);
+        store.close().await;
+        // A base written before start keys existed is keyed when opened.
+        let reopened = Store::open(&format!("sqlite://{}", dir.path().join("s.db").display()))
+            .await
+            .unwrap();
+        sqlx::query("UPDATE precedents SET start_key = ''")
+            .execute(&reopened.pool)
+            .await
+            .unwrap();
+        reopened.close().await;
+        let reopened = Store::open(&format!("sqlite://{}", dir.path().join("s.db").display()))
+            .await
+            .unwrap();
+        let got = reopened
+            .candidates_from(DOMAIN, &key, Some(&start), &[], 8)
+            .await
+            .unwrap();
+        assert_eq!(got[0], mine);
+        reopened.close().await;
+    }
+
     #[tokio::test(flavor = "multi_thread", worker_threads = 1)]
     async fn parts_offered_are_those_whose_keys_are_within_the_goals() {
         let dir = tempfile::tempdir().unwrap();

@@ -628,6 +628,23 @@ mod tests {
         precedent_of(&space, &space.start(), &f.steps).unwrap()
     }
 
+    /// Retrieval finds a task's own precedent by the shape of its start: the key of the
+    /// start situation is the key of the precedent a plan from it leaves.
+    #[test]
+    fn the_start_key_of_a_task_is_that_of_its_precedent() {
+        for file in ["two-rooms.json"] {
+            let t = crate::engine::spatial::task::load(
+                DOMAIN,
+                &std::fs::read_to_string(format!("{}/examples/spatial/{file}", env!("CARGO_MANIFEST_DIR"))).unwrap(),
+            )
+            .unwrap();
+            let (_, left) = crate::engine::spatial::plan_spatial_with(&t, None, None, None, &[]).unwrap();
+            let p = left.expect("a solved plan leaves a precedent");
+            let space = Space::for_replay(&t).unwrap();
+            assert_eq!(start_key(&space, &space.start()), p.start_key());
+        }
+    }
+
     #[test]
     fn a_way_blocked_in_the_middle_is_mended_by_a_detour() {
         let p = precedent_for(&task(0.0));
