@@ -255,9 +255,14 @@ pub struct Mended {
 /// here (the start and the goal moved over the same layout, an obstacle on its way). The
 /// precedent's way from `start` is its steps as if each applied; the agent follows it while
 /// its steps apply (each checked by the domain's rules). Where the next one is blocked, a
-/// short search — from the situation reached or any passed since the last detour — goes
-/// round to one of the next few free situations of the way where its following step
-/// applies, guided by the steps still to go along the way; then the way goes on. At the
+/// short search — from the situation reached or one of the few passed just before it —
+/// goes round to one of the next few situations of the way where its following step
+/// applies, guided by the steps still to go along the way; then the way goes on from where
+/// the detour came back to it. A detour comes back to the way's situation itself, or to the
+/// same situation in what the way's steps depend on (level, hands, blocks), less than half a
+/// focus cell off, from where the way's steps apply at least as far as from its own (see
+/// [`rejoins`]): start and goal shifted by less than a cell shift the whole way off the
+/// cells' lattice, and the way taken a little off its own places is the same way. At the
 /// end, detours that come back to a situation already passed are cut and stretches a
 /// straight way covers in fewer steps are straightened. The searches expand at most
 /// `budget` situations in all (what they spend is taken off `budget`); `None` when the
@@ -278,8 +283,8 @@ pub fn mend(space: &Space, start: &State, p: &Precedent, budget: &mut u64) -> Op
     result
 }
 
-/// Situations of the precedent's way a detour may rejoin: the next so many, free, where its
-/// following step applies. A detour is local: farther ones would draw it by straight lines
+/// Situations of the precedent's way a detour may rejoin: the next so many where its
+/// following step applies (as many steps back it may leave the way). A detour is local: farther ones would draw it by straight lines
 /// that know no walls, away from the way.
 const REJOIN: usize = 4;
 
@@ -290,31 +295,93 @@ const BLOCKED: f64 = 2.0;
 /// The weight of a detour's estimate: lower than the planner's, for a short detour.
 const DETOUR_WEIGHT: f64 = 2.0;
 
-fn mend_bound(space: &Space, start: &State, p: &Precedent, b: &[Option<usize>], budget: &mut u64) -> Option<Mended> {
-    // The precedent's way from here: each step and the situation after it, as if every
-    // step applied.
-    let mut way: Vec<(Act, bool, State)> = Vec::with_capacity(p.columns.len());
-    let mut s = start.clone();
-    for c in &p.columns {
-        let (a, to_goal) = step_of(c, b)?;
-        s = space.effect(&s, a, to_goal)?;
-        way.push((a, to_goal, s.clone()));
+/// The precedent's way from `sit[m]` on: each later situation as if every step applied.
+fn follow(space: &Space, acts: &[(Act, bool)], sit: &mut [State], m: usize) -> Option<()> {
+    for j in m..acts.len() {
+        sit[j + 1] = space.effect(&sit[j], acts[j].0, acts[j].1)?;
     }
-    let n = way.len();
-    let at = |k: usize| if k == 0 { start } else { &way[k - 1].2 };
-    if !space.is_goal(at(n)) {
-        return None;
-    }
-    // Where the way is blocked, and how many blocked steps lie ahead of each situation.
+    Some(())
+}
+
+/// Whether each step of the way applies where the way puts it, and how many blocked steps
+/// lie ahead of each situation.
+fn survey(space: &Space, acts: &[(Act, bool)], sit: &[State]) -> (Vec<bool>, Vec<usize>) {
+    let n = acts.len();
     let applies: Vec<bool> = (0..n)
-        .map(|k| space.apply(at(k), way[k].0, way[k].1).is_some())
+        .map(|k| space.apply(&sit[k], acts[k].0, acts[k].1).is_some())
         .collect();
-    if applies.iter().all(|&x| x) {
-        return None; // the whole precedent applies: that is a replay
-    }
     let mut blocked_after = vec![0usize; n + 1];
     for k in (0..n).rev() {
         blocked_after[k] = blocked_after[k + 1] + (!applies[k]) as usize;
+    }
+    (applies, blocked_after)
+}
+
+/// Does a move of the way come before any turn of it from step `m` on?
+fn moves_first(acts: &[(Act, bool)], m: usize) -> bool {
+    acts[m..]
+        .iter()
+        .map(|(a, _)| a)
+        .find(|a| matches!(a, Act::Move(_) | Act::Rotate(_)))
+        .is_some_and(|a| matches!(a, Act::Move(_)))
+}
+
+/// Can the way go on from `x` at its `m`-th step, whose situation is `t`: `x` is `t`'s
+/// place, or it is the same situation in what the way's steps depend on — the same level,
+/// hands and blocks, within the focus cell centred on `t` (anywhere, for a pick-up or a
+/// put-down: it needs its block or table within reach, not a place) — and the way's steps
+/// apply from it at least as far as from `t` (`applies`: whether each applies where the way
+/// puts it), facing the way's orientation where a move comes first. A way shifted a little
+/// takes the same moves, unless it grazes a wall or a table its own situations clear.
+fn rejoins(space: &Space, acts: &[(Act, bool)], applies: &[bool], x: &State, m: usize, t: &State) -> bool {
+    if space.same_place(x, t) {
+        return true;
+    }
+    let n = acts.len();
+    if m == n
+        || x.level != t.level
+        || x.holding != t.holding
+        || x.blocks != t.blocks
+        || !(within_cell(space, x, t) || matches!(acts[m].0, Act::PickUp(_) | Act::PutDown(..)))
+    {
+        return false;
+    }
+    let as_far = (m..n).find(|&j| !applies[j]).unwrap_or(n);
+    let mut y = x.clone();
+    if t.orientation < DIRECTIONS.len() && moves_first(acts, m) {
+        y.orientation = t.orientation;
+    }
+    for &(a, to_goal) in &acts[m..as_far] {
+        match space.apply(&y, a, to_goal) {
+            Some(z) => y = z,
+            None => return false,
+        }
+    }
+    true
+}
+
+/// Does `x` stand within the focus cell centred on `t` at `t`'s level (less than half a
+/// cell off in each axis: a way shifted by less than it takes the same moves)?
+fn within_cell(space: &Space, x: &State, t: &State) -> bool {
+    let c = space.cell[t.level as usize];
+    let d = x.pos - t.pos;
+    d.x.abs() < c.x / 2.0 && d.y.abs() < c.y / 2.0
+}
+
+fn mend_bound(space: &Space, start: &State, p: &Precedent, b: &[Option<usize>], budget: &mut u64) -> Option<Mended> {
+    // The precedent's way from here: each step and the situation before and after it
+    // (`sit[k]` before the k-th step), as if every step applied.
+    let acts: Vec<(Act, bool)> = p.columns.iter().map(|c| step_of(c, b)).collect::<Option<_>>()?;
+    let n = acts.len();
+    let mut sit: Vec<State> = vec![start.clone(); n + 1];
+    follow(space, &acts, &mut sit, 0)?;
+    if !space.is_goal(&sit[n]) {
+        return None;
+    }
+    // Where the way is blocked, and how many blocked steps lie ahead of each situation.
+    let (mut applies, mut blocked_after) = survey(space, &acts, &sit);
+    if applies.iter().all(|&x| x) {
+        return None; // the whole precedent applies: that is a replay
     }
     let mut steps: Vec<(Act, State)> = vec![];
     let mut reused: Vec<bool> = vec![];
@@ -327,10 +394,10 @@ fn mend_bound(space: &Space, start: &State, p: &Precedent, b: &[Option<usize>], 
     loop {
         // Along the way while its steps apply.
         while k < n
-            && let Some(x) = space.apply(&s, way[k].0, way[k].1)
+            && let Some(x) = space.apply(&s, acts[k].0, acts[k].1)
         {
             s = x;
-            steps.push((way[k].0, s.clone()));
+            steps.push((acts[k].0, s.clone()));
             reused.push(true);
             k += 1;
         }
@@ -340,9 +407,9 @@ fn mend_bound(space: &Space, start: &State, p: &Precedent, b: &[Option<usize>], 
         // A detour: from the situation reached, or from one passed since the last detour,
         // to a situation ahead on the way where its next step applies.
         let mut targets: Vec<(usize, &State)> = (k + 1..=n)
-            .filter(|&m| (m == n || applies[m]) && space.free_move(at(m), &at(m).pos, &at(m).pos))
+            .filter(|&m| m == n || applies[m])
             .take(REJOIN)
-            .map(|m| (m, at(m)))
+            .map(|m| (m, &sit[m]))
             .collect();
         // Only those in the same errand as the first: a detour does not skip a pick-up or a
         // put-down of the way (its straight lines would draw it across the map).
@@ -356,67 +423,91 @@ fn mend_bound(space: &Space, start: &State, p: &Precedent, b: &[Option<usize>], 
             }
             targets
                 .iter()
-                .map(|&(m, t)| space.errands_between(x, t) + (n - m) as f64 + BLOCKED * blocked_after[m] as f64)
+                .map(|&(m, t)| {
+                    // A pick-up or a put-down goes on from wherever its object is in reach.
+                    let to = match acts.get(m).map(|a| a.0) {
+                        Some(Act::PickUp(o) | Act::PutDown(_, o)) => space.steps_to_reach(x, o, t.level),
+                        _ => space.errands_between(x, t),
+                    };
+                    to + (n - m) as f64 + BLOCKED * blocked_after[m] as f64
+                })
                 .fold(f64::INFINITY, f64::min)
         };
         let joins = |x: &State| {
             targets
                 .iter()
                 .rev()
-                .find(|(_, t)| space.same_place(x, t))
+                .find(|&&(m, t)| rejoins(space, &acts, &applies, x, m, t))
                 .map(|&(m, _)| m)
         };
-        let from = if stretch == 0 {
-            start.clone()
+        // A situation passed since the last detour may already be one the way goes on from
+        // (a shifted way comes near its own situations again): the farthest such, from the
+        // earliest situation, needs no search.
+        let passed = (stretch..=steps.len())
+            .filter_map(|i| joins(if i == 0 { start } else { &steps[i - 1].1 }).map(|m| (m, i)))
+            .max_by_key(|&(m, i)| (m, std::cmp::Reverse(i)));
+        if let Some((m, i)) = passed {
+            steps.truncate(i);
+            reused.truncate(i);
+            s = steps.last().map_or_else(|| start.clone(), |(_, x)| x.clone());
+            k = m;
         } else {
-            steps[stretch - 1].1.clone()
-        };
-        let limits = search::Limits {
-            nodes: Some(*budget),
-            weight: Some(DETOUR_WEIGHT),
-            ..Default::default()
-        };
-        let outcome = search::best_first(
-            space,
-            &from,
-            &steps[stretch..],
-            estimate,
-            |x| space.is_goal(x) || joins(x).is_some(),
-            limits,
-        );
-        let found = match outcome {
-            search::Outcome::Solved(f) => f,
-            search::Outcome::Timeout { expanded } | search::Outcome::Unsolvable { expanded, .. } => {
-                *budget = budget.saturating_sub(expanded);
-                return None;
+            // It leaves the way at most so many steps back: the straight lines that guide
+            // it know no walls, and would draw it back to where the way began.
+            let leave = stretch.max(steps.len().saturating_sub(REJOIN));
+            let from = if leave == 0 {
+                start.clone()
+            } else {
+                steps[leave - 1].1.clone()
+            };
+            let limits = search::Limits {
+                nodes: Some(*budget),
+                weight: Some(DETOUR_WEIGHT),
+                ..Default::default()
+            };
+            let outcome = search::best_first(
+                space,
+                &from,
+                &steps[leave..],
+                estimate,
+                |x| space.is_goal(x) || joins(x).is_some(),
+                limits,
+            );
+            let found = match outcome {
+                search::Outcome::Solved(f) => f,
+                search::Outcome::Timeout { expanded } | search::Outcome::Unsolvable { expanded, .. } => {
+                    *budget = budget.saturating_sub(expanded);
+                    return None;
+                }
+                search::Outcome::Cancelled { .. } => return None,
+            };
+            *budget = budget.saturating_sub(found.expanded.max(1));
+            expanded += found.expanded;
+            generated += found.generated;
+            // The way left at the found.seeded-th step from there.
+            steps.truncate(leave + found.seeded);
+            reused.truncate(leave + found.seeded);
+            let detour = found.steps.len() - found.seeded;
+            steps.extend(found.steps.into_iter().skip(found.seeded));
+            reused.extend(std::iter::repeat_n(false, detour));
+            s = steps.last().map_or_else(|| start.clone(), |(_, x)| x.clone());
+            if space.is_goal(&s) {
+                break;
             }
-            search::Outcome::Cancelled { .. } => return None,
-        };
-        *budget = budget.saturating_sub(found.expanded.max(1));
-        expanded += found.expanded;
-        generated += found.generated;
-        // The way left at the found.seeded-th step of the stretch.
-        steps.truncate(stretch + found.seeded);
-        reused.truncate(stretch + found.seeded);
-        let detour = found.steps.len() - found.seeded;
-        steps.extend(found.steps.into_iter().skip(found.seeded));
-        reused.extend(std::iter::repeat_n(false, detour));
-        s = steps.last().map_or_else(|| start.clone(), |(_, x)| x.clone());
-        if space.is_goal(&s) {
-            break;
+            k = joins(&s)?;
         }
-        k = joins(&s)?;
         // Face the way's orientation where a move of the way comes before a turn of it.
-        let want = at(k).orientation;
-        let moves_first = way[k..]
-            .iter()
-            .map(|(a, ..)| a)
-            .find(|a| matches!(a, Act::Move(_) | Act::Rotate(_)))
-            .is_some_and(|a| matches!(a, Act::Move(_)));
-        if s.orientation != want && want < DIRECTIONS.len() && moves_first {
+        let want = sit[k].orientation;
+        if s.orientation != want && want < DIRECTIONS.len() && moves_first(&acts, k) {
             s = space.apply(&s, Act::Rotate(want), false)?;
             steps.push((Act::Rotate(want), s.clone()));
             reused.push(false);
+        }
+        // The way goes on from where the detour came back to it.
+        if !space.same(&s, &sit[k]) {
+            sit[k] = s.clone();
+            follow(space, &acts, &mut sit, k)?;
+            (applies, blocked_after) = survey(space, &acts, &sit);
         }
         stretch = steps.len();
     }
@@ -655,6 +746,44 @@ mod tests {
             // Without budget, no detour.
             let mut none = 0;
             assert!(mend(&space, &start, &p, &mut none).is_none());
+            return;
+        }
+        panic!("no moved variant where the replay fails");
+    }
+
+    #[test]
+    fn a_shifted_way_is_rejoined_where_its_steps_apply_off_its_own_situations() {
+        let p = precedent_for(&task(0.0));
+        // Start and goal moved by less than a cell: the precedent's way, shifted with them,
+        // grazes a table; the detours come back to it where its steps apply again.
+        for dx in [8.0, 5.0, 13.0] {
+            let t = task(dx);
+            let space = Space::for_replay(&t).unwrap();
+            let start = space.start();
+            if replay(&space, &start, &p).is_some() {
+                continue;
+            }
+            let mut budget = 10_000;
+            let m = mend(&space, &start, &p, &mut budget).expect("mended");
+            // The precedent's own situations here, as if each of its steps applied.
+            let acts: Vec<(Act, bool)> = p.columns.iter().map(|c| step_of(c, &[]).unwrap()).collect();
+            let mut sit = vec![start.clone(); acts.len() + 1];
+            follow(&space, &acts, &mut sit, 0).unwrap();
+            // Each step applies by the rules and the last reaches the goal.
+            let mut s = start.clone();
+            for (a, after) in &m.steps {
+                let to_goal = space.onto_goal(&s, after);
+                s = space.apply(&s, *a, to_goal).expect("applies");
+                assert!(space.same(&s, after));
+            }
+            assert!(space.is_goal(&s));
+            // Some of the precedent's steps are taken after a detour, where the agent stands
+            // off every situation of the precedent's way (an exact rejoin cannot be that).
+            let after_detour = m.reused.iter().position(|&r| !r).expect("a detour");
+            let off_way = (after_detour..m.steps.len())
+                .filter(|&i| m.reused[i])
+                .any(|i| !sit.iter().any(|x| space.same_place(x, &m.steps[i].1)));
+            assert!(off_way, "{:?}", m.reused);
             return;
         }
         panic!("no moved variant where the replay fails");

@@ -553,6 +553,25 @@ impl<'a> Space<'a> {
         h + self.steps_between(&x, t)
     }
 
+    /// Steps from `s` to within reach of object `o` (a block where it lies now) over open
+    /// floor, ending at `level`: the level changes and the moves at the best level.
+    pub fn steps_to_reach(&self, s: &State, o: usize, level: u8) -> f64 {
+        let p = match self.task.objects[o].kind {
+            Kind::Block => self.block_pos(s, o),
+            _ => self.task.objects[o].pos,
+        };
+        let d = (self.gap(s, o, &p) - self.reach).max(0.0);
+        if d <= 0.0 {
+            return (s.level as f64 - level as f64).abs();
+        }
+        (0..self.cell.len())
+            .map(|l| {
+                let moves = (d / (self.cell[l].min() * std::f64::consts::SQRT_2)).ceil();
+                (l as f64 - s.level as f64).abs() + (l as f64 - level as f64).abs() + moves
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
     /// Is this move's target the goal point rather than a lattice cell?
     pub fn onto_goal(&self, before: &State, after: &State) -> bool {
         let step = self.cell[before.level as usize];
