@@ -142,6 +142,7 @@ pub fn plan_learning(
         Task::Spatial(t) => {
             let mut candidates = vec![];
             let mut retrieval = Duration::ZERO;
+            let mut replay_space = None;
             if let Some(x) = base
                 && let Ok(space) = spatial::search::Space::for_replay(t)
             {
@@ -155,10 +156,17 @@ pub fn plan_learning(
                     &[],
                     CANDIDATES,
                 )?;
+                replay_space = Some(space);
                 retrieval = t0.elapsed();
             }
-            let (mut plan, left) =
-                spatial::plan_spatial_with(t, opts.time_limit, opts.node_limit, hooks.cancel, &candidates)?;
+            let (mut plan, left) = spatial::plan_spatial_in(
+                t,
+                replay_space,
+                opts.time_limit,
+                opts.node_limit,
+                hooks.cancel,
+                &candidates,
+            )?;
             plan.stats.retrieval_ms = retrieval.as_secs_f64() * 1000.0;
             plan.stats.precedents_offered = candidates.len();
             Ok(Learned {

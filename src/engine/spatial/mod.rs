@@ -281,6 +281,19 @@ pub fn plan_spatial_with(
     cancel: Option<&AtomicBool>,
     precedents: &[Precedent],
 ) -> Result<(Plan, Option<Precedent>), EngineError> {
+    plan_spatial_in(task, None, time_limit, node_limit, cancel, precedents)
+}
+
+/// [`plan_spatial_with`] given the task's replay space when the caller has built it (for
+/// retrieval's keys): built here when precedents need it.
+pub fn plan_spatial_in<'t>(
+    task: &'t SpatialTask,
+    replay_space: Option<Space<'t>>,
+    time_limit: Option<Duration>,
+    node_limit: Option<u64>,
+    cancel: Option<&AtomicBool>,
+    precedents: &[Precedent],
+) -> Result<(Plan, Option<Precedent>), EngineError> {
     if task.agents.len() > 1 {
         return Err(EngineError::Unsupported(format!(
             "this task has {} agents ({}); spatial planning for a coalition arrives with the coalitions issue",
@@ -294,7 +307,7 @@ pub fn plan_spatial_with(
         |status, explanation: String, stats| Ok((spatial_plan(task, status, vec![], vec![], explanation, stats), None));
     // Case-based first: a precedent replayed by the domain's rules needs no distance fields.
     if !precedents.is_empty()
-        && let Ok(space) = Space::for_replay(task)
+        && let Some(space) = replay_space.or_else(|| Space::for_replay(task).ok())
     {
         let start = space.start();
         let key = precedent::goal_key(&space);

@@ -723,16 +723,16 @@ mod tests {
     /// start situation is the key of the precedent a plan from it leaves.
     #[test]
     fn the_start_key_of_a_task_is_that_of_its_precedent() {
-        for file in ["two-rooms.json"] {
-            let t = crate::engine::spatial::task::load(
-                DOMAIN,
-                &std::fs::read_to_string(format!("{}/examples/spatial/{file}", env!("CARGO_MANIFEST_DIR"))).unwrap(),
-            )
-            .unwrap();
+        let dir = env!("CARGO_MANIFEST_DIR");
+        let read = |f: &str| std::fs::read_to_string(format!("{dir}/examples/{f}")).unwrap();
+        let mut tasks = vec![(DOMAIN.to_string(), read("spatial/two-rooms.json"))];
+        tasks.extend((1..=5).map(|k| (read("fig2/domain.json"), read(&format!("fig2/task{k}.json")))));
+        for (domain, text) in &tasks {
+            let t = crate::engine::spatial::task::load(domain, text).unwrap();
             let (_, left) = crate::engine::spatial::plan_spatial_with(&t, None, None, None, &[]).unwrap();
             let p = left.expect("a solved plan leaves a precedent");
             let space = Space::for_replay(&t).unwrap();
-            assert_eq!(start_key(&space, &space.start()), p.start_key());
+            assert_eq!(start_key(&space, &space.start()), p.start_key(), "{}", t.name);
         }
     }
 
