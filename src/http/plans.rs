@@ -60,9 +60,61 @@ fn cache_put(s: &AppState, id: i64, body: &Bytes, job: Option<&Job>) {
     c.insert(id, body.clone());
 }
 
+/// [`snapshot_json`] of a plan with its engine JSON, written straight to text: the same
+/// fields in the same order (the API's status in the plan's own place, first), without
+/// building a JSON tree of the plan (a test holds the two to the same text).
+struct PlanBody<'a> {
+    id: i64,
+    name: &'a str,
+    created_at: &'a str,
+    plan: &'a crate::engine::plan::Plan,
+    snap: &'a Snapshot,
+}
+
+impl serde::Serialize for PlanBody<'_> {
+    fn serialize<S: serde::Serializer>(&self, ser: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        let p = self.plan;
+        let mut m = ser.serialize_map(None)?;
+        m.serialize_entry("status", &self.snap.status)?;
+        m.serialize_entry("kind", &p.kind)?;
+        m.serialize_entry("domain", &p.domain)?;
+        m.serialize_entry("problem", &p.problem)?;
+        m.serialize_entry("steps", &p.steps)?;
+        m.serialize_entry("subplans", &p.subplans)?;
+        m.serialize_entry("explanation", &p.explanation)?;
+        m.serialize_entry("stats", &p.stats)?;
+        if let Some(pr) = &self.snap.progress {
+            m.serialize_entry("progress", pr)?;
+        }
+        m.serialize_entry("id", &self.id)?;
+        m.serialize_entry("name", self.name)?;
+        m.serialize_entry("created_at", self.created_at)?;
+        if let Some(e) = &self.snap.error {
+            m.serialize_entry("error", e)?;
+        }
+        m.end()
+    }
+}
+
+/// The JSON text of [`snapshot_json`].
+pub(super) fn snapshot_bytes(id: i64, name: &str, created_at: &str, kind: &str, snap: &Snapshot) -> Vec<u8> {
+    match &snap.plan {
+        Some(plan) => serde_json::to_vec(&PlanBody {
+            id,
+            name,
+            created_at,
+            plan,
+            snap,
+        }),
+        None => serde_json::to_vec(&snapshot_json(id, name, created_at, kind, snap)),
+    }
+    .expect("JSON serialises")
+}
+
 /// The response body of a plan that has just finished (kept for later reads).
 pub(super) fn finished_body(s: &AppState, job: &Job, snap: &Snapshot) -> Bytes {
-    let body = Bytes::from(serde_json::to_vec(&live_json(job, snap)).expect("JSON serialises"));
+    let body = Bytes::from(snapshot_bytes(job.id, &job.name, &job.created_at, job.kind, snap));
     cache_put(s, job.id, &body, Some(job));
     body
 }

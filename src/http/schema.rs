@@ -741,6 +741,19 @@ mod tests {
                     error: None,
                 };
                 let v = super::super::plans::snapshot_json(3, "n", "2026-01-31T12:00:00.000Z", "multi-agent", &snap);
+                // The body written straight to text is the tree's text, field for field.
+                let bytes =
+                    super::super::plans::snapshot_bytes(3, "n", "2026-01-31T12:00:00.000Z", "multi-agent", &snap);
+                assert_eq!(String::from_utf8(bytes).unwrap(), v.to_string());
+                let failed = Snapshot {
+                    status: Status::Timeout,
+                    error: Some("it's over <time>".into()),
+                    ..snap.clone()
+                };
+                assert_eq!(
+                    String::from_utf8(super::super::plans::snapshot_bytes(4, "m\"", "t", "pddl", &failed)).unwrap(),
+                    super::super::plans::snapshot_json(4, "m\"", "t", "pddl", &failed).to_string()
+                );
                 if with_plan {
                     round_trips::<Plan>(&v);
                 } else {

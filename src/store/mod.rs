@@ -142,8 +142,14 @@ impl Store {
                 source,
             })?;
         let in_memory = url.contains(":memory:") || url.contains("mode=memory");
-        let writer = writer::connect(&opts, in_memory)?;
-        let writer = writer::spawn(writer)?;
+        let writer = writer::spawn(
+            writer::connect(&opts, in_memory)?,
+            if in_memory {
+                None
+            } else {
+                Some(writer::connect(&opts, false)?)
+            },
+        )?;
         let store = Store {
             pool,
             cache: Default::default(),
@@ -372,17 +378,20 @@ impl Store {
 
 /// [`Store::candidates`]' query: domain ?1, goal shape ?2, goal keys ?3 (a JSON array), limit
 /// ?4, start shape ?5 (NULL: none); one row, the candidates' ids as a JSON array: whole plans
-/// of the start's shape (at most two), then the most used whole plans, then parts.
+/// of the start's shape (at most two), then the most used whole plans, then parts. Each
+/// part names its index: the planner, seeing `label = ''` match the partial start index,
+/// would otherwise read the goal's rows through it and sort them all by use.
 const CANDIDATES_SQL: &str = concat!(
     "SELECT json_group_array(id ORDER BY kind, used DESC, saved DESC, id) FROM (
          SELECT min(kind) AS kind, used, saved, id FROM (
              SELECT -1 AS kind, used, saved, id FROM (
-                 SELECT used, saved, id FROM precedents
+                 SELECT used, saved, id FROM precedents INDEXED BY precedents_by_start
                  WHERE domain = ?1 AND goal_key = ?2 AND start_key = ?5 AND label = ''
                  ORDER BY used DESC, saved DESC, id LIMIT 2)
              UNION ALL
              SELECT 0, used, saved, id FROM (
-                 SELECT used, saved, id FROM precedents WHERE domain = ?1 AND goal_key = ?2 AND label = ''
+                 SELECT used, saved, id FROM precedents INDEXED BY precedents_by_goal_order
+                 WHERE domain = ?1 AND goal_key = ?2 AND label = ''
                  ORDER BY used DESC, saved DESC, id LIMIT ?4))
          GROUP BY id
          UNION ALL

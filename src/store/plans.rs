@@ -137,7 +137,9 @@ impl Store {
 
     pub async fn plan_row(&self, id: i64) -> Result<Option<PlanRow>, StoreError> {
         let row = sqlx::query(
-            "SELECT id, name, kind, status, created_at, finished_at, error, body, request FROM plans WHERE id = ?1",
+            "SELECT p.id, p.name, p.kind, p.status, p.created_at, p.finished_at, p.error, p.body,
+                    COALESCE(r.request, p.request) AS request
+             FROM plans p LEFT JOIN plan_requests r ON r.plan_id = p.id WHERE p.id = ?1",
         )
         .bind(id)
         .fetch_optional(&self.pool)

@@ -57,7 +57,7 @@ pub(crate) enum Op {
 static CREATE_SQL: LazyLock<String> = LazyLock::new(|| {
     format!(
         "INSERT INTO plans (task_id, status, length, planning_ms, reused, body, name, kind, created_at, request, owner)
-         VALUES (?1, 'queued', 0, 0, 0, '', ?2, ?3, {NOW}, ?4, ?5) RETURNING id, created_at"
+         VALUES (?1, 'queued', 0, 0, 0, '', ?2, ?3, {NOW}, '', ?4) RETURNING id, created_at"
     )
 });
 
@@ -77,16 +77,53 @@ enum Done {
 }
 
 /// Starts the writer on a thread of its own; it runs until [`Op::Close`] or until every
-/// sender is gone.
-pub(crate) fn spawn(conn: Connection) -> std::io::Result<mpsc::UnboundedSender<Op>> {
+/// sender is gone. With `checkpoint` (a connection to a file base), the writer's commits
+/// leave the WAL file to a checkpointing thread of their own (see [`checkpoints`]).
+pub(crate) fn spawn(conn: Connection, checkpoint: Option<Connection>) -> std::io::Result<mpsc::UnboundedSender<Op>> {
+    let checkpointer = match checkpoint {
+        Some(c) => {
+            conn.pragma_update(None, "wal_autocheckpoint", 0)
+                .map_err(std::io::Error::other)?;
+            let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+            let flag = stop.clone();
+            let handle = std::thread::Builder::new()
+                .name("store-checkpoint".into())
+                .spawn(move || checkpoints(c, &flag))?;
+            Some((handle, stop))
+        }
+        None => None,
+    };
     let (tx, rx) = mpsc::unbounded_channel();
     std::thread::Builder::new()
         .name("store-writer".into())
-        .spawn(move || run(conn, rx))?;
+        .spawn(move || run(conn, rx, checkpointer))?;
     Ok(tx)
 }
 
-fn run(mut conn: Connection, mut rx: mpsc::UnboundedReceiver<Op>) {
+/// How often the checkpointing thread copies committed pages from the WAL into the base.
+const CHECKPOINT_EVERY: std::time::Duration = std::time::Duration::from_millis(250);
+
+/// Checkpoints the base every [`CHECKPOINT_EVERY`] until `stop`. SQLite's own checkpoint
+/// runs inside the commit that crosses 1000 WAL pages: under load that commit, and every
+/// write gathered behind it, waits for megabytes to be copied and synced (the tail of the
+/// latency). A passive checkpoint here copies what no reader still needs, without blocking
+/// the writer or the readers.
+fn checkpoints(conn: Connection, stop: &std::sync::atomic::AtomicBool) {
+    use std::sync::atomic::Ordering;
+    while !stop.load(Ordering::Acquire) {
+        std::thread::park_timeout(CHECKPOINT_EVERY);
+        if let Err(e) = conn.query_row("PRAGMA wal_checkpoint(PASSIVE)", [], |_| Ok(())) {
+            tracing::debug!(error = %e, "a checkpoint failed (the next one retries)");
+        }
+    }
+}
+
+type Checkpointer = Option<(
+    std::thread::JoinHandle<()>,
+    std::sync::Arc<std::sync::atomic::AtomicBool>,
+)>;
+
+fn run(mut conn: Connection, mut rx: mpsc::UnboundedReceiver<Op>, checkpointer: Checkpointer) {
     let mut batch = Vec::with_capacity(BATCH);
     let mut closing = None;
     while closing.is_none() {
@@ -109,6 +146,11 @@ fn run(mut conn: Connection, mut rx: mpsc::UnboundedReceiver<Op>) {
         }
     }
     drop(conn);
+    if let Some((handle, stop)) = checkpointer {
+        stop.store(true, std::sync::atomic::Ordering::Release);
+        handle.thread().unpark();
+        let _ = handle.join();
+    }
     if let Some(reply) = closing {
         let _ = reply.send(());
     }
@@ -149,11 +191,13 @@ fn one(conn: &Connection, op: &Op) -> rusqlite::Result<Done> {
             let task_id: i64 = conn
                 .prepare_cached("INSERT INTO tasks (kind, domain, problem) VALUES (?1, ?2, ?3) RETURNING id")?
                 .query_row(params![p.kind, p.domain, p.problem], |r| r.get(0))?;
-            let row = conn
+            let row: (i64, String) = conn
                 .prepare_cached(&CREATE_SQL)?
-                .query_row(params![task_id, p.name, p.kind, p.request, p.owner], |r| {
+                .query_row(params![task_id, p.name, p.kind, p.owner], |r| {
                     Ok((r.get(0)?, r.get(1)?))
                 })?;
+            conn.prepare_cached("INSERT INTO plan_requests (plan_id, request) VALUES (?1, ?2)")?
+                .execute(params![row.0, p.request])?;
             Ok(Done::Created(row))
         }
         Op::Start(id, _) => {
