@@ -165,6 +165,7 @@ pub fn plan_learning(
                 opts.time_limit,
                 opts.node_limit,
                 hooks.cancel,
+                hooks.progress,
                 &candidates,
             )?;
             plan.stats.retrieval_ms = retrieval.as_secs_f64() * 1000.0;

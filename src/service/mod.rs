@@ -542,7 +542,7 @@ impl Service {
                         expanded: p.expanded,
                         generated: p.generated,
                         best_distance: p.best_distance,
-                        level: None,
+                        level: p.level,
                         elapsed_ms: started.elapsed().as_secs_f64() * 1000.0,
                     })
                 });

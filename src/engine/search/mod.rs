@@ -112,8 +112,12 @@ impl Default for Limits<'_> {
 pub struct Progress {
     pub expanded: u64,
     pub generated: u64,
+    /// Goal facts still missing (spatial tasks: steps still to go, estimated) in the best
+    /// situation so far.
     pub best_distance: u32,
     pub elapsed_ms: f64,
+    /// Clarification level of the focus of attention where the search is (spatial tasks).
+    pub level: Option<u32>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -415,6 +419,7 @@ fn best_first(
                 generated: stats.generated,
                 best_distance: best,
                 elapsed_ms: t0.elapsed().as_secs_f64() * 1000.0,
+                level: None,
             });
         }
         current.copy_from_slice(store.get(id));

@@ -281,7 +281,7 @@ pub fn plan_spatial_with(
     cancel: Option<&AtomicBool>,
     precedents: &[Precedent],
 ) -> Result<(Plan, Option<Precedent>), EngineError> {
-    plan_spatial_in(task, None, time_limit, node_limit, cancel, precedents)
+    plan_spatial_in(task, None, time_limit, node_limit, cancel, None, precedents)
 }
 
 /// [`plan_spatial_with`] given the task's replay space when the caller has built it (for
@@ -292,6 +292,7 @@ pub fn plan_spatial_in<'t>(
     time_limit: Option<Duration>,
     node_limit: Option<u64>,
     cancel: Option<&AtomicBool>,
+    progress: Option<&mut dyn FnMut(&crate::engine::search::Progress)>,
     precedents: &[Precedent],
 ) -> Result<(Plan, Option<Precedent>), EngineError> {
     if task.agents.len() > 1 {
@@ -395,7 +396,22 @@ pub fn plan_spatial_in<'t>(
         return no_plan(PlanStatus::Unsolvable, format!("No plan: {why}."), stats);
     }
     stats.grounding_ms = t0.elapsed().as_secs_f64() * 1000.0;
-    let outcome = search::search(&space, time_limit, node_limit, cancel);
+    // The search takes a shared callback; the caller's is borrowed mutably inside it.
+    let progress = progress.map(std::cell::RefCell::new);
+    let tell = |p: &crate::engine::search::Progress| {
+        if let Some(f) = &progress {
+            (f.borrow_mut())(p)
+        }
+    };
+    let outcome = search::search(
+        &space,
+        time_limit,
+        node_limit,
+        cancel,
+        progress
+            .is_some()
+            .then_some(&tell as &dyn Fn(&crate::engine::search::Progress)),
+    );
     stats.search_ms = t0.elapsed().as_secs_f64() * 1000.0 - stats.grounding_ms;
     let found = match outcome {
         Outcome::Solved(f) => f,
@@ -515,4 +531,38 @@ fn render(
     // Every plan is replayed by the independent checker before anyone sees it.
     crate::engine::validate::spatial::validate_spatial(task, &plan).map_err(EngineError::InvalidPlan)?;
     Ok(plan)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A live view is told of the search while it runs: expansions growing, the estimate of
+    /// the best situation so far, and the clarification level.
+    #[test]
+    fn the_search_reports_progress_with_the_clarification_level() {
+        let dir = env!("CARGO_MANIFEST_DIR");
+        let read = |f: &str| std::fs::read_to_string(format!("{dir}/examples/spatial/{f}")).unwrap();
+        let t = load(&read("domain.json"), &read("two-rooms.json")).unwrap();
+        let mut seen: Vec<crate::engine::search::Progress> = vec![];
+        let mut tell = |p: &crate::engine::search::Progress| seen.push(p.clone());
+        let (plan, _) = plan_spatial_in(&t, None, None, None, None, Some(&mut tell), &[]).unwrap();
+        assert_eq!(plan.status, PlanStatus::Solved);
+        assert!(
+            !seen.is_empty(),
+            "a search of {} expansions reports",
+            plan.stats.expanded
+        );
+        assert!(
+            seen.windows(2)
+                .all(|w| w[0].expanded < w[1].expanded && w[0].elapsed_ms <= w[1].elapsed_ms)
+        );
+        assert!(
+            seen.iter()
+                .all(|p| p.level.is_some() && p.expanded <= plan.stats.expanded)
+        );
+        // Without a callback the plan is the same (determinism).
+        let (again, _) = plan_spatial_in(&t, None, None, None, None, None, &[]).unwrap();
+        assert_eq!(again.steps, plan.steps);
+    }
 }

@@ -713,7 +713,7 @@ mod tests {
 
     fn precedent_for(t: &SpatialTask) -> Precedent {
         let space = Space::new(t).unwrap();
-        let Outcome::Solved(f) = search(&space, None, None, None) else {
+        let Outcome::Solved(f) = search(&space, None, None, None, None) else {
             panic!("solvable")
         };
         precedent_of(&space, &space.start(), &f.steps).unwrap()

@@ -7,6 +7,7 @@
 use super::field::Grid;
 use super::geometry::{EPS, point_segment_distance, segment_rect_distance};
 use super::task::{Kind, SpatialTask, direction_vector};
+use crate::engine::search::Progress;
 use nalgebra::{Point2, Vector2};
 use rustc_hash::FxHashMap;
 use std::cmp::Reverse;
@@ -689,12 +690,19 @@ struct Node {
 pub const MAX_NODES: usize = 250_000;
 
 /// Weighted A* from the start situation.
-pub fn search(space: &Space, time: Option<Duration>, node_limit: Option<u64>, cancel: Option<&AtomicBool>) -> Outcome {
+pub fn search(
+    space: &Space,
+    time: Option<Duration>,
+    node_limit: Option<u64>,
+    cancel: Option<&AtomicBool>,
+    progress: Option<&dyn Fn(&Progress)>,
+) -> Outcome {
     let limits = Limits {
         time,
         nodes: node_limit,
         cancel,
         weight: None,
+        progress,
     };
     best_first(
         space,
@@ -714,6 +722,8 @@ pub struct Limits<'c> {
     pub cancel: Option<&'c AtomicBool>,
     /// The estimate's weight (`None`: the planner's, [`WEIGHT`]).
     pub weight: Option<f64>,
+    /// Told of the search every 256 expansions (for live views).
+    pub progress: Option<&'c dyn Fn(&Progress)>,
 }
 
 /// Weighted A* from `start` and from every situation of `prefix` (steps already taken from
@@ -764,6 +774,7 @@ pub fn best_first(
     let seeds = prefix.len() as u32;
     let mut expanded = 0u64;
     let mut generated = 0u64;
+    let mut best_h = h0;
     let mut succ = vec![];
     while let Some(Reverse((_, _, _, id))) = open.pop() {
         let s = states[id as usize].clone();
@@ -800,6 +811,15 @@ pub fn best_first(
         }
         expanded += 1;
         if expanded.is_multiple_of(256) {
+            if let Some(tell) = limits.progress {
+                tell(&Progress {
+                    expanded,
+                    generated,
+                    best_distance: best_h.max(0.0).ceil() as u32,
+                    elapsed_ms: t0.elapsed().as_secs_f64() * 1000.0,
+                    level: Some(s.level as u32),
+                });
+            }
             if limits.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
                 return Outcome::Cancelled { expanded };
             }
@@ -821,6 +841,7 @@ pub fn best_first(
             best_g.insert(k, ng);
             generated += 1;
             let h = estimate(&ns);
+            best_h = best_h.min(h);
             seq += 1;
             let nid = nodes.len() as u32;
             let acts = match steps.as_slice() {
