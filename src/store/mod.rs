@@ -161,31 +161,20 @@ impl Store {
         Ok(store)
     }
 
-    /// Gives precedents stored before goal keys existed (or imported without one) their key.
+    /// Gives precedents stored before goal or start keys existed (or imported without one)
+    /// their keys.
     async fn key_unkeyed(&self) -> Result<(), StoreError> {
         let rows = sqlx::query(
-            "SELECT id, domain, roles, conditions, effects, columns, label, words FROM precedents WHERE goal_key = ''",
+            "SELECT id, domain, roles, conditions, effects, columns, label, words FROM precedents
+             WHERE goal_key = '' OR start_key = ''",
         )
         .fetch_all(&self.pool)
         .await?;
         for r in &rows {
             let id: String = r.try_get("id")?;
             let p = precedent_of_row(r, &r.try_get::<String, _>("domain")?)?;
-            sqlx::query("UPDATE precedents SET goal_key = ?1 WHERE id = ?2")
+            sqlx::query("UPDATE precedents SET goal_key = ?1, start_key = ?2 WHERE id = ?3")
                 .bind(p.goal_key())
-                .bind(id)
-                .execute(&self.pool)
-                .await?;
-        }
-        let rows = sqlx::query(
-            "SELECT id, domain, roles, conditions, effects, columns, label, words FROM precedents WHERE start_key = ''",
-        )
-        .fetch_all(&self.pool)
-        .await?;
-        for r in &rows {
-            let id: String = r.try_get("id")?;
-            let p = precedent_of_row(r, &r.try_get::<String, _>("domain")?)?;
-            sqlx::query("UPDATE precedents SET start_key = ?1 WHERE id = ?2")
                 .bind(p.start_key())
                 .bind(id)
                 .execute(&self.pool)

@@ -15,7 +15,7 @@
 
 use super::{INSERT_KEY_SQL, INSERT_KEYSET_SQL, INSERT_PRECEDENT_SQL, NOW, StoreError};
 use crate::engine::experience::{Precedent, precedent_id};
-use rusqlite::{Connection, OptionalExtension, TransactionBehavior, params};
+use rusqlite::{Connection, TransactionBehavior, params};
 use std::sync::LazyLock;
 use tokio::sync::{mpsc, oneshot};
 
@@ -289,7 +289,6 @@ pub(crate) fn connect(opts: &sqlx::sqlite::SqliteConnectOptions, in_memory: bool
     conn.busy_timeout(super::BUSY_TIMEOUT)?;
     conn.pragma_update(None, "foreign_keys", "ON")?;
     conn.pragma_update(None, "synchronous", "NORMAL")?;
-    let _: Option<String> = conn.query_row("PRAGMA journal_mode", [], |r| r.get(0)).optional()?;
     Ok(conn)
 }
 
