@@ -62,12 +62,12 @@ impl Experience {
     }
 
     /// Candidate precedents for a PDDL task: those whose effects have its goal's shape.
-    pub fn candidates(&self, domain: &Domain, problem: &Problem) -> Result<Vec<Precedent>, StoreError> {
+    pub fn candidates(&self, domain: &Domain, problem: &Problem) -> Result<Vec<std::sync::Arc<Precedent>>, StoreError> {
         self.candidates_of(&Lifted::new(domain, problem))
     }
 
     /// [`Experience::candidates`] of a task whose [`Lifted`] form the caller has.
-    pub fn candidates_of(&self, lifted: &Lifted) -> Result<Vec<Precedent>, StoreError> {
+    pub fn candidates_of(&self, lifted: &Lifted) -> Result<Vec<std::sync::Arc<Precedent>>, StoreError> {
         let Some(atoms) = &lifted.atoms else {
             return Ok(vec![]);
         };

@@ -33,7 +33,7 @@ fn a_solved_plan_is_reused_for_the_same_and_a_renamed_task() {
         "objects become typed roles"
     );
     let opts = PlanOptions {
-        precedents: vec![precedent.clone()],
+        precedents: vec![precedent.clone().into()],
         ..PlanOptions::default()
     };
     let warm = plan_pddl(&d, &p, &opts, Hooks::default()).unwrap();

@@ -6,6 +6,7 @@
 mod common;
 
 use common::{fixture, load};
+use hiermap::engine::experience::NO_PRECEDENTS;
 use hiermap::engine::generate::{BLOCKS_DOMAIN, blocks_problem};
 use hiermap::engine::pddl::{parse_domain, parse_problem};
 use hiermap::engine::plan::{Plan, PlanStatus};
@@ -33,7 +34,7 @@ fn cold_then_warm(d: &hiermap::engine::pddl::Domain, p: &hiermap::engine::pddl::
     assert_eq!(cold.status, PlanStatus::Solved);
     let precedent = precedent_of(d, p, &cold).unwrap().expect("a precedent");
     let opts = PlanOptions {
-        precedents: vec![precedent],
+        precedents: vec![precedent.into()],
         ..PlanOptions::default()
     };
     let warm = plan_pddl(d, p, &opts, Hooks::default()).unwrap();
@@ -64,7 +65,7 @@ fn a_precedents_own_words_are_the_words_a_fresh_explanation_gives() {
             let v = parse_problem(&variant, &d).unwrap();
             let run = |pr: &hiermap::engine::experience::Precedent| {
                 let opts = PlanOptions {
-                    precedents: vec![pr.clone()],
+                    precedents: vec![pr.clone().into()],
                     ..PlanOptions::default()
                 };
                 plan_pddl(&d, &v, &opts, Hooks::default()).unwrap()
@@ -111,7 +112,7 @@ fn spatial_precedents_replay_on_the_same_renamed_and_shifted_task() {
     for file in ["../../examples/spatial/two-rooms.json", "spatial/open_hall.json"] {
         let text = fixture(file);
         let task = spatial(&text);
-        let (cold, left) = plan_spatial_with(&task, None, None, None, &[]).unwrap();
+        let (cold, left) = plan_spatial_with(&task, None, None, None, NO_PRECEDENTS).unwrap();
         assert_eq!(cold.status, PlanStatus::Solved, "{file}");
         let precedent = left.expect("a solved spatial plan leaves a precedent");
         assert_eq!(precedent.columns.len(), cold.steps.len());
@@ -133,7 +134,7 @@ fn spatial_precedents_replay_on_the_same_renamed_and_shifted_task() {
     }
     // Start and goal shifted together in the open hall: the same moves, elsewhere.
     let text = fixture("spatial/open_hall.json");
-    let (_, left) = plan_spatial_with(&spatial(&text), None, None, None, &[]).unwrap();
+    let (_, left) = plan_spatial_with(&spatial(&text), None, None, None, NO_PRECEDENTS).unwrap();
     let ps = vec![left.unwrap()];
     let shifted = text
         .replace("\"x\": 120, \"y\": 120", "\"x\": 60, \"y\": 90")
@@ -164,7 +165,7 @@ fn a_spatial_precedent_blocked_on_a_moved_task_is_reused_in_part() {
     // The way between the tables grazes one of them once start and goal move 8 to the
     // right: the whole replay fails, the precedent is followed where its steps apply.
     let task = spatial(&fixture("spatial/three_tables.json"));
-    let (cold, left) = plan_spatial_with(&task, None, None, None, &[]).unwrap();
+    let (cold, left) = plan_spatial_with(&task, None, None, None, NO_PRECEDENTS).unwrap();
     assert_eq!(cold.status, PlanStatus::Solved);
     let p = left.expect("a precedent");
     let id = hiermap::engine::experience::precedent_id(&p);
@@ -174,7 +175,7 @@ fn a_spatial_precedent_blocked_on_a_moved_task_is_reused_in_part() {
         precedent::replay(&space, &space.start(), &p).is_none(),
         "the test needs a precedent that does not replay whole"
     );
-    let (from_scratch, _) = plan_spatial_with(&v, None, None, None, &[]).unwrap();
+    let (from_scratch, _) = plan_spatial_with(&v, None, None, None, NO_PRECEDENTS).unwrap();
     let (warm, left) = plan_spatial_with(&v, None, None, None, std::slice::from_ref(&p)).unwrap();
     assert_eq!(warm.status, PlanStatus::Solved, "{}", warm.explanation);
     assert!(warm.stats.reused);
@@ -228,7 +229,7 @@ fn a_spatial_precedent_blocked_on_a_moved_task_is_reused_in_part() {
 #[test]
 fn partial_spatial_reuse_is_deterministic_and_claims_only_its_own_steps() {
     let task = spatial(&fixture("spatial/three_tables.json"));
-    let (_, left) = plan_spatial_with(&task, None, None, None, &[]).unwrap();
+    let (_, left) = plan_spatial_with(&task, None, None, None, NO_PRECEDENTS).unwrap();
     let ps = vec![left.unwrap()];
     let v = moved(&task, 8.0, 0.0);
     let a = plan_spatial_with(&v, None, None, None, &ps).unwrap().0;

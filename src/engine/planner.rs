@@ -22,7 +22,8 @@ pub struct PlanOptions {
     pub strategy: search::Strategy,
     pub fallback: Option<search::Strategy>,
     /// Precedents to try before searching (the caller's experience base).
-    pub precedents: Vec<Precedent>,
+    /// Shared: the experience base's decoded precedents, not copies of them.
+    pub precedents: Vec<std::sync::Arc<Precedent>>,
 }
 
 impl Default for PlanOptions {
@@ -113,6 +114,7 @@ pub fn plan_pddl_with(
             .precedents
             .iter()
             .filter(|p| p.is_part() && p.domain == l.fingerprint)
+            .map(|p| &**p)
             .collect();
         if !parts.is_empty() {
             let index = experience::ActionIndex::new(&task);

@@ -1,6 +1,7 @@
 //! The HTTP JSON API (axum): `app(state)` builds the router, `serve` runs it on a listener
 //! until a shutdown signal. Handlers are thin: the service plans, the store keeps.
 
+mod cache;
 mod error;
 mod extract;
 mod meta;
@@ -54,7 +55,6 @@ pub struct AppState {
     pub(crate) inner: Arc<Shared>,
 }
 
-#[derive(Default)]
 pub(crate) struct Shared {
     pub started: Option<Instant>,
     /// Requests by (method, route, status).
@@ -62,11 +62,22 @@ pub(crate) struct Shared {
     pub next_request_id: AtomicU64,
     /// Finished plans' response bodies by id: a finished plan never changes (it can only be
     /// deleted, which removes it here).
-    pub finished: Mutex<FxHashMap<i64, axum::body::Bytes>>,
+    pub finished: Mutex<cache::BodyCache>,
 }
 
 /// Finished plans kept in memory for `GET /api/plans/{id}`, at most.
 pub(crate) const FINISHED_CACHE: usize = 4096;
+
+impl Default for Shared {
+    fn default() -> Self {
+        Shared {
+            started: None,
+            requests: Default::default(),
+            next_request_id: Default::default(),
+            finished: Mutex::new(cache::BodyCache::new(FINISHED_CACHE)),
+        }
+    }
+}
 
 impl AppState {
     pub fn new(service: Service, cfg: HttpConfig) -> Self {

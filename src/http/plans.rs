@@ -3,7 +3,7 @@
 
 use super::extract::{Params, PlanId};
 use super::schema::{CancelAccepted, ErrorBody, JobKind, PlanList, PlanResult, PlanState, SseEvent};
-use super::{ApiError, AppState, FINISHED_CACHE};
+use super::{ApiError, AppState};
 use crate::service::{Job, Snapshot, Status};
 use crate::store::{PlanFilter, PlanRow};
 use axum::body::Bytes;
@@ -33,7 +33,7 @@ fn with_fields(mut plan: Value, id: i64, name: &str, created_at: &str, status: S
 
 /// A live (queued or running) plan: its state so far.
 pub(super) fn live_json(job: &Job, s: &Snapshot) -> Value {
-    snapshot_json(job.id, &job.name, &job.created_at, job.kind, s)
+    snapshot_json(job.id(), &job.name, job.created_at(), job.kind, s)
 }
 
 /// The JSON of plan `id` (of task `kind`) in state `s`.
@@ -54,10 +54,7 @@ fn cache_put(s: &AppState, id: i64, body: &Bytes, job: Option<&Job>) {
     if job.is_some_and(Job::is_forgotten) {
         return;
     }
-    if c.len() >= FINISHED_CACHE {
-        c.clear();
-    }
-    c.insert(id, body.clone());
+    c.put(id, body.clone());
 }
 
 /// [`snapshot_json`] of a plan with its engine JSON, written straight to text: the same
@@ -114,8 +111,8 @@ pub(super) fn snapshot_bytes(id: i64, name: &str, created_at: &str, kind: &str, 
 
 /// The response body of a plan that has just finished (kept for later reads).
 pub(super) fn finished_body(s: &AppState, job: &Job, snap: &Snapshot) -> Bytes {
-    let body = Bytes::from(snapshot_bytes(job.id, &job.name, &job.created_at, job.kind, snap));
-    cache_put(s, job.id, &body, Some(job));
+    let body = Bytes::from(snapshot_bytes(job.id(), &job.name, job.created_at(), job.kind, snap));
+    cache_put(s, job.id(), &body, Some(job));
     body
 }
 
@@ -153,7 +150,7 @@ fn json_response(body: Bytes) -> Response {
     )
 )]
 pub async fn get_plan(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Response, ApiError> {
-    if let Some(b) = s.inner.finished.lock().expect("plan cache").get(&id) {
+    if let Some(b) = s.inner.finished.lock().expect("plan cache").get(id) {
         return Ok(json_response(b.clone()));
     }
     if let Some(job) = s.service.live(id) {
@@ -323,7 +320,7 @@ pub async fn cancel(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Res
 pub async fn delete(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Response, ApiError> {
     s.service.forget(id).await?;
     let existed = s.service.store().delete_plan(id).await?;
-    s.inner.finished.lock().expect("plan cache").remove(&id);
+    s.inner.finished.lock().expect("plan cache").remove(id);
     if existed {
         Ok(StatusCode::NO_CONTENT.into_response())
     } else {

@@ -145,7 +145,7 @@ pub async fn create(State(s): State<AppState>, ApiJson(req, raw): ApiJson<TaskRe
     };
     let request = std::str::from_utf8(&raw).unwrap_or_default();
     let job = s.service.submit(parsed, name, opts, request).await?;
-    let location = HeaderValue::from_str(&format!("/api/plans/{}", job.id)).expect("a path is a header value");
+    let location = HeaderValue::from_str(&format!("/api/plans/{}", job.id())).expect("a path is a header value");
     let mut rx = job.subscribe();
     let done = tokio::time::timeout(wait, rx.wait_for(|x| x.status.is_final())).await;
     let snapshot = match done {
@@ -165,6 +165,6 @@ pub async fn create(State(s): State<AppState>, ApiJson(req, raw): ApiJson<TaskRe
             .into_response());
     }
     let mut v = live_json(&job, &snapshot);
-    v["id"] = json!(job.id);
+    v["id"] = json!(job.id());
     Ok((StatusCode::ACCEPTED, [(header::LOCATION, location)], axum::Json(v)).into_response())
 }

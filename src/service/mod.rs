@@ -8,7 +8,7 @@ use crate::engine::plan::{Plan, PlanStatus};
 use crate::engine::search::Progress as EngineProgress;
 use crate::engine::{Hooks, PlanOptions};
 use crate::planning::{self, Experience, Learned};
-use crate::store::{Finished, NewPlan, Store, StoreError};
+use crate::store::{Finished, NewPlan, PlanRef, PlanSlot, Store, StoreError};
 use rustc_hash::FxHashMap;
 use serde::Serialize;
 use std::collections::VecDeque;
@@ -138,8 +138,10 @@ pub struct TaskOptions {
 
 /// A task accepted by the service, while it is queued or running.
 pub struct Job {
-    pub id: i64,
-    pub created_at: String,
+    /// The row's id, filled in when its create commits: known to everyone who gets the job
+    /// from the service, though the planning thread may start before (see [`Service::submit`]).
+    slot: PlanSlot,
+    created_at: std::sync::OnceLock<String>,
     pub name: String,
     pub kind: &'static str,
     cancel: AtomicBool,
@@ -150,6 +152,24 @@ pub struct Job {
 }
 
 impl Job {
+    /// The plan's id (set before [`Service::submit`] hands the job out).
+    pub fn id(&self) -> i64 {
+        self.slot.get().expect("a submitted plan has its id")
+    }
+
+    /// When the plan was posted (the row's creation time).
+    pub fn created_at(&self) -> &str {
+        self.created_at.get().map_or("", String::as_str)
+    }
+
+    /// The plan's row, by id once known, else by the slot its create fills in.
+    fn row(&self) -> PlanRef {
+        match self.slot.get() {
+            Some(id) => PlanRef::Id(id),
+            None => PlanRef::Slot(self.slot.clone()),
+        }
+    }
+
     pub fn snapshot(&self) -> Snapshot {
         self.state.borrow().clone()
     }
@@ -224,6 +244,8 @@ struct Inner {
     /// Tasks accepted and not yet picked up (the queue bound).
     waiting: AtomicUsize,
     running: AtomicUsize,
+    /// Finished plans whose write is queued and not yet committed.
+    finishing: AtomicUsize,
     live: Mutex<FxHashMap<i64, Arc<Job>>>,
     stopping: AtomicBool,
     metrics: Metrics,
@@ -278,6 +300,7 @@ impl Service {
             ready: Condvar::new(),
             waiting: AtomicUsize::new(0),
             running: AtomicUsize::new(0),
+            finishing: AtomicUsize::new(0),
             live: Mutex::new(FxHashMap::default()),
             stopping: AtomicBool::new(false),
             metrics: Metrics::default(),
@@ -357,19 +380,23 @@ impl Service {
         }
         let kind = parsed.kind();
         let (domain, problem) = parsed.names();
-        let created = self
-            .0
-            .store
-            .create_plan(&NewPlan {
+        // The row's create is queued, and the task with it: planning starts while the row
+        // commits (the plan's later writes name it by its slot, and the writer takes writes
+        // in order). Most plans finish within that commit; their create and finish then
+        // share one transaction.
+        let slot = PlanSlot::default();
+        let created = self.0.store.send_create(
+            &NewPlan {
                 kind,
                 name: &name,
                 domain: &domain,
                 problem: &problem,
                 request,
                 owner: &self.0.instance,
-            })
-            .await;
-        let (id, created_at) = match created {
+            },
+            Some(slot.clone()),
+        );
+        let created = match created {
             Ok(x) => x,
             Err(e) => {
                 self.0.waiting.fetch_sub(1, Ordering::SeqCst);
@@ -383,8 +410,8 @@ impl Service {
             error: None,
         });
         let job = Arc::new(Job {
-            id,
-            created_at,
+            slot,
+            created_at: Default::default(),
             name,
             kind,
             cancel: AtomicBool::new(false),
@@ -392,9 +419,24 @@ impl Service {
             state,
             work: Mutex::new(Some((parsed, opts))),
         });
-        self.0.live.lock().expect("live").insert(id, job.clone());
         self.0.queue.lock().expect("queue").push_back(job.clone());
         self.0.ready.notify_one();
+        let (id, created_at) = match created.await {
+            Ok(x) => x,
+            Err(e) => {
+                // Its planning thread finds it cancelled; its writes find no row.
+                job.cancel.store(true, Ordering::SeqCst);
+                return Err(e.into());
+            }
+        };
+        let _ = job.created_at.set(created_at);
+        // Live until finished; a plan that finished meanwhile has already left (checked
+        // under the lock its finish takes to leave).
+        let mut live = self.0.live.lock().expect("live");
+        if !job.snapshot().status.is_final() {
+            live.insert(id, job.clone());
+        }
+        drop(live);
         Ok(job)
     }
 
@@ -408,7 +450,7 @@ impl Service {
         let queued = {
             let mut q = self.0.queue.lock().expect("queue");
             let before = q.len();
-            q.retain(|j| j.id != id);
+            q.retain(|j| j.slot.get() != Some(id));
             before != q.len()
         };
         if queued {
@@ -454,7 +496,7 @@ impl Service {
                 .finish(&job, Status::Interrupted, None, Some(why), vec![], false)
                 .await
             {
-                tracing::warn!(error = %e, plan = job.id, "marking a queued plan interrupted");
+                tracing::warn!(error = %e, plan = ?job.slot.get(), "marking a queued plan interrupted");
             }
         }
         self.0.ready.notify_all();
@@ -472,6 +514,10 @@ impl Service {
             }
         })
         .await;
+        // Plans finished by the threads just stopped may still be waiting for their commit.
+        while self.0.finishing.load(Ordering::SeqCst) > 0 && Instant::now() < deadline + FINISH_WAIT {
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
         let left = self
             .0
             .store
@@ -518,13 +564,13 @@ impl Service {
         // Most plans are done in well under a millisecond: their row goes from queued to
         // finished in one write. Only a plan still running after a while is recorded as
         // running (for other servers on the file; this one reports the live status).
-        let (store, id, mut done) = (self.0.store.clone(), job.id, job.subscribe());
+        let (store, row, mut done) = (self.0.store.clone(), job.row(), job.subscribe());
         rt.spawn(async move {
             let late = tokio::time::timeout(RECORD_RUNNING_AFTER, done.wait_for(|s| s.status.is_final()))
                 .await
                 .is_err();
-            if late && let Err(e) = store.start_plan(id).await {
-                tracing::warn!(error = %e, plan = id, "recording a plan as running");
+            if late && let Err(e) = store.start(row).await {
+                tracing::warn!(error = %e, "recording a plan as running");
             }
         });
         let experience = Experience {
@@ -577,9 +623,16 @@ impl Service {
         };
         let save = opts.save_experience;
         let precedents = if save { precedents } else { vec![] };
-        if let Err(e) = rt.block_on(self.finish(job, status, plan, error, precedents, save)) {
-            tracing::error!(error = %e, plan = job.id, "saving a finished plan");
-        }
+        // The write is queued here, in order; its commit is waited for on the runtime, so
+        // this thread takes the next task meanwhile (a commit gathers the writes of many
+        // plans, and waiting for it idled the planning threads).
+        let finishing = self.queue_finish(job, status, plan, error, precedents, save);
+        let job = job.clone();
+        rt.spawn(async move {
+            if let Err(e) = finishing.await {
+                tracing::error!(error = %e, plan = ?job.slot.get(), "saving a finished plan");
+            }
+        });
     }
 
     /// Writes the end of a plan and tells its watchers; the plan leaves the live set.
@@ -592,29 +645,50 @@ impl Service {
         precedents: Vec<crate::engine::experience::Precedent>,
         learn: bool,
     ) -> Result<(), StoreError> {
-        let result = self
-            .0
-            .store
-            .finish_plan(
-                job.id,
-                &Finished {
-                    status: status.name(),
-                    plan: plan.as_ref(),
-                    error: error.as_deref(),
-                    precedents: &precedents,
-                    count_uses: learn,
-                },
-            )
-            .await;
-        self.0.metrics.observe(status, plan.as_ref());
-        let plan = plan.map(Arc::new);
-        job.state.send_modify(|s| {
-            s.status = status;
-            s.plan = plan;
-            s.error = error;
-        });
-        self.0.live.lock().expect("live").remove(&job.id);
-        result.map(|_| ())
+        self.queue_finish(job, status, plan, error, precedents, learn).await
+    }
+
+    /// [`Service::finish`] with its write queued at once: the future waits for the commit,
+    /// then tells the watchers (so a plan reported done is in the store).
+    fn queue_finish(
+        &self,
+        job: &Arc<Job>,
+        status: Status,
+        plan: Option<Plan>,
+        error: Option<String>,
+        precedents: Vec<crate::engine::experience::Precedent>,
+        learn: bool,
+    ) -> impl std::future::Future<Output = Result<(), StoreError>> + Send + 'static {
+        let sent = self.0.store.send_finish(
+            job.row(),
+            &Finished {
+                status: status.name(),
+                plan: plan.as_ref(),
+                error: error.as_deref(),
+                precedents: &precedents,
+                count_uses: learn,
+            },
+        );
+        self.0.finishing.fetch_add(1, Ordering::SeqCst);
+        let (me, job) = (self.clone(), job.clone());
+        async move {
+            let result = match sent {
+                Ok(committed) => committed.await,
+                Err(e) => Err(e),
+            };
+            me.0.metrics.observe(status, plan.as_ref());
+            let plan = plan.map(Arc::new);
+            job.state.send_modify(|s| {
+                s.status = status;
+                s.plan = plan;
+                s.error = error;
+            });
+            if let Some(id) = job.slot.get() {
+                me.0.live.lock().expect("live").remove(&id);
+            }
+            me.0.finishing.fetch_sub(1, Ordering::SeqCst);
+            result.map(|_| ())
+        }
     }
 }
 
@@ -648,6 +722,8 @@ fn process_alive(pid: i64) -> bool {
 /// count as interrupted.
 const HEARTBEAT: Duration = Duration::from_secs(5);
 const HEARTBEAT_STALE: Duration = Duration::from_secs(20);
+/// How long a stopping server waits, after the grace period, for finished plans' commits.
+const FINISH_WAIT: Duration = Duration::from_secs(5);
 /// A plan still running after this long is recorded as running in the store.
 const RECORD_RUNNING_AFTER: Duration = Duration::from_millis(50);
 /// Progress updates of a running plan, at most one per this long.

@@ -87,7 +87,7 @@ mod tests {
             .candidates("d[p/1]", &q.goal_key(), &["q".to_string()], 16)
             .await
             .unwrap();
-        assert_eq!(both, vec![q, part]);
+        assert_eq!(both.iter().map(|p| (**p).clone()).collect::<Vec<_>>(), vec![q, part]);
         let saved: i64 = sqlx::query_scalar("SELECT saved FROM precedents WHERE id = ?1")
             .bind(precedent_id(&p))
             .fetch_one(&store.pool)

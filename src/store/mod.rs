@@ -30,6 +30,7 @@ mod plans;
 mod reader;
 mod writer;
 pub use plans::{Finished, NewPlan, PlanFilter, PlanRow, PlanSummaryRow};
+pub use writer::{PlanRef, PlanSlot};
 
 /// The current time as stored (UTC, ISO 8601 with milliseconds).
 pub(crate) const NOW: &str = "strftime('%Y-%m-%dT%H:%M:%fZ', 'now')";
@@ -64,7 +65,7 @@ pub struct Store {
     pool: SqlitePool,
     /// Decoded precedents by id. A precedent's id is the hash of its structure, so an entry
     /// can never go stale; only the counters change, and planning does not read them.
-    cache: std::sync::Arc<std::sync::Mutex<rustc_hash::FxHashMap<String, Precedent>>>,
+    cache: std::sync::Arc<std::sync::Mutex<rustc_hash::FxHashMap<String, std::sync::Arc<Precedent>>>>,
     /// A connection of its own for retrieval, the one read of every planning call: one round
     /// trip to its SQLite thread per call, where a pooled connection costs a ping before it is
     /// handed out and a task (and another ping) on the runtime to take it back, and the pool
@@ -216,7 +217,7 @@ impl Store {
         goal_key: &str,
         goal_keys: &[String],
         limit: u32,
-    ) -> Result<Vec<Precedent>, StoreError> {
+    ) -> Result<Vec<std::sync::Arc<Precedent>>, StoreError> {
         self.candidates_from(domain, goal_key, None, goal_keys, limit).await
     }
 
@@ -229,7 +230,7 @@ impl Store {
         start_key: Option<&str>,
         goal_keys: &[String],
         limit: u32,
-    ) -> Result<Vec<Precedent>, StoreError> {
+    ) -> Result<Vec<std::sync::Arc<Precedent>>, StoreError> {
         // One row (the ids in order) for the common case where every candidate was decoded
         // before: a result of many rows comes back from SQLite's thread row by row, and each
         // row can cost the caller a wake-up, which on busy cores is what makes retrieval slow.
@@ -272,12 +273,12 @@ impl Store {
         if cache.len() + decoded.len() > CACHE_LIMIT {
             cache.clear();
         }
-        cache.extend(decoded);
+        cache.extend(decoded.into_iter().map(|(id, p)| (id, std::sync::Arc::new(p))));
     }
 
     /// The decoded precedents of `ids`, in order. A precedent deleted between the two
     /// queries (or evicted since) is simply not offered.
-    fn cached(&self, ids: &[String]) -> Vec<Precedent> {
+    fn cached(&self, ids: &[String]) -> Vec<std::sync::Arc<Precedent>> {
         let cache = self.cache.lock().expect("cache lock");
         ids.iter().filter_map(|id| cache.get(id).cloned()).collect()
     }
@@ -505,6 +506,12 @@ mod erased {
 mod tests {
     use super::*;
     use crate::engine::experience::{Column, RoleAtom};
+    use std::sync::Arc;
+
+    /// Shared precedents as values, to compare with those a test made.
+    fn owned(v: &[Arc<Precedent>]) -> Vec<Precedent> {
+        v.iter().map(|p| (**p).clone()).collect()
+    }
 
     const DOMAIN: &str = "d[p/1,q/1,r/1]";
 
@@ -568,10 +575,10 @@ mod tests {
         let key = mine.goal_key();
         let by_use = store.candidates(DOMAIN, &key, &[], 8).await.unwrap();
         assert_eq!(by_use.len(), 8);
-        assert!(!by_use.contains(&mine), "by use alone it is not offered");
+        assert!(!by_use.iter().any(|p| **p == mine), "by use alone it is not offered");
         let start = mine.start_key();
         let got = store.candidates_from(DOMAIN, &key, Some(&start), &[], 8).await.unwrap();
-        assert_eq!(got[0], mine, "the precedent of the task's start comes first");
+        assert_eq!(*got[0], mine, "the precedent of the task's start comes first");
         assert_eq!(got.len(), 9, "then the most used, as before");
         assert_eq!(&got[1..], &by_use[..]);
         let blocking = {
@@ -599,7 +606,7 @@ mod tests {
             .candidates_from(DOMAIN, &key, Some(&start), &[], 8)
             .await
             .unwrap();
-        assert_eq!(got[0], mine);
+        assert_eq!(*got[0], mine);
         reopened.close().await;
     }
 
@@ -645,8 +652,8 @@ mod tests {
                     .candidates(DOMAIN, &whole.goal_key(), &keys, limit as u32)
                     .await
                     .unwrap();
-                assert_eq!(got[0], whole);
-                assert_eq!(got[1..], want[..], "goal {goal:?}, limit {limit}");
+                assert_eq!(*got[0], whole);
+                assert_eq!(owned(&got[1..]), want, "goal {goal:?}, limit {limit}");
             }
         }
         // Another domain's parts are not offered.
@@ -666,7 +673,7 @@ mod tests {
     }
 
     /// `store.candidates_blocking(...)` on a blocking thread, as a planning caller runs it.
-    async fn blocking(store: &Store, goal_key: &str, keys: &[String], limit: u32) -> Vec<Precedent> {
+    async fn blocking(store: &Store, goal_key: &str, keys: &[String], limit: u32) -> Vec<Arc<Precedent>> {
         let (store, goal_key, keys) = (store.clone(), goal_key.to_string(), keys.to_vec());
         tokio::task::spawn_blocking(move || store.candidates_blocking(DOMAIN, &goal_key, &keys, limit))
             .await
@@ -756,7 +763,7 @@ mod tests {
             let got = blocking(&reader, &shape, &keys, 8).await;
             let mut want: Vec<&Precedent> = seen.iter().collect();
             want.sort_by_key(|p| (p.is_part(), precedent_id(p)));
-            assert_eq!(got.iter().collect::<Vec<_>>(), want, "after write {k}");
+            assert_eq!(got.iter().map(|p| &**p).collect::<Vec<_>>(), want, "after write {k}");
         }
         // Two threads reading at once each take a reader of their own.
         let (a, b) = tokio::join!(blocking(&reader, &shape, &keys, 8), blocking(&reader, &shape, &keys, 8));
@@ -842,10 +849,12 @@ mod tests {
         assert_eq!(sets, [r#"["p","q"]"#, r#"["r"]"#]);
         let keys = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
         assert_eq!(
-            store
-                .candidates(DOMAIN, &whole.goal_key(), &keys(&["p", "q"]), 8)
-                .await
-                .unwrap(),
+            owned(
+                &store
+                    .candidates(DOMAIN, &whole.goal_key(), &keys(&["p", "q"]), 8)
+                    .await
+                    .unwrap()
+            ),
             vec![whole.clone(), part.clone()]
         );
         assert_eq!(

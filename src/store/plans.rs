@@ -1,6 +1,7 @@
 //! Plans as the server keeps them: a row from the moment a task is posted, finished in place,
 //! listed newest first with a cursor, and the server instances that own unfinished ones.
 
+use super::writer::{PlanRef, PlanSlot};
 use super::{NOW, Store, StoreError, writer};
 use crate::engine::experience::Precedent;
 use crate::engine::plan::Plan;
@@ -75,26 +76,19 @@ impl Store {
     /// Creates the row of a posted task (status `queued`); returns its id and creation time.
     /// Written by the store's writer, in a transaction shared with the writes gathered meanwhile.
     pub async fn create_plan(&self, p: &NewPlan<'_>) -> Result<(i64, String), StoreError> {
-        let op = writer::Create {
-            kind: p.kind.to_string(),
-            name: p.name.to_string(),
-            domain: p.domain.to_string(),
-            problem: p.problem.to_string(),
-            request: p.request.to_string(),
-            owner: p.owner.to_string(),
-        };
-        let (tx, rx) = oneshot::channel();
-        self.writer
-            .send(writer::Op::Create(op, tx))
-            .map_err(|_| writer::gone())?;
-        rx.await.map_err(|_| writer::gone())?
+        self.send_create(p, None)?.await
     }
 
     /// Records that a plan started (only a row still queued).
     pub async fn start_plan(&self, id: i64) -> Result<(), StoreError> {
+        self.start(PlanRef::Id(id)).await
+    }
+
+    /// [`Store::start_plan`] of a plan named by id or by the slot of its create.
+    pub async fn start(&self, plan: PlanRef) -> Result<(), StoreError> {
         let (tx, rx) = oneshot::channel();
         self.writer
-            .send(writer::Op::Start(id, tx))
+            .send(writer::Op::Start(plan, tx))
             .map_err(|_| writer::gone())?;
         rx.await.map_err(|_| writer::gone())?
     }
@@ -104,6 +98,42 @@ impl Store {
     /// and the precedents it leaves. Returns false when the row is gone (deleted meanwhile):
     /// nothing is written then.
     pub async fn finish_plan(&self, id: i64, f: &Finished<'_>) -> Result<bool, StoreError> {
+        self.send_finish(PlanRef::Id(id), f)?.await
+    }
+
+    /// [`Store::create_plan`] in two halves: the write is queued now (writes queued after
+    /// it can name the plan by `slot`, which is filled in when the row commits), and the
+    /// future gives the id and creation time once committed.
+    pub fn send_create(
+        &self,
+        p: &NewPlan<'_>,
+        slot: Option<PlanSlot>,
+    ) -> Result<impl std::future::Future<Output = Result<(i64, String), StoreError>> + Send + use<>, StoreError> {
+        let op = writer::Create {
+            kind: p.kind.to_string(),
+            name: p.name.to_string(),
+            domain: p.domain.to_string(),
+            problem: p.problem.to_string(),
+            request: p.request.to_string(),
+            owner: p.owner.to_string(),
+            slot,
+        };
+        let (tx, rx) = oneshot::channel();
+        self.writer
+            .send(writer::Op::Create(op, tx))
+            .map_err(|_| writer::gone())?;
+        Ok(async move { rx.await.map_err(|_| writer::gone())? })
+    }
+
+    /// [`Store::finish_plan`] in two halves: the write is queued now, in the order of the
+    /// calls (a later write, a close included, comes after it), and the future tells when it
+    /// is committed. A planning thread queues its plan's write and takes the next task
+    /// instead of waiting for the commit.
+    pub fn send_finish(
+        &self,
+        id: PlanRef,
+        f: &Finished<'_>,
+    ) -> Result<impl std::future::Future<Output = Result<bool, StoreError>> + Send + use<>, StoreError> {
         let (length, planning_ms, reused, body) = match f.plan {
             Some(p) => (
                 p.steps.len() as i64,
@@ -132,7 +162,7 @@ impl Store {
         self.writer
             .send(writer::Op::Finish(Box::new(op), tx))
             .map_err(|_| writer::gone())?;
-        rx.await.map_err(|_| writer::gone())?
+        Ok(async move { rx.await.map_err(|_| writer::gone())? })
     }
 
     pub async fn plan_row(&self, id: i64) -> Result<Option<PlanRow>, StoreError> {

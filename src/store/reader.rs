@@ -85,7 +85,7 @@ impl Store {
         goal_key: &str,
         goal_keys: &[String],
         limit: u32,
-    ) -> Result<Vec<Precedent>, StoreError> {
+    ) -> Result<Vec<std::sync::Arc<Precedent>>, StoreError> {
         self.candidates_blocking_from(domain, goal_key, None, goal_keys, limit)
     }
 
@@ -97,7 +97,7 @@ impl Store {
         start_key: Option<&str>,
         goal_keys: &[String],
         limit: u32,
-    ) -> Result<Vec<Precedent>, StoreError> {
+    ) -> Result<Vec<std::sync::Arc<Precedent>>, StoreError> {
         let Some(path) = &self.readers.path else {
             return self
                 .readers
@@ -118,7 +118,7 @@ impl Store {
         start_key: Option<&str>,
         goal_keys: &[String],
         limit: u32,
-    ) -> Result<Vec<Precedent>, StoreError> {
+    ) -> Result<Vec<std::sync::Arc<Precedent>>, StoreError> {
         let keys = serde_json::to_string(goal_keys).expect("keys serialise");
         let ids: String = conn.prepare_cached(CANDIDATES_SQL)?.query_row(
             rusqlite::params![domain, goal_key, keys, limit as i64, start_key],

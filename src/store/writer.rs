@@ -16,8 +16,28 @@
 use super::{INSERT_KEY_SQL, INSERT_KEYSET_SQL, INSERT_PRECEDENT_SQL, NOW, StoreError};
 use crate::engine::experience::{Precedent, precedent_id};
 use rusqlite::{Connection, TransactionBehavior, params};
-use std::sync::LazyLock;
+use std::sync::{Arc, LazyLock, OnceLock};
 use tokio::sync::{mpsc, oneshot};
+
+/// The id of a plan whose row may not be committed yet: the writer fills it in when the
+/// create commits. Writes queued after the create name the plan by it, so a planning thread
+/// can start on a task before its row is committed (the writer takes writes in order).
+#[derive(Clone, Debug, Default)]
+pub struct PlanSlot(Arc<OnceLock<i64>>);
+
+impl PlanSlot {
+    /// The id, once the row is committed.
+    pub fn get(&self) -> Option<i64> {
+        self.0.get().copied()
+    }
+}
+
+/// The plan a write is about: a known id, or the row a create queued before makes.
+#[derive(Clone, Debug)]
+pub enum PlanRef {
+    Id(i64),
+    Slot(PlanSlot),
+}
 
 /// Writes gathered into one transaction, at most.
 const BATCH: usize = 256;
@@ -30,11 +50,13 @@ pub(crate) struct Create {
     pub problem: String,
     pub request: String,
     pub owner: String,
+    /// Filled in with the row's id once committed.
+    pub slot: Option<PlanSlot>,
 }
 
 /// The end of a plan, owned, its plan JSON already serialised by the caller.
 pub(crate) struct Finish {
-    pub id: i64,
+    pub id: PlanRef,
     pub status: String,
     pub length: i64,
     pub planning_ms: f64,
@@ -48,7 +70,7 @@ pub(crate) struct Finish {
 
 pub(crate) enum Op {
     Create(Create, oneshot::Sender<Result<(i64, String), StoreError>>),
-    Start(i64, oneshot::Sender<Result<(), StoreError>>),
+    Start(PlanRef, oneshot::Sender<Result<(), StoreError>>),
     Finish(Box<Finish>, oneshot::Sender<Result<bool, StoreError>>),
     /// Stop after the writes before this one, closing the connection.
     Close(oneshot::Sender<()>),
@@ -177,15 +199,32 @@ fn write(conn: &mut Connection, batch: Vec<Op>) {
 /// Makes `ops` in one immediate transaction (rolled back, if any fails, when it is dropped).
 fn all(conn: &mut Connection, ops: &[Op]) -> rusqlite::Result<Vec<Done>> {
     let tx = conn.transaction_with_behavior(TransactionBehavior::Immediate)?;
+    // Rows created in this transaction: their slots are filled in only once it commits
+    // (a batch rolled back is written again one by one).
+    let mut made: Vec<(PlanSlot, i64)> = vec![];
     let done = ops
         .iter()
-        .map(|op| one(&tx, op))
+        .map(|op| one(&tx, op, &mut made))
         .collect::<rusqlite::Result<Vec<Done>>>()?;
     tx.commit()?;
+    for (slot, id) in made {
+        let _ = slot.0.set(id);
+    }
     Ok(done)
 }
 
-fn one(conn: &Connection, op: &Op) -> rusqlite::Result<Done> {
+/// The id `r` names: known, committed before, or made earlier in this transaction; `None`
+/// when its create failed.
+fn resolve(r: &PlanRef, made: &[(PlanSlot, i64)]) -> Option<i64> {
+    match r {
+        PlanRef::Id(id) => Some(*id),
+        PlanRef::Slot(s) => s
+            .get()
+            .or_else(|| made.iter().find(|(x, _)| Arc::ptr_eq(&x.0, &s.0)).map(|&(_, id)| id)),
+    }
+}
+
+fn one(conn: &Connection, op: &Op, made: &mut Vec<(PlanSlot, i64)>) -> rusqlite::Result<Done> {
     match op {
         Op::Create(p, _) => {
             let task_id: i64 = conn
@@ -198,18 +237,26 @@ fn one(conn: &Connection, op: &Op) -> rusqlite::Result<Done> {
                 })?;
             conn.prepare_cached("INSERT INTO plan_requests (plan_id, request) VALUES (?1, ?2)")?
                 .execute(params![row.0, p.request])?;
+            if let Some(slot) = &p.slot {
+                made.push((slot.clone(), row.0));
+            }
             Ok(Done::Created(row))
         }
-        Op::Start(id, _) => {
-            conn.prepare_cached("UPDATE plans SET status = 'running' WHERE id = ?1 AND status = 'queued'")?
-                .execute([id])?;
+        Op::Start(r, _) => {
+            if let Some(id) = resolve(r, made) {
+                conn.prepare_cached("UPDATE plans SET status = 'running' WHERE id = ?1 AND status = 'queued'")?
+                    .execute([id])?;
+            }
             Ok(Done::Started)
         }
         Op::Finish(f, _) => {
             let ms = if f.planning_ms.is_finite() { f.planning_ms } else { 0.0 };
+            let Some(id) = resolve(&f.id, made) else {
+                return Ok(Done::Finished(false));
+            };
             let done = conn
                 .prepare_cached(&FINISH_SQL)?
-                .execute(params![f.id, f.status, f.length, ms, f.reused, f.body, f.error])?
+                .execute(params![id, f.status, f.length, ms, f.reused, f.body, f.error])?
                 == 1;
             if done {
                 let mut bump = conn.prepare_cached(
@@ -294,7 +341,7 @@ pub(crate) fn connect(opts: &sqlx::sqlite::SqliteConnectOptions, in_memory: bool
 
 #[cfg(test)]
 mod tests {
-    use crate::store::{Finished, NewPlan, Store};
+    use crate::store::{Finished, NewPlan, PlanRef, PlanSlot, Store};
 
     fn new_plan<'a>(name: &'a str, request: &'a str) -> NewPlan<'a> {
         NewPlan {
@@ -381,5 +428,54 @@ mod tests {
         store.close().await;
         // Closed: writes fail instead of waiting for ever.
         assert!(store.create_plan(&new_plan("after", "{}")).await.is_err());
+    }
+
+    /// Writes queued after a create name its row by slot before it commits: in the same
+    /// batch or a later one, the start and the finish land on the right row.
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn writes_by_slot_follow_their_create() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(&format!("sqlite://{}", dir.path().join("s.db").display()))
+            .await
+            .unwrap();
+        let mut pending = vec![];
+        for k in 0..100 {
+            let name = format!("plan {k}");
+            let slot = PlanSlot::default();
+            let created = store.send_create(&new_plan(&name, "{}"), Some(slot.clone())).unwrap();
+            let error = format!("end of {k}");
+            let f = Finished {
+                status: "failed",
+                plan: None,
+                error: Some(&error),
+                precedents: &[],
+                count_uses: false,
+            };
+            if k % 2 == 0 {
+                store.start(PlanRef::Slot(slot.clone())).await.unwrap();
+            }
+            let finished = store.send_finish(PlanRef::Slot(slot.clone()), &f).unwrap();
+            pending.push((name, slot, created, finished));
+        }
+        for (name, slot, created, finished) in pending {
+            let (id, _) = created.await.unwrap();
+            assert!(finished.await.unwrap(), "{name}: finished");
+            assert_eq!(slot.get(), Some(id));
+            let row = store.plan_row(id).await.unwrap().unwrap();
+            assert_eq!(row.name, name);
+            assert_eq!(row.status, "failed");
+            assert_eq!(row.error.unwrap(), name.replace("plan", "end of"));
+        }
+        // A slot no create fills names no row: its writes change nothing.
+        let f = Finished {
+            status: "solved",
+            plan: None,
+            error: None,
+            precedents: &[],
+            count_uses: false,
+        };
+        let orphan = store.send_finish(PlanRef::Slot(PlanSlot::default()), &f).unwrap();
+        assert!(!orphan.await.unwrap());
+        store.close().await;
     }
 }

@@ -95,6 +95,9 @@ impl std::hash::Hash for KnownId {
     fn hash<H: std::hash::Hasher>(&self, _: &mut H) {}
 }
 
+/// No precedents, for a call that offers none (a slice of a type the planners accept).
+pub const NO_PRECEDENTS: &[Precedent] = &[];
+
 /// Typing information the generaliser needs: each object's declared type.
 pub type ObjectTypes = FxHashMap<String, String>;
 

@@ -15,6 +15,7 @@ use super::experience::Precedent;
 use super::plan::{Plan, PlanStats, PlanStatus, Step, StepKind, StepState, Subplan, TaskKind};
 use focus::{Focus, SituationSigns, focus};
 use search::{Act, Outcome, Space, State};
+use std::borrow::Borrow;
 use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 use task::DIRECTIONS;
@@ -268,7 +269,14 @@ pub fn plan_spatial(
     node_limit: Option<u64>,
     cancel: Option<&AtomicBool>,
 ) -> Result<Plan, EngineError> {
-    plan_spatial_with(task, time_limit, node_limit, cancel, &[]).map(|(plan, _)| plan)
+    plan_spatial_with(
+        task,
+        time_limit,
+        node_limit,
+        cancel,
+        crate::engine::experience::NO_PRECEDENTS,
+    )
+    .map(|(plan, _)| plan)
 }
 
 /// Plans a loaded spatial task, first trying `precedents` (candidates of the same goal shape,
@@ -279,7 +287,7 @@ pub fn plan_spatial_with(
     time_limit: Option<Duration>,
     node_limit: Option<u64>,
     cancel: Option<&AtomicBool>,
-    precedents: &[Precedent],
+    precedents: &[impl Borrow<Precedent>],
 ) -> Result<(Plan, Option<Precedent>), EngineError> {
     plan_spatial_in(task, None, time_limit, node_limit, cancel, None, precedents)
 }
@@ -293,7 +301,7 @@ pub fn plan_spatial_in<'t>(
     node_limit: Option<u64>,
     cancel: Option<&AtomicBool>,
     progress: Option<&mut dyn FnMut(&crate::engine::search::Progress)>,
-    precedents: &[Precedent],
+    precedents: &[impl Borrow<Precedent>],
 ) -> Result<(Plan, Option<Precedent>), EngineError> {
     if task.agents.len() > 1 {
         return Err(EngineError::Unsupported(format!(
@@ -315,6 +323,7 @@ pub fn plan_spatial_in<'t>(
         let domain = precedent::domain_of(task);
         let mut candidates: Vec<(usize, &Precedent)> = precedents
             .iter()
+            .map(|p| p.borrow())
             .filter(|p| p.domain == domain && p.goal_key() == key)
             .map(|p| (precedent::resemblance(&space, &start, p), p))
             .collect();
@@ -546,7 +555,16 @@ mod tests {
         let t = load(&read("domain.json"), &read("two-rooms.json")).unwrap();
         let mut seen: Vec<crate::engine::search::Progress> = vec![];
         let mut tell = |p: &crate::engine::search::Progress| seen.push(p.clone());
-        let (plan, _) = plan_spatial_in(&t, None, None, None, None, Some(&mut tell), &[]).unwrap();
+        let (plan, _) = plan_spatial_in(
+            &t,
+            None,
+            None,
+            None,
+            None,
+            Some(&mut tell),
+            crate::engine::experience::NO_PRECEDENTS,
+        )
+        .unwrap();
         assert_eq!(plan.status, PlanStatus::Solved);
         assert!(
             !seen.is_empty(),
@@ -562,7 +580,16 @@ mod tests {
                 .all(|p| p.level.is_some() && p.expanded <= plan.stats.expanded)
         );
         // Without a callback the plan is the same (determinism).
-        let (again, _) = plan_spatial_in(&t, None, None, None, None, None, &[]).unwrap();
+        let (again, _) = plan_spatial_in(
+            &t,
+            None,
+            None,
+            None,
+            None,
+            None,
+            crate::engine::experience::NO_PRECEDENTS,
+        )
+        .unwrap();
         assert_eq!(again.steps, plan.steps);
     }
 }

@@ -729,7 +729,14 @@ mod tests {
         tasks.extend((1..=5).map(|k| (read("fig2/domain.json"), read(&format!("fig2/task{k}.json")))));
         for (domain, text) in &tasks {
             let t = crate::engine::spatial::task::load(domain, text).unwrap();
-            let (_, left) = crate::engine::spatial::plan_spatial_with(&t, None, None, None, &[]).unwrap();
+            let (_, left) = crate::engine::spatial::plan_spatial_with(
+                &t,
+                None,
+                None,
+                None,
+                crate::engine::experience::NO_PRECEDENTS,
+            )
+            .unwrap();
             let p = left.expect("a solved plan leaves a precedent");
             let space = Space::for_replay(&t).unwrap();
             assert_eq!(start_key(&space, &space.start()), p.start_key(), "{}", t.name);
