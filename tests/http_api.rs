@@ -933,3 +933,76 @@ fn a_killed_servers_plan_is_interrupted_at_the_next_start() {
     let listed = s.get("/api/plans?status=interrupted").json();
     assert_eq!(listed["plans"][0]["id"], running);
 }
+
+/// The web page's routes: one HTML document with a strict content policy for every page,
+/// its modules and style, the example tasks; and what the page reads of a plan besides its
+/// JSON: a spatial plan's map and the precedents a plan left.
+#[test]
+fn the_web_page_and_what_it_reads_of_plans() {
+    let (_dir, db) = temp_db();
+    let s = Server::start(&db, &[]);
+    for page in ["/", "/plans/1", "/precedents", "/precedents/abc", "/submit"] {
+        let r = s.get(page);
+        assert_eq!(r.status, 200, "{page}");
+        assert_eq!(r.header("content-type"), Some("text/html; charset=utf-8"), "{page}");
+        let csp = r.header("content-security-policy").unwrap_or_default().to_string();
+        assert!(
+            csp.contains("script-src 'self'") && !csp.contains("unsafe-inline"),
+            "{csp}"
+        );
+        assert!(r.text().contains(r#"<script type="module" src="/assets/app.js">"#));
+    }
+    for (asset, kind) in [
+        ("/assets/app.js", "text/javascript; charset=utf-8"),
+        ("/assets/map.js", "text/javascript; charset=utf-8"),
+        ("/assets/style.css", "text/css; charset=utf-8"),
+    ] {
+        let r = s.get(asset);
+        assert_eq!((r.status, r.header("content-type")), (200, Some(kind)), "{asset}");
+    }
+    for ex in ["blocks", "spatial", "multi-agent"] {
+        let r = s.get(&format!("/assets/examples/{ex}.json"));
+        assert_eq!(r.status, 200, "{ex}");
+        let v = r.json();
+        assert!(v["domain"].is_string() || v["domain"].is_object(), "{ex}: {v}");
+    }
+    assert_eq!(s.get("/assets/examples/none.json").status, 404);
+    assert_eq!(s.get("/assets/nothing.js").status, 404);
+
+    // A spatial plan: its map has the task's walls and objects, and the precedent it left.
+    let plan = plan_now(&s, &spatial_task());
+    let id = plan["id"].as_i64().unwrap();
+    let r = s.get(&format!("/api/plans/{id}/map"));
+    assert_eq!(r.status, 200, "{}", r.text());
+    let map = r.json();
+    assert_eq!(map["size"].as_array().unwrap().len(), 2);
+    assert_eq!(map["regions"].as_array().unwrap().len(), 9);
+    assert_eq!(map["objects"][0]["kind"], "agent");
+    let start = &plan["steps"][0]["state"];
+    assert!(start["x"].is_number(), "steps carry the agent's situation: {start}");
+    let left = s.get(&format!("/api/plans/{id}/precedents")).json();
+    let left: Vec<&str> = left["precedents"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["id"].as_str().unwrap())
+        .collect();
+    assert!(!left.is_empty(), "a cold plan leaves its precedent");
+    for p in &left {
+        assert_eq!(s.get(&format!("/api/precedents/{p}")).status, 200);
+    }
+    // The same task again is replayed whole: it leaves nothing new.
+    let again = plan_now(&s, &spatial_task());
+    let again_id = again["id"].as_i64().unwrap();
+    assert!(again["stats"]["reused"].as_bool().unwrap());
+    let none = s.get(&format!("/api/plans/{again_id}/precedents")).json();
+    assert_eq!(none["precedents"], json!([]));
+
+    // A PDDL plan has no map; no plan, no answer.
+    let pddl = plan_now(&s, &tower());
+    let r = s.get(&format!("/api/plans/{}/map", pddl["id"]));
+    assert_eq!(r.status, 404);
+    assert_eq!(r.json()["error"]["code"], "not_found");
+    assert_eq!(s.get("/api/plans/999999/map").status, 404);
+    assert_eq!(s.get("/api/plans/999999/precedents").status, 404);
+}

@@ -11,6 +11,8 @@ mod precedents;
 pub mod schema;
 mod tasks;
 mod validate;
+mod views;
+mod web;
 
 pub use error::ApiError;
 
@@ -98,6 +100,8 @@ pub fn app(state: AppState) -> Router {
         .route("/api/plans", get(plans::list))
         .route("/api/plans/{id}", get(plans::get_plan).delete(plans::delete))
         .route("/api/plans/{id}/cancel", post(plans::cancel))
+        .route("/api/plans/{id}/map", get(views::map))
+        .route("/api/plans/{id}/precedents", get(views::left_precedents))
         .route("/api/precedents", get(precedents::list))
         .route(
             "/api/precedents/{id}",
@@ -109,6 +113,7 @@ pub fn app(state: AppState) -> Router {
         .route("/api/health", get(meta::health))
         .route("/metrics", get(meta::metrics))
         .route("/api/openapi.json", get(meta::openapi))
+        .merge(web::routes())
         .layer(middleware::from_fn_with_state(state.clone(), time_limit));
     // Planning routes wait on their own bounds (`wait_ms`, the event stream's life).
     let planning = Router::new()

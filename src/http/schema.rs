@@ -637,6 +637,102 @@ pub struct ImportResult {
     pub rekeyed: u64,
 }
 
+/// A spatial task's map, for drawing it: rectangles are `[x0, y0, x1, y1]`, x right, y
+/// down. The plan's steps carry the agent's situation after each.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MapView {
+    /// Width and height.
+    #[schema(min_items = 2, max_items = 2)]
+    pub size: Vec<f64>,
+    pub walls: Vec<Vec<f64>>,
+    /// Every object at the start, the planning agent first.
+    pub objects: Vec<MapObject>,
+    /// The nine regions of the map.
+    pub regions: Vec<NamedRect>,
+    /// Named areas of the map.
+    pub locations: Vec<NamedRect>,
+    pub start: MapStart,
+    pub goal: MapGoal,
+}
+
+#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum MapObjectKind {
+    Agent,
+    Table,
+    Block,
+    Obstacle,
+}
+
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MapObject {
+    pub name: String,
+    pub kind: MapObjectKind,
+    pub x: f64,
+    pub y: f64,
+    /// Radius.
+    pub r: f64,
+}
+
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct NamedRect {
+    pub name: String,
+    #[schema(min_items = 4, max_items = 4)]
+    pub rect: Vec<f64>,
+}
+
+/// The planning agent at the start.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MapStart {
+    pub agent: String,
+    pub x: f64,
+    pub y: f64,
+    pub orientation: String,
+    #[schema(required)]
+    pub holding: Option<String>,
+}
+
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MapGoal {
+    /// Where the agent must end, when the goal says.
+    #[schema(required)]
+    pub point: Option<Vec<f64>>,
+    #[schema(required)]
+    pub orientation: Option<String>,
+    #[schema(required)]
+    pub holding: Option<String>,
+    /// Blocks the goal places, at their goal points.
+    pub blocks: Vec<MapPoint>,
+}
+
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MapPoint {
+    pub name: String,
+    pub x: f64,
+    pub y: f64,
+}
+
+/// The precedents a plan left, its whole plan first.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PlanPrecedents {
+    pub precedents: Vec<LeftPrecedent>,
+}
+
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct LeftPrecedent {
+    pub id: String,
+    /// What a part of the plan achieves; empty for the whole plan.
+    pub label: String,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -165,6 +165,26 @@ impl Store {
         Ok(async move { rx.await.map_err(|_| writer::gone())? })
     }
 
+    /// The precedents plan `id` left (its whole plan first, then its parts), as (id, label);
+    /// `None` when there is no such plan.
+    pub async fn precedents_left_by(&self, id: i64) -> Result<Option<Vec<(String, String)>>, StoreError> {
+        let exists: Option<i64> = sqlx::query_scalar("SELECT id FROM plans WHERE id = ?1")
+            .bind(id)
+            .fetch_optional(&self.pool)
+            .await?;
+        if exists.is_none() {
+            return Ok(None);
+        }
+        let rows: Vec<(String, String)> = sqlx::query_as(
+            "SELECT p.id, p.label FROM precedent_origins o JOIN precedents p ON p.id = o.precedent_id
+             WHERE o.plan_id = ?1 ORDER BY p.label != '', p.label, p.id",
+        )
+        .bind(id)
+        .fetch_all(&self.pool)
+        .await?;
+        Ok(Some(rows))
+    }
+
     pub async fn plan_row(&self, id: i64) -> Result<Option<PlanRow>, StoreError> {
         let row = sqlx::query(
             "SELECT p.id, p.name, p.kind, p.status, p.created_at, p.finished_at, p.error, p.body,

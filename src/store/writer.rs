@@ -265,8 +265,12 @@ fn one(conn: &Connection, op: &Op, made: &mut Vec<(PlanSlot, i64)>) -> rusqlite:
                 for used in &f.used {
                     bump.execute([used])?;
                 }
+                let mut origin = conn.prepare_cached(
+                    "INSERT OR IGNORE INTO precedent_origins (plan_id, precedent_id) VALUES (?1, ?2)",
+                )?;
                 for p in &f.precedents {
                     insert_precedent(conn, p)?;
+                    origin.execute(params![id, precedent_id(p)])?;
                 }
             }
             Ok(Done::Finished(done))

@@ -1,0 +1,162 @@
+//! A spatial task's map as data for a picture drawn elsewhere (the web page): its size,
+//! walls, objects, the nine regions, named locations, the agent's start and the goal.
+
+use super::focus::regions;
+use super::geometry::Rect;
+use super::task::{DIRECTIONS, Kind, SpatialTask};
+use serde::Serialize;
+
+/// Rectangles as `[x0, y0, x1, y1]` (x right, y down).
+pub type Corners = [f64; 4];
+
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct MapView {
+    /// Width and height.
+    pub size: [f64; 2],
+    pub walls: Vec<Corners>,
+    pub objects: Vec<MapObject>,
+    pub regions: Vec<NamedRect>,
+    pub locations: Vec<NamedRect>,
+    pub start: MapStart,
+    pub goal: MapGoal,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct MapObject {
+    pub name: String,
+    /// `agent`, `table`, `block` or `obstacle`.
+    pub kind: &'static str,
+    pub x: f64,
+    pub y: f64,
+    pub r: f64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct NamedRect {
+    pub name: String,
+    pub rect: Corners,
+}
+
+/// The planning agent at the start.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct MapStart {
+    pub agent: String,
+    pub x: f64,
+    pub y: f64,
+    pub orientation: &'static str,
+    /// The block it holds, if any.
+    pub holding: Option<String>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct MapGoal {
+    /// Where the agent must end, when the goal says.
+    pub point: Option<[f64; 2]>,
+    pub orientation: Option<&'static str>,
+    pub holding: Option<String>,
+    /// Blocks the goal places, at their goal points.
+    pub blocks: Vec<MapPoint>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct MapPoint {
+    pub name: String,
+    pub x: f64,
+    pub y: f64,
+}
+
+fn corners(r: &Rect) -> Corners {
+    [r.min.x, r.min.y, r.max.x, r.max.y]
+}
+
+fn kind_name(k: Kind) -> &'static str {
+    match k {
+        Kind::Agent => "agent",
+        Kind::Table => "table",
+        Kind::Block => "block",
+        Kind::Obstacle => "obstacle",
+    }
+}
+
+/// The map of `task`.
+pub fn map_view(task: &SpatialTask) -> MapView {
+    let name_of = |i: usize| task.objects.get(i).map(|o| o.name.clone());
+    let agent = task.agent();
+    MapView {
+        size: [task.size.x, task.size.y],
+        walls: task.walls.iter().map(corners).collect(),
+        objects: task
+            .objects
+            .iter()
+            .map(|o| MapObject {
+                name: o.name.clone(),
+                kind: kind_name(o.kind),
+                x: o.pos.x,
+                y: o.pos.y,
+                r: o.r,
+            })
+            .collect(),
+        regions: regions(task.size)
+            .iter()
+            .enumerate()
+            .map(|(k, r)| NamedRect {
+                name: format!("region-{k}"),
+                rect: corners(r),
+            })
+            .collect(),
+        locations: task
+            .locations
+            .iter()
+            .map(|(name, r)| NamedRect {
+                name: name.clone(),
+                rect: corners(r),
+            })
+            .collect(),
+        start: MapStart {
+            agent: task.agent_name.clone(),
+            x: agent.pos.x,
+            y: agent.pos.y,
+            orientation: DIRECTIONS[task.start_orientation.min(DIRECTIONS.len() - 1)],
+            holding: task.start_holding.and_then(name_of),
+        },
+        goal: MapGoal {
+            point: task.goal_point.map(|p| [p.x, p.y]),
+            orientation: task.goal_orientation.map(|d| DIRECTIONS[d.min(DIRECTIONS.len() - 1)]),
+            holding: task.goal_holding.and_then(name_of),
+            blocks: task
+                .goal_blocks
+                .iter()
+                .filter_map(|&(i, p)| {
+                    Some(MapPoint {
+                        name: name_of(i)?,
+                        x: p.x,
+                        y: p.y,
+                    })
+                })
+                .collect(),
+        },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::engine::spatial::load;
+
+    #[test]
+    fn the_map_names_what_the_task_holds() {
+        let domain = include_str!("../../../examples/spatial/domain.json");
+        let task = include_str!("../../../examples/spatial/two-rooms.json");
+        let t = load(domain, task).unwrap();
+        let m = map_view(&t);
+        assert_eq!(m.size, [t.size.x, t.size.y]);
+        assert_eq!(m.walls.len(), t.walls.len());
+        assert_eq!(m.regions.len(), 9);
+        assert_eq!(m.objects[0].kind, "agent");
+        assert_eq!(m.start.x, t.agent().pos.x);
+        assert!(m.objects.iter().any(|o| o.kind == "block"));
+        for r in &m.regions {
+            assert!(r.rect[0] < r.rect[2] && r.rect[1] < r.rect[3]);
+        }
+    }
+}

@@ -1,0 +1,102 @@
+//! What the web page needs of a plan besides its JSON: the map of a spatial task (to draw
+//! the agent moving) and the precedents the plan left (to link to them).
+
+use super::extract::PlanId;
+use super::schema::{ErrorBody, LeftPrecedent, MapView, PlanPrecedents};
+use super::{ApiError, AppState};
+use crate::engine::spatial::map::map_view;
+use crate::service::task::{Parsed, parse_raw};
+use axum::Json;
+use axum::extract::State;
+use axum::response::{IntoResponse, Response};
+use serde_json::value::RawValue;
+
+/// Requests up to this size are read on the async thread (as `POST /api/tasks` does).
+const READ_INLINE: usize = 32 * 1024;
+
+/// The map of a spatial plan's task: walls, objects, regions, named locations, the agent's
+/// start and the goal (the plan's steps carry the agent's situation after each).
+#[utoipa::path(
+    get,
+    operation_id = "plan_map",
+    path = "/api/plans/{id}/map",
+    tag = "plans",
+    params(("id" = i64, Path, minimum = 1, example = 1, description = "The plan's id")),
+    responses(
+        (status = 200, description = "The map of the plan's task", body = MapView),
+        (status = 400, description = "The path cannot be read", body = ErrorBody),
+        (status = 404, description = "No such plan, or not a spatial one", body = ErrorBody),
+        (status = 405, description = "The path does not take this method", body = ErrorBody),
+        (status = 408, description = "The request took too long", body = ErrorBody),
+    )
+)]
+pub async fn map(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Response, ApiError> {
+    let row = s
+        .service
+        .store()
+        .plan_row(id)
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("no plan {id}")))?;
+    if row.kind != "spatial" {
+        return Err(ApiError::NotFound(format!(
+            "plan {id} is not a spatial plan: it has no map"
+        )));
+    }
+    let request = row.request;
+    let small = request.len() <= READ_INLINE;
+    let read = move || -> Result<crate::engine::spatial::map::MapView, ApiError> {
+        #[derive(serde::Deserialize)]
+        struct Posted<'a> {
+            #[serde(borrow)]
+            domain: &'a RawValue,
+            #[serde(borrow)]
+            problem: &'a RawValue,
+        }
+        let gone = || ApiError::NotFound(format!("plan {id}: its task is not kept"));
+        let posted: Posted = serde_json::from_str(&request).map_err(|_| gone())?;
+        match parse_raw(posted.domain, posted.problem) {
+            Ok(Parsed::Spatial(t)) => Ok(map_view(&t)),
+            _ => Err(gone()),
+        }
+    };
+    let view = if small {
+        read()?
+    } else {
+        tokio::task::spawn_blocking(read)
+            .await
+            .map_err(|e| ApiError::Internal(format!("reading a map: {e}")))??
+    };
+    Ok(Json(view).into_response())
+}
+
+/// The precedents a plan left: its whole plan and its parts (none for a plan replayed
+/// whole from a precedent, whose counters it raised instead).
+#[utoipa::path(
+    get,
+    operation_id = "plan_precedents",
+    path = "/api/plans/{id}/precedents",
+    tag = "plans",
+    params(("id" = i64, Path, minimum = 1, example = 1, description = "The plan's id")),
+    responses(
+        (status = 200, description = "The precedents the plan left", body = PlanPrecedents),
+        (status = 400, description = "The path cannot be read", body = ErrorBody),
+        (status = 404, description = "No such plan", body = ErrorBody),
+        (status = 405, description = "The path does not take this method", body = ErrorBody),
+        (status = 408, description = "The request took too long", body = ErrorBody),
+    )
+)]
+pub async fn left_precedents(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Response, ApiError> {
+    let left = s
+        .service
+        .store()
+        .precedents_left_by(id)
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("no plan {id}")))?;
+    Ok(Json(PlanPrecedents {
+        precedents: left
+            .into_iter()
+            .map(|(id, label)| LeftPrecedent { id, label })
+            .collect(),
+    })
+    .into_response())
+}
