@@ -258,6 +258,17 @@ fn the_web_page_in_a_real_browser() {
         let ran = c.execute("return window.__xss === undefined", vec![]).await.unwrap();
         assert_eq!(ran, json!(true), "no script of the name ran");
 
+        // On a phone's width the plan page fits without sideways scrolling.
+        c.set_window_size(390, 844).await.unwrap();
+        c.goto(&format!("{base}/plans/{id}")).await.unwrap();
+        wait_for(&c, "#map-svg").await;
+        let fits = c
+            .execute("return document.documentElement.scrollWidth <= window.innerWidth + 1", vec![])
+            .await
+            .unwrap();
+        shot(&c, "08-phone").await;
+        assert_eq!(fits, json!(true), "the plan page is wider than a phone");
+
         c.close().await.unwrap();
     });
 }
