@@ -7,10 +7,13 @@ COPY Cargo.toml Cargo.lock ./
 RUN mkdir src && echo 'fn main() {}' > src/main.rs && echo '' > src/lib.rs \
     && cargo build --release --locked \
     && rm -rf src target/release/deps/*hiermap* target/release/.fingerprint/hiermap-* target/release/hiermap*
+COPY build.rs ./
 COPY src src
 COPY migrations migrations
 COPY examples examples
 COPY api api
+# The web page, embedded in the binary.
+COPY web web
 RUN cargo build --release --locked --bin hiermap && strip target/release/hiermap
 
 FROM debian:bookworm-slim
