@@ -202,10 +202,8 @@ async function planView(id) {
       cancel.disabled = true;
       try { await api(`/api/plans/${id}/cancel`, { method: "POST" }); } catch (e) { progress.replaceChildren(failure(e)); }
     } }, "Cancel");
-    follow(id, (status, _d, done) => {
-      if (done) route();
-      else progress.firstChild && (progress.dataset.status = status);
-    }, (p) => progress.replaceChildren(
+    // The plan's page again once it is done; progress meanwhile.
+    follow(id, (_status, _d, done) => done && route(), (p) => progress.replaceChildren(
       `Planning: ${p.expanded ?? 0} situations expanded, ${p.best_distance ?? "?"} goal facts still missing at best`,
       p.level !== undefined && p.level !== null ? `, focus level ${p.level}` : "",
       p.elapsed_ms !== undefined ? `, ${ms(p.elapsed_ms)}` : "", "."));

@@ -129,6 +129,15 @@ pub(super) fn row_json(r: &PlanRow) -> Result<Value, ApiError> {
     Ok(v)
 }
 
+/// Plan `id`'s row, or the API's 404.
+pub(super) async fn stored_plan(s: &AppState, id: i64) -> Result<PlanRow, ApiError> {
+    s.service
+        .store()
+        .plan_row(id)
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("no plan {id}")))
+}
+
 fn json_response(body: Bytes) -> Response {
     ([(header::CONTENT_TYPE, "application/json")], body).into_response()
 }
@@ -159,12 +168,7 @@ pub async fn get_plan(State(s): State<AppState>, PlanId(id): PlanId) -> Result<R
             return Ok(axum::Json(live_json(&job, &snap)).into_response());
         }
     }
-    let row = s
-        .service
-        .store()
-        .plan_row(id)
-        .await?
-        .ok_or_else(|| ApiError::NotFound(format!("no plan {id}")))?;
+    let row = stored_plan(&s, id).await?;
     let status = Status::parse(&row.status).unwrap_or(Status::Failed);
     let body = Bytes::from(serde_json::to_vec(&row_json(&row)?).expect("JSON serialises"));
     if status.is_final() {
@@ -383,12 +387,7 @@ pub async fn events(
             Source::Live(job, rx)
         }
         None => {
-            let row = s
-                .service
-                .store()
-                .plan_row(id)
-                .await?
-                .ok_or_else(|| ApiError::NotFound(format!("no plan {id}")))?;
+            let row = stored_plan(&s, id).await?;
             let status = Status::parse(&row.status).unwrap_or(Status::Failed);
             let plan = row.body.as_deref().and_then(|b| serde_json::from_str::<Value>(b).ok());
             let state = json!({ "id": id, "status": status });

@@ -3,13 +3,13 @@
 
 use super::extract::PlanId;
 use super::schema::{ErrorBody, LeftPrecedent, MapView, PlanPrecedents};
+use super::tasks::TaskRequest;
 use super::{ApiError, AppState};
 use crate::engine::spatial::map::map_view;
 use crate::service::task::{Parsed, parse_raw};
 use axum::Json;
 use axum::extract::State;
 use axum::response::{IntoResponse, Response};
-use serde_json::value::RawValue;
 
 /// Requests up to this size are read on the async thread (as `POST /api/tasks` does).
 const READ_INLINE: usize = 32 * 1024;
@@ -31,12 +31,7 @@ const READ_INLINE: usize = 32 * 1024;
     )
 )]
 pub async fn map(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Response, ApiError> {
-    let row = s
-        .service
-        .store()
-        .plan_row(id)
-        .await?
-        .ok_or_else(|| ApiError::NotFound(format!("no plan {id}")))?;
+    let row = super::plans::stored_plan(&s, id).await?;
     if row.kind != "spatial" {
         return Err(ApiError::NotFound(format!(
             "plan {id} is not a spatial plan: it has no map"
@@ -45,16 +40,9 @@ pub async fn map(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Respon
     let request = row.request;
     let small = request.len() <= READ_INLINE;
     let read = move || -> Result<crate::engine::spatial::map::MapView, ApiError> {
-        #[derive(serde::Deserialize)]
-        struct Posted<'a> {
-            #[serde(borrow)]
-            domain: &'a RawValue,
-            #[serde(borrow)]
-            problem: &'a RawValue,
-        }
         let gone = || ApiError::NotFound(format!("plan {id}: its task is not kept"));
-        let posted: Posted = serde_json::from_str(&request).map_err(|_| gone())?;
-        match parse_raw(posted.domain, posted.problem) {
+        let posted: TaskRequest = serde_json::from_str(&request).map_err(|_| gone())?;
+        match parse_raw(&posted.domain, &posted.problem) {
             Ok(Parsed::Spatial(t)) => Ok(map_view(&t)),
             _ => Err(gone()),
         }

@@ -626,7 +626,7 @@ impl Service {
         // The write is queued here, in order; its commit is waited for on the runtime, so
         // this thread takes the next task meanwhile (a commit gathers the writes of many
         // plans, and waiting for it idled the planning threads).
-        let finishing = self.queue_finish(job, status, plan, error, precedents, save);
+        let finishing = self.finish(job, status, plan, error, precedents, save);
         let job = job.clone();
         rt.spawn(async move {
             if let Err(e) = finishing.await {
@@ -635,22 +635,10 @@ impl Service {
         });
     }
 
-    /// Writes the end of a plan and tells its watchers; the plan leaves the live set.
-    async fn finish(
-        &self,
-        job: &Arc<Job>,
-        status: Status,
-        plan: Option<Plan>,
-        error: Option<String>,
-        precedents: Vec<crate::engine::experience::Precedent>,
-        learn: bool,
-    ) -> Result<(), StoreError> {
-        self.queue_finish(job, status, plan, error, precedents, learn).await
-    }
-
-    /// [`Service::finish`] with its write queued at once: the future waits for the commit,
-    /// then tells the watchers (so a plan reported done is in the store).
-    fn queue_finish(
+    /// Writes the end of a plan and tells its watchers; the plan leaves the live set. The
+    /// write is queued at once (in call order); the future waits for its commit, then tells
+    /// the watchers, so a plan reported done is in the store.
+    fn finish(
         &self,
         job: &Arc<Job>,
         status: Status,

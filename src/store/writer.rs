@@ -269,8 +269,7 @@ fn one(conn: &Connection, op: &Op, made: &mut Vec<(PlanSlot, i64)>) -> rusqlite:
                     "INSERT OR IGNORE INTO precedent_origins (plan_id, precedent_id) VALUES (?1, ?2)",
                 )?;
                 for p in &f.precedents {
-                    insert_precedent(conn, p)?;
-                    origin.execute(params![id, precedent_id(p)])?;
+                    origin.execute(params![id, insert_precedent(conn, p)?])?;
                 }
             }
             Ok(Done::Finished(done))
@@ -279,11 +278,13 @@ fn one(conn: &Connection, op: &Op, made: &mut Vec<(PlanSlot, i64)>) -> rusqlite:
     }
 }
 
-/// [`super::insert_precedent`] on the writer's connection: the same statements.
-fn insert_precedent(conn: &Connection, p: &Precedent) -> rusqlite::Result<i64> {
+/// [`super::insert_precedent`] on the writer's connection: the same statements. Returns
+/// the precedent's id.
+fn insert_precedent(conn: &Connection, p: &Precedent) -> rusqlite::Result<String> {
     let id = precedent_id(p);
     let j = |v: &dyn super::erased::Json| v.json();
-    let saved: i64 = conn.prepare_cached(INSERT_PRECEDENT_SQL)?.query_row(
+    let keys = p.keys();
+    conn.prepare_cached(INSERT_PRECEDENT_SQL)?.query_row(
         params![
             id,
             p.domain,
@@ -294,12 +295,11 @@ fn insert_precedent(conn: &Connection, p: &Precedent) -> rusqlite::Result<i64> {
             p.goal_key(),
             p.label,
             p.words.as_ref().map(|w| j(w)).unwrap_or_default(),
-            j(&p.keys()),
+            j(&keys),
             p.start_key(),
         ],
-        |r| r.get(0),
+        |_| Ok(()),
     )?;
-    let keys = p.keys();
     let mut key = conn.prepare_cached(INSERT_KEY_SQL)?;
     for k in &keys {
         key.execute(params![id, p.domain, k])?;
@@ -308,7 +308,7 @@ fn insert_precedent(conn: &Connection, p: &Precedent) -> rusqlite::Result<i64> {
         conn.prepare_cached(INSERT_KEYSET_SQL)?
             .execute(params![p.domain, serde_json::to_string(&keys).expect("keys serialise")])?;
     }
-    Ok(saved)
+    Ok(id)
 }
 
 fn answer(op: Op, r: Result<Done, StoreError>) {
