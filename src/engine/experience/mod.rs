@@ -202,8 +202,12 @@ impl Precedent {
             known_id: Default::default(),
         };
         let order = words::goal_order(&p);
-        if let Some(w) = &mut p.words {
-            w.goal_order = order;
+        if let Some(w) = &mut p.words
+            && !order.is_empty()
+        {
+            // The order holds for every binding, so the goal list can be written into the
+            // summary with roles in it: a replay then fills one template, no phrases.
+            w.summary = words::with_goals(&w.summary, &p.effects, &order);
         }
         Some(p)
     }

@@ -18,16 +18,24 @@ pub struct Words {
     pub touched: Vec<(RoleAtom, bool)>,
     /// The order in which the summary lists the effects (indices), when it is the same for
     /// every binding: the renaming-free order depends on the roles only, unless two effects
-    /// tie on it. Empty: worked out at each fill.
+    /// tie on it. Empty: worked out at each fill. Words made now write such a list into the
+    /// summary itself (no goals marker left) and leave this empty; bases saved before keep it.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub goal_order: Vec<u32>,
 }
 
-/// Text with roles in it: `["I unstack ", 0, " ", 1, "."]` (a number is a role's index).
-#[derive(Clone, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
-pub struct Template(pub Vec<Piece>);
+/// Text with roles in it: `["I unstack ", 0, " ", 1, "."]` in JSON (a number is a role's
+/// index). Kept as the text without the roles and where each role goes, so that reading a
+/// template allocates twice whatever its length and filling it is a few copies.
+#[derive(Clone, Debug, PartialEq, Eq, Hash, Default)]
+pub struct Template {
+    text: String,
+    /// (byte offset in `text`, role), in order.
+    roles: Vec<(u32, u32)>,
+}
 
-#[derive(Clone, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+/// A piece of a template as JSON has it: a text or a role's index.
+#[derive(Clone, Debug, PartialEq, Eq, Hash, Serialize)]
 #[serde(untagged)]
 pub enum Piece {
     Text(String),
@@ -47,33 +55,128 @@ pub(super) fn placeholder(k: u32) -> String {
 impl Template {
     /// The template of text holding [`placeholder`]s.
     pub(super) fn parse(text: &str) -> Self {
-        let mut pieces = vec![];
+        let mut t = Template::default();
         let mut parts = text.split(OPEN);
-        if let Some(first) = parts.next().filter(|t| !t.is_empty()) {
-            pieces.push(Piece::Text(first.to_string()));
+        if let Some(first) = parts.next() {
+            t.text.push_str(first);
         }
         for part in parts {
             let (k, rest) = part.split_once(CLOSE).unwrap_or(("", part));
             if let Ok(k) = k.parse::<u32>() {
-                pieces.push(Piece::Role(k));
+                t.push_role(k);
             }
-            if !rest.is_empty() {
-                pieces.push(Piece::Text(rest.to_string()));
-            }
+            t.text.push_str(rest);
         }
-        Template(pieces)
+        t
+    }
+
+    fn push_role(&mut self, k: u32) {
+        self.roles.push((self.text.len() as u32, k));
+    }
+
+    /// The pieces in order (texts between the roles; no empty text).
+    pub fn pieces(&self) -> impl Iterator<Item = Piece> + '_ {
+        let mut at = 0usize;
+        let mut out = Vec::with_capacity(2 * self.roles.len() + 1);
+        for &(off, k) in &self.roles {
+            if off as usize > at {
+                out.push(Piece::Text(self.text[at..off as usize].to_string()));
+            }
+            out.push(Piece::Role(k));
+            at = off as usize;
+        }
+        if at < self.text.len() {
+            out.push(Piece::Text(self.text[at..].to_string()));
+        }
+        out.into_iter()
+    }
+
+    /// The text with [`placeholder`]s for the roles (what [`Template::parse`] reads).
+    fn with_placeholders(&self) -> String {
+        self.pieces()
+            .map(|p| match p {
+                Piece::Text(t) => t,
+                Piece::Role(k) => placeholder(k),
+            })
+            .collect()
+    }
+
+    /// Does the text (outside the roles) hold `s`?
+    fn mentions(&self, s: &str) -> bool {
+        self.text.contains(s)
     }
 
     /// The text with each role's object.
     pub fn fill(&self, binding: &[String]) -> String {
-        let mut out = String::with_capacity(128);
-        for piece in &self.0 {
-            match piece {
-                Piece::Text(t) => out.push_str(t),
-                Piece::Role(k) => out.push_str(binding.get(*k as usize).map_or("?", String::as_str)),
+        let role = |k: u32| binding.get(k as usize).map_or("?", String::as_str);
+        let len = self.text.len() + self.roles.iter().map(|&(_, k)| role(k).len()).sum::<usize>();
+        let mut out = String::with_capacity(len);
+        let mut at = 0usize;
+        for &(off, k) in &self.roles {
+            out.push_str(&self.text[at..off as usize]);
+            out.push_str(role(k));
+            at = off as usize;
+        }
+        out.push_str(&self.text[at..]);
+        out
+    }
+}
+
+impl Serialize for Template {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_seq(self.pieces())
+    }
+}
+
+/// Read piece by piece straight into the text (serde's untagged enums buffer each value and
+/// try every variant in turn: a whole plan's words are thousands of pieces, and decoding
+/// them that way was most of what fetching its precedent cost).
+impl<'de> Deserialize<'de> for Template {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Pieces;
+        impl<'de> serde::de::Visitor<'de> for Pieces {
+            type Value = Template;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a list of texts (strings) and roles' indices (numbers)")
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut seq: A) -> Result<Template, A::Error> {
+                let mut t = Template::default();
+                while seq.next_element_seed(PieceInto(&mut t))?.is_some() {}
+                Ok(t)
             }
         }
-        out
+        d.deserialize_seq(Pieces)
+    }
+}
+
+/// One piece read into a template being built.
+struct PieceInto<'a>(&'a mut Template);
+
+impl<'de> serde::de::DeserializeSeed<'de> for PieceInto<'_> {
+    type Value = ();
+    fn deserialize<D: serde::Deserializer<'de>>(self, d: D) -> Result<(), D::Error> {
+        d.deserialize_any(self)
+    }
+}
+
+impl serde::de::Visitor<'_> for PieceInto<'_> {
+    type Value = ();
+    fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str("a text (string) or a role's index (number)")
+    }
+    fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<(), E> {
+        self.0.text.push_str(v);
+        Ok(())
+    }
+    fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<(), E> {
+        let k = u32::try_from(v).map_err(|_| E::invalid_value(serde::de::Unexpected::Unsigned(v), &self))?;
+        self.0.push_role(k);
+        Ok(())
+    }
+    fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<(), E> {
+        let k = u32::try_from(v).map_err(|_| E::invalid_value(serde::de::Unexpected::Signed(v), &self))?;
+        self.0.push_role(k);
+        Ok(())
     }
 }
 
@@ -88,7 +191,11 @@ impl Words {
             let args: Vec<&str> = e.roles.iter().map(|&r| binding[r as usize].as_str()).collect();
             explain::fact_phrase(&e.pred, &args)
         };
-        let goals = if self.goal_order.len() == p.effects.len() && !p.effects.is_empty() {
+        let inline = !self.summary.mentions(explain::GOALS);
+        let summary = self.summary.fill(binding);
+        let goals = if inline {
+            String::new()
+        } else if self.goal_order.len() == p.effects.len() && !p.effects.is_empty() {
             let phrases: Vec<String> = self
                 .goal_order
                 .iter()
@@ -101,10 +208,29 @@ impl Words {
         };
         (
             self.steps.iter().map(|t| t.fill(binding)).collect(),
-            self.summary.fill(binding).replace(explain::GOALS, &goals),
+            if inline {
+                summary
+            } else {
+                summary.replace(explain::GOALS, &goals)
+            },
             self.parts.iter().map(|(a, b, t)| (*a, *b, t.fill(binding))).collect(),
         )
     }
+}
+
+/// `summary` with its goal list written in, the effects listed in `order` (role terms).
+pub(super) fn with_goals(summary: &Template, effects: &[RoleAtom], order: &[u32]) -> Template {
+    let phrases: Vec<String> = order
+        .iter()
+        .map(|&k| {
+            let e = &effects[k as usize];
+            let args: Vec<String> = e.roles.iter().map(|&r| placeholder(r)).collect();
+            let args: Vec<&str> = args.iter().map(String::as_str).collect();
+            explain::fact_phrase(&e.pred, &args)
+        })
+        .collect();
+    let text = summary.with_placeholders();
+    Template::parse(&text.replace(explain::GOALS, &explain::list(&phrases)))
 }
 
 /// Each effect's place in the renaming-free order of a fresh explanation: its predicate
@@ -156,4 +282,38 @@ pub(super) fn start_truth(trace: &Trace) -> Vec<bool> {
         st.del.iter().for_each(|&f| set(f, false));
     }
     known.into_iter().map(|k| k.unwrap_or(true)).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_template_reads_and_writes_its_pieces_and_fills_roles() {
+        let t = Template::parse(&format!("I unstack {} from {}.", placeholder(0), placeholder(1)));
+        let json = serde_json::to_string(&t).unwrap();
+        assert_eq!(json, r#"["I unstack ",0," from ",1,"."]"#);
+        let back: Template = serde_json::from_str(&json).unwrap();
+        assert_eq!(back, t);
+        assert_eq!(t.fill(&["b".into(), "a".into()]), "I unstack b from a.");
+        // A role the binding lacks shows as "?"; roles at either end and side by side.
+        let edge: Template = serde_json::from_str(r#"[0,1," and ",2]"#).unwrap();
+        assert_eq!(edge.fill(&["x".into(), "y".into()]), "xy and ?");
+        assert_eq!(serde_json::to_string(&edge).unwrap(), r#"[0,1," and ",2]"#);
+        assert_eq!(serde_json::from_str::<Template>("[]").unwrap().fill(&[]), "");
+    }
+
+    #[test]
+    fn a_template_with_a_piece_of_another_kind_is_refused() {
+        for bad in [
+            r#"["a", true]"#,
+            r#"["a", -1]"#,
+            r#"["a", 4294967296]"#,
+            r#"["a", 1.5]"#,
+            r#""a""#,
+        ] {
+            let e = serde_json::from_str::<Template>(bad).unwrap_err().to_string();
+            assert!(e.contains("text") || e.contains("role"), "{bad}: {e}");
+        }
+    }
 }

@@ -22,11 +22,25 @@ pub enum Content {
 
 impl Content {
     pub fn describe(&self) -> String {
+        let mut s = String::new();
+        self.describe_into(&mut s);
+        s
+    }
+
+    /// [`Content::describe`] appended to `out`.
+    pub fn describe_into(&self, out: &mut String) {
         match self {
-            Content::Nothing => "nothing".into(),
-            Content::Outside => "the edge of the map".into(),
-            Content::Wall => "a wall".into(),
-            Content::Objects(names) => names.join(" and "),
+            Content::Nothing => out.push_str("nothing"),
+            Content::Outside => out.push_str("the edge of the map"),
+            Content::Wall => out.push_str("a wall"),
+            Content::Objects(names) => {
+                for (i, n) in names.iter().enumerate() {
+                    if i > 0 {
+                        out.push_str(" and ");
+                    }
+                    out.push_str(n);
+                }
+            }
         }
     }
 }

@@ -69,69 +69,88 @@ fn side(k: usize) -> &'static str {
     }
 }
 
-fn join(items: &[String]) -> String {
-    match items {
-        [] => String::new(),
-        [x] => x.clone(),
-        [rest @ .., last] => format!("{} and {last}", rest.join(", ")),
-    }
-}
-
 /// The focus cells around the agent that hold something, in words, grouped by content:
-/// "a wall is close above me and on my right; table-1 is close below me".
-fn surroundings(f: &Focus) -> String {
-    let mut groups: Vec<(String, Vec<String>)> = vec![];
+/// "a wall is close above me and on my right; table-1 is close below me". Written into `out`
+/// (explaining a replayed plan is mostly this text, so it is built without temporaries).
+fn surroundings(f: &Focus, out: &mut String) {
+    // Groups of cells with the same content, in the order of their first cell.
+    let mut groups: smallvec::SmallVec<[smallvec::SmallVec<[usize; 8]>; 8]> = Default::default();
     for k in (0..9).filter(|&k| k != 4) {
         if f.contents[k] == focus::Content::Nothing {
             continue;
         }
-        let what = f.contents[k].describe();
-        match groups.iter_mut().find(|(w, _)| *w == what) {
-            Some((_, sides)) => sides.push(side(k).to_string()),
-            None => groups.push((what, vec![side(k).to_string()])),
+        match groups.iter_mut().find(|g| f.contents[g[0]] == f.contents[k]) {
+            Some(g) => g.push(k),
+            None => groups.push(smallvec::smallvec![k]),
         }
     }
     if groups.is_empty() {
-        return "nothing is close around me".into();
+        out.push_str("nothing is close around me");
+        return;
     }
-    let parts: Vec<String> = groups
-        .into_iter()
-        .map(|(what, sides)| {
-            let verb = match (what == "the edge of the map", what.contains(" and ")) {
-                (true, _) => "is",
-                (false, true) => "are close",
-                (false, false) => "is close",
-            };
-            format!("{what} {verb} {}", join(&sides))
-        })
-        .collect();
-    parts.join("; ")
+    for (n, cells) in groups.iter().enumerate() {
+        if n > 0 {
+            out.push_str("; ");
+        }
+        let from = out.len();
+        f.contents[cells[0]].describe_into(out);
+        let verb = match &f.contents[cells[0]] {
+            focus::Content::Outside => "is",
+            _ if out[from..].contains(" and ") => "are close",
+            _ => "is close",
+        };
+        out.push(' ');
+        out.push_str(verb);
+        out.push(' ');
+        for (i, &k) in cells.iter().enumerate() {
+            if i > 0 {
+                out.push_str(if i + 1 == cells.len() { " and " } else { ", " });
+            }
+            out.push_str(side(k));
+        }
+    }
+}
+
+/// A cell side as the explanations give it, to the nearest whole number (as `{:.0}` writes
+/// it, ties to even), without formatting a float.
+struct Whole(f64);
+
+impl std::fmt::Display for Whole {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        let r = self.0.round_ties_even();
+        if r.is_finite() && r.abs() < 1e15 && !(r == 0.0 && self.0.is_sign_negative()) {
+            write!(f, "{}", r as i64)
+        } else {
+            write!(f, "{:.0}", self.0)
+        }
+    }
 }
 
 fn explain_step(space: &Space, before: &State, f: &Focus, a: &Act, after: &State, next: Option<&Act>) -> String {
+    use std::fmt::Write;
     let t = space.task;
     let side = space.cell[before.level as usize].min();
-    let here = format!("I am in region-{} (focus cells of {:.0})", f.region, side);
+    let finer = || Whole(space.cell[after.level as usize].min());
+    let mut out = String::with_capacity(256);
+    // Writing to a String cannot fail.
+    let _ = write!(out, "I am in region-{} (focus cells of {})", f.region, Whole(side));
     match a {
         Act::Move(d) => {
-            format!(
-                "{here}; {}; the cell ahead ({}) is free, so I move {}.",
-                surroundings(f),
-                DIRECTIONS[*d],
-                DIRECTIONS[*d]
-            )
+            out.push_str("; ");
+            surroundings(f, &mut out);
+            let _ = write!(out, "; the cell ahead ({0}) is free, so I move {0}.", DIRECTIONS[*d]);
         }
         Act::Rotate(d) => match next {
             Some(Act::Move(m)) if m == d => {
-                format!(
-                    "{here}; my way leads {}, so I turn to face {}.",
-                    DIRECTIONS[*d], DIRECTIONS[*d]
-                )
+                let _ = write!(out, "; my way leads {0}, so I turn to face {0}.", DIRECTIONS[*d]);
             }
-            _ => format!(
-                "{here}; I am at my goal point, so I turn to face {} as the goal asks.",
-                DIRECTIONS[*d]
-            ),
+            _ => {
+                let _ = write!(
+                    out,
+                    "; I am at my goal point, so I turn to face {} as the goal asks.",
+                    DIRECTIONS[*d]
+                );
+            }
         },
         Act::Clarify => {
             // Narrow: the coarse move the plan takes next (or, without one, the move ahead)
@@ -147,17 +166,20 @@ fn explain_step(space: &Space, before: &State, f: &Focus, a: &Act, after: &State
                 !space.free_move(before, &before.pos, &to)
             });
             if blocked {
-                format!(
-                    "{here}; {}: the passage is too narrow for cells of {:.0}, so I clarify my focus to cells of {:.0}.",
-                    surroundings(f),
-                    side,
-                    space.cell[after.level as usize].min()
-                )
+                out.push_str("; ");
+                surroundings(f, &mut out);
+                let _ = write!(
+                    out,
+                    ": the passage is too narrow for cells of {}, so I clarify my focus to cells of {}.",
+                    Whole(side),
+                    finer()
+                );
             } else {
-                format!(
-                    "{here}; my target is closer than one cell, so I clarify my focus to cells of {:.0}.",
-                    space.cell[after.level as usize].min()
-                )
+                let _ = write!(
+                    out,
+                    "; my target is closer than one cell, so I clarify my focus to cells of {}.",
+                    finer()
+                );
             }
         }
         Act::Abstract => {
@@ -167,33 +189,35 @@ fn explain_step(space: &Space, before: &State, f: &Focus, a: &Act, after: &State
                 .iter()
                 .enumerate()
                 .all(|(k, c)| k == 4 || *c == focus::Content::Nothing);
-            if empty {
-                format!(
-                    "{here}; the area ahead is empty, so I abstract my focus to cells of {:.0}.",
-                    space.cell[after.level as usize].min()
-                )
+            let why = if empty {
+                "the area ahead is empty"
             } else {
-                format!(
-                    "{here}; the way ahead is long and open enough, so I abstract my focus to cells of {:.0}.",
-                    space.cell[after.level as usize].min()
-                )
-            }
+                "the way ahead is long and open enough"
+            };
+            let _ = write!(out, "; {why}, so I abstract my focus to cells of {}.", finer());
         }
-        Act::PickUp(b) => format!(
-            "{here}; {} is within my reach and my hands are empty, so I pick it up.",
-            t.objects[*b].name
-        ),
-        Act::PutDown(b, tb) => format!(
-            "{here}; {} is within my reach, so I put {} down on it{}.",
-            t.objects[*tb].name,
-            t.objects[*b].name,
-            if space.goal_tables.contains(&(*b, *tb)) {
-                " — where the goal wants it"
-            } else {
-                ""
-            }
-        ),
+        Act::PickUp(b) => {
+            let _ = write!(
+                out,
+                "; {} is within my reach and my hands are empty, so I pick it up.",
+                t.objects[*b].name
+            );
+        }
+        Act::PutDown(b, tb) => {
+            let _ = write!(
+                out,
+                "; {} is within my reach, so I put {} down on it{}.",
+                t.objects[*tb].name,
+                t.objects[*b].name,
+                if space.goal_tables.contains(&(*b, *tb)) {
+                    " — where the goal wants it"
+                } else {
+                    ""
+                }
+            );
+        }
     }
+    out
 }
 
 /// Readable segments: errands (go to a block, carry it to a table, go to the goal) split

@@ -405,7 +405,7 @@ pub fn read_plan_steps(text: &str) -> Result<Vec<StepRef>, String> {
             let action = s
                 .get("action")
                 .and_then(|a| a.as_str())
-                .ok_or(format!("plan JSON: $.steps[{i}].action is missing"))?;
+                .ok_or_else(|| format!("plan JSON: $.steps[{i}].action is missing"))?;
             let args = s
                 .get("args")
                 .and_then(|a| a.as_array())
@@ -427,9 +427,9 @@ pub fn read_plan_steps(text: &str) -> Result<Vec<StepRef>, String> {
         let inner = line
             .strip_prefix('(')
             .and_then(|l| l.strip_suffix(')'))
-            .ok_or(format!("plan line {}: expected (action arg …)", n + 1))?;
+            .ok_or_else(|| format!("plan line {}: expected (action arg …)", n + 1))?;
         let mut parts = inner.split_whitespace().map(str::to_string);
-        let action = parts.next().ok_or(format!("plan line {}: empty step", n + 1))?;
+        let action = parts.next().ok_or_else(|| format!("plan line {}: empty step", n + 1))?;
         out.push(StepRef {
             action,
             args: parts.collect(),

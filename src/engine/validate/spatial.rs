@@ -16,7 +16,7 @@ pub fn validate_spatial(task: &SpatialTask, plan: &Plan) -> Result<(), String> {
     let mut at: Vec<Point2<f64>> = task.objects.iter().map(|o| o.pos).collect();
     for st in plan.steps.iter().filter(|s| s.kind == StepKind::Action) {
         let n = st.index;
-        let s = st.state.as_ref().ok_or(format!("step {n}: no state"))?;
+        let s = st.state.as_ref().ok_or_else(|| format!("step {n}: no state"))?;
         let to = Point2::new(s.x, s.y);
         if st.action != "move" && (to - pos).norm() > 1e-3 {
             return Err(format!("step {n}: {} changed the position", st.action));
@@ -50,25 +50,25 @@ pub fn validate_spatial(task: &SpatialTask, plan: &Plan) -> Result<(), String> {
                 let name = s
                     .holding
                     .as_deref()
-                    .ok_or(format!("step {n}: pick-up leaves nothing held"))?;
+                    .ok_or_else(|| format!("step {n}: pick-up leaves nothing held"))?;
                 let b = task
                     .index_of(name)
                     .filter(|&b| task.objects[b].kind == Kind::Block)
-                    .ok_or(format!("step {n}: {name} is no block"))?;
+                    .ok_or_else(|| format!("step {n}: {name} is no block"))?;
                 if (at[b] - to).norm() - r - task.objects[b].r > 4.0 * r + EPS {
                     return Err(format!("step {n}: {name} is out of reach"));
                 }
                 held = Some(b);
             }
             "put-down" => {
-                let b = held.ok_or(format!("step {n}: put-down with empty hands"))?;
+                let b = held.ok_or_else(|| format!("step {n}: put-down with empty hands"))?;
                 let table = task
                     .objects
                     .iter()
                     .enumerate()
                     .filter(|(_, o)| o.kind == Kind::Table)
                     .min_by(|x, y| (x.1.pos - to).norm().total_cmp(&(y.1.pos - to).norm()))
-                    .ok_or(format!("step {n}: no table"))?;
+                    .ok_or_else(|| format!("step {n}: no table"))?;
                 if (table.1.pos - to).norm() - r - table.1.r > 4.0 * r + EPS {
                     return Err(format!("step {n}: no table within reach"));
                 }
@@ -78,7 +78,7 @@ pub fn validate_spatial(task: &SpatialTask, plan: &Plan) -> Result<(), String> {
             other => return Err(format!("step {n}: unknown action {other}")),
         }
         if let Some(o) = &s.orientation {
-            orientation = direction_index(o).ok_or(format!("step {n}: unknown orientation"))?;
+            orientation = direction_index(o).ok_or_else(|| format!("step {n}: unknown orientation"))?;
         }
         pos = to;
         if let Some(b) = held {
