@@ -149,16 +149,30 @@ fn multi_agent_plans_name_their_agents() {
         .iter()
         .map(|s| s["agent"].as_str().unwrap())
         .collect();
-    assert_eq!(agents, ["I", "t2"].into_iter().collect());
-    for st in v["steps"].as_array().unwrap() {
-        let first = st["args"][0].as_str().unwrap();
-        assert_eq!(st["agent"] == "I", first == "t1", "{st}");
+    // Each action names the truck doing it; the plan ends with the speaker's message.
+    assert_eq!(agents, ["t1", "t2"].into_iter().collect());
+    let steps = v["steps"].as_array().unwrap();
+    let (last, actions) = steps.split_last().unwrap();
+    for st in actions {
+        assert_eq!(st["kind"], "action");
+        assert_eq!(st["agent"], st["args"][0], "{st}");
     }
+    assert_eq!(last["kind"], "communicate");
+    assert_eq!(last["action"], "notify", "two trucks: a notification");
+    assert_eq!(last["agent"], v["coalition"]["speaker"]);
+    let speaker = last["agent"].as_str().unwrap();
+    assert!(
+        last["explanation"]
+            .as_str()
+            .unwrap()
+            .starts_with(&format!("I, {speaker}, made a plan: ")),
+        "{last}"
+    );
     let (c, v, _) = plan_json(&fx("blocks-ma/domain.pddl"), &fx("blocks-ma/p01.pddl"), &[]);
     assert_eq!(c, 0);
     assert_contract(&v);
     // The capability constraints hold: a2 handles only c and d.
-    for st in v["steps"].as_array().unwrap() {
+    for st in v["steps"].as_array().unwrap().iter().filter(|s| s["kind"] == "action") {
         let args: Vec<&str> = st["args"]
             .as_array()
             .unwrap()
@@ -170,7 +184,7 @@ fn multi_agent_plans_name_their_agents() {
             assert_eq!(st["agent"], "a2");
         } else {
             assert!(["a", "b"].contains(&args[1]), "{st}");
-            assert_eq!(st["agent"], "I");
+            assert_eq!(st["agent"], "a1");
         }
     }
 }

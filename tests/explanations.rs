@@ -6,6 +6,7 @@ mod common;
 
 use common::*;
 use hiermap::engine::explain::{action_phrase, actor, causal_links, explain, fact_phrase, negate};
+use hiermap::engine::plan::StepKind;
 use hiermap::engine::search::situation::{apply, from_facts, has, words_for};
 use hiermap::engine::search::{Limits, Status, improve, synthesize};
 use hiermap::engine::task::{ActionId, FactId, GroundTask};
@@ -343,20 +344,53 @@ fn an_empty_plan_is_explained() {
 #[test]
 fn plan_steps_carry_the_explanations() {
     for (dp, pp) in TASKS {
-        let (d, p, t) = load_task(dp, pp);
+        let (d, p, mut t) = load_task(dp, pp);
         let plan = plan_pddl(&d, &p, &PlanOptions::default(), Hooks::default()).unwrap();
-        let ids = solve(&t);
+        let actions: Vec<&hiermap::engine::plan::Step> =
+            plan.steps.iter().filter(|s| s.kind == StepKind::Action).collect();
+        // A coalition's plan is its chosen role assignment, told by the agent whose plan won.
+        let ids: Vec<u32> = match &plan.coalition {
+            None => solve(&t),
+            Some(c) => {
+                let speaker = t
+                    .agents
+                    .iter()
+                    .position(|&a| t.model.symbols.name(a) == c.speaker)
+                    .unwrap();
+                let s = t.agents.remove(speaker);
+                t.agents.insert(0, s);
+                actions
+                    .iter()
+                    .map(|st| {
+                        let name = format!("({} {})", st.action, st.args.join(" "));
+                        (0..t.actions.len() as u32).find(|&a| t.action_name(a) == name).unwrap()
+                    })
+                    .collect()
+            }
+        };
         let (sentences, summary) = explain(&t, &ids);
-        assert_eq!(plan.steps.len(), ids.len(), "{pp}");
-        for (st, (s, &a)) in plan.steps.iter().zip(sentences.iter().zip(&ids)) {
+        assert_eq!(actions.len(), ids.len(), "{pp}");
+        for (st, (s, &a)) in actions.iter().zip(sentences.iter().zip(&ids)) {
             assert_eq!(&st.explanation, s, "{pp}");
             let shown: Vec<&str> = std::iter::once(st.action.as_str())
                 .chain(st.args.iter().map(String::as_str))
                 .collect();
             assert_eq!(format!("({})", shown.join(" ")), t.action_name(a), "{pp}");
-            assert_eq!(st.agent, actor(&t, a));
+            // A coalition's steps name the agent doing them; a single agent's say I.
+            match t.actions[a as usize].agent {
+                Some(g) => assert_eq!(st.agent, t.model.symbols.name(g), "{pp}"),
+                None => assert_eq!(st.agent, actor(&t, a), "{pp}"),
+            }
         }
-        assert_eq!(plan.explanation, summary, "{pp}");
+        match &plan.coalition {
+            None => assert_eq!(plan.explanation, summary, "{pp}"),
+            Some(c) => {
+                assert_eq!(plan.explanation, format!("{summary} {}", c.why), "{pp}");
+                let last = plan.steps.last().unwrap();
+                assert_eq!(last.kind, StepKind::Communicate, "{pp}");
+                assert_eq!(last.agent, c.speaker, "{pp}");
+            }
+        }
     }
 }
 

@@ -1285,7 +1285,9 @@ fn scale(lab: &mut Lab, n: usize, quick: bool) -> Result<Scale, BenchError> {
         file_mb
     );
     // Retrieval per planning call: tasks whose goal shape is in the base and tasks whose is not.
-    let calls = if quick { 40 } else { 200 };
+    // Enough calls that the p99 is the tenth slowest, not the second: one preempted call
+    // must not decide it.
+    let calls = if quick { 40 } else { 1000 };
     let mut others = vec![];
     for k in 0..in_base.len() {
         others.push(blocks_job(&domain, SIZES[k % SIZES.len()], 10_000 + k as u64)?);

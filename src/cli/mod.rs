@@ -66,6 +66,9 @@ enum Command {
         /// lazy, explore, newest-first, disturbance, climb, agenda (e.g. `no-explore,climb`).
         #[arg(long, default_value = "")]
         strategy: String,
+        /// Multi-agent tasks: the seed of the plan selection's tie-breaks.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
     },
     /// Check a plan (plan JSON or IPC text, `-` for stdin) against a PDDL task.
     Validate {
@@ -125,6 +128,7 @@ pub fn main() -> i32 {
             db,
             no_improve,
             strategy,
+            seed,
         }) => {
             let strategy_text_empty = strategy.trim().is_empty();
             let strategy = match parse_strategy(&strategy) {
@@ -146,7 +150,8 @@ pub fn main() -> i32 {
                 improve: !no_improve,
                 strategy,
                 fallback,
-                precedents: vec![],
+                seed,
+                ..PlanOptions::default()
             };
             run_plan(&domain, &problem, format, &opts, db.as_deref())
         }

@@ -108,6 +108,9 @@ pub struct Plan {
     pub subplans: Vec<Subplan>,
     pub explanation: String,
     pub stats: PlanStats,
+    /// Multi-agent tasks: the candidates, each agent's choice and the vote.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub coalition: Option<crate::engine::coalition::Coalition>,
 }
 
 impl Plan {

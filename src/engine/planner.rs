@@ -1,5 +1,6 @@
 //! The engine's front door: task in, validated and explained plan out.
 
+use super::coalition;
 use super::error::EngineError;
 use super::experience::{self, Precedent};
 use super::explain;
@@ -24,6 +25,11 @@ pub struct PlanOptions {
     /// Precedents to try before searching (the caller's experience base).
     /// Shared: the experience base's decoded precedents, not copies of them.
     pub precedents: Vec<std::sync::Arc<Precedent>>,
+    /// Multi-agent tasks: how agents fared at actions before (oldest first), which role
+    /// assignment heeds.
+    pub interactions: Vec<coalition::select::Outcome>,
+    /// Multi-agent tasks: the seed of the plan selection's tie-breaks.
+    pub seed: u64,
 }
 
 impl Default for PlanOptions {
@@ -35,6 +41,8 @@ impl Default for PlanOptions {
             strategy: search::Strategy::default(),
             fallback: Some(search::Strategy::fallback()),
             precedents: vec![],
+            interactions: vec![],
+            seed: 0,
         }
     }
 }
@@ -226,8 +234,21 @@ pub fn plan_pddl_with(
         stats.improved_by = plan.len() - better.len();
         plan = better;
     }
+    // A coalition settles on who does what; the agent whose plan won speaks as I.
+    let settled = (status == PlanStatus::Solved && task.agents.len() > 1)
+        .then(|| {
+            let mut courses = vec![plan.clone()];
+            courses.extend(around_failures(&task, opts, t0, hooks.cancel));
+            coalition::settle(&task, &courses, opts.seed, &opts.interactions)
+        })
+        .flatten();
+    if let Some(c) = &settled {
+        plan = c.plan.clone();
+        task.agents.retain(|&a| a != c.speaker);
+        task.agents.insert(0, c.speaker);
+    }
     let trace = (status == PlanStatus::Solved).then(|| explain::Trace::from_ground(&task, &plan));
-    let (mut steps, summary, subplans) = trace.as_ref().map(render).unwrap_or_default();
+    let (mut steps, mut summary, subplans) = trace.as_ref().map(render).unwrap_or_default();
     if let Some((id, _)) = &reused {
         for s in &mut steps {
             s.precedent = Some(id.clone());
@@ -235,6 +256,36 @@ pub fn plan_pddl_with(
     }
     for (s, id) in steps.iter_mut().zip(&prefix) {
         s.precedent = id.clone();
+    }
+    let mut coalition = None;
+    if let Some(c) = settled {
+        // Each step names the agent doing it; the plan ends with the message to the others.
+        let sy = &task.model.symbols;
+        let visible: Vec<ActionId> = plan
+            .iter()
+            .copied()
+            .filter(|&a| !task.actions[a as usize].hidden)
+            .collect();
+        for (st, &a) in steps.iter_mut().zip(&visible) {
+            if let Some(g) = task.actions[a as usize].agent {
+                st.agent = sy.name(g).to_string();
+            }
+        }
+        let speaker = sy.name(c.speaker).to_string();
+        steps.push(Step {
+            index: steps.len() + 1,
+            action: c.report.communication.clone(),
+            args: c.report.agents.iter().filter(|a| **a != speaker).cloned().collect(),
+            agent: speaker,
+            kind: StepKind::Communicate,
+            level: 0,
+            precedent: None,
+            explanation: coalition::message(&task, &visible, c.speaker),
+            state: None,
+        });
+        summary.push(' ');
+        summary.push_str(&c.report.why);
+        coalition = Some(c.report);
     }
     if status == PlanStatus::Solved {
         // Every plan is checked by the independent simulator before anyone sees it.
@@ -282,7 +333,48 @@ pub fn plan_pddl_with(
         subplans,
         explanation,
         stats,
+        coalition,
     })
+}
+
+/// A course of actions that leaves out the roles agents failed at last time (the actions
+/// of those agents), when the task has such roles and can be solved without them.
+fn around_failures(
+    task: &GroundTask,
+    opts: &PlanOptions,
+    t0: Instant,
+    cancel: Option<&AtomicBool>,
+) -> Option<Vec<ActionId>> {
+    let failed = coalition::failed_actions(task, &opts.interactions);
+    if failed.is_empty() {
+        return None;
+    }
+    let keep: Vec<ActionId> = (0..task.actions.len() as ActionId)
+        .filter(|a| failed.binary_search(a).is_err())
+        .collect();
+    let mut without = task.clone();
+    without.actions = keep.iter().map(|&a| task.actions[a as usize].clone()).collect();
+    let remaining = opts.time_limit.map(|t| t.saturating_sub(t0.elapsed()));
+    let mut out = search::synthesize(
+        &without,
+        Limits {
+            strategy: opts.strategy,
+            fallback: opts.fallback,
+            time: remaining.map(|t| t / 2),
+            nodes: opts.node_limit,
+            memory_bytes: Some(search::DEFAULT_MEMORY_BYTES),
+            cancel,
+            progress: None,
+            progress_every: 1000,
+        },
+    );
+    if out.status != Status::Solved {
+        return None;
+    }
+    if opts.improve {
+        out.plan = improve::eliminate_redundant(&without, &out.plan);
+    }
+    Some(out.plan.iter().map(|&a| keep[a as usize]).collect())
 }
 
 fn final_situation(task: &GroundTask, plan: &[ActionId]) -> Vec<u32> {
@@ -393,6 +485,7 @@ fn reuse_without_grounding(
         subplans,
         explanation,
         stats,
+        coalition: None,
     };
     plan.stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
     Some(plan)
@@ -402,6 +495,7 @@ fn reuse_without_grounding(
 fn step_refs(steps: &[Step]) -> Vec<StepRef> {
     steps
         .iter()
+        .filter(|s| s.kind == StepKind::Action)
         .map(|s| StepRef {
             action: s.action.clone(),
             args: s.args.clone(),

@@ -81,6 +81,9 @@ impl serde::Serialize for PlanBody<'_> {
         m.serialize_entry("subplans", &p.subplans)?;
         m.serialize_entry("explanation", &p.explanation)?;
         m.serialize_entry("stats", &p.stats)?;
+        if let Some(c) = &p.coalition {
+            m.serialize_entry("coalition", c)?;
+        }
         if let Some(pr) = &self.snap.progress {
             m.serialize_entry("progress", pr)?;
         }

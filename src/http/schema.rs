@@ -187,6 +187,77 @@ pub struct Plan {
     pub subplans: Vec<Subplan>,
     pub explanation: String,
     pub stats: PlanStats,
+    /// Multi-agent tasks: how the coalition settled on this plan.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub coalition: Option<Coalition>,
+}
+
+/// How a coalition settled on its plan: every agent's candidates, its choice, the vote.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Coalition {
+    /// The coalition's agents, in declaration order.
+    pub agents: Vec<String>,
+    /// The agent whose choice won (the first that takes part in the plan): it speaks as I
+    /// and sends the message.
+    pub speaker: String,
+    /// `notify` (two agents) or `broadcast` (more).
+    pub communication: String,
+    pub candidates: Vec<CoalitionCandidate>,
+    /// Each agent's choice, in agent order.
+    pub choices: Vec<CoalitionChoice>,
+    /// Votes per candidate, by candidate id.
+    pub votes: Vec<u64>,
+    /// The winning candidate's id.
+    pub winner: u64,
+    /// Several candidates had the most votes; the rules and the seed settled it.
+    pub tie_broken: bool,
+    /// The seed of the tie-breaks.
+    pub seed: u64,
+    /// Why this plan won, in words.
+    pub why: String,
+}
+
+/// A plan one or more agents of a coalition found.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct CoalitionCandidate {
+    pub id: u64,
+    pub found_by: Vec<String>,
+    pub length: u64,
+    /// The longest run of consecutive steps by one agent.
+    pub longest_run: u64,
+    pub agents: u64,
+    /// Steps given to an agent that failed at that action last time.
+    pub failed_roles: u64,
+    /// Steps given to an agent that succeeded at that action before.
+    pub proven_roles: u64,
+    /// Who does what: `a1: pick-up a1 c huge`.
+    pub steps: Vec<String>,
+}
+
+/// The rule that set an agent's choice above its next best plan.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum SelectionRule {
+    AvoidsFailures,
+    Shortest,
+    LongestRun,
+    FewestAgents,
+    PlannerInvolved,
+    ProvenAgents,
+    TieBreak,
+}
+
+/// One agent's choice.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct CoalitionChoice {
+    pub agent: String,
+    pub candidate: u64,
+    /// Null when the agent found only this plan.
+    pub rule: Option<SelectionRule>,
+    pub reason: String,
 }
 
 /// A plan without engine JSON yet (queued or running), or without any (failed,
@@ -227,6 +298,9 @@ pub struct EnginePlan {
     pub subplans: Vec<Subplan>,
     pub explanation: String,
     pub stats: PlanStats,
+    /// Multi-agent tasks: how the coalition settled on this plan.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub coalition: Option<Coalition>,
 }
 
 #[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq, Eq)]

@@ -836,6 +836,7 @@ mod tests {
             subplans: vec![],
             explanation: String::new(),
             stats: Default::default(),
+            coalition: None,
         };
         let record = |kind: &str, status: &str, body: Value| {
             serde_json::json!({"format": EXPORT_FORMAT, "version": 1, "precedents": [], "plans": [{

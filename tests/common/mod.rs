@@ -78,10 +78,11 @@ pub fn step_refs(task: &GroundTask, plan: &[ActionId]) -> Vec<StepRef> {
         .collect()
 }
 
-/// The steps of a [`Plan`] as validator steps.
+/// The action steps of a [`Plan`] as validator steps (communication is no action).
 pub fn plan_refs(plan: &Plan) -> Vec<StepRef> {
     plan.steps
         .iter()
+        .filter(|s| s.kind == hiermap::engine::plan::StepKind::Action)
         .map(|s| StepRef {
             action: s.action.clone(),
             args: s.args.clone(),

@@ -284,6 +284,7 @@ fn spatial_plan(
         subplans,
         explanation,
         stats,
+        coalition: None,
     }
 }
 
