@@ -1069,6 +1069,7 @@ fn permuted(p: &Precedent, rng: &mut Rng) -> Precedent {
                 roles: c.roles.iter().map(|&r| perm[r as usize] as u32).collect(),
                 agent: c.agent.map(|a| perm[a as usize] as u32),
                 params: c.params.clone(),
+                communicate: c.communicate,
             })
             .collect(),
         label: p.label.clone(),

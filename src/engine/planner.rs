@@ -543,7 +543,23 @@ pub fn precedent_of(domain: &Domain, problem: &Problem, plan: &Plan) -> Result<O
     }
     let task = ground(domain, problem)?;
     let index = experience::ActionIndex::new(&task);
-    let ids: Option<Vec<ActionId>> = plan.steps.iter().map(|s| index.get(&s.action, &s.args)).collect();
+    let ids: Option<Vec<ActionId>> = plan
+        .steps
+        .iter()
+        .filter(|s| s.kind == StepKind::Action)
+        .map(|s| index.get(&s.action, &s.args))
+        .collect();
     let Some(ids) = ids else { return Ok(None) };
-    Ok(Precedent::from_plan(&task, &ids, &fingerprint, &types))
+    // A coalition's precedent keeps the message that closed its plan.
+    match plan.steps.iter().find(|s| s.kind == StepKind::Communicate) {
+        Some(m) => {
+            let told = experience::Message {
+                action: m.action.clone(),
+                speaker: m.agent.clone(),
+                recipients: m.args.clone(),
+            };
+            Ok(Precedent::from_plan_told(&task, &ids, &fingerprint, &types, &told))
+        }
+        None => Ok(Precedent::from_plan(&task, &ids, &fingerprint, &types)),
+    }
 }

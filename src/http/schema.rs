@@ -504,6 +504,9 @@ pub struct Column {
     /// Literal parameters in the agent's own terms.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub params: Vec<String>,
+    /// A coalition's message (notify or broadcast) from the `agent` role to the `roles`.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub communicate: bool,
 }
 
 /// Text with roles in it: `["I unstack ", 0, " ", 1, "."]` (a number is a role's index).

@@ -738,6 +738,7 @@ mod tests {
                 roles: vec![0, 1],
                 agent: None,
                 params: vec![],
+                ..Default::default()
             }],
             label: String::new(),
             words: None,

@@ -57,6 +57,7 @@ mod tests {
                 roles: vec![0],
                 agent: None,
                 params: vec![],
+                ..Default::default()
             }],
             label: String::new(),
             words: None,

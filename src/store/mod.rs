@@ -533,6 +533,7 @@ mod tests {
                 roles: vec![0],
                 agent: None,
                 params: vec![],
+                ..Default::default()
             }],
             label: label.into(),
             words: None,

@@ -160,7 +160,18 @@ pub(super) fn for_each_binding(p: &Precedent, t: &TaskAtoms, replay: &mut dyn Fn
         obj_used: vec![false; t.objects.len()],
         replay,
     };
-    b.goals(0);
+    let fan: Vec<usize> = t
+        .goal
+        .iter()
+        .map(|(pred, args)| {
+            p.effects
+                .iter()
+                .filter(|e| &e.pred == pred && e.roles.len() == args.len())
+                .count()
+        })
+        .collect();
+    let mut done = vec![false; t.goal.len()];
+    b.goals(&mut done, &fan, t.goal.len());
 }
 
 /// Like [`for_each_binding`] for a part: each of `p`'s effects must bind to one of the
@@ -232,27 +243,41 @@ impl Binder<'_> {
         }
     }
 
-    fn goals(&mut self, i: usize) -> bool {
-        if i == self.t.goal.len() {
+    /// Binds the goal atoms not `done` (`left` of them) to effects, the most constrained
+    /// atom first: the one with most objects already bound, then the one fewest effects
+    /// could match (`fan`). Goals with many alike atoms (agents' empty hands, blocks' sizes)
+    /// would otherwise be tried in every order before the atoms that decide (the tower).
+    fn goals(&mut self, done: &mut Vec<bool>, fan: &[usize], left: usize) -> bool {
+        if left == 0 {
             return self.conditions(0);
         }
         if self.tick() {
             return true;
         }
-        let (pred, args) = &self.t.goal[i];
         let p = self.p;
+        let t = self.t;
+        let i = (0..t.goal.len())
+            .filter(|&i| !done[i])
+            .max_by_key(|&i| {
+                let bound = t.goal[i].1.iter().filter(|&&o| self.obj_used[o as usize]).count();
+                (bound, std::cmp::Reverse(fan[i]), std::cmp::Reverse(i))
+            })
+            .expect("a goal atom is left");
+        let (pred, args) = &t.goal[i];
+        done[i] = true;
         for e in p
             .effects
             .iter()
             .filter(|e| &e.pred == pred && e.roles.len() == args.len())
         {
             if let Some(fresh) = self.unify(&e.roles, args) {
-                if self.goals(i + 1) {
+                if self.goals(done, fan, left - 1) {
                     return true;
                 }
                 self.undo(&fresh);
             }
         }
+        done[i] = false;
         false
     }
 
@@ -342,6 +367,7 @@ impl Binder<'_> {
 pub(super) fn bound_steps(p: &Precedent, b: &[String]) -> Vec<StepRef> {
     p.columns
         .iter()
+        .filter(|c| !c.communicate)
         .map(|c| StepRef {
             action: c.action.clone(),
             args: c.roles.iter().map(|&r| b[r as usize].clone()).collect(),

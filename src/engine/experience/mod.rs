@@ -33,7 +33,7 @@ pub struct RoleAtom {
 }
 
 /// One column of a precedent's image: an action over roles.
-#[derive(Clone, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub struct Column {
     pub action: String,
     pub roles: Vec<u32>,
@@ -44,6 +44,10 @@ pub struct Column {
     /// turn, "goal" for a move onto the goal point).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub params: Vec<String>,
+    /// A coalition's message (notify or broadcast) from the `agent` role to the `roles`:
+    /// kept with the plan it tells of, never replayed as an action.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub communicate: bool,
 }
 
 /// The sign of a complex action, stored structurally.
@@ -98,6 +102,14 @@ impl std::hash::Hash for KnownId {
 /// No precedents, for a call that offers none (a slice of a type the planners accept).
 pub const NO_PRECEDENTS: &[Precedent] = &[];
 
+/// A coalition's message as a precedent keeps it: notify or broadcast, who sent it, to whom.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Message {
+    pub action: String,
+    pub speaker: String,
+    pub recipients: Vec<String>,
+}
+
 /// Typing information the generaliser needs: each object's declared type.
 pub type ObjectTypes = FxHashMap<String, String>;
 
@@ -110,8 +122,27 @@ impl Precedent {
         Self::from_trace(&Trace::from_ground(task, plan), domain, types)
     }
 
+    /// [`Precedent::from_plan`] of a coalition's plan, with the message its speaker sent.
+    pub fn from_plan_told(
+        task: &GroundTask,
+        plan: &[ActionId],
+        domain: &str,
+        types: &ObjectTypes,
+        message: &Message,
+    ) -> Option<Self> {
+        if plan.iter().any(|&a| task.actions[a as usize].hidden) {
+            return None;
+        }
+        Self::from_trace_told(&Trace::from_ground(task, plan), domain, types, Some(message))
+    }
+
     /// Generalises a plan's trace: objects become roles in order of first mention.
     pub fn from_trace(trace: &Trace, domain: &str, types: &ObjectTypes) -> Option<Self> {
+        Self::from_trace_told(trace, domain, types, None)
+    }
+
+    /// [`Precedent::from_trace`], its image ending with a coalition's message when there is one.
+    fn from_trace_told(trace: &Trace, domain: &str, types: &ObjectTypes, message: Option<&Message>) -> Option<Self> {
         if trace.steps.is_empty() {
             return None;
         }
@@ -123,14 +154,14 @@ impl Precedent {
                 roles.len() as u32 - 1
             })
         };
-        let columns: Vec<Column> = trace
+        let mut columns: Vec<Column> = trace
             .steps
             .iter()
             .map(|st| Column {
                 action: st.action.clone(),
                 roles: st.args.iter().map(|x| role(x)).collect(),
                 agent: st.actor_arg.map(|k| role(&st.args[k])),
-                params: vec![],
+                ..Default::default()
             })
             .collect();
         let links = explain::links(trace);
@@ -156,6 +187,15 @@ impl Precedent {
         // The explanation in role terms, for a single agent's plan (a coalition's names its
         // agents, which the replay binds differently).
         let touched_atoms: Vec<RoleAtom> = (0..trace.names.len() as u32).map(&mut atom).collect();
+        if let Some(m) = message {
+            columns.push(Column {
+                action: m.action.clone(),
+                roles: m.recipients.iter().map(|x| role(x)).collect(),
+                agent: Some(role(&m.speaker)),
+                communicate: true,
+                ..Default::default()
+            });
+        }
         let words = trace
             .steps
             .iter()

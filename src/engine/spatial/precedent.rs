@@ -128,6 +128,7 @@ pub fn precedent_of(space: &Space, start: &State, steps: &[(Act, State)]) -> Opt
             roles: objs.into_iter().map(&mut role).collect(),
             agent: None,
             params,
+            communicate: false,
         });
         prev = s;
     }
