@@ -87,15 +87,27 @@ pub fn plan_task(
     usage: Use,
     hooks: Hooks,
 ) -> Result<Plan, PlanningError> {
+    plan_and_keep(base, task, opts, usage, hooks).map(|(plan, _)| plan)
+}
+
+/// [`plan_task`], with the id the base gave the plan when it was saved.
+pub fn plan_and_keep(
+    base: Option<&Experience>,
+    task: Task,
+    opts: PlanOptions,
+    usage: Use,
+    hooks: Hooks,
+) -> Result<(Plan, Option<i64>), PlanningError> {
     let kind = match task {
         Task::Pddl { .. } => "pddl",
         Task::Spatial(_) => "spatial",
     };
     let Learned { plan, precedents } = plan_learning(base.filter(|_| usage.reuse), task, opts, hooks)?;
+    let mut id = None;
     if let Some(x) = base.filter(|_| usage.save) {
-        x.block(x.store.save_all(kind, &plan, &precedents))?;
+        id = Some(x.block(x.store.save_all(kind, &plan, &precedents))?);
     }
-    Ok(plan)
+    Ok((plan, id))
 }
 
 /// A plan and the precedents it leaves for the experience base.
@@ -123,6 +135,10 @@ pub fn plan_learning(
                 let l = Lifted::new(domain, problem);
                 opts.precedents = x.candidates_of(&l)?;
                 lifted = Some(l);
+                // A coalition assigns roles by how its agents fared in the domain before.
+                if domain.is_multi_agent() {
+                    opts.interactions = x.block(x.store.interactions(&domain.name))?;
+                }
                 retrieval = t0.elapsed();
             }
             let offered = opts.precedents.len();

@@ -494,3 +494,69 @@ fn generated_tasks_plan_and_validate() {
         assert_eq!(v["steps"], again["steps"]);
     }
 }
+
+#[test]
+fn feedback_from_the_command_line_moves_a_failed_role_to_another_agent() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = format!("sqlite://{}", dir.path().join("x.db").display());
+    let (d, p) = (fx("blocks-ma/domain.pddl"), fx("blocks-ma/p03-three.pddl"));
+    let plan = |db: &str| {
+        let o = hiermap(&["plan", &d, &p, "--format", "json", "--db", db]);
+        assert_eq!(code(&o), 0, "{}", stderr(&o));
+        assert!(stderr(&o).is_empty(), "stderr is for errors when it is no terminal");
+        let v: Value = serde_json::from_str(&stdout(&o)).unwrap();
+        // The plan just kept is the newest in the base.
+        let file = db.trim_start_matches("sqlite://");
+        let conn = rusqlite::Connection::open(file).unwrap();
+        let id: i64 = conn.query_row("SELECT max(id) FROM plans", [], |r| r.get(0)).unwrap();
+        (v, id)
+    };
+    let (first, id) = plan(&db);
+    let step = first["steps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["action"] == "stack" && s["agent"] == "a2")
+        .expect("a2 stacks in the first plan")["index"]
+        .to_string();
+    let id_text = id.to_string();
+    // A step the plan does not have: exit 1 and the reason.
+    let o = hiermap(&[
+        "feedback",
+        &id_text,
+        "--outcome",
+        "failure",
+        "--step",
+        "42",
+        "--db",
+        &db,
+    ]);
+    assert_eq!(code(&o), 1);
+    assert!(stderr(&o).contains("step 42"), "{}", stderr(&o));
+    let o = hiermap(&["feedback", "4242", "--outcome", "success", "--db", &db]);
+    assert_eq!(code(&o), 1);
+    assert!(stderr(&o).contains("no plan 4242"), "{}", stderr(&o));
+    let o = hiermap(&[
+        "feedback",
+        &id_text,
+        "--outcome",
+        "failure",
+        "--step",
+        &step,
+        "--db",
+        &db,
+    ]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    let rec: Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(rec["interactions"][0]["agent"], "a2");
+    assert_eq!(rec["interactions"][0]["success"], false);
+    let (second, _) = plan(&db);
+    let stackers: std::collections::BTreeSet<&str> = second["steps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|s| s["action"] == "stack")
+        .map(|s| s["agent"].as_str().unwrap())
+        .collect();
+    assert_eq!(stackers, ["a3"].into_iter().collect(), "{second}");
+}

@@ -1006,3 +1006,82 @@ fn the_web_page_and_what_it_reads_of_plans() {
     assert_eq!(s.get("/api/plans/999999/map").status, 404);
     assert_eq!(s.get("/api/plans/999999/precedents").status, 404);
 }
+
+#[test]
+fn feedback_on_a_coalition_plan_changes_who_does_the_role_next_time() {
+    let (_dir, db) = temp_db();
+    let s = Server::start(&db, &[]);
+    let task = json!({
+        "domain": fixture("blocks-ma/domain.pddl"),
+        "problem": fixture("blocks-ma/p03-three.pddl"),
+    });
+    let first = plan_now(&s, &task);
+    assert_eq!(first["status"], "solved", "{first}");
+    let c = &first["coalition"];
+    assert_eq!(c["communication"], "broadcast", "three agents: {c}");
+    let steps = first["steps"].as_array().unwrap();
+    assert_eq!(steps.last().unwrap()["kind"], "communicate");
+    let stack = steps
+        .iter()
+        .find(|st| st["action"] == "stack" && st["agent"] == "a2")
+        .expect("a2 stacks a block in the first plan");
+    let id = first["id"].as_i64().unwrap();
+    let url = format!("/api/plans/{id}/feedback");
+
+    // Reports that do not fit the plan: 422 with the reason; no plan: 404; bad shape: 422.
+    let r = s.post_json(&url, &json!({"outcome": "failure", "step": 99}));
+    assert_eq!(r.status, 422, "{}", r.text());
+    assert!(r.json()["error"]["message"].as_str().unwrap().contains("step 99"));
+    let r = s.post_json(
+        &url,
+        &json!({"outcome": "failure", "step": stack["index"], "agent": "a1"}),
+    );
+    assert_eq!(r.status, 422, "{}", r.text());
+    let r = s.post_json(&url, &json!({"outcome": "broken"}));
+    assert_eq!(r.status, 422, "{}", r.text());
+    assert_eq!(r.json()["error"]["details"]["path"], "$.outcome", "{}", r.text());
+    assert_eq!(
+        s.post_json("/api/plans/999999/feedback", &json!({"outcome": "success"}))
+            .status,
+        404
+    );
+
+    let r = s.post_json(
+        &url,
+        &json!({"outcome": "failure", "step": stack["index"], "agent": "a2", "note": "dropped it"}),
+    );
+    assert_eq!(r.status, 201, "{}", r.text());
+    let rec = r.json();
+    assert_eq!(rec["plan_id"], id);
+    assert_eq!(rec["outcome"], "failure");
+    assert_eq!(rec["note"], "dropped it");
+    let what = format!(
+        "stack {}",
+        stack["args"].as_array().unwrap()[1..]
+            .iter()
+            .map(|a| a.as_str().unwrap())
+            .collect::<Vec<_>>()
+            .join(" ")
+    );
+    assert_eq!(
+        rec["interactions"],
+        json!([{"agent": "a2", "action": "stack", "what": what, "success": false}])
+    );
+
+    // The same task again: a3 stacks, and the plan says why.
+    let second = plan_now(&s, &task);
+    let stackers: BTreeSet<&str> = second["steps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|st| st["action"] == "stack")
+        .map(|st| st["agent"].as_str().unwrap())
+        .collect();
+    assert_eq!(stackers, BTreeSet::from(["a3"]), "{second}");
+    let why = second["coalition"]["why"].as_str().unwrap();
+    assert!(
+        why.contains(&format!("a2 failed to {what} last time; a3 does it.")),
+        "{why}"
+    );
+    assert!(second["explanation"].as_str().unwrap().ends_with(why));
+}

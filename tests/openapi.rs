@@ -30,6 +30,7 @@ fn the_document_is_openapi_3_1_with_every_route() {
         ("delete", "/api/plans/{id}"),
         ("get", "/api/plans/{id}/events"),
         ("post", "/api/plans/{id}/cancel"),
+        ("post", "/api/plans/{id}/feedback"),
         ("get", "/api/plans/{id}/map"),
         ("get", "/api/plans/{id}/precedents"),
         ("get", "/api/precedents"),

@@ -87,10 +87,35 @@ enum Command {
     Bench(bench::BenchArgs),
     /// Look after the experience base: list, show, export, import, prune or delete precedents.
     Experience(experience::ExperienceArgs),
+    /// Report how a kept plan went (its coalition's later plans give a failed role to
+    /// another agent able to do it).
+    Feedback {
+        /// The plan's id (as `hiermap plan --db` and the API give it).
+        plan: i64,
+        #[arg(long, value_enum)]
+        outcome: Outcome,
+        /// The step (1-based) the report is about.
+        #[arg(long)]
+        step: Option<usize>,
+        /// The agent the report is about.
+        #[arg(long)]
+        agent: Option<String>,
+        #[arg(long)]
+        note: Option<String>,
+        /// The experience base's SQLite URL.
+        #[arg(long, default_value = crate::store::DEFAULT_URL)]
+        db: String,
+    },
     /// Serve the HTTP API and the web page (what `hiermap` with no command does).
     Serve(serve::ServeArgs),
     /// Print the API's OpenAPI document (`hiermap openapi > api/openapi.json`).
     Openapi,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum Outcome {
+    Success,
+    Failure,
 }
 
 #[derive(Subcommand)]
@@ -173,6 +198,77 @@ pub fn main() -> i32 {
         }
         Some(Command::Bench(args)) => bench::run(args),
         Some(Command::Experience(args)) => experience::run(args),
+        Some(Command::Feedback {
+            plan,
+            outcome,
+            step,
+            agent,
+            note,
+            db,
+        }) => {
+            let report = crate::feedback::Report {
+                outcome: match outcome {
+                    Outcome::Success => crate::feedback::Verdict::Success,
+                    Outcome::Failure => crate::feedback::Verdict::Failure,
+                },
+                step,
+                agent,
+                note,
+            };
+            run_feedback(plan, &report, &db)
+        }
+    }
+}
+
+/// `hiermap feedback`: 0 kept, 1 no such plan or a report that does not fit it, 2 a base
+/// that cannot be read.
+fn run_feedback(id: i64, report: &crate::feedback::Report, db: &str) -> i32 {
+    let x = match Experience::open(db) {
+        Ok(x) => x,
+        Err(e) => {
+            eprintln!("hiermap: {e}");
+            return 2;
+        }
+    };
+    let row = match x.rt.block_on(x.store.plan_row(id)) {
+        Ok(Some(r)) => r,
+        Ok(None) => {
+            eprintln!("hiermap: no plan {id} in {db}");
+            return 1;
+        }
+        Err(e) => {
+            eprintln!("hiermap: {e}");
+            return 2;
+        }
+    };
+    let Some(plan) = row
+        .body
+        .as_deref()
+        .and_then(|b| serde_json::from_str::<crate::engine::Plan>(b).ok())
+    else {
+        eprintln!("hiermap: plan {id} is {}: report on it once it is solved", row.status);
+        return 1;
+    };
+    let found = match crate::feedback::interactions(&plan, report) {
+        Ok(f) => f,
+        Err(e) => {
+            eprintln!("hiermap: plan {id}: {e}");
+            return 1;
+        }
+    };
+    match x.rt.block_on(x.store.add_feedback(id, &plan.domain, report, &found)) {
+        Ok(Some(rec)) => {
+            println!("{}", serde_json::to_string_pretty(&rec).expect("a report serialises"));
+            0
+        }
+        Ok(None) => {
+            eprintln!("hiermap: no plan {id} in {db}");
+            1
+        }
+        Err(e) => {
+            eprintln!("hiermap: {e}");
+            2
+        }
     }
 }
 
@@ -266,14 +362,17 @@ fn run_spatial(
         }
     };
     let base = experience.map(|x| &x.base);
-    let mut plan = match planning::plan_task(
+    let mut plan = match planning::plan_and_keep(
         base,
         planning::Task::Spatial(&task),
         opts.clone(),
         Use::default(),
         Hooks::default(),
     ) {
-        Ok(p) => p,
+        Ok((p, id)) => {
+            tell_saved(id);
+            p
+        }
         Err(PlanningError::Engine(e @ EngineError::Unsupported(_))) => {
             eprintln!("hiermap: {}: {e}", problem.display());
             return 2;
@@ -284,6 +383,17 @@ fn run_spatial(
         }
     };
     print_plan(&mut plan, format, Some(&task))
+}
+
+/// Tells a person at a terminal (on stderr: stdout holds the plan) under which id the base
+/// keeps the plan; scripts read stderr for errors only.
+fn tell_saved(id: Option<i64>) {
+    use std::io::IsTerminal;
+    if let Some(id) = id
+        && std::io::stderr().is_terminal()
+    {
+        eprintln!("hiermap: the plan is kept as plan {id} (report how it went: hiermap feedback {id} --outcome …)");
+    }
 }
 
 /// The experience base of one CLI run: a store on a small runtime of its own.
@@ -367,8 +477,11 @@ fn run_plan(domain: &Path, problem: &Path, format: Format, opts: &PlanOptions, d
         domain: &d,
         problem: &p,
     };
-    let mut plan = match planning::plan_task(base, task, opts.clone(), Use::default(), Hooks::default()) {
-        Ok(plan) => plan,
+    let mut plan = match planning::plan_and_keep(base, task, opts.clone(), Use::default(), Hooks::default()) {
+        Ok((plan, id)) => {
+            tell_saved(id);
+            plan
+        }
         Err(PlanningError::Engine(EngineError::Pddl(e))) => {
             eprintln!("hiermap: {}", at(problem, &e));
             return 2;

@@ -4,6 +4,7 @@
 mod cache;
 mod error;
 mod extract;
+mod feedback;
 mod meta;
 pub mod openapi;
 mod plans;
@@ -100,6 +101,7 @@ pub fn app(state: AppState) -> Router {
         .route("/api/plans", get(plans::list))
         .route("/api/plans/{id}", get(plans::get_plan).delete(plans::delete))
         .route("/api/plans/{id}/cancel", post(plans::cancel))
+        .route("/api/plans/{id}/feedback", post(feedback::create))
         .route("/api/plans/{id}/map", get(views::map))
         .route("/api/plans/{id}/precedents", get(views::left_precedents))
         .route("/api/precedents", get(precedents::list))

@@ -22,6 +22,7 @@ and known paths 405 for methods they do not take, in the same shape. When the se
         super::plans::delete,
         super::plans::events,
         super::plans::cancel,
+        super::feedback::create,
         super::views::map,
         super::views::left_precedents,
         super::precedents::list,

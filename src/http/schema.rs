@@ -260,6 +260,61 @@ pub struct CoalitionChoice {
     pub reason: String,
 }
 
+/// How a plan went when it was carried out.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+#[schema(example = json!({"outcome": "failure", "step": 2, "agent": "a2", "note": "dropped the block"}))]
+pub struct FeedbackRequest {
+    pub outcome: FeedbackOutcome,
+    /// The step (1-based, as the plan numbers them) the report is about: its agent at its
+    /// action. Without it, `agent` alone means each of that agent's actions; neither, every
+    /// agent's actions (a success) or no role in particular (a failure).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 1)]
+    pub step: Option<u64>,
+    /// The agent the report is about (with `step`: the agent doing it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub agent: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(max_length = 4096)]
+    pub note: Option<String>,
+}
+
+#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum FeedbackOutcome {
+    Success,
+    Failure,
+}
+
+/// A report as kept, with the interactions it records (what later role assignment reads).
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct FeedbackRecord {
+    pub id: i64,
+    pub plan_id: i64,
+    pub created_at: String,
+    pub outcome: FeedbackOutcome,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub step: Option<u64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub agent: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub note: Option<String>,
+    pub interactions: Vec<Interaction>,
+}
+
+/// How an agent fared at an action.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Interaction {
+    pub agent: String,
+    pub action: String,
+    /// The step as it was done, without its agent (`stack c b`).
+    pub what: String,
+    pub success: bool,
+}
+
 /// A plan without engine JSON yet (queued or running), or without any (failed,
 /// interrupted): what is known of it.
 #[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]

@@ -26,9 +26,11 @@ macro_rules! parts_sql {
 
 mod admin;
 mod bulk;
+mod feedback;
 mod plans;
 mod reader;
 mod writer;
+pub use feedback::{FeedbackRow, InteractionRow};
 pub use plans::{Finished, NewPlan, PlanFilter, PlanRow, PlanSummaryRow};
 pub use writer::{PlanRef, PlanSlot};
 
@@ -310,12 +312,14 @@ impl Store {
     pub async fn save(&self, kind: &str, plan: &Plan, precedent: Option<&Precedent>) -> Result<(), StoreError> {
         self.save_all(kind, plan, &precedent.into_iter().cloned().collect::<Vec<_>>())
             .await
+            .map(|_| ())
     }
 
     /// Saves a planned task, its plan and the precedents it leaves (the whole plan's and its
     /// parts') in one immediate transaction; each precedent already stored has its counter
     /// raised instead.
-    pub async fn save_all(&self, kind: &str, plan: &Plan, precedents: &[Precedent]) -> Result<(), StoreError> {
+    /// Returns the plan's id.
+    pub async fn save_all(&self, kind: &str, plan: &Plan, precedents: &[Precedent]) -> Result<i64, StoreError> {
         // A transaction object rolls back if it is dropped (an error, a cancelled future),
         // so a connection never returns to the pool inside an open transaction.
         let mut conn = self.pool.begin_with("BEGIN IMMEDIATE").await?;
@@ -326,9 +330,9 @@ impl Store {
                 .bind(&plan.problem)
                 .fetch_one(&mut *conn)
                 .await?;
-            sqlx::query(&format!(
+            let plan_id: i64 = sqlx::query_scalar(&format!(
                 "INSERT INTO plans (task_id, status, length, planning_ms, reused, body, kind, name, created_at, finished_at)
-                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, {NOW}, {NOW})"
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, {NOW}, {NOW}) RETURNING id"
             ))
                 .bind(task_id)
                 .bind(serde_json::to_value(plan.status).expect("status serialises").as_str().unwrap_or("").to_string())
@@ -338,7 +342,7 @@ impl Store {
                 .bind(serde_json::to_string(plan).expect("plan serialises"))
                 .bind(kind)
                 .bind(&plan.problem)
-                .execute(&mut *conn)
+                .fetch_one(&mut *conn)
                 .await?;
             for id in &plan.stats.precedents_used {
                 sqlx::query("UPDATE precedents SET used = used + 1 WHERE id = ?1 AND used < 9223372036854775807").bind(id).execute(&mut *conn).await?;
@@ -346,11 +350,14 @@ impl Store {
             for p in precedents {
                 insert_precedent(&mut conn, p).await?;
             }
-            Ok::<(), sqlx::Error>(())
+            Ok::<i64, sqlx::Error>(plan_id)
         }
         .await;
         match result {
-            Ok(()) => Ok(conn.commit().await?),
+            Ok(id) => {
+                conn.commit().await?;
+                Ok(id)
+            }
             Err(e) => {
                 conn.rollback().await?;
                 Err(e.into())

@@ -1,0 +1,118 @@
+//! Reports on how plans went, and the interactions they record (migration 0011).
+
+use super::{NOW, Store, StoreError};
+use crate::engine::coalition::select::Outcome;
+use crate::feedback::{Report, Verdict};
+use serde::Serialize;
+
+/// Interactions read per planning call: the latest this many of a domain.
+const INTERACTIONS_READ: i64 = 10_000;
+
+/// A report as stored.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct FeedbackRow {
+    pub id: i64,
+    pub plan_id: i64,
+    pub created_at: String,
+    #[serde(flatten)]
+    pub report: Report,
+    /// What it records of each agent's actions.
+    pub interactions: Vec<InteractionRow>,
+}
+
+#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
+pub struct InteractionRow {
+    pub agent: String,
+    pub action: String,
+    pub what: String,
+    pub success: bool,
+}
+
+impl Store {
+    /// Keeps a report on plan `plan_id` (of domain `domain`) and its interactions in one
+    /// immediate transaction; `None` when there is no such plan.
+    pub async fn add_feedback(
+        &self,
+        plan_id: i64,
+        domain: &str,
+        report: &Report,
+        interactions: &[Outcome],
+    ) -> Result<Option<FeedbackRow>, StoreError> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let exists: Option<i64> = sqlx::query_scalar("SELECT id FROM plans WHERE id = ?1")
+            .bind(plan_id)
+            .fetch_optional(&mut *tx)
+            .await?;
+        if exists.is_none() {
+            return Ok(None);
+        }
+        let (id, created_at): (i64, String) = sqlx::query_as(&format!(
+            "INSERT INTO feedback (plan_id, outcome, step, agent, note, created_at)
+             VALUES (?1, ?2, ?3, ?4, ?5, {NOW}) RETURNING id, created_at"
+        ))
+        .bind(plan_id)
+        .bind(match report.outcome {
+            Verdict::Success => "success",
+            Verdict::Failure => "failure",
+        })
+        .bind(report.step.map(|s| s as i64))
+        .bind(&report.agent)
+        .bind(&report.note)
+        .fetch_one(&mut *tx)
+        .await?;
+        for o in interactions {
+            sqlx::query(
+                "INSERT INTO interactions (feedback_id, domain, agent, action, what, success)
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
+            )
+            .bind(id)
+            .bind(domain)
+            .bind(&o.agent)
+            .bind(&o.action)
+            .bind(&o.what)
+            .bind(o.success)
+            .execute(&mut *tx)
+            .await?;
+        }
+        tx.commit().await?;
+        Ok(Some(FeedbackRow {
+            id,
+            plan_id,
+            created_at,
+            report: report.clone(),
+            interactions: interactions
+                .iter()
+                .map(|o| InteractionRow {
+                    agent: o.agent.clone(),
+                    action: o.action.clone(),
+                    what: o.what.clone(),
+                    success: o.success,
+                })
+                .collect(),
+        }))
+    }
+
+    /// The interactions recorded in plans of `domain`, oldest first (the latest
+    /// [`INTERACTIONS_READ`]).
+    pub async fn interactions(&self, domain: &str) -> Result<Vec<Outcome>, StoreError> {
+        let rows: Vec<(String, String, String, bool)> = sqlx::query_as(
+            "SELECT agent, action, what, success FROM (
+                 SELECT id, agent, action, what, success FROM interactions
+                 WHERE domain = ?1 ORDER BY id DESC LIMIT ?2)
+             ORDER BY id",
+        )
+        .bind(domain)
+        .bind(INTERACTIONS_READ)
+        .fetch_all(&self.pool)
+        .await?;
+        Ok(rows
+            .into_iter()
+            .map(|(agent, action, what, success)| Outcome {
+                agent,
+                action,
+                success,
+                what,
+            })
+            .collect())
+    }
+}
