@@ -258,6 +258,49 @@ fn the_web_page_in_a_real_browser() {
         let ran = c.execute("return window.__xss === undefined", vec![]).await.unwrap();
         assert_eq!(ran, json!(true), "no script of the name ran");
 
+        // A coalition's plan: a colour per agent on its steps, the message, the auction.
+        let r = server.post_json(
+            "/api/tasks",
+            &json!({ "domain": fixture("blocks-ma/domain.pddl"), "problem": fixture("blocks-ma/p03-three.pddl") }),
+        );
+        assert_eq!(r.status, 201, "{}", r.text());
+        let ma = r.json();
+        let ma_id = ma["id"].as_i64().unwrap();
+        c.goto(&format!("{base}/plans/{ma_id}")).await.unwrap();
+        wait_for(&c, "#message").await;
+        let said = ma["steps"].as_array().unwrap().last().unwrap().clone();
+        assert_eq!(said["kind"], "communicate");
+        let message = text_of(&c, "#message").await;
+        assert!(message.contains(said["explanation"].as_str().unwrap()), "{message}");
+        let agents: Vec<String> = ma["coalition"]["agents"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|a| a.as_str().unwrap().to_string())
+            .collect();
+        let shown = c.find_all(Locator::Css("#story .step")).await.unwrap();
+        assert_eq!(shown.len(), ma["steps"].as_array().unwrap().len());
+        for (el, st) in shown.iter().zip(ma["steps"].as_array().unwrap()) {
+            let k = agents.iter().position(|a| st["agent"] == *a).expect("a coalition agent");
+            let class = el.attr("class").await.unwrap().unwrap_or_default();
+            assert!(class.split(' ').any(|c| c == format!("agent-{k}")), "{class} for {st}");
+        }
+        // Different agents, different colours (computed, not just classes).
+        let colours = c
+            .execute(
+                "return [...new Set([...document.querySelectorAll('#story .step')].map(e => getComputedStyle(e).borderLeftColor))].length",
+                vec![],
+            )
+            .await
+            .unwrap();
+        let acting: std::collections::BTreeSet<&str> =
+            ma["steps"].as_array().unwrap().iter().map(|s| s["agent"].as_str().unwrap()).collect();
+        assert_eq!(colours, json!(acting.len()), "a colour per agent");
+        let rows = c.find_all(Locator::Css("#candidates tbody tr")).await.unwrap();
+        assert_eq!(rows.len(), ma["coalition"]["candidates"].as_array().unwrap().len());
+        assert!(text_of(&c, "#why").await.contains("chose plan"));
+        shot(&c, "07b-coalition").await;
+
         // On a phone's width the plan page fits without sideways scrolling.
         c.set_window_size(390, 844).await.unwrap();
         c.goto(&format!("{base}/plans/{id}")).await.unwrap();

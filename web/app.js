@@ -19,7 +19,7 @@ export function h(tag, attrs = {}, ...children) {
     else if (k === "dataset") Object.assign(el.dataset, v);
     else el.setAttribute(k, v === true ? "" : String(v));
   }
-  for (const c of children.flat()) {
+  for (const c of children.flat(Infinity)) {
     if (c === undefined || c === null || c === false) continue;
     el.append(c instanceof Node ? c : document.createTextNode(String(c)));
   }
@@ -181,7 +181,7 @@ async function planView(id) {
 
   const summary = h("dl", { class: "summary" },
     h("dt", {}, "Status"), h("dd", {}, badge(plan.status)),
-    h("dt", {}, "Kind"), h("dd", {}, plan.kind || ""),
+    h("dt", {}, "Kind"), h("dd", {}, plan.coalition ? `multi-agent (${plan.kind})` : plan.kind || ""),
     plan.domain ? [h("dt", {}, "Domain"), h("dd", {}, plan.domain)] : null,
     plan.problem ? [h("dt", {}, "Problem"), h("dd", {}, plan.problem)] : null,
     h("dt", {}, "Posted"), h("dd", {}, plan.created_at || ""),
@@ -212,7 +212,9 @@ async function planView(id) {
     return;
   }
 
-  const story = storyOf(steps, plan.subplans || []);
+  const colours = agentColours(plan);
+  const story = storyOf(steps, plan.subplans || [], colours);
+  if (plan.coalition) parts.push(...coalitionView(plan.coalition, steps, colours));
   if (plan.kind === "spatial" && steps.length) {
     parts.push(h("h2", {}, "The map"));
     const holder = h("div", { class: "map", "aria-label": "Map of the task with the agent's path" });
@@ -264,9 +266,50 @@ async function planView(id) {
   show(...parts);
 }
 
+/** A colour class per agent of a coalition (in the coalition's order; eight, then again). */
+function agentColours(plan) {
+  const agents = plan.coalition ? plan.coalition.agents : [];
+  return new Map(agents.map((a, i) => [a, `agent-${i % 8}`]));
+}
+
+/** An agent's name in its colour. */
+function agentChip(agent, colours) {
+  return h("span", { class: `chip ${colours.get(agent) || ""}` }, agent);
+}
+
+/** How the coalition settled on the plan: who is in it, the message, the candidates with
+ * their figures and votes, and each agent's choice. */
+function coalitionView(c, steps, colours) {
+  const message = steps.find((s) => s.kind === "communicate");
+  const out = [h("h2", {}, "The coalition"),
+    h("p", { class: "legend" }, "Agents: ", c.agents.map((a, i) => [i ? " " : "", agentChip(a, colours)]),
+      h("span", { class: "muted" }, ` · ${c.speaker} speaks as I`))];
+  if (message) {
+    out.push(h("blockquote", { class: `message ${colours.get(message.agent) || ""}`, id: "message" },
+      h("span", { class: "muted" }, `${message.action} from ${message.agent} to ${(message.args || []).join(", ")}: `),
+      message.explanation));
+  }
+  out.push(h("p", { class: "explanation", id: "why" }, c.why));
+  const rows = c.candidates.map((k) => h("tr", { class: k.id === c.winner ? "winner" : "" },
+    h("td", { class: "num" }, String(k.id), k.id === c.winner ? " ✓" : ""),
+    h("td", {}, k.found_by.map((a, i) => [i ? " " : "", agentChip(a, colours)])),
+    h("td", { class: "num" }, String(k.length)),
+    h("td", { class: "num" }, String(k.longest_run)),
+    h("td", { class: "num" }, String(k.agents)),
+    h("td", { class: "num" }, String(k.failed_roles)),
+    h("td", { class: "num" }, String(c.votes[k.id] || 0)),
+    h("td", { class: "mono small" }, k.steps.join("; "))));
+  out.push(h("div", { class: "table-wrap" }, h("table", { id: "candidates" },
+    h("thead", {}, h("tr", {}, ["plan", "found by", "steps", "longest run", "agents", "failed roles", "votes", "who does what"]
+      .map((t, i) => h("th", { class: i >= 2 && i <= 6 ? "num" : "" }, t)))),
+    h("tbody", {}, rows))));
+  out.push(h("ul", { class: "choices" }, c.choices.map((ch) => h("li", {}, agentChip(ch.agent, colours), " ", ch.reason))));
+  return out;
+}
+
 /** The steps as a story, the sub-plans as collapsible groups (nested by their ranges; a
  * range that overlaps another without nesting is shown flat). */
-function storyOf(steps, subplans) {
+function storyOf(steps, subplans, colours = new Map()) {
   const groups = [...subplans].sort((a, b) => a.from - b.from || b.to - a.to);
   const build = (from, to, inside) => {
     const out = [];
@@ -283,7 +326,7 @@ function storyOf(steps, subplans) {
           h("ol", { class: "story" }, build(g.from, g.to, nested)))));
         k = g.to + 1;
       } else {
-        if (steps[k - 1]) out.push(stepItem(steps[k - 1]));
+        if (steps[k - 1]) out.push(stepItem(steps[k - 1], colours));
         k += 1;
       }
     }
@@ -292,13 +335,15 @@ function storyOf(steps, subplans) {
   return h("ol", { class: "story", id: "story" }, build(1, steps.length, groups));
 }
 
-function stepItem(s) {
-  return h("li", { class: "step", dataset: { index: s.index } },
+function stepItem(s, colours = new Map()) {
+  const colour = colours.get(s.agent);
+  return h("li", { class: ["step", colour, s.kind === "communicate" ? "said" : ""].filter(Boolean).join(" "),
+    dataset: { index: s.index, agent: s.agent } },
     h("span", { class: "n" }, `${s.index}.`),
     h("span", { class: "act" }, s.action, " ", (s.args || []).join(" ")),
     h("span", { class: "why" }, s.explanation || ""),
     h("span", { class: "meta" },
-      `agent ${s.agent}`, s.level !== undefined ? ` · level ${s.level}` : "",
+      colour ? ["agent ", agentChip(s.agent, colours)] : `agent ${s.agent}`, s.level !== undefined ? ` · level ${s.level}` : "",
       s.kind && s.kind !== "action" ? ` · ${s.kind}` : "",
       s.precedent ? [" · from precedent ", link(`/precedents/${encodeURIComponent(s.precedent)}`, s.precedent)] : ""));
 }
