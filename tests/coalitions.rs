@@ -183,3 +183,107 @@ fn an_agent_that_failed_is_given_the_role_again_when_no_other_can_do_it() {
         "{why}"
     );
 }
+
+// ---- spatial coalitions ------------------------------------------------------------------
+
+fn spatial_plan(file: &str) -> (hiermap::engine::spatial::SpatialTask, Plan) {
+    let domain = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/spatial/domain.json")).unwrap();
+    let t = hiermap::engine::spatial::load(&domain, &fixture(file)).unwrap();
+    let p = hiermap::engine::spatial::plan_spatial(&t, Some(std::time::Duration::from_secs(20)), None, None).unwrap();
+    (t, p)
+}
+
+fn dist_to_segment(p: (f64, f64), a: (f64, f64), b: (f64, f64)) -> f64 {
+    let (vx, vy) = (b.0 - a.0, b.1 - a.1);
+    let l = vx * vx + vy * vy;
+    let t = if l == 0.0 {
+        0.0
+    } else {
+        (((p.0 - a.0) * vx + (p.1 - a.1) * vy) / l).clamp(0.0, 1.0)
+    };
+    ((p.0 - a.0 - t * vx).powi(2) + (p.1 - a.1 - t * vy).powi(2)).sqrt()
+}
+
+/// Replays who is where: every move keeps clear of the other agents, and each agent ends at
+/// its goal point.
+fn check_no_collisions_and_goals(t: &hiermap::engine::spatial::SpatialTask, p: &Plan) {
+    let mut at: std::collections::BTreeMap<String, (f64, f64)> = t
+        .team
+        .iter()
+        .map(|m| (m.name.clone(), (t.objects[m.object].pos.x, t.objects[m.object].pos.y)))
+        .collect();
+    for st in p.steps.iter().filter(|s| s.kind == StepKind::Action) {
+        let s = st.state.as_ref().expect("a spatial step has a state");
+        let from = at[&st.agent];
+        let to = (s.x, s.y);
+        for (other, &q) in &at {
+            if *other != st.agent {
+                assert!(
+                    dist_to_segment(q, from, to) >= 20.0 - 1e-6,
+                    "step {}: {} sweeps through {other}",
+                    st.index,
+                    st.agent
+                );
+            }
+        }
+        at.insert(st.agent.clone(), to);
+    }
+    for m in &t.team {
+        let g = m.goal_point.unwrap();
+        let (x, y) = at[&m.name];
+        assert!(
+            ((x - g.x).powi(2) + (y - g.y).powi(2)).sqrt() <= t.tolerance + 1e-6,
+            "{} ends at {x},{y}",
+            m.name
+        );
+    }
+}
+
+#[test]
+fn two_agents_on_one_map_take_turns_without_colliding_and_one_notifies_the_other() {
+    let (t, p) = spatial_plan("spatial/two-agents-cross.json");
+    assert_eq!(p.status, hiermap::engine::plan::PlanStatus::Solved, "{}", p.explanation);
+    check_no_collisions_and_goals(&t, &p);
+    let last = p.steps.last().unwrap();
+    assert_eq!((last.kind, last.action.as_str()), (StepKind::Communicate, "notify"));
+    let c = p.coalition.as_ref().unwrap();
+    assert_eq!(last.agent, c.speaker);
+    assert!(
+        last.explanation
+            .starts_with(&format!("I, {}, made a plan: ", c.speaker)),
+        "{}",
+        last.explanation
+    );
+    // The block reached its table: someone put it down there.
+    assert!(
+        p.steps
+            .iter()
+            .any(|s| s.action == "put-down" && s.args == ["block-a", "table-3"])
+    );
+    // Each agent's steps are one uninterrupted run.
+    let runs = p
+        .steps
+        .iter()
+        .filter(|s| s.kind == StepKind::Action)
+        .collect::<Vec<_>>()
+        .windows(2)
+        .filter(|w| w[0].agent != w[1].agent)
+        .count();
+    assert_eq!(runs, 1);
+}
+
+#[test]
+fn three_agents_broadcast_and_an_agent_leaves_anothers_goal_first() {
+    let (t, p) = spatial_plan("spatial/three-agents.json");
+    assert_eq!(p.status, hiermap::engine::plan::PlanStatus::Solved, "{}", p.explanation);
+    check_no_collisions_and_goals(&t, &p);
+    assert_eq!(p.steps.last().unwrap().action, "broadcast");
+    // r3 starts on r2's goal: r3 moves before r2 in the plan (and in every candidate).
+    let first = |who: &str| p.steps.iter().position(|s| s.agent == who).unwrap();
+    assert!(first("r3") < first("r2"));
+    let c = p.coalition.as_ref().unwrap();
+    for k in &c.candidates {
+        let order = &k.steps[0];
+        assert!(order.find("r3").unwrap() < order.find("r2").unwrap(), "{order}");
+    }
+}

@@ -2,7 +2,6 @@
 //! tests/fixtures/spatial, made for these tests) once gave a wrong answer. Every plan is
 //! checked step by step; an unsolvable answer must say why.
 
-use hiermap::engine::EngineError;
 use hiermap::engine::plan::PlanStatus;
 use hiermap::engine::spatial::generate::DOMAIN_JSON;
 use hiermap::engine::spatial::{load, plan_spatial};
@@ -89,18 +88,15 @@ fn a_sealed_goal_is_unsolvable_with_the_reason() {
 }
 
 #[test]
-fn several_agents_are_refused_until_coalitions_land() {
+fn an_agent_of_the_coalition_without_a_place_on_the_map_is_refused_where_it_is_missing() {
     let text = std::fs::read_to_string(format!(
         "{}/tests/fixtures/spatial/tol200.json",
         env!("CARGO_MANIFEST_DIR")
     ))
     .unwrap()
     .replace(r#""agents": ["#, r#""agents": ["ag2", "#);
-    let task = load(DOMAIN_JSON, &text).unwrap();
-    assert!(matches!(
-        plan_spatial(&task, None, None, None),
-        Err(EngineError::Unsupported(_))
-    ));
+    let e = load(DOMAIN_JSON, &text).unwrap_err().to_string();
+    assert!(e.contains("objects") && e.contains("ag2"), "{e}");
 }
 
 #[test]

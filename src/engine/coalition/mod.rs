@@ -387,7 +387,7 @@ fn why(
 }
 
 /// The third person of a phrase's first word ("stack b a" → "stacks b a").
-fn third_person(phrase: &str) -> String {
+pub fn third_person(phrase: &str) -> String {
     let (verb, rest) = phrase.split_once(' ').unwrap_or((phrase, ""));
     let verb = if verb.ends_with('s') || verb.ends_with("sh") || verb.ends_with("ch") || verb.ends_with('x') {
         format!("{verb}es")

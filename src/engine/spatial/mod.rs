@@ -10,6 +10,7 @@ pub mod precedent;
 pub mod search;
 pub mod svg;
 pub mod task;
+mod team;
 
 use super::error::EngineError;
 use super::experience::Precedent;
@@ -329,12 +330,9 @@ pub fn plan_spatial_in<'t>(
     progress: Option<&mut dyn FnMut(&crate::engine::search::Progress)>,
     precedents: &[impl Borrow<Precedent>],
 ) -> Result<(Plan, Option<Precedent>), EngineError> {
-    if task.agents.len() > 1 {
-        return Err(EngineError::Unsupported(format!(
-            "this task has {} agents ({}); spatial planning for a coalition arrives with the coalitions issue",
-            task.agents.len(),
-            task.agents.join(", ")
-        )));
+    if task.team.len() > 1 {
+        // A coalition on one map (no precedents yet: each part is planned afresh).
+        return Ok((team::plan_team(task, time_limit, node_limit, cancel, 0)?, None));
     }
     let t0 = Instant::now();
     let mut stats = PlanStats::default();

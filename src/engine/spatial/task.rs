@@ -104,11 +104,66 @@ pub struct SpatialTask {
     pub tolerance: f64,
     /// Named areas of the map (`locations`), for explanations.
     pub locations: Vec<(String, Rect)>,
+    /// A coalition's agents (empty for one agent): where each starts and what its goal is.
+    pub team: Vec<Member>,
+}
+
+/// One agent of a spatial coalition.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Member {
+    pub name: String,
+    /// Index of the agent's object in [`SpatialTask::objects`].
+    pub object: usize,
+    pub start_orientation: usize,
+    pub start_holding: Option<usize>,
+    pub goal_point: Option<Point2<f64>>,
+    pub goal_orientation: Option<usize>,
+    pub goal_holding: Option<usize>,
 }
 
 impl SpatialTask {
     pub fn agent(&self) -> &Object {
         &self.objects[0]
+    }
+
+    /// The task as member `k` of the coalition plans its own part: itself the planning agent,
+    /// each object where `at` (by object index) says it is now — the other agents obstacles
+    /// there — and the goal's blocks to place only when `blocks` (one agent places them; the
+    /// others must leave them).
+    pub fn seen_by(&self, k: usize, at: &[Point2<f64>], blocks: bool) -> SpatialTask {
+        let m = &self.team[k];
+        let mut objects = self.objects.clone();
+        for (o, p) in objects.iter_mut().zip(at) {
+            o.pos = *p;
+        }
+        objects.swap(0, m.object);
+        // Indices of objects moved by the swap (block and table indices keep their objects).
+        let fix = |i: usize| {
+            if i == m.object {
+                0
+            } else if i == 0 {
+                m.object
+            } else {
+                i
+            }
+        };
+        SpatialTask {
+            objects,
+            agent_name: m.name.clone(),
+            agents: vec![m.name.clone()],
+            start_orientation: m.start_orientation,
+            start_holding: m.start_holding.map(fix),
+            goal_point: m.goal_point,
+            goal_orientation: m.goal_orientation,
+            goal_holding: m.goal_holding.map(fix),
+            goal_blocks: if blocks {
+                self.goal_blocks.iter().map(|&(b, p)| (fix(b), p)).collect()
+            } else {
+                vec![]
+            },
+            team: vec![],
+            ..self.clone()
+        }
     }
     pub fn index_of(&self, name: &str) -> Option<usize> {
         self.objects.iter().position(|o| o.name == name)
@@ -450,6 +505,38 @@ pub fn load(domain_text: &str, task_text: &str) -> Result<SpatialTask, SpatialEr
     if tolerance < 0.0 {
         return Err(err("$.goal-tolerance", "the tolerance must not be negative"));
     }
+    // A coalition: each agent's own start and goal, under its name.
+    let mut team = vec![];
+    if agents.len() > 1 {
+        for a in &agents {
+            let index = objects.iter().position(|o| &o.name == a).ok_or_else(|| {
+                err(
+                    &format!("{start_path}.objects"),
+                    format!("no \"{a}\" (an agent of the coalition)"),
+                )
+            })?;
+            let own = |part: &Value| {
+                part.get(a)
+                    .filter(|x| x.is_object())
+                    .cloned()
+                    .unwrap_or_else(|| part.clone())
+            };
+            let (s_e, f_e) = (own(start), own(finish));
+            let goal_point = match fobjs.get(a) {
+                Some(v) => Some(object(a, v, &format!("{finish_path}.objects.{a}"), Kind::Agent)?.pos),
+                None => None,
+            };
+            team.push(Member {
+                name: a.clone(),
+                object: index,
+                start_orientation: orientation(&s_e, &start_path)?.unwrap_or(NO_ORIENTATION),
+                start_holding: holding(&s_e, &start_path, &objects)?,
+                goal_point,
+                goal_orientation: orientation(&f_e, &finish_path)?,
+                goal_holding: holding(&f_e, &finish_path, &objects)?,
+            });
+        }
+    }
     let name = task
         .get("task-name")
         .and_then(Value::as_str)
@@ -477,5 +564,6 @@ pub fn load(domain_text: &str, task_text: &str) -> Result<SpatialTask, SpatialEr
         goal_blocks,
         tolerance,
         locations,
+        team,
     })
 }

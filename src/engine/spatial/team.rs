@@ -1,0 +1,331 @@
+//! Spatial coalitions: several agents on one map. The agents act one after another: each
+//! plans its own part on the map as it then is — the agents that have not moved yet at
+//! their starts, those that have at their ends, all of them obstacles — so no move of one
+//! sweeps through another. Every order of the agents (all of them for up to three agents,
+//! each rotation for more) that lets each reach its goal is a candidate; every agent ranks
+//! the candidates by the coalition's rules and the coalition votes, as for PDDL tasks. The
+//! first agent in the chosen order places the goal's blocks; the others leave them be.
+
+use super::task::SpatialTask;
+use crate::engine::EngineError;
+use crate::engine::coalition::select::{self, Figures, Shape};
+use crate::engine::coalition::{Candidate, Choice, Coalition};
+use crate::engine::plan::{Plan, PlanStats, PlanStatus, Step, StepKind, Subplan, TaskKind};
+use nalgebra::Point2;
+use std::sync::atomic::AtomicBool;
+use std::time::{Duration, Instant};
+
+/// Orders of `n` agents to try.
+fn orders(n: usize) -> Vec<Vec<usize>> {
+    if n <= 3 {
+        let mut out = vec![];
+        let mut p: Vec<usize> = (0..n).collect();
+        permute(&mut p, 0, &mut out);
+        out
+    } else {
+        (0..n).map(|s| (0..n).map(|i| (s + i) % n).collect()).collect()
+    }
+}
+
+fn permute(p: &mut Vec<usize>, k: usize, out: &mut Vec<Vec<usize>>) {
+    if k == p.len() {
+        out.push(p.clone());
+        return;
+    }
+    for i in k..p.len() {
+        p.swap(k, i);
+        permute(p, k + 1, out);
+        p.swap(k, i);
+    }
+    // Lexicographic order, whatever the swaps made of it.
+    if k == 0 {
+        out.sort();
+    }
+}
+
+/// Plans a spatial task with two or more agents.
+pub(super) fn plan_team(
+    task: &SpatialTask,
+    time_limit: Option<Duration>,
+    node_limit: Option<u64>,
+    cancel: Option<&AtomicBool>,
+    seed: u64,
+) -> Result<Plan, EngineError> {
+    let t0 = Instant::now();
+    let names: Vec<String> = task.team.iter().map(|m| m.name.clone()).collect();
+    let mut candidates: Vec<(Vec<usize>, Vec<Plan>)> = vec![];
+    let mut stats = PlanStats::default();
+    for order in orders(task.team.len()) {
+        let remaining = time_limit.map(|t| t.saturating_sub(t0.elapsed()));
+        if remaining.is_some_and(|r| r.is_zero()) {
+            break;
+        }
+        let mut pos: Vec<Point2<f64>> = task.objects.iter().map(|o| o.pos).collect();
+        let mut parts = vec![];
+        let tries_left = (orders(task.team.len()).len() - candidates.len()).max(1) as u32;
+        for (i, &k) in order.iter().enumerate() {
+            // An agent whose goal another agent still stands on cannot go yet: this order fails.
+            let me = &task.team[k];
+            let r = task.objects[me.object].r;
+            let blocked = me.goal_point.is_some_and(|g| {
+                task.team
+                    .iter()
+                    .enumerate()
+                    .any(|(j, o)| j != k && (pos[o.object] - g).norm() < r + task.objects[o.object].r)
+            });
+            if blocked {
+                break;
+            }
+            let view = task.seen_by(k, &pos, i == 0);
+            // Each order gets its share of the time left, so one that cannot work does not
+            // take it all.
+            let left = time_limit.map(|t| t.saturating_sub(t0.elapsed()) / tries_left);
+            let (plan, _) = super::plan_spatial_in(
+                &view,
+                None,
+                left,
+                node_limit,
+                cancel,
+                None,
+                crate::engine::experience::NO_PRECEDENTS,
+            )?;
+            stats.expanded += plan.stats.expanded;
+            stats.generated += plan.stats.generated;
+            if plan.status != PlanStatus::Solved {
+                break;
+            }
+            // Where the agent ends, and where the blocks it put down now lie.
+            let me = task.team[k].object;
+            if let Some(s) = plan.steps.iter().rev().find_map(|s| s.state.as_ref()) {
+                pos[me] = Point2::new(s.x, s.y);
+            }
+            for st in plan
+                .steps
+                .iter()
+                .filter(|s| s.action == "put-down" && s.args.len() == 2)
+            {
+                if let (Some(b), Some(t)) = (task.index_of(&st.args[0]), task.index_of(&st.args[1])) {
+                    pos[b] = pos[t];
+                }
+            }
+            parts.push(plan);
+        }
+        if parts.len() == order.len() {
+            candidates.push((order, parts));
+        }
+    }
+    if candidates.is_empty() {
+        stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
+        return Ok(Plan {
+            status: PlanStatus::Unsolvable,
+            kind: TaskKind::Spatial,
+            domain: task.domain.clone(),
+            problem: task.name.clone(),
+            steps: vec![],
+            subplans: vec![],
+            explanation: format!(
+                "No plan: in no order of {} can each agent reach its goal while the others stand where they are.",
+                crate::engine::explain::list(&names)
+            ),
+            stats,
+            coalition: None,
+        });
+    }
+    // The rules and the vote, as for a PDDL coalition: every agent finds every order.
+    let all: Vec<(Shape, Figures)> = candidates
+        .iter()
+        .map(|(_, parts)| {
+            let steps = parts.iter().flat_map(|p| p.steps.iter());
+            let s = Shape {
+                actors: steps.clone().map(|st| Some(st.agent.clone())).collect(),
+                actions: steps.map(|st| st.action.clone()).collect(),
+            };
+            let f = Figures::of(&s, &[]);
+            (s, f)
+        })
+        .collect();
+    let ids: Vec<usize> = (0..all.len()).collect();
+    let mut choices = vec![];
+    let mut picked = vec![];
+    for name in &names {
+        let (c, rule) = select::choose(name, seed, &all, &ids).expect("a candidate");
+        picked.push(c);
+        choices.push(Choice {
+            agent: name.clone(),
+            candidate: c,
+            rule,
+            reason: match rule {
+                Some(r) => format!(
+                    "of the {} plans {name} found, it chose plan {c}: {}",
+                    ids.len(),
+                    r.describe()
+                ),
+                None => format!("{name} found only plan {c}"),
+            },
+        });
+    }
+    let (winner, votes, tie_broken) = select::vote(seed, &all, &picked).expect("votes");
+    let speaker = names[picked.iter().position(|&c| c == winner).expect("a voter")].clone();
+    let voters: Vec<String> = choices
+        .iter()
+        .filter(|c| c.candidate == winner)
+        .map(|c| c.agent.clone())
+        .collect();
+    let (order, parts) = &candidates[winner];
+    let order_names: Vec<String> = order.iter().map(|&k| names[k].clone()).collect();
+    let mut why = format!(
+        "The coalition of {} chose plan {winner} ({} one after another) with {} of {} votes ({} chose it)",
+        crate::engine::explain::list(&names),
+        order_names.join(", then "),
+        votes[winner],
+        names.len(),
+        crate::engine::explain::list(&voters)
+    );
+    if tie_broken {
+        why.push_str(", a tie settled by the selection rules and the seed");
+    }
+    if let Some(r) = choices.iter().find(|c| c.candidate == winner).and_then(|c| c.rule) {
+        why.push_str(&format!("; {}", r.describe()));
+    }
+    why.push('.');
+    // One plan: the parts in order, renumbered; the sub-plans name their agent.
+    let mut steps: Vec<Step> = vec![];
+    let mut subplans: Vec<Subplan> = vec![];
+    let mut told: Vec<String> = vec![];
+    let mut asks: Vec<String> = vec![];
+    for (part, &k) in parts.iter().zip(order) {
+        let first = steps.len() + 1;
+        for sp in &part.subplans {
+            subplans.push(Subplan {
+                from: sp.from + first - 1,
+                to: sp.to + first - 1,
+                label: format!("{}: {}", names[k], sp.label),
+                ..sp.clone()
+            });
+        }
+        for st in &part.steps {
+            steps.push(Step {
+                index: steps.len() + 1,
+                ..st.clone()
+            });
+        }
+        let last = steps.len();
+        let moves = part.steps.iter().filter(|s| s.action == "move").count();
+        let range = if last > first {
+            format!("steps {first}–{last}")
+        } else {
+            format!("step {first}")
+        };
+        let who = if names[k] == speaker {
+            "I go".to_string()
+        } else {
+            format!("{} goes", names[k])
+        };
+        told.push(if part.steps.is_empty() {
+            format!(
+                "{} nothing to do",
+                if names[k] == speaker {
+                    "I have".to_string()
+                } else {
+                    format!("{} has", names[k])
+                }
+            )
+        } else {
+            format!("{who} ({range}, {moves} moves)")
+        });
+        if names[k] != speaker {
+            asks.push(if part.steps.is_empty() {
+                format!("{}, nothing is needed of you this time", names[k])
+            } else {
+                format!("{}, please do {range}", names[k])
+            });
+        }
+    }
+    let communication = if names.len() == 2 { "notify" } else { "broadcast" };
+    let mut message = format!("I, {speaker}, made a plan: {}", told.join(", then "));
+    if !asks.is_empty() {
+        message.push_str("; ");
+        message.push_str(&asks.join("; "));
+    }
+    message.push('.');
+    steps.push(Step {
+        index: steps.len() + 1,
+        action: communication.into(),
+        args: names.iter().filter(|n| **n != speaker).cloned().collect(),
+        agent: speaker.clone(),
+        kind: StepKind::Communicate,
+        level: 0,
+        precedent: None,
+        explanation: message,
+        state: None,
+    });
+    let summaries: Vec<String> = parts
+        .iter()
+        .zip(order)
+        .map(|(p, &k)| format!("{}: {}", names[k], p.explanation))
+        .collect();
+    let report = Coalition {
+        agents: names.clone(),
+        speaker,
+        communication: communication.into(),
+        candidates: candidates
+            .iter()
+            .zip(&all)
+            .enumerate()
+            .map(|(id, ((ord, _), (s, f)))| Candidate {
+                id,
+                found_by: names.clone(),
+                length: f.length,
+                longest_run: f.longest_run,
+                agents: f.agents,
+                failed_roles: f.failed_roles,
+                proven_roles: f.proven_roles,
+                steps: {
+                    let mut v = vec![format!(
+                        "order: {}",
+                        ord.iter().map(|&k| names[k].as_str()).collect::<Vec<_>>().join(", ")
+                    )];
+                    v.extend(
+                        s.actors
+                            .iter()
+                            .zip(&s.actions)
+                            .map(|(a, x)| format!("{}: {x}", a.as_deref().unwrap_or(""))),
+                    );
+                    v
+                },
+            })
+            .collect(),
+        choices,
+        votes,
+        winner,
+        tie_broken,
+        seed,
+        why: why.clone(),
+    };
+    stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
+    Ok(Plan {
+        status: PlanStatus::Solved,
+        kind: TaskKind::Spatial,
+        domain: task.domain.clone(),
+        problem: task.name.clone(),
+        steps,
+        subplans,
+        explanation: format!("{} {why}", summaries.join(" Then ")),
+        stats,
+        coalition: Some(report),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn orders_are_every_permutation_up_to_three_then_rotations() {
+        assert_eq!(super::orders(2), vec![vec![0, 1], vec![1, 0]]);
+        assert_eq!(super::orders(3).len(), 6);
+        assert_eq!(super::orders(3)[0], vec![0, 1, 2]);
+        assert_eq!(
+            super::orders(4),
+            vec![vec![0, 1, 2, 3], vec![1, 2, 3, 0], vec![2, 3, 0, 1], vec![3, 0, 1, 2]]
+        );
+    }
+}
