@@ -147,7 +147,12 @@ pub fn plan_learning(
             plan.stats.precedents_offered = offered;
             // A plan replayed whole raises its precedent's counters; any other solved plan
             // leaves its precedents (the whole plan and its parts).
-            let whole_reuse = plan.stats.reused && plan.steps.iter().all(|s| s.precedent.is_some());
+            let whole_reuse = plan.stats.reused
+                && plan
+                    .steps
+                    .iter()
+                    .filter(|s| s.kind == crate::engine::plan::StepKind::Action)
+                    .all(|s| s.precedent.is_some());
             let precedents = if whole_reuse || plan.status != PlanStatus::Solved {
                 vec![]
             } else {

@@ -97,6 +97,15 @@ fn an_agent_of_the_coalition_without_a_place_on_the_map_is_refused_where_it_is_m
     .replace(r#""agents": ["#, r#""agents": ["ag2", "#);
     let e = load(DOMAIN_JSON, &text).unwrap_err().to_string();
     assert!(e.contains("objects") && e.contains("ag2"), "{e}");
+    // An agent named twice is refused at its place in the list.
+    let twice = std::fs::read_to_string(format!(
+        "{}/tests/fixtures/spatial/two-agents-cross.json",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap()
+    .replace(r#""agents": ["r1", "r2"]"#, r#""agents": ["r1", "r2", "r1"]"#);
+    let e = load(DOMAIN_JSON, &twice).unwrap_err().to_string();
+    assert!(e.contains("$.agents[2]") && e.contains("named twice"), "{e}");
 }
 
 #[test]

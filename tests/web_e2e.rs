@@ -301,6 +301,49 @@ fn the_web_page_in_a_real_browser() {
         assert!(text_of(&c, "#why").await.contains("chose plan"));
         shot(&c, "07b-coalition").await;
 
+        // Two agents on one map: each has its marker, and at the end each stands where its
+        // last step left it.
+        // Spatial tasks are posted as JSON objects.
+        let spatial_domain: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/spatial/domain.json")).unwrap(),
+        )
+        .unwrap();
+        let crossing: serde_json::Value = serde_json::from_str(&fixture("spatial/two-agents-cross.json")).unwrap();
+        let r = server.post_json("/api/tasks", &json!({ "domain": spatial_domain, "problem": crossing }));
+        assert_eq!(r.status, 201, "{}", r.text());
+        let team = r.json();
+        let team_id = team["id"].as_i64().unwrap();
+        c.goto(&format!("{base}/plans/{team_id}")).await.unwrap();
+        wait_for(&c, "#map-svg").await;
+        let steps = team["steps"].as_array().unwrap();
+        let end_of = |who: &str| {
+            let s = steps.iter().rev().find(|s| s["agent"] == who && s["state"].is_object()).unwrap();
+            (s["state"]["x"].as_f64().unwrap(), s["state"]["y"].as_f64().unwrap())
+        };
+        let n = steps.len();
+        c.execute(
+            &format!("const s = document.getElementById('step-slider'); s.value = '{n}'; s.dispatchEvent(new Event('input'));"),
+            vec![],
+        )
+        .await
+        .unwrap();
+        let others = c
+            .execute(
+                "return [...document.querySelectorAll('#map-svg .agent.other')].map(g => [g.dataset.name, g.getAttribute('transform')])",
+                vec![],
+            )
+            .await
+            .unwrap();
+        let others = others.as_array().unwrap();
+        assert_eq!(others.len(), 1, "{others:?}");
+        let name = others[0][0].as_str().unwrap();
+        let (x, y) = end_of(name);
+        assert_eq!(others[0][1].as_str().unwrap(), format!("translate({x} {y})"));
+        let first = team["coalition"]["agents"][0].as_str().unwrap();
+        assert_ne!(name, first);
+        assert_eq!(agent_at(&c).await, end_of(first));
+        shot(&c, "07c-two-agents").await;
+
         // On a phone's width the plan page fits without sideways scrolling.
         c.set_window_size(390, 844).await.unwrap();
         c.goto(&format!("{base}/plans/{id}")).await.unwrap();

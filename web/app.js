@@ -222,7 +222,7 @@ async function planView(id) {
     parts.push(wrap);
     try {
       const { body: map } = await api(`/api/plans/${id}/map`);
-      const pic = drawMap(map, steps);
+      const pic = drawMap(map, steps, colours);
       holder.append(pic.svg);
       const slider = h("input", { type: "range", min: "0", max: String(steps.length), value: "0", step: "1",
         "aria-label": "Step", id: "step-slider" });

@@ -23,18 +23,25 @@ function blockTimeline(map, steps) {
   const agent = map.objects.find((o) => o.kind === "agent") || { x: 0, y: 0, r: 10 };
   const start = {};
   for (const o of map.objects) if (o.kind === "block") start[o.name] = [o.x, o.y];
+  // What each agent holds before each step (a coalition's agents take turns on one map).
+  const heldBy = {};
+  const holdingBefore = steps.map((st) => {
+    const h = st.agent in heldBy ? heldBy[st.agent] : map.start?.holding ?? null;
+    if (st.state) heldBy[st.agent] = st.state.holding ?? null;
+    return h;
+  });
   const lastPut = {};
   steps.forEach((st, i) => {
-    const before = i === 0 ? map.start?.holding ?? null : steps[i - 1].state?.holding ?? null;
-    if (before && !st.state?.holding) lastPut[before] = i;
+    const before = holdingBefore[i];
+    if (before && st.state && !st.state.holding) lastPut[before] = i;
   });
   const goalOf = Object.fromEntries((map.goal?.blocks || []).map((b) => [b.name, [b.x, b.y]]));
   const at = [start];
-  let held = map.start?.holding ?? null;
   steps.forEach((st, i) => {
     const now = { ...at[i] };
     const state = st.state || {};
-    const holding = state.holding ?? null;
+    const held = holdingBefore[i];
+    const holding = st.state ? state.holding ?? null : held;
     if (held && !holding) {
       // Put down: in front of the agent, or on its goal point when this is its last put.
       const o = map.objects.find((x) => x.name === held);
@@ -43,15 +50,14 @@ function blockTimeline(map, steps) {
       const reach = (agent.r || 10) + (o?.r || 10);
       now[held] = lastPut[held] === i && goalOf[held] ? goalOf[held] : [state.x + (dx / n) * reach, state.y + (dy / n) * reach];
     }
-    if (holding) now[holding] = [state.x, state.y];
-    held = holding;
+    if (holding && st.state) now[holding] = [state.x, state.y];
     at.push(now);
   });
   return at;
 }
 
 /** The SVG of `map` with the path of `steps`; the parts `placeAgent` moves. */
-export function drawMap(map, steps) {
+export function drawMap(map, steps, colours = new Map()) {
   const [w, h] = map.size;
   const pad = Math.max(w, h) * 0.03;
   const font = Math.max(Math.min(w, h) / 45, 4);
@@ -100,14 +106,45 @@ export function drawMap(map, steps) {
   agent.append(s("circle", { r: agentObj.r, fill: "#1f5fae", stroke: "#0d3466" }));
   const heading = s("line", { x1: 0, y1: 0, x2: agentObj.r * 1.6, y2: 0, stroke: "#0d3466", "stroke-width": font / 4 });
   agent.append(heading);
-  svg.append(path, walked, focus, ...Object.values(blocks), agent);
-  return { svg, agent, heading, focus, walked, blocks, pts, timeline: blockTimeline(map, steps), r: agentObj.r };
+  // A coalition's other agents: a marker each, in the agent's colour (`colours`: name → class).
+  const acting = [...new Set(steps.filter((st) => st.state).map((st) => st.agent))];
+  const others = {};
+  if (acting.length > 1) {
+    const first = map.start?.agent ?? acting[0];
+    agent.setAttribute("class", `agent ${colours.get(first) || ""}`);
+    for (const o of map.objects.filter((x) => x.kind === "agent" && x.name !== first && acting.includes(x.name))) {
+      const g = s("g", { class: `agent other ${colours.get(o.name) || ""}`, "data-name": o.name, transform: `translate(${o.x} ${o.y})` });
+      g.append(s("circle", { r: o.r, stroke: "#333" }));
+      const hd = s("line", { x1: 0, y1: 0, x2: o.r * 1.6, y2: 0, stroke: "#333", "stroke-width": font / 4 });
+      g.append(hd, s("text", { y: -o.r * 1.4, "font-size": font, "text-anchor": "middle", fill: "#333" }, o.name));
+      others[o.name] = { g, heading: hd, start: [o.x, o.y], r: o.r };
+    }
+  }
+  svg.append(path, walked, focus, ...Object.values(blocks), ...Object.values(others).map((o) => o.g), agent);
+  return { svg, agent, heading, focus, walked, blocks, pts, others, timeline: blockTimeline(map, steps), r: agentObj.r };
 }
 
 /** Shows the situation after step `k` (0: the start). */
 export function placeAgent(pic, map, steps, k) {
   const start = map.start || {};
-  const st = k === 0 ? { ...start, cell: steps[0]?.state?.cell } : steps[k - 1].state || {};
+  const team = Object.keys(pic.others || {}).length > 0;
+  // In a coalition the marker of each agent shows its own latest situation.
+  const latest = (name) => {
+    for (let j = k - 1; j >= 0; j--) if (steps[j].agent === name && steps[j].state) return steps[j].state;
+    return null;
+  };
+  for (const [name, o] of Object.entries(pic.others || {})) {
+    const st = latest(name) || { x: o.start[0], y: o.start[1] };
+    o.g.setAttribute("transform", `translate(${st.x} ${st.y})`);
+    const [dx, dy] = DIRS[st.orientation] || [1, 0];
+    const n = Math.hypot(dx, dy) || 1;
+    o.heading.setAttribute("x2", String((dx / n) * o.r * 1.6));
+    o.heading.setAttribute("y2", String((dy / n) * o.r * 1.6));
+  }
+  const first = map.start?.agent;
+  const own = team ? latest(first) : null;
+  const st = k === 0 ? { ...start, cell: steps[0]?.state?.cell }
+    : team ? { ...(own || start), cell: steps[k - 1].state?.cell } : steps[k - 1].state || {};
   const x = st.x ?? start.x;
   const y = st.y ?? start.y;
   pic.agent.setAttribute("transform", `translate(${x} ${y})`);

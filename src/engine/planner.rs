@@ -243,6 +243,11 @@ pub fn plan_pddl_with(
         })
         .flatten();
     if let Some(c) = &settled {
+        // Another course or other agents than the precedent's: its steps are no replay of it.
+        if c.plan != plan {
+            reused = None;
+            prefix.clear();
+        }
         plan = c.plan.clone();
         task.agents.retain(|&a| a != c.speaker);
         task.agents.insert(0, c.speaker);

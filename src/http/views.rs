@@ -32,7 +32,8 @@ const READ_INLINE: usize = 32 * 1024;
 )]
 pub async fn map(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Response, ApiError> {
     let row = super::plans::stored_plan(&s, id).await?;
-    if row.kind != "spatial" {
+    // A spatial coalition's plan is listed as multi-agent: its task says which it is.
+    if row.kind == "pddl" {
         return Err(ApiError::NotFound(format!(
             "plan {id} is not a spatial plan: it has no map"
         )));
@@ -44,7 +45,10 @@ pub async fn map(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Respon
         let posted: TaskRequest = serde_json::from_str(&request).map_err(|_| gone())?;
         match parse_raw(&posted.domain, &posted.problem) {
             Ok(Parsed::Spatial(t)) => Ok(map_view(&t)),
-            _ => Err(gone()),
+            Ok(_) => Err(ApiError::NotFound(format!(
+                "plan {id} is not a spatial plan: it has no map"
+            ))),
+            Err(_) => Err(gone()),
         }
     };
     let view = if small {

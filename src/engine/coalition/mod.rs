@@ -140,6 +140,7 @@ pub fn failed_actions(task: &GroundTask, outcomes: &[Outcome]) -> Vec<ActionId> 
     if outcomes.is_empty() {
         return vec![];
     }
+    let outcomes = &select::latest_only(outcomes);
     let sy = &task.model.symbols;
     (0..task.actions.len() as ActionId)
         .filter(|&a| {
@@ -159,32 +160,43 @@ pub fn settle(task: &GroundTask, courses: &[Vec<ActionId>], seed: u64, outcomes:
     if task.agents.len() < 2 || courses.is_empty() {
         return None;
     }
+    let outcomes = &select::latest_only(outcomes);
     let sy = &task.model.symbols;
     let roles = assign::Roles::new(task);
-    // One worker per agent; results in agent order whatever finishes first.
-    let found_by_agent: Vec<Vec<Vec<ActionId>>> = std::thread::scope(|s| {
-        let workers: Vec<_> = task
-            .agents
-            .iter()
-            .map(|&me| {
-                let roles = &roles;
+    let plans_of = |me: Sym| {
+        let mut mine: Vec<Vec<ActionId>> = vec![];
+        for found in courses {
+            for p in reflect(task, &roles, found, me, outcomes) {
+                if !mine.contains(&p) {
+                    mine.push(p);
+                }
+            }
+        }
+        mine
+    };
+    // Agents work in parallel, a worker per core at most (agent k on worker k mod W); the
+    // results go back in agent order, whatever finishes first.
+    let workers = std::thread::available_parallelism()
+        .map_or(2, |n| n.get())
+        .min(task.agents.len());
+    let mut found_by_agent: Vec<Vec<Vec<ActionId>>> = vec![vec![]; task.agents.len()];
+    std::thread::scope(|s| {
+        let plans_of = &plans_of;
+        let handles: Vec<_> = (0..workers)
+            .map(|w| {
                 s.spawn(move || {
-                    let mut mine: Vec<Vec<ActionId>> = vec![];
-                    for found in courses {
-                        for p in reflect(task, roles, found, me, outcomes) {
-                            if !mine.contains(&p) {
-                                mine.push(p);
-                            }
-                        }
-                    }
-                    mine
+                    (w..task.agents.len())
+                        .step_by(workers)
+                        .map(|k| (k, plans_of(task.agents[k])))
+                        .collect::<Vec<_>>()
                 })
             })
             .collect();
-        workers
-            .into_iter()
-            .map(|w| w.join().expect("a role assignment worker panicked"))
-            .collect()
+        for h in handles {
+            for (k, plans) in h.join().expect("a role assignment worker panicked") {
+                found_by_agent[k] = plans;
+            }
+        }
     });
     // The union of every agent's plans, each once, in order of first finding.
     let mut plans: Vec<Vec<ActionId>> = vec![];

@@ -43,6 +43,20 @@ pub struct Outcome {
     pub what: String,
 }
 
+/// The latest outcome of each agent at each action, oldest first: what the rules read, and
+/// a list as short as the pairs (a base may hold thousands of reports).
+pub fn latest_only(outcomes: &[Outcome]) -> Vec<Outcome> {
+    let mut seen: rustc_hash::FxHashSet<(&str, &str)> = Default::default();
+    let mut out: Vec<Outcome> = outcomes
+        .iter()
+        .rev()
+        .filter(|o| seen.insert((o.agent.as_str(), o.action.as_str())))
+        .cloned()
+        .collect();
+    out.reverse();
+    out
+}
+
 /// The latest outcome of `agent` at `action`, if any.
 pub fn latest<'a>(outcomes: &'a [Outcome], agent: &str, action: &str) -> Option<&'a Outcome> {
     outcomes.iter().rev().find(|o| o.agent == agent && o.action == action)
@@ -254,6 +268,26 @@ mod tests {
             (f.length, f.longest_run, f.agents, f.failed_roles, f.proven_roles),
             (5, 2, 2, 1, 1)
         );
+    }
+
+    #[test]
+    fn only_the_latest_outcome_of_each_agent_at_each_action_is_kept() {
+        let o = |agent: &str, action: &str, success: bool| Outcome {
+            agent: agent.into(),
+            action: action.into(),
+            success,
+            what: String::new(),
+        };
+        let all = vec![
+            o("a2", "stack", false),
+            o("a3", "stack", true),
+            o("a2", "stack", true),
+            o("a2", "pick", false),
+        ];
+        assert_eq!(latest_only(&all), vec![all[1].clone(), all[2].clone(), all[3].clone()]);
+        for (a, x) in [("a2", "stack"), ("a3", "stack"), ("a2", "pick")] {
+            assert_eq!(latest(&latest_only(&all), a, x), latest(&all, a, x));
+        }
     }
 
     #[test]

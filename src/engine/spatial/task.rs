@@ -80,6 +80,9 @@ pub fn direction_index(name: &str) -> Option<usize> {
     DIRECTIONS.iter().position(|d| *d == name)
 }
 
+/// Agents on one map at most (each order of them is planned: keep it small).
+pub const MAX_AGENTS: usize = 8;
+
 #[derive(Clone, Debug, PartialEq)]
 pub struct SpatialTask {
     pub name: String,
@@ -396,6 +399,14 @@ pub fn load(domain_text: &str, task_text: &str) -> Result<SpatialTask, SpatialEr
             .collect::<Result<_, _>>()?,
         Some(_) => return Err(err("$.agents", "expected a non-empty list of agent names")),
     };
+    for (i, a) in agents.iter().enumerate() {
+        if agents[..i].contains(a) {
+            return Err(err(&format!("$.agents[{i}]"), format!("\"{a}\" is named twice")));
+        }
+    }
+    if agents.len() > MAX_AGENTS {
+        return Err(err("$.agents", format!("at most {MAX_AGENTS} agents")));
+    }
     let objs = start
         .get("objects")
         .and_then(Value::as_object)

@@ -55,14 +55,21 @@ pub(super) fn plan_team(
     let names: Vec<String> = task.team.iter().map(|m| m.name.clone()).collect();
     let mut candidates: Vec<(Vec<usize>, Vec<Plan>)> = vec![];
     let mut stats = PlanStats::default();
-    for order in orders(task.team.len()) {
+    // A part that ran out of time (or was cancelled) says nothing about whether a plan exists.
+    let mut stopped: Option<PlanStatus> = None;
+    let all_orders = orders(task.team.len());
+    for order in all_orders.iter().cloned() {
+        if cancel.is_some_and(|c| c.load(std::sync::atomic::Ordering::Relaxed)) {
+            stopped = Some(PlanStatus::Cancelled);
+            break;
+        }
         let remaining = time_limit.map(|t| t.saturating_sub(t0.elapsed()));
         if remaining.is_some_and(|r| r.is_zero()) {
             break;
         }
         let mut pos: Vec<Point2<f64>> = task.objects.iter().map(|o| o.pos).collect();
         let mut parts = vec![];
-        let tries_left = (orders(task.team.len()).len() - candidates.len()).max(1) as u32;
+        let tries_left = (all_orders.len() - candidates.len()).max(1) as u32;
         for (i, &k) in order.iter().enumerate() {
             // An agent whose goal another agent still stands on cannot go yet: this order fails.
             let me = &task.team[k];
@@ -92,6 +99,14 @@ pub(super) fn plan_team(
             stats.expanded += plan.stats.expanded;
             stats.generated += plan.stats.generated;
             if plan.status != PlanStatus::Solved {
+                if matches!(plan.status, PlanStatus::Timeout | PlanStatus::Cancelled) {
+                    let cancelled = stopped == Some(PlanStatus::Cancelled) || plan.status == PlanStatus::Cancelled;
+                    stopped = Some(if cancelled {
+                        PlanStatus::Cancelled
+                    } else {
+                        PlanStatus::Timeout
+                    });
+                }
                 break;
             }
             // Where the agent ends, and where the blocks it put down now lie.
@@ -116,6 +131,27 @@ pub(super) fn plan_team(
     }
     if candidates.is_empty() {
         stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
+        if let Some(status) = stopped {
+            stats.stopped_by = (status == PlanStatus::Timeout).then(|| "time".to_string());
+            return Ok(Plan {
+                status,
+                kind: TaskKind::Spatial,
+                domain: task.domain.clone(),
+                problem: task.name.clone(),
+                steps: vec![],
+                subplans: vec![],
+                explanation: if status == PlanStatus::Cancelled {
+                    "Planning was cancelled.".into()
+                } else {
+                    format!(
+                        "No plan within the limits: some order of {} ran out of time before its agents' parts were planned.",
+                        crate::engine::explain::list(&names)
+                    )
+                },
+                stats,
+                coalition: None,
+            });
+        }
         return Ok(Plan {
             status: PlanStatus::Unsolvable,
             kind: TaskKind::Spatial,
