@@ -138,19 +138,7 @@ pub fn plan_pddl_with(
                 }
                 let start = std::mem::replace(&mut task.init, after);
                 let remaining = opts.time_limit.map(|t| t.saturating_sub(t0.elapsed()));
-                let mut rest = search::synthesize(
-                    &task,
-                    Limits {
-                        strategy: opts.strategy,
-                        fallback: opts.fallback,
-                        time: remaining,
-                        nodes: opts.node_limit,
-                        memory_bytes: Some(search::DEFAULT_MEMORY_BYTES),
-                        cancel: hooks.cancel,
-                        progress: None,
-                        progress_every: 1000,
-                    },
-                );
+                let mut rest = search::synthesize(&task, side_limits(opts, remaining, hooks.cancel));
                 if rest.status == Status::Solved && opts.improve {
                     rest.plan = improve::eliminate_redundant(&task, &rest.plan);
                 }
@@ -342,6 +330,21 @@ pub fn plan_pddl_with(
     })
 }
 
+/// The limits of a search beside the main one (after parts of plans, around failures):
+/// the caller's options, the time given, no live progress.
+fn side_limits<'a>(opts: &PlanOptions, time: Option<Duration>, cancel: Option<&'a AtomicBool>) -> Limits<'a> {
+    Limits {
+        strategy: opts.strategy,
+        fallback: opts.fallback,
+        time,
+        nodes: opts.node_limit,
+        memory_bytes: Some(search::DEFAULT_MEMORY_BYTES),
+        cancel,
+        progress: None,
+        progress_every: 1000,
+    }
+}
+
 /// A course of actions that leaves out the roles agents failed at last time (the actions
 /// of those agents), when the task has such roles and can be solved without them.
 fn around_failures(
@@ -360,19 +363,7 @@ fn around_failures(
     let mut without = task.clone();
     without.actions = keep.iter().map(|&a| task.actions[a as usize].clone()).collect();
     let remaining = opts.time_limit.map(|t| t.saturating_sub(t0.elapsed()));
-    let mut out = search::synthesize(
-        &without,
-        Limits {
-            strategy: opts.strategy,
-            fallback: opts.fallback,
-            time: remaining.map(|t| t / 2),
-            nodes: opts.node_limit,
-            memory_bytes: Some(search::DEFAULT_MEMORY_BYTES),
-            cancel,
-            progress: None,
-            progress_every: 1000,
-        },
-    );
+    let mut out = search::synthesize(&without, side_limits(opts, remaining.map(|t| t / 2), cancel));
     if out.status != Status::Solved {
         return None;
     }

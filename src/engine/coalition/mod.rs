@@ -227,45 +227,21 @@ pub fn settle(task: &GroundTask, courses: &[Vec<ActionId>], seed: u64, outcomes:
         })
         .collect();
     let names: Vec<String> = task.agents.iter().map(|&a| sy.name(a).to_string()).collect();
-    let mut choices = vec![];
-    let mut picked = vec![];
-    for (k, name) in names.iter().enumerate() {
-        let (c, rule) = select::choose(name, seed, &all, &own[k])?;
-        picked.push(c);
-        choices.push(Choice {
-            agent: name.clone(),
-            candidate: c,
-            rule,
-            reason: match rule {
-                Some(r) => format!(
-                    "of the {} plans {name} found, it chose plan {c}: {}",
-                    own[k].len(),
-                    r.describe()
-                ),
-                None => format!("{name} found only plan {c}"),
-            },
-        });
-    }
-    let (winner, votes, tie_broken) = select::vote(seed, &all, &picked)?;
+    let d = decide(&names, &all, &own, seed)?;
+    let winner = d.winner;
     // The speaker: the first agent that voted for the plan and takes part in it (else the
     // first that voted for it).
-    let voters: Vec<usize> = (0..names.len()).filter(|&k| picked[k] == winner).collect();
+    let voters: Vec<usize> = (0..names.len()).filter(|&k| d.picked[k] == winner).collect();
     let speaker_k = *voters
         .iter()
         .find(|&&k| Figures::involves(&all[winner].0, &names[k]))
         .or(voters.first())?;
     let speaker = task.agents[speaker_k];
     let communication = if names.len() == 2 { "notify" } else { "broadcast" };
-    let why = why(
-        task,
-        &names,
-        &all,
-        &choices,
-        winner,
-        &votes,
-        tie_broken,
-        outcomes,
-        &plans[winner],
+    let why = format!(
+        "{}{}",
+        d.sentence(&names, ""),
+        failures_heeded(task, &all, outcomes, &plans[winner])
     );
     let candidates = plans
         .iter()
@@ -290,10 +266,10 @@ pub fn settle(task: &GroundTask, courses: &[Vec<ActionId>], seed: u64, outcomes:
             speaker: sy.name(speaker).to_string(),
             communication: communication.into(),
             candidates,
-            choices,
-            votes,
+            choices: d.choices,
+            votes: d.votes,
             winner,
-            tie_broken,
+            tie_broken: d.tie_broken,
             seed,
             why,
         },
@@ -313,38 +289,79 @@ fn step_text(task: &GroundTask, a: ActionId) -> String {
     s
 }
 
-/// Why the plan won: the vote, the winner's reason, and what earlier failures changed.
-#[allow(clippy::too_many_arguments)]
-fn why(
-    task: &GroundTask,
-    names: &[String],
-    all: &[(Shape, Figures)],
-    choices: &[Choice],
-    winner: usize,
-    votes: &[usize],
-    tie_broken: bool,
-    outcomes: &[Outcome],
-    plan: &[ActionId],
-) -> String {
-    let voters: Vec<String> = choices
-        .iter()
-        .filter(|c| c.candidate == winner)
-        .map(|c| c.agent.clone())
-        .collect();
-    let mut s = format!(
-        "The coalition of {} chose plan {winner} with {} of {} votes ({} chose it)",
-        crate::engine::explain::list(names),
-        votes[winner],
-        names.len(),
-        crate::engine::explain::list(&voters)
-    );
-    if tie_broken {
-        s.push_str(", a tie settled by the selection rules and the seed");
+/// What a coalition decided: each agent's choice, the votes and the winner.
+pub struct Decision {
+    pub choices: Vec<Choice>,
+    /// Each agent's choice (a candidate id), in agent order.
+    pub picked: Vec<usize>,
+    pub winner: usize,
+    pub votes: Vec<usize>,
+    pub tie_broken: bool,
+}
+
+/// Each agent (`names[k]`) chooses among its own candidates (`own[k]`, ids into `all`) by
+/// the rules; then the vote.
+pub fn decide(names: &[String], all: &[(Shape, Figures)], own: &[Vec<usize>], seed: u64) -> Option<Decision> {
+    let mut choices = vec![];
+    let mut picked = vec![];
+    for (k, name) in names.iter().enumerate() {
+        let (c, rule) = select::choose(name, seed, all, &own[k])?;
+        picked.push(c);
+        choices.push(Choice {
+            agent: name.clone(),
+            candidate: c,
+            rule,
+            reason: match rule {
+                Some(r) => format!(
+                    "of the {} plans {name} found, it chose plan {c}: {}",
+                    own[k].len(),
+                    r.describe()
+                ),
+                None => format!("{name} found only plan {c}"),
+            },
+        });
     }
-    if let Some(r) = choices.iter().find(|c| c.candidate == winner).and_then(|c| c.rule) {
-        s.push_str(&format!("; {}", r.describe()));
+    let (winner, votes, tie_broken) = select::vote(seed, all, &picked)?;
+    Some(Decision {
+        choices,
+        picked,
+        winner,
+        votes,
+        tie_broken,
+    })
+}
+
+impl Decision {
+    /// "The coalition of … chose plan W`detail` with V of N votes (… chose it); RULE."
+    pub fn sentence(&self, names: &[String], detail: &str) -> String {
+        let w = self.winner;
+        let voters: Vec<String> = self
+            .choices
+            .iter()
+            .filter(|c| c.candidate == w)
+            .map(|c| c.agent.clone())
+            .collect();
+        let mut s = format!(
+            "The coalition of {} chose plan {w}{detail} with {} of {} votes ({} chose it)",
+            crate::engine::explain::list(names),
+            self.votes[w],
+            names.len(),
+            crate::engine::explain::list(&voters)
+        );
+        if self.tie_broken {
+            s.push_str(", a tie settled by the selection rules and the seed");
+        }
+        if let Some(r) = self.choices.iter().find(|c| c.candidate == w).and_then(|c| c.rule) {
+            s.push_str(&format!("; {}", r.describe()));
+        }
+        s.push('.');
+        s
     }
-    s.push('.');
+}
+
+/// What earlier failures changed: a sentence for each failure some candidate would repeat.
+fn failures_heeded(task: &GroundTask, all: &[(Shape, Figures)], outcomes: &[Outcome], plan: &[ActionId]) -> String {
+    let mut s = String::new();
     // What the recorded interactions changed: each failure someone's plan would repeat.
     let sy = &task.model.symbols;
     let mut told: Vec<(String, String)> = vec![];

@@ -8,8 +8,8 @@
 
 use super::task::SpatialTask;
 use crate::engine::EngineError;
-use crate::engine::coalition::select::{self, Figures, Shape};
-use crate::engine::coalition::{Candidate, Choice, Coalition};
+use crate::engine::coalition::select::{Figures, Shape};
+use crate::engine::coalition::{Candidate, Coalition, decide};
 use crate::engine::plan::{Plan, PlanStats, PlanStatus, Step, StepKind, Subplan, TaskKind};
 use nalgebra::Point2;
 use std::sync::atomic::AtomicBool;
@@ -181,49 +181,13 @@ pub(super) fn plan_team(
         })
         .collect();
     let ids: Vec<usize> = (0..all.len()).collect();
-    let mut choices = vec![];
-    let mut picked = vec![];
-    for name in &names {
-        let (c, rule) = select::choose(name, seed, &all, &ids).expect("a candidate");
-        picked.push(c);
-        choices.push(Choice {
-            agent: name.clone(),
-            candidate: c,
-            rule,
-            reason: match rule {
-                Some(r) => format!(
-                    "of the {} plans {name} found, it chose plan {c}: {}",
-                    ids.len(),
-                    r.describe()
-                ),
-                None => format!("{name} found only plan {c}"),
-            },
-        });
-    }
-    let (winner, votes, tie_broken) = select::vote(seed, &all, &picked).expect("votes");
-    let speaker = names[picked.iter().position(|&c| c == winner).expect("a voter")].clone();
-    let voters: Vec<String> = choices
-        .iter()
-        .filter(|c| c.candidate == winner)
-        .map(|c| c.agent.clone())
-        .collect();
+    let own = vec![ids; names.len()];
+    let d = decide(&names, &all, &own, seed).expect("a candidate for every agent");
+    let winner = d.winner;
+    let speaker = names[d.picked.iter().position(|&c| c == winner).expect("a voter")].clone();
     let (order, parts) = &candidates[winner];
     let order_names: Vec<String> = order.iter().map(|&k| names[k].clone()).collect();
-    let mut why = format!(
-        "The coalition of {} chose plan {winner} ({} one after another) with {} of {} votes ({} chose it)",
-        crate::engine::explain::list(&names),
-        order_names.join(", then "),
-        votes[winner],
-        names.len(),
-        crate::engine::explain::list(&voters)
-    );
-    if tie_broken {
-        why.push_str(", a tie settled by the selection rules and the seed");
-    }
-    if let Some(r) = choices.iter().find(|c| c.candidate == winner).and_then(|c| c.rule) {
-        why.push_str(&format!("; {}", r.describe()));
-    }
-    why.push('.');
+    let why = d.sentence(&names, &format!(" ({} one after another)", order_names.join(", then ")));
     // One plan: the parts in order, renumbered; the sub-plans name their agent.
     let mut steps: Vec<Step> = vec![];
     let mut subplans: Vec<Subplan> = vec![];
@@ -331,10 +295,10 @@ pub(super) fn plan_team(
                 },
             })
             .collect(),
-        choices,
-        votes,
+        choices: d.choices,
+        votes: d.votes,
         winner,
-        tie_broken,
+        tie_broken: d.tie_broken,
         seed,
         why: why.clone(),
     };
