@@ -287,3 +287,157 @@ fn three_agents_broadcast_and_an_agent_leaves_anothers_goal_first() {
         assert!(order.find("r3").unwrap() < order.find("r2").unwrap(), "{order}");
     }
 }
+
+// ---- hand-over: capabilities on a map ---------------------------------------------------------
+
+fn load_spatial(text: &str) -> Result<hiermap::engine::spatial::SpatialTask, hiermap::engine::spatial::SpatialError> {
+    let domain = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/spatial/domain.json")).unwrap();
+    hiermap::engine::spatial::load(&domain, text)
+}
+
+#[test]
+fn a_block_one_agent_cannot_take_all_the_way_is_handed_over_on_a_table_both_reach() {
+    let (t, p) = spatial_plan("spatial/handover.json");
+    assert_eq!(p.status, hiermap::engine::plan::PlanStatus::Solved, "{}", p.explanation);
+    check_no_collisions_and_goals(&t, &p);
+    hiermap::engine::validate::spatial::validate_spatial(&t, &p).unwrap();
+    let puts: Vec<(&str, &[String])> = p
+        .steps
+        .iter()
+        .filter(|s| s.action == "put-down")
+        .map(|s| (s.agent.as_str(), s.args.as_slice()))
+        .collect();
+    assert_eq!(
+        puts,
+        vec![
+            ("r1", &["block-a".to_string(), "table-2".to_string()][..]),
+            ("r2", &["block-a".to_string(), "table-3".to_string()][..])
+        ]
+    );
+    let picks: Vec<&str> = p
+        .steps
+        .iter()
+        .filter(|s| s.action == "pick-up")
+        .map(|s| s.agent.as_str())
+        .collect();
+    assert_eq!(picks, ["r1", "r2"]);
+    // Each agent's moves stay in its half (its disc within [0, 320] or [280, 600]).
+    for s in p.steps.iter().filter(|s| s.kind == StepKind::Action) {
+        let x = s.state.as_ref().unwrap().x;
+        match s.agent.as_str() {
+            "r1" => assert!(x <= 310.0 + 1e-6, "step {}: r1 at x = {x}", s.index),
+            _ => assert!(x >= 290.0 - 1e-6, "step {}: r2 at x = {x}", s.index),
+        }
+    }
+    let put = p.steps.iter().find(|s| s.action == "put-down").unwrap();
+    assert!(
+        put.explanation.ends_with(
+            "A hand-over: I cannot bring block-a to table-3 myself, so I leave it on table-2 for r2 to pick up."
+        ),
+        "{}",
+        put.explanation
+    );
+    let pick = p.steps.iter().rfind(|s| s.action == "pick-up").unwrap();
+    assert!(
+        pick.explanation
+            .ends_with("A hand-over: r1 left block-a on table-2 for me to carry on to table-3."),
+        "{}",
+        pick.explanation
+    );
+    let told = &p.steps.last().unwrap().explanation;
+    assert!(told.contains("leave block-a on table-2 for r2"), "{told}");
+    // In the order r2 then r1 the block could not pass from hand to hand: the only candidate.
+    assert_eq!(p.coalition.as_ref().unwrap().candidates.len(), 1);
+}
+
+#[test]
+fn a_block_is_relayed_through_three_agents_in_the_only_order_that_can_pass_it_on() {
+    let (t, p) = spatial_plan("spatial/handover-relay.json");
+    assert_eq!(p.status, hiermap::engine::plan::PlanStatus::Solved, "{}", p.explanation);
+    hiermap::engine::validate::spatial::validate_spatial(&t, &p).unwrap();
+    let puts: Vec<String> = p
+        .steps
+        .iter()
+        .filter(|s| s.action == "put-down")
+        .map(|s| format!("{} {}", s.agent, s.args[1]))
+        .collect();
+    assert_eq!(puts, ["a1 table-2", "a2 table-3", "a3 table-4"]);
+    let told = &p.steps.last().unwrap();
+    assert_eq!(told.action, "broadcast");
+    assert!(
+        told.explanation.contains("a2 leaves block-a on table-3 for a3"),
+        "{}",
+        told.explanation
+    );
+    assert_eq!(p.coalition.as_ref().unwrap().candidates.len(), 1);
+}
+
+#[test]
+fn the_validator_rejects_an_agent_outside_its_area_or_carrying_a_block_it_may_not() {
+    let (t, p) = spatial_plan("spatial/handover.json");
+    // The same plan for a task where r2's area stops short of where it picked the block up.
+    let narrow = fixture("spatial/handover.json").replace("[280, 0, 600, 300]", "[360, 0, 600, 300]");
+    let t2 = load_spatial(&narrow).unwrap();
+    let e = hiermap::engine::validate::spatial::validate_spatial(&t2, &p).unwrap_err();
+    assert!(e.contains("(r2): the move leaves the agent's area"), "{e}");
+    // And where r2 may carry no block.
+    let no_blocks = fixture("spatial/handover.json").replace(
+        r#""r2": {"area": [280, 0, 600, 300]}"#,
+        r#""r2": {"area": [280, 0, 600, 300], "blocks": []}"#,
+    );
+    let t3 = load_spatial(&no_blocks).unwrap();
+    let e = hiermap::engine::validate::spatial::validate_spatial(&t3, &p).unwrap_err();
+    assert!(e.ends_with("(r2): r2 may not carry block-a"), "{e}");
+    // Planned with that, nobody can bring it: the plan says what each agent lacks.
+    let q = hiermap::engine::spatial::plan_spatial(&t3, Some(std::time::Duration::from_secs(20)), None, None).unwrap();
+    assert_eq!(q.status, hiermap::engine::plan::PlanStatus::Unsolvable);
+    assert_eq!(
+        q.explanation,
+        "No plan: nobody can bring block-a to table-3, not even handing it on over tables: r1 can reach block-a but not table-3; r2 may not carry block-a."
+    );
+    // A step naming no agent of the coalition.
+    let mut bad = p.clone();
+    bad.steps[0].agent = "r9".into();
+    let e = hiermap::engine::validate::spatial::validate_spatial(&t, &bad).unwrap_err();
+    assert_eq!(e, "step 1: unknown agent \"r9\"");
+}
+
+#[test]
+fn capabilities_that_cannot_be_met_are_refused_with_their_json_path() {
+    let base = fixture("spatial/handover.json");
+    let cases = [
+        (
+            base.replace(r#""r2": {"area""#, r#""r7": {"area""#),
+            "$.capabilities.r7",
+            "no agent \"r7\" (the agents are r1, r2)",
+        ),
+        (
+            base.replace("[0, 0, 320, 300]", "[200, 0, 320, 300]"),
+            "$.capabilities.r1.area",
+            "r1 starts at (60.0, 60.0), not wholly within its area",
+        ),
+        (
+            base.replace(
+                r#""r1": {"area": [0, 0, 320, 300]}"#,
+                r#""r1": {"blocks": ["block-z"]}"#,
+            ),
+            "$.capabilities.r1.blocks[0]",
+            "no block \"block-z\" on the map",
+        ),
+        (
+            base.replace(r#""r1": {"area": [0, 0, 320, 300]}"#, r#""r1": {"areas": []}"#),
+            "$.capabilities.r1.areas",
+            "unknown capability \"areas\"",
+        ),
+        (
+            base.replace("[280, 0, 600, 300]", "[280, 100, 600, 300]"),
+            "$.capabilities.r2.area",
+            "r2's goal (500.0, 60.0) lies outside its area",
+        ),
+    ];
+    for (text, path, message) in cases {
+        let e = load_spatial(&text).unwrap_err();
+        assert_eq!(e.path, path, "{}", e.message);
+        assert!(e.message.starts_with(message), "{}", e.message);
+    }
+}

@@ -224,6 +224,12 @@ async function planView(id) {
       const { body: map } = await api(`/api/plans/${id}/map`);
       const pic = drawMap(map, steps, colours);
       holder.append(pic.svg);
+      if ((map.capabilities || []).length) {
+        parts.splice(parts.indexOf(wrap) + 1, 0, h("ul", { class: "capabilities", id: "capabilities" },
+          map.capabilities.map((c) => h("li", {}, agentChip(c.agent, colours),
+            c.area.length ? " keeps within the dashed outline in its colour" : " may go anywhere",
+            c.blocks === null ? "; may carry any block." : c.blocks.length ? `; may carry only ${c.blocks.join(", ")}.` : "; may carry no block."))));
+      }
       const slider = h("input", { type: "range", min: "0", max: String(steps.length), value: "0", step: "1",
         "aria-label": "Step", id: "step-slider" });
       const label = h("span", { class: "mono", "aria-live": "polite" });

@@ -48,7 +48,10 @@ function blockTimeline(map, steps) {
       const [dx, dy] = DIRS[state.orientation] || [0, 0];
       const n = Math.hypot(dx, dy) || 1;
       const reach = (agent.r || 10) + (o?.r || 10);
-      now[held] = lastPut[held] === i && goalOf[held] ? goalOf[held] : [state.x + (dx / n) * reach, state.y + (dy / n) * reach];
+      // On the table the step names (a hand-over's table too), else as before.
+      const table = map.objects.find((x) => x.kind === "table" && x.name === (st.args || [])[1]);
+      now[held] = table ? [table.x, table.y]
+        : lastPut[held] === i && goalOf[held] ? goalOf[held] : [state.x + (dx / n) * reach, state.y + (dy / n) * reach];
     }
     if (holding && st.state) now[holding] = [state.x, state.y];
     at.push(now);
@@ -73,6 +76,14 @@ export function drawMap(map, steps, colours = new Map()) {
     svg.append(s("text", { x: l.rect[0] + 3, y: l.rect[3] - 3, "font-size": font, fill: "#6b89b3" }, l.name));
   }
   for (const wall of map.walls || []) svg.append(rect(wall, { fill: "#555", class: "wall" }));
+  // Where a coalition's agents may go: a dashed outline in each agent's colour.
+  for (const c of map.capabilities || []) {
+    if (!c.area.length) continue;
+    const g = s("g", { class: `area ${colours.get(c.agent) || ""}`, "data-agent": c.agent });
+    g.append(s("title", {}, `${c.agent}'s area`));
+    for (const r of c.area) g.append(rect(r, { fill: "none", "stroke-width": font / 5, "stroke-dasharray": `${font} ${font / 2}` }));
+    svg.append(g);
+  }
   for (const o of map.objects) {
     if (o.kind === "table") {
       svg.append(s("circle", { cx: o.x, cy: o.y, r: o.r, fill: "#d9b98c", stroke: "#8a6a3d", class: "table" }));

@@ -786,6 +786,21 @@ pub struct MapView {
     pub locations: Vec<NamedRect>,
     pub start: MapStart,
     pub goal: MapGoal,
+    /// What confines a coalition's agents (`capabilities` in the task): only agents whose
+    /// capabilities do.
+    pub capabilities: Vec<MapCapability>,
+}
+
+/// Where an agent of a coalition may go and what it may carry.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MapCapability {
+    pub agent: String,
+    /// Rectangles `[x0, y0, x1, y1]` the agent keeps within; empty: the whole map.
+    pub area: Vec<Vec<f64>>,
+    /// The only blocks it may carry; null: any.
+    #[schema(required)]
+    pub blocks: Option<Vec<String>>,
 }
 
 #[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq, Eq)]

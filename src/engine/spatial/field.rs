@@ -161,53 +161,70 @@ impl Grid {
 /// no such chain joins the start to a target, no plan exists. Returns the index of the first
 /// target so cut off.
 pub fn cut_off(task: &SpatialTask, targets: &[(Point2<f64>, f64)]) -> Option<usize> {
-    let r = task.agent().r;
-    let step = (task.size.x.max(task.size.y) / CELLS)
-        .min(r / 2.0)
-        .max((task.size.x * task.size.y / MAX_CELLS).sqrt());
-    let clearance = r - step;
-    let nx = (task.size.x / step).ceil() as usize + 1;
-    let ny = (task.size.y / step).ceil() as usize + 1;
-    let point = |c: usize| Point2::new((c % nx) as f64 * step, (c / nx) as f64 * step);
-    let free: Vec<bool> = (0..nx * ny)
-        .map(|c| {
-            let p = point(c);
-            task.walls.iter().all(|w| w.point_distance(&p) >= clearance)
-                && task
-                    .objects
-                    .iter()
-                    .skip(1)
-                    .all(|o| o.kind != Kind::Table || (o.pos - p).norm() >= clearance + o.r)
-        })
-        .collect();
-    let start = task.agent().pos;
-    let nearest = |p: &Point2<f64>| {
+    let reach = Reachable::of(task);
+    targets.iter().position(|(t, within)| !reach.near(t, *within))
+}
+
+/// The grid points the agent's disc may get to from its start (see [`cut_off`]): an
+/// over-estimate, so a point it does not come near is out of its reach for certain.
+pub struct Reachable {
+    step: f64,
+    nx: usize,
+    seen: Vec<bool>,
+}
+
+impl Reachable {
+    pub fn of(task: &SpatialTask) -> Self {
+        let r = task.agent().r;
+        let step = (task.size.x.max(task.size.y) / CELLS)
+            .min(r / 2.0)
+            .max((task.size.x * task.size.y / MAX_CELLS).sqrt());
+        let clearance = r - step;
+        let nx = (task.size.x / step).ceil() as usize + 1;
+        let ny = (task.size.y / step).ceil() as usize + 1;
+        let point = |c: usize| Point2::new((c % nx) as f64 * step, (c / nx) as f64 * step);
+        let free: Vec<bool> = (0..nx * ny)
+            .map(|c| {
+                let p = point(c);
+                task.walls.iter().all(|w| w.point_distance(&p) >= clearance)
+                    && task
+                        .objects
+                        .iter()
+                        .skip(1)
+                        .all(|o| o.kind != Kind::Table || (o.pos - p).norm() >= clearance + o.r)
+            })
+            .collect();
+        let start = task.agent().pos;
         let (i, j) = (
-            (p.x / step).round().clamp(0.0, (nx - 1) as f64) as usize,
-            (p.y / step).round().clamp(0.0, (ny - 1) as f64) as usize,
+            (start.x / step).round().clamp(0.0, (nx - 1) as f64) as usize,
+            (start.y / step).round().clamp(0.0, (ny - 1) as f64) as usize,
         );
-        j * nx + i
-    };
-    let s = nearest(&start);
-    let mut seen = vec![false; nx * ny];
-    let mut stack = vec![s];
-    seen[s] = true;
-    while let Some(c) = stack.pop() {
-        let (i, j) = ((c % nx) as i64, (c / nx) as i64);
-        for (di, dj) in [(-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1)] {
-            let (a, b) = (i + di, j + dj);
-            if a < 0 || b < 0 || a >= nx as i64 || b >= ny as i64 {
-                continue;
-            }
-            let nc = b as usize * nx + a as usize;
-            if free[nc] && !seen[nc] {
-                seen[nc] = true;
-                stack.push(nc);
+        let s = j * nx + i;
+        let mut seen = vec![false; nx * ny];
+        let mut stack = vec![s];
+        seen[s] = true;
+        while let Some(c) = stack.pop() {
+            let (i, j) = ((c % nx) as i64, (c / nx) as i64);
+            for (di, dj) in [(-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1)] {
+                let (a, b) = (i + di, j + dj);
+                if a < 0 || b < 0 || a >= nx as i64 || b >= ny as i64 {
+                    continue;
+                }
+                let nc = b as usize * nx + a as usize;
+                if free[nc] && !seen[nc] {
+                    seen[nc] = true;
+                    stack.push(nc);
+                }
             }
         }
+        Reachable { step, nx, seen }
     }
-    let slack = step * std::f64::consts::SQRT_2;
-    targets
-        .iter()
-        .position(|(t, within)| !(0..nx * ny).any(|c| seen[c] && (point(c) - t).norm() <= within + slack))
+
+    /// Can the disc's centre get within `within` of `t`?
+    pub fn near(&self, t: &Point2<f64>, within: f64) -> bool {
+        let slack = self.step * std::f64::consts::SQRT_2;
+        let (nx, step) = (self.nx, self.step);
+        let point = |c: usize| Point2::new((c % nx) as f64 * step, (c / nx) as f64 * step);
+        (0..self.seen.len()).any(|c| self.seen[c] && (point(c) - t).norm() <= within + slack)
+    }
 }

@@ -99,6 +99,61 @@ pub fn segment_rect_distance(a: &Point2<f64>, b: &Point2<f64>, r: &Rect) -> f64 
 /// Tolerance for touching: a disc exactly at distance r is free.
 pub const EPS: f64 = 1e-6;
 
+/// The parts of the map `[0, size]` outside every rectangle of `area`, as few rectangles:
+/// an agent confined to `area` meets them as walls. The map is cut along every edge of the
+/// area's rectangles; each piece outside them all is kept, and pieces side by side in a row,
+/// then rows of the same span one above another, are merged.
+pub fn complement(size: &nalgebra::Vector2<f64>, area: &[Rect]) -> Vec<Rect> {
+    let cuts = |lo: fn(&Rect) -> f64, hi: fn(&Rect) -> f64, side: f64| {
+        let mut v: Vec<f64> = vec![0.0, side];
+        for r in area {
+            v.push(lo(r).clamp(0.0, side));
+            v.push(hi(r).clamp(0.0, side));
+        }
+        v.sort_by(f64::total_cmp);
+        v.dedup_by(|a, b| (*a - *b).abs() <= EPS);
+        v
+    };
+    let xs = cuts(|r| r.min.x, |r| r.max.x, size.x);
+    let ys = cuts(|r| r.min.y, |r| r.max.y, size.y);
+    // Runs of outside pieces per row: (x0, x1) spans.
+    let mut out: Vec<Rect> = vec![];
+    let mut open: Vec<Rect> = vec![]; // rectangles still growing downwards
+    for j in 0..ys.len() - 1 {
+        let (y0, y1) = (ys[j], ys[j + 1]);
+        let mut spans: Vec<(f64, f64)> = vec![];
+        for i in 0..xs.len() - 1 {
+            let (x0, x1) = (xs[i], xs[i + 1]);
+            let c = Point2::new((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+            if area.iter().any(|r| r.contains(&c)) {
+                continue;
+            }
+            match spans.last_mut() {
+                Some(s) if (s.1 - x0).abs() <= EPS => s.1 = x1,
+                _ => spans.push((x0, x1)),
+            }
+        }
+        let mut next = vec![];
+        for (x0, x1) in spans {
+            match open
+                .iter()
+                .position(|r| (r.min.x - x0).abs() <= EPS && (r.max.x - x1).abs() <= EPS)
+            {
+                Some(k) => {
+                    let mut r = open.swap_remove(k);
+                    r.max.y = y1;
+                    next.push(r);
+                }
+                None => next.push(Rect::new(x0, y0, x1, y1)),
+            }
+        }
+        out.append(&mut open);
+        open = next;
+    }
+    out.append(&mut open);
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -123,5 +178,32 @@ mod tests {
         );
         assert!(r.intersects(&Rect::new(20.0, 20.0, 30.0, 30.0)));
         assert!(!r.intersects(&Rect::new(21.0, 20.0, 30.0, 30.0)));
+    }
+
+    #[test]
+    fn the_complement_of_an_area_covers_exactly_the_rest_of_the_map() {
+        let size = nalgebra::Vector2::new(100.0, 100.0);
+        // The left half: one rectangle outside it, the right half.
+        assert_eq!(
+            complement(&size, &[Rect::new(0.0, 0.0, 50.0, 100.0)]),
+            vec![Rect::new(50.0, 0.0, 100.0, 100.0)]
+        );
+        // The whole map: nothing outside.
+        assert!(complement(&size, &[Rect::new(-10.0, -10.0, 200.0, 200.0)]).is_empty());
+        // An L of two rectangles: every point is in the area or in the complement, never both.
+        let area = [Rect::new(0.0, 0.0, 30.0, 100.0), Rect::new(0.0, 70.0, 100.0, 100.0)];
+        let out = complement(&size, &area);
+        assert_eq!(out.len(), 1, "{out:?}");
+        for i in 0..=20 {
+            for j in 0..=20 {
+                let p = Point2::new(i as f64 * 5.0 + 0.5, j as f64 * 5.0 + 0.5);
+                if p.x > 100.0 || p.y > 100.0 {
+                    continue;
+                }
+                let inside = area.iter().any(|r| r.contains(&p));
+                let outside = out.iter().any(|r| r.contains(&p));
+                assert!(inside != outside, "{p:?}: in the area {inside}, outside {outside}");
+            }
+        }
     }
 }

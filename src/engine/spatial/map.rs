@@ -19,6 +19,18 @@ pub struct MapView {
     pub locations: Vec<NamedRect>,
     pub start: MapStart,
     pub goal: MapGoal,
+    /// What confines a coalition's agents (only those whose capabilities do).
+    pub capabilities: Vec<MapCapability>,
+}
+
+/// Where an agent of a coalition may go and what it may carry.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct MapCapability {
+    pub agent: String,
+    /// Rectangles the agent keeps within; empty: the whole map.
+    pub area: Vec<Corners>,
+    /// The only blocks it may carry; `None`: any.
+    pub blocks: Option<Vec<String>>,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -135,6 +147,19 @@ pub fn map_view(task: &SpatialTask) -> MapView {
                 })
                 .collect(),
         },
+        capabilities: task
+            .team
+            .iter()
+            .filter(|m| !m.area.is_empty() || m.carries.is_some())
+            .map(|m| MapCapability {
+                agent: m.name.clone(),
+                area: m.area.iter().map(corners).collect(),
+                blocks: m
+                    .carries
+                    .as_ref()
+                    .map(|c| c.iter().filter_map(|&b| name_of(b)).collect()),
+            })
+            .collect(),
     }
 }
 

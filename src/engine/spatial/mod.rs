@@ -5,6 +5,7 @@ pub mod field;
 pub mod focus;
 pub mod generate;
 pub mod geometry;
+pub mod legs;
 pub mod map;
 pub mod precedent;
 pub mod search;

@@ -109,6 +109,9 @@ pub struct SpatialTask {
     pub locations: Vec<(String, Rect)>,
     /// A coalition's agents (empty for one agent): where each starts and what its goal is.
     pub team: Vec<Member>,
+    /// How many of the last `walls` are the edges of the planning agent's area (in the view
+    /// of one member of a coalition whose capabilities confine it), not walls of the map.
+    pub fences: usize,
 }
 
 /// One agent of a spatial coalition.
@@ -122,6 +125,19 @@ pub struct Member {
     pub goal_point: Option<Point2<f64>>,
     pub goal_orientation: Option<usize>,
     pub goal_holding: Option<usize>,
+    /// Where the agent may go (`capabilities.NAME.area`): its disc stays within these
+    /// rectangles. Empty: the whole map.
+    pub area: Vec<Rect>,
+    /// The map outside `area`, which the agent meets as walls.
+    pub fences: Vec<Rect>,
+    /// The blocks the agent may carry (`capabilities.NAME.blocks`); `None`: every block.
+    pub carries: Option<Vec<usize>>,
+}
+
+impl Member {
+    pub fn may_carry(&self, b: usize) -> bool {
+        self.carries.as_ref().is_none_or(|c| c.contains(&b))
+    }
 }
 
 impl SpatialTask {
@@ -131,13 +147,18 @@ impl SpatialTask {
 
     /// The task as member `k` of the coalition plans its own part: itself the planning agent,
     /// each object where `at` (by object index) says it is now — the other agents obstacles
-    /// there — and the goal's blocks to place only when `blocks` (one agent places them; the
-    /// others must leave them).
-    pub fn seen_by(&self, k: usize, at: &[Point2<f64>], blocks: bool) -> SpatialTask {
+    /// there — the edges of its area walls, and `legs` (block, where it goes) the blocks it
+    /// is to carry. Every other block is an obstacle to it: another agent carries it, or
+    /// nobody should move it.
+    pub fn seen_by(&self, k: usize, at: &[Point2<f64>], legs: &[(usize, Point2<f64>)]) -> SpatialTask {
         let m = &self.team[k];
         let mut objects = self.objects.clone();
-        for (o, p) in objects.iter_mut().zip(at) {
+        for (i, (o, p)) in objects.iter_mut().zip(at).enumerate() {
             o.pos = *p;
+            let own = legs.iter().any(|&(b, _)| b == i) || m.start_holding == Some(i) || m.goal_holding == Some(i);
+            if o.kind == Kind::Block && !own {
+                o.kind = Kind::Obstacle;
+            }
         }
         objects.swap(0, m.object);
         // Indices of objects moved by the swap (block and table indices keep their objects).
@@ -159,11 +180,9 @@ impl SpatialTask {
             goal_point: m.goal_point,
             goal_orientation: m.goal_orientation,
             goal_holding: m.goal_holding.map(fix),
-            goal_blocks: if blocks {
-                self.goal_blocks.iter().map(|&(b, p)| (fix(b), p)).collect()
-            } else {
-                vec![]
-            },
+            goal_blocks: legs.iter().map(|&(b, p)| (fix(b), p)).collect(),
+            walls: self.walls.iter().chain(&m.fences).copied().collect(),
+            fences: m.fences.len(),
             team: vec![],
             ..self.clone()
         }
@@ -545,8 +564,20 @@ pub fn load(domain_text: &str, task_text: &str) -> Result<SpatialTask, SpatialEr
                 goal_point,
                 goal_orientation: orientation(&f_e, &finish_path)?,
                 goal_holding: holding(&f_e, &finish_path, &objects)?,
+                area: vec![],
+                fences: vec![],
+                carries: None,
             });
         }
+    }
+    if let Some(c) = task.get("capabilities") {
+        if team.is_empty() {
+            return Err(err(
+                "$.capabilities",
+                "capabilities divide the work among a coalition's agents; this task has one agent",
+            ));
+        }
+        capabilities(c, size, &objects, &mut team, tolerance)?;
     }
     let name = task
         .get("task-name")
@@ -576,5 +607,109 @@ pub fn load(domain_text: &str, task_text: &str) -> Result<SpatialTask, SpatialEr
         tolerance,
         locations,
         team,
+        fences: 0,
     })
+}
+
+/// Reads `capabilities`: `{"NAME": {"area": rectangles, "blocks": [names]}}`, each part
+/// optional. An agent's start and goal must lie within its area.
+fn capabilities(
+    v: &Value,
+    size: Vector2<f64>,
+    objects: &[Object],
+    team: &mut [Member],
+    tolerance: f64,
+) -> Result<(), SpatialError> {
+    let c = v.as_object().ok_or_else(|| {
+        err(
+            "$.capabilities",
+            "expected an object: {\"agent\": {\"area\": …, \"blocks\": […]}}",
+        )
+    })?;
+    for (name, entry) in c {
+        let path = format!("$.capabilities.{name}");
+        let Some(k) = team.iter().position(|m| &m.name == name) else {
+            let names: Vec<&str> = team.iter().map(|m| m.name.as_str()).collect();
+            return Err(err(
+                &path,
+                format!("no agent \"{name}\" (the agents are {})", names.join(", ")),
+            ));
+        };
+        let m = &mut team[k];
+        let e = entry
+            .as_object()
+            .ok_or_else(|| err(&path, "expected an object with \"area\" and/or \"blocks\""))?;
+        for (k, x) in e {
+            match k.as_str() {
+                "area" => {
+                    let area = rects(x, &format!("{path}.area"))?;
+                    if area.is_empty() {
+                        return Err(err(
+                            &format!("{path}.area"),
+                            "an empty area: the agent could go nowhere",
+                        ));
+                    }
+                    m.fences = super::geometry::complement(&size, &area);
+                    m.area = area;
+                }
+                "blocks" => {
+                    let list = x
+                        .as_array()
+                        .ok_or_else(|| err(&format!("{path}.blocks"), "expected a list of block names"))?;
+                    let mut carries = vec![];
+                    for (i, b) in list.iter().enumerate() {
+                        let p = format!("{path}.blocks[{i}]");
+                        let bn = b.as_str().ok_or_else(|| err(&p, "expected a block's name"))?;
+                        let idx = objects
+                            .iter()
+                            .position(|o| o.name == bn && o.kind == Kind::Block)
+                            .ok_or_else(|| err(&p, format!("no block \"{bn}\" on the map")))?;
+                        carries.push(idx);
+                    }
+                    m.carries = Some(carries);
+                }
+                other => {
+                    return Err(err(
+                        &format!("{path}.{other}"),
+                        format!("unknown capability \"{other}\" (expected \"area\" or \"blocks\")"),
+                    ));
+                }
+            }
+        }
+        let o = &objects[m.object];
+        if let Some(f) = m
+            .fences
+            .iter()
+            .find(|f| f.point_distance(&o.pos) < o.r - super::geometry::EPS)
+        {
+            return Err(err(
+                &format!("{path}.area"),
+                format!(
+                    "{name} starts at ({:.1}, {:.1}), not wholly within its area (it overlaps [{:.1}, {:.1}, {:.1}, {:.1}], outside the area)",
+                    o.pos.x, o.pos.y, f.min.x, f.min.y, f.max.x, f.max.y
+                ),
+            ));
+        }
+        if let Some(g) = m.goal_point
+            && !m.area.is_empty()
+            && !m.area.iter().any(|r| r.point_distance(&g) <= tolerance)
+        {
+            return Err(err(
+                &format!("{path}.area"),
+                format!("{name}'s goal ({:.1}, {:.1}) lies outside its area", g.x, g.y),
+            ));
+        }
+        for h in [m.start_holding, m.goal_holding].into_iter().flatten() {
+            if !m.may_carry(h) {
+                return Err(err(
+                    &format!("{path}.blocks"),
+                    format!(
+                        "{name} holds {} at its start or goal but may not carry it",
+                        objects[h].name
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
 }

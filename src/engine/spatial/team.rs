@@ -3,8 +3,10 @@
 //! their starts, those that have at their ends, all of them obstacles — so no move of one
 //! sweeps through another. Every order of the agents (all of them for up to three agents,
 //! each rotation for more) that lets each reach its goal is a candidate; every agent ranks
-//! the candidates by the coalition's rules and the coalition votes, as for PDDL tasks. The
-//! first agent in the chosen order places the goal's blocks; the others leave them be.
+//! the candidates by the coalition's rules and the coalition votes, as for PDDL tasks. Each
+//! of the goal's blocks is carried by the first agent in the order able to carry it the whole
+//! way, or, where capabilities (areas, blocks) allow no one that, handed from agent to agent
+//! over tables (see [`super::legs`]); every agent leaves the other blocks be.
 
 use super::task::SpatialTask;
 use crate::engine::EngineError;
@@ -53,11 +55,14 @@ pub(super) fn plan_team(
 ) -> Result<Plan, EngineError> {
     let t0 = Instant::now();
     let names: Vec<String> = task.team.iter().map(|m| m.name.clone()).collect();
-    let mut candidates: Vec<(Vec<usize>, Vec<Plan>)> = vec![];
+    let mut candidates: Vec<(Vec<usize>, Vec<Plan>, Vec<super::legs::Leg>)> = vec![];
     let mut stats = PlanStats::default();
     // A part that ran out of time (or was cancelled) says nothing about whether a plan exists.
     let mut stopped: Option<PlanStatus> = None;
     let all_orders = orders(task.team.len());
+    let reach = super::legs::Reach::of(task);
+    // Orders in which some block cannot get from hand to hand: not candidates.
+    let mut unplaced: Vec<usize> = vec![];
     for order in all_orders.iter().cloned() {
         if cancel.is_some_and(|c| c.load(std::sync::atomic::Ordering::Relaxed)) {
             stopped = Some(PlanStatus::Cancelled);
@@ -67,10 +72,17 @@ pub(super) fn plan_team(
         if remaining.is_some_and(|r| r.is_zero()) {
             break;
         }
+        let legs = match super::legs::legs(task, &reach, &order) {
+            Ok(l) => l,
+            Err(b) => {
+                unplaced.push(b);
+                continue;
+            }
+        };
         let mut pos: Vec<Point2<f64>> = task.objects.iter().map(|o| o.pos).collect();
         let mut parts = vec![];
         let tries_left = (all_orders.len() - candidates.len()).max(1) as u32;
-        for (i, &k) in order.iter().enumerate() {
+        for &k in order.iter() {
             // An agent whose goal another agent still stands on cannot go yet: this order fails.
             let me = &task.team[k];
             let r = task.objects[me.object].r;
@@ -83,7 +95,12 @@ pub(super) fn plan_team(
             if blocked {
                 break;
             }
-            let view = task.seen_by(k, &pos, i == 0);
+            let mine: Vec<(usize, Point2<f64>)> = legs
+                .iter()
+                .filter(|l| l.agent == k)
+                .map(|l| (l.block, task.objects[l.to].pos))
+                .collect();
+            let view = task.seen_by(k, &pos, &mine);
             // Each order gets its share of the time left, so one that cannot work does not
             // take it all.
             let left = time_limit.map(|t| t.saturating_sub(t0.elapsed()) / tries_left);
@@ -126,7 +143,7 @@ pub(super) fn plan_team(
             parts.push(plan);
         }
         if parts.len() == order.len() {
-            candidates.push((order, parts));
+            candidates.push((order, parts, legs));
         }
     }
     if candidates.is_empty() {
@@ -152,6 +169,21 @@ pub(super) fn plan_team(
                 coalition: None,
             });
         }
+        // Every order failed to hand some block on: say what the agents lack.
+        let explanation = if unplaced.len() == all_orders.len() {
+            let b = unplaced[0];
+            let goal = super::legs::to_move(task)
+                .into_iter()
+                .find(|&(x, _)| x == b)
+                .map(|(_, g)| g)
+                .expect("a block to move");
+            format!("No plan: {}.", super::legs::why_not(task, &reach, b, goal))
+        } else {
+            format!(
+                "No plan: in no order of {} can each agent reach its goal while the others stand where they are.",
+                crate::engine::explain::list(&names)
+            )
+        };
         return Ok(Plan {
             status: PlanStatus::Unsolvable,
             kind: TaskKind::Spatial,
@@ -159,10 +191,7 @@ pub(super) fn plan_team(
             problem: task.name.clone(),
             steps: vec![],
             subplans: vec![],
-            explanation: format!(
-                "No plan: in no order of {} can each agent reach its goal while the others stand where they are.",
-                crate::engine::explain::list(&names)
-            ),
+            explanation,
             stats,
             coalition: None,
         });
@@ -170,7 +199,7 @@ pub(super) fn plan_team(
     // The rules and the vote, as for a PDDL coalition: every agent finds every order.
     let all: Vec<(Shape, Figures)> = candidates
         .iter()
-        .map(|(_, parts)| {
+        .map(|(_, parts, _)| {
             let steps = parts.iter().flat_map(|p| p.steps.iter());
             let s = Shape {
                 actors: steps.clone().map(|st| Some(st.agent.clone())).collect(),
@@ -185,7 +214,7 @@ pub(super) fn plan_team(
     let d = decide(&names, &all, &own, seed).expect("a candidate for every agent");
     let winner = d.winner;
     let speaker = names[d.picked.iter().position(|&c| c == winner).expect("a voter")].clone();
-    let (order, parts) = &candidates[winner];
+    let (order, parts, legs) = &candidates[winner];
     let order_names: Vec<String> = order.iter().map(|&k| names[k].clone()).collect();
     let why = d.sentence(&names, &format!(" ({} one after another)", order_names.join(", then ")));
     // One plan: the parts in order, renumbered; the sub-plans name their agent.
@@ -203,11 +232,22 @@ pub(super) fn plan_team(
                 ..sp.clone()
             });
         }
+        let mut handed: Vec<String> = vec![];
         for st in &part.steps {
-            steps.push(Step {
+            let mut step = Step {
                 index: steps.len() + 1,
                 ..st.clone()
-            });
+            };
+            if let Some(note) = hand_over_note(task, &names, legs, k, st) {
+                if st.action == "put-down" {
+                    // The part's goal was the hand-over table, not the task's.
+                    step.explanation = step.explanation.replace(" — where the goal wants it.", ".");
+                    handed.push(note.1);
+                }
+                step.explanation.push(' ');
+                step.explanation.push_str(&note.0);
+            }
+            steps.push(step);
         }
         let last = steps.len();
         let moves = part.steps.iter().filter(|s| s.action == "move").count();
@@ -231,7 +271,22 @@ pub(super) fn plan_team(
                 }
             )
         } else {
-            format!("{who} ({range}, {moves} moves)")
+            let me = names[k] == speaker;
+            let handed: Vec<String> = handed
+                .iter()
+                .map(|h| {
+                    if me {
+                        format!("I leave {h}")
+                    } else {
+                        format!("{} leaves {h}", names[k])
+                    }
+                })
+                .collect();
+            if handed.is_empty() {
+                format!("{who} ({range}, {moves} moves)")
+            } else {
+                format!("{who} ({range}, {moves} moves; {})", handed.join(", "))
+            }
         });
         if names[k] != speaker {
             asks.push(if part.steps.is_empty() {
@@ -272,7 +327,7 @@ pub(super) fn plan_team(
             .iter()
             .zip(&all)
             .enumerate()
-            .map(|(id, ((ord, _), (s, f)))| Candidate {
+            .map(|(id, ((ord, _, _), (s, f)))| Candidate {
                 id,
                 found_by: names.clone(),
                 length: f.length,
@@ -303,7 +358,7 @@ pub(super) fn plan_team(
         why: why.clone(),
     };
     stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
-    Ok(Plan {
+    let plan = Plan {
         status: PlanStatus::Solved,
         kind: TaskKind::Spatial,
         domain: task.domain.clone(),
@@ -313,7 +368,58 @@ pub(super) fn plan_team(
         explanation: format!("{} {why}", summaries.join(" Then ")),
         stats,
         coalition: Some(report),
-    })
+    };
+    // The whole coalition's plan, checked as one: each agent in its area, carrying only what
+    // it may, clear of the others where they stand.
+    crate::engine::validate::spatial::validate_spatial(task, &plan).map_err(EngineError::InvalidPlan)?;
+    Ok(plan)
+}
+
+/// What a step of agent `k` means for a hand-over: the sentence for its explanation and, for
+/// a put-down, what the message says is left where ("block-a on table-2 for r2").
+fn hand_over_note(
+    task: &SpatialTask,
+    names: &[String],
+    legs: &[super::legs::Leg],
+    k: usize,
+    st: &Step,
+) -> Option<(String, String)> {
+    let b = task.index_of(st.args.first()?)?;
+    let table = |t: usize| &task.objects[t].name;
+    match st.action.as_str() {
+        "put-down" => {
+            let t = task.index_of(st.args.get(1)?)?;
+            let next = legs.iter().find(|l| l.block == b && l.from == Some(t))?;
+            legs.iter().find(|l| l.block == b && l.agent == k && l.to == t)?;
+            let goal = legs.iter().rev().find(|l| l.block == b)?.to;
+            let other = &names[next.agent];
+            Some((
+                format!(
+                    "A hand-over: I cannot bring {} to {} myself, so I leave it on {} for {other} to pick up.",
+                    task.objects[b].name,
+                    table(goal),
+                    table(t)
+                ),
+                format!("{} on {} for {other}", task.objects[b].name, table(t)),
+            ))
+        }
+        "pick-up" => {
+            let leg = legs.iter().find(|l| l.block == b && l.agent == k && l.from.is_some())?;
+            let t = leg.from?;
+            let before = legs.iter().find(|l| l.block == b && l.to == t && l.agent != k)?;
+            Some((
+                format!(
+                    "A hand-over: {} left {} on {} for me to carry on to {}.",
+                    names[before.agent],
+                    task.objects[b].name,
+                    table(t),
+                    table(leg.to)
+                ),
+                String::new(),
+            ))
+        }
+        _ => None,
+    }
 }
 
 #[cfg(test)]
