@@ -160,6 +160,45 @@ pub fn plan_learning(
             };
             Ok(Learned { plan, precedents })
         }
+        Task::Spatial(t) if t.team.len() > 1 => {
+            // A coalition on one map: the base is asked for each agent's part as that agent
+            // sees the map then (the parts' starts are known only as the plan unfolds).
+            let mut retrieval = Duration::ZERO;
+            let mut failed: Option<StoreError> = None;
+            let mut ask =
+                |space: &spatial::search::Space| -> Vec<std::sync::Arc<crate::engine::experience::Precedent>> {
+                    let Some(x) = base else { return vec![] };
+                    if failed.is_some() {
+                        return vec![];
+                    }
+                    let t0 = Instant::now();
+                    let found = x.store.candidates_blocking_from(
+                        &spatial::precedent::domain_of(space.task),
+                        &spatial::precedent::goal_key(space),
+                        Some(&spatial::precedent::start_key(space, &space.start())),
+                        &[],
+                        CANDIDATES,
+                    );
+                    retrieval += t0.elapsed();
+                    found.unwrap_or_else(|e| {
+                        failed = Some(e);
+                        vec![]
+                    })
+                };
+            let (mut plan, precedents) = spatial::plan_team(
+                t,
+                opts.time_limit,
+                opts.node_limit,
+                hooks.cancel,
+                opts.seed,
+                Some(&mut ask),
+            )?;
+            if let Some(e) = failed {
+                return Err(e.into());
+            }
+            plan.stats.retrieval_ms = retrieval.as_secs_f64() * 1000.0;
+            Ok(Learned { plan, precedents })
+        }
         Task::Spatial(t) => {
             let mut candidates = vec![];
             let mut retrieval = Duration::ZERO;

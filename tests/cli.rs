@@ -560,3 +560,58 @@ fn feedback_from_the_command_line_moves_a_failed_role_to_another_agent() {
         .collect();
     assert_eq!(stackers, ["a3"].into_iter().collect(), "{second}");
 }
+
+#[test]
+fn a_spatial_coalitions_parts_leave_precedents_that_the_same_task_replays() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("x.db");
+    let db = format!("sqlite://{}", file.display());
+    let d = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/spatial/domain.json").to_string();
+    let p = fx("spatial/handover.json");
+    let run = || {
+        let o = hiermap(&["plan", &d, &p, "--format", "json", "--db", &db]);
+        assert_eq!(code(&o), 0, "{}", stderr(&o));
+        serde_json::from_str::<Value>(&stdout(&o)).unwrap()
+    };
+    // Another coalition on another map first: its parts' precedents have goals of the same
+    // shape, but following their ways here would take long detours, so none is used.
+    let other = hiermap(&["plan", &d, &fx("spatial/two-agents-cross.json"), "--db", &db]);
+    assert_eq!(code(&other), 0, "{}", stderr(&other));
+    let conn = rusqlite::Connection::open(&file).unwrap();
+    let count = || -> i64 {
+        conn.query_row("SELECT count(*) FROM precedents", [], |r| r.get(0))
+            .unwrap()
+    };
+    let before = count();
+    let alone = hiermap(&["plan", &d, &p, "--format", "json"]);
+    let alone: Value = serde_json::from_str(&stdout(&alone)).unwrap();
+    let cold = run();
+    assert_eq!(cold["stats"]["reused"], false, "{cold}");
+    assert_eq!(cold["steps"], alone["steps"]);
+    assert_eq!(count() - before, 2, "one precedent for each agent's part");
+    let warm = run();
+    assert_eq!(warm["stats"]["reused"], true, "{warm}");
+    assert_eq!(warm["stats"]["precedents_used"].as_array().unwrap().len(), 2);
+    // Every action step comes from a precedent; the plan is the same, and so is the message.
+    let steps = warm["steps"].as_array().unwrap();
+    assert!(
+        steps
+            .iter()
+            .filter(|s| s["kind"] == "action")
+            .all(|s| s["precedent"].is_string()),
+        "{warm}"
+    );
+    let actions = |v: &Value| -> Vec<(Value, Value, Value)> {
+        v["steps"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|s| (s["agent"].clone(), s["action"].clone(), s["args"].clone()))
+            .collect()
+    };
+    assert_eq!(actions(&cold), actions(&warm));
+    let used: i64 = conn
+        .query_row("SELECT sum(used) FROM precedents", [], |r| r.get(0))
+        .unwrap();
+    assert_eq!(used, 2);
+}

@@ -344,6 +344,52 @@ fn the_web_page_in_a_real_browser() {
         assert_eq!(agent_at(&c).await, end_of(first));
         shot(&c, "07c-two-agents").await;
 
+        // A hand-over: each agent's area outlined in its colour, what confines it listed, and
+        // after the first agent's put-down the block lies on the hand-over table.
+        let handover: serde_json::Value = serde_json::from_str(&fixture("spatial/handover.json")).unwrap();
+        let r = server.post_json("/api/tasks", &json!({ "domain": spatial_domain, "problem": handover }));
+        assert_eq!(r.status, 201, "{}", r.text());
+        let ho = r.json();
+        c.goto(&format!("{base}/plans/{}", ho["id"].as_i64().unwrap())).await.unwrap();
+        wait_for(&c, "#capabilities").await;
+        let areas = c
+            .execute(
+                "return [...document.querySelectorAll('#map-svg .area')].map(g => [g.dataset.agent, g.getAttribute('class'), g.querySelectorAll('rect').length])",
+                vec![],
+            )
+            .await
+            .unwrap();
+        assert_eq!(
+            areas,
+            json!([["r1", "area agent-0", 1], ["r2", "area agent-1", 1]]),
+            "each agent's area in its colour"
+        );
+        let listed = text_of(&c, "#capabilities").await;
+        assert!(listed.contains("r1 keeps within the dashed outline in its colour; may carry any block."), "{listed}");
+        let put = ho["steps"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|s| s["action"] == "put-down")
+            .unwrap();
+        assert_eq!(put["args"], json!(["block-a", "table-2"]));
+        let k = put["index"].as_i64().unwrap();
+        c.execute(
+            &format!("const s = document.getElementById('step-slider'); s.value = '{k}'; s.dispatchEvent(new Event('input'));"),
+            vec![],
+        )
+        .await
+        .unwrap();
+        let block = c
+            .execute(
+                "return document.querySelector('#map-svg .block[data-name=\"block-a\"]').getAttribute('transform')",
+                vec![],
+            )
+            .await
+            .unwrap();
+        assert_eq!(block, json!("translate(300 150)"), "block-a on table-2 after the hand-over's put-down");
+        shot(&c, "07d-hand-over").await;
+
         // On a phone's width the plan page fits without sideways scrolling.
         c.set_window_size(390, 844).await.unwrap();
         c.goto(&format!("{base}/plans/{id}")).await.unwrap();

@@ -12,6 +12,7 @@ pub mod search;
 pub mod svg;
 pub mod task;
 mod team;
+pub use team::{PartPrecedents, plan_team};
 
 use super::error::EngineError;
 use super::experience::Precedent;
@@ -332,8 +333,10 @@ pub fn plan_spatial_in<'t>(
     precedents: &[impl Borrow<Precedent>],
 ) -> Result<(Plan, Option<Precedent>), EngineError> {
     if task.team.len() > 1 {
-        // A coalition on one map (no precedents yet: each part is planned afresh).
-        return Ok((team::plan_team(task, time_limit, node_limit, cancel, 0)?, None));
+        // A coalition on one map: its parts' experience comes through `plan_team`, whose
+        // caller asks the base part by part.
+        let (plan, _) = team::plan_team(task, time_limit, node_limit, cancel, 0, None)?;
+        return Ok((plan, None));
     }
     let t0 = Instant::now();
     let mut stats = PlanStats::default();
@@ -379,6 +382,7 @@ pub fn plan_spatial_in<'t>(
             // A plan none of whose steps are the precedent's is no reuse of it.
             if let Some(m) = precedent::mend(&space, &start, p, &mut budget)
                 && m.reused.iter().any(|&r| r)
+                && m.steps.len() <= longest_mend(p)
             {
                 let id = crate::engine::experience::precedent_id(p);
                 let found = search::Found {
@@ -475,6 +479,15 @@ pub fn plan_spatial_in<'t>(
 /// Situations a partial reuse may expand in all, joining the parts of the precedents
 /// offered: a few per step of the longest (a detour around what blocks its way), far fewer
 /// than a search from scratch spends on a task of that length.
+/// The most steps a mended plan of `p` may take. A mend follows the precedent's way with
+/// short detours, so on a task it fits it is about as long as the precedent (often shorter:
+/// the way is straightened); a mend much longer than that is mostly detours — a precedent
+/// from another layout whose goal only looks alike — and a search from scratch does better.
+fn longest_mend(p: &Precedent) -> usize {
+    let n = p.columns.len();
+    n + n / 4 + 4
+}
+
 fn mend_budget(candidates: &[(usize, &Precedent)]) -> u64 {
     let longest = candidates.iter().map(|(_, p)| p.columns.len()).max().unwrap_or(0) as u64;
     48 + 12 * longest

@@ -8,12 +8,15 @@
 //! way, or, where capabilities (areas, blocks) allow no one that, handed from agent to agent
 //! over tables (see [`super::legs`]); every agent leaves the other blocks be.
 
+use super::search::Space;
 use super::task::SpatialTask;
 use crate::engine::EngineError;
 use crate::engine::coalition::select::{Figures, Shape};
 use crate::engine::coalition::{Candidate, Coalition, decide};
+use crate::engine::experience::Precedent;
 use crate::engine::plan::{Plan, PlanStats, PlanStatus, Step, StepKind, Subplan, TaskKind};
 use nalgebra::Point2;
+use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
@@ -45,17 +48,26 @@ fn permute(p: &mut Vec<usize>, k: usize, out: &mut Vec<Vec<usize>>) {
     }
 }
 
-/// Plans a spatial task with two or more agents.
-pub(super) fn plan_team(
+/// Experience for the parts of a coalition's plan: asked with each part's own space (the map
+/// as that agent sees it then), it answers the precedents to try, the most resembling first.
+pub type PartPrecedents<'e> = &'e mut dyn FnMut(&Space) -> Vec<Arc<Precedent>>;
+
+/// Plans a spatial task with two or more agents; `seed` settles the vote's ties. Each part
+/// first tries the precedents `experience` offers for it, and the plan comes with the
+/// precedents its parts leave (none for a part replayed whole).
+pub fn plan_team(
     task: &SpatialTask,
     time_limit: Option<Duration>,
     node_limit: Option<u64>,
     cancel: Option<&AtomicBool>,
     seed: u64,
-) -> Result<Plan, EngineError> {
+    mut experience: Option<PartPrecedents>,
+) -> Result<(Plan, Vec<Precedent>), EngineError> {
     let t0 = Instant::now();
     let names: Vec<String> = task.team.iter().map(|m| m.name.clone()).collect();
     let mut candidates: Vec<(Vec<usize>, Vec<Plan>, Vec<super::legs::Leg>)> = vec![];
+    // What each candidate's parts leave, by candidate.
+    let mut left_by: Vec<Vec<Precedent>> = vec![];
     let mut stats = PlanStats::default();
     // A part that ran out of time (or was cancelled) says nothing about whether a plan exists.
     let mut stopped: Option<PlanStatus> = None;
@@ -81,6 +93,7 @@ pub(super) fn plan_team(
         };
         let mut pos: Vec<Point2<f64>> = task.objects.iter().map(|o| o.pos).collect();
         let mut parts = vec![];
+        let mut lefts = vec![];
         let tries_left = (all_orders.len() - candidates.len()).max(1) as u32;
         for &k in order.iter() {
             // An agent whose goal another agent still stands on cannot go yet: this order fails.
@@ -104,15 +117,13 @@ pub(super) fn plan_team(
             // Each order gets its share of the time left, so one that cannot work does not
             // take it all.
             let left = time_limit.map(|t| t.saturating_sub(t0.elapsed()) / tries_left);
-            let (plan, _) = super::plan_spatial_in(
-                &view,
-                None,
-                left,
-                node_limit,
-                cancel,
-                None,
-                crate::engine::experience::NO_PRECEDENTS,
-            )?;
+            let space = Space::for_replay(&view).ok();
+            let offered = match (experience.as_mut(), &space) {
+                (Some(ask), Some(sp)) => ask(sp),
+                _ => vec![],
+            };
+            stats.precedents_offered += offered.len();
+            let (plan, leaves) = super::plan_spatial_in(&view, space, left, node_limit, cancel, None, &offered)?;
             stats.expanded += plan.stats.expanded;
             stats.generated += plan.stats.generated;
             if plan.status != PlanStatus::Solved {
@@ -130,6 +141,10 @@ pub(super) fn plan_team(
             let me = task.team[k].object;
             if let Some(s) = plan.steps.iter().rev().find_map(|s| s.state.as_ref()) {
                 pos[me] = Point2::new(s.x, s.y);
+                // A block it still holds is where it stands.
+                if let Some(b) = s.holding.as_deref().and_then(|h| task.index_of(h)) {
+                    pos[b] = pos[me];
+                }
             }
             for st in plan
                 .steps
@@ -141,33 +156,38 @@ pub(super) fn plan_team(
                 }
             }
             parts.push(plan);
+            lefts.extend(leaves);
         }
         if parts.len() == order.len() {
             candidates.push((order, parts, legs));
+            left_by.push(lefts);
         }
     }
     if candidates.is_empty() {
         stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
         if let Some(status) = stopped {
             stats.stopped_by = (status == PlanStatus::Timeout).then(|| "time".to_string());
-            return Ok(Plan {
-                status,
-                kind: TaskKind::Spatial,
-                domain: task.domain.clone(),
-                problem: task.name.clone(),
-                steps: vec![],
-                subplans: vec![],
-                explanation: if status == PlanStatus::Cancelled {
-                    "Planning was cancelled.".into()
-                } else {
-                    format!(
-                        "No plan within the limits: some order of {} ran out of time before its agents' parts were planned.",
-                        crate::engine::explain::list(&names)
-                    )
+            return Ok((
+                Plan {
+                    status,
+                    kind: TaskKind::Spatial,
+                    domain: task.domain.clone(),
+                    problem: task.name.clone(),
+                    steps: vec![],
+                    subplans: vec![],
+                    explanation: if status == PlanStatus::Cancelled {
+                        "Planning was cancelled.".into()
+                    } else {
+                        format!(
+                            "No plan within the limits: some order of {} ran out of time before its agents' parts were planned.",
+                            crate::engine::explain::list(&names)
+                        )
+                    },
+                    stats,
+                    coalition: None,
                 },
-                stats,
-                coalition: None,
-            });
+                vec![],
+            ));
         }
         // Every order failed to hand some block on: say what the agents lack.
         let explanation = if unplaced.len() == all_orders.len() {
@@ -184,17 +204,20 @@ pub(super) fn plan_team(
                 crate::engine::explain::list(&names)
             )
         };
-        return Ok(Plan {
-            status: PlanStatus::Unsolvable,
-            kind: TaskKind::Spatial,
-            domain: task.domain.clone(),
-            problem: task.name.clone(),
-            steps: vec![],
-            subplans: vec![],
-            explanation,
-            stats,
-            coalition: None,
-        });
+        return Ok((
+            Plan {
+                status: PlanStatus::Unsolvable,
+                kind: TaskKind::Spatial,
+                domain: task.domain.clone(),
+                problem: task.name.clone(),
+                steps: vec![],
+                subplans: vec![],
+                explanation,
+                stats,
+                coalition: None,
+            },
+            vec![],
+        ));
     }
     // The rules and the vote, as for a PDDL coalition: every agent finds every order.
     let all: Vec<(Shape, Figures)> = candidates
@@ -215,6 +238,16 @@ pub(super) fn plan_team(
     let winner = d.winner;
     let speaker = names[d.picked.iter().position(|&c| c == winner).expect("a voter")].clone();
     let (order, parts, legs) = &candidates[winner];
+    // The winner's parts: the precedents they used (raised when the plan is saved) and left.
+    for p in parts {
+        for id in &p.stats.precedents_used {
+            if !stats.precedents_used.contains(id) {
+                stats.precedents_used.push(id.clone());
+            }
+        }
+    }
+    stats.reused = parts.iter().any(|p| p.stats.reused);
+    let left = std::mem::take(&mut left_by[winner]);
     let order_names: Vec<String> = order.iter().map(|&k| names[k].clone()).collect();
     let why = d.sentence(&names, &format!(" ({} one after another)", order_names.join(", then ")));
     // One plan: the parts in order, renumbered; the sub-plans name their agent.
@@ -372,7 +405,7 @@ pub(super) fn plan_team(
     // The whole coalition's plan, checked as one: each agent in its area, carrying only what
     // it may, clear of the others where they stand.
     crate::engine::validate::spatial::validate_spatial(task, &plan).map_err(EngineError::InvalidPlan)?;
-    Ok(plan)
+    Ok((plan, left))
 }
 
 /// What a step of agent `k` means for a hand-over: the sentence for its explanation and, for
