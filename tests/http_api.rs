@@ -1084,4 +1084,13 @@ fn feedback_on_a_coalition_plan_changes_who_does_the_role_next_time() {
         "{why}"
     );
     assert!(second["explanation"].as_str().unwrap().ends_with(why));
+
+    // The seed of the vote's tie-breaks is an option; the plan says which it used.
+    assert_eq!(second["coalition"]["seed"], 0);
+    let mut seeded = task.clone();
+    seeded["options"] = json!({"seed": 7});
+    assert_eq!(plan_now(&s, &seeded)["coalition"]["seed"], 7);
+    seeded["options"] = json!({"seed": -1});
+    let r = s.post_json("/api/tasks", &seeded);
+    assert_eq!(r.status, 422, "{}", r.text());
 }

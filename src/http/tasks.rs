@@ -47,6 +47,9 @@ pub struct OptionsRequest {
     /// How long to wait for the plan before answering 202 (default 2000, at most 60000).
     #[schema(maximum = 60000)]
     pub wait_ms: Option<u64>,
+    /// Multi-agent tasks: the seed of the tie-breaks when a coalition picks its plan (default
+    /// 0); the plan's `coalition.seed` says which was used.
+    pub seed: Option<u64>,
 }
 
 /// Tasks posted in at most this many bytes are parsed on the async thread: one of 32 KiB
@@ -142,6 +145,7 @@ pub async fn create(State(s): State<AppState>, ApiJson(req, raw): ApiJson<TaskRe
         time_limit,
         use_experience: o.use_experience.unwrap_or(true),
         save_experience: o.save_experience.unwrap_or(true),
+        seed: o.seed.unwrap_or(0),
     };
     let request = std::str::from_utf8(&raw).unwrap_or_default();
     let job = s.service.submit(parsed, name, opts, request).await?;

@@ -134,6 +134,8 @@ pub struct TaskOptions {
     pub time_limit: Duration,
     pub use_experience: bool,
     pub save_experience: bool,
+    /// Multi-agent tasks: the seed of the coalition vote's tie-breaks.
+    pub seed: u64,
 }
 
 /// A task accepted by the service, while it is queued or running.
@@ -596,6 +598,7 @@ impl Service {
         };
         let plan_opts = PlanOptions {
             time_limit: Some(opts.time_limit),
+            seed: opts.seed,
             ..PlanOptions::default()
         };
         let hooks = Hooks {
