@@ -94,6 +94,13 @@ fn shape(task: &GroundTask, plan: &[ActionId]) -> Shape {
             .iter()
             .map(|&a| sy.name(task.actions[a as usize].name).to_string())
             .collect(),
+        args: plan
+            .iter()
+            .map(|&a| {
+                let args: Vec<&str> = task.actions[a as usize].args.iter().map(|&x| sy.name(x)).collect();
+                args.join(" ")
+            })
+            .collect(),
     }
 }
 

@@ -13,11 +13,14 @@ use serde::{Deserialize, Serialize};
 use std::cmp::Ordering;
 
 /// What the rules read of a candidate plan: who does each step (`None`: an action of no
-/// agent), and the action of each step.
+/// agent), the action of each step, and its arguments (so that the seeded tie-break tells
+/// apart plans alike but for their objects).
 #[derive(Clone, Debug, PartialEq, Eq, Hash)]
 pub struct Shape {
     pub actors: Vec<Option<String>>,
     pub actions: Vec<String>,
+    /// Each step's arguments, space-separated.
+    pub args: Vec<String>,
 }
 
 /// The figures each rule compares.
@@ -145,9 +148,10 @@ pub fn tie_key(seed: u64, agent: &str, s: &Shape) -> u64 {
         h = h.wrapping_mul(0x0000_0100_0000_01b3);
     };
     eat(agent.as_bytes());
-    for (a, act) in s.actors.iter().zip(&s.actions) {
+    for ((a, act), args) in s.actors.iter().zip(&s.actions).zip(&s.args) {
         eat(a.as_deref().unwrap_or("").as_bytes());
         eat(act.as_bytes());
+        eat(args.as_bytes());
     }
     h
 }
@@ -225,6 +229,7 @@ mod tests {
                 .map(|(a, _)| (!a.is_empty()).then(|| a.to_string()))
                 .collect(),
             actions: steps.iter().map(|(_, x)| x.to_string()).collect(),
+            args: steps.iter().map(|_| String::new()).collect(),
         }
     }
 
@@ -355,6 +360,20 @@ mod tests {
             })
             .collect();
         // Some seeds pick each: the tie-break is the seed's, not a fixed preference.
+        assert!(picks.contains(&0) && picks.contains(&1), "{picks:?}");
+        // Plans alike but for their objects are told apart by the seed as well.
+        let mut a = shape(&[("a1", "pick-up"), ("a2", "stack")]);
+        let mut b = a.clone();
+        a.args = vec!["c".into(), "b a".into()];
+        b.args = vec!["b".into(), "c a".into()];
+        let all = set(vec![a, b], &[]);
+        let picks: Vec<usize> = (0..32)
+            .map(|seed| {
+                let (c, why) = choose("a1", seed, &all, &[0, 1]).unwrap();
+                assert_eq!(why, Some(Rule::TieBreak));
+                c
+            })
+            .collect();
         assert!(picks.contains(&0) && picks.contains(&1), "{picks:?}");
     }
 

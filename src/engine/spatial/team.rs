@@ -226,7 +226,8 @@ pub fn plan_team(
             let steps = parts.iter().flat_map(|p| p.steps.iter());
             let s = Shape {
                 actors: steps.clone().map(|st| Some(st.agent.clone())).collect(),
-                actions: steps.map(|st| st.action.clone()).collect(),
+                actions: steps.clone().map(|st| st.action.clone()).collect(),
+                args: steps.map(|st| st.args.join(" ")).collect(),
             };
             let f = Figures::of(&s, &[]);
             (s, f)
