@@ -430,6 +430,14 @@ fn capabilities_that_cannot_be_met_are_refused_with_their_json_path() {
             "unknown capability \"areas\"",
         ),
         (
+            base.replace(
+                "[280, 0, 600, 300]",
+                &format!("[{}]", vec!["[280, 0, 600, 300]"; 65].join(", ")),
+            ),
+            "$.capabilities.r2.area",
+            "at most 64 rectangles, found 65",
+        ),
+        (
             base.replace("[280, 0, 600, 300]", "[280, 100, 600, 300]"),
             "$.capabilities.r2.area",
             "r2's goal (500.0, 60.0) lies outside its area",
@@ -440,4 +448,80 @@ fn capabilities_that_cannot_be_met_are_refused_with_their_json_path() {
         assert_eq!(e.path, path, "{}", e.message);
         assert!(e.message.starts_with(message), "{}", e.message);
     }
+}
+
+#[test]
+fn a_block_an_agent_must_end_holding_is_handed_to_it_and_blocks_that_need_opposite_orders_are_told() {
+    let base = fixture("spatial/handover.json");
+    // r2 is to end holding block-a, which only r1 can reach: r1 leaves it on table-2 for r2.
+    let hold = base
+        .replace(
+            r#""r2": {"agent-actuator": {"handempty": {"cause": [], "effect": []}}},
+    "objects""#,
+            r#""r2": {"agent-actuator": {"holding": {"cause": ["block-a"], "effect": []}}},
+    "objects""#,
+        )
+        .replace(
+            r#",
+      "block-a": {"x": 520, "y": 150, "r": 5}"#,
+            "",
+        );
+    assert_ne!(hold, base);
+    let t = load_spatial(&hold).unwrap();
+    let p = hiermap::engine::spatial::plan_spatial(&t, Some(std::time::Duration::from_secs(20)), None, None).unwrap();
+    assert_eq!(p.status, hiermap::engine::plan::PlanStatus::Solved, "{}", p.explanation);
+    hiermap::engine::validate::spatial::validate_spatial(&t, &p).unwrap();
+    let last_state = p
+        .steps
+        .iter()
+        .rev()
+        .find(|s| s.agent == "r2" && s.state.is_some())
+        .unwrap();
+    assert_eq!(last_state.state.as_ref().unwrap().holding.as_deref(), Some("block-a"));
+    let pick = p.steps.iter().rfind(|s| s.action == "pick-up").unwrap();
+    assert_eq!(pick.agent, "r2");
+    assert!(
+        pick.explanation
+            .ends_with("A hand-over: r1 left block-a on table-2 for me to hold."),
+        "{}",
+        pick.explanation
+    );
+    let put = p.steps.iter().find(|s| s.action == "put-down").unwrap();
+    assert!(
+        put.explanation
+            .ends_with("A hand-over: I cannot bring block-a to r2 myself, so I leave it on table-2 for r2 to pick up."),
+        "{}",
+        put.explanation
+    );
+
+    // Two blocks crossing in opposite directions: each could pass in one order, but not both.
+    let swap = base
+        .replace(
+            r#""block-a": {"x": 80, "y": 150, "r": 5}"#,
+            r#""block-a": {"x": 80, "y": 150, "r": 5}, "block-b": {"x": 520, "y": 150, "r": 5}"#,
+        )
+        .replace(
+            r#""block-a": {"x": 520, "y": 150, "r": 5}"#,
+            r#""block-a": {"x": 520, "y": 150, "r": 5}, "block-b": {"x": 80, "y": 150, "r": 5}"#,
+        );
+    let t = load_spatial(&swap).unwrap();
+    let p = hiermap::engine::spatial::plan_spatial(&t, Some(std::time::Duration::from_secs(20)), None, None).unwrap();
+    assert_eq!(p.status, hiermap::engine::plan::PlanStatus::Unsolvable);
+    assert_eq!(
+        p.explanation,
+        "No plan: each block can be handed on in some order of r1 and r2, but no one order suits them all (the agents act one after another)."
+    );
+
+    // A goal block where no table stands: unsolvable, said plainly (not a failed check).
+    let off = base.replace(
+        r#""block-a": {"x": 520, "y": 150, "r": 5}"#,
+        r#""block-a": {"x": 450, "y": 150, "r": 5}"#,
+    );
+    let t = load_spatial(&off).unwrap();
+    let p = hiermap::engine::spatial::plan_spatial(&t, Some(std::time::Duration::from_secs(20)), None, None).unwrap();
+    assert_eq!(p.status, hiermap::engine::plan::PlanStatus::Unsolvable);
+    assert_eq!(
+        p.explanation,
+        "No plan: the goal puts block-a at (450.0, 150.0), where no table stands: a block can only rest on a table."
+    );
 }

@@ -24,7 +24,8 @@ function blockTimeline(map, steps) {
   const start = {};
   for (const o of map.objects) if (o.kind === "block") start[o.name] = [o.x, o.y];
   // What each agent holds before each step (a coalition's agents take turns on one map).
-  const heldBy = {};
+  // Each agent of a coalition starts with what it holds (the map's `team`); one agent, as `start` says.
+  const heldBy = Object.fromEntries((map.team || []).map((a) => [a.agent, a.holding ?? null]));
   const holdingBefore = steps.map((st) => {
     const h = st.agent in heldBy ? heldBy[st.agent] : map.start?.holding ?? null;
     if (st.state) heldBy[st.agent] = st.state.holding ?? null;

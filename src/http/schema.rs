@@ -789,6 +789,8 @@ pub struct MapView {
     /// What confines a coalition's agents (`capabilities` in the task): only agents whose
     /// capabilities do.
     pub capabilities: Vec<MapCapability>,
+    /// A coalition's agents at the start, in the coalition's order (empty for one agent).
+    pub team: Vec<MapStart>,
 }
 
 /// Where an agent of a coalition may go and what it may carry.

@@ -174,11 +174,17 @@ pub struct Reachable {
 }
 
 impl Reachable {
+    /// The grid's spacing for `task` (the coarser, the less the grid tells).
+    pub fn step_for(task: &SpatialTask) -> f64 {
+        let r = task.agent().r;
+        (task.size.x.max(task.size.y) / CELLS)
+            .min(r / 2.0)
+            .max((task.size.x * task.size.y / MAX_CELLS).sqrt())
+    }
+
     pub fn of(task: &SpatialTask) -> Self {
         let r = task.agent().r;
-        let step = (task.size.x.max(task.size.y) / CELLS)
-            .min(r / 2.0)
-            .max((task.size.x * task.size.y / MAX_CELLS).sqrt());
+        let step = Self::step_for(task);
         let clearance = r - step;
         let nx = (task.size.x / step).ceil() as usize + 1;
         let ny = (task.size.y / step).ceil() as usize + 1;
@@ -220,11 +226,30 @@ impl Reachable {
         Reachable { step, nx, seen }
     }
 
-    /// Can the disc's centre get within `within` of `t`?
+    /// Can the disc's centre get within `within` of `t`? (Within a grid cell's slack: the
+    /// over-estimate [`cut_off`] needs.)
     pub fn near(&self, t: &Point2<f64>, within: f64) -> bool {
         let slack = self.step * std::f64::consts::SQRT_2;
+        let within = within + slack;
         let (nx, step) = (self.nx, self.step);
-        let point = |c: usize| Point2::new((c % nx) as f64 * step, (c / nx) as f64 * step);
-        (0..self.seen.len()).any(|c| self.seen[c] && (point(c) - t).norm() <= within + slack)
+        let ny = self.seen.len() / nx;
+        // Only the cells around `t`.
+        let range = |c: f64, n: usize| {
+            let lo = ((c - within) / step).floor().max(0.0) as usize;
+            let hi = (((c + within) / step).ceil().max(0.0) as usize).min(n - 1);
+            lo..=hi
+        };
+        range(t.y, ny).any(|j| {
+            range(t.x, nx)
+                .any(|i| self.seen[j * nx + i] && (Point2::new(i as f64 * step, j as f64 * step) - t).norm() <= within)
+        })
+    }
+
+    /// Does the grid reach the point nearest to `p`?
+    pub fn seen_at(&self, p: &Point2<f64>) -> bool {
+        let ny = self.seen.len() / self.nx;
+        let i = (p.x / self.step).round().clamp(0.0, (self.nx - 1) as f64) as usize;
+        let j = (p.y / self.step).round().clamp(0.0, (ny - 1) as f64) as usize;
+        self.seen[j * self.nx + i]
     }
 }

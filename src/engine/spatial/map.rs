@@ -21,6 +21,8 @@ pub struct MapView {
     pub goal: MapGoal,
     /// What confines a coalition's agents (only those whose capabilities do).
     pub capabilities: Vec<MapCapability>,
+    /// A coalition's agents at the start, in the coalition's order (empty for one agent).
+    pub team: Vec<MapStart>,
 }
 
 /// Where an agent of a coalition may go and what it may carry.
@@ -49,7 +51,7 @@ pub struct NamedRect {
     pub rect: Corners,
 }
 
-/// The planning agent at the start.
+/// An agent at the start.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct MapStart {
     pub agent: String,
@@ -158,6 +160,20 @@ pub fn map_view(task: &SpatialTask) -> MapView {
                     .carries
                     .as_ref()
                     .map(|c| c.iter().filter_map(|&b| name_of(b)).collect()),
+            })
+            .collect(),
+        team: task
+            .team
+            .iter()
+            .map(|m| {
+                let o = &task.objects[m.object];
+                MapStart {
+                    agent: m.name.clone(),
+                    x: o.pos.x,
+                    y: o.pos.y,
+                    orientation: DIRECTIONS[m.start_orientation.min(DIRECTIONS.len() - 1)],
+                    holding: m.start_holding.and_then(name_of),
+                }
             })
             .collect(),
     }

@@ -83,6 +83,9 @@ pub fn direction_index(name: &str) -> Option<usize> {
 /// Agents on one map at most (each order of them is planned: keep it small).
 pub const MAX_AGENTS: usize = 8;
 
+/// Most rectangles in one agent's area (the edges of an area cost every move a test each).
+pub const MAX_AREA_RECTS: usize = 64;
+
 #[derive(Clone, Debug, PartialEq)]
 pub struct SpatialTask {
     pub name: String,
@@ -109,9 +112,6 @@ pub struct SpatialTask {
     pub locations: Vec<(String, Rect)>,
     /// A coalition's agents (empty for one agent): where each starts and what its goal is.
     pub team: Vec<Member>,
-    /// How many of the last `walls` are the edges of the planning agent's area (in the view
-    /// of one member of a coalition whose capabilities confine it), not walls of the map.
-    pub fences: usize,
 }
 
 /// One agent of a spatial coalition.
@@ -181,8 +181,8 @@ impl SpatialTask {
             goal_orientation: m.goal_orientation,
             goal_holding: m.goal_holding.map(fix),
             goal_blocks: legs.iter().map(|&(b, p)| (fix(b), p)).collect(),
-            walls: self.walls.iter().chain(&m.fences).copied().collect(),
-            fences: m.fences.len(),
+            // The area's edges first: the vanished walls stay the last ones.
+            walls: m.fences.iter().chain(&self.walls).copied().collect(),
             team: vec![],
             ..self.clone()
         }
@@ -607,7 +607,6 @@ pub fn load(domain_text: &str, task_text: &str) -> Result<SpatialTask, SpatialEr
         tolerance,
         locations,
         team,
-        fences: 0,
     })
 }
 
@@ -647,6 +646,12 @@ fn capabilities(
                         return Err(err(
                             &format!("{path}.area"),
                             "an empty area: the agent could go nowhere",
+                        ));
+                    }
+                    if area.len() > MAX_AREA_RECTS {
+                        return Err(err(
+                            &format!("{path}.area"),
+                            format!("at most {MAX_AREA_RECTS} rectangles, found {}", area.len()),
                         ));
                     }
                     m.fences = super::geometry::complement(&size, &area);
@@ -690,9 +695,25 @@ fn capabilities(
                 ),
             ));
         }
+        // The goal must be within the tolerance of some place where the disc fits in the area.
+        let fits = |p: &Point2<f64>| {
+            m.fences
+                .iter()
+                .all(|f| f.point_distance(p) >= o.r - super::geometry::EPS)
+        };
+        let near_goal = |g: Point2<f64>| {
+            std::iter::once(g)
+                .chain((1..=2).flat_map(|ring| {
+                    (0..16).map(move |i| {
+                        let a = i as f64 * std::f64::consts::PI / 8.0;
+                        g + Vector2::new(a.cos(), a.sin()) * (tolerance * ring as f64 / 2.0)
+                    })
+                }))
+                .any(|p| fits(&p))
+        };
         if let Some(g) = m.goal_point
-            && !m.area.is_empty()
-            && !m.area.iter().any(|r| r.point_distance(&g) <= tolerance)
+            && !m.fences.is_empty()
+            && !near_goal(g)
         {
             return Err(err(
                 &format!("{path}.area"),

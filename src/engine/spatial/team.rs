@@ -72,6 +72,16 @@ pub fn plan_team(
     // A part that ran out of time (or was cancelled) says nothing about whether a plan exists.
     let mut stopped: Option<PlanStatus> = None;
     let all_orders = orders(task.team.len());
+    let blocks = match super::legs::to_move(task) {
+        Ok(b) => b,
+        Err(why) => {
+            stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
+            return Ok((
+                no_plan(task, PlanStatus::Unsolvable, format!("No plan: {why}."), stats),
+                vec![],
+            ));
+        }
+    };
     let reach = super::legs::Reach::of(task);
     // Orders in which some block cannot get from hand to hand: not candidates.
     let mut unplaced: Vec<usize> = vec![];
@@ -82,9 +92,10 @@ pub fn plan_team(
         }
         let remaining = time_limit.map(|t| t.saturating_sub(t0.elapsed()));
         if remaining.is_some_and(|r| r.is_zero()) {
+            stopped.get_or_insert(PlanStatus::Timeout);
             break;
         }
-        let legs = match super::legs::legs(task, &reach, &order) {
+        let legs = match super::legs::legs(task, &reach, &order, &blocks) {
             Ok(l) => l,
             Err(b) => {
                 unplaced.push(b);
@@ -137,15 +148,8 @@ pub fn plan_team(
                 }
                 break;
             }
-            // Where the agent ends, and where the blocks it put down now lie.
-            let me = task.team[k].object;
-            if let Some(s) = plan.steps.iter().rev().find_map(|s| s.state.as_ref()) {
-                pos[me] = Point2::new(s.x, s.y);
-                // A block it still holds is where it stands.
-                if let Some(b) = s.holding.as_deref().and_then(|h| task.index_of(h)) {
-                    pos[b] = pos[me];
-                }
-            }
+            // Where the blocks it put down now lie, where the agent ends, and a block it
+            // still holds there with it.
             for st in plan
                 .steps
                 .iter()
@@ -153,6 +157,13 @@ pub fn plan_team(
             {
                 if let (Some(b), Some(t)) = (task.index_of(&st.args[0]), task.index_of(&st.args[1])) {
                     pos[b] = pos[t];
+                }
+            }
+            let me = task.team[k].object;
+            if let Some(s) = plan.steps.iter().rev().find_map(|s| s.state.as_ref()) {
+                pos[me] = Point2::new(s.x, s.y);
+                if let Some(b) = s.holding.as_deref().and_then(|h| task.index_of(h)) {
+                    pos[b] = pos[me];
                 }
             }
             parts.push(plan);
@@ -167,57 +178,36 @@ pub fn plan_team(
         stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
         if let Some(status) = stopped {
             stats.stopped_by = (status == PlanStatus::Timeout).then(|| "time".to_string());
-            return Ok((
-                Plan {
-                    status,
-                    kind: TaskKind::Spatial,
-                    domain: task.domain.clone(),
-                    problem: task.name.clone(),
-                    steps: vec![],
-                    subplans: vec![],
-                    explanation: if status == PlanStatus::Cancelled {
-                        "Planning was cancelled.".into()
-                    } else {
-                        format!(
-                            "No plan within the limits: some order of {} ran out of time before its agents' parts were planned.",
-                            crate::engine::explain::list(&names)
-                        )
-                    },
-                    stats,
-                    coalition: None,
-                },
-                vec![],
-            ));
+            let explanation = if status == PlanStatus::Cancelled {
+                "Planning was cancelled.".into()
+            } else {
+                format!(
+                    "No plan within the limits: some order of {} ran out of time before its agents' parts were planned.",
+                    crate::engine::explain::list(&names)
+                )
+            };
+            return Ok((no_plan(task, status, explanation, stats), vec![]));
         }
-        // Every order failed to hand some block on: say what the agents lack.
+        // Every order failed to hand some block on: say what the agents lack, or that the
+        // blocks need different orders.
         let explanation = if unplaced.len() == all_orders.len() {
-            let b = unplaced[0];
-            let goal = super::legs::to_move(task)
-                .into_iter()
-                .find(|&(x, _)| x == b)
-                .map(|(_, g)| g)
-                .expect("a block to move");
-            format!("No plan: {}.", super::legs::why_not(task, &reach, b, goal))
+            match blocks
+                .iter()
+                .find(|&&(b, g)| !super::legs::placeable(task, &reach, &all_orders, b, g))
+            {
+                Some(&(b, goal)) => format!("No plan: {}.", super::legs::why_not(task, &reach, b, goal)),
+                None => format!(
+                    "No plan: each block can be handed on in some order of {}, but no one order suits them all (the agents act one after another).",
+                    crate::engine::explain::list(&names)
+                ),
+            }
         } else {
             format!(
                 "No plan: in no order of {} can each agent reach its goal while the others stand where they are.",
                 crate::engine::explain::list(&names)
             )
         };
-        return Ok((
-            Plan {
-                status: PlanStatus::Unsolvable,
-                kind: TaskKind::Spatial,
-                domain: task.domain.clone(),
-                problem: task.name.clone(),
-                steps: vec![],
-                subplans: vec![],
-                explanation,
-                stats,
-                coalition: None,
-            },
-            vec![],
-        ));
+        return Ok((no_plan(task, PlanStatus::Unsolvable, explanation, stats), vec![]));
     }
     // The rules and the vote, as for a PDDL coalition: every agent finds every order.
     let all: Vec<(Shape, Figures)> = candidates
@@ -272,7 +262,7 @@ pub fn plan_team(
                 index: steps.len() + 1,
                 ..st.clone()
             };
-            if let Some(note) = hand_over_note(task, &names, legs, k, st) {
+            if let Some(note) = hand_over_note(task, &names, legs, &blocks, k, st) {
                 if st.action == "put-down" {
                     // The part's goal was the hand-over table, not the task's.
                     step.explanation = step.explanation.replace(" — where the goal wants it.", ".");
@@ -409,45 +399,80 @@ pub fn plan_team(
     Ok((plan, left))
 }
 
+/// A plan without steps.
+fn no_plan(task: &SpatialTask, status: PlanStatus, explanation: String, stats: PlanStats) -> Plan {
+    Plan {
+        status,
+        kind: TaskKind::Spatial,
+        domain: task.domain.clone(),
+        problem: task.name.clone(),
+        steps: vec![],
+        subplans: vec![],
+        explanation,
+        stats,
+        coalition: None,
+    }
+}
+
 /// What a step of agent `k` means for a hand-over: the sentence for its explanation and, for
-/// a put-down, what the message says is left where ("block-a on table-2 for r2").
+/// a put-down, what the message says is left where ("block-a on table-2 for r2"). A block's
+/// legs are in the order of its chain; the agent whose goal holds it has no leg of its own.
 fn hand_over_note(
     task: &SpatialTask,
     names: &[String],
     legs: &[super::legs::Leg],
+    blocks: &[(usize, super::legs::Goal)],
     k: usize,
     st: &Step,
 ) -> Option<(String, String)> {
+    use super::legs::Goal;
     let b = task.index_of(st.args.first()?)?;
-    let table = |t: usize| &task.objects[t].name;
+    let goal = blocks.iter().find(|(x, _)| *x == b)?.1;
+    let of_b: Vec<&super::legs::Leg> = legs.iter().filter(|l| l.block == b).collect();
+    let name = |o: usize| task.objects[o].name.as_str();
+    let mine = of_b.iter().position(|l| l.agent == k);
     match st.action.as_str() {
         "put-down" => {
             let t = task.index_of(st.args.get(1)?)?;
-            let next = legs.iter().find(|l| l.block == b && l.from == Some(t))?;
-            legs.iter().find(|l| l.block == b && l.agent == k && l.to == t)?;
-            let goal = legs.iter().rev().find(|l| l.block == b)?.to;
-            let other = &names[next.agent];
+            let i = mine?;
+            if of_b[i].to != t {
+                return None;
+            }
+            // Who takes it on from here: the next leg's agent, or the agent to end holding it.
+            let other = match (of_b.get(i + 1), goal) {
+                (Some(n), _) => n.agent,
+                (None, Goal::Held(h)) => h,
+                (None, Goal::Table(_)) => return None,
+            };
+            let target = match goal {
+                Goal::Table(g) => name(g).to_string(),
+                Goal::Held(h) => names[h].clone(),
+            };
+            let (bn, tn, on) = (name(b), name(t), &names[other]);
             Some((
                 format!(
-                    "A hand-over: I cannot bring {} to {} myself, so I leave it on {} for {other} to pick up.",
-                    task.objects[b].name,
-                    table(goal),
-                    table(t)
+                    "A hand-over: I cannot bring {bn} to {target} myself, so I leave it on {tn} for {on} to pick up."
                 ),
-                format!("{} on {} for {other}", task.objects[b].name, table(t)),
+                format!("{bn} on {tn} for {on}"),
             ))
         }
         "pick-up" => {
-            let leg = legs.iter().find(|l| l.block == b && l.agent == k && l.from.is_some())?;
-            let t = leg.from?;
-            let before = legs.iter().find(|l| l.block == b && l.to == t && l.agent != k)?;
+            // The leg before this agent's (or the last one, when its goal is to hold it).
+            let before = match mine {
+                Some(i) => of_b[..i].last().copied(),
+                None if goal == Goal::Held(k) => of_b.last().copied(),
+                None => None,
+            }?;
+            let then = match mine {
+                Some(i) => format!("carry on to {}", name(of_b[i].to)),
+                None => "hold".to_string(),
+            };
             Some((
                 format!(
-                    "A hand-over: {} left {} on {} for me to carry on to {}.",
+                    "A hand-over: {} left {} on {} for me to {then}.",
                     names[before.agent],
-                    task.objects[b].name,
-                    table(t),
-                    table(leg.to)
+                    name(b),
+                    name(before.to)
                 ),
                 String::new(),
             ))
