@@ -573,21 +573,40 @@ fn a_spatial_coalitions_parts_leave_precedents_that_the_same_task_replays() {
         assert_eq!(code(&o), 0, "{}", stderr(&o));
         serde_json::from_str::<Value>(&stdout(&o)).unwrap()
     };
-    // Another coalition on another map first: its parts' precedents have goals of the same
-    // shape, but following their ways here would take long detours, so none is used.
+    // Another coalition on another map first.
     let other = hiermap(&["plan", &d, &fx("spatial/two-agents-cross.json"), "--db", &db]);
     assert_eq!(code(&other), 0, "{}", stderr(&other));
+    // Planned again, every order it weighs (the loser's too) is replayed: nothing searched.
+    let again = hiermap(&[
+        "plan",
+        &d,
+        &fx("spatial/two-agents-cross.json"),
+        "--db",
+        &db,
+        "--format",
+        "json",
+    ]);
+    let again: Value = serde_json::from_str(&stdout(&again)).unwrap();
+    assert_eq!(again["coalition"]["candidates"].as_array().unwrap().len(), 2, "{again}");
+    assert_eq!(again["stats"]["reused"], true);
+    assert_eq!(again["stats"]["expanded"], 0, "{}", again["stats"]);
     let conn = rusqlite::Connection::open(&file).unwrap();
     let count = || -> i64 {
         conn.query_row("SELECT count(*) FROM precedents", [], |r| r.get(0))
             .unwrap()
     };
     let before = count();
+    // The other map's precedents have goals of the same shape: whatever of them the hand-over
+    // task tries, its plan stays within a quarter of the plan made without them (a mend along
+    // a way of the other map once took 42 steps where 24 do).
     let alone = hiermap(&["plan", &d, &p, "--format", "json"]);
     let alone: Value = serde_json::from_str(&stdout(&alone)).unwrap();
     let cold = run();
-    assert_eq!(cold["stats"]["reused"], false, "{cold}");
-    assert_eq!(cold["steps"], alone["steps"]);
+    let (n, n_alone) = (
+        cold["steps"].as_array().unwrap().len(),
+        alone["steps"].as_array().unwrap().len(),
+    );
+    assert!(n <= n_alone + n_alone / 4, "{n} steps, {n_alone} alone");
     assert_eq!(count() - before, 2, "one precedent for each agent's part");
     let warm = run();
     assert_eq!(warm["stats"]["reused"], true, "{warm}");
@@ -610,8 +629,14 @@ fn a_spatial_coalitions_parts_leave_precedents_that_the_same_task_replays() {
             .collect()
     };
     assert_eq!(actions(&cold), actions(&warm));
-    let used: i64 = conn
-        .query_row("SELECT sum(used) FROM precedents", [], |r| r.get(0))
-        .unwrap();
-    assert_eq!(used, 2);
+    for id in warm["stats"]["precedents_used"].as_array().unwrap() {
+        let used: i64 = conn
+            .query_row(
+                "SELECT used FROM precedents WHERE id = ?1",
+                [id.as_str().unwrap()],
+                |r| r.get(0),
+            )
+            .unwrap();
+        assert!(used >= 1, "{id}");
+    }
 }

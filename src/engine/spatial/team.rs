@@ -54,7 +54,7 @@ pub type PartPrecedents<'e> = &'e mut dyn FnMut(&Space) -> Vec<Arc<Precedent>>;
 
 /// Plans a spatial task with two or more agents; `seed` settles the vote's ties. Each part
 /// first tries the precedents `experience` offers for it, and the plan comes with the
-/// precedents its parts leave (none for a part replayed whole).
+/// precedents the parts of every candidate leave (none for a part replayed whole).
 pub fn plan_team(
     task: &SpatialTask,
     time_limit: Option<Duration>,
@@ -229,7 +229,7 @@ pub fn plan_team(
     let winner = d.winner;
     let speaker = names[d.picked.iter().position(|&c| c == winner).expect("a voter")].clone();
     let (order, parts, legs) = &candidates[winner];
-    // The winner's parts: the precedents they used (raised when the plan is saved) and left.
+    // The winner's parts: the precedents they used (raised when the plan is saved).
     for p in parts {
         for id in &p.stats.precedents_used {
             if !stats.precedents_used.contains(id) {
@@ -238,7 +238,16 @@ pub fn plan_team(
         }
     }
     stats.reused = parts.iter().any(|p| p.stats.reused);
-    let left = std::mem::take(&mut left_by[winner]);
+    // Every candidate's parts are plans found and checked for the map as their agent saw it:
+    // all are kept (the winner's first, each once), so that a later run of the task replays
+    // every order it weighs, not only the one that won.
+    let mut left = std::mem::take(&mut left_by[winner]);
+    for p in left_by.into_iter().flatten() {
+        let id = crate::engine::experience::structure_id(&p);
+        if !left.iter().any(|q| crate::engine::experience::structure_id(q) == id) {
+            left.push(p);
+        }
+    }
     let order_names: Vec<String> = order.iter().map(|&k| names[k].clone()).collect();
     let why = d.sentence(&names, &format!(" ({} one after another)", order_names.join(", then ")));
     // One plan: the parts in order, renumbered; the sub-plans name their agent.
