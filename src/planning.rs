@@ -196,7 +196,10 @@ pub fn plan_learning(
             if let Some(e) = failed {
                 return Err(e.into());
             }
+            // The base was asked while the coalition planned: that time is retrieval's, and
+            // planning_ms leaves it out, as it does for every other task.
             plan.stats.retrieval_ms = retrieval.as_secs_f64() * 1000.0;
+            plan.stats.planning_ms = (plan.stats.planning_ms - plan.stats.retrieval_ms).max(0.0);
             Ok(Learned { plan, precedents })
         }
         Task::Spatial(t) => {
