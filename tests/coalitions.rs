@@ -186,10 +186,14 @@ fn an_agent_that_failed_is_given_the_role_again_when_no_other_can_do_it() {
 
 // ---- spatial coalitions ------------------------------------------------------------------
 
+/// Plans a loaded spatial task within 20 s.
+fn plan_loaded(t: &hiermap::engine::spatial::SpatialTask) -> Plan {
+    hiermap::engine::spatial::plan_spatial(t, Some(std::time::Duration::from_secs(20)), None, None).unwrap()
+}
+
 fn spatial_plan(file: &str) -> (hiermap::engine::spatial::SpatialTask, Plan) {
-    let domain = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/spatial/domain.json")).unwrap();
-    let t = hiermap::engine::spatial::load(&domain, &fixture(file)).unwrap();
-    let p = hiermap::engine::spatial::plan_spatial(&t, Some(std::time::Duration::from_secs(20)), None, None).unwrap();
+    let t = load_spatial(&fixture(file)).unwrap();
+    let p = plan_loaded(&t);
     (t, p)
 }
 
@@ -389,7 +393,7 @@ fn the_validator_rejects_an_agent_outside_its_area_or_carrying_a_block_it_may_no
     let e = hiermap::engine::validate::spatial::validate_spatial(&t3, &p).unwrap_err();
     assert!(e.ends_with("(r2): r2 may not carry block-a"), "{e}");
     // Planned with that, nobody can bring it: the plan says what each agent lacks.
-    let q = hiermap::engine::spatial::plan_spatial(&t3, Some(std::time::Duration::from_secs(20)), None, None).unwrap();
+    let q = plan_loaded(&t3);
     assert_eq!(q.status, hiermap::engine::plan::PlanStatus::Unsolvable);
     assert_eq!(
         q.explanation,
@@ -468,7 +472,7 @@ fn a_block_an_agent_must_end_holding_is_handed_to_it_and_blocks_that_need_opposi
         );
     assert_ne!(hold, base);
     let t = load_spatial(&hold).unwrap();
-    let p = hiermap::engine::spatial::plan_spatial(&t, Some(std::time::Duration::from_secs(20)), None, None).unwrap();
+    let p = plan_loaded(&t);
     assert_eq!(p.status, hiermap::engine::plan::PlanStatus::Solved, "{}", p.explanation);
     hiermap::engine::validate::spatial::validate_spatial(&t, &p).unwrap();
     let last_state = p
@@ -505,7 +509,7 @@ fn a_block_an_agent_must_end_holding_is_handed_to_it_and_blocks_that_need_opposi
             r#""block-a": {"x": 520, "y": 150, "r": 5}, "block-b": {"x": 80, "y": 150, "r": 5}"#,
         );
     let t = load_spatial(&swap).unwrap();
-    let p = hiermap::engine::spatial::plan_spatial(&t, Some(std::time::Duration::from_secs(20)), None, None).unwrap();
+    let p = plan_loaded(&t);
     assert_eq!(p.status, hiermap::engine::plan::PlanStatus::Unsolvable);
     assert_eq!(
         p.explanation,
@@ -518,7 +522,7 @@ fn a_block_an_agent_must_end_holding_is_handed_to_it_and_blocks_that_need_opposi
         r#""block-a": {"x": 450, "y": 150, "r": 5}"#,
     );
     let t = load_spatial(&off).unwrap();
-    let p = hiermap::engine::spatial::plan_spatial(&t, Some(std::time::Duration::from_secs(20)), None, None).unwrap();
+    let p = plan_loaded(&t);
     assert_eq!(p.status, hiermap::engine::plan::PlanStatus::Unsolvable);
     assert_eq!(
         p.explanation,

@@ -213,18 +213,8 @@ fn chain(task: &SpatialTask, reach: &Reach, order: &[usize], b: usize, goal: Goa
                         continue;
                     }
                     let way = l.way + (task.objects[t].pos - pos_of(l.from)).norm();
-                    if let Some(n) = next.iter_mut().find(|n| n.at_pos == j && n.from == Some(t)) {
-                        if way < n.way - EPS {
-                            let mut legs = l.legs.clone();
-                            legs.push(Leg {
-                                block: b,
-                                agent: k,
-                                from: l.from,
-                                to: t,
-                            });
-                            n.legs = legs;
-                            n.way = way;
-                        }
+                    let existing = next.iter().position(|n| n.at_pos == j && n.from == Some(t));
+                    if existing.is_some_and(|e| way >= next[e].way - EPS) {
                         continue;
                     }
                     let mut legs = l.legs.clone();
@@ -234,12 +224,17 @@ fn chain(task: &SpatialTask, reach: &Reach, order: &[usize], b: usize, goal: Goa
                         from: l.from,
                         to: t,
                     });
-                    next.push(Link {
+                    let link = Link {
                         at_pos: j,
                         from: Some(t),
                         legs,
                         way,
-                    });
+                    };
+                    // A state reached again by a shorter way keeps the shorter.
+                    match existing {
+                        Some(e) => next[e] = link,
+                        None => next.push(link),
+                    }
                 }
             }
         }
