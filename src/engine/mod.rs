@@ -1,5 +1,6 @@
 //! The HierMAP planning engine: a pure library (no I/O, no global state).
 
+pub mod budget;
 pub mod coalition;
 pub mod error;
 pub mod explain;
@@ -13,6 +14,7 @@ pub mod symbol;
 pub mod task;
 pub mod validate;
 
+pub use budget::{Budget, Exhausted};
 pub use error::EngineError;
 pub use plan::Plan;
 pub use planner::{Hooks, PlanOptions, plan_pddl};
