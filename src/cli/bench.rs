@@ -33,7 +33,7 @@ pub struct BenchArgs {
     #[arg(long, num_args = 0.., value_name = "NAME", default_values = ["blocks", "gripper", "logistics", "miconic", "depot"])]
     suite: Vec<String>,
     /// Time limit per task, in milliseconds.
-    #[arg(long, default_value_t = 10_000, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, default_value_t = 10_000, value_parser = clap::value_parser!(u64).range(1..=super::MAX_TIME_LIMIT_MS))]
     time_limit_ms: u64,
     /// Sizes of random blocks-world problems, comma-separated (give none to skip them).
     #[arg(long, num_args = 0.., value_delimiter = ',', value_name = "N,N", value_parser = positive, default_values_t = [20, 40, 60])]
@@ -61,8 +61,11 @@ enum BenchCommand {
 
 fn positive(s: &str) -> Result<usize, String> {
     match s.parse::<usize>() {
-        Ok(n) if n > 0 => Ok(n),
-        _ => Err(format!("'{s}' is not a positive number of blocks")),
+        Ok(n) if n > 0 && n as u64 <= super::MAX_GENERATED_BLOCKS => Ok(n),
+        _ => Err(format!(
+            "'{s}' is not a number of blocks from 1 to {}",
+            super::MAX_GENERATED_BLOCKS
+        )),
     }
 }
 

@@ -44,7 +44,7 @@ pub struct ExperienceBenchArgs {
     #[arg(long, default_value = "../shared")]
     shared: PathBuf,
     /// Cold/warm pairs per task (each pair on a fresh, empty base); figures are their medians.
-    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(1..=10_000))]
     pairs: u64,
     /// Precedents in the base of the retrieval-at-scale section.
     #[arg(long, default_value_t = 10_000, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
@@ -62,7 +62,7 @@ pub struct ExperienceBenchArgs {
     #[arg(long)]
     quick: bool,
     /// Time limit per planning run, in milliseconds.
-    #[arg(long, default_value_t = 10_000, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, default_value_t = 10_000, value_parser = clap::value_parser!(u64).range(1..=super::MAX_TIME_LIMIT_MS))]
     time_limit_ms: u64,
 }
 

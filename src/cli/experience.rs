@@ -64,7 +64,7 @@ enum ExperienceCommand {
         #[arg(long)]
         unused: bool,
         /// Created more than N days ago.
-        #[arg(long, value_name = "N")]
+        #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(0..=36_500))]
         older_than_days: Option<u32>,
         /// Not among the N most reused.
         #[arg(long, value_name = "N")]

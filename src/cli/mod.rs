@@ -46,11 +46,11 @@ enum Command {
         problem: PathBuf,
         #[arg(long, value_enum, default_value = "text")]
         format: Format,
-        /// Time limit for the whole planning run, in milliseconds.
-        #[arg(long, default_value_t = 60_000)]
+        /// Time limit for the whole planning run, in milliseconds (at most a day).
+        #[arg(long, default_value_t = 60_000, value_parser = clap::value_parser!(u64).range(1..=MAX_TIME_LIMIT_MS))]
         time_limit_ms: u64,
         /// Stop after expanding this many situations.
-        #[arg(long)]
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
         node_limit: Option<u64>,
         /// Plan from scratch, without the experience base.
         #[arg(long, conflicts_with = "db")]
@@ -122,8 +122,9 @@ enum Outcome {
 enum Generated {
     /// A random blocks-world problem (or, with --domain, hiermap's blocks domain).
     Blocks {
-        #[arg(long, default_value_t = 20)]
-        blocks: usize,
+        /// How many blocks (1 to 100,000).
+        #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u64).range(1..=MAX_GENERATED_BLOCKS))]
+        blocks: u64,
         #[arg(long, default_value_t = 1)]
         seed: u64,
         #[arg(long)]
@@ -131,9 +132,19 @@ enum Generated {
     },
 }
 
+/// The longest time limit a command takes, in milliseconds (a day): every time flag is checked
+/// against it, so no deadline arithmetic can overflow.
+pub(crate) const MAX_TIME_LIMIT_MS: u64 = 86_400_000;
+
+/// The most blocks `hiermap generate blocks` writes (a 100,000-block task is ~4 MB of PDDL).
+const MAX_GENERATED_BLOCKS: u64 = 100_000;
+
 /// Exit codes: 0 solved / valid, 1 not solved / invalid, 2 bad input.
 pub fn main() -> i32 {
     let cli = Cli::parse();
+    if !matches!(cli.command, None | Some(Command::Serve(_))) {
+        quiet_broken_pipe();
+    }
     match cli.command {
         // `cargo run --release` with no arguments: the server with its defaults (and the
         // HIERMAP_* environment).
@@ -192,7 +203,8 @@ pub fn main() -> i32 {
             if domain {
                 print!("{}", generate::BLOCKS_DOMAIN);
             } else {
-                print!("{}", generate::blocks_problem(blocks, seed));
+                // In range: clap checked it against MAX_GENERATED_BLOCKS.
+                print!("{}", generate::blocks_problem(blocks as usize, seed));
             }
             0
         }
@@ -217,6 +229,18 @@ pub fn main() -> i32 {
             };
             run_feedback(plan, &report, &db)
         }
+    }
+}
+
+/// A command whose output goes to a pipe that closes early (`hiermap plan … | head`) ends
+/// as a Unix filter does, killed quietly by SIGPIPE (the shell's 141), instead of panicking in
+/// `print!`. Rust ignores SIGPIPE by default; the server keeps that (its sockets report
+/// EPIPE as errors), so this is only for the one-shot commands.
+fn quiet_broken_pipe() {
+    #[cfg(unix)]
+    // SAFETY: called once at start, before any thread is spawned; SIG_DFL is a valid handler.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
 }
 
