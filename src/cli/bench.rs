@@ -57,6 +57,9 @@ enum BenchCommand {
     /// The HTTP API under load: concurrent clients posting small spatial tasks to a warm base,
     /// then reading plans (requests/s, latency percentiles, errors, against issue 5's targets).
     Http(HttpBenchArgs),
+    /// A long mixed soak of the real server (valid tasks, input bombs, cancels, imports,
+    /// reads) at 64 clients: its memory over time, 5xx answers, health latency.
+    Soak(super::bench_soak::SoakArgs),
 }
 
 fn positive(s: &str) -> Result<usize, String> {
@@ -78,6 +81,7 @@ pub fn run(mut args: BenchArgs) -> i32 {
     match args.what.take() {
         Some(BenchCommand::Experience(x)) => return bench_experience::run(x),
         Some(BenchCommand::Http(x)) => return bench_http::run(x),
+        Some(BenchCommand::Soak(x)) => return super::bench_soak::run(x),
         None => {}
     }
     match bench(&args) {

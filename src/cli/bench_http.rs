@@ -153,16 +153,16 @@ fn tasks(args: &HttpBenchArgs, host: &str) -> Result<Vec<Posted>, String> {
 // ---------------------------------------------------------------- the client
 
 /// One keep-alive HTTP/1.1 connection.
-struct Conn {
+pub(super) struct Conn {
     addr: SocketAddr,
     stream: Option<TcpStream>,
     buf: Vec<u8>,
 }
 
 /// A response: its status and body.
-struct Reply {
-    status: u16,
-    body: Vec<u8>,
+pub(super) struct Reply {
+    pub(super) status: u16,
+    pub(super) body: Vec<u8>,
 }
 
 fn find(hay: &[u8], needle: &[u8]) -> Option<usize> {
@@ -170,7 +170,7 @@ fn find(hay: &[u8], needle: &[u8]) -> Option<usize> {
 }
 
 impl Conn {
-    fn new(addr: SocketAddr) -> Conn {
+    pub(super) fn new(addr: SocketAddr) -> Conn {
         Conn {
             addr,
             stream: None,
@@ -180,7 +180,7 @@ impl Conn {
 
     /// Sends a request and reads its response; on any fault the connection is dropped (the
     /// next request opens another).
-    async fn call(&mut self, request: &[u8]) -> Result<Reply, String> {
+    pub(super) async fn call(&mut self, request: &[u8]) -> Result<Reply, String> {
         let r = self.exchange(request).await;
         if r.is_err() {
             self.stream = None;

@@ -4,6 +4,7 @@
 mod bench;
 mod bench_experience;
 mod bench_http;
+mod bench_soak;
 mod experience;
 mod serve;
 
