@@ -64,6 +64,16 @@ fn pddl_error(field: &'static str, e: &PddlError) -> TaskError {
         PddlError::Syntax { pos, message } => (pos, format!("syntax error: {message}")),
         PddlError::Invalid { pos, message } => (pos, message.clone()),
         PddlError::Unsupported { pos, message } => (pos, format!("unsupported: {message}")),
+        // Reading here has no budget of its own; should one run out, the fault has no place.
+        PddlError::Stopped(x) => {
+            return TaskError {
+                field,
+                line: None,
+                column: None,
+                path: None,
+                message: x.to_string(),
+            };
+        }
     };
     TaskError {
         field,

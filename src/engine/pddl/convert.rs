@@ -493,6 +493,18 @@ fn action(s: &SExpr, items: &[SExpr]) -> R<ActionSchema> {
 /// Checks that every atom names a declared predicate with the right arity and every variable
 /// is bound, so that grounding never meets an unknown name.
 fn check_domain(d: &Domain) -> R<()> {
+    unique(d.types.iter().map(|t| (t.name.as_str(), t.pos)), "type")?;
+    unique(d.predicates.iter().map(|p| (p.name.as_str(), p.pos)), "predicate")?;
+    unique(d.actions.iter().map(|a| (a.name.as_str(), a.pos)), "action")?;
+    one_type_each(&d.constants, "constant")?;
+    for p in &d.predicates {
+        unique(p.params.iter().map(|v| (v.name.as_str(), v.pos)), "parameter")?;
+    }
+    for a in &d.actions {
+        unique(a.params.iter().map(|v| (v.name.as_str(), v.pos)), "parameter")?;
+        formula_vars_unique(&a.precondition)?;
+        effect_vars_unique(&a.effect)?;
+    }
     for p in &d.predicates {
         check_types(d, &p.params)?;
     }
@@ -502,12 +514,100 @@ fn check_domain(d: &Domain) -> R<()> {
         check_formula_types(d, &a.precondition)?;
         check_effect_types(d, &a.effect)?;
     }
+    let ix = Index::of(d);
     for a in &d.actions {
         let mut scope: Vec<&str> = a.params.iter().map(|p| p.name.as_str()).collect();
-        check_formula(d, &a.precondition, &mut scope, &a.name)?;
-        check_effect(d, &a.effect, &mut scope, &a.name)?;
+        check_formula(&ix, &a.precondition, &mut scope, &a.name)?;
+        check_effect(&ix, &a.effect, &mut scope, &a.name)?;
     }
     Ok(())
+}
+
+/// The domain's predicates and constants by name: checks look names up, never scan.
+struct Index<'a> {
+    preds: std::collections::HashMap<&'a str, &'a PredicateDecl>,
+    consts: std::collections::HashSet<&'a str>,
+}
+
+impl<'a> Index<'a> {
+    fn of(d: &'a Domain) -> Self {
+        Index {
+            preds: d.predicates.iter().map(|p| (p.name.as_str(), p)).collect(),
+            consts: d.constants.iter().map(|c| c.name.as_str()).collect(),
+        }
+    }
+}
+
+/// Each name declared once: a second declaration is refused at its place.
+fn unique<'a>(names: impl Iterator<Item = (&'a str, Pos)>, what: &str) -> R<()> {
+    let mut seen: std::collections::HashMap<&str, Pos> = Default::default();
+    for (n, pos) in names {
+        if let Some(first) = seen.insert(n, pos) {
+            return Err(PddlError::invalid(
+                pos,
+                format!("{what} '{n}' is declared twice (first at {first})"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Objects and constants may be listed again (MA-PDDL repeats them in private blocks), but
+/// always with the same type.
+fn one_type_each<'a>(names: impl IntoIterator<Item = &'a TypedName>, what: &str) -> R<()> {
+    let mut seen: std::collections::HashMap<&str, &TypedName> = Default::default();
+    for n in names {
+        match seen.get(n.name.as_str()) {
+            Some(first) if first.ty != n.ty && first.ty != ["object"] && n.ty != ["object"] => {
+                return Err(PddlError::invalid(
+                    n.pos,
+                    format!(
+                        "{what} '{}' is declared with type {} here and with type {} at {}",
+                        n.name,
+                        n.ty.join("|"),
+                        first.ty.join("|"),
+                        first.pos
+                    ),
+                ));
+            }
+            Some(_) => {}
+            None => {
+                seen.insert(&n.name, n);
+            }
+        }
+    }
+    Ok(())
+}
+
+fn formula_vars_unique(f: &Formula) -> R<()> {
+    match f {
+        Formula::Forall(vs, g) | Formula::Exists(vs, g) => {
+            unique(vs.iter().map(|v| (v.name.as_str(), v.pos)), "variable")?;
+            formula_vars_unique(g)
+        }
+        Formula::Not(g) => formula_vars_unique(g),
+        Formula::And(gs) | Formula::Or(gs) => gs.iter().try_for_each(formula_vars_unique),
+        Formula::Imply(a, b) => {
+            formula_vars_unique(a)?;
+            formula_vars_unique(b)
+        }
+        Formula::True | Formula::Atom(_) | Formula::Eq(..) => Ok(()),
+    }
+}
+
+fn effect_vars_unique(e: &Effect) -> R<()> {
+    match e {
+        Effect::And(es) => es.iter().try_for_each(effect_vars_unique),
+        Effect::Forall(vs, x) => {
+            unique(vs.iter().map(|v| (v.name.as_str(), v.pos)), "variable")?;
+            effect_vars_unique(x)
+        }
+        Effect::When(c, x) => {
+            formula_vars_unique(c)?;
+            effect_vars_unique(x)
+        }
+        Effect::Add(_) | Effect::Del(_) | Effect::Cost => Ok(()),
+    }
 }
 
 /// Every type named must be declared (as a type or a parent) or be `object`.
@@ -561,8 +661,8 @@ fn arity_error(pos: Pos, ctx: &str, pred: &str, want: usize, got: usize) -> Pddl
     PddlError::invalid(pos, format!("{ctx}'{pred}' takes {want} argument(s), found {got}"))
 }
 
-fn check_atom(d: &Domain, at: &Atom, scope: &[&str], ctx: &str) -> R<()> {
-    let Some(p) = d.predicates.iter().find(|p| p.name == at.pred) else {
+fn check_atom(d: &Index, at: &Atom, scope: &[&str], ctx: &str) -> R<()> {
+    let Some(p) = d.preds.get(at.pred.as_str()) else {
         return Err(PddlError::invalid(
             at.pos,
             format!("in {ctx}: unknown predicate '{}'", at.pred),
@@ -580,13 +680,13 @@ fn check_atom(d: &Domain, at: &Atom, scope: &[&str], ctx: &str) -> R<()> {
     check_terms(d, at.args.iter(), scope, at.pos, ctx)
 }
 
-fn check_terms<'a>(d: &Domain, terms: impl Iterator<Item = &'a Term>, scope: &[&str], pos: Pos, ctx: &str) -> R<()> {
+fn check_terms<'a>(d: &Index, terms: impl Iterator<Item = &'a Term>, scope: &[&str], pos: Pos, ctx: &str) -> R<()> {
     for t in terms {
         match t {
             Term::Var(v) if !scope.contains(&v.as_str()) => {
                 return Err(PddlError::invalid(pos, format!("in {ctx}: unbound variable '{v}'")));
             }
-            Term::Const(c) if !d.constants.iter().any(|k| &k.name == c) && !ctx.starts_with("problem") => {
+            Term::Const(c) if !d.consts.contains(c.as_str()) && !ctx.starts_with("problem") => {
                 return Err(PddlError::invalid(pos, format!("in {ctx}: unknown constant '{c}'")));
             }
             _ => {}
@@ -595,7 +695,7 @@ fn check_terms<'a>(d: &Domain, terms: impl Iterator<Item = &'a Term>, scope: &[&
     Ok(())
 }
 
-fn check_formula<'a>(d: &Domain, f: &'a Formula, scope: &mut Vec<&'a str>, ctx: &str) -> R<()> {
+fn check_formula<'a>(d: &Index, f: &'a Formula, scope: &mut Vec<&'a str>, ctx: &str) -> R<()> {
     match f {
         Formula::True => Ok(()),
         Formula::Atom(a) => check_atom(d, a, scope, ctx),
@@ -616,7 +716,7 @@ fn check_formula<'a>(d: &Domain, f: &'a Formula, scope: &mut Vec<&'a str>, ctx: 
     }
 }
 
-fn check_effect<'a>(d: &Domain, e: &'a Effect, scope: &mut Vec<&'a str>, ctx: &str) -> R<()> {
+fn check_effect<'a>(d: &Index, e: &'a Effect, scope: &mut Vec<&'a str>, ctx: &str) -> R<()> {
     match e {
         Effect::And(es) => es.iter().try_for_each(|g| check_effect(d, g, scope, ctx)),
         Effect::Add(a) | Effect::Del(a) => check_atom(d, a, scope, ctx),
@@ -804,11 +904,20 @@ fn capabilities(c: &SExpr, out: &mut Vec<Capability>) -> R<()> {
 }
 
 fn check_problem(d: &Domain, p: &Problem) -> R<()> {
-    let known = |n: &str| p.objects.iter().chain(&d.constants).any(|o| o.name == n);
+    one_type_each(d.constants.iter().chain(&p.objects), "object")?;
+    // Sets, not scans: a problem may list tens of thousands of objects and facts.
+    let names: std::collections::HashSet<&str> =
+        p.objects.iter().chain(&d.constants).map(|o| o.name.as_str()).collect();
+    let known = |n: &str| names.contains(n);
+    let declared: std::collections::HashSet<&str> = d
+        .types
+        .iter()
+        .flat_map(|x| std::iter::once(&x.name).chain(&x.parents))
+        .map(String::as_str)
+        .collect();
     for o in &p.objects {
         for t in &o.ty {
-            if t != "object" && !d.types.iter().any(|x| &x.name == t) && !d.types.iter().any(|x| x.parents.contains(t))
-            {
+            if t != "object" && !declared.contains(t.as_str()) {
                 return Err(PddlError::invalid(
                     o.pos,
                     format!("object '{}' has undeclared type '{t}'", o.name),
@@ -816,8 +925,9 @@ fn check_problem(d: &Domain, p: &Problem) -> R<()> {
             }
         }
     }
+    let ix = Index::of(d);
     for a in &p.init {
-        let Some(decl) = d.predicates.iter().find(|x| x.name == a.pred) else {
+        let Some(decl) = ix.preds.get(a.pred.as_str()) else {
             return Err(PddlError::invalid(
                 a.pos,
                 format!("unknown predicate '{}' in :init", a.pred),
@@ -831,11 +941,17 @@ fn check_problem(d: &Domain, p: &Problem) -> R<()> {
         }
     }
     let mut scope = vec![];
-    check_goal(d, p, &p.goal, &mut scope)
+    formula_vars_unique(&p.goal)?;
+    check_goal(&ix, &names, &p.goal, &mut scope)
 }
 
-fn check_goal<'a>(d: &Domain, p: &Problem, f: &'a Formula, scope: &mut Vec<&'a str>) -> R<()> {
-    let known = |n: &str| p.objects.iter().chain(&d.constants).any(|o| o.name == n);
+fn check_goal<'a>(
+    d: &Index,
+    names: &std::collections::HashSet<&str>,
+    f: &'a Formula,
+    scope: &mut Vec<&'a str>,
+) -> R<()> {
+    let known = |n: &str| names.contains(n);
     match f {
         Formula::Atom(a) => {
             check_atom(d, a, scope, "problem goal")?;
@@ -845,16 +961,16 @@ fn check_goal<'a>(d: &Domain, p: &Problem, f: &'a Formula, scope: &mut Vec<&'a s
             Ok(())
         }
         Formula::True | Formula::Eq(..) => Ok(()),
-        Formula::Not(g) => check_goal(d, p, g, scope),
-        Formula::And(gs) | Formula::Or(gs) => gs.iter().try_for_each(|g| check_goal(d, p, g, scope)),
+        Formula::Not(g) => check_goal(d, names, g, scope),
+        Formula::And(gs) | Formula::Or(gs) => gs.iter().try_for_each(|g| check_goal(d, names, g, scope)),
         Formula::Imply(a, b) => {
-            check_goal(d, p, a, scope)?;
-            check_goal(d, p, b, scope)
+            check_goal(d, names, a, scope)?;
+            check_goal(d, names, b, scope)
         }
         Formula::Forall(vs, g) | Formula::Exists(vs, g) => {
             let n = scope.len();
             scope.extend(vs.iter().map(|v| v.name.as_str()));
-            let r = check_goal(d, p, g, scope);
+            let r = check_goal(d, names, g, scope);
             scope.truncate(n);
             r
         }

@@ -1,5 +1,6 @@
 //! The PDDL front end's error type: every error carries the line:column it is about.
 
+use crate::engine::budget::Exhausted;
 use std::fmt;
 
 /// A place in a PDDL file, 1-based.
@@ -23,6 +24,11 @@ pub enum PddlError {
     Invalid { pos: Pos, message: String },
     #[error("{pos}: unsupported: {message}")]
     Unsupported { pos: Pos, message: String },
+    /// The run's budget (time, cancel, memory) ran out while the task was read or grounded:
+    /// not a fault of the input, so it has no place; the planner answers it with a plan
+    /// whose status says why it stopped.
+    #[error("stopped: {0}")]
+    Stopped(#[from] Exhausted),
 }
 
 impl PddlError {
@@ -47,11 +53,15 @@ impl PddlError {
     pub fn pos(&self) -> Option<Pos> {
         match self {
             Self::Syntax { pos, .. } | Self::Invalid { pos, .. } | Self::Unsupported { pos, .. } => Some(*pos),
+            Self::Stopped(_) => None,
         }
     }
     pub fn message(&self) -> &str {
         match self {
             Self::Syntax { message, .. } | Self::Invalid { message, .. } | Self::Unsupported { message, .. } => message,
+            Self::Stopped(Exhausted::Time) => "the time limit was reached",
+            Self::Stopped(Exhausted::Cancelled) => "the run was cancelled",
+            Self::Stopped(Exhausted::Memory { .. }) => "the memory budget would be passed",
         }
     }
 }

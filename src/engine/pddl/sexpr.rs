@@ -1,6 +1,7 @@
 //! S-expression reader with source positions: the first stage of the PDDL front end.
 
 use super::error::{PddlError, Pos};
+use crate::engine::budget::Budget;
 
 /// One s-expression: an atom or a parenthesised list, each with where it starts.
 #[derive(Clone, Debug, PartialEq)]
@@ -37,24 +38,37 @@ impl SExpr {
     }
 }
 
+/// Deepest nesting of parentheses the reader accepts. Everything downstream (conversion,
+/// normalisation, checks, dropping the tree) recurses once per level, so this bound is what
+/// keeps a hostile file from overflowing a thread's stack; real domains nest below 20.
+pub const MAX_DEPTH: usize = 256;
+
 /// Reads every top-level expression of `text`. Atoms are lower-cased (PDDL is case-insensitive).
 pub fn read_all(text: &str) -> Result<Vec<SExpr>, PddlError> {
+    read_all_in(text, &Budget::unlimited())
+}
+
+/// [`read_all`] under a budget (checked as the text is read).
+pub fn read_all_in(text: &str, budget: &Budget) -> Result<Vec<SExpr>, PddlError> {
+    // A leading byte-order mark is no text: skipping it keeps columns as an editor shows them.
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut stack: Vec<(Vec<SExpr>, Pos)> = Vec::new();
     let mut top = Vec::new();
     let mut line = 1u32;
     let mut col = 1u32;
     let mut chars = text.char_indices().peekable();
     while let Some(&(i, c)) = chars.peek() {
+        budget.tick()?;
         let here = Pos { line, col };
         match c {
             '\n' => {
                 chars.next();
-                line += 1;
+                line = line.saturating_add(1);
                 col = 1;
             }
             c if c.is_whitespace() => {
                 chars.next();
-                col += 1;
+                col = col.saturating_add(1);
             }
             ';' => {
                 while let Some(&(_, c)) = chars.peek() {
@@ -65,13 +79,19 @@ pub fn read_all(text: &str) -> Result<Vec<SExpr>, PddlError> {
                 }
             }
             '(' => {
+                if stack.len() >= MAX_DEPTH {
+                    return Err(PddlError::syntax(
+                        here,
+                        format!("parentheses nested deeper than {MAX_DEPTH} levels"),
+                    ));
+                }
                 chars.next();
-                col += 1;
+                col = col.saturating_add(1);
                 stack.push((Vec::new(), here));
             }
             ')' => {
                 chars.next();
-                col += 1;
+                col = col.saturating_add(1);
                 let Some((items, start)) = stack.pop() else {
                     return Err(PddlError::syntax(here, "unexpected ')' with no matching '('"));
                 };
@@ -90,7 +110,7 @@ pub fn read_all(text: &str) -> Result<Vec<SExpr>, PddlError> {
                         break;
                     }
                     chars.next();
-                    col += 1;
+                    col = col.saturating_add(1);
                 }
                 let e = SExpr::Atom(text[start..end].to_ascii_lowercase(), here);
                 match stack.last_mut() {
@@ -104,6 +124,34 @@ pub fn read_all(text: &str) -> Result<Vec<SExpr>, PddlError> {
         return Err(PddlError::syntax(start, "'(' is never closed (the file ends first)"));
     }
     Ok(top)
+}
+
+/// The text of a PDDL file read as bytes: a fault names the line:column of the first byte
+/// that is not UTF-8 (columns count characters, a leading byte-order mark none).
+pub fn text_of(bytes: &[u8]) -> Result<&str, PddlError> {
+    match std::str::from_utf8(bytes) {
+        Ok(t) => Ok(t),
+        Err(e) => {
+            let good = &bytes[..e.valid_up_to()];
+            // The valid prefix is UTF-8 by construction.
+            let good = std::str::from_utf8(good).unwrap_or_default();
+            let good = good.strip_prefix('\u{feff}').unwrap_or(good);
+            let line = good.matches('\n').count() + 1;
+            let last = good.rfind('\n').map_or(good, |k| &good[k + 1..]);
+            let col = last.chars().count() + 1;
+            Err(PddlError::syntax(
+                Pos {
+                    line: u32::try_from(line).unwrap_or(u32::MAX),
+                    col: u32::try_from(col).unwrap_or(u32::MAX),
+                },
+                format!(
+                    "the file is not UTF-8 text (byte 0x{:02x} at offset {})",
+                    bytes[e.valid_up_to()],
+                    e.valid_up_to()
+                ),
+            ))
+        }
+    }
 }
 
 #[cfg(test)]
@@ -127,5 +175,30 @@ mod tests {
         assert_eq!(err.pos(), Some(Pos { line: 1, col: 1 }));
         let err = read_all("(a)\n  )").unwrap_err();
         assert_eq!(err.pos(), Some(Pos { line: 2, col: 3 }));
+    }
+
+    #[test]
+    fn nesting_is_bounded_and_named_at_the_first_too_deep_paren() {
+        let deep = format!("{}{}", "(and ".repeat(20_000), ")".repeat(20_000));
+        let err = read_all(&deep).unwrap_err();
+        assert_eq!(
+            err.pos(),
+            Some(Pos {
+                line: 1,
+                col: 5 * MAX_DEPTH as u32 + 1
+            }),
+            "{err}"
+        );
+        let ok = format!("{}{}", "(".repeat(MAX_DEPTH), ")".repeat(MAX_DEPTH));
+        assert!(read_all(&ok).is_ok());
+    }
+
+    #[test]
+    fn a_bom_is_skipped_and_bad_bytes_are_placed() {
+        let err = read_all("\u{feff}(a)\n  )").unwrap_err();
+        assert_eq!(err.pos(), Some(Pos { line: 2, col: 3 }));
+        let err = text_of(b"\xef\xbb\xbf(a\n (b \xff c))").unwrap_err();
+        assert_eq!(err.pos(), Some(Pos { line: 2, col: 5 }), "{err}");
+        assert_eq!(text_of(b"(a)").unwrap(), "(a)");
     }
 }
