@@ -12,7 +12,7 @@ use crate::engine::plan::PlanStatus;
 use crate::engine::search::Strategy;
 use crate::engine::spatial;
 use crate::engine::validate;
-use crate::engine::{EngineError, Hooks, PlanOptions, generate};
+use crate::engine::{Budget, EngineError, Exhausted, Hooks, PlanOptions, generate};
 use crate::planning::{self, PlanningError, Use};
 use clap::{Parser, Subcommand, ValueEnum};
 use std::path::{Path, PathBuf};
@@ -77,6 +77,12 @@ enum Command {
         plan: PathBuf,
         #[arg(long)]
         json: bool,
+        /// Time limit for reading the task and checking the plan, in milliseconds.
+        #[arg(long, default_value_t = 60_000)]
+        time_limit_ms: u64,
+        /// Longest plan checked (in steps); a longer one is refused as bad input.
+        #[arg(long, default_value_t = MAX_PLAN_STEPS)]
+        max_steps: usize,
     },
     /// Print a generated task.
     Generate {
@@ -185,7 +191,16 @@ pub fn main() -> i32 {
             problem,
             plan,
             json,
-        }) => run_validate(&domain, &problem, &plan, json),
+            time_limit_ms,
+            max_steps,
+        }) => run_validate(
+            &domain,
+            &problem,
+            &plan,
+            json,
+            Duration::from_millis(time_limit_ms),
+            max_steps,
+        ),
         Some(Command::Generate {
             what: Generated::Blocks { blocks, seed, domain },
         }) => {
@@ -272,13 +287,61 @@ fn run_feedback(id: i64, report: &crate::feedback::Report, db: &str) -> i32 {
     }
 }
 
-fn read(path: &Path) -> Result<String, String> {
-    if path == Path::new("-") {
-        let mut s = String::new();
-        std::io::Read::read_to_string(&mut std::io::stdin(), &mut s).map_err(|e| format!("stdin: {e}"))?;
-        return Ok(s);
+/// Default of the longest plan `hiermap validate` checks.
+const MAX_PLAN_STEPS: usize = 1_000_000;
+
+/// Default of the largest input file `plan` and `validate` read (`HIERMAP_MAX_INPUT_BYTES`).
+const MAX_INPUT_BYTES: u64 = 64 << 20;
+
+/// The input size cap: `HIERMAP_MAX_INPUT_BYTES`, else [`MAX_INPUT_BYTES`].
+fn input_cap() -> Result<u64, String> {
+    match std::env::var("HIERMAP_MAX_INPUT_BYTES") {
+        Err(_) => Ok(MAX_INPUT_BYTES),
+        Ok(v) => v
+            .trim()
+            .parse::<u64>()
+            .ok()
+            .filter(|&n| n > 0)
+            .ok_or_else(|| format!("HIERMAP_MAX_INPUT_BYTES={v}: expected a positive number of bytes")),
     }
-    std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// Reads an input file (`-`: stdin) of at most the input cap; text that is not UTF-8 is
+/// refused with the line:column of its first bad byte.
+fn read(path: &Path) -> Result<String, String> {
+    use std::io::Read;
+    let cap = input_cap()?;
+    let mut buf = Vec::new();
+    let got = if path == Path::new("-") {
+        std::io::stdin().take(cap + 1).read_to_end(&mut buf)
+    } else {
+        std::fs::File::open(path).and_then(|f| f.take(cap + 1).read_to_end(&mut buf))
+    };
+    let name = if path == Path::new("-") {
+        "stdin".to_string()
+    } else {
+        path.display().to_string()
+    };
+    got.map_err(|e| format!("{name}: {e}"))?;
+    if buf.len() as u64 > cap {
+        return Err(format!(
+            "{name}: larger than the input limit of {cap} bytes (set HIERMAP_MAX_INPUT_BYTES to change it)"
+        ));
+    }
+    pddl::text_of(&buf).map_err(|e| format!("{name}:{e}"))?;
+    String::from_utf8(buf).map_err(|e| format!("{name}: {e}"))
+}
+
+/// Why a task could not be read: bad input (exit 2), or the budget ran out first.
+enum LoadError {
+    Input(String),
+    Stopped(Exhausted),
+}
+
+impl From<String> for LoadError {
+    fn from(s: String) -> Self {
+        LoadError::Input(s)
+    }
 }
 
 fn at(path: &Path, e: &PddlError) -> String {
@@ -289,15 +352,19 @@ fn is_spatial(domain: &Path) -> bool {
     domain.extension().is_some_and(|e| e == "json")
 }
 
-fn load(domain: &Path, problem: &Path) -> Result<(Domain, Problem), String> {
+fn load(domain: &Path, problem: &Path, budget: &Budget) -> Result<(Domain, Problem), LoadError> {
     if is_spatial(domain) {
-        return Err(format!(
+        return Err(LoadError::Input(format!(
             "{}: a spatial (JSON) task: `hiermap validate` checks PDDL plans only",
             domain.display()
-        ));
+        )));
     }
-    let d = pddl::parse_domain(&read(domain)?).map_err(|e| at(domain, &e))?;
-    let p = pddl::parse_problem(&read(problem)?, &d).map_err(|e| at(problem, &e))?;
+    let fault = |path: &Path, e: PddlError| match e {
+        PddlError::Stopped(x) => LoadError::Stopped(x),
+        e => LoadError::Input(at(path, &e)),
+    };
+    let d = pddl::parse_domain_in(&read(domain)?, budget).map_err(|e| fault(domain, e))?;
+    let p = pddl::parse_problem_in(&read(problem)?, &d, budget).map_err(|e| fault(problem, e))?;
     Ok((d, p))
 }
 
@@ -436,6 +503,8 @@ fn print_plan(plan: &mut crate::engine::Plan, format: Format, task: Option<&spat
 }
 
 fn run_plan(domain: &Path, problem: &Path, format: Format, opts: &PlanOptions, db: Option<&str>) -> i32 {
+    // The time limit holds from the first byte read: reading is charged to it too.
+    let budget = Budget::new(opts.time_limit, None, None);
     if let Some(url) = db
         && !url.starts_with("sqlite:")
     {
@@ -465,12 +534,21 @@ fn run_plan(domain: &Path, problem: &Path, format: Format, opts: &PlanOptions, d
         eprintln!("hiermap: --format svg draws spatial tasks only");
         return 2;
     }
-    let (d, p) = match load(domain, problem) {
+    let (d, p) = match load(domain, problem, &budget) {
         Ok(x) => x,
-        Err(e) => {
+        Err(LoadError::Input(e)) => {
             eprintln!("hiermap: {e}");
             return 2;
         }
+        Err(LoadError::Stopped(x)) => {
+            // The task was not read to the end: its names are not known.
+            let mut plan = crate::engine::planner::stopped_plan("", "", x, &budget);
+            return print_plan(&mut plan, format, None);
+        }
+    };
+    let opts = &PlanOptions {
+        time_limit: budget.remaining(),
+        ..opts.clone()
     };
     let base = experience.as_ref().map(|x| &x.base);
     let task = planning::Task::Pddl {
@@ -496,13 +574,26 @@ fn run_plan(domain: &Path, problem: &Path, format: Format, opts: &PlanOptions, d
 
 pub use crate::engine::validate::read_plan_steps;
 
-fn run_validate(domain: &Path, problem: &Path, plan: &Path, json: bool) -> i32 {
-    let (d, p) = match load(domain, problem) {
+/// `hiermap validate`: 0 valid, 1 invalid (or not checked within the time limit: `TIMEOUT`),
+/// 2 bad input.
+fn run_validate(domain: &Path, problem: &Path, plan: &Path, json: bool, limit: Duration, max_steps: usize) -> i32 {
+    let budget = Budget::new(Some(limit), None, None);
+    let timeout = |x: Exhausted| {
+        if json {
+            let v = serde_json::json!({"valid": false, "timeout": true, "reason": x.to_string()});
+            println!("{}", serde_json::to_string_pretty(&v).unwrap_or_default());
+        } else {
+            println!("TIMEOUT: {x} before the plan was checked to the end");
+        }
+        1
+    };
+    let (d, p) = match load(domain, problem, &budget) {
         Ok(x) => x,
-        Err(e) => {
+        Err(LoadError::Input(e)) => {
             eprintln!("hiermap: {e}");
             return 2;
         }
+        Err(LoadError::Stopped(x)) => return timeout(x),
     };
     let steps = match read(plan).and_then(|t| read_plan_steps(&t).map_err(|e| format!("{}: {e}", plan.display()))) {
         Ok(s) => s,
@@ -511,7 +602,18 @@ fn run_validate(domain: &Path, problem: &Path, plan: &Path, json: bool) -> i32 {
             return 2;
         }
     };
-    let report = validate::validate(&d, &p, &steps);
+    if steps.len() > max_steps {
+        eprintln!(
+            "hiermap: {}: {} steps, more than the {max_steps} checked (--max-steps)",
+            plan.display(),
+            steps.len()
+        );
+        return 2;
+    }
+    let report = match validate::validate_in(&d, &p, &steps, &budget) {
+        Ok(r) => r,
+        Err(x) => return timeout(x),
+    };
     if json {
         println!("{}", serde_json::to_string_pretty(&report).expect("report serialises"));
     } else if let Some(f) = &report.failure {

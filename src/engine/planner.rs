@@ -4,8 +4,9 @@ use super::coalition;
 use super::error::EngineError;
 use super::experience::{self, Precedent};
 use super::explain;
-use super::ground::ground;
-use super::pddl::{Domain, Problem};
+use super::budget::{Budget, Exhausted};
+use super::ground::{ground, ground_in};
+use super::pddl::{Domain, PddlError, Problem};
 use super::plan::{Plan, PlanStats, PlanStatus, Step, StepKind, Subplan, TaskKind};
 use super::search::{self, Limits, Progress, Status, improve};
 use super::task::{ActionId, GroundTask};
@@ -59,6 +60,11 @@ pub fn plan_pddl(domain: &Domain, problem: &Problem, opts: &PlanOptions, hooks: 
     plan_pddl_with(domain, problem, None, opts, hooks)
 }
 
+/// Memory one planning run may use when its caller sets no budget: grounding charges what it
+/// keeps, and search gets the rest. Below the 1 GB a hostile task must never pass, with room
+/// for what the estimates leave out.
+pub const PLAN_MEMORY_BYTES: usize = 512 << 20;
+
 /// Plans a parsed PDDL task; `lifted` is the task's [`experience::Lifted`] when the caller
 /// already has it (from retrieval), worked out here when precedents need it.
 pub fn plan_pddl_with(
@@ -68,7 +74,62 @@ pub fn plan_pddl_with(
     opts: &PlanOptions,
     hooks: Hooks,
 ) -> Result<Plan, EngineError> {
-    let t0 = Instant::now();
+    let budget = Budget::new(opts.time_limit, hooks.cancel, Some(PLAN_MEMORY_BYTES));
+    plan_pddl_in(domain, problem, lifted, opts, hooks, &budget)
+}
+
+/// The plan of a run whose budget ran out before it had one: `timeout` (by time or memory)
+/// or `cancelled`, with `stats.stopped_by` saying which.
+pub fn stopped_plan(domain: &str, problem: &str, why: Exhausted, budget: &Budget) -> Plan {
+    let (status, by, explanation) = match why {
+        Exhausted::Time => (PlanStatus::Timeout, "time", "No plan within the time limit.".to_string()),
+        Exhausted::Cancelled => (PlanStatus::Cancelled, "cancel", "Planning was cancelled.".to_string()),
+        Exhausted::Memory { .. } => (PlanStatus::Timeout, "memory", format!("No plan within the memory limit: {why}.")),
+    };
+    Plan {
+        status,
+        kind: TaskKind::Pddl,
+        domain: domain.to_string(),
+        problem: problem.to_string(),
+        steps: vec![],
+        subplans: vec![],
+        explanation,
+        stats: PlanStats {
+            planning_ms: budget.elapsed().as_secs_f64() * 1000.0,
+            stopped_by: Some(by.into()),
+            ..Default::default()
+        },
+        coalition: None,
+    }
+}
+
+/// [`plan_pddl_with`] under the caller's budget (its deadline, cancel flag and memory
+/// allowance hold for every phase: grounding, search, validation, explanation). A budget
+/// that runs out gives a `timeout` or `cancelled` plan, never an error.
+pub fn plan_pddl_in(
+    domain: &Domain,
+    problem: &Problem,
+    lifted: Option<&experience::Lifted>,
+    opts: &PlanOptions,
+    hooks: Hooks,
+    budget: &Budget,
+) -> Result<Plan, EngineError> {
+    match plan_budgeted(domain, problem, lifted, opts, hooks, budget) {
+        Err(EngineError::Pddl(PddlError::Stopped(why))) => Ok(stopped_plan(&domain.name, &problem.name, why, budget)),
+        r => r,
+    }
+}
+
+fn plan_budgeted(
+    domain: &Domain,
+    problem: &Problem,
+    lifted: Option<&experience::Lifted>,
+    opts: &PlanOptions,
+    hooks: Hooks,
+    budget: &Budget,
+) -> Result<Plan, EngineError> {
+    let t0 = budget.started();
+    budget.check().map_err(PddlError::from)?;
     let own;
     let lifted = match lifted {
         Some(l) => Some(l),
@@ -83,8 +144,9 @@ pub fn plan_pddl_with(
     {
         return Ok(plan);
     }
-    let mut task = ground(domain, problem)?;
+    let mut task = ground_in(domain, problem, budget)?;
     let grounding_ms = t0.elapsed().as_secs_f64() * 1000.0;
+    budget.check().map_err(PddlError::from)?;
     // Activity spreads upward from the start situation to the precedents whose conditions
     // it includes: the first that replays to the goal is the plan.
     let mut reused: Option<(String, Vec<ActionId>)> = None;
@@ -137,8 +199,7 @@ pub fn plan_pddl_with(
                     prefix.extend(std::iter::repeat_n(Some(experience::precedent_id(parts[k])), n));
                 }
                 let start = std::mem::replace(&mut task.init, after);
-                let remaining = opts.time_limit.map(|t| t.saturating_sub(t0.elapsed()));
-                let mut rest = search::synthesize(&task, side_limits(opts, remaining, hooks.cancel));
+                let mut rest = search::synthesize(&task, side_limits(opts, budget, None, hooks.cancel));
                 if rest.status == Status::Solved && opts.improve {
                     rest.plan = improve::eliminate_redundant(&task, &rest.plan);
                 }
@@ -154,7 +215,7 @@ pub fn plan_pddl_with(
             }
         }
     }
-    let remaining = opts.time_limit.map(|t| t.saturating_sub(t0.elapsed()));
+    let remaining = budget.remaining();
     let outcome = match (&reused, composed) {
         (Some((_, plan)), _) => search::Outcome {
             status: Status::Solved,
@@ -169,7 +230,8 @@ pub fn plan_pddl_with(
                 fallback: opts.fallback,
                 time: remaining,
                 nodes: opts.node_limit,
-                memory_bytes: Some(search::DEFAULT_MEMORY_BYTES),
+                // What grounding left of the run's allowance.
+                memory_bytes: Some(budget.memory_left()),
                 cancel: hooks.cancel,
                 progress: hooks.progress,
                 // Expansions of a large task can take milliseconds each: a live view gets
@@ -226,7 +288,7 @@ pub fn plan_pddl_with(
     let settled = (status == PlanStatus::Solved && task.agents.len() > 1)
         .then(|| {
             let mut courses = vec![plan.clone()];
-            courses.extend(around_failures(&task, opts, t0, hooks.cancel));
+            courses.extend(around_failures(&task, opts, budget, hooks.cancel));
             coalition::settle(&task, &courses, opts.seed, &opts.interactions)
         })
         .flatten();
@@ -240,8 +302,10 @@ pub fn plan_pddl_with(
         task.agents.retain(|&a| a != c.speaker);
         task.agents.insert(0, c.speaker);
     }
+    budget.check().map_err(PddlError::from)?;
     let trace = (status == PlanStatus::Solved).then(|| explain::Trace::from_ground(&task, &plan));
     let (mut steps, mut summary, subplans) = trace.as_ref().map(render).unwrap_or_default();
+    budget.check().map_err(PddlError::from)?;
     if let Some((id, _)) = &reused {
         for s in &mut steps {
             s.precedent = Some(id.clone());
@@ -283,7 +347,7 @@ pub fn plan_pddl_with(
     if status == PlanStatus::Solved {
         // Every plan is checked by the independent simulator before anyone sees it.
         let refs = step_refs(&steps);
-        let report = validate::validate(domain, problem, &refs);
+        let report = validate::validate_in(domain, problem, &refs, budget).map_err(PddlError::from)?;
         if let Some(f) = report.failure {
             return Err(EngineError::InvalidPlan(format!(
                 "{}: {} {}",
@@ -331,14 +395,23 @@ pub fn plan_pddl_with(
 }
 
 /// The limits of a search beside the main one (after parts of plans, around failures):
-/// the caller's options, the time given, no live progress.
-fn side_limits<'a>(opts: &PlanOptions, time: Option<Duration>, cancel: Option<&'a AtomicBool>) -> Limits<'a> {
+/// the caller's options, what is left of the budget (at most `time`), no live progress.
+fn side_limits<'a>(
+    opts: &PlanOptions,
+    budget: &Budget,
+    time: Option<Duration>,
+    cancel: Option<&'a AtomicBool>,
+) -> Limits<'a> {
+    let left = budget.remaining();
     Limits {
         strategy: opts.strategy,
         fallback: opts.fallback,
-        time,
+        time: match (left, time) {
+            (Some(l), Some(t)) => Some(l.min(t)),
+            (l, t) => l.or(t),
+        },
         nodes: opts.node_limit,
-        memory_bytes: Some(search::DEFAULT_MEMORY_BYTES),
+        memory_bytes: Some(budget.memory_left()),
         cancel,
         progress: None,
         progress_every: 1000,
@@ -350,7 +423,7 @@ fn side_limits<'a>(opts: &PlanOptions, time: Option<Duration>, cancel: Option<&'
 fn around_failures(
     task: &GroundTask,
     opts: &PlanOptions,
-    t0: Instant,
+    budget: &Budget,
     cancel: Option<&AtomicBool>,
 ) -> Option<Vec<ActionId>> {
     let failed = coalition::failed_actions(task, &opts.interactions);
@@ -362,8 +435,8 @@ fn around_failures(
         .collect();
     let mut without = task.clone();
     without.actions = keep.iter().map(|&a| task.actions[a as usize].clone()).collect();
-    let remaining = opts.time_limit.map(|t| t.saturating_sub(t0.elapsed()));
-    let mut out = search::synthesize(&without, side_limits(opts, remaining.map(|t| t / 2), cancel));
+    let half = budget.remaining().map(|t| t / 2);
+    let mut out = search::synthesize(&without, side_limits(opts, budget, half, cancel));
     if out.status != Status::Solved {
         return None;
     }

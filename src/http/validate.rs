@@ -3,6 +3,7 @@
 use super::extract::ApiJson;
 use super::schema::{self, ErrorBody, ValidateResult};
 use super::{ApiError, AppState};
+use crate::engine::Budget;
 use crate::engine::plan::Plan;
 use crate::engine::validate::read_plan_steps;
 use crate::engine::validate::spatial::validate_spatial;
@@ -11,7 +12,18 @@ use axum::extract::State;
 use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
 use serde_json::Value;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use utoipa::ToSchema;
+
+/// Sets its flag when dropped.
+struct CancelOnDrop(Arc<AtomicBool>);
+
+impl Drop for CancelOnDrop {
+    fn drop(&mut self) {
+        self.0.store(true, Ordering::Relaxed);
+    }
+}
 
 /// A plan to check against a task.
 #[derive(Deserialize, ToSchema)]
@@ -46,10 +58,16 @@ pub struct ValidateRequest {
     )
 )]
 pub async fn validate(
-    State(_state): State<AppState>,
+    State(state): State<AppState>,
     ApiJson(req, _raw): ApiJson<ValidateRequest>,
 ) -> Result<Response, ApiError> {
+    // Set when this handler's future ends, answered or dropped (the 408 of the request
+    // timeout drops it): the blocking check then stops instead of burning a core.
+    let cancel = Arc::new(AtomicBool::new(false));
+    let _guard = CancelOnDrop(cancel.clone());
+    let limit = state.cfg.request_timeout;
     let out = tokio::task::spawn_blocking(move || -> Result<ValidateResult, ApiError> {
+        let budget = Budget::new(Some(limit), Some(&cancel), None);
         let parsed = task::parse(&req.domain, &req.problem).map_err(ApiError::InvalidTask)?;
         match parsed {
             Parsed::Pddl { domain, problem } => {
@@ -67,7 +85,8 @@ pub async fn validate(
                     path: "$.plan".into(),
                     message: m,
                 })?;
-                let r = crate::engine::validate::validate(&domain, &problem, &steps);
+                let r = crate::engine::validate::validate_in(&domain, &problem, &steps, &budget)
+                    .map_err(|_| ApiError::Timeout(limit.as_millis() as u64))?;
                 let f = r.failure.as_ref();
                 Ok(ValidateResult {
                     valid: r.valid,

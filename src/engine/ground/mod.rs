@@ -8,6 +8,7 @@
 mod model;
 pub mod normal;
 
+use super::budget::{Budget, Exhausted};
 use super::pddl::ast::{ActionSchema, Domain, Effect, Formula, Problem, Term, TypedName};
 use super::pddl::{PddlError, Pos};
 use super::sign::MatrixId;
@@ -26,6 +27,7 @@ pub(crate) struct Objects {
 
 struct Ctx<'a> {
     domain: &'a Domain,
+    budget: &'a Budget<'a>,
     objects: Objects,
     preds: FxHashMap<String, u32>,
     type_cache: std::cell::RefCell<FxHashMap<Vec<String>, Vec<u32>>>,
@@ -55,6 +57,9 @@ impl Names for Ctx<'_> {
             .collect();
         self.type_cache.borrow_mut().insert(want, v.clone());
         v
+    }
+    fn budget(&self) -> &Budget<'_> {
+        self.budget
     }
 }
 
@@ -152,8 +157,35 @@ struct Pending {
 /// A conditional effect before fact ids exist: (condition, negative condition, adds, deletes).
 type PendingCond = (Vec<u32>, Vec<u32>, Vec<u32>, Vec<u32>);
 
+/// Rough bytes one binding of `n` variables takes while bindings are collected.
+fn binding_bytes(n: usize) -> usize {
+    std::mem::size_of::<Vec<u32>>() + 16 + 4 * n
+}
+
+/// Rough bytes a ground action found by reachability keeps until (and after) assembly.
+fn pending_bytes(p: &Pending) -> usize {
+    let conds: usize = p.cond.iter().map(|c| 4 * (c.0.len() + c.1.len() + c.2.len() + c.3.len()) + 96).sum();
+    // The pending record, its ground action later, and the dedupe key of assembly.
+    3 * (std::mem::size_of::<Pending>()
+        + 4 * (p.args.len() + p.pre.len() + p.pre_neg.len() + p.add.len() + p.del.len())
+        + conds)
+}
+
+/// Rough bytes one atom takes in the atom table (its key twice, its lists).
+fn atom_bytes(arity: usize) -> usize {
+    2 * (std::mem::size_of::<(u32, Box<[u32]>)>() + 16 + 4 * arity) + 16
+}
+
 /// Grounds a parsed task.
 pub fn ground(domain: &Domain, problem: &Problem) -> Result<GroundTask, PddlError> {
+    ground_in(domain, problem, &Budget::unlimited())
+}
+
+/// Grounds a parsed task under a budget: its clock and cancel flag are read as instances are
+/// found, and what grounding keeps is charged to it (refused, as [`PddlError::Stopped`], before
+/// it would pass the memory allowance).
+pub fn ground_in(domain: &Domain, problem: &Problem, budget: &Budget) -> Result<GroundTask, PddlError> {
+    budget.check()?;
     let mut objects = Objects {
         names: vec![],
         types: vec![],
@@ -180,6 +212,7 @@ pub fn ground(domain: &Domain, problem: &Problem) -> Result<GroundTask, PddlErro
         .collect();
     let ctx = Ctx {
         domain,
+        budget,
         objects,
         preds,
         type_cache: Default::default(),
@@ -266,11 +299,14 @@ pub fn ground(domain: &Domain, problem: &Problem) -> Result<GroundTask, PddlErro
                 continue;
             }
             let mut found: Vec<Vec<u32>> = vec![];
-            enumerate(&ctx, &atoms, &init_set, &fluent, v, &mut found);
+            enumerate(&ctx, &atoms, &init_set, &fluent, v, &mut found)?;
             for binding in found {
+                budget.tick()?;
                 if !seen.insert((vi as u32, binding.clone().into())) {
                     continue;
                 }
+                budget.charge(binding_bytes(binding.len()))?;
+                let atoms_before = atoms.list.len();
                 let p = instantiate(
                     &ctx,
                     &mut atoms,
@@ -281,7 +317,10 @@ pub fn ground(domain: &Domain, problem: &Problem) -> Result<GroundTask, PddlErro
                     &flat_effects[v.schema as usize],
                     &domain.actions[v.schema as usize],
                 )?;
+                let new_atoms: usize = atoms.list[atoms_before..].iter().map(|(_, a)| atom_bytes(a.len())).sum();
+                budget.charge(new_atoms)?;
                 if let Some(p) = p {
+                    budget.charge(pending_bytes(&p))?;
                     for &a in p.add.iter().chain(p.cond.iter().flat_map(|c| c.2.iter())) {
                         let (pr, args) = atoms.list[a as usize].clone();
                         atoms.reach(pr, &args);
@@ -358,7 +397,14 @@ fn agents_of(domain: &Domain, ctx: &Ctx) -> Vec<u32> {
 }
 
 /// All bindings of a variant's variables under which its positive conditions are reachable.
-fn enumerate(ctx: &Ctx, atoms: &Atoms, init: &FxHashSet<u32>, fluent: &[bool], v: &Variant, out: &mut Vec<Vec<u32>>) {
+fn enumerate(
+    ctx: &Ctx,
+    atoms: &Atoms,
+    init: &FxHashSet<u32>,
+    fluent: &[bool],
+    v: &Variant,
+    out: &mut Vec<Vec<u32>>,
+) -> Result<(), Exhausted> {
     let pos: Vec<&LAtom> = v
         .lits
         .iter()
@@ -397,7 +443,7 @@ fn enumerate(ctx: &Ctx, atoms: &Atoms, init: &FxHashSet<u32>, fluent: &[bool], v
         &mut done,
         &mut binding,
         out,
-    );
+    )
 }
 
 fn lit_vars(l: &Lit) -> Vec<u32> {
@@ -417,6 +463,9 @@ fn resolve(t: T, b: &[Option<u32>]) -> Option<u32> {
     }
 }
 
+/// Positive conditions whose arguments are all bound are checked in a loop here, so the
+/// recursion below goes one level per condition that binds a variable (at most one per
+/// variable), never one per condition: a precondition of thousands of atoms stays shallow.
 #[allow(clippy::too_many_arguments)]
 fn join(
     ctx: &Ctx,
@@ -430,7 +479,50 @@ fn join(
     done: &mut [bool],
     b: &mut Vec<Option<u32>>,
     out: &mut Vec<Vec<u32>>,
-) {
+) -> Result<(), Exhausted> {
+    ctx.budget.tick()?;
+    let mut marked = vec![];
+    let mut holds = true;
+    for i in 0..pos.len() {
+        if done[i] {
+            continue;
+        }
+        let args: Option<Vec<u32>> = pos[i].args.iter().map(|&t| resolve(t, b)).collect();
+        if let Some(args) = args {
+            done[i] = true;
+            marked.push(i);
+            if !atoms.is_reachable(pos[i].pred, &args) {
+                holds = false;
+                break;
+            }
+        }
+    }
+    let r = if holds {
+        join_open(ctx, atoms, init, fluent, v, pos, fits, used, done, b, out)
+    } else {
+        Ok(())
+    };
+    for i in marked {
+        done[i] = false;
+    }
+    r
+}
+
+/// [`join`] once every pending condition has an unbound argument.
+#[allow(clippy::too_many_arguments)]
+fn join_open(
+    ctx: &Ctx,
+    atoms: &Atoms,
+    init: &FxHashSet<u32>,
+    fluent: &[bool],
+    v: &Variant,
+    pos: &[&LAtom],
+    fits: &[Vec<bool>],
+    used: &[bool],
+    done: &mut [bool],
+    b: &mut Vec<Option<u32>>,
+    out: &mut Vec<Vec<u32>>,
+) -> Result<(), Exhausted> {
     // Pick the pending atom with the most bound arguments (then the fewest reachable facts).
     let next = (0..pos.len()).filter(|&i| !done[i]).max_by_key(|&i| {
         let bound = pos[i].args.iter().filter(|&&t| resolve(t, b).is_some()).count();
@@ -443,53 +535,53 @@ fn join(
     if let Some(i) = next {
         let a = pos[i];
         done[i] = true;
-        let bound: Vec<Option<u32>> = a.args.iter().map(|&t| resolve(t, b)).collect();
-        if bound.iter().all(Option::is_some) {
-            let args: Vec<u32> = bound.into_iter().map(Option::unwrap).collect();
-            if atoms.is_reachable(a.pred, &args) {
-                join(ctx, atoms, init, fluent, v, pos, fits, used, done, b, out);
-            }
-        } else {
-            for &fid in &atoms.by_pred[a.pred as usize] {
-                let args = &atoms.list[fid as usize].1;
-                let saved = b.clone();
-                let mut ok = true;
-                for (k, &t) in a.args.iter().enumerate() {
-                    let o = args[k];
-                    match t {
-                        T::Obj(x) => ok &= x == o,
-                        T::Var(x) => match b[x as usize] {
-                            Some(y) => ok &= y == o,
-                            None => {
-                                if fits[x as usize][o as usize] {
-                                    b[x as usize] = Some(o);
-                                } else {
-                                    ok = false;
-                                }
+        let mut r = Ok(());
+        for &fid in &atoms.by_pred[a.pred as usize] {
+            let args = &atoms.list[fid as usize].1;
+            let saved = b.clone();
+            let mut ok = true;
+            for (k, &t) in a.args.iter().enumerate() {
+                let o = args[k];
+                match t {
+                    T::Obj(x) => ok &= x == o,
+                    T::Var(x) => match b[x as usize] {
+                        Some(y) => ok &= y == o,
+                        None => {
+                            if fits[x as usize][o as usize] {
+                                b[x as usize] = Some(o);
+                            } else {
+                                ok = false;
                             }
-                        },
-                    }
-                    if !ok {
-                        break;
-                    }
+                        }
+                    },
                 }
-                if ok {
-                    join(ctx, atoms, init, fluent, v, pos, fits, used, done, b, out);
+                if !ok {
+                    break;
                 }
-                *b = saved;
+            }
+            if ok {
+                r = join(ctx, atoms, init, fluent, v, pos, fits, used, done, b, out);
+            }
+            *b = saved;
+            if r.is_err() {
+                break;
             }
         }
         done[i] = false;
-        return;
+        return r;
     }
     // Every positive condition holds: bind the remaining variables by type.
     if let Some(x) = (0..b.len()).find(|&x| b[x].is_none() && used[x]) {
+        let mut r = Ok(());
         for o in ctx.objects_of(&v.vars[x]) {
             b[x] = Some(o);
-            join(ctx, atoms, init, fluent, v, pos, fits, used, done, b, out);
+            r = join(ctx, atoms, init, fluent, v, pos, fits, used, done, b, out);
+            if r.is_err() {
+                break;
+            }
         }
         b[x] = None;
-        return;
+        return r;
     }
     for l in &v.lits {
         let ok = match l {
@@ -503,10 +595,17 @@ fn join(
             _ => true,
         };
         if !ok {
-            return;
+            return Ok(());
         }
     }
+    // The bindings are held until they are instantiated: they count against the budget
+    // before they grow past it (checked every few hundred, as the clock is).
+    if out.len() % 256 == 0 {
+        ctx.budget
+            .fits((out.len() + 256).saturating_mul(binding_bytes(b.len())))?;
+    }
     out.push(b.iter().map(|x| x.unwrap_or(u32::MAX)).collect());
+    Ok(())
 }
 
 /// Builds the ground conditions and effects of one binding; `None` if an effect condition
@@ -551,7 +650,8 @@ fn instantiate(
     for e in effects {
         let pred = ctx.pred(&e.atom.pred, e.atom.pos)?;
         let fa: Vec<TypedName> = e.forall.clone();
-        for combo in normal::combos(&fa, ctx) {
+        for combo in normal::combos(&fa, ctx)? {
+            ctx.budget.tick()?;
             let mut scope: Vec<(String, T)> = schema
                 .params
                 .iter()

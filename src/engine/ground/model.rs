@@ -223,6 +223,7 @@ pub(crate) fn assemble(
     let mut facts = vec![];
     let mut static_facts = 0;
     for (i, (pred, args)) in atoms.list.iter().enumerate() {
+        ctx.budget.tick()?;
         if !atoms.reachable[i] {
             continue;
         }
@@ -291,6 +292,7 @@ pub(crate) fn assemble(
     type Key = (u32, Vec<u32>, Vec<u32>, Vec<u32>, Vec<u32>, Vec<u32>);
     let mut seen_actions: FxHashSet<Key> = FxHashSet::default();
     for p in pending {
+        ctx.budget.tick()?;
         let v = &variants[p.variant as usize];
         let schema = &domain.actions[v.schema as usize];
         let pre: Option<Vec<u32>> = p.pre.iter().map(|&a| fid(a)).collect();

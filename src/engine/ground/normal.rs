@@ -1,8 +1,10 @@
 //! Normal forms for conditions: negation pushed to atoms, quantifiers expanded or lifted,
 //! and the result as a disjunction of conjunctions of literals (DNF).
 
+use super::super::budget::{Budget, Exhausted};
 use super::super::pddl::ast::{Formula, Term, TypedName};
 use super::super::pddl::{PddlError, Pos};
+use rustc_hash::FxHashSet;
 
 /// A term once names are resolved: a variable of the action variant, or an object.
 #[derive(Clone, Copy, PartialEq, Eq, Hash, Debug)]
@@ -33,7 +35,12 @@ pub trait Names {
     fn pred(&self, name: &str, pos: Pos) -> Result<u32, PddlError>;
     fn object(&self, name: &str, pos: Pos) -> Result<u32, PddlError>;
     fn objects_of(&self, ty: &[String]) -> Vec<u32>;
+    /// The run's budget: expansion ticks it and estimates sizes against it.
+    fn budget(&self) -> &Budget<'_>;
 }
+
+/// Rough bytes of one literal in a conjunction (the enum and its argument vector).
+const LIT_BYTES: usize = std::mem::size_of::<Lit>() + 16;
 
 /// Scoped variable environment: name → term; `vars` collects the types of lifted variables.
 pub struct Env<'a> {
@@ -58,33 +65,65 @@ impl Env<'_> {
     }
 }
 
-fn and(parts: Vec<Vec<Vec<Lit>>>, pos: Pos) -> Result<Vec<Vec<Lit>>, PddlError> {
+fn and(parts: Vec<Vec<Vec<Lit>>>, pos: Pos, budget: &Budget) -> Result<Vec<Vec<Lit>>, PddlError> {
     let mut acc: Vec<Vec<Lit>> = vec![vec![]];
+    // Literals held in `acc`, for the memory estimate.
+    let mut total = 0usize;
     for p in parts {
+        budget.tick()?;
         if p.is_empty() {
             return Ok(vec![]); // a false conjunct
         }
-        let mut next = Vec::with_capacity(acc.len() * p.len());
-        for a in &acc {
-            for b in &p {
-                let mut c = a.clone();
-                c.extend(b.iter().cloned());
-                next.push(c);
+        if let [only] = &p[..] {
+            // One alternative: every conjunction grows in place (copying them for each
+            // conjunct would be quadratic in a long conjunction).
+            total = total.saturating_add(acc.len().saturating_mul(only.len()));
+            budget.fits(total.saturating_mul(LIT_BYTES))?;
+            for a in &mut acc {
+                a.extend(only.iter().cloned());
             }
+            continue;
         }
-        if next.len() > MAX_DISJUNCTS {
+        let next_len = acc.len().saturating_mul(p.len());
+        if next_len > MAX_DISJUNCTS {
             return Err(PddlError::unsupported(
                 pos,
                 format!("the condition expands to more than {MAX_DISJUNCTS} alternatives"),
             ));
         }
+        let lits = acc.iter().map(Vec::len).max().unwrap_or(0) + p.iter().map(Vec::len).max().unwrap_or(0);
+        budget.fits(next_len.saturating_mul(lits.saturating_mul(LIT_BYTES)))?;
+        let mut next = Vec::with_capacity(next_len);
+        for a in &acc {
+            for b in &p {
+                budget.tick()?;
+                let mut c = a.clone();
+                c.extend(b.iter().cloned());
+                next.push(c);
+            }
+        }
         acc = next;
+        total = acc.iter().map(Vec::len).sum();
+    }
+    // The same literal twice in a conjunction says nothing more: kept once, in first place.
+    for c in &mut acc {
+        dedupe(c);
     }
     Ok(acc)
 }
 
+/// Removes repeated literals, keeping the first of each.
+fn dedupe(c: &mut Vec<Lit>) {
+    if c.len() < 2 {
+        return;
+    }
+    let mut seen: FxHashSet<Lit> = FxHashSet::default();
+    c.retain(|l| seen.insert(l.clone()));
+}
+
 /// DNF of `f` (negated if `neg`).
 pub fn dnf(f: &Formula, neg: bool, env: &mut Env, names: &dyn Names, pos: Pos) -> Result<Vec<Vec<Lit>>, PddlError> {
+    names.budget().tick()?;
     Ok(match (f, neg) {
         (Formula::True, false) => vec![vec![]],
         (Formula::True, true) => vec![],
@@ -117,7 +156,7 @@ pub fn dnf(f: &Formula, neg: bool, env: &mut Env, names: &dyn Names, pos: Pos) -
                 .iter()
                 .map(|g| dnf(g, neg, env, names, pos))
                 .collect::<Result<Vec<_>, _>>()?;
-            and(parts, pos)?
+            and(parts, pos, names.budget())?
         }
         (Formula::Or(gs), false) | (Formula::And(gs), true) => {
             let mut out = vec![];
@@ -140,21 +179,26 @@ pub fn dnf(f: &Formula, neg: bool, env: &mut Env, names: &dyn Names, pos: Pos) -
         }
         (Formula::Imply(a, b), true) => {
             let parts = vec![dnf(a, false, env, names, pos)?, dnf(b, true, env, names, pos)?];
-            and(parts, pos)?
+            and(parts, pos, names.budget())?
         }
         (Formula::Forall(vs, g), false) | (Formula::Exists(vs, g), true) => {
             // Universal: one conjunct per combination of objects.
             let mut parts = vec![];
-            for combo in combos(vs, names) {
+            let mut held = 0usize;
+            for combo in combos(vs, names)? {
                 let n = env.scope.len();
                 for (v, o) in vs.iter().zip(&combo) {
                     env.scope.push((v.name.clone(), T::Obj(*o)));
                 }
                 let r = dnf(g, neg, env, names, pos);
                 env.scope.truncate(n);
-                parts.push(r?);
+                let r = r?;
+                // The parts are all held before they are joined: their size is what counts.
+                held = held.saturating_add(r.iter().map(Vec::len).sum::<usize>());
+                names.budget().fits(held.saturating_mul(LIT_BYTES))?;
+                parts.push(r);
             }
-            and(parts, pos)?
+            and(parts, pos, names.budget())?
         }
         (Formula::Exists(vs, g), false) | (Formula::Forall(vs, g), true) => {
             if env.lift {
@@ -169,7 +213,7 @@ pub fn dnf(f: &Formula, neg: bool, env: &mut Env, names: &dyn Names, pos: Pos) -
                 r?
             } else {
                 let mut out = vec![];
-                for combo in combos(vs, names) {
+                for combo in combos(vs, names)? {
                     let n = env.scope.len();
                     for (v, o) in vs.iter().zip(&combo) {
                         env.scope.push((v.name.clone(), T::Obj(*o)));
@@ -190,14 +234,19 @@ pub fn dnf(f: &Formula, neg: bool, env: &mut Env, names: &dyn Names, pos: Pos) -
     })
 }
 
-/// Every combination of objects for typed variables, in declaration order.
-pub fn combos(vs: &[TypedName], names: &dyn Names) -> Vec<Vec<u32>> {
+/// Every combination of objects for typed variables, in declaration order; refused before
+/// it is built when the product of the types' sizes does not fit the budget.
+pub fn combos(vs: &[TypedName], names: &dyn Names) -> Result<Vec<Vec<u32>>, Exhausted> {
+    let sets: Vec<Vec<u32>> = vs.iter().map(|v| names.objects_of(&v.ty)).collect();
+    let count = sets.iter().fold(1usize, |n, s| n.saturating_mul(s.len()));
+    let each = std::mem::size_of::<Vec<u32>>() + 16 + 4 * vs.len();
+    names.budget().fits(count.saturating_mul(each))?;
     let mut acc: Vec<Vec<u32>> = vec![vec![]];
-    for v in vs {
-        let objs = names.objects_of(&v.ty);
+    for objs in &sets {
         let mut next = Vec::with_capacity(acc.len() * objs.len());
         for a in &acc {
-            for &o in &objs {
+            for &o in objs {
+                names.budget().tick()?;
                 let mut c = a.clone();
                 c.push(o);
                 next.push(c);
@@ -205,5 +254,5 @@ pub fn combos(vs: &[TypedName], names: &dyn Names) -> Vec<Vec<u32>> {
         }
         acc = next;
     }
-    acc
+    Ok(acc)
 }

@@ -6,11 +6,12 @@
 mod compiled;
 pub mod spatial;
 
+use crate::engine::budget::{Budget, Exhausted};
 use crate::engine::explain::{Trace, TraceStep};
 use crate::engine::pddl::ast::{Capability, Domain, Effect, Formula, Problem, Term, TypeRef, TypedName};
 use compiled::Compiled;
 use rustc_hash::{FxHashMap, FxHashSet};
-use std::cell::RefCell;
+use std::cell::{Cell, RefCell};
 
 type Id = u32;
 /// A name the task never declared: it matches nothing.
@@ -148,10 +149,14 @@ struct Sim<'a> {
     types: FxHashMap<Id, &'a TypeRef>,
     /// Objects and constants, sorted by name (the order quantifiers go through them).
     objects: Vec<Id>,
+    budget: &'a Budget<'a>,
+    /// Set when the budget ran out inside a quantifier: the check is abandoned, its
+    /// answer meaningless, and the run stops at the step.
+    stopped: Cell<Option<Exhausted>>,
 }
 
 impl<'a> Sim<'a> {
-    fn new(d: &'a Domain, p: &'a Problem) -> Self {
+    fn new(d: &'a Domain, p: &'a Problem, budget: &'a Budget<'a>) -> Self {
         // Sized up front: growing the tables costs more than a replay's checks.
         let objects = d.constants.len() + p.objects.len();
         let mut names = Names {
@@ -191,6 +196,22 @@ impl<'a> Sim<'a> {
             names,
             types,
             objects,
+            budget,
+            stopped: Cell::new(None),
+        }
+    }
+
+    /// Ticks the budget; false (and `stopped` set) once it has run out.
+    fn go_on(&self) -> bool {
+        if self.stopped.get().is_some() {
+            return false;
+        }
+        match self.budget.tick() {
+            Ok(()) => true,
+            Err(x) => {
+                self.stopped.set(Some(x));
+                false
+            }
         }
     }
 
@@ -277,6 +298,9 @@ impl<'a> Sim<'a> {
         }
         let mut result = universal;
         for o in self.objects_of(&vs[i].ty) {
+            if !self.go_on() {
+                return universal;
+            }
             b.push((&vs[i].name, o));
             let r = self.quantify(vs, i + 1, g, s, b, universal);
             b.pop();
@@ -321,6 +345,9 @@ impl<'a> Sim<'a> {
             return self.effects(e, s, b, add, del);
         }
         for o in self.objects_of(&vs[i].ty) {
+            if !self.go_on() {
+                return;
+            }
             b.push((&vs[i].name, o));
             self.forall_effects(vs, i + 1, e, s, b, add, del);
             b.pop();
@@ -333,6 +360,9 @@ impl<'a> Sim<'a> {
             return None;
         }
         for atom in s.sorted() {
+            if !self.go_on() {
+                return None;
+            }
             let (pred, args) = (atom[0], &atom[1..]);
             let mut allowed: Vec<(usize, &str)> = vec![];
             for c in caps
@@ -440,19 +470,48 @@ pub fn read_plan_steps(text: &str) -> Result<Vec<StepRef>, String> {
 
 /// Simulates `plan` from the problem's initial state and checks every step and the goal.
 pub fn validate(d: &Domain, p: &Problem, plan: &[StepRef]) -> Report {
-    run(d, p, plan, None)
+    // No deadline and no cancel flag: the run cannot stop early.
+    validate_in(d, p, plan, &Budget::unlimited()).unwrap_or_else(|x| stopped_report(plan.len(), x))
+}
+
+/// [`validate`] under a budget: its clock and cancel flag are read at every step and inside
+/// quantifiers, and a spent budget ends the check with why.
+pub fn validate_in(d: &Domain, p: &Problem, plan: &[StepRef], budget: &Budget) -> Result<Report, Exhausted> {
+    run(d, p, plan, None, budget)
+}
+
+fn stopped_report(steps: usize, x: Exhausted) -> Report {
+    Report {
+        valid: false,
+        steps,
+        failure: Some(Failure {
+            step: None,
+            reason: format!("not checked to the end: {x}"),
+            unsatisfied: vec![],
+        }),
+    }
 }
 
 /// Validates `plan` and, when it is valid, records its trace for explanations: each step's
 /// fluent conditions (the atoms among the precondition's conjuncts), its effects and what
 /// changed. The goal must be a conjunction of literals for the trace to name its facts.
 pub fn validate_traced(d: &Domain, p: &Problem, plan: &[StepRef]) -> (Report, Option<Trace>) {
+    validate_traced_in(d, p, plan, &Budget::unlimited()).unwrap_or_else(|x| (stopped_report(plan.len(), x), None))
+}
+
+/// [`validate_traced`] under a budget.
+pub fn validate_traced_in(
+    d: &Domain,
+    p: &Problem,
+    plan: &[StepRef],
+    budget: &Budget,
+) -> Result<(Report, Option<Trace>), Exhausted> {
     let mut rec = Recorder::default();
-    let report = run(d, p, plan, Some(&mut rec));
+    let report = run(d, p, plan, Some(&mut rec), budget)?;
     if !report.valid {
-        return (report, None);
+        return Ok((report, None));
     }
-    (
+    Ok((
         report,
         rec.goal.map(|(goal, goal_neg)| Trace {
             names: rec.names,
@@ -461,7 +520,7 @@ pub fn validate_traced(d: &Domain, p: &Problem, plan: &[StepRef]) -> (Report, Op
             goal_neg,
             origin: vec![],
         }),
-    )
+    ))
 }
 
 fn effect_preds<'a>(e: &'a Effect, out: &mut Vec<&'a str>) {
@@ -498,14 +557,36 @@ impl Recorder {
     }
 }
 
-fn run(d: &Domain, p: &Problem, plan: &[StepRef], rec: Option<&mut Recorder>) -> Report {
-    run_with(d, p, plan, rec, true)
+fn run(
+    d: &Domain,
+    p: &Problem,
+    plan: &[StepRef],
+    rec: Option<&mut Recorder>,
+    budget: &Budget,
+) -> Result<Report, Exhausted> {
+    run_with(d, p, plan, rec, true, budget)
 }
 
 /// `lowered`: check steps of STRIPS-shaped schemas on their lowered form (else always by
 /// interpreting the formulas; the two must agree, which a test checks).
-fn run_with(d: &Domain, p: &Problem, plan: &[StepRef], mut rec: Option<&mut Recorder>, lowered: bool) -> Report {
-    let sim = Sim::new(d, p);
+fn run_with(
+    d: &Domain,
+    p: &Problem,
+    plan: &[StepRef],
+    mut rec: Option<&mut Recorder>,
+    lowered: bool,
+    budget: &Budget,
+) -> Result<Report, Exhausted> {
+    budget.check()?;
+    let sim = Sim::new(d, p, budget);
+    // Schemas by name, looked up once per step.
+    let by_name: FxHashMap<&str, usize> = d
+        .actions
+        .iter()
+        .enumerate()
+        .rev()
+        .map(|(i, a)| (a.name.as_str(), i))
+        .collect();
     // Predicates some effect names: the others are static and left out of a trace.
     let fluent: FxHashSet<Id> = if rec.is_some() {
         let mut v = vec![];
@@ -524,22 +605,30 @@ fn run_with(d: &Domain, p: &Problem, plan: &[StepRef], mut rec: Option<&mut Reco
             .collect();
         s.set.insert(k);
     }
-    let fail = |step: Option<usize>, reason: String, unsatisfied: Vec<String>| Report {
-        valid: false,
-        steps: plan.len(),
-        failure: Some(Failure {
-            step,
-            reason,
-            unsatisfied,
+    // A verdict reached after the budget ran out inside a check is no verdict.
+    let fail = |step: Option<usize>, reason: String, unsatisfied: Vec<String>| match sim.stopped.get() {
+        Some(x) => Err(x),
+        None => Ok(Report {
+            valid: false,
+            steps: plan.len(),
+            failure: Some(Failure {
+                step,
+                reason,
+                unsatisfied,
+            }),
         }),
     };
     let (mut add, mut del) = (vec![], vec![]);
     // Schemas lowered on first use (`None` inside: left to the interpreter).
     let mut compiled: Vec<Option<Option<Compiled>>> = vec![None; d.actions.len()];
     for (i, st) in plan.iter().enumerate() {
+        budget.tick()?;
+        if let Some(x) = sim.stopped.get() {
+            return Err(x);
+        }
         let n = i + 1;
         let name = lower(&st.action);
-        let Some(ai) = d.actions.iter().position(|a| a.name == name) else {
+        let Some(&ai) = by_name.get(&*name) else {
             return fail(Some(n), format!("unknown action '{}'", st.action), vec![]);
         };
         let a = &d.actions[ai];
@@ -665,11 +754,14 @@ fn run_with(d: &Domain, p: &Problem, plan: &[StepRef], mut rec: Option<&mut Reco
         }
         r.goal = simple.then_some((goal, goal_neg));
     }
-    Report {
+    if let Some(x) = sim.stopped.get() {
+        return Err(x);
+    }
+    Ok(Report {
         valid: true,
         steps: plan.len(),
         failure: None,
-    }
+    })
 }
 
 #[cfg(test)]
@@ -730,8 +822,9 @@ mod tests {
                     for _ in 0..40 {
                         plan.push(random_step(&mut rng));
                         let (mut r1, mut r2) = (Recorder::default(), Recorder::default());
-                        let fast = run_with(d, &p, &plan, Some(&mut r1), true);
-                        let slow = run_with(d, &p, &plan, Some(&mut r2), false);
+                        let b = Budget::unlimited();
+                        let fast = run_with(d, &p, &plan, Some(&mut r1), true, &b).unwrap();
+                        let slow = run_with(d, &p, &plan, Some(&mut r2), false, &b).unwrap();
                         assert_eq!(format!("{fast:?}"), format!("{slow:?}"), "{plan:?}");
                         assert_eq!(r1.names, r2.names);
                         assert_eq!(format!("{:?}", r1.steps), format!("{:?}", r2.steps));
