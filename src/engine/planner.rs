@@ -1,10 +1,10 @@
 //! The engine's front door: task in, validated and explained plan out.
 
+use super::budget::{Budget, Exhausted};
 use super::coalition;
 use super::error::EngineError;
 use super::experience::{self, Precedent};
 use super::explain;
-use super::budget::{Budget, Exhausted};
 use super::ground::{ground, ground_in};
 use super::pddl::{Domain, PddlError, Problem};
 use super::plan::{Plan, PlanStats, PlanStatus, Step, StepKind, Subplan, TaskKind};
@@ -82,9 +82,17 @@ pub fn plan_pddl_with(
 /// or `cancelled`, with `stats.stopped_by` saying which.
 pub fn stopped_plan(domain: &str, problem: &str, why: Exhausted, budget: &Budget) -> Plan {
     let (status, by, explanation) = match why {
-        Exhausted::Time => (PlanStatus::Timeout, "time", "No plan within the time limit.".to_string()),
+        Exhausted::Time => (
+            PlanStatus::Timeout,
+            "time",
+            "No plan within the time limit.".to_string(),
+        ),
         Exhausted::Cancelled => (PlanStatus::Cancelled, "cancel", "Planning was cancelled.".to_string()),
-        Exhausted::Memory { .. } => (PlanStatus::Timeout, "memory", format!("No plan within the memory limit: {why}.")),
+        Exhausted::Memory { .. } => (
+            PlanStatus::Timeout,
+            "memory",
+            format!("No plan within the memory limit: {why}."),
+        ),
     };
     Plan {
         status,

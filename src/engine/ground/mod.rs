@@ -164,9 +164,14 @@ fn binding_bytes(n: usize) -> usize {
 
 /// Rough bytes a ground action found by reachability keeps until (and after) assembly.
 fn pending_bytes(p: &Pending) -> usize {
-    let conds: usize = p.cond.iter().map(|c| 4 * (c.0.len() + c.1.len() + c.2.len() + c.3.len()) + 96).sum();
-    // The pending record, its ground action later, and the dedupe key of assembly.
-    3 * (std::mem::size_of::<Pending>()
+    let conds: usize = p
+        .cond
+        .iter()
+        .map(|c| 4 * (c.0.len() + c.1.len() + c.2.len() + c.3.len()) + 96)
+        .sum();
+    // The pending record, then its ground action (the dedupe key of assembly is freed with
+    // the records).
+    2 * (std::mem::size_of::<Pending>()
         + 4 * (p.args.len() + p.pre.len() + p.pre_neg.len() + p.add.len() + p.del.len())
         + conds)
 }
@@ -317,7 +322,10 @@ pub fn ground_in(domain: &Domain, problem: &Problem, budget: &Budget) -> Result<
                     &flat_effects[v.schema as usize],
                     &domain.actions[v.schema as usize],
                 )?;
-                let new_atoms: usize = atoms.list[atoms_before..].iter().map(|(_, a)| atom_bytes(a.len())).sum();
+                let new_atoms: usize = atoms.list[atoms_before..]
+                    .iter()
+                    .map(|(_, a)| atom_bytes(a.len()))
+                    .sum();
                 budget.charge(new_atoms)?;
                 if let Some(p) = p {
                     budget.charge(pending_bytes(&p))?;
@@ -429,6 +437,14 @@ fn enumerate(
                 || v.lits.iter().any(|l| lit_vars(l).contains(&(i as u32)))
         })
         .collect();
+    if pos.is_empty() {
+        // No condition joins the variables: every combination of objects of their types is
+        // a binding, and their number is known before one is made.
+        let count = (0..v.vars.len())
+            .filter(|&i| used[i])
+            .fold(1usize, |n, i| n.saturating_mul(ctx.objects_of(&v.vars[i]).len()));
+        ctx.budget.fits(count.saturating_mul(binding_bytes(v.vars.len())))?;
+    }
     let mut binding: Vec<Option<u32>> = vec![None; v.vars.len()];
     let mut done = vec![false; pos.len()];
     join(

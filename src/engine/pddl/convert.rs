@@ -517,8 +517,27 @@ fn check_domain(d: &Domain) -> R<()> {
     let ix = Index::of(d);
     for a in &d.actions {
         let mut scope: Vec<&str> = a.params.iter().map(|p| p.name.as_str()).collect();
+        scope_fits(&scope, &a.params)?;
         check_formula(&ix, &a.precondition, &mut scope, &a.name)?;
         check_effect(&ix, &a.effect, &mut scope, &a.name)?;
+    }
+    Ok(())
+}
+
+/// Most variables in scope at one place (an action's parameters and the quantifiers around
+/// it): the validator and grounding recurse once per variable, so this, with the reader's
+/// depth limit, bounds their stacks. Real domains use fewer than 20.
+pub const MAX_VARIABLES: usize = 256;
+
+/// Refuses a scope grown past [`MAX_VARIABLES`] at the first variable too many.
+fn scope_fits(scope: &[&str], vs: &[TypedName]) -> R<()> {
+    if scope.len() > MAX_VARIABLES {
+        let k = vs.len().saturating_sub(scope.len() - MAX_VARIABLES);
+        let pos = vs.get(k).or(vs.last()).map_or(Pos::default(), |v| v.pos);
+        return Err(PddlError::invalid(
+            pos,
+            format!("more than {MAX_VARIABLES} variables in scope here"),
+        ));
     }
     Ok(())
 }
@@ -709,6 +728,7 @@ fn check_formula<'a>(d: &Index, f: &'a Formula, scope: &mut Vec<&'a str>, ctx: &
         Formula::Forall(vs, g) | Formula::Exists(vs, g) => {
             let n = scope.len();
             scope.extend(vs.iter().map(|v| v.name.as_str()));
+            scope_fits(scope, vs)?;
             let r = check_formula(d, g, scope, ctx);
             scope.truncate(n);
             r
@@ -723,6 +743,7 @@ fn check_effect<'a>(d: &Index, e: &'a Effect, scope: &mut Vec<&'a str>, ctx: &st
         Effect::Forall(vs, g) => {
             let n = scope.len();
             scope.extend(vs.iter().map(|v| v.name.as_str()));
+            scope_fits(scope, vs)?;
             let r = check_effect(d, g, scope, ctx);
             scope.truncate(n);
             r
@@ -970,6 +991,7 @@ fn check_goal<'a>(
         Formula::Forall(vs, g) | Formula::Exists(vs, g) => {
             let n = scope.len();
             scope.extend(vs.iter().map(|v| v.name.as_str()));
+            scope_fits(scope, vs)?;
             let r = check_goal(d, names, g, scope);
             scope.truncate(n);
             r
