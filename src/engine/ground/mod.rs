@@ -499,15 +499,15 @@ fn join(
     ctx.budget.tick()?;
     let mut marked = vec![];
     let mut holds = true;
-    for i in 0..pos.len() {
+    for (i, a) in pos.iter().enumerate() {
         if done[i] {
             continue;
         }
-        let args: Option<Vec<u32>> = pos[i].args.iter().map(|&t| resolve(t, b)).collect();
+        let args: Option<Vec<u32>> = a.args.iter().map(|&t| resolve(t, b)).collect();
         if let Some(args) = args {
             done[i] = true;
             marked.push(i);
-            if !atoms.is_reachable(pos[i].pred, &args) {
+            if !atoms.is_reachable(a.pred, &args) {
                 holds = false;
                 break;
             }

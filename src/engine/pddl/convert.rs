@@ -493,7 +493,8 @@ fn action(s: &SExpr, items: &[SExpr]) -> R<ActionSchema> {
 /// Checks that every atom names a declared predicate with the right arity and every variable
 /// is bound, so that grounding never meets an unknown name.
 fn check_domain(d: &Domain) -> R<()> {
-    unique(d.types.iter().map(|t| (t.name.as_str(), t.pos)), "type")?;
+    // A type may be listed again with another parent (IPC storage: `area - object` and
+    // `area crate - surface`): its parents are all of them, so types are not checked here.
     unique(d.predicates.iter().map(|p| (p.name.as_str(), p.pos)), "predicate")?;
     unique(d.actions.iter().map(|a| (a.name.as_str(), a.pos)), "action")?;
     one_type_each(&d.constants, "constant")?;
