@@ -25,6 +25,8 @@ struct Run {
     peak_kb: u64,
 }
 
+// The child is reaped by wait4 (for its rusage), which clippy cannot see.
+#[allow(clippy::zombie_processes)]
 fn hiermap(args: &[&str], env: &[(&str, &str)]) -> Run {
     let t0 = Instant::now();
     let mut child = Command::new(env!("CARGO_BIN_EXE_hiermap"))

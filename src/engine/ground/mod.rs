@@ -616,7 +616,7 @@ fn join_open(
     }
     // The bindings are held until they are instantiated: they count against the budget
     // before they grow past it (checked every few hundred, as the clock is).
-    if out.len() % 256 == 0 {
+    if out.len().is_multiple_of(256) {
         ctx.budget
             .fits((out.len() + 256).saturating_mul(binding_bytes(b.len())))?;
     }
