@@ -4,8 +4,9 @@
 //! geodesic distances make the closeness estimate see walls, and the grid doubles as the
 //! reference solvability check for random maps.
 
-use super::geometry::EPS;
+use super::geometry::{EPS, Rect};
 use super::task::{Kind, SpatialTask};
+use crate::engine::budget::{Budget, Exhausted};
 use nalgebra::Point2;
 
 pub struct Grid {
@@ -20,6 +21,53 @@ pub struct Grid {
 /// show in the grid.
 const CELLS: f64 = 100.0;
 const MAX_CELLS: f64 = 250_000.0;
+/// Most grid points along one side: with [`MAX_CELLS`] this bounds a grid of a long thin map
+/// too (about 252,000 points at most, whatever the map, the agent and the numbers in the file).
+const MAX_SIDE_CELLS: f64 = 1000.0;
+
+/// The coarsest spacing any grid over a map of `size` may have to keep within the bounds.
+fn min_step(size: &nalgebra::Vector2<f64>) -> f64 {
+    (size.x * size.y / MAX_CELLS)
+        .sqrt()
+        .max(size.x.max(size.y) / MAX_SIDE_CELLS)
+}
+
+/// The grid points `i` (of `n`, spaced `step`) with `lo <= i·step <= hi`, if any.
+fn span(lo: f64, hi: f64, step: f64, n: usize) -> Option<(usize, usize)> {
+    let last = (n - 1) as f64;
+    let (a, b) = ((lo / step).floor().max(0.0), (hi / step).ceil().min(last));
+    (a <= b && b >= 0.0 && a <= last).then_some((a as usize, b as usize))
+}
+
+/// Marks blocked (`false`) the points of an `nx`-wide grid within `by` of the rectangle `w`
+/// where `blocked` holds: only the points near a wall are visited, so a map of many small
+/// walls costs its walls' area, not walls × points.
+fn mark_near(
+    free: &mut [bool],
+    (nx, step): (usize, f64),
+    w: &Rect,
+    by: f64,
+    blocked: impl Fn(&Point2<f64>) -> bool,
+    budget: &Budget,
+) -> Result<(), Exhausted> {
+    let ny = free.len() / nx;
+    let (Some((i0, i1)), Some((j0, j1))) = (
+        span(w.min.x - by, w.max.x + by, step, nx),
+        span(w.min.y - by, w.max.y + by, step, ny),
+    ) else {
+        return Ok(());
+    };
+    for j in j0..=j1 {
+        for i in i0..=i1 {
+            budget.tick()?;
+            let c = j * nx + i;
+            if free[c] && blocked(&Point2::new(i as f64 * step, j as f64 * step)) {
+                free[c] = false;
+            }
+        }
+    }
+    Ok(())
+}
 
 impl Grid {
     /// No cells: for a space that only replays steps and never estimates distances.
@@ -32,27 +80,30 @@ impl Grid {
         }
     }
 
-    pub fn new(task: &SpatialTask) -> Self {
+    /// The grid of `task`, refused when its points would not fit the budget's memory, stopped
+    /// when its time or cancel flag says.
+    pub fn new(task: &SpatialTask, budget: &Budget) -> Result<Self, Exhausted> {
         let r = task.agent().r;
-        // At most MAX_CELLS grid points, whatever the map and the agent.
+        // At most about MAX_CELLS grid points, whatever the map and the agent.
         let step = (task.size.x.max(task.size.y) / CELLS)
             .clamp(r / 4.0, 0.6 * r)
-            .max((task.size.x * task.size.y / MAX_CELLS).sqrt());
+            .max(min_step(&task.size));
         let nx = (task.size.x / step).floor() as usize + 1;
         let ny = (task.size.y / step).floor() as usize + 1;
-        let mut free = vec![true; nx * ny];
-        for j in 0..ny {
-            for i in 0..nx {
-                let p = Point2::new(i as f64 * step, j as f64 * step);
-                let blocked = task.walls.iter().any(|w| w.point_distance(&p) < r - EPS)
-                    || task.objects.iter().skip(1).any(|o| {
-                        matches!(o.kind, Kind::Table | Kind::Obstacle | Kind::Agent | Kind::Block)
-                            && (o.pos - p).norm() < r + o.r - EPS
-                    });
-                free[j * nx + i] = !blocked;
-            }
+        let n = nx.saturating_mul(ny);
+        budget.charge(n)?;
+        let mut free = vec![true; n];
+        // A point is blocked where the disc there overlaps a wall or any other object.
+        for w in &task.walls {
+            budget.tick()?;
+            mark_near(&mut free, (nx, step), w, r, |p| w.point_distance(p) < r - EPS, budget)?;
         }
-        Grid { step, nx, ny, free }
+        for o in task.objects.iter().skip(1) {
+            let by = r + o.r;
+            let around = Rect::new(o.pos.x, o.pos.y, o.pos.x, o.pos.y);
+            mark_near(&mut free, (nx, step), &around, by, |p| (o.pos - p).norm() < by - EPS, budget)?;
+        }
+        Ok(Grid { step, nx, ny, free })
     }
 
     pub fn point(&self, c: usize) -> Point2<f64> {
@@ -89,12 +140,18 @@ impl Grid {
     }
 
     /// Shortest path lengths from every free cell to the cells where `target` holds
-    /// (octile metric: straight steps cost 5 units, diagonal 7; Dial's bucket queue).
-    pub fn distances(&self, target: impl Fn(&Point2<f64>) -> bool) -> Vec<f64> {
+    /// (octile metric: straight steps cost 5 units, diagonal 7; Dial's bucket queue). The
+    /// field returned is the caller's to keep and is charged to `budget`.
+    pub fn distances(&self, target: impl Fn(&Point2<f64>) -> bool, budget: &Budget) -> Result<Vec<f64>, Exhausted> {
         let n = self.nx * self.ny;
+        // The kept field (8 bytes a point), and the work space while it is built: the units
+        // (4) and the bucket queue (about 8 more).
+        budget.fits(n.saturating_mul(20))?;
+        budget.charge(n.saturating_mul(8))?;
         let mut units = vec![u32::MAX; n];
         let mut buckets: Vec<Vec<u32>> = vec![vec![]];
         for (c, u) in units.iter_mut().enumerate() {
+            budget.tick()?;
             if self.free[c] && target(&self.point(c)) {
                 *u = 0;
                 buckets[0].push(c as u32);
@@ -109,6 +166,7 @@ impl Grid {
                 if units[c] as usize != d {
                     continue;
                 }
+                budget.tick()?;
                 let (i, j) = ((c % self.nx) as i64, (c / self.nx) as i64);
                 for (di, dj) in [(-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1)] {
                     let (a, b) = (i + di, j + dj);
@@ -140,10 +198,10 @@ impl Grid {
             d += 1;
         }
         let unit = self.step / 5.0;
-        units
+        Ok(units
             .into_iter()
             .map(|u| if u == u32::MAX { f64::INFINITY } else { u as f64 * unit })
-            .collect()
+            .collect())
     }
 
     /// The distance field's value at `p` (infinite when `p` is nowhere near free space).
@@ -160,9 +218,9 @@ impl Grid {
 /// are ignored), any real path of the disc passes near a chain of 8-adjacent free points. If
 /// no such chain joins the start to a target, no plan exists. Returns the index of the first
 /// target so cut off.
-pub fn cut_off(task: &SpatialTask, targets: &[(Point2<f64>, f64)]) -> Option<usize> {
-    let reach = Reachable::of(task);
-    targets.iter().position(|(t, within)| !reach.near(t, *within))
+pub fn cut_off(task: &SpatialTask, targets: &[(Point2<f64>, f64)], budget: &Budget) -> Result<Option<usize>, Exhausted> {
+    let reach = Reachable::of(task, budget)?;
+    Ok(targets.iter().position(|(t, within)| !reach.near(t, *within)))
 }
 
 /// The grid points the agent's disc may get to from its start (see [`cut_off`]): an
@@ -179,27 +237,31 @@ impl Reachable {
         let r = task.agent().r;
         (task.size.x.max(task.size.y) / CELLS)
             .min(r / 2.0)
-            .max((task.size.x * task.size.y / MAX_CELLS).sqrt())
+            .max(min_step(&task.size))
     }
 
-    pub fn of(task: &SpatialTask) -> Self {
+    /// The grid of `task` (see [`cut_off`]), within `budget`.
+    pub fn of(task: &SpatialTask, budget: &Budget) -> Result<Self, Exhausted> {
         let r = task.agent().r;
         let step = Self::step_for(task);
         let clearance = r - step;
         let nx = (task.size.x / step).ceil() as usize + 1;
         let ny = (task.size.y / step).ceil() as usize + 1;
-        let point = |c: usize| Point2::new((c % nx) as f64 * step, (c / nx) as f64 * step);
-        let free: Vec<bool> = (0..nx * ny)
-            .map(|c| {
-                let p = point(c);
-                task.walls.iter().all(|w| w.point_distance(&p) >= clearance)
-                    && task
-                        .objects
-                        .iter()
-                        .skip(1)
-                        .all(|o| o.kind != Kind::Table || (o.pos - p).norm() >= clearance + o.r)
-            })
-            .collect();
+        let n = nx.saturating_mul(ny);
+        // Free and seen points, and the stack of the fill (4 bytes a point at most).
+        budget.fits(n.saturating_mul(6))?;
+        let mut free = vec![true; n];
+        // A point is blocked where it lies nearer than the clearance to a wall or a table
+        // (nothing is, when the clearance is not positive).
+        for w in &task.walls {
+            budget.tick()?;
+            mark_near(&mut free, (nx, step), w, clearance, |p| w.point_distance(p) < clearance, budget)?;
+        }
+        for o in task.objects.iter().skip(1).filter(|o| o.kind == Kind::Table) {
+            let by = clearance + o.r;
+            let around = Rect::new(o.pos.x, o.pos.y, o.pos.x, o.pos.y);
+            mark_near(&mut free, (nx, step), &around, by, |p| (o.pos - p).norm() < by, budget)?;
+        }
         let start = task.agent().pos;
         let (i, j) = (
             (start.x / step).round().clamp(0.0, (nx - 1) as f64) as usize,
@@ -210,6 +272,7 @@ impl Reachable {
         let mut stack = vec![s];
         seen[s] = true;
         while let Some(c) = stack.pop() {
+            budget.tick()?;
             let (i, j) = ((c % nx) as i64, (c / nx) as i64);
             for (di, dj) in [(-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1)] {
                 let (a, b) = (i + di, j + dj);
@@ -223,7 +286,7 @@ impl Reachable {
                 }
             }
         }
-        Reachable { step, nx, seen }
+        Ok(Reachable { step, nx, seen })
     }
 
     /// Can the disc's centre get within `within` of `t`? (Within a grid cell's slack: the

@@ -9,6 +9,7 @@
 use super::field::Reachable;
 use super::geometry::EPS;
 use super::task::{Kind, SpatialTask};
+use crate::engine::budget::{Budget, Exhausted};
 use nalgebra::Point2;
 
 /// One agent's share of carrying a block: from where it lies (`from`: a table, or `None`
@@ -38,16 +39,22 @@ pub struct Reach {
 }
 
 impl Reach {
-    pub fn of(task: &SpatialTask) -> Self {
+    /// What each agent reaches, worked out within `budget`.
+    pub fn of(task: &SpatialTask, budget: &Budget) -> Result<Self, Exhausted> {
         let starts: Vec<Point2<f64>> = task.objects.iter().map(|o| o.pos).collect();
         let near = (0..task.team.len())
             .map(|k| {
+                budget.check()?;
                 let view = task.seen_by(k, &starts, &[]);
                 let r = view.agent().r;
                 // The grid tells which places the agent's disc can get to when its cells
                 // are at most half the disc's radius (see `Reachable`); on a coarser one,
                 // only where the disc fits counts.
-                let field = (Reachable::step_for(&view) <= r / 2.0 + EPS).then(|| Reachable::of(&view));
+                let field = if Reachable::step_for(&view) <= r / 2.0 + EPS {
+                    Some(Reachable::of(&view, budget)?)
+                } else {
+                    None
+                };
                 // The place the agent reaches from must really hold its disc: clear of the
                 // walls (its area's edges among them) and of the tables.
                 let fits = |p: &Point2<f64>| {
@@ -63,17 +70,18 @@ impl Reach {
                             .all(|o| o.kind != Kind::Table || (o.pos - p).norm() >= r + o.r - EPS)
                         && field.as_ref().is_none_or(|f| f.seen_at(p))
                 };
-                task.objects
-                    .iter()
-                    .enumerate()
-                    .map(|(i, o)| match o.kind {
+                let mut near = Vec::with_capacity(task.objects.len());
+                for (i, o) in task.objects.iter().enumerate() {
+                    budget.check()?;
+                    near.push(match o.kind {
                         Kind::Block | Kind::Table => around(o.pos, r + o.r, 5.0 * r + o.r).any(|p| fits(&p)),
                         _ => i == task.team[k].object,
-                    })
-                    .collect()
+                    });
+                }
+                Ok(near)
             })
-            .collect();
-        Reach { near }
+            .collect::<Result<_, Exhausted>>()?;
+        Ok(Reach { near })
     }
 
     fn can(&self, task: &SpatialTask, k: usize, o: usize) -> bool {
@@ -310,7 +318,7 @@ mod tests {
         let t = task(
             r#"{"a1": {"area": [0, 0, 330, 300]}, "a2": {"area": [270, 0, 630, 300]}, "a3": {"area": [570, 0, 900, 300]}}"#,
         );
-        let reach = Reach::of(&t);
+        let reach = Reach::of(&t, &Budget::unlimited()).unwrap();
         let (b, t1, t2, t3, t4) = (
             t.index_of("block-a").unwrap(),
             t.index_of("table-1"),
@@ -359,7 +367,7 @@ mod tests {
                 "table-near": {"x": 370, "y": 60, "r": 15}, "table-far": {"x": 382, "y": 240, "r": 15}}},
             "global-finish": {"objects": {}}}"#;
         let t = super::super::task::load("{}", text).unwrap();
-        let reach = Reach::of(&t);
+        let reach = Reach::of(&t, &Budget::unlimited()).unwrap();
         let (near, far) = (t.index_of("table-near").unwrap(), t.index_of("table-far").unwrap());
         assert!(reach.can(&t, 0, near));
         assert!(!reach.can(&t, 0, far), "72 beyond the area's edge");
@@ -369,14 +377,14 @@ mod tests {
     #[test]
     fn an_agent_that_may_carry_a_block_the_whole_way_carries_it_alone() {
         let t = task(r#"{"a1": {"blocks": []}, "a2": {"area": [270, 0, 630, 300]}}"#);
-        let reach = Reach::of(&t);
+        let reach = Reach::of(&t, &Budget::unlimited()).unwrap();
         let l = legs(&t, &reach, &[0, 1, 2], &to_move(&t).unwrap()).unwrap();
         assert_eq!(l.len(), 1);
         assert_eq!(l[0].agent, 2, "a1 may carry nothing, a2 cannot reach table-4");
         let b = t.index_of("block-a").unwrap();
         let g = t.index_of("table-4").unwrap();
         let t = task(r#"{"a1": {"blocks": []}, "a2": {"blocks": []}, "a3": {"blocks": []}}"#);
-        let reach = Reach::of(&t);
+        let reach = Reach::of(&t, &Budget::unlimited()).unwrap();
         assert_eq!(legs(&t, &reach, &[0, 1, 2], &to_move(&t).unwrap()), Err(b));
         assert_eq!(
             why_not(&t, &reach, b, Goal::Table(g)),

@@ -14,6 +14,7 @@ pub mod task;
 mod team;
 pub use team::{PartPrecedents, plan_team};
 
+use super::budget::{Budget, Exhausted};
 use super::error::EngineError;
 use super::experience::Precedent;
 use super::plan::{Plan, PlanStats, PlanStatus, Step, StepKind, StepState, Subplan, TaskKind};
@@ -23,7 +24,7 @@ use std::borrow::Borrow;
 use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 use task::DIRECTIONS;
-pub use task::{SpatialError, SpatialTask, load};
+pub use task::{LoadError, SpatialError, SpatialTask, load, load_within};
 
 fn action_name(a: &Act) -> &'static str {
     match a {
@@ -332,14 +333,50 @@ pub fn plan_spatial_in<'t>(
     progress: Option<&mut dyn FnMut(&crate::engine::search::Progress)>,
     precedents: &[impl Borrow<Precedent>],
 ) -> Result<(Plan, Option<Precedent>), EngineError> {
+    let budget = Budget::new(time_limit, cancel, None);
+    plan_spatial_within(task, replay_space, &budget, node_limit, progress, precedents)
+}
+
+/// The plan of a spatial task that stopped before it was done: out of time, memory, or
+/// cancelled.
+fn stopped_plan(task: &SpatialTask, why: Exhausted, mut stats: PlanStats, t0: Instant) -> Plan {
+    stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
+    let (status, explanation) = match why {
+        Exhausted::Cancelled => (PlanStatus::Cancelled, "Planning was cancelled.".to_string()),
+        Exhausted::Time => {
+            stats.stopped_by = Some("time".into());
+            (PlanStatus::Timeout, "No plan within the limits.".to_string())
+        }
+        Exhausted::Memory { .. } => {
+            stats.stopped_by = Some("memory".into());
+            (PlanStatus::Timeout, format!("No plan within the limits: {why}."))
+        }
+    };
+    spatial_plan(task, status, vec![], vec![], explanation, stats)
+}
+
+/// [`plan_spatial_in`] within `budget`: its deadline, cancel flag and memory allowance hold
+/// in every phase (the distance fields, the reach grid, the search, a coalition's parts).
+pub fn plan_spatial_within<'t>(
+    task: &'t SpatialTask,
+    replay_space: Option<Space<'t>>,
+    budget: &Budget,
+    node_limit: Option<u64>,
+    progress: Option<&mut dyn FnMut(&crate::engine::search::Progress)>,
+    precedents: &[impl Borrow<Precedent>],
+) -> Result<(Plan, Option<Precedent>), EngineError> {
     if task.team.len() > 1 {
         // A coalition on one map: its parts' experience comes through `plan_team`, whose
         // caller asks the base part by part.
-        let (plan, _) = team::plan_team(task, time_limit, node_limit, cancel, 0, None)?;
+        let (plan, _) = team::plan_team_within(task, budget, node_limit, 0, None)?;
         return Ok((plan, None));
     }
     let t0 = Instant::now();
     let mut stats = PlanStats::default();
+    // A run cancelled (or out of time) before it began plans nothing.
+    if let Err(why) = budget.check() {
+        return Ok((stopped_plan(task, why, stats, t0), None));
+    }
     let no_plan =
         |status, explanation: String, stats| Ok((spatial_plan(task, status, vec![], vec![], explanation, stats), None));
     // Case-based first: a precedent replayed by the domain's rules needs no distance fields.
@@ -357,6 +394,9 @@ pub fn plan_spatial_in<'t>(
             .collect();
         candidates.sort_by_key(|(r, _)| std::cmp::Reverse(*r));
         for &(_, p) in &candidates {
+            if let Err(why) = budget.check() {
+                return Ok((stopped_plan(task, why, stats, t0), None));
+            }
             if let Some(steps) = precedent::replay(&space, &start, p) {
                 let id = crate::engine::experience::precedent_id(p);
                 let found = search::Found {
@@ -374,10 +414,14 @@ pub fn plan_spatial_in<'t>(
         }
         // No precedent applies whole: the most resembling one whose steps partly apply,
         // joined by a short search (a bounded attempt, then the search from scratch).
+        let run_budget = budget;
         let mut budget = mend_budget(&candidates);
         for &(_, p) in &candidates {
             if budget == 0 {
                 break;
+            }
+            if let Err(why) = run_budget.check() {
+                return Ok((stopped_plan(task, why, stats, t0), None));
             }
             // A plan none of whose steps are the precedent's is no reuse of it.
             if let Some(m) = precedent::mend(&space, &start, p, &mut budget)
@@ -399,12 +443,16 @@ pub fn plan_spatial_in<'t>(
             }
         }
     }
-    let space = match Space::new(task) {
+    if let Err(why) = budget.check() {
+        return Ok((stopped_plan(task, why, stats, t0), None));
+    }
+    let space = match Space::within(task, budget) {
         Ok(s) => s,
-        Err(why) => {
+        Err(search::Unbuilt::Unsolvable(why)) => {
             stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
             return no_plan(PlanStatus::Unsolvable, format!("No plan: {why}."), stats);
         }
+        Err(search::Unbuilt::Exhausted(why)) => return Ok((stopped_plan(task, why, stats, t0), None)),
     };
     // Places the agent must reach: within reach of each goal block and its table, the goal.
     let r = task.agent().r;
@@ -424,7 +472,11 @@ pub fn plan_spatial_in<'t>(
         targets.push((g, task.tolerance, format!("its goal point ({:.1}, {:.1})", g.x, g.y)));
     }
     let points: Vec<_> = targets.iter().map(|(p, w, _)| (*p, *w)).collect();
-    if let Some(k) = field::cut_off(task, &points) {
+    let cut = match field::cut_off(task, &points, budget) {
+        Ok(cut) => cut,
+        Err(why) => return Ok((stopped_plan(task, why, stats, t0), None)),
+    };
+    if let Some(k) = cut {
         stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
         let why = format!(
             "walls and tables cut the agent off from {}: even a disc of radius r − {:.1} finds no way there, so no plan exists",
@@ -441,11 +493,10 @@ pub fn plan_spatial_in<'t>(
             (f.borrow_mut())(p)
         }
     };
-    let outcome = search::search(
+    let outcome = search::search_within(
         &space,
-        time_limit,
+        budget,
         node_limit,
-        cancel,
         progress
             .is_some()
             .then_some(&tell as &dyn Fn(&crate::engine::search::Progress)),

@@ -7,6 +7,7 @@
 use super::field::Grid;
 use super::geometry::{EPS, point_segment_distance, segment_rect_distance};
 use super::task::{Kind, SpatialTask, direction_vector};
+use crate::engine::budget::{Budget, Exhausted};
 use crate::engine::search::Progress;
 use nalgebra::{Point2, Vector2};
 use rustc_hash::FxHashMap;
@@ -89,18 +90,45 @@ const MIN_CELL: f64 = 1.0;
 const MAX_LEVELS: usize = 7;
 pub const WEIGHT: f64 = 5.0;
 
+/// Why a space for the search was not built.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Unbuilt {
+    /// The goal asks what no plan can do (why, in words).
+    Unsolvable(String),
+    /// The budget ran out while the distance fields were computed.
+    Exhausted(Exhausted),
+}
+
+impl From<Exhausted> for Unbuilt {
+    fn from(x: Exhausted) -> Self {
+        Unbuilt::Exhausted(x)
+    }
+}
+
 impl<'a> Space<'a> {
     /// The space without distance fields: enough to replay and check steps (a precedent),
     /// not to search (closeness falls back to straight lines).
     pub fn for_replay(task: &'a SpatialTask) -> Result<Self, String> {
-        Self::build(task, false)
+        Self::build(task, None).map_err(|e| match e {
+            Unbuilt::Unsolvable(why) => why,
+            Unbuilt::Exhausted(x) => x.to_string(),
+        })
     }
 
+    /// The space for a search, without a time limit (the default memory allowance).
     pub fn new(task: &'a SpatialTask) -> Result<Self, String> {
-        Self::build(task, true)
+        Self::within(task, &Budget::unlimited()).map_err(|e| match e {
+            Unbuilt::Unsolvable(why) => why,
+            Unbuilt::Exhausted(x) => x.to_string(),
+        })
     }
 
-    fn build(task: &'a SpatialTask, fields: bool) -> Result<Self, String> {
+    /// The space for a search, its distance fields computed within `budget`.
+    pub fn within(task: &'a SpatialTask, budget: &Budget) -> Result<Self, Unbuilt> {
+        Self::build(task, Some(budget))
+    }
+
+    fn build(task: &'a SpatialTask, fields: Option<&Budget>) -> Result<Self, Unbuilt> {
         let mut cell = vec![task.size / 3.0];
         while cell.len() < MAX_LEVELS {
             let next = cell.last().unwrap() / 3.0;
@@ -123,10 +151,10 @@ impl<'a> Space<'a> {
                 Some(t) => goal_tables.push((b, t)),
                 None if (task.objects[b].pos - p).norm() <= rb + EPS => {} // already there
                 None => {
-                    return Err(format!(
+                    return Err(Unbuilt::Unsolvable(format!(
                         "the goal puts {} at ({:.1}, {:.1}), where no table stands: a block can only rest on a table",
                         task.objects[b].name, p.x, p.y
-                    ));
+                    )));
                 }
             }
         }
@@ -134,7 +162,7 @@ impl<'a> Space<'a> {
         let block_ids = (0..task.objects.len())
             .filter(|&i| task.objects[i].kind == Kind::Block)
             .collect();
-        if !fields {
+        let Some(budget) = fields else {
             return Ok(Space {
                 task,
                 cell,
@@ -147,8 +175,8 @@ impl<'a> Space<'a> {
                 to_goal: vec![0.0; task.objects.len()],
                 block_ids,
             });
-        }
-        let grid = Grid::new(task);
+        };
+        let grid = Grid::new(task, budget)?;
         let r = task.agent().r;
         let mut reach_field: Vec<Option<Vec<f64>>> = vec![None; task.objects.len()];
         let mut wanted: Vec<usize> = vec![];
@@ -160,33 +188,48 @@ impl<'a> Space<'a> {
         wanted.dedup();
         for &o in &wanted {
             let (c, ro) = (task.objects[o].pos, task.objects[o].r);
-            reach_field[o] = Some(grid.distances(|p| (p - c).norm() - r - ro <= reach));
+            reach_field[o] = Some(grid.distances(|p| (p - c).norm() - r - ro <= reach, budget)?);
         }
         // Seeds within the tolerance, or at least the grid points around the goal point.
         let seed = task.tolerance.max(grid.step * std::f64::consts::SQRT_2);
-        let goal_field = task.goal_point.map(|g| grid.distances(|p| (p - g).norm() <= seed));
+        let goal_field = match task.goal_point {
+            Some(g) => Some(grid.distances(|p| (p - g).norm() <= seed, budget)?),
+            None => None,
+        };
         let mut between = rustc_hash::FxHashMap::default();
         let mut to_goal = vec![0.0; task.objects.len()];
         for &a in &wanted {
             let (ca, ra) = (task.objects[a].pos, task.objects[a].r);
-            let near_a: Vec<usize> = (0..grid.free.len())
-                .filter(|&c| grid.free[c] && (grid.point(c) - ca).norm() - r - ra <= reach)
-                .collect();
-            let min_over = |f: &[f64]| near_a.iter().map(|&c| f[c]).fold(f64::INFINITY, f64::min);
+            let mut near_a: Vec<usize> = vec![];
+            for c in 0..grid.free.len() {
+                budget.tick()?;
+                if grid.free[c] && (grid.point(c) - ca).norm() - r - ra <= reach {
+                    near_a.push(c);
+                }
+            }
+            let min_over = |f: &[f64]| -> Result<f64, Exhausted> {
+                let mut m = f64::INFINITY;
+                for &c in &near_a {
+                    budget.tick()?;
+                    m = m.min(f[c]);
+                }
+                Ok(m)
+            };
             // Where the grid sees no way, the straight line stands in (see `to_reach`).
             for &b in &wanted {
                 if let Some(f) = &reach_field[b] {
                     let straight =
                         ((task.objects[b].pos - ca).norm() - 2.0 * r - ra - task.objects[b].r - 2.0 * reach).max(0.0);
-                    between.insert((a, b), Some(min_over(f)).filter(|d| d.is_finite()).unwrap_or(straight));
+                    between.insert((a, b), Some(min_over(f)?).filter(|d| d.is_finite()).unwrap_or(straight));
                 }
             }
             let straight_goal = task
                 .goal_point
                 .map_or(0.0, |g| ((g - ca).norm() - r - ra - reach - task.tolerance).max(0.0));
-            to_goal[a] = goal_field.as_ref().map_or(0.0, |f| {
-                Some(min_over(f)).filter(|d| d.is_finite()).unwrap_or(straight_goal)
-            });
+            to_goal[a] = match &goal_field {
+                Some(f) => Some(min_over(f)?).filter(|d| d.is_finite()).unwrap_or(straight_goal),
+                None => 0.0,
+            };
         }
         Ok(Space {
             task,
@@ -697,12 +740,22 @@ pub fn search(
     cancel: Option<&AtomicBool>,
     progress: Option<&dyn Fn(&Progress)>,
 ) -> Outcome {
+    search_within(space, &Budget::new(time, cancel, None), node_limit, progress)
+}
+
+/// Weighted A* from the start situation within `budget` (its time, cancel flag and memory).
+pub fn search_within(
+    space: &Space,
+    budget: &Budget,
+    node_limit: Option<u64>,
+    progress: Option<&dyn Fn(&Progress)>,
+) -> Outcome {
     let limits = Limits {
-        time,
         nodes: node_limit,
-        cancel,
         weight: None,
         progress,
+        budget: Some(budget),
+        ..Default::default()
     };
     best_first(
         space,
@@ -724,7 +777,13 @@ pub struct Limits<'c> {
     pub weight: Option<f64>,
     /// Told of the search every 256 expansions (for live views).
     pub progress: Option<&'c dyn Fn(&Progress)>,
+    /// The run's budget: its time, cancel flag and memory hold in the search too.
+    pub budget: Option<&'c Budget<'c>>,
 }
+
+/// About the bytes one situation the search keeps takes (its node, state, key and queue
+/// entry), beside its blocks' places (`BlockAt` per object).
+const NODE_BYTES: usize = 200;
 
 /// Weighted A* from `start` and from every situation of `prefix` (steps already taken from
 /// `start`, each with the state after it; entering the search at the k-th costs k steps) to
@@ -776,7 +835,15 @@ pub fn best_first(
     let mut generated = 0u64;
     let mut best_h = h0;
     let mut succ = vec![];
+    let node_bytes = NODE_BYTES + std::mem::size_of::<BlockAt>() * space.task.objects.len();
     while let Some(Reverse((_, _, _, id))) = open.pop() {
+        if let Some(b) = limits.budget {
+            match b.tick() {
+                Ok(()) => {}
+                Err(Exhausted::Cancelled) => return Outcome::Cancelled { expanded },
+                Err(_) => return Outcome::Timeout { expanded },
+            }
+        }
         let s = states[id as usize].clone();
         let g = nodes[id as usize].g;
         if best_g.get(&space.key(&s)).is_some_and(|&bg| bg < g) {
@@ -824,6 +891,12 @@ pub fn best_first(
                 return Outcome::Cancelled { expanded };
             }
             if limits.time.is_some_and(|tl| t0.elapsed() >= tl) {
+                return Outcome::Timeout { expanded };
+            }
+            if limits
+                .budget
+                .is_some_and(|b| b.fits(nodes.len().saturating_mul(node_bytes)).is_err())
+            {
                 return Outcome::Timeout { expanded };
             }
         }

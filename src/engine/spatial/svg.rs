@@ -6,6 +6,27 @@ use super::task::{Kind, SpatialTask};
 use crate::engine::plan::Plan;
 use std::fmt::Write;
 
+/// Text as SVG (XML) text or attribute content: every character that could end the text or
+/// the attribute, or start markup, written as its entity, so a name from the task file
+/// (`<script>…`, a quote) stays a name.
+fn esc(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for c in text.chars() {
+        match c {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\'' => out.push_str("&#39;"),
+            // Control characters are not allowed in XML 1.0 at all: a visible stand-in.
+            c if (c as u32) < 0x20 && !matches!(c, '\t' | '\n' | '\r') => out.push('\u{fffd}'),
+            c => out.push(c),
+        }
+    }
+    out
+}
+
+/// The task and its plan as an SVG picture; every name in it escaped.
 pub fn draw(task: &SpatialTask, plan: &Plan) -> String {
     let (w, h) = (task.size.x, task.size.y);
     let pad = 30.0;
@@ -67,7 +88,7 @@ pub fn draw(task: &SpatialTask, plan: &Plan) -> String {
                 r##"<text x="{}" y="{}" font-size="{fs}" fill="#333">{}</text>"##,
                 o.pos.x + o.r + 2.0,
                 o.pos.y,
-                o.name
+                esc(&o.name)
             );
         }
     }
@@ -128,10 +149,25 @@ pub fn draw(task: &SpatialTask, plan: &Plan) -> String {
         s,
         r##"<text x="0" y="{}" font-size="{fs}">{} — {:?}, {} steps</text>"##,
         h + fs + 6.0,
-        task.name,
+        esc(&task.name),
         plan.status,
         plan.steps.len()
     );
     s.push_str("</svg>\n");
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn markup_in_names_is_escaped() {
+        assert_eq!(
+            esc(r#"<script>alert("x" & 'y')</script>"#),
+            "&lt;script&gt;alert(&quot;x&quot; &amp; &#39;y&#39;)&lt;/script&gt;"
+        );
+        assert_eq!(esc("table-1"), "table-1");
+        assert_eq!(esc("a\u{1}b"), "a\u{fffd}b");
+    }
 }

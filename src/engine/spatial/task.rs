@@ -2,7 +2,8 @@
 //! variant the benchmark sets use, into a [`SpatialTask`]. A malformed file is refused with
 //! the JSON path of the fault.
 
-use super::geometry::Rect;
+use super::geometry::{EPS, Rect};
+use crate::engine::budget::{Budget, Exhausted};
 use nalgebra::{Point2, Vector2};
 use serde_json::Value;
 
@@ -31,6 +32,34 @@ pub fn orientation_name(d: usize) -> Option<&'static str> {
 
 /// Largest map side accepted (the benchmark maps are 200–729).
 pub const MAX_SIDE: f64 = 100_000.0;
+
+/// Largest coordinate, radius or tolerance accepted, in either sign: walls may lie beyond the
+/// map's edges, but sums and squares of such numbers stay far from overflow.
+pub const MAX_COORD: f64 = 10.0 * MAX_SIDE;
+
+/// Most walls on one map, vanished walls included (the benchmark maps have at most 11): every
+/// move and every grid point is tested against the walls near it, so they bound the work.
+pub const MAX_WALLS: usize = 10_000;
+
+/// Most objects on one map, agents, tables, blocks and obstacles together (object indices
+/// are packed into bytes in the search's keys).
+pub const MAX_OBJECTS: usize = 250;
+
+/// Most tables and most blocks: each goal block and its table get a distance field each.
+pub const MAX_TABLES: usize = 64;
+pub const MAX_BLOCKS: usize = 32;
+
+/// Most named locations on one map (they only name areas in explanations).
+pub const MAX_LOCATIONS: usize = 256;
+
+/// Why a task could not be loaded within a budget: bad input, or the budget ran out.
+#[derive(Debug, thiserror::Error, Clone, PartialEq)]
+pub enum LoadError {
+    #[error(transparent)]
+    Invalid(#[from] SpatialError),
+    #[error(transparent)]
+    Exhausted(#[from] Exhausted),
+}
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Kind {
@@ -192,9 +221,44 @@ impl SpatialTask {
     }
 }
 
+/// A number of the format (a coordinate, a size, a radius, a tolerance): finite and within
+/// ±[`MAX_COORD`].
 fn num(v: &Value, path: &str) -> Result<f64, SpatialError> {
-    v.as_f64()
-        .ok_or_else(|| err(path, format!("expected a number, found {v}")))
+    let x = v
+        .as_f64()
+        .ok_or_else(|| err(path, format!("expected a number, found {}", brief(v))))?;
+    if !x.is_finite() || x.abs() > MAX_COORD {
+        return Err(err(
+            path,
+            format!("{x} is out of range (numbers lie within ±{MAX_COORD})"),
+        ));
+    }
+    Ok(x)
+}
+
+/// A value as an error message shows it: short, whatever the input holds.
+fn brief(v: &Value) -> String {
+    let kind = match v {
+        Value::Null => return "null".into(),
+        Value::Bool(b) => return b.to_string(),
+        Value::Number(n) => return n.to_string(),
+        Value::String(_) => "a string",
+        Value::Array(_) => "a list",
+        Value::Object(_) => "an object",
+    };
+    kind.to_string()
+}
+
+/// A value that must be a JSON object.
+fn obj<'v>(v: &'v Value, path: &str, what: &str) -> Result<&'v serde_json::Map<String, Value>, SpatialError> {
+    v.as_object()
+        .ok_or_else(|| err(path, format!("expected {what}, found {}", brief(v))))
+}
+
+/// A value that must be a string.
+fn string<'v>(v: &'v Value, path: &str, what: &str) -> Result<&'v str, SpatialError> {
+    v.as_str()
+        .ok_or_else(|| err(path, format!("expected {what}, found {}", brief(v))))
 }
 
 fn rect(v: &Value, path: &str) -> Result<Rect, SpatialError> {
@@ -216,10 +280,18 @@ fn rect(v: &Value, path: &str) -> Result<Rect, SpatialError> {
 }
 
 fn rects(v: &Value, path: &str) -> Result<Vec<Rect>, SpatialError> {
-    let a = v.as_array().ok_or_else(|| err(path, "expected a list of rectangles"))?;
+    let a = v
+        .as_array()
+        .ok_or_else(|| err(path, format!("expected a list of rectangles, found {}", brief(v))))?;
     // A single rectangle may stand alone: [x1, y1, x2, y2].
     if a.first().is_some_and(Value::is_number) {
         return Ok(vec![rect(v, path)?]);
+    }
+    if a.len() > MAX_WALLS {
+        return Err(err(
+            path,
+            format!("{} rectangles: at most {MAX_WALLS} are accepted", a.len()),
+        ));
     }
     a.iter()
         .enumerate()
@@ -228,7 +300,7 @@ fn rects(v: &Value, path: &str) -> Result<Vec<Rect>, SpatialError> {
 }
 
 fn object(name: &str, v: &Value, path: &str, kind: Kind) -> Result<Object, SpatialError> {
-    let o = v.as_object().ok_or_else(|| err(path, "expected an object {x, y, r}"))?;
+    let o = obj(v, path, "an object {x, y, r}")?;
     let get = |k: &str| -> Result<f64, SpatialError> {
         let p = format!("{path}.{k}");
         num(o.get(k).ok_or_else(|| err(&p, format!("missing \"{k}\"")))?, &p)
@@ -240,6 +312,12 @@ fn object(name: &str, v: &Value, path: &str, kind: Kind) -> Result<Object, Spati
     if r <= 0.0 {
         return Err(err(&format!("{path}.r"), "the radius must be positive"));
     }
+    if r > MAX_SIDE {
+        return Err(err(
+            &format!("{path}.r"),
+            format!("the radius may be at most {MAX_SIDE} (the largest map side)"),
+        ));
+    }
     Ok(Object {
         name: name.to_string(),
         kind,
@@ -249,11 +327,11 @@ fn object(name: &str, v: &Value, path: &str, kind: Kind) -> Result<Object, Spati
 }
 
 /// The kind of an object: from the domain's type lists, else from its name ("table-7").
-fn kind_of(name: &str, is_agent: bool, typed: &[(String, Kind)]) -> Kind {
+fn kind_of(name: &str, is_agent: bool, typed: &rustc_hash::FxHashMap<String, Kind>) -> Kind {
     if is_agent {
         return Kind::Agent;
     }
-    if let Some((_, k)) = typed.iter().find(|(n, _)| n == name) {
+    if let Some(k) = typed.get(name) {
         return *k;
     }
     // By the name's beginning, as the validator reads it: "table-7", "table7", "block_c".
@@ -271,7 +349,9 @@ fn kind_of(name: &str, is_agent: bool, typed: &[(String, Kind)]) -> Kind {
 fn section<'a>(task: &'a Value, names: &[&str]) -> Result<(&'a Value, String), SpatialError> {
     for n in names {
         if let Some(v) = task.get(*n) {
-            return Ok((v, format!("$.{n}")));
+            let path = format!("$.{n}");
+            obj(v, &path, "an object (the agent's state, \"objects\", …)")?;
+            return Ok((v, path));
         }
     }
     Err(err(
@@ -291,16 +371,20 @@ fn holding(entry: &Value, path: &str, objects: &[Object]) -> Result<Option<usize
     let Some(act) = entry.get("agent-actuator") else {
         return Ok(None);
     };
-    let act = act
-        .as_object()
-        .ok_or_else(|| err(&format!("{path}.agent-actuator"), "expected an object"))?;
+    let act = obj(act, &format!("{path}.agent-actuator"), "an object")?;
     for (k, v) in act {
         if k.starts_with("holding") {
-            let cause = v.get("cause").and_then(Value::as_array).cloned().unwrap_or_default();
-            for c in cause {
-                if let Some(name) = c.as_str()
-                    && let Some(i) = objects.iter().position(|o| o.name == name && o.kind == Kind::Block)
-                {
+            let p = format!("{path}.agent-actuator.{k}");
+            let h = obj(v, &p, "an object {\"cause\": [names], \"effect\": […]}")?;
+            let cause = match h.get("cause") {
+                None => &[][..],
+                Some(c) => c
+                    .as_array()
+                    .ok_or_else(|| err(&format!("{p}.cause"), format!("expected a list of names, found {}", brief(c))))?,
+            };
+            for (i, c) in cause.iter().enumerate() {
+                let name = string(c, &format!("{p}.cause[{i}]"), "a name")?;
+                if let Some(i) = objects.iter().position(|o| o.name == name && o.kind == Kind::Block) {
                     return Ok(Some(i));
                 }
             }
@@ -324,13 +408,42 @@ fn orientation(entry: &Value, path: &str) -> Result<Option<usize>, SpatialError>
         }),
         Some(v) => Err(err(
             &format!("{path}.agent-orientation"),
-            format!("expected a string, found {v}"),
+            format!("expected a string, found {}", brief(v)),
         )),
     }
 }
 
-/// Parses a domain file and a task file (their texts).
+/// Bytes a parsed JSON document may take per byte of its text (a number of a wall list is a
+/// 32-byte value for as little as 2 characters): the estimate the loader asks its budget for.
+const VALUE_BYTES_PER_TEXT_BYTE: usize = 24;
+
+/// Parses a domain file and a task file (their texts), within the default budget (no time
+/// limit, the default memory allowance).
 pub fn load(domain_text: &str, task_text: &str) -> Result<SpatialTask, SpatialError> {
+    load_within(domain_text, task_text, &Budget::unlimited()).map_err(|e| match e {
+        LoadError::Invalid(e) => e,
+        LoadError::Exhausted(x) => err("$", format!("too large to load: {x}")),
+    })
+}
+
+/// A domain fault: said of the domain file (callers tell the files apart by the prefix).
+fn in_domain(e: SpatialError) -> SpatialError {
+    SpatialError {
+        message: format!("domain: {}", e.message),
+        ..e
+    }
+}
+
+/// Parses a domain file and a task file (their texts) within `budget`: its time, cancel flag
+/// and memory allowance hold while the text is read and checked.
+pub fn load_within(domain_text: &str, task_text: &str, budget: &Budget) -> Result<SpatialTask, LoadError> {
+    budget.check()?;
+    budget.fits(
+        domain_text
+            .len()
+            .saturating_add(task_text.len())
+            .saturating_mul(VALUE_BYTES_PER_TEXT_BYTE),
+    )?;
     let domain: Value = serde_json::from_str(domain_text).map_err(|e| {
         err(
             "$",
@@ -343,15 +456,17 @@ pub fn load(domain_text: &str, task_text: &str) -> Result<SpatialTask, SpatialEr
             format!("not JSON ({e} at line {} column {})", e.line(), e.column()),
         )
     })?;
+    budget.check()?;
     if !domain.is_object() {
-        return Err(err("$", "domain: expected a JSON object"));
+        return Err(err("$", "domain: expected a JSON object").into());
     }
     if !task.is_object() {
-        return Err(err("$", "expected a JSON object"));
+        return Err(err("$", "expected a JSON object").into());
     }
     // Names the domain's type lists give a kind to (e.g. "types": {"table": ["t1", …]}).
-    let mut typed: Vec<(String, Kind)> = vec![];
-    if let Some(types) = domain.get("types").and_then(Value::as_object) {
+    let mut typed: rustc_hash::FxHashMap<String, Kind> = Default::default();
+    if let Some(types) = domain.get("types") {
+        let types = obj(types, "$.types", "an object of type lists").map_err(in_domain)?;
         for (ty, members) in types {
             let kind = match ty.as_str() {
                 "table" => Kind::Table,
@@ -359,17 +474,31 @@ pub fn load(domain_text: &str, task_text: &str) -> Result<SpatialTask, SpatialEr
                 "agent" => Kind::Agent,
                 _ => continue,
             };
-            for m in members.as_array().into_iter().flatten().filter_map(Value::as_str) {
-                typed.push((m.to_string(), kind));
+            let p = format!("$.types.{ty}");
+            let list = members
+                .as_array()
+                .ok_or_else(|| in_domain(err(&p, format!("expected a list of names, found {}", brief(members)))))?;
+            for (i, m) in list.iter().enumerate() {
+                budget.tick()?;
+                let name = string(m, &format!("{p}[{i}]"), "a name").map_err(in_domain)?;
+                typed.entry(name.to_string()).or_insert(kind);
             }
         }
     }
+    let domain_name = match domain.get("domain-name") {
+        None => "spatial".to_string(),
+        Some(v) => string(v, "$.domain-name", "a name").map_err(in_domain)?.to_string(),
+    };
+    let name = match task.get("task-name") {
+        None => "spatial task".to_string(),
+        Some(v) => string(v, "$.task-name", "a name")?.to_string(),
+    };
     let map = task.get("map").ok_or_else(|| err("$", "the task has no \"map\""))?;
-    let map_obj = map.as_object().ok_or_else(|| err("$.map", "expected an object"))?;
+    let map_obj = obj(map, "$.map", "an object")?;
     let (size_v, size_key) = match (map.get("map-size"), map.get("map_size")) {
         (Some(v), _) => (v, "map-size"),
         (None, Some(v)) => (v, "map_size"),
-        _ => return Err(err("$.map", "no \"map-size\" (or \"map_size\")")),
+        _ => return Err(err("$.map", "no \"map-size\" (or \"map_size\")").into()),
     };
     let size_path = format!("$.map.{size_key}");
     let sz = size_v
@@ -381,13 +510,14 @@ pub fn load(domain_text: &str, task_text: &str) -> Result<SpatialTask, SpatialEr
         num(&sz[1], &format!("{size_path}[1]"))?,
     );
     if size.x <= 0.0 || size.y <= 0.0 {
-        return Err(err(&size_path, "the map size must be positive"));
+        return Err(err(&size_path, "the map size must be positive").into());
     }
     if size.x > MAX_SIDE || size.y > MAX_SIDE {
         return Err(err(
             &size_path,
             format!("the map may be at most {MAX_SIDE} units a side"),
-        ));
+        )
+        .into());
     }
     let mut walls = match map.get("wall") {
         Some(w) => rects(w, "$.map.wall")?,
@@ -395,41 +525,58 @@ pub fn load(domain_text: &str, task_text: &str) -> Result<SpatialTask, SpatialEr
     };
     let mut vanished = 0;
     if let Some(v) = map.get("vanished") {
+        let v = obj(v, "$.map.vanished", "{\"wall\": [...]}")?;
         if let Some(w) = v.get("wall") {
             let extra = rects(w, "$.map.vanished.wall")?;
             vanished = extra.len();
             walls.extend(extra);
-        } else if !v.is_object() {
-            return Err(err("$.map.vanished", "expected {\"wall\": [...]}"));
+            if walls.len() > MAX_WALLS {
+                return Err(err(
+                    "$.map.vanished.wall",
+                    format!(
+                        "{} walls with the vanished ones: at most {MAX_WALLS} are accepted",
+                        walls.len()
+                    ),
+                )
+                .into());
+            }
         }
     }
+    budget.check()?;
     let (start, start_path) = section(&task, &["global-start", "start"])?;
     let (finish, finish_path) = section(&task, &["global-finish", "finish"])?;
     let agents: Vec<String> = match task.get("agents") {
         None => vec!["I".into()],
-        Some(Value::Array(a)) if !a.is_empty() => a
+        Some(Value::Array(a)) if !a.is_empty() && a.len() <= MAX_AGENTS => a
             .iter()
             .enumerate()
-            .map(|(i, x)| {
-                x.as_str()
-                    .map(str::to_string)
-                    .ok_or_else(|| err(&format!("$.agents[{i}]"), "expected a name"))
-            })
+            .map(|(i, x)| string(x, &format!("$.agents[{i}]"), "a name").map(str::to_string))
             .collect::<Result<_, _>>()?,
-        Some(_) => return Err(err("$.agents", "expected a non-empty list of agent names")),
+        Some(Value::Array(a)) if a.len() > MAX_AGENTS => {
+            return Err(err("$.agents", format!("at most {MAX_AGENTS} agents, found {}", a.len())).into());
+        }
+        Some(_) => return Err(err("$.agents", "expected a non-empty list of agent names").into()),
     };
     for (i, a) in agents.iter().enumerate() {
         if agents[..i].contains(a) {
-            return Err(err(&format!("$.agents[{i}]"), format!("\"{a}\" is named twice")));
+            return Err(err(&format!("$.agents[{i}]"), format!("\"{a}\" is named twice")).into());
         }
     }
-    if agents.len() > MAX_AGENTS {
-        return Err(err("$.agents", format!("at most {MAX_AGENTS} agents")));
+    let objs_path = format!("{start_path}.objects");
+    let objs = obj(
+        start
+            .get("objects")
+            .ok_or_else(|| err(&objs_path, "missing: expected an object of {x, y, r}"))?,
+        &objs_path,
+        "an object of {x, y, r}",
+    )?;
+    if objs.len() > MAX_OBJECTS {
+        return Err(err(
+            &objs_path,
+            format!("{} objects: at most {MAX_OBJECTS} are accepted", objs.len()),
+        )
+        .into());
     }
-    let objs = start
-        .get("objects")
-        .and_then(Value::as_object)
-        .ok_or_else(|| err(&format!("{start_path}.objects"), "expected an object of {x, y, r}"))?;
     let me = &agents[0];
     let agent_key = if objs.contains_key(me) {
         me.clone()
@@ -438,94 +585,138 @@ pub fn load(domain_text: &str, task_text: &str) -> Result<SpatialTask, SpatialEr
     };
     let agent_v = objs.get(&agent_key).ok_or_else(|| {
         err(
-            &format!("{start_path}.objects"),
+            &objs_path,
             format!("no \"{agent_key}\" (the planning agent)"),
         )
     })?;
+    let kind_of = |name: &str, is_agent: bool| kind_of(name, is_agent, &typed);
     let mut objects = vec![object(
         &agent_key,
         agent_v,
-        &format!("{start_path}.objects.{agent_key}"),
+        &format!("{objs_path}.{agent_key}"),
         Kind::Agent,
     )?];
+    // Where each object was given, for the checks of where it stands.
+    let mut places = vec![format!("{objs_path}.{agent_key}")];
     for (name, v) in objs {
         if *name == agent_key {
             continue;
         }
         let is_agent = agents.contains(name);
-        objects.push(object(
-            name,
-            v,
-            &format!("{start_path}.objects.{name}"),
-            kind_of(name, is_agent, &typed),
-        )?);
+        let path = format!("{objs_path}.{name}");
+        objects.push(object(name, v, &path, kind_of(name, is_agent))?);
+        places.push(path);
     }
     // Fixed objects under the map: "non-movable": {name: {x, y, r}}, or a bare "table-3": {...}.
     for (k, v) in map_obj {
-        if k == "non-movable" {
-            let group = v
-                .as_object()
-                .ok_or_else(|| err("$.map.non-movable", "expected an object of {x, y, r}"))?;
-            for (name, o) in group {
-                if !objects.iter().any(|x| &x.name == name) {
-                    objects.push(object(
-                        name,
-                        o,
-                        &format!("$.map.non-movable.{name}"),
-                        kind_of(name, false, &typed),
-                    )?);
+        budget.tick()?;
+        match k.as_str() {
+            "wall" | "vanished" | "map-size" | "map_size" | "locations" => {}
+            "non-movable" => {
+                let group = obj(v, "$.map.non-movable", "an object of {x, y, r}")?;
+                for (name, o) in group {
+                    if !objects.iter().any(|x| &x.name == name) {
+                        let path = format!("$.map.non-movable.{name}");
+                        objects.push(object(name, o, &path, kind_of(name, false))?);
+                        places.push(path);
+                    }
+                    if objects.len() > MAX_OBJECTS {
+                        return Err(err(
+                            "$.map.non-movable",
+                            format!("more than {MAX_OBJECTS} objects on the map"),
+                        )
+                        .into());
+                    }
                 }
             }
-        } else if v.get("x").is_some() && v.get("y").is_some() && !objects.iter().any(|x| &x.name == k) {
-            objects.push(object(k, v, &format!("$.map.{k}"), kind_of(k, false, &typed))?);
+            _ => {
+                // An object by its coordinates or by its name ("table-3"); anything else under
+                // the map (a note, say) is no object and is left alone.
+                let looks = v.get("x").is_some() || v.get("y").is_some() || kind_of(k, false) != Kind::Obstacle;
+                if looks && !objects.iter().any(|x| &x.name == k) {
+                    let path = format!("$.map.{k}");
+                    objects.push(object(k, v, &path, kind_of(k, false))?);
+                    if objects.len() > MAX_OBJECTS {
+                        return Err(err(&path, format!("more than {MAX_OBJECTS} objects on the map")).into());
+                    }
+                    places.push(path);
+                }
+            }
+        }
+    }
+    for (kind, most, what) in [(Kind::Table, MAX_TABLES, "tables"), (Kind::Block, MAX_BLOCKS, "blocks")] {
+        if let Some(i) = objects.iter().enumerate().filter(|(_, o)| o.kind == kind).nth(most).map(|(i, _)| i) {
+            return Err(err(&places[i], format!("more than {most} {what} on the map")).into());
         }
     }
     let mut locations = vec![];
-    if let Some(locs) = map.get("locations").and_then(Value::as_object) {
+    if let Some(locs) = map.get("locations") {
+        let locs = obj(locs, "$.map.locations", "an object of named rectangles")?;
+        if locs.len() > MAX_LOCATIONS {
+            return Err(err(
+                "$.map.locations",
+                format!("{} locations: at most {MAX_LOCATIONS} are accepted", locs.len()),
+            )
+            .into());
+        }
         for (name, r) in locs {
             locations.push((name.clone(), rect(r, &format!("$.map.locations.{name}"))?));
         }
     }
     // Per-agent entries sit under the agent's name in multi-agent files.
-    let entry = |part: &Value| -> Value {
-        part.get(me)
-            .filter(|x| x.is_object())
-            .cloned()
-            .unwrap_or_else(|| part.clone())
-    };
-    let (start_e, finish_e) = (entry(start), entry(finish));
-    // Unknown (the file gives none): the first move or the goal's orientation needs a rotate.
-    let start_orientation = orientation(&start_e, &start_path)?.unwrap_or(NO_ORIENTATION);
-    let start_holding = holding(&start_e, &start_path, &objects)?;
-    let goal_orientation = orientation(&finish_e, &finish_path)?;
-    let goal_holding = holding(&finish_e, &finish_path, &objects)?;
-    let fobjs = match finish.get("objects") {
-        None => Default::default(),
-        Some(Value::Object(o)) => o.clone(),
-        Some(_) => {
-            return Err(err(
-                &format!("{finish_path}.objects"),
-                "expected an object of {x, y, r}",
-            ));
+    let entry = |part: &'_ Value, part_path: &str, a: &str| -> Result<(Value, String), SpatialError> {
+        match part.get(a) {
+            Some(v) if v.is_object() => Ok((v.clone(), format!("{part_path}.{a}"))),
+            Some(v) => Err(err(
+                &format!("{part_path}.{a}"),
+                format!("expected an object (the agent's own state), found {}", brief(v)),
+            )),
+            None => {
+                // The part without its objects: only the agent's own entries are read here.
+                let mut own = part.clone();
+                if let Some(o) = own.as_object_mut() {
+                    o.remove("objects");
+                }
+                Ok((own, part_path.to_string()))
+            }
         }
     };
-    let goal_point = match fobjs.get(&agent_key) {
-        Some(v) => Some(
-            object(
-                &agent_key,
-                v,
-                &format!("{finish_path}.objects.{agent_key}"),
-                Kind::Agent,
-            )?
-            .pos,
-        ),
-        None => None,
+    let (start_e, start_e_path) = entry(start, &start_path, me)?;
+    let (finish_e, finish_e_path) = entry(finish, &finish_path, me)?;
+    // Unknown (the file gives none): the first move or the goal's orientation needs a rotate.
+    let start_orientation = orientation(&start_e, &start_e_path)?.unwrap_or(NO_ORIENTATION);
+    let start_holding = holding(&start_e, &start_e_path, &objects)?;
+    let goal_orientation = orientation(&finish_e, &finish_e_path)?;
+    let goal_holding = holding(&finish_e, &finish_e_path, &objects)?;
+    let no_objects = serde_json::Map::new();
+    let fobjs_path = format!("{finish_path}.objects");
+    let fobjs = match finish.get("objects") {
+        None => &no_objects,
+        Some(v) => obj(v, &fobjs_path, "an object of {x, y, r}")?,
     };
+    let mut goal_point = None;
     let mut goal_blocks = vec![];
-    for (name, v) in &fobjs {
-        if let Some(i) = objects.iter().position(|o| &o.name == name && o.kind == Kind::Block) {
-            let p = object(name, v, &format!("{finish_path}.objects.{name}"), Kind::Block)?.pos;
-            goal_blocks.push((i, p));
+    for (name, v) in fobjs {
+        budget.tick()?;
+        let path = format!("{fobjs_path}.{name}");
+        let Some(i) = objects.iter().position(|o| &o.name == name) else {
+            return Err(err(&path, format!("no object \"{name}\" at the start")).into());
+        };
+        let at = object(name, v, &path, objects[i].kind)?.pos;
+        if i == 0 {
+            goal_point = Some(at);
+        } else if objects[i].kind == Kind::Block {
+            goal_blocks.push((i, at));
+        } else if !agents.contains(name) && (at - objects[i].pos).norm() > EPS {
+            // Only blocks are carried and only agents move: a goal moving a table is one no plan meets.
+            return Err(err(
+                &path,
+                format!(
+                    "{name} stands at ({:.1}, {:.1}) and cannot move: only blocks are carried and agents go",
+                    objects[i].pos.x, objects[i].pos.y
+                ),
+            )
+            .into());
         }
     }
     let tolerance = match task.get("goal-tolerance") {
@@ -533,7 +724,7 @@ pub fn load(domain_text: &str, task_text: &str) -> Result<SpatialTask, SpatialEr
         None => 2.0 * objects[0].r,
     };
     if tolerance < 0.0 {
-        return Err(err("$.goal-tolerance", "the tolerance must not be negative"));
+        return Err(err("$.goal-tolerance", "the tolerance must not be negative").into());
     }
     // A coalition: each agent's own start and goal, under its name.
     let mut team = vec![];
@@ -541,29 +732,24 @@ pub fn load(domain_text: &str, task_text: &str) -> Result<SpatialTask, SpatialEr
         for a in &agents {
             let index = objects.iter().position(|o| &o.name == a).ok_or_else(|| {
                 err(
-                    &format!("{start_path}.objects"),
+                    &objs_path,
                     format!("no \"{a}\" (an agent of the coalition)"),
                 )
             })?;
-            let own = |part: &Value| {
-                part.get(a)
-                    .filter(|x| x.is_object())
-                    .cloned()
-                    .unwrap_or_else(|| part.clone())
-            };
-            let (s_e, f_e) = (own(start), own(finish));
+            let (s_e, s_path) = entry(start, &start_path, a)?;
+            let (f_e, f_path) = entry(finish, &finish_path, a)?;
             let goal_point = match fobjs.get(a) {
-                Some(v) => Some(object(a, v, &format!("{finish_path}.objects.{a}"), Kind::Agent)?.pos),
+                Some(v) => Some(object(a, v, &format!("{fobjs_path}.{a}"), Kind::Agent)?.pos),
                 None => None,
             };
             team.push(Member {
                 name: a.clone(),
                 object: index,
-                start_orientation: orientation(&s_e, &start_path)?.unwrap_or(NO_ORIENTATION),
-                start_holding: holding(&s_e, &start_path, &objects)?,
+                start_orientation: orientation(&s_e, &s_path)?.unwrap_or(NO_ORIENTATION),
+                start_holding: holding(&s_e, &s_path, &objects)?,
                 goal_point,
-                goal_orientation: orientation(&f_e, &finish_path)?,
-                goal_holding: holding(&f_e, &finish_path, &objects)?,
+                goal_orientation: orientation(&f_e, &f_path)?,
+                goal_holding: holding(&f_e, &f_path, &objects)?,
                 area: vec![],
                 fences: vec![],
                 carries: None,
@@ -575,20 +761,23 @@ pub fn load(domain_text: &str, task_text: &str) -> Result<SpatialTask, SpatialEr
             return Err(err(
                 "$.capabilities",
                 "capabilities divide the work among a coalition's agents; this task has one agent",
-            ));
+            )
+            .into());
         }
         capabilities(c, size, &objects, &mut team, tolerance)?;
     }
-    let name = task
-        .get("task-name")
-        .and_then(Value::as_str)
-        .unwrap_or("spatial task")
-        .to_string();
-    let domain_name = domain
-        .get("domain-name")
-        .and_then(Value::as_str)
-        .unwrap_or("spatial")
-        .to_string();
+    let goals: Vec<(usize, Point2<f64>)> = if team.is_empty() {
+        goal_point.map(|g| (0, g)).into_iter().collect()
+    } else {
+        team.iter()
+            .filter_map(|m| m.goal_point.map(|g| (m.object, g)))
+            .collect()
+    };
+    where_they_stand(&objects, &places, &walls, size, budget)?;
+    for (i, g) in goals {
+        let path = format!("{fobjs_path}.{}", objects[i].name);
+        goal_fits(&objects, i, g, tolerance, &walls, size, budget, &path)?;
+    }
     Ok(SpatialTask {
         name,
         domain: domain_name,
@@ -608,6 +797,112 @@ pub fn load(domain_text: &str, task_text: &str) -> Result<SpatialTask, SpatialEr
         locations,
         team,
     })
+}
+
+/// Is the disc of radius `r` at `p` clear of every wall (touching is allowed)? The first wall
+/// it overlaps otherwise.
+fn overlapped<'w>(walls: &'w [Rect], p: &Point2<f64>, r: f64, budget: &Budget) -> Result<Option<&'w Rect>, Exhausted> {
+    for w in walls {
+        budget.tick()?;
+        if w.point_distance(p) < r - EPS {
+            return Ok(Some(w));
+        }
+    }
+    Ok(None)
+}
+
+/// Every agent starts where its disc can be (within the map, clear of the walls, the tables,
+/// the obstacles and the other agents), and no table or block lies in a wall: a task
+/// otherwise starts in a situation the rules forbid, and whatever plan it got would be a lie.
+fn where_they_stand(
+    objects: &[Object],
+    places: &[String],
+    walls: &[Rect],
+    size: Vector2<f64>,
+    budget: &Budget,
+) -> Result<(), LoadError> {
+    for (i, o) in objects.iter().enumerate() {
+        let at = |what: String| LoadError::Invalid(err(&places[i], what));
+        let (x, y) = (o.pos.x, o.pos.y);
+        if o.kind == Kind::Obstacle {
+            continue;
+        }
+        if o.kind == Kind::Agent && (x < -EPS || y < -EPS || x > size.x + EPS || y > size.y + EPS) {
+            return Err(at(format!(
+                "{} starts at ({x:.1}, {y:.1}), outside the map [0, {}] × [0, {}]",
+                o.name, size.x, size.y
+            )));
+        }
+        if let Some(w) = overlapped(walls, &o.pos, o.r, budget)? {
+            let what = match o.kind {
+                Kind::Agent => "its disc overlaps",
+                _ => "it lies in",
+            };
+            return Err(at(format!(
+                "{} at ({x:.1}, {y:.1}) with radius {}: {what} the wall [{}, {}, {}, {}]",
+                o.name, o.r, w.min.x, w.min.y, w.max.x, w.max.y
+            )));
+        }
+        if o.kind != Kind::Agent {
+            continue;
+        }
+        let other = objects.iter().enumerate().find(|&(j, b)| {
+            j != i
+                && matches!(b.kind, Kind::Table | Kind::Obstacle | Kind::Agent)
+                && (b.pos - o.pos).norm() < o.r + b.r - EPS
+        });
+        if let Some((_, b)) = other {
+            return Err(at(format!(
+                "{} at ({x:.1}, {y:.1}) with radius {}: its disc overlaps {} at ({:.1}, {:.1})",
+                o.name, o.r, b.name, b.pos.x, b.pos.y
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Agent `i`'s goal point `g` must be within `tolerance` of a place its disc can be (in the
+/// map, clear of walls, tables and obstacles): else no plan reaches it, and saying so at the
+/// file's place is better than a search that cannot end well.
+#[allow(clippy::too_many_arguments)]
+fn goal_fits(
+    objects: &[Object],
+    i: usize,
+    g: Point2<f64>,
+    tolerance: f64,
+    walls: &[Rect],
+    size: Vector2<f64>,
+    budget: &Budget,
+    path: &str,
+) -> Result<(), LoadError> {
+    let r = objects[i].r;
+    let fixed = |p: &Point2<f64>| {
+        objects
+            .iter()
+            .all(|o| !matches!(o.kind, Kind::Table | Kind::Obstacle) || (o.pos - p).norm() >= r + o.r - EPS)
+    };
+    let inside = |p: &Point2<f64>| p.x >= -EPS && p.y >= -EPS && p.x <= size.x + EPS && p.y <= size.y + EPS;
+    // The point itself, then rings within the tolerance (a sample: a place the sample misses
+    // is a sliver no disc's path would find either).
+    let candidates = std::iter::once(g).chain((1..=4).flat_map(|ring| {
+        (0..32).map(move |k| {
+            let a = k as f64 * std::f64::consts::PI / 16.0;
+            g + Vector2::new(a.cos(), a.sin()) * (tolerance * ring as f64 / 4.0)
+        })
+    }));
+    for p in candidates {
+        if inside(&p) && fixed(&p) && overlapped(walls, &p, r, budget)?.is_none() {
+            return Ok(());
+        }
+    }
+    Err(err(
+        path,
+        format!(
+            "{}'s goal ({:.1}, {:.1}): no place within the tolerance {tolerance:.1} of it holds the agent's disc (radius {r}) clear of the walls, tables and obstacles, within the map",
+            objects[i].name, g.x, g.y
+        ),
+    )
+    .into())
 }
 
 /// Reads `capabilities`: `{"NAME": {"area": rectangles, "blocks": [names]}}`, each part

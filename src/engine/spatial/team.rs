@@ -17,6 +17,7 @@ use crate::engine::experience::Precedent;
 use crate::engine::plan::{Plan, PlanStats, PlanStatus, Step, StepKind, Subplan, TaskKind};
 use nalgebra::Point2;
 use std::sync::Arc;
+use crate::engine::budget::{Budget, Exhausted};
 use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
@@ -61,6 +62,19 @@ pub fn plan_team(
     node_limit: Option<u64>,
     cancel: Option<&AtomicBool>,
     seed: u64,
+    experience: Option<PartPrecedents>,
+) -> Result<(Plan, Vec<Precedent>), EngineError> {
+    let budget = Budget::new(time_limit, cancel, None);
+    plan_team_within(task, &budget, node_limit, seed, experience)
+}
+
+/// [`plan_team`] within `budget`: each part plans within a side budget of its share of the
+/// time left.
+pub fn plan_team_within(
+    task: &SpatialTask,
+    budget: &Budget,
+    node_limit: Option<u64>,
+    seed: u64,
     mut experience: Option<PartPrecedents>,
 ) -> Result<(Plan, Vec<Precedent>), EngineError> {
     let t0 = Instant::now();
@@ -82,18 +96,42 @@ pub fn plan_team(
             ));
         }
     };
-    let reach = super::legs::Reach::of(task);
+    let stop = |why: Exhausted, mut stats: PlanStats| {
+        stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
+        let (status, explanation) = match why {
+            Exhausted::Cancelled => (PlanStatus::Cancelled, "Planning was cancelled.".to_string()),
+            Exhausted::Time => {
+                stats.stopped_by = Some("time".into());
+                (PlanStatus::Timeout, "No plan within the limits.".to_string())
+            }
+            Exhausted::Memory { .. } => {
+                stats.stopped_by = Some("memory".into());
+                (PlanStatus::Timeout, format!("No plan within the limits: {why}."))
+            }
+        };
+        Ok((no_plan(task, status, explanation, stats), vec![]))
+    };
+    // A run cancelled (or out of time) before it began plans nothing.
+    if let Err(why) = budget.check() {
+        return stop(why, stats);
+    }
+    let reach = match super::legs::Reach::of(task, budget) {
+        Ok(r) => r,
+        Err(why) => return stop(why, stats),
+    };
     // Orders in which some block cannot get from hand to hand: not candidates.
     let mut unplaced: Vec<usize> = vec![];
     for order in all_orders.iter().cloned() {
-        if cancel.is_some_and(|c| c.load(std::sync::atomic::Ordering::Relaxed)) {
-            stopped = Some(PlanStatus::Cancelled);
-            break;
-        }
-        let remaining = time_limit.map(|t| t.saturating_sub(t0.elapsed()));
-        if remaining.is_some_and(|r| r.is_zero()) {
-            stopped.get_or_insert(PlanStatus::Timeout);
-            break;
+        match budget.check() {
+            Err(Exhausted::Cancelled) => {
+                stopped = Some(PlanStatus::Cancelled);
+                break;
+            }
+            Err(_) => {
+                stopped.get_or_insert(PlanStatus::Timeout);
+                break;
+            }
+            Ok(()) => {}
         }
         let legs = match super::legs::legs(task, &reach, &order, &blocks) {
             Ok(l) => l,
@@ -127,14 +165,14 @@ pub fn plan_team(
             let view = task.seen_by(k, &pos, &mine);
             // Each order gets its share of the time left, so one that cannot work does not
             // take it all.
-            let left = time_limit.map(|t| t.saturating_sub(t0.elapsed()) / tries_left);
+            let part = budget.sub(budget.remaining().map(|t| t / tries_left));
             let space = Space::for_replay(&view).ok();
             let offered = match (experience.as_mut(), &space) {
                 (Some(ask), Some(sp)) => ask(sp),
                 _ => vec![],
             };
             stats.precedents_offered += offered.len();
-            let (plan, leaves) = super::plan_spatial_in(&view, space, left, node_limit, cancel, None, &offered)?;
+            let (plan, leaves) = super::plan_spatial_within(&view, space, &part, node_limit, None, &offered)?;
             stats.expanded += plan.stats.expanded;
             stats.generated += plan.stats.generated;
             if plan.status != PlanStatus::Solved {
