@@ -101,7 +101,14 @@ impl Grid {
         for o in task.objects.iter().skip(1) {
             let by = r + o.r;
             let around = Rect::new(o.pos.x, o.pos.y, o.pos.x, o.pos.y);
-            mark_near(&mut free, (nx, step), &around, by, |p| (o.pos - p).norm() < by - EPS, budget)?;
+            mark_near(
+                &mut free,
+                (nx, step),
+                &around,
+                by,
+                |p| (o.pos - p).norm() < by - EPS,
+                budget,
+            )?;
         }
         Ok(Grid { step, nx, ny, free })
     }
@@ -218,7 +225,11 @@ impl Grid {
 /// are ignored), any real path of the disc passes near a chain of 8-adjacent free points. If
 /// no such chain joins the start to a target, no plan exists. Returns the index of the first
 /// target so cut off.
-pub fn cut_off(task: &SpatialTask, targets: &[(Point2<f64>, f64)], budget: &Budget) -> Result<Option<usize>, Exhausted> {
+pub fn cut_off(
+    task: &SpatialTask,
+    targets: &[(Point2<f64>, f64)],
+    budget: &Budget,
+) -> Result<Option<usize>, Exhausted> {
     let reach = Reachable::of(task, budget)?;
     Ok(targets.iter().position(|(t, within)| !reach.near(t, *within)))
 }
@@ -255,7 +266,14 @@ impl Reachable {
         // (nothing is, when the clearance is not positive).
         for w in &task.walls {
             budget.tick()?;
-            mark_near(&mut free, (nx, step), w, clearance, |p| w.point_distance(p) < clearance, budget)?;
+            mark_near(
+                &mut free,
+                (nx, step),
+                w,
+                clearance,
+                |p| w.point_distance(p) < clearance,
+                budget,
+            )?;
         }
         for o in task.objects.iter().skip(1).filter(|o| o.kind == Kind::Table) {
             let by = clearance + o.r;

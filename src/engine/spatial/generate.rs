@@ -65,6 +65,12 @@ pub fn random_task(seed: u64) -> String {
         };
         walls.push(w);
     }
+    // A table whose centre a later wall covers stands in the wall: the loader refuses that.
+    tables.retain(|&(tx, ty, _)| {
+        !walls
+            .iter()
+            .any(|w| tx >= w[0] && tx <= w[2] && ty >= w[1] && ty <= w[3])
+    });
     let point = |rng: &mut Rng| loop {
         let p = (
             uniform(rng, r + 1.0, SIZE - r - 1.0),

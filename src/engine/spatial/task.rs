@@ -378,9 +378,12 @@ fn holding(entry: &Value, path: &str, objects: &[Object]) -> Result<Option<usize
             let h = obj(v, &p, "an object {\"cause\": [names], \"effect\": […]}")?;
             let cause = match h.get("cause") {
                 None => &[][..],
-                Some(c) => c
-                    .as_array()
-                    .ok_or_else(|| err(&format!("{p}.cause"), format!("expected a list of names, found {}", brief(c))))?,
+                Some(c) => c.as_array().ok_or_else(|| {
+                    err(
+                        &format!("{p}.cause"),
+                        format!("expected a list of names, found {}", brief(c)),
+                    )
+                })?,
             };
             for (i, c) in cause.iter().enumerate() {
                 let name = string(c, &format!("{p}.cause[{i}]"), "a name")?;
@@ -513,11 +516,7 @@ pub fn load_within(domain_text: &str, task_text: &str, budget: &Budget) -> Resul
         return Err(err(&size_path, "the map size must be positive").into());
     }
     if size.x > MAX_SIDE || size.y > MAX_SIDE {
-        return Err(err(
-            &size_path,
-            format!("the map may be at most {MAX_SIDE} units a side"),
-        )
-        .into());
+        return Err(err(&size_path, format!("the map may be at most {MAX_SIDE} units a side")).into());
     }
     let mut walls = match map.get("wall") {
         Some(w) => rects(w, "$.map.wall")?,
@@ -583,12 +582,9 @@ pub fn load_within(domain_text: &str, task_text: &str, budget: &Budget) -> Resul
     } else {
         "agent".to_string()
     };
-    let agent_v = objs.get(&agent_key).ok_or_else(|| {
-        err(
-            &objs_path,
-            format!("no \"{agent_key}\" (the planning agent)"),
-        )
-    })?;
+    let agent_v = objs
+        .get(&agent_key)
+        .ok_or_else(|| err(&objs_path, format!("no \"{agent_key}\" (the planning agent)")))?;
     let kind_of = |name: &str, is_agent: bool| kind_of(name, is_agent, &typed);
     let mut objects = vec![object(
         &agent_key,
@@ -645,7 +641,13 @@ pub fn load_within(domain_text: &str, task_text: &str, budget: &Budget) -> Resul
         }
     }
     for (kind, most, what) in [(Kind::Table, MAX_TABLES, "tables"), (Kind::Block, MAX_BLOCKS, "blocks")] {
-        if let Some(i) = objects.iter().enumerate().filter(|(_, o)| o.kind == kind).nth(most).map(|(i, _)| i) {
+        if let Some(i) = objects
+            .iter()
+            .enumerate()
+            .filter(|(_, o)| o.kind == kind)
+            .nth(most)
+            .map(|(i, _)| i)
+        {
             return Err(err(&places[i], format!("more than {most} {what} on the map")).into());
         }
     }
@@ -730,12 +732,10 @@ pub fn load_within(domain_text: &str, task_text: &str, budget: &Budget) -> Resul
     let mut team = vec![];
     if agents.len() > 1 {
         for a in &agents {
-            let index = objects.iter().position(|o| &o.name == a).ok_or_else(|| {
-                err(
-                    &objs_path,
-                    format!("no \"{a}\" (an agent of the coalition)"),
-                )
-            })?;
+            let index = objects
+                .iter()
+                .position(|o| &o.name == a)
+                .ok_or_else(|| err(&objs_path, format!("no \"{a}\" (an agent of the coalition)")))?;
             let (s_e, s_path) = entry(start, &start_path, a)?;
             let (f_e, f_path) = entry(finish, &finish_path, a)?;
             let goal_point = match fobjs.get(a) {
@@ -812,7 +812,7 @@ fn overlapped<'w>(walls: &'w [Rect], p: &Point2<f64>, r: f64, budget: &Budget) -
 }
 
 /// Every agent starts where its disc can be (within the map, clear of the walls, the tables,
-/// the obstacles and the other agents), and no table or block lies in a wall: a task
+/// the obstacles and the other agents), and no table or block stands in a wall: a task
 /// otherwise starts in a situation the rules forbid, and whatever plan it got would be a lie.
 fn where_they_stand(
     objects: &[Object],
@@ -833,10 +833,25 @@ fn where_they_stand(
                 o.name, size.x, size.y
             )));
         }
-        if let Some(w) = overlapped(walls, &o.pos, o.r, budget)? {
+        // An agent's whole disc must be clear; a table or block may lean on a wall (the
+        // agent reaches it from the other side), but not stand in one.
+        let wall = if o.kind == Kind::Agent {
+            overlapped(walls, &o.pos, o.r, budget)?
+        } else {
+            let mut found = None;
+            for w in walls {
+                budget.tick()?;
+                if w.contains(&o.pos) {
+                    found = Some(w);
+                    break;
+                }
+            }
+            found
+        };
+        if let Some(w) = wall {
             let what = match o.kind {
                 Kind::Agent => "its disc overlaps",
-                _ => "it lies in",
+                _ => "its centre lies in",
             };
             return Err(at(format!(
                 "{} at ({x:.1}, {y:.1}) with radius {}: {what} the wall [{}, {}, {}, {}]",

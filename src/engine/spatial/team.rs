@@ -11,13 +11,13 @@
 use super::search::Space;
 use super::task::SpatialTask;
 use crate::engine::EngineError;
+use crate::engine::budget::{Budget, Exhausted};
 use crate::engine::coalition::select::{Figures, Shape};
 use crate::engine::coalition::{Candidate, Coalition, decide};
 use crate::engine::experience::Precedent;
 use crate::engine::plan::{Plan, PlanStats, PlanStatus, Step, StepKind, Subplan, TaskKind};
 use nalgebra::Point2;
 use std::sync::Arc;
-use crate::engine::budget::{Budget, Exhausted};
 use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 

@@ -5,10 +5,12 @@
 //! its own position, heading and hands, stays within its area and carries only the blocks
 //! its capabilities allow.
 
+use crate::engine::budget::{Budget, Exhausted};
 use crate::engine::plan::{Plan, StepKind};
 use crate::engine::spatial::geometry::{EPS, Rect, point_segment_distance, segment_rect_distance};
 use crate::engine::spatial::task::{Kind, SpatialTask, direction_index};
 use nalgebra::Point2;
+use std::cell::Cell;
 
 /// One agent as the check follows it.
 struct Agent<'a> {
@@ -55,10 +57,35 @@ fn agents(task: &SpatialTask) -> Vec<Agent<'_>> {
 
 /// `Ok(())` if the plan is valid, else the first fault.
 pub fn validate_spatial(task: &SpatialTask, plan: &Plan) -> Result<(), String> {
+    let stopped = Cell::new(None);
+    check(task, plan, &Budget::unlimited(), &stopped)
+}
+
+/// [`validate_spatial`] within `budget`: `Err` when its time, cancel flag or memory ran out
+/// before the check was done (a plan of very many steps on a map of very many walls).
+pub fn validate_spatial_within(
+    task: &SpatialTask,
+    plan: &Plan,
+    budget: &Budget,
+) -> Result<Result<(), String>, Exhausted> {
+    let stopped = Cell::new(None);
+    let verdict = check(task, plan, budget, &stopped);
+    match stopped.get() {
+        Some(why) => Err(why),
+        None => Ok(verdict),
+    }
+}
+
+/// The check; a budget that runs out is told through `stopped` (its verdict then is none).
+fn check(task: &SpatialTask, plan: &Plan, budget: &Budget, stopped: &Cell<Option<Exhausted>>) -> Result<(), String> {
     let mut team = agents(task);
     let mut at: Vec<Point2<f64>> = task.objects.iter().map(|o| o.pos).collect();
     let several = team.len() > 1;
     for st in plan.steps.iter().filter(|s| s.kind == StepKind::Action) {
+        if let Err(why) = budget.tick() {
+            stopped.set(Some(why));
+            return Err(why.to_string());
+        }
         let n = st.index;
         // A single agent's steps may name it any way ("I", its name); a coalition's must
         // name one of its agents.
