@@ -387,7 +387,7 @@ fn malformed_documents_exit_2_with_the_json_path_and_change_nothing() {
     let o = import(&bad.to_string());
     assert_eq!(code(&o), 2, "{}", stderr(&o));
     assert!(
-        stderr(&o).contains("stdin: precedents[1].columns[0].action: invalid type: integer `5`, expected a string"),
+        stderr(&o).contains("stdin: $.precedents[1].columns[0].action: invalid type: integer `5`, expected a string"),
         "{}",
         stderr(&o)
     );

@@ -61,10 +61,13 @@ pub enum Status {
     Failed,
     /// The server stopped (or died) before the plan was done.
     Interrupted,
+    /// Imported as solved, but the validator could not pass its steps here (the record
+    /// lacked its task's text, or its steps fail): never served as `solved`.
+    Unverified,
 }
 
 impl Status {
-    pub const ALL: [Status; 8] = [
+    pub const ALL: [Status; 9] = [
         Status::Queued,
         Status::Running,
         Status::Solved,
@@ -73,6 +76,7 @@ impl Status {
         Status::Cancelled,
         Status::Failed,
         Status::Interrupted,
+        Status::Unverified,
     ];
 
     pub fn name(self) -> &'static str {
@@ -85,6 +89,7 @@ impl Status {
             Status::Cancelled => "cancelled",
             Status::Failed => "failed",
             Status::Interrupted => "interrupted",
+            Status::Unverified => "unverified",
         }
     }
 
@@ -199,7 +204,7 @@ pub enum ServiceError {
 /// Planning figures for `/metrics`.
 #[derive(Default)]
 pub struct Metrics {
-    pub finished: [AtomicU64; 8],
+    pub finished: [AtomicU64; Status::ALL.len()],
     pub reused: AtomicU64,
     /// Planning time histogram: counts of plans at or under each bound (ms), and the sum.
     pub planning_ms_buckets: [AtomicU64; PLANNING_BUCKETS.len()],

@@ -18,7 +18,18 @@ pub const EXPORT_VERSION: u64 = 1;
 /// The task kinds of an exported plan.
 const PLAN_KINDS: [&str; 3] = ["pddl", "spatial", "multi-agent"];
 /// The statuses of an exported (finished) plan.
-const FINAL_STATUSES: [&str; 6] = ["solved", "unsolvable", "timeout", "cancelled", "failed", "interrupted"];
+const FINAL_STATUSES: [&str; 7] = [
+    "solved",
+    "unsolvable",
+    "timeout",
+    "cancelled",
+    "failed",
+    "interrupted",
+    UNVERIFIED,
+];
+/// The status of an imported plan that said it was solved but whose steps the validator
+/// could not pass here (the record lacks its task's text, or the steps fail it).
+pub const UNVERIFIED: &str = "unverified";
 /// Keys an exported precedent carries beside the `Precedent` fields.
 const META_KEYS: [&str; 4] = ["id", "saved", "used", "created_at"];
 
@@ -199,42 +210,46 @@ impl ExperienceDoc {
         match root.get("format") {
             Some(Value::String(f)) if f == EXPORT_FORMAT => {}
             Some(Value::String(f)) => {
-                return Err(err("format", format!("expected \"{EXPORT_FORMAT}\", found \"{f}\"")));
+                return Err(err("$.format", format!("expected \"{EXPORT_FORMAT}\", found \"{f}\"")));
             }
-            Some(_) => return Err(err("format", "expected a string".into())),
-            None => return Err(err("format", format!("missing (expected \"{EXPORT_FORMAT}\")"))),
+            Some(_) => return Err(err("$.format", "expected a string".into())),
+            None => return Err(err("$.format", format!("missing (expected \"{EXPORT_FORMAT}\")"))),
         }
         match root.get("version") {
             Some(v) if v.as_u64() == Some(EXPORT_VERSION) => {}
             Some(v) if v.as_u64().is_some() => {
                 return Err(err(
-                    "version",
+                    "$.version",
                     format!("this hiermap reads version {EXPORT_VERSION}; the file is version {v}"),
                 ));
             }
-            Some(_) => return Err(err("version", "expected an integer".into())),
-            None => return Err(err("version", "missing".into())),
+            Some(_) => return Err(err("$.version", "expected an integer".into())),
+            None => return Err(err("$.version", "missing".into())),
         }
         let exported_at = match root.get("exported_at") {
             None | Some(Value::Null) => None,
             Some(Value::String(s)) => Some(s.clone()),
-            Some(_) => return Err(err("exported_at", "expected a string".into())),
+            Some(_) => return Err(err("$.exported_at", "expected a string".into())),
         };
         let entries = match root.get("precedents") {
             Some(Value::Array(a)) => a,
-            Some(_) => return Err(err("precedents", "expected an array".into())),
-            None => return Err(err("precedents", "missing".into())),
+            Some(_) => return Err(err("$.precedents", "expected an array".into())),
+            None => return Err(err("$.precedents", "missing".into())),
         };
         let mut precedents = Vec::with_capacity(entries.len());
         let mut rekeyed = vec![];
         for (i, entry) in entries.iter().enumerate() {
-            let at = format!("precedents[{i}]");
+            let at = format!("$.precedents[{i}]");
             if !entry.is_object() {
                 return Err(err(&at, "expected an object".into()));
             }
             let meta: Meta = typed(entry, &at)?;
             let precedent: Precedent = typed(entry, &at)?;
-            check_roles(&precedent, &at)?;
+            // Every index and count against the precedent's own roles, effects and columns:
+            // the replay of an imported precedent reads nothing it has not checked.
+            precedent
+                .check()
+                .map_err(|f| FormatError(format!("{}: {}", path_below(&at, &f.path), f.message)))?;
             let id = crate::engine::experience::structure_id(&precedent);
             if let Some(file_id) = meta.id
                 && file_id != id
@@ -266,7 +281,7 @@ impl ExperienceDoc {
                 a.iter()
                     .enumerate()
                     .map(|(i, p)| {
-                        let at = format!("plans[{i}]");
+                        let at = format!("$.plans[{i}]");
                         let r: PlanRecord = typed(p, &at)?;
                         if !PLAN_KINDS.contains(&r.kind.as_str()) {
                             return Err(err(
@@ -281,7 +296,14 @@ impl ExperienceDoc {
                             ));
                         }
                         // The body is what `GET /api/plans/{id}` serves: it must be a plan.
-                        typed::<crate::engine::plan::Plan>(&r.body, &format!("{at}.body"))?;
+                        let body = typed::<crate::engine::plan::Plan>(&r.body, &format!("{at}.body"))?;
+                        let mut r = r;
+                        // A plan is solved only where the validator passed its steps: a
+                        // record that says so is checked against its task when the record
+                        // holds the task's text, and is otherwise kept as `unverified`.
+                        if r.status == "solved" && !solves(&r, &body) {
+                            r.status = UNVERIFIED.into();
+                        }
                         if !is_timestamp(&r.created_at) {
                             return Err(err(
                                 &format!("{at}.created_at"),
@@ -295,7 +317,7 @@ impl ExperienceDoc {
                     })
                     .collect::<Result<Vec<_>, _>>()?,
             ),
-            Some(_) => return Err(err("plans", "expected an array".into())),
+            Some(_) => return Err(err("$.plans", "expected an array".into())),
         };
         Ok(ExperienceDoc {
             exported_at,
@@ -324,37 +346,48 @@ fn one() -> u64 {
 /// Deserialises `v` as a `T`, naming the JSON path of a fault below `at`.
 fn typed<T: serde::de::DeserializeOwned>(v: &Value, at: &str) -> Result<T, FormatError> {
     serde_path_to_error::deserialize(v.clone()).map_err(|e| {
-        let inner = e.path().to_string();
-        let path = if inner == "." {
-            at.to_string()
-        } else if inner.starts_with('[') {
-            format!("{at}{inner}")
-        } else {
-            format!("{at}.{inner}")
-        };
+        let path = path_below(at, &e.path().to_string());
         FormatError(format!("{path}: {}", e.inner()))
     })
 }
 
-/// Every role index of the atoms and columns names one of the precedent's roles (replay
-/// binds roles by index).
-fn check_roles(p: &Precedent, at: &str) -> Result<(), FormatError> {
-    let n = p.roles.len();
-    let lists = [
-        ("conditions", p.conditions.iter().map(|a| &a.roles).collect::<Vec<_>>()),
-        ("effects", p.effects.iter().map(|a| &a.roles).collect()),
-        ("columns", p.columns.iter().map(|c| &c.roles).collect()),
-    ];
-    for (name, list) in lists {
-        for (j, roles) in list.into_iter().enumerate() {
-            if let Some((k, r)) = roles.iter().enumerate().find(|&(_, &r)| r as usize >= n) {
-                return Err(FormatError(format!(
-                    "{at}.{name}[{j}].roles[{k}]: role {r} is not one of the precedent's {n} roles"
-                )));
-            }
-        }
+/// Does the validator pass the record's steps on its task, exactly as many as it says it has?
+/// Only a PDDL task whose domain and problem the record holds as text can be checked.
+fn solves(r: &PlanRecord, body: &crate::engine::plan::Plan) -> bool {
+    use crate::engine::{pddl, plan::StepKind, validate};
+    if r.kind != "pddl" || body.status != crate::engine::plan::PlanStatus::Solved {
+        return false;
     }
-    Ok(())
+    let Ok(domain) = pddl::parse_domain(&r.domain) else {
+        return false;
+    };
+    let Ok(problem) = pddl::parse_problem(&r.problem, &domain) else {
+        return false;
+    };
+    if body.steps.iter().any(|s| s.kind != StepKind::Action) {
+        return false;
+    }
+    let steps: Vec<validate::StepRef> = body
+        .steps
+        .iter()
+        .map(|s| validate::StepRef {
+            action: s.action.clone(),
+            args: s.args.clone(),
+        })
+        .collect();
+    let report = validate::validate(&domain, &problem, &steps);
+    report.valid && report.steps == steps.len() && usize::try_from(r.length) == Ok(steps.len())
+}
+
+/// `at.inner` as one JSON path (`inner` may start with an index).
+fn path_below(at: &str, inner: &str) -> String {
+    if inner.is_empty() || inner == "." {
+        at.to_string()
+    } else if inner.starts_with('[') {
+        format!("{at}{inner}")
+    } else {
+        format!("{at}.{inner}")
+    }
 }
 
 /// `YYYY-MM-DDTHH:MM:SS[.fff…]Z` (UTC), the form the base writes.
@@ -792,32 +825,32 @@ mod tests {
         let good = entry.clone();
         entry["columns"][0]["action"] = Value::from(5);
         let e = ExperienceDoc::parse(&doc_text(serde_json::json!([good.clone(), entry]))).unwrap_err();
-        assert!(e.0.starts_with("precedents[1].columns[0].action: "), "{e}");
+        assert!(e.0.starts_with("$.precedents[1].columns[0].action: "), "{e}");
         assert!(e.0.contains("expected a string"), "{e}");
         let mut bad = good.clone();
         bad.as_object_mut().unwrap().remove("effects");
         let e = ExperienceDoc::parse(&doc_text(serde_json::json!([bad]))).unwrap_err();
-        assert!(e.0.starts_with("precedents[0]: missing field `effects`"), "{e}");
+        assert!(e.0.starts_with("$.precedents[0]: missing field `effects`"), "{e}");
         let mut bad = good.clone();
         bad["used"] = Value::from(-1);
         let e = ExperienceDoc::parse(&doc_text(serde_json::json!([bad]))).unwrap_err();
-        assert!(e.0.starts_with("precedents[0].used: "), "{e}");
+        assert!(e.0.starts_with("$.precedents[0].used: "), "{e}");
         let mut bad = good.clone();
         bad["created_at"] = Value::from("yesterday");
         let e = ExperienceDoc::parse(&doc_text(serde_json::json!([bad]))).unwrap_err();
-        assert!(e.0.starts_with("precedents[0].created_at: "), "{e}");
+        assert!(e.0.starts_with("$.precedents[0].created_at: "), "{e}");
         let mut bad = good.clone();
         bad["effects"][0]["roles"][0] = Value::from(2);
         let e = ExperienceDoc::parse(&doc_text(serde_json::json!([bad]))).unwrap_err();
         assert!(
-            e.0.starts_with("precedents[0].effects[0].roles[0]: role 2 is not one"),
+            e.0.starts_with("$.precedents[0].effects[0].roles[0]: role 2 is not one"),
             "{e}"
         );
         let e =
             ExperienceDoc::parse(r#"{"format": "hiermap-experience", "version": 2, "precedents": []}"#).unwrap_err();
-        assert!(e.0.starts_with("version: "), "{e}");
+        assert!(e.0.starts_with("$.version: "), "{e}");
         let e = ExperienceDoc::parse(r#"{"version": 1, "precedents": []}"#).unwrap_err();
-        assert!(e.0.starts_with("format: "), "{e}");
+        assert!(e.0.starts_with("$.format: "), "{e}");
         let e = ExperienceDoc::parse("[1,").unwrap_err();
         assert!(e.0.starts_with("$: not JSON"), "{e}");
         // A wrong id is re-keyed to the id of the structure.
@@ -849,11 +882,11 @@ mod tests {
         let good = serde_json::to_value(&plan).unwrap();
         assert!(ExperienceDoc::parse(&record("multi-agent", "interrupted", good.clone())).is_ok());
         let e = ExperienceDoc::parse(&record("weird", "solved", good.clone())).unwrap_err();
-        assert!(e.0.starts_with("plans[0].kind: "), "{e}");
+        assert!(e.0.starts_with("$.plans[0].kind: "), "{e}");
         let e = ExperienceDoc::parse(&record("pddl", "queued", good)).unwrap_err();
-        assert!(e.0.starts_with("plans[0].status: "), "{e}");
+        assert!(e.0.starts_with("$.plans[0].status: "), "{e}");
         let e = ExperienceDoc::parse(&record("pddl", "solved", serde_json::json!({"foo": 1}))).unwrap_err();
-        assert!(e.0.starts_with("plans[0].body"), "{e}");
+        assert!(e.0.starts_with("$.plans[0].body"), "{e}");
     }
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 1)]

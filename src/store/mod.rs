@@ -203,7 +203,10 @@ impl Store {
         .bind(limit as i64)
         .fetch_all(&self.pool)
         .await?;
-        rows.iter().map(|r| precedent_of_row(r, domain)).collect()
+        Ok(rows
+            .iter()
+            .filter_map(|r| usable(precedent_of_row(r, domain)))
+            .collect())
     }
 
     /// The candidates for a task: whole plans of its goal's shape, then parts of plans whose
@@ -254,10 +257,13 @@ impl Store {
                 .bind(serde_json::to_string(&missing).expect("ids serialise"))
                 .fetch_all(&self.pool)
                 .await?;
-            let decoded: Vec<(String, Precedent)> = rows
-                .iter()
-                .map(|r| Ok((r.try_get::<String, _>("id")?, precedent_of_row(r, domain)?)))
-                .collect::<Result<_, StoreError>>()?;
+            let mut decoded: Vec<(String, Precedent)> = vec![];
+            for r in &rows {
+                let id = r.try_get::<String, _>("id")?;
+                if let Some(p) = usable(precedent_of_row(r, domain)) {
+                    decoded.push((id, p));
+                }
+            }
             self.remember(decoded);
         }
         Ok(self.cached(&ids))
@@ -276,6 +282,24 @@ impl Store {
             cache.clear();
         }
         cache.extend(decoded.into_iter().map(|(id, p)| (id, std::sync::Arc::new(p))));
+    }
+
+    /// Keeps the precedents a plan of this process leaves as if decoded: they are the
+    /// engine's own (their words made from the plan's trace, known to fit), so a later
+    /// replay of them here need not compare their words again. A row edited afterwards is
+    /// not read while this copy is kept; a process that did not make it decodes and checks it.
+    pub(crate) fn remember_made(&self, precedents: &[Precedent]) {
+        self.remember(
+            precedents
+                .iter()
+                .map(|p| {
+                    let id = precedent_id(p);
+                    let mut p = p.clone();
+                    p.known_id = KnownId::new(id.clone());
+                    (id, p)
+                })
+                .collect(),
+        );
     }
 
     /// The decoded precedents of `ids`, in order. A precedent deleted between the two
@@ -304,7 +328,10 @@ impl Store {
         .bind(limit as i64)
         .fetch_all(&self.pool)
         .await?;
-        rows.iter().map(|r| precedent_of_row(r, domain)).collect()
+        Ok(rows
+            .iter()
+            .filter_map(|r| usable(precedent_of_row(r, domain)))
+            .collect())
     }
 
     /// Saves a planned task, its plan and (if any) its precedent in one immediate
@@ -356,6 +383,7 @@ impl Store {
         match result {
             Ok(id) => {
                 conn.commit().await?;
+                self.remember_made(precedents);
                 Ok(id)
             }
             Err(e) => {
@@ -456,6 +484,23 @@ pub(crate) async fn index_keys(conn: &mut sqlx::SqliteConnection, id: &str, p: &
     Ok(())
 }
 
+/// A decoded precedent for replay, or `None` (logged) when its row does not decode or fails
+/// [`Precedent::check`]: a row anyone could have edited is skipped, never replayed, and the
+/// task plans on without it.
+pub(crate) fn usable(decoded: Result<Precedent, StoreError>) -> Option<Precedent> {
+    match decoded {
+        Ok(p) => Some(p),
+        Err(StoreError::Corrupt(why)) => {
+            tracing::warn!("a stored precedent is skipped: {why}");
+            None
+        }
+        Err(e) => {
+            tracing::warn!("a stored precedent is skipped: {e}");
+            None
+        }
+    }
+}
+
 /// A precedent from a row holding its structural columns.
 fn precedent_of_row(r: &sqlx::sqlite::SqliteRow, domain: &str) -> Result<Precedent, StoreError> {
     // Rows are keyed by the structure's id (saves and imports compute it), so a replay can
@@ -478,7 +523,7 @@ fn precedent_of(
     fn field<T: serde::de::DeserializeOwned>(col: Col, name: &str) -> Result<T, StoreError> {
         json(&col(name)?, name)
     }
-    Ok(Precedent {
+    let p = Precedent {
         domain: domain.to_string(),
         roles: field(col, "roles")?,
         conditions: field(col, "conditions")?,
@@ -494,7 +539,11 @@ fn precedent_of(
             }
         },
         known_id,
-    })
+    };
+    // As untrusted as an imported one: the same check before anything replays it.
+    p.check()
+        .map_err(|f| StoreError::Corrupt(format!("precedent {}: {f}", precedent_id(&p))))?;
+    Ok(p)
 }
 
 mod erased {

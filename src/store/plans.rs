@@ -158,6 +158,7 @@ impl Store {
             used,
             precedents: f.precedents.to_vec(),
         };
+        self.remember_made(f.precedents);
         let (tx, rx) = oneshot::channel();
         self.writer
             .send(writer::Op::Finish(Box::new(op), tx))

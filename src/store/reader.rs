@@ -133,8 +133,10 @@ impl Store {
             let mut decoded = vec![];
             while let Some(r) = rows.next()? {
                 let id: String = r.get("id")?;
-                let p = precedent_of(domain, KnownId::new(id.clone()), &|name| Ok(r.get(name)?))?;
-                decoded.push((id, p));
+                if let Some(p) = super::usable(precedent_of(domain, KnownId::new(id.clone()), &|name| Ok(r.get(name)?)))
+                {
+                    decoded.push((id, p));
+                }
             }
             self.remember(decoded);
         }

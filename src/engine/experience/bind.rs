@@ -214,7 +214,17 @@ impl Binder<'_> {
     fn unify(&mut self, roles: &[u32], args: &[u32]) -> Option<Vec<u32>> {
         let mut fresh = vec![];
         for (&r, &o) in roles.iter().zip(args) {
-            match self.role_obj[r as usize] {
+            // Indices out of range (an unchecked precedent) clash: nothing binds.
+            let (Some(&bound), Some(&used), Some(ty), Some(role_ty)) = (
+                self.role_obj.get(r as usize),
+                self.obj_used.get(o as usize),
+                self.t.obj_types.get(o as usize),
+                self.p.roles.get(r as usize),
+            ) else {
+                self.undo(&fresh);
+                return None;
+            };
+            match bound {
                 Some(x) if x != o => {
                     self.undo(&fresh);
                     return None;
@@ -222,7 +232,7 @@ impl Binder<'_> {
                 Some(_) => {}
                 None => {
                     // Distinct roles stand for distinct objects, of the role's type.
-                    if self.obj_used[o as usize] || self.t.obj_types[o as usize] != self.p.roles[r as usize] {
+                    if used || ty != role_ty {
                         self.undo(&fresh);
                         return None;
                     }
@@ -256,13 +266,11 @@ impl Binder<'_> {
         }
         let p = self.p;
         let t = self.t;
-        let i = (0..t.goal.len())
-            .filter(|&i| !done[i])
-            .max_by_key(|&i| {
-                let bound = t.goal[i].1.iter().filter(|&&o| self.obj_used[o as usize]).count();
-                (bound, std::cmp::Reverse(fan[i]), std::cmp::Reverse(i))
-            })
-            .expect("a goal atom is left");
+        let i = (0..t.goal.len()).filter(|&i| !done[i]).max_by_key(|&i| {
+            let bound = t.goal[i].1.iter().filter(|&&o| self.obj_used[o as usize]).count();
+            (bound, std::cmp::Reverse(fan[i]), std::cmp::Reverse(i))
+        });
+        let Some(i) = i else { return false };
         let (pred, args) = &t.goal[i];
         done[i] = true;
         for e in p
@@ -315,7 +323,11 @@ impl Binder<'_> {
             return true;
         }
         let c = &p.conditions[i];
-        let bound: Option<Vec<u32>> = c.roles.iter().map(|&r| self.role_obj[r as usize]).collect();
+        let bound: Option<Vec<u32>> = c
+            .roles
+            .iter()
+            .map(|&r| self.role_obj.get(r as usize).copied().flatten())
+            .collect();
         if let Some(args) = bound {
             return self.t.in_start(&c.pred, &args) && self.conditions(i + 1);
         }
@@ -341,8 +353,17 @@ impl Binder<'_> {
             if self.budget < 0 {
                 return true;
             }
-            let ids: Vec<u32> = self.role_obj.iter().map(|o| o.expect("bound")).collect();
-            let names: Vec<String> = ids.iter().map(|&o| self.t.objects[o as usize].clone()).collect();
+            // Every role is bound here (`rest` binds the last ones), every id an object's.
+            let Some(ids) = self.role_obj.iter().copied().collect::<Option<Vec<u32>>>() else {
+                return false;
+            };
+            let Some(names) = ids
+                .iter()
+                .map(|&o| self.t.objects.get(o as usize).cloned())
+                .collect::<Option<Vec<String>>>()
+            else {
+                return false;
+            };
             return (self.replay)(&names, &ids);
         }
         if self.role_obj[r].is_some() {
@@ -363,14 +384,21 @@ impl Binder<'_> {
     }
 }
 
-/// The precedent's columns with its roles bound.
-pub(super) fn bound_steps(p: &Precedent, b: &[String]) -> Vec<StepRef> {
+/// The precedent's columns with its roles bound (`None` where a column names a role the
+/// binding lacks, which a checked precedent never does).
+pub(super) fn bound_steps(p: &Precedent, b: &[String]) -> Option<Vec<StepRef>> {
     p.columns
         .iter()
         .filter(|c| !c.communicate)
-        .map(|c| StepRef {
-            action: c.action.clone(),
-            args: c.roles.iter().map(|&r| b[r as usize].clone()).collect(),
+        .map(|c| {
+            Some(StepRef {
+                action: c.action.clone(),
+                args: c
+                    .roles
+                    .iter()
+                    .map(|&r| b.get(r as usize).cloned())
+                    .collect::<Option<_>>()?,
+            })
         })
         .collect()
 }

@@ -9,11 +9,13 @@
 //! every step against the situation as it goes.
 
 mod bind;
+mod check;
 mod key;
 mod replay;
 mod words;
 
 pub use bind::TaskAtoms;
+pub use check::{Fault, MAX_ITEMS};
 pub use key::{goal_key, shape_key};
 pub use replay::{ActionIndex, Replayed, compose, reuse, reuse_lifted};
 pub use words::{Filled, Piece, Template, Words};
@@ -75,6 +77,47 @@ pub struct Precedent {
     /// a replay need not hash the structure again. Not part of the structure.
     #[serde(skip)]
     pub known_id: KnownId,
+}
+
+/// What is known of a precedent's words: made by the engine from the plan's trace (they
+/// fit), or read from outside and not yet compared with a fresh explanation (unknown), or
+/// compared once on a replay (the answer). Words are used for a replay only once known to
+/// fit; until then a replay is explained afresh from its trace, and the first such replay
+/// settles it, so a base read again pays the comparison once per precedent, not per replay.
+/// Ignored by comparison and hashing, like [`KnownId`].
+#[derive(Clone, Debug, Default)]
+pub struct WordsFit(std::sync::OnceLock<bool>);
+
+impl WordsFit {
+    /// Words the engine made itself from the plan's trace.
+    pub fn made() -> Self {
+        let w = WordsFit::default();
+        let _ = w.0.set(true);
+        w
+    }
+
+    /// Known to fit (made by the engine, or compared and found equal).
+    pub fn fits(&self) -> bool {
+        self.0.get() == Some(&true)
+    }
+
+    pub(crate) fn known(&self) -> Option<bool> {
+        self.0.get().copied()
+    }
+
+    pub(crate) fn settle(&self, fits: bool) {
+        let _ = self.0.set(fits);
+    }
+}
+
+impl PartialEq for WordsFit {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+impl Eq for WordsFit {}
+impl std::hash::Hash for WordsFit {
+    fn hash<H: std::hash::Hasher>(&self, _: &mut H) {}
 }
 
 /// A precedent's id as its maker knew it: ignored by comparison and hashing, so two
@@ -229,6 +272,7 @@ impl Precedent {
                     parts: e.parts.iter().map(|(a, b, t)| (*a, *b, Template::parse(t))).collect(),
                     touched,
                     goal_order: vec![],
+                    fit: WordsFit::made(),
                 }
             });
         let mut p = Precedent {
@@ -303,7 +347,13 @@ impl Precedent {
             .iter()
             .map(|a| (a.pred.as_str(), a.roles.clone()))
             .collect();
-        shape_key(&atoms, |r| self.roles[r as usize].as_str())
+        shape_key(&atoms, |r| self.role_type(r))
+    }
+
+    /// The type of role `r` (`?` for an index past the roles, which [`Precedent::check`]
+    /// refuses: a key is still computed, it matches no task).
+    fn role_type(&self, r: u32) -> &str {
+        self.roles.get(r as usize).map_or("?", String::as_str)
     }
 
     /// The shape of its conditions, invariant under renaming: a task whose start has this
@@ -314,7 +364,7 @@ impl Precedent {
             .iter()
             .map(|a| (a.pred.as_str(), a.roles.clone()))
             .collect();
-        shape_key(&atoms, |r| self.roles[r as usize].as_str())
+        shape_key(&atoms, |r| self.role_type(r))
     }
 
     /// Does any column name an acting agent?

@@ -56,35 +56,59 @@ pub struct Replayed {
 /// columns in the independent validator, which checks every step against the situation as
 /// it goes. Returns the replay when it reaches the goal.
 pub fn reuse_lifted(d: &Domain, prob: &Problem, t: &TaskAtoms, p: &Precedent) -> Option<Replayed> {
+    // An untrusted precedent (a document, a row anyone can edit) is checked where it is
+    // read; checked again here, so that no caller can replay one whose indices do not fit.
+    if p.check().is_err() {
+        return None;
+    }
     let mut out = None;
     for_each_binding(p, t, &mut |b, ids| {
-        let steps = bound_steps(p, b);
+        let Some(steps) = bound_steps(p, b) else {
+            return false;
+        };
         // The precedent's own words hold when the start agrees with the original's on every
         // fact the plan touches and the goal is the precedent's: then only the check of every
-        // step is left to do.
-        if let Some(w) = p
+        // step is left to do — once the words are known to say what a fresh explanation of
+        // the replay says (engine-made, or compared on an earlier replay).
+        let words = p
             .words
             .as_ref()
             .filter(|_| t.goal.len() == p.effects.len() && t.goal_neg == 0)
-            && w.touched.iter().all(|(a, was)| {
-                let args: smallvec::SmallVec<[u32; 4]> = a.roles.iter().map(|&r| ids[r as usize]).collect();
-                t.in_start(&a.pred, &args) == *was
-            })
-        {
+            .filter(|w| {
+                w.touched.iter().all(|(a, was)| {
+                    let args: Option<smallvec::SmallVec<[u32; 4]>> =
+                        a.roles.iter().map(|&r| ids.get(r as usize).copied()).collect();
+                    args.is_some_and(|args| t.in_start(&a.pred, &args) == *was)
+                })
+            });
+        if let Some(w) = words.filter(|w| w.fit.fits()) {
             let report = validate::validate(d, prob, &steps);
-            if report.valid {
+            if !report.valid {
+                return false;
+            }
+            // The plan is the validated steps whatever the words say; checked words have a
+            // sentence per step (else the replay is explained afresh below).
+            let filled = w.fill(p, b);
+            if filled.0.len() == steps.len() {
                 out = Some(Replayed {
                     steps,
                     report,
-                    words: Some(w.fill(p, b)),
+                    words: Some(filled),
                     trace: None,
                 });
+                return true;
             }
-            return out.is_some();
         }
         let (report, trace) = validate::validate_traced(d, prob, &steps);
         match trace {
             Some(trace) if report.valid => {
+                // Words not yet compared are compared with this replay's explanation once;
+                // this replay is explained afresh either way.
+                if let Some(w) = words
+                    && w.fit.known().is_none()
+                {
+                    w.fit.settle(w.says(p, b, &trace));
+                }
                 out = Some(Replayed {
                     steps,
                     report,
@@ -111,9 +135,9 @@ fn replay_ground(
     let mut cur = s.to_vec();
     let mut next = vec![];
     let mut plan = vec![];
-    for st in bound_steps(p, b) {
+    for st in bound_steps(p, b)? {
         let a = index.get(&st.action, &st.args)?;
-        let act = &task.actions[a as usize];
+        let act = task.actions.get(a as usize)?;
         if !applicable(&cur, act) {
             return None;
         }
@@ -127,6 +151,9 @@ fn replay_ground(
 /// Tries to apply `p` to a grounded task: binds its roles and replays its columns, checking
 /// each step. Returns the plan when the replay reaches the task's goal.
 pub fn reuse(task: &GroundTask, index: &ActionIndex, p: &Precedent, types: &ObjectTypes) -> Option<Vec<ActionId>> {
+    if p.check().is_err() {
+        return None;
+    }
     let t = TaskAtoms::of_ground(task, types);
     let words = words_for(task.facts.len());
     let mut result = None;
@@ -176,7 +203,7 @@ pub fn compose(
         let t = TaskAtoms::build(types, open_goal.iter().map(|&f| atom(f)), now.iter().map(|&f| atom(f)));
         let mut progressed = false;
         for (k, p) in parts.iter().enumerate() {
-            if used.iter().any(|&(u, _)| u == k) {
+            if used.iter().any(|&(u, _)| u == k) || p.check().is_err() {
                 continue;
             }
             let mut got: Option<(Vec<ActionId>, Vec<u64>)> = None;

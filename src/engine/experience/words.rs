@@ -1,7 +1,7 @@
 //! A precedent's words: its plan's explanation in role terms, filled in for a replay that
 //! meets the facts the plan touches as the original did.
 
-use super::{Precedent, RoleAtom};
+use super::{Precedent, RoleAtom, WordsFit};
 use crate::engine::explain::{self, Trace};
 use serde::{Deserialize, Serialize};
 
@@ -22,6 +22,10 @@ pub struct Words {
     /// summary itself (no goals marker left) and leave this empty; bases saved before keep it.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub goal_order: Vec<u32>,
+    /// Whether these words are known to fit the precedent (see [`WordsFit`]); words read
+    /// from a document or a row start unknown. Not part of the words.
+    #[serde(skip)]
+    pub fit: WordsFit,
 }
 
 /// Text with roles in it: `["I unstack ", 0, " ", 1, "."]` in JSON (a number is a role's
@@ -68,6 +72,16 @@ impl Template {
             t.text.push_str(rest);
         }
         t
+    }
+
+    /// The roles the template names, in order.
+    pub(super) fn roles(&self) -> impl Iterator<Item = u32> + '_ {
+        self.roles.iter().map(|&(_, k)| k)
+    }
+
+    /// How many roles it names.
+    pub(super) fn role_count(&self) -> usize {
+        self.roles.len()
     }
 
     fn push_role(&mut self, k: u32) {
@@ -188,7 +202,11 @@ impl Words {
     /// goal list is made from the effects, ordered as a fresh explanation orders it.
     pub fn fill(&self, p: &Precedent, binding: &[String]) -> Filled {
         let phrase = |e: &RoleAtom| {
-            let args: Vec<&str> = e.roles.iter().map(|&r| binding[r as usize].as_str()).collect();
+            let args: Vec<&str> = e
+                .roles
+                .iter()
+                .map(|&r| binding.get(r as usize).map_or("?", String::as_str))
+                .collect();
             explain::fact_phrase(&e.pred, &args)
         };
         let inline = !self.summary.mentions(explain::GOALS);
@@ -199,7 +217,7 @@ impl Words {
             let phrases: Vec<String> = self
                 .goal_order
                 .iter()
-                .map(|&k| phrase(&p.effects[k as usize]))
+                .filter_map(|&k| p.effects.get(k as usize).map(phrase))
                 .collect();
             explain::list(&phrases)
         } else {
@@ -218,15 +236,72 @@ impl Words {
     }
 }
 
+impl Words {
+    /// Do these words say, in role terms, what a fresh explanation of `trace` says, and do
+    /// they name as touched exactly the facts it touches with their truth at its start?
+    /// `trace` is the validator's trace of `p` replayed under `binding` (role → object).
+    /// Compared in role terms (placeholders no name holds), so words that wrote an object's
+    /// name where a role belongs do not pass on the one binding that names it.
+    pub(super) fn says(&self, p: &Precedent, binding: &[String], trace: &Trace) -> bool {
+        let role_of: rustc_hash::FxHashMap<&str, u32> = binding
+            .iter()
+            .enumerate()
+            .map(|(r, x)| (x.as_str(), r as u32))
+            .collect();
+        let roles =
+            |args: &[String]| -> Option<Vec<u32>> { args.iter().map(|x| role_of.get(x.as_str()).copied()).collect() };
+        let mut names = Vec::with_capacity(trace.names.len());
+        let mut touched = Vec::with_capacity(trace.names.len());
+        for ((pred, args), was) in trace.names.iter().zip(start_truth(trace)) {
+            let Some(rs) = roles(args) else { return false };
+            names.push((pred.clone(), rs.iter().map(|&r| placeholder(r)).collect()));
+            touched.push((
+                RoleAtom {
+                    pred: pred.clone(),
+                    roles: rs,
+                },
+                was,
+            ));
+        }
+        let mut steps = Vec::with_capacity(trace.steps.len());
+        for st in &trace.steps {
+            let Some(rs) = roles(&st.args) else { return false };
+            steps.push(explain::TraceStep {
+                args: rs.into_iter().map(placeholder).collect(),
+                ..st.clone()
+            });
+        }
+        let role_trace = Trace {
+            names,
+            steps,
+            goal: trace.goal.clone(),
+            goal_neg: trace.goal_neg.clone(),
+            origin: vec![],
+        };
+        let mut mine = self.touched.clone();
+        mine.sort();
+        mine.dedup();
+        touched.sort();
+        touched.dedup();
+        if mine != touched {
+            return false;
+        }
+        let e = explain::explain_all(&role_trace);
+        let placeholders: Vec<String> = (0..p.roles.len() as u32).map(placeholder).collect();
+        let (sentences, summary, parts) = self.fill(p, &placeholders);
+        sentences == e.steps && summary == e.summary && parts == e.parts
+    }
+}
+
 /// `summary` with its goal list written in, the effects listed in `order` (role terms).
 pub(super) fn with_goals(summary: &Template, effects: &[RoleAtom], order: &[u32]) -> Template {
     let phrases: Vec<String> = order
         .iter()
-        .map(|&k| {
-            let e = &effects[k as usize];
+        .filter_map(|&k| {
+            let e = effects.get(k as usize)?;
             let args: Vec<String> = e.roles.iter().map(|&r| placeholder(r)).collect();
             let args: Vec<&str> = args.iter().map(String::as_str).collect();
-            explain::fact_phrase(&e.pred, &args)
+            Some(explain::fact_phrase(&e.pred, &args))
         })
         .collect();
     let text = summary.with_placeholders();
@@ -239,14 +314,19 @@ fn place_keys(p: &Precedent) -> Vec<String> {
     let mut first: Vec<Option<usize>> = vec![None; p.roles.len()];
     let mut n = 0;
     for &r in p.columns.iter().flat_map(|c| c.roles.iter()) {
-        if first[r as usize].is_none() {
-            first[r as usize] = Some(n);
+        if let Some(f @ None) = first.get_mut(r as usize) {
+            *f = Some(n);
             n += 1;
         }
     }
     p.effects
         .iter()
-        .map(|e| explain::place_key(&e.pred, e.roles.iter().map(|&r| first[r as usize])))
+        .map(|e| {
+            explain::place_key(
+                &e.pred,
+                e.roles.iter().map(|&r| first.get(r as usize).copied().flatten()),
+            )
+        })
         .collect()
 }
 

@@ -175,7 +175,9 @@ pub fn resemblance(space: &Space, start: &State, p: &Precedent) -> usize {
 /// columns by the domain's rules; returns the steps when they reach the goal.
 pub fn replay(space: &Space, start: &State, p: &Precedent) -> Option<Vec<(Act, State)>> {
     let goal = goal_atoms(space);
-    if goal.len() != p.effects.len() {
+    // A precedent read from outside is checked where it is read; again here, so that no
+    // caller replays one whose role indices do not fit.
+    if goal.len() != p.effects.len() || p.check().is_err() {
         return None;
     }
     let mut binding: Vec<Option<usize>> = vec![None; p.roles.len()];
@@ -205,16 +207,24 @@ fn bind(
         .filter(|e| e.pred == *pred && e.roles.len() == args.len())
     {
         let saved = b.clone();
-        let ok = e.roles.iter().zip(args).all(|(&r, &o)| match b[r as usize] {
-            Some(x) => x == o,
-            None => {
-                let fits = p.roles[r as usize] == kind_name(space.task.objects[o].kind) && !b.contains(&Some(o));
-                if fits {
-                    b[r as usize] = Some(o);
+        // Indices out of range (an unchecked precedent) bind nothing.
+        let ok = e
+            .roles
+            .iter()
+            .zip(args)
+            .all(|(&r, &o)| match b.get(r as usize).copied() {
+                None => false,
+                Some(Some(x)) => x == o,
+                Some(None) => {
+                    let fits = p.roles.get(r as usize).map(String::as_str)
+                        == space.task.objects.get(o).map(|x| kind_name(x.kind))
+                        && !b.contains(&Some(o));
+                    if fits {
+                        b[r as usize] = Some(o);
+                    }
+                    fits
                 }
-                fits
-            }
-        });
+            });
         if ok && bind(space, goal, p, i + 1, b, done) {
             return true;
         }
@@ -226,7 +236,7 @@ fn bind(
 /// The step a precedent's column means under binding `b`, and whether it moves onto the
 /// goal point.
 fn step_of(c: &Column, b: &[Option<usize>]) -> Option<(Act, bool)> {
-    let obj = |k: usize| c.roles.get(k).and_then(|&r| b[r as usize]);
+    let obj = |k: usize| c.roles.get(k).and_then(|&r| b.get(r as usize).copied().flatten());
     let dir = || c.params.first().and_then(|d| direction_index(d));
     let a = match c.action.as_str() {
         "move" => Act::Move(dir()?),
@@ -280,7 +290,7 @@ pub struct Mended {
 /// precedent does not reach the goal here or the detours find no way within the budget.
 pub fn mend(space: &Space, start: &State, p: &Precedent, budget: &mut u64) -> Option<Mended> {
     let goal = goal_atoms(space);
-    if goal.len() != p.effects.len() {
+    if goal.len() != p.effects.len() || p.check().is_err() {
         return None;
     }
     let mut binding: Vec<Option<usize>> = vec![None; p.roles.len()];
