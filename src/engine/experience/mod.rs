@@ -489,6 +489,56 @@ mod tests {
     use super::*;
     use crate::engine::pddl::parse_domain;
 
+    /// Words read from outside (JSON) are unknown until a replay compares them with its fresh
+    /// explanation: the engine's own are then confirmed (later replays use them), words
+    /// that say something else are refused (every replay is explained afresh).
+    #[test]
+    fn words_from_outside_are_used_only_once_a_replay_confirms_them() {
+        use crate::engine::validate::{StepRef, validate_traced};
+        let d = parse_domain(crate::engine::generate::BLOCKS_DOMAIN).unwrap();
+        let text = "(define (problem p) (:domain blocks) (:objects a b c - block)
+            (:init (handempty) (on a b) (ontable b) (ontable c) (clear a) (clear c)) (:goal (and (on b c) (on a b))))";
+        let p = crate::engine::pddl::parse_problem(text, &d).unwrap();
+        let step = |a: &str, args: &[&str]| StepRef {
+            action: a.into(),
+            args: args.iter().map(|x| x.to_string()).collect(),
+        };
+        let plan = [
+            step("unstack", &["a", "b"]),
+            step("put-down", &["a"]),
+            step("pick-up", &["b"]),
+            step("stack", &["b", "c"]),
+            step("pick-up", &["a"]),
+            step("stack", &["a", "b"]),
+        ];
+        let (report, trace) = validate_traced(&d, &p, &plan);
+        assert!(report.valid);
+        let made = Precedent::from_trace(&trace.unwrap(), &domain_fingerprint(&d), &object_types(&d, &p)).unwrap();
+        assert!(made.words.as_ref().unwrap().fit.fits(), "the engine's own words");
+        let lifted = Lifted::new(&d, &p);
+        let atoms = lifted.atoms.as_ref().unwrap();
+        let read: Precedent = serde_json::from_value(serde_json::to_value(&made).unwrap()).unwrap();
+        assert_eq!(read.words.as_ref().unwrap().fit.known(), None);
+        let first = reuse_lifted(&d, &p, atoms, &read).unwrap();
+        assert!(first.words.is_none() && first.trace.is_some(), "explained afresh");
+        assert!(read.words.as_ref().unwrap().fit.fits(), "confirmed by the first replay");
+        let second = reuse_lifted(&d, &p, atoms, &read).unwrap();
+        assert_eq!(second.steps, plan.to_vec());
+        let (sentences, _, _) = second.words.expect("the confirmed words");
+        assert_eq!(sentences.len(), plan.len());
+        // Words that say anything else: never confirmed, never used.
+        let mut json = serde_json::to_value(&made).unwrap();
+        json["words"]["steps"][1] = serde_json::json!(["I teleport ", 0, " to the moon."]);
+        let lying: Precedent = serde_json::from_value(json).unwrap();
+        assert!(lying.check().is_ok(), "well-formed");
+        for _ in 0..2 {
+            let r = reuse_lifted(&d, &p, atoms, &lying).unwrap();
+            assert!(r.words.is_none() && r.trace.is_some());
+            assert_eq!(r.steps, plan.to_vec());
+        }
+        assert_eq!(lying.words.as_ref().unwrap().fit.known(), Some(false));
+    }
+
     /// Stored precedents name their domain by its fingerprint: the text must stay what it
     /// was (predicates and actions with their arities, sorted as text).
     #[test]
