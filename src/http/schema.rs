@@ -123,6 +123,8 @@ pub enum PlanState {
     Cancelled,
     Failed,
     Interrupted,
+    /// Imported as solved, but the validator could not pass its steps here.
+    Unverified,
 }
 
 /// The kind of a posted task.
@@ -679,6 +681,8 @@ pub enum FinalState {
     Cancelled,
     Failed,
     Interrupted,
+    /// Said solved by an imported document, but not passed by the validator here.
+    Unverified,
 }
 
 /// A stored plan with its task, as exported.
