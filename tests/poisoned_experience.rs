@@ -129,7 +129,7 @@ fn exported(dir: &Path) -> (Value, Plan) {
     let b = open(dir, "source.db");
     let (d, p) = blocks();
     let cold = plan_pddl(&b, &d, &p);
-    assert_eq!(cold.stats.reused, false);
+    assert!(!cold.stats.reused);
     assert_honest(&d, &p, &cold, "cold");
     let t = spatial::task::load(SPATIAL_DOMAIN, SPATIAL_TASK).unwrap();
     let sp = plan_spatial(&b, &t);
@@ -386,13 +386,16 @@ fn imported_plans_said_solved_are_solved_only_when_the_validator_passes_them() {
     assert_eq!(solved, 1);
 }
 
+/// A change made to one precedent of a document.
+type Mutation = Box<dyn Fn(&mut Value)>;
+
 #[test]
 fn a_spatial_precedent_is_checked_too() {
     let dir = tempfile::tempdir().unwrap();
     let (doc, _) = exported(dir.path());
     let k = spatial_one(&doc);
     let t = spatial::task::load(SPATIAL_DOMAIN, SPATIAL_TASK).unwrap();
-    let cases: Vec<(&str, Box<dyn Fn(&mut Value)>, String)> = vec![
+    let cases: Vec<(&str, Mutation, String)> = vec![
         (
             "spatial-effect-role-99",
             Box::new(|p: &mut Value| p["effects"][0]["roles"] = json!([99])),

@@ -73,7 +73,7 @@ impl<'a> Budget<'a> {
             (Some(l), Some(t)) => Some(l.min(t)),
             (l, t) => l.or(t),
         };
-        let mut b = Budget::new(time, self.cancel, Some(self.memory_limit));
+        let b = Budget::new(time, self.cancel, Some(self.memory_limit));
         b.charged.set(self.charged.get());
         b
     }
