@@ -66,8 +66,9 @@ const BUSY_TIMEOUT: Duration = Duration::from_secs(30);
 pub struct Store {
     pool: SqlitePool,
     /// Decoded precedents by id. A precedent's id is the hash of its structure, so an entry
-    /// can never go stale; only the counters change, and planning does not read them.
-    cache: std::sync::Arc<std::sync::Mutex<rustc_hash::FxHashMap<String, std::sync::Arc<Precedent>>>>,
+    /// can never go stale; only the counters change, and planning does not read them. `None`:
+    /// a row that failed to decode or failed the check, skipped without reading it again.
+    cache: std::sync::Arc<std::sync::Mutex<rustc_hash::FxHashMap<String, Option<std::sync::Arc<Precedent>>>>>,
     /// A connection of its own for retrieval, the one read of every planning call: one round
     /// trip to its SQLite thread per call, where a pooled connection costs a ping before it is
     /// handed out and a task (and another ping) on the runtime to take it back, and the pool
@@ -257,12 +258,10 @@ impl Store {
                 .bind(serde_json::to_string(&missing).expect("ids serialise"))
                 .fetch_all(&self.pool)
                 .await?;
-            let mut decoded: Vec<(String, Precedent)> = vec![];
+            let mut decoded: Vec<(String, Option<Precedent>)> = vec![];
             for r in &rows {
                 let id = r.try_get::<String, _>("id")?;
-                if let Some(p) = usable(precedent_of_row(r, domain)) {
-                    decoded.push((id, p));
-                }
+                decoded.push((id, usable(precedent_of_row(r, domain))));
             }
             self.remember(decoded);
         }
@@ -276,12 +275,12 @@ impl Store {
     }
 
     /// Keeps decoded precedents by id (emptying the cache when it would grow past its limit).
-    fn remember(&self, decoded: Vec<(String, Precedent)>) {
+    fn remember(&self, decoded: Vec<(String, Option<Precedent>)>) {
         let mut cache = self.cache.lock().expect("cache lock");
         if cache.len() + decoded.len() > CACHE_LIMIT {
             cache.clear();
         }
-        cache.extend(decoded.into_iter().map(|(id, p)| (id, std::sync::Arc::new(p))));
+        cache.extend(decoded.into_iter().map(|(id, p)| (id, p.map(std::sync::Arc::new))));
     }
 
     /// Keeps the precedents a plan of this process leaves as if decoded: they are the
@@ -296,7 +295,7 @@ impl Store {
                     let id = precedent_id(p);
                     let mut p = p.clone();
                     p.known_id = KnownId::new(id.clone());
-                    (id, p)
+                    (id, Some(p))
                 })
                 .collect(),
         );
@@ -306,7 +305,7 @@ impl Store {
     /// queries (or evicted since) is simply not offered.
     fn cached(&self, ids: &[String]) -> Vec<std::sync::Arc<Precedent>> {
         let cache = self.cache.lock().expect("cache lock");
-        ids.iter().filter_map(|id| cache.get(id).cloned()).collect()
+        ids.iter().filter_map(|id| cache.get(id).cloned().flatten()).collect()
     }
 
     /// Precedents of parts of plans in a domain whose effects name only predicates in

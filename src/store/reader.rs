@@ -133,10 +133,9 @@ impl Store {
             let mut decoded = vec![];
             while let Some(r) = rows.next()? {
                 let id: String = r.get("id")?;
-                if let Some(p) = super::usable(precedent_of(domain, KnownId::new(id.clone()), &|name| Ok(r.get(name)?)))
-                {
-                    decoded.push((id, p));
-                }
+                // Kept even when skipped (`None`), so a refused row is not read again.
+                let p = super::usable(precedent_of(domain, KnownId::new(id.clone()), &|name| Ok(r.get(name)?)));
+                decoded.push((id, p));
             }
             self.remember(decoded);
         }
