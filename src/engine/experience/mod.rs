@@ -9,11 +9,13 @@
 //! every step against the situation as it goes.
 
 mod bind;
+mod check;
 mod key;
 mod replay;
 mod words;
 
 pub use bind::TaskAtoms;
+pub use check::{Fault, MAX_ITEMS};
 pub use key::{goal_key, shape_key};
 pub use replay::{ActionIndex, Replayed, compose, reuse, reuse_lifted};
 pub use words::{Filled, Piece, Template, Words};
@@ -75,6 +77,47 @@ pub struct Precedent {
     /// a replay need not hash the structure again. Not part of the structure.
     #[serde(skip)]
     pub known_id: KnownId,
+}
+
+/// What is known of a precedent's words: made by the engine from the plan's trace (they
+/// fit), or read from outside and not yet compared with a fresh explanation (unknown), or
+/// compared once on a replay (the answer). Words are used for a replay only once known to
+/// fit; until then a replay is explained afresh from its trace, and the first such replay
+/// settles it, so a base read again pays the comparison once per precedent, not per replay.
+/// Ignored by comparison and hashing, like [`KnownId`].
+#[derive(Clone, Debug, Default)]
+pub struct WordsFit(std::sync::OnceLock<bool>);
+
+impl WordsFit {
+    /// Words the engine made itself from the plan's trace.
+    pub fn made() -> Self {
+        let w = WordsFit::default();
+        let _ = w.0.set(true);
+        w
+    }
+
+    /// Known to fit (made by the engine, or compared and found equal).
+    pub fn fits(&self) -> bool {
+        self.0.get() == Some(&true)
+    }
+
+    pub(crate) fn known(&self) -> Option<bool> {
+        self.0.get().copied()
+    }
+
+    pub(crate) fn settle(&self, fits: bool) {
+        let _ = self.0.set(fits);
+    }
+}
+
+impl PartialEq for WordsFit {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+impl Eq for WordsFit {}
+impl std::hash::Hash for WordsFit {
+    fn hash<H: std::hash::Hasher>(&self, _: &mut H) {}
 }
 
 /// A precedent's id as its maker knew it: ignored by comparison and hashing, so two
@@ -229,6 +272,7 @@ impl Precedent {
                     parts: e.parts.iter().map(|(a, b, t)| (*a, *b, Template::parse(t))).collect(),
                     touched,
                     goal_order: vec![],
+                    fit: WordsFit::made(),
                 }
             });
         let mut p = Precedent {
@@ -303,7 +347,13 @@ impl Precedent {
             .iter()
             .map(|a| (a.pred.as_str(), a.roles.clone()))
             .collect();
-        shape_key(&atoms, |r| self.roles[r as usize].as_str())
+        shape_key(&atoms, |r| self.role_type(r))
+    }
+
+    /// The type of role `r` (`?` for an index past the roles, which [`Precedent::check`]
+    /// refuses: a key is still computed, it matches no task).
+    fn role_type(&self, r: u32) -> &str {
+        self.roles.get(r as usize).map_or("?", String::as_str)
     }
 
     /// The shape of its conditions, invariant under renaming: a task whose start has this
@@ -314,7 +364,7 @@ impl Precedent {
             .iter()
             .map(|a| (a.pred.as_str(), a.roles.clone()))
             .collect();
-        shape_key(&atoms, |r| self.roles[r as usize].as_str())
+        shape_key(&atoms, |r| self.role_type(r))
     }
 
     /// Does any column name an acting agent?
@@ -438,6 +488,56 @@ pub fn object_types(d: &Domain, p: &Problem) -> ObjectTypes {
 mod tests {
     use super::*;
     use crate::engine::pddl::parse_domain;
+
+    /// Words read from outside (JSON) are unknown until a replay compares them with its fresh
+    /// explanation: the engine's own are then confirmed (later replays use them), words
+    /// that say something else are refused (every replay is explained afresh).
+    #[test]
+    fn words_from_outside_are_used_only_once_a_replay_confirms_them() {
+        use crate::engine::validate::{StepRef, validate_traced};
+        let d = parse_domain(crate::engine::generate::BLOCKS_DOMAIN).unwrap();
+        let text = "(define (problem p) (:domain blocks) (:objects a b c - block)
+            (:init (handempty) (on a b) (ontable b) (ontable c) (clear a) (clear c)) (:goal (and (on b c) (on a b))))";
+        let p = crate::engine::pddl::parse_problem(text, &d).unwrap();
+        let step = |a: &str, args: &[&str]| StepRef {
+            action: a.into(),
+            args: args.iter().map(|x| x.to_string()).collect(),
+        };
+        let plan = [
+            step("unstack", &["a", "b"]),
+            step("put-down", &["a"]),
+            step("pick-up", &["b"]),
+            step("stack", &["b", "c"]),
+            step("pick-up", &["a"]),
+            step("stack", &["a", "b"]),
+        ];
+        let (report, trace) = validate_traced(&d, &p, &plan);
+        assert!(report.valid);
+        let made = Precedent::from_trace(&trace.unwrap(), &domain_fingerprint(&d), &object_types(&d, &p)).unwrap();
+        assert!(made.words.as_ref().unwrap().fit.fits(), "the engine's own words");
+        let lifted = Lifted::new(&d, &p);
+        let atoms = lifted.atoms.as_ref().unwrap();
+        let read: Precedent = serde_json::from_value(serde_json::to_value(&made).unwrap()).unwrap();
+        assert_eq!(read.words.as_ref().unwrap().fit.known(), None);
+        let first = reuse_lifted(&d, &p, atoms, &read).unwrap();
+        assert!(first.words.is_none() && first.trace.is_some(), "explained afresh");
+        assert!(read.words.as_ref().unwrap().fit.fits(), "confirmed by the first replay");
+        let second = reuse_lifted(&d, &p, atoms, &read).unwrap();
+        assert_eq!(second.steps, plan.to_vec());
+        let (sentences, _, _) = second.words.expect("the confirmed words");
+        assert_eq!(sentences.len(), plan.len());
+        // Words that say anything else: never confirmed, never used.
+        let mut json = serde_json::to_value(&made).unwrap();
+        json["words"]["steps"][1] = serde_json::json!(["I teleport ", 0, " to the moon."]);
+        let lying: Precedent = serde_json::from_value(json).unwrap();
+        assert!(lying.check().is_ok(), "well-formed");
+        for _ in 0..2 {
+            let r = reuse_lifted(&d, &p, atoms, &lying).unwrap();
+            assert!(r.words.is_none() && r.trace.is_some());
+            assert_eq!(r.steps, plan.to_vec());
+        }
+        assert_eq!(lying.words.as_ref().unwrap().fit.known(), Some(false));
+    }
 
     /// Stored precedents name their domain by its fingerprint: the text must stay what it
     /// was (predicates and actions with their arities, sorted as text).
