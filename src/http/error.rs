@@ -40,7 +40,15 @@ pub enum ApiError {
     Unavailable { message: String, retry_after_s: u32 },
     #[error("the request took longer than {0} ms")]
     Timeout(u64),
-    #[error("internal error: {0}")]
+    /// The request's `Host` is not a name this server answers to (DNS rebinding).
+    #[error("{0}")]
+    MisdirectedHost(String),
+    /// A write from another site's page (cross-site request forgery).
+    #[error("{0}")]
+    Forbidden(String),
+    /// The details are for the log only: the client gets a generic message and the id the
+    /// log line carries (SQL text or the database's URL are not for clients).
+    #[error("internal error")]
     Internal(String),
 }
 
@@ -59,6 +67,8 @@ impl ApiError {
             ApiError::UnsupportedMediaType(_) => StatusCode::UNSUPPORTED_MEDIA_TYPE,
             ApiError::Unavailable { .. } => StatusCode::SERVICE_UNAVAILABLE,
             ApiError::Timeout(_) => StatusCode::REQUEST_TIMEOUT,
+            ApiError::MisdirectedHost(_) => StatusCode::MISDIRECTED_REQUEST,
+            ApiError::Forbidden(_) => StatusCode::FORBIDDEN,
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
@@ -78,6 +88,8 @@ impl ApiError {
             ApiError::UnsupportedMediaType(_) => ErrorCode::UnsupportedMediaType,
             ApiError::Unavailable { .. } => ErrorCode::Unavailable,
             ApiError::Timeout(_) => ErrorCode::Timeout,
+            ApiError::MisdirectedHost(_) => ErrorCode::MisdirectedRequest,
+            ApiError::Forbidden(_) => ErrorCode::Forbidden,
             ApiError::Internal(_) => ErrorCode::Internal,
         }
     }
@@ -106,10 +118,15 @@ impl ApiError {
 
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
-        if let ApiError::Internal(m) = &self {
-            tracing::error!(error = %m, "internal error");
-        }
-        let mut r = (self.status(), axum::Json(self.body())).into_response();
+        let body = match &self {
+            ApiError::Internal(m) => {
+                let id = crate::service::error_id();
+                tracing::error!(error_id = %id, error = %m, "internal error");
+                internal_body(&id)
+            }
+            _ => self.body(),
+        };
+        let mut r = (self.status(), axum::Json(body)).into_response();
         if let ApiError::Unavailable { retry_after_s, .. } = self {
             r.headers_mut()
                 .insert(header::RETRY_AFTER, HeaderValue::from(retry_after_s));
@@ -120,6 +137,18 @@ impl IntoResponse for ApiError {
         }
         r
     }
+}
+
+/// The body of a 500: a generic message and the id of the log line with the details.
+fn internal_body(id: &str) -> Value {
+    serde_json::to_value(ErrorBody {
+        error: ErrorDetail {
+            code: ErrorCode::Internal,
+            message: format!("internal error (id {id}); the server's log has the details"),
+            details: Some(json!({ "error_id": id })),
+        },
+    })
+    .expect("error bodies serialise")
 }
 
 impl From<StoreError> for ApiError {
@@ -134,6 +163,10 @@ impl From<ServiceError> for ApiError {
             ServiceError::QueueFull(_) => ApiError::Unavailable {
                 message: e.to_string(),
                 retry_after_s: 1,
+            },
+            ServiceError::OverBudget { .. } => ApiError::Unavailable {
+                message: e.to_string(),
+                retry_after_s: 2,
             },
             ServiceError::ShuttingDown => ApiError::Unavailable {
                 message: e.to_string(),

@@ -5,6 +5,7 @@ use super::{ApiError, AppState};
 use axum::body::Bytes;
 use axum::extract::rejection::BytesRejection;
 use axum::extract::{FromRequest, FromRequestParts, Path, Query, Request};
+use axum::http::header;
 use axum::http::request::Parts;
 use serde::de::DeserializeOwned;
 use std::collections::HashMap;
@@ -21,14 +22,36 @@ impl<T: DeserializeOwned> FromRequest<AppState> for ApiJson<T> {
     }
 }
 
-/// The request body, within the limit.
+/// The request body, within the limit: JSON only (`Content-Type: application/json`, so a
+/// page of another site cannot post it as a form or `text/plain`, which browsers send
+/// without asking), and read within the request timeout (a body trickled in byte by byte
+/// does not hold the connection for ever).
 pub async fn body(req: Request, state: &AppState) -> Result<Bytes, ApiError> {
-    Bytes::from_request(req, state).await.map_err(|e| match e {
-        BytesRejection::FailedToBufferBody(_) if e.status() == axum::http::StatusCode::PAYLOAD_TOO_LARGE => {
-            ApiError::TooLarge(state.cfg.body_limit)
-        }
-        other => ApiError::BadRequest(other.body_text()),
-    })
+    let ct = req.headers().get(header::CONTENT_TYPE).map(|v| v.to_str().unwrap_or("?"));
+    if !ct.is_some_and(is_json) {
+        return Err(ApiError::UnsupportedMediaType(format!(
+            "this route takes a JSON body (Content-Type: application/json), not {}",
+            ct.map_or("a body without a Content-Type".to_string(), |c| format!("'{c}'"))
+        )));
+    }
+    let limit = state.cfg.request_timeout;
+    match tokio::time::timeout(limit, Bytes::from_request(req, state)).await {
+        Err(_) => Err(ApiError::Timeout(limit.as_millis() as u64)),
+        Ok(read) => read.map_err(|e| match e {
+            BytesRejection::FailedToBufferBody(_) if e.status() == axum::http::StatusCode::PAYLOAD_TOO_LARGE => {
+                ApiError::TooLarge(state.cfg.body_limit)
+            }
+            other => ApiError::BadRequest(other.body_text()),
+        }),
+    }
+}
+
+/// `application/json`, with parameters (`; charset=utf-8`) or not, in any case.
+fn is_json(content_type: &str) -> bool {
+    content_type
+        .split(';')
+        .next()
+        .is_some_and(|m| m.trim().eq_ignore_ascii_case("application/json"))
 }
 
 /// Parses JSON text into `T`: syntax faults are 400 with line:column, shape faults 422 with

@@ -5,17 +5,21 @@ mod cache;
 mod error;
 mod extract;
 mod feedback;
+mod guard;
 mod meta;
 pub mod openapi;
 mod plans;
 mod precedents;
 pub mod schema;
+pub mod server;
 mod tasks;
 mod validate;
 mod views;
 mod web;
 
 pub use error::ApiError;
+pub use guard::HostPolicy;
+pub use server::ConnLimits;
 
 use crate::service::Service;
 use axum::Router;
@@ -36,8 +40,12 @@ pub struct HttpConfig {
     pub body_limit: usize,
     /// Write routes need `Authorization: Bearer <token>` when set.
     pub api_token: Option<String>,
-    /// Time limit of the routes that do not plan.
+    /// Time limit of the routes that do not plan (and of reading any request body).
     pub request_timeout: Duration,
+    /// The `Host` names served (others: 421).
+    pub allowed_hosts: HostPolicy,
+    /// Header-read timeout and connection cap.
+    pub conns: ConnLimits,
 }
 
 impl Default for HttpConfig {
@@ -46,6 +54,8 @@ impl Default for HttpConfig {
             body_limit: 2 * 1024 * 1024,
             api_token: None,
             request_timeout: Duration::from_secs(10),
+            allowed_hosts: HostPolicy::Any,
+            conns: ConnLimits::default(),
         }
     }
 }
@@ -127,6 +137,7 @@ pub fn app(state: AppState) -> Router {
         .fallback(meta::not_found)
         .method_not_allowed_fallback(meta::method_not_allowed)
         .layer(middleware::from_fn_with_state(state.clone(), authorize))
+        .layer(middleware::from_fn_with_state(state.clone(), guard::check))
         .layer(DefaultBodyLimit::max(state.cfg.body_limit))
         .layer(middleware::from_fn_with_state(state.clone(), observe))
         .with_state(state)
@@ -205,6 +216,7 @@ pub async fn serve(
     shutdown: impl std::future::Future<Output = ()> + Send + 'static,
 ) -> std::io::Result<()> {
     let service = state.service.clone();
+    let limits = state.cfg.conns;
     let router = app(state);
     let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
     let stopping = service.clone();
@@ -214,12 +226,9 @@ pub async fn serve(
         let _ = stop_tx.send(true);
         stopping.shutdown().await;
     });
-    let mut rx = stop_rx.clone();
-    axum::serve(listener, router)
-        .with_graceful_shutdown(async move {
-            let _ = rx.wait_for(|s| *s).await;
-        })
-        .await?;
+    // Open connections get the grace period and a little more to finish their requests.
+    let drain = service.config().grace + Duration::from_secs(5);
+    server::run(listener, router, limits, stop_rx, drain).await;
     // Open event streams end when their plans do; make sure the service is done too.
     service.shutdown().await;
     Ok(())

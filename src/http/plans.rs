@@ -4,7 +4,7 @@
 use super::extract::{Params, PlanId};
 use super::schema::{CancelAccepted, ErrorBody, JobKind, PlanList, PlanResult, PlanState, SseEvent};
 use super::{ApiError, AppState};
-use crate::service::{Job, Snapshot, Status};
+use crate::service::{Cancel, Job, Snapshot, Status};
 use crate::store::{PlanFilter, PlanRow};
 use axum::body::Bytes;
 use axum::extract::State;
@@ -291,15 +291,21 @@ pub async fn list(State(s): State<AppState>, Params(q): Params) -> Result<Respon
     )
 )]
 pub async fn cancel(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Response, ApiError> {
-    if let Some(job) = s.service.live(id)
-        && s.service.cancel(id).await?
-    {
-        let snap = job.snapshot();
-        return Ok((
-            StatusCode::ACCEPTED,
-            axum::Json(json!({ "id": id, "status": snap.status })),
-        )
-            .into_response());
+    // 202 only when the plan will end `cancelled` (the service decides it under the same
+    // atomic step as the plan's own outcome); a plan already decided is 409.
+    if let Some(job) = s.service.live(id) {
+        match s.service.cancel(id).await? {
+            Cancel::Accepted => {
+                let snap = job.snapshot();
+                return Ok((
+                    StatusCode::ACCEPTED,
+                    axum::Json(json!({ "id": id, "status": snap.status })),
+                )
+                    .into_response());
+            }
+            Cancel::Finished => return Err(ApiError::Conflict(format!("plan {id} has already finished"))),
+            Cancel::NotLive => {}
+        }
     }
     match s.service.store().plan_row(id).await? {
         None => Err(ApiError::NotFound(format!("no plan {id}"))),

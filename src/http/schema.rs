@@ -31,7 +31,8 @@ pub struct ErrorDetail {
     pub message: String,
     /// Where it went wrong: `{"path"}` for JSON of the wrong shape, the task's fault
     /// (`field`, `line`, `column`, `path`, `message`) for a task the engine cannot read,
-    /// `{"retry_after_s"}` when the service is busy.
+    /// `{"retry_after_s"}` when the service is busy, `{"error_id"}` of an internal error
+    /// (the server's log line with its details carries the same id).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(value_type = Option<Object>, additional_properties)]
     pub details: Option<Value>,
@@ -54,6 +55,8 @@ pub enum ErrorCode {
     UnsupportedMediaType,
     Unavailable,
     Timeout,
+    MisdirectedRequest,
+    Forbidden,
     Internal,
 }
 

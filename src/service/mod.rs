@@ -12,7 +12,7 @@ use crate::store::{Finished, NewPlan, PlanRef, PlanSlot, Store, StoreError};
 use rustc_hash::FxHashMap;
 use serde::Serialize;
 use std::collections::VecDeque;
-use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 use task::Parsed;
@@ -32,6 +32,11 @@ pub struct Config {
     pub max_wait: Duration,
     /// How long a stopping server lets running plans finish before cancelling them.
     pub grace: Duration,
+    /// Estimated memory of the tasks queued and running, at most (then 503).
+    pub memory_budget: usize,
+    /// How long this server's heartbeat holds: a server silent for longer is dead, and a
+    /// live one marks its unfinished plans interrupted. Renewed every quarter of it.
+    pub lease: Duration,
 }
 
 impl Default for Config {
@@ -44,8 +49,49 @@ impl Default for Config {
             default_wait: Duration::from_millis(2000),
             max_wait: Duration::from_secs(60),
             grace: Duration::from_secs(10),
+            memory_budget: default_memory_budget(),
+            lease: Duration::from_secs(20),
         }
     }
+}
+
+/// A quarter of the machine's memory (from /proc/meminfo), at most 1 GiB; 512 MiB when it
+/// cannot be read.
+pub fn default_memory_budget() -> usize {
+    const CAP: usize = 1 << 30;
+    let total_kb = std::fs::read_to_string("/proc/meminfo").ok().and_then(|m| {
+        m.lines()
+            .find_map(|l| l.strip_prefix("MemTotal:"))
+            .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<usize>().ok())
+    });
+    match total_kb {
+        Some(kb) => (kb.saturating_mul(1024) / 4).min(CAP),
+        None => CAP / 2,
+    }
+}
+
+/// The memory a task is estimated to cost while queued and running, from the size of its
+/// posted JSON: measured on PDDL and spatial tasks of 0.1 to 1 MB posted to a server whose
+/// planning threads were busy (the queued tasks' parsed form plus what the planner
+/// allocates on top when one runs), rounded up.
+pub fn task_cost(posted_bytes: usize) -> usize {
+    posted_bytes
+        .saturating_mul(TASK_BYTES_PER_POSTED_BYTE)
+        .saturating_add(TASK_BASE_BYTES)
+}
+
+/// See [`task_cost`].
+pub const TASK_BYTES_PER_POSTED_BYTE: usize = 24;
+pub const TASK_BASE_BYTES: usize = 256 * 1024;
+
+/// An id for an internal error: the log line that has its details and the client's answer
+/// carry it (the client never sees the details).
+pub fn error_id() -> String {
+    static NEXT: AtomicU64 = AtomicU64::new(0);
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    format!("{secs:x}-{:x}-{:x}", std::process::id(), NEXT.fetch_add(1, Ordering::Relaxed))
 }
 
 /// A plan's status as the API reports it.
@@ -151,6 +197,27 @@ pub struct Job {
     forgotten: AtomicBool,
     state: watch::Sender<Snapshot>,
     work: Mutex<Option<(Parsed, TaskOptions)>>,
+    /// [`OPEN`], [`CANCEL_ACCEPTED`] or [`DECIDED`]: a cancel is accepted (202) only while
+    /// the outcome is open, and an outcome decided after an accepted cancel is `cancelled`,
+    /// so a 202 is never followed by another final status.
+    phase: AtomicU8,
+    /// The memory charged to the server's budget while the task is queued or running.
+    cost: usize,
+}
+
+const OPEN: u8 = 0;
+const CANCEL_ACCEPTED: u8 = 1;
+const DECIDED: u8 = 2;
+
+/// What asking a plan to stop did.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Cancel {
+    /// The plan will end `cancelled` (asked now or before).
+    Accepted,
+    /// Its outcome was already decided: it ends as it ended.
+    Finished,
+    /// No such live plan.
+    NotLive,
 }
 
 impl Job {
@@ -190,6 +257,14 @@ impl Job {
 pub enum ServiceError {
     #[error("the planning queue is full ({0} tasks waiting); retry later")]
     QueueFull(usize),
+    #[error(
+        "the server's memory budget for tasks is taken ({used_mb} of {budget_mb} MB; this task needs about {need_mb} MB); retry later"
+    )]
+    OverBudget {
+        need_mb: usize,
+        used_mb: usize,
+        budget_mb: usize,
+    },
     #[error("the server is shutting down")]
     ShuttingDown,
     #[error(transparent)]
@@ -248,6 +323,8 @@ struct Inner {
     running: AtomicUsize,
     /// Finished plans whose write is queued and not yet committed.
     finishing: AtomicUsize,
+    /// Memory charged by the tasks queued and running (see [`task_cost`]).
+    charged: AtomicUsize,
     live: Mutex<FxHashMap<i64, Arc<Job>>>,
     stopping: AtomicBool,
     metrics: Metrics,
@@ -270,26 +347,11 @@ impl Service {
                 .map_or(0, |d| d.as_nanos())
         );
         let host = host_id();
-        store.heartbeat(&instance, std::process::id(), host.as_deref()).await?;
-        // Servers on this host whose process is gone (killed, crashed) are dead now; others
-        // count as dead once their heartbeat is stale.
-        if let Some(h) = &host {
-            for (id, pid) in store.instances_on(h).await? {
-                if id != instance && (pid == i64::from(std::process::id()) || !process_alive(pid)) {
-                    store.forget_instance(&id).await?;
-                }
-            }
-        }
-        let n = store
-            .mark_interrupted(
-                None,
-                HEARTBEAT_STALE.as_secs_f64(),
-                "the server stopped before the plan was done",
-            )
+        let lease = cfg.lease.max(MIN_LEASE);
+        store
+            .heartbeat_lease(&instance, std::process::id(), host.as_deref(), lease.as_secs_f64())
             .await?;
-        if n > 0 {
-            tracing::info!(plans = n, "marked plans of a stopped server interrupted");
-        }
+        sweep(&store, &instance, host.as_deref(), lease).await?;
         let workers = cfg.workers.max(1);
         let s = Service(Arc::new(Inner {
             store,
@@ -303,6 +365,7 @@ impl Service {
             waiting: AtomicUsize::new(0),
             running: AtomicUsize::new(0),
             finishing: AtomicUsize::new(0),
+            charged: AtomicUsize::new(0),
             live: Mutex::new(FxHashMap::default()),
             stopping: AtomicBool::new(false),
             metrics: Metrics::default(),
@@ -316,19 +379,26 @@ impl Service {
                 .expect("a planning thread starts");
             s.0.threads.lock().expect("threads").push(t);
         }
+        // The lease: renewed every quarter of it; each renewal also looks for peers whose
+        // lease expired (or whose process on this host is gone) and marks their unfinished
+        // plans interrupted, so a live server does not wait for a restart to do it.
         let me = s.clone();
         s.0.rt.spawn(async move {
-            let mut tick = tokio::time::interval(HEARTBEAT);
+            let mut tick = tokio::time::interval(lease / 4);
+            tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
             loop {
                 tick.tick().await;
                 if me.0.stopping.load(Ordering::Relaxed) {
                     break;
                 }
-                let beat =
-                    me.0.store
-                        .heartbeat(&me.0.instance, std::process::id(), me.0.host.as_deref());
+                let (store, host) = (&me.0.store, me.0.host.as_deref());
+                let beat = store.heartbeat_lease(&me.0.instance, std::process::id(), host, lease.as_secs_f64());
                 if let Err(e) = beat.await {
                     tracing::warn!(error = %e, "heartbeat");
+                    continue;
+                }
+                if let Err(e) = sweep(store, &me.0.instance, host, lease).await {
+                    tracing::warn!(error = %e, "marking a dead server's plans interrupted");
                 }
             }
         });
@@ -380,6 +450,11 @@ impl Service {
             self.0.waiting.fetch_sub(1, Ordering::SeqCst);
             return Err(ServiceError::QueueFull(cap));
         }
+        let cost = task_cost(request.len());
+        if let Err(e) = self.charge(cost) {
+            self.0.waiting.fetch_sub(1, Ordering::SeqCst);
+            return Err(e);
+        }
         let kind = parsed.kind();
         let (domain, problem) = parsed.names();
         // The row's create is queued, and the task with it: planning starts while the row
@@ -402,6 +477,7 @@ impl Service {
             Ok(x) => x,
             Err(e) => {
                 self.0.waiting.fetch_sub(1, Ordering::SeqCst);
+                self.0.charged.fetch_sub(cost, Ordering::SeqCst);
                 return Err(e.into());
             }
         };
@@ -420,6 +496,8 @@ impl Service {
             forgotten: AtomicBool::new(false),
             state,
             work: Mutex::new(Some((parsed, opts))),
+            phase: AtomicU8::new(OPEN),
+            cost,
         });
         self.0.queue.lock().expect("queue").push_back(job.clone());
         self.0.ready.notify_one();
@@ -442,12 +520,21 @@ impl Service {
         Ok(job)
     }
 
-    /// Asks the live plan `id` to stop; a queued one is finished as cancelled at once.
-    /// Returns false when no plan `id` is live (or it has just finished).
-    pub async fn cancel(&self, id: i64) -> Result<bool, StoreError> {
-        let Some(job) = self.live(id).filter(|j| !j.snapshot().status.is_final()) else {
-            return Ok(false);
+    /// Asks the live plan `id` to stop; a queued one is finished as cancelled at once. Once
+    /// accepted, the plan ends `cancelled` whatever its search returns; a plan whose outcome
+    /// was decided first is not cancelled ([`Cancel::Finished`]).
+    pub async fn cancel(&self, id: i64) -> Result<Cancel, StoreError> {
+        let Some(job) = self.live(id) else {
+            return Ok(Cancel::NotLive);
         };
+        match job
+            .phase
+            .compare_exchange(OPEN, CANCEL_ACCEPTED, Ordering::SeqCst, Ordering::SeqCst)
+        {
+            Ok(_) => {}
+            Err(CANCEL_ACCEPTED) => return Ok(Cancel::Accepted),
+            Err(_) => return Ok(Cancel::Finished),
+        }
         job.cancel.store(true, Ordering::SeqCst);
         let queued = {
             let mut q = self.0.queue.lock().expect("queue");
@@ -467,7 +554,37 @@ impl Service {
             )
             .await?;
         }
-        Ok(true)
+        Ok(Cancel::Accepted)
+    }
+
+    /// Takes `cost` bytes of the memory budget, or says how full it is.
+    fn charge(&self, cost: usize) -> Result<(), ServiceError> {
+        let budget = self.0.cfg.memory_budget;
+        let mut used = self.0.charged.load(Ordering::SeqCst);
+        loop {
+            // The first task always fits an empty budget (a budget smaller than one task
+            // would otherwise refuse it for ever).
+            if used > 0 && used.saturating_add(cost) > budget {
+                return Err(ServiceError::OverBudget {
+                    need_mb: cost.div_ceil(1 << 20),
+                    used_mb: used >> 20,
+                    budget_mb: budget >> 20,
+                });
+            }
+            match self
+                .0
+                .charged
+                .compare_exchange(used, used + cost, Ordering::SeqCst, Ordering::SeqCst)
+            {
+                Ok(_) => return Ok(()),
+                Err(now) => used = now,
+            }
+        }
+    }
+
+    /// Memory charged now by the tasks queued and running, and the budget.
+    pub fn memory(&self) -> (usize, usize) {
+        (self.0.charged.load(Ordering::SeqCst), self.0.cfg.memory_budget)
     }
 
     /// Forgets the live plan `id` (it is being deleted): it is cancelled and leaves the live
@@ -525,7 +642,7 @@ impl Service {
             .store
             .mark_interrupted(
                 Some(&self.0.instance),
-                HEARTBEAT_STALE.as_secs_f64(),
+                self.0.cfg.lease.max(MIN_LEASE).as_secs_f64(),
                 "the server stopped before the plan was done",
             )
             .await;
@@ -616,6 +733,17 @@ impl Service {
         }));
         let (status, plan, error, precedents) = match outcome {
             Ok(Ok(Learned { plan, precedents })) => (Status::of_plan(plan.status), Some(plan), None, precedents),
+            Ok(Err(planning::PlanningError::Store(e))) => {
+                // The base's error text (SQL, the file's path) is for the log, not the plan.
+                let id = error_id();
+                tracing::error!(error_id = %id, error = %e, plan = ?job.slot.get(), "planning");
+                (
+                    Status::Failed,
+                    None,
+                    Some(format!("internal error (id {id}); the server's log has the details")),
+                    vec![],
+                )
+            }
             Ok(Err(e)) => (Status::Failed, None, Some(e.to_string()), vec![]),
             Err(_) => (
                 Status::Failed,
@@ -624,6 +752,21 @@ impl Service {
                 vec![],
             ),
         };
+        // A cancel accepted before the outcome was decided wins over it (its 202 promised
+        // `cancelled`); one asked after it is refused.
+        let (status, plan, error, precedents) =
+            match job
+                .phase
+                .compare_exchange(OPEN, DECIDED, Ordering::SeqCst, Ordering::SeqCst)
+            {
+                Ok(_) => (status, plan, error, precedents),
+                Err(_) => (
+                    Status::Cancelled,
+                    None,
+                    Some("cancelled while it was planning".into()),
+                    vec![],
+                ),
+            };
         let save = opts.save_experience;
         let precedents = if save { precedents } else { vec![] };
         // The write is queued here, in order; its commit is waited for on the runtime, so
@@ -677,6 +820,7 @@ impl Service {
             if let Some(id) = job.slot.get() {
                 me.0.live.lock().expect("live").remove(&id);
             }
+            me.0.charged.fetch_sub(job.cost, Ordering::SeqCst);
             me.0.finishing.fetch_sub(1, Ordering::SeqCst);
             result.map(|_| ())
         }
@@ -709,10 +853,27 @@ fn process_alive(pid: i64) -> bool {
     }
 }
 
-/// How often a server says it is alive, and after how long without it its unfinished plans
-/// count as interrupted.
-const HEARTBEAT: Duration = Duration::from_secs(5);
-const HEARTBEAT_STALE: Duration = Duration::from_secs(20);
+/// Marks interrupted the unfinished plans of the servers that are dead: those on this host
+/// whose process is gone (at once), and any whose lease expired.
+async fn sweep(store: &Store, me: &str, host: Option<&str>, lease: Duration) -> Result<(), StoreError> {
+    if let Some(h) = host {
+        for (id, pid) in store.instances_on(h).await? {
+            if id != me && (pid == i64::from(std::process::id()) || !process_alive(pid)) {
+                store.forget_instance(&id).await?;
+            }
+        }
+    }
+    let n = store
+        .mark_interrupted(None, lease.as_secs_f64(), "the server stopped before the plan was done")
+        .await?;
+    if n > 0 {
+        tracing::info!(plans = n, "marked plans of a stopped server interrupted");
+    }
+    Ok(())
+}
+
+/// The shortest lease: renewing it (a write) every quarter of it must stay cheap.
+const MIN_LEASE: Duration = Duration::from_secs(1);
 /// How long a stopping server waits, after the grace period, for finished plans' commits.
 const FINISH_WAIT: Duration = Duration::from_secs(5);
 /// A plan still running after this long is recorded as running in the store.

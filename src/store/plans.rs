@@ -72,6 +72,9 @@ pub struct Finished<'a> {
     pub count_uses: bool,
 }
 
+/// The lease of [`Store::heartbeat`], in seconds.
+const DEFAULT_LEASE_S: f64 = 20.0;
+
 impl Store {
     /// Creates the row of a posted task (status `queued`); returns its id and creation time.
     /// Written by the store's writer, in a transaction shared with the writes gathered meanwhile.
@@ -269,13 +272,20 @@ impl Store {
     /// Says that server instance `id` (process `pid` on `host`) is alive (called at start and
     /// every few seconds).
     pub async fn heartbeat(&self, id: &str, pid: u32, host: Option<&str>) -> Result<(), StoreError> {
+        self.heartbeat_lease(id, pid, host, DEFAULT_LEASE_S).await
+    }
+
+    /// [`Store::heartbeat`] with the lease it renews: the instance counts as alive for
+    /// `lease_s` seconds from now.
+    pub async fn heartbeat_lease(&self, id: &str, pid: u32, host: Option<&str>, lease_s: f64) -> Result<(), StoreError> {
         sqlx::query(
-            "INSERT INTO instances (id, pid, seen_at, host) VALUES (?1, ?2, unixepoch('subsec'), ?3)
-             ON CONFLICT(id) DO UPDATE SET seen_at = excluded.seen_at",
+            "INSERT INTO instances (id, pid, seen_at, host, lease_s) VALUES (?1, ?2, unixepoch('subsec'), ?3, ?4)
+             ON CONFLICT(id) DO UPDATE SET seen_at = excluded.seen_at, lease_s = excluded.lease_s",
         )
         .bind(id)
         .bind(pid)
         .bind(host)
+        .bind(lease_s)
         .execute(&self.pool)
         .await?;
         Ok(())
@@ -298,16 +308,17 @@ impl Store {
         Ok(())
     }
 
-    /// Marks interrupted the unfinished plans of instances not seen for `stale_s` seconds
-    /// (a server that stopped without finishing them, or was killed), and of `me` when it
-    /// stops; returns how many.
+    /// Marks interrupted the unfinished plans of instances whose lease expired (not seen for
+    /// their `lease_s`, or `stale_s` seconds for instances without one: a server that stopped
+    /// without finishing them, or was killed), and of `me` when it stops; returns how many.
     pub async fn mark_interrupted(&self, me: Option<&str>, stale_s: f64, why: &str) -> Result<u64, StoreError> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let n = sqlx::query(&format!(
             "UPDATE plans SET status = 'interrupted', error = ?3, finished_at = {NOW}, owner = NULL
              WHERE finished_at IS NULL
                AND (owner IS ?1 OR owner IS NULL
-                    OR owner NOT IN (SELECT id FROM instances WHERE seen_at > unixepoch('subsec') - ?2))"
+                    OR owner NOT IN (SELECT id FROM instances
+                                     WHERE seen_at > unixepoch('subsec') - COALESCE(lease_s, ?2)))"
         ))
         .bind(me)
         .bind(stale_s)
@@ -315,7 +326,7 @@ impl Store {
         .execute(&mut *tx)
         .await?
         .rows_affected();
-        sqlx::query("DELETE FROM instances WHERE seen_at <= unixepoch('subsec') - ?1 OR id IS ?2")
+        sqlx::query("DELETE FROM instances WHERE seen_at <= unixepoch('subsec') - COALESCE(lease_s, ?1) OR id IS ?2")
             .bind(stale_s)
             .bind(me)
             .execute(&mut *tx)
