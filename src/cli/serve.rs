@@ -1,6 +1,6 @@
 //! `hiermap serve`: the HTTP API on an experience base (also what `hiermap` alone runs).
 
-use crate::http::{self, AppState, HttpConfig};
+use crate::http::{self, AppState, ConnLimits, HostPolicy, HttpConfig};
 use crate::service::{Config, Service};
 use crate::store::Store;
 use clap::Args;
@@ -14,24 +14,48 @@ pub struct ServeArgs {
     /// The experience base (SQLite URL; the file is created if missing).
     #[arg(long, env = "HIERMAP_DB", default_value = crate::store::DEFAULT_URL)]
     pub db: String,
-    /// Planning threads (default: one per core).
-    #[arg(long, env = "HIERMAP_WORKERS")]
-    pub workers: Option<usize>,
-    /// Write routes need `Authorization: Bearer <token>`.
+    /// Planning threads (default: one per core; 1 to 1024).
+    #[arg(long, env = "HIERMAP_WORKERS", value_parser = clap::value_parser!(u64).range(1..=1024))]
+    pub workers: Option<u64>,
+    /// Write routes need `Authorization: Bearer <token>` (an empty token is refused).
     #[arg(long, env = "HIERMAP_API_TOKEN", hide_env_values = true)]
     pub api_token: Option<String>,
-    /// Tasks waiting for a planning thread, at most (then 503 with Retry-After).
-    #[arg(long, env = "HIERMAP_QUEUE", default_value_t = 1024)]
-    pub queue: usize,
-    /// Largest request body, in bytes.
-    #[arg(long, env = "HIERMAP_BODY_LIMIT", default_value_t = 2 * 1024 * 1024)]
-    pub body_limit: usize,
-    /// Largest `time_limit_ms` a task may ask for.
-    #[arg(long, env = "HIERMAP_MAX_TIME_LIMIT_MS", default_value_t = 120_000)]
+    /// Tasks waiting for a planning thread, at most (then 503 with Retry-After; 1 to 1000000).
+    #[arg(long, env = "HIERMAP_QUEUE", default_value_t = 1024, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+    pub queue: u64,
+    /// Largest request body, in bytes (1 KiB to 1 GiB).
+    #[arg(long, env = "HIERMAP_BODY_LIMIT", default_value_t = 2 * 1024 * 1024,
+          value_parser = clap::value_parser!(u64).range(1024..=1 << 30))]
+    pub body_limit: u64,
+    /// Largest `time_limit_ms` a task may ask for (1 to 86400000, a day).
+    #[arg(long, env = "HIERMAP_MAX_TIME_LIMIT_MS", default_value_t = 120_000,
+          value_parser = clap::value_parser!(u64).range(1..=86_400_000))]
     pub max_time_limit_ms: u64,
-    /// Seconds running plans get to finish when the server stops.
-    #[arg(long, env = "HIERMAP_GRACE_S", default_value_t = 10)]
+    /// Seconds running plans get to finish when the server stops (0 to 3600).
+    #[arg(long, env = "HIERMAP_GRACE_S", default_value_t = 10, value_parser = clap::value_parser!(u64).range(0..=3600))]
     pub grace_s: u64,
+    /// Memory, in MB, the tasks queued and running may be estimated to take (then 503 with
+    /// Retry-After; default a quarter of the machine's memory, at most 1024; 16 to 1048576).
+    #[arg(long, env = "HIERMAP_MEMORY_BUDGET_MB", value_parser = clap::value_parser!(u64).range(16..=1 << 20))]
+    pub memory_budget_mb: Option<u64>,
+    /// Host names served besides the loopback ones (comma-separated; `name` for any port or
+    /// `name:port`). A server bound to a loopback address answers only to localhost,
+    /// 127.0.0.1 and [::1] with its port, and these; one bound to another address (0.0.0.0)
+    /// answers to any name unless these are given. Other names: 421.
+    #[arg(long, env = "HIERMAP_ALLOWED_HOSTS", value_delimiter = ',')]
+    pub allowed_hosts: Vec<String>,
+    /// Seconds a client has to send a request's head (from connecting, or from the end of its
+    /// previous answer on a kept-alive connection) before it is closed (1 to 3600).
+    #[arg(long, env = "HIERMAP_HEADER_TIMEOUT_S", default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..=3600))]
+    pub header_timeout_s: u64,
+    /// Open connections at most (the oldest idle one is closed to make room; default 4096,
+    /// and at most half the open-file limit; 16 to 1000000).
+    #[arg(long, env = "HIERMAP_MAX_CONNECTIONS", value_parser = clap::value_parser!(u64).range(16..=1_000_000))]
+    pub max_connections: Option<u64>,
+    /// Seconds a server's heartbeat holds in the base: a server silent for longer counts as
+    /// dead and a live one marks its unfinished plans interrupted (2 to 3600).
+    #[arg(long, env = "HIERMAP_LEASE_S", default_value_t = 20, value_parser = clap::value_parser!(u64).range(2..=3600))]
+    pub lease_s: u64,
 }
 
 impl Default for ServeArgs {
@@ -46,7 +70,43 @@ impl Default for ServeArgs {
     }
 }
 
+/// Raises the soft open-file limit to the hard one (a server holds a descriptor per
+/// connection); returns the soft limit now.
+fn raise_fd_limit() -> Option<u64> {
+    #[cfg(unix)]
+    {
+        let mut l = libc::rlimit {
+            rlim_cur: 0,
+            rlim_max: 0,
+        };
+        // SAFETY: getrlimit/setrlimit on a valid, owned struct.
+        unsafe {
+            if libc::getrlimit(libc::RLIMIT_NOFILE, &mut l) != 0 {
+                return None;
+            }
+            if l.rlim_cur < l.rlim_max {
+                let raised = libc::rlimit {
+                    rlim_cur: l.rlim_max,
+                    rlim_max: l.rlim_max,
+                };
+                if libc::setrlimit(libc::RLIMIT_NOFILE, &raised) == 0 {
+                    l = raised;
+                }
+            }
+        }
+        Some(l.rlim_cur as u64)
+    }
+    #[cfg(not(unix))]
+    None
+}
+
 pub fn run(args: ServeArgs) -> i32 {
+    if args.api_token.as_deref().is_some_and(|t| t.trim().is_empty()) {
+        eprintln!(
+            "hiermap serve: the API token is empty (--api-token / HIERMAP_API_TOKEN): give a token, or leave it unset to serve without one"
+        );
+        return 2;
+    }
     let _ = tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_env("HIERMAP_LOG")
@@ -70,15 +130,20 @@ pub fn run(args: ServeArgs) -> i32 {
 }
 
 async fn serve(args: ServeArgs) -> Result<(), String> {
+    let fd_limit = raise_fd_limit();
     let store = Store::open(&args.db).await.map_err(|e| e.to_string())?;
     let mut cfg = Config {
-        queue: args.queue.max(1),
-        max_time_limit: Duration::from_millis(args.max_time_limit_ms.max(1)),
+        queue: args.queue as usize,
+        max_time_limit: Duration::from_millis(args.max_time_limit_ms),
         grace: Duration::from_secs(args.grace_s),
+        lease: Duration::from_secs(args.lease_s),
         ..Config::default()
     };
+    if let Some(mb) = args.memory_budget_mb {
+        cfg.memory_budget = (mb as usize) << 20;
+    }
     if let Some(w) = args.workers {
-        cfg.workers = w.max(1);
+        cfg.workers = w as usize;
     }
     cfg.default_time_limit = cfg.default_time_limit.min(cfg.max_time_limit);
     let service = Service::start(store, tokio::runtime::Handle::current(), cfg)
@@ -88,14 +153,32 @@ async fn serve(args: ServeArgs) -> Result<(), String> {
         .await
         .map_err(|e| format!("cannot listen on {}: {e}", args.addr))?;
     let local = listener.local_addr().map_err(|e| e.to_string())?;
-    tracing::info!(addr = %local, db = %args.db, workers = service.config().workers, "hiermap serving");
+    // Well under the open-file limit: the base, the log and the planning threads need some.
+    let fd_cap = fd_limit.map_or(usize::MAX, |n| (n / 2) as usize).max(16);
+    let max_connections = args
+        .max_connections
+        .map_or(ConnLimits::default().max_connections, |n| n as usize)
+        .min(fd_cap);
+    tracing::info!(
+        addr = %local,
+        db = %args.db,
+        workers = service.config().workers,
+        memory_budget_mb = service.config().memory_budget >> 20,
+        max_connections,
+        "hiermap serving"
+    );
     // The address on stdout, for scripts and tests that bind port 0.
     println!("hiermap listening on http://{local}");
     let state = AppState::new(
         service,
         HttpConfig {
-            body_limit: args.body_limit,
-            api_token: args.api_token.filter(|t| !t.is_empty()),
+            body_limit: args.body_limit as usize,
+            api_token: args.api_token,
+            allowed_hosts: HostPolicy::for_bind(local, &args.allowed_hosts),
+            conns: ConnLimits {
+                header_timeout: Duration::from_secs(args.header_timeout_s),
+                max_connections,
+            },
             ..HttpConfig::default()
         },
     );

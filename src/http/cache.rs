@@ -5,10 +5,13 @@ use axum::body::Bytes;
 use rustc_hash::FxHashMap;
 use std::collections::VecDeque;
 
-/// At most `cap` bodies; the oldest put goes first. One eviction per put keeps each put
-/// short (emptying a full map at once stalled every request waiting on its lock).
+/// At most `cap` bodies of at most `max_bytes` in all; the oldest put goes first. One
+/// eviction per put keeps each put short (emptying a full map at once stalled every request
+/// waiting on its lock).
 pub(crate) struct BodyCache {
     cap: usize,
+    max_bytes: usize,
+    bytes: usize,
     map: FxHashMap<i64, Bytes>,
     /// Ids in the order they were put (some may have been removed since).
     order: VecDeque<i64>,
@@ -16,8 +19,15 @@ pub(crate) struct BodyCache {
 
 impl BodyCache {
     pub fn new(cap: usize) -> Self {
+        Self::with_bytes(cap, usize::MAX)
+    }
+
+    /// A cache bounded in bytes too (a body larger than `max_bytes` is not kept).
+    pub fn with_bytes(cap: usize, max_bytes: usize) -> Self {
         BodyCache {
             cap: cap.max(1),
+            max_bytes,
+            bytes: 0,
             map: FxHashMap::default(),
             order: VecDeque::new(),
         }
@@ -28,14 +38,17 @@ impl BodyCache {
     }
 
     pub fn put(&mut self, id: i64, body: Bytes) {
-        if self.map.insert(id, body).is_none() {
-            self.order.push_back(id);
+        if body.len() > self.max_bytes {
+            return;
         }
-        while self.map.len() > self.cap {
+        self.bytes += body.len();
+        match self.map.insert(id, body) {
+            None => self.order.push_back(id),
+            Some(old) => self.bytes -= old.len(),
+        }
+        while self.map.len() > self.cap || self.bytes > self.max_bytes {
             match self.order.pop_front() {
-                Some(old) => {
-                    self.map.remove(&old);
-                }
+                Some(old) => self.remove(old),
                 None => break,
             }
         }
@@ -47,7 +60,9 @@ impl BodyCache {
     }
 
     pub fn remove(&mut self, id: i64) {
-        self.map.remove(&id);
+        if let Some(b) = self.map.remove(&id) {
+            self.bytes -= b.len();
+        }
     }
 
     #[cfg(test)]
@@ -82,5 +97,20 @@ mod tests {
             c.remove(id);
         }
         assert!(c.order.len() <= 6, "{}", c.order.len());
+    }
+
+    #[test]
+    fn the_byte_bound_evicts_the_oldest_and_skips_what_is_larger() {
+        let mut c = BodyCache::with_bytes(10, 10);
+        c.put(1, Bytes::from(vec![0; 4]));
+        c.put(2, Bytes::from(vec![0; 4]));
+        c.put(3, Bytes::from(vec![0; 4]));
+        assert!(c.get(1).is_none() && c.get(2).is_some() && c.get(3).is_some());
+        assert_eq!(c.bytes, 8);
+        c.put(4, Bytes::from(vec![0; 11]));
+        assert!(c.get(4).is_none());
+        c.put(3, Bytes::from(vec![0; 1]));
+        c.remove(2);
+        assert_eq!(c.bytes, 1);
     }
 }

@@ -76,7 +76,17 @@ pub(crate) struct Shared {
     /// Finished plans' response bodies by id: a finished plan never changes (it can only be
     /// deleted, which removes it here).
     pub finished: Mutex<cache::BodyCache>,
+    /// Built `GET /api/plans/{id}/map` bodies by id: a plan's task never changes.
+    pub maps: Mutex<cache::BodyCache>,
+    /// Map builds running at once, at most (each parses a whole task on a blocking thread).
+    pub map_builds: tokio::sync::Semaphore,
 }
+
+/// Map bodies kept, at most (and their bytes).
+pub(crate) const MAP_CACHE: usize = 256;
+pub(crate) const MAP_CACHE_BYTES: usize = 128 << 20;
+/// Map builds at once, at most.
+pub(crate) const MAP_BUILDS: usize = 2;
 
 /// Finished plans kept in memory for `GET /api/plans/{id}`, at most.
 pub(crate) const FINISHED_CACHE: usize = 4096;
@@ -88,6 +98,8 @@ impl Default for Shared {
             requests: Default::default(),
             next_request_id: Default::default(),
             finished: Mutex::new(cache::BodyCache::new(FINISHED_CACHE)),
+            maps: Mutex::new(cache::BodyCache::with_bytes(MAP_CACHE, MAP_CACHE_BYTES)),
+            map_builds: tokio::sync::Semaphore::new(MAP_BUILDS),
         }
     }
 }

@@ -12,7 +12,12 @@ use utoipa::{Modify, OpenApi};
         description = "HierMAP planning service: tasks in, explained plans out, a shared experience base.\n\n\
 Every error is `{\"error\": {\"code\", \"message\", \"details\"?}}` with its status; unknown routes answer 404 \
 and known paths 405 for methods they do not take, in the same shape. When the server has an API token \
-(`--api-token`), the routes that write (every method but GET, HEAD and OPTIONS) need `Authorization: Bearer <token>`.",
+(`--api-token`), the routes that write (every method but GET, HEAD and OPTIONS) need `Authorization: Bearer <token>`.\n\n\
+Browsers' pages cannot drive the server from another site: a server bound to a loopback address answers only to the \
+`Host` names localhost, 127.0.0.1 and [::1] with its port (and those of `--allowed-hosts`; a server bound to another \
+address answers to any name unless `--allowed-hosts` is given): other names get 421. A write whose `Origin` is not \
+the server's own gets 403, and a route that reads a JSON body takes only `Content-Type: application/json` (else 415). \
+A 500 answers a generic message and `details.error_id`, the id of the server's log line with the details.",
         license(name = "MIT", identifier = "MIT"),
     ),
     paths(
@@ -68,7 +73,43 @@ impl Modify for BearerToken {
 pub fn document() -> serde_json::Value {
     let mut doc = serde_json::to_value(ApiDoc::openapi()).expect("the OpenAPI document serialises");
     fix_links(&mut doc);
+    add_guard_answers(&mut doc);
     doc
+}
+
+/// The answers every route can give before its handler runs (see `guard.rs` and
+/// `extract::body`): 421 for a foreign `Host`, 403 for a cross-site write, 415 and 408 for a
+/// JSON body of another type or read too slowly.
+fn add_guard_answers(doc: &mut serde_json::Value) {
+    let error = |description: &str| {
+        serde_json::json!({
+            "description": description,
+            "content": { "application/json": { "schema": { "$ref": "#/components/schemas/ErrorBody" } } }
+        })
+    };
+    let Some(paths) = doc["paths"].as_object_mut() else { return };
+    for ops in paths.values_mut().filter_map(|v| v.as_object_mut()) {
+        for (method, op) in ops.iter_mut() {
+            let takes_body = op.get("requestBody").is_some();
+            let Some(responses) = op.get_mut("responses").and_then(|r| r.as_object_mut()) else {
+                continue;
+            };
+            let mut add = |code: &str, description: &str| {
+                if !responses.contains_key(code) {
+                    responses.insert(code.to_string(), error(description));
+                }
+            };
+            add("421", "The `Host` is not a name this server answers to");
+            if !matches!(method.as_str(), "get" | "head" | "options") {
+                add("403", "A write from another site's page (its `Origin` is not this server)");
+            }
+            if takes_body {
+                add("408", "The request took too long");
+                add("415", "The body is not `Content-Type: application/json`");
+            }
+            responses.sort_keys();
+        }
+    }
 }
 
 /// utoipa 5 writes the fields of a Link object in snake case (`operation_id`); OpenAPI

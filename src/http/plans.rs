@@ -334,6 +334,7 @@ pub async fn delete(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Res
     s.service.forget(id).await?;
     let existed = s.service.store().delete_plan(id).await?;
     s.inner.finished.lock().expect("plan cache").remove(id);
+    s.inner.maps.lock().expect("map cache").remove(id);
     if existed {
         Ok(StatusCode::NO_CONTENT.into_response())
     } else {

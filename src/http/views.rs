@@ -8,7 +8,9 @@ use super::{ApiError, AppState};
 use crate::engine::spatial::map::map_view;
 use crate::service::task::{Parsed, parse_raw};
 use axum::Json;
+use axum::body::Bytes;
 use axum::extract::State;
+use axum::http::header;
 use axum::response::{IntoResponse, Response};
 
 /// Requests up to this size are read on the async thread (as `POST /api/tasks` does).
@@ -31,6 +33,20 @@ const READ_INLINE: usize = 32 * 1024;
     )
 )]
 pub async fn map(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Response, ApiError> {
+    if let Some(b) = cached_map(&s, id) {
+        return Ok(json_body(b));
+    }
+    // Builds are bounded (each parses a whole task); one waiting for its turn may find the
+    // body another build of the same plan has just kept.
+    let _turn = s
+        .inner
+        .map_builds
+        .acquire()
+        .await
+        .map_err(|_| ApiError::Internal("the map builds' semaphore is closed".into()))?;
+    if let Some(b) = cached_map(&s, id) {
+        return Ok(json_body(b));
+    }
     let row = super::plans::stored_plan(&s, id).await?;
     // A spatial coalition's plan is listed as multi-agent: its task says which it is.
     if row.kind == "pddl" {
@@ -40,25 +56,39 @@ pub async fn map(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Respon
     }
     let request = row.request;
     let small = request.len() <= READ_INLINE;
-    let read = move || -> Result<crate::engine::spatial::map::MapView, ApiError> {
+    let read = move || -> Result<Bytes, ApiError> {
         let gone = || ApiError::NotFound(format!("plan {id}: its task is not kept"));
         let posted: TaskRequest = serde_json::from_str(&request).map_err(|_| gone())?;
         match parse_raw(&posted.domain, &posted.problem) {
-            Ok(Parsed::Spatial(t)) => Ok(map_view(&t)),
+            Ok(Parsed::Spatial(t)) => Ok(Bytes::from(
+                serde_json::to_vec(&map_view(&t)).expect("maps serialise"),
+            )),
             Ok(_) => Err(ApiError::NotFound(format!(
                 "plan {id} is not a spatial plan: it has no map"
             ))),
             Err(_) => Err(gone()),
         }
     };
-    let view = if small {
+    let body = if small {
         read()?
     } else {
         tokio::task::spawn_blocking(read)
             .await
             .map_err(|e| ApiError::Internal(format!("reading a map: {e}")))??
     };
-    Ok(Json(view).into_response())
+    // A plan deleted meanwhile is not kept (its delete may have cleared the entry already).
+    if s.service.store().plan_row(id).await?.is_some() {
+        s.inner.maps.lock().expect("map cache").put(id, body.clone());
+    }
+    Ok(json_body(body))
+}
+
+fn cached_map(s: &AppState, id: i64) -> Option<Bytes> {
+    s.inner.maps.lock().expect("map cache").get(id).cloned()
+}
+
+fn json_body(body: Bytes) -> Response {
+    ([(header::CONTENT_TYPE, "application/json")], body).into_response()
 }
 
 /// The precedents a plan left: its whole plan and its parts (none for a plan replayed

@@ -55,6 +55,10 @@ pub enum StoreError {
     Sqlite(#[from] rusqlite::Error),
     #[error("experience base: cannot start the writer thread: {0}")]
     Thread(#[from] std::io::Error),
+    /// The file is not (or not a version of) a hiermap base: refused before anything in it
+    /// was written.
+    #[error("{path} is not a hiermap experience base ({why}); it was left unchanged")]
+    Foreign { path: String, why: String },
 }
 
 pub const DEFAULT_URL: &str = "sqlite://hiermap.db";
@@ -88,11 +92,16 @@ const CACHE_LIMIT: usize = 4096;
 impl Store {
     /// Opens (creating if missing) the database at `url` and applies the migrations.
     pub async fn open(url: &str) -> Result<Self, StoreError> {
-        let opts = SqliteConnectOptions::from_str(url)
-            .map_err(|source| StoreError::Open {
-                url: url.to_string(),
-                source,
-            })?
+        let opts = SqliteConnectOptions::from_str(url).map_err(|source| StoreError::Open {
+            url: url.to_string(),
+            source,
+        })?;
+        let migrator = sqlx::migrate!("./migrations");
+        let in_memory = url.contains(":memory:") || url.contains("mode=memory");
+        if !in_memory {
+            refuse_foreign(opts.get_filename(), &migrator)?;
+        }
+        let opts = opts
             .create_if_missing(true)
             .journal_mode(SqliteJournalMode::Wal)
             .synchronous(SqliteSynchronous::Normal)
@@ -126,7 +135,6 @@ impl Store {
                 }
             }
         };
-        let migrator = sqlx::migrate!("./migrations");
         // sqlx's SQLite migrator takes no lock: clients opening a fresh file at once all find
         // the migration pending, and all but the first fail on `_sqlx_migrations`' primary key
         // (or on a stale snapshot). A failed run is retried inside an immediate transaction,
@@ -144,7 +152,6 @@ impl Store {
                 url: url.to_string(),
                 source,
             })?;
-        let in_memory = url.contains(":memory:") || url.contains("mode=memory");
         let writer = writer::spawn(
             writer::connect(&opts, in_memory)?,
             if in_memory {
@@ -371,6 +378,64 @@ impl Store {
             .fetch_one(&self.pool)
             .await?)
     }
+}
+
+/// Refuses a file that holds something other than a hiermap base, before the first write
+/// (connecting switches the file to WAL mode, migrating adds tables): a file that is not
+/// SQLite, one with tables but no migration record, or one whose migration record is not
+/// this program's (another version's migration, or another program's). A missing or empty
+/// file is a new base. Read through a read-only connection, which writes nothing.
+fn refuse_foreign(path: &std::path::Path, migrator: &sqlx::migrate::Migrator) -> Result<(), StoreError> {
+    use rusqlite::OpenFlags;
+    let size = match std::fs::metadata(path) {
+        Ok(m) => m.len(),
+        Err(_) => return Ok(()),
+    };
+    if size == 0 {
+        return Ok(());
+    }
+    let foreign = |why: String| StoreError::Foreign {
+        path: path.display().to_string(),
+        why,
+    };
+    let conn = rusqlite::Connection::open_with_flags(
+        path,
+        OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX,
+    )
+    .map_err(|e| foreign(format!("it cannot be opened as SQLite: {e}")))?;
+    let tables: Vec<String> = conn
+        .prepare("SELECT name FROM sqlite_master WHERE type = 'table' ORDER BY name")
+        .and_then(|mut st| st.query_map([], |r| r.get::<_, String>(0))?.collect())
+        .map_err(|e| foreign(format!("it is not an SQLite database: {e}")))?;
+    if tables.is_empty() {
+        return Ok(());
+    }
+    if !tables.iter().any(|t| t == "_sqlx_migrations") {
+        let mut shown: Vec<&str> = tables.iter().take(5).map(String::as_str).collect();
+        if tables.len() > 5 {
+            shown.push("…");
+        }
+        return Err(foreign(format!(
+            "it has tables ({}) but no hiermap migration record",
+            shown.join(", ")
+        )));
+    }
+    let applied: Vec<(i64, Vec<u8>)> = conn
+        .prepare("SELECT version, checksum FROM _sqlx_migrations ORDER BY version")
+        .and_then(|mut st| st.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?.collect())
+        .map_err(|e| foreign(format!("its migration record cannot be read: {e}")))?;
+    for (version, checksum) in applied {
+        match migrator.iter().find(|m| m.version == version) {
+            Some(m) if *m.checksum == *checksum => {}
+            Some(_) => return Err(foreign(format!("its migration {version} is not this program's"))),
+            None => {
+                return Err(foreign(format!(
+                    "it was migrated to version {version}, which this program does not know (a newer hiermap, or another program)"
+                )));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// [`Store::candidates`]' query: domain ?1, goal shape ?2, goal keys ?3 (a JSON array), limit
