@@ -27,7 +27,10 @@ impl<T: DeserializeOwned> FromRequest<AppState> for ApiJson<T> {
 /// without asking), and read within the request timeout (a body trickled in byte by byte
 /// does not hold the connection for ever).
 pub async fn body(req: Request, state: &AppState) -> Result<Bytes, ApiError> {
-    let ct = req.headers().get(header::CONTENT_TYPE).map(|v| v.to_str().unwrap_or("?"));
+    let ct = req
+        .headers()
+        .get(header::CONTENT_TYPE)
+        .map(|v| v.to_str().unwrap_or("?"));
     if !ct.is_some_and(is_json) {
         return Err(ApiError::UnsupportedMediaType(format!(
             "this route takes a JSON body (Content-Type: application/json), not {}",

@@ -122,14 +122,35 @@ mod tests {
 
     #[test]
     fn loopback_names_with_the_port_and_the_allowed_ones() {
-        let p = HostPolicy::for_bind("127.0.0.1:8080".parse().unwrap(), &["Planner.Lan".into(), "x.io:9".into()]);
-        for ok in ["localhost:8080", "127.0.0.1:8080", "[::1]:8080", "LOCALHOST:8080", "planner.lan", "planner.lan:1", "x.io:9"] {
+        let p = HostPolicy::for_bind(
+            "127.0.0.1:8080".parse().unwrap(),
+            &["Planner.Lan".into(), "x.io:9".into()],
+        );
+        for ok in [
+            "localhost:8080",
+            "127.0.0.1:8080",
+            "[::1]:8080",
+            "LOCALHOST:8080",
+            "planner.lan",
+            "planner.lan:1",
+            "x.io:9",
+        ] {
             assert!(p.allows(ok), "{ok}");
         }
-        for bad in ["evil.example:8080", "localhost:8081", "127.0.0.1", "x.io:8", "x.io", "localhost.evil:8080"] {
+        for bad in [
+            "evil.example:8080",
+            "localhost:8081",
+            "127.0.0.1",
+            "x.io:8",
+            "x.io",
+            "localhost.evil:8080",
+        ] {
             assert!(!p.allows(bad), "{bad}");
         }
-        assert!(matches!(HostPolicy::for_bind("0.0.0.0:80".parse().unwrap(), &[]), HostPolicy::Any));
+        assert!(matches!(
+            HostPolicy::for_bind("0.0.0.0:80".parse().unwrap(), &[]),
+            HostPolicy::Any
+        ));
         let named = HostPolicy::for_bind("0.0.0.0:80".parse().unwrap(), &["a.b".into()]);
         assert!(named.allows("a.b:80") && !named.allows("c.d"));
     }

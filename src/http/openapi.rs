@@ -87,7 +87,9 @@ fn add_guard_answers(doc: &mut serde_json::Value) {
             "content": { "application/json": { "schema": { "$ref": "#/components/schemas/ErrorBody" } } }
         })
     };
-    let Some(paths) = doc["paths"].as_object_mut() else { return };
+    let Some(paths) = doc["paths"].as_object_mut() else {
+        return;
+    };
     for ops in paths.values_mut().filter_map(|v| v.as_object_mut()) {
         for (method, op) in ops.iter_mut() {
             let takes_body = op.get("requestBody").is_some();
@@ -101,7 +103,10 @@ fn add_guard_answers(doc: &mut serde_json::Value) {
             };
             add("421", "The `Host` is not a name this server answers to");
             if !matches!(method.as_str(), "get" | "head" | "options") {
-                add("403", "A write from another site's page (its `Origin` is not this server)");
+                add(
+                    "403",
+                    "A write from another site's page (its `Origin` is not this server)",
+                );
             }
             if takes_body {
                 add("408", "The request took too long");

@@ -196,17 +196,13 @@ pub async fn run(
         let _ = sock.set_nodelay(true);
         let (key, busy, close) = conns.add();
         let router = router.clone();
+        let busy_now = busy.clone();
         let svc = hyper::service::service_fn(move |req: hyper::Request<Incoming>| {
             let guard = Busy::new(&busy);
             let call = router.clone().oneshot(req.map(Body::new));
             async move {
                 let res = call.await?;
-                Ok::<_, std::convert::Infallible>(res.map(|b| {
-                    Body::new(Counted {
-                        inner: b,
-                        _busy: guard,
-                    })
-                }))
+                Ok::<_, std::convert::Infallible>(res.map(|b| Body::new(Counted { inner: b, _busy: guard })))
             }
         });
         let (builder, conns, mut stop) = (builder.clone(), conns.clone(), stop.clone());
@@ -218,8 +214,10 @@ pub async fn run(
                 _ = close.notified() => false,
                 _ = stop.wait_for(|s| *s) => false,
             };
-            if !ended {
-                // Idle: closes at once; serving: finishes the request, then closes.
+            // Not serving a request (a head not yet complete, or idle between requests):
+            // closed at once (hyper's graceful shutdown would wait for a first request's
+            // head up to the header timeout); serving: it finishes the request, then closes.
+            if !ended && busy_now.load(Ordering::SeqCst) > 0 {
                 conn.as_mut().graceful_shutdown();
                 let _ = conn.await;
             }

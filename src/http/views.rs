@@ -60,9 +60,7 @@ pub async fn map(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Respon
         let gone = || ApiError::NotFound(format!("plan {id}: its task is not kept"));
         let posted: TaskRequest = serde_json::from_str(&request).map_err(|_| gone())?;
         match parse_raw(&posted.domain, &posted.problem) {
-            Ok(Parsed::Spatial(t)) => Ok(Bytes::from(
-                serde_json::to_vec(&map_view(&t)).expect("maps serialise"),
-            )),
+            Ok(Parsed::Spatial(t)) => Ok(Bytes::from(serde_json::to_vec(&map_view(&t)).expect("maps serialise"))),
             Ok(_) => Err(ApiError::NotFound(format!(
                 "plan {id} is not a spatial plan: it has no map"
             ))),

@@ -398,11 +398,9 @@ fn refuse_foreign(path: &std::path::Path, migrator: &sqlx::migrate::Migrator) ->
         path: path.display().to_string(),
         why,
     };
-    let conn = rusqlite::Connection::open_with_flags(
-        path,
-        OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX,
-    )
-    .map_err(|e| foreign(format!("it cannot be opened as SQLite: {e}")))?;
+    let conn =
+        rusqlite::Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX)
+            .map_err(|e| foreign(format!("it cannot be opened as SQLite: {e}")))?;
     let tables: Vec<String> = conn
         .prepare("SELECT name FROM sqlite_master WHERE type = 'table' ORDER BY name")
         .and_then(|mut st| st.query_map([], |r| r.get::<_, String>(0))?.collect())

@@ -277,7 +277,13 @@ impl Store {
 
     /// [`Store::heartbeat`] with the lease it renews: the instance counts as alive for
     /// `lease_s` seconds from now.
-    pub async fn heartbeat_lease(&self, id: &str, pid: u32, host: Option<&str>, lease_s: f64) -> Result<(), StoreError> {
+    pub async fn heartbeat_lease(
+        &self,
+        id: &str,
+        pid: u32,
+        host: Option<&str>,
+        lease_s: f64,
+    ) -> Result<(), StoreError> {
         sqlx::query(
             "INSERT INTO instances (id, pid, seen_at, host, lease_s) VALUES (?1, ?2, unixepoch('subsec'), ?3, ?4)
              ON CONFLICT(id) DO UPDATE SET seen_at = excluded.seen_at, lease_s = excluded.lease_s",
