@@ -434,10 +434,10 @@ fn tasks_past_the_memory_budget_get_503_with_retry_after() {
     let (_dir, db) = temp_db();
     let s = Server::start(&db, &["--workers", "1", "--memory-budget-mb", "16", "--queue", "1000"]);
     let running = start_hard(&s, 7);
-    // A valid task of ~400 KB (a long comment): charged ~10 MB while queued.
+    // A valid task of ~300 KB (a long comment): charged ~11 MB while queued.
     let mut big = tower();
     let problem = big["problem"].as_str().unwrap().to_string();
-    big["problem"] = json!(format!("{problem}\n; {}\n", "x".repeat(400_000)));
+    big["problem"] = json!(format!("{problem}\n; {}\n", "x".repeat(300_000)));
     big["options"] = json!({ "wait_ms": 0 });
     let first = s.post_json("/api/tasks", &big);
     assert_eq!(first.status, 202, "{}", first.text());

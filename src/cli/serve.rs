@@ -94,6 +94,8 @@ fn raise_fd_limit() -> Option<u64> {
                 }
             }
         }
+        // `rlim_t` is u64 on Linux but not everywhere.
+        #[allow(clippy::unnecessary_cast)]
         Some(l.rlim_cur as u64)
     }
     #[cfg(not(unix))]
@@ -173,7 +175,7 @@ async fn serve(args: ServeArgs) -> Result<(), String> {
         service,
         HttpConfig {
             body_limit: args.body_limit as usize,
-            api_token: args.api_token,
+            api_token: args.api_token.map(|t| t.trim().to_string()),
             allowed_hosts: HostPolicy::for_bind(local, &args.allowed_hosts),
             conns: ConnLimits {
                 header_timeout: Duration::from_secs(args.header_timeout_s),

@@ -70,10 +70,11 @@ pub fn default_memory_budget() -> usize {
     }
 }
 
-/// The memory a task is estimated to cost while queued and running, from the size of its
-/// posted JSON: measured on PDDL and spatial tasks of 0.1 to 1 MB posted to a server whose
-/// planning threads were busy (the queued tasks' parsed form plus what the planner
-/// allocates on top when one runs), rounded up.
+/// The memory a task is estimated to cost while queued, from the size of its posted JSON:
+/// measured as the server's RSS growth over 20 queued 172 KB PDDL tasks (4,500 blocks) behind
+/// a busy planning thread, 5.7 MB each, 34 bytes a posted byte (the posted text, its parsed
+/// form, the row's request), rounded up. What a run allocates on top is the engine's own
+/// budget to bound.
 pub fn task_cost(posted_bytes: usize) -> usize {
     posted_bytes
         .saturating_mul(TASK_BYTES_PER_POSTED_BYTE)
@@ -81,7 +82,7 @@ pub fn task_cost(posted_bytes: usize) -> usize {
 }
 
 /// See [`task_cost`].
-pub const TASK_BYTES_PER_POSTED_BYTE: usize = 24;
+pub const TASK_BYTES_PER_POSTED_BYTE: usize = 36;
 pub const TASK_BASE_BYTES: usize = 256 * 1024;
 
 /// An id for an internal error: the log line that has its details and the client's answer
