@@ -45,6 +45,21 @@ const ACCEPT_PAUSE: Duration = Duration::from_millis(50);
 struct Entry {
     busy: Arc<AtomicUsize>,
     close: Arc<Notify>,
+    opened: Instant,
+}
+
+/// A connection gets at least this long to send its head before it can be closed to make
+/// room (a client's request in flight is not taken for an idle connection).
+const MIN_AGE: Duration = Duration::from_millis(50);
+
+/// What the cap says of one more connection.
+#[derive(Debug, PartialEq)]
+enum Room {
+    Yes,
+    /// The oldest idle connection can be closed at this time.
+    At(Instant),
+    /// Every open connection is serving a request.
+    No,
 }
 
 #[derive(Default)]
@@ -58,24 +73,25 @@ struct Conns {
 
 impl Conns {
     /// Makes room for one more connection under `cap`: closes the oldest idle one if need
-    /// be. False when every open connection is serving a request (the new one is refused).
-    fn make_room(&self, cap: usize) -> bool {
+    /// be (once it is [`MIN_AGE`] old).
+    fn make_room(&self, cap: usize, now: Instant) -> Room {
         let mut open = self.open.lock().expect("connections");
         if open.len() < cap {
-            return true;
+            return Room::Yes;
         }
         let idle = open
             .iter()
             .find(|(_, e)| e.busy.load(Ordering::SeqCst) == 0)
-            .map(|(k, _)| *k);
+            .map(|(k, e)| (*k, e.opened + MIN_AGE));
         match idle {
-            Some(k) => {
+            Some((k, at)) if at <= now => {
                 if let Some(e) = open.remove(&k) {
                     e.close.notify_one();
                 }
-                true
+                Room::Yes
             }
-            None => false,
+            Some((_, at)) => Room::At(at),
+            None => Room::No,
         }
     }
 
@@ -88,6 +104,7 @@ impl Conns {
             Entry {
                 busy: busy.clone(),
                 close: close.clone(),
+                opened: Instant::now(),
             },
         );
         self.alive.fetch_add(1, Ordering::SeqCst);
@@ -188,7 +205,13 @@ pub async fn run(
                 continue;
             }
         };
-        if !conns.make_room(limits.max_connections) {
+        let room = loop {
+            match conns.make_room(limits.max_connections, Instant::now()) {
+                Room::At(t) => tokio::time::sleep_until(t.into()).await,
+                r => break r,
+            }
+        };
+        if room == Room::No {
             // Every connection is serving a request: this one is closed unanswered.
             drop(sock);
             continue;
@@ -240,16 +263,18 @@ mod tests {
         let conns = Arc::new(Conns::default());
         let (_, busy0, _) = conns.add();
         let (_, _, close1) = conns.add();
-        assert!(conns.make_room(3));
+        let now = Instant::now();
+        assert_eq!(conns.make_room(3, now), Room::Yes);
         let _b = Busy::new(&busy0);
-        // Full: the oldest idle one (the second) is told to close.
-        assert!(conns.make_room(2));
+        // Full: the oldest idle one (the second) is told to close, once it had its time.
+        assert!(matches!(conns.make_room(2, now), Room::At(_)));
+        assert_eq!(conns.make_room(2, now + MIN_AGE), Room::Yes);
         assert_eq!(conns.len(), 1);
         let told = close1.notified();
         let waker = futures_util::task::noop_waker();
         let mut cx = Context::from_waker(&waker);
         assert!(std::pin::pin!(told).poll(&mut cx).is_ready());
         // Only a busy one left under a cap of 1: no room.
-        assert!(!conns.make_room(1));
+        assert_eq!(conns.make_room(1, now + MIN_AGE), Room::No);
     }
 }
