@@ -522,3 +522,35 @@ fn a_foreign_database_file_is_refused_and_left_byte_identical() {
     std::fs::write(&empty, b"").unwrap();
     drop(Server::start(&empty, &[]));
 }
+
+#[test]
+fn a_plans_map_is_built_once_and_read_in_parallel_from_the_cache() {
+    let (_dir, db) = temp_db();
+    let s = Server::start(&db, &[]);
+    let parse = |rel: &str| -> Value { serde_json::from_str(&fixture(rel)).unwrap() };
+    let task = json!({ "domain": parse("http/spatial-domain.json"), "problem": parse("http/spatial-room.json") });
+    let r = s.post_json("/api/tasks", &task);
+    assert_eq!(r.status, 201, "{}", r.text());
+    let id = r.json()["id"].as_i64().unwrap();
+    let path = format!("/api/plans/{id}/map");
+    let bodies: Vec<(u16, Vec<u8>)> = std::thread::scope(|sc| {
+        let reads: Vec<_> = (0..4)
+            .map(|_| {
+                sc.spawn(|| {
+                    let r = s.get(&path);
+                    (r.status, r.body)
+                })
+            })
+            .collect();
+        reads.into_iter().map(|t| t.join().unwrap()).collect()
+    });
+    for (status, body) in &bodies {
+        assert_eq!(*status, 200);
+        assert_eq!(body, &bodies[0].1, "every read gives the same map");
+    }
+    let map: Value = serde_json::from_slice(&bodies[0].1).unwrap();
+    assert!(map.is_object(), "{map}");
+    // Deleted: its map goes with it.
+    assert_eq!(s.delete(&format!("/api/plans/{id}")).status, 204);
+    assert_eq!(s.get(&path).status, 404);
+}
