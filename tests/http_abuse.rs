@@ -18,10 +18,10 @@ fn tower() -> Value {
     json!({ "domain": fixture("http/blocks-domain.pddl"), "problem": fixture("http/tower-4.pddl") })
 }
 
-/// A random 60-block task: many seconds of search.
+/// A random 150-block task: far more than a test's seconds of search.
 fn hard_task(seed: u64) -> Value {
     let out = Command::new(env!("CARGO_BIN_EXE_hiermap"))
-        .args(["generate", "blocks", "--blocks", "60", "--seed", &seed.to_string()])
+        .args(["generate", "blocks", "--blocks", "150", "--seed", &seed.to_string()])
         .output()
         .expect("hiermap generate runs");
     assert!(out.status.success());
