@@ -26,7 +26,6 @@ fn numeric_flags_out_of_range_are_input_errors() {
         &["plan", "d.pddl", "p.pddl", "--time-limit-ms", &max],
         "--time-limit-ms",
     );
-    refused(&["plan", "d.pddl", "p.pddl", "--time-limit-ms", "0"], "--time-limit-ms");
     refused(&["plan", "d.pddl", "p.pddl", "--node-limit", "0"], "--node-limit");
     refused(&["bench", "experience", "--time-limit-ms", &max], "--time-limit-ms");
     refused(&["bench", "http", "--duration-s", &max], "--duration-s");

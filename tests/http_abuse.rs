@@ -432,9 +432,10 @@ fn a_live_server_marks_a_dead_peers_plans_interrupted_when_its_lease_expires() {
 #[test]
 fn tasks_past_the_memory_budget_get_503_with_retry_after() {
     let (_dir, db) = temp_db();
-    let s = Server::start(&db, &["--workers", "1", "--memory-budget-mb", "16", "--queue", "1000"]);
+    // 64 MB: 32 MB for the tasks queued and running, 32 MB for the planning run.
+    let s = Server::start(&db, &["--workers", "1", "--memory-budget-mb", "64", "--queue", "1000"]);
     let running = start_hard(&s, 7);
-    // A valid task of ~300 KB (a long comment): charged ~11 MB while queued.
+    // A valid task of ~300 KB (a long comment): charged ~24 MB from before it is read.
     let mut big = tower();
     let problem = big["problem"].as_str().unwrap().to_string();
     big["problem"] = json!(format!("{problem}\n; {}\n", "x".repeat(300_000)));

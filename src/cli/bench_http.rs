@@ -234,7 +234,12 @@ impl Conn {
                 }
             }
         }
-        let length = length.ok_or("a response without content-length")?;
+        // 204 and 304 have no body, and need no content-length.
+        let length = match length {
+            Some(n) => n,
+            None if status == 204 || status == 304 => 0,
+            None => return Err("a response without content-length".into()),
+        };
         while self.buf.len() < head_end + length {
             let mut chunk = [0u8; 16 * 1024];
             let n = s.read(&mut chunk).await.map_err(|e| format!("read: {e}"))?;

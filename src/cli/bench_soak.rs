@@ -44,6 +44,10 @@ pub struct SoakArgs {
     /// Exit 1 when any target is missed.
     #[arg(long)]
     strict: bool,
+    /// Only these kinds of request (comma-separated, e.g. `fig2,blocks`): to find which
+    /// part of the mix a figure comes from.
+    #[arg(long, value_delimiter = ',', value_enum)]
+    only: Vec<Kind>,
 }
 
 const RSS_LIMIT_MB: f64 = 1024.0;
@@ -100,9 +104,13 @@ impl Server {
             .map_err(|e| format!("cannot start {}: {e}", bin.display()))?;
         let out = child.stdout.take().ok_or("no stdout")?;
         let mut line = String::new();
-        std::io::BufReader::new(out)
+        let mut reader = std::io::BufReader::new(out);
+        reader
             .read_line(&mut line)
             .map_err(|e| format!("the server's first line: {e}"))?;
+        // The server logs to stdout: keep reading it, or its writes would fail on a closed pipe.
+        let mut rest = reader;
+        std::thread::spawn(move || std::io::copy(&mut rest, &mut std::io::sink()));
         let addr = line
             .trim()
             .strip_prefix("hiermap listening on http://")
@@ -127,9 +135,9 @@ impl Drop for Server {
 // ---------------------------------------------------------------- the mix
 
 /// One kind of request of the mix, and its share (out of the sum of shares).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
-enum Kind {
+pub enum Kind {
     Fig2,
     Blocks,
     DeepNesting,
@@ -165,10 +173,12 @@ const MIX: [(Kind, u32); 15] = [
     (Kind::Read, 15),
 ];
 
-fn draw(rng: &mut Rng) -> Kind {
-    let total: u32 = MIX.iter().map(|m| m.1).sum();
-    let mut x = rng.below(total as usize) as u32;
+fn draw(rng: &mut Rng, only: &[Kind]) -> Kind {
+    let share = |k: Kind, w: u32| if only.is_empty() || only.contains(&k) { w } else { 0 };
+    let total: u32 = MIX.iter().map(|&(k, w)| share(k, w)).sum();
+    let mut x = rng.below(total.max(1) as usize) as u32;
     for (k, w) in MIX {
+        let w = share(k, w);
         if x < w {
             return k;
         }
@@ -359,7 +369,7 @@ fn poison(export: &str, rng: &mut Rng) -> Option<String> {
     Some(doc.to_string())
 }
 
-async fn client(addr: SocketAddr, k: u64, end: Instant) -> Counts {
+async fn client(addr: SocketAddr, k: u64, end: Instant, only: std::rc::Rc<Vec<Kind>>) -> Counts {
     let host = addr.to_string();
     let mut rng = Rng::new(0x50a6 + k);
     let mut c = Conn::new(addr);
@@ -367,7 +377,7 @@ async fn client(addr: SocketAddr, k: u64, end: Instant) -> Counts {
     let mut mem = Memory::default();
     let json = Some("application/json");
     while Instant::now() < end {
-        let kind = draw(&mut rng);
+        let kind = draw(&mut rng, &only);
         let (req, keep_id): (Vec<u8>, bool) = match kind {
             Kind::Fig2 => {
                 let t = FIG2[rng.below(FIG2.len())];
@@ -622,8 +632,9 @@ fn soak(args: &SoakArgs) -> Result<usize, String> {
         local
             .run_until(async {
                 let probe = tokio::task::spawn_local(health(addr, end));
+                let only = std::rc::Rc::new(args.only.clone());
                 let clients: Vec<_> = (0..args.clients)
-                    .map(|k| tokio::task::spawn_local(client(addr, k, end)))
+                    .map(|k| tokio::task::spawn_local(client(addr, k, end, only.clone())))
                     .collect();
                 let mut all = Counts::default();
                 for c in clients {
@@ -768,9 +779,11 @@ mod tests {
         let mut rng = Rng::new(1);
         let mut seen = std::collections::BTreeSet::new();
         for _ in 0..10_000 {
-            seen.insert(draw(&mut rng));
+            seen.insert(draw(&mut rng, &[]));
         }
         assert_eq!(seen.len(), MIX.len());
+        assert!((0..100).all(|_| draw(&mut rng, &[Kind::Read, Kind::Fig2]) <= Kind::Read));
+        assert!((0..100).all(|_| draw(&mut rng, &[Kind::Cancel]) == Kind::Cancel));
     }
 
     #[test]

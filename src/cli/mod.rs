@@ -47,8 +47,9 @@ enum Command {
         problem: PathBuf,
         #[arg(long, value_enum, default_value = "text")]
         format: Format,
-        /// Time limit for the whole planning run, in milliseconds (at most a day).
-        #[arg(long, default_value_t = 60_000, value_parser = clap::value_parser!(u64).range(1..=MAX_TIME_LIMIT_MS))]
+        /// Time limit for the whole planning run, in milliseconds (at most a day; 0 stops at
+        /// once, a timeout).
+        #[arg(long, default_value_t = 60_000, value_parser = clap::value_parser!(u64).range(0..=MAX_TIME_LIMIT_MS))]
         time_limit_ms: u64,
         /// Stop after expanding this many situations.
         #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]

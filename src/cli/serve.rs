@@ -34,8 +34,10 @@ pub struct ServeArgs {
     /// Seconds running plans get to finish when the server stops (0 to 3600).
     #[arg(long, env = "HIERMAP_GRACE_S", default_value_t = 10, value_parser = clap::value_parser!(u64).range(0..=3600))]
     pub grace_s: u64,
-    /// Memory, in MB, the tasks queued and running may be estimated to take (then 503 with
-    /// Retry-After; default a quarter of the machine's memory, at most 1024; 16 to 1048576).
+    /// Memory, in MB, for tasks: half for those being read, queued and running (estimated
+    /// from their size; past it 503 with Retry-After), half for the planning runs (each
+    /// thread's share, at most 512 MB a run). Default a quarter of the machine's memory, at
+    /// most 768; 16 to 1048576.
     #[arg(long, env = "HIERMAP_MEMORY_BUDGET_MB", value_parser = clap::value_parser!(u64).range(16..=1 << 20))]
     pub memory_budget_mb: Option<u64>,
     /// Host names served besides the loopback ones (comma-separated; `name` for any port or

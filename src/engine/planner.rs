@@ -31,6 +31,9 @@ pub struct PlanOptions {
     pub interactions: Vec<coalition::select::Outcome>,
     /// Multi-agent tasks: the seed of the plan selection's tie-breaks.
     pub seed: u64,
+    /// Memory the run may use, in bytes (`None`: [`PLAN_MEMORY_BYTES`]): grounding charges
+    /// what it keeps and search gets the rest.
+    pub memory_limit: Option<usize>,
 }
 
 impl Default for PlanOptions {
@@ -44,6 +47,7 @@ impl Default for PlanOptions {
             precedents: vec![],
             interactions: vec![],
             seed: 0,
+            memory_limit: None,
         }
     }
 }
@@ -74,7 +78,11 @@ pub fn plan_pddl_with(
     opts: &PlanOptions,
     hooks: Hooks,
 ) -> Result<Plan, EngineError> {
-    let budget = Budget::new(opts.time_limit, hooks.cancel, Some(PLAN_MEMORY_BYTES));
+    let budget = Budget::new(
+        opts.time_limit,
+        hooks.cancel,
+        Some(opts.memory_limit.unwrap_or(PLAN_MEMORY_BYTES)),
+    );
     plan_pddl_in(domain, problem, lifted, opts, hooks, &budget)
 }
 

@@ -127,8 +127,16 @@ pub async fn delete(State(s): State<AppState>, PathText(id): PathText) -> Result
 )]
 pub async fn export(State(s): State<AppState>, Params(q): Params) -> Result<Response, ApiError> {
     let with_plans = !matches!(q.get("plans").map(String::as_str), Some("false" | "0"));
+    let _one = s
+        .inner
+        .exports
+        .acquire()
+        .await
+        .expect("the export gate is never closed");
     let doc = s.service.store().export(with_plans).await?;
-    Ok(axum::Json(doc.to_json()).into_response())
+    let body = doc.to_json_bytes();
+    drop(doc);
+    Ok(([(axum::http::header::CONTENT_TYPE, "application/json")], body).into_response())
 }
 
 /// Adds an exported base to this one: new precedents inserted, known ones' counters added.

@@ -131,10 +131,14 @@ pub async fn create(State(s): State<AppState>, ApiJson(req, raw): ApiJson<TaskRe
     }
     // Parsing a large PDDL text is CPU work: off the async threads. A small task parses in
     // microseconds, less than the trip to a blocking thread and back costs.
+    // The task's share of the memory budget is taken before it is read, and large ones are
+    // read a few at a time: a burst of big posts is answered 503, never parsed all at once.
+    let admission = s.service.admit(raw.len())?;
     let (domain, problem) = (req.domain, req.problem);
     let parsed = if raw.len() <= PARSE_INLINE {
         task::parse_raw(&domain, &problem)
     } else {
+        let _slot = s.service.parse_slot().await;
         tokio::task::spawn_blocking(move || task::parse_raw(&domain, &problem))
             .await
             .map_err(|e| ApiError::Internal(format!("parsing a task: {e}")))?
@@ -148,7 +152,7 @@ pub async fn create(State(s): State<AppState>, ApiJson(req, raw): ApiJson<TaskRe
         seed: o.seed.unwrap_or(0),
     };
     let request = std::str::from_utf8(&raw).unwrap_or_default();
-    let job = s.service.submit(parsed, name, opts, request).await?;
+    let job = s.service.submit(parsed, name, opts, request, admission).await?;
     let location = HeaderValue::from_str(&format!("/api/plans/{}", job.id())).expect("a path is a header value");
     let mut rx = job.subscribe();
     let done = tokio::time::timeout(wait, rx.wait_for(|x| x.status.is_final())).await;

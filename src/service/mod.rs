@@ -55,10 +55,12 @@ impl Default for Config {
     }
 }
 
-/// A quarter of the machine's memory (from /proc/meminfo), at most 1 GiB; 512 MiB when it
-/// cannot be read.
+/// A quarter of the machine's memory (from /proc/meminfo), at most 768 MiB; 384 MiB when it
+/// cannot be read. Half is for the tasks queued and running, half for the planning runs
+/// themselves ([`Service::run_allowance`]); with the server's caches beside them the process
+/// stays under 1 GB.
 pub fn default_memory_budget() -> usize {
-    const CAP: usize = 1 << 30;
+    const CAP: usize = 768 << 20;
     let total_kb = std::fs::read_to_string("/proc/meminfo").ok().and_then(|m| {
         m.lines()
             .find_map(|l| l.strip_prefix("MemTotal:"))
@@ -82,7 +84,9 @@ pub fn task_cost(posted_bytes: usize) -> usize {
 }
 
 /// See [`task_cost`].
-pub const TASK_BYTES_PER_POSTED_BYTE: usize = 36;
+/// Raised from the 36 measured on blocks tasks to 80: a goal of 30,000 small conjuncts (330 KB
+/// posted) held about 25 MB while queued or being read, 75 bytes a posted byte.
+pub const TASK_BYTES_PER_POSTED_BYTE: usize = 80;
 pub const TASK_BASE_BYTES: usize = 256 * 1024;
 
 /// An id for an internal error: the log line that has its details and the client's answer
@@ -335,10 +339,33 @@ struct Inner {
     finishing: AtomicUsize,
     /// Memory charged by the tasks queued and running (see [`task_cost`]).
     charged: AtomicUsize,
+    /// Parsing slots (see [`Service::parse_slot`]).
+    parsing: tokio::sync::Semaphore,
     live: Mutex<FxHashMap<i64, Arc<Job>>>,
     stopping: AtomicBool,
     metrics: Metrics,
     threads: Mutex<Vec<std::thread::JoinHandle<()>>>,
+}
+
+/// A posted task's share of the memory budget, taken before it is parsed; given back when
+/// dropped unless [`Service::submit`] took it over for the queued task.
+pub struct Admission {
+    service: Service,
+    cost: usize,
+}
+
+impl Admission {
+    fn hand_over(mut self) -> usize {
+        std::mem::take(&mut self.cost)
+    }
+}
+
+impl Drop for Admission {
+    fn drop(&mut self) {
+        if self.cost > 0 {
+            self.service.0.charged.fetch_sub(self.cost, Ordering::SeqCst);
+        }
+    }
 }
 
 /// The planning service: cheap to clone, shared by every request.
@@ -376,6 +403,7 @@ impl Service {
             running: AtomicUsize::new(0),
             finishing: AtomicUsize::new(0),
             charged: AtomicUsize::new(0),
+            parsing: tokio::sync::Semaphore::new(workers),
             live: Mutex::new(FxHashMap::default()),
             stopping: AtomicBool::new(false),
             metrics: Metrics::default(),
@@ -444,13 +472,48 @@ impl Service {
         self.0.live.lock().expect("live").get(&id).cloned()
     }
 
-    /// Accepts a task: its row in the store (queued) and a place in the queue.
+    /// Takes a posted task's share of the memory budget before it is parsed (reading a task
+    /// costs about what keeping it does, see [`task_cost`]): a burst of large posts is
+    /// answered 503 instead of being parsed all at once. The share is the queued task's once
+    /// it is submitted, and is given back if it never is.
+    pub fn admit(&self, posted_bytes: usize) -> Result<Admission, ServiceError> {
+        if self.is_stopping() {
+            return Err(ServiceError::ShuttingDown);
+        }
+        let cost = task_cost(posted_bytes);
+        self.charge(cost)?;
+        Ok(Admission {
+            service: self.clone(),
+            cost,
+        })
+    }
+
+    /// Waits for one of the parsing slots: as many as planning threads, since parsing is CPU
+    /// work and more at once only adds their peaks of memory.
+    pub async fn parse_slot(&self) -> tokio::sync::SemaphorePermit<'_> {
+        self.0
+            .parsing
+            .acquire()
+            .await
+            .expect("the parsing gate is never closed")
+    }
+
+    /// The memory one planning run may use: the half of the budget that queued tasks do not
+    /// take, shared by the planning threads, and never more than the engine's own default.
+    pub fn run_allowance(&self) -> usize {
+        let workers = self.0.cfg.workers.max(1);
+        (self.0.cfg.memory_budget / 2 / workers).clamp(16 << 20, crate::engine::planner::PLAN_MEMORY_BYTES)
+    }
+
+    /// Accepts a task: its row in the store (queued) and a place in the queue. `admission`
+    /// is the share of the memory budget taken for it ([`Service::admit`]).
     pub async fn submit(
         &self,
         parsed: Parsed,
         name: String,
         opts: TaskOptions,
         request: &str,
+        admission: Admission,
     ) -> Result<Arc<Job>, ServiceError> {
         if self.is_stopping() {
             return Err(ServiceError::ShuttingDown);
@@ -460,11 +523,7 @@ impl Service {
             self.0.waiting.fetch_sub(1, Ordering::SeqCst);
             return Err(ServiceError::QueueFull(cap));
         }
-        let cost = task_cost(request.len());
-        if let Err(e) = self.charge(cost) {
-            self.0.waiting.fetch_sub(1, Ordering::SeqCst);
-            return Err(e);
-        }
+        let cost = admission.hand_over();
         let kind = parsed.kind();
         let (domain, problem) = parsed.names();
         // The row's create is queued, and the task with it: planning starts while the row
@@ -567,9 +626,11 @@ impl Service {
         Ok(Cancel::Accepted)
     }
 
-    /// Takes `cost` bytes of the memory budget, or says how full it is.
+    /// Takes `cost` bytes of the memory budget for queued and running tasks (half of the
+    /// whole: the other half is the planning runs', [`Service::run_allowance`]), or says how
+    /// full it is.
     fn charge(&self, cost: usize) -> Result<(), ServiceError> {
-        let budget = self.0.cfg.memory_budget;
+        let budget = self.0.cfg.memory_budget / 2;
         let mut used = self.0.charged.load(Ordering::SeqCst);
         loop {
             // The first task always fits an empty budget (a budget smaller than one task
@@ -592,9 +653,9 @@ impl Service {
         }
     }
 
-    /// Memory charged now by the tasks queued and running, and the budget.
+    /// Memory charged now by the tasks queued and running, and the budget they share.
     pub fn memory(&self) -> (usize, usize) {
-        (self.0.charged.load(Ordering::SeqCst), self.0.cfg.memory_budget)
+        (self.0.charged.load(Ordering::SeqCst), self.0.cfg.memory_budget / 2)
     }
 
     /// Forgets the live plan `id` (it is being deleted): it is cancelled and leaves the live
@@ -726,6 +787,7 @@ impl Service {
         let plan_opts = PlanOptions {
             time_limit: Some(opts.time_limit),
             seed: opts.seed,
+            memory_limit: Some(self.run_allowance()),
             ..PlanOptions::default()
         };
         let hooks = Hooks {
