@@ -340,8 +340,15 @@ pub fn plan_spatial_in<'t>(
 /// The plan of a spatial task that stopped before it was done: out of time, memory, or
 /// cancelled.
 fn stopped_plan(task: &SpatialTask, why: Exhausted, mut stats: PlanStats, t0: Instant) -> Plan {
+    let (status, explanation) = stopped_outcome(why, &mut stats, t0);
+    spatial_plan(task, status, vec![], vec![], explanation, stats)
+}
+
+/// The status and explanation of a spatial run (one agent's or a coalition's) that stopped
+/// for `why`, with its time and what stopped it written into `stats`.
+pub(crate) fn stopped_outcome(why: Exhausted, stats: &mut PlanStats, t0: Instant) -> (PlanStatus, String) {
     stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
-    let (status, explanation) = match why {
+    match why {
         Exhausted::Cancelled => (PlanStatus::Cancelled, "Planning was cancelled.".to_string()),
         Exhausted::Time => {
             stats.stopped_by = Some("time".into());
@@ -351,8 +358,7 @@ fn stopped_plan(task: &SpatialTask, why: Exhausted, mut stats: PlanStats, t0: In
             stats.stopped_by = Some("memory".into());
             (PlanStatus::Timeout, format!("No plan within the limits: {why}."))
         }
-    };
-    spatial_plan(task, status, vec![], vec![], explanation, stats)
+    }
 }
 
 /// [`plan_spatial_in`] within `budget`: its deadline, cancel flag and memory allowance hold

@@ -97,18 +97,7 @@ pub fn plan_team_within(
         }
     };
     let stop = |why: Exhausted, mut stats: PlanStats| {
-        stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
-        let (status, explanation) = match why {
-            Exhausted::Cancelled => (PlanStatus::Cancelled, "Planning was cancelled.".to_string()),
-            Exhausted::Time => {
-                stats.stopped_by = Some("time".into());
-                (PlanStatus::Timeout, "No plan within the limits.".to_string())
-            }
-            Exhausted::Memory { .. } => {
-                stats.stopped_by = Some("memory".into());
-                (PlanStatus::Timeout, format!("No plan within the limits: {why}."))
-            }
-        };
+        let (status, explanation) = super::stopped_outcome(why, &mut stats, t0);
         Ok((no_plan(task, status, explanation, stats), vec![]))
     };
     // A run cancelled (or out of time) before it began plans nothing.
