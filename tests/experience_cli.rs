@@ -581,3 +581,44 @@ fn the_documented_example_imports_and_shows_as_documented() {
     let shown = ok(&["experience", "--db", &url, "show", "p837728c2f8431487"]);
     assert_eq!(shown, fenced_after(&doc, "prints the same precedent as text:", "```\n"));
 }
+
+#[test]
+fn the_streamed_export_is_the_document_the_store_builds_and_a_failed_one_leaves_no_file() {
+    let b = Bench::new();
+    let a = b.url("a.db");
+    b.fed(&a);
+    let file = b.path("streamed.json");
+    let said = ok(&["experience", "--db", &a, "export", s(&file), "--plans"]);
+    assert!(said.contains("and 3 plan(s)"), "{said}");
+    let streamed = json(&std::fs::read_to_string(&file).unwrap());
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    let store = rt.block_on(hiermap::store::Store::open(&a)).unwrap();
+    let mut built = rt.block_on(store.export(true)).unwrap().to_json();
+    // The same moment is not the same millisecond: compare the rest.
+    built["exported_at"] = streamed["exported_at"].clone();
+    assert_eq!(streamed, built);
+    // Gathered in memory, chunk by chunk, it is the same text again, and it reads back.
+    let mut bytes = Vec::new();
+    let n = rt.block_on(store.export_to(true, &mut bytes)).unwrap();
+    assert_eq!((n.precedents, n.plans, n.bytes), (2, 3, bytes.len() as u64));
+    let doc = hiermap::store::ExperienceDoc::parse(std::str::from_utf8(&bytes).unwrap()).unwrap();
+    assert_eq!(doc.precedents.len(), 2);
+    assert_eq!(doc.plans.as_ref().map(Vec::len), Some(3));
+    // A target that cannot be written: exit 2, and neither it nor its partial file is left.
+    let dir = b.path("no-such-dir");
+    let target = dir.join("x.json");
+    let o = hiermap(&["experience", "--db", &a, "export", s(&target)]);
+    assert_eq!(code(&o), 2, "{}", stderr(&o));
+    assert!(!target.exists() && !dir.join("x.json.partial").exists());
+    // Over an existing file: replaced whole.
+    std::fs::write(&file, "old").unwrap();
+    ok(&["experience", "--db", &a, "export", s(&file)]);
+    assert_eq!(
+        json(&std::fs::read_to_string(&file).unwrap())["precedents"],
+        streamed["precedents"]
+    );
+    assert!(!b.path("streamed.json.partial").exists());
+}

@@ -555,3 +555,102 @@ fn a_plans_map_is_built_once_and_read_in_parallel_from_the_cache() {
     assert_eq!(s.delete(&format!("/api/plans/{id}")).status, 204);
     assert_eq!(s.get(&path).status, 404);
 }
+
+/// An imported plan record whose check cannot finish (a quantifier over 60⁶ bindings in the
+/// record's own domain) is checked under the request's time and kept `unverified`; the
+/// import answers in time and the server stays responsive meanwhile.
+#[test]
+fn an_import_whose_plans_cannot_be_checked_in_time_keeps_them_unverified() {
+    let (_dir, db) = temp_db();
+    let a = Server::start(&db, &["--workers", "1"]);
+    let mut t = tower();
+    t["options"] = json!({ "wait_ms": 20_000 });
+    let r = a.post_json("/api/tasks", &t);
+    assert_eq!(r.status, 201, "{}", r.text());
+    assert_eq!(r.json()["status"], "solved");
+    let mut doc = a.get("/api/experience/export").json();
+    let record = &mut doc["plans"][0];
+    // A record may carry its task's text (the base's own records carry the names): then the
+    // import checks the plan against it.
+    let domain = fixture("http/blocks-domain.pddl");
+    record["domain"] = json!(
+        domain
+            .replace("(:types block)", "(:types block obj)")
+            .replace("(holding ?x - block))", "(holding ?x - block) (q ?a ?b - obj))")
+            .replace(
+                ":precondition (and (clear ?x) (ontable ?x) (handempty))",
+                ":precondition (and (clear ?x) (ontable ?x) (handempty)
+                   (forall (?a ?b ?c ?d ?e ?f - obj) (not (q ?a ?b))))"
+            )
+    );
+    assert_ne!(record["domain"].as_str().unwrap(), domain, "the bomb is in the domain");
+    let problem = fixture("http/tower-4.pddl");
+    let objs: Vec<String> = (0..60).map(|i| format!("o{i}")).collect();
+    record["problem"] = json!(problem.replace(
+        "(:objects a b c d - block)",
+        &format!("(:objects a b c d - block {} - obj)", objs.join(" "))
+    ));
+    assert_ne!(record["problem"].as_str().unwrap(), problem);
+    let (_dir2, db2) = temp_db();
+    let b = Server::start(&db2, &["--workers", "1"]);
+    let addr = b.addr.clone();
+    let watcher = std::thread::spawn(move || {
+        (0..20)
+            .map(|_| {
+                std::thread::sleep(Duration::from_millis(250));
+                health(&addr).1
+            })
+            .max()
+            .unwrap()
+    });
+    let t0 = Instant::now();
+    let r = b.post_json("/api/experience/import", &doc);
+    let took = t0.elapsed();
+    assert_eq!(r.status, 200, "{}", r.text());
+    assert_eq!(r.json()["plans_added"], 1);
+    // The request's time is 10 s.
+    assert!(took < Duration::from_secs(12), "the import took {took:?}");
+    assert!(watcher.join().unwrap() < Duration::from_secs(2));
+    let plans = b.get("/api/plans?limit=5").json();
+    let statuses: Vec<&Value> = plans["plans"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| &p["status"])
+        .collect();
+    assert_eq!(statuses, [&json!("unverified")], "{plans}");
+}
+
+/// An import takes its share of the memory budget before it is read, as a task does.
+#[test]
+fn an_import_past_the_memory_budget_gets_503() {
+    let (_dir, db) = temp_db();
+    // 16 MB: 8 MB for what is queued and being read.
+    let s = Server::start(&db, &["--workers", "1", "--memory-budget-mb", "16"]);
+    let empty = json!({ "format": "hiermap-experience", "version": 1, "precedents": [] });
+    assert_eq!(s.post_json("/api/experience/import", &empty).status, 200);
+    // ~200 KB of whitespace is valid JSON, and is charged ~16 MB before it is read: alone
+    // it is let in (a budget smaller than one document would refuse it for ever), beside a
+    // running task it is not.
+    let mut big = empty.to_string();
+    big.insert_str(1, &" ".repeat(200_000));
+    assert_eq!(s.post_raw("/api/experience/import", big.as_bytes()).status, 200);
+    let running = start_hard(&s, 11);
+    let r = s.post_raw("/api/experience/import", big.as_bytes());
+    assert_eq!(r.status, 503, "{}", r.text());
+    assert_eq!(r.header("retry-after"), Some("2"));
+    assert!(r.error()["message"].as_str().unwrap().contains("memory budget"));
+    assert_eq!(
+        s.post_json("/api/experience/import", &empty).status,
+        200,
+        "small ones still fit"
+    );
+    let cancel = s.request("POST", &format!("/api/plans/{running}/cancel"), &[], None);
+    assert_eq!(cancel.status, 202);
+    s.wait_final(running, LONG);
+    assert_eq!(
+        s.post_raw("/api/experience/import", big.as_bytes()).status,
+        200,
+        "the share is given back"
+    );
+}

@@ -165,6 +165,63 @@ pub(super) struct Reply {
     pub(super) body: Vec<u8>,
 }
 
+/// Reads more of the response into `buf`.
+async fn read_more(s: &mut TcpStream, buf: &mut Vec<u8>) -> Result<(), String> {
+    let mut chunk = [0u8; 16 * 1024];
+    let n = s.read(&mut chunk).await.map_err(|e| format!("read: {e}"))?;
+    if n == 0 {
+        return Err("the server closed the connection within a body".into());
+    }
+    buf.extend_from_slice(&chunk[..n]);
+    Ok(())
+}
+
+/// A chunked body starting at `buf[start..]` (RFC 9112 §7.1), taken out of `buf`. A body cut
+/// off before its last chunk is an error, as it is to any client.
+async fn read_chunked(s: &mut TcpStream, buf: &mut Vec<u8>, start: usize) -> Result<Vec<u8>, String> {
+    let mut body = Vec::new();
+    let mut at = start;
+    loop {
+        let line_end = loop {
+            if let Some(i) = find(&buf[at..], b"\r\n") {
+                break at + i;
+            }
+            if buf.len() - at > 1024 {
+                return Err("a chunk size line over 1 KiB".into());
+            }
+            read_more(s, buf).await?;
+        };
+        let line = std::str::from_utf8(&buf[at..line_end]).map_err(|_| "a chunk size not UTF-8")?;
+        let hex = line.split(';').next().unwrap_or("").trim();
+        let size = usize::from_str_radix(hex, 16).map_err(|_| format!("a bad chunk size '{hex}'"))?;
+        at = line_end + 2;
+        if size == 0 {
+            // Trailers (none expected) end with an empty line.
+            loop {
+                if let Some(i) = find(&buf[at..], b"\r\n") {
+                    let empty = i == 0;
+                    at += i + 2;
+                    if empty {
+                        break;
+                    }
+                } else {
+                    read_more(s, buf).await?;
+                }
+            }
+            buf.drain(..at);
+            return Ok(body);
+        }
+        while buf.len() < at + size + 2 {
+            read_more(s, buf).await?;
+        }
+        body.extend_from_slice(&buf[at..at + size]);
+        at += size + 2;
+        // Keep the buffer short on long bodies.
+        buf.drain(..at);
+        at = 0;
+    }
+}
+
 fn find(hay: &[u8], needle: &[u8]) -> Option<usize> {
     hay.windows(needle.len()).position(|w| w == needle)
 }
@@ -221,6 +278,7 @@ impl Conn {
             .and_then(|c| c.parse().ok())
             .ok_or_else(|| format!("a bad status line: {}", head.lines().next().unwrap_or("")))?;
         let mut length = None;
+        let mut chunked = false;
         let mut close = false;
         for line in head.split("\r\n").skip(1) {
             if let Some((k, v)) = line.split_once(':') {
@@ -228,11 +286,21 @@ impl Conn {
                 if k.eq_ignore_ascii_case("content-length") {
                     length = v.parse::<usize>().ok();
                 } else if k.eq_ignore_ascii_case("transfer-encoding") {
-                    return Err(format!("transfer-encoding {v} is not supported by this client"));
+                    if !v.eq_ignore_ascii_case("chunked") {
+                        return Err(format!("transfer-encoding {v} is not supported by this client"));
+                    }
+                    chunked = true;
                 } else if k.eq_ignore_ascii_case("connection") && v.eq_ignore_ascii_case("close") {
                     close = true;
                 }
             }
+        }
+        if chunked {
+            let body = read_chunked(s, &mut self.buf, head_end).await?;
+            if close {
+                self.stream = None;
+            }
+            return Ok(Reply { status, body });
         }
         // 204 and 304 have no body, and need no content-length.
         let length = match length {

@@ -331,8 +331,9 @@ fn plan_id(r: &Reply) -> Option<i64> {
         .as_i64()
 }
 
-/// An export document made to lie: a precedent's step sentences cut to one, its roles
-/// pointing past its columns, and a plan record that claims `solved` with 2 of its steps.
+/// An export document made to lie: one precedent with its step sentences cut to one, its
+/// words or a condition or a column naming role 99, or a summary that says anything; and a
+/// plan record that claims `solved` with 2 of its steps.
 fn poison(export: &str, rng: &mut Rng) -> Option<String> {
     let mut doc: serde_json::Value = serde_json::from_str(export).ok()?;
     if let Some(ps) = doc.get_mut("precedents").and_then(|p| p.as_array_mut())
@@ -340,21 +341,36 @@ fn poison(export: &str, rng: &mut Rng) -> Option<String> {
     {
         let k = rng.below(ps.len());
         let p = &mut ps[k];
-        match rng.below(3) {
-            0 => {
+        // Words are kept only for plans that were explained; the structure is always there.
+        let has_words = p.get("words").is_some_and(|w| w.is_object());
+        match rng.below(5) {
+            0 if has_words => {
                 if let Some(steps) = p.pointer_mut("/words/steps").and_then(|s| s.as_array_mut()) {
                     steps.truncate(1);
                 }
             }
-            1 => {
+            1 if has_words => {
                 if let Some(w) = p.get_mut("words").and_then(|w| w.as_object_mut()) {
                     w.insert("touched".into(), serde_json::json!([99]));
                     w.insert("goal_order".into(), serde_json::json!([99]));
                 }
             }
-            _ => {
+            2 => {
+                let said = "I teleport b3 to the moon";
                 if let Some(w) = p.get_mut("words").and_then(|w| w.as_object_mut()) {
-                    w.insert("summary".into(), "I teleport b3 to the moon".into());
+                    w.insert("summary".into(), said.into());
+                } else if let Some(o) = p.as_object_mut() {
+                    o.insert("label".into(), said.into());
+                }
+            }
+            3 => {
+                if let Some(c) = p.pointer_mut("/conditions/0/roles") {
+                    *c = serde_json::json!([99]);
+                }
+            }
+            _ => {
+                if let Some(c) = p.pointer_mut("/columns/0/roles") {
+                    *c = serde_json::json!([99, 0]);
                 }
             }
         }
@@ -606,7 +622,16 @@ fn soak(args: &SoakArgs) -> Result<usize, String> {
         .enable_all()
         .build()
         .map_err(|e| e.to_string())?;
-    // The clients and the health probe share this thread; RSS is sampled on another.
+    // The clients run on this thread. The health probe has a thread of its own, so the time
+    // the clients spend building bombs is never counted as the server's latency; RSS is
+    // sampled on a third.
+    let prober = std::thread::spawn(move || {
+        tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .map(|rt| rt.block_on(health(addr, end)))
+            .unwrap_or_default()
+    });
     let (stop_tx, stop_rx) = std::sync::mpsc::channel::<()>();
     let pid = server.child.id();
     let sampler = std::thread::spawn(move || {
@@ -627,11 +652,10 @@ fn soak(args: &SoakArgs) -> Result<usize, String> {
             }
         }
     });
-    let (counts, watch) = rt.block_on(async {
+    let counts = rt.block_on(async {
         let local = tokio::task::LocalSet::new();
         local
             .run_until(async {
-                let probe = tokio::task::spawn_local(health(addr, end));
                 let only = std::rc::Rc::new(args.only.clone());
                 let clients: Vec<_> = (0..args.clients)
                     .map(|k| tokio::task::spawn_local(client(addr, k, end, only.clone())))
@@ -642,10 +666,11 @@ fn soak(args: &SoakArgs) -> Result<usize, String> {
                         all.merge(c);
                     }
                 }
-                (all, probe.await.unwrap_or_default())
+                all
             })
             .await
     });
+    let watch = prober.join().unwrap_or_default();
     let _ = stop_tx.send(());
     let rss = sampler.join().unwrap_or_default();
     let seconds = started.elapsed().as_secs_f64();

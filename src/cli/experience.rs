@@ -4,7 +4,9 @@
 
 use super::{Experience, read};
 use crate::engine::experience::{Precedent, RoleAtom};
-use crate::store::{ExperienceDoc, ListQuery, PrecedentDetail, PrecedentPage, PruneOptions, StoreError};
+use crate::store::{
+    ExperienceDoc, ExportSink, ExportSummary, ListQuery, PrecedentDetail, PrecedentPage, PruneOptions, StoreError,
+};
 use clap::{Args, Subcommand, ValueEnum};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -133,19 +135,14 @@ fn run_inner(args: ExperienceArgs) -> Result<(), Failure> {
         }
         ExperienceCommand::Export { file, plans } => {
             let x = existing()?;
-            let doc = x.rt.block_on(x.store.export(plans))?;
-            let text = serde_json::to_string_pretty(&doc.to_json()).expect("documents serialise") + "\n";
-            write_out(&file, &text)?;
+            let n = export_file(&x, &file, plans)?;
             if file != Path::new("-") {
-                let plans = doc
-                    .plans
-                    .as_ref()
-                    .map_or(String::new(), |p| format!(" and {} plan(s)", p.len()));
-                println!(
-                    "exported {} precedent(s){plans} to {}",
-                    doc.precedents.len(),
-                    file.display()
-                );
+                let plans = if plans {
+                    format!(" and {} plan(s)", n.plans)
+                } else {
+                    String::new()
+                };
+                println!("exported {} precedent(s){plans} to {}", n.precedents, file.display());
             }
         }
         ExperienceCommand::Import { file } => {
@@ -213,15 +210,54 @@ fn must_exist(url: &str) -> Result<(), Failure> {
     }
 }
 
-fn write_out(file: &Path, text: &str) -> Result<(), Failure> {
+/// Streams the export to `file` (`-` = stdout), a chunk at a time: a base of any size costs
+/// a chunk of memory. A file is written beside its place and renamed when whole, so a
+/// failed export never leaves half a document under the name.
+fn export_file(x: &Experience, file: &Path, plans: bool) -> Result<ExportSummary, Failure> {
     if file == Path::new("-") {
-        let mut out = std::io::stdout().lock();
-        return out
-            .write_all(text.as_bytes())
-            .and_then(|()| out.flush())
-            .map_err(|e| Failure(3, format!("stdout: {e}")));
+        let mut sink = WriteSink(std::io::BufWriter::new(std::io::stdout()));
+        let n =
+            x.rt.block_on(x.store.export_to(plans, &mut sink))
+                .map_err(|e| match e {
+                    StoreError::Export(e) => Failure(3, format!("stdout: {e}")),
+                    e => e.into(),
+                })?;
+        sink.0.flush().map_err(|e| Failure(3, format!("stdout: {e}")))?;
+        return Ok(n);
     }
-    std::fs::write(file, text).map_err(|e| bad(format!("{}: {e}", file.display())))
+    let mut partial = file.as_os_str().to_owned();
+    partial.push(".partial");
+    let partial = PathBuf::from(partial);
+    let out = std::fs::File::create(&partial).map_err(|e| bad(format!("{}: {e}", partial.display())))?;
+    let mut sink = WriteSink(std::io::BufWriter::new(out));
+    let written =
+        x.rt.block_on(x.store.export_to(plans, &mut sink))
+            .and_then(|n| sink.0.flush().map(|()| n).map_err(StoreError::Export));
+    let n = match written {
+        Ok(n) => n,
+        Err(e) => {
+            let _ = std::fs::remove_file(&partial);
+            return Err(match e {
+                StoreError::Export(e) => Failure(3, format!("{}: {e}", file.display())),
+                e => e.into(),
+            });
+        }
+    };
+    drop(sink);
+    std::fs::rename(&partial, file).map_err(|e| {
+        let _ = std::fs::remove_file(&partial);
+        Failure(3, format!("{}: {e}", file.display()))
+    })?;
+    Ok(n)
+}
+
+/// An export sink over a writer.
+struct WriteSink<W>(W);
+
+impl<W: Write + Send> ExportSink for WriteSink<W> {
+    async fn send(&mut self, chunk: Vec<u8>) -> std::io::Result<()> {
+        self.0.write_all(&chunk)
+    }
 }
 
 /// The name of a domain fingerprint (`blocks[clear/1,…]` → `blocks`).

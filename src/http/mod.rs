@@ -80,9 +80,9 @@ pub(crate) struct Shared {
     pub maps: Mutex<cache::BodyCache>,
     /// Map builds running at once, at most (each parses a whole task on a blocking thread).
     pub map_builds: tokio::sync::Semaphore,
-    /// Exports building at once, at most: an export holds the whole base in memory while it
-    /// is written, so two at once would double that.
-    pub exports: tokio::sync::Semaphore,
+    /// Exports running at once, at most: each holds a read transaction and one of the
+    /// store's few pooled connections while its client reads it.
+    pub exports: std::sync::Arc<tokio::sync::Semaphore>,
 }
 
 /// Map bodies kept, at most (and their bytes).
@@ -103,7 +103,7 @@ impl Default for Shared {
             finished: Mutex::new(cache::BodyCache::new(FINISHED_CACHE)),
             maps: Mutex::new(cache::BodyCache::with_bytes(MAP_CACHE, MAP_CACHE_BYTES)),
             map_builds: tokio::sync::Semaphore::new(MAP_BUILDS),
-            exports: tokio::sync::Semaphore::new(1),
+            exports: std::sync::Arc::new(tokio::sync::Semaphore::new(1)),
         }
     }
 }

@@ -7,6 +7,7 @@
 //! exactly as [`Store::save`] writes them.
 
 use super::{NOW, Store, StoreError};
+use crate::engine::budget::Budget;
 use crate::engine::experience::Precedent;
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
@@ -222,6 +223,12 @@ impl ExperienceDoc {
     /// Reads and checks an export document. Every precedent's id is recomputed from its
     /// structure; a different id in the file is recorded in `rekeyed`.
     pub fn parse(text: &str) -> Result<Self, FormatError> {
+        Self::parse_in(text, &Budget::unlimited())
+    }
+
+    /// [`ExperienceDoc::parse`] with the checking of its plans under `budget`: a plan the
+    /// validator has not passed when the budget is spent is kept `unverified`.
+    pub fn parse_in(text: &str, budget: &Budget) -> Result<Self, FormatError> {
         let err = |path: &str, msg: String| FormatError(format!("{path}: {msg}"));
         let root: Value = serde_json::from_str(text).map_err(|e| err("$", format!("not JSON: {e}")))?;
         let Value::Object(root) = root else {
@@ -321,7 +328,7 @@ impl ExperienceDoc {
                         // A plan is solved only where the validator passed its steps: a
                         // record that says so is checked against its task when the record
                         // holds the task's text, and is otherwise kept as `unverified`.
-                        if r.status == "solved" && !solves(&r, &body) {
+                        if r.status == "solved" && !solves(&r, &body, budget) {
                             r.status = UNVERIFIED.into();
                         }
                         if !is_timestamp(&r.created_at) {
@@ -373,15 +380,15 @@ fn typed<T: serde::de::DeserializeOwned>(v: &Value, at: &str) -> Result<T, Forma
 
 /// Does the validator pass the record's steps on its task, exactly as many as it says it has?
 /// Only a PDDL task whose domain and problem the record holds as text can be checked.
-fn solves(r: &PlanRecord, body: &crate::engine::plan::Plan) -> bool {
+fn solves(r: &PlanRecord, body: &crate::engine::plan::Plan, budget: &Budget) -> bool {
     use crate::engine::{pddl, plan::StepKind, validate};
     if r.kind != "pddl" || body.status != crate::engine::plan::PlanStatus::Solved {
         return false;
     }
-    let Ok(domain) = pddl::parse_domain(&r.domain) else {
+    let Ok(domain) = pddl::parse_domain_in(&r.domain, budget) else {
         return false;
     };
-    let Ok(problem) = pddl::parse_problem(&r.problem, &domain) else {
+    let Ok(problem) = pddl::parse_problem_in(&r.problem, &domain, budget) else {
         return false;
     };
     if body.steps.iter().any(|s| s.kind != StepKind::Action) {
@@ -395,7 +402,9 @@ fn solves(r: &PlanRecord, body: &crate::engine::plan::Plan) -> bool {
             args: s.args.clone(),
         })
         .collect();
-    let report = validate::validate(&domain, &problem, &steps);
+    let Ok(report) = validate::validate_in(&domain, &problem, &steps, budget) else {
+        return false;
+    };
     report.valid && report.steps == steps.len() && usize::try_from(r.length) == Ok(steps.len())
 }
 
@@ -471,7 +480,7 @@ fn precedent_from_columns(
     serde_json::from_value(Value::Object(m)).map_err(|e| StoreError::Corrupt(format!("{id}: {e}")))
 }
 
-type PrecedentRow = (
+pub(super) type PrecedentRow = (
     String,
     String,
     String,
@@ -485,7 +494,7 @@ type PrecedentRow = (
     String,
 );
 
-type PlanRow = (String, String, String, String, String, i64, f64, bool, String);
+pub(super) type PlanRow = (String, String, String, String, String, i64, f64, bool, String);
 
 /// The counters of a precedent imported again: added, but never past the largest integer
 /// SQLite keeps (beyond it, SQLite would make the sum a float).
@@ -494,10 +503,15 @@ const SATURATING_SAVED: &str =
 const SATURATING_USED: &str =
     "CASE WHEN excluded.used > 9223372036854775807 - used THEN 9223372036854775807 ELSE used + excluded.used END";
 
-const PRECEDENT_COLUMNS: &str =
+/// The exported plans with their tasks, in plan order.
+pub(super) const PLAN_EXPORT_QUERY: &str =
+    "SELECT t.kind, t.domain, t.problem, t.created_at, pl.status, pl.length, pl.planning_ms, pl.reused, pl.body
+     FROM plans pl JOIN tasks t ON t.id = pl.task_id WHERE pl.body != '' ORDER BY pl.id";
+
+pub(super) const PRECEDENT_COLUMNS: &str =
     "id, domain, roles, conditions, effects, columns, saved, used, created_at, label, words";
 
-fn stored_from_row(
+pub(super) fn stored_from_row(
     (id, domain, roles, conditions, effects, columns, saved, used, created_at, label, words): PrecedentRow,
 ) -> Result<StoredPrecedent, StoreError> {
     let precedent = precedent_from_columns(&id, domain, (label, words), [roles, conditions, effects, columns])?;
@@ -624,7 +638,8 @@ impl Store {
         Ok(PruneReport { removed, kept })
     }
 
-    /// Every precedent (in id order) with its counters and, if `with_plans`, every plan.
+    /// Every precedent (in id order) with its counters and, if `with_plans`, every plan, as
+    /// values in memory; [`Store::export_to`] writes the same document without holding it.
     pub async fn export(&self, with_plans: bool) -> Result<ExperienceDoc, StoreError> {
         // One read transaction, so precedents and plans are of one moment.
         let mut tx = self.pool.begin().await?;
@@ -635,12 +650,7 @@ impl Store {
                 .await?;
         let precedents = rows.into_iter().map(stored_from_row).collect::<Result<Vec<_>, _>>()?;
         let plans = if with_plans {
-            let rows: Vec<PlanRow> = sqlx::query_as(
-                "SELECT t.kind, t.domain, t.problem, t.created_at, pl.status, pl.length, pl.planning_ms, pl.reused, pl.body
-                 FROM plans pl JOIN tasks t ON t.id = pl.task_id WHERE pl.body != '' ORDER BY pl.id",
-            )
-            .fetch_all(&mut *tx)
-            .await?;
+            let rows: Vec<PlanRow> = sqlx::query_as(PLAN_EXPORT_QUERY).fetch_all(&mut *tx).await?;
             Some(
                 rows.into_iter()
                     .map(

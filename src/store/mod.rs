@@ -26,10 +26,12 @@ macro_rules! parts_sql {
 
 mod admin;
 mod bulk;
+mod export;
 mod feedback;
 mod plans;
 mod reader;
 mod writer;
+pub use export::{EXPORT_CHUNK, ExportSink, ExportSummary};
 pub use feedback::{FeedbackRow, InteractionRow};
 pub use plans::{Finished, NewPlan, PlanFilter, PlanRow, PlanSummaryRow};
 pub use writer::{PlanRef, PlanSlot};
@@ -53,6 +55,9 @@ pub enum StoreError {
     Corrupt(String),
     #[error("experience base: {0}")]
     Sqlite(#[from] rusqlite::Error),
+    /// The sink of a streamed export failed (its reader left, its disk is full).
+    #[error("experience base: writing the export: {0}")]
+    Export(std::io::Error),
     #[error("experience base: cannot start the writer thread: {0}")]
     Thread(#[from] std::io::Error),
     /// The file is not (or not a version of) a hiermap base: refused before anything in it
