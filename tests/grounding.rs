@@ -374,7 +374,7 @@ fn ma_pddl_agents_act_on_their_own_roads() {
 fn facts_and_actions_keep_their_sign_matrices() {
     let (_, _, t) = load_task("gripper/domain.pddl", "gripper/p01.pddl");
     let wm = &t.model;
-    assert!(wm.sign_named("I").is_some() && wm.sign_named("They").is_some());
+    assert!(wm.sign_named(SignKind::Agent, "I").is_some() && wm.sign_named(SignKind::Agent, "They").is_some());
     for (f, fact) in t.facts.iter().enumerate() {
         let m = wm.matrix(fact.matrix);
         assert_eq!(m.network, Network::Meaning);

@@ -89,6 +89,24 @@ fn reader_atoms_end_at_parentheses_and_comments() {
 }
 
 #[test]
+fn a_question_mark_always_starts_a_variable() {
+    // As VAL and Fast Downward read it: `(aircraft?a)` is `(aircraft ?a)`.
+    let e = read_all("(aircraft?a ?b?c)").unwrap();
+    let l = e[0].list().unwrap();
+    let atoms: Vec<&str> = l.iter().filter_map(SExpr::atom).collect();
+    assert_eq!(atoms, ["aircraft", "?a", "?b", "?c"]);
+    assert_eq!(l[1], SExpr::Atom("?a".into(), Pos { line: 1, col: 10 }));
+    assert_eq!(l[3], SExpr::Atom("?c".into(), Pos { line: 1, col: 15 }));
+    let d = parse_domain(
+        "(define (domain air) (:requirements :typing) (:types plane)
+           (:predicates (aircraft ?a - plane) (up ?a - plane))
+           (:action fly :parameters (?a - plane) :precondition (aircraft?a) :effect (up?a)))",
+    )
+    .unwrap();
+    assert_eq!(d.actions[0].name, "fly");
+}
+
+#[test]
 fn reader_reports_the_innermost_unclosed_parenthesis() {
     let err = read_all("(a\n  (b (c)\n").unwrap_err();
     assert!(matches!(err, PddlError::Syntax { .. }), "{err:?}");

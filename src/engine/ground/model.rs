@@ -10,6 +10,10 @@ use crate::engine::sign::{EventSpec, Link, MatrixId, Network, SignId, SignKind, 
 use crate::engine::task::{Fact, GroundAction, GroundTask};
 use rustc_hash::{FxHashMap, FxHashSet};
 
+/// The fact a disjunctive goal's alternatives achieve, and their hidden action.
+const GOAL_REACHED: &str = "goal reached";
+const REACH_GOAL: &str = "reach the goal";
+
 pub(crate) struct Builder {
     pub wm: WorldModel,
     obj_signs: Vec<SignId>,
@@ -416,23 +420,24 @@ pub(crate) fn assemble(
     } else if disjuncts.is_empty() {
         (vec![], vec![])
     } else {
-        // A disjunctive goal: one hidden action per alternative achieves a "goal" fact.
-        let gs = b.wm.add_sign("goal-reached", SignKind::Predicate);
+        // A disjunctive goal: one hidden action per alternative achieves a "goal" fact. Their
+        // names hold a space, so no PDDL name (an atom ends at a space) can be theirs.
+        let gs = b.wm.add_sign(GOAL_REACHED, SignKind::Predicate);
         let gm = b.wm.add_matrix(gs, Network::Meaning, &[], &[]);
         let g = facts.len() as u32;
-        let gsym = b.wm.symbols.intern("goal-reached");
+        let gsym = b.wm.symbols.intern(GOAL_REACHED);
         facts.push(Fact {
             pred: gsym,
             args: Box::new([]),
             matrix: gm,
         });
-        let reach = b.wm.add_sign("reach-goal", SignKind::Action);
+        let reach = b.wm.add_sign(REACH_GOAL, SignKind::Action);
         for (pos, neg) in disjuncts {
             let m =
                 b.wm.add_matrix(reach, Network::Meaning, &[], &[EventSpec::of(vec![Link::to(gs, gm)])]);
             actions.push(GroundAction {
                 schema: u32::MAX,
-                name: b.wm.symbols.intern("reach-goal"),
+                name: b.wm.symbols.intern(REACH_GOAL),
                 args: Box::new([]),
                 agent: None,
                 pre: pos,

@@ -105,7 +105,9 @@ pub fn read_all_in(text: &str, budget: &Budget) -> Result<Vec<SExpr>, PddlError>
                 let start = i;
                 let mut end = text.len();
                 while let Some(&(j, c)) = chars.peek() {
-                    if c.is_whitespace() || c == '(' || c == ')' || c == ';' {
+                    // A `?` always starts a variable, as VAL and Fast Downward read it:
+                    // `(aircraft?a)` is `(aircraft ?a)`.
+                    if c.is_whitespace() || c == '(' || c == ')' || c == ';' || (c == '?' && j > start) {
                         end = j;
                         break;
                     }

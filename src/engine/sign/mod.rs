@@ -29,7 +29,7 @@ pub enum Network {
     Meaning = 2,
 }
 
-#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+#[derive(Clone, Copy, PartialEq, Eq, Hash, Debug)]
 pub enum SignKind {
     /// `I` (the planning agent) and `They` (everyone else).
     Agent,
@@ -122,7 +122,9 @@ pub struct WorldModel {
     matrices: Vec<CausalMatrix>,
     events: Vec<EventData>,
     links: Vec<Link>,
-    by_name: rustc_hash::FxHashMap<Sym, SignId>,
+    /// Signs by kind and name: a predicate and an action (or a type and an object) may share
+    /// a name and are still two signs.
+    by_name: rustc_hash::FxHashMap<(SignKind, Sym), SignId>,
     /// The planning agent.
     pub i: SignId,
     /// Every other agent.
@@ -156,10 +158,10 @@ impl WorldModel {
         w
     }
 
-    /// Adds a sign, or returns the existing sign of that name.
+    /// Adds a sign, or returns the existing sign of that kind and name.
     pub fn add_sign(&mut self, name: &str, kind: SignKind) -> SignId {
         let sym = self.symbols.intern(name);
-        if let Some(&s) = self.by_name.get(&sym) {
+        if let Some(&s) = self.by_name.get(&(kind, sym)) {
             return s;
         }
         let id = SignId(self.signs.len() as u32);
@@ -169,12 +171,16 @@ impl WorldModel {
             matrices: Default::default(),
             used_in: Default::default(),
         });
-        self.by_name.insert(sym, id);
+        self.by_name.insert((kind, sym), id);
         id
     }
 
-    pub fn sign_named(&self, name: &str) -> Option<SignId> {
-        self.symbols.get(name).and_then(|s| self.by_name.get(&s)).copied()
+    /// The sign of that kind and name, if there is one.
+    pub fn sign_named(&self, kind: SignKind, name: &str) -> Option<SignId> {
+        self.symbols
+            .get(name)
+            .and_then(|s| self.by_name.get(&(kind, s)))
+            .copied()
     }
 
     pub fn sign(&self, s: SignId) -> &Sign {

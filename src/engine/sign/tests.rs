@@ -95,9 +95,13 @@ impl World {
 fn i_and_they_always_exist() {
     let wm = WorldModel::new();
     assert_eq!(wm.sign_count(), 2);
-    assert_eq!(wm.sign_named("I"), Some(wm.i));
-    assert_eq!(wm.sign_named("They"), Some(wm.they));
-    assert_eq!(wm.sign_named("they"), Some(wm.they), "names are case-insensitive");
+    assert_eq!(wm.sign_named(SignKind::Agent, "I"), Some(wm.i));
+    assert_eq!(wm.sign_named(SignKind::Agent, "They"), Some(wm.they));
+    assert_eq!(
+        wm.sign_named(SignKind::Agent, "they"),
+        Some(wm.they),
+        "names are case-insensitive"
+    );
     assert_ne!(wm.i, wm.they);
     assert_eq!(wm.sign(wm.i).kind, SignKind::Agent);
     assert_eq!(wm.sign(wm.they).kind, SignKind::Agent);
@@ -110,25 +114,40 @@ fn i_and_they_always_exist() {
     let w = WorldModel::with_symbols(sy);
     assert_eq!(w.sign_count(), 2);
     assert!(w.symbols.get("block").is_some());
-    assert_eq!(w.sign_named("block"), None, "a symbol alone is not a sign");
-    assert_eq!(w.sign_named("I"), Some(w.i));
+    assert_eq!(
+        w.sign_named(SignKind::Type, "block"),
+        None,
+        "a symbol alone is not a sign"
+    );
+    assert_eq!(w.sign_named(SignKind::Agent, "I"), Some(w.i));
     // Every grounded task has them too, I as the first agent's meaning.
     let t = blocks_task(3, 1);
-    assert!(t.model.sign_named("I").is_some() && t.model.sign_named("They").is_some());
+    assert!(
+        t.model.sign_named(SignKind::Agent, "I").is_some() && t.model.sign_named(SignKind::Agent, "They").is_some()
+    );
 }
 
 #[test]
-fn signs_are_added_once_per_name() {
+fn signs_are_added_once_per_kind_and_name() {
     let mut wm = WorldModel::new();
     let a = wm.add_sign("Block", SignKind::Type);
-    let b = wm.add_sign("block", SignKind::Object);
-    assert_eq!(a, b);
-    assert_eq!(wm.sign(a).kind, SignKind::Type, "the first kind stays");
+    assert_eq!(wm.add_sign("block", SignKind::Type), a, "names are case-insensitive");
     assert_eq!(wm.name(a), "block");
-    assert_eq!(wm.add_sign("i", SignKind::Object), wm.i);
-    assert_eq!(wm.sign_count(), 3);
+    // A type and an object, a predicate and an action, an object and the agent I: two signs
+    // each, whatever their names.
+    let b = wm.add_sign("block", SignKind::Object);
+    assert_ne!(a, b);
+    assert_eq!((wm.sign(a).kind, wm.sign(b).kind), (SignKind::Type, SignKind::Object));
+    let p = wm.add_sign("next", SignKind::Predicate);
+    let q = wm.add_sign("next", SignKind::Action);
+    assert_ne!(p, q);
+    assert_ne!(wm.add_sign("i", SignKind::Object), wm.i);
+    assert_eq!(wm.sign_named(SignKind::Action, "NEXT"), Some(q));
+    assert_eq!(wm.sign_named(SignKind::Predicate, "next"), Some(p));
+    assert_eq!(wm.sign_named(SignKind::Role, "next"), None);
+    assert_eq!(wm.sign_count(), 7);
     let ids: Vec<SignId> = wm.signs().collect();
-    assert_eq!(ids, vec![SignId(0), SignId(1), SignId(2)]);
+    assert_eq!(ids, (0..7).map(SignId).collect::<Vec<_>>());
 }
 
 #[test]
@@ -208,7 +227,7 @@ fn resonance_looks_into_linked_matrices() {
     let s2 = w.situation(vec![w.ev(on_ab2)]);
     let s3 = w.situation(vec![w.ev(on_ba)]);
     let s4 = w.situation(vec![w.not_ev(on_ab2)]);
-    let sit = w.wm.sign_named("situation").unwrap();
+    let sit = w.wm.sign_named(SignKind::Situation, "situation").unwrap();
     assert!(w.wm.resonate(&[Link::to(sit, s1)], &[Link::to(sit, s2)]));
     assert!(!w.wm.resonate(&[Link::to(sit, s1)], &[Link::to(sit, s3)]));
     assert!(
@@ -462,7 +481,7 @@ fn spread_up_reaches_the_matrices_that_use_a_sign() {
     let on_ab = w.fact(w.on, &[0, 1]);
     let clear_b = w.fact(w.clear, &[1]);
     let s = w.situation(vec![w.ev(on_ab), w.ev(clear_b)]);
-    let sit = w.wm.sign_named("situation").unwrap();
+    let sit = w.wm.sign_named(SignKind::Situation, "situation").unwrap();
     let b = w.objs[1];
     assert!(w.wm.spread_up(b, Network::Meaning, 0).matrices.is_empty());
     // Depth 1: b is used by the two fact meanings, whose signs are the predicates.
@@ -488,7 +507,7 @@ fn spread_up_reaches_the_matrices_that_use_a_sign() {
 fn spread_up_finds_action_significances_of_a_grounded_task() {
     let t = blocks_task(4, 2);
     let wm = &t.model;
-    let holding = wm.sign_named("holding").unwrap();
+    let holding = wm.sign_named(SignKind::Predicate, "holding").unwrap();
     let up = wm.spread_up(holding, Network::Significance, 1);
     let mut actions: Vec<&str> = up
         .signs
@@ -502,7 +521,7 @@ fn spread_up_finds_action_significances_of_a_grounded_task() {
     let a = &t.actions[0];
     let down = wm.spread_down(a.matrix, 1);
     for &x in a.args.iter() {
-        let s = wm.sign_named(wm.symbols.name(x)).unwrap();
+        let s = wm.sign_named(SignKind::Object, wm.symbols.name(x)).unwrap();
         assert!(down.signs.contains(&s));
     }
     for &f in &a.pre {
@@ -546,7 +565,11 @@ fn rebuilt_situation_matrix(t: &mut GroundTask, s: &[u64]) -> MatrixId {
         let args: Vec<EventSpec> = fact
             .args
             .iter()
-            .map(|&a| EventSpec::of(vec![Link::any(t.model.sign_named(t.model.symbols.name(a)).unwrap())]))
+            .map(|&a| {
+                EventSpec::of(vec![Link::any(
+                    t.model.sign_named(SignKind::Object, t.model.symbols.name(a)).unwrap(),
+                )])
+            })
             .collect();
         let m = t.model.add_matrix(pred, Network::Meaning, &args, &[]);
         events.push(EventSpec::of(vec![Link::to(pred, m)]));

@@ -253,7 +253,7 @@ impl SituationSigns {
         let cells = std::array::from_fn(|k| model.add_sign(&format!("cell-{k}"), SignKind::Object));
         let regions = std::array::from_fn(|k| model.add_sign(&format!("region-{k}"), SignKind::Object));
         let fixed = Fixed {
-            closely: model.sign_named("closely").expect("made above"),
+            closely: model.sign_named(SignKind::Predicate, "closely").expect("made above"),
             nothing: model.add_sign("nothing", SignKind::Object),
             outside: model.add_sign("outside", SignKind::Object),
             wall: model.add_sign("wall", SignKind::Object),
@@ -295,7 +295,7 @@ impl SituationSigns {
             let mut held = vec![Link::any(self.content), Link::any(cell)];
             held.extend(self.content_links(&f.contents[k]));
             events.push(EventSpec::of(held));
-            let dir = self.model.sign_named(cell_direction(k)).unwrap();
+            let dir = self.model.sign_named(SignKind::Object, cell_direction(k)).unwrap();
             events.push(EventSpec::of(vec![
                 Link::any(self.location),
                 Link::any(closely),
@@ -311,7 +311,7 @@ impl SituationSigns {
             Link::any(i),
         ]));
         if let Some(name) = super::task::orientation_name(s.orientation) {
-            let orient = self.model.sign_named(name).unwrap();
+            let orient = self.model.sign_named(SignKind::Object, name).unwrap();
             let orientation = self.fixed.orientation;
             events.push(EventSpec::of(vec![
                 Link::any(orientation),
@@ -341,10 +341,13 @@ impl SituationSigns {
             let mut held = vec![Link::any(self.content), Link::any(rs)];
             held.extend(self.content_links(&contents[k]));
             map_events.push(EventSpec::of(held));
-            let dist = self.model.sign_named(region_distance(f, r, &s.pos)).unwrap();
+            let dist = self
+                .model
+                .sign_named(SignKind::Predicate, region_distance(f, r, &s.pos))
+                .unwrap();
             let dir = self
                 .model
-                .sign_named(direction_to(&s.pos, &r.center(), r.max.x - r.min.x))
+                .sign_named(SignKind::Object, direction_to(&s.pos, &r.center(), r.max.x - r.min.x))
                 .unwrap();
             map_events.push(EventSpec::of(vec![
                 Link::any(self.location),
