@@ -269,7 +269,7 @@ fn disjunctive_goals_become_hidden_goal_actions() {
     assert_eq!(t.goal.len(), 1);
     assert!(t.goal_neg.is_empty());
     let g = t.goal[0];
-    assert_eq!(t.fact_name(g), "(goal-reached)");
+    assert_eq!(t.fact_name(g), "(goal reached)", "a name no PDDL predicate can have");
     assert!(!t.init.contains(&g));
     let alternatives: BTreeSet<BTreeSet<String>> = hidden
         .iter()

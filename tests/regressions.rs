@@ -72,7 +72,7 @@ fn hill_climbing_only_applies_applicable_actions() {
 }
 
 /// src/engine/planner.rs (`render` / `plan_pddl`): for a disjunctive goal the explanations
-/// are computed on the plan including the hidden `reach-goal` helper action, so the last
+/// are computed on the plan including the hidden `reach the goal` helper action, so the last
 /// visible step says "so that in step N+1 I can reach goal" about a step that is not in the
 /// plan, and the summary counts the helper ("In 3 steps … (goal reached holds)") for a
 /// 2-step plan.
