@@ -597,9 +597,10 @@ fn the_streamed_export_is_the_document_the_store_builds_and_a_failed_one_leaves_
         .unwrap();
     let store = rt.block_on(hiermap::store::Store::open(&a)).unwrap();
     let mut built = rt.block_on(store.export(true)).unwrap().to_json();
-    // The same moment is not the same millisecond: compare the rest.
+    // The same moment is not the same millisecond: compare the rest (both read back from
+    // text, as serde_json's float reading is not always exact to the last bit).
     built["exported_at"] = streamed["exported_at"].clone();
-    assert_eq!(streamed, built);
+    assert_eq!(streamed, json(&built.to_string()));
     // Gathered in memory, chunk by chunk, it is the same text again, and it reads back.
     let mut bytes = Vec::new();
     let n = rt.block_on(store.export_to(true, &mut bytes)).unwrap();
