@@ -556,3 +556,61 @@ fn quantified_goals_are_expanded() {
     assert_eq!(fact_names(&t, &t.goal), set(&["(r t3)"]));
     assert!(t.actions.iter().all(|a| !a.hidden));
 }
+
+const ROADS: &str = "(define (domain roads) (:requirements :typing :action-costs)
+  (:types place)
+  (:predicates (at ?p - place) (road ?a ?b - place))
+  (:functions (total-cost) - number (length ?a ?b - place) - number)
+  (:action drive :parameters (?a ?b - place)
+    :precondition (and (at ?a) (road ?a ?b))
+    :effect (and (not (at ?a)) (at ?b) (increase (total-cost) (length ?a ?b))))
+  (:action wait :parameters () :precondition (and) :effect (and (increase (total-cost) 2))))";
+
+fn roads(metric: &str) -> String {
+    format!(
+        "(define (problem r) (:domain roads) (:objects x y z w - place)
+          (:init (at x) (road x y) (road y z) (road x z) (road z w)
+                 (= (length x y) 7) (= (length y z) 3) (= (length x z) 12))
+          (:goal (at z)) {metric})"
+    )
+}
+
+#[test]
+fn ground_actions_carry_their_costs_and_an_undefined_cost_leaves_the_action_out() {
+    let t = ground_inline(ROADS, &roads("(:metric minimize (total-cost))"));
+    let cost = |name: &str| actions_named(&t, name).first().map(|(_, a)| a.cost);
+    assert_eq!(cost("(drive x y)"), Some(7));
+    assert_eq!(cost("(drive y z)"), Some(3));
+    assert_eq!(cost("(drive x z)"), Some(12));
+    // (length z w) has no value: driving there cannot be part of a valid plan.
+    assert_eq!(cost("(drive z w)"), None);
+    // Without the metric, every step costs 1.
+    let t = ground_inline(ROADS, &roads(""));
+    assert!(t.actions.iter().all(|a| a.cost == 1));
+    assert!(actions_named(&t, "(drive z w)").len() == 1);
+}
+
+#[test]
+fn a_plan_reports_its_cost() {
+    use hiermap::engine::plan::PlanStatus;
+    use hiermap::engine::{Hooks, PlanOptions, plan_pddl};
+    let d = parse_domain(ROADS).unwrap();
+    for (metric, by_length) in [("(:metric minimize (total-cost))", false), ("", true)] {
+        let p = parse_problem(&roads(metric), &d).unwrap();
+        let plan = plan_pddl(&d, &p, &PlanOptions::default(), Hooks::default()).unwrap();
+        assert_eq!(plan.status, PlanStatus::Solved);
+        let costs: u64 = plan
+            .steps
+            .iter()
+            .map(|s| match (by_length, s.args.as_slice()) {
+                (true, _) => 1,
+                (false, [a, b]) if a == "x" && b == "y" => 7,
+                (false, [a, b]) if a == "y" && b == "z" => 3,
+                (false, [a, b]) if a == "x" && b == "z" => 12,
+                (false, _) => 2,
+            })
+            .sum();
+        assert_eq!(plan.stats.cost, Some(costs), "{metric}: {:?}", plan.steps);
+        assert!(plan.to_text().contains(&format!("cost {costs}")));
+    }
+}

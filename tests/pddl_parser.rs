@@ -4,7 +4,7 @@
 mod common;
 
 use common::{fixture, load};
-use hiermap::engine::pddl::ast::{Effect, Formula, Term};
+use hiermap::engine::pddl::ast::{CostExpr, Effect, Formula, Term};
 use hiermap::engine::pddl::sexpr::{SExpr, read_all};
 use hiermap::engine::pddl::{PddlError, Pos, parse_domain, parse_problem};
 
@@ -366,7 +366,7 @@ fn problem_sections_are_read() {
 }
 
 #[test]
-fn action_costs_are_read_and_ignored() {
+fn action_costs_are_read() {
     let dt = "(define (domain costly)\n (:requirements :strips :action-costs)\n (:predicates (p) (q))\n (:functions (total-cost) - number)\n (:action a :parameters () :precondition (p) :effect (and (q) (increase (total-cost) 1))))";
     let d = parse_domain(dt).unwrap();
     assert_eq!(
@@ -377,12 +377,85 @@ fn action_costs_are_read_and_ignored() {
                 args: vec![],
                 pos: Pos { line: 5, col: 59 }
             }),
-            Effect::Cost
+            Effect::Cost(CostExpr::Number(1, Pos { line: 5, col: 86 }))
         ])
     );
+    assert!(d.functions.is_empty(), "total-cost is not a cost table");
     let pt = "(define (problem c) (:domain costly) (:init (p) (= (total-cost) 0) (not (q))) (:goal (q)) (:metric minimize (total-cost)))";
     let p = parse_problem(pt, &d).unwrap();
     assert_eq!(p.init.len(), 1, "(= (total-cost) 0) and negative facts add nothing");
+    assert!(p.minimize_cost);
+}
+
+const ROADS: &str = "(define (domain roads) (:requirements :typing :action-costs)
+  (:types place)
+  (:predicates (at ?p - place) (road ?a ?b - place))
+  (:functions (total-cost) - number (length ?a ?b - place) - number)
+  (:action drive :parameters (?a ?b - place)
+    :precondition (and (at ?a) (road ?a ?b))
+    :effect (and (not (at ?a)) (at ?b) (increase (total-cost) (length ?a ?b)))))";
+
+#[test]
+fn cost_functions_and_their_values_are_read() {
+    let d = parse_domain(ROADS).unwrap();
+    assert_eq!(d.functions.len(), 1);
+    assert_eq!(d.functions[0].name, "length");
+    assert_eq!(d.functions[0].params.len(), 2);
+    let Effect::And(es) = &d.actions[0].effect else {
+        panic!()
+    };
+    assert!(matches!(&es[2], Effect::Cost(CostExpr::Function { name, args, .. })
+            if name == "length" && args == &vec![Term::Var("?a".into()), Term::Var("?b".into())]));
+    let pt = "(define (problem r) (:domain roads) (:objects x y z - place)
+      (:init (at x) (road x y) (road y z) (= (length x y) 7) (= (LENGTH y z) 3) (= (total-cost) 0))
+      (:goal (at z)) (:metric minimize (total-cost)))";
+    let p = parse_problem(pt, &d).unwrap();
+    let values: Vec<(&str, Vec<&str>, u64)> = p
+        .function_values
+        .iter()
+        .map(|v| (v.name.as_str(), v.args.iter().map(String::as_str).collect(), v.value))
+        .collect();
+    assert_eq!(values, [("length", vec!["x", "y"], 7), ("length", vec!["y", "z"], 3)]);
+}
+
+#[test]
+fn faults_in_action_costs_are_refused_at_their_place() {
+    let domain = |effect: &str| ROADS.replace("(increase (total-cost) (length ?a ?b))", effect);
+    let e = inline_domain_err(&domain("(increase (total-cost) (width ?a ?b))"));
+    assert!(e.message().contains("unknown function 'width'"), "{}", e.message());
+    assert_eq!(e.pos(), pos(7, 63));
+    let e = inline_domain_err(&domain("(increase (total-cost) (length ?a))"));
+    assert!(e.message().contains("takes 2 argument(s), found 1"), "{}", e.message());
+    let e = inline_domain_err(&domain("(increase (total-cost) 2.5)"));
+    assert!(e.message().contains("non-negative integer"), "{}", e.message());
+    let e = inline_domain_err(&domain("(increase (total-cost) -1)"));
+    assert!(e.message().contains("non-negative integer"), "{}", e.message());
+    let e = inline_domain_err(&domain("(when (at ?b) (increase (total-cost) 1))"));
+    assert!(e.message().contains("under forall or when"), "{}", e.message());
+    let e = inline_domain_err(&domain("(increase (total-cost) (+ (length ?a ?b) 1))"));
+    assert!(e.message().contains("cost arithmetic"), "{}", e.message());
+    let e = inline_domain_err(&domain("(decrease (total-cost) 1)"));
+    assert!(e.message().contains("numeric effect (decrease"), "{}", e.message());
+    let e = inline_domain_err(&ROADS.replace("(length ?a ?b - place) - number", "(length ?a ?b - place) - place"));
+    assert!(e.message().contains("object fluents"), "{}", e.message());
+
+    let d = parse_domain(ROADS).unwrap();
+    let problem = |init: &str, metric: &str| {
+        format!(
+            "(define (problem r) (:domain roads) (:objects x y - place) (:init (at x) (road x y) {init}) (:goal (at y)) {metric})"
+        )
+    };
+    let err = |text: String| parse_problem(&text, &d).unwrap_err();
+    let e = err(problem("(= (length x y) 1) (= (length x y) 2)", ""));
+    assert!(e.message().contains("given a value twice"), "{}", e.message());
+    let e = err(problem("(= (width x y) 1)", ""));
+    assert!(e.message().contains("unknown function 'width'"), "{}", e.message());
+    let e = err(problem("(= (length x w) 1)", ""));
+    assert!(e.message().contains("unknown object 'w'"), "{}", e.message());
+    let e = err(problem("(= (length x y) 1.5)", ""));
+    assert!(e.message().contains("non-negative integer"), "{}", e.message());
+    let e = err(problem("", "(:metric maximize (total-cost))"));
+    assert!(e.message().contains("metric other than"), "{}", e.message());
 }
 
 // ---------------------------------------------------------------- refusals of the fixture files
@@ -551,10 +624,6 @@ fn numeric_conditions_and_effects_are_refused() {
             "(define (domain n)\n (:predicates (p))\n (:action a :parameters () :precondition (p) :effect (increase (fuel) 1)))",
             (3, 54),
         ),
-        (
-            "(define (domain n)\n (:predicates (p))\n (:functions (fuel ?x)))",
-            (3, 14),
-        ),
     ];
     for (text, (l, c)) in cases {
         let e = inline_domain_err(text);
@@ -674,7 +743,7 @@ fn variables_bound_by_quantifiers_are_in_scope_only_inside() {
 
 #[test]
 fn problem_level_refusals_name_the_place() {
-    let cases: [(&str, (u32, u32), &str); 7] = [
+    let cases: [(&str, (u32, u32), &str); 8] = [
         (
             "(define (problem x) (:domain tiny)\n (:objects o)\n (:init (q o o))\n (:goal (p)))",
             (3, 9),
@@ -702,6 +771,11 @@ fn problem_level_refusals_name_the_place() {
         ),
         (
             "(define (problem x) (:domain tiny)\n (:objects o)\n (:init (= (fuel) 3))\n (:goal (p)))",
+            (3, 9),
+            "unknown function 'fuel'",
+        ),
+        (
+            "(define (problem x) (:domain tiny)\n (:objects o)\n (:init (= (fuel) (fuel)))\n (:goal (p)))",
             (3, 9),
             "numeric",
         ),

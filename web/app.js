@@ -186,6 +186,7 @@ async function planView(id) {
     plan.problem ? [h("dt", {}, "Problem"), h("dd", {}, plan.problem)] : null,
     h("dt", {}, "Posted"), h("dd", {}, plan.created_at || ""),
     steps.length || !live ? [h("dt", {}, "Steps"), h("dd", {}, String(steps.length))] : null,
+    stats.cost !== undefined ? [h("dt", {}, "Cost"), h("dd", {}, String(stats.cost))] : null,
     stats.planning_ms !== undefined ? [h("dt", {}, "Planning time"), h("dd", {}, ms(stats.planning_ms))] : null,
     stats.reused !== undefined ? [h("dt", {}, "Experience"), h("dd", {},
       stats.reused ? ["reused ", (stats.precedents_used || []).map((p, i) => [i ? ", " : "", link(`/precedents/${encodeURIComponent(p)}`, p)])]

@@ -77,6 +77,10 @@ pub struct PlanStats {
     pub actions: usize,
     /// Steps removed by plan improvement after search.
     pub improved_by: usize,
+    /// A solved PDDL plan's cost: the sum of its actions' `total-cost` increases under
+    /// `(:metric minimize (total-cost))`, else its length.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cost: Option<u64>,
     /// Groups of the goal agenda, when the goals had a useful order (0 otherwise).
     pub agenda_entries: usize,
     pub agenda_solved: bool,
@@ -132,8 +136,9 @@ impl Plan {
     /// A readable text rendering.
     pub fn to_text(&self) -> String {
         let mut s = format!("{} / {}: {:?}", self.domain, self.problem, self.status).to_lowercase();
+        let cost = self.stats.cost.map_or(String::new(), |c| format!(", cost {c}"));
         s.push_str(&format!(
-            " — {} step(s), {:.1} ms, {} expanded, {} generated\n",
+            " — {} step(s){cost}, {:.1} ms, {} expanded, {} generated\n",
             self.steps.len(),
             self.stats.planning_ms,
             self.stats.expanded,

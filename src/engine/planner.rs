@@ -318,6 +318,9 @@ fn plan_budgeted(
         task.agents.retain(|&a| a != c.speaker);
         task.agents.insert(0, c.speaker);
     }
+    if status == PlanStatus::Solved {
+        stats.cost = Some(plan.iter().map(|&a| task.actions[a as usize].cost).sum());
+    }
     budget.check().map_err(PddlError::from)?;
     let trace = (status == PlanStatus::Solved).then(|| explain::Trace::from_ground(&task, &plan));
     let (mut steps, mut summary, subplans) = trace.as_ref().map(render).unwrap_or_default();

@@ -43,6 +43,9 @@ pub struct GroundAction {
     pub matrix: MatrixId,
     /// Compiled helper (disjunctive goal); never shown in a plan.
     pub hidden: bool,
+    /// What the action adds to the plan's cost: its `total-cost` increase under
+    /// `(:metric minimize (total-cost))`, else 1 (hidden helpers: 0).
+    pub cost: u64,
 }
 
 #[derive(Clone, Debug)]

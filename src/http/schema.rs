@@ -430,6 +430,10 @@ pub struct PlanStats {
     pub facts: u64,
     pub actions: u64,
     pub improved_by: u64,
+    /// A solved PDDL plan's cost: the sum of its actions' `total-cost` increases under
+    /// `(:metric minimize (total-cost))`, else its length.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cost: Option<u64>,
     pub agenda_entries: u64,
     pub agenda_solved: bool,
     pub fallback_used: bool,

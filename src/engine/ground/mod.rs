@@ -5,6 +5,7 @@
 //! the predicate signs its significance links to gained new reachable facts, and its roles are
 //! bound by joining those facts, never by a cartesian product over all objects.
 
+mod costs;
 mod model;
 pub mod normal;
 
@@ -91,7 +92,7 @@ fn flatten(e: &Effect, forall: &mut Vec<TypedName>, cond: &mut Vec<Formula>, out
             flatten(x, forall, cond, out);
             cond.pop();
         }
-        Effect::Cost => {}
+        Effect::Cost(_) => {}
     }
 }
 

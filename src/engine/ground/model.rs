@@ -292,6 +292,7 @@ pub(crate) fn assemble(
     }
     let trivially_unsolvable = disjuncts.is_empty();
 
+    let costs = super::costs::ActionCosts::new(domain, problem, &ctx.objects);
     let mut actions: Vec<GroundAction> = vec![];
     type Key = (u32, Vec<u32>, Vec<u32>, Vec<u32>, Vec<u32>, Vec<u32>);
     let mut seen_actions: FxHashSet<Key> = FxHashSet::default();
@@ -336,6 +337,10 @@ pub(crate) fn assemble(
         {
             continue; // the same ground action from another disjunct of the precondition
         }
+        // A cost function without a value for these objects: never validly applied.
+        let Some(cost) = costs.of(v.schema, &p.args) else {
+            continue;
+        };
         if !caps.is_empty() {
             let mut broken = false;
             for &a in p.add.iter().chain(p.cond.iter().flat_map(|c| c.2.iter())) {
@@ -412,6 +417,7 @@ pub(crate) fn assemble(
             cond,
             matrix,
             hidden: false,
+            cost,
         });
     }
 
@@ -447,6 +453,7 @@ pub(crate) fn assemble(
                 cond: vec![],
                 matrix: m,
                 hidden: true,
+                cost: 0,
             });
         }
         (vec![g], vec![])

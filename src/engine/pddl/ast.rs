@@ -56,8 +56,33 @@ pub enum Effect {
     Del(Atom),
     Forall(Vec<TypedName>, Box<Effect>),
     When(Formula, Box<Effect>),
-    /// `(increase (total-cost) …)`: action costs are read and ignored (plans are unit cost).
-    Cost,
+    /// `(increase (total-cost) X)` (`:action-costs`): what the action adds to the plan's cost.
+    Cost(CostExpr),
+}
+
+/// The amount of an `(increase (total-cost) …)`: a number, or a static function of the
+/// action's parameters and constants whose values the problem's `:init` gives.
+#[derive(Clone, Debug, PartialEq)]
+pub enum CostExpr {
+    Number(u64, Pos),
+    Function { name: String, args: Vec<Term>, pos: Pos },
+}
+
+/// A declared function (`:functions`) other than `total-cost`: a static cost table.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FunctionDecl {
+    pub name: String,
+    pub params: Vec<TypedName>,
+    pub pos: Pos,
+}
+
+/// A function's value in the problem's `:init`: `(= (road-length c1 c2) 7)`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FunctionValue {
+    pub name: String,
+    pub args: Vec<String>,
+    pub value: u64,
+    pub pos: Pos,
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -93,6 +118,8 @@ pub struct Domain {
     pub types: Vec<TypeDecl>,
     pub constants: Vec<TypedName>,
     pub predicates: Vec<PredicateDecl>,
+    /// Cost functions (`total-cost` itself is not listed).
+    pub functions: Vec<FunctionDecl>,
     pub actions: Vec<ActionSchema>,
     pub pos: Pos,
 }
@@ -174,5 +201,9 @@ pub struct Problem {
     pub init: Vec<GroundAtom>,
     pub goal: Formula,
     pub capabilities: Vec<Capability>,
+    /// Values of the domain's cost functions.
+    pub function_values: Vec<FunctionValue>,
+    /// `(:metric minimize (total-cost))`: plans are judged by their cost, not their length.
+    pub minimize_cost: bool,
     pub pos: Pos,
 }

@@ -198,7 +198,7 @@ fn numeric_refusal(pos: Pos, what: &str) -> PddlError {
     PddlError::unsupported(
         pos,
         format!(
-            "{what}: numeric fluents (requirement :numeric-fluents) are not supported; only (increase (total-cost) …) is read and ignored"
+            "{what}: numeric fluents (requirement :numeric-fluents) are not supported; only action costs are read ((increase (total-cost) N) or (increase (total-cost) (FUNCTION …)) with the function's values in :init)"
         ),
     )
 }
@@ -301,8 +301,8 @@ fn effect(e: &SExpr) -> R<Effect> {
         }
         "increase" | "decrease" | "assign" | "scale-up" | "scale-down" => {
             let is_total_cost = items.get(1).and_then(SExpr::head) == Some("total-cost");
-            if h == "increase" && is_total_cost {
-                Effect::Cost
+            if h == "increase" && is_total_cost && items.len() == 3 {
+                Effect::Cost(cost_expr(&items[2])?)
             } else {
                 return Err(numeric_refusal(pos, &format!("numeric effect ({h} …)")));
             }
@@ -315,6 +315,92 @@ fn effect(e: &SExpr) -> R<Effect> {
         }
         _ => Effect::Add(atom(items, pos)?),
     })
+}
+
+/// The amount of `(increase (total-cost) X)`: a non-negative integer, or `(FUNCTION ARGS…)`.
+fn cost_expr(e: &SExpr) -> R<CostExpr> {
+    match e {
+        SExpr::Atom(a, pos) => Ok(CostExpr::Number(cost_number(a, *pos)?, *pos)),
+        SExpr::List(items, pos) => {
+            let Some(name) = items.first().and_then(SExpr::atom) else {
+                return Err(PddlError::syntax(*pos, "a cost: a number or (FUNCTION ARGS…)"));
+            };
+            if name == "total-cost" {
+                return Err(numeric_refusal(*pos, "a cost that reads (total-cost)"));
+            }
+            if matches!(name, "+" | "-" | "*" | "/") {
+                return Err(numeric_refusal(*pos, &format!("cost arithmetic ({name} …)")));
+            }
+            let args = items[1..].iter().map(term).collect::<R<_>>()?;
+            Ok(CostExpr::Function {
+                name: name.to_string(),
+                args,
+                pos: *pos,
+            })
+        }
+    }
+}
+
+/// Action costs are non-negative integers (as in every IPC domain, and Fast Downward).
+fn cost_number(text: &str, pos: Pos) -> R<u64> {
+    let bad = || {
+        PddlError::invalid(
+            pos,
+            format!("a cost must be a non-negative integer (at most {MAX_COST}), found '{text}'"),
+        )
+    };
+    let v: f64 = text.parse().map_err(|_| bad())?;
+    if !(0.0..=MAX_COST as f64).contains(&v) || v.fract() != 0.0 {
+        return Err(bad());
+    }
+    Ok(v as u64)
+}
+
+/// The largest action cost read: sums of a plan's costs stay far from overflow.
+pub const MAX_COST: u64 = 1 << 32;
+
+/// `(:functions (total-cost) - number (road-length ?a ?b - loc) - number …)`.
+fn functions(body: &[SExpr]) -> R<Vec<FunctionDecl>> {
+    let mut out = vec![];
+    let mut i = 0;
+    while i < body.len() {
+        match &body[i] {
+            SExpr::List(l, pos) => {
+                let name = l
+                    .first()
+                    .ok_or_else(|| PddlError::syntax(*pos, "(FUNCTION ?PARAM … ) needs a name"))
+                    .and_then(|n| atom_of(n, "a function name"))?;
+                if name != "total-cost" {
+                    out.push(FunctionDecl {
+                        name: name.to_string(),
+                        params: typed_list(&l[1..], true)?,
+                        pos: *pos,
+                    });
+                }
+                i += 1;
+            }
+            SExpr::Atom(a, pos) if a == "-" => {
+                match body.get(i + 1).and_then(SExpr::atom) {
+                    Some("number") => {}
+                    Some(t) => {
+                        return Err(PddlError::unsupported(
+                            *pos,
+                            format!("functions of type '{t}' (object fluents)"),
+                        ));
+                    }
+                    None => return Err(PddlError::syntax(*pos, "'-' needs a type after it")),
+                }
+                i += 2;
+            }
+            SExpr::Atom(a, pos) => {
+                return Err(PddlError::syntax(
+                    *pos,
+                    format!("'{a}' in :functions: expected (FUNCTION ?PARAM …)"),
+                ));
+            }
+        }
+    }
+    Ok(out)
 }
 
 fn check_requirements(items: &[SExpr]) -> R<Vec<String>> {
@@ -345,6 +431,7 @@ pub fn domain(exprs: &[SExpr]) -> R<Domain> {
         types: vec![],
         constants: vec![],
         predicates: vec![],
+        functions: vec![],
         actions: vec![],
         pos: top.pos(),
     };
@@ -373,15 +460,7 @@ pub fn domain(exprs: &[SExpr]) -> R<Domain> {
                     predicates_into(p, &mut d.predicates)?;
                 }
             }
-            ":functions" => {
-                for f in body {
-                    if let Some(l) = f.list()
-                        && l.first().and_then(SExpr::atom) != Some("total-cost")
-                    {
-                        return Err(numeric_refusal(f.pos(), "function declaration"));
-                    }
-                }
-            }
+            ":functions" => d.functions.extend(functions(body)?),
             ":action" => d.actions.push(action(s, items)?),
             ":durative-action" => {
                 return Err(PddlError::unsupported(
@@ -546,6 +625,7 @@ fn scope_fits(scope: &[&str], vs: &[TypedName]) -> R<()> {
 /// The domain's predicates and constants by name: checks look names up, never scan.
 struct Index<'a> {
     preds: std::collections::HashMap<&'a str, &'a PredicateDecl>,
+    functions: std::collections::HashMap<&'a str, &'a FunctionDecl>,
     consts: std::collections::HashSet<&'a str>,
 }
 
@@ -553,7 +633,23 @@ impl<'a> Index<'a> {
     fn of(d: &'a Domain) -> Self {
         Index {
             preds: d.predicates.iter().map(|p| (p.name.as_str(), p)).collect(),
+            functions: d.functions.iter().map(|f| (f.name.as_str(), f)).collect(),
             consts: d.constants.iter().map(|c| c.name.as_str()).collect(),
+        }
+    }
+}
+
+/// A cost under `forall` or `when` is refused: a ground action's cost is one number.
+fn no_cost_inside(e: &Effect) -> R<()> {
+    match e {
+        Effect::And(es) => es.iter().try_for_each(no_cost_inside),
+        Effect::Forall(_, x) | Effect::When(_, x) => no_cost_inside(x),
+        Effect::Add(_) | Effect::Del(_) => Ok(()),
+        Effect::Cost(c) => {
+            let pos = match c {
+                CostExpr::Number(_, pos) | CostExpr::Function { pos, .. } => *pos,
+            };
+            Err(PddlError::unsupported(pos, "an action cost under forall or when"))
         }
     }
 }
@@ -626,7 +722,7 @@ fn effect_vars_unique(e: &Effect) -> R<()> {
             formula_vars_unique(c)?;
             effect_vars_unique(x)
         }
-        Effect::Add(_) | Effect::Del(_) | Effect::Cost => Ok(()),
+        Effect::Add(_) | Effect::Del(_) | Effect::Cost(_) => Ok(()),
     }
 }
 
@@ -673,7 +769,7 @@ fn check_effect_types(d: &Domain, e: &Effect) -> R<()> {
             check_formula_types(d, c)?;
             check_effect_types(d, x)
         }
-        Effect::Add(_) | Effect::Del(_) | Effect::Cost => Ok(()),
+        Effect::Add(_) | Effect::Del(_) | Effect::Cost(_) => Ok(()),
     }
 }
 
@@ -742,6 +838,7 @@ fn check_effect<'a>(d: &Index, e: &'a Effect, scope: &mut Vec<&'a str>, ctx: &st
         Effect::And(es) => es.iter().try_for_each(|g| check_effect(d, g, scope, ctx)),
         Effect::Add(a) | Effect::Del(a) => check_atom(d, a, scope, ctx),
         Effect::Forall(vs, g) => {
+            no_cost_inside(g)?;
             let n = scope.len();
             scope.extend(vs.iter().map(|v| v.name.as_str()));
             scope_fits(scope, vs)?;
@@ -750,10 +847,29 @@ fn check_effect<'a>(d: &Index, e: &'a Effect, scope: &mut Vec<&'a str>, ctx: &st
             r
         }
         Effect::When(c, g) => {
+            no_cost_inside(g)?;
             check_formula(d, c, scope, ctx)?;
             check_effect(d, g, scope, ctx)
         }
-        Effect::Cost => Ok(()),
+        Effect::Cost(CostExpr::Number(..)) => Ok(()),
+        Effect::Cost(CostExpr::Function { name, args, pos }) => {
+            let Some(f) = d.functions.get(name.as_str()) else {
+                return Err(PddlError::invalid(
+                    *pos,
+                    format!("in {ctx}: unknown function '{name}' (declare it in :functions)"),
+                ));
+            };
+            if f.params.len() != args.len() {
+                return Err(arity_error(
+                    *pos,
+                    &format!("in {ctx}: "),
+                    name,
+                    f.params.len(),
+                    args.len(),
+                ));
+            }
+            check_terms(d, args.iter(), scope, *pos, ctx)
+        }
     }
 }
 
@@ -768,6 +884,8 @@ pub fn problem(exprs: &[SExpr], d: &Domain) -> R<Problem> {
         init: vec![],
         goal: Formula::True,
         capabilities: vec![],
+        function_values: vec![],
+        minimize_cost: false,
         pos: top.pos(),
     };
     let mut saw_goal = false;
@@ -801,7 +919,7 @@ pub fn problem(exprs: &[SExpr], d: &Domain) -> R<Problem> {
             ":objects" => p.objects.extend(typed_list(body, false)?),
             ":init" => {
                 for a in body {
-                    init_atom(a, &mut p.init)?;
+                    init_atom(a, &mut p.init, &mut p.function_values)?;
                 }
             }
             ":goal" => {
@@ -817,7 +935,22 @@ pub fn problem(exprs: &[SExpr], d: &Domain) -> R<Problem> {
                     .ok_or_else(|| PddlError::syntax(s.pos(), "(:constraints …)"))?;
                 capabilities(c, &mut p.capabilities)?;
             }
-            ":metric" => {}
+            ":metric" => {
+                // Plans are judged by cost only as `(:metric minimize (total-cost))`.
+                match (
+                    body.first().and_then(SExpr::atom),
+                    body.get(1).and_then(SExpr::head),
+                    body.len(),
+                ) {
+                    (Some("minimize"), Some("total-cost"), 2) => p.minimize_cost = true,
+                    _ => {
+                        return Err(PddlError::unsupported(
+                            s.pos(),
+                            "a metric other than (:metric minimize (total-cost))",
+                        ));
+                    }
+                }
+            }
             other => return Err(PddlError::syntax(s.pos(), format!("unknown problem section '{other}'"))),
         }
     }
@@ -828,23 +961,39 @@ pub fn problem(exprs: &[SExpr], d: &Domain) -> R<Problem> {
     Ok(p)
 }
 
-fn init_atom(a: &SExpr, out: &mut Vec<GroundAtom>) -> R<()> {
+fn init_atom(a: &SExpr, out: &mut Vec<GroundAtom>, values: &mut Vec<FunctionValue>) -> R<()> {
     let l = list_of(a, "an initial fact")?;
     match a.head() {
         Some(":private") => {
             // (:private AGENT fact …): the facts hold like any other.
             for inner in l.iter().skip(2) {
-                init_atom(inner, out)?;
+                init_atom(inner, out, values)?;
             }
             Ok(())
         }
         Some("=") => {
-            // (= (total-cost) 0) is read and ignored; anything else numeric is refused.
-            if l.get(1).and_then(SExpr::head) == Some("total-cost") {
-                Ok(())
-            } else {
-                Err(numeric_refusal(a.pos(), "numeric initial value"))
+            // (= (total-cost) 0) says nothing; (= (FUNCTION OBJ…) N) is a cost function's value.
+            let (Some(SExpr::List(f, fpos)), Some(SExpr::Atom(n, npos)), 3) = (l.get(1), l.get(2), l.len()) else {
+                return Err(numeric_refusal(a.pos(), "numeric initial value"));
+            };
+            let name = f
+                .first()
+                .ok_or_else(|| PddlError::syntax(*fpos, "(= (FUNCTION OBJECT…) NUMBER)"))
+                .and_then(|x| atom_of(x, "a function name"))?;
+            let value = cost_number(n, *npos)?;
+            if name != "total-cost" {
+                let args = f[1..]
+                    .iter()
+                    .map(|x| atom_of(x, "an object").map(str::to_string))
+                    .collect::<R<_>>()?;
+                values.push(FunctionValue {
+                    name: name.to_string(),
+                    args,
+                    value,
+                    pos: a.pos(),
+                });
             }
+            Ok(())
         }
         Some("not") => Ok(()), // closed world: a negative initial fact says nothing new
         Some("at") if l.get(1).and_then(SExpr::atom).is_some_and(|t| t.parse::<f64>().is_ok()) => {
@@ -960,6 +1109,34 @@ fn check_problem(d: &Domain, p: &Problem) -> R<()> {
         }
         if let Some(x) = a.args.iter().find(|x| !known(x)) {
             return Err(PddlError::invalid(a.pos, format!("unknown object '{x}' in :init")));
+        }
+    }
+    let mut seen: std::collections::HashMap<(&str, &[String]), Pos> = Default::default();
+    for v in &p.function_values {
+        let Some(f) = ix.functions.get(v.name.as_str()) else {
+            return Err(PddlError::invalid(
+                v.pos,
+                format!(
+                    "unknown function '{}' in :init (declare it in the domain's :functions)",
+                    v.name
+                ),
+            ));
+        };
+        if f.params.len() != v.args.len() {
+            return Err(arity_error(v.pos, "", &v.name, f.params.len(), v.args.len()));
+        }
+        if let Some(x) = v.args.iter().find(|x| !known(x)) {
+            return Err(PddlError::invalid(v.pos, format!("unknown object '{x}' in :init")));
+        }
+        if let Some(first) = seen.insert((v.name.as_str(), v.args.as_slice()), v.pos) {
+            return Err(PddlError::invalid(
+                v.pos,
+                format!(
+                    "({} {}) is given a value twice (first at {first})",
+                    v.name,
+                    v.args.join(" ")
+                ),
+            ));
         }
     }
     let mut scope = vec![];

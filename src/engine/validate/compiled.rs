@@ -93,7 +93,7 @@ impl Compiled {
             }
             Effect::Add(x) => self.add.push(lit(a, names, &x.pred, &x.args)?),
             Effect::Del(x) => self.del.push(lit(a, names, &x.pred, &x.args)?),
-            Effect::Cost => {}
+            Effect::Cost(_) => {}
             Effect::Forall(..) | Effect::When(..) => return None,
         }
         Some(())

@@ -72,7 +72,7 @@ impl<'a> Names<'a> {
                 self.formula(c);
                 self.effect(x)
             }
-            Effect::Cost => {}
+            Effect::Cost(_) => {}
         }
     }
 
@@ -326,7 +326,7 @@ impl<'a> Sim<'a> {
                     self.effects(x, s, b, add, del)
                 }
             }
-            Effect::Cost => {}
+            Effect::Cost(_) => {}
         }
     }
 
@@ -528,7 +528,7 @@ fn effect_preds<'a>(e: &'a Effect, out: &mut Vec<&'a str>) {
         Effect::And(es) => es.iter().for_each(|x| effect_preds(x, out)),
         Effect::Add(a) | Effect::Del(a) => out.push(a.pred.as_str()),
         Effect::Forall(_, x) | Effect::When(_, x) => effect_preds(x, out),
-        Effect::Cost => {}
+        Effect::Cost(_) => {}
     }
 }
 
