@@ -614,3 +614,35 @@ fn a_plan_reports_its_cost() {
         assert!(plan.to_text().contains(&format!("cost {costs}")));
     }
 }
+
+/// A quantifier over a static relation of a parameter (recharging robots' configurations,
+/// assembly's parts): 2⁴⁰ alternatives lifted, a few facts once the parameter is bound and the
+/// static atoms are decided.
+#[test]
+fn a_quantified_condition_over_a_static_relation_grounds_to_its_instances() {
+    let domain = "(define (domain guard) (:requirements :adl :typing)
+      (:types loc config)
+      (:predicates (in-config ?c - config ?l - loc) (guarded ?l - loc) (done ?c - config))
+      (:action verify :parameters (?c - config)
+        :precondition (forall (?l - loc) (imply (in-config ?c ?l) (guarded ?l)))
+        :effect (done ?c))
+      (:action guard :parameters (?l - loc) :precondition (and) :effect (guarded ?l)))";
+    let locs: Vec<String> = (0..40).map(|i| format!("l{i}")).collect();
+    let problem = format!(
+        "(define (problem p) (:domain guard) (:objects {} - loc c0 c1 c2 - config)
+          (:init (in-config c0 l1) (in-config c0 l2) (in-config c1 l3))
+          (:goal (and (done c0) (done c1) (done c2))))",
+        locs.join(" ")
+    );
+    let t0 = std::time::Instant::now();
+    let t = ground_inline(domain, &problem);
+    assert!(t0.elapsed() < std::time::Duration::from_secs(2), "{:?}", t0.elapsed());
+    let pre = |name: &str| {
+        let (_, a) = actions_named(&t, name)[0];
+        fact_names(&t, &a.pre)
+    };
+    assert_eq!(pre("(verify c0)"), set(&["(guarded l1)", "(guarded l2)"]));
+    assert_eq!(pre("(verify c1)"), set(&["(guarded l3)"]));
+    assert_eq!(pre("(verify c2)"), set(&[]));
+    assert_eq!(actions_named(&t, "(verify c0)").len(), 1, "one alternative, not 2^40");
+}

@@ -32,6 +32,10 @@ struct Ctx<'a> {
     objects: Objects,
     preds: FxHashMap<String, u32>,
     type_cache: std::cell::RefCell<FxHashMap<Vec<String>, Vec<u32>>>,
+    /// Per predicate: does some action change it.
+    fluent: Vec<bool>,
+    /// The start situation's atoms of static predicates.
+    static_init: FxHashSet<(u32, Box<[u32]>)>,
 }
 
 impl Names for Ctx<'_> {
@@ -61,6 +65,12 @@ impl Names for Ctx<'_> {
     }
     fn budget(&self) -> &Budget<'_> {
         self.budget
+    }
+    fn static_truth(&self, pred: u32, args: &[u32]) -> Option<bool> {
+        if self.fluent.get(pred as usize).copied().unwrap_or(true) {
+            return None;
+        }
+        Some(self.static_init.contains(&(pred, Box::<[u32]>::from(args))))
     }
 }
 
@@ -93,6 +103,97 @@ fn flatten(e: &Effect, forall: &mut Vec<TypedName>, cond: &mut Vec<Formula>, out
             cond.pop();
         }
         Effect::Cost(_) => {}
+    }
+}
+
+/// Most bindings of a schema's parameters a too-large precondition is split into.
+const MAX_SPLIT: usize = 4096;
+
+/// A precondition too large to expand lifted, expanded once per binding of the parameters
+/// that static atoms in it read (as Fast Downward's translator instantiates first): each
+/// binding decides those atoms, so `(forall (?l) (imply (needs ?c ?l) (done ?l)))` becomes
+/// the few `(done l)` of that `?c`. Each disjunct keeps its binding as equalities. `None`
+/// when no parameter reads a static atom, or there are too many bindings.
+fn split_on_static_params(
+    a: &ActionSchema,
+    scope: &[(String, T)],
+    vars: &mut Vec<Vec<String>>,
+    ctx: &Ctx,
+) -> Option<Result<Vec<Vec<Lit>>, PddlError>> {
+    let mut read = FxHashSet::default();
+    static_vars(&a.precondition, ctx, &mut read);
+    let params: Vec<usize> = (0..a.params.len())
+        .filter(|&i| read.contains(a.params[i].name.as_str()))
+        .collect();
+    if params.is_empty() {
+        return None;
+    }
+    let typed: Vec<TypedName> = params.iter().map(|&i| a.params[i].clone()).collect();
+    let count = typed
+        .iter()
+        .map(|v| ctx.objects_of(&v.ty).len())
+        .try_fold(1usize, |n, k| n.checked_mul(k))?;
+    if count > MAX_SPLIT {
+        return None;
+    }
+    let combos = match normal::combos(&typed, ctx) {
+        Ok(c) => c,
+        Err(x) => return Some(Err(x.into())),
+    };
+    let mut out = vec![];
+    for combo in combos {
+        let mut scope = scope.to_vec();
+        for (&i, &o) in params.iter().zip(&combo) {
+            scope[i].1 = T::Obj(o);
+        }
+        let mut env = Env {
+            scope,
+            vars: &mut *vars,
+            lift: true,
+        };
+        let d = match dnf(&a.precondition, false, &mut env, ctx, a.pos) {
+            Ok(d) => d,
+            Err(e) => return Some(Err(e)),
+        };
+        for mut lits in d {
+            for (&i, &o) in params.iter().zip(&combo) {
+                lits.push(Lit::Eq(T::Var(i as u32), T::Obj(o)));
+            }
+            out.push(lits);
+            if out.len() > normal::MAX_DISJUNCTS {
+                return Some(Err(PddlError::unsupported(
+                    a.pos,
+                    format!(
+                        "the condition expands to more than {} alternatives",
+                        normal::MAX_DISJUNCTS
+                    ),
+                )));
+            }
+        }
+    }
+    Some(Ok(out))
+}
+
+/// The variables that atoms of static predicates in `f` read.
+fn static_vars<'a>(f: &'a Formula, ctx: &Ctx, out: &mut FxHashSet<&'a str>) {
+    match f {
+        Formula::Atom(at) => {
+            if ctx.preds.get(&at.pred).is_some_and(|&p| !ctx.fluent[p as usize]) {
+                for t in &at.args {
+                    if let Term::Var(v) = t {
+                        out.insert(v.as_str());
+                    }
+                }
+            }
+        }
+        Formula::True | Formula::Eq(..) => {}
+        Formula::Not(g) => static_vars(g, ctx, out),
+        Formula::And(gs) | Formula::Or(gs) => gs.iter().for_each(|g| static_vars(g, ctx, out)),
+        Formula::Imply(x, y) => {
+            static_vars(x, ctx, out);
+            static_vars(y, ctx, out);
+        }
+        Formula::Forall(_, g) | Formula::Exists(_, g) => static_vars(g, ctx, out),
     }
 }
 
@@ -216,12 +317,14 @@ pub fn ground_in(domain: &Domain, problem: &Problem, budget: &Budget) -> Result<
         .enumerate()
         .map(|(i, p)| (p.name.clone(), i as u32))
         .collect();
-    let ctx = Ctx {
+    let mut ctx = Ctx {
         domain,
         budget,
         objects,
         preds,
         type_cache: Default::default(),
+        fluent: vec![],
+        static_init: Default::default(),
     };
     let npred = domain.predicates.len();
 
@@ -236,6 +339,20 @@ pub fn ground_in(domain: &Domain, problem: &Problem, budget: &Budget) -> Result<
         }
         flat_effects.push(out);
     }
+    let mut static_init = FxHashSet::default();
+    for g in &problem.init {
+        let p = ctx.pred(&g.pred, g.pos)?;
+        if !fluent[p as usize] {
+            let args = g
+                .args
+                .iter()
+                .map(|x| ctx.object(x, g.pos))
+                .collect::<Result<Box<[u32]>, _>>()?;
+            static_init.insert((p, args));
+        }
+    }
+    ctx.fluent = fluent.clone();
+    ctx.static_init = static_init;
 
     let mut wm = model::Builder::new(domain, &ctx.objects);
     let agents = agents_of(domain, &ctx);
@@ -253,11 +370,17 @@ pub fn ground_in(domain: &Domain, problem: &Problem, budget: &Budget) -> Result<
             .collect();
         let disjuncts = {
             let mut env = Env {
-                scope,
+                scope: scope.clone(),
                 vars: &mut vars,
                 lift: true,
             };
-            dnf(&a.precondition, false, &mut env, &ctx, a.pos)?
+            match dnf(&a.precondition, false, &mut env, &ctx, a.pos) {
+                Ok(d) => d,
+                Err(e @ PddlError::Unsupported { .. }) => {
+                    split_on_static_params(a, &scope, &mut vars, &ctx).ok_or(e)??
+                }
+                Err(e) => return Err(e),
+            }
         };
         for lits in disjuncts {
             let matrix = wm.action_significance(a, si, &lits, &vars, &ctx);

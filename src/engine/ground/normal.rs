@@ -37,6 +37,13 @@ pub trait Names {
     fn objects_of(&self, ty: &[String]) -> Vec<u32>;
     /// The run's budget: expansion ticks it and estimates sizes against it.
     fn budget(&self) -> &Budget<'_>;
+    /// Whether a ground atom of a static predicate (one no action changes) holds; `None`
+    /// for fluent predicates. Static atoms are decided as the condition is expanded, so a
+    /// quantifier over a static relation (`(forall (?l) (imply (in-config ?c ?l) …))`)
+    /// leaves only the instances that matter.
+    fn static_truth(&self, _pred: u32, _args: &[u32]) -> Option<bool> {
+        None
+    }
 }
 
 /// Rough bytes of one literal in a conjunction (the enum and its argument vector).
@@ -129,13 +136,26 @@ pub fn dnf(f: &Formula, neg: bool, env: &mut Env, names: &dyn Names, pos: Pos) -
         (Formula::True, true) => vec![],
         (Formula::Atom(a), _) => {
             let pred = names.pred(&a.pred, a.pos)?;
-            let args = a
+            let args: Vec<T> = a
                 .args
                 .iter()
                 .map(|t| env.lookup(t, names, a.pos))
                 .collect::<Result<_, _>>()?;
-            let at = LAtom { pred, args };
-            vec![vec![if neg { Lit::Neg(at) } else { Lit::Pos(at) }]]
+            let ground: Option<Vec<u32>> = args
+                .iter()
+                .map(|t| match *t {
+                    T::Obj(o) => Some(o),
+                    T::Var(_) => None,
+                })
+                .collect();
+            match ground.and_then(|g| names.static_truth(pred, &g[..])) {
+                Some(holds) if holds != neg => vec![vec![]],
+                Some(_) => vec![],
+                None => {
+                    let at = LAtom { pred, args };
+                    vec![vec![if neg { Lit::Neg(at) } else { Lit::Pos(at) }]]
+                }
+            }
         }
         (Formula::Eq(x, y, p), _) => {
             let (x, y) = (env.lookup(x, names, *p)?, env.lookup(y, names, *p)?);
@@ -162,6 +182,10 @@ pub fn dnf(f: &Formula, neg: bool, env: &mut Env, names: &dyn Names, pos: Pos) -
             let mut out = vec![];
             for g in gs {
                 out.extend(dnf(g, neg, env, names, pos)?);
+                if out.iter().any(Vec::is_empty) {
+                    // One alternative always holds: so does the disjunction.
+                    return Ok(vec![vec![]]);
+                }
                 if out.len() > MAX_DISJUNCTS {
                     return Err(PddlError::unsupported(
                         pos,
@@ -174,7 +198,13 @@ pub fn dnf(f: &Formula, neg: bool, env: &mut Env, names: &dyn Names, pos: Pos) -
         (Formula::Imply(a, b), false) => {
             // a → b  ≡  ¬a ∨ b
             let mut out = dnf(a, true, env, names, pos)?;
+            if out.iter().any(Vec::is_empty) {
+                return Ok(vec![vec![]]);
+            }
             out.extend(dnf(b, false, env, names, pos)?);
+            if out.iter().any(Vec::is_empty) {
+                return Ok(vec![vec![]]);
+            }
             out
         }
         (Formula::Imply(a, b), true) => {
@@ -221,6 +251,9 @@ pub fn dnf(f: &Formula, neg: bool, env: &mut Env, names: &dyn Names, pos: Pos) -
                     let r = dnf(g, neg, env, names, pos);
                     env.scope.truncate(n);
                     out.extend(r?);
+                    if out.iter().any(Vec::is_empty) {
+                        return Ok(vec![vec![]]);
+                    }
                     if out.len() > MAX_DISJUNCTS {
                         return Err(PddlError::unsupported(
                             pos,

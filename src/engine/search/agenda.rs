@@ -11,15 +11,19 @@ use crate::engine::task::{FactId, GroundTask};
 /// Above this many goal facts the pairwise test is skipped (it is quadratic).
 const MAX_GOALS: usize = 120;
 
-/// Ordered groups of goal facts; a single group means "no useful order".
-pub fn goal_agenda(task: &GroundTask) -> Vec<Vec<FactId>> {
+/// Ordered groups of goal facts; a single group means "no useful order". `stop` is read
+/// as the work goes: when it says the time for the agenda is over, there is none (`None`).
+pub fn goal_agenda(task: &GroundTask, stop: &dyn Fn() -> bool) -> Option<Vec<Vec<FactId>>> {
     let goals = &task.goal;
     let k = goals.len();
     if !(2..=MAX_GOALS).contains(&k) || task.actions.iter().any(|a| !a.cond.is_empty()) {
-        return vec![goals.clone()];
+        return Some(vec![goals.clone()]);
     }
     let nf = task.facts.len();
-    let mutex = super::mutex::Mutexes::compute(task);
+    let mutex = super::mutex::Mutexes::compute(task, stop);
+    if stop() {
+        return None;
+    }
     // The facts false whenever g holds: mutex with g when mutexes are known, else those
     // deleted by every achiever of g.
     let false_with: Vec<Vec<FactId>> = goals
@@ -59,11 +63,14 @@ pub fn goal_agenda(task: &GroundTask) -> Vec<Vec<FactId>> {
                 }
             }
         }
-        return order(goals, &before);
+        return Some(order(goals, &before));
     }
     let mut reach = vec![false; nf];
     let mut pending = vec![0u32; task.actions.len()];
     for j in 0..k {
+        if stop() {
+            return None;
+        }
         let g1 = goals[j];
         reach.fill(false);
         for &f in &task.init {
@@ -80,7 +87,7 @@ pub fn goal_agenda(task: &GroundTask) -> Vec<Vec<FactId>> {
             }
         }
     }
-    order(goals, &before)
+    Some(order(goals, &before))
 }
 
 /// Groups the goals by their depth in the order's strongly connected components.

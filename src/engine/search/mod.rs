@@ -217,7 +217,14 @@ fn synthesize_with(task: &GroundTask, limits: &mut Limits, t0: Instant, deadline
     };
     let mut total = Stats::default();
     let agenda = if limits.strategy.agenda {
-        agenda::goal_agenda(task)
+        // Ordering the goals may take a tenth of the time at most; past it, there is none.
+        let by = deadline.map(|d| t0 + (d.saturating_duration_since(t0)) / 10);
+        let cancel = limits.cancel;
+        let stop = || {
+            by.is_some_and(|b| Instant::now() >= b)
+                || cancel.is_some_and(|c| c.load(std::sync::atomic::Ordering::Relaxed))
+        };
+        agenda::goal_agenda(task, &stop).unwrap_or_default()
     } else {
         vec![]
     };

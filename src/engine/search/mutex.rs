@@ -6,6 +6,9 @@ use crate::engine::task::{FactId, GroundTask};
 
 /// Above this many facts the quadratic table is not built.
 pub const MAX_FACTS: usize = 3000;
+/// Above this much work a fixpoint round (actions × facts) the table is not built either: it
+/// would cost more than the search it is meant to guide.
+pub const MAX_ROUND_WORK: usize = 50_000_000;
 
 pub struct Mutexes {
     n: usize,
@@ -14,9 +17,14 @@ pub struct Mutexes {
 }
 
 impl Mutexes {
-    pub fn compute(task: &GroundTask) -> Option<Self> {
+    /// The table, or `None` when the task is too large for it, has conditional effects, or
+    /// `stop` says the time for it is over (it is read once an action).
+    pub fn compute(task: &GroundTask, stop: &dyn Fn() -> bool) -> Option<Self> {
         let n = task.facts.len();
-        if n > MAX_FACTS || task.actions.iter().any(|a| !a.cond.is_empty()) {
+        if n > MAX_FACTS
+            || n.saturating_mul(task.actions.len()) > MAX_ROUND_WORK
+            || task.actions.iter().any(|a| !a.cond.is_empty())
+        {
             return None;
         }
         let mut m = Mutexes {
@@ -32,6 +40,9 @@ impl Mutexes {
         loop {
             let mut changed = false;
             for (ai, a) in task.actions.iter().enumerate() {
+                if stop() {
+                    return None;
+                }
                 let ok = a.pre.iter().all(|&p| a.pre.iter().all(|&q| m.can(p, q)));
                 if !ok {
                     continue;
