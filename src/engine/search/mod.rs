@@ -217,8 +217,12 @@ fn synthesize_with(task: &GroundTask, limits: &mut Limits, t0: Instant, deadline
     };
     let mut total = Stats::default();
     let agenda = if limits.strategy.agenda {
-        // Ordering the goals may take a tenth of the time at most; past it, there is none.
-        let by = deadline.map(|d| t0 + (d.saturating_duration_since(t0)) / 10);
+        // Ordering the goals may take a quarter of the time at most; past it, there is none
+        // (its mutexes can take seconds on a large task, and without an order the search
+        // still has the rest).
+        // The window starts now: a fallback run starts late in the shared time.
+        let now = Instant::now();
+        let by = deadline.map(|d| now + d.saturating_duration_since(now) / 4);
         let cancel = limits.cancel;
         let stop = || {
             by.is_some_and(|b| Instant::now() >= b)
