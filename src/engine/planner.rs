@@ -321,10 +321,17 @@ fn plan_budgeted(
     if status == PlanStatus::Solved {
         stats.cost = Some(plan.iter().map(|&a| task.actions[a as usize].cost).sum());
     }
-    budget.check().map_err(PddlError::from)?;
-    let trace = (status == PlanStatus::Solved).then(|| explain::Trace::from_ground(&task, &plan));
+    // Only a solved plan has explaining left to do under the budget; a search that ended by
+    // its limit keeps its figures (a spent budget here would replace them with zeros).
+    let solved = status == PlanStatus::Solved;
+    if solved {
+        budget.check().map_err(PddlError::from)?;
+    }
+    let trace = solved.then(|| explain::Trace::from_ground(&task, &plan));
     let (mut steps, mut summary, subplans) = trace.as_ref().map(render).unwrap_or_default();
-    budget.check().map_err(PddlError::from)?;
+    if solved {
+        budget.check().map_err(PddlError::from)?;
+    }
     if let Some((id, _)) = &reused {
         for s in &mut steps {
             s.precedent = Some(id.clone());
