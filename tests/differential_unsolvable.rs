@@ -262,6 +262,18 @@ fn write_atom(rng: &mut Rng, t: &Task, a: &Atom, arg: &dyn Fn(usize) -> String) 
     s + ")"
 }
 
+/// ` A … (not B) …`: the atoms `pos`, then `neg` negated.
+fn literals(rng: &mut Rng, t: &Task, pos: &[Atom], neg: &[Atom], arg: &dyn Fn(usize) -> String) -> String {
+    let mut out = String::new();
+    for a in pos {
+        out += &format!(" {}", write_atom(rng, t, a, arg));
+    }
+    for a in neg {
+        out += &format!(" (not {})", write_atom(rng, t, a, arg));
+    }
+    out
+}
+
 fn pddl(rng: &mut Rng, t: &Task) -> (String, String) {
     let mut d = format!(
         "(define (domain {}) (:requirements :strips :typing{})\n  (:types {} - object)\n  (:predicates",
@@ -284,21 +296,9 @@ fn pddl(rng: &mut Rng, t: &Task) -> (String, String) {
             d += &format!(" ?v{i} - {}", rng.cased(&t.types[ty]));
         }
         d += ")\n    :precondition (and";
-        for a in &s.pre {
-            d += " ";
-            d += &write_atom(rng, t, a, &param);
-        }
-        for a in &s.pre_neg {
-            d += &format!(" (not {})", write_atom(rng, t, a, &param));
-        }
+        d += &literals(rng, t, &s.pre, &s.pre_neg, &param);
         d += ")\n    :effect (and";
-        for a in &s.add {
-            d += " ";
-            d += &write_atom(rng, t, a, &param);
-        }
-        for a in &s.del {
-            d += &format!(" (not {})", write_atom(rng, t, a, &param));
-        }
+        d += &literals(rng, t, &s.add, &s.del, &param);
         d += "))\n";
     }
     d += ")\n";

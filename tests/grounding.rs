@@ -557,14 +557,8 @@ fn quantified_goals_are_expanded() {
     assert!(t.actions.iter().all(|a| !a.hidden));
 }
 
-const ROADS: &str = "(define (domain roads) (:requirements :typing :action-costs)
-  (:types place)
-  (:predicates (at ?p - place) (road ?a ?b - place))
-  (:functions (total-cost) - number (length ?a ?b - place) - number)
-  (:action drive :parameters (?a ?b - place)
-    :precondition (and (at ?a) (road ?a ?b))
-    :effect (and (not (at ?a)) (at ?b) (increase (total-cost) (length ?a ?b))))
-  (:action wait :parameters () :precondition (and) :effect (and (increase (total-cost) 2))))";
+/// A cost function over a parameter pair, and a step of a fixed cost.
+const ROADS: &str = "costs/roads.pddl";
 
 fn roads(metric: &str) -> String {
     format!(
@@ -577,7 +571,7 @@ fn roads(metric: &str) -> String {
 
 #[test]
 fn ground_actions_carry_their_costs_and_an_undefined_cost_leaves_the_action_out() {
-    let t = ground_inline(ROADS, &roads("(:metric minimize (total-cost))"));
+    let t = ground_inline(&fixture(ROADS), &roads("(:metric minimize (total-cost))"));
     let cost = |name: &str| actions_named(&t, name).first().map(|(_, a)| a.cost);
     assert_eq!(cost("(drive x y)"), Some(7));
     assert_eq!(cost("(drive y z)"), Some(3));
@@ -585,7 +579,7 @@ fn ground_actions_carry_their_costs_and_an_undefined_cost_leaves_the_action_out(
     // (length z w) has no value: driving there cannot be part of a valid plan.
     assert_eq!(cost("(drive z w)"), None);
     // Without the metric, every step costs 1.
-    let t = ground_inline(ROADS, &roads(""));
+    let t = ground_inline(&fixture(ROADS), &roads(""));
     assert!(t.actions.iter().all(|a| a.cost == 1));
     assert!(actions_named(&t, "(drive z w)").len() == 1);
 }
@@ -594,7 +588,7 @@ fn ground_actions_carry_their_costs_and_an_undefined_cost_leaves_the_action_out(
 fn a_plan_reports_its_cost() {
     use hiermap::engine::plan::PlanStatus;
     use hiermap::engine::{Hooks, PlanOptions, plan_pddl};
-    let d = parse_domain(ROADS).unwrap();
+    let d = parse_domain(&fixture(ROADS)).unwrap();
     for (metric, by_length) in [("(:metric minimize (total-cost))", false), ("", true)] {
         let p = parse_problem(&roads(metric), &d).unwrap();
         let plan = plan_pddl(&d, &p, &PlanOptions::default(), Hooks::default()).unwrap();

@@ -387,17 +387,12 @@ fn action_costs_are_read() {
     assert!(p.minimize_cost);
 }
 
-const ROADS: &str = "(define (domain roads) (:requirements :typing :action-costs)
-  (:types place)
-  (:predicates (at ?p - place) (road ?a ?b - place))
-  (:functions (total-cost) - number (length ?a ?b - place) - number)
-  (:action drive :parameters (?a ?b - place)
-    :precondition (and (at ?a) (road ?a ?b))
-    :effect (and (not (at ?a)) (at ?b) (increase (total-cost) (length ?a ?b)))))";
+/// A cost function over a parameter pair, and a step of a fixed cost.
+const ROADS: &str = "costs/roads.pddl";
 
 #[test]
 fn cost_functions_and_their_values_are_read() {
-    let d = parse_domain(ROADS).unwrap();
+    let d = parse_domain(&fixture(ROADS)).unwrap();
     assert_eq!(d.functions.len(), 1);
     assert_eq!(d.functions[0].name, "length");
     assert_eq!(d.functions[0].params.len(), 2);
@@ -420,7 +415,7 @@ fn cost_functions_and_their_values_are_read() {
 
 #[test]
 fn faults_in_action_costs_are_refused_at_their_place() {
-    let domain = |effect: &str| ROADS.replace("(increase (total-cost) (length ?a ?b))", effect);
+    let domain = |effect: &str| fixture(ROADS).replace("(increase (total-cost) (length ?a ?b))", effect);
     let e = inline_domain_err(&domain("(increase (total-cost) (width ?a ?b))"));
     assert!(e.message().contains("unknown function 'width'"), "{}", e.message());
     assert_eq!(e.pos(), pos(7, 63));
@@ -436,10 +431,11 @@ fn faults_in_action_costs_are_refused_at_their_place() {
     assert!(e.message().contains("cost arithmetic"), "{}", e.message());
     let e = inline_domain_err(&domain("(decrease (total-cost) 1)"));
     assert!(e.message().contains("numeric effect (decrease"), "{}", e.message());
-    let e = inline_domain_err(&ROADS.replace("(length ?a ?b - place) - number", "(length ?a ?b - place) - place"));
+    let e =
+        inline_domain_err(&fixture(ROADS).replace("(length ?a ?b - place) - number", "(length ?a ?b - place) - place"));
     assert!(e.message().contains("object fluents"), "{}", e.message());
 
-    let d = parse_domain(ROADS).unwrap();
+    let d = parse_domain(&fixture(ROADS)).unwrap();
     let problem = |init: &str, metric: &str| {
         format!(
             "(define (problem r) (:domain roads) (:objects x y - place) (:init (at x) (road x y) {init}) (:goal (at y)) {metric})"

@@ -176,36 +176,38 @@ async fn read_more(s: &mut TcpStream, buf: &mut Vec<u8>) -> Result<(), String> {
     Ok(())
 }
 
+/// Where the line starting at `buf[at..]` ends (its CRLF), reading more as needed.
+async fn line_end(s: &mut TcpStream, buf: &mut Vec<u8>, at: usize) -> Result<usize, String> {
+    loop {
+        if let Some(i) = find(&buf[at..], b"\r\n") {
+            return Ok(at + i);
+        }
+        if buf.len() - at > 1024 {
+            return Err("a chunk line over 1 KiB".into());
+        }
+        read_more(s, buf).await?;
+    }
+}
+
 /// A chunked body starting at `buf[start..]` (RFC 9112 §7.1), taken out of `buf`. A body cut
 /// off before its last chunk is an error, as it is to any client.
 async fn read_chunked(s: &mut TcpStream, buf: &mut Vec<u8>, start: usize) -> Result<Vec<u8>, String> {
     let mut body = Vec::new();
     let mut at = start;
     loop {
-        let line_end = loop {
-            if let Some(i) = find(&buf[at..], b"\r\n") {
-                break at + i;
-            }
-            if buf.len() - at > 1024 {
-                return Err("a chunk size line over 1 KiB".into());
-            }
-            read_more(s, buf).await?;
-        };
-        let line = std::str::from_utf8(&buf[at..line_end]).map_err(|_| "a chunk size not UTF-8")?;
+        let size_end = line_end(s, buf, at).await?;
+        let line = std::str::from_utf8(&buf[at..size_end]).map_err(|_| "a chunk size not UTF-8")?;
         let hex = line.split(';').next().unwrap_or("").trim();
         let size = usize::from_str_radix(hex, 16).map_err(|_| format!("a bad chunk size '{hex}'"))?;
-        at = line_end + 2;
+        at = size_end + 2;
         if size == 0 {
             // Trailers (none expected) end with an empty line.
             loop {
-                if let Some(i) = find(&buf[at..], b"\r\n") {
-                    let empty = i == 0;
-                    at += i + 2;
-                    if empty {
-                        break;
-                    }
-                } else {
-                    read_more(s, buf).await?;
+                let end = line_end(s, buf, at).await?;
+                let empty = end == at;
+                at = end + 2;
+                if empty {
+                    break;
                 }
             }
             buf.drain(..at);

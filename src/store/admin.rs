@@ -179,26 +179,6 @@ pub struct ImportReport {
 }
 
 impl ExperienceDoc {
-    /// The document's JSON text, written straight from the records (the plans are the bulk
-    /// of a base: [`ExperienceDoc::to_json`] would copy each of them once more).
-    pub fn to_json_bytes(&self) -> Vec<u8> {
-        let head = ExperienceDoc {
-            exported_at: self.exported_at.clone(),
-            precedents: self.precedents.clone(),
-            plans: None,
-            rekeyed: vec![],
-        };
-        let mut out = serde_json::to_vec(&head.to_json()).expect("JSON values serialise");
-        if let Some(plans) = &self.plans {
-            // `{…}` → `{…,"plans":[…]}`
-            out.pop();
-            out.extend_from_slice(b",\"plans\":");
-            serde_json::to_writer(&mut out, plans).expect("plan records serialise");
-            out.push(b'}');
-        }
-        out
-    }
-
     /// The document as JSON.
     pub fn to_json(&self) -> Value {
         let mut m = Map::new();

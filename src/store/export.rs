@@ -50,14 +50,16 @@ struct Chunks<'s, S> {
 impl<S: ExportSink + Send> Chunks<'_, S> {
     async fn put(&mut self, bytes: &[u8]) -> Result<(), StoreError> {
         self.buf.extend_from_slice(bytes);
-        if self.buf.len() >= EXPORT_CHUNK {
-            self.flush().await?;
-        }
-        Ok(())
+        self.spill().await
     }
 
     async fn put_json(&mut self, v: &impl Serialize) -> Result<(), StoreError> {
         serde_json::to_writer(&mut self.buf, v).map_err(|e| StoreError::Corrupt(e.to_string()))?;
+        self.spill().await
+    }
+
+    /// Hands the buffer on once it holds a chunk.
+    async fn spill(&mut self) -> Result<(), StoreError> {
         if self.buf.len() >= EXPORT_CHUNK {
             self.flush().await?;
         }

@@ -23,8 +23,10 @@ pub(super) struct ActionCosts {
     unit: bool,
     /// Per schema: the sum of these is its ground action's cost.
     parts: Vec<Vec<Part>>,
-    /// Function values by (function, objects).
-    values: FxHashMap<(u32, Box<[u32]>), u64>,
+    /// Per function: its values by argument objects.
+    values: Vec<FxHashMap<Box<[u32]>, u64>>,
+    /// The arguments of the function being read (reused: no allocation per ground action).
+    key: Vec<u32>,
 }
 
 impl ActionCosts {
@@ -64,22 +66,29 @@ impl ActionCosts {
                 out
             })
             .collect();
-        let values = problem
-            .function_values
-            .iter()
-            .filter_map(|v| {
-                let f = *fn_index.get(v.name.as_str())?;
-                let args: Option<Box<[u32]>> = v.args.iter().map(|a| objects.index.get(a).copied()).collect();
-                Some(((f, args?), v.value))
-            })
-            .collect();
-        ActionCosts { unit, parts, values }
+        let mut values = vec![FxHashMap::default(); domain.functions.len()];
+        for v in &problem.function_values {
+            // The converter checked every name.
+            let Some(&f) = fn_index.get(v.name.as_str()) else {
+                continue;
+            };
+            let args: Option<Box<[u32]>> = v.args.iter().map(|a| objects.index.get(a).copied()).collect();
+            if let Some(args) = args {
+                values[f as usize].insert(args, v.value);
+            }
+        }
+        ActionCosts {
+            unit,
+            parts,
+            values,
+            key: vec![],
+        }
     }
 
     /// The cost of `schema` with its parameters bound to `args` (objects), or `None` when a
     /// function it reads has no value for them: such an action can never be applied (VAL
     /// rejects a plan that reads an undefined function), so it is left out.
-    pub(super) fn of(&self, schema: u32, args: &[u32]) -> Option<u64> {
+    pub(super) fn of(&mut self, schema: u32, args: &[u32]) -> Option<u64> {
         if self.unit {
             return Some(1);
         }
@@ -88,14 +97,12 @@ impl ActionCosts {
             sum = sum.saturating_add(match part {
                 Part::Number(n) => *n,
                 Part::Function { f, args: slots } => {
-                    let key: Box<[u32]> = slots
-                        .iter()
-                        .map(|a| match a {
-                            Arg::Param(i) => args.get(*i).copied().unwrap_or(u32::MAX),
-                            Arg::Object(o) => *o,
-                        })
-                        .collect();
-                    *self.values.get(&(*f, key))?
+                    self.key.clear();
+                    self.key.extend(slots.iter().map(|a| match a {
+                        Arg::Param(i) => args.get(*i).copied().unwrap_or(u32::MAX),
+                        Arg::Object(o) => *o,
+                    }));
+                    *self.values[*f as usize].get(self.key.as_slice())?
                 }
             });
         }

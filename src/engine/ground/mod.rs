@@ -34,8 +34,8 @@ struct Ctx<'a> {
     type_cache: std::cell::RefCell<FxHashMap<Vec<String>, Vec<u32>>>,
     /// Per predicate: does some action change it.
     fluent: Vec<bool>,
-    /// The start situation's atoms of static predicates.
-    static_init: FxHashSet<(u32, Box<[u32]>)>,
+    /// Per static predicate: the argument lists its start-situation atoms have.
+    static_init: Vec<FxHashSet<Box<[u32]>>>,
 }
 
 impl Names for Ctx<'_> {
@@ -70,7 +70,7 @@ impl Names for Ctx<'_> {
         if self.fluent.get(pred as usize).copied().unwrap_or(true) {
             return None;
         }
-        Some(self.static_init.contains(&(pred, Box::<[u32]>::from(args))))
+        Some(self.static_init[pred as usize].contains(args))
     }
 }
 
@@ -112,34 +112,30 @@ const MAX_SPLIT: usize = 4096;
 /// A precondition too large to expand lifted, expanded once per binding of the parameters
 /// that static atoms in it read (as Fast Downward's translator instantiates first): each
 /// binding decides those atoms, so `(forall (?l) (imply (needs ?c ?l) (done ?l)))` becomes
-/// the few `(done l)` of that `?c`. Each disjunct keeps its binding as equalities. `None`
-/// when no parameter reads a static atom, or there are too many bindings.
+/// the few `(done l)` of that `?c`. Each disjunct keeps its binding as equalities. When no
+/// parameter reads a static atom, or there are too many bindings, the lifted expansion's
+/// `refusal` stands.
 fn split_on_static_params(
     a: &ActionSchema,
     scope: &[(String, T)],
     vars: &mut Vec<Vec<String>>,
     ctx: &Ctx,
-) -> Option<Result<Vec<Vec<Lit>>, PddlError>> {
+    refusal: PddlError,
+) -> Result<Vec<Vec<Lit>>, PddlError> {
     let mut read = FxHashSet::default();
     static_vars(&a.precondition, ctx, &mut read);
     let params: Vec<usize> = (0..a.params.len())
         .filter(|&i| read.contains(a.params[i].name.as_str()))
         .collect();
-    if params.is_empty() {
-        return None;
-    }
     let typed: Vec<TypedName> = params.iter().map(|&i| a.params[i].clone()).collect();
     let count = typed
         .iter()
         .map(|v| ctx.objects_of(&v.ty).len())
-        .try_fold(1usize, |n, k| n.checked_mul(k))?;
-    if count > MAX_SPLIT {
-        return None;
+        .try_fold(1usize, |n, k| n.checked_mul(k));
+    if params.is_empty() || count.is_none_or(|n| n > MAX_SPLIT) {
+        return Err(refusal);
     }
-    let combos = match normal::combos(&typed, ctx) {
-        Ok(c) => c,
-        Err(x) => return Some(Err(x.into())),
-    };
+    let combos = normal::combos(&typed, ctx)?;
     let mut out = vec![];
     for combo in combos {
         let mut scope = scope.to_vec();
@@ -151,27 +147,17 @@ fn split_on_static_params(
             vars: &mut *vars,
             lift: true,
         };
-        let d = match dnf(&a.precondition, false, &mut env, ctx, a.pos) {
-            Ok(d) => d,
-            Err(e) => return Some(Err(e)),
-        };
-        for mut lits in d {
+        for mut lits in dnf(&a.precondition, false, &mut env, ctx, a.pos)? {
             for (&i, &o) in params.iter().zip(&combo) {
                 lits.push(Lit::Eq(T::Var(i as u32), T::Obj(o)));
             }
             out.push(lits);
             if out.len() > normal::MAX_DISJUNCTS {
-                return Some(Err(PddlError::unsupported(
-                    a.pos,
-                    format!(
-                        "the condition expands to more than {} alternatives",
-                        normal::MAX_DISJUNCTS
-                    ),
-                )));
+                return Err(normal::too_many(a.pos));
             }
         }
     }
-    Some(Ok(out))
+    Ok(out)
 }
 
 /// The variables that atoms of static predicates in `f` read.
@@ -339,19 +325,30 @@ pub fn ground_in(domain: &Domain, problem: &Problem, budget: &Budget) -> Result<
         }
         flat_effects.push(out);
     }
-    let mut static_init = FxHashSet::default();
+
+    // The start situation's atoms; those of static predicates are what normalisation decides
+    // static atoms by.
+    let mut atoms = Atoms {
+        by_pred: vec![vec![]; npred],
+        ..Default::default()
+    };
+    let mut init_atoms = vec![];
+    let mut static_init: Vec<FxHashSet<Box<[u32]>>> = vec![Default::default(); npred];
     for g in &problem.init {
         let p = ctx.pred(&g.pred, g.pos)?;
+        let args = g
+            .args
+            .iter()
+            .map(|x| ctx.object(x, g.pos))
+            .collect::<Result<Vec<_>, _>>()?;
+        atoms.reach(p, &args);
+        init_atoms.push(atoms.id(p, &args));
         if !fluent[p as usize] {
-            let args = g
-                .args
-                .iter()
-                .map(|x| ctx.object(x, g.pos))
-                .collect::<Result<Box<[u32]>, _>>()?;
-            static_init.insert((p, args));
+            static_init[p as usize].insert(args.into());
         }
     }
-    ctx.fluent = fluent.clone();
+    let init_set: FxHashSet<u32> = init_atoms.iter().copied().collect();
+    ctx.fluent = fluent;
     ctx.static_init = static_init;
 
     let mut wm = model::Builder::new(domain, &ctx.objects);
@@ -376,9 +373,7 @@ pub fn ground_in(domain: &Domain, problem: &Problem, budget: &Budget) -> Result<
             };
             match dnf(&a.precondition, false, &mut env, &ctx, a.pos) {
                 Ok(d) => d,
-                Err(e @ PddlError::Unsupported { .. }) => {
-                    split_on_static_params(a, &scope, &mut vars, &ctx).ok_or(e)??
-                }
+                Err(e @ PddlError::Unsupported { .. }) => split_on_static_params(a, &scope, &mut vars, &ctx, e)?,
                 Err(e) => return Err(e),
             }
         };
@@ -396,22 +391,6 @@ pub fn ground_in(domain: &Domain, problem: &Problem, budget: &Budget) -> Result<
         variants.iter().enumerate().map(|(i, v)| (v.matrix, i as u32)).collect();
 
     // Relaxed reachability from the start situation.
-    let mut atoms = Atoms {
-        by_pred: vec![vec![]; npred],
-        ..Default::default()
-    };
-    let mut init_atoms = vec![];
-    for g in &problem.init {
-        let p = ctx.pred(&g.pred, g.pos)?;
-        let args = g
-            .args
-            .iter()
-            .map(|x| ctx.object(x, g.pos))
-            .collect::<Result<Vec<_>, _>>()?;
-        atoms.reach(p, &args);
-        init_atoms.push(atoms.id(p, &args));
-    }
-    let init_set: FxHashSet<u32> = init_atoms.iter().copied().collect();
     let mut pending: Vec<Pending> = vec![];
     let mut seen: FxHashSet<(u32, Box<[u32]>)> = Default::default();
     let mut active: Vec<bool> = vec![true; variants.len()];
@@ -428,7 +407,7 @@ pub fn ground_in(domain: &Domain, problem: &Problem, budget: &Budget) -> Result<
                 continue;
             }
             let mut found: Vec<Vec<u32>> = vec![];
-            enumerate(&ctx, &atoms, &init_set, &fluent, v, &mut found)?;
+            enumerate(&ctx, &atoms, &init_set, &ctx.fluent, v, &mut found)?;
             for binding in found {
                 budget.tick()?;
                 if !seen.insert((vi as u32, binding.clone().into())) {
@@ -440,7 +419,7 @@ pub fn ground_in(domain: &Domain, problem: &Problem, budget: &Budget) -> Result<
                     &ctx,
                     &mut atoms,
                     &init_set,
-                    &fluent,
+                    &ctx.fluent,
                     v,
                     &binding,
                     &flat_effects[v.schema as usize],
@@ -497,7 +476,7 @@ pub fn ground_in(domain: &Domain, problem: &Problem, budget: &Budget) -> Result<
         &ctx,
         &atoms,
         &init_atoms,
-        &fluent,
+        &ctx.fluent,
         &variants,
         pending,
         agents,

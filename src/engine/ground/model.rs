@@ -292,7 +292,7 @@ pub(crate) fn assemble(
     }
     let trivially_unsolvable = disjuncts.is_empty();
 
-    let costs = super::costs::ActionCosts::new(domain, problem, &ctx.objects);
+    let mut costs = super::costs::ActionCosts::new(domain, problem, &ctx.objects);
     let mut actions: Vec<GroundAction> = vec![];
     type Key = (u32, Vec<u32>, Vec<u32>, Vec<u32>, Vec<u32>, Vec<u32>);
     let mut seen_actions: FxHashSet<Key> = FxHashSet::default();

@@ -30,6 +30,14 @@ pub enum Lit {
 /// Most disjuncts one condition may expand to; beyond it the task is refused, not hung.
 pub const MAX_DISJUNCTS: usize = 4096;
 
+/// The refusal of a condition past [`MAX_DISJUNCTS`], at `pos`.
+pub fn too_many(pos: Pos) -> PddlError {
+    PddlError::unsupported(
+        pos,
+        format!("the condition expands to more than {MAX_DISJUNCTS} alternatives"),
+    )
+}
+
 /// What normalisation needs to know of the task.
 pub trait Names {
     fn pred(&self, name: &str, pos: Pos) -> Result<u32, PddlError>;
@@ -93,10 +101,7 @@ fn and(parts: Vec<Vec<Vec<Lit>>>, pos: Pos, budget: &Budget) -> Result<Vec<Vec<L
         }
         let next_len = acc.len().saturating_mul(p.len());
         if next_len > MAX_DISJUNCTS {
-            return Err(PddlError::unsupported(
-                pos,
-                format!("the condition expands to more than {MAX_DISJUNCTS} alternatives"),
-            ));
+            return Err(too_many(pos));
         }
         let lits = acc.iter().map(Vec::len).max().unwrap_or(0) + p.iter().map(Vec::len).max().unwrap_or(0);
         budget.fits(next_len.saturating_mul(lits.saturating_mul(LIT_BYTES)))?;
@@ -120,6 +125,11 @@ fn and(parts: Vec<Vec<Vec<Lit>>>, pos: Pos, budget: &Budget) -> Result<Vec<Vec<L
 }
 
 /// Removes repeated literals, keeping the first of each.
+/// A disjunction with an empty (always true) alternative.
+fn always(d: &[Vec<Lit>]) -> bool {
+    d.iter().any(Vec::is_empty)
+}
+
 fn dedupe(c: &mut Vec<Lit>) {
     if c.len() < 2 {
         return;
@@ -181,16 +191,14 @@ pub fn dnf(f: &Formula, neg: bool, env: &mut Env, names: &dyn Names, pos: Pos) -
         (Formula::Or(gs), false) | (Formula::And(gs), true) => {
             let mut out = vec![];
             for g in gs {
-                out.extend(dnf(g, neg, env, names, pos)?);
-                if out.iter().any(Vec::is_empty) {
+                let part = dnf(g, neg, env, names, pos)?;
+                if always(&part) {
                     // One alternative always holds: so does the disjunction.
                     return Ok(vec![vec![]]);
                 }
+                out.extend(part);
                 if out.len() > MAX_DISJUNCTS {
-                    return Err(PddlError::unsupported(
-                        pos,
-                        format!("the condition expands to more than {MAX_DISJUNCTS} alternatives"),
-                    ));
+                    return Err(too_many(pos));
                 }
             }
             out
@@ -198,13 +206,14 @@ pub fn dnf(f: &Formula, neg: bool, env: &mut Env, names: &dyn Names, pos: Pos) -
         (Formula::Imply(a, b), false) => {
             // a → b  ≡  ¬a ∨ b
             let mut out = dnf(a, true, env, names, pos)?;
-            if out.iter().any(Vec::is_empty) {
+            if always(&out) {
                 return Ok(vec![vec![]]);
             }
-            out.extend(dnf(b, false, env, names, pos)?);
-            if out.iter().any(Vec::is_empty) {
+            let then = dnf(b, false, env, names, pos)?;
+            if always(&then) {
                 return Ok(vec![vec![]]);
             }
+            out.extend(then);
             out
         }
         (Formula::Imply(a, b), true) => {
@@ -250,15 +259,13 @@ pub fn dnf(f: &Formula, neg: bool, env: &mut Env, names: &dyn Names, pos: Pos) -
                     }
                     let r = dnf(g, neg, env, names, pos);
                     env.scope.truncate(n);
-                    out.extend(r?);
-                    if out.iter().any(Vec::is_empty) {
+                    let part = r?;
+                    if always(&part) {
                         return Ok(vec![vec![]]);
                     }
+                    out.extend(part);
                     if out.len() > MAX_DISJUNCTS {
-                        return Err(PddlError::unsupported(
-                            pos,
-                            format!("the condition expands to more than {MAX_DISJUNCTS} alternatives"),
-                        ));
+                        return Err(too_many(pos));
                     }
                 }
                 out
