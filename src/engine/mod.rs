@@ -1,5 +1,6 @@
 //! The HierMAP planning engine: a pure library (no I/O, no global state).
 
+pub mod axioms;
 pub mod budget;
 pub mod coalition;
 pub mod error;

@@ -478,7 +478,7 @@ fn final_situation(task: &GroundTask, plan: &[ActionId]) -> Vec<u32> {
     let mut s = from_facts(&task.init, words);
     let mut next = vec![];
     for &a in plan {
-        apply(&s, &task.actions[a as usize], &mut next);
+        apply(task, &s, &task.actions[a as usize], &mut next);
         std::mem::swap(&mut s, &mut next);
     }
     true_facts(&s).collect()

@@ -1,6 +1,7 @@
 //! The grounded task the search runs on: every fact and action keeps the sign-model matrix
 //! it stands for, so explanations and precedents can always go back to signs.
 
+use super::axioms::Axioms;
 use super::sign::{EventSpec, Link, MatrixId, Network, SignKind, WorldModel};
 use super::symbol::Sym;
 
@@ -68,6 +69,8 @@ pub struct GroundTask {
     /// The goal can be proven unreachable during grounding.
     pub trivially_unsolvable: bool,
     pub static_facts: usize,
+    /// Rules of the derived predicates (none for most tasks).
+    pub axioms: Axioms,
 }
 
 impl GroundTask {

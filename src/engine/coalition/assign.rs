@@ -114,7 +114,7 @@ pub fn assignments(
         let a = choice[depth][k];
         chosen.truncate(depth);
         chosen.push(a);
-        apply(&states[depth], &task.actions[a as usize], &mut scratch);
+        apply(task, &states[depth], &task.actions[a as usize], &mut scratch);
         std::mem::swap(&mut states[depth + 1], &mut scratch);
         if depth + 1 == n {
             let end = &states[n];

@@ -141,7 +141,7 @@ fn replay_ground(
         if !applicable(&cur, act) {
             return None;
         }
-        apply(&cur, act, &mut next);
+        apply(task, &cur, act, &mut next);
         std::mem::swap(&mut cur, &mut next);
         plan.push(a);
     }

@@ -85,13 +85,15 @@ impl Trace {
         let mut steps = Vec::with_capacity(visible.len());
         for &a in &visible {
             let act = &task.actions[a as usize];
-            apply(&s, act, &mut next);
-            // Only facts an effect names can change: look at those, not every fact.
+            apply(task, &s, act, &mut next);
+            // Only facts an effect names, and derived facts, can change: look at those, not
+            // every fact.
             let touched = act
                 .add
                 .iter()
                 .chain(&act.del)
-                .chain(act.cond.iter().flat_map(|c| c.add.iter().chain(&c.del)));
+                .chain(act.cond.iter().flat_map(|c| c.add.iter().chain(&c.del)))
+                .chain(task.axioms.derived());
             let (mut made_true, mut made_false) = (vec![], vec![]);
             for &f in touched {
                 match (has(&s, f), has(&next, f)) {

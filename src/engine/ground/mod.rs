@@ -109,37 +109,48 @@ fn flatten(e: &Effect, forall: &mut Vec<TypedName>, cond: &mut Vec<Formula>, out
 /// Most bindings of a schema's parameters a too-large precondition is split into.
 const MAX_SPLIT: usize = 4096;
 
-/// A precondition too large to expand lifted, expanded once per binding of the parameters
-/// that static atoms in it read (as Fast Downward's translator instantiates first): each
-/// binding decides those atoms, so `(forall (?l) (imply (needs ?c ?l) (done ?l)))` becomes
-/// the few `(done l)` of that `?c`. Each disjunct keeps its binding as equalities. When no
-/// parameter reads a static atom, or there are too many bindings, the lifted expansion's
-/// `refusal` stands.
+/// A condition too large to expand lifted, expanded once per binding of the variables that
+/// static atoms in it read (as Fast Downward's translator instantiates first): each binding
+/// decides those atoms, so `(forall (?l) (imply (needs ?c ?l) (done ?l)))` becomes the few
+/// `(done l)` of that `?c`. The variables are the `params` and the existentials at the top
+/// of `body` (which become variables of the rule after the parameters). Each disjunct keeps
+/// its binding as equalities. When no such variable reads a static atom, or there are too
+/// many bindings, the lifted expansion's `refusal` stands.
 fn split_on_static_params(
-    a: &ActionSchema,
-    scope: &[(String, T)],
+    params: &[TypedName],
+    body: &Formula,
+    pos: Pos,
     vars: &mut Vec<Vec<String>>,
     ctx: &Ctx,
     refusal: PddlError,
 ) -> Result<Vec<Vec<Lit>>, PddlError> {
-    let mut read = FxHashSet::default();
-    static_vars(&a.precondition, ctx, &mut read);
-    let params: Vec<usize> = (0..a.params.len())
-        .filter(|&i| read.contains(a.params[i].name.as_str()))
+    let (outer, core) = pull_exists(body, params);
+    let all: Vec<TypedName> = params.iter().chain(&outer).cloned().collect();
+    vars.truncate(params.len());
+    vars.extend(outer.iter().map(|v| v.ty.clone()));
+    let scope: Vec<(String, T)> = all
+        .iter()
+        .enumerate()
+        .map(|(i, p)| (p.name.clone(), T::Var(i as u32)))
         .collect();
-    let typed: Vec<TypedName> = params.iter().map(|&i| a.params[i].clone()).collect();
+    let mut read = FxHashSet::default();
+    static_vars(&core, ctx, &mut read);
+    let split: Vec<usize> = (0..all.len())
+        .filter(|&i| read.contains(all[i].name.as_str()))
+        .collect();
+    let typed: Vec<TypedName> = split.iter().map(|&i| all[i].clone()).collect();
     let count = typed
         .iter()
         .map(|v| ctx.objects_of(&v.ty).len())
         .try_fold(1usize, |n, k| n.checked_mul(k));
-    if params.is_empty() || count.is_none_or(|n| n > MAX_SPLIT) {
+    if split.is_empty() || count.is_none_or(|n| n > MAX_SPLIT) {
         return Err(refusal);
     }
     let combos = normal::combos(&typed, ctx)?;
     let mut out = vec![];
     for combo in combos {
-        let mut scope = scope.to_vec();
-        for (&i, &o) in params.iter().zip(&combo) {
+        let mut scope = scope.clone();
+        for (&i, &o) in split.iter().zip(&combo) {
             scope[i].1 = T::Obj(o);
         }
         let mut env = Env {
@@ -147,17 +158,38 @@ fn split_on_static_params(
             vars: &mut *vars,
             lift: true,
         };
-        for mut lits in dnf(&a.precondition, false, &mut env, ctx, a.pos)? {
-            for (&i, &o) in params.iter().zip(&combo) {
+        for mut lits in dnf(&core, false, &mut env, ctx, pos)? {
+            for (&i, &o) in split.iter().zip(&combo) {
                 lits.push(Lit::Eq(T::Var(i as u32), T::Obj(o)));
             }
             out.push(lits);
             if out.len() > normal::MAX_DISJUNCTS {
-                return Err(normal::too_many(a.pos));
+                return Err(normal::too_many(pos));
             }
         }
     }
     Ok(out)
+}
+
+/// `(and A (exists (?x) B))` as `?x` and `(and A B)`: the existentials at the top of a
+/// condition, through conjunctions, with what they quantify. A variable named like one
+/// already taken stays where it is.
+fn pull_exists(f: &Formula, taken: &[TypedName]) -> (Vec<TypedName>, Formula) {
+    fn go(f: &Formula, names: &mut Vec<String>, out: &mut Vec<TypedName>) -> Formula {
+        match f {
+            Formula::Exists(vs, g) if vs.iter().all(|v| !names.contains(&v.name)) => {
+                names.extend(vs.iter().map(|v| v.name.clone()));
+                out.extend(vs.iter().cloned());
+                go(g, names, out)
+            }
+            Formula::And(gs) => Formula::And(gs.iter().map(|g| go(g, names, out)).collect()),
+            other => other.clone(),
+        }
+    }
+    let mut names: Vec<String> = taken.iter().map(|v| v.name.clone()).collect();
+    let mut out = vec![];
+    let core = go(f, &mut names, &mut out);
+    (out, core)
 }
 
 /// The variables that atoms of static predicates in `f` read.
@@ -191,6 +223,49 @@ struct Variant {
     lits: Vec<Lit>,
     /// Significance matrix of the action sign for this variant.
     matrix: MatrixId,
+}
+
+/// A derived predicate's rule under one disjunct of its body.
+struct AxiomVariant {
+    axiom: u32,
+    /// Types of the variables: the head's first, then lifted existentials.
+    vars: Vec<Vec<String>>,
+    lits: Vec<Lit>,
+}
+
+/// What the join reads of a variant or an axiom variant.
+struct Rule<'a> {
+    vars: &'a [Vec<String>],
+    lits: &'a [Lit],
+    /// Leading variables that are parameters (bound even when no condition reads them).
+    nparams: usize,
+}
+
+impl Variant {
+    fn rule<'a>(&'a self, domain: &Domain) -> Rule<'a> {
+        Rule {
+            vars: &self.vars,
+            lits: &self.lits,
+            nparams: domain.actions[self.schema as usize].params.len(),
+        }
+    }
+}
+
+impl AxiomVariant {
+    fn rule<'a>(&'a self, domain: &Domain) -> Rule<'a> {
+        Rule {
+            vars: &self.vars,
+            lits: &self.lits,
+            nparams: domain.axioms[self.axiom as usize].params.len(),
+        }
+    }
+}
+
+/// A ground rule found by reachability, before fact ids exist: atom ids.
+struct PendingAxiom {
+    head: u32,
+    pre: Vec<u32>,
+    pre_neg: Vec<u32>,
 }
 
 /// Atoms seen so far, reachable or not, with per-predicate lists of the reachable ones.
@@ -325,6 +400,10 @@ pub fn ground_in(domain: &Domain, problem: &Problem, budget: &Budget) -> Result<
         }
         flat_effects.push(out);
     }
+    // Derived predicates change whenever what their rules read does.
+    for ax in &domain.axioms {
+        fluent[ctx.pred(&ax.pred, ax.pos)? as usize] = true;
+    }
 
     // The start situation's atoms; those of static predicates are what normalisation decides
     // static atoms by.
@@ -373,7 +452,9 @@ pub fn ground_in(domain: &Domain, problem: &Problem, budget: &Budget) -> Result<
             };
             match dnf(&a.precondition, false, &mut env, &ctx, a.pos) {
                 Ok(d) => d,
-                Err(e @ PddlError::Unsupported { .. }) => split_on_static_params(a, &scope, &mut vars, &ctx, e)?,
+                Err(e @ PddlError::Unsupported { .. }) => {
+                    split_on_static_params(&a.params, &a.precondition, a.pos, &mut vars, &ctx, e)?
+                }
                 Err(e) => return Err(e),
             }
         };
@@ -387,6 +468,20 @@ pub fn ground_in(domain: &Domain, problem: &Problem, budget: &Budget) -> Result<
             });
         }
     }
+    let axiom_variants = axiom_variants(domain, &ctx)?;
+    let mut axioms_using: Vec<Vec<u32>> = vec![vec![]; npred];
+    for (i, v) in axiom_variants.iter().enumerate() {
+        for l in &v.lits {
+            if let Lit::Pos(a) = l
+                && axioms_using[a.pred as usize].last() != Some(&(i as u32))
+            {
+                axioms_using[a.pred as usize].push(i as u32);
+            }
+        }
+    }
+    let mut axiom_active = vec![true; axiom_variants.len()];
+    let mut pending_axioms: Vec<PendingAxiom> = vec![];
+    let mut seen_axioms: FxHashSet<(u32, Box<[u32]>)> = Default::default();
     let variant_of_matrix: FxHashMap<MatrixId, u32> =
         variants.iter().enumerate().map(|(i, v)| (v.matrix, i as u32)).collect();
 
@@ -407,7 +502,7 @@ pub fn ground_in(domain: &Domain, problem: &Problem, budget: &Budget) -> Result<
                 continue;
             }
             let mut found: Vec<Vec<u32>> = vec![];
-            enumerate(&ctx, &atoms, &init_set, &ctx.fluent, v, &mut found)?;
+            enumerate(&ctx, &atoms, &init_set, &ctx.fluent, &v.rule(domain), &mut found)?;
             for binding in found {
                 budget.tick()?;
                 if !seen.insert((vi as u32, binding.clone().into())) {
@@ -449,6 +544,41 @@ pub fn ground_in(domain: &Domain, problem: &Problem, budget: &Budget) -> Result<
                 }
             }
         }
+        for xi in 0..axiom_variants.len() {
+            if !axiom_active[xi] {
+                continue;
+            }
+            axiom_active[xi] = false;
+            let v = &axiom_variants[xi];
+            if !first_round && !v.lits.iter().any(|l| matches!(l, Lit::Pos(_))) {
+                continue;
+            }
+            let rule = v.rule(domain);
+            let mut found: Vec<Vec<u32>> = vec![];
+            enumerate(&ctx, &atoms, &init_set, &ctx.fluent, &rule, &mut found)?;
+            for binding in found {
+                budget.tick()?;
+                if !seen_axioms.insert((xi as u32, binding.clone().into())) {
+                    continue;
+                }
+                let atoms_before = atoms.list.len();
+                let p = ground_axiom(&ctx, &mut atoms, v, &rule, &binding)?;
+                let new_atoms: usize = atoms.list[atoms_before..]
+                    .iter()
+                    .map(|(_, a)| atom_bytes(a.len()))
+                    .sum();
+                budget.charge(new_atoms + binding_bytes(binding.len()) + 4 * (p.pre.len() + p.pre_neg.len()) + 64)?;
+                let (pr, args) = atoms.list[p.head as usize].clone();
+                atoms.reach(pr, &args);
+                pending_axioms.push(p);
+                if pending_axioms.len() > MAX_GROUND_ACTIONS {
+                    return Err(PddlError::unsupported(
+                        domain.axioms[v.axiom as usize].pos,
+                        format!("the derived predicates ground to more than {MAX_GROUND_ACTIONS} rules"),
+                    ));
+                }
+            }
+        }
         first_round = false;
         // Spread activity upward from the predicate signs that gained facts to the action
         // significances that mention them: only those variants are reconsidered.
@@ -460,6 +590,9 @@ pub fn ground_in(domain: &Domain, problem: &Problem, budget: &Budget) -> Result<
                     if let Some(&vi) = variant_of_matrix.get(&m) {
                         active[vi as usize] = true;
                     }
+                }
+                for &xi in &axioms_using[p] {
+                    axiom_active[xi as usize] = true;
                 }
             }
         }
@@ -479,9 +612,79 @@ pub fn ground_in(domain: &Domain, problem: &Problem, budget: &Budget) -> Result<
         &ctx.fluent,
         &variants,
         pending,
+        pending_axioms,
         agents,
         &caps,
     )
+}
+
+/// One variant per disjunct of each rule's body, its head's variables first.
+fn axiom_variants(domain: &Domain, ctx: &Ctx) -> Result<Vec<AxiomVariant>, PddlError> {
+    let mut out = vec![];
+    for (i, ax) in domain.axioms.iter().enumerate() {
+        let mut vars: Vec<Vec<String>> = ax.params.iter().map(|p| p.ty.clone()).collect();
+        let scope: Vec<(String, T)> = ax
+            .params
+            .iter()
+            .enumerate()
+            .map(|(k, p)| (p.name.clone(), T::Var(k as u32)))
+            .collect();
+        let mut env = Env {
+            scope,
+            vars: &mut vars,
+            lift: true,
+        };
+        let disjuncts = match dnf(&ax.body, false, &mut env, ctx, ax.pos) {
+            Ok(d) => d,
+            Err(e @ PddlError::Unsupported { .. }) => {
+                split_on_static_params(&ax.params, &ax.body, ax.pos, &mut vars, ctx, e)?
+            }
+            Err(e) => return Err(e),
+        };
+        for lits in disjuncts {
+            out.push(AxiomVariant {
+                axiom: i as u32,
+                vars: vars.clone(),
+                lits,
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// The ground rule of one binding: its head and its fluent conditions (static ones were
+/// decided by the join).
+fn ground_axiom(
+    ctx: &Ctx,
+    atoms: &mut Atoms,
+    v: &AxiomVariant,
+    rule: &Rule,
+    binding: &[u32],
+) -> Result<PendingAxiom, PddlError> {
+    let ax = &ctx.domain.axioms[v.axiom as usize];
+    let head = atoms.id(ctx.pred(&ax.pred, ax.pos)?, &binding[..rule.nparams]);
+    let (mut pre, mut pre_neg) = (vec![], vec![]);
+    for l in &v.lits {
+        let (Lit::Pos(a) | Lit::Neg(a)) = l else { continue };
+        if !ctx.fluent[a.pred as usize] {
+            continue;
+        }
+        let args: Vec<u32> = a
+            .args
+            .iter()
+            .map(|&t| match t {
+                T::Obj(o) => o,
+                T::Var(x) => binding[x as usize],
+            })
+            .collect();
+        let id = atoms.id(a.pred, &args);
+        if matches!(l, Lit::Pos(_)) {
+            pre.push(id);
+        } else {
+            pre_neg.push(id);
+        }
+    }
+    Ok(PendingAxiom { head, pre, pre_neg })
 }
 
 mod capabilities;
@@ -513,7 +716,7 @@ fn enumerate(
     atoms: &Atoms,
     init: &FxHashSet<u32>,
     fluent: &[bool],
-    v: &Variant,
+    v: &Rule,
     out: &mut Vec<Vec<u32>>,
 ) -> Result<(), Exhausted> {
     let pos: Vec<&LAtom> = v
@@ -536,7 +739,7 @@ fn enumerate(
         .collect();
     let used: Vec<bool> = (0..v.vars.len())
         .map(|i| {
-            (i as u32) < ctx.domain.actions[v.schema as usize].params.len() as u32
+            i < v.nparams
                 || v.lits.iter().any(|l| lit_vars(l).contains(&(i as u32)))
         })
         .collect();
@@ -591,7 +794,7 @@ fn join(
     atoms: &Atoms,
     init: &FxHashSet<u32>,
     fluent: &[bool],
-    v: &Variant,
+    v: &Rule,
     pos: &[&LAtom],
     fits: &[Vec<bool>],
     used: &[bool],
@@ -634,7 +837,7 @@ fn join_open(
     atoms: &Atoms,
     init: &FxHashSet<u32>,
     fluent: &[bool],
-    v: &Variant,
+    v: &Rule,
     pos: &[&LAtom],
     fits: &[Vec<bool>],
     used: &[bool],
@@ -702,7 +905,7 @@ fn join_open(
         b[x] = None;
         return r;
     }
-    for l in &v.lits {
+    for l in v.lits {
         let ok = match l {
             Lit::Eq(x, y) => resolve(*x, b) == resolve(*y, b),
             Lit::Neq(x, y) => resolve(*x, b) != resolve(*y, b),

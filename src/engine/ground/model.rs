@@ -3,7 +3,9 @@
 
 use super::capabilities::Caps;
 use super::normal::{Env, LAtom, Lit, T, dnf};
-use super::{Atoms, Ctx, Objects, Pending, Variant, to_cond};
+use super::{Atoms, Ctx, Objects, Pending, PendingAxiom, Variant, to_cond};
+use crate::engine::axioms::{AxiomRule, Axioms};
+use crate::engine::search::situation::{from_facts, true_facts, words_for};
 use crate::engine::pddl::PddlError;
 use crate::engine::pddl::ast::{ActionSchema, Domain, Effect, Problem, Term};
 use crate::engine::sign::{EventSpec, Link, MatrixId, Network, SignId, SignKind, WorldModel};
@@ -216,6 +218,7 @@ pub(crate) fn assemble(
     fluent: &[bool],
     variants: &[Variant],
     pending: Vec<Pending>,
+    pending_axioms: Vec<PendingAxiom>,
     agents: Vec<u32>,
     caps: &Caps,
 ) -> Result<GroundTask, PddlError> {
@@ -225,6 +228,7 @@ pub(crate) fn assemble(
     let mut fact_of_atom: Vec<Option<u32>> = vec![None; atoms.list.len()];
     let mut meaning_of_atom: FxHashMap<u32, MatrixId> = Default::default();
     let mut facts = vec![];
+    let mut fact_pred: Vec<u32> = vec![];
     let mut static_facts = 0;
     for (i, (pred, args)) in atoms.list.iter().enumerate() {
         ctx.budget.tick()?;
@@ -235,6 +239,7 @@ pub(crate) fn assemble(
             let m = b.fact_meaning(*pred, args);
             meaning_of_atom.insert(i as u32, m);
             fact_of_atom[i] = Some(facts.len() as u32);
+            fact_pred.push(*pred);
             facts.push(Fact {
                 pred: b.wm.symbols.intern(&domain.predicates[*pred as usize].name),
                 args: args
@@ -250,6 +255,7 @@ pub(crate) fn assemble(
         }
     }
     let fid = |a: u32| fact_of_atom[a as usize];
+    let axioms = axioms_of(domain, ctx, &pending_axioms, &fid, &fact_pred);
 
     // Goal: a conjunction, or (for disjunctive goals) hidden goal actions.
     let mut scratch = vec![];
@@ -460,6 +466,11 @@ pub(crate) fn assemble(
     };
 
     let mut init: Vec<u32> = init_atoms.iter().filter_map(|&a| fid(a)).collect();
+    if !axioms.is_empty() {
+        let mut bits = from_facts(&init, words_for(facts.len()));
+        axioms.derive(&mut bits);
+        init = true_facts(&bits).collect();
+    }
     init.sort_unstable();
     init.dedup();
     let start_sign =
@@ -511,5 +522,37 @@ pub(crate) fn assemble(
         agents: agent_syms,
         trivially_unsolvable,
         static_facts,
+        axioms,
     })
+}
+
+/// The ground rules with fact ids (a rule whose condition can never hold is dropped), each
+/// derived fact at its predicate's stratum.
+fn axioms_of(
+    domain: &Domain,
+    ctx: &Ctx,
+    pending: &[PendingAxiom],
+    fid: &dyn Fn(u32) -> Option<u32>,
+    fact_pred: &[u32],
+) -> Axioms {
+    if pending.is_empty() {
+        return Axioms::default();
+    }
+    let mut stratum: Vec<Option<u32>> = vec![None; domain.predicates.len()];
+    for ax in &domain.axioms {
+        if let Some(&p) = ctx.preds.get(&ax.pred) {
+            stratum[p as usize] = Some(ax.stratum);
+        }
+    }
+    let rules: Vec<AxiomRule> = pending
+        .iter()
+        .filter_map(|p| {
+            Some(AxiomRule {
+                head: fid(p.head)?,
+                pre: p.pre.iter().map(|&a| fid(a)).collect::<Option<Vec<u32>>>()?,
+                pre_neg: p.pre_neg.iter().filter_map(|&a| fid(a)).collect(),
+            })
+        })
+        .collect();
+    Axioms::new(rules, &|f| stratum[fact_pred[f as usize] as usize], fact_pred.len())
 }

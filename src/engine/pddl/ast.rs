@@ -104,6 +104,20 @@ pub struct ActionSchema {
     pub pos: Pos,
 }
 
+/// A derived predicate's rule (`:derived`, PDDL 2.2): the head holds in a situation exactly
+/// when some rule for it has its body true there, evaluated to a fixpoint stratum by stratum.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Axiom {
+    pub pred: String,
+    /// The head's variables, in the predicate's argument order.
+    pub params: Vec<TypedName>,
+    pub body: Formula,
+    /// Rules of a lower stratum are evaluated first: a derived predicate read negated in a
+    /// body is always of a lower stratum than the head (checked when the domain is read).
+    pub stratum: u32,
+    pub pos: Pos,
+}
+
 #[derive(Clone, Debug, PartialEq)]
 pub struct TypeDecl {
     pub name: String,
@@ -121,10 +135,17 @@ pub struct Domain {
     /// Cost functions (`total-cost` itself is not listed).
     pub functions: Vec<FunctionDecl>,
     pub actions: Vec<ActionSchema>,
+    /// Rules of the derived predicates, ordered by stratum.
+    pub axioms: Vec<Axiom>,
     pub pos: Pos,
 }
 
 impl Domain {
+    /// Is `pred` a derived predicate (the head of some rule)?
+    pub fn is_derived(&self, pred: &str) -> bool {
+        self.axioms.iter().any(|a| a.pred == pred)
+    }
+
     pub fn is_multi_agent(&self) -> bool {
         self.requirements.iter().any(|r| r == ":multi-agent") || self.actions.iter().any(|a| a.agent_param.is_some())
     }

@@ -5,7 +5,7 @@ use super::ast::*;
 use super::error::{PddlError, Pos};
 use super::sexpr::SExpr;
 
-type R<T> = Result<T, PddlError>;
+pub(super) type R<T> = Result<T, PddlError>;
 
 const SUPPORTED_REQUIREMENTS: &[&str] = &[
     ":strips",
@@ -23,6 +23,7 @@ const SUPPORTED_REQUIREMENTS: &[&str] = &[
     ":unfactored-privacy",
     ":factored-privacy",
     ":constraints",
+    ":derived-predicates",
 ];
 
 const REFUSED_REQUIREMENTS: &[(&str, &str)] = &[
@@ -35,17 +36,16 @@ const REFUSED_REQUIREMENTS: &[(&str, &str)] = &[
     ),
     (":fluents", "numeric fluents (only total-cost action costs are read)"),
     (":object-fluents", "object fluents"),
-    (":derived-predicates", "derived predicates (axioms)"),
     (":timed-initial-literals", "timed initial literals"),
     (":preferences", "preferences"),
 ];
 
-fn atom_of<'a>(e: &'a SExpr, what: &str) -> R<&'a str> {
+pub(super) fn atom_of<'a>(e: &'a SExpr, what: &str) -> R<&'a str> {
     e.atom()
         .ok_or_else(|| PddlError::syntax(e.pos(), format!("expected {what}, found a list")))
 }
 
-fn list_of<'a>(e: &'a SExpr, what: &str) -> R<&'a [SExpr]> {
+pub(super) fn list_of<'a>(e: &'a SExpr, what: &str) -> R<&'a [SExpr]> {
     e.list().ok_or_else(|| {
         PddlError::syntax(
             e.pos(),
@@ -101,7 +101,7 @@ fn type_ref(e: &SExpr) -> R<TypeRef> {
 }
 
 /// `a b - t c - (either u v) d`, with MA-PDDL `(:private AGENT …)` groups allowed inside.
-fn typed_list(items: &[SExpr], vars: bool) -> R<Vec<TypedName>> {
+pub(super) fn typed_list(items: &[SExpr], vars: bool) -> R<Vec<TypedName>> {
     let mut out = Vec::new();
     typed_list_into(items, vars, None, &mut out)?;
     Ok(out)
@@ -203,7 +203,7 @@ fn numeric_refusal(pos: Pos, what: &str) -> PddlError {
     )
 }
 
-fn formula(e: &SExpr) -> R<Formula> {
+pub(super) fn formula(e: &SExpr) -> R<Formula> {
     let items = list_of(e, "a condition")?;
     let pos = e.pos();
     let Some(head) = items.first() else {
@@ -433,6 +433,7 @@ pub fn domain(exprs: &[SExpr]) -> R<Domain> {
         predicates: vec![],
         functions: vec![],
         actions: vec![],
+        axioms: vec![],
         pos: top.pos(),
     };
     for s in sections {
@@ -468,12 +469,7 @@ pub fn domain(exprs: &[SExpr]) -> R<Domain> {
                     "durative actions (requirement :durative-actions) are not supported",
                 ));
             }
-            ":derived" => {
-                return Err(PddlError::unsupported(
-                    s.pos(),
-                    "derived predicates (requirement :derived-predicates) are not supported",
-                ));
-            }
+            ":derived" => d.axioms.push(super::derived::axiom(s, items)?),
             ":constraints" => {
                 return Err(PddlError::unsupported(
                     s.pos(),
@@ -486,6 +482,7 @@ pub fn domain(exprs: &[SExpr]) -> R<Domain> {
         }
     }
     check_domain(&d)?;
+    super::derived::check(&mut d)?;
     Ok(d)
 }
 
@@ -623,14 +620,14 @@ fn scope_fits(scope: &[&str], vs: &[TypedName]) -> R<()> {
 }
 
 /// The domain's predicates and constants by name: checks look names up, never scan.
-struct Index<'a> {
+pub(super) struct Index<'a> {
     preds: std::collections::HashMap<&'a str, &'a PredicateDecl>,
     functions: std::collections::HashMap<&'a str, &'a FunctionDecl>,
     consts: std::collections::HashSet<&'a str>,
 }
 
 impl<'a> Index<'a> {
-    fn of(d: &'a Domain) -> Self {
+    pub(super) fn of(d: &'a Domain) -> Self {
         Index {
             preds: d.predicates.iter().map(|p| (p.name.as_str(), p)).collect(),
             functions: d.functions.iter().map(|f| (f.name.as_str(), f)).collect(),
@@ -655,7 +652,7 @@ fn no_cost_inside(e: &Effect) -> R<()> {
 }
 
 /// Each name declared once: a second declaration is refused at its place.
-fn unique<'a>(names: impl Iterator<Item = (&'a str, Pos)>, what: &str) -> R<()> {
+pub(super) fn unique<'a>(names: impl Iterator<Item = (&'a str, Pos)>, what: &str) -> R<()> {
     let mut seen: std::collections::HashMap<&str, Pos> = Default::default();
     for (n, pos) in names {
         if let Some(first) = seen.insert(n, pos) {
@@ -695,7 +692,7 @@ fn one_type_each<'a>(names: impl IntoIterator<Item = &'a TypedName>, what: &str)
     Ok(())
 }
 
-fn formula_vars_unique(f: &Formula) -> R<()> {
+pub(super) fn formula_vars_unique(f: &Formula) -> R<()> {
     match f {
         Formula::Forall(vs, g) | Formula::Exists(vs, g) => {
             unique(vs.iter().map(|v| (v.name.as_str(), v.pos)), "variable")?;
@@ -727,7 +724,7 @@ fn effect_vars_unique(e: &Effect) -> R<()> {
 }
 
 /// Every type named must be declared (as a type or a parent) or be `object`.
-fn check_types(d: &Domain, names: &[TypedName]) -> R<()> {
+pub(super) fn check_types(d: &Domain, names: &[TypedName]) -> R<()> {
     for n in names {
         for t in &n.ty {
             let declared = t == "object" || d.types.iter().any(|x| &x.name == t || x.parents.contains(t));
@@ -742,7 +739,7 @@ fn check_types(d: &Domain, names: &[TypedName]) -> R<()> {
     Ok(())
 }
 
-fn check_formula_types(d: &Domain, f: &Formula) -> R<()> {
+pub(super) fn check_formula_types(d: &Domain, f: &Formula) -> R<()> {
     match f {
         Formula::Forall(vs, g) | Formula::Exists(vs, g) => {
             check_types(d, vs)?;
@@ -811,7 +808,7 @@ fn check_terms<'a>(d: &Index, terms: impl Iterator<Item = &'a Term>, scope: &[&s
     Ok(())
 }
 
-fn check_formula<'a>(d: &Index, f: &'a Formula, scope: &mut Vec<&'a str>, ctx: &str) -> R<()> {
+pub(super) fn check_formula<'a>(d: &Index, f: &'a Formula, scope: &mut Vec<&'a str>, ctx: &str) -> R<()> {
     match f {
         Formula::True => Ok(()),
         Formula::Atom(a) => check_atom(d, a, scope, ctx),
@@ -1109,6 +1106,12 @@ fn check_problem(d: &Domain, p: &Problem) -> R<()> {
         }
         if let Some(x) = a.args.iter().find(|x| !known(x)) {
             return Err(PddlError::invalid(a.pos, format!("unknown object '{x}' in :init")));
+        }
+        if d.is_derived(&a.pred) {
+            return Err(PddlError::invalid(
+                a.pos,
+                format!("'{}' is a derived predicate: its rules decide it, :init cannot list it", a.pred),
+            ));
         }
     }
     let mut seen: std::collections::HashMap<(&str, &[String]), Pos> = Default::default();

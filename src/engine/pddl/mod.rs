@@ -2,6 +2,7 @@
 
 pub mod ast;
 pub mod convert;
+mod derived;
 pub mod error;
 pub mod sexpr;
 

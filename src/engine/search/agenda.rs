@@ -16,7 +16,11 @@ const MAX_GOALS: usize = 120;
 pub fn goal_agenda(task: &GroundTask, stop: &dyn Fn() -> bool) -> Option<Vec<Vec<FactId>>> {
     let goals = &task.goal;
     let k = goals.len();
-    if !(2..=MAX_GOALS).contains(&k) || task.actions.iter().any(|a| !a.cond.is_empty()) {
+    // Derived goal facts have no achievers to order them by.
+    if !(2..=MAX_GOALS).contains(&k)
+        || task.actions.iter().any(|a| !a.cond.is_empty())
+        || !task.axioms.is_empty()
+    {
         return Some(vec![goals.clone()]);
     }
     let nf = task.facts.len();

@@ -79,7 +79,7 @@ pub fn climb(
                 if !applicable(&s, &task.actions[a as usize]) {
                     continue;
                 }
-                apply(&s, &task.actions[a as usize], &mut next);
+                apply(task, &s, &task.actions[a as usize], &mut next);
                 if on_plan.contains(&next) {
                     continue;
                 }
@@ -120,7 +120,7 @@ pub fn climb(
         // Keep every situation on the path, so the climb never comes back to it.
         let mut s = current.clone();
         for &a in &path {
-            apply(&s, &task.actions[a as usize], &mut next);
+            apply(task, &s, &task.actions[a as usize], &mut next);
             std::mem::swap(&mut s, &mut next);
             on_plan.insert(&s);
         }

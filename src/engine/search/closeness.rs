@@ -11,6 +11,8 @@ use super::situation::{Bits, has, true_facts};
 use crate::engine::task::{ActionId, GroundTask};
 
 pub const INFINITE: u32 = u32::MAX;
+/// The `action` of a relaxed operator that is a derived predicate's rule.
+const AXIOM: ActionId = ActionId::MAX;
 
 /// One relaxed action: an action's conditions (plus, for a conditional effect, its own) and
 /// the facts it adds.
@@ -77,6 +79,10 @@ impl Closeness {
                 action,
             });
         };
+        // A derived fact's rule is a relaxed action of no cost (`AXIOM`): it takes no step.
+        for (head, pre, _) in task.axioms.rules() {
+            push(&mut pre.into_iter(), &[head], AXIOM, &mut ops);
+        }
         for (i, a) in task.actions.iter().enumerate() {
             push(&mut a.pre.iter().copied(), &a.add, i as ActionId, &mut ops);
             for c in &a.cond {
@@ -254,8 +260,11 @@ impl Closeness {
                 continue;
             }
             self.marked_op[k] = epoch;
-            h += 1;
             let op = &self.ops[k];
+            let axiom = op.action == AXIOM;
+            if !axiom {
+                h += 1;
+            }
             let mut all_true = true;
             for &p in &self.pre[op.pre.0 as usize..op.pre.1 as usize] {
                 if self.rp_uses[p as usize] == 0 {
@@ -270,7 +279,7 @@ impl Closeness {
                     }
                 }
             }
-            if all_true {
+            if all_true && !axiom {
                 preferred.push(op.action);
             }
         }
@@ -283,7 +292,7 @@ impl Closeness {
     #[inline]
     fn fire(&mut self, k: u32, pre_cost: u32) {
         let op = &self.ops[k as usize];
-        let c = pre_cost.saturating_add(1);
+        let c = pre_cost.saturating_add(u32::from(op.action != AXIOM));
         for i in op.add.0..op.add.1 {
             let e = self.add[i as usize] as usize;
             if c < self.cost[e] {

@@ -18,7 +18,7 @@ fn reaches_goal(task: &GroundTask, plan: &[ActionId], skip: &mut [bool]) -> bool
             skip[i] = true;
             continue;
         }
-        apply(&s, act, &mut next);
+        apply(task, &s, act, &mut next);
         std::mem::swap(&mut s, &mut next);
     }
     task.goal.iter().all(|&f| has(&s, f)) && task.goal_neg.iter().all(|&f| !has(&s, f))

@@ -254,7 +254,7 @@ fn synthesize_with(task: &GroundTask, limits: &mut Limits, t0: Instant, deadline
                 Status::Solved => {
                     let mut next = vec![];
                     for &a in &out.plan {
-                        apply(&state, &task.actions[a as usize], &mut next);
+                        apply(task, &state, &task.actions[a as usize], &mut next);
                         std::mem::swap(&mut state, &mut next);
                     }
                     plan.extend(out.plan);
@@ -449,7 +449,7 @@ fn best_first(
         index.applicable(task, &current, &mut succ);
         let g = nodes[id as usize].g + 1;
         for &a in &succ {
-            apply(&current, &task.actions[a as usize], &mut next);
+            apply(task, &current, &task.actions[a as usize], &mut next);
             let (nid, fresh) = store.insert(&next);
             if !fresh {
                 continue;

@@ -24,7 +24,10 @@ impl Mutexes {
         if n > MAX_FACTS
             || n.saturating_mul(task.actions.len()) > MAX_ROUND_WORK
             || task.actions.iter().any(|a| !a.cond.is_empty())
+            || !task.axioms.is_empty()
         {
+            // Derived facts change without an action adding them: the fixpoint over
+            // actions would call them unreachable.
             return None;
         }
         let mut m = Mutexes {

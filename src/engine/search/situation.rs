@@ -1,7 +1,7 @@
 //! Situations as bitsets over fact ids, stored in one flat arena with a hash table on top
 //! for duplicate detection: no per-node allocation, no cloning of the world model.
 
-use crate::engine::task::{FactId, GroundAction};
+use crate::engine::task::{FactId, GroundAction, GroundTask};
 use hashbrown::HashTable;
 use std::hash::{BuildHasher, Hasher};
 
@@ -41,9 +41,16 @@ pub fn applicable(s: &Bits, a: &GroundAction) -> bool {
     a.pre.iter().all(|&f| has(s, f)) && a.pre_neg.iter().all(|&f| !has(s, f))
 }
 
-/// The predicted next situation: `out` = result of applying `a` in `s` (deletes before adds;
-/// conditional effects evaluated in `s`).
-pub fn apply(s: &Bits, a: &GroundAction, out: &mut Vec<u64>) {
+/// The predicted next situation: `out` = result of applying `a` (an action of `task`) in `s`,
+/// with the task's derived facts recomputed.
+#[inline]
+pub fn apply(task: &GroundTask, s: &Bits, a: &GroundAction, out: &mut Vec<u64>) {
+    apply_effects(s, a, out);
+    task.axioms.derive(out);
+}
+
+/// `a`'s own effects on `s` (deletes before adds; conditional effects evaluated in `s`).
+pub fn apply_effects(s: &Bits, a: &GroundAction, out: &mut Vec<u64>) {
     out.clear();
     out.extend_from_slice(s);
     if a.cond.is_empty() {

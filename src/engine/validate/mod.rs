@@ -153,6 +153,7 @@ struct Sim<'a> {
     /// Set when the budget ran out inside a quantifier: the check is abandoned, its
     /// answer meaningless, and the run stops at the step.
     stopped: Cell<Option<Exhausted>>,
+    of_type: RefCell<FxHashMap<TypeRef, std::rc::Rc<[Id]>>>,
 }
 
 impl<'a> Sim<'a> {
@@ -176,6 +177,9 @@ impl<'a> Sim<'a> {
             names.formula(&a.precondition);
             names.effect(&a.effect);
         }
+        for ax in &d.axioms {
+            names.formula(&ax.body);
+        }
         for a in &p.init {
             names.intern(&a.pred);
             a.args.iter().for_each(|x| {
@@ -198,6 +202,7 @@ impl<'a> Sim<'a> {
             objects,
             budget,
             stopped: Cell::new(None),
+            of_type: Default::default(),
         }
     }
 
@@ -259,12 +264,19 @@ impl<'a> Sim<'a> {
         gs.iter().map(|g| self.show(g, b)).collect::<Vec<_>>().join(" ")
     }
 
-    fn objects_of(&self, ty: &TypeRef) -> Vec<Id> {
-        self.objects
+    /// The objects of a type, worked out once per type (quantifiers ask for them per binding).
+    fn objects_of(&self, ty: &TypeRef) -> std::rc::Rc<[Id]> {
+        if let Some(v) = self.of_type.borrow().get(ty) {
+            return v.clone();
+        }
+        let v: std::rc::Rc<[Id]> = self
+            .objects
             .iter()
             .copied()
             .filter(|o| self.d.fits(self.types[o], ty))
-            .collect()
+            .collect();
+        self.of_type.borrow_mut().insert(ty.clone(), v.clone());
+        v
     }
 
     fn holds(&self, f: &'a Formula, s: &State, b: &mut Binding<'a>) -> bool {
@@ -297,7 +309,7 @@ impl<'a> Sim<'a> {
             return self.holds(g, s, b);
         }
         let mut result = universal;
-        for o in self.objects_of(&vs[i].ty) {
+        for &o in self.objects_of(&vs[i].ty).iter() {
             if !self.go_on() {
                 return universal;
             }
@@ -310,6 +322,56 @@ impl<'a> Sim<'a> {
             }
         }
         result
+    }
+
+    /// Replaces the derived atoms of `s` by those the rules give: stratum by stratum, every
+    /// binding of every rule's head is tried until a round adds nothing (a plain fixpoint, as
+    /// the semantics says, sharing nothing with the search's evaluator).
+    fn derive(&self, s: &mut State) {
+        if self.d.axioms.is_empty() {
+            return;
+        }
+        let derived: FxHashSet<Id> = self.d.axioms.iter().map(|a| self.names.get(&a.pred)).collect();
+        s.set.retain(|k| !derived.contains(&k[0]));
+        let axioms = &self.d.axioms;
+        let mut lo = 0;
+        while lo < axioms.len() {
+            let hi = lo + axioms[lo..].iter().take_while(|a| a.stratum == axioms[lo].stratum).count();
+            loop {
+                let mut new: FxHashSet<Key> = FxHashSet::default();
+                for ax in &axioms[lo..hi] {
+                    let head = self.names.get(&ax.pred);
+                    let vs: Vec<&TypedName> = ax.params.iter().collect();
+                    self.each_binding(&vs, 0, &mut vec![], &mut |b| {
+                        let key: Key = std::iter::once(head).chain(b.iter().map(|&(_, o)| o)).collect();
+                        if !s.contains(&key) && !new.contains(&key) && self.holds(&ax.body, s, b) {
+                            new.insert(key);
+                        }
+                    });
+                }
+                if new.is_empty() || self.stopped.get().is_some() {
+                    break;
+                }
+                s.set.extend(new);
+            }
+            lo = hi;
+        }
+    }
+
+    /// Calls `f` with every binding of `vs` to objects of their types.
+    fn each_binding(&self, vs: &[&'a TypedName], i: usize, b: &mut Binding<'a>, f: &mut dyn FnMut(&mut Binding<'a>)) {
+        if i == vs.len() {
+            f(b);
+            return;
+        }
+        for &o in self.objects_of(&vs[i].ty).iter() {
+            if !self.go_on() {
+                return;
+            }
+            b.push((&vs[i].name, o));
+            self.each_binding(vs, i + 1, b, f);
+            b.pop();
+        }
     }
 
     fn effects(&self, e: &'a Effect, s: &State, b: &mut Binding<'a>, add: &mut Vec<Key>, del: &mut Vec<Key>) {
@@ -344,7 +406,7 @@ impl<'a> Sim<'a> {
         if i == vs.len() {
             return self.effects(e, s, b, add, del);
         }
-        for o in self.objects_of(&vs[i].ty) {
+        for &o in self.objects_of(&vs[i].ty).iter() {
             if !self.go_on() {
                 return;
             }
@@ -523,6 +585,14 @@ pub fn validate_traced_in(
     ))
 }
 
+/// The derived atoms of `s`, sorted.
+fn derived_atoms(d: &Domain, sim: &Sim, s: &State) -> Vec<Key> {
+    let derived: FxHashSet<Id> = d.axioms.iter().map(|a| sim.names.get(&a.pred)).collect();
+    let mut v: Vec<Key> = s.set.iter().filter(|k| derived.contains(&k[0])).cloned().collect();
+    v.sort();
+    v
+}
+
 fn effect_preds<'a>(e: &'a Effect, out: &mut Vec<&'a str>) {
     match e {
         Effect::And(es) => es.iter().for_each(|x| effect_preds(x, out)),
@@ -591,6 +661,7 @@ fn run_with(
     let fluent: FxHashSet<Id> = if rec.is_some() {
         let mut v = vec![];
         d.actions.iter().for_each(|a| effect_preds(&a.effect, &mut v));
+        v.extend(d.axioms.iter().map(|a| a.pred.as_str()));
         v.into_iter().map(|x| sim.names.get(x)).collect()
     } else {
         FxHashSet::default()
@@ -605,6 +676,7 @@ fn run_with(
             .collect();
         s.set.insert(k);
     }
+    sim.derive(&mut s);
     // A verdict reached after the budget ran out inside a check is no verdict.
     let fail = |step: Option<usize>, reason: String, unsatisfied: Vec<String>| match sim.stopped.get() {
         Some(x) => Err(x),
@@ -724,6 +796,21 @@ fn run_with(
         }
         for x in add.drain(..) {
             s.set.insert(x);
+        }
+        if !d.axioms.is_empty() {
+            let before: Vec<Key> = rec.is_some().then(|| derived_atoms(d, &sim, &s)).unwrap_or_default();
+            sim.derive(&mut s);
+            if let Some(r) = rec.as_deref_mut() {
+                let after = derived_atoms(d, &sim, &s);
+                let (made_true, made_false): (Vec<u32>, Vec<u32>) = (
+                    after.iter().filter(|k| before.binary_search(k).is_err()).map(|k| r.id(&sim, k)).collect(),
+                    before.iter().filter(|k| after.binary_search(k).is_err()).map(|k| r.id(&sim, k)).collect(),
+                );
+                if let Some(t) = r.steps.last_mut() {
+                    t.made_true.extend(made_true);
+                    t.made_false.extend(made_false);
+                }
+            }
         }
         if let Some(why) = sim.broken_capability(&p.capabilities, &s) {
             return fail(Some(n), format!("capability constraint broken: {why}"), vec![]);
