@@ -59,7 +59,7 @@ fn producers(t: &GroundTask, plan: &[ActionId]) -> (Supports, Vec<Option<usize>>
         let act = &t.actions[a as usize];
         supports.push(act.pre.iter().map(|&f| (f, last[f as usize])).collect());
         let mut next = vec![];
-        apply(&s, act, &mut next);
+        apply(t, &s, act, &mut next);
         for f in 0..t.facts.len() as u32 {
             if !has(&s, f) && has(&next, f) {
                 last[f as usize] = Some(i);

@@ -338,7 +338,7 @@ fn capability_naming_an_unknown_agent_is_refused_with_its_place() {
     let text = "(define (problem x) (:domain blocks-ma)\n (:objects a - block a1 - agent big - size)\n (:init (handempty a1) (ontable a) (clear a) (blocktype big a))\n (:goal (holding a1 a))\n (:constraints (always (forall (?x - block) (implies (blocktype big ?x) (holding a9 ?x))))))";
     let p = parse_problem(text, &d).unwrap();
     let e = ground(&d, &p).unwrap_err();
-    assert_eq!(e.pos(), Some(Pos { line: 5, col: 16 }));
+    assert_eq!(e.pos(), Some(Pos::at(5, 16).in_problem()));
     assert!(e.message().contains("unknown object 'a9'"), "{}", e.message());
 }
 
@@ -639,4 +639,108 @@ fn a_quantified_condition_over_a_static_relation_grounds_to_its_instances() {
     assert_eq!(pre("(verify c1)"), set(&["(guarded l3)"]));
     assert_eq!(pre("(verify c2)"), set(&[]));
     assert_eq!(actions_named(&t, "(verify c0)").len(), 1, "one alternative, not 2^40");
+}
+
+// ---------------------------------------------------------------- derived predicates
+
+/// Power flows from a switched-on source along wires through switched-on nodes (recursion);
+/// a node is dark when it is not powered (negation of a lower stratum).
+const LIGHTS: &str = "(define (domain lights) (:requirements :adl :derived-predicates)
+  (:types node)
+  (:predicates (wire ?a ?b - node) (on ?a - node) (source ?a - node) (powered ?a - node) (dark ?a - node))
+  (:derived (powered ?x - node) (and (source ?x) (on ?x)))
+  (:derived (powered ?x - node) (exists (?y - node) (and (powered ?y) (wire ?y ?x) (on ?x))))
+  (:derived (dark ?x - node) (not (powered ?x)))
+  (:action switch-on :parameters (?x - node) :precondition (not (on ?x)) :effect (on ?x))
+  (:action switch-off :parameters (?x - node) :precondition (on ?x) :effect (not (on ?x))))";
+
+fn lights(goal: &str) -> String {
+    format!(
+        "(define (problem chain) (:domain lights) (:objects n0 n1 n2 n3 n4 - node)
+          (:init (source n0) (wire n0 n1) (wire n1 n2) (wire n2 n3) (wire n3 n4) (on n1) (on n4))
+          (:goal {goal}))"
+    )
+}
+
+#[test]
+fn derived_facts_of_the_start_are_computed_by_strata() {
+    let t = ground_inline(LIGHTS, &lights("(powered n3)"));
+    let init = fact_names(&t, &t.init);
+    // Nothing is powered while the source is off; so every node is dark.
+    assert!(!init.iter().any(|f| f.starts_with("(powered")), "{init:?}");
+    for n in 0..5 {
+        assert!(init.contains(&format!("(dark n{n})")), "{init:?}");
+    }
+    assert!(t.axioms.len() >= 5, "{}", t.axioms.len());
+}
+
+#[test]
+fn derived_goals_are_planned_and_the_plans_validate() {
+    use hiermap::engine::plan::PlanStatus;
+    use hiermap::engine::validate::validate;
+    use hiermap::engine::{Hooks, PlanOptions, plan_pddl};
+    let d = parse_domain(LIGHTS).unwrap();
+    // Power to n3 (switch n0, n2, n3 on) while n4 stays dark (switch it off).
+    let p = parse_problem(&lights("(and (powered n3) (dark n4))"), &d).unwrap();
+    let plan = plan_pddl(&d, &p, &PlanOptions::default(), Hooks::default()).unwrap();
+    assert_eq!(plan.status, PlanStatus::Solved, "{}", plan.explanation);
+    let report = validate(&d, &p, &plan_refs(&plan));
+    assert!(report.valid, "{report:?}");
+    assert_eq!(plan.steps.len(), 4, "{:?}", plan.steps);
+    // A step that only reaches derived facts is explained by what it made true.
+    let last = plan.steps.last().unwrap();
+    assert!(!last.explanation.is_empty());
+}
+
+#[test]
+fn a_goal_the_rules_contradict_is_unsolvable_after_exhaustive_search() {
+    use hiermap::engine::plan::PlanStatus;
+    use hiermap::engine::{Hooks, PlanOptions, plan_pddl};
+    let d = parse_domain(LIGHTS).unwrap();
+    let p = parse_problem(&lights("(and (powered n3) (dark n3))"), &d).unwrap();
+    let plan = plan_pddl(&d, &p, &PlanOptions::default(), Hooks::default()).unwrap();
+    assert_eq!(plan.status, PlanStatus::Unsolvable, "{}", plan.explanation);
+    // All 2^5 switch settings were looked at before saying so.
+    assert!(plan.stats.expanded >= 16, "{:?}", plan.stats);
+}
+
+#[test]
+fn the_validator_derives_facts_after_every_step() {
+    use hiermap::engine::validate::validate;
+    let d = parse_domain(LIGHTS).unwrap();
+    let p = parse_problem(&lights("(dark n4)"), &d).unwrap();
+    // Power reaches n4 once n0, n2 and n3 are on; switching n2 off again makes it dark.
+    let on = steps(&["switch-on n0", "switch-on n2", "switch-on n3"]);
+    assert!(validate(&d, &p, &[]).valid, "dark at the start");
+    assert!(!validate(&d, &p, &on).valid, "powered once the chain is on");
+    let p2 = parse_problem(&lights("(powered n4)"), &d).unwrap();
+    let r = validate(&d, &p2, &on);
+    assert!(r.valid, "{r:?}");
+    let mut off = on.clone();
+    off.push(step("switch-off n2"));
+    assert!(!validate(&d, &p2, &off).valid);
+    assert!(validate(&d, &p, &off).valid);
+}
+
+/// A universally quantified disjunction over many objects that no static atom decides:
+/// refused, at the action's place in the domain file (not the problem's).
+#[test]
+fn a_refused_domain_condition_names_the_domain_file() {
+    let domain = "(define (domain wide) (:requirements :adl)
+      (:predicates (p ?x) (q ?x) (done))
+      (:action finish :parameters ()
+        :precondition (forall (?x) (or (p ?x) (q ?x)))
+        :effect (done))
+      (:action make-p :parameters (?x) :precondition (and) :effect (p ?x))
+      (:action make-q :parameters (?x) :precondition (and) :effect (q ?x)))";
+    let objects: Vec<String> = (0..14).map(|i| format!("o{i}")).collect();
+    let problem = format!(
+        "(define (problem w) (:domain wide) (:objects {}) (:init) (:goal (done)))",
+        objects.join(" ")
+    );
+    let d = parse_domain(domain).unwrap();
+    let p = parse_problem(&problem, &d).unwrap();
+    let e = ground(&d, &p).unwrap_err();
+    assert_eq!(e.file(), Some(hiermap::engine::pddl::PddlFile::Domain), "{e}");
+    assert_eq!(e.pos().map(|p| p.line), Some(3), "{e}");
 }

@@ -137,14 +137,7 @@ fn deep_nesting_is_an_input_error_with_the_place_of_the_first_too_deep_paren() {
             .unwrap()
             .join()
             .expect("no stack overflow");
-        assert_eq!(
-            e.pos(),
-            Some(Pos {
-                line: 3,
-                col: col as u32
-            }),
-            "{e}"
-        );
+        assert_eq!(e.pos(), Some(Pos::at(3, col as u32).in_problem()), "{e}");
     }
 }
 
@@ -375,13 +368,7 @@ fn a_bom_does_not_shift_places_and_bad_bytes_are_placed() {
     );
     let e = text_of(b"ab\n\xe2\x82").unwrap_err();
     assert!(
-        matches!(
-            e,
-            PddlError::Syntax {
-                pos: Pos { line: 2, col: 1 },
-                ..
-            }
-        ),
+        matches!(e, PddlError::Syntax { pos, .. } if pos == Pos::at(2, 1)),
         "{e:?}"
     );
 }

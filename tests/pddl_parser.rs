@@ -6,10 +6,15 @@ mod common;
 use common::{fixture, load};
 use hiermap::engine::pddl::ast::{CostExpr, Effect, Formula, Term};
 use hiermap::engine::pddl::sexpr::{SExpr, read_all};
-use hiermap::engine::pddl::{PddlError, Pos, parse_domain, parse_problem};
+use hiermap::engine::pddl::{PddlError, PddlFile, Pos, parse_domain, parse_problem};
 
 fn pos(line: u32, col: u32) -> Option<Pos> {
-    Some(Pos { line, col })
+    Some(Pos::at(line, col))
+}
+
+/// A place in the problem file.
+fn ppos(line: u32, col: u32) -> Option<Pos> {
+    Some(Pos::at(line, col).in_problem())
 }
 
 fn domain_err(rel: &str) -> PddlError {
@@ -52,14 +57,14 @@ fn reader_positions_are_one_based_and_count_characters() {
     let e = read_all(text).unwrap();
     assert_eq!(e.len(), 1);
     let l = e[0].list().unwrap();
-    assert_eq!(e[0].pos(), Pos { line: 1, col: 1 });
-    assert_eq!(l[0], SExpr::Atom("a".into(), Pos { line: 1, col: 2 }));
-    assert_eq!(l[1], SExpr::Atom("bc".into(), Pos { line: 1, col: 4 }));
-    assert_eq!(l[2].pos(), Pos { line: 2, col: 3 });
+    assert_eq!(e[0].pos(), Pos::at(1, 1));
+    assert_eq!(l[0], SExpr::Atom("a".into(), Pos::at(1, 2)));
+    assert_eq!(l[1], SExpr::Atom("bc".into(), Pos::at(1, 4)));
+    assert_eq!(l[2].pos(), Pos::at(2, 3));
     assert_eq!(l[2].head(), Some("d"));
     // A tab is one column; a non-ASCII character is one column.
-    assert_eq!(l[3], SExpr::Atom("eé".into(), Pos { line: 3, col: 2 }));
-    assert_eq!(l[4], SExpr::Atom("f".into(), Pos { line: 3, col: 5 }));
+    assert_eq!(l[3], SExpr::Atom("eé".into(), Pos::at(3, 2)));
+    assert_eq!(l[4], SExpr::Atom("f".into(), Pos::at(3, 5)));
     assert_eq!(l.len(), 5, "the comment's '(' is not read");
 }
 
@@ -70,11 +75,11 @@ fn reader_lower_cases_atoms_and_reads_several_expressions() {
     assert_eq!(e[0].head(), Some("define"));
     assert_eq!(e[0].list().unwrap()[1].atom(), Some("foo"));
     // CRLF: the '\r' is whitespace, the line still advances once.
-    assert_eq!(e[1].pos(), Pos { line: 2, col: 1 });
-    assert_eq!(e[2], SExpr::Atom("baz".into(), Pos { line: 2, col: 8 }));
+    assert_eq!(e[1].pos(), Pos::at(2, 1));
+    assert_eq!(e[2], SExpr::Atom("baz".into(), Pos::at(2, 8)));
     assert!(read_all("").unwrap().is_empty());
     assert!(read_all("; only a comment").unwrap().is_empty());
-    assert_eq!(read_all("()").unwrap()[0], SExpr::List(vec![], Pos { line: 1, col: 1 }));
+    assert_eq!(read_all("()").unwrap()[0], SExpr::List(vec![], Pos::at(1, 1)));
 }
 
 #[test]
@@ -83,9 +88,9 @@ fn reader_atoms_end_at_parentheses_and_comments() {
     let l = e[0].list().unwrap();
     assert_eq!(l.len(), 4);
     assert_eq!(l[0].atom(), Some("a"));
-    assert_eq!(l[1].pos(), Pos { line: 1, col: 3 });
-    assert_eq!(l[2], SExpr::Atom("c".into(), Pos { line: 1, col: 6 }));
-    assert_eq!(l[3], SExpr::Atom("d".into(), Pos { line: 2, col: 1 }));
+    assert_eq!(l[1].pos(), Pos::at(1, 3));
+    assert_eq!(l[2], SExpr::Atom("c".into(), Pos::at(1, 6)));
+    assert_eq!(l[3], SExpr::Atom("d".into(), Pos::at(2, 1)));
 }
 
 #[test]
@@ -95,8 +100,8 @@ fn a_question_mark_always_starts_a_variable() {
     let l = e[0].list().unwrap();
     let atoms: Vec<&str> = l.iter().filter_map(SExpr::atom).collect();
     assert_eq!(atoms, ["aircraft", "?a", "?b", "?c"]);
-    assert_eq!(l[1], SExpr::Atom("?a".into(), Pos { line: 1, col: 10 }));
-    assert_eq!(l[3], SExpr::Atom("?c".into(), Pos { line: 1, col: 15 }));
+    assert_eq!(l[1], SExpr::Atom("?a".into(), Pos::at(1, 10)));
+    assert_eq!(l[3], SExpr::Atom("?c".into(), Pos::at(1, 15)));
     let d = parse_domain(
         "(define (domain air) (:requirements :typing) (:types plane)
            (:predicates (aircraft ?a - plane) (up ?a - plane))
@@ -140,11 +145,11 @@ fn typed_gripper_domain_is_read_completely() {
     let door = &d.predicates[4];
     assert_eq!(door.params[0].name, "?from");
     assert_eq!(door.params[1].ty, vec!["room"]);
-    assert_eq!(door.pos, Pos { line: 9, col: 16 });
+    assert_eq!(door.pos, Pos::at(9, 16));
     assert_eq!(d.actions.len(), 3);
     let mv = &d.actions[0];
     assert_eq!(mv.name, "move");
-    assert_eq!(mv.pos, Pos { line: 10, col: 3 });
+    assert_eq!(mv.pos, Pos::at(10, 3));
     assert_eq!(mv.agent_param, None);
     let params: Vec<(&str, &str)> = mv.params.iter().map(|p| (p.name.as_str(), p.ty[0].as_str())).collect();
     assert_eq!(params, vec![("?from", "room"), ("?to", "room")]);
@@ -155,7 +160,7 @@ fn typed_gripper_domain_is_read_completely() {
     let Formula::Atom(a) = &conds[1] else { panic!() };
     assert_eq!(a.pred, "door");
     assert_eq!(a.args, vec![Term::Var("?from".into()), Term::Var("?to".into())]);
-    assert_eq!(a.pos, Pos { line: 12, col: 41 });
+    assert_eq!(a.pos, Pos::at(12, 41));
     let Effect::And(effs) = &mv.effect else { panic!() };
     assert!(matches!(&effs[0], Effect::Add(a) if a.pred == "at-robby" && a.args == vec![Term::Var("?to".into())]));
     assert!(matches!(&effs[1], Effect::Del(a) if a.pred == "at-robby" && a.args == vec![Term::Var("?from".into())]));
@@ -316,7 +321,7 @@ fn prototype_capability_constraints_are_read_from_the_problem() {
     assert!(
         matches!(&c.cond, Formula::Atom(a) if a.pred == "blocktype" && a.args == vec![Term::Const("big".into()), Term::Var("?x".into())])
     );
-    assert_eq!(c.pos, Pos { line: 14, col: 5 });
+    assert_eq!(c.pos, Pos::at(14, 5).in_problem());
     assert_eq!(p.capabilities[1].agent, "a2");
     assert_eq!(p.init.len(), 14);
     let Formula::And(g) = &p.goal else { panic!() };
@@ -329,11 +334,11 @@ fn other_pddl3_constraints_are_refused() {
     let text = "(define (problem x) (:domain blocks-ma)\n (:objects a - block)\n (:init)\n (:goal (ontable a))\n (:constraints (sometime (ontable a))))";
     let err = parse_problem(text, &d).unwrap_err();
     assert!(matches!(err, PddlError::Unsupported { .. }), "{err:?}");
-    assert_eq!(err.pos(), pos(5, 16));
+    assert_eq!(err.pos(), ppos(5, 16));
     let text = "(define (problem x) (:domain blocks-ma)\n (:objects a - block a1 - agent)\n (:init)\n (:goal (ontable a))\n (:constraints (always (ontable a))))";
     let err = parse_problem(text, &d).unwrap_err();
     assert!(matches!(err, PddlError::Unsupported { .. }), "{err:?}");
-    assert_eq!(err.pos(), pos(5, 16));
+    assert_eq!(err.pos(), ppos(5, 16));
 }
 
 #[test]
@@ -357,7 +362,7 @@ fn problem_sections_are_read() {
     assert_eq!(p.init.len(), 7);
     assert_eq!(p.init[0].pred, "at-robby");
     assert_eq!(p.init[0].args, vec!["rooma"]);
-    assert_eq!(p.init[0].pos, Pos { line: 7, col: 10 });
+    assert_eq!(p.init[0].pos, Pos::at(7, 10).in_problem());
     let Formula::And(g) = &p.goal else { panic!() };
     assert!(
         matches!(&g[1], Formula::Atom(a) if a.args == vec![Term::Const("ball2".into()), Term::Const("roomb".into())])
@@ -375,9 +380,9 @@ fn action_costs_are_read() {
             Effect::Add(hiermap::engine::pddl::ast::Atom {
                 pred: "q".into(),
                 args: vec![],
-                pos: Pos { line: 5, col: 59 }
+                pos: Pos::at(5, 59)
             }),
-            Effect::Cost(CostExpr::Number(1, Pos { line: 5, col: 86 }))
+            Effect::Cost(CostExpr::Number(1, Pos::at(5, 86)))
         ])
     );
     assert!(d.functions.is_empty(), "total-cost is not a cost table");
@@ -534,14 +539,14 @@ fn unbound_variable_names_its_atom() {
 #[test]
 fn problem_with_an_unknown_object_in_init() {
     let e = problem_err("gripper/domain.pddl", "bad/problem-unknown-object.pddl");
-    assert_eq!(e.pos(), pos(5, 10));
+    assert_eq!(e.pos(), ppos(5, 10));
     assert!(e.message().contains("unknown object 'ball9'"), "{}", e.message());
 }
 
 #[test]
 fn problem_for_another_domain() {
     let e = problem_err("gripper/domain.pddl", "bad/problem-wrong-domain.pddl");
-    assert_eq!(e.pos(), pos(2, 12));
+    assert_eq!(e.pos(), ppos(2, 12));
     assert!(
         e.message().contains("'logistics'") && e.message().contains("'gripper-typed'"),
         "{}",
@@ -552,21 +557,21 @@ fn problem_for_another_domain() {
 #[test]
 fn problem_with_an_undeclared_type() {
     let e = problem_err("gripper/domain.pddl", "bad/problem-undeclared-type.pddl");
-    assert_eq!(e.pos(), pos(3, 26));
+    assert_eq!(e.pos(), ppos(3, 26));
     assert!(e.message().contains("'sphere'"), "{}", e.message());
 }
 
 #[test]
 fn problem_without_a_goal() {
     let e = problem_err("gripper/domain.pddl", "bad/problem-no-goal.pddl");
-    assert_eq!(e.pos(), pos(2, 1));
+    assert_eq!(e.pos(), ppos(2, 1));
     assert!(e.message().contains("no (:goal"), "{}", e.message());
 }
 
 #[test]
 fn problem_goal_with_an_unknown_predicate() {
     let e = problem_err("gripper/domain.pddl", "bad/problem-unknown-goal-predicate.pddl");
-    assert_eq!(e.pos(), pos(6, 15));
+    assert_eq!(e.pos(), ppos(6, 15));
     assert!(e.message().contains("unknown predicate 'at-ball'"), "{}", e.message());
 }
 
@@ -581,7 +586,6 @@ fn every_refused_requirement_is_refused() {
         ":numeric-fluents",
         ":fluents",
         ":object-fluents",
-        ":derived-predicates",
         ":timed-initial-literals",
         ":preferences",
     ] {
@@ -594,9 +598,9 @@ fn every_refused_requirement_is_refused() {
 
 #[test]
 fn every_supported_requirement_is_accepted() {
-    let all = ":strips :typing :negative-preconditions :equality :disjunctive-preconditions :existential-preconditions :universal-preconditions :quantified-preconditions :conditional-effects :adl :action-costs :multi-agent :unfactored-privacy :factored-privacy :constraints";
+    let all = ":strips :typing :negative-preconditions :equality :disjunctive-preconditions :existential-preconditions :universal-preconditions :quantified-preconditions :conditional-effects :adl :action-costs :multi-agent :unfactored-privacy :factored-privacy :constraints :derived-predicates";
     let d = parse_domain(&format!("(define (domain r) (:requirements {all}) (:predicates (p)))")).unwrap();
-    assert_eq!(d.requirements.len(), 15);
+    assert_eq!(d.requirements.len(), 16);
     // Requirements are case-insensitive like everything else.
     assert!(parse_domain("(define (domain r) (:requirements :STRIPS :Typing))").is_ok());
 }
@@ -630,7 +634,7 @@ fn numeric_conditions_and_effects_are_refused() {
 }
 
 #[test]
-fn temporal_and_derived_constructs_are_refused() {
+fn temporal_constructs_are_refused() {
     let cases = [
         (
             "(define (domain t)\n (:predicates (p))\n (:action a :parameters () :precondition (at start (p)) :effect (p)))",
@@ -641,11 +645,6 @@ fn temporal_and_derived_constructs_are_refused() {
             "(define (domain t)\n (:predicates (p))\n (:action a :parameters () :precondition (p) :effect (at end (p))))",
             (3, 54),
             "durative",
-        ),
-        (
-            "(define (domain t)\n (:predicates (p))\n (:derived (p) (p)))",
-            (3, 2),
-            "derived",
         ),
         (
             "(define (domain t)\n (:predicates (p))\n (:constraints (always (p))))",
@@ -783,7 +782,7 @@ fn problem_level_refusals_name_the_place() {
     ];
     for (text, (l, c), msg) in cases {
         let e = inline_problem_err(text);
-        assert_eq!(e.pos(), pos(l, c), "{text}: {e}");
+        assert_eq!(e.pos(), ppos(l, c), "{text}: {e}");
         assert!(e.message().contains(msg), "{text}: {}", e.message());
     }
 }
@@ -803,4 +802,75 @@ fn problem_goal_may_quantify_over_objects() {
     )
     .unwrap_err();
     assert!(e.message().contains("unbound variable '?o'"), "{}", e.message());
+}
+
+// ---------------------------------------------------------------- derived predicates
+
+const DERIVED_DOMAIN: &str = "(define (domain lights) (:requirements :adl :derived-predicates)
+  (:types node)
+  (:predicates (wire ?a ?b - node) (on ?a - node) (source ?a - node) (powered ?a - node) (dark ?a - node))
+  (:derived (dark ?x - node) (not (powered ?x)))
+  (:derived (powered ?x) (and (source ?x) (on ?x)))
+  (:derived (powered ?x - node) (exists (?y - node) (and (powered ?y) (wire ?y ?x) (on ?x))))
+  (:action flip :parameters (?x - node) :precondition (not (on ?x)) :effect (on ?x)))";
+
+#[test]
+fn derived_predicates_are_read_typed_and_ordered_by_stratum() {
+    let d = parse_domain(DERIVED_DOMAIN).unwrap();
+    assert_eq!(d.axioms.len(), 3);
+    // `dark` reads `powered` negated: a stratum above it, listed after both rules of it.
+    let order: Vec<(&str, u32)> = d.axioms.iter().map(|a| (a.pred.as_str(), a.stratum)).collect();
+    assert_eq!(order, [("powered", 0), ("powered", 0), ("dark", 1)]);
+    // A head without types takes the declared ones.
+    assert_eq!(d.axioms[0].params[0].ty, ["node"]);
+    assert!(d.is_derived("powered") && !d.is_derived("on"));
+}
+
+#[test]
+fn derived_predicate_faults_name_their_place() {
+    let cases = [
+        // A cycle through a negation has no meaning.
+        (
+            "(define (domain c) (:predicates (p) (q))\n (:derived (p) (not (q)))\n (:derived (q) (and (p)))\n (:action a :parameters () :precondition (and) :effect (and)))",
+            "not stratified",
+        ),
+        // An effect may not change a derived predicate.
+        (
+            "(define (domain c) (:predicates (p) (q))\n (:derived (p) (q))\n (:action a :parameters () :precondition (q) :effect (p)))",
+            "derived predicate",
+        ),
+        // The head must be declared, with its arity.
+        (
+            "(define (domain c) (:predicates (q))\n (:derived (p) (q)))",
+            "not declared",
+        ),
+        (
+            "(define (domain c) (:predicates (p ?x) (q))\n (:derived (p) (q)))",
+            "takes 1 argument",
+        ),
+        // The body's variables are the head's (or quantified).
+        (
+            "(define (domain c) (:predicates (p ?x) (q ?x))\n (:derived (p ?x) (q ?y)))",
+            "unbound variable '?y'",
+        ),
+    ];
+    for (text, word) in cases {
+        let e = inline_domain_err(text);
+        assert!(e.message().contains(word), "{text}: {e}");
+        let p = e.pos().unwrap();
+        assert!(p.line >= 2, "{text}: {e}");
+    }
+    // A cycle through negation is refused at the negated atom's place.
+    let e = inline_domain_err(cases[0].0);
+    assert_eq!(e.pos(), pos(2, 21), "{e}");
+}
+
+#[test]
+fn a_derived_predicate_in_init_is_refused_in_the_problem_file() {
+    let d = parse_domain(DERIVED_DOMAIN).unwrap();
+    let text = "(define (problem p) (:domain lights) (:objects a - node)\n (:init (source a) (powered a))\n (:goal (powered a)))";
+    let e = parse_problem(text, &d).unwrap_err();
+    assert!(e.message().contains("derived predicate"), "{e}");
+    assert_eq!(e.pos(), Some(Pos::at(2, 20).in_problem()), "{e}");
+    assert_eq!(e.file(), Some(PddlFile::Problem));
 }

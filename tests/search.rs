@@ -10,7 +10,7 @@ use hiermap::engine::ground::ground;
 use hiermap::engine::pddl::{parse_domain, parse_problem};
 use hiermap::engine::search::closeness::INFINITE;
 use hiermap::engine::search::situation::{
-    SituationStore, applicable, apply, clear, from_facts, has, set, true_facts, words_for,
+    SituationStore, applicable, apply, apply_effects, clear, from_facts, has, set, true_facts, words_for,
 };
 use hiermap::engine::search::{ActivationIndex, Closeness, Limits, Progress, Status, Strategy, improve, synthesize};
 use hiermap::engine::task::{ActionId, CondEffect, GroundAction, GroundTask};
@@ -289,7 +289,7 @@ fn applying_an_action_deletes_before_adding() {
     assert!(!applicable(&from_facts(&[1, 3], 1), &a), "a negative condition");
     assert!(!applicable(&from_facts(&[2], 1), &a), "a positive condition");
     let mut out = vec![];
-    apply(&s, &a, &mut out);
+    apply_effects(&s, &a, &mut out);
     assert_eq!(
         true_facts(&out).collect::<Vec<_>>(),
         vec![2, 4],
@@ -321,9 +321,9 @@ fn conditional_effects_are_evaluated_in_the_old_situation() {
     };
     let a = action(&[], &[], &[1], &[], vec![c1, c2, c3]);
     let mut out = vec![];
-    apply(&from_facts(&[5], 1), &a, &mut out);
+    apply_effects(&from_facts(&[5], 1), &a, &mut out);
     assert_eq!(true_facts(&out).collect::<Vec<_>>(), vec![1, 6, 9]);
-    apply(&from_facts(&[6, 8], 1), &a, &mut out);
+    apply_effects(&from_facts(&[6, 8], 1), &a, &mut out);
     assert_eq!(true_facts(&out).collect::<Vec<_>>(), vec![1, 6, 7, 8]);
     // A conditional delete never beats an add of the same fact.
     let c = CondEffect {
@@ -333,7 +333,7 @@ fn conditional_effects_are_evaluated_in_the_old_situation() {
         del: vec![1],
     };
     let a = action(&[], &[], &[1], &[], vec![c]);
-    apply(&from_facts(&[1], 1), &a, &mut out);
+    apply_effects(&from_facts(&[1], 1), &a, &mut out);
     assert_eq!(true_facts(&out).collect::<Vec<_>>(), vec![1]);
 }
 
@@ -377,7 +377,7 @@ fn random_walk_states(t: &GroundTask, walks: usize, len: usize, seed: u64) -> Ve
             }
             let a = app[rng.below(app.len())];
             let mut next = vec![];
-            apply(&s, &t.actions[a], &mut next);
+            apply(t, &s, &t.actions[a], &mut next);
             s = next;
             out.push(s.clone());
         }

@@ -587,7 +587,13 @@ fn run_plan(domain: &Path, problem: &Path, format: Format, opts: &PlanOptions, d
             plan
         }
         Err(PlanningError::Engine(EngineError::Pddl(e))) => {
-            eprintln!("hiermap: {}", at(problem, &e));
+            // Grounding meets both files: the error's place says which holds the fault.
+            let file = if e.file() == Some(pddl::PddlFile::Domain) {
+                domain
+            } else {
+                problem
+            };
+            eprintln!("hiermap: {}", at(file, &e));
             return 2;
         }
         Err(e) => {

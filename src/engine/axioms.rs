@@ -156,7 +156,10 @@ impl Axioms {
                 if self.wait_start.is_empty() {
                     continue;
                 }
-                let (a, b) = (self.wait_start[f as usize] as usize, self.wait_start[f as usize + 1] as usize);
+                let (a, b) = (
+                    self.wait_start[f as usize] as usize,
+                    self.wait_start[f as usize + 1] as usize,
+                );
                 for &r in &self.wait[a..b] {
                     let r = r as usize;
                     missing[r] -= 1;
@@ -211,11 +214,15 @@ mod tests {
         // 10 ← 0 (stratum 0); 11 ← 1 ∧ ¬10 (stratum 1); 12 ← 11 (stratum 1).
         // Listing the higher stratum first must not matter.
         let rules = vec![rule(12, &[11], &[]), rule(11, &[1], &[10]), rule(10, &[0], &[])];
-        let ax = Axioms::new(rules, &|f| match f {
-            10 => Some(0),
-            11 | 12 => Some(1),
-            _ => None,
-        }, 20);
+        let ax = Axioms::new(
+            rules,
+            &|f| match f {
+                10 => Some(0),
+                11 | 12 => Some(1),
+                _ => None,
+            },
+            20,
+        );
         assert_eq!(derive(&ax, &[1]), vec![1, 11, 12]);
         assert_eq!(derive(&ax, &[0, 1]), vec![0, 1, 10]);
         assert_eq!(derive(&ax, &[]), Vec::<FactId>::new());

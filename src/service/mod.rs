@@ -816,6 +816,16 @@ impl Service {
                     vec![],
                 )
             }
+            Ok(Err(planning::PlanningError::Engine(crate::engine::EngineError::Pddl(e)))) => {
+                // Grounding meets both fields' places: say which one holds the fault.
+                let field = e.file().map_or("", |f| f.name());
+                (
+                    Status::Failed,
+                    None,
+                    Some(format!("{field} {e}").trim_start().to_string()),
+                    vec![],
+                )
+            }
             Ok(Err(e)) => (Status::Failed, None, Some(e.to_string()), vec![]),
             Err(_) => (
                 Status::Failed,

@@ -54,7 +54,7 @@ pub fn simulate(task: &GroundTask, plan: &[ActionId]) -> Vec<u64> {
             i + 1,
             task.action_name(a)
         );
-        apply(&s, act, &mut next);
+        apply(task, &s, act, &mut next);
         std::mem::swap(&mut s, &mut next);
     }
     s

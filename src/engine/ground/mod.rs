@@ -738,10 +738,7 @@ fn enumerate(
         })
         .collect();
     let used: Vec<bool> = (0..v.vars.len())
-        .map(|i| {
-            i < v.nparams
-                || v.lits.iter().any(|l| lit_vars(l).contains(&(i as u32)))
-        })
+        .map(|i| i < v.nparams || v.lits.iter().any(|l| lit_vars(l).contains(&(i as u32))))
         .collect();
     if pos.is_empty() {
         // No condition joins the variables: every combination of objects of their types is

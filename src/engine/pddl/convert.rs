@@ -75,7 +75,11 @@ fn single<'a>(exprs: &'a [SExpr], kind: &str) -> R<&'a SExpr> {
     match exprs {
         [e] => Ok(e),
         [] => Err(PddlError::syntax(
-            Pos { line: 1, col: 1 },
+            if kind == "problem" {
+                Pos::at(1, 1).in_problem()
+            } else {
+                Pos::at(1, 1)
+            },
             format!("empty file: expected (define ({kind} …) …)"),
         )),
         [_, second, ..] => Err(PddlError::syntax(
@@ -1110,7 +1114,10 @@ fn check_problem(d: &Domain, p: &Problem) -> R<()> {
         if d.is_derived(&a.pred) {
             return Err(PddlError::invalid(
                 a.pos,
-                format!("'{}' is a derived predicate: its rules decide it, :init cannot list it", a.pred),
+                format!(
+                    "'{}' is a derived predicate: its rules decide it, :init cannot list it",
+                    a.pred
+                ),
             ));
         }
     }

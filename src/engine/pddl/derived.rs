@@ -133,9 +133,7 @@ fn stratify(d: &mut Domain) -> R<()> {
                 if want as usize > heads.len() {
                     return Err(PddlError::invalid(
                         pos,
-                        format!(
-                            "derived predicates are not stratified: '{name}' depends on itself through a negation"
-                        ),
+                        format!("derived predicates are not stratified: '{name}' depends on itself through a negation"),
                     ));
                 }
                 stratum[h] = want;

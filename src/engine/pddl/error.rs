@@ -3,11 +3,49 @@
 use crate::engine::budget::Exhausted;
 use std::fmt;
 
-/// A place in a PDDL file, 1-based.
+/// Which of a task's two PDDL files a place is in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum PddlFile {
+    #[default]
+    Domain,
+    Problem,
+}
+
+impl PddlFile {
+    pub fn name(self) -> &'static str {
+        match self {
+            PddlFile::Domain => "domain",
+            PddlFile::Problem => "problem",
+        }
+    }
+}
+
+/// A place in a PDDL file, 1-based. Grounding meets both files' places, so each says
+/// which file it is in: an error names the file that holds the fault.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub struct Pos {
     pub line: u32,
     pub col: u32,
+    pub file: PddlFile,
+}
+
+impl Pos {
+    /// A place in the domain file.
+    pub const fn at(line: u32, col: u32) -> Self {
+        Pos {
+            line,
+            col,
+            file: PddlFile::Domain,
+        }
+    }
+
+    /// The same place in the problem file.
+    pub const fn in_problem(self) -> Self {
+        Pos {
+            file: PddlFile::Problem,
+            ..self
+        }
+    }
 }
 
 impl fmt::Display for Pos {
@@ -56,6 +94,11 @@ impl PddlError {
             Self::Stopped(_) => None,
         }
     }
+    /// The file the fault is in (`None` for a spent budget).
+    pub fn file(&self) -> Option<PddlFile> {
+        self.pos().map(|p| p.file)
+    }
+
     pub fn message(&self) -> &str {
         match self {
             Self::Syntax { message, .. } | Self::Invalid { message, .. } | Self::Unsupported { message, .. } => message,

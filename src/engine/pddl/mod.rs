@@ -7,7 +7,7 @@ pub mod error;
 pub mod sexpr;
 
 pub use ast::{Domain, Problem};
-pub use error::{PddlError, Pos};
+pub use error::{PddlError, PddlFile, Pos};
 
 use super::budget::Budget;
 
@@ -32,7 +32,7 @@ pub fn parse_domain_in(text: &str, budget: &Budget) -> Result<Domain, PddlError>
 
 /// [`parse_problem`] under a budget: a spent budget is [`PddlError::Stopped`].
 pub fn parse_problem_in(text: &str, domain: &Domain, budget: &Budget) -> Result<Problem, PddlError> {
-    let exprs = sexpr::read_all_in(text, budget)?;
+    let exprs = sexpr::read_file_in(text, PddlFile::Problem, budget)?;
     budget.check()?;
     let p = convert::problem(&exprs, domain)?;
     budget.check()?;

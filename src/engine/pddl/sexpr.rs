@@ -1,6 +1,6 @@
 //! S-expression reader with source positions: the first stage of the PDDL front end.
 
-use super::error::{PddlError, Pos};
+use super::error::{PddlError, PddlFile, Pos};
 use crate::engine::budget::Budget;
 
 /// One s-expression: an atom or a parenthesised list, each with where it starts.
@@ -50,6 +50,11 @@ pub fn read_all(text: &str) -> Result<Vec<SExpr>, PddlError> {
 
 /// [`read_all`] under a budget (checked as the text is read).
 pub fn read_all_in(text: &str, budget: &Budget) -> Result<Vec<SExpr>, PddlError> {
+    read_file_in(text, PddlFile::Domain, budget)
+}
+
+/// [`read_all_in`] of one of a task's files: every place read says it is in `file`.
+pub fn read_file_in(text: &str, file: PddlFile, budget: &Budget) -> Result<Vec<SExpr>, PddlError> {
     // A leading byte-order mark is no text: skipping it keeps columns as an editor shows them.
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut stack: Vec<(Vec<SExpr>, Pos)> = Vec::new();
@@ -59,7 +64,7 @@ pub fn read_all_in(text: &str, budget: &Budget) -> Result<Vec<SExpr>, PddlError>
     let mut chars = text.char_indices().peekable();
     while let Some(&(i, c)) = chars.peek() {
         budget.tick()?;
-        let here = Pos { line, col };
+        let here = Pos { line, col, file };
         match c {
             '\n' => {
                 chars.next();
@@ -142,10 +147,10 @@ pub fn text_of(bytes: &[u8]) -> Result<&str, PddlError> {
             let last = good.rfind('\n').map_or(good, |k| &good[k + 1..]);
             let col = last.chars().count() + 1;
             Err(PddlError::syntax(
-                Pos {
-                    line: u32::try_from(line).unwrap_or(u32::MAX),
-                    col: u32::try_from(col).unwrap_or(u32::MAX),
-                },
+                Pos::at(
+                    u32::try_from(line).unwrap_or(u32::MAX),
+                    u32::try_from(col).unwrap_or(u32::MAX),
+                ),
                 format!(
                     "the file is not UTF-8 text (byte 0x{:02x} at offset {})",
                     bytes[e.valid_up_to()],
@@ -168,29 +173,22 @@ mod tests {
         assert_eq!(l[0].atom(), Some("define"));
         assert_eq!(l[1].head(), Some("domain"));
         assert_eq!(l[1].list().unwrap()[1].atom(), Some("x"));
-        assert_eq!(l[2].pos(), Pos { line: 3, col: 3 });
+        assert_eq!(l[2].pos(), Pos::at(3, 3));
     }
 
     #[test]
     fn unbalanced_parentheses_name_the_place() {
         let err = read_all("(a\n (b c)").unwrap_err();
-        assert_eq!(err.pos(), Some(Pos { line: 1, col: 1 }));
+        assert_eq!(err.pos(), Some(Pos::at(1, 1)));
         let err = read_all("(a)\n  )").unwrap_err();
-        assert_eq!(err.pos(), Some(Pos { line: 2, col: 3 }));
+        assert_eq!(err.pos(), Some(Pos::at(2, 3)));
     }
 
     #[test]
     fn nesting_is_bounded_and_named_at_the_first_too_deep_paren() {
         let deep = format!("{}{}", "(and ".repeat(20_000), ")".repeat(20_000));
         let err = read_all(&deep).unwrap_err();
-        assert_eq!(
-            err.pos(),
-            Some(Pos {
-                line: 1,
-                col: 5 * MAX_DEPTH as u32 + 1
-            }),
-            "{err}"
-        );
+        assert_eq!(err.pos(), Some(Pos::at(1, 5 * MAX_DEPTH as u32 + 1)), "{err}");
         let ok = format!("{}{}", "(".repeat(MAX_DEPTH), ")".repeat(MAX_DEPTH));
         assert!(read_all(&ok).is_ok());
     }
@@ -198,9 +196,9 @@ mod tests {
     #[test]
     fn a_bom_is_skipped_and_bad_bytes_are_placed() {
         let err = read_all("\u{feff}(a)\n  )").unwrap_err();
-        assert_eq!(err.pos(), Some(Pos { line: 2, col: 3 }));
+        assert_eq!(err.pos(), Some(Pos::at(2, 3)));
         let err = text_of(b"\xef\xbb\xbf(a\n (b \xff c))").unwrap_err();
-        assert_eq!(err.pos(), Some(Pos { line: 2, col: 5 }), "{err}");
+        assert_eq!(err.pos(), Some(Pos::at(2, 5)), "{err}");
         assert_eq!(text_of(b"(a)").unwrap(), "(a)");
     }
 }

@@ -17,10 +17,7 @@ pub fn goal_agenda(task: &GroundTask, stop: &dyn Fn() -> bool) -> Option<Vec<Vec
     let goals = &task.goal;
     let k = goals.len();
     // Derived goal facts have no achievers to order them by.
-    if !(2..=MAX_GOALS).contains(&k)
-        || task.actions.iter().any(|a| !a.cond.is_empty())
-        || !task.axioms.is_empty()
-    {
+    if !(2..=MAX_GOALS).contains(&k) || task.actions.iter().any(|a| !a.cond.is_empty()) || !task.axioms.is_empty() {
         return Some(vec![goals.clone()]);
     }
     let nf = task.facts.len();

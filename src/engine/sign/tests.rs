@@ -597,7 +597,7 @@ fn situations(t: &GroundTask, seed: u64) -> Vec<Vec<u64>> {
                 break;
             }
             let mut next = vec![];
-            apply(&t, &s, &t.actions[app[rng.below(app.len())]], &mut next);
+            apply(t, &s, &t.actions[app[rng.below(app.len())]], &mut next);
             s = next;
             out.push(s.clone());
         }
@@ -607,7 +607,7 @@ fn situations(t: &GroundTask, seed: u64) -> Vec<Vec<u64>> {
     let mut s = from_facts(&t.init, words);
     for &a in &found.plan {
         let mut next = vec![];
-        apply(&t, &s, &t.actions[a as usize], &mut next);
+        apply(t, &s, &t.actions[a as usize], &mut next);
         s = next;
     }
     assert!(bitset_goal(t, &s));

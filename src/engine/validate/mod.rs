@@ -336,7 +336,11 @@ impl<'a> Sim<'a> {
         let axioms = &self.d.axioms;
         let mut lo = 0;
         while lo < axioms.len() {
-            let hi = lo + axioms[lo..].iter().take_while(|a| a.stratum == axioms[lo].stratum).count();
+            let hi = lo
+                + axioms[lo..]
+                    .iter()
+                    .take_while(|a| a.stratum == axioms[lo].stratum)
+                    .count();
             loop {
                 let mut new: FxHashSet<Key> = FxHashSet::default();
                 for ax in &axioms[lo..hi] {
@@ -798,13 +802,25 @@ fn run_with(
             s.set.insert(x);
         }
         if !d.axioms.is_empty() {
-            let before: Vec<Key> = rec.is_some().then(|| derived_atoms(d, &sim, &s)).unwrap_or_default();
+            let before: Vec<Key> = if rec.is_some() {
+                derived_atoms(d, &sim, &s)
+            } else {
+                vec![]
+            };
             sim.derive(&mut s);
             if let Some(r) = rec.as_deref_mut() {
                 let after = derived_atoms(d, &sim, &s);
                 let (made_true, made_false): (Vec<u32>, Vec<u32>) = (
-                    after.iter().filter(|k| before.binary_search(k).is_err()).map(|k| r.id(&sim, k)).collect(),
-                    before.iter().filter(|k| after.binary_search(k).is_err()).map(|k| r.id(&sim, k)).collect(),
+                    after
+                        .iter()
+                        .filter(|k| before.binary_search(k).is_err())
+                        .map(|k| r.id(&sim, k))
+                        .collect(),
+                    before
+                        .iter()
+                        .filter(|k| after.binary_search(k).is_err())
+                        .map(|k| r.id(&sim, k))
+                        .collect(),
                 );
                 if let Some(t) = r.steps.last_mut() {
                     t.made_true.extend(made_true);
