@@ -6,6 +6,7 @@ mod bench_experience;
 mod bench_http;
 mod bench_soak;
 mod experience;
+mod progress;
 mod serve;
 
 use crate::engine::pddl::{self, Domain, PddlError, Problem};
@@ -71,6 +72,14 @@ enum Command {
         /// Multi-agent tasks: the seed of the plan selection's tie-breaks.
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Memory the planning run may use, in MB (default: a quarter of the machine's
+        /// memory, at most 4096). A run that needs more stops with status `timeout` and
+        /// `stopped_by: memory`.
+        #[arg(long, value_parser = clap::value_parser!(u64).range(16..=1 << 20))]
+        memory_limit_mb: Option<u64>,
+        /// No live progress on stderr (shown on a terminal for runs over a second).
+        #[arg(long, short)]
+        quiet: bool,
     },
     /// Check a plan (plan JSON or IPC text, `-` for stdin) against a PDDL task.
     Validate {
@@ -173,6 +182,8 @@ pub fn main() -> i32 {
             no_improve,
             strategy,
             seed,
+            memory_limit_mb,
+            quiet,
         }) => {
             let strategy_text_empty = strategy.trim().is_empty();
             let strategy = match parse_strategy(&strategy) {
@@ -195,9 +206,10 @@ pub fn main() -> i32 {
                 strategy,
                 fallback,
                 seed,
+                memory_limit: Some(memory_limit_mb.map_or_else(default_plan_memory, |mb| (mb as usize) << 20)),
                 ..PlanOptions::default()
             };
-            run_plan(&domain, &problem, format, &opts, db.as_deref())
+            run_plan(&domain, &problem, format, &opts, db.as_deref(), quiet)
         }
         Some(Command::Validate {
             domain,
@@ -435,6 +447,7 @@ fn run_spatial(
     format: Format,
     opts: &PlanOptions,
     experience: Option<&Experience>,
+    hooks: Hooks,
 ) -> i32 {
     let task = match read(domain)
         .and_then(|d| read(problem).map(|p| (d, p)))
@@ -460,7 +473,7 @@ fn run_spatial(
         planning::Task::Spatial(&task),
         opts.clone(),
         Use::default(),
-        Hooks::default(),
+        hooks,
     ) {
         Ok((p, id)) => {
             tell_saved(id);
@@ -528,7 +541,19 @@ fn print_plan(plan: &mut crate::engine::Plan, format: Format, task: Option<&spat
     if plan.status == PlanStatus::Solved { 0 } else { 1 }
 }
 
-fn run_plan(domain: &Path, problem: &Path, format: Format, opts: &PlanOptions, db: Option<&str>) -> i32 {
+/// A command-line run's memory when none is asked: a quarter of the machine's, at most 4 GB
+/// (512 MB when the machine's is not known).
+fn default_plan_memory() -> usize {
+    crate::service::machine_memory().map_or(crate::engine::planner::PLAN_MEMORY_BYTES, |m| (m / 4).min(4 << 30))
+}
+
+fn run_plan(domain: &Path, problem: &Path, format: Format, opts: &PlanOptions, db: Option<&str>, quiet: bool) -> i32 {
+    let mut live = progress::LiveProgress::new(quiet);
+    let mut tell = |p: &crate::engine::search::Progress| live.tell(p);
+    let hooks = Hooks {
+        cancel: None,
+        progress: Some(&mut tell),
+    };
     // The time limit holds from the first byte read: reading is charged to it too.
     let budget = Budget::new(opts.time_limit, None, None);
     if let Some(url) = db
@@ -545,7 +570,7 @@ fn run_plan(domain: &Path, problem: &Path, format: Format, opts: &PlanOptions, d
         }
     };
     match (is_spatial(domain), is_spatial(problem)) {
-        (true, true) => return run_spatial(domain, problem, format, opts, experience.as_ref()),
+        (true, true) => return run_spatial(domain, problem, format, opts, experience.as_ref(), hooks),
         (false, false) => {}
         _ => {
             eprintln!(
@@ -581,7 +606,9 @@ fn run_plan(domain: &Path, problem: &Path, format: Format, opts: &PlanOptions, d
         domain: &d,
         problem: &p,
     };
-    let mut plan = match planning::plan_and_keep(base, task, opts.clone(), Use::default(), Hooks::default()) {
+    let planned = planning::plan_and_keep(base, task, opts.clone(), Use::default(), hooks);
+    drop(live);
+    let mut plan = match planned {
         Ok((plan, id)) => {
             tell_saved(id);
             plan

@@ -50,6 +50,11 @@ pub struct OptionsRequest {
     /// Multi-agent tasks: the seed of the tie-breaks when a coalition picks its plan (default
     /// 0); the plan's `coalition.seed` says which was used.
     pub seed: Option<u64>,
+    /// Memory the planning run may use, in MB (default and most: the server's share for one
+    /// run; a larger value is lowered to it). A run that needs more ends `timeout` with
+    /// `stats.stopped_by` `memory`.
+    #[schema(minimum = 16, maximum = 1048576)]
+    pub memory_limit_mb: Option<u64>,
 }
 
 /// Tasks posted in at most this many bytes are parsed on the async thread: one of 32 KiB
@@ -122,6 +127,16 @@ pub async fn create(State(s): State<AppState>, ApiJson(req, raw): ApiJson<TaskRe
             });
         }
     };
+    let memory_limit = match o.memory_limit_mb {
+        None => None,
+        Some(mb) if (16..=1 << 20).contains(&mb) => Some((mb as usize) << 20),
+        Some(mb) => {
+            return Err(ApiError::InvalidJson {
+                path: "$.options.memory_limit_mb".into(),
+                message: format!("{mb} is out of range: 16 to 1048576 MB"),
+            });
+        }
+    };
     let name = req.name.unwrap_or_default();
     if name.chars().count() > NAME_LIMIT {
         return Err(ApiError::InvalidJson {
@@ -150,6 +165,7 @@ pub async fn create(State(s): State<AppState>, ApiJson(req, raw): ApiJson<TaskRe
         use_experience: o.use_experience.unwrap_or(true),
         save_experience: o.save_experience.unwrap_or(true),
         seed: o.seed.unwrap_or(0),
+        memory_limit,
     };
     let request = std::str::from_utf8(&raw).unwrap_or_default();
     let job = s.service.submit(parsed, name, opts, request, admission).await?;

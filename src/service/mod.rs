@@ -61,15 +61,20 @@ impl Default for Config {
 /// stays under 1 GB.
 pub fn default_memory_budget() -> usize {
     const CAP: usize = 768 << 20;
-    let total_kb = std::fs::read_to_string("/proc/meminfo").ok().and_then(|m| {
+    match machine_memory() {
+        Some(total) => (total / 4).min(CAP),
+        None => CAP / 2,
+    }
+}
+
+/// The machine's memory in bytes (Linux's /proc/meminfo), if it can be read.
+pub fn machine_memory() -> Option<usize> {
+    std::fs::read_to_string("/proc/meminfo").ok().and_then(|m| {
         m.lines()
             .find_map(|l| l.strip_prefix("MemTotal:"))
             .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<usize>().ok())
-    });
-    match total_kb {
-        Some(kb) => (kb.saturating_mul(1024) / 4).min(CAP),
-        None => CAP / 2,
-    }
+            .map(|kb| kb.saturating_mul(1024))
+    })
 }
 
 /// The memory a task is estimated to cost while queued, from the size of its posted JSON:
@@ -196,6 +201,9 @@ pub struct TaskOptions {
     pub save_experience: bool,
     /// Multi-agent tasks: the seed of the coalition vote's tie-breaks.
     pub seed: u64,
+    /// The client's memory limit for the run, in bytes; never above the server's own share
+    /// for one run ([`Service::run_allowance`]).
+    pub memory_limit: Option<usize>,
 }
 
 /// A task accepted by the service, while it is queued or running.
@@ -787,7 +795,10 @@ impl Service {
         let plan_opts = PlanOptions {
             time_limit: Some(opts.time_limit),
             seed: opts.seed,
-            memory_limit: Some(self.run_allowance()),
+            memory_limit: Some(
+                opts.memory_limit
+                    .map_or(self.run_allowance(), |m| m.min(self.run_allowance())),
+            ),
             ..PlanOptions::default()
         };
         let hooks = Hooks {

@@ -118,6 +118,8 @@ pub struct Progress {
     pub elapsed_ms: f64,
     /// Clarification level of the focus of attention where the search is (spatial tasks).
     pub level: Option<u32>,
+    /// Goal facts not yet true in the situation being expanded (PDDL tasks).
+    pub goals_open: Option<u32>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -431,6 +433,7 @@ fn best_first(
                 best_distance: best,
                 elapsed_ms: t0.elapsed().as_secs_f64() * 1000.0,
                 level: None,
+                goals_open: Some(open_goals(goal, store.get(id))),
             });
         }
         current.copy_from_slice(store.get(id));
@@ -495,6 +498,13 @@ fn best_first(
             }
         }
     }
+}
+
+/// Goal facts `s` does not have as the goal wants them.
+fn open_goals(goal: &Goal, s: &[u64]) -> u32 {
+    let pos = goal.pos.iter().filter(|&&f| !has(s, f)).count();
+    let neg = goal.neg.iter().filter(|&&f| has(s, f)).count();
+    (pos + neg) as u32
 }
 
 fn extract(nodes: &[Node], mut id: u32) -> Vec<ActionId> {

@@ -885,6 +885,7 @@ pub fn best_first(
                     best_distance: best_h.max(0.0).ceil() as u32,
                     elapsed_ms: t0.elapsed().as_secs_f64() * 1000.0,
                     level: Some(s.level as u32),
+                    goals_open: None,
                 });
             }
             if limits.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
