@@ -28,7 +28,8 @@ pub struct BenchArgs {
     /// The shared folder holding benchmarks/ and reference/.
     #[arg(long, default_value = "../shared")]
     shared: PathBuf,
-    /// Benchmark sets: folders SHARED/benchmarks/pddl/NAME with domain.pddl and task*.pddl
+    /// Benchmark sets: folders SHARED/benchmarks/pddl/NAME with domain.pddl and task*.pddl;
+    /// `ipc` for the IPC domains of SHARED/benchmarks/ipc (one set each), `ipc/NAME` for one
     /// (give none to run only the random blocks-world problems).
     #[arg(long, num_args = 0.., value_name = "NAME", default_values = ["blocks", "gripper", "logistics", "miconic", "depot"])]
     suite: Vec<String>,
@@ -44,6 +45,9 @@ pub struct BenchArgs {
     /// Also run Fast Downward (`--alias lama-first`, PyPI package `up-fast-downward`) on every task.
     #[arg(long)]
     fd: bool,
+    /// Run only the first N tasks of each set (in name order).
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    tasks: Option<u64>,
     /// Write every row (ours and Fast Downward's) to this JSON file.
     #[arg(long, value_name = "OUT")]
     json: Option<PathBuf>,
@@ -136,6 +140,8 @@ struct Row {
     status: String,
     /// Plan length in actions (communication steps not counted), when solved.
     length: Option<usize>,
+    /// Plan cost (the metric's total-cost, else the length), when solved.
+    cost: Option<u64>,
     /// Whole-process wall time.
     wall_ms: f64,
     planning_ms: Option<f64>,
@@ -153,6 +159,7 @@ impl Row {
             planner,
             status: status.into(),
             length: None,
+            cost: None,
             wall_ms,
             planning_ms: None,
             expanded: None,
@@ -172,6 +179,11 @@ fn bench(args: &BenchArgs) -> Result<(), BenchError> {
     let json_out = args.json.as_deref().map(create_json).transpose()?;
     let shared = Shared::locate(&args.shared);
     let mut sets = shared.suites(&args.suite)?;
+    if let Some(n) = args.tasks {
+        for set in &mut sets {
+            set.tasks.truncate(n as usize);
+        }
+    }
     println!(
         "hiermap bench: each task runs as `{} plan DOMAIN PROBLEM --format json --time-limit-ms {} --no-experience`",
         exe.display(),
@@ -198,6 +210,10 @@ fn bench(args: &BenchArgs) -> Result<(), BenchError> {
         rows.extend(theirs);
     }
     print_summary_table(&summaries);
+    if fd.is_some() {
+        let (ours, theirs): (Vec<Row>, Vec<Row>) = rows.iter().cloned().partition(|r| r.planner == OURS);
+        print_fd_totals(&ours, &theirs);
+    }
     if let Some((out, file)) = json_out {
         write_json(&out, file, &rows)?;
         println!("\nrows written to {}", out.display());
@@ -234,10 +250,27 @@ impl Shared {
         let Some(root) = &self.root else {
             return Ok(vec![]);
         };
-        names
-            .iter()
-            .map(|name| suite(&root.join("benchmarks/pddl").join(name), name))
-            .collect()
+        let mut out = vec![];
+        for name in names {
+            if name == "ipc" {
+                let dir = root.join("benchmarks/ipc");
+                let mut domains: Vec<String> = fs::read_dir(&dir)
+                    .map_err(io_error("benchmarks/ipc"))?
+                    .filter_map(|e| e.ok())
+                    .filter(|e| e.path().is_dir())
+                    .map(|e| e.file_name().to_string_lossy().into_owned())
+                    .collect();
+                domains.sort();
+                for d in domains {
+                    out.push(ipc_suite(&dir.join(&d), &format!("ipc/{d}"))?);
+                }
+            } else if let Some(d) = name.strip_prefix("ipc/") {
+                out.push(ipc_suite(&root.join("benchmarks/ipc").join(d), name)?);
+            } else {
+                out.push(suite(&root.join("benchmarks/pddl").join(name), name)?);
+            }
+        }
+        Ok(out)
     }
 
     /// Fast Downward's recorded figures per set and task (empty if there is no baselines.md).
@@ -282,6 +315,45 @@ fn suite(dir: &Path, name: &str) -> Result<TaskSet, BenchError> {
             problem,
         })
         .collect();
+    Ok(TaskSet {
+        name: name.to_string(),
+        tasks,
+    })
+}
+
+/// An IPC domain folder: every problem file (a `.pddl` without "domain" in its name), each
+/// with `domain.pddl` or a domain file of its own (`p01-domain.pddl`, `domain_p01.pddl`,
+/// `domain-p01.pddl`), in name order.
+fn ipc_suite(dir: &Path, name: &str) -> Result<TaskSet, BenchError> {
+    let entries = fs::read_dir(dir).map_err(|e| BenchError::Usage(format!("--suite {name}: {e}")))?;
+    let mut problems: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            let file = p.file_name().and_then(|f| f.to_str()).unwrap_or_default();
+            file.ends_with(".pddl") && !file.contains("domain")
+        })
+        .collect();
+    problems.sort();
+    let mut tasks = vec![];
+    for problem in problems {
+        let file = problem.file_name().and_then(|f| f.to_str()).unwrap_or_default();
+        let stem = file_stem(&problem);
+        let domain = [
+            format!("{stem}-domain.pddl"),
+            format!("domain_{file}"),
+            format!("domain-{file}"),
+            "domain.pddl".to_string(),
+        ]
+        .into_iter()
+        .map(|c| dir.join(c))
+        .find(|c| c.is_file())
+        .ok_or_else(|| BenchError::Usage(format!("--suite {name}: no domain file for {file}")))?;
+        tasks.push(Task {
+            name: stem,
+            domain,
+            problem,
+        });
+    }
     Ok(TaskSet {
         name: name.to_string(),
         tasks,
@@ -470,6 +542,11 @@ fn hiermap_row(set: &str, task: &str, done: &Finished) -> Row {
     let stats = &plan["stats"];
     let mut row = Row::new(set, task, OURS, status, done.wall_ms);
     row.length = row.solved().then(|| action_count(&plan));
+    row.cost = if row.solved() {
+        stats["cost"].as_u64().or(row.length.map(|l| l as u64))
+    } else {
+        None
+    };
     row.planning_ms = stats["planning_ms"].as_f64();
     row.expanded = stats["expanded"].as_u64();
     row.peak_rss_kb = stats["peak_rss_kb"].as_u64();
@@ -558,9 +635,72 @@ fn fd_row(set: &str, task: &str, done: &Finished, plan: Option<String>) -> Row {
     }
     if row.solved() {
         row.length = plan.map(|p| p.lines().filter(|l| l.trim_start().starts_with('(')).count());
+        row.cost = done
+            .stdout
+            .lines()
+            .find_map(fd_plan_cost)
+            .or(row.length.map(|l| l as u64));
     }
     row.peak_rss_kb = done.stdout.lines().filter_map(fd_peak_memory_kb).max();
     row
+}
+
+/// Fast Downward's `[t=…] Plan cost: 42` line.
+fn fd_plan_cost(line: &str) -> Option<u64> {
+    line.split_once("Plan cost: ")?.1.trim().parse().ok()
+}
+
+/// Over every set run with `--fd`: coverage side by side, and on the tasks both solved, the
+/// summed wall time and plan cost of each (the figures issue 17 is judged by).
+fn print_fd_totals(ours: &[Row], theirs: &[Row]) {
+    let fd: HashMap<(&str, &str), &Row> = theirs.iter().map(|r| ((r.set.as_str(), r.task.as_str()), r)).collect();
+    let (mut both, mut ours_s, mut fd_s, mut ours_cost, mut fd_cost) = (0, 0.0, 0.0, 0u64, 0u64);
+    let mut worse = vec![];
+    let mut sets: Vec<&str> = ours.iter().map(|r| r.set.as_str()).collect();
+    sets.dedup();
+    for set in &sets {
+        let mine: Vec<&Row> = ours.iter().filter(|r| r.set == *set).collect();
+        let a = mine.iter().filter(|r| r.solved()).count();
+        let b = mine
+            .iter()
+            .filter(|r| fd.get(&(r.set.as_str(), r.task.as_str())).is_some_and(|f| f.solved()))
+            .count();
+        if a < b {
+            worse.push(format!("{set} {a}/{b}"));
+        }
+    }
+    for r in ours {
+        let Some(f) = fd.get(&(r.set.as_str(), r.task.as_str())) else {
+            continue;
+        };
+        if r.solved() && f.solved() {
+            both += 1;
+            ours_s += r.wall_ms / 1000.0;
+            fd_s += f.wall_ms / 1000.0;
+            ours_cost += r.cost.unwrap_or_default();
+            fd_cost += f.cost.unwrap_or_default();
+        }
+    }
+    println!("\n== against Fast Downward lama-first, run side by side ==");
+    println!(
+        "coverage: ours {}/{}, Fast Downward {}/{}",
+        ours.iter().filter(|r| r.solved()).count(),
+        ours.len(),
+        theirs.iter().filter(|r| r.solved()).count(),
+        theirs.len()
+    );
+    if both > 0 {
+        println!(
+            "on the {both} tasks both solved: wall {ours_s:.2} s vs {fd_s:.2} s ({:.3} of FD's), cost {ours_cost} vs {fd_cost} ({:.3} of FD's)",
+            ours_s / fd_s.max(1e-9),
+            ours_cost as f64 / (fd_cost as f64).max(1.0)
+        );
+    }
+    if worse.is_empty() {
+        println!("no set where Fast Downward solved more");
+    } else {
+        println!("sets where Fast Downward solved more (ours/FD): {}", worse.join(", "));
+    }
 }
 
 /// Fast Downward's `Peak memory: 10544 KB` line.
@@ -758,7 +898,7 @@ fn print_row_header(with_fd: bool) {
         String::new()
     };
     println!(
-        "{:<18} {:<12} {:<12} {:>6} {:>9} {:>8}{fd}",
+        "{:<28} {:<12} {:<12} {:>6} {:>9} {:>8}{fd}",
         "set", "task", "status", "length", "wall ms", "peak MB"
     );
 }
@@ -778,7 +918,7 @@ fn print_row(row: &Row, fd: Option<&Row>) {
     });
     let note = note(row);
     println!(
-        "{:<18} {:<12} {:<12} {:>6} {:>9.1} {:>8}{fd}{note}",
+        "{:<28} {:<12} {:<12} {:>6} {:>9.1} {:>8}{fd}{note}",
         row.set,
         row.task,
         row.status,
@@ -796,13 +936,13 @@ fn print_summary_table(summaries: &[(String, Summary)]) {
     }
     println!("\n== summary ==");
     println!(
-        "{:<18} {:>9} {:>8} {:>9} {:>12} {:>8}",
+        "{:<28} {:>9} {:>8} {:>9} {:>12} {:>8}",
         "set", "solved", "length", "wall s", "max wall ms", "peak MB"
     );
     for (set, s) in summaries {
         let solved = format!("{}/{}", s.solved, s.total);
         println!(
-            "{set:<18} {solved:>9} {:>8} {:>9.2} {:>12.1} {:>8}",
+            "{set:<28} {solved:>9} {:>8} {:>9.2} {:>12.1} {:>8}",
             s.length,
             s.wall_ms / 1000.0,
             s.max_wall_ms,

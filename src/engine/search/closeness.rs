@@ -9,6 +9,7 @@
 
 use super::situation::{Bits, has, true_facts};
 use crate::engine::task::{ActionId, GroundTask};
+use rustc_hash::FxHashMap;
 
 pub const INFINITE: u32 = u32::MAX;
 /// The `action` of a relaxed operator that is a derived predicate's rule.
@@ -26,6 +27,9 @@ pub struct Closeness {
     ops: Vec<RelaxedOp>,
     pre: Vec<u32>,
     add: Vec<u32>,
+    /// CSR op → the other actions it stands for (same conditions and adds).
+    twin_start: Vec<u32>,
+    twin: Vec<ActionId>,
     /// CSR fact → ops having it as a condition.
     uses_start: Vec<u32>,
     uses: Vec<u32>,
@@ -62,17 +66,34 @@ impl Closeness {
     pub fn for_goal(task: &GroundTask, goal: &[u32], goal_neg: &[u32]) -> Self {
         let mut ops = vec![];
         let (mut pre, mut add) = (vec![], vec![]);
+        // Actions that differ only in what the relaxation ignores (static parameters, deletes)
+        // are one relaxed action: a task of 300,000 ground actions over 236 facts has far
+        // fewer distinct ones, and each estimate walks them all. The others are kept beside
+        // it, to be preferred with it.
+        let mut seen: FxHashMap<(Vec<u32>, Vec<u32>), u32> = FxHashMap::default();
+        let mut twins: Vec<(u32, ActionId)> = vec![];
         let mut push = |p: &mut dyn Iterator<Item = u32>, e: &[u32], action: ActionId, ops: &mut Vec<RelaxedOp>| {
             if e.is_empty() {
                 return;
             }
-            let ps = pre.len() as u32;
             let mut ps_v: Vec<u32> = p.collect();
             ps_v.sort_unstable();
             ps_v.dedup();
-            pre.extend(ps_v);
+            let mut es_v = e.to_vec();
+            es_v.sort_unstable();
+            es_v.dedup();
+            let key = (ps_v, es_v);
+            if let Some(&k) = seen.get(&key) {
+                if action != AXIOM && ops[k as usize].action != action {
+                    twins.push((k, action));
+                }
+                return;
+            }
+            let ps = pre.len() as u32;
+            pre.extend_from_slice(&key.0);
             let as_ = add.len() as u32;
-            add.extend_from_slice(e);
+            add.extend_from_slice(&key.1);
+            seen.insert(key, ops.len() as u32);
             ops.push(RelaxedOp {
                 pre: (ps, pre.len() as u32),
                 add: (as_, add.len() as u32),
@@ -94,6 +115,18 @@ impl Closeness {
                 );
             }
         }
+        drop(seen);
+        // CSR op → its twins.
+        twins.sort_unstable();
+        twins.dedup();
+        let mut twin_start = vec![0u32; ops.len() + 1];
+        for &(k, _) in &twins {
+            twin_start[k as usize + 1] += 1;
+        }
+        for i in 1..twin_start.len() {
+            twin_start[i] += twin_start[i - 1];
+        }
+        let twin: Vec<ActionId> = twins.iter().map(|&(_, a)| a).collect();
         let nf = task.facts.len();
         let mut count = vec![0u32; nf + 1];
         let mut no_pre = vec![];
@@ -127,6 +160,8 @@ impl Closeness {
             ops,
             pre,
             add,
+            twin_start,
+            twin,
             uses_start,
             uses,
             no_pre,
@@ -281,6 +316,8 @@ impl Closeness {
             }
             if all_true && !axiom {
                 preferred.push(op.action);
+                let (a, b) = (self.twin_start[k] as usize, self.twin_start[k + 1] as usize);
+                preferred.extend_from_slice(&self.twin[a..b]);
             }
         }
         preferred.sort_unstable();

@@ -4,6 +4,7 @@
 //! constants), so a state is a set of small id arrays and checking an atom allocates nothing.
 
 mod compiled;
+mod quantifier;
 pub mod spatial;
 
 use crate::engine::budget::{Budget, Exhausted};
@@ -154,6 +155,9 @@ struct Sim<'a> {
     /// answer meaningless, and the run stops at the step.
     stopped: Cell<Option<Exhausted>>,
     of_type: RefCell<FxHashMap<TypeRef, std::rc::Rc<[Id]>>>,
+    /// Quantified formulas made ready for the join, by address (the domain and problem
+    /// outlive the run).
+    quantifiers: RefCell<FxHashMap<usize, std::rc::Rc<quantifier::Quantified<'a>>>>,
 }
 
 impl<'a> Sim<'a> {
@@ -203,6 +207,7 @@ impl<'a> Sim<'a> {
             budget,
             stopped: Cell::new(None),
             of_type: Default::default(),
+            quantifiers: Default::default(),
         }
     }
 
@@ -288,40 +293,8 @@ impl<'a> Sim<'a> {
             Formula::And(gs) => gs.iter().all(|g| self.holds(g, s, b)),
             Formula::Or(gs) => gs.iter().any(|g| self.holds(g, s, b)),
             Formula::Imply(x, y) => !self.holds(x, s, b) || self.holds(y, s, b),
-            Formula::Forall(vs, g) | Formula::Exists(vs, g) => {
-                let universal = matches!(f, Formula::Forall(..));
-                let vs: Vec<&TypedName> = vs.iter().collect();
-                self.quantify(&vs, 0, g, s, b, universal)
-            }
+            Formula::Forall(..) | Formula::Exists(..) => self.quantified(f, s, b),
         }
-    }
-
-    fn quantify(
-        &self,
-        vs: &[&'a TypedName],
-        i: usize,
-        g: &'a Formula,
-        s: &State,
-        b: &mut Binding<'a>,
-        universal: bool,
-    ) -> bool {
-        if i == vs.len() {
-            return self.holds(g, s, b);
-        }
-        let mut result = universal;
-        for &o in self.objects_of(&vs[i].ty).iter() {
-            if !self.go_on() {
-                return universal;
-            }
-            b.push((&vs[i].name, o));
-            let r = self.quantify(vs, i + 1, g, s, b, universal);
-            b.pop();
-            if r != universal {
-                result = r;
-                break;
-            }
-        }
-        result
     }
 
     /// Replaces the derived atoms of `s` by those the rules give: stratum by stratum, every
@@ -334,6 +307,10 @@ impl<'a> Sim<'a> {
         let derived: FxHashSet<Id> = self.d.axioms.iter().map(|a| self.names.get(&a.pred)).collect();
         s.set.retain(|k| !derived.contains(&k[0]));
         let axioms = &self.d.axioms;
+        let rules: Vec<quantifier::Quantified> = axioms
+            .iter()
+            .map(|a| quantifier::Quantified::rule(&a.params, &a.body))
+            .collect();
         let mut lo = 0;
         while lo < axioms.len() {
             let hi = lo
@@ -343,14 +320,14 @@ impl<'a> Sim<'a> {
                     .count();
             loop {
                 let mut new: FxHashSet<Key> = FxHashSet::default();
-                for ax in &axioms[lo..hi] {
+                for (ax, rule) in axioms[lo..hi].iter().zip(&rules[lo..hi]) {
                     let head = self.names.get(&ax.pred);
-                    let vs: Vec<&TypedName> = ax.params.iter().collect();
-                    self.each_binding(&vs, 0, &mut vec![], &mut |b| {
+                    self.join(rule, 0, s, &mut vec![], &mut |b| {
                         let key: Key = std::iter::once(head).chain(b.iter().map(|&(_, o)| o)).collect();
-                        if !s.contains(&key) && !new.contains(&key) && self.holds(&ax.body, s, b) {
+                        if !s.contains(&key) {
                             new.insert(key);
                         }
+                        false
                     });
                 }
                 if new.is_empty() || self.stopped.get().is_some() {
@@ -359,22 +336,6 @@ impl<'a> Sim<'a> {
                 s.set.extend(new);
             }
             lo = hi;
-        }
-    }
-
-    /// Calls `f` with every binding of `vs` to objects of their types.
-    fn each_binding(&self, vs: &[&'a TypedName], i: usize, b: &mut Binding<'a>, f: &mut dyn FnMut(&mut Binding<'a>)) {
-        if i == vs.len() {
-            f(b);
-            return;
-        }
-        for &o in self.objects_of(&vs[i].ty).iter() {
-            if !self.go_on() {
-                return;
-            }
-            b.push((&vs[i].name, o));
-            self.each_binding(vs, i + 1, b, f);
-            b.pop();
         }
     }
 
@@ -453,7 +414,8 @@ impl<'a> Sim<'a> {
                     continue;
                 }
                 let free: Vec<&TypedName> = c.vars.iter().filter(|v| !b.iter().any(|(n, _)| *n == v.name)).collect();
-                if self.quantify(&free, 0, &c.cond, s, &mut b, false) {
+                let q = quantifier::Quantified::exists(free, &c.cond);
+                if self.join(&q, 0, s, &mut b, &mut |_| true) {
                     allowed.push((c.agent_pos, c.agent.as_str()));
                 }
             }
