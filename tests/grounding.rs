@@ -722,10 +722,14 @@ fn the_validator_derives_facts_after_every_step() {
     assert!(validate(&d, &p, &off).valid);
 }
 
-/// A universally quantified disjunction over many objects that no static atom decides:
-/// refused, at the action's place in the domain file (not the problem's).
+/// A universally quantified disjunction over many objects that no static atom decides
+/// (2^14 alternatives expanded): compiled into a derived predicate, grounded at once, planned,
+/// and the plan checks out.
 #[test]
-fn a_refused_domain_condition_names_the_domain_file() {
+fn a_universal_condition_too_large_to_expand_becomes_a_derived_predicate() {
+    use hiermap::engine::plan::PlanStatus;
+    use hiermap::engine::validate::validate;
+    use hiermap::engine::{Hooks, PlanOptions, plan_pddl};
     let domain = "(define (domain wide) (:requirements :adl)
       (:predicates (p ?x) (q ?x) (done))
       (:action finish :parameters ()
@@ -734,12 +738,42 @@ fn a_refused_domain_condition_names_the_domain_file() {
       (:action make-p :parameters (?x) :precondition (and) :effect (p ?x))
       (:action make-q :parameters (?x) :precondition (and) :effect (q ?x)))";
     let objects: Vec<String> = (0..14).map(|i| format!("o{i}")).collect();
+    let init: Vec<String> = objects[1..].iter().map(|o| format!("(p {o})")).collect();
     let problem = format!(
-        "(define (problem w) (:domain wide) (:objects {}) (:init) (:goal (done)))",
-        objects.join(" ")
+        "(define (problem w) (:domain wide) (:objects {}) (:init {}) (:goal (done)))",
+        objects.join(" "),
+        init.join(" ")
     );
     let d = parse_domain(domain).unwrap();
     let p = parse_problem(&problem, &d).unwrap();
+    let t0 = std::time::Instant::now();
+    let t = ground(&d, &p).unwrap();
+    assert!(t0.elapsed() < std::time::Duration::from_secs(2), "{:?}", t0.elapsed());
+    assert!(!t.axioms.is_empty());
+    // One finish action with one negated derived condition, not thousands of alternatives.
+    let finish = actions_named(&t, "(finish)");
+    assert_eq!(finish.len(), 1);
+    assert!(finish[0].1.pre.is_empty() && finish[0].1.pre_neg.len() == 1);
+    let plan = plan_pddl(&d, &p, &PlanOptions::default(), Hooks::default()).unwrap();
+    assert_eq!(plan.status, PlanStatus::Solved, "{}", plan.explanation);
+    assert!(validate(&d, &p, &plan_refs(&plan)).valid);
+    assert_eq!(plan.steps.len(), 2, "{:?}", plan.steps);
+}
+
+/// A condition that expands past the limit with no quantifier to compile stays refused, at
+/// the action's place in the domain file (not the problem's).
+#[test]
+fn a_refused_domain_condition_names_the_domain_file() {
+    let preds: String = (0..13).map(|i| format!("(a{i}) (b{i}) ")).collect();
+    let ors: String = (0..13).map(|i| format!("(or (a{i}) (b{i})) ")).collect();
+    let makes: String = (0..13)
+        .map(|i| format!("(:action make{i} :parameters () :precondition (and) :effect (and (a{i}) (b{i})))\n"))
+        .collect();
+    let domain = format!(
+        "(define (domain wide) (:requirements :adl)\n (:predicates {preds} (done))\n (:action finish :parameters ()\n :precondition (and {ors})\n :effect (done))\n {makes})"
+    );
+    let d = parse_domain(&domain).unwrap();
+    let p = parse_problem("(define (problem w) (:domain wide) (:init) (:goal (done)))", &d).unwrap();
     let e = ground(&d, &p).unwrap_err();
     assert_eq!(e.file(), Some(hiermap::engine::pddl::PddlFile::Domain), "{e}");
     assert_eq!(e.pos().map(|p| p.line), Some(3), "{e}");

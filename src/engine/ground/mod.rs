@@ -8,6 +8,7 @@
 mod costs;
 mod model;
 pub mod normal;
+mod universals;
 
 use super::budget::{Budget, Exhausted};
 use super::pddl::ast::{ActionSchema, Domain, Effect, Formula, Problem, Term, TypedName};
@@ -353,6 +354,26 @@ pub fn ground(domain: &Domain, problem: &Problem) -> Result<GroundTask, PddlErro
 /// found, and what grounding keeps is charged to it (refused, as [`PddlError::Stopped`], before
 /// it would pass the memory allowance).
 pub fn ground_in(domain: &Domain, problem: &Problem, budget: &Budget) -> Result<GroundTask, PddlError> {
+    let mut compiled: Option<(Domain, Problem)> = None;
+    // Each round compiles one more condition (an action's, a rule's or the goal): at most
+    // one per condition of the task.
+    for _ in 0..=domain.actions.len() + domain.axioms.len() + 1 {
+        let (d, p) = compiled.as_ref().map_or((domain, problem), |(d, p)| (d, p));
+        match ground_once(d, p, budget) {
+            Err(e) if normal::is_too_many(&e) => {
+                let Some(at) = e.pos() else { return Err(e) };
+                match universals::compile_at(d, p, at)? {
+                    Some(next) => compiled = Some(next),
+                    None => return Err(e),
+                }
+            }
+            r => return r,
+        }
+    }
+    Err(PddlError::unsupported(problem.pos, "conditions too large to compile"))
+}
+
+fn ground_once(domain: &Domain, problem: &Problem, budget: &Budget) -> Result<GroundTask, PddlError> {
     budget.check()?;
     let mut objects = Objects {
         names: vec![],

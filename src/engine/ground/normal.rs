@@ -30,6 +30,11 @@ pub enum Lit {
 /// Most disjuncts one condition may expand to; beyond it the task is refused, not hung.
 pub const MAX_DISJUNCTS: usize = 4096;
 
+/// Is `e` the refusal of [`too_many`]?
+pub fn is_too_many(e: &PddlError) -> bool {
+    matches!(e, PddlError::Unsupported { message, .. } if message.starts_with("the condition expands to more than"))
+}
+
 /// The refusal of a condition past [`MAX_DISJUNCTS`], at `pos`.
 pub fn too_many(pos: Pos) -> PddlError {
     PddlError::unsupported(

@@ -108,7 +108,7 @@ fn polarity<'a>(f: &'a Formula, neg: bool, out: &mut Vec<(&'a Atom, bool)>) {
 /// Strata: a head is at least as high as each derived predicate its body reads, and higher
 /// than each it reads negated. A rise past the number of derived predicates means a cycle
 /// through a negation, which has no meaning, so the domain is refused at that rule.
-fn stratify(d: &mut Domain) -> R<()> {
+pub fn stratify(d: &mut Domain) -> R<()> {
     let mut heads: Vec<&str> = d.axioms.iter().map(|a| a.pred.as_str()).collect();
     heads.sort_unstable();
     heads.dedup();

@@ -2,7 +2,7 @@
 
 pub mod ast;
 pub mod convert;
-mod derived;
+pub mod derived;
 pub mod error;
 pub mod sexpr;
 
@@ -38,6 +38,9 @@ pub fn parse_problem_in(text: &str, domain: &Domain, budget: &Budget) -> Result<
     budget.check()?;
     Ok(p)
 }
+
+/// Orders a domain's rules into strata again (after rules were added to it).
+pub use derived::stratify;
 
 /// The text of a PDDL file's bytes (see [`sexpr::text_of`]).
 pub use sexpr::text_of;
