@@ -87,7 +87,7 @@ impl Compiler {
     /// A new derived predicate over the variables of `scope` that `whole` reads, defined by
     /// `body` (itself compiled: a universal nested in it gets a predicate of its own); the
     /// atom that stands for it here.
-    fn aux(&mut self, whole: &Formula, body: Formula, scope: &mut Vec<TypedName>, pos: Pos) -> Formula {
+    fn aux(&mut self, whole: &Formula, body: Formula, scope: &[TypedName], pos: Pos) -> Formula {
         let mut params: Vec<TypedName> = vec![];
         for v in scope.iter().rev() {
             if reads(whole, &v.name) && !params.iter().any(|x| x.name == v.name) {
