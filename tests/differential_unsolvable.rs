@@ -1,6 +1,9 @@
 //! Differential test of "unsolvable": random small STRIPS tasks (2–4 predicates and actions,
 //! 3–6 objects, typed, some negative preconditions) whose names are drawn from one small pool,
 //! so that predicates, actions, types, objects and the domain share names and differ in case.
+//! Some tasks have derived predicates: one whose rules may be recursive and read other facts
+//! negated, and a second, a stratum above, that reads the first negated; the search below
+//! recomputes them after every step by its own fixpoint.
 //! A blind breadth-first search written here decides each task; hiermap's answer must agree:
 //! never `unsolvable` for a task this search solves, and every plan it returns must reach the
 //! goal step by step in this test's own model of the task.
@@ -69,7 +72,20 @@ struct Schema {
     del: Vec<Atom>,
 }
 
+/// A derived predicate's rule: `head` over the first variables, `vars` their types (the
+/// head's, then existentials), the body's atoms indexing `vars`.
+struct Rule {
+    head: usize,
+    vars: Vec<usize>,
+    pos: Vec<Atom>,
+    neg: Vec<Atom>,
+    stratum: usize,
+}
+
 struct Task {
+    /// Derived predicates (never in an effect or in the start) and their rules.
+    derived: Vec<usize>,
+    rules: Vec<Rule>,
     domain_name: String,
     /// Types; 0 is `object`.
     types: Vec<String>,
@@ -124,6 +140,15 @@ fn random_task(rng: &mut Rng) -> Task {
         .map(|n| (n, 1 + rng.below(ntypes - 1)))
         .collect();
     let negative = rng.chance(30);
+    // The last predicate (and, some of the time, the one before) are derived.
+    let mut derived = vec![];
+    if preds.len() >= 3 && rng.chance(60) {
+        derived.push(preds.len() - 1);
+        if preds.len() >= 4 && rng.chance(50) {
+            derived.push(preds.len() - 2);
+        }
+    }
+    let basic: Vec<usize> = (0..preds.len()).filter(|p| !derived.contains(p)).collect();
     // An atom of `pred` over the action's parameters, where their types fit.
     let atom = |rng: &mut Rng, params: &[usize], pred: usize| -> Option<Atom> {
         let slots = &preds[pred].1;
@@ -153,6 +178,15 @@ fn random_task(rng: &mut Rng) -> Task {
                     })
                     .collect()
             };
+            // Effects never touch a derived predicate.
+            let effect = |rng: &mut Rng, n: usize| -> Vec<Atom> {
+                (0..n)
+                    .filter_map(|_| {
+                        let pred = basic[rng.below(basic.len())];
+                        atom(rng, &params, pred)
+                    })
+                    .collect()
+            };
             let n = 1 + rng.below(3);
             let mut pre = some(rng, n);
             // An action named like a predicate that it also needs (a grid world's `up`).
@@ -165,9 +199,9 @@ fn random_task(rng: &mut Rng) -> Task {
             let n = rng.below(2);
             let pre_neg = if negative { some(rng, n) } else { vec![] };
             let n = 1 + rng.below(2);
-            let add = some(rng, n);
+            let add = effect(rng, n);
             let n = rng.below(3);
-            let del = some(rng, n);
+            let del = effect(rng, n);
             Schema {
                 name,
                 params,
@@ -178,7 +212,44 @@ fn random_task(rng: &mut Rng) -> Task {
             }
         })
         .collect();
+    // Rules: the first derived predicate reads basic facts (some negated) and itself
+    // (recursion); the second reads the first negated, a stratum above.
+    let mut rules = vec![];
+    for (k, &d) in derived.iter().enumerate() {
+        for _ in 0..1 + rng.below(2) {
+            let mut vars = preds[d].1.clone();
+            if rng.chance(50) {
+                vars.push(rng.below(ntypes));
+            }
+            let mut pos = vec![];
+            let mut neg = vec![];
+            for _ in 0..1 + rng.below(2) {
+                let pred = if k == 0 && rng.chance(30) {
+                    d
+                } else {
+                    basic[rng.below(basic.len())]
+                };
+                pos.extend(atom(rng, &vars, pred));
+            }
+            if rng.chance(60) {
+                let pred = basic[rng.below(basic.len())];
+                neg.extend(atom(rng, &vars, pred));
+            }
+            if k == 1 && rng.chance(80) {
+                neg.extend(atom(rng, &vars, derived[0]));
+            }
+            rules.push(Rule {
+                head: d,
+                vars,
+                pos,
+                neg,
+                stratum: k,
+            });
+        }
+    }
     let mut t = Task {
+        derived,
+        rules,
         domain_name,
         types,
         preds,
@@ -189,7 +260,12 @@ fn random_task(rng: &mut Rng) -> Task {
         negative,
     };
     let atoms = all_ground_atoms(&t);
-    t.init = atoms.iter().filter(|_| rng.chance(30)).cloned().collect();
+    t.init = atoms
+        .iter()
+        .filter(|a| !t.derived.contains(&a.pred))
+        .filter(|_| rng.chance(30))
+        .cloned()
+        .collect();
     if atoms.is_empty() {
         return t;
     }
@@ -219,6 +295,20 @@ fn random_task(rng: &mut Rng) -> Task {
     let from = if new.is_empty() { &made } else { &new };
     if !from.is_empty() {
         t.goal = (0..k).map(|_| from[rng.below(from.len())].clone()).collect();
+    }
+    // Most tasks with rules want a derived fact: one the walk reached, or any.
+    let derived_atoms: Vec<&Atom> = atoms.iter().filter(|a| t.derived.contains(&a.pred)).collect();
+    if !derived_atoms.is_empty() && rng.chance(70) {
+        let reached: Vec<&&Atom> = derived_atoms
+            .iter()
+            .filter(|a| s[g.fact[&(a.pred, a.args.clone())]])
+            .collect();
+        let pick = if !reached.is_empty() && rng.chance(70) {
+            (*reached[rng.below(reached.len())]).clone()
+        } else {
+            derived_atoms[rng.below(derived_atoms.len())].clone()
+        };
+        t.goal.push(pick);
     }
     t
 }
@@ -276,9 +366,14 @@ fn literals(rng: &mut Rng, t: &Task, pos: &[Atom], neg: &[Atom], arg: &dyn Fn(us
 
 fn pddl(rng: &mut Rng, t: &Task) -> (String, String) {
     let mut d = format!(
-        "(define (domain {}) (:requirements :strips :typing{})\n  (:types {} - object)\n  (:predicates",
+        "(define (domain {}) (:requirements :strips :typing{}{})\n  (:types {} - object)\n  (:predicates",
         rng.cased(&t.domain_name),
         if t.negative { " :negative-preconditions" } else { "" },
+        if t.derived.is_empty() {
+            ""
+        } else {
+            " :derived-predicates"
+        },
         t.types[1..].join(" ")
     );
     for (name, slots) in &t.preds {
@@ -289,6 +384,22 @@ fn pddl(rng: &mut Rng, t: &Task) -> (String, String) {
         d += ")";
     }
     d += ")\n";
+    let var = |i: usize| format!("?x{i}");
+    for r in &t.rules {
+        let arity = t.preds[r.head].1.len();
+        d += &format!("  (:derived ({}", rng.cased(&t.preds[r.head].0));
+        for i in 0..arity {
+            d += &format!(" ?x{i} - {}", t.types[r.vars[i]]);
+        }
+        d += ") ";
+        let body = format!("(and{})", literals(rng, t, &r.pos, &r.neg, &var));
+        if r.vars.len() > arity {
+            d += &format!("(exists (?x{arity} - {}) {body})", t.types[r.vars[arity]]);
+        } else {
+            d += &body;
+        }
+        d += ")\n";
+    }
     let param = |i: usize| format!("?v{i}");
     for s in &t.schemas {
         d += &format!("  (:action {}\n    :parameters (", rng.cased(&s.name));
@@ -344,10 +455,15 @@ struct GroundAction {
     del: Vec<usize>,
 }
 
+/// A ground rule: head, conditions, negated conditions, stratum.
+type GroundRule = (usize, Vec<usize>, Vec<usize>, usize);
+
 /// The ground task: fact ids, and actions by (schema, binding).
 struct Ground {
     fact: HashMap<(usize, Vec<usize>), usize>,
     actions: Vec<GroundAction>,
+    rules: Vec<GroundRule>,
+    derived: Vec<usize>,
     by_step: HashMap<(String, Vec<String>), usize>,
 }
 
@@ -380,7 +496,54 @@ fn ground(t: &Task) -> Ground {
             });
         }
     }
-    Ground { fact, actions, by_step }
+    let mut rules = vec![];
+    for r in &t.rules {
+        for binding in tuples(t, &r.vars) {
+            let ids = |atoms: &[Atom]| -> Vec<usize> {
+                atoms
+                    .iter()
+                    .map(|a| fact[&(a.pred, a.args.iter().map(|&i| binding[i]).collect::<Vec<_>>())])
+                    .collect()
+            };
+            let arity = t.preds[r.head].1.len();
+            let head = fact[&(r.head, binding[..arity].to_vec())];
+            rules.push((head, ids(&r.pos), ids(&r.neg), r.stratum));
+        }
+    }
+    let derived = fact
+        .iter()
+        .filter(|((p, _), _)| t.derived.contains(p))
+        .map(|(_, &f)| f)
+        .collect();
+    Ground {
+        fact,
+        actions,
+        rules,
+        derived,
+        by_step,
+    }
+}
+
+/// Recomputes the derived facts of `s`: cleared, then each stratum's rules applied until
+/// nothing changes.
+fn derive(g: &Ground, s: &mut State) {
+    for &f in &g.derived {
+        s[f] = false;
+    }
+    for stratum in 0..2 {
+        loop {
+            let mut changed = false;
+            for (head, pos, neg, k) in &g.rules {
+                if *k == stratum && !s[*head] && pos.iter().all(|&f| s[f]) && neg.iter().all(|&f| !s[f]) {
+                    s[*head] = true;
+                    changed = true;
+                }
+            }
+            if !changed {
+                break;
+            }
+        }
+    }
 }
 
 type State = Vec<bool>;
@@ -398,6 +561,7 @@ fn apply(g: &Ground, s: &State, a: usize) -> Option<State> {
     for &f in add {
         n[f] = true;
     }
+    derive(g, &mut n);
     Some(n)
 }
 
@@ -441,6 +605,7 @@ fn start_state(t: &Task, g: &Ground) -> State {
     for a in &t.init {
         s[g.fact[&(a.pred, a.args.clone())]] = true;
     }
+    derive(g, &mut s);
     s
 }
 
@@ -462,10 +627,14 @@ fn unsolvable_only_when_breadth_first_search_agrees_and_every_plan_reaches_the_g
         time_limit: Some(Duration::from_secs(10)),
         ..PlanOptions::default()
     };
-    let (mut solvable, mut unsolvable, mut undecided) = (0, 0, 0);
+    let (mut solvable, mut unsolvable, mut undecided, mut with_rules) = (0, 0, 0, 0);
+    let (mut derived_goal, mut negated) = (0, 0);
     for case in 0..cases {
         let mut rng = Rng(seed ^ (case + 1).wrapping_mul(0x9e37_79b9_7f4a_7c15));
         let t = random_task(&mut rng);
+        with_rules += usize::from(!t.rules.is_empty());
+        derived_goal += usize::from(t.goal.iter().any(|a| t.derived.contains(&a.pred)));
+        negated += usize::from(t.rules.iter().any(|r| !r.neg.is_empty()));
         let (dt, pt) = pddl(&mut rng, &t);
         let g = ground(&t);
         let verdict = bfs(&t, &g);
@@ -523,7 +692,13 @@ fn unsolvable_only_when_breadth_first_search_agrees_and_every_plan_reaches_the_g
             );
         }
     }
-    println!("{cases} tasks: {solvable} solvable, {unsolvable} unsolvable, {undecided} undecided");
+    println!(
+        "{cases} tasks: {solvable} solvable, {unsolvable} unsolvable, {undecided} undecided, {with_rules} with derived predicates ({derived_goal} in the goal, {negated} with a negated condition)"
+    );
+    assert!(
+        with_rules as u64 >= cases / 10,
+        "only {with_rules} tasks with derived predicates"
+    );
     // The generator must make both kinds, and breadth-first search must decide nearly all.
     assert!(solvable >= cases / 10, "only {solvable} solvable of {cases}");
     assert!(unsolvable >= cases / 20, "only {unsolvable} unsolvable of {cases}");

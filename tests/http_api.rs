@@ -734,6 +734,20 @@ fn every_error_status_has_the_error_shape() {
     let r = s.post_json("/api/tasks", &with_options(tower(), json!({ "wait_ms": 3_600_000 })));
     assert_eq!(r.status, 422);
     assert_eq!(r.error()["details"]["path"], "$.options.wait_ms");
+    // The memory limit: 16 MB to 1 TB (a larger one than the server's share is lowered).
+    for mb in [0, 15, 2_000_000] {
+        let r = s.post_json("/api/tasks", &with_options(tower(), json!({ "memory_limit_mb": mb })));
+        assert_eq!(r.status, 422, "{mb}: {}", r.text());
+        assert_eq!(r.error()["details"]["path"], "$.options.memory_limit_mb");
+    }
+    for mb in [16, 1_000_000] {
+        let r = s.post_json(
+            "/api/tasks",
+            &with_options(tower(), json!({ "memory_limit_mb": mb, "wait_ms": 5000 })),
+        );
+        assert_eq!(r.status, 201, "{mb}: {}", r.text());
+        assert_eq!(r.json()["status"], "solved", "{mb}: {}", r.text());
+    }
 
     // 404 for unknown routes, 405 for known routes with the wrong method, both as JSON.
     for path in ["/nope", "/api", "/api/plans/1/nothing"] {

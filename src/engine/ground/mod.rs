@@ -126,6 +126,10 @@ fn split_on_static_params(
     refusal: PddlError,
 ) -> Result<Vec<Vec<Lit>>, PddlError> {
     let (outer, core) = pull_exists(body, params);
+    if outer.iter().any(|v| ctx.objects_of(&v.ty).is_empty()) {
+        // An existential over an empty type at the top of the condition: it never holds.
+        return Ok(vec![]);
+    }
     let all: Vec<TypedName> = params.iter().chain(&outer).cloned().collect();
     vars.truncate(params.len());
     vars.extend(outer.iter().map(|v| v.ty.clone()));

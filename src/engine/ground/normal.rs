@@ -246,6 +246,11 @@ pub fn dnf(f: &Formula, neg: bool, env: &mut Env, names: &dyn Names, pos: Pos) -
         }
         (Formula::Exists(vs, g), false) | (Formula::Forall(vs, g), true) => {
             if env.lift {
+                // Over a type with no objects an existential is false: no disjunct (a variable
+                // no literal reads is never bound, so the join would not notice).
+                if vs.iter().any(|v| names.objects_of(&v.ty).is_empty()) {
+                    return Ok(vec![]);
+                }
                 let n = env.scope.len();
                 for v in vs {
                     let id = env.vars.len() as u32;

@@ -245,7 +245,9 @@ impl Closeness {
                 if c as u32 > self.cost[f as usize] {
                     continue;
                 }
-                if c > 0 && self.is_goal[f as usize] {
+                // A goal fact reached counts once: at cost 0 only when a derived predicate's
+                // rule (no cost) reached it, not when it holds already.
+                if self.is_goal[f as usize] && (c > 0 || !has(s, f)) {
                     goals_left -= 1;
                     if goals_left == 0 {
                         break 'outer;
