@@ -576,11 +576,15 @@ fn an_import_whose_plans_cannot_be_checked_in_time_keeps_them_unverified() {
     record["domain"] = json!(
         domain
             .replace("(:types block)", "(:types block obj)")
-            .replace("(holding ?x - block))", "(holding ?x - block) (q ?a ?b - obj))")
+            .replace(
+                "(holding ?x - block))",
+                "(holding ?x - block) (q ?a ?b ?c ?d ?e ?f - obj))"
+            )
+            // One atom reads all six variables: no binding of a part of them decides it.
             .replace(
                 ":precondition (and (clear ?x) (ontable ?x) (handempty))",
                 ":precondition (and (clear ?x) (ontable ?x) (handempty)
-                   (forall (?a ?b ?c ?d ?e ?f - obj) (not (q ?a ?b))))"
+                   (forall (?a ?b ?c ?d ?e ?f - obj) (not (q ?a ?b ?c ?d ?e ?f))))"
             )
     );
     assert_ne!(record["domain"].as_str().unwrap(), domain, "the bomb is in the domain");

@@ -740,15 +740,6 @@ fn every_error_status_has_the_error_shape() {
         assert_eq!(r.status, 422, "{mb}: {}", r.text());
         assert_eq!(r.error()["details"]["path"], "$.options.memory_limit_mb");
     }
-    for mb in [16, 1_000_000] {
-        let r = s.post_json(
-            "/api/tasks",
-            &with_options(tower(), json!({ "memory_limit_mb": mb, "wait_ms": 5000 })),
-        );
-        assert_eq!(r.status, 201, "{mb}: {}", r.text());
-        assert_eq!(r.json()["status"], "solved", "{mb}: {}", r.text());
-    }
-
     // 404 for unknown routes, 405 for known routes with the wrong method, both as JSON.
     for path in ["/nope", "/api", "/api/plans/1/nothing"] {
         let r = s.get(path);
@@ -1107,4 +1098,20 @@ fn feedback_on_a_coalition_plan_changes_who_does_the_role_next_time() {
     seeded["options"] = json!({"seed": -1});
     let r = s.post_json("/api/tasks", &seeded);
     assert_eq!(r.status, 422, "{}", r.text());
+}
+
+/// A task's own memory limit: a small one and one above the server's share both plan (the
+/// larger is lowered to the share).
+#[test]
+fn a_task_may_set_its_memory_limit() {
+    let (_dir, db) = temp_db();
+    let s = Server::start(&db, &[]);
+    for mb in [16, 1_000_000] {
+        let r = s.post_json(
+            "/api/tasks",
+            &with_options(tower(), json!({ "memory_limit_mb": mb, "wait_ms": 5000 })),
+        );
+        assert_eq!(r.status, 201, "{mb}: {}", r.text());
+        assert_eq!(r.json()["status"], "solved", "{mb}: {}", r.text());
+    }
 }

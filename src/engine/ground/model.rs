@@ -316,15 +316,24 @@ pub(crate) fn assemble(
         if pre.iter().any(|f| pre_neg.binary_search(f).is_ok()) {
             continue; // contradictory condition
         }
+        // A conditional effect whose condition static facts decided true (maintenance's
+        // `(when (at ?plane ?day ?airport) (done ?plane))`) is an effect like the others: kept
+        // conditional it would cost a test at every step and keep mutexes and the agenda away.
+        let (always, cond): (Vec<_>, Vec<_>) = p
+            .cond
+            .iter()
+            .filter_map(|c| to_cond(c, &fid))
+            .partition(|c| c.pre.is_empty() && c.pre_neg.is_empty());
         let mut add: Vec<u32> = p.add.iter().filter_map(|&a| fid(a)).collect();
+        add.extend(always.iter().flat_map(|c| c.add.iter().copied()));
         add.sort_unstable();
         add.dedup();
         let mut del: Vec<u32> = p.del.iter().filter_map(|&a| fid(a)).collect();
+        del.extend(always.iter().flat_map(|c| c.del.iter().copied()));
         del.sort_unstable();
         del.dedup();
         // Deletes come before adds, so an atom both deleted and added stays true.
         del.retain(|f| add.binary_search(f).is_err());
-        let cond: Vec<_> = p.cond.iter().filter_map(|c| to_cond(c, &fid)).collect();
         // Adding what the condition already requires changes nothing — unless a conditional
         // effect deletes it, which the add (applied after deletes) must override.
         add.retain(|f| pre.binary_search(f).is_err() || cond.iter().any(|c| c.del.contains(f)));
