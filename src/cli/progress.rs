@@ -14,6 +14,10 @@ pub struct LiveProgress {
     on: bool,
     start: Instant,
     last: Option<Instant>,
+    /// Situations expanded by the searches that ended (a fallback or an agenda step starts
+    /// its count again): the line shows the run's total.
+    done: u64,
+    seen: u64,
 }
 
 impl LiveProgress {
@@ -23,10 +27,16 @@ impl LiveProgress {
             on: !quiet && std::io::stderr().is_terminal(),
             start: Instant::now(),
             last: None,
+            done: 0,
+            seen: 0,
         }
     }
 
     pub fn tell(&mut self, p: &Progress) {
+        if p.expanded < self.seen {
+            self.done += self.seen;
+        }
+        self.seen = p.expanded;
         if !self.on || self.start.elapsed() < QUIET_FOR || self.last.is_some_and(|l| l.elapsed() < EVERY) {
             return;
         }
@@ -34,7 +44,7 @@ impl LiveProgress {
         let mut line = format!(
             "{:.1} s  expanded {}  best closeness {}",
             self.start.elapsed().as_secs_f64(),
-            p.expanded,
+            self.done + p.expanded,
             p.best_distance
         );
         if let Some(g) = p.goals_open {
