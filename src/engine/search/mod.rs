@@ -77,6 +77,11 @@ impl Strategy {
 
 /// Share of the time limit the first strategy gets before the fallback takes over.
 pub const FIRST_SHARE: f64 = 0.25;
+/// Share the first strategy gets next with every situation evaluated as it is generated
+/// (eager): deferred evaluation keeps a parent's distance for all its children, which on
+/// some plateaus (maintenance: each day used once) never finds the way that eager
+/// evaluation finds in 50 expansions.
+pub const EAGER_SHARE: f64 = 0.10;
 
 /// Bounds and hooks of one search.
 pub struct Limits<'a> {
@@ -144,7 +149,7 @@ pub struct Stats {
     pub agenda_entries: usize,
     /// Whether the plan came from the agenda (else from the single complete search).
     pub agenda_solved: bool,
-    /// Whether the fallback strategy ran.
+    /// Whether a strategy after the first ran (its eager variant, or the fallback).
     pub fallback_used: bool,
 }
 
@@ -189,9 +194,21 @@ pub fn synthesize(task: &GroundTask, mut limits: Limits) -> Outcome {
     if matches!(first.status, Status::Solved | Status::Unsolvable | Status::Cancelled) {
         return first;
     }
+    let mut total = first.stats.clone();
+    let finished = |s: Status| matches!(s, Status::Solved | Status::Unsolvable | Status::Cancelled);
+    if limits.strategy.lazy {
+        let eager_deadline = limits.time.map(|d| t0 + d.mul_f64(FIRST_SHARE + EAGER_SHARE));
+        limits.strategy.lazy = false;
+        let mut eager = synthesize_with(task, &mut limits, t0, eager_deadline);
+        total.add(&eager.stats);
+        if finished(eager.status) {
+            total.fallback_used = true;
+            eager.stats = total.done(t0);
+            return eager;
+        }
+    }
     limits.strategy = fallback;
     let mut second = synthesize_with(task, &mut limits, t0, deadline);
-    let mut total = first.stats.clone();
     total.add(&second.stats);
     total.agenda_entries = second.stats.agenda_entries;
     total.agenda_solved = second.stats.agenda_solved;
