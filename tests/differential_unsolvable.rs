@@ -467,6 +467,14 @@ struct Ground {
     by_step: HashMap<(String, Vec<String>), usize>,
 }
 
+/// The fact ids of `atoms` (over variables) under `binding`.
+fn fact_ids(fact: &HashMap<(usize, Vec<usize>), usize>, atoms: &[Atom], binding: &[usize]) -> Vec<usize> {
+    atoms
+        .iter()
+        .map(|a| fact[&(a.pred, a.args.iter().map(|&i| binding[i]).collect::<Vec<_>>())])
+        .collect()
+}
+
 fn ground(t: &Task) -> Ground {
     let mut fact = HashMap::new();
     for a in all_ground_atoms(t) {
@@ -477,12 +485,7 @@ fn ground(t: &Task) -> Ground {
     let mut by_step = HashMap::new();
     for s in &t.schemas {
         for binding in tuples(t, &s.params) {
-            let ids = |atoms: &[Atom]| -> Vec<usize> {
-                atoms
-                    .iter()
-                    .map(|a| fact[&(a.pred, a.args.iter().map(|&i| binding[i]).collect::<Vec<_>>())])
-                    .collect()
-            };
+            let ids = |atoms: &[Atom]| fact_ids(&fact, atoms, &binding);
             let key = (
                 s.name.clone(),
                 binding.iter().map(|&o| t.objects[o].0.clone()).collect(),
@@ -499,12 +502,7 @@ fn ground(t: &Task) -> Ground {
     let mut rules = vec![];
     for r in &t.rules {
         for binding in tuples(t, &r.vars) {
-            let ids = |atoms: &[Atom]| -> Vec<usize> {
-                atoms
-                    .iter()
-                    .map(|a| fact[&(a.pred, a.args.iter().map(|&i| binding[i]).collect::<Vec<_>>())])
-                    .collect()
-            };
+            let ids = |atoms: &[Atom]| fact_ids(&fact, atoms, &binding);
             let arity = t.preds[r.head].1.len();
             let head = fact[&(r.head, binding[..arity].to_vec())];
             rules.push((head, ids(&r.pos), ids(&r.neg), r.stratum));

@@ -6,9 +6,11 @@ mod common;
 
 use common::*;
 use hiermap::engine::ground::ground;
-use hiermap::engine::pddl::{Pos, parse_domain, parse_problem};
+use hiermap::engine::pddl::{Domain, Pos, Problem, parse_domain, parse_problem};
+use hiermap::engine::plan::Plan;
 use hiermap::engine::sign::{Network, SignKind};
 use hiermap::engine::task::GroundTask;
+use hiermap::engine::{Hooks, PlanOptions, plan_pddl};
 use std::collections::BTreeSet;
 
 fn fact_names(t: &GroundTask, fs: &[u32]) -> BTreeSet<String> {
@@ -587,7 +589,6 @@ fn ground_actions_carry_their_costs_and_an_undefined_cost_leaves_the_action_out(
 #[test]
 fn a_plan_reports_its_cost() {
     use hiermap::engine::plan::PlanStatus;
-    use hiermap::engine::{Hooks, PlanOptions, plan_pddl};
     let d = parse_domain(&fixture(ROADS)).unwrap();
     for (metric, by_length) in [("(:metric minimize (total-cost))", false), ("", true)] {
         let p = parse_problem(&roads(metric), &d).unwrap();
@@ -662,6 +663,14 @@ fn lights(goal: &str) -> String {
     )
 }
 
+/// The lights task with `goal`, planned with the default options.
+fn plan_lights(goal: &str) -> (Domain, Problem, Plan) {
+    let d = parse_domain(LIGHTS).unwrap();
+    let p = parse_problem(&lights(goal), &d).unwrap();
+    let plan = plan_pddl(&d, &p, &PlanOptions::default(), Hooks::default()).unwrap();
+    (d, p, plan)
+}
+
 #[test]
 fn derived_facts_of_the_start_are_computed_by_strata() {
     let t = ground_inline(LIGHTS, &lights("(powered n3)"));
@@ -678,11 +687,8 @@ fn derived_facts_of_the_start_are_computed_by_strata() {
 fn derived_goals_are_planned_and_the_plans_validate() {
     use hiermap::engine::plan::PlanStatus;
     use hiermap::engine::validate::validate;
-    use hiermap::engine::{Hooks, PlanOptions, plan_pddl};
-    let d = parse_domain(LIGHTS).unwrap();
     // Power to n3 (switch n0, n2, n3 on) while n4 stays dark (switch it off).
-    let p = parse_problem(&lights("(and (powered n3) (dark n4))"), &d).unwrap();
-    let plan = plan_pddl(&d, &p, &PlanOptions::default(), Hooks::default()).unwrap();
+    let (d, p, plan) = plan_lights("(and (powered n3) (dark n4))");
     assert_eq!(plan.status, PlanStatus::Solved, "{}", plan.explanation);
     let report = validate(&d, &p, &plan_refs(&plan));
     assert!(report.valid, "{report:?}");
@@ -695,10 +701,7 @@ fn derived_goals_are_planned_and_the_plans_validate() {
 #[test]
 fn a_goal_the_rules_contradict_is_unsolvable_after_exhaustive_search() {
     use hiermap::engine::plan::PlanStatus;
-    use hiermap::engine::{Hooks, PlanOptions, plan_pddl};
-    let d = parse_domain(LIGHTS).unwrap();
-    let p = parse_problem(&lights("(and (powered n3) (dark n3))"), &d).unwrap();
-    let plan = plan_pddl(&d, &p, &PlanOptions::default(), Hooks::default()).unwrap();
+    let (_, _, plan) = plan_lights("(and (powered n3) (dark n3))");
     assert_eq!(plan.status, PlanStatus::Unsolvable, "{}", plan.explanation);
     // All 2^5 switch settings were looked at before saying so.
     assert!(plan.stats.expanded >= 16, "{:?}", plan.stats);
@@ -729,7 +732,6 @@ fn the_validator_derives_facts_after_every_step() {
 fn a_universal_condition_too_large_to_expand_becomes_a_derived_predicate() {
     use hiermap::engine::plan::PlanStatus;
     use hiermap::engine::validate::validate;
-    use hiermap::engine::{Hooks, PlanOptions, plan_pddl};
     let domain = "(define (domain wide) (:requirements :adl)
       (:predicates (p ?x) (q ?x) (done))
       (:action finish :parameters ()

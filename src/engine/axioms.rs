@@ -115,11 +115,6 @@ impl Axioms {
         &self.derived
     }
 
-    /// Is `f` a derived fact?
-    pub fn is_derived(&self, f: FactId) -> bool {
-        self.derived.binary_search(&f).is_ok()
-    }
-
     /// Each rule as (head, conditions, negated conditions), for the relaxation.
     pub fn rules(&self) -> impl Iterator<Item = (FactId, impl Iterator<Item = FactId> + '_, &[FactId])> + '_ {
         self.rules
@@ -135,17 +130,16 @@ impl Axioms {
         for &f in &self.derived {
             clear(s, f);
         }
+        // The conditions of lower strata and basic facts are final while a stratum is
+        // evaluated, so a rule is tested on them when its own conditions have all become true.
+        let holds = |s: &Bits, r: &Rule| r.fixed.iter().all(|&f| has(s, f)) && r.neg.iter().all(|&f| !has(s, f));
         let mut missing: Vec<u32> = self.rules.iter().map(|r| r.own.len() as u32).collect();
-        let mut ready = vec![false; self.rules.len()];
         let mut queue: Vec<FactId> = vec![];
         for k in 0..self.strata.len().saturating_sub(1) {
             let (lo, hi) = (self.strata[k] as usize, self.strata[k + 1] as usize);
-            for (i, r) in self.rules[lo..hi].iter().enumerate() {
-                if r.fixed.iter().all(|&f| has(s, f)) && r.neg.iter().all(|&f| !has(s, f)) {
-                    ready[lo + i] = true;
-                    if r.own.is_empty() {
-                        queue.push(r.head);
-                    }
+            for r in &self.rules[lo..hi] {
+                if r.own.is_empty() && holds(s, r) {
+                    queue.push(r.head);
                 }
             }
             while let Some(f) = queue.pop() {
@@ -163,7 +157,7 @@ impl Axioms {
                 for &r in &self.wait[a..b] {
                     let r = r as usize;
                     missing[r] -= 1;
-                    if missing[r] == 0 && ready[r] {
+                    if missing[r] == 0 && holds(s, &self.rules[r]) {
                         queue.push(self.rules[r].head);
                     }
                 }

@@ -197,6 +197,64 @@ fn pull_exists(f: &Formula, taken: &[TypedName]) -> (Vec<TypedName>, Formula) {
     (out, core)
 }
 
+/// Alternatives of a condition, each a conjunction of literals.
+type Disjuncts = Vec<Vec<Lit>>;
+
+/// A condition over `params` as disjuncts of literals, its existentials lifted to variables
+/// after the parameters (their types are the first result); a condition too large for that
+/// is split over the bindings its static atoms read.
+fn lifted_disjuncts(
+    params: &[TypedName],
+    body: &Formula,
+    pos: Pos,
+    ctx: &Ctx,
+) -> Result<(Vec<Vec<String>>, Disjuncts), PddlError> {
+    let mut vars: Vec<Vec<String>> = params.iter().map(|p| p.ty.clone()).collect();
+    let scope: Vec<(String, T)> = params
+        .iter()
+        .enumerate()
+        .map(|(i, p)| (p.name.clone(), T::Var(i as u32)))
+        .collect();
+    let mut env = Env {
+        scope,
+        vars: &mut vars,
+        lift: true,
+    };
+    let disjuncts = match dnf(body, false, &mut env, ctx, pos) {
+        Ok(d) => d,
+        Err(e @ PddlError::Unsupported { .. }) => split_on_static_params(params, body, pos, &mut vars, ctx, e)?,
+        Err(e) => return Err(e),
+    };
+    Ok((vars, disjuncts))
+}
+
+/// The atoms of a variant's fluent literals under `binding`: (conditions, negated ones).
+/// Static literals were decided when the binding was found.
+fn fluent_conditions(lits: &[Lit], binding: &[u32], fluent: &[bool], atoms: &mut Atoms) -> (Vec<u32>, Vec<u32>) {
+    let (mut pre, mut pre_neg) = (vec![], vec![]);
+    for l in lits {
+        let (Lit::Pos(a) | Lit::Neg(a)) = l else { continue };
+        if !fluent[a.pred as usize] {
+            continue;
+        }
+        let args: Vec<u32> = a
+            .args
+            .iter()
+            .map(|&t| match t {
+                T::Obj(o) => o,
+                T::Var(x) => binding[x as usize],
+            })
+            .collect();
+        let id = atoms.id(a.pred, &args);
+        if matches!(l, Lit::Pos(_)) {
+            pre.push(id);
+        } else {
+            pre_neg.push(id);
+        }
+    }
+    (pre, pre_neg)
+}
+
 /// The variables that atoms of static predicates in `f` read.
 fn static_vars<'a>(f: &'a Formula, ctx: &Ctx, out: &mut FxHashSet<&'a str>) {
     match f {
@@ -462,27 +520,7 @@ fn ground_once(domain: &Domain, problem: &Problem, budget: &Budget) -> Result<Gr
     // Variants: one per disjunct of each schema's precondition.
     let mut variants: Vec<Variant> = vec![];
     for (si, a) in domain.actions.iter().enumerate() {
-        let mut vars: Vec<Vec<String>> = a.params.iter().map(|p| p.ty.clone()).collect();
-        let scope: Vec<(String, T)> = a
-            .params
-            .iter()
-            .enumerate()
-            .map(|(i, p)| (p.name.clone(), T::Var(i as u32)))
-            .collect();
-        let disjuncts = {
-            let mut env = Env {
-                scope: scope.clone(),
-                vars: &mut vars,
-                lift: true,
-            };
-            match dnf(&a.precondition, false, &mut env, &ctx, a.pos) {
-                Ok(d) => d,
-                Err(e @ PddlError::Unsupported { .. }) => {
-                    split_on_static_params(&a.params, &a.precondition, a.pos, &mut vars, &ctx, e)?
-                }
-                Err(e) => return Err(e),
-            }
-        };
+        let (vars, disjuncts) = lifted_disjuncts(&a.params, &a.precondition, a.pos, &ctx)?;
         for lits in disjuncts {
             let matrix = wm.action_significance(a, si, &lits, &vars, &ctx);
             variants.push(Variant {
@@ -647,25 +685,7 @@ fn ground_once(domain: &Domain, problem: &Problem, budget: &Budget) -> Result<Gr
 fn axiom_variants(domain: &Domain, ctx: &Ctx) -> Result<Vec<AxiomVariant>, PddlError> {
     let mut out = vec![];
     for (i, ax) in domain.axioms.iter().enumerate() {
-        let mut vars: Vec<Vec<String>> = ax.params.iter().map(|p| p.ty.clone()).collect();
-        let scope: Vec<(String, T)> = ax
-            .params
-            .iter()
-            .enumerate()
-            .map(|(k, p)| (p.name.clone(), T::Var(k as u32)))
-            .collect();
-        let mut env = Env {
-            scope,
-            vars: &mut vars,
-            lift: true,
-        };
-        let disjuncts = match dnf(&ax.body, false, &mut env, ctx, ax.pos) {
-            Ok(d) => d,
-            Err(e @ PddlError::Unsupported { .. }) => {
-                split_on_static_params(&ax.params, &ax.body, ax.pos, &mut vars, ctx, e)?
-            }
-            Err(e) => return Err(e),
-        };
+        let (vars, disjuncts) = lifted_disjuncts(&ax.params, &ax.body, ax.pos, ctx)?;
         for lits in disjuncts {
             out.push(AxiomVariant {
                 axiom: i as u32,
@@ -688,27 +708,7 @@ fn ground_axiom(
 ) -> Result<PendingAxiom, PddlError> {
     let ax = &ctx.domain.axioms[v.axiom as usize];
     let head = atoms.id(ctx.pred(&ax.pred, ax.pos)?, &binding[..rule.nparams]);
-    let (mut pre, mut pre_neg) = (vec![], vec![]);
-    for l in &v.lits {
-        let (Lit::Pos(a) | Lit::Neg(a)) = l else { continue };
-        if !ctx.fluent[a.pred as usize] {
-            continue;
-        }
-        let args: Vec<u32> = a
-            .args
-            .iter()
-            .map(|&t| match t {
-                T::Obj(o) => o,
-                T::Var(x) => binding[x as usize],
-            })
-            .collect();
-        let id = atoms.id(a.pred, &args);
-        if matches!(l, Lit::Pos(_)) {
-            pre.push(id);
-        } else {
-            pre_neg.push(id);
-        }
-    }
+    let (pre, pre_neg) = fluent_conditions(&v.lits, binding, &ctx.fluent, atoms);
     Ok(PendingAxiom { head, pre, pre_neg })
 }
 
@@ -978,19 +978,7 @@ fn instantiate(
         del: vec![],
         cond: vec![],
     };
-    for l in &v.lits {
-        match l {
-            Lit::Pos(a) if fluent[a.pred as usize] => {
-                let args: Vec<u32> = a.args.iter().map(|&t| r(t)).collect();
-                p.pre.push(atoms.id(a.pred, &args));
-            }
-            Lit::Neg(a) if fluent[a.pred as usize] => {
-                let args: Vec<u32> = a.args.iter().map(|&t| r(t)).collect();
-                p.pre_neg.push(atoms.id(a.pred, &args));
-            }
-            _ => {}
-        }
-    }
+    (p.pre, p.pre_neg) = fluent_conditions(&v.lits, binding, fluent, atoms);
     for e in effects {
         let pred = ctx.pred(&e.atom.pred, e.atom.pos)?;
         let fa: Vec<TypedName> = e.forall.clone();

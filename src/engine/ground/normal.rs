@@ -30,17 +30,17 @@ pub enum Lit {
 /// Most disjuncts one condition may expand to; beyond it the task is refused, not hung.
 pub const MAX_DISJUNCTS: usize = 4096;
 
+/// The words of [`too_many`]'s refusal, the limit after them.
+const TOO_MANY: &str = "the condition expands to more than";
+
 /// Is `e` the refusal of [`too_many`]?
 pub fn is_too_many(e: &PddlError) -> bool {
-    matches!(e, PddlError::Unsupported { message, .. } if message.starts_with("the condition expands to more than"))
+    matches!(e, PddlError::Unsupported { message, .. } if message.starts_with(TOO_MANY))
 }
 
 /// The refusal of a condition past [`MAX_DISJUNCTS`], at `pos`.
 pub fn too_many(pos: Pos) -> PddlError {
-    PddlError::unsupported(
-        pos,
-        format!("the condition expands to more than {MAX_DISJUNCTS} alternatives"),
-    )
+    PddlError::unsupported(pos, format!("{TOO_MANY} {MAX_DISJUNCTS} alternatives"))
 }
 
 /// What normalisation needs to know of the task.

@@ -17,21 +17,17 @@ pub(super) fn compile_at(d: &Domain, p: &Problem, pos: Pos) -> Result<Option<(Do
         made: vec![],
         next: d.axioms.len() + d.predicates.len(),
     };
-    let changed = if let Some(a) = d.actions.iter_mut().find(|a| a.pos == pos) {
+    // Nothing made: no universal there to compile, and the task is unchanged.
+    if let Some(a) = d.actions.iter_mut().find(|a| a.pos == pos) {
         let mut scope = a.params.clone();
-        let f = c.go(&a.precondition, true, &mut scope, a.pos);
-        std::mem::replace(&mut a.precondition, f) != a.precondition
-    } else if let Some(i) = d.axioms.iter().position(|x| x.pos == pos) {
-        let mut scope = d.axioms[i].params.clone();
-        let f = c.go(&d.axioms[i].body.clone(), true, &mut scope, pos);
-        std::mem::replace(&mut d.axioms[i].body, f) != d.axioms[i].body
+        a.precondition = c.go(&a.precondition, true, &mut scope, a.pos);
+    } else if let Some(ax) = d.axioms.iter_mut().find(|x| x.pos == pos) {
+        let mut scope = ax.params.clone();
+        ax.body = c.go(&ax.body, true, &mut scope, pos);
     } else if p.pos == pos {
-        let f = c.go(&p.goal, true, &mut vec![], pos);
-        std::mem::replace(&mut p.goal, f) != p.goal
-    } else {
-        false
-    };
-    if !changed || c.made.is_empty() {
+        p.goal = c.go(&p.goal, true, &mut vec![], pos);
+    }
+    if c.made.is_empty() {
         return Ok(None);
     }
     for (decl, ax) in c.made {

@@ -190,12 +190,12 @@ pub fn synthesize(task: &GroundTask, mut limits: Limits) -> Outcome {
         return synthesize_with(task, &mut limits, t0, deadline);
     };
     let first_deadline = limits.time.map(|d| t0 + d.mul_f64(FIRST_SHARE));
+    let finished = |s: Status| matches!(s, Status::Solved | Status::Unsolvable | Status::Cancelled);
     let first = synthesize_with(task, &mut limits, t0, first_deadline);
-    if matches!(first.status, Status::Solved | Status::Unsolvable | Status::Cancelled) {
+    if finished(first.status) {
         return first;
     }
     let mut total = first.stats.clone();
-    let finished = |s: Status| matches!(s, Status::Solved | Status::Unsolvable | Status::Cancelled);
     if limits.strategy.lazy {
         let eager_deadline = limits.time.map(|d| t0 + d.mul_f64(FIRST_SHARE + EAGER_SHARE));
         limits.strategy.lazy = false;

@@ -158,6 +158,9 @@ struct Sim<'a> {
     /// Quantified formulas made ready for the join, by address (the domain and problem
     /// outlive the run).
     quantifiers: RefCell<FxHashMap<usize, std::rc::Rc<quantifier::Quantified<'a>>>>,
+    /// The derived predicates, and their rules made ready for the join (in stratum order).
+    derived: FxHashSet<Id>,
+    rules: Vec<quantifier::Quantified<'a>>,
 }
 
 impl<'a> Sim<'a> {
@@ -201,13 +204,19 @@ impl<'a> Sim<'a> {
         objects.sort_unstable_by_key(|&i| names.of(i));
         Sim {
             d,
-            names,
             types,
             objects,
             budget,
             stopped: Cell::new(None),
             of_type: Default::default(),
             quantifiers: Default::default(),
+            derived: d.axioms.iter().map(|a| names.get(&a.pred)).collect(),
+            rules: d
+                .axioms
+                .iter()
+                .map(|a| quantifier::Quantified::rule(&a.params, &a.body))
+                .collect(),
+            names,
         }
     }
 
@@ -298,19 +307,15 @@ impl<'a> Sim<'a> {
     }
 
     /// Replaces the derived atoms of `s` by those the rules give: stratum by stratum, every
-    /// binding of every rule's head is tried until a round adds nothing (a plain fixpoint, as
-    /// the semantics says, sharing nothing with the search's evaluator).
+    /// binding of a rule's head under which its body holds (found by the join) is added, until
+    /// a round adds nothing (a plain fixpoint, as the semantics says, sharing nothing with the
+    /// search's evaluator).
     fn derive(&self, s: &mut State) {
         if self.d.axioms.is_empty() {
             return;
         }
-        let derived: FxHashSet<Id> = self.d.axioms.iter().map(|a| self.names.get(&a.pred)).collect();
-        s.set.retain(|k| !derived.contains(&k[0]));
-        let axioms = &self.d.axioms;
-        let rules: Vec<quantifier::Quantified> = axioms
-            .iter()
-            .map(|a| quantifier::Quantified::rule(&a.params, &a.body))
-            .collect();
+        s.set.retain(|k| !self.derived.contains(&k[0]));
+        let (axioms, rules) = (&self.d.axioms, &self.rules);
         let mut lo = 0;
         while lo < axioms.len() {
             let hi = lo
@@ -552,9 +557,8 @@ pub fn validate_traced_in(
 }
 
 /// The derived atoms of `s`, sorted.
-fn derived_atoms(d: &Domain, sim: &Sim, s: &State) -> Vec<Key> {
-    let derived: FxHashSet<Id> = d.axioms.iter().map(|a| sim.names.get(&a.pred)).collect();
-    let mut v: Vec<Key> = s.set.iter().filter(|k| derived.contains(&k[0])).cloned().collect();
+fn derived_atoms(sim: &Sim, s: &State) -> Vec<Key> {
+    let mut v: Vec<Key> = s.set.iter().filter(|k| sim.derived.contains(&k[0])).cloned().collect();
     v.sort();
     v
 }
@@ -764,14 +768,10 @@ fn run_with(
             s.set.insert(x);
         }
         if !d.axioms.is_empty() {
-            let before: Vec<Key> = if rec.is_some() {
-                derived_atoms(d, &sim, &s)
-            } else {
-                vec![]
-            };
+            let before: Vec<Key> = if rec.is_some() { derived_atoms(&sim, &s) } else { vec![] };
             sim.derive(&mut s);
             if let Some(r) = rec.as_deref_mut() {
-                let after = derived_atoms(d, &sim, &s);
+                let after = derived_atoms(&sim, &s);
                 let (made_true, made_false): (Vec<u32>, Vec<u32>) = (
                     after
                         .iter()
