@@ -135,6 +135,42 @@ fn time_limit_stops_the_search() {
     assert!(out.plan.is_empty());
 }
 
+/// An eager search evaluates every child of an expansion; on a wide task one expansion takes
+/// a good part of a second, so the clock must be read between evaluations, not every few
+/// dozen expansions.
+#[test]
+fn time_limit_stops_an_eager_search_between_evaluations() {
+    let t = blocks_task(120, 3);
+    let eager = Strategy {
+        lazy: false,
+        ..Strategy::default()
+    };
+    let run = |time: Option<Duration>, nodes: Option<u64>| {
+        let t0 = std::time::Instant::now();
+        let out = synthesize(
+            &t,
+            Limits {
+                strategy: eager,
+                fallback: None,
+                time,
+                nodes,
+                memory_bytes: None,
+                ..Limits::default()
+            },
+        );
+        (out, t0.elapsed())
+    };
+    let limit = Duration::from_millis(200);
+    let bound = limit + Duration::from_millis(800);
+    // The task is wide enough for the test to mean something: a few dozen expansions
+    // take longer than the bound.
+    let (_, wide) = run(None, Some(48));
+    assert!(wide > bound, "48 expansions took only {wide:?}: the task is too small");
+    let (out, took) = run(Some(limit), None);
+    assert_eq!(out.status, Status::Timeout);
+    assert!(took < bound, "a {limit:?} search stopped after {took:?}");
+}
+
 #[test]
 fn cancel_flag_stops_the_search() {
     let t = blocks_task(12, 7);

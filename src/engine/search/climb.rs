@@ -46,6 +46,8 @@ pub fn climb(
     on_plan.insert(&current);
     let mut next = Vec::with_capacity(words);
     let mut succ = vec![];
+    let interrupted =
+        || limits.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) || deadline.is_some_and(|d| Instant::now() >= d);
     while !is_goal(&current) {
         // Breadth-first over goal-activated successors until something is closer.
         let mut local = SituationStore::new(words);
@@ -56,10 +58,7 @@ pub fn climb(
         let mut found: Option<(u32, u32, Vec<ActionId>)> = None;
         'bfs: while let Some(nid) = queue.pop_front() {
             stats.expanded += 1;
-            if stats.expanded.is_multiple_of(64)
-                && (limits.cancel.is_some_and(|c| c.load(Ordering::Relaxed))
-                    || deadline.is_some_and(|d| Instant::now() >= d))
-            {
+            if interrupted() {
                 return Climb::Stopped;
             }
             if limits.nodes.is_some_and(|n| stats.expanded >= n) {
@@ -89,6 +88,10 @@ pub fn climb(
                 }
                 stats.generated += 1;
                 parent.push((nid, a));
+                // Each child is evaluated: one evaluation can take milliseconds.
+                if interrupted() {
+                    return Climb::Stopped;
+                }
                 let mut p = vec![];
                 let hc = if is_goal(&next) {
                     0

@@ -169,8 +169,6 @@ struct Node {
 /// Default bound on search memory: keeps the whole process well under 200 MB.
 pub const DEFAULT_MEMORY_BYTES: usize = 120 << 20;
 
-/// How often (in expansions) the clock and the cancel flag are read.
-const CHECK_EVERY: u64 = 64;
 /// Expansions the goal-activated list gets first after each improvement (as in FD's boost).
 const PREFERRED_BOOST: i64 = 1000;
 
@@ -399,20 +397,27 @@ fn best_first(
     let mut next = Vec::with_capacity(words);
     let mut current = vec![0u64; words];
 
+    let cancel = limits.cancel;
+    let interrupted = || {
+        if cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
+            Some(Status::Cancelled)
+        } else if deadline.is_some_and(|d| Instant::now() >= d) {
+            Some(Status::Timeout)
+        } else {
+            None
+        }
+    };
     loop {
-        if stats.expanded.is_multiple_of(CHECK_EVERY) {
-            if limits.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
-                return finish(Status::Cancelled, vec![], stats, &closeness, &store);
-            }
-            if deadline.is_some_and(|d| Instant::now() >= d) {
-                return finish(Status::Timeout, vec![], stats, &closeness, &store);
-            }
-            if limits
-                .memory_bytes
-                .is_some_and(|m| store.bytes() + nodes.len() * NODE_OVERHEAD > m)
-            {
-                return finish(Status::MemoryLimit, vec![], stats, &closeness, &store);
-            }
+        // Every expansion: one evaluation on a large task can take milliseconds, and an
+        // eager expansion evaluates every child.
+        if let Some(st) = interrupted() {
+            return finish(st, vec![], stats, &closeness, &store);
+        }
+        if limits
+            .memory_bytes
+            .is_some_and(|m| store.bytes() + nodes.len() * NODE_OVERHEAD > m)
+        {
+            return finish(Status::MemoryLimit, vec![], stats, &closeness, &store);
         }
         if limits.nodes.is_some_and(|n| stats.expanded >= n) {
             return finish(Status::NodeLimit, vec![], stats, &closeness, &store);
@@ -493,6 +498,9 @@ fn best_first(
                 };
                 (h_here, (u32::from(!is_pref) << 16) | disturbance)
             } else {
+                if let Some(st) = interrupted() {
+                    return finish(st, vec![], stats, &closeness, &store);
+                }
                 let h = closeness.estimate(&next, &mut scratch_pref);
                 stats.evaluated += 1;
                 if h == INFINITE {
