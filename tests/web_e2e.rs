@@ -9,6 +9,7 @@
 //! `.ci/run` installs both and runs it with `cargo test --test web_e2e -- --ignored`, where
 //! a missing browser fails it.
 
+#[path = "it/common/mod.rs"]
 mod common;
 
 use common::fixture;

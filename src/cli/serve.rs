@@ -104,6 +104,13 @@ fn raise_fd_limit() -> Option<u64> {
     None
 }
 
+/// Colour codes in the log only on a terminal, and not when `NO_COLOR` is set (no-color.org):
+/// container logs and files get plain text.
+fn colour_logs() -> bool {
+    use std::io::IsTerminal;
+    std::io::stdout().is_terminal() && std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty())
+}
+
 pub fn run(args: ServeArgs) -> i32 {
     if args.api_token.as_deref().is_some_and(|t| t.trim().is_empty()) {
         eprintln!(
@@ -112,6 +119,7 @@ pub fn run(args: ServeArgs) -> i32 {
         return 2;
     }
     let _ = tracing_subscriber::fmt()
+        .with_ansi(colour_logs())
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_env("HIERMAP_LOG")
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),

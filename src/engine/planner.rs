@@ -206,7 +206,7 @@ fn plan_budgeted(
             let index = experience::ActionIndex::new(&task);
             let (steps, used) = experience::compose(&task, &index, &parts, &l.types);
             // Parts that reach only a little of the goal tend to leave a situation that is
-            // no easier than the start (measured: a slower search and a longer plan): they
+            // no easier than the start (a slower search, a longer plan): they
             // are used only when they reach at least half of the goal facts.
             let after = final_situation(&task, &steps);
             let reached = task.goal.iter().filter(|f| after.binary_search(f).is_ok()).count();

@@ -57,11 +57,9 @@ pub struct OptionsRequest {
     pub memory_limit_mb: Option<u64>,
 }
 
-/// Tasks posted in at most this many bytes are parsed on the async thread: one of 32 KiB
-/// (a spatial domain with its map) parses in about 0.2 ms, less than the trip to a blocking
-/// thread and back costs under load, where each hand-off also adds a thread to the cores'
-/// run queues (measured: 18 KiB tasks parsed inline raised 64 clients' posts from 2,721 to
-/// 2,949 per second, p99 from 51 to 49 ms).
+/// Tasks posted in at most this many bytes are parsed on the async thread: a task this small
+/// parses faster than the trip to a blocking thread and back costs under load, where each
+/// hand-off also adds a thread to the cores' run queues.
 const PARSE_INLINE: usize = 32 * 1024;
 
 /// Longest task name kept.

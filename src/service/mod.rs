@@ -77,20 +77,17 @@ pub fn machine_memory() -> Option<usize> {
     })
 }
 
-/// The memory a task is estimated to cost while queued, from the size of its posted JSON:
-/// measured as the server's RSS growth over 20 queued 172 KB PDDL tasks (4,500 blocks) behind
-/// a busy planning thread, 5.7 MB each, 34 bytes a posted byte (the posted text, its parsed
-/// form, the row's request), rounded up. What a run allocates on top is the engine's own
-/// budget to bound.
+/// The memory a task is estimated to cost while queued, from the size of its posted JSON: the
+/// posted text, its parsed form and the row's request grow with it. What a run allocates on
+/// top is the engine's own budget to bound.
 pub fn task_cost(posted_bytes: usize) -> usize {
     posted_bytes
         .saturating_mul(TASK_BYTES_PER_POSTED_BYTE)
         .saturating_add(TASK_BASE_BYTES)
 }
 
-/// See [`task_cost`].
-/// Raised from the 36 measured on blocks tasks to 80: a goal of 30,000 small conjuncts (330 KB
-/// posted) held about 25 MB while queued or being read, 75 bytes a posted byte.
+/// See [`task_cost`]. Large enough for the worst shape of task known, many small goal
+/// conjuncts.
 pub const TASK_BYTES_PER_POSTED_BYTE: usize = 80;
 pub const TASK_BASE_BYTES: usize = 256 * 1024;
 

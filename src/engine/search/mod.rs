@@ -27,8 +27,8 @@ use std::collections::BinaryHeap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-/// How the best-first search orders its candidates. The defaults were chosen by measuring
-/// every benchmark set (see the engine issue's notes); each switch is a known technique.
+/// How the best-first search orders its candidates. Each switch is a known technique; the
+/// defaults are the best measured over the benchmark sets.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Strategy {
     /// Deferred evaluation: a situation's distance is computed when it is expanded, its
@@ -79,8 +79,7 @@ impl Strategy {
 pub const FIRST_SHARE: f64 = 0.25;
 /// Share the first strategy gets next with every situation evaluated as it is generated
 /// (eager): deferred evaluation keeps a parent's distance for all its children, which on
-/// some plateaus (maintenance: each day used once) never finds the way that eager
-/// evaluation finds in 50 expansions.
+/// some plateaus hides the one child that is closer.
 pub const EAGER_SHARE: f64 = 0.10;
 
 /// Bounds and hooks of one search.

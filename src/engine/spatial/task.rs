@@ -447,18 +447,8 @@ pub fn load_within(domain_text: &str, task_text: &str, budget: &Budget) -> Resul
             .saturating_add(task_text.len())
             .saturating_mul(VALUE_BYTES_PER_TEXT_BYTE),
     )?;
-    let domain: Value = serde_json::from_str(domain_text).map_err(|e| {
-        err(
-            "$",
-            format!("domain: not JSON ({e} at line {} column {})", e.line(), e.column()),
-        )
-    })?;
-    let task: Value = serde_json::from_str(task_text).map_err(|e| {
-        err(
-            "$",
-            format!("not JSON ({e} at line {} column {})", e.line(), e.column()),
-        )
-    })?;
+    let domain: Value = serde_json::from_str(domain_text).map_err(|e| err("$", format!("domain: not JSON ({e})")))?;
+    let task: Value = serde_json::from_str(task_text).map_err(|e| err("$", format!("not JSON ({e})")))?;
     budget.check()?;
     if !domain.is_object() {
         return Err(err("$", "domain: expected a JSON object").into());

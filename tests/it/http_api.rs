@@ -2,10 +2,8 @@
 //! file, talked to over HTTP/1.1 — every endpoint, every error status, event streams,
 //! cancellation, the time limit, the token, restart persistence and shared experience.
 
-mod common;
-
-use common::fixture;
-use common::server::{Response, Server, metric, temp_db};
+use crate::common::fixture;
+use crate::common::server::{Response, Server, metric, temp_db};
 use serde_json::{Value, json};
 use std::collections::BTreeSet;
 use std::time::{Duration, Instant};
@@ -399,7 +397,7 @@ fn a_long_plan_is_cancelled_quickly_then_deleted() {
     let mut waiting = hard_task(9);
     waiting["options"]["wait_ms"] = json!(30_000);
     let poster = std::thread::spawn(move || {
-        common::server::request(
+        crate::common::server::request(
             &addr,
             "POST",
             "/api/tasks",
@@ -1114,4 +1112,25 @@ fn a_task_may_set_its_memory_limit() {
         assert_eq!(r.status, 201, "{mb}: {}", r.text());
         assert_eq!(r.json()["status"], "solved", "{mb}: {}", r.text());
     }
+}
+
+/// The log goes to a pipe here, as in a container: plain text, no colour codes, even when
+/// the log level shows every request.
+#[test]
+fn the_log_is_plain_text_when_stdout_is_not_a_terminal() {
+    let (_dir, db) = temp_db();
+    let mut s = Server::start_with_env(&db, &[], &[("HIERMAP_LOG", "info")]);
+    assert_eq!(s.get("/api/health").status, 200);
+    s.terminate();
+    // The reader thread may still be taking the last lines.
+    std::thread::sleep(Duration::from_millis(200));
+    let log = s.log.lock().unwrap().clone();
+    assert!(
+        log.iter().any(|l| l.contains("request") && l.contains("/api/health")),
+        "the request was not logged: {log:?}"
+    );
+    assert!(
+        log.iter().all(|l| !l.contains('\u{1b}')),
+        "colour codes in the log: {log:?}"
+    );
 }

@@ -2,9 +2,7 @@
 //! planner returns is valid for the independent validator, the search is deterministic, and
 //! plan lengths respect a simple lower bound.
 
-mod common;
-
-use common::plan_refs;
+use crate::common::plan_refs;
 use hiermap::cli::read_plan_steps;
 use hiermap::engine::generate::{BLOCKS_DOMAIN, blocks_problem};
 use hiermap::engine::pddl::ast::Formula;

@@ -18,6 +18,8 @@ pub struct Server {
     /// `127.0.0.1:PORT`.
     pub addr: String,
     pub db: PathBuf,
+    /// The lines the server wrote to stdout after its address.
+    pub log: std::sync::Arc<std::sync::Mutex<Vec<String>>>,
 }
 
 /// A temporary directory with a database file path in it.
@@ -31,11 +33,18 @@ impl Server {
     /// Starts `hiermap serve --addr 127.0.0.1:0 --db <db> <extra…>` and waits for the address
     /// it prints.
     pub fn start(db: &Path, extra: &[&str]) -> Server {
+        Server::start_with_env(db, extra, &[])
+    }
+
+    /// [`Server::start`] with more environment variables (`HIERMAP_LOG` is `warn` unless
+    /// given).
+    pub fn start_with_env(db: &Path, extra: &[&str], env: &[(&str, &str)]) -> Server {
         let url = format!("sqlite://{}", db.display());
         let mut child = Command::new(env!("CARGO_BIN_EXE_hiermap"))
             .args(["serve", "--addr", "127.0.0.1:0", "--db", &url])
             .args(extra)
             .env("HIERMAP_LOG", "warn")
+            .envs(env.iter().copied())
             .env_remove("HIERMAP_API_TOKEN")
             .env_remove("HIERMAP_ADDR")
             .env_remove("HIERMAP_DB")
@@ -60,11 +69,18 @@ impl Server {
             }
         };
         // Keep draining stdout so the server never blocks on a full pipe.
-        std::thread::spawn(move || for _ in lines {});
+        let log = std::sync::Arc::new(std::sync::Mutex::new(vec![]));
+        let sink = log.clone();
+        std::thread::spawn(move || {
+            for line in lines.map_while(Result::ok) {
+                sink.lock().expect("the log lock").push(line);
+            }
+        });
         Server {
             child,
             addr,
             db: db.to_path_buf(),
+            log,
         }
     }
 

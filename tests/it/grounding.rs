@@ -2,9 +2,7 @@
 //! goals, capability constraints, MA-PDDL agents, and the sign-model matrices every fact
 //! and action keeps.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use hiermap::engine::ground::ground;
 use hiermap::engine::pddl::{Domain, Pos, Problem, parse_domain, parse_problem};
 use hiermap::engine::plan::Plan;

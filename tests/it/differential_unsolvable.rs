@@ -703,7 +703,7 @@ fn unsolvable_only_when_breadth_first_search_agrees_and_every_plan_reaches_the_g
     assert!(undecided <= cases / 20, "{undecided} of {cases} undecided");
 }
 
-/// Issue 17's minimal case: an action named like a predicate (grid worlds name both `up`).
+/// The minimal case: an action named like a predicate (grid worlds name both `up`).
 #[test]
 fn an_action_named_like_a_predicate_is_still_an_action() {
     let d = parse_domain(

@@ -1,4 +1,4 @@
-//! The spatial path under hostile input (issue 16): every bad file is refused with the JSON
+//! The spatial path under hostile input: every bad file is refused with the JSON
 //! path of its fault, every run stops at its time limit (+ 1 s at most) or its cancel flag,
 //! and nothing from the file reaches an SVG picture unescaped. The maps are the project's own,
 //! built here.
@@ -202,6 +202,7 @@ fn infinite_or_unreadable_numbers_are_refused_with_their_place() {
         let e = load(DOMAIN_JSON, &text).unwrap_err();
         assert_eq!(e.path, "$", "{bad}: {e}");
         assert!(e.message.contains("line 1 column"), "{bad}: {e}");
+        assert_eq!(e.message.matches("column").count(), 1, "the place said twice: {e}");
     }
     // Nesting deep enough to overflow a recursive reader is refused, not a crash.
     let deep = format!("{}{}", "[".repeat(100_000), "]".repeat(100_000));

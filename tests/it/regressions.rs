@@ -1,9 +1,7 @@
 //! Regression tests: each pins down a bug that was found and fixed (the doc comment of each
 //! test says what was wrong).
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use hiermap::engine::explain::explain;
 use hiermap::engine::pddl::parse_domain;
 use hiermap::engine::plan::PlanStatus;

@@ -1,9 +1,7 @@
 //! The real `hiermap` binary: the plan JSON contract, the text and IPC formats, exit codes
 //! (0 solved/valid, 1 not solved/invalid, 2 bad input) and `file:line:col` on stderr.
 
-mod common;
-
-use common::fixture_path;
+use crate::common::fixture_path;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};

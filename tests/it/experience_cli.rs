@@ -1,9 +1,7 @@
 //! `hiermap experience …` on the real binary and real SQLite files: list, show, export and
 //! import (into an empty base, twice), malformed documents, prune, delete, unknown ids.
 
-mod common;
-
-use common::fixture_path;
+use crate::common::fixture_path;
 use hiermap::engine::generate::BLOCKS_DOMAIN;
 use serde_json::Value;
 use std::path::{Path, PathBuf};

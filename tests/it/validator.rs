@@ -1,9 +1,7 @@
 //! The independent validator: PDDL semantics simulated directly on the parsed model, the
 //! first failing step with its unsatisfied conditions, and the goal check.
 
-mod common;
-
-use common::{load, steps};
+use crate::common::{load, steps};
 use hiermap::engine::validate::{Report, validate};
 
 fn check(domain: &str, problem: &str, plan: &[&str]) -> Report {

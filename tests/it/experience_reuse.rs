@@ -3,9 +3,7 @@
 //! agent's terms on the same map, with renamed objects, and with start and goal shifted
 //! together over the same local structure.
 
-mod common;
-
-use common::{fixture, load};
+use crate::common::{fixture, load};
 use hiermap::engine::experience::NO_PRECEDENTS;
 use hiermap::engine::generate::{BLOCKS_DOMAIN, blocks_problem};
 use hiermap::engine::pddl::{parse_domain, parse_problem};

@@ -2,9 +2,7 @@
 //! tasks unsolvable, honours its limits and hooks, and is deterministic; the situation,
 //! activation, closeness and improvement parts behave as documented.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use hiermap::engine::generate::{BLOCKS_DOMAIN, Rng, blocks_problem};
 use hiermap::engine::ground::ground;
 use hiermap::engine::pddl::{parse_domain, parse_problem};

@@ -1,4 +1,4 @@
-//! Hostile PDDL (issue 16): bombs that used to crash, hang or take gigabytes now get a clear
+//! Hostile PDDL: bombs meant to crash, hang or take gigabytes get a clear
 //! input error with its place (exit 2) or a `timeout`/`cancelled` plan within their limit
 //! plus a second, and stay under 1 GB. The CLI cases run the real binary and read its peak
 //! memory from the kernel (wait4's rusage).

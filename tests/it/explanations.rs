@@ -2,9 +2,7 @@
 //! and why it is there (the later step it enables, or the goal it achieves); causal links
 //! agree with an independent simulation.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use hiermap::engine::explain::{action_phrase, actor, causal_links, explain, fact_phrase, negate};
 use hiermap::engine::plan::StepKind;
 use hiermap::engine::search::situation::{apply, from_facts, has, words_for};

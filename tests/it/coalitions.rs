@@ -1,9 +1,7 @@
 //! Coalitions of agents: the communication step by coalition size, capability constraints,
 //! the auction's determinism, and earlier interactions changing who does what.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use hiermap::engine::coalition::select::Outcome;
 use hiermap::engine::plan::{Plan, StepKind};
 use hiermap::engine::validate::validate;

@@ -2,10 +2,8 @@
 //! connections, cross-site writes and DNS rebinding, internal errors, cancel races, a dead
 //! peer's plans, the memory budget, foreign database files and out-of-range flags.
 
-mod common;
-
-use common::fixture;
-use common::server::{Server, request, temp_db};
+use crate::common::fixture;
+use crate::common::server::{Server, request, temp_db};
 use serde_json::{Value, json};
 use std::io::{Read, Write};
 use std::net::TcpStream;

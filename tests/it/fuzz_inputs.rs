@@ -36,15 +36,15 @@ fn config(cases: u32) -> Config {
     }
 }
 
-const GRIPPER_DOMAIN: &str = include_str!("fixtures/gripper/domain.pddl");
-const GRIPPER_PROBLEM: &str = include_str!("fixtures/gripper/p01.pddl");
-const WORKSHOP_DOMAIN: &str = include_str!("fixtures/workshop/domain.pddl");
-const WORKSHOP_PROBLEM: &str = include_str!("fixtures/workshop/p02-or.pddl");
-const SPATIAL_DOMAIN: &str = include_str!("fixtures/http/spatial-domain.json");
+const GRIPPER_DOMAIN: &str = include_str!("../fixtures/gripper/domain.pddl");
+const GRIPPER_PROBLEM: &str = include_str!("../fixtures/gripper/p01.pddl");
+const WORKSHOP_DOMAIN: &str = include_str!("../fixtures/workshop/domain.pddl");
+const WORKSHOP_PROBLEM: &str = include_str!("../fixtures/workshop/p02-or.pddl");
+const SPATIAL_DOMAIN: &str = include_str!("../fixtures/http/spatial-domain.json");
 const SPATIAL_TASKS: [&str; 3] = [
-    include_str!("fixtures/http/spatial-room.json"),
-    include_str!("fixtures/spatial/handover.json"),
-    include_str!("fixtures/spatial/three_tables.json"),
+    include_str!("../fixtures/http/spatial-room.json"),
+    include_str!("../fixtures/spatial/handover.json"),
+    include_str!("../fixtures/spatial/three_tables.json"),
 ];
 
 /// The place a PDDL error names must be inside the text it was read from.

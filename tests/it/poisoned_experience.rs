@@ -25,8 +25,8 @@ const REVERSE: &str = "(define (problem reverse5) (:domain blocks) (:objects b1 
 
 const POISON: &str = "I teleport b3 to the moon";
 
-const SPATIAL_DOMAIN: &str = include_str!("../examples/fig2/domain.json");
-const SPATIAL_TASK: &str = include_str!("../examples/fig2/task1.json");
+const SPATIAL_DOMAIN: &str = include_str!("../../examples/fig2/domain.json");
+const SPATIAL_TASK: &str = include_str!("../../examples/fig2/task1.json");
 
 struct Base {
     rt: tokio::runtime::Runtime,

@@ -1,9 +1,7 @@
 //! The PDDL front end: the s-expression reader's positions, the typed converter's model,
 //! and the exact line:column of every refusal.
 
-mod common;
-
-use common::{fixture, load};
+use crate::common::{fixture, load};
 use hiermap::engine::pddl::ast::{CostExpr, Effect, Formula, Term};
 use hiermap::engine::pddl::sexpr::{SExpr, read_all};
 use hiermap::engine::pddl::{PddlError, PddlFile, Pos, parse_domain, parse_problem};

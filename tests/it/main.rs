@@ -1,0 +1,32 @@
+//! The integration tests, one binary (one link of the crate): each module is one area, the
+//! helpers are in `common`. The browser test is `tests/web_e2e.rs`, apart.
+
+mod common;
+
+mod bench_experience;
+mod cli;
+mod cli_safety;
+mod coalitions;
+mod differential_unsolvable;
+mod experience;
+mod experience_cli;
+mod experience_reuse;
+mod explanations;
+mod fuzz_inputs;
+mod grounding;
+mod hostile_pddl;
+mod hostile_spatial;
+mod http_abuse;
+mod http_api;
+mod openapi;
+mod pddl_parser;
+mod poisoned_experience;
+mod property_random_blocks;
+mod regressions;
+mod search;
+mod spatial_cli;
+mod spatial_loader;
+mod spatial_random;
+mod spatial_regressions;
+mod store_concurrency;
+mod validator;
