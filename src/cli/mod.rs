@@ -1,10 +1,7 @@
-//! The command line: `hiermap plan`, `hiermap validate`, `hiermap generate`, `hiermap bench`,
-//! `hiermap experience`, `hiermap serve`, `hiermap openapi`.
+//! The command line: `hiermap plan`, `hiermap validate`, `hiermap generate`,
+//! `hiermap experience`, `hiermap serve`, `hiermap openapi` (the benchmark programs are
+//! `benches/`, run by `cargo bench`).
 
-mod bench;
-mod bench_experience;
-mod bench_http;
-mod bench_soak;
 mod experience;
 mod progress;
 mod serve;
@@ -100,8 +97,6 @@ enum Command {
         #[command(subcommand)]
         what: Generated,
     },
-    /// Run the benchmark sets and print figures per set (reads ../shared/benchmarks if present).
-    Bench(bench::BenchArgs),
     /// Look after the experience base: list, show, export, import, prune or delete precedents.
     Experience(experience::ExperienceArgs),
     /// Report how a kept plan went (its coalition's later plans give a failed role to
@@ -151,10 +146,10 @@ enum Generated {
 
 /// The longest time limit a command takes, in milliseconds (a day): every time flag is checked
 /// against it, so no deadline arithmetic can overflow.
-pub(crate) const MAX_TIME_LIMIT_MS: u64 = 86_400_000;
+pub const MAX_TIME_LIMIT_MS: u64 = 86_400_000;
 
 /// The most blocks `hiermap generate blocks` writes (a 100,000-block task is ~4 MB of PDDL).
-const MAX_GENERATED_BLOCKS: u64 = 100_000;
+pub const MAX_GENERATED_BLOCKS: u64 = 100_000;
 
 /// Exit codes: 0 solved / valid, 1 not solved / invalid, 2 bad input.
 pub fn main() -> i32 {
@@ -237,7 +232,6 @@ pub fn main() -> i32 {
             }
             0
         }
-        Some(Command::Bench(args)) => bench::run(args),
         Some(Command::Experience(args)) => experience::run(args),
         Some(Command::Feedback {
             plan,

@@ -17,6 +17,27 @@ fn refused(args: &[&str], flag: &str) {
     assert!(!err.contains("panicked"), "{args:?}: {err}");
 }
 
+/// The benchmark programs read their flags with clap too.
+#[test]
+fn benchmark_flags_out_of_range_are_refused() {
+    use clap::Parser;
+    let max = u64::MAX.to_string();
+    let e = crate::bench_experience::ExperienceBenchArgs::try_parse_from(["experience", "--time-limit-ms", &max])
+        .err()
+        .expect("refused");
+    assert!(
+        e.to_string().contains("--time-limit-ms") && e.to_string().contains("is not in"),
+        "{e}"
+    );
+    let e = crate::bench_http::HttpBenchArgs::try_parse_from(["http", "--duration-s", &max])
+        .err()
+        .expect("refused");
+    assert!(
+        e.to_string().contains("--duration-s") && e.to_string().contains("is not in"),
+        "{e}"
+    );
+}
+
 #[test]
 fn numeric_flags_out_of_range_are_input_errors() {
     let max = u64::MAX.to_string();
@@ -27,8 +48,6 @@ fn numeric_flags_out_of_range_are_input_errors() {
         "--time-limit-ms",
     );
     refused(&["plan", "d.pddl", "p.pddl", "--node-limit", "0"], "--node-limit");
-    refused(&["bench", "experience", "--time-limit-ms", &max], "--time-limit-ms");
-    refused(&["bench", "http", "--duration-s", &max], "--duration-s");
     refused(
         &["experience", "prune", "--older-than-days", "4000000000"],
         "--older-than-days",

@@ -3,7 +3,6 @@
 
 mod common;
 
-mod bench_experience;
 mod cli;
 mod cli_safety;
 mod coalitions;
@@ -30,3 +29,20 @@ mod spatial_random;
 mod spatial_regressions;
 mod store_concurrency;
 mod validator;
+
+// The benchmark programs (run by `cargo bench`) are built here too: their unit tests run, and
+// a change that breaks them fails `cargo test`.
+#[allow(dead_code)]
+#[path = "../../benches/engine/main.rs"]
+mod bench_engine;
+#[allow(dead_code)]
+#[path = "../../benches/experience/main.rs"]
+mod bench_experience;
+// Both load benches/support/conn.rs as a module of their own, as their programs do.
+#[allow(dead_code, clippy::duplicate_mod)]
+#[path = "../../benches/http/main.rs"]
+mod bench_http;
+#[allow(dead_code, clippy::duplicate_mod)]
+#[path = "../../benches/soak/main.rs"]
+mod bench_soak;
+mod benches;

@@ -158,12 +158,16 @@ fn time_limit_stops_an_eager_search_between_evaluations() {
         );
         (out, t0.elapsed())
     };
-    let limit = Duration::from_millis(200);
-    let bound = limit + Duration::from_millis(800);
-    // The task is wide enough for the test to mean something: a few dozen expansions
-    // take longer than the bound.
+    let limit = Duration::from_millis(100);
+    // The task is wide enough for the test to mean something: 48 expansions take at least
+    // four times the limit, so a search that read the clock every few dozen expansions
+    // would pass the bound below, which leaves half of that time as a margin.
     let (_, wide) = run(None, Some(48));
-    assert!(wide > bound, "48 expansions took only {wide:?}: the task is too small");
+    assert!(
+        wide >= 4 * limit,
+        "48 expansions took only {wide:?}: the task is too small"
+    );
+    let bound = limit + wide / 2;
     let (out, took) = run(Some(limit), None);
     assert_eq!(out.status, Status::Timeout);
     assert!(took < bound, "a {limit:?} search stopped after {took:?}");

@@ -1,4 +1,4 @@
-//! `hiermap bench`: runs this executable's `plan` command over the benchmark sets (and over
+//! `cargo bench --bench engine`: runs hiermap's `plan` command over the benchmark sets (and over
 //! generated random blocks-world problems) the way a user would, one process per task, and
 //! prints figures per set. Where `SHARED/reference/baselines.md` exists, the recorded Fast
 //! Downward figures are printed next to ours; with `--fd`, Fast Downward is also run side by side.
@@ -6,10 +6,8 @@
 //! The figures are figures, not a verdict: the exit code is 0 whenever the run completed,
 //! 2 on bad arguments and 1 when the run itself could not be carried out (I/O).
 
-use super::bench_experience::{self, ExperienceBenchArgs};
-use super::bench_http::{self, HttpBenchArgs};
-use crate::engine::generate::{BLOCKS_DOMAIN, blocks_problem};
-use clap::{Args, Subcommand};
+use clap::Parser;
+use hiermap::engine::generate::{BLOCKS_DOMAIN, blocks_problem};
 use serde::Serialize;
 use serde_json::Value;
 use std::collections::HashMap;
@@ -20,11 +18,15 @@ use std::thread::{self, JoinHandle};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use std::{env, fs, process};
 
-#[derive(Args)]
-#[command(args_conflicts_with_subcommands = true)]
+#[derive(Parser)]
+#[command(
+    name = "cargo bench --bench engine --",
+    about = "Runs hiermap's `plan` command over the benchmark sets (one process per task) and prints figures per set"
+)]
 pub struct BenchArgs {
-    #[command(subcommand)]
-    what: Option<BenchCommand>,
+    /// The hiermap binary to run (default: the one Cargo built beside this benchmark).
+    #[arg(long, value_name = "PATH")]
+    bin: Option<PathBuf>,
     /// The shared folder holding benchmarks/ and reference/.
     #[arg(long, default_value = "../shared")]
     shared: PathBuf,
@@ -34,7 +36,7 @@ pub struct BenchArgs {
     #[arg(long, num_args = 0.., value_name = "NAME", default_values = ["blocks", "gripper", "logistics", "miconic", "depot"])]
     suite: Vec<String>,
     /// Time limit per task, in milliseconds.
-    #[arg(long, default_value_t = 10_000, value_parser = clap::value_parser!(u64).range(1..=super::MAX_TIME_LIMIT_MS))]
+    #[arg(long, default_value_t = 10_000, value_parser = clap::value_parser!(u64).range(1..=hiermap::cli::MAX_TIME_LIMIT_MS))]
     time_limit_ms: u64,
     /// Sizes of random blocks-world problems, comma-separated (give none to skip them).
     #[arg(long, num_args = 0.., value_delimiter = ',', value_name = "N,N", value_parser = positive, default_values_t = [20, 40, 60])]
@@ -53,25 +55,12 @@ pub struct BenchArgs {
     json: Option<PathBuf>,
 }
 
-#[derive(Subcommand)]
-enum BenchCommand {
-    /// The experience base's benchmark: same task twice, similar tasks, retrieval at scale and
-    /// the paper's Fig. 2, in one process on temporary SQLite bases (prints figures).
-    Experience(ExperienceBenchArgs),
-    /// The HTTP API under load: concurrent clients posting small spatial tasks to a warm base,
-    /// then reading plans (requests/s, latency percentiles, errors, against issue 5's targets).
-    Http(HttpBenchArgs),
-    /// A long mixed soak of the real server (valid tasks, input bombs, cancels, imports,
-    /// reads) at 64 clients: its memory over time, 5xx answers, health latency.
-    Soak(super::bench_soak::SoakArgs),
-}
-
 fn positive(s: &str) -> Result<usize, String> {
     match s.parse::<usize>() {
-        Ok(n) if n > 0 && n as u64 <= super::MAX_GENERATED_BLOCKS => Ok(n),
+        Ok(n) if n > 0 && n as u64 <= hiermap::cli::MAX_GENERATED_BLOCKS => Ok(n),
         _ => Err(format!(
             "'{s}' is not a number of blocks from 1 to {}",
-            super::MAX_GENERATED_BLOCKS
+            hiermap::cli::MAX_GENERATED_BLOCKS
         )),
     }
 }
@@ -81,17 +70,11 @@ const HUNG_GRACE: Duration = Duration::from_secs(30);
 const OURS: &str = "hiermap";
 const FD: &str = "fast-downward";
 
-pub fn run(mut args: BenchArgs) -> i32 {
-    match args.what.take() {
-        Some(BenchCommand::Experience(x)) => return bench_experience::run(x),
-        Some(BenchCommand::Http(x)) => return bench_http::run(x),
-        Some(BenchCommand::Soak(x)) => return super::bench_soak::run(x),
-        None => {}
-    }
+pub fn run(args: BenchArgs) -> i32 {
     match bench(&args) {
         Ok(()) => 0,
         Err(e) => {
-            eprintln!("hiermap bench: {e}");
+            eprintln!("bench engine: {e}");
             e.exit_code()
         }
     }
@@ -174,7 +157,10 @@ impl Row {
 }
 
 fn bench(args: &BenchArgs) -> Result<(), BenchError> {
-    let exe = env::current_exe().map_err(io_error("cannot find this executable"))?;
+    let exe = args
+        .bin
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_BIN_EXE_hiermap")));
     // Opened first, so that a bad path is told before the run rather than after it.
     let json_out = args.json.as_deref().map(create_json).transpose()?;
     let shared = Shared::locate(&args.shared);
@@ -185,7 +171,7 @@ fn bench(args: &BenchArgs) -> Result<(), BenchError> {
         }
     }
     println!(
-        "hiermap bench: each task runs as `{} plan DOMAIN PROBLEM --format json --time-limit-ms {} --no-experience`",
+        "bench engine: each task runs as `{} plan DOMAIN PROBLEM --format json --time-limit-ms {} --no-experience`",
         exe.display(),
         args.time_limit_ms
     );
@@ -965,7 +951,16 @@ fn write_json(out: &Path, file: fs::File, rows: &[Row]) -> Result<(), BenchError
         .map_err(io_error(&out.display().to_string()))
 }
 
+/// `cargo bench` passes `--bench` to a program of its own harness: not one of ours.
+fn main() {
+    let args = std::env::args_os().filter(|a| a != "--bench");
+    std::process::exit(run(BenchArgs::parse_from(args)));
+}
+
+// These run in the integration tests, which build this file as a module; the bench target
+// itself is built without the test harness, so it sees none of them.
 #[cfg(test)]
+#[allow(dead_code, unused_imports)]
 mod tests {
     use super::*;
 

@@ -1,4 +1,4 @@
-//! `hiermap bench soak`: the real server, as a separate process on a temporary SQLite file,
+//! `cargo bench --bench soak`: the real server, as a separate process on a temporary SQLite file,
 //! under a mixed load for a long time (30 minutes by default), watched from outside:
 //!
 //! - N clients (default 64), each on its own keep-alive connection, draw from a mix of valid
@@ -15,9 +15,11 @@
 //! between the highest point of the first third and that of the rest); health latency
 //! (target: every answer within 2 s). Figures, not a verdict, unless `--strict` is given.
 
-use super::bench_http::{Conn, Reply};
-use crate::engine::generate::{BLOCKS_DOMAIN, Rng, blocks_problem};
-use clap::Args;
+#[path = "../support/conn.rs"]
+mod conn;
+use clap::Parser;
+use conn::{Conn, Reply};
+use hiermap::engine::generate::{BLOCKS_DOMAIN, Rng, blocks_problem};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::io::BufRead;
@@ -27,7 +29,11 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use std::{env, fs};
 
-#[derive(Args)]
+#[derive(Parser)]
+#[command(
+    name = "cargo bench --bench soak --",
+    about = "A long mixed soak of the real server (valid tasks, input bombs, cancels, imports, reads) at 64 clients"
+)]
 pub struct SoakArgs {
     /// Concurrent clients, each on its own keep-alive connection.
     #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u64).range(1..=4096))]
@@ -35,7 +41,7 @@ pub struct SoakArgs {
     /// Seconds of load.
     #[arg(long, default_value_t = 1800, value_parser = clap::value_parser!(u64).range(10..=86_400))]
     duration_s: u64,
-    /// The server binary to run (default: this one).
+    /// The server binary to run (default: the one Cargo built beside this benchmark).
     #[arg(long)]
     server: Option<PathBuf>,
     /// Also write every figure to this JSON file.
@@ -67,7 +73,7 @@ pub fn run(args: SoakArgs) -> i32 {
         Ok(missed) if args.strict && missed > 0 => 1,
         Ok(_) => 0,
         Err(e) => {
-            eprintln!("hiermap bench soak: {e}");
+            eprintln!("bench soak: {e}");
             1
         }
     }
@@ -85,7 +91,7 @@ impl Server {
     fn start(args: &SoakArgs) -> Result<Server, String> {
         let bin = match &args.server {
             Some(p) => p.clone(),
-            None => env::current_exe().map_err(|e| format!("cannot find this program: {e}"))?,
+            None => PathBuf::from(env!("CARGO_BIN_EXE_hiermap")),
         };
         let nanos = SystemTime::now()
             .duration_since(UNIX_EPOCH)
@@ -795,7 +801,16 @@ impl Server {
     }
 }
 
+/// `cargo bench` passes `--bench` to a program of its own harness: not one of ours.
+fn main() {
+    let args = std::env::args_os().filter(|a| a != "--bench");
+    std::process::exit(run(SoakArgs::parse_from(args)));
+}
+
+// These run in the integration tests, which build this file as a module; the bench target
+// itself is built without the test harness, so it sees none of them.
 #[cfg(test)]
+#[allow(dead_code, unused_imports)]
 mod tests {
     use super::*;
 

@@ -1,4 +1,4 @@
-//! `hiermap bench experience`: what the experience base buys, measured in one process
+//! `cargo bench --bench experience`: what the experience base buys, measured in one process
 //! through the planning flow the CLI and the server use ([`planning::plan_task`]: retrieve
 //! candidate precedents by goal shape, plan, save), against real SQLite files in a
 //! temporary folder of this run.
@@ -16,18 +16,18 @@
 //! unless `--strict` is given (then 1 when any target is missed). The run needs the benchmark
 //! data (SHARED/benchmarks) and stops with exit 1, saying so, where it is not there.
 
-use crate::engine::experience::{self, Precedent};
-use crate::engine::generate::{BLOCKS_DOMAIN, Rng, blocks_problem};
-use crate::engine::pddl::{self, Domain, Problem};
-use crate::engine::plan::{Plan, PlanStatus, StepKind};
-use crate::engine::spatial::geometry::point_segment_distance;
-use crate::engine::spatial::search::Space;
-use crate::engine::spatial::task::{Kind, Object};
-use crate::engine::spatial::{self, SpatialTask};
-use crate::engine::{Hooks, PlanOptions, planner};
-use crate::planning::{self, Experience, Use};
-use crate::store::Store;
-use clap::Args;
+use clap::Parser;
+use hiermap::engine::experience::{self, Precedent};
+use hiermap::engine::generate::{BLOCKS_DOMAIN, Rng, blocks_problem};
+use hiermap::engine::pddl::{self, Domain, Problem};
+use hiermap::engine::plan::{Plan, PlanStatus, StepKind};
+use hiermap::engine::spatial::geometry::point_segment_distance;
+use hiermap::engine::spatial::search::Space;
+use hiermap::engine::spatial::task::{Kind, Object};
+use hiermap::engine::spatial::{self, SpatialTask};
+use hiermap::engine::{Hooks, PlanOptions, planner};
+use hiermap::planning::{self, Experience, Use};
+use hiermap::store::Store;
 use nalgebra::{Point2, Vector2};
 use serde::Serialize;
 use std::collections::HashSet;
@@ -38,7 +38,11 @@ use std::rc::Rc;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use std::{env, fs, process};
 
-#[derive(Args)]
+#[derive(Parser)]
+#[command(
+    name = "cargo bench --bench experience --",
+    about = "The experience base's benchmark: same task twice, similar tasks, retrieval at scale and the paper's Fig. 2, in one process on temporary SQLite bases"
+)]
 pub struct ExperienceBenchArgs {
     /// The shared folder holding benchmarks/ (spatial/{cellsigns,simple,medium}, pddl/blocks).
     #[arg(long, default_value = "../shared")]
@@ -62,7 +66,7 @@ pub struct ExperienceBenchArgs {
     #[arg(long)]
     quick: bool,
     /// Time limit per planning run, in milliseconds.
-    #[arg(long, default_value_t = 10_000, value_parser = clap::value_parser!(u64).range(1..=super::MAX_TIME_LIMIT_MS))]
+    #[arg(long, default_value_t = 10_000, value_parser = clap::value_parser!(u64).range(1..=hiermap::cli::MAX_TIME_LIMIT_MS))]
     time_limit_ms: u64,
 }
 
@@ -98,7 +102,7 @@ pub fn run(args: ExperienceBenchArgs) -> i32 {
         Ok(missed) if args.strict && missed > 0 => 1,
         Ok(_) => 0,
         Err(e) => {
-            eprintln!("hiermap bench experience: {e}");
+            eprintln!("bench experience: {e}");
             e.exit_code()
         }
     }
@@ -1752,7 +1756,7 @@ fn bench(args: &ExperienceBenchArgs) -> Result<usize, BenchError> {
     let tasks = load_tasks(&data, args.quick)?;
     let mut lab = Lab::new(args.time_limit_ms)?;
     println!(
-        "hiermap bench experience: one process, real SQLite files under {}, planning through planning::plan_task",
+        "bench experience: one process, real SQLite files under {}, planning through planning::plan_task",
         lab.dir.display()
     );
     if cfg!(debug_assertions) {
@@ -1839,7 +1843,16 @@ fn bench(args: &ExperienceBenchArgs) -> Result<usize, BenchError> {
     Ok(missed.len())
 }
 
+/// `cargo bench` passes `--bench` to a program of its own harness: not one of ours.
+fn main() {
+    let args = std::env::args_os().filter(|a| a != "--bench");
+    std::process::exit(run(ExperienceBenchArgs::parse_from(args)));
+}
+
+// These run in the integration tests, which build this file as a module; the bench target
+// itself is built without the test harness, so it sees none of them.
 #[cfg(test)]
+#[allow(dead_code, unused_imports)]
 mod tests {
     use super::*;
 
