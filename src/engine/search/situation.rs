@@ -102,11 +102,21 @@ pub fn true_facts(s: &Bits) -> impl Iterator<Item = FactId> + '_ {
 }
 
 /// The search space's memory: every situation reached, each once, by node id.
+///
+/// The table keeps each situation's 32-bit hash beside its id: growing the table then moves
+/// entries without reading the situations again (millions of them: otherwise a rehash takes
+/// a second of cache misses that no time limit can interrupt), and a lookup compares the
+/// situation's bits only when the hashes agree.
 pub struct SituationStore {
     words: usize,
     bits: Vec<u64>,
-    table: HashTable<u32>,
+    table: HashTable<(u32, u32)>,
     hasher: rustc_hash::FxBuildHasher,
+}
+
+/// The table's 64-bit hash from a stored 32-bit one (the table needs well-mixed high bits).
+fn spread(h: u32) -> u64 {
+    u64::from(h).wrapping_mul(0x9E37_79B9_7F4A_7C15)
 }
 
 impl SituationStore {
@@ -119,12 +129,13 @@ impl SituationStore {
         }
     }
 
-    fn hash(&self, s: &Bits) -> u64 {
+    fn hash(&self, s: &Bits) -> u32 {
         let mut h = self.hasher.build_hasher();
         for &w in s {
             h.write_u64(w);
         }
-        h.finish()
+        let h = h.finish();
+        (h ^ (h >> 32)) as u32
     }
 
     pub fn get(&self, id: u32) -> &Bits {
@@ -144,7 +155,9 @@ impl SituationStore {
         let h = self.hash(s);
         let words = self.words;
         self.table
-            .find(h, |&id| &self.bits[id as usize * words..(id as usize + 1) * words] == s)
+            .find(spread(h), |&(id, hh)| {
+                hh == h && &self.bits[id as usize * words..(id as usize + 1) * words] == s
+            })
             .is_some()
     }
 
@@ -153,24 +166,17 @@ impl SituationStore {
         let h = self.hash(s);
         let words = self.words;
         let bits = &self.bits;
-        let eq = |&id: &u32| &bits[id as usize * words..(id as usize + 1) * words] == s;
-        if let Some(&id) = self.table.find(h, eq) {
+        let eq = |&(id, hh): &(u32, u32)| hh == h && &bits[id as usize * words..(id as usize + 1) * words] == s;
+        if let Some(&(id, _)) = self.table.find(spread(h), eq) {
             return (id, false);
         }
         let id = self.len() as u32;
         self.bits.extend_from_slice(s);
-        let (bits, hasher) = (&self.bits, &self.hasher);
-        self.table.insert_unique(h, id, |&x| {
-            let mut hh = hasher.build_hasher();
-            for &w in &bits[x as usize * words..(x as usize + 1) * words] {
-                hh.write_u64(w);
-            }
-            hh.finish()
-        });
+        self.table.insert_unique(spread(h), (id, h), |&(_, hh)| spread(hh));
         (id, true)
     }
 
     pub fn bytes(&self) -> usize {
-        self.bits.len() * 8 + self.table.capacity() * 4
+        self.bits.len() * 8 + self.table.capacity() * 8
     }
 }
