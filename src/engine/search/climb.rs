@@ -6,18 +6,17 @@
 
 use super::closeness::{Closeness, INFINITE};
 use super::situation::{SituationStore, applicable, apply, from_facts, has, words_for};
-use super::{ActivationIndex, Limits, Stats};
+use super::{ActivationIndex, Limits, Stats, Status};
 use crate::engine::task::{ActionId, GroundTask};
 use std::collections::VecDeque;
-use std::sync::atomic::Ordering;
 use std::time::Instant;
 
 pub enum Climb {
     Solved(Vec<ActionId>),
     /// Stuck (dead end or plateau beyond the budget): try the complete search.
     Stuck,
-    /// A limit or the cancel flag stopped it.
-    Stopped,
+    /// A limit or the cancel flag stopped it, with the status that says which.
+    Stopped(Status),
 }
 
 /// Most situations one plateau search may visit before the climb gives up.
@@ -46,8 +45,6 @@ pub fn climb(
     on_plan.insert(&current);
     let mut next = Vec::with_capacity(words);
     let mut succ = vec![];
-    let interrupted =
-        || limits.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) || deadline.is_some_and(|d| Instant::now() >= d);
     while !is_goal(&current) {
         // Breadth-first over goal-activated successors until something is closer.
         let mut local = SituationStore::new(words);
@@ -58,11 +55,11 @@ pub fn climb(
         let mut found: Option<(u32, u32, Vec<ActionId>)> = None;
         'bfs: while let Some(nid) = queue.pop_front() {
             stats.expanded += 1;
-            if interrupted() {
-                return Climb::Stopped;
+            if let Some(st) = limits.interrupted(deadline) {
+                return Climb::Stopped(st);
             }
             if limits.nodes.is_some_and(|n| stats.expanded >= n) {
-                return Climb::Stopped;
+                return Climb::Stopped(Status::NodeLimit);
             }
             let s = local.get(nid).to_vec();
             let acts = std::mem::take(&mut prefs[nid as usize]);
@@ -89,8 +86,8 @@ pub fn climb(
                 stats.generated += 1;
                 parent.push((nid, a));
                 // Each child is evaluated: one evaluation can take milliseconds.
-                if interrupted() {
-                    return Climb::Stopped;
+                if let Some(st) = limits.interrupted(deadline) {
+                    return Climb::Stopped(st);
                 }
                 let mut p = vec![];
                 let hc = if is_goal(&next) {

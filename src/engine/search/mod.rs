@@ -97,6 +97,19 @@ pub struct Limits<'a> {
     pub progress_every: u64,
 }
 
+impl Limits<'_> {
+    /// Why the search must stop now, if it must: its cancel flag, or `deadline` passed.
+    pub fn interrupted(&self, deadline: Option<Instant>) -> Option<Status> {
+        if self.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
+            Some(Status::Cancelled)
+        } else if deadline.is_some_and(|d| Instant::now() >= d) {
+            Some(Status::Timeout)
+        } else {
+            None
+        }
+    }
+}
+
 impl Default for Limits<'_> {
     fn default() -> Self {
         Limits {
@@ -365,17 +378,7 @@ fn best_first(
     if climb_first {
         match climb::climb(task, index, &mut closeness, limits, deadline, &mut stats) {
             climb::Climb::Solved(plan) => return finish(Status::Solved, plan, stats, &closeness, &store),
-            climb::Climb::Stopped => {
-                let timed_out = deadline.is_some_and(|d| Instant::now() >= d);
-                let st = if timed_out {
-                    Status::Timeout
-                } else if limits.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
-                    Status::Cancelled
-                } else {
-                    Status::NodeLimit
-                };
-                return finish(st, vec![], stats, &closeness, &store);
-            }
+            climb::Climb::Stopped(st) => return finish(st, vec![], stats, &closeness, &store),
             climb::Climb::Stuck => {}
         }
     }
@@ -396,20 +399,10 @@ fn best_first(
     let mut next = Vec::with_capacity(words);
     let mut current = vec![0u64; words];
 
-    let cancel = limits.cancel;
-    let interrupted = || {
-        if cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
-            Some(Status::Cancelled)
-        } else if deadline.is_some_and(|d| Instant::now() >= d) {
-            Some(Status::Timeout)
-        } else {
-            None
-        }
-    };
     loop {
         // Every expansion: one evaluation on a large task can take milliseconds, and an
         // eager expansion evaluates every child.
-        if let Some(st) = interrupted() {
+        if let Some(st) = limits.interrupted(deadline) {
             return finish(st, vec![], stats, &closeness, &store);
         }
         if limits
@@ -497,7 +490,7 @@ fn best_first(
                 };
                 (h_here, (u32::from(!is_pref) << 16) | disturbance)
             } else {
-                if let Some(st) = interrupted() {
+                if let Some(st) = limits.interrupted(deadline) {
                     return finish(st, vec![], stats, &closeness, &store);
                 }
                 let h = closeness.estimate(&next, &mut scratch_pref);
