@@ -64,6 +64,9 @@ enum Command {
         no_improve: bool,
         /// Search strategy switches, comma-separated, each optionally prefixed with `no-`:
         /// lazy, explore, newest-first, disturbance, climb, agenda (e.g. `no-explore,climb`).
+        /// A strategy given alone searches alone; several joined by `+` search in turns, the
+        /// first leading (e.g. `lazy+no-lazy,no-newest-first`). Default: the lead strategy
+        /// with its companions.
         #[arg(long, default_value = "")]
         strategy: String,
         /// Multi-agent tasks: the seed of the plan selection's tie-breaks.
@@ -180,26 +183,19 @@ pub fn main() -> i32 {
             memory_limit_mb,
             quiet,
         }) => {
-            let strategy_text_empty = strategy.trim().is_empty();
-            let strategy = match parse_strategy(&strategy) {
+            let (strategy, companions) = match parse_portfolio(&strategy) {
                 Ok(s) => s,
                 Err(e) => {
                     eprintln!("hiermap: --strategy: {e}");
                     return 2;
                 }
             };
-            // An explicit strategy is run alone; the default has the fallback behind it.
-            let fallback = if strategy_text_empty {
-                Some(Strategy::fallback())
-            } else {
-                None
-            };
             let opts = PlanOptions {
                 time_limit: Some(Duration::from_millis(time_limit_ms)),
                 node_limit,
                 improve: !no_improve,
                 strategy,
-                fallback,
+                companions,
                 seed,
                 memory_limit: Some(memory_limit_mb.map_or_else(default_plan_memory, |mb| (mb as usize) << 20)),
                 ..PlanOptions::default()
@@ -409,6 +405,17 @@ fn peak_rss_kb() -> Option<u64> {
         .nth(1)?
         .parse()
         .ok()
+}
+
+/// The lead strategy and its companions: the default portfolio for an empty text, else the
+/// `+`-separated strategies given (one alone searches alone).
+fn parse_portfolio(text: &str) -> Result<(Strategy, Vec<Strategy>), String> {
+    if text.trim().is_empty() {
+        return Ok((Strategy::default(), Strategy::companions()));
+    }
+    let mut all = text.split('+').map(parse_strategy);
+    let lead = all.next().unwrap_or(Ok(Strategy::default()))?;
+    Ok((lead, all.collect::<Result<_, _>>()?))
 }
 
 fn parse_strategy(text: &str) -> Result<Strategy, String> {

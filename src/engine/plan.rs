@@ -84,8 +84,8 @@ pub struct PlanStats {
     /// Groups of the goal agenda, when the goals had a useful order (0 otherwise).
     pub agenda_entries: usize,
     pub agenda_solved: bool,
-    /// The first search strategy did not finish in its share of the time; its eager variant
-    /// or the fallback ran.
+    /// The plan came from a companion of the lead search strategy (eager evaluation, or the
+    /// plateau strategy), not from the lead.
     pub fallback_used: bool,
     pub reused: bool,
     pub precedents_used: Vec<String>,

@@ -21,8 +21,9 @@ pub struct PlanOptions {
     pub node_limit: Option<u64>,
     /// Remove redundant steps after search (on by default).
     pub improve: bool,
+    /// The lead search strategy, and those that search beside it in turns.
     pub strategy: search::Strategy,
-    pub fallback: Option<search::Strategy>,
+    pub companions: Vec<search::Strategy>,
     /// Precedents to try before searching (the caller's experience base).
     /// Shared: the experience base's decoded precedents, not copies of them.
     pub precedents: Vec<std::sync::Arc<Precedent>>,
@@ -43,7 +44,7 @@ impl Default for PlanOptions {
             node_limit: None,
             improve: true,
             strategy: search::Strategy::default(),
-            fallback: Some(search::Strategy::fallback()),
+            companions: search::Strategy::companions(),
             precedents: vec![],
             interactions: vec![],
             seed: 0,
@@ -243,7 +244,7 @@ fn plan_budgeted(
             &task,
             Limits {
                 strategy: opts.strategy,
-                fallback: opts.fallback,
+                companions: opts.companions.clone(),
                 time: remaining,
                 nodes: opts.node_limit,
                 // What grounding left of the run's allowance.
@@ -431,7 +432,7 @@ fn side_limits<'a>(
     let left = budget.remaining();
     Limits {
         strategy: opts.strategy,
-        fallback: opts.fallback,
+        companions: opts.companions.clone(),
         time: match (left, time) {
             (Some(l), Some(t)) => Some(l.min(t)),
             (l, t) => l.or(t),

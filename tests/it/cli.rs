@@ -362,6 +362,12 @@ fn other_bad_invocations_exit_2() {
         "--no-improve",
     ]);
     assert_eq!(code(&o), 0, "{}", stderr(&o));
+    // Several strategies in turns, and a bad switch in any of them is named.
+    let o = hiermap(&["plan", &d, &p, "--strategy", "lazy+no-lazy,no-newest-first+agenda"]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    let o = hiermap(&["plan", &d, &p, "--strategy", "lazy+warp"]);
+    assert_eq!(code(&o), 2);
+    assert!(stderr(&o).contains("warp"), "{}", stderr(&o));
 }
 
 #[test]

@@ -110,14 +110,14 @@ fn every_plan_validates_and_search_is_deterministic() {
 }
 
 #[test]
-fn unimproved_and_fallback_plans_validate_too() {
+fn unimproved_and_plateau_strategy_plans_validate_too() {
     let raw = PlanOptions {
         improve: false,
         ..options()
     };
-    let fallback = PlanOptions {
-        strategy: Strategy::fallback(),
-        fallback: None,
+    let plateau = PlanOptions {
+        strategy: Strategy::plateau(),
+        companions: vec![],
         ..options()
     };
     for n in (3..=12).step_by(3) {
@@ -133,10 +133,10 @@ fn unimproved_and_fallback_plans_validate_too() {
                 unimproved.steps.len(),
                 "blocks {n}/{seed}"
             );
-            let fb = plan(&d, &p, &fallback);
+            let fb = plan(&d, &p, &plateau);
             assert!(
                 validate(&d, &p, &plan_refs(&fb)).valid,
-                "blocks {n}/{seed} (fallback strategy)"
+                "blocks {n}/{seed} (plateau strategy)"
             );
         }
     }

@@ -49,7 +49,7 @@ fn hill_climbing_only_applies_applicable_actions() {
         &t,
         Limits {
             strategy,
-            fallback: None,
+            companions: vec![],
             ..Limits::default()
         },
     );
@@ -62,7 +62,7 @@ fn hill_climbing_only_applies_applicable_actions() {
     );
     let opts = PlanOptions {
         strategy,
-        fallback: None,
+        companions: vec![],
         ..PlanOptions::default()
     };
     let plan = plan_pddl(&d, &p, &opts, Hooks::default()).expect("no internal InvalidPlan error");

@@ -149,7 +149,7 @@ fn time_limit_stops_an_eager_search_between_evaluations() {
             &t,
             Limits {
                 strategy: eager,
-                fallback: None,
+                companions: vec![],
                 time,
                 nodes,
                 memory_bytes: None,
@@ -514,4 +514,100 @@ fn redundant_steps_are_eliminated() {
     // A plan without redundancy is kept as it is.
     assert_eq!(improve::eliminate_redundant(&t, &better), better);
     assert!(improve::eliminate_redundant(&t, &[]).is_empty());
+}
+
+/// A search run in many short turns finds the same plan, with the same effort, as one run.
+#[test]
+fn a_search_resumed_turn_after_turn_finds_what_one_run_finds() {
+    use hiermap::engine::search::Goal;
+    use hiermap::engine::search::best_first::{Beside, BestFirst, Step};
+    for strategy in [Strategy::default(), Strategy::eager(), Strategy::eager_explore()] {
+        let t = blocks_task(14, 5);
+        let index = ActivationIndex::new(&t);
+        let start = from_facts(&t.init, words_for(t.facts.len()));
+        let goal = Goal {
+            pos: t.goal.clone(),
+            neg: t.goal_neg.clone(),
+        };
+        let search = || BestFirst::new(&t, &index, &start, goal.clone(), Closeness::new(&t), strategy);
+        let beside = Beside {
+            started: std::time::Instant::now(),
+            expanded: 0,
+            generated: 0,
+            bytes: 0,
+        };
+        let mut whole = search();
+        let Step::Ended(Status::Solved, plan) = whole.run(&mut limits(), None, None, beside) else {
+            panic!("{strategy:?}: not solved in one run")
+        };
+        let mut turns = search();
+        let mut paused = 0;
+        let resumed = loop {
+            let until = turns.stats.evaluated + 7;
+            match turns.run(&mut limits(), None, Some(until), beside) {
+                Step::Paused => paused += 1,
+                Step::Ended(st, p) => break (st, p),
+            }
+        };
+        assert!(paused > 3, "{strategy:?}: only {paused} turns: the task is too small");
+        assert_eq!(resumed, (Status::Solved, plan), "{strategy:?}");
+        assert_eq!(turns.stats.expanded, whole.stats.expanded, "{strategy:?}");
+        assert_eq!(turns.stats.evaluated, whole.stats.evaluated, "{strategy:?}");
+    }
+}
+
+/// With companions, a task the lead takes long on is searched by all of them in turns, and
+/// the outcome is the same on every run (turns are counted in work, not time).
+#[test]
+fn the_portfolio_takes_turns_and_gives_the_same_plan_every_run() {
+    use hiermap::engine::search::portfolio::ALONE_WORK;
+    let t = blocks_task(60, 1);
+    let run = || {
+        synthesize(
+            &t,
+            Limits {
+                time: Some(Duration::from_secs(60)),
+                ..Limits::default()
+            },
+        )
+    };
+    let first = run();
+    assert_eq!(first.status, Status::Solved);
+    let size = Closeness::new(&t).size();
+    assert!(
+        first.stats.evaluated * size > 2 * ALONE_WORK,
+        "{} evaluations: the lead may have searched alone throughout",
+        first.stats.evaluated
+    );
+    assert!(is_goal(&t, &simulate(&t, &first.plan)));
+    let second = run();
+    assert_eq!(second.plan, first.plan);
+    assert_eq!(second.stats.expanded, first.stats.expanded);
+    assert_eq!(second.stats.fallback_used, first.stats.fallback_used);
+}
+
+/// The node limit bounds the strategies together, not each of them.
+#[test]
+fn the_node_limit_bounds_all_the_strategies_together() {
+    let t = blocks_task(60, 1);
+    let out = synthesize(
+        &t,
+        Limits {
+            nodes: Some(3_000),
+            time: Some(Duration::from_secs(60)),
+            ..Limits::default()
+        },
+    );
+    assert_eq!(out.status, Status::NodeLimit);
+    assert!(out.stats.expanded <= 3_000, "{} expanded", out.stats.expanded);
+    assert!(out.stats.expanded >= 2_900, "{} expanded", out.stats.expanded);
+}
+
+/// An unsolvable task is proved so by the portfolio too (any complete search exhausting the
+/// space proves it), and a strategy that does not end does not hide the proof.
+#[test]
+fn the_portfolio_proves_an_unsolvable_task_unsolvable() {
+    let (_, _, ex) = load_task("exclusive/domain.pddl", "exclusive/p01.pddl");
+    let out = synthesize(&ex, limits());
+    assert_eq!(out.status, Status::Unsolvable);
 }

@@ -17,12 +17,14 @@ const AXIOM: ActionId = ActionId::MAX;
 
 /// One relaxed action: an action's conditions (plus, for a conditional effect, its own) and
 /// the facts it adds.
+#[derive(Clone)]
 struct RelaxedOp {
     pre: (u32, u32),
     add: (u32, u32),
     action: ActionId,
 }
 
+#[derive(Clone)]
 pub struct Closeness {
     ops: Vec<RelaxedOp>,
     pre: Vec<u32>,
@@ -186,6 +188,12 @@ impl Closeness {
         c.pre_len = pre_len;
         c.is_goal = is_goal;
         c
+    }
+
+    /// How much one estimate walks at most: relaxed actions, their conditions and effects.
+    /// The cost of an evaluation grows with it (from microseconds to milliseconds).
+    pub fn size(&self) -> u64 {
+        (self.ops.len() + self.pre.len() + self.add.len()) as u64
     }
 
     /// How much `a` disturbs the goal-directed activity of the last estimate: the number of

@@ -1,0 +1,358 @@
+//! One best-first search, resumable: [`BestFirst::run`] works until the search ends or has
+//! made a given number of evaluations, and a later call goes on from where it paused. The
+//! portfolio ([`super::portfolio`]) interleaves several of them that way.
+
+use super::closeness::{Closeness, INFINITE};
+use super::situation::{SituationStore, apply, from_facts, has, words_for};
+use super::{ActivationIndex, Goal, Limits, Progress, Stats, Status, Strategy, climb, explore};
+use crate::engine::task::{ActionId, GroundTask};
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
+use std::time::{Duration, Instant};
+
+/// Rough bytes per search node beyond its situation bits: node record, open-list entries.
+const NODE_OVERHEAD: usize = 16 + 2 * 24 + 8;
+
+/// Expansions the goal-activated list gets first after each improvement (as in FD's boost).
+const PREFERRED_BOOST: i64 = 1000;
+
+struct Node {
+    parent: u32,
+    action: ActionId,
+    g: u32,
+    expanded: bool,
+}
+
+/// An open-list entry: (distance, tie-breaker, insertion order, node).
+type Entry = Reverse<(u32, u32, u64, u32)>;
+
+/// What one call of [`BestFirst::run`] came to.
+#[derive(Debug, PartialEq)]
+pub enum Step {
+    /// It made the evaluations it was given and can go on.
+    Paused,
+    /// It ended: with the plan when solved.
+    Ended(Status, Vec<ActionId>),
+}
+
+/// What the searches running beside this one have used (the portfolio's share of the
+/// limits: nodes and memory are bounded for all of them together, progress shows the sum).
+#[derive(Clone, Copy, Debug)]
+pub struct Beside {
+    /// When the portfolio started (progress shows the time since).
+    pub started: Instant,
+    pub expanded: u64,
+    pub generated: u64,
+    pub bytes: usize,
+}
+
+pub struct BestFirst<'t> {
+    task: &'t GroundTask,
+    index: &'t ActivationIndex,
+    goal: Goal,
+    cfg: Strategy,
+    closeness: Closeness,
+    store: SituationStore,
+    nodes: Vec<Node>,
+    open_all: BinaryHeap<Entry>,
+    open_pref: BinaryHeap<Entry>,
+    explore: explore::TypeBuckets,
+    seq: u64,
+    best: u32,
+    boost: i64,
+    turn: u64,
+    started: bool,
+    pub stats: Stats,
+    /// Time spent in `run`, over all its calls.
+    busy: Duration,
+    preferred: Vec<ActionId>,
+    scratch_pref: Vec<ActionId>,
+    succ: Vec<ActionId>,
+    next: Vec<u64>,
+    current: Vec<u64>,
+}
+
+impl<'t> BestFirst<'t> {
+    /// A search from `start` to `goal`; `closeness` must be for that goal.
+    pub fn new(
+        task: &'t GroundTask,
+        index: &'t ActivationIndex,
+        start: &[u64],
+        goal: Goal,
+        closeness: Closeness,
+        cfg: Strategy,
+    ) -> Self {
+        let words = words_for(task.facts.len());
+        let mut store = SituationStore::new(words);
+        store.insert(start);
+        BestFirst {
+            task,
+            index,
+            goal,
+            cfg,
+            closeness,
+            store,
+            nodes: vec![Node {
+                parent: u32::MAX,
+                action: u32::MAX,
+                g: 0,
+                expanded: false,
+            }],
+            open_all: BinaryHeap::new(),
+            open_pref: BinaryHeap::new(),
+            explore: explore::TypeBuckets::new(task.facts.len() as u64 * 31 + task.actions.len() as u64),
+            seq: 0,
+            best: INFINITE,
+            boost: 0,
+            turn: 0,
+            started: false,
+            stats: Stats::default(),
+            busy: Duration::ZERO,
+            preferred: vec![],
+            scratch_pref: vec![],
+            succ: vec![],
+            next: Vec::with_capacity(words),
+            current: vec![0u64; words],
+        }
+    }
+
+    /// Time spent in `run`, over all its calls.
+    pub fn busy(&self) -> Duration {
+        self.busy
+    }
+
+    /// Memory the search holds now.
+    pub fn bytes(&self) -> usize {
+        self.store.bytes() + self.nodes.len() * NODE_OVERHEAD
+    }
+
+    /// The statistics so far, with the time spent and the memory held.
+    pub fn stats(&self) -> Stats {
+        let mut s = self.stats.clone();
+        s.heuristic_calls = self.closeness.calls;
+        s.search_ms = self.busy.as_secs_f64() * 1000.0;
+        s.store_bytes = self.store.bytes();
+        s
+    }
+
+    /// Works until the search ends or `until_evaluated` evaluations are made in all (`None`:
+    /// until it ends).
+    pub fn run(
+        &mut self,
+        limits: &mut Limits,
+        deadline: Option<Instant>,
+        until_evaluated: Option<u64>,
+        beside: Beside,
+    ) -> Step {
+        let t = Instant::now();
+        let step = self.work(limits, deadline, until_evaluated, beside);
+        self.busy += t.elapsed();
+        step
+    }
+
+    fn is_goal(&self, s: &[u64]) -> bool {
+        self.goal.pos.iter().all(|&f| has(s, f)) && self.goal.neg.iter().all(|&f| !has(s, f))
+    }
+
+    /// The first call's work: the start's evaluation, and the climb when the strategy asks
+    /// for it.
+    fn start(&mut self, limits: &mut Limits, deadline: Option<Instant>) -> Option<Step> {
+        self.started = true;
+        self.current.copy_from_slice(self.store.get(0));
+        let h0 = self.closeness.estimate(&self.current, &mut self.preferred);
+        self.stats.evaluated += 1;
+        if self.is_goal(&self.current) {
+            return Some(Step::Ended(Status::Solved, vec![]));
+        }
+        if h0 == INFINITE {
+            return Some(Step::Ended(Status::Unsolvable, vec![]));
+        }
+        // The climb goes from the task's start to its goal: only for a search of those.
+        let own_task = self.goal.pos == self.task.goal
+            && self.goal.neg == self.task.goal_neg
+            && self.current == from_facts(&self.task.init, self.current.len());
+        if self.cfg.climb_first && own_task {
+            match climb::climb(
+                self.task,
+                self.index,
+                &mut self.closeness,
+                limits,
+                deadline,
+                &mut self.stats,
+            ) {
+                climb::Climb::Solved(plan) => return Some(Step::Ended(Status::Solved, plan)),
+                climb::Climb::Stopped(st) => return Some(Step::Ended(st, vec![])),
+                climb::Climb::Stuck => {}
+            }
+        }
+        let additive = self.closeness.last_additive;
+        self.open_all.push(Reverse((h0, additive, 0, 0)));
+        self.open_pref.push(Reverse((h0, additive, 0, 0)));
+        self.best = h0;
+        None
+    }
+
+    fn work(
+        &mut self,
+        limits: &mut Limits,
+        deadline: Option<Instant>,
+        until_evaluated: Option<u64>,
+        beside: Beside,
+    ) -> Step {
+        if !self.started
+            && let Some(step) = self.start(limits, deadline)
+        {
+            return step;
+        }
+        let task = self.task;
+        let lazy = self.cfg.lazy;
+        loop {
+            // Every expansion: one evaluation on a large task can take milliseconds, and an
+            // eager expansion evaluates every child.
+            if let Some(st) = limits.interrupted(deadline) {
+                return Step::Ended(st, vec![]);
+            }
+            if limits.memory_bytes.is_some_and(|m| self.bytes() + beside.bytes > m) {
+                return Step::Ended(Status::MemoryLimit, vec![]);
+            }
+            if limits.nodes.is_some_and(|n| self.stats.expanded + beside.expanded >= n) {
+                return Step::Ended(Status::NodeLimit, vec![]);
+            }
+            if until_evaluated.is_some_and(|u| self.stats.evaluated >= u) {
+                return Step::Paused;
+            }
+            let Some(id) = self.pop() else {
+                if self.open_all.is_empty() && self.open_pref.is_empty() && self.explore.is_empty() {
+                    return Step::Ended(Status::Unsolvable, vec![]);
+                }
+                continue;
+            };
+            if self.nodes[id as usize].expanded {
+                continue;
+            }
+            self.nodes[id as usize].expanded = true;
+            self.stats.expanded += 1;
+            self.tell(limits, id, beside);
+            self.current.copy_from_slice(self.store.get(id));
+            // Evaluate the situation: its distance and the actions activated by the goal.
+            let h_here = self.closeness.estimate(&self.current, &mut self.preferred);
+            if lazy {
+                self.stats.evaluated += 1;
+                if h_here == INFINITE {
+                    continue;
+                }
+                self.improved(h_here);
+            }
+            self.index.applicable(task, &self.current, &mut self.succ);
+            let g = self.nodes[id as usize].g + 1;
+            for i in 0..self.succ.len() {
+                let a = self.succ[i];
+                apply(task, &self.current, &task.actions[a as usize], &mut self.next);
+                let (nid, fresh) = self.store.insert(&self.next);
+                if !fresh {
+                    continue;
+                }
+                self.stats.generated += 1;
+                self.nodes.push(Node {
+                    parent: id,
+                    action: a,
+                    g,
+                    expanded: false,
+                });
+                if self.is_goal(&self.next) {
+                    return Step::Ended(Status::Solved, self.extract(nid));
+                }
+                let is_pref = self.preferred.binary_search(&a).is_ok();
+                let (h, tie) = if lazy {
+                    let disturbance = if self.cfg.disturbance {
+                        self.closeness.disturbance(&task.actions[a as usize]).min(0xffff)
+                    } else {
+                        0
+                    };
+                    (h_here, (u32::from(!is_pref) << 16) | disturbance)
+                } else {
+                    if let Some(st) = limits.interrupted(deadline) {
+                        return Step::Ended(st, vec![]);
+                    }
+                    let h = self.closeness.estimate(&self.next, &mut self.scratch_pref);
+                    self.stats.evaluated += 1;
+                    if h == INFINITE {
+                        continue;
+                    }
+                    self.improved(h);
+                    (h, self.closeness.last_additive)
+                };
+                self.seq += 1;
+                let order = if self.cfg.newest_first {
+                    u64::MAX - self.seq
+                } else {
+                    self.seq
+                };
+                self.open_all.push(Reverse((h, tie, order, nid)));
+                if self.cfg.explore {
+                    self.explore.push(h, g, nid);
+                }
+                if is_pref {
+                    self.open_pref.push(Reverse((h, tie, order, nid)));
+                }
+            }
+        }
+    }
+
+    /// The next situation to expand. The lists alternate, the goal-activated one first while
+    /// boosted; with exploration on, every third pick is a random (distance, depth) group.
+    fn pop(&mut self) -> Option<u32> {
+        let explore_now = self.cfg.explore && self.turn % 3 == 2 && !self.explore.is_empty();
+        let use_pref = !self.open_pref.is_empty() && (self.boost > 0 || self.turn % 2 == 1 || self.open_all.is_empty());
+        self.turn += 1;
+        if explore_now {
+            self.explore.pop()
+        } else if use_pref {
+            self.boost -= 1;
+            self.open_pref.pop().map(|Reverse(e)| e.3)
+        } else {
+            self.open_all.pop().map(|Reverse(e)| e.3)
+        }
+    }
+
+    /// A new best distance boosts the goal-activated list.
+    fn improved(&mut self, h: u32) {
+        if h < self.best {
+            self.best = h;
+            self.boost += PREFERRED_BOOST;
+        }
+    }
+
+    fn tell(&mut self, limits: &mut Limits, id: u32, beside: Beside) {
+        let every = limits.progress_every.max(1);
+        if let Some(p) = limits.progress.as_mut()
+            && self.stats.expanded.is_multiple_of(every)
+        {
+            p(&Progress {
+                expanded: beside.expanded + self.stats.expanded,
+                generated: beside.generated + self.stats.generated,
+                best_distance: self.best,
+                elapsed_ms: beside.started.elapsed().as_secs_f64() * 1000.0,
+                level: None,
+                goals_open: Some(open_goals(&self.goal, self.store.get(id))),
+            });
+        }
+    }
+
+    fn extract(&self, mut id: u32) -> Vec<ActionId> {
+        let mut plan = vec![];
+        while self.nodes[id as usize].parent != u32::MAX {
+            plan.push(self.nodes[id as usize].action);
+            id = self.nodes[id as usize].parent;
+        }
+        plan.reverse();
+        plan
+    }
+}
+
+/// Goal facts `s` does not have as the goal wants them.
+fn open_goals(goal: &Goal, s: &[u64]) -> u32 {
+    let pos = goal.pos.iter().filter(|&&f| !has(s, f)).count();
+    let neg = goal.neg.iter().filter(|&&f| has(s, f)).count();
+    (pos + neg) as u32
+}
