@@ -74,27 +74,17 @@ pub fn synthesize(task: &GroundTask, mut limits: Limits) -> Outcome {
         else {
             return ctx.outcome(last_failure, vec![], &runners, None);
         };
-        let beside = Beside {
+        let mut beside = Beside {
             started: t0,
-            expanded: runners
-                .iter()
-                .enumerate()
-                .filter(|&(j, _)| j != k)
-                .map(|(_, r)| r.expanded())
-                .sum(),
-            generated: runners
-                .iter()
-                .enumerate()
-                .filter(|&(j, _)| j != k)
-                .map(|(_, r)| r.generated())
-                .sum(),
-            bytes: runners
-                .iter()
-                .enumerate()
-                .filter(|&(j, _)| j != k)
-                .map(|(_, r)| r.bytes())
-                .sum(),
+            expanded: 0,
+            generated: 0,
+            bytes: 0,
         };
+        for r in runners.iter().enumerate().filter(|&(j, _)| j != k).map(|(_, r)| r) {
+            beside.expanded += r.expanded();
+            beside.generated += r.generated();
+            beside.bytes += r.bytes();
+        }
         let until = if k == 0 && lead_alone {
             alone
         } else {
