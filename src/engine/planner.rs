@@ -164,75 +164,11 @@ fn plan_budgeted(
     let mut task = ground_in(domain, problem, budget)?;
     let grounding_ms = t0.elapsed().as_secs_f64() * 1000.0;
     budget.check().map_err(PddlError::from)?;
-    // Activity spreads upward from the start situation to the precedents whose conditions
-    // it includes: the first that replays to the goal is the plan.
-    let mut reused: Option<(String, Vec<ActionId>)> = None;
-    if let Some(l) = lifted {
-        let (fingerprint, types) = (&l.fingerprint, &l.types);
-        let index = experience::ActionIndex::new(&task);
-        // Grounded replay is for what the lifted one left: coalitions' precedents, and goals
-        // that are not conjunctions of literals.
-        let lifted_goal = l.atoms.is_some();
-        let goal_preds: std::collections::BTreeSet<String> = task
-            .goal
-            .iter()
-            .map(|&f| task.model.symbols.name(task.facts[f as usize].pred).to_string())
-            .collect();
-        for p in opts
-            .precedents
-            .iter()
-            .filter(|p| &p.domain == fingerprint && p.keys().iter().all(|k| goal_preds.contains(k)))
-            .filter(|p| p.has_agents() || domain.is_multi_agent() || !lifted_goal)
-        {
-            if let Some(plan) = experience::reuse(&task, &index, p, types) {
-                reused = Some((experience::precedent_id(p), plan));
-                break;
-            }
-        }
-    }
-    // No whole precedent fits: chain parts of earlier plans from the start situation, then
-    // search on from where they lead.
-    let mut prefix: Vec<Option<String>> = vec![];
-    let mut composed: Option<search::Outcome> = None;
-    if reused.is_none()
-        && let Some(l) = lifted
-    {
-        let parts: Vec<&Precedent> = opts
-            .precedents
-            .iter()
-            .filter(|p| p.is_part() && p.domain == l.fingerprint)
-            .map(|p| &**p)
-            .collect();
-        if !parts.is_empty() {
-            let index = experience::ActionIndex::new(&task);
-            let (steps, used) = experience::compose(&task, &index, &parts, &l.types);
-            // Parts that reach only a little of the goal tend to leave a situation that is
-            // no easier than the start (a slower search, a longer plan): they
-            // are used only when they reach at least half of the goal facts.
-            let after = final_situation(&task, &steps);
-            let reached = task.goal.iter().filter(|f| after.binary_search(f).is_ok()).count();
-            if !steps.is_empty() && 2 * reached >= task.goal.len() {
-                for (k, n) in used {
-                    prefix.extend(std::iter::repeat_n(Some(experience::precedent_id(parts[k])), n));
-                }
-                let start = std::mem::replace(&mut task.init, after);
-                let mut rest = search::synthesize(&task, side_limits(opts, budget, None, hooks.cancel));
-                if rest.status == Status::Solved && opts.improve {
-                    rest.plan = improve::eliminate_redundant(&task, &rest.plan);
-                }
-                task.init = start;
-                if rest.status == Status::Solved {
-                    let mut plan = steps;
-                    plan.append(&mut rest.plan);
-                    rest.plan = plan;
-                    composed = Some(rest);
-                } else {
-                    prefix.clear();
-                }
-            }
-        }
-    }
-    let remaining = budget.remaining();
+    let mut reused = lifted.and_then(|l| reuse_grounded(domain, &task, l, opts));
+    let (composed, mut prefix) = match (&reused, lifted) {
+        (None, Some(l)) => compose_parts(&mut task, l, opts, budget, hooks.cancel),
+        _ => (None, vec![]),
+    };
     let outcome = match (&reused, composed) {
         (Some((_, plan)), _) => search::Outcome {
             status: Status::Solved,
@@ -245,7 +181,7 @@ fn plan_budgeted(
             Limits {
                 strategy: opts.strategy,
                 companions: opts.companions.clone(),
-                time: remaining,
+                time: budget.remaining(),
                 nodes: opts.node_limit,
                 // What grounding left of the run's allowance.
                 memory_bytes: Some(budget.memory_left()),
@@ -257,32 +193,8 @@ fn plan_budgeted(
             },
         ),
     };
-    let mut stats = PlanStats {
-        grounding_ms,
-        search_ms: outcome.stats.search_ms,
-        expanded: outcome.stats.expanded,
-        generated: outcome.stats.generated,
-        evaluated: outcome.stats.evaluated,
-        heuristic_calls: outcome.stats.heuristic_calls,
-        agenda_entries: outcome.stats.agenda_entries,
-        agenda_solved: outcome.stats.agenda_solved,
-        fallback_used: outcome.stats.fallback_used,
-        facts: task.facts.len(),
-        actions: task.actions.len(),
-        ..Default::default()
-    };
-    let status = match outcome.status {
-        Status::Solved => PlanStatus::Solved,
-        Status::Unsolvable => PlanStatus::Unsolvable,
-        Status::Timeout | Status::NodeLimit | Status::MemoryLimit => PlanStatus::Timeout,
-        Status::Cancelled => PlanStatus::Cancelled,
-    };
-    stats.stopped_by = match outcome.status {
-        Status::Timeout => Some("time".into()),
-        Status::NodeLimit => Some("nodes".into()),
-        Status::MemoryLimit => Some("memory".into()),
-        _ => None,
-    };
+    let mut stats = search_stats(&outcome, grounding_ms, &task);
+    let status = plan_status(outcome.status);
     if let Some((id, _)) = &reused {
         stats.reused = true;
         stats.precedents_used = vec![id.clone()];
@@ -293,16 +205,17 @@ fn plan_budgeted(
         }
     }
     stats.reused |= !prefix.is_empty();
+    let solved = status == PlanStatus::Solved;
     let mut plan = outcome.plan;
     // Steps that came from parts keep their place, so improvement runs only on a plan made
     // entirely by search.
-    if status == PlanStatus::Solved && opts.improve && prefix.is_empty() {
+    if solved && opts.improve && prefix.is_empty() {
         let better = improve::eliminate_redundant(&task, &plan);
         stats.improved_by = plan.len() - better.len();
         plan = better;
     }
     // A coalition settles on who does what; the agent whose plan won speaks as I.
-    let settled = (status == PlanStatus::Solved && task.agents.len() > 1)
+    let settled = (solved && task.agents.len() > 1)
         .then(|| {
             let mut courses = vec![plan.clone()];
             courses.extend(around_failures(&task, opts, budget, hooks.cancel));
@@ -319,12 +232,11 @@ fn plan_budgeted(
         task.agents.retain(|&a| a != c.speaker);
         task.agents.insert(0, c.speaker);
     }
-    if status == PlanStatus::Solved {
+    if solved {
         stats.cost = Some(plan.iter().map(|&a| task.actions[a as usize].cost).sum());
     }
     // Only a solved plan has explaining left to do under the budget; a search that ended by
     // its limit keeps its figures (a spent budget here would replace them with zeros).
-    let solved = status == PlanStatus::Solved;
     if solved {
         budget.check().map_err(PddlError::from)?;
     }
@@ -341,71 +253,18 @@ fn plan_budgeted(
     for (s, id) in steps.iter_mut().zip(&prefix) {
         s.precedent = id.clone();
     }
-    let mut coalition = None;
-    if let Some(c) = settled {
-        // Each step names the agent doing it; the plan ends with the message to the others.
-        let sy = &task.model.symbols;
-        let visible: Vec<ActionId> = plan
-            .iter()
-            .copied()
-            .filter(|&a| !task.actions[a as usize].hidden)
-            .collect();
-        for (st, &a) in steps.iter_mut().zip(&visible) {
-            if let Some(g) = task.actions[a as usize].agent {
-                st.agent = sy.name(g).to_string();
-            }
-        }
-        let speaker = sy.name(c.speaker).to_string();
-        steps.push(Step {
-            index: steps.len() + 1,
-            action: c.report.communication.clone(),
-            args: c.report.agents.iter().filter(|a| **a != speaker).cloned().collect(),
-            agent: speaker,
-            kind: StepKind::Communicate,
-            level: 0,
-            precedent: None,
-            explanation: coalition::message(&task, &visible, c.speaker),
-            state: None,
-        });
+    let coalition = settled.map(|c| {
+        name_the_agents(&task, &plan, &c, &mut steps);
         summary.push(' ');
         summary.push_str(&c.report.why);
-        coalition = Some(c.report);
-    }
-    if status == PlanStatus::Solved {
-        // Every plan is checked by the independent simulator before anyone sees it.
-        let refs = step_refs(&steps);
-        let report = validate::validate_in(domain, problem, &refs, budget).map_err(PddlError::from)?;
-        if let Some(f) = report.failure {
-            return Err(EngineError::InvalidPlan(format!(
-                "{}: {} {}",
-                f.step.map_or("the goal".to_string(), |s| format!("step {s}")),
-                f.reason,
-                f.unsatisfied.join(" ")
-            )));
-        }
-    }
-    if status == PlanStatus::Solved {
-        // The sign model's own goal test: the final situation's meaning includes the goal's.
-        let end = final_situation(&task, &plan);
-        let m = task.situation_meaning(&format!("situation-final-{}", problem.name), end);
-        if !task.model.includes(m, task.goal_situation) {
-            return Err(EngineError::InvalidPlan(
-                "the final situation does not include the goal situation".into(),
-            ));
-        }
+        c.report
+    });
+    if solved {
+        check_plan(domain, problem, &mut task, &plan, &steps, budget)?;
     }
     let explanation = match status {
         PlanStatus::Solved => summary,
-        PlanStatus::Unsolvable => {
-            "The goal cannot be reached from the start situation: every way of spreading activity from it was tried."
-                .into()
-        }
-        PlanStatus::Timeout => format!(
-            "No plan within the {} limit ({} situations expanded).",
-            stats.stopped_by.as_deref().unwrap_or("time"),
-            stats.expanded
-        ),
-        PlanStatus::Cancelled => "Planning was cancelled.".into(),
+        _ => unsolved_explanation(status, &stats),
     };
     stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
     Ok(Plan {
@@ -419,6 +278,187 @@ fn plan_budgeted(
         stats,
         coalition,
     })
+}
+
+/// Activity spreads upward from the start situation to the precedents whose conditions it
+/// includes: the first that replays to the goal, with its id. Grounded replay is for what
+/// the lifted one left: coalitions' precedents, and goals that are not conjunctions of
+/// literals.
+fn reuse_grounded(
+    domain: &Domain,
+    task: &GroundTask,
+    l: &experience::Lifted,
+    opts: &PlanOptions,
+) -> Option<(String, Vec<ActionId>)> {
+    let index = experience::ActionIndex::new(task);
+    let lifted_goal = l.atoms.is_some();
+    let goal_preds: std::collections::BTreeSet<String> = task
+        .goal
+        .iter()
+        .map(|&f| task.model.symbols.name(task.facts[f as usize].pred).to_string())
+        .collect();
+    opts.precedents
+        .iter()
+        .filter(|p| p.domain == l.fingerprint && p.keys().iter().all(|k| goal_preds.contains(k)))
+        .filter(|p| p.has_agents() || domain.is_multi_agent() || !lifted_goal)
+        .find_map(|p| experience::reuse(task, &index, p, &l.types).map(|plan| (experience::precedent_id(p), plan)))
+}
+
+/// No whole precedent fits: chain parts of earlier plans from the start situation, then
+/// search on from where they lead. The plan, and for each of its steps the precedent it came
+/// from (none for the searched ones).
+fn compose_parts(
+    task: &mut GroundTask,
+    l: &experience::Lifted,
+    opts: &PlanOptions,
+    budget: &Budget,
+    cancel: Option<&AtomicBool>,
+) -> (Option<search::Outcome>, Vec<Option<String>>) {
+    let parts: Vec<&Precedent> = opts
+        .precedents
+        .iter()
+        .filter(|p| p.is_part() && p.domain == l.fingerprint)
+        .map(|p| &**p)
+        .collect();
+    if parts.is_empty() {
+        return (None, vec![]);
+    }
+    let index = experience::ActionIndex::new(task);
+    let (steps, used) = experience::compose(task, &index, &parts, &l.types);
+    // Parts that reach only a little of the goal tend to leave a situation that is no easier
+    // than the start (a slower search, a longer plan): they are used only when they reach at
+    // least half of the goal facts.
+    let after = final_situation(task, &steps);
+    let reached = task.goal.iter().filter(|f| after.binary_search(f).is_ok()).count();
+    if steps.is_empty() || 2 * reached < task.goal.len() {
+        return (None, vec![]);
+    }
+    let start = std::mem::replace(&mut task.init, after);
+    let mut rest = search::synthesize(task, side_limits(opts, budget, None, cancel));
+    if rest.status == Status::Solved && opts.improve {
+        rest.plan = improve::eliminate_redundant(task, &rest.plan);
+    }
+    task.init = start;
+    if rest.status != Status::Solved {
+        return (None, vec![]);
+    }
+    let mut prefix = vec![];
+    for (k, n) in used {
+        prefix.extend(std::iter::repeat_n(Some(experience::precedent_id(parts[k])), n));
+    }
+    let mut plan = steps;
+    plan.append(&mut rest.plan);
+    rest.plan = plan;
+    (Some(rest), prefix)
+}
+
+/// The search's figures and the task's size.
+fn search_stats(outcome: &search::Outcome, grounding_ms: f64, task: &GroundTask) -> PlanStats {
+    let s = &outcome.stats;
+    PlanStats {
+        grounding_ms,
+        search_ms: s.search_ms,
+        expanded: s.expanded,
+        generated: s.generated,
+        evaluated: s.evaluated,
+        heuristic_calls: s.heuristic_calls,
+        agenda_entries: s.agenda_entries,
+        agenda_solved: s.agenda_solved,
+        fallback_used: s.fallback_used,
+        facts: task.facts.len(),
+        actions: task.actions.len(),
+        stopped_by: match outcome.status {
+            Status::Timeout => Some("time".into()),
+            Status::NodeLimit => Some("nodes".into()),
+            Status::MemoryLimit => Some("memory".into()),
+            _ => None,
+        },
+        ..Default::default()
+    }
+}
+
+/// A plan's status from the search's: any limit is a timeout.
+fn plan_status(s: Status) -> PlanStatus {
+    match s {
+        Status::Solved => PlanStatus::Solved,
+        Status::Unsolvable => PlanStatus::Unsolvable,
+        Status::Timeout | Status::NodeLimit | Status::MemoryLimit => PlanStatus::Timeout,
+        Status::Cancelled => PlanStatus::Cancelled,
+    }
+}
+
+/// A coalition's plan: each step names the agent doing it, and the plan ends with the
+/// speaker's message to the others.
+fn name_the_agents(task: &GroundTask, plan: &[ActionId], c: &coalition::Settled, steps: &mut Vec<Step>) {
+    let sy = &task.model.symbols;
+    let visible: Vec<ActionId> = plan
+        .iter()
+        .copied()
+        .filter(|&a| !task.actions[a as usize].hidden)
+        .collect();
+    for (st, &a) in steps.iter_mut().zip(&visible) {
+        if let Some(g) = task.actions[a as usize].agent {
+            st.agent = sy.name(g).to_string();
+        }
+    }
+    let speaker = sy.name(c.speaker).to_string();
+    steps.push(Step {
+        index: steps.len() + 1,
+        action: c.report.communication.clone(),
+        args: c.report.agents.iter().filter(|a| **a != speaker).cloned().collect(),
+        agent: speaker,
+        kind: StepKind::Communicate,
+        level: 0,
+        precedent: None,
+        explanation: coalition::message(task, &visible, c.speaker),
+        state: None,
+    });
+}
+
+/// Every plan is checked by the independent simulator before anyone sees it, and by the
+/// sign model's own goal test: the final situation's meaning includes the goal's.
+fn check_plan(
+    domain: &Domain,
+    problem: &Problem,
+    task: &mut GroundTask,
+    plan: &[ActionId],
+    steps: &[Step],
+    budget: &Budget,
+) -> Result<(), EngineError> {
+    let refs = step_refs(steps);
+    let report = validate::validate_in(domain, problem, &refs, budget).map_err(PddlError::from)?;
+    if let Some(f) = report.failure {
+        return Err(EngineError::InvalidPlan(format!(
+            "{}: {} {}",
+            f.step.map_or("the goal".to_string(), |s| format!("step {s}")),
+            f.reason,
+            f.unsatisfied.join(" ")
+        )));
+    }
+    let end = final_situation(task, plan);
+    let m = task.situation_meaning(&format!("situation-final-{}", problem.name), end);
+    if !task.model.includes(m, task.goal_situation) {
+        return Err(EngineError::InvalidPlan(
+            "the final situation does not include the goal situation".into(),
+        ));
+    }
+    Ok(())
+}
+
+/// The explanation of a run that found no plan.
+fn unsolved_explanation(status: PlanStatus, stats: &PlanStats) -> String {
+    match status {
+        PlanStatus::Unsolvable => {
+            "The goal cannot be reached from the start situation: every way of spreading activity from it was tried."
+                .into()
+        }
+        PlanStatus::Cancelled => "Planning was cancelled.".into(),
+        _ => format!(
+            "No plan within the {} limit ({} situations expanded).",
+            stats.stopped_by.as_deref().unwrap_or("time"),
+            stats.expanded
+        ),
+    }
 }
 
 /// The limits of a search beside the main one (after parts of plans, around failures):

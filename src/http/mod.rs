@@ -24,7 +24,7 @@ pub use server::ConnLimits;
 use crate::service::Service;
 use axum::Router;
 use axum::extract::{DefaultBodyLimit, MatchedPath, Request, State};
-use axum::http::{HeaderValue, Method, header};
+use axum::http::{HeaderName, HeaderValue, Method, header};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
@@ -32,6 +32,9 @@ use rustc_hash::FxHashMap;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
+use tower_http::catch_panic::CatchPanicLayer;
+use tower_http::request_id::{MakeRequestId, PropagateRequestIdLayer, RequestId, SetRequestIdLayer};
+use tower_http::trace::TraceLayer;
 
 /// Settings of the HTTP layer.
 #[derive(Clone, Debug)]
@@ -147,42 +150,102 @@ pub fn app(state: AppState) -> Router {
     let planning = Router::new()
         .route("/api/tasks", post(tasks::create))
         .route("/api/plans/{id}/events", get(plans::events));
-    Router::new()
+    let routes = Router::new()
         .merge(timed)
         .merge(planning)
         .fallback(meta::not_found)
         .method_not_allowed_fallback(meta::method_not_allowed)
         .layer(middleware::from_fn_with_state(state.clone(), authorize))
         .layer(middleware::from_fn_with_state(state.clone(), guard::check))
-        .layer(DefaultBodyLimit::max(state.cfg.body_limit))
-        .layer(middleware::from_fn_with_state(state.clone(), observe))
-        .with_state(state)
+        .layer(DefaultBodyLimit::max(state.cfg.body_limit));
+    observed(routes, &state).with_state(state)
 }
 
-/// Logs each request (id, method, path, status, latency), counts it for `/metrics`, and
-/// gives it an `x-request-id` (the client's, or a new one).
-async fn observe(State(s): State<AppState>, req: Request, next: Next) -> Response {
-    let started = Instant::now();
+/// Request ids, the request log and panics, from tower-http. Outermost first: the id is
+/// set before the log's span reads it; a panic in a handler becomes the API's JSON 500
+/// inside the request counter, so `/metrics` counts it.
+fn observed(router: Router<AppState>, state: &AppState) -> Router<AppState> {
+    let ids = RequestIds(state.inner.clone());
+    router
+        .layer(CatchPanicLayer::custom(panicked))
+        .layer(middleware::from_fn_with_state(state.clone(), count))
+        .layer(PropagateRequestIdLayer::new(REQUEST_ID))
+        .layer(
+            TraceLayer::new_for_http()
+                .make_span_with(request_span)
+                .on_request(())
+                .on_response(log_response)
+                .on_failure(()),
+        )
+        .layer(SetRequestIdLayer::new(REQUEST_ID, ids))
+        .layer(middleware::map_request(drop_unusable_request_id))
+}
+
+const REQUEST_ID: HeaderName = HeaderName::from_static("x-request-id");
+
+/// A client's `x-request-id` is kept when it is 1 to 128 bytes of visible text; otherwise the
+/// server makes one (a request id ends up in every log line of its request).
+async fn drop_unusable_request_id(mut req: Request) -> Request {
+    let usable = req
+        .headers()
+        .get(&REQUEST_ID)
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|v| !v.is_empty() && v.len() <= 128);
+    if !usable {
+        req.headers_mut().remove(&REQUEST_ID);
+    }
+    req
+}
+
+/// New request ids: a counter, in hex.
+#[derive(Clone)]
+struct RequestIds(Arc<Shared>);
+
+impl MakeRequestId for RequestIds {
+    fn make_request_id<B>(&mut self, _: &axum::http::Request<B>) -> Option<RequestId> {
+        let n = self.0.next_request_id.fetch_add(1, Ordering::Relaxed);
+        HeaderValue::from_str(&format!("{n:x}")).ok().map(RequestId::new)
+    }
+}
+
+fn request_span(req: &Request) -> tracing::Span {
+    let id = req
+        .headers()
+        .get(&REQUEST_ID)
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("");
+    tracing::info_span!("request", request_id = %id, method = %req.method(), path = %req.uri().path())
+}
+
+fn log_response(res: &Response, latency: Duration, _: &tracing::Span) {
+    let ms = latency.as_secs_f64() * 1000.0;
+    tracing::info!(
+        status = res.status().as_u16(),
+        latency_ms = format_args!("{ms:.2}"),
+        "answered"
+    );
+}
+
+/// A handler's panic is a bug: the client gets the API's 500 with an error id, the log the
+/// panic's message.
+fn panicked(err: Box<dyn std::any::Any + Send + 'static>) -> Response {
+    let message = err
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| err.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "a panic without a message".to_string());
+    ApiError::Internal(format!("a handler panicked: {message}")).into_response()
+}
+
+/// Counts each request by method, route and status for `/metrics`.
+async fn count(State(s): State<AppState>, req: Request, next: Next) -> Response {
     let method = req.method().clone();
-    let path = req.uri().path().to_string();
     let route = req
         .extensions()
         .get::<MatchedPath>()
         .map_or_else(|| "unmatched".to_string(), |m| m.as_str().to_string());
-    let id = req
-        .headers()
-        .get("x-request-id")
-        .and_then(|v| v.to_str().ok())
-        .filter(|v| !v.is_empty() && v.len() <= 128)
-        .map(str::to_string)
-        .unwrap_or_else(|| format!("{:x}", s.inner.next_request_id.fetch_add(1, Ordering::Relaxed)));
-    let mut res = next.run(req).await;
+    let res = next.run(req).await;
     let status = res.status().as_u16();
-    let ms = started.elapsed().as_secs_f64() * 1000.0;
-    tracing::info!(request_id = %id, %method, %path, status, latency_ms = format_args!("{ms:.2}"), "request");
-    if let Ok(v) = HeaderValue::from_str(&id) {
-        res.headers_mut().insert("x-request-id", v);
-    }
     *s.inner
         .requests
         .lock()
@@ -216,6 +279,8 @@ fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
     a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
 }
 
+/// The request time limit of the routes that do not plan. Not tower-http's `TimeoutLayer`:
+/// that one answers with an empty body, and every error here is the API's JSON error.
 async fn time_limit(State(s): State<AppState>, req: Request, next: Next) -> Response {
     let limit = s.cfg.request_timeout;
     match tokio::time::timeout(limit, next.run(req)).await {
@@ -269,5 +334,85 @@ pub async fn shutdown_signal() {
     tokio::select! {
         _ = ctrl_c => {},
         _ = term => {},
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::service::Config;
+    use crate::store::Store;
+    use axum::body::Body;
+    use serde_json::Value;
+    use tower::ServiceExt;
+
+    async fn state(dir: &tempfile::TempDir) -> AppState {
+        let url = format!("sqlite://{}", dir.path().join("h.db").display());
+        let store = Store::open(&url).await.expect("store");
+        let service = Service::start(store, tokio::runtime::Handle::current(), Config::default())
+            .await
+            .expect("service");
+        AppState::new(service, HttpConfig::default())
+    }
+
+    async fn call(router: Router, req: axum::http::Request<Body>) -> (Response, Value) {
+        let res = router.oneshot(req).await.expect("infallible");
+        let (parts, body) = res.into_parts();
+        let bytes = axum::body::to_bytes(body, 1 << 20).await.expect("body");
+        let json = serde_json::from_slice(&bytes).unwrap_or(Value::Null);
+        (Response::from_parts(parts, Body::empty()), json)
+    }
+
+    /// A panicking handler answers the API's 500 with an error id, keeps the request id, and
+    /// is counted; the server goes on.
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_panicking_handler_answers_the_json_500() {
+        let dir = tempfile::tempdir().unwrap();
+        let state = state(&dir).await;
+        async fn boom() -> &'static str {
+            panic!("boom")
+        }
+        let boom = Router::new().route("/boom", get(boom));
+        let router = observed(boom, &state).with_state(state.clone());
+        let req = axum::http::Request::get("/boom")
+            .header("x-request-id", "ask-7")
+            .body(Body::empty())
+            .unwrap();
+        let (res, body) = call(router.clone(), req).await;
+        assert_eq!(res.status(), 500);
+        assert_eq!(res.headers()["x-request-id"], "ask-7");
+        assert_eq!(body["error"]["code"], "internal");
+        assert!(body["error"]["details"]["error_id"].is_string(), "{body}");
+        assert!(
+            !body.to_string().contains("boom"),
+            "the panic's message is logged, not sent"
+        );
+        let counted = state.inner.requests.lock().unwrap().clone();
+        assert_eq!(counted.get(&(Method::GET, "/boom".to_string(), 500)), Some(&1));
+    }
+
+    /// A client's request id is echoed when usable; an empty or over-long one is replaced.
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn request_ids_are_echoed_or_made() {
+        let dir = tempfile::tempdir().unwrap();
+        let state = state(&dir).await;
+        let router = app(state);
+        let long = "x".repeat(129);
+        for (given, echoed) in [
+            (Some("abc"), true),
+            (Some(""), false),
+            (Some(long.as_str()), false),
+            (None, false),
+        ] {
+            let mut req = axum::http::Request::get("/api/health");
+            if let Some(g) = given {
+                req = req.header("x-request-id", g);
+            }
+            let (res, _) = call(router.clone(), req.body(Body::empty()).unwrap()).await;
+            assert_eq!(res.status(), 200);
+            let id = res.headers()["x-request-id"].to_str().unwrap().to_string();
+            assert!(!id.is_empty() && id.len() <= 128, "{given:?} -> {id}");
+            assert_eq!(given == Some(id.as_str()), echoed, "{given:?} -> {id}");
+        }
     }
 }

@@ -205,6 +205,44 @@ pub struct Explained {
     pub parts: Vec<(usize, usize, String)>,
 }
 
+/// The summary's frame: how many steps, who, how many facts of the start situation they
+/// rely on, and which steps achieve goal facts, with [`GOALS`] for the goals' list.
+fn frame(trace: &Trace, links: &CausalLinks) -> String {
+    let used_start = links
+        .supports
+        .iter()
+        .flatten()
+        .filter(|(_, p)| p.is_none())
+        .map(|(f, _)| *f)
+        .collect::<std::collections::BTreeSet<_>>();
+    let agents: std::collections::BTreeSet<String> = trace.steps.iter().map(|st| st.actor.clone()).collect();
+    let n = trace.steps.len();
+    if n == 0 {
+        "The goal already holds in the start situation: nothing to do.".to_string()
+    } else {
+        let who = list(&agents.into_iter().collect::<Vec<_>>());
+        let verb = if who == "I" || who.contains(" and ") {
+            "reach"
+        } else {
+            "reaches"
+        };
+        format!(
+            "In {} step{} {who} {verb} the goal ({}), relying on {} fact{} of the start situation; the steps that achieve goal facts are {}.",
+            n,
+            if n == 1 { "" } else { "s" },
+            GOALS,
+            used_start.len(),
+            if used_start.len() == 1 { "" } else { "s" },
+            list(
+                &(0..n)
+                    .filter(|&i| !links.achieves[i].is_empty() || !links.achieves_neg[i].is_empty())
+                    .map(|i| (i + 1).to_string())
+                    .collect::<Vec<_>>()
+            )
+        )
+    }
+}
+
 /// Where a summary's list of goal facts goes in its frame.
 pub const GOALS: &str = "⟨goals⟩";
 
@@ -305,39 +343,8 @@ pub fn explain_all(trace: &Trace) -> Explained {
         .chain(goal_neg.iter().map(|&f| (keys[f as usize].clone(), neg(f).to_string())))
         .collect();
     let goals_text = goal_list(goal_facts);
-    let used_start = links
-        .supports
-        .iter()
-        .flatten()
-        .filter(|(_, p)| p.is_none())
-        .map(|(f, _)| *f)
-        .collect::<std::collections::BTreeSet<_>>();
-    let agents: std::collections::BTreeSet<String> = trace.steps.iter().map(|st| st.actor.clone()).collect();
     let n = trace.steps.len();
-    let frame = if n == 0 {
-        "The goal already holds in the start situation: nothing to do.".to_string()
-    } else {
-        let who = list(&agents.into_iter().collect::<Vec<_>>());
-        let verb = if who == "I" || who.contains(" and ") {
-            "reach"
-        } else {
-            "reaches"
-        };
-        format!(
-            "In {} step{} {who} {verb} the goal ({}), relying on {} fact{} of the start situation; the steps that achieve goal facts are {}.",
-            n,
-            if n == 1 { "" } else { "s" },
-            GOALS,
-            used_start.len(),
-            if used_start.len() == 1 { "" } else { "s" },
-            list(
-                &(0..n)
-                    .filter(|&i| !links.achieves[i].is_empty() || !links.achieves_neg[i].is_empty())
-                    .map(|i| (i + 1).to_string())
-                    .collect::<Vec<_>>()
-            )
-        )
-    };
+    let frame = frame(trace, &links);
     let summary = frame.replace(GOALS, &goals_text);
     // Readable segments: each ends at a step that achieves goal facts.
     let mut parts = vec![];

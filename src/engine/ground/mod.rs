@@ -437,6 +437,61 @@ pub fn ground_in(domain: &Domain, problem: &Problem, budget: &Budget) -> Result<
 
 fn ground_once(domain: &Domain, problem: &Problem, budget: &Budget) -> Result<GroundTask, PddlError> {
     budget.check()?;
+    let preds: FxHashMap<String, u32> = domain
+        .predicates
+        .iter()
+        .enumerate()
+        .map(|(i, p)| (p.name.clone(), i as u32))
+        .collect();
+    let mut ctx = Ctx {
+        domain,
+        budget,
+        objects: objects_of(domain, problem),
+        preds,
+        type_cache: Default::default(),
+        fluent: vec![],
+        static_init: Default::default(),
+    };
+    let (fluent, flat_effects) = fluents(domain, &ctx)?;
+    let (atoms, init_atoms, static_init) = start_atoms(problem, &ctx, &fluent)?;
+    let init_set: FxHashSet<u32> = init_atoms.iter().copied().collect();
+    ctx.fluent = fluent;
+    ctx.static_init = static_init;
+
+    let mut wm = model::Builder::new(domain, &ctx.objects);
+    let agents = agents_of(domain, &ctx);
+    wm.agents(&agents);
+    // Variants: one per disjunct of each schema's precondition.
+    let mut variants: Vec<Variant> = vec![];
+    for (si, a) in domain.actions.iter().enumerate() {
+        let (vars, disjuncts) = lifted_disjuncts(&a.params, &a.precondition, a.pos, &ctx)?;
+        for lits in disjuncts {
+            let matrix = wm.action_significance(a, si, &lits, &vars, &ctx);
+            variants.push(Variant {
+                schema: si as u32,
+                vars: vars.clone(),
+                lits,
+                matrix,
+            });
+        }
+    }
+    let mut reach = Reachability::new(&ctx, &wm, &variants, &flat_effects, &init_set, atoms)?;
+    reach.run(problem)?;
+    let caps = capabilities::Caps::new(problem, &ctx)?;
+    let grounded = model::Grounded {
+        atoms: &reach.atoms,
+        init_atoms: &init_atoms,
+        variants: &variants,
+        pending: reach.pending,
+        pending_axioms: reach.pending_axioms,
+        agents,
+        caps: &caps,
+    };
+    model::assemble(wm, domain, problem, &ctx, grounded)
+}
+
+/// The domain's constants and the problem's objects, each once.
+fn objects_of(domain: &Domain, problem: &Problem) -> Objects {
     let mut objects = Objects {
         names: vec![],
         types: vec![],
@@ -455,25 +510,14 @@ fn ground_once(domain: &Domain, problem: &Problem, budget: &Budget) -> Result<Gr
         objects.names.push(o.name.clone());
         objects.types.push(o.ty.clone());
     }
-    let preds: FxHashMap<String, u32> = domain
-        .predicates
-        .iter()
-        .enumerate()
-        .map(|(i, p)| (p.name.clone(), i as u32))
-        .collect();
-    let mut ctx = Ctx {
-        domain,
-        budget,
-        objects,
-        preds,
-        type_cache: Default::default(),
-        fluent: vec![],
-        static_init: Default::default(),
-    };
-    let npred = domain.predicates.len();
+    objects
+}
 
-    // Fluent predicates are those some action changes; the rest are static.
-    let mut fluent = vec![false; npred];
+/// Fluent predicates are those some action changes (and the derived ones, which change
+/// whenever what their rules read does); the rest are static. With each schema's effects,
+/// flattened.
+fn fluents(domain: &Domain, ctx: &Ctx) -> Result<(Vec<bool>, Vec<Vec<FlatEffect>>), PddlError> {
+    let mut fluent = vec![false; domain.predicates.len()];
     let mut flat_effects: Vec<Vec<FlatEffect>> = vec![];
     for a in &domain.actions {
         let mut out = vec![];
@@ -483,13 +527,19 @@ fn ground_once(domain: &Domain, problem: &Problem, budget: &Budget) -> Result<Gr
         }
         flat_effects.push(out);
     }
-    // Derived predicates change whenever what their rules read does.
     for ax in &domain.axioms {
         fluent[ctx.pred(&ax.pred, ax.pos)? as usize] = true;
     }
+    Ok((fluent, flat_effects))
+}
 
-    // The start situation's atoms; those of static predicates are what normalisation decides
-    // static atoms by.
+/// The atoms of the start situation, their ids, and the static atoms' arguments by predicate.
+type StartAtoms = (Atoms, Vec<u32>, Vec<FxHashSet<Box<[u32]>>>);
+
+/// The start situation's atoms (reached, with their ids), and per static predicate the
+/// argument lists of its atoms: what normalisation decides static atoms by.
+fn start_atoms(problem: &Problem, ctx: &Ctx, fluent: &[bool]) -> Result<StartAtoms, PddlError> {
+    let npred = fluent.len();
     let mut atoms = Atoms {
         by_pred: vec![vec![]; npred],
         ..Default::default()
@@ -509,176 +559,202 @@ fn ground_once(domain: &Domain, problem: &Problem, budget: &Budget) -> Result<Gr
             static_init[p as usize].insert(args.into());
         }
     }
-    let init_set: FxHashSet<u32> = init_atoms.iter().copied().collect();
-    ctx.fluent = fluent;
-    ctx.static_init = static_init;
+    Ok((atoms, init_atoms, static_init))
+}
 
-    let mut wm = model::Builder::new(domain, &ctx.objects);
-    let agents = agents_of(domain, &ctx);
-    wm.agents(&agents);
+/// Relaxed reachability from the start situation: rounds of instantiating the action and
+/// rule variants whose conditions gained facts, until no predicate gains one.
+struct Reachability<'r> {
+    ctx: &'r Ctx<'r>,
+    wm: &'r model::Builder,
+    variants: &'r [Variant],
+    flat_effects: &'r [Vec<FlatEffect>],
+    init: &'r FxHashSet<u32>,
+    atoms: Atoms,
+    variant_of_matrix: FxHashMap<MatrixId, u32>,
+    axiom_variants: Vec<AxiomVariant>,
+    /// Per predicate: the rule variants whose conditions read it.
+    axioms_using: Vec<Vec<u32>>,
+    /// The variants to reconsider in the next round.
+    active: Vec<bool>,
+    axiom_active: Vec<bool>,
+    pending: Vec<Pending>,
+    pending_axioms: Vec<PendingAxiom>,
+    seen: FxHashSet<(u32, Box<[u32]>)>,
+    seen_axioms: FxHashSet<(u32, Box<[u32]>)>,
+    first_round: bool,
+}
 
-    // Variants: one per disjunct of each schema's precondition.
-    let mut variants: Vec<Variant> = vec![];
-    for (si, a) in domain.actions.iter().enumerate() {
-        let (vars, disjuncts) = lifted_disjuncts(&a.params, &a.precondition, a.pos, &ctx)?;
-        for lits in disjuncts {
-            let matrix = wm.action_significance(a, si, &lits, &vars, &ctx);
-            variants.push(Variant {
-                schema: si as u32,
-                vars: vars.clone(),
-                lits,
-                matrix,
-            });
+impl<'r> Reachability<'r> {
+    fn new(
+        ctx: &'r Ctx<'r>,
+        wm: &'r model::Builder,
+        variants: &'r [Variant],
+        flat_effects: &'r [Vec<FlatEffect>],
+        init: &'r FxHashSet<u32>,
+        atoms: Atoms,
+    ) -> Result<Self, PddlError> {
+        let axiom_variants = axiom_variants(ctx.domain, ctx)?;
+        let mut axioms_using: Vec<Vec<u32>> = vec![vec![]; ctx.domain.predicates.len()];
+        for (i, v) in axiom_variants.iter().enumerate() {
+            for l in &v.lits {
+                if let Lit::Pos(a) = l
+                    && axioms_using[a.pred as usize].last() != Some(&(i as u32))
+                {
+                    axioms_using[a.pred as usize].push(i as u32);
+                }
+            }
+        }
+        Ok(Reachability {
+            ctx,
+            wm,
+            variants,
+            flat_effects,
+            init,
+            atoms,
+            variant_of_matrix: variants.iter().enumerate().map(|(i, v)| (v.matrix, i as u32)).collect(),
+            axiom_active: vec![true; axiom_variants.len()],
+            axiom_variants,
+            axioms_using,
+            active: vec![true; variants.len()],
+            pending: vec![],
+            pending_axioms: vec![],
+            seen: Default::default(),
+            seen_axioms: Default::default(),
+            first_round: true,
+        })
+    }
+
+    fn run(&mut self, problem: &Problem) -> Result<(), PddlError> {
+        loop {
+            let before: Vec<usize> = self.atoms.by_pred.iter().map(Vec::len).collect();
+            for vi in 0..self.variants.len() {
+                self.action_round(vi, problem)?;
+            }
+            for xi in 0..self.axiom_variants.len() {
+                self.axiom_round(xi)?;
+            }
+            self.first_round = false;
+            if !self.wake(&before) {
+                return Ok(());
+            }
         }
     }
-    let axiom_variants = axiom_variants(domain, &ctx)?;
-    let mut axioms_using: Vec<Vec<u32>> = vec![vec![]; npred];
-    for (i, v) in axiom_variants.iter().enumerate() {
-        for l in &v.lits {
-            if let Lit::Pos(a) = l
-                && axioms_using[a.pred as usize].last() != Some(&(i as u32))
-            {
-                axioms_using[a.pred as usize].push(i as u32);
-            }
-        }
-    }
-    let mut axiom_active = vec![true; axiom_variants.len()];
-    let mut pending_axioms: Vec<PendingAxiom> = vec![];
-    let mut seen_axioms: FxHashSet<(u32, Box<[u32]>)> = Default::default();
-    let variant_of_matrix: FxHashMap<MatrixId, u32> =
-        variants.iter().enumerate().map(|(i, v)| (v.matrix, i as u32)).collect();
 
-    // Relaxed reachability from the start situation.
-    let mut pending: Vec<Pending> = vec![];
-    let mut seen: FxHashSet<(u32, Box<[u32]>)> = Default::default();
-    let mut active: Vec<bool> = vec![true; variants.len()];
-    let mut first_round = true;
-    loop {
-        let before: Vec<usize> = atoms.by_pred.iter().map(Vec::len).collect();
-        for vi in 0..variants.len() {
-            if !active[vi] {
+    /// Instantiates action variant `vi` on every new binding of its conditions.
+    fn action_round(&mut self, vi: usize, problem: &Problem) -> Result<(), PddlError> {
+        let (ctx, budget) = (self.ctx, self.ctx.budget);
+        let domain = ctx.domain;
+        if !self.active[vi] {
+            return Ok(());
+        }
+        self.active[vi] = false;
+        let v = &self.variants[vi];
+        if !self.first_round && !v.lits.iter().any(|l| matches!(l, Lit::Pos(_))) {
+            return Ok(());
+        }
+        let mut found: Vec<Vec<u32>> = vec![];
+        enumerate(ctx, &self.atoms, self.init, &v.rule(domain), &mut found)?;
+        for binding in found {
+            budget.tick()?;
+            if !self.seen.insert((vi as u32, binding.clone().into())) {
                 continue;
             }
-            active[vi] = false;
-            let v = &variants[vi];
-            if !first_round && !v.lits.iter().any(|l| matches!(l, Lit::Pos(_))) {
-                continue;
+            budget.charge(binding_bytes(binding.len()))?;
+            let atoms_before = self.atoms.list.len();
+            let p = instantiate(
+                ctx,
+                &mut self.atoms,
+                self.init,
+                v,
+                &binding,
+                &self.flat_effects[v.schema as usize],
+                &domain.actions[v.schema as usize],
+            )?;
+            budget.charge(self.atom_bytes_since(atoms_before))?;
+            if let Some(p) = p {
+                budget.charge(pending_bytes(&p))?;
+                for &a in p.add.iter().chain(p.cond.iter().flat_map(|c| c.2.iter())) {
+                    let (pr, args) = self.atoms.list[a as usize].clone();
+                    self.atoms.reach(pr, &args);
+                }
+                self.pending.push(Pending {
+                    variant: vi as u32,
+                    ..p
+                });
             }
-            let mut found: Vec<Vec<u32>> = vec![];
-            enumerate(&ctx, &atoms, &init_set, &ctx.fluent, &v.rule(domain), &mut found)?;
-            for binding in found {
-                budget.tick()?;
-                if !seen.insert((vi as u32, binding.clone().into())) {
-                    continue;
-                }
-                budget.charge(binding_bytes(binding.len()))?;
-                let atoms_before = atoms.list.len();
-                let p = instantiate(
-                    &ctx,
-                    &mut atoms,
-                    &init_set,
-                    &ctx.fluent,
-                    v,
-                    &binding,
-                    &flat_effects[v.schema as usize],
-                    &domain.actions[v.schema as usize],
-                )?;
-                let new_atoms: usize = atoms.list[atoms_before..]
-                    .iter()
-                    .map(|(_, a)| atom_bytes(a.len()))
-                    .sum();
-                budget.charge(new_atoms)?;
-                if let Some(p) = p {
-                    budget.charge(pending_bytes(&p))?;
-                    for &a in p.add.iter().chain(p.cond.iter().flat_map(|c| c.2.iter())) {
-                        let (pr, args) = atoms.list[a as usize].clone();
-                        atoms.reach(pr, &args);
-                    }
-                    pending.push(Pending {
-                        variant: vi as u32,
-                        ..p
-                    });
-                }
-                if pending.len() > MAX_GROUND_ACTIONS {
-                    return Err(PddlError::unsupported(
-                        problem.pos,
-                        format!("the task grounds to more than {MAX_GROUND_ACTIONS} actions"),
-                    ));
-                }
+            if self.pending.len() > MAX_GROUND_ACTIONS {
+                return Err(PddlError::unsupported(
+                    problem.pos,
+                    format!("the task grounds to more than {MAX_GROUND_ACTIONS} actions"),
+                ));
             }
         }
-        for xi in 0..axiom_variants.len() {
-            if !axiom_active[xi] {
+        Ok(())
+    }
+
+    /// Grounds rule variant `xi` on every new binding of its body.
+    fn axiom_round(&mut self, xi: usize) -> Result<(), PddlError> {
+        let (ctx, budget) = (self.ctx, self.ctx.budget);
+        let domain = ctx.domain;
+        if !self.axiom_active[xi] {
+            return Ok(());
+        }
+        self.axiom_active[xi] = false;
+        let v = &self.axiom_variants[xi];
+        if !self.first_round && !v.lits.iter().any(|l| matches!(l, Lit::Pos(_))) {
+            return Ok(());
+        }
+        let rule = v.rule(domain);
+        let mut found: Vec<Vec<u32>> = vec![];
+        enumerate(ctx, &self.atoms, self.init, &rule, &mut found)?;
+        for binding in found {
+            budget.tick()?;
+            if !self.seen_axioms.insert((xi as u32, binding.clone().into())) {
                 continue;
             }
-            axiom_active[xi] = false;
-            let v = &axiom_variants[xi];
-            if !first_round && !v.lits.iter().any(|l| matches!(l, Lit::Pos(_))) {
-                continue;
-            }
-            let rule = v.rule(domain);
-            let mut found: Vec<Vec<u32>> = vec![];
-            enumerate(&ctx, &atoms, &init_set, &ctx.fluent, &rule, &mut found)?;
-            for binding in found {
-                budget.tick()?;
-                if !seen_axioms.insert((xi as u32, binding.clone().into())) {
-                    continue;
-                }
-                let atoms_before = atoms.list.len();
-                let p = ground_axiom(&ctx, &mut atoms, v, &rule, &binding)?;
-                let new_atoms: usize = atoms.list[atoms_before..]
-                    .iter()
-                    .map(|(_, a)| atom_bytes(a.len()))
-                    .sum();
-                budget.charge(new_atoms + binding_bytes(binding.len()) + 4 * (p.pre.len() + p.pre_neg.len()) + 64)?;
-                let (pr, args) = atoms.list[p.head as usize].clone();
-                atoms.reach(pr, &args);
-                pending_axioms.push(p);
-                if pending_axioms.len() > MAX_GROUND_ACTIONS {
-                    return Err(PddlError::unsupported(
-                        domain.axioms[v.axiom as usize].pos,
-                        format!("the derived predicates ground to more than {MAX_GROUND_ACTIONS} rules"),
-                    ));
-                }
+            let atoms_before = self.atoms.list.len();
+            let p = ground_axiom(ctx, &mut self.atoms, v, &rule, &binding)?;
+            let new_atoms = self.atom_bytes_since(atoms_before);
+            budget.charge(new_atoms + binding_bytes(binding.len()) + 4 * (p.pre.len() + p.pre_neg.len()) + 64)?;
+            let (pr, args) = self.atoms.list[p.head as usize].clone();
+            self.atoms.reach(pr, &args);
+            self.pending_axioms.push(p);
+            if self.pending_axioms.len() > MAX_GROUND_ACTIONS {
+                return Err(PddlError::unsupported(
+                    domain.axioms[v.axiom as usize].pos,
+                    format!("the derived predicates ground to more than {MAX_GROUND_ACTIONS} rules"),
+                ));
             }
         }
-        first_round = false;
-        // Spread activity upward from the predicate signs that gained facts to the action
-        // significances that mention them: only those variants are reconsidered.
+        Ok(())
+    }
+
+    /// The bytes of the atoms made since there were `before`.
+    fn atom_bytes_since(&self, before: usize) -> usize {
+        self.atoms.list[before..].iter().map(|(_, a)| atom_bytes(a.len())).sum()
+    }
+
+    /// Spreads activity upward from the predicate signs that gained facts (since the counts
+    /// `before`) to the action significances that mention them: only those variants (and
+    /// the rules that read them) are reconsidered. Whether any predicate gained one.
+    fn wake(&mut self, before: &[usize]) -> bool {
         let mut any = false;
         for (p, &n) in before.iter().enumerate() {
-            if atoms.by_pred[p].len() > n {
+            if self.atoms.by_pred[p].len() > n {
                 any = true;
-                for m in wm.action_significances_using(p as u32) {
-                    if let Some(&vi) = variant_of_matrix.get(&m) {
-                        active[vi as usize] = true;
+                for m in self.wm.action_significances_using(p as u32) {
+                    if let Some(&vi) = self.variant_of_matrix.get(&m) {
+                        self.active[vi as usize] = true;
                     }
                 }
-                for &xi in &axioms_using[p] {
-                    axiom_active[xi as usize] = true;
+                for &xi in &self.axioms_using[p] {
+                    self.axiom_active[xi as usize] = true;
                 }
             }
         }
-        if !any {
-            break;
-        }
+        any
     }
-
-    let caps = capabilities::Caps::new(problem, &ctx)?;
-    model::assemble(
-        wm,
-        domain,
-        problem,
-        &ctx,
-        &atoms,
-        &init_atoms,
-        &ctx.fluent,
-        &variants,
-        pending,
-        pending_axioms,
-        agents,
-        &caps,
-    )
 }
 
 /// One variant per disjunct of each rule's body, its head's variables first.
@@ -740,7 +816,6 @@ fn enumerate(
     ctx: &Ctx,
     atoms: &Atoms,
     init: &FxHashSet<u32>,
-    fluent: &[bool],
     v: &Rule,
     out: &mut Vec<Vec<u32>>,
 ) -> Result<(), Exhausted> {
@@ -775,19 +850,16 @@ fn enumerate(
     }
     let mut binding: Vec<Option<u32>> = vec![None; v.vars.len()];
     let mut done = vec![false; pos.len()];
-    join(
+    let join = Join {
         ctx,
         atoms,
         init,
-        fluent,
         v,
-        &pos,
-        &fits,
-        &used,
-        &mut done,
-        &mut binding,
-        out,
-    )
+        pos: &pos,
+        fits: &fits,
+        used: &used,
+    };
+    join.join(&mut done, &mut binding, out)
 }
 
 fn lit_vars(l: &Lit) -> Vec<u32> {
@@ -807,164 +879,160 @@ fn resolve(t: T, b: &[Option<u32>]) -> Option<u32> {
     }
 }
 
-/// Positive conditions whose arguments are all bound are checked in a loop here, so the
-/// recursion below goes one level per condition that binds a variable (at most one per
-/// variable), never one per condition: a precondition of thousands of atoms stays shallow.
-#[allow(clippy::too_many_arguments)]
-fn join(
-    ctx: &Ctx,
-    atoms: &Atoms,
-    init: &FxHashSet<u32>,
-    fluent: &[bool],
-    v: &Rule,
-    pos: &[&LAtom],
-    fits: &[Vec<bool>],
-    used: &[bool],
-    done: &mut [bool],
-    b: &mut Vec<Option<u32>>,
-    out: &mut Vec<Vec<u32>>,
-) -> Result<(), Exhausted> {
-    ctx.budget.tick()?;
-    let mut marked = vec![];
-    let mut holds = true;
-    for (i, a) in pos.iter().enumerate() {
-        if done[i] {
-            continue;
-        }
-        let args: Option<Vec<u32>> = a.args.iter().map(|&t| resolve(t, b)).collect();
-        if let Some(args) = args {
-            done[i] = true;
-            marked.push(i);
-            if !atoms.is_reachable(a.pred, &args) {
-                holds = false;
-                break;
-            }
-        }
-    }
-    let r = if holds {
-        join_open(ctx, atoms, init, fluent, v, pos, fits, used, done, b, out)
-    } else {
-        Ok(())
-    };
-    for i in marked {
-        done[i] = false;
-    }
-    r
+/// What a join over one rule's conditions reads.
+struct Join<'j> {
+    ctx: &'j Ctx<'j>,
+    atoms: &'j Atoms,
+    init: &'j FxHashSet<u32>,
+    v: &'j Rule<'j>,
+    /// The rule's positive conditions.
+    pos: &'j [&'j LAtom],
+    /// Per variable, per object: does the object fit the variable's type.
+    fits: &'j [Vec<bool>],
+    /// Per variable: is it a parameter or read by a condition.
+    used: &'j [bool],
 }
 
-/// [`join`] once every pending condition has an unbound argument.
-#[allow(clippy::too_many_arguments)]
-fn join_open(
-    ctx: &Ctx,
-    atoms: &Atoms,
-    init: &FxHashSet<u32>,
-    fluent: &[bool],
-    v: &Rule,
-    pos: &[&LAtom],
-    fits: &[Vec<bool>],
-    used: &[bool],
-    done: &mut [bool],
-    b: &mut Vec<Option<u32>>,
-    out: &mut Vec<Vec<u32>>,
-) -> Result<(), Exhausted> {
-    // Pick the pending atom with the most bound arguments (then the fewest reachable facts).
-    let next = (0..pos.len()).filter(|&i| !done[i]).max_by_key(|&i| {
-        let bound = pos[i].args.iter().filter(|&&t| resolve(t, b).is_some()).count();
-        (
-            bound,
-            usize::MAX - atoms.by_pred[pos[i].pred as usize].len(),
-            usize::MAX - i,
-        )
-    });
-    if let Some(i) = next {
-        let a = pos[i];
-        done[i] = true;
-        let mut r = Ok(());
-        for &fid in &atoms.by_pred[a.pred as usize] {
-            let args = &atoms.list[fid as usize].1;
-            let saved = b.clone();
-            let mut ok = true;
-            for (k, &t) in a.args.iter().enumerate() {
-                let o = args[k];
-                match t {
-                    T::Obj(x) => ok &= x == o,
-                    T::Var(x) => match b[x as usize] {
-                        Some(y) => ok &= y == o,
-                        None => {
-                            if fits[x as usize][o as usize] {
-                                b[x as usize] = Some(o);
-                            } else {
-                                ok = false;
-                            }
-                        }
-                    },
-                }
-                if !ok {
+impl Join<'_> {
+    /// Positive conditions whose arguments are all bound are checked in a loop here, so the
+    /// recursion below goes one level per condition that binds a variable (at most one per
+    /// variable), never one per condition: a precondition of thousands of atoms stays shallow.
+    fn join(&self, done: &mut [bool], b: &mut Vec<Option<u32>>, out: &mut Vec<Vec<u32>>) -> Result<(), Exhausted> {
+        let Join { ctx, atoms, pos, .. } = *self;
+        ctx.budget.tick()?;
+        let mut marked = vec![];
+        let mut holds = true;
+        for (i, a) in pos.iter().enumerate() {
+            if done[i] {
+                continue;
+            }
+            let args: Option<Vec<u32>> = a.args.iter().map(|&t| resolve(t, b)).collect();
+            if let Some(args) = args {
+                done[i] = true;
+                marked.push(i);
+                if !atoms.is_reachable(a.pred, &args) {
+                    holds = false;
                     break;
                 }
             }
-            if ok {
-                r = join(ctx, atoms, init, fluent, v, pos, fits, used, done, b, out);
+        }
+        let r = if holds { self.join_open(done, b, out) } else { Ok(()) };
+        for i in marked {
+            done[i] = false;
+        }
+        r
+    }
+
+    /// [`Join::join`] once every pending condition has an unbound argument.
+    fn join_open(&self, done: &mut [bool], b: &mut Vec<Option<u32>>, out: &mut Vec<Vec<u32>>) -> Result<(), Exhausted> {
+        let Join {
+            ctx,
+            atoms,
+            init,
+            v,
+            pos,
+            fits,
+            used,
+        } = *self;
+        let fluent = &ctx.fluent;
+        // Pick the pending atom with the most bound arguments (then the fewest reachable facts).
+        let next = (0..pos.len()).filter(|&i| !done[i]).max_by_key(|&i| {
+            let bound = pos[i].args.iter().filter(|&&t| resolve(t, b).is_some()).count();
+            (
+                bound,
+                usize::MAX - atoms.by_pred[pos[i].pred as usize].len(),
+                usize::MAX - i,
+            )
+        });
+        if let Some(i) = next {
+            let a = pos[i];
+            done[i] = true;
+            let mut r = Ok(());
+            for &fid in &atoms.by_pred[a.pred as usize] {
+                let args = &atoms.list[fid as usize].1;
+                let saved = b.clone();
+                let mut ok = true;
+                for (k, &t) in a.args.iter().enumerate() {
+                    let o = args[k];
+                    match t {
+                        T::Obj(x) => ok &= x == o,
+                        T::Var(x) => match b[x as usize] {
+                            Some(y) => ok &= y == o,
+                            None => {
+                                if fits[x as usize][o as usize] {
+                                    b[x as usize] = Some(o);
+                                } else {
+                                    ok = false;
+                                }
+                            }
+                        },
+                    }
+                    if !ok {
+                        break;
+                    }
+                }
+                if ok {
+                    r = self.join(done, b, out);
+                }
+                *b = saved;
+                if r.is_err() {
+                    break;
+                }
             }
-            *b = saved;
-            if r.is_err() {
-                break;
+            done[i] = false;
+            return r;
+        }
+        // Every positive condition holds: bind the remaining variables by type.
+        if let Some(x) = (0..b.len()).find(|&x| b[x].is_none() && used[x]) {
+            let mut r = Ok(());
+            for o in ctx.objects_of(&v.vars[x]) {
+                b[x] = Some(o);
+                r = self.join(done, b, out);
+                if r.is_err() {
+                    break;
+                }
+            }
+            b[x] = None;
+            return r;
+        }
+        for l in v.lits {
+            let ok = match l {
+                Lit::Eq(x, y) => resolve(*x, b) == resolve(*y, b),
+                Lit::Neq(x, y) => resolve(*x, b) != resolve(*y, b),
+                // A static negative condition is decided now; a fluent one stays a condition.
+                Lit::Neg(a) if !fluent[a.pred as usize] => {
+                    let args: Vec<u32> = a.args.iter().map(|&t| resolve(t, b).unwrap_or(0)).collect();
+                    !atoms.get(a.pred, &args).is_some_and(|i| init.contains(&i))
+                }
+                _ => true,
+            };
+            if !ok {
+                return Ok(());
             }
         }
-        done[i] = false;
-        return r;
-    }
-    // Every positive condition holds: bind the remaining variables by type.
-    if let Some(x) = (0..b.len()).find(|&x| b[x].is_none() && used[x]) {
-        let mut r = Ok(());
-        for o in ctx.objects_of(&v.vars[x]) {
-            b[x] = Some(o);
-            r = join(ctx, atoms, init, fluent, v, pos, fits, used, done, b, out);
-            if r.is_err() {
-                break;
-            }
+        // The bindings are held until they are instantiated: they count against the budget
+        // before they grow past it (checked every few hundred, as the clock is).
+        if out.len().is_multiple_of(256) {
+            ctx.budget
+                .fits((out.len() + 256).saturating_mul(binding_bytes(b.len())))?;
         }
-        b[x] = None;
-        return r;
+        out.push(b.iter().map(|x| x.unwrap_or(u32::MAX)).collect());
+        Ok(())
     }
-    for l in v.lits {
-        let ok = match l {
-            Lit::Eq(x, y) => resolve(*x, b) == resolve(*y, b),
-            Lit::Neq(x, y) => resolve(*x, b) != resolve(*y, b),
-            // A static negative condition is decided now; a fluent one stays a condition.
-            Lit::Neg(a) if !fluent[a.pred as usize] => {
-                let args: Vec<u32> = a.args.iter().map(|&t| resolve(t, b).unwrap_or(0)).collect();
-                !atoms.get(a.pred, &args).is_some_and(|i| init.contains(&i))
-            }
-            _ => true,
-        };
-        if !ok {
-            return Ok(());
-        }
-    }
-    // The bindings are held until they are instantiated: they count against the budget
-    // before they grow past it (checked every few hundred, as the clock is).
-    if out.len().is_multiple_of(256) {
-        ctx.budget
-            .fits((out.len() + 256).saturating_mul(binding_bytes(b.len())))?;
-    }
-    out.push(b.iter().map(|x| x.unwrap_or(u32::MAX)).collect());
-    Ok(())
 }
 
 /// Builds the ground conditions and effects of one binding; `None` if an effect condition
 /// makes it useless.
-#[allow(clippy::too_many_arguments)]
 fn instantiate(
     ctx: &Ctx,
     atoms: &mut Atoms,
     init: &FxHashSet<u32>,
-    fluent: &[bool],
     v: &Variant,
     binding: &[u32],
     effects: &[FlatEffect],
     schema: &ActionSchema,
 ) -> Result<Option<Pending>, PddlError> {
+    let fluent = &ctx.fluent;
     let r = |t: T| match t {
         T::Obj(o) => o,
         T::Var(x) => binding[x as usize],

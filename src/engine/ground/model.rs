@@ -207,114 +207,218 @@ impl Builder {
     }
 }
 
-#[allow(clippy::too_many_arguments)]
+/// What grounding found: the input of [`assemble`].
+pub(crate) struct Grounded<'g> {
+    pub atoms: &'g Atoms,
+    pub init_atoms: &'g [u32],
+    pub variants: &'g [Variant],
+    pub pending: Vec<Pending>,
+    pub pending_axioms: Vec<PendingAxiom>,
+    pub agents: Vec<u32>,
+    pub caps: &'g Caps,
+}
+
+/// The facts of a task: every reachable atom of a fluent predicate is a fact with an id;
+/// static atoms of the start situation get a meaning too (the start situation names them).
+struct FactTable {
+    fact_of_atom: Vec<Option<u32>>,
+    meaning_of_atom: FxHashMap<u32, MatrixId>,
+    facts: Vec<Fact>,
+    fact_pred: Vec<u32>,
+    static_facts: usize,
+}
+
+impl FactTable {
+    fn fact(&self, atom: u32) -> Option<u32> {
+        self.fact_of_atom[atom as usize]
+    }
+}
+
+/// What every phase of assembling reads.
+struct Assembly<'a> {
+    domain: &'a Domain,
+    problem: &'a Problem,
+    ctx: &'a Ctx<'a>,
+    g: &'a Grounded<'a>,
+    init_set: FxHashSet<u32>,
+}
+
+/// Builds the ground task: its facts, rules, goal, actions and situations, with their
+/// meanings in the world model of `b`.
 pub(crate) fn assemble(
     mut b: Builder,
     domain: &Domain,
     problem: &Problem,
     ctx: &Ctx,
-    atoms: &Atoms,
-    init_atoms: &[u32],
-    fluent: &[bool],
-    variants: &[Variant],
-    pending: Vec<Pending>,
-    pending_axioms: Vec<PendingAxiom>,
-    agents: Vec<u32>,
-    caps: &Caps,
+    mut g: Grounded,
 ) -> Result<GroundTask, PddlError> {
-    let init_set: FxHashSet<u32> = init_atoms.iter().copied().collect();
-    // Fact meanings: every reachable atom of a fluent predicate is a fact with an id; static
-    // atoms of the start situation get a meaning too (the start situation names them).
-    let mut fact_of_atom: Vec<Option<u32>> = vec![None; atoms.list.len()];
-    let mut meaning_of_atom: FxHashMap<u32, MatrixId> = Default::default();
-    let mut facts = vec![];
-    let mut fact_pred: Vec<u32> = vec![];
-    let mut static_facts = 0;
-    for (i, (pred, args)) in atoms.list.iter().enumerate() {
-        ctx.budget.tick()?;
-        if !atoms.reachable[i] {
-            continue;
-        }
-        if fluent[*pred as usize] {
-            let m = b.fact_meaning(*pred, args);
-            meaning_of_atom.insert(i as u32, m);
-            fact_of_atom[i] = Some(facts.len() as u32);
-            fact_pred.push(*pred);
-            facts.push(Fact {
-                pred: b.wm.symbols.intern(&domain.predicates[*pred as usize].name),
-                args: args
-                    .iter()
-                    .map(|&o| b.wm.symbols.intern(&ctx.objects.names[o as usize]))
-                    .collect(),
-                matrix: m,
-            });
-        } else if init_set.contains(&(i as u32)) {
-            static_facts += 1;
-            let m = b.fact_meaning(*pred, args);
-            meaning_of_atom.insert(i as u32, m);
-        }
-    }
-    let fid = |a: u32| fact_of_atom[a as usize];
-    let axioms = axioms_of(domain, ctx, &pending_axioms, &fid, &fact_pred);
-
-    // Goal: a conjunction, or (for disjunctive goals) hidden goal actions.
-    let mut scratch = vec![];
-    let mut env = Env {
-        scope: vec![],
-        vars: &mut scratch,
-        lift: false,
+    let pending = std::mem::take(&mut g.pending);
+    let asm = Assembly {
+        domain,
+        problem,
+        ctx,
+        g: &g,
+        init_set: g.init_atoms.iter().copied().collect(),
     };
-    let mut disjuncts: Vec<(Vec<u32>, Vec<u32>)> = vec![];
-    for d in dnf(&problem.goal, false, &mut env, ctx, problem.pos)? {
-        let (mut pos, mut neg) = (vec![], vec![]);
-        let mut possible = true;
-        for l in &d {
-            match l {
-                Lit::Pos(a) | Lit::Neg(a) => {
-                    let args: Vec<u32> = a.args.iter().map(|t| if let T::Obj(o) = t { *o } else { 0 }).collect();
-                    let positive = matches!(l, Lit::Pos(_));
-                    let atom = atoms.get(a.pred, &args);
-                    if fluent[a.pred as usize] {
-                        match (atom.and_then(fid), positive) {
-                            (Some(f), true) => pos.push(f),
-                            (Some(f), false) => neg.push(f),
-                            (None, true) => possible = false,
-                            (None, false) => {}
-                        }
-                    } else {
-                        possible &= atom.is_some_and(|i| init_set.contains(&i)) == positive;
-                    }
-                }
-                Lit::Eq(..) | Lit::Neq(..) => {}
+    let mut table = asm.facts(&mut b)?;
+    let fid = |a: u32| table.fact_of_atom[a as usize];
+    let axioms = axioms_of(domain, ctx, &g.pending_axioms, &fid, &table.fact_pred);
+    let disjuncts = asm.goal_disjuncts(&table)?;
+    let trivially_unsolvable = disjuncts.is_empty();
+    let mut actions = asm.actions(&mut b, &table, pending)?;
+    let (goal, goal_neg) = goal_facts(&mut b, &mut table.facts, &mut actions, disjuncts);
+    let mut init: Vec<u32> = g.init_atoms.iter().filter_map(|&a| table.fact(a)).collect();
+    if !axioms.is_empty() {
+        let mut bits = from_facts(&init, words_for(table.facts.len()));
+        axioms.derive(&mut bits);
+        init = true_facts(&bits).collect();
+    }
+    init.sort_unstable();
+    init.dedup();
+    let (start_situation, goal_situation) = asm.situations(&mut b, &table, &goal, &goal_neg);
+    let agents = g
+        .agents
+        .iter()
+        .map(|&o| b.wm.symbols.intern(&ctx.objects.names[o as usize]))
+        .collect();
+    Ok(GroundTask {
+        domain: domain.name.clone(),
+        problem: problem.name.clone(),
+        model: b.wm,
+        facts: table.facts,
+        actions,
+        init,
+        goal,
+        goal_neg,
+        start_situation,
+        goal_situation,
+        agents,
+        trivially_unsolvable,
+        static_facts: table.static_facts,
+        axioms,
+    })
+}
+
+impl Assembly<'_> {
+    fn facts(&self, b: &mut Builder) -> Result<FactTable, PddlError> {
+        let (domain, ctx, atoms) = (self.domain, self.ctx, self.g.atoms);
+        let mut t = FactTable {
+            fact_of_atom: vec![None; atoms.list.len()],
+            meaning_of_atom: Default::default(),
+            facts: vec![],
+            fact_pred: vec![],
+            static_facts: 0,
+        };
+        for (i, (pred, args)) in atoms.list.iter().enumerate() {
+            ctx.budget.tick()?;
+            if !atoms.reachable[i] {
+                continue;
+            }
+            if ctx.fluent[*pred as usize] {
+                let m = b.fact_meaning(*pred, args);
+                t.meaning_of_atom.insert(i as u32, m);
+                t.fact_of_atom[i] = Some(t.facts.len() as u32);
+                t.fact_pred.push(*pred);
+                t.facts.push(Fact {
+                    pred: b.wm.symbols.intern(&domain.predicates[*pred as usize].name),
+                    args: args
+                        .iter()
+                        .map(|&o| b.wm.symbols.intern(&ctx.objects.names[o as usize]))
+                        .collect(),
+                    matrix: m,
+                });
+            } else if self.init_set.contains(&(i as u32)) {
+                t.static_facts += 1;
+                let m = b.fact_meaning(*pred, args);
+                t.meaning_of_atom.insert(i as u32, m);
             }
         }
-        if possible {
-            pos.sort_unstable();
-            pos.dedup();
-            neg.sort_unstable();
-            neg.dedup();
-            disjuncts.push((pos, neg));
-        }
+        Ok(t)
     }
-    let trivially_unsolvable = disjuncts.is_empty();
 
-    let mut costs = super::costs::ActionCosts::new(domain, problem, &ctx.objects);
-    let mut actions: Vec<GroundAction> = vec![];
-    type Key = (u32, Vec<u32>, Vec<u32>, Vec<u32>, Vec<u32>, Vec<u32>);
-    let mut seen_actions: FxHashSet<Key> = FxHashSet::default();
-    for p in pending {
-        ctx.budget.tick()?;
-        let v = &variants[p.variant as usize];
-        let schema = &domain.actions[v.schema as usize];
+    /// The goal's alternatives (one for a conjunction) as positive and negative facts; an
+    /// alternative no reachable fact can meet is left out.
+    fn goal_disjuncts(&self, table: &FactTable) -> Result<Vec<Alternative>, PddlError> {
+        let (ctx, atoms) = (self.ctx, self.g.atoms);
+        let mut scratch = vec![];
+        let mut env = Env {
+            scope: vec![],
+            vars: &mut scratch,
+            lift: false,
+        };
+        let mut disjuncts = vec![];
+        for d in dnf(&self.problem.goal, false, &mut env, ctx, self.problem.pos)? {
+            let (mut pos, mut neg) = (vec![], vec![]);
+            let mut possible = true;
+            for l in &d {
+                let (Lit::Pos(a) | Lit::Neg(a)) = l else { continue };
+                let args: Vec<u32> = a.args.iter().map(|t| if let T::Obj(o) = t { *o } else { 0 }).collect();
+                let positive = matches!(l, Lit::Pos(_));
+                let atom = atoms.get(a.pred, &args);
+                if ctx.fluent[a.pred as usize] {
+                    match (atom.and_then(|a| table.fact(a)), positive) {
+                        (Some(f), true) => pos.push(f),
+                        (Some(f), false) => neg.push(f),
+                        (None, true) => possible = false,
+                        (None, false) => {}
+                    }
+                } else {
+                    possible &= atom.is_some_and(|i| self.init_set.contains(&i)) == positive;
+                }
+            }
+            if possible {
+                pos.sort_unstable();
+                pos.dedup();
+                neg.sort_unstable();
+                neg.dedup();
+                disjuncts.push((pos, neg));
+            }
+        }
+        Ok(disjuncts)
+    }
+
+    /// The ground actions of the pending instances, each once.
+    fn actions(
+        &self,
+        b: &mut Builder,
+        table: &FactTable,
+        pending: Vec<Pending>,
+    ) -> Result<Vec<GroundAction>, PddlError> {
+        let mut costs = super::costs::ActionCosts::new(self.domain, self.problem, &self.ctx.objects);
+        let mut actions: Vec<GroundAction> = vec![];
+        let mut seen: FxHashSet<ActionKey> = FxHashSet::default();
+        for p in pending {
+            self.ctx.budget.tick()?;
+            if let Some(a) = self.action(b, table, &mut costs, &mut seen, &p)? {
+                actions.push(a);
+            }
+        }
+        Ok(actions)
+    }
+
+    /// The ground action of `p`; `None` when it can never apply, changes nothing, is one
+    /// already seen, or breaks an agent's capabilities.
+    fn action(
+        &self,
+        b: &mut Builder,
+        table: &FactTable,
+        costs: &mut super::costs::ActionCosts,
+        seen: &mut FxHashSet<ActionKey>,
+        p: &Pending,
+    ) -> Result<Option<GroundAction>, PddlError> {
+        let (problem, ctx, atoms) = (self.problem, self.ctx, self.g.atoms);
+        let fid = |a: u32| table.fact(a);
+        let v = &self.g.variants[p.variant as usize];
+        let schema = &self.domain.actions[v.schema as usize];
         let pre: Option<Vec<u32>> = p.pre.iter().map(|&a| fid(a)).collect();
-        let Some(mut pre) = pre else { continue };
+        let Some(mut pre) = pre else { return Ok(None) };
         pre.sort_unstable();
         pre.dedup();
         let mut pre_neg: Vec<u32> = p.pre_neg.iter().filter_map(|&a| fid(a)).collect();
         pre_neg.sort_unstable();
         pre_neg.dedup();
         if pre.iter().any(|f| pre_neg.binary_search(f).is_ok()) {
-            continue; // contradictory condition
+            return Ok(None); // contradictory condition
         }
         // A conditional effect whose condition static facts decided true (maintenance's
         // `(when (at ?plane ?day ?airport) (done ?plane))`) is an effect like the others: kept
@@ -338,10 +442,10 @@ pub(crate) fn assemble(
         // effect deletes it, which the add (applied after deletes) must override.
         add.retain(|f| pre.binary_search(f).is_err() || cond.iter().any(|c| c.del.contains(f)));
         if add.is_empty() && del.is_empty() && cond.iter().all(|c| c.add.is_empty() && c.del.is_empty()) {
-            continue;
+            return Ok(None);
         }
         if cond.is_empty()
-            && !seen_actions.insert((
+            && !seen.insert((
                 v.schema,
                 p.args.clone(),
                 pre.clone(),
@@ -350,69 +454,26 @@ pub(crate) fn assemble(
                 del.clone(),
             ))
         {
-            continue; // the same ground action from another disjunct of the precondition
+            return Ok(None); // the same ground action from another disjunct of the precondition
         }
         // A cost function without a value for these objects: never validly applied.
         let Some(cost) = costs.of(v.schema, &p.args) else {
-            continue;
+            return Ok(None);
         };
+        let caps = self.g.caps;
         if !caps.is_empty() {
-            let mut broken = false;
             for &a in p.add.iter().chain(p.cond.iter().flat_map(|c| c.2.iter())) {
                 let (pr, args) = &atoms.list[a as usize];
-                broken |= caps.forbids(problem, ctx, atoms, &init_set, *pr, args)?;
-            }
-            if broken {
-                continue;
+                if caps.forbids(problem, ctx, atoms, &self.init_set, *pr, args)? {
+                    return Ok(None);
+                }
             }
         }
         let agent = match schema.agent_param {
             Some(i) => Some(p.args[i]),
-            None => p.args.iter().copied().find(|o| agents.contains(o)),
+            None => p.args.iter().copied().find(|o| self.g.agents.contains(o)),
         };
-        // The meaning: the variant's significance with roles bound to objects and lifted
-        // atoms bound to fact meanings.
-        let si = v.schema as usize;
-        let binding = &p.args;
-        let matrix = {
-            let atom_terms = &b.atom_terms;
-            let role_var = &b.role_var[si];
-            let obj_signs = &b.obj_signs;
-            let mut unresolved: Vec<(u32, Vec<u32>)> = vec![];
-            let mut links: FxHashMap<Link, Link> = Default::default();
-            let sig_links: Vec<Link> =
-                b.wm.cause(v.matrix)
-                    .chain(b.wm.effect(v.matrix))
-                    .flat_map(|(ls, _)| ls.iter().copied())
-                    .collect();
-            for l in sig_links {
-                let to = if let Some(m) = l.matrix {
-                    let (pred, terms) = &atom_terms[&m];
-                    let args: Vec<u32> = terms
-                        .iter()
-                        .map(|t| match *t {
-                            T::Obj(o) => o,
-                            T::Var(x) => binding.get(x as usize).copied().unwrap_or(u32::MAX),
-                        })
-                        .collect();
-                    match atoms.get(*pred, &args).and_then(|a| meaning_of_atom.get(&a)) {
-                        Some(&fm) => Link::to(l.sign, fm),
-                        None => {
-                            unresolved.push((*pred, args));
-                            Link::any(l.sign)
-                        }
-                    }
-                } else {
-                    match role_var.get(&l.sign) {
-                        Some(&x) => Link::any(obj_signs[binding[x as usize] as usize]),
-                        None => l,
-                    }
-                };
-                links.insert(l, to);
-            }
-            let owner = b.action_signs[si];
-            b.wm.instantiate(v.matrix, owner, |l| links.get(l).copied().unwrap_or(*l))
-        };
+        let matrix = self.action_meaning(b, table, v, &p.args);
         let name = b.wm.symbols.intern(&schema.name);
         let args: Box<[_]> = p
             .args
@@ -420,7 +481,7 @@ pub(crate) fn assemble(
             .map(|&o| b.wm.symbols.intern(&ctx.objects.names[o as usize]))
             .collect();
         let agent = agent.map(|o| b.wm.symbols.intern(&ctx.objects.names[o as usize]));
-        actions.push(GroundAction {
+        Ok(Some(GroundAction {
             schema: v.schema,
             name,
             args,
@@ -433,106 +494,136 @@ pub(crate) fn assemble(
             matrix,
             hidden: false,
             cost,
-        });
+        }))
     }
 
-    let (goal, goal_neg) = if disjuncts.len() == 1 {
-        disjuncts.pop().unwrap()
-    } else if disjuncts.is_empty() {
-        (vec![], vec![])
-    } else {
-        // A disjunctive goal: one hidden action per alternative achieves a "goal" fact. Their
-        // names hold a space, so no PDDL name (an atom ends at a space) can be theirs.
-        let gs = b.wm.add_sign(GOAL_REACHED, SignKind::Predicate);
-        let gm = b.wm.add_matrix(gs, Network::Meaning, &[], &[]);
-        let g = facts.len() as u32;
-        let gsym = b.wm.symbols.intern(GOAL_REACHED);
-        facts.push(Fact {
-            pred: gsym,
-            args: Box::new([]),
-            matrix: gm,
-        });
-        let reach = b.wm.add_sign(REACH_GOAL, SignKind::Action);
-        for (pos, neg) in disjuncts {
-            let m =
-                b.wm.add_matrix(reach, Network::Meaning, &[], &[EventSpec::of(vec![Link::to(gs, gm)])]);
-            actions.push(GroundAction {
-                schema: u32::MAX,
-                name: b.wm.symbols.intern(REACH_GOAL),
-                args: Box::new([]),
-                agent: None,
-                pre: pos,
-                pre_neg: neg,
-                add: vec![g],
-                del: vec![],
-                cond: vec![],
-                matrix: m,
-                hidden: true,
-                cost: 0,
-            });
+    /// The meaning of a ground action: the variant's significance with roles bound to
+    /// objects and lifted atoms bound to fact meanings.
+    fn action_meaning(&self, b: &mut Builder, table: &FactTable, v: &Variant, binding: &[u32]) -> MatrixId {
+        let si = v.schema as usize;
+        let atom_terms = &b.atom_terms;
+        let role_var = &b.role_var[si];
+        let obj_signs = &b.obj_signs;
+        let mut links: FxHashMap<Link, Link> = Default::default();
+        let sig_links: Vec<Link> =
+            b.wm.cause(v.matrix)
+                .chain(b.wm.effect(v.matrix))
+                .flat_map(|(ls, _)| ls.iter().copied())
+                .collect();
+        for l in sig_links {
+            let to = if let Some(m) = l.matrix {
+                let (pred, terms) = &atom_terms[&m];
+                let args: Vec<u32> = terms
+                    .iter()
+                    .map(|t| match *t {
+                        T::Obj(o) => o,
+                        T::Var(x) => binding.get(x as usize).copied().unwrap_or(u32::MAX),
+                    })
+                    .collect();
+                match self
+                    .g
+                    .atoms
+                    .get(*pred, &args)
+                    .and_then(|a| table.meaning_of_atom.get(&a))
+                {
+                    Some(&fm) => Link::to(l.sign, fm),
+                    None => Link::any(l.sign),
+                }
+            } else {
+                match role_var.get(&l.sign) {
+                    Some(&x) => Link::any(obj_signs[binding[x as usize] as usize]),
+                    None => l,
+                }
+            };
+            links.insert(l, to);
         }
-        (vec![g], vec![])
-    };
-
-    let mut init: Vec<u32> = init_atoms.iter().filter_map(|&a| fid(a)).collect();
-    if !axioms.is_empty() {
-        let mut bits = from_facts(&init, words_for(facts.len()));
-        axioms.derive(&mut bits);
-        init = true_facts(&bits).collect();
+        let owner = b.action_signs[si];
+        b.wm.instantiate(v.matrix, owner, |l| links.get(l).copied().unwrap_or(*l))
     }
-    init.sort_unstable();
-    init.dedup();
-    let start_sign =
-        b.wm.add_sign(&format!("situation-start-{}", problem.name), SignKind::Situation);
-    let mut start_events: Vec<EventSpec> = vec![];
-    let mut seen_atoms = FxHashSet::default();
-    for &a in init_atoms {
-        if seen_atoms.insert(a) {
-            let (pred, _) = &atoms.list[a as usize];
-            if let Some(&m) = meaning_of_atom.get(&a) {
-                start_events.push(EventSpec::of(vec![Link::to(b.pred_signs[*pred as usize], m)]));
+
+    /// The start and goal situations' meanings.
+    fn situations(&self, b: &mut Builder, table: &FactTable, goal: &[u32], goal_neg: &[u32]) -> (MatrixId, MatrixId) {
+        let problem = self.problem;
+        let start_sign =
+            b.wm.add_sign(&format!("situation-start-{}", problem.name), SignKind::Situation);
+        let mut start_events: Vec<EventSpec> = vec![];
+        let mut seen_atoms = FxHashSet::default();
+        for &a in self.g.init_atoms {
+            if seen_atoms.insert(a) {
+                let (pred, _) = &self.g.atoms.list[a as usize];
+                if let Some(&m) = table.meaning_of_atom.get(&a) {
+                    start_events.push(EventSpec::of(vec![Link::to(b.pred_signs[*pred as usize], m)]));
+                }
             }
         }
+        let start = b.wm.add_matrix(start_sign, Network::Meaning, &start_events, &[]);
+        let goal_sign =
+            b.wm.add_sign(&format!("situation-goal-{}", problem.name), SignKind::Situation);
+        let facts = &table.facts;
+        let event = |b: &Builder, f: u32| {
+            let m = facts[f as usize].matrix;
+            vec![Link::to(b.wm.matrix(m).sign, m)]
+        };
+        let goal_events: Vec<EventSpec> = goal
+            .iter()
+            .map(|&f| EventSpec::of(event(b, f)))
+            .chain(goal_neg.iter().map(|&f| EventSpec::not(event(b, f))))
+            .collect();
+        let goal = b.wm.add_matrix(goal_sign, Network::Meaning, &goal_events, &[]);
+        (start, goal)
     }
-    let start_situation = b.wm.add_matrix(start_sign, Network::Meaning, &start_events, &[]);
-    let goal_sign =
-        b.wm.add_sign(&format!("situation-goal-{}", problem.name), SignKind::Situation);
-    let goal_events: Vec<EventSpec> = goal
-        .iter()
-        .map(|&f| {
-            EventSpec::of(vec![Link::to(
-                b.wm.matrix(facts[f as usize].matrix).sign,
-                facts[f as usize].matrix,
-            )])
-        })
-        .chain(goal_neg.iter().map(|&f| {
-            EventSpec::not(vec![Link::to(
-                b.wm.matrix(facts[f as usize].matrix).sign,
-                facts[f as usize].matrix,
-            )])
-        }))
-        .collect();
-    let goal_situation = b.wm.add_matrix(goal_sign, Network::Meaning, &goal_events, &[]);
-    let agent_syms = agents
-        .iter()
-        .map(|&o| b.wm.symbols.intern(&ctx.objects.names[o as usize]))
-        .collect();
-    Ok(GroundTask {
-        domain: domain.name.clone(),
-        problem: problem.name.clone(),
-        model: b.wm,
-        facts,
-        actions,
-        init,
-        goal,
-        goal_neg,
-        start_situation,
-        goal_situation,
-        agents: agent_syms,
-        trivially_unsolvable,
-        static_facts,
-        axioms,
-    })
+}
+
+/// One alternative of the goal: the facts that must hold and those that must not.
+type Alternative = (Vec<u32>, Vec<u32>);
+
+/// A ground action's identity: schema, arguments, conditions and effects.
+type ActionKey = (u32, Vec<u32>, Vec<u32>, Vec<u32>, Vec<u32>, Vec<u32>);
+
+/// The goal's facts. A disjunctive goal gets one hidden action per alternative, each
+/// achieving a "goal" fact, which is then the goal.
+fn goal_facts(
+    b: &mut Builder,
+    facts: &mut Vec<Fact>,
+    actions: &mut Vec<GroundAction>,
+    mut disjuncts: Vec<Alternative>,
+) -> Alternative {
+    if disjuncts.len() == 1 {
+        return disjuncts.pop().expect("one alternative");
+    }
+    if disjuncts.is_empty() {
+        return (vec![], vec![]);
+    }
+    // Their names hold a space, so no PDDL name (an atom ends at a space) can be theirs.
+    let gs = b.wm.add_sign(GOAL_REACHED, SignKind::Predicate);
+    let gm = b.wm.add_matrix(gs, Network::Meaning, &[], &[]);
+    let g = facts.len() as u32;
+    let gsym = b.wm.symbols.intern(GOAL_REACHED);
+    facts.push(Fact {
+        pred: gsym,
+        args: Box::new([]),
+        matrix: gm,
+    });
+    let reach = b.wm.add_sign(REACH_GOAL, SignKind::Action);
+    for (pos, neg) in disjuncts {
+        let m =
+            b.wm.add_matrix(reach, Network::Meaning, &[], &[EventSpec::of(vec![Link::to(gs, gm)])]);
+        actions.push(GroundAction {
+            schema: u32::MAX,
+            name: b.wm.symbols.intern(REACH_GOAL),
+            args: Box::new([]),
+            agent: None,
+            pre: pos,
+            pre_neg: neg,
+            add: vec![g],
+            del: vec![],
+            cond: vec![],
+            matrix: m,
+            hidden: true,
+            cost: 0,
+        });
+    }
+    (vec![g], vec![])
 }
 
 /// The ground rules with fact ids (a rule whose condition can never hold is dropped), each

@@ -361,6 +361,9 @@ pub(crate) fn stopped_outcome(why: Exhausted, stats: &mut PlanStats, t0: Instant
     }
 }
 
+/// A spatial plan and the precedent it leaves (none for a plan replayed whole).
+type Planned = (Plan, Option<Precedent>);
+
 /// [`plan_spatial_in`] within `budget`: its deadline, cancel flag and memory allowance hold
 /// in every phase (the distance fields, the reach grid, the search, a coalition's parts).
 pub fn plan_spatial_within<'t>(
@@ -370,7 +373,7 @@ pub fn plan_spatial_within<'t>(
     node_limit: Option<u64>,
     progress: Option<&mut dyn FnMut(&crate::engine::search::Progress)>,
     precedents: &[impl Borrow<Precedent>],
-) -> Result<(Plan, Option<Precedent>), EngineError> {
+) -> Result<Planned, EngineError> {
     if task.team.len() > 1 {
         // A coalition on one map: its parts' experience comes through `plan_team`, whose
         // caller asks the base part by part.
@@ -388,66 +391,9 @@ pub fn plan_spatial_within<'t>(
     // Case-based first: a precedent replayed by the domain's rules needs no distance fields.
     if !precedents.is_empty()
         && let Some(space) = replay_space.or_else(|| Space::for_replay(task).ok())
+        && let Some(planned) = reuse(&space, precedents, budget, &mut stats, t0)?
     {
-        let start = space.start();
-        let key = precedent::goal_key(&space);
-        let domain = precedent::domain_of(task);
-        let mut candidates: Vec<(usize, &Precedent)> = precedents
-            .iter()
-            .map(|p| p.borrow())
-            .filter(|p| p.domain == domain && p.goal_key() == key)
-            .map(|p| (precedent::resemblance(&space, &start, p), p))
-            .collect();
-        candidates.sort_by_key(|(r, _)| std::cmp::Reverse(*r));
-        for &(_, p) in &candidates {
-            if let Err(why) = budget.check() {
-                return Ok((stopped_plan(task, why, stats, t0), None));
-            }
-            if let Some(steps) = precedent::replay(&space, &start, p) {
-                let id = crate::engine::experience::precedent_id(p);
-                let found = search::Found {
-                    steps,
-                    expanded: 0,
-                    generated: 0,
-                    seeded: 0,
-                };
-                stats.reused = true;
-                stats.precedents_used = vec![id.clone()];
-                let reused = vec![true; found.steps.len()];
-                let plan = render(&space, &found, stats, t0, Some((&id, &reused)))?;
-                return Ok((plan, None));
-            }
-        }
-        // No precedent applies whole: the most resembling one whose steps partly apply,
-        // joined by a short search (a bounded attempt, then the search from scratch).
-        let run_budget = budget;
-        let mut budget = mend_budget(&candidates);
-        for &(_, p) in &candidates {
-            if budget == 0 {
-                break;
-            }
-            if let Err(why) = run_budget.check() {
-                return Ok((stopped_plan(task, why, stats, t0), None));
-            }
-            // A plan none of whose steps are the precedent's is no reuse of it.
-            if let Some(m) = precedent::mend(&space, &start, p, &mut budget)
-                && m.reused.iter().any(|&r| r)
-                && m.steps.len() <= longest_mend(p)
-            {
-                let id = crate::engine::experience::precedent_id(p);
-                let found = search::Found {
-                    steps: m.steps,
-                    expanded: m.expanded,
-                    generated: m.generated,
-                    seeded: 0,
-                };
-                stats.reused = true;
-                stats.precedents_used = vec![id.clone()];
-                let plan = render(&space, &found, stats, t0, Some((&id, &m.reused)))?;
-                let left = precedent::precedent_of(&space, &start, &found.steps);
-                return Ok((plan, left));
-            }
-        }
+        return Ok(planned);
     }
     if let Err(why) = budget.check() {
         return Ok((stopped_plan(task, why, stats, t0), None));
@@ -460,36 +406,13 @@ pub fn plan_spatial_within<'t>(
         }
         Err(search::Unbuilt::Exhausted(why)) => return Ok((stopped_plan(task, why, stats, t0), None)),
     };
-    // Places the agent must reach: within reach of each goal block and its table, the goal.
-    let r = task.agent().r;
-    let mut targets: Vec<(nalgebra::Point2<f64>, f64, String)> = vec![];
-    let at_start = space.start();
-    for &(b, tb) in space
-        .goal_tables
-        .iter()
-        .filter(|&&(b, tb)| at_start.blocks[b] != search::BlockAt::Table(tb))
-    {
-        for o in [b, tb] {
-            let ob = &task.objects[o];
-            targets.push((ob.pos, r + ob.r + 4.0 * r, format!("within reach of {}", ob.name)));
+    match cut_off(&space, budget) {
+        Ok(None) => {}
+        Ok(Some(why)) => {
+            stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
+            return no_plan(PlanStatus::Unsolvable, format!("No plan: {why}."), stats);
         }
-    }
-    if let Some(g) = task.goal_point {
-        targets.push((g, task.tolerance, format!("its goal point ({:.1}, {:.1})", g.x, g.y)));
-    }
-    let points: Vec<_> = targets.iter().map(|(p, w, _)| (*p, *w)).collect();
-    let cut = match field::cut_off(task, &points, budget) {
-        Ok(cut) => cut,
         Err(why) => return Ok((stopped_plan(task, why, stats, t0), None)),
-    };
-    if let Some(k) = cut {
-        stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
-        let why = format!(
-            "walls and tables cut the agent off from {}: even a disc of radius r − {:.1} finds no way there, so no plan exists",
-            targets[k].2,
-            (task.size.x.max(task.size.y) / 100.0).min(r / 2.0)
-        );
-        return no_plan(PlanStatus::Unsolvable, format!("No plan: {why}."), stats);
     }
     stats.grounding_ms = t0.elapsed().as_secs_f64() * 1000.0;
     // The search takes a shared callback; the caller's is borrowed mutably inside it.
@@ -508,29 +431,124 @@ pub fn plan_spatial_within<'t>(
             .then_some(&tell as &dyn Fn(&crate::engine::search::Progress)),
     );
     stats.search_ms = t0.elapsed().as_secs_f64() * 1000.0 - stats.grounding_ms;
-    let found = match outcome {
-        Outcome::Solved(f) => f,
-        Outcome::Unsolvable { expanded, why } => {
-            stats.expanded = expanded;
-            stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
-            return no_plan(PlanStatus::Unsolvable, format!("No plan: {why}."), stats);
+    let (status, expanded, explanation) = match outcome {
+        Outcome::Solved(found) => {
+            let start = space.start();
+            let left = precedent::precedent_of(&space, &start, &found.steps);
+            let plan = render(&space, &found, stats, t0, None)?;
+            return Ok((plan, left));
         }
+        Outcome::Unsolvable { expanded, why } => (PlanStatus::Unsolvable, expanded, format!("No plan: {why}.")),
         Outcome::Timeout { expanded } => {
-            stats.expanded = expanded;
             stats.stopped_by = Some("time".into());
-            stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
-            return no_plan(PlanStatus::Timeout, "No plan within the limits.".into(), stats);
+            (PlanStatus::Timeout, expanded, "No plan within the limits.".into())
         }
-        Outcome::Cancelled { expanded } => {
-            stats.expanded = expanded;
-            stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
-            return no_plan(PlanStatus::Cancelled, "Planning was cancelled.".into(), stats);
-        }
+        Outcome::Cancelled { expanded } => (PlanStatus::Cancelled, expanded, "Planning was cancelled.".into()),
     };
+    stats.expanded = expanded;
+    stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
+    no_plan(status, explanation, stats)
+}
+
+/// The precedents of `space`'s domain and goal, the most resembling first: the first that
+/// replays whole is the plan; else the most resembling one whose steps partly apply,
+/// joined by a short search (a bounded attempt, then the search from scratch). A stopped
+/// budget gives the stopped plan; `None`: no precedent serves.
+fn reuse(
+    space: &Space,
+    precedents: &[impl Borrow<Precedent>],
+    budget: &Budget,
+    stats: &mut PlanStats,
+    t0: Instant,
+) -> Result<Option<Planned>, EngineError> {
+    let task = space.task;
     let start = space.start();
-    let left = precedent::precedent_of(&space, &start, &found.steps);
-    let plan = render(&space, &found, stats, t0, None)?;
-    Ok((plan, left))
+    let key = precedent::goal_key(space);
+    let domain = precedent::domain_of(task);
+    let mut candidates: Vec<(usize, &Precedent)> = precedents
+        .iter()
+        .map(|p| p.borrow())
+        .filter(|p| p.domain == domain && p.goal_key() == key)
+        .map(|p| (precedent::resemblance(space, &start, p), p))
+        .collect();
+    candidates.sort_by_key(|(r, _)| std::cmp::Reverse(*r));
+    for &(_, p) in &candidates {
+        if let Err(why) = budget.check() {
+            return Ok(Some((stopped_plan(task, why, stats.clone(), t0), None)));
+        }
+        if let Some(steps) = precedent::replay(space, &start, p) {
+            let id = crate::engine::experience::precedent_id(p);
+            let found = search::Found {
+                steps,
+                expanded: 0,
+                generated: 0,
+                seeded: 0,
+            };
+            stats.reused = true;
+            stats.precedents_used = vec![id.clone()];
+            let reused = vec![true; found.steps.len()];
+            let plan = render(space, &found, stats.clone(), t0, Some((&id, &reused)))?;
+            return Ok(Some((plan, None)));
+        }
+    }
+    let mut mending = mend_budget(&candidates);
+    for &(_, p) in &candidates {
+        if mending == 0 {
+            break;
+        }
+        if let Err(why) = budget.check() {
+            return Ok(Some((stopped_plan(task, why, stats.clone(), t0), None)));
+        }
+        // A plan none of whose steps are the precedent's is no reuse of it.
+        if let Some(m) = precedent::mend(space, &start, p, &mut mending)
+            && m.reused.iter().any(|&r| r)
+            && m.steps.len() <= longest_mend(p)
+        {
+            let id = crate::engine::experience::precedent_id(p);
+            let found = search::Found {
+                steps: m.steps,
+                expanded: m.expanded,
+                generated: m.generated,
+                seeded: 0,
+            };
+            stats.reused = true;
+            stats.precedents_used = vec![id.clone()];
+            let plan = render(space, &found, stats.clone(), t0, Some((&id, &m.reused)))?;
+            let left = precedent::precedent_of(space, &start, &found.steps);
+            return Ok(Some((plan, left)));
+        }
+    }
+    Ok(None)
+}
+
+/// Why no plan exists when walls and tables cut the agent off from a place it must reach
+/// (within reach of each goal block and its table, the goal point); `None` when none is.
+fn cut_off(space: &Space, budget: &Budget) -> Result<Option<String>, Exhausted> {
+    let task = space.task;
+    let r = task.agent().r;
+    let mut targets: Vec<(nalgebra::Point2<f64>, f64, String)> = vec![];
+    let at_start = space.start();
+    for &(b, tb) in space
+        .goal_tables
+        .iter()
+        .filter(|&&(b, tb)| at_start.blocks[b] != search::BlockAt::Table(tb))
+    {
+        for o in [b, tb] {
+            let ob = &task.objects[o];
+            targets.push((ob.pos, r + ob.r + 4.0 * r, format!("within reach of {}", ob.name)));
+        }
+    }
+    if let Some(g) = task.goal_point {
+        targets.push((g, task.tolerance, format!("its goal point ({:.1}, {:.1})", g.x, g.y)));
+    }
+    let points: Vec<_> = targets.iter().map(|(p, w, _)| (*p, *w)).collect();
+    Ok(field::cut_off(task, &points, budget)?.map(|k| {
+        format!(
+            "walls and tables cut the agent off from {}: even a disc of radius r − {:.1} finds no way there, so no plan exists",
+            targets[k].2,
+            (task.size.x.max(task.size.y) / 100.0).min(r / 2.0)
+        )
+    }))
 }
 
 /// Situations a partial reuse may expand in all, joining the parts of the precedents

@@ -481,28 +481,14 @@ fn mend_bound(space: &Space, start: &State, p: &Precedent, b: &[Option<usize>], 
             } else {
                 steps[leave - 1].1.clone()
             };
-            let limits = search::Limits {
-                nodes: Some(*budget),
-                weight: Some(DETOUR_WEIGHT),
-                ..Default::default()
-            };
-            let outcome = search::best_first(
+            let found = detour(
                 space,
                 &from,
                 &steps[leave..],
                 estimate,
                 |x| space.is_goal(x) || joins(x).is_some(),
-                limits,
-            );
-            let found = match outcome {
-                search::Outcome::Solved(f) => f,
-                search::Outcome::Timeout { expanded } | search::Outcome::Unsolvable { expanded, .. } => {
-                    *budget = budget.saturating_sub(expanded);
-                    return None;
-                }
-                search::Outcome::Cancelled { .. } => return None,
-            };
-            *budget = budget.saturating_sub(found.expanded.max(1));
+                budget,
+            )?;
             expanded += found.expanded;
             generated += found.generated;
             // The way left at the found.seeded-th step from there.
@@ -540,6 +526,34 @@ fn mend_bound(space: &Space, start: &State, p: &Precedent, b: &[Option<usize>], 
         expanded,
         generated,
     })
+}
+
+/// A detour searched from `from` (with the steps `seed` taken there since the last one) to a
+/// situation `reached` accepts, guided by `estimate`; its expansions are taken from `budget`.
+fn detour(
+    space: &Space,
+    from: &State,
+    seed: &[(Act, State)],
+    estimate: impl Fn(&State) -> f64,
+    reached: impl Fn(&State) -> bool,
+    budget: &mut u64,
+) -> Option<search::Found> {
+    let limits = search::Limits {
+        nodes: Some(*budget),
+        weight: Some(DETOUR_WEIGHT),
+        ..Default::default()
+    };
+    match search::best_first(space, from, seed, estimate, reached, limits) {
+        search::Outcome::Solved(f) => {
+            *budget = budget.saturating_sub(f.expanded.max(1));
+            Some(f)
+        }
+        search::Outcome::Timeout { expanded } | search::Outcome::Unsolvable { expanded, .. } => {
+            *budget = budget.saturating_sub(expanded);
+            None
+        }
+        search::Outcome::Cancelled { .. } => None,
+    }
 }
 
 /// Steps, each with the state after it, and per step whether it is the precedent's.

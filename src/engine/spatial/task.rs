@@ -440,6 +440,113 @@ fn in_domain(e: SpatialError) -> SpatialError {
 /// Parses a domain file and a task file (their texts) within `budget`: its time, cancel flag
 /// and memory allowance hold while the text is read and checked.
 pub fn load_within(domain_text: &str, task_text: &str, budget: &Budget) -> Result<SpatialTask, LoadError> {
+    let (domain, task) = parse_documents(domain_text, task_text, budget)?;
+    let typed = typed_names(&domain, budget)?;
+    let domain_name = match domain.get("domain-name") {
+        None => "spatial".to_string(),
+        Some(v) => string(v, "$.domain-name", "a name").map_err(in_domain)?.to_string(),
+    };
+    let name = match task.get("task-name") {
+        None => "spatial task".to_string(),
+        Some(v) => string(v, "$.task-name", "a name")?.to_string(),
+    };
+    let map = task.get("map").ok_or_else(|| err("$", "the task has no \"map\""))?;
+    let map_obj = obj(map, "$.map", "an object")?;
+    let size = map_size(map)?;
+    let (walls, vanished) = map_walls(map)?;
+    budget.check()?;
+    let (start, start_path) = section(&task, &["global-start", "start"])?;
+    let (finish, finish_path) = section(&task, &["global-finish", "finish"])?;
+    let agents = agent_names(&task)?;
+    let objs_path = format!("{start_path}.objects");
+    let me = &agents[0];
+    let kind_of = |name: &str, is_agent: bool| kind_of(name, is_agent, &typed);
+    let (mut objects, mut places) = start_objects(start, &objs_path, &agents, &kind_of)?;
+    map_objects(map_obj, &mut objects, &mut places, &kind_of, budget)?;
+    at_most_tables_and_blocks(&objects, &places)?;
+    let locations = map_locations(map)?;
+    let (start_e, start_e_path) = agent_entry(start, &start_path, me)?;
+    let (finish_e, finish_e_path) = agent_entry(finish, &finish_path, me)?;
+    // Unknown (the file gives none): the first move or the goal's orientation needs a rotate.
+    let start_orientation = orientation(&start_e, &start_e_path)?.unwrap_or(NO_ORIENTATION);
+    let start_holding = holding(&start_e, &start_e_path, &objects)?;
+    let goal_orientation = orientation(&finish_e, &finish_e_path)?;
+    let goal_holding = holding(&finish_e, &finish_e_path, &objects)?;
+    let no_objects = serde_json::Map::new();
+    let fobjs_path = format!("{finish_path}.objects");
+    let fobjs = match finish.get("objects") {
+        None => &no_objects,
+        Some(v) => obj(v, &fobjs_path, "an object of {x, y, r}")?,
+    };
+    let (goal_point, goal_blocks) = goal_objects(fobjs, &fobjs_path, &objects, &agents, budget)?;
+    let tolerance = match task.get("goal-tolerance") {
+        Some(v) => num(v, "$.goal-tolerance")?,
+        None => 2.0 * objects[0].r,
+    };
+    if tolerance < 0.0 {
+        return Err(err("$.goal-tolerance", "the tolerance must not be negative").into());
+    }
+    // A coalition: each agent's own start and goal, under its name.
+    let mut team = vec![];
+    if agents.len() > 1 {
+        let sections = Sections {
+            start: (start, &start_path),
+            finish: (finish, &finish_path),
+            goals: (fobjs, &fobjs_path),
+            objects: &objs_path,
+        };
+        team = members(&agents, &sections, &objects)?;
+    }
+    if let Some(c) = task.get("capabilities") {
+        if team.is_empty() {
+            return Err(err(
+                "$.capabilities",
+                "capabilities divide the work among a coalition's agents; this task has one agent",
+            )
+            .into());
+        }
+        capabilities(c, size, &objects, &mut team, tolerance)?;
+    }
+    let goals: Vec<(usize, Point2<f64>)> = if team.is_empty() {
+        goal_point.map(|g| (0, g)).into_iter().collect()
+    } else {
+        team.iter()
+            .filter_map(|m| m.goal_point.map(|g| (m.object, g)))
+            .collect()
+    };
+    let scene = Scene {
+        objects: &objects,
+        walls: &walls,
+        size,
+    };
+    where_they_stand(&scene, &places, budget)?;
+    for (i, g) in goals {
+        let path = format!("{fobjs_path}.{}", objects[i].name);
+        goal_fits(&scene, i, g, tolerance, budget, &path)?;
+    }
+    Ok(SpatialTask {
+        name,
+        domain: domain_name,
+        size,
+        walls,
+        vanished,
+        objects,
+        agent_name: if agents.len() == 1 { "I".into() } else { me.clone() },
+        agents: agents.clone(),
+        start_orientation,
+        start_holding,
+        goal_point,
+        goal_orientation,
+        goal_holding,
+        goal_blocks,
+        tolerance,
+        locations,
+        team,
+    })
+}
+
+/// The two texts as JSON objects, within the budget's memory.
+fn parse_documents(domain_text: &str, task_text: &str, budget: &Budget) -> Result<(Value, Value), LoadError> {
     budget.check()?;
     budget.fits(
         domain_text
@@ -456,42 +563,42 @@ pub fn load_within(domain_text: &str, task_text: &str, budget: &Budget) -> Resul
     if !task.is_object() {
         return Err(err("$", "expected a JSON object").into());
     }
-    // Names the domain's type lists give a kind to (e.g. "types": {"table": ["t1", …]}).
+    Ok((domain, task))
+}
+
+/// Names the domain's type lists give a kind to (e.g. "types": {"table": ["t1", …]}).
+fn typed_names(domain: &Value, budget: &Budget) -> Result<rustc_hash::FxHashMap<String, Kind>, LoadError> {
     let mut typed: rustc_hash::FxHashMap<String, Kind> = Default::default();
-    if let Some(types) = domain.get("types") {
-        let types = obj(types, "$.types", "an object of type lists").map_err(in_domain)?;
-        for (ty, members) in types {
-            let kind = match ty.as_str() {
-                "table" => Kind::Table,
-                "block" => Kind::Block,
-                "agent" => Kind::Agent,
-                _ => continue,
-            };
-            let p = format!("$.types.{ty}");
-            let list = members
-                .as_array()
-                .ok_or_else(|| in_domain(err(&p, format!("expected a list of names, found {}", brief(members)))))?;
-            for (i, m) in list.iter().enumerate() {
-                budget.tick()?;
-                let name = string(m, &format!("{p}[{i}]"), "a name").map_err(in_domain)?;
-                typed.entry(name.to_string()).or_insert(kind);
-            }
+    let Some(types) = domain.get("types") else {
+        return Ok(typed);
+    };
+    let types = obj(types, "$.types", "an object of type lists").map_err(in_domain)?;
+    for (ty, members) in types {
+        let kind = match ty.as_str() {
+            "table" => Kind::Table,
+            "block" => Kind::Block,
+            "agent" => Kind::Agent,
+            _ => continue,
+        };
+        let p = format!("$.types.{ty}");
+        let list = members
+            .as_array()
+            .ok_or_else(|| in_domain(err(&p, format!("expected a list of names, found {}", brief(members)))))?;
+        for (i, m) in list.iter().enumerate() {
+            budget.tick()?;
+            let name = string(m, &format!("{p}[{i}]"), "a name").map_err(in_domain)?;
+            typed.entry(name.to_string()).or_insert(kind);
         }
     }
-    let domain_name = match domain.get("domain-name") {
-        None => "spatial".to_string(),
-        Some(v) => string(v, "$.domain-name", "a name").map_err(in_domain)?.to_string(),
-    };
-    let name = match task.get("task-name") {
-        None => "spatial task".to_string(),
-        Some(v) => string(v, "$.task-name", "a name")?.to_string(),
-    };
-    let map = task.get("map").ok_or_else(|| err("$", "the task has no \"map\""))?;
-    let map_obj = obj(map, "$.map", "an object")?;
+    Ok(typed)
+}
+
+/// `map-size` (or `map_size`): positive, at most [`MAX_SIDE`] a side.
+fn map_size(map: &Value) -> Result<Vector2<f64>, SpatialError> {
     let (size_v, size_key) = match (map.get("map-size"), map.get("map_size")) {
         (Some(v), _) => (v, "map-size"),
         (None, Some(v)) => (v, "map_size"),
-        _ => return Err(err("$.map", "no \"map-size\" (or \"map_size\")").into()),
+        _ => return Err(err("$.map", "no \"map-size\" (or \"map_size\")")),
     };
     let size_path = format!("$.map.{size_key}");
     let sz = size_v
@@ -503,11 +610,19 @@ pub fn load_within(domain_text: &str, task_text: &str, budget: &Budget) -> Resul
         num(&sz[1], &format!("{size_path}[1]"))?,
     );
     if size.x <= 0.0 || size.y <= 0.0 {
-        return Err(err(&size_path, "the map size must be positive").into());
+        return Err(err(&size_path, "the map size must be positive"));
     }
     if size.x > MAX_SIDE || size.y > MAX_SIDE {
-        return Err(err(&size_path, format!("the map may be at most {MAX_SIDE} units a side")).into());
+        return Err(err(
+            &size_path,
+            format!("the map may be at most {MAX_SIDE} units a side"),
+        ));
     }
+    Ok(size)
+}
+
+/// The map's walls, the vanished ones last, and how many are vanished.
+fn map_walls(map: &Value) -> Result<(Vec<Rect>, usize), SpatialError> {
     let mut walls = match map.get("wall") {
         Some(w) => rects(w, "$.map.wall")?,
         None => vec![],
@@ -526,14 +641,15 @@ pub fn load_within(domain_text: &str, task_text: &str, budget: &Budget) -> Resul
                         "{} walls with the vanished ones: at most {MAX_WALLS} are accepted",
                         walls.len()
                     ),
-                )
-                .into());
+                ));
             }
         }
     }
-    budget.check()?;
-    let (start, start_path) = section(&task, &["global-start", "start"])?;
-    let (finish, finish_path) = section(&task, &["global-finish", "finish"])?;
+    Ok((walls, vanished))
+}
+
+/// `agents`: the planning agent first; `["I"]` when the file names none.
+fn agent_names(task: &Value) -> Result<Vec<String>, SpatialError> {
     let agents: Vec<String> = match task.get("agents") {
         None => vec!["I".into()],
         Some(Value::Array(a)) if !a.is_empty() && a.len() <= MAX_AGENTS => a
@@ -542,29 +658,41 @@ pub fn load_within(domain_text: &str, task_text: &str, budget: &Budget) -> Resul
             .map(|(i, x)| string(x, &format!("$.agents[{i}]"), "a name").map(str::to_string))
             .collect::<Result<_, _>>()?,
         Some(Value::Array(a)) if a.len() > MAX_AGENTS => {
-            return Err(err("$.agents", format!("at most {MAX_AGENTS} agents, found {}", a.len())).into());
+            return Err(err(
+                "$.agents",
+                format!("at most {MAX_AGENTS} agents, found {}", a.len()),
+            ));
         }
-        Some(_) => return Err(err("$.agents", "expected a non-empty list of agent names").into()),
+        Some(_) => return Err(err("$.agents", "expected a non-empty list of agent names")),
     };
     for (i, a) in agents.iter().enumerate() {
         if agents[..i].contains(a) {
-            return Err(err(&format!("$.agents[{i}]"), format!("\"{a}\" is named twice")).into());
+            return Err(err(&format!("$.agents[{i}]"), format!("\"{a}\" is named twice")));
         }
     }
-    let objs_path = format!("{start_path}.objects");
+    Ok(agents)
+}
+
+/// The start's objects, the planning agent first, and where each was given (for the checks
+/// of where it stands).
+fn start_objects(
+    start: &Value,
+    objs_path: &str,
+    agents: &[String],
+    kind_of: &dyn Fn(&str, bool) -> Kind,
+) -> Result<(Vec<Object>, Vec<String>), SpatialError> {
     let objs = obj(
         start
             .get("objects")
-            .ok_or_else(|| err(&objs_path, "missing: expected an object of {x, y, r}"))?,
-        &objs_path,
+            .ok_or_else(|| err(objs_path, "missing: expected an object of {x, y, r}"))?,
+        objs_path,
         "an object of {x, y, r}",
     )?;
     if objs.len() > MAX_OBJECTS {
         return Err(err(
-            &objs_path,
+            objs_path,
             format!("{} objects: at most {MAX_OBJECTS} are accepted", objs.len()),
-        )
-        .into());
+        ));
     }
     let me = &agents[0];
     let agent_key = if objs.contains_key(me) {
@@ -574,15 +702,13 @@ pub fn load_within(domain_text: &str, task_text: &str, budget: &Budget) -> Resul
     };
     let agent_v = objs
         .get(&agent_key)
-        .ok_or_else(|| err(&objs_path, format!("no \"{agent_key}\" (the planning agent)")))?;
-    let kind_of = |name: &str, is_agent: bool| kind_of(name, is_agent, &typed);
+        .ok_or_else(|| err(objs_path, format!("no \"{agent_key}\" (the planning agent)")))?;
     let mut objects = vec![object(
         &agent_key,
         agent_v,
         &format!("{objs_path}.{agent_key}"),
         Kind::Agent,
     )?];
-    // Where each object was given, for the checks of where it stands.
     let mut places = vec![format!("{objs_path}.{agent_key}")];
     for (name, v) in objs {
         if *name == agent_key {
@@ -593,7 +719,17 @@ pub fn load_within(domain_text: &str, task_text: &str, budget: &Budget) -> Resul
         objects.push(object(name, v, &path, kind_of(name, is_agent))?);
         places.push(path);
     }
-    // Fixed objects under the map: "non-movable": {name: {x, y, r}}, or a bare "table-3": {...}.
+    Ok((objects, places))
+}
+
+/// Fixed objects under the map: "non-movable": {name: {x, y, r}}, or a bare "table-3": {...}.
+fn map_objects(
+    map_obj: &serde_json::Map<String, Value>,
+    objects: &mut Vec<Object>,
+    places: &mut Vec<String>,
+    kind_of: &dyn Fn(&str, bool) -> Kind,
+    budget: &Budget,
+) -> Result<(), LoadError> {
     for (k, v) in map_obj {
         budget.tick()?;
         match k.as_str() {
@@ -630,6 +766,10 @@ pub fn load_within(domain_text: &str, task_text: &str, budget: &Budget) -> Resul
             }
         }
     }
+    Ok(())
+}
+
+fn at_most_tables_and_blocks(objects: &[Object], places: &[String]) -> Result<(), SpatialError> {
     for (kind, most, what) in [(Kind::Table, MAX_TABLES, "tables"), (Kind::Block, MAX_BLOCKS, "blocks")] {
         if let Some(i) = objects
             .iter()
@@ -638,9 +778,14 @@ pub fn load_within(domain_text: &str, task_text: &str, budget: &Budget) -> Resul
             .nth(most)
             .map(|(i, _)| i)
         {
-            return Err(err(&places[i], format!("more than {most} {what} on the map")).into());
+            return Err(err(&places[i], format!("more than {most} {what} on the map")));
         }
     }
+    Ok(())
+}
+
+/// The map's named rectangles.
+fn map_locations(map: &Value) -> Result<Vec<(String, Rect)>, SpatialError> {
     let mut locations = vec![];
     if let Some(locs) = map.get("locations") {
         let locs = obj(locs, "$.map.locations", "an object of named rectangles")?;
@@ -648,44 +793,43 @@ pub fn load_within(domain_text: &str, task_text: &str, budget: &Budget) -> Resul
             return Err(err(
                 "$.map.locations",
                 format!("{} locations: at most {MAX_LOCATIONS} are accepted", locs.len()),
-            )
-            .into());
+            ));
         }
         for (name, r) in locs {
             locations.push((name.clone(), rect(r, &format!("$.map.locations.{name}"))?));
         }
     }
-    // Per-agent entries sit under the agent's name in multi-agent files.
-    let entry = |part: &'_ Value, part_path: &str, a: &str| -> Result<(Value, String), SpatialError> {
-        match part.get(a) {
-            Some(v) if v.is_object() => Ok((v.clone(), format!("{part_path}.{a}"))),
-            Some(v) => Err(err(
-                &format!("{part_path}.{a}"),
-                format!("expected an object (the agent's own state), found {}", brief(v)),
-            )),
-            None => {
-                // The part without its objects: only the agent's own entries are read here.
-                let mut own = part.clone();
-                if let Some(o) = own.as_object_mut() {
-                    o.remove("objects");
-                }
-                Ok((own, part_path.to_string()))
+    Ok(locations)
+}
+
+/// Agent `a`'s own entries of a start or finish section, and their path: under the agent's
+/// name in multi-agent files, else the section itself without its objects.
+fn agent_entry(part: &Value, part_path: &str, a: &str) -> Result<(Value, String), SpatialError> {
+    match part.get(a) {
+        Some(v) if v.is_object() => Ok((v.clone(), format!("{part_path}.{a}"))),
+        Some(v) => Err(err(
+            &format!("{part_path}.{a}"),
+            format!("expected an object (the agent's own state), found {}", brief(v)),
+        )),
+        None => {
+            let mut own = part.clone();
+            if let Some(o) = own.as_object_mut() {
+                o.remove("objects");
             }
+            Ok((own, part_path.to_string()))
         }
-    };
-    let (start_e, start_e_path) = entry(start, &start_path, me)?;
-    let (finish_e, finish_e_path) = entry(finish, &finish_path, me)?;
-    // Unknown (the file gives none): the first move or the goal's orientation needs a rotate.
-    let start_orientation = orientation(&start_e, &start_e_path)?.unwrap_or(NO_ORIENTATION);
-    let start_holding = holding(&start_e, &start_e_path, &objects)?;
-    let goal_orientation = orientation(&finish_e, &finish_e_path)?;
-    let goal_holding = holding(&finish_e, &finish_e_path, &objects)?;
-    let no_objects = serde_json::Map::new();
-    let fobjs_path = format!("{finish_path}.objects");
-    let fobjs = match finish.get("objects") {
-        None => &no_objects,
-        Some(v) => obj(v, &fobjs_path, "an object of {x, y, r}")?,
-    };
+    }
+}
+
+/// The finish's objects: the planning agent's goal point and the blocks' goal places. Only
+/// blocks are carried and only agents move: a goal moving a table is one no plan meets.
+fn goal_objects(
+    fobjs: &serde_json::Map<String, Value>,
+    fobjs_path: &str,
+    objects: &[Object],
+    agents: &[String],
+    budget: &Budget,
+) -> Result<GoalPlaces, LoadError> {
     let mut goal_point = None;
     let mut goal_blocks = vec![];
     for (name, v) in fobjs {
@@ -700,7 +844,6 @@ pub fn load_within(domain_text: &str, task_text: &str, budget: &Budget) -> Resul
         } else if objects[i].kind == Kind::Block {
             goal_blocks.push((i, at));
         } else if !agents.contains(name) && (at - objects[i].pos).norm() > EPS {
-            // Only blocks are carried and only agents move: a goal moving a table is one no plan meets.
             return Err(err(
                 &path,
                 format!(
@@ -711,82 +854,56 @@ pub fn load_within(domain_text: &str, task_text: &str, budget: &Budget) -> Resul
             .into());
         }
     }
-    let tolerance = match task.get("goal-tolerance") {
-        Some(v) => num(v, "$.goal-tolerance")?,
-        None => 2.0 * objects[0].r,
-    };
-    if tolerance < 0.0 {
-        return Err(err("$.goal-tolerance", "the tolerance must not be negative").into());
-    }
-    // A coalition: each agent's own start and goal, under its name.
+    Ok((goal_point, goal_blocks))
+}
+
+/// The planning agent's goal point, and each block of the goal with its place.
+type GoalPlaces = (Option<Point2<f64>>, Vec<(usize, Point2<f64>)>);
+
+/// The sections a coalition's members are read from, with their paths.
+struct Sections<'a> {
+    start: (&'a Value, &'a str),
+    finish: (&'a Value, &'a str),
+    goals: (&'a serde_json::Map<String, Value>, &'a str),
+    /// The path of the start's objects.
+    objects: &'a str,
+}
+
+/// Each agent of a coalition with its own start and goal.
+fn members(agents: &[String], s: &Sections, objects: &[Object]) -> Result<Vec<Member>, SpatialError> {
     let mut team = vec![];
-    if agents.len() > 1 {
-        for a in &agents {
-            let index = objects
-                .iter()
-                .position(|o| &o.name == a)
-                .ok_or_else(|| err(&objs_path, format!("no \"{a}\" (an agent of the coalition)")))?;
-            let (s_e, s_path) = entry(start, &start_path, a)?;
-            let (f_e, f_path) = entry(finish, &finish_path, a)?;
-            let goal_point = match fobjs.get(a) {
-                Some(v) => Some(object(a, v, &format!("{fobjs_path}.{a}"), Kind::Agent)?.pos),
-                None => None,
-            };
-            team.push(Member {
-                name: a.clone(),
-                object: index,
-                start_orientation: orientation(&s_e, &s_path)?.unwrap_or(NO_ORIENTATION),
-                start_holding: holding(&s_e, &s_path, &objects)?,
-                goal_point,
-                goal_orientation: orientation(&f_e, &f_path)?,
-                goal_holding: holding(&f_e, &f_path, &objects)?,
-                area: vec![],
-                fences: vec![],
-                carries: None,
-            });
-        }
+    for a in agents {
+        let index = objects
+            .iter()
+            .position(|o| &o.name == a)
+            .ok_or_else(|| err(s.objects, format!("no \"{a}\" (an agent of the coalition)")))?;
+        let (s_e, s_path) = agent_entry(s.start.0, s.start.1, a)?;
+        let (f_e, f_path) = agent_entry(s.finish.0, s.finish.1, a)?;
+        let goal_point = match s.goals.0.get(a) {
+            Some(v) => Some(object(a, v, &format!("{}.{a}", s.goals.1), Kind::Agent)?.pos),
+            None => None,
+        };
+        team.push(Member {
+            name: a.clone(),
+            object: index,
+            start_orientation: orientation(&s_e, &s_path)?.unwrap_or(NO_ORIENTATION),
+            start_holding: holding(&s_e, &s_path, objects)?,
+            goal_point,
+            goal_orientation: orientation(&f_e, &f_path)?,
+            goal_holding: holding(&f_e, &f_path, objects)?,
+            area: vec![],
+            fences: vec![],
+            carries: None,
+        });
     }
-    if let Some(c) = task.get("capabilities") {
-        if team.is_empty() {
-            return Err(err(
-                "$.capabilities",
-                "capabilities divide the work among a coalition's agents; this task has one agent",
-            )
-            .into());
-        }
-        capabilities(c, size, &objects, &mut team, tolerance)?;
-    }
-    let goals: Vec<(usize, Point2<f64>)> = if team.is_empty() {
-        goal_point.map(|g| (0, g)).into_iter().collect()
-    } else {
-        team.iter()
-            .filter_map(|m| m.goal_point.map(|g| (m.object, g)))
-            .collect()
-    };
-    where_they_stand(&objects, &places, &walls, size, budget)?;
-    for (i, g) in goals {
-        let path = format!("{fobjs_path}.{}", objects[i].name);
-        goal_fits(&objects, i, g, tolerance, &walls, size, budget, &path)?;
-    }
-    Ok(SpatialTask {
-        name,
-        domain: domain_name,
-        size,
-        walls,
-        vanished,
-        objects,
-        agent_name: if agents.len() == 1 { "I".into() } else { me.clone() },
-        agents: agents.clone(),
-        start_orientation,
-        start_holding,
-        goal_point,
-        goal_orientation,
-        goal_holding,
-        goal_blocks,
-        tolerance,
-        locations,
-        team,
-    })
+    Ok(team)
+}
+
+/// What the checks of where things stand read: the objects, the walls and the map's size.
+struct Scene<'a> {
+    objects: &'a [Object],
+    walls: &'a [Rect],
+    size: Vector2<f64>,
 }
 
 /// Is the disc of radius `r` at `p` clear of every wall (touching is allowed)? The first wall
@@ -804,13 +921,8 @@ fn overlapped<'w>(walls: &'w [Rect], p: &Point2<f64>, r: f64, budget: &Budget) -
 /// Every agent starts where its disc can be (within the map, clear of the walls, the tables,
 /// the obstacles and the other agents), and no table or block stands in a wall: a task
 /// otherwise starts in a situation the rules forbid, and whatever plan it got would be a lie.
-fn where_they_stand(
-    objects: &[Object],
-    places: &[String],
-    walls: &[Rect],
-    size: Vector2<f64>,
-    budget: &Budget,
-) -> Result<(), LoadError> {
+fn where_they_stand(scene: &Scene, places: &[String], budget: &Budget) -> Result<(), LoadError> {
+    let Scene { objects, walls, size } = *scene;
     for (i, o) in objects.iter().enumerate() {
         let at = |what: String| LoadError::Invalid(err(&places[i], what));
         let (x, y) = (o.pos.x, o.pos.y);
@@ -869,17 +981,15 @@ fn where_they_stand(
 /// Agent `i`'s goal point `g` must be within `tolerance` of a place its disc can be (in the
 /// map, clear of walls, tables and obstacles): else no plan reaches it, and saying so at the
 /// file's place is better than a search that cannot end well.
-#[allow(clippy::too_many_arguments)]
 fn goal_fits(
-    objects: &[Object],
+    scene: &Scene,
     i: usize,
     g: Point2<f64>,
     tolerance: f64,
-    walls: &[Rect],
-    size: Vector2<f64>,
     budget: &Budget,
     path: &str,
 ) -> Result<(), LoadError> {
+    let Scene { objects, walls, size } = *scene;
     let r = objects[i].r;
     let fixed = |p: &Point2<f64>| {
         objects

@@ -78,14 +78,7 @@ pub fn plan_team_within(
     mut experience: Option<PartPrecedents>,
 ) -> Result<(Plan, Vec<Precedent>), EngineError> {
     let t0 = Instant::now();
-    let names: Vec<String> = task.team.iter().map(|m| m.name.clone()).collect();
-    let mut candidates: Vec<(Vec<usize>, Vec<Plan>, Vec<super::legs::Leg>)> = vec![];
-    // What each candidate's parts leave, by candidate.
-    let mut left_by: Vec<Vec<Precedent>> = vec![];
     let mut stats = PlanStats::default();
-    // A part that ran out of time (or was cancelled) says nothing about whether a plan exists.
-    let mut stopped: Option<PlanStatus> = None;
-    let all_orders = orders(task.team.len());
     let blocks = match super::legs::to_move(task) {
         Ok(b) => b,
         Err(why) => {
@@ -108,32 +101,135 @@ pub fn plan_team_within(
         Ok(r) => r,
         Err(why) => return stop(why, stats),
     };
-    // Orders in which some block cannot get from hand to hand: not candidates.
-    let mut unplaced: Vec<usize> = vec![];
-    for order in all_orders.iter().cloned() {
-        match budget.check() {
-            Err(Exhausted::Cancelled) => {
-                stopped = Some(PlanStatus::Cancelled);
-                break;
-            }
-            Err(_) => {
-                stopped.get_or_insert(PlanStatus::Timeout);
-                break;
-            }
-            Ok(()) => {}
+    let team = Team {
+        task,
+        budget,
+        node_limit,
+        names: task.team.iter().map(|m| m.name.clone()).collect(),
+        blocks,
+        reach,
+        orders: orders(task.team.len()),
+    };
+    let tried = team.try_orders(&mut experience, &mut stats)?;
+    if tried.candidates.is_empty() {
+        stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
+        let (status, explanation) = team.why_no_order(&tried);
+        if let Some(status) = tried.stopped {
+            stats.stopped_by = (status == PlanStatus::Timeout).then(|| "time".to_string());
         }
-        let legs = match super::legs::legs(task, &reach, &order, &blocks) {
-            Ok(l) => l,
-            Err(b) => {
-                unplaced.push(b);
-                continue;
+        return Ok((no_plan(task, status, explanation, stats), vec![]));
+    }
+    let (plan, left) = team.elect(tried, seed, stats, t0);
+    // The whole coalition's plan, checked as one: each agent in its area, carrying only what
+    // it may, clear of the others where they stand.
+    crate::engine::validate::spatial::validate_spatial(task, &plan).map_err(EngineError::InvalidPlan)?;
+    Ok((plan, left))
+}
+
+/// What every phase of a coalition's planning reads.
+struct Team<'a> {
+    task: &'a SpatialTask,
+    budget: &'a Budget<'a>,
+    node_limit: Option<u64>,
+    names: Vec<String>,
+    /// The goal's blocks and where each must end.
+    blocks: Vec<(usize, super::legs::Goal)>,
+    reach: super::legs::Reach,
+    /// The orders of the agents to try.
+    orders: Vec<Vec<usize>>,
+}
+
+/// An order of the agents in which every agent's part was planned.
+struct OrderPlan {
+    order: Vec<usize>,
+    parts: Vec<Plan>,
+    legs: Vec<super::legs::Leg>,
+    /// The precedents its parts leave.
+    left: Vec<Precedent>,
+}
+
+/// The parts of one order planned so far.
+struct Parts {
+    parts: Vec<Plan>,
+    left: Vec<Precedent>,
+    /// The status of a part that ran out of time or was cancelled.
+    stopped: Option<PlanStatus>,
+}
+
+/// What trying the orders found.
+struct Tried {
+    candidates: Vec<OrderPlan>,
+    /// Orders in which some block cannot get from hand to hand.
+    unplaced: usize,
+    /// A part that ran out of time (or was cancelled) says nothing about whether a plan
+    /// exists.
+    stopped: Option<PlanStatus>,
+}
+
+impl Team<'_> {
+    /// Plans every order's parts; the orders whose parts all succeed are the candidates.
+    fn try_orders(&self, experience: &mut Option<PartPrecedents>, stats: &mut PlanStats) -> Result<Tried, EngineError> {
+        let mut tried = Tried {
+            candidates: vec![],
+            unplaced: 0,
+            stopped: None,
+        };
+        for order in &self.orders {
+            match self.budget.check() {
+                Err(Exhausted::Cancelled) => {
+                    tried.stopped = Some(PlanStatus::Cancelled);
+                    break;
+                }
+                Err(_) => {
+                    tried.stopped.get_or_insert(PlanStatus::Timeout);
+                    break;
+                }
+                Ok(()) => {}
             }
+            let Ok(legs) = super::legs::legs(self.task, &self.reach, order, &self.blocks) else {
+                tried.unplaced += 1;
+                continue;
+            };
+            let tries_left = (self.orders.len() - tried.candidates.len()).max(1) as u32;
+            let Parts { parts, left, stopped } = self.plan_parts(order, &legs, tries_left, experience, stats)?;
+            if let Some(status) = stopped {
+                let cancelled = tried.stopped == Some(PlanStatus::Cancelled) || status == PlanStatus::Cancelled;
+                tried.stopped = Some(if cancelled {
+                    PlanStatus::Cancelled
+                } else {
+                    PlanStatus::Timeout
+                });
+            }
+            if parts.len() == order.len() {
+                tried.candidates.push(OrderPlan {
+                    order: order.clone(),
+                    parts,
+                    legs,
+                    left,
+                });
+            }
+        }
+        Ok(tried)
+    }
+
+    /// Plans the agents' parts of `order` one after another, each on the map as the parts
+    /// before it left it, until one fails.
+    fn plan_parts(
+        &self,
+        order: &[usize],
+        legs: &[super::legs::Leg],
+        tries_left: u32,
+        experience: &mut Option<PartPrecedents>,
+        stats: &mut PlanStats,
+    ) -> Result<Parts, EngineError> {
+        let task = self.task;
+        let mut done = Parts {
+            parts: vec![],
+            left: vec![],
+            stopped: None,
         };
         let mut pos: Vec<Point2<f64>> = task.objects.iter().map(|o| o.pos).collect();
-        let mut parts = vec![];
-        let mut lefts = vec![];
-        let tries_left = (all_orders.len() - candidates.len()).max(1) as u32;
-        for &k in order.iter() {
+        for &k in order {
             // An agent whose goal another agent still stands on cannot go yet: this order fails.
             let me = &task.team[k];
             let r = task.objects[me.object].r;
@@ -144,7 +240,7 @@ pub fn plan_team_within(
                     .any(|(j, o)| j != k && (pos[o.object] - g).norm() < r + task.objects[o.object].r)
             });
             if blocked {
-                break;
+                return Ok(done);
             }
             let mine: Vec<(usize, Point2<f64>)> = legs
                 .iter()
@@ -154,285 +250,301 @@ pub fn plan_team_within(
             let view = task.seen_by(k, &pos, &mine);
             // Each order gets its share of the time left, so one that cannot work does not
             // take it all.
-            let part = budget.sub(budget.remaining().map(|t| t / tries_left));
+            let part = self.budget.sub(self.budget.remaining().map(|t| t / tries_left));
             let space = Space::for_replay(&view).ok();
             let offered = match (experience.as_mut(), &space) {
                 (Some(ask), Some(sp)) => ask(sp),
                 _ => vec![],
             };
             stats.precedents_offered += offered.len();
-            let (plan, leaves) = super::plan_spatial_within(&view, space, &part, node_limit, None, &offered)?;
+            let (plan, leaves) = super::plan_spatial_within(&view, space, &part, self.node_limit, None, &offered)?;
             stats.expanded += plan.stats.expanded;
             stats.generated += plan.stats.generated;
             if plan.status != PlanStatus::Solved {
-                if matches!(plan.status, PlanStatus::Timeout | PlanStatus::Cancelled) {
-                    let cancelled = stopped == Some(PlanStatus::Cancelled) || plan.status == PlanStatus::Cancelled;
-                    stopped = Some(if cancelled {
-                        PlanStatus::Cancelled
-                    } else {
-                        PlanStatus::Timeout
-                    });
-                }
-                break;
+                let stopped = matches!(plan.status, PlanStatus::Timeout | PlanStatus::Cancelled);
+                done.stopped = stopped.then_some(plan.status);
+                return Ok(done);
             }
-            // Where the blocks it put down now lie, where the agent ends, and a block it
-            // still holds there with it.
-            for st in plan
-                .steps
-                .iter()
-                .filter(|s| s.action == "put-down" && s.args.len() == 2)
-            {
-                if let (Some(b), Some(t)) = (task.index_of(&st.args[0]), task.index_of(&st.args[1])) {
-                    pos[b] = pos[t];
-                }
-            }
-            let me = task.team[k].object;
-            if let Some(s) = plan.steps.iter().rev().find_map(|s| s.state.as_ref()) {
-                pos[me] = Point2::new(s.x, s.y);
-                if let Some(b) = s.holding.as_deref().and_then(|h| task.index_of(h)) {
-                    pos[b] = pos[me];
-                }
-            }
-            parts.push(plan);
-            lefts.extend(leaves);
+            after_part(task, k, &plan, &mut pos);
+            done.parts.push(plan);
+            done.left.extend(leaves);
         }
-        if parts.len() == order.len() {
-            candidates.push((order, parts, legs));
-            left_by.push(lefts);
-        }
+        Ok(done)
     }
-    if candidates.is_empty() {
-        stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
-        if let Some(status) = stopped {
-            stats.stopped_by = (status == PlanStatus::Timeout).then(|| "time".to_string());
-            let explanation = if status == PlanStatus::Cancelled {
-                "Planning was cancelled.".into()
-            } else {
-                format!(
-                    "No plan within the limits: some order of {} ran out of time before its agents' parts were planned.",
-                    crate::engine::explain::list(&names)
-                )
-            };
-            return Ok((no_plan(task, status, explanation, stats), vec![]));
+
+    /// Why no order is a candidate: the status and the plan's explanation.
+    fn why_no_order(&self, tried: &Tried) -> (PlanStatus, String) {
+        let agents = crate::engine::explain::list(&self.names);
+        match tried.stopped {
+            Some(PlanStatus::Cancelled) => return (PlanStatus::Cancelled, "Planning was cancelled.".into()),
+            Some(status) => {
+                return (
+                    status,
+                    format!(
+                        "No plan within the limits: some order of {agents} ran out of time before its agents' parts were planned."
+                    ),
+                );
+            }
+            None => {}
         }
         // Every order failed to hand some block on: say what the agents lack, or that the
         // blocks need different orders.
-        let explanation = if unplaced.len() == all_orders.len() {
-            match blocks
+        let explanation = if tried.unplaced == self.orders.len() {
+            match self
+                .blocks
                 .iter()
-                .find(|&&(b, g)| !super::legs::placeable(task, &reach, &all_orders, b, g))
+                .find(|&&(b, g)| !super::legs::placeable(self.task, &self.reach, &self.orders, b, g))
             {
-                Some(&(b, goal)) => format!("No plan: {}.", super::legs::why_not(task, &reach, b, goal)),
+                Some(&(b, goal)) => format!("No plan: {}.", super::legs::why_not(self.task, &self.reach, b, goal)),
                 None => format!(
-                    "No plan: each block can be handed on in some order of {}, but no one order suits them all (the agents act one after another).",
-                    crate::engine::explain::list(&names)
+                    "No plan: each block can be handed on in some order of {agents}, but no one order suits them all (the agents act one after another)."
                 ),
             }
         } else {
             format!(
-                "No plan: in no order of {} can each agent reach its goal while the others stand where they are.",
-                crate::engine::explain::list(&names)
+                "No plan: in no order of {agents} can each agent reach its goal while the others stand where they are."
             )
         };
-        return Ok((no_plan(task, PlanStatus::Unsolvable, explanation, stats), vec![]));
+        (PlanStatus::Unsolvable, explanation)
     }
-    // The rules and the vote, as for a PDDL coalition: every agent finds every order.
-    let all: Vec<(Shape, Figures)> = candidates
-        .iter()
-        .map(|(_, parts, _)| {
-            let steps = parts.iter().flat_map(|p| p.steps.iter());
-            let s = Shape {
-                actors: steps.clone().map(|st| Some(st.agent.clone())).collect(),
-                actions: steps.clone().map(|st| st.action.clone()).collect(),
-                args: steps.map(|st| st.args.join(" ")).collect(),
-            };
-            let f = Figures::of(&s, &[]);
-            (s, f)
-        })
-        .collect();
-    let ids: Vec<usize> = (0..all.len()).collect();
-    let own = vec![ids; names.len()];
-    let d = decide(&names, &all, &own, seed).expect("a candidate for every agent");
-    let winner = d.winner;
-    let speaker = names[d.picked.iter().position(|&c| c == winner).expect("a voter")].clone();
-    let (order, parts, legs) = &candidates[winner];
-    // The winner's parts: the precedents they used (raised when the plan is saved).
-    for p in parts {
-        for id in &p.stats.precedents_used {
-            if !stats.precedents_used.contains(id) {
-                stats.precedents_used.push(id.clone());
+
+    /// The rules and the vote, as for a PDDL coalition (every agent finds every order), and
+    /// the winner's parts as one plan; with every candidate's precedents, the winner's first.
+    fn elect(&self, tried: Tried, seed: u64, mut stats: PlanStats, t0: Instant) -> (Plan, Vec<Precedent>) {
+        let names = &self.names;
+        let candidates = tried.candidates;
+        let all: Vec<(Shape, Figures)> = candidates.iter().map(|c| shape_of(&c.parts)).collect();
+        let ids: Vec<usize> = (0..all.len()).collect();
+        let own = vec![ids; names.len()];
+        let d = decide(names, &all, &own, seed).expect("a candidate for every agent");
+        let winner = d.winner;
+        let speaker = names[d.picked.iter().position(|&c| c == winner).expect("a voter")].clone();
+        let won = &candidates[winner];
+        // The winner's parts: the precedents they used (raised when the plan is saved).
+        for p in &won.parts {
+            for id in &p.stats.precedents_used {
+                if !stats.precedents_used.contains(id) {
+                    stats.precedents_used.push(id.clone());
+                }
             }
         }
+        stats.reused = won.parts.iter().any(|p| p.stats.reused);
+        let order_names: Vec<String> = won.order.iter().map(|&k| names[k].clone()).collect();
+        let why = d.sentence(names, &format!(" ({} one after another)", order_names.join(", then ")));
+        let (steps, subplans) = self.merge(won, &speaker);
+        let summaries: Vec<String> = won
+            .parts
+            .iter()
+            .zip(&won.order)
+            .map(|(p, &k)| format!("{}: {}", names[k], p.explanation))
+            .collect();
+        let explanation = format!("{} {why}", summaries.join(" Then "));
+        let report = Coalition {
+            agents: names.clone(),
+            communication: communication(names).into(),
+            speaker,
+            candidates: candidates
+                .iter()
+                .zip(&all)
+                .enumerate()
+                .map(|(id, (c, (s, f)))| candidate_report(names, id, &c.order, s, f))
+                .collect(),
+            choices: d.choices,
+            votes: d.votes,
+            winner,
+            tie_broken: d.tie_broken,
+            seed,
+            why,
+        };
+        stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
+        let plan = Plan {
+            status: PlanStatus::Solved,
+            kind: TaskKind::Spatial,
+            domain: self.task.domain.clone(),
+            problem: self.task.name.clone(),
+            steps,
+            subplans,
+            explanation,
+            stats,
+            coalition: Some(report),
+        };
+        (plan, every_left(candidates, winner))
     }
-    stats.reused = parts.iter().any(|p| p.stats.reused);
-    // Every candidate's parts are plans found and checked for the map as their agent saw it:
-    // all are kept (the winner's first, each once), so that a later run of the task replays
-    // every order it weighs, not only the one that won.
-    let mut left = std::mem::take(&mut left_by[winner]);
-    for p in left_by.into_iter().flatten() {
+
+    /// The parts of `won` in order as one plan's steps, renumbered (the sub-plans name their
+    /// agent), and the speaker's message to the others as the last step.
+    fn merge(&self, won: &OrderPlan, speaker: &str) -> (Vec<Step>, Vec<Subplan>) {
+        let names = &self.names;
+        let mut steps: Vec<Step> = vec![];
+        let mut subplans: Vec<Subplan> = vec![];
+        let mut told: Vec<String> = vec![];
+        let mut asks: Vec<String> = vec![];
+        for (part, &k) in won.parts.iter().zip(&won.order) {
+            let first = steps.len() + 1;
+            for sp in &part.subplans {
+                subplans.push(Subplan {
+                    from: sp.from + first - 1,
+                    to: sp.to + first - 1,
+                    label: format!("{}: {}", names[k], sp.label),
+                    ..sp.clone()
+                });
+            }
+            let mut handed: Vec<String> = vec![];
+            for st in &part.steps {
+                let mut step = Step {
+                    index: steps.len() + 1,
+                    ..st.clone()
+                };
+                if let Some(note) = hand_over_note(self.task, names, &won.legs, &self.blocks, k, st) {
+                    if st.action == "put-down" {
+                        // The part's goal was the hand-over table, not the task's.
+                        step.explanation = step.explanation.replace(" — where the goal wants it.", ".");
+                        handed.push(note.1);
+                    }
+                    step.explanation.push(' ');
+                    step.explanation.push_str(&note.0);
+                }
+                steps.push(step);
+            }
+            let range = if steps.len() > first {
+                format!("steps {first}–{}", steps.len())
+            } else {
+                format!("step {first}")
+            };
+            let me = names[k] == speaker;
+            told.push(told_of(&names[k], me, part, &range, &handed));
+            if !me {
+                asks.push(if part.steps.is_empty() {
+                    format!("{}, nothing is needed of you this time", names[k])
+                } else {
+                    format!("{}, please do {range}", names[k])
+                });
+            }
+        }
+        let mut message = format!("I, {speaker}, made a plan: {}", told.join(", then "));
+        if !asks.is_empty() {
+            message.push_str("; ");
+            message.push_str(&asks.join("; "));
+        }
+        message.push('.');
+        steps.push(Step {
+            index: steps.len() + 1,
+            action: communication(names).into(),
+            args: names.iter().filter(|n| *n != speaker).cloned().collect(),
+            agent: speaker.to_string(),
+            kind: StepKind::Communicate,
+            level: 0,
+            precedent: None,
+            explanation: message,
+            state: None,
+        });
+        (steps, subplans)
+    }
+}
+
+/// Two agents notify each other; more broadcast.
+fn communication(names: &[String]) -> &'static str {
+    if names.len() == 2 { "notify" } else { "broadcast" }
+}
+
+/// Where the blocks agent `k`'s part put down now lie, where the agent ends, and a block it
+/// still holds there with it.
+fn after_part(task: &SpatialTask, k: usize, plan: &Plan, pos: &mut [Point2<f64>]) {
+    for st in plan
+        .steps
+        .iter()
+        .filter(|s| s.action == "put-down" && s.args.len() == 2)
+    {
+        if let (Some(b), Some(t)) = (task.index_of(&st.args[0]), task.index_of(&st.args[1])) {
+            pos[b] = pos[t];
+        }
+    }
+    let me = task.team[k].object;
+    if let Some(s) = plan.steps.iter().rev().find_map(|s| s.state.as_ref()) {
+        pos[me] = Point2::new(s.x, s.y);
+        if let Some(b) = s.holding.as_deref().and_then(|h| task.index_of(h)) {
+            pos[b] = pos[me];
+        }
+    }
+}
+
+/// A candidate's steps as the coalition's rules read them, and its figures.
+fn shape_of(parts: &[Plan]) -> (Shape, Figures) {
+    let steps = parts.iter().flat_map(|p| p.steps.iter());
+    let s = Shape {
+        actors: steps.clone().map(|st| Some(st.agent.clone())).collect(),
+        actions: steps.clone().map(|st| st.action.clone()).collect(),
+        args: steps.map(|st| st.args.join(" ")).collect(),
+    };
+    let f = Figures::of(&s, &[]);
+    (s, f)
+}
+
+/// What the speaker's message says of agent `name`'s part (`me`: the speaker's own).
+fn told_of(name: &str, me: bool, part: &Plan, range: &str, handed: &[String]) -> String {
+    if part.steps.is_empty() {
+        return if me {
+            "I have nothing to do".to_string()
+        } else {
+            format!("{name} has nothing to do")
+        };
+    }
+    let who = if me { "I go".to_string() } else { format!("{name} goes") };
+    let moves = part.steps.iter().filter(|s| s.action == "move").count();
+    let handed: Vec<String> = handed
+        .iter()
+        .map(|h| {
+            if me {
+                format!("I leave {h}")
+            } else {
+                format!("{name} leaves {h}")
+            }
+        })
+        .collect();
+    if handed.is_empty() {
+        format!("{who} ({range}, {moves} moves)")
+    } else {
+        format!("{who} ({range}, {moves} moves; {})", handed.join(", "))
+    }
+}
+
+/// The report of candidate `id`, the order `order` of the agents.
+fn candidate_report(names: &[String], id: usize, order: &[usize], s: &Shape, f: &Figures) -> Candidate {
+    let mut steps = vec![format!(
+        "order: {}",
+        order.iter().map(|&k| names[k].as_str()).collect::<Vec<_>>().join(", ")
+    )];
+    steps.extend(
+        s.actors
+            .iter()
+            .zip(&s.actions)
+            .map(|(a, x)| format!("{}: {x}", a.as_deref().unwrap_or(""))),
+    );
+    Candidate {
+        id,
+        found_by: names.to_vec(),
+        length: f.length,
+        longest_run: f.longest_run,
+        agents: f.agents,
+        failed_roles: f.failed_roles,
+        proven_roles: f.proven_roles,
+        steps,
+    }
+}
+
+/// Every candidate's parts are plans found and checked for the map as their agent saw it:
+/// all are kept (the winner's first, each once), so that a later run of the task replays
+/// every order it weighs, not only the one that won.
+fn every_left(candidates: Vec<OrderPlan>, winner: usize) -> Vec<Precedent> {
+    let mut by: Vec<Vec<Precedent>> = candidates.into_iter().map(|c| c.left).collect();
+    let mut left = std::mem::take(&mut by[winner]);
+    for p in by.into_iter().flatten() {
         let id = crate::engine::experience::structure_id(&p);
         if !left.iter().any(|q| crate::engine::experience::structure_id(q) == id) {
             left.push(p);
         }
     }
-    let order_names: Vec<String> = order.iter().map(|&k| names[k].clone()).collect();
-    let why = d.sentence(&names, &format!(" ({} one after another)", order_names.join(", then ")));
-    // One plan: the parts in order, renumbered; the sub-plans name their agent.
-    let mut steps: Vec<Step> = vec![];
-    let mut subplans: Vec<Subplan> = vec![];
-    let mut told: Vec<String> = vec![];
-    let mut asks: Vec<String> = vec![];
-    for (part, &k) in parts.iter().zip(order) {
-        let first = steps.len() + 1;
-        for sp in &part.subplans {
-            subplans.push(Subplan {
-                from: sp.from + first - 1,
-                to: sp.to + first - 1,
-                label: format!("{}: {}", names[k], sp.label),
-                ..sp.clone()
-            });
-        }
-        let mut handed: Vec<String> = vec![];
-        for st in &part.steps {
-            let mut step = Step {
-                index: steps.len() + 1,
-                ..st.clone()
-            };
-            if let Some(note) = hand_over_note(task, &names, legs, &blocks, k, st) {
-                if st.action == "put-down" {
-                    // The part's goal was the hand-over table, not the task's.
-                    step.explanation = step.explanation.replace(" — where the goal wants it.", ".");
-                    handed.push(note.1);
-                }
-                step.explanation.push(' ');
-                step.explanation.push_str(&note.0);
-            }
-            steps.push(step);
-        }
-        let last = steps.len();
-        let moves = part.steps.iter().filter(|s| s.action == "move").count();
-        let range = if last > first {
-            format!("steps {first}–{last}")
-        } else {
-            format!("step {first}")
-        };
-        let who = if names[k] == speaker {
-            "I go".to_string()
-        } else {
-            format!("{} goes", names[k])
-        };
-        told.push(if part.steps.is_empty() {
-            format!(
-                "{} nothing to do",
-                if names[k] == speaker {
-                    "I have".to_string()
-                } else {
-                    format!("{} has", names[k])
-                }
-            )
-        } else {
-            let me = names[k] == speaker;
-            let handed: Vec<String> = handed
-                .iter()
-                .map(|h| {
-                    if me {
-                        format!("I leave {h}")
-                    } else {
-                        format!("{} leaves {h}", names[k])
-                    }
-                })
-                .collect();
-            if handed.is_empty() {
-                format!("{who} ({range}, {moves} moves)")
-            } else {
-                format!("{who} ({range}, {moves} moves; {})", handed.join(", "))
-            }
-        });
-        if names[k] != speaker {
-            asks.push(if part.steps.is_empty() {
-                format!("{}, nothing is needed of you this time", names[k])
-            } else {
-                format!("{}, please do {range}", names[k])
-            });
-        }
-    }
-    let communication = if names.len() == 2 { "notify" } else { "broadcast" };
-    let mut message = format!("I, {speaker}, made a plan: {}", told.join(", then "));
-    if !asks.is_empty() {
-        message.push_str("; ");
-        message.push_str(&asks.join("; "));
-    }
-    message.push('.');
-    steps.push(Step {
-        index: steps.len() + 1,
-        action: communication.into(),
-        args: names.iter().filter(|n| **n != speaker).cloned().collect(),
-        agent: speaker.clone(),
-        kind: StepKind::Communicate,
-        level: 0,
-        precedent: None,
-        explanation: message,
-        state: None,
-    });
-    let summaries: Vec<String> = parts
-        .iter()
-        .zip(order)
-        .map(|(p, &k)| format!("{}: {}", names[k], p.explanation))
-        .collect();
-    let report = Coalition {
-        agents: names.clone(),
-        speaker,
-        communication: communication.into(),
-        candidates: candidates
-            .iter()
-            .zip(&all)
-            .enumerate()
-            .map(|(id, ((ord, _, _), (s, f)))| Candidate {
-                id,
-                found_by: names.clone(),
-                length: f.length,
-                longest_run: f.longest_run,
-                agents: f.agents,
-                failed_roles: f.failed_roles,
-                proven_roles: f.proven_roles,
-                steps: {
-                    let mut v = vec![format!(
-                        "order: {}",
-                        ord.iter().map(|&k| names[k].as_str()).collect::<Vec<_>>().join(", ")
-                    )];
-                    v.extend(
-                        s.actors
-                            .iter()
-                            .zip(&s.actions)
-                            .map(|(a, x)| format!("{}: {x}", a.as_deref().unwrap_or(""))),
-                    );
-                    v
-                },
-            })
-            .collect(),
-        choices: d.choices,
-        votes: d.votes,
-        winner,
-        tie_broken: d.tie_broken,
-        seed,
-        why: why.clone(),
-    };
-    stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
-    let plan = Plan {
-        status: PlanStatus::Solved,
-        kind: TaskKind::Spatial,
-        domain: task.domain.clone(),
-        problem: task.name.clone(),
-        steps,
-        subplans,
-        explanation: format!("{} {why}", summaries.join(" Then ")),
-        stats,
-        coalition: Some(report),
-    };
-    // The whole coalition's plan, checked as one: each agent in its area, carrying only what
-    // it may, clear of the others where they stand.
-    crate::engine::validate::spatial::validate_spatial(task, &plan).map_err(EngineError::InvalidPlan)?;
-    Ok((plan, left))
+    left
 }
 
 /// A plan without steps.

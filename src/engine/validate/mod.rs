@@ -9,7 +9,7 @@ pub mod spatial;
 
 use crate::engine::budget::{Budget, Exhausted};
 use crate::engine::explain::{Trace, TraceStep};
-use crate::engine::pddl::ast::{Capability, Domain, Effect, Formula, Problem, Term, TypeRef, TypedName};
+use crate::engine::pddl::ast::{ActionSchema, Capability, Domain, Effect, Formula, Problem, Term, TypeRef, TypedName};
 use compiled::Compiled;
 use rustc_hash::{FxHashMap, FxHashSet};
 use std::cell::{Cell, RefCell};
@@ -344,25 +344,24 @@ impl<'a> Sim<'a> {
         }
     }
 
-    fn effects(&self, e: &'a Effect, s: &State, b: &mut Binding<'a>, add: &mut Vec<Key>, del: &mut Vec<Key>) {
+    fn effects(&self, e: &'a Effect, s: &State, b: &mut Binding<'a>, out: &mut Change) {
         match e {
-            Effect::And(es) => es.iter().for_each(|x| self.effects(x, s, b, add, del)),
-            Effect::Add(a) => add.push(self.key(&a.pred, &a.args, b)),
-            Effect::Del(a) => del.push(self.key(&a.pred, &a.args, b)),
+            Effect::And(es) => es.iter().for_each(|x| self.effects(x, s, b, out)),
+            Effect::Add(a) => out.add.push(self.key(&a.pred, &a.args, b)),
+            Effect::Del(a) => out.del.push(self.key(&a.pred, &a.args, b)),
             Effect::Forall(vs, x) => {
                 let vs: Vec<&TypedName> = vs.iter().collect();
-                self.forall_effects(&vs, 0, x, s, b, add, del)
+                self.forall_effects(&vs, 0, x, s, b, out)
             }
             Effect::When(c, x) => {
                 if self.holds(c, s, b) {
-                    self.effects(x, s, b, add, del)
+                    self.effects(x, s, b, out)
                 }
             }
             Effect::Cost(_) => {}
         }
     }
 
-    #[allow(clippy::too_many_arguments)]
     fn forall_effects(
         &self,
         vs: &[&'a TypedName],
@@ -370,18 +369,17 @@ impl<'a> Sim<'a> {
         e: &'a Effect,
         s: &State,
         b: &mut Binding<'a>,
-        add: &mut Vec<Key>,
-        del: &mut Vec<Key>,
+        out: &mut Change,
     ) {
         if i == vs.len() {
-            return self.effects(e, s, b, add, del);
+            return self.effects(e, s, b, out);
         }
         for &o in self.objects_of(&vs[i].ty).iter() {
             if !self.go_on() {
                 return;
             }
             b.push((&vs[i].name, o));
-            self.forall_effects(vs, i + 1, e, s, b, add, del);
+            self.forall_effects(vs, i + 1, e, s, b, out);
             b.pop();
         }
     }
@@ -580,6 +578,8 @@ struct Recorder {
     steps: Vec<TraceStep>,
     /// The goal's facts (true, false), when the goal is a conjunction of literals.
     goal: Option<(Vec<u32>, Vec<u32>)>,
+    /// The predicates steps can change: only their atoms are in the trace.
+    fluent: FxHashSet<Id>,
 }
 
 impl Recorder {
@@ -627,26 +627,10 @@ fn run_with(
         .rev()
         .map(|(i, a)| (a.name.as_str(), i))
         .collect();
-    // Predicates some effect names: the others are static and left out of a trace.
-    let fluent: FxHashSet<Id> = if rec.is_some() {
-        let mut v = vec![];
-        d.actions.iter().for_each(|a| effect_preds(&a.effect, &mut v));
-        v.extend(d.axioms.iter().map(|a| a.pred.as_str()));
-        v.into_iter().map(|x| sim.names.get(x)).collect()
-    } else {
-        FxHashSet::default()
-    };
-    let mut s = State {
-        set: FxHashSet::with_capacity_and_hasher(2 * p.init.len() + 8, Default::default()),
-        scratch: Default::default(),
-    };
-    for a in &p.init {
-        let k: Key = std::iter::once(sim.names.get(&a.pred))
-            .chain(a.args.iter().map(|x| sim.names.get(x)))
-            .collect();
-        s.set.insert(k);
+    if let Some(r) = rec.as_deref_mut() {
+        r.fluent = fluent_preds(d, &sim);
     }
-    sim.derive(&mut s);
+    let mut s = start_state(&sim, p);
     // A verdict reached after the budget ran out inside a check is no verdict.
     let fail = |step: Option<usize>, reason: String, unsatisfied: Vec<String>| match sim.stopped.get() {
         Some(x) => Err(x),
@@ -660,7 +644,7 @@ fn run_with(
             }),
         }),
     };
-    let (mut add, mut del) = (vec![], vec![]);
+    let mut change = Change::default();
     // Schemas lowered on first use (`None` inside: left to the interpreter).
     let mut compiled: Vec<Option<Option<Compiled>>> = vec![None; d.actions.len()];
     for (i, st) in plan.iter().enumerate() {
@@ -674,29 +658,10 @@ fn run_with(
             return fail(Some(n), format!("unknown action '{}'", st.action), vec![]);
         };
         let a = &d.actions[ai];
-        if a.params.len() != st.args.len() {
-            return fail(
-                Some(n),
-                format!("{} takes {} argument(s), got {}", a.name, a.params.len(), st.args.len()),
-                vec![],
-            );
-        }
-        let mut b: Binding = Vec::with_capacity(a.params.len());
-        for (prm, arg) in a.params.iter().zip(&st.args) {
-            let arg = lower(arg);
-            let o = sim.names.get(&arg);
-            let Some(ty) = sim.types.get(&o) else {
-                return fail(Some(n), format!("unknown object '{arg}'"), vec![]);
-            };
-            if !d.fits(ty, &prm.ty) {
-                return fail(
-                    Some(n),
-                    format!("'{arg}' is not of type {}", prm.ty.join(" or ")),
-                    vec![],
-                );
-            }
-            b.push((&prm.name, o));
-        }
+        let mut b = match sim.bind(a, st) {
+            Ok(b) => b,
+            Err(why) => return fail(Some(n), why, vec![]),
+        };
         let ids: smallvec::SmallVec<[Id; 8]> = b.iter().map(|&(_, o)| o).collect();
         let fast = compiled[ai]
             .get_or_insert_with(|| Compiled::of(a, &sim.names).filter(|_| lowered))
@@ -706,22 +671,17 @@ fn run_with(
             None => sim.holds(&a.precondition, &s, &mut b),
         };
         if !holds {
-            let unsat: Vec<String> = conjuncts(&a.precondition)
-                .into_iter()
-                .filter(|c| !sim.holds(c, &s, &mut b.clone()))
-                .map(|c| sim.show(c, &b))
-                .collect();
             return fail(
                 Some(n),
                 format!("({} {}): precondition not satisfied", a.name, st.args.join(" ")),
-                unsat,
+                sim.unsatisfied(&a.precondition, &s, &b),
             );
         }
-        add.clear();
-        del.clear();
+        change.add.clear();
+        change.del.clear();
         match fast {
-            Some(c) => c.effects(&ids, &mut add, &mut del),
-            None => sim.effects(&a.effect, &s, &mut b, &mut add, &mut del),
+            Some(c) => c.effects(&ids, &mut change.add, &mut change.del),
+            None => sim.effects(&a.effect, &s, &mut b, &mut change),
         }
         if let Some(r) = rec.as_deref_mut() {
             let mut t = TraceStep {
@@ -730,94 +690,34 @@ fn run_with(
                 actor: "I".into(),
                 ..Default::default()
             };
-            for c in conjuncts(&a.precondition) {
-                let (atom, neg) = match c {
-                    Formula::Atom(x) => (x, false),
-                    Formula::Not(g) => match &**g {
-                        Formula::Atom(x) => (x, true),
-                        _ => continue,
-                    },
-                    _ => continue,
-                };
-                if !fluent.contains(&sim.names.get(&atom.pred)) {
-                    continue;
-                }
-                let f = r.id(&sim, &sim.key(&atom.pred, &atom.args, &b));
-                if neg { t.pre_neg.push(f) } else { t.pre.push(f) }
-            }
-            for x in &add {
-                let f = r.id(&sim, x);
-                t.add.push(f);
-                if !s.contains(x) {
-                    t.made_true.push(f);
-                }
-            }
-            for x in &del {
-                let f = r.id(&sim, x);
-                t.del.push(f);
-                if s.contains(x) && !add.contains(x) {
-                    t.made_false.push(f);
-                }
-            }
+            (t.pre, t.pre_neg) = r.conditions(&sim, &a.precondition, &b);
+            r.effects(&sim, &s, &change, &mut t);
             r.steps.push(t);
         }
-        for x in &del {
+        for x in &change.del {
             s.set.remove(x);
         }
-        for x in add.drain(..) {
+        for x in change.add.drain(..) {
             s.set.insert(x);
         }
         if !d.axioms.is_empty() {
             let before: Vec<Key> = if rec.is_some() { derived_atoms(&sim, &s) } else { vec![] };
             sim.derive(&mut s);
             if let Some(r) = rec.as_deref_mut() {
-                let after = derived_atoms(&sim, &s);
-                let (made_true, made_false): (Vec<u32>, Vec<u32>) = (
-                    after
-                        .iter()
-                        .filter(|k| before.binary_search(k).is_err())
-                        .map(|k| r.id(&sim, k))
-                        .collect(),
-                    before
-                        .iter()
-                        .filter(|k| after.binary_search(k).is_err())
-                        .map(|k| r.id(&sim, k))
-                        .collect(),
-                );
-                if let Some(t) = r.steps.last_mut() {
-                    t.made_true.extend(made_true);
-                    t.made_false.extend(made_false);
-                }
+                r.derived(&sim, &before, &derived_atoms(&sim, &s));
             }
         }
         if let Some(why) = sim.broken_capability(&p.capabilities, &s) {
             return fail(Some(n), format!("capability constraint broken: {why}"), vec![]);
         }
     }
-    let mut b: Binding = vec![];
-    if !sim.holds(&p.goal, &s, &mut b) {
-        let unsat: Vec<String> = conjuncts(&p.goal)
-            .into_iter()
-            .filter(|c| !sim.holds(c, &s, &mut b.clone()))
-            .map(|c| sim.show(c, &b))
-            .collect();
+    let b: Binding = vec![];
+    if !sim.holds(&p.goal, &s, &mut b.clone()) {
+        let unsat = sim.unsatisfied(&p.goal, &s, &b);
         return fail(None, format!("goal not reached after {} step(s)", plan.len()), unsat);
     }
     if let Some(r) = rec {
-        let (mut goal, mut goal_neg) = (vec![], vec![]);
-        let mut simple = true;
-        for c in conjuncts(&p.goal) {
-            match c {
-                Formula::Atom(a) => goal.push(r.id(&sim, &sim.key(&a.pred, &a.args, &b))),
-                Formula::Not(g) => match &**g {
-                    Formula::Atom(a) => goal_neg.push(r.id(&sim, &sim.key(&a.pred, &a.args, &b))),
-                    _ => simple = false,
-                },
-                Formula::True => {}
-                _ => simple = false,
-            }
-        }
-        r.goal = simple.then_some((goal, goal_neg));
+        r.goal(&sim, &p.goal);
     }
     if let Some(x) = sim.stopped.get() {
         return Err(x);
@@ -827,6 +727,153 @@ fn run_with(
         steps: plan.len(),
         failure: None,
     })
+}
+
+/// What a step adds and deletes.
+#[derive(Default)]
+struct Change {
+    add: Vec<Key>,
+    del: Vec<Key>,
+}
+
+/// Predicates some effect names (and the derived ones): the others are static and left out
+/// of a trace.
+fn fluent_preds(d: &Domain, sim: &Sim) -> FxHashSet<Id> {
+    let mut v = vec![];
+    d.actions.iter().for_each(|a| effect_preds(&a.effect, &mut v));
+    v.extend(d.axioms.iter().map(|a| a.pred.as_str()));
+    v.into_iter().map(|x| sim.names.get(x)).collect()
+}
+
+/// The start situation, with its derived atoms.
+fn start_state(sim: &Sim, p: &Problem) -> State {
+    let mut s = State {
+        set: FxHashSet::with_capacity_and_hasher(2 * p.init.len() + 8, Default::default()),
+        scratch: Default::default(),
+    };
+    for a in &p.init {
+        let k: Key = std::iter::once(sim.names.get(&a.pred))
+            .chain(a.args.iter().map(|x| sim.names.get(x)))
+            .collect();
+        s.set.insert(k);
+    }
+    sim.derive(&mut s);
+    s
+}
+
+impl<'a> Sim<'a> {
+    /// The step's arguments bound to `a`'s parameters, or why they do not fit.
+    fn bind(&self, a: &'a ActionSchema, st: &StepRef) -> Result<Binding<'a>, String> {
+        if a.params.len() != st.args.len() {
+            return Err(format!(
+                "{} takes {} argument(s), got {}",
+                a.name,
+                a.params.len(),
+                st.args.len()
+            ));
+        }
+        let mut b: Binding = Vec::with_capacity(a.params.len());
+        for (prm, arg) in a.params.iter().zip(&st.args) {
+            let arg = lower(arg);
+            let o = self.names.get(&arg);
+            let Some(ty) = self.types.get(&o) else {
+                return Err(format!("unknown object '{arg}'"));
+            };
+            if !self.d.fits(ty, &prm.ty) {
+                return Err(format!("'{arg}' is not of type {}", prm.ty.join(" or ")));
+            }
+            b.push((&prm.name, o));
+        }
+        Ok(b)
+    }
+
+    /// The conjuncts of `f` that do not hold in `s`, as text.
+    fn unsatisfied(&self, f: &'a Formula, s: &State, b: &Binding<'a>) -> Vec<String> {
+        conjuncts(f)
+            .into_iter()
+            .filter(|c| !self.holds(c, s, &mut b.clone()))
+            .map(|c| self.show(c, b))
+            .collect()
+    }
+}
+
+impl Recorder {
+    /// The fluent literals of a precondition, as the trace's facts (true, false).
+    fn conditions(&mut self, sim: &Sim, pre: &Formula, b: &Binding) -> (Vec<u32>, Vec<u32>) {
+        let (mut pos, mut neg) = (vec![], vec![]);
+        for c in conjuncts(pre) {
+            let (atom, negated) = match c {
+                Formula::Atom(x) => (x, false),
+                Formula::Not(g) => match &**g {
+                    Formula::Atom(x) => (x, true),
+                    _ => continue,
+                },
+                _ => continue,
+            };
+            if !self.fluent.contains(&sim.names.get(&atom.pred)) {
+                continue;
+            }
+            let f = self.id(sim, &sim.key(&atom.pred, &atom.args, b));
+            if negated { neg.push(f) } else { pos.push(f) }
+        }
+        (pos, neg)
+    }
+
+    /// A step's effects in `s` (before the step): what it adds and deletes, and what it
+    /// makes true and false.
+    fn effects(&mut self, sim: &Sim, s: &State, change: &Change, t: &mut TraceStep) {
+        for x in &change.add {
+            let f = self.id(sim, x);
+            t.add.push(f);
+            if !s.contains(x) {
+                t.made_true.push(f);
+            }
+        }
+        for x in &change.del {
+            let f = self.id(sim, x);
+            t.del.push(f);
+            if s.contains(x) && !change.add.contains(x) {
+                t.made_false.push(f);
+            }
+        }
+    }
+
+    /// The derived atoms the last step made true or false (`before` and `after` sorted).
+    fn derived(&mut self, sim: &Sim, before: &[Key], after: &[Key]) {
+        let made_true: Vec<u32> = after
+            .iter()
+            .filter(|k| before.binary_search(k).is_err())
+            .map(|k| self.id(sim, k))
+            .collect();
+        let made_false: Vec<u32> = before
+            .iter()
+            .filter(|k| after.binary_search(k).is_err())
+            .map(|k| self.id(sim, k))
+            .collect();
+        if let Some(t) = self.steps.last_mut() {
+            t.made_true.extend(made_true);
+            t.made_false.extend(made_false);
+        }
+    }
+
+    /// The goal's facts, when it is a conjunction of literals.
+    fn goal(&mut self, sim: &Sim, goal: &Formula) {
+        let b: Binding = vec![];
+        let (mut pos, mut neg) = (vec![], vec![]);
+        let mut simple = true;
+        for c in conjuncts(goal) {
+            match c {
+                Formula::Atom(a) => pos.push(self.id(sim, &sim.key(&a.pred, &a.args, &b))),
+                Formula::Not(g) => match &**g {
+                    Formula::Atom(a) => neg.push(self.id(sim, &sim.key(&a.pred, &a.args, &b))),
+                    _ => simple = false,
+                },
+                Formula::True => {}
+                _ => simple = false,
+            }
+        }
+        self.goal = simple.then_some((pos, neg));
+    }
 }
 
 #[cfg(test)]
