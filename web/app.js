@@ -6,7 +6,7 @@
 import { drawMap, placeAgent } from "./map.js";
 
 const main = document.getElementById("main");
-const STATUSES = ["queued", "running", "solved", "unsolvable", "timeout", "cancelled", "failed", "interrupted"];
+const STATUSES = ["queued", "running", "solved", "unsolvable", "timeout", "cancelled", "failed", "interrupted", "unverified"];
 const KINDS = [["pddl", "PDDL"], ["spatial", "spatial"], ["multi-agent", "multi-agent"]];
 let leaving = []; // what the current view must close when another replaces it (streams, timers)
 

@@ -1,9 +1,14 @@
-//! The plan JSON contract shared by the CLI, the server and the conformance tools.
+//! The plan JSON contract shared by the CLI, the server and the conformance tools. The
+//! types derive their OpenAPI schemas (`ToSchema`: data about the JSON, no HTTP) so that the
+//! API's document is made from them, not from copies.
 
 use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+/// How planning ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "lowercase")]
+#[schema(as = EnginePlanStatus)]
 pub enum PlanStatus {
     Solved,
     Unsolvable,
@@ -11,21 +16,23 @@ pub enum PlanStatus {
     Cancelled,
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+/// The kind of task a plan's engine JSON reports.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "lowercase")]
+#[schema(as = PlanKind)]
 pub enum TaskKind {
     Pddl,
     Spatial,
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum StepKind {
     Action,
     Communicate,
 }
 
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct Step {
     pub index: usize,
     pub action: String,
@@ -33,6 +40,8 @@ pub struct Step {
     pub agent: String,
     pub kind: StepKind,
     pub level: u32,
+    /// The precedent the step was replayed from.
+    #[schema(required)]
     pub precedent: Option<String>,
     pub explanation: String,
     /// Spatial tasks: the acting agent's state after the step.
@@ -41,12 +50,14 @@ pub struct Step {
 }
 
 /// The agent's state after a spatial step.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct StepState {
     pub x: f64,
     pub y: f64,
-    /// `None` while the task has not said where the agent faces and it has not turned yet.
+    /// Null while the task has not said where the agent faces and it has not turned yet.
+    #[schema(required)]
     pub orientation: Option<String>,
+    #[schema(required)]
     pub holding: Option<String>,
     /// The focus centre cell [x1, y1, x2, y2].
     pub cell: [f64; 4],
@@ -54,16 +65,17 @@ pub struct StepState {
     pub level: u32,
 }
 
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct Subplan {
     pub from: usize,
     pub to: usize,
     pub level: u32,
     pub label: String,
+    #[schema(required)]
     pub precedent: Option<String>,
 }
 
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct PlanStats {
     /// Whole planning time: grounding, search, improvement, validation, explanation.
     pub planning_ms: f64,
@@ -92,8 +104,10 @@ pub struct PlanStats {
     /// Time spent fetching candidate precedents from the experience base (outside
     /// `planning_ms`), and how many it offered.
     #[serde(default)]
+    #[schema(required)]
     pub retrieval_ms: f64,
     #[serde(default)]
+    #[schema(required)]
     pub precedents_offered: usize,
     /// For a `timeout`: which bound stopped the search ("time", "nodes" or "memory").
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -103,7 +117,9 @@ pub struct PlanStats {
     pub peak_rss_kb: Option<u64>,
 }
 
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// The engine's plan JSON (the CLI's `--format json`), as the experience export keeps it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, ToSchema)]
+#[schema(as = EnginePlan)]
 pub struct Plan {
     pub status: PlanStatus,
     pub kind: TaskKind,

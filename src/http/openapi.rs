@@ -1,7 +1,6 @@
 //! The OpenAPI document of the API, generated from the code (the handlers' `#[utoipa::path]`
 //! and the schemas of `schema.rs`). `api/openapi.json` holds it; `hiermap openapi` prints it.
 
-use super::schema;
 use utoipa::openapi::security::{Http, HttpAuthScheme, SecurityScheme};
 use utoipa::{Modify, OpenApi};
 
@@ -40,7 +39,7 @@ A 500 answers a generic message and `details.error_id`, the id of the server's l
         super::meta::metrics,
         super::meta::openapi,
     ),
-    components(schemas(schema::EnginePlan)),
+    components(schemas(crate::engine::plan::Plan)),
     modifiers(&BearerToken),
     tags(
         (name = "tasks", description = "Posting tasks and checking plans"),

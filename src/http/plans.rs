@@ -2,7 +2,7 @@
 //! follow one's events, cancel or delete it.
 
 use super::extract::{Params, PlanId};
-use super::schema::{CancelAccepted, ErrorBody, JobKind, PlanList, PlanResult, PlanState, SseEvent};
+use super::schema::{CancelAccepted, ErrorBody, JobKind, PlanList, PlanResult, SseEvent};
 use super::{ApiError, AppState};
 use crate::service::{Cancel, Job, Snapshot, Status};
 use crate::store::{PlanFilter, PlanRow};
@@ -120,7 +120,7 @@ pub(super) fn finished_body(s: &AppState, job: &Job, snap: &Snapshot) -> Bytes {
 }
 
 pub(super) fn row_json(r: &PlanRow) -> Result<Value, ApiError> {
-    let status = Status::parse(&r.status).unwrap_or(Status::Failed);
+    let status = r.status;
     let plan = match &r.body {
         Some(b) => serde_json::from_str(b).map_err(|e| ApiError::Internal(format!("stored plan {}: {e}", r.id)))?,
         None => json!({ "kind": r.kind }),
@@ -172,7 +172,7 @@ pub async fn get_plan(State(s): State<AppState>, PlanId(id): PlanId) -> Result<R
         }
     }
     let row = stored_plan(&s, id).await?;
-    let status = Status::parse(&row.status).unwrap_or(Status::Failed);
+    let status = row.status;
     let body = Bytes::from(serde_json::to_vec(&row_json(&row)?).expect("JSON serialises"));
     if status.is_final() {
         cache_put(&s, id, &body, None);
@@ -195,7 +195,7 @@ fn query_error(param: &str, message: String) -> ApiError {
     path = "/api/plans",
     tag = "plans",
     params(
-        ("status" = Option<PlanState>, Query, description = "Only plans of this status"),
+        ("status" = Option<Status>, Query, description = "Only plans of this status"),
         ("kind" = Option<JobKind>, Query, description = "Only tasks of this kind"),
         ("q" = Option<String>, Query, description = "Part of the name (case-insensitive)"),
         ("limit" = Option<u32>, Query, minimum = 1, maximum = 100, description = "Page size (default 20)"),
@@ -216,12 +216,7 @@ fn query_error(param: &str, message: String) -> ApiError {
 pub async fn list(State(s): State<AppState>, Params(q): Params) -> Result<Response, ApiError> {
     let status = match q.get("status").filter(|v| !v.is_empty()) {
         None => None,
-        Some(v) => Some(
-            Status::parse(v)
-                .ok_or_else(|| query_error("status", format!("unknown status '{v}'")))?
-                .name()
-                .to_string(),
-        ),
+        Some(v) => Some(Status::parse(v).ok_or_else(|| query_error("status", format!("unknown status '{v}'")))?),
     };
     let kind = match q.get("kind").filter(|v| !v.is_empty()).map(String::as_str) {
         None => None,
@@ -260,9 +255,9 @@ pub async fn list(State(s): State<AppState>, Params(q): Params) -> Result<Respon
     let (mut plans, next) = s.service.store().list_plans(&filter).await?;
     // A plan of this server still live has its status here (a short plan's row stays
     // `queued` until it is finished).
-    for p in plans.iter_mut().filter(|p| p.status == Status::Queued.name()) {
+    for p in plans.iter_mut().filter(|p| p.status == Status::Queued) {
         if let Some(job) = s.service.live(p.id) {
-            p.status = job.snapshot().status.name().to_string();
+            p.status = job.snapshot().status;
         }
     }
     Ok(axum::Json(json!({
@@ -398,7 +393,7 @@ pub async fn events(
         }
         None => {
             let row = stored_plan(&s, id).await?;
-            let status = Status::parse(&row.status).unwrap_or(Status::Failed);
+            let status = row.status;
             let plan = row.body.as_deref().and_then(|b| serde_json::from_str::<Value>(b).ok());
             let state = json!({ "id": id, "status": status });
             let mut evs = vec![event_of("state", &state)];

@@ -1,12 +1,17 @@
 //! The JSON shapes of the API as OpenAPI schemas.
 //!
-//! The engine and the store know nothing of HTTP: their JSON (the plan, a precedent, the
-//! export document) is mirrored here by structs that derive `ToSchema`. The tests below
-//! serialise real engine and store values, read them back into the mirrors (which deny
-//! unknown fields) and write them again: a field added, removed or renamed on either side
-//! fails them, so the document cannot drift from what the server sends. The API's own
-//! answers (health, lists, cancel, validate, import) are built from the structs here.
+//! The engine's plan types (and the store's plan status, the service's progress) derive
+//! their schemas where they are defined; the API's shapes here are made of them instead of
+//! copying them. Where the store or the
+//! service hands over JSON (a precedent, the export document), the tests below serialise
+//! real values, read them back into these structs (which deny unknown fields) and write
+//! them again: a field added, removed or renamed on either side fails them, so the
+//! document cannot drift from what the server sends.
 
+use crate::engine::plan;
+pub use crate::engine::plan::Plan as EnginePlan;
+pub use crate::service::Progress;
+pub use crate::store::Status as PlanState;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use utoipa::ToSchema;
@@ -114,22 +119,6 @@ pub(crate) fn validate_example() -> Value {
 // ---------------------------------------------------------------------------------------
 // Plans
 
-/// A plan's status as the API reports it.
-#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq, Eq)]
-#[serde(rename_all = "lowercase")]
-pub enum PlanState {
-    Queued,
-    Running,
-    Solved,
-    Unsolvable,
-    Timeout,
-    Cancelled,
-    Failed,
-    Interrupted,
-    /// Imported as solved, but the validator could not pass its steps here.
-    Unverified,
-}
-
 /// The kind of a posted task.
 #[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum JobKind {
@@ -139,35 +128,6 @@ pub enum JobKind {
     Spatial,
     #[serde(rename = "multi-agent")]
     MultiAgent,
-}
-
-/// The kind of task a plan's engine JSON reports.
-#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq, Eq)]
-#[serde(rename_all = "lowercase")]
-pub enum PlanKind {
-    Pddl,
-    Spatial,
-}
-
-#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq, Eq)]
-#[serde(rename_all = "lowercase")]
-pub enum StepKind {
-    Action,
-    Communicate,
-}
-
-/// Search progress of a running plan.
-#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct Progress {
-    pub expanded: u64,
-    pub generated: u64,
-    /// Goal facts still missing in the best situation so far (lower is closer).
-    pub best_distance: u32,
-    /// Clarification level of the focus of attention (spatial tasks), when known.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub level: Option<u32>,
-    pub elapsed_ms: f64,
 }
 
 /// A plan with its engine JSON (the CLI's `--format json`) and the fields the API adds:
@@ -185,84 +145,17 @@ pub struct Plan {
     pub error: Option<String>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub progress: Option<Progress>,
-    pub kind: PlanKind,
+    // The engine plan's fields but its `status`, which the API's replaces.
+    pub kind: plan::TaskKind,
     pub domain: String,
     pub problem: String,
-    pub steps: Vec<Step>,
-    pub subplans: Vec<Subplan>,
+    pub steps: Vec<plan::Step>,
+    pub subplans: Vec<plan::Subplan>,
     pub explanation: String,
-    pub stats: PlanStats,
+    pub stats: plan::PlanStats,
     /// Multi-agent tasks: how the coalition settled on this plan.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub coalition: Option<Coalition>,
-}
-
-/// How a coalition settled on its plan: every agent's candidates, its choice, the vote.
-#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct Coalition {
-    /// The coalition's agents, in declaration order.
-    pub agents: Vec<String>,
-    /// The agent whose choice won (the first that takes part in the plan): it speaks as I
-    /// and sends the message.
-    pub speaker: String,
-    /// `notify` (two agents) or `broadcast` (more).
-    pub communication: String,
-    pub candidates: Vec<CoalitionCandidate>,
-    /// Each agent's choice, in agent order.
-    pub choices: Vec<CoalitionChoice>,
-    /// Votes per candidate, by candidate id.
-    pub votes: Vec<u64>,
-    /// The winning candidate's id.
-    pub winner: u64,
-    /// Several candidates had the most votes; the rules and the seed settled it.
-    pub tie_broken: bool,
-    /// The seed of the tie-breaks.
-    pub seed: u64,
-    /// Why this plan won, in words.
-    pub why: String,
-}
-
-/// A plan one or more agents of a coalition found.
-#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct CoalitionCandidate {
-    pub id: u64,
-    pub found_by: Vec<String>,
-    pub length: u64,
-    /// The longest run of consecutive steps by one agent.
-    pub longest_run: u64,
-    pub agents: u64,
-    /// Steps given to an agent that failed at that action last time.
-    pub failed_roles: u64,
-    /// Steps given to an agent that succeeded at that action before.
-    pub proven_roles: u64,
-    /// Who does what: `a1: pick-up a1 c huge`.
-    pub steps: Vec<String>,
-}
-
-/// The rule that set an agent's choice above its next best plan.
-#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq, Eq)]
-#[serde(rename_all = "snake_case")]
-pub enum SelectionRule {
-    AvoidsFailures,
-    Shortest,
-    LongestRun,
-    FewestAgents,
-    PlannerInvolved,
-    ProvenAgents,
-    TieBreak,
-}
-
-/// One agent's choice.
-#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct CoalitionChoice {
-    pub agent: String,
-    pub candidate: u64,
-    /// Null when the agent found only this plan.
-    pub rule: Option<SelectionRule>,
-    pub reason: String,
+    pub coalition: Option<crate::engine::coalition::Coalition>,
 }
 
 /// How a plan went when it was carried out.
@@ -344,108 +237,6 @@ pub struct PlanPending {
 pub enum PlanResult {
     Plan(Box<Plan>),
     Pending(PlanPending),
-}
-
-/// The engine's plan JSON (the CLI's `--format json`), as the experience export keeps it.
-#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct EnginePlan {
-    pub status: EnginePlanStatus,
-    pub kind: PlanKind,
-    pub domain: String,
-    pub problem: String,
-    pub steps: Vec<Step>,
-    pub subplans: Vec<Subplan>,
-    pub explanation: String,
-    pub stats: PlanStats,
-    /// Multi-agent tasks: how the coalition settled on this plan.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub coalition: Option<Coalition>,
-}
-
-#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq, Eq)]
-#[serde(rename_all = "lowercase")]
-pub enum EnginePlanStatus {
-    Solved,
-    Unsolvable,
-    Timeout,
-    Cancelled,
-}
-
-#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct Step {
-    pub index: u64,
-    pub action: String,
-    pub args: Vec<String>,
-    pub agent: String,
-    pub kind: StepKind,
-    pub level: u32,
-    /// The precedent the step was replayed from.
-    #[schema(required)]
-    pub precedent: Option<String>,
-    pub explanation: String,
-    /// Spatial tasks: the acting agent's state after the step.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub state: Option<StepState>,
-}
-
-/// The agent's state after a spatial step.
-#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct StepState {
-    pub x: f64,
-    pub y: f64,
-    #[schema(required)]
-    pub orientation: Option<String>,
-    #[schema(required)]
-    pub holding: Option<String>,
-    /// The focus centre cell [x1, y1, x2, y2].
-    pub cell: [f64; 4],
-    pub region: String,
-    pub level: u32,
-}
-
-#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct Subplan {
-    pub from: u64,
-    pub to: u64,
-    pub level: u32,
-    pub label: String,
-    #[schema(required)]
-    pub precedent: Option<String>,
-}
-
-#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct PlanStats {
-    pub planning_ms: f64,
-    pub grounding_ms: f64,
-    pub search_ms: f64,
-    pub expanded: u64,
-    pub generated: u64,
-    pub evaluated: u64,
-    pub heuristic_calls: u64,
-    pub facts: u64,
-    pub actions: u64,
-    pub improved_by: u64,
-    /// A solved PDDL plan's cost: the sum of its actions' `total-cost` increases under
-    /// `(:metric minimize (total-cost))`, else its length.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub cost: Option<u64>,
-    pub agenda_entries: u64,
-    pub agenda_solved: bool,
-    pub fallback_used: bool,
-    pub reused: bool,
-    pub precedents_used: Vec<String>,
-    pub retrieval_ms: f64,
-    pub precedents_offered: u64,
-    /// For a `timeout`: which bound stopped the search ("time", "nodes" or "memory").
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub stopped_by: Option<String>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub peak_rss_kb: Option<u64>,
 }
 
 /// One line of the plans list.
@@ -678,20 +469,6 @@ pub enum ExportFormat {
     HiermapExperience,
 }
 
-/// A finished plan's status, as the experience base keeps it.
-#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq, Eq)]
-#[serde(rename_all = "lowercase")]
-pub enum FinalState {
-    Solved,
-    Unsolvable,
-    Timeout,
-    Cancelled,
-    Failed,
-    Interrupted,
-    /// Said solved by an imported document, but not passed by the validator here.
-    Unverified,
-}
-
 /// A stored plan with its task, as exported.
 #[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -702,7 +479,8 @@ pub struct PlanRecord {
     /// UTC, such as 2026-01-31T12:00:00.000Z.
     #[schema(pattern = r"^[0-9]{4}-[0-9]{2}-[0-9]{2}T[0-9]{2}:[0-9]{2}:[0-9]{2}(\.[0-9]+)?Z$")]
     pub created_at: String,
-    pub status: FinalState,
+    /// A finished plan's status (never queued or running).
+    pub status: PlanState,
     pub length: i64,
     pub planning_ms: f64,
     pub reused: bool,
@@ -973,7 +751,7 @@ mod tests {
                     id: 7,
                     name: "n".into(),
                     kind: "pddl".into(),
-                    status: "solved".into(),
+                    status: Status::Solved,
                     created_at: "2026-01-31T12:00:00.000Z".into(),
                     finished_at: finished_at.map(str::to_string),
                     error: error.map(str::to_string),
@@ -1023,7 +801,7 @@ mod tests {
             id: 8,
             name: "n".into(),
             kind: "spatial".into(),
-            status: "failed".into(),
+            status: Status::Failed,
             created_at: "2026-01-31T12:00:00.000Z".into(),
             finished_at: Some("2026-01-31T12:00:00.000Z".into()),
             error: Some("boom".into()),
@@ -1040,7 +818,7 @@ mod tests {
             id: 1,
             name: "n".into(),
             kind: "multi-agent".into(),
-            status: "timeout".into(),
+            status: Status::Timeout,
             created_at: "2026-01-31T12:00:00.000Z".into(),
             length: 3,
             planning_ms: 1.25,

@@ -4,10 +4,11 @@
 
 pub mod task;
 
-use crate::engine::plan::{Plan, PlanStatus};
+use crate::engine::plan::Plan;
 use crate::engine::search::Progress as EngineProgress;
 use crate::engine::{Hooks, PlanOptions};
 use crate::planning::{self, Experience, Learned};
+pub use crate::store::Status;
 use crate::store::{Finished, NewPlan, PlanRef, PlanSlot, Store, StoreError};
 use rustc_hash::FxHashMap;
 use serde::Serialize;
@@ -105,78 +106,15 @@ pub fn error_id() -> String {
     )
 }
 
-/// A plan's status as the API reports it.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, serde::Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Status {
-    Queued,
-    Running,
-    Solved,
-    Unsolvable,
-    Timeout,
-    Cancelled,
-    Failed,
-    /// The server stopped (or died) before the plan was done.
-    Interrupted,
-    /// Imported as solved, but the validator could not pass its steps here (the record
-    /// lacked its task's text, or its steps fail): never served as `solved`.
-    Unverified,
-}
-
-impl Status {
-    pub const ALL: [Status; 9] = [
-        Status::Queued,
-        Status::Running,
-        Status::Solved,
-        Status::Unsolvable,
-        Status::Timeout,
-        Status::Cancelled,
-        Status::Failed,
-        Status::Interrupted,
-        Status::Unverified,
-    ];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Status::Queued => "queued",
-            Status::Running => "running",
-            Status::Solved => "solved",
-            Status::Unsolvable => "unsolvable",
-            Status::Timeout => "timeout",
-            Status::Cancelled => "cancelled",
-            Status::Failed => "failed",
-            Status::Interrupted => "interrupted",
-            Status::Unverified => "unverified",
-        }
-    }
-
-    pub fn parse(s: &str) -> Option<Status> {
-        Status::ALL.into_iter().find(|x| x.name() == s)
-    }
-
-    pub fn is_final(self) -> bool {
-        !matches!(self, Status::Queued | Status::Running)
-    }
-
-    fn of_plan(s: PlanStatus) -> Status {
-        match s {
-            PlanStatus::Solved => Status::Solved,
-            PlanStatus::Unsolvable => Status::Unsolvable,
-            PlanStatus::Timeout => Status::Timeout,
-            PlanStatus::Cancelled => Status::Cancelled,
-        }
-    }
-}
-
 /// Search progress of a running plan.
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, serde::Deserialize, utoipa::ToSchema)]
 pub struct Progress {
     pub expanded: u64,
     pub generated: u64,
     /// Goal facts still missing in the best situation so far (lower is closer).
     pub best_distance: u32,
     /// Clarification level of the focus of attention (spatial tasks), when known.
-    #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub level: Option<u32>,
     pub elapsed_ms: f64,
 }
@@ -886,7 +824,7 @@ impl Service {
         let sent = self.0.store.send_finish(
             job.row(),
             &Finished {
-                status: status.name(),
+                status,
                 plan: plan.as_ref(),
                 error: error.as_deref(),
                 precedents: &precedents,

@@ -18,16 +18,6 @@ pub const EXPORT_FORMAT: &str = "hiermap-experience";
 pub const EXPORT_VERSION: u64 = 1;
 /// The task kinds of an exported plan.
 const PLAN_KINDS: [&str; 3] = ["pddl", "spatial", "multi-agent"];
-/// The statuses of an exported (finished) plan.
-const FINAL_STATUSES: [&str; 7] = [
-    "solved",
-    "unsolvable",
-    "timeout",
-    "cancelled",
-    "failed",
-    "interrupted",
-    UNVERIFIED,
-];
 /// The status of an imported plan that said it was solved but whose steps the validator
 /// could not pass here (the record lacks its task's text, or the steps fail it).
 pub const UNVERIFIED: &str = "unverified";
@@ -296,10 +286,15 @@ impl ExperienceDoc {
                                 format!("expected one of {}, found \"{}\"", PLAN_KINDS.join(", "), r.kind),
                             ));
                         }
-                        if !FINAL_STATUSES.contains(&r.status.as_str()) {
+                        if !super::Status::parse(&r.status).is_some_and(super::Status::is_final) {
+                            let finals: Vec<&str> = super::Status::ALL
+                                .into_iter()
+                                .filter(|s| s.is_final())
+                                .map(super::Status::name)
+                                .collect();
                             return Err(err(
                                 &format!("{at}.status"),
-                                format!("expected one of {}, found \"{}\"", FINAL_STATUSES.join(", "), r.status),
+                                format!("expected one of {}, found \"{}\"", finals.join(", "), r.status),
                             ));
                         }
                         // The body is what `GET /api/plans/{id}` serves: it must be a plan.

@@ -30,10 +30,12 @@ mod export;
 mod feedback;
 mod plans;
 mod reader;
+mod status;
 mod writer;
 pub use export::{EXPORT_CHUNK, ExportSink, ExportSummary};
 pub use feedback::{FeedbackRow, InteractionRow};
 pub use plans::{Finished, NewPlan, PlanFilter, PlanRow, PlanSummaryRow};
+pub use status::Status;
 pub use writer::{PlanRef, PlanSlot};
 
 /// The current time as stored (UTC, ISO 8601 with milliseconds).

@@ -2,7 +2,7 @@
 //! listed newest first with a cursor, and the server instances that own unfinished ones.
 
 use super::writer::{PlanRef, PlanSlot};
-use super::{NOW, Store, StoreError, writer};
+use super::{NOW, Status, Store, StoreError, writer};
 use crate::engine::experience::Precedent;
 use crate::engine::plan::Plan;
 use serde::Serialize;
@@ -15,7 +15,7 @@ pub struct PlanRow {
     pub id: i64,
     pub name: String,
     pub kind: String,
-    pub status: String,
+    pub status: Status,
     pub created_at: String,
     pub finished_at: Option<String>,
     pub error: Option<String>,
@@ -33,7 +33,7 @@ pub struct PlanSummaryRow {
     pub id: i64,
     pub name: String,
     pub kind: String,
-    pub status: String,
+    pub status: Status,
     pub created_at: String,
     pub length: i64,
     pub planning_ms: f64,
@@ -43,7 +43,7 @@ pub struct PlanSummaryRow {
 /// Filters of the plans list.
 #[derive(Clone, Debug, Default)]
 pub struct PlanFilter {
-    pub status: Option<String>,
+    pub status: Option<Status>,
     pub kind: Option<String>,
     /// Part of the name (case-insensitive).
     pub q: Option<String>,
@@ -64,7 +64,7 @@ pub struct NewPlan<'a> {
 
 /// How a plan ended.
 pub struct Finished<'a> {
-    pub status: &'a str,
+    pub status: Status,
     pub plan: Option<&'a Plan>,
     pub error: Option<&'a str>,
     pub precedents: &'a [Precedent],
@@ -225,7 +225,7 @@ impl Store {
              ORDER BY id DESC LIMIT ?5",
         )
         .bind(f.before)
-        .bind(&f.status)
+        .bind(f.status.map(Status::name))
         .bind(&f.kind)
         .bind(&f.q)
         .bind(limit + 1)

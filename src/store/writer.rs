@@ -385,7 +385,7 @@ mod tests {
                     .finish_plan(
                         id,
                         &Finished {
-                            status: "failed",
+                            status: super::super::Status::Failed,
                             plan: None,
                             error: Some(&error),
                             precedents: &[],
@@ -404,7 +404,7 @@ mod tests {
             let row = store.plan_row(id).await.unwrap().unwrap();
             assert_eq!(row.name, name);
             assert_eq!(row.request, request);
-            assert_eq!(row.status, "failed");
+            assert_eq!(row.status, super::super::Status::Failed);
             assert_eq!(row.error.as_deref(), Some(format!("why {name}").as_str()));
             assert!(row.finished_at.is_some());
             ids.push(id);
@@ -416,7 +416,7 @@ mod tests {
         let (id, _) = store.create_plan(&new_plan("gone", "{}")).await.unwrap();
         assert!(store.delete_plan(id).await.unwrap());
         let f = Finished {
-            status: "solved",
+            status: super::super::Status::Solved,
             plan: None,
             error: None,
             precedents: &[],
@@ -428,7 +428,10 @@ mod tests {
         let (id, _) = store.create_plan(&new_plan("late start", "{}")).await.unwrap();
         assert!(store.finish_plan(id, &f).await.unwrap());
         store.start_plan(id).await.unwrap();
-        assert_eq!(store.plan_row(id).await.unwrap().unwrap().status, "solved");
+        assert_eq!(
+            store.plan_row(id).await.unwrap().unwrap().status,
+            super::super::Status::Solved
+        );
         store.close().await;
         // Closed: writes fail instead of waiting for ever.
         assert!(store.create_plan(&new_plan("after", "{}")).await.is_err());
@@ -449,7 +452,7 @@ mod tests {
             let created = store.send_create(&new_plan(&name, "{}"), Some(slot.clone())).unwrap();
             let error = format!("end of {k}");
             let f = Finished {
-                status: "failed",
+                status: super::super::Status::Failed,
                 plan: None,
                 error: Some(&error),
                 precedents: &[],
@@ -467,12 +470,12 @@ mod tests {
             assert_eq!(slot.get(), Some(id));
             let row = store.plan_row(id).await.unwrap().unwrap();
             assert_eq!(row.name, name);
-            assert_eq!(row.status, "failed");
+            assert_eq!(row.status, super::super::Status::Failed);
             assert_eq!(row.error.unwrap(), name.replace("plan", "end of"));
         }
         // A slot no create fills names no row: its writes change nothing.
         let f = Finished {
-            status: "solved",
+            status: super::super::Status::Solved,
             plan: None,
             error: None,
             precedents: &[],

@@ -360,7 +360,13 @@ fn imported_plans_said_solved_are_solved_only_when_the_validator_passes_them() {
     ]);
     let b = import(dir.path(), "plans.db", &d).unwrap();
     let statuses: Vec<String> = (1..=6)
-        .map(|id| b.rt.block_on(b.x.store.plan_row(id)).unwrap().unwrap().status)
+        .map(|id| {
+            b.rt.block_on(b.x.store.plan_row(id))
+                .unwrap()
+                .unwrap()
+                .status
+                .to_string()
+        })
         .collect();
     assert_eq!(
         statuses,

@@ -26,7 +26,7 @@ const BOUNDS: assign::Bounds = assign::Bounds {
 };
 
 /// How the coalition settled on its plan, as the plan JSON records it.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct Coalition {
     /// The coalition's agents, in declaration order.
     pub agents: Vec<String>,
@@ -51,7 +51,8 @@ pub struct Coalition {
 }
 
 /// A plan one or more agents found.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+#[schema(as = CoalitionCandidate)]
 pub struct Candidate {
     pub id: usize,
     pub found_by: Vec<String>,
@@ -67,7 +68,8 @@ pub struct Candidate {
 }
 
 /// One agent's choice.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+#[schema(as = CoalitionChoice)]
 pub struct Choice {
     pub agent: String,
     pub candidate: usize,

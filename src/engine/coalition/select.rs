@@ -108,8 +108,9 @@ impl Figures {
 }
 
 /// The rule that put one candidate before another in a ranking (for the explanation).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
+#[schema(as = SelectionRule)]
 pub enum Rule {
     /// Fewer steps given to agents that failed at them last time.
     AvoidsFailures,
