@@ -8,10 +8,13 @@
 //! them again: a field added, removed or renamed on either side fails them, so the
 //! document cannot drift from what the server sends.
 
+pub use crate::engine::experience::{Column, RoleAtom};
 use crate::engine::plan;
 pub use crate::engine::plan::Plan as EnginePlan;
+pub use crate::engine::spatial::map::MapView;
 pub use crate::service::Progress;
 pub use crate::store::Status as PlanState;
+pub use crate::store::{PlanUse, PrecedentPage as PrecedentList, PrecedentSummary};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use utoipa::ToSchema;
@@ -339,31 +342,6 @@ pub struct QueueLoad {
 // ---------------------------------------------------------------------------------------
 // Precedents and the experience base
 
-/// One atom over roles: a predicate and role indices.
-#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct RoleAtom {
-    pub pred: String,
-    pub roles: Vec<u32>,
-}
-
-/// One column of a precedent's image: an action over roles.
-#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct Column {
-    pub action: String,
-    pub roles: Vec<u32>,
-    /// The role of the acting agent (multi-agent tasks).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub agent: Option<u32>,
-    /// Literal parameters in the agent's own terms.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub params: Vec<String>,
-    /// A coalition's message (notify or broadcast) from the `agent` role to the `roles`.
-    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
-    pub communicate: bool,
-}
-
 /// Text with roles in it: `["I unstack ", 0, " ", 1, "."]` (a number is a role's index).
 #[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
 pub struct Template(pub Vec<Piece>);
@@ -412,15 +390,6 @@ pub struct Precedent {
     pub words: Option<Words>,
 }
 
-/// A plan that reused a precedent.
-#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct PlanUse {
-    pub plan: i64,
-    pub problem: String,
-    pub created_at: String,
-}
-
 /// A precedent with the plans that reused it.
 #[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -439,28 +408,6 @@ pub struct PrecedentDetail {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub words: Option<Words>,
     pub used_by: Vec<PlanUse>,
-}
-
-/// One line of the precedents list.
-#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct PrecedentSummary {
-    pub id: String,
-    pub domain: String,
-    pub role_count: i64,
-    pub column_count: i64,
-    pub saved: i64,
-    pub used: i64,
-    pub created_at: String,
-}
-
-/// A page of precedents in id order.
-#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct PrecedentList {
-    pub precedents: Vec<PrecedentSummary>,
-    #[schema(required)]
-    pub next_cursor: Option<String>,
 }
 
 #[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq, Eq)]
@@ -556,104 +503,6 @@ pub struct ImportResult {
     pub plans_present: u64,
     /// Precedents whose id in the file was not the id of their structure.
     pub rekeyed: u64,
-}
-
-/// A spatial task's map, for drawing it: rectangles are `[x0, y0, x1, y1]`, x right, y
-/// down. The plan's steps carry the agent's situation after each.
-#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct MapView {
-    /// Width and height.
-    #[schema(min_items = 2, max_items = 2)]
-    pub size: Vec<f64>,
-    pub walls: Vec<Vec<f64>>,
-    /// Every object at the start, the planning agent first.
-    pub objects: Vec<MapObject>,
-    /// The nine regions of the map.
-    pub regions: Vec<NamedRect>,
-    /// Named areas of the map.
-    pub locations: Vec<NamedRect>,
-    pub start: MapStart,
-    pub goal: MapGoal,
-    /// What confines a coalition's agents (`capabilities` in the task): only agents whose
-    /// capabilities do.
-    pub capabilities: Vec<MapCapability>,
-    /// A coalition's agents at the start, in the coalition's order (empty for one agent).
-    pub team: Vec<MapStart>,
-}
-
-/// Where an agent of a coalition may go and what it may carry.
-#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct MapCapability {
-    pub agent: String,
-    /// Rectangles `[x0, y0, x1, y1]` the agent keeps within; empty: the whole map.
-    pub area: Vec<Vec<f64>>,
-    /// The only blocks it may carry; null: any.
-    #[schema(required)]
-    pub blocks: Option<Vec<String>>,
-}
-
-#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq, Eq)]
-#[serde(rename_all = "lowercase")]
-pub enum MapObjectKind {
-    Agent,
-    Table,
-    Block,
-    Obstacle,
-}
-
-#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct MapObject {
-    pub name: String,
-    pub kind: MapObjectKind,
-    pub x: f64,
-    pub y: f64,
-    /// Radius.
-    pub r: f64,
-}
-
-#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct NamedRect {
-    pub name: String,
-    #[schema(min_items = 4, max_items = 4)]
-    pub rect: Vec<f64>,
-}
-
-/// The planning agent at the start.
-#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct MapStart {
-    pub agent: String,
-    pub x: f64,
-    pub y: f64,
-    pub orientation: String,
-    #[schema(required)]
-    pub holding: Option<String>,
-}
-
-#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct MapGoal {
-    /// Where the agent must end, when the goal says.
-    #[schema(required)]
-    pub point: Option<Vec<f64>>,
-    #[schema(required)]
-    pub orientation: Option<String>,
-    #[schema(required)]
-    pub holding: Option<String>,
-    /// Blocks the goal places, at their goal points.
-    pub blocks: Vec<MapPoint>,
-}
-
-#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct MapPoint {
-    pub name: String,
-    pub x: f64,
-    pub y: f64,
 }
 
 /// The precedents a plan left, its whole plan first.

@@ -24,8 +24,8 @@ pub const UNVERIFIED: &str = "unverified";
 /// Keys an exported precedent carries beside the `Precedent` fields.
 const META_KEYS: [&str; 4] = ["id", "saved", "used", "created_at"];
 
-/// One line of `list`: a precedent's id, domain, size and counters.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
+/// One line of the precedents list: a precedent's id, domain, size and counters.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, serde::Deserialize, utoipa::ToSchema)]
 pub struct PrecedentSummary {
     pub id: String,
     pub domain: String,
@@ -46,9 +46,12 @@ pub struct ListQuery {
 }
 
 /// A page of precedents in id order, and the cursor of the next page if there is one.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, serde::Deserialize, utoipa::ToSchema)]
+#[schema(as = PrecedentList)]
 pub struct PrecedentPage {
     pub precedents: Vec<PrecedentSummary>,
+    /// The `cursor` of the next page; null on the last.
+    #[schema(required)]
     pub next_cursor: Option<String>,
 }
 
@@ -88,7 +91,7 @@ impl StoredPrecedent {
 }
 
 /// A plan that reused a precedent.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, serde::Deserialize, utoipa::ToSchema)]
 pub struct PlanUse {
     pub plan: i64,
     pub problem: String,

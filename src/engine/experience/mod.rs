@@ -28,18 +28,18 @@ use serde::{Deserialize, Serialize};
 use words::{placeholder, start_truth};
 
 /// One atom over roles: a predicate and role indices.
-#[derive(Clone, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, PartialOrd, Ord)]
+#[derive(Clone, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, PartialOrd, Ord, utoipa::ToSchema)]
 pub struct RoleAtom {
     pub pred: String,
     pub roles: Vec<u32>,
 }
 
 /// One column of a precedent's image: an action over roles.
-#[derive(Clone, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct Column {
     pub action: String,
     pub roles: Vec<u32>,
-    /// The role of the acting agent (multi-agent tasks); none = I.
+    /// The role of the acting agent (multi-agent tasks); null: I.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub agent: Option<u32>,
     /// Literal parameters in the agent's own terms (spatial: the direction of a move or a

@@ -5,17 +5,25 @@ use super::focus::regions;
 use super::geometry::Rect;
 use super::task::{DIRECTIONS, Kind, SpatialTask};
 use serde::Serialize;
+use utoipa::ToSchema;
 
 /// Rectangles as `[x0, y0, x1, y1]` (x right, y down).
 pub type Corners = [f64; 4];
 
-#[derive(Clone, Debug, PartialEq, Serialize)]
+/// A spatial task's map, for drawing it: rectangles are `[x0, y0, x1, y1]`, x right, y
+/// down. The plan's steps carry the agent's situation after each.
+#[derive(Clone, Debug, PartialEq, Serialize, ToSchema)]
 pub struct MapView {
     /// Width and height.
+    #[schema(min_items = 2, max_items = 2)]
     pub size: [f64; 2],
+    #[schema(value_type = Vec<[f64; 4]>)]
     pub walls: Vec<Corners>,
+    /// Every object at the start, the planning agent first.
     pub objects: Vec<MapObject>,
+    /// The nine regions of the map.
     pub regions: Vec<NamedRect>,
+    /// Named areas of the map.
     pub locations: Vec<NamedRect>,
     pub start: MapStart,
     pub goal: MapGoal,
@@ -26,53 +34,60 @@ pub struct MapView {
 }
 
 /// Where an agent of a coalition may go and what it may carry.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, ToSchema)]
 pub struct MapCapability {
     pub agent: String,
     /// Rectangles the agent keeps within; empty: the whole map.
+    #[schema(value_type = Vec<[f64; 4]>)]
     pub area: Vec<Corners>,
-    /// The only blocks it may carry; `None`: any.
+    /// The only blocks it may carry; null: any.
+    #[schema(required)]
     pub blocks: Option<Vec<String>>,
 }
 
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, ToSchema)]
 pub struct MapObject {
     pub name: String,
-    /// `agent`, `table`, `block` or `obstacle`.
-    pub kind: &'static str,
+    pub kind: Kind,
     pub x: f64,
     pub y: f64,
+    /// Radius.
     pub r: f64,
 }
 
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, ToSchema)]
 pub struct NamedRect {
     pub name: String,
+    #[schema(value_type = [f64; 4], min_items = 4, max_items = 4)]
     pub rect: Corners,
 }
 
 /// An agent at the start.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, ToSchema)]
 pub struct MapStart {
     pub agent: String,
     pub x: f64,
     pub y: f64,
     pub orientation: &'static str,
     /// The block it holds, if any.
+    #[schema(required)]
     pub holding: Option<String>,
 }
 
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, ToSchema)]
 pub struct MapGoal {
     /// Where the agent must end, when the goal says.
+    #[schema(required)]
     pub point: Option<[f64; 2]>,
+    #[schema(required)]
     pub orientation: Option<&'static str>,
+    #[schema(required)]
     pub holding: Option<String>,
     /// Blocks the goal places, at their goal points.
     pub blocks: Vec<MapPoint>,
 }
 
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, ToSchema)]
 pub struct MapPoint {
     pub name: String,
     pub x: f64,
@@ -81,15 +96,6 @@ pub struct MapPoint {
 
 fn corners(r: &Rect) -> Corners {
     [r.min.x, r.min.y, r.max.x, r.max.y]
-}
-
-fn kind_name(k: Kind) -> &'static str {
-    match k {
-        Kind::Agent => "agent",
-        Kind::Table => "table",
-        Kind::Block => "block",
-        Kind::Obstacle => "obstacle",
-    }
 }
 
 /// The map of `task`.
@@ -104,7 +110,7 @@ pub fn map_view(task: &SpatialTask) -> MapView {
             .iter()
             .map(|o| MapObject {
                 name: o.name.clone(),
-                kind: kind_name(o.kind),
+                kind: o.kind,
                 x: o.pos.x,
                 y: o.pos.y,
                 r: o.r,
@@ -193,9 +199,9 @@ mod tests {
         assert_eq!(m.size, [t.size.x, t.size.y]);
         assert_eq!(m.walls.len(), t.walls.len());
         assert_eq!(m.regions.len(), 9);
-        assert_eq!(m.objects[0].kind, "agent");
+        assert_eq!(m.objects[0].kind, Kind::Agent);
         assert_eq!(m.start.x, t.agent().pos.x);
-        assert!(m.objects.iter().any(|o| o.kind == "block"));
+        assert!(m.objects.iter().any(|o| o.kind == Kind::Block));
         for r in &m.regions {
             assert!(r.rect[0] < r.rect[2] && r.rect[1] < r.rect[3]);
         }

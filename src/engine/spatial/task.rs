@@ -61,7 +61,10 @@ pub enum LoadError {
     Exhausted(#[from] Exhausted),
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// What an object of the map is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, utoipa::ToSchema)]
+#[serde(rename_all = "lowercase")]
+#[schema(as = MapObjectKind)]
 pub enum Kind {
     Agent,
     Table,
