@@ -2,7 +2,7 @@
 //! follow one's events, cancel or delete it.
 
 use super::extract::{Params, PlanId};
-use super::schema::{CancelAccepted, ErrorBody, JobKind, PlanList, PlanResult, SseEvent};
+use super::schema::{CancelAccepted, ErrorBody, JobKind, PlanList, PlanResult, PlanSummary, SseEvent};
 use super::{ApiError, AppState};
 use crate::service::{Cancel, Job, Snapshot, Status};
 use crate::store::{PlanFilter, PlanRow};
@@ -218,15 +218,14 @@ pub async fn list(State(s): State<AppState>, Params(q): Params) -> Result<Respon
         None => None,
         Some(v) => Some(Status::parse(v).ok_or_else(|| query_error("status", format!("unknown status '{v}'")))?),
     };
-    let kind = match q.get("kind").filter(|v| !v.is_empty()).map(String::as_str) {
+    let kind = match q.get("kind").filter(|v| !v.is_empty()) {
         None => None,
-        Some(k @ ("pddl" | "spatial" | "multi-agent")) => Some(k.to_string()),
-        Some(k) => {
-            return Err(query_error(
-                "kind",
-                format!("unknown kind '{k}' (pddl, spatial or multi-agent)"),
-            ));
-        }
+        Some(k) => Some(
+            JobKind::parse(k)
+                .ok_or_else(|| query_error("kind", format!("unknown kind '{k}' (pddl, spatial or multi-agent)")))?
+                .name()
+                .to_string(),
+        ),
     };
     let limit = match q.get("limit") {
         None => 20,
@@ -260,11 +259,29 @@ pub async fn list(State(s): State<AppState>, Params(q): Params) -> Result<Respon
             p.status = job.snapshot().status;
         }
     }
-    Ok(axum::Json(json!({
-        "plans": plans,
-        "next_cursor": next.map(|n| n.to_string()),
-    }))
-    .into_response())
+    let plans = plans.into_iter().map(summary).collect::<Result<_, _>>()?;
+    let page = PlanList {
+        plans,
+        next_cursor: next.map(|n| n.to_string()),
+    };
+    Ok(axum::Json(page).into_response())
+}
+
+/// A line of the plans list from its row; a kind the API does not know is a fault of the
+/// base.
+fn summary(r: crate::store::PlanSummaryRow) -> Result<PlanSummary, ApiError> {
+    let kind = JobKind::parse(&r.kind)
+        .ok_or_else(|| ApiError::Internal(format!("plan {}: unknown kind '{}'", r.id, r.kind)))?;
+    Ok(PlanSummary {
+        id: r.id,
+        name: r.name,
+        kind,
+        status: r.status,
+        created_at: r.created_at,
+        length: r.length,
+        planning_ms: r.planning_ms,
+        reused: r.reused,
+    })
 }
 
 /// Asks a queued or running plan to stop.
@@ -294,7 +311,10 @@ pub async fn cancel(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Res
                 let snap = job.snapshot();
                 return Ok((
                     StatusCode::ACCEPTED,
-                    axum::Json(json!({ "id": id, "status": snap.status })),
+                    axum::Json(CancelAccepted {
+                        id,
+                        status: snap.status,
+                    }),
                 )
                     .into_response());
             }

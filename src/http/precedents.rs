@@ -55,7 +55,7 @@ pub async fn list(State(s): State<AppState>, Params(q): Params) -> Result<Respon
             cursor: q.get("cursor").filter(|v| !v.is_empty()).cloned(),
         })
         .await?;
-    Ok(axum::Json(json!({ "precedents": page.precedents, "next_cursor": page.next_cursor })).into_response())
+    Ok(axum::Json(page).into_response())
 }
 
 /// A precedent: its conditions, effects, columns and counters, and the plans that used it.

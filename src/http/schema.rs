@@ -133,6 +133,22 @@ pub enum JobKind {
     MultiAgent,
 }
 
+impl JobKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            JobKind::Pddl => "pddl",
+            JobKind::Spatial => "spatial",
+            JobKind::MultiAgent => "multi-agent",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<JobKind> {
+        [JobKind::Pddl, JobKind::Spatial, JobKind::MultiAgent]
+            .into_iter()
+            .find(|k| k.name() == s)
+    }
+}
+
 /// A plan with its engine JSON (the CLI's `--format json`) and the fields the API adds:
 /// `id`, `name`, `created_at`, `status`, and when known `finished_at`, `error`, `progress`.
 #[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
