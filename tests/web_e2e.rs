@@ -13,7 +13,7 @@
 mod common;
 
 use common::fixture;
-use common::server::{Server, temp_db};
+use common::server::{Api, Server, temp_db};
 use fantoccini::{Client, ClientBuilder, Locator};
 use serde_json::{Value, json};
 use std::path::PathBuf;

@@ -3,7 +3,7 @@
 //! peer's plans, the memory budget, foreign database files and out-of-range flags.
 
 use crate::common::fixture;
-use crate::common::server::{Server, request, temp_db};
+use crate::common::server::{Api, Server, request, temp_db};
 use serde_json::{Value, json};
 use std::io::{Read, Write};
 use std::net::TcpStream;

@@ -2,8 +2,9 @@
 //! file, talked to over HTTP/1.1 — every endpoint, every error status, event streams,
 //! cancellation, the time limit, the token, restart persistence and shared experience.
 
+use crate::common::app::App;
 use crate::common::fixture;
-use crate::common::server::{Response, Server, metric, temp_db};
+use crate::common::server::{Api, Response, Server, metric, temp_db};
 use serde_json::{Value, json};
 use std::collections::BTreeSet;
 use std::time::{Duration, Instant};
@@ -66,7 +67,7 @@ fn created_id(r: &Response) -> i64 {
 }
 
 /// Posts a task that must be planned within the default wait: 201 and the plan.
-fn plan_now(s: &Server, task: &Value) -> Value {
+fn plan_now(s: &impl Api, task: &Value) -> Value {
     let r = s.post_json("/api/tasks", task);
     assert_eq!(r.status, 201, "{}", r.text());
     assert_eq!(r.header("content-type"), Some("application/json"));
@@ -75,7 +76,7 @@ fn plan_now(s: &Server, task: &Value) -> Value {
 }
 
 /// Posts a hard task (202) and waits until a planning thread runs it; its id.
-fn start_hard(s: &Server, seed: u64) -> i64 {
+fn start_hard(s: &impl Api, seed: u64) -> i64 {
     let r = s.post_json("/api/tasks", &hard_task(seed));
     assert_eq!(r.status, 202, "{}", r.text());
     let id = created_id(&r);
@@ -84,7 +85,7 @@ fn start_hard(s: &Server, seed: u64) -> i64 {
     id
 }
 
-fn precedent_ids(s: &Server) -> BTreeSet<String> {
+fn precedent_ids(s: &impl Api) -> BTreeSet<String> {
     let r = s.get("/api/precedents?limit=500");
     assert_eq!(r.status, 200, "{}", r.text());
     let v = r.json();
@@ -108,8 +109,7 @@ fn used_precedents(plan: &Value) -> BTreeSet<String> {
 
 #[test]
 fn tasks_of_every_kind_are_planned_and_read_back() {
-    let (_dir, db) = temp_db();
-    let s = Server::start(&db, &["--workers", "2"]);
+    let s = App::configured(|c, _| c.workers = 2);
 
     let p = plan_now(&s, &tower());
     assert_eq!(p["status"], "solved");
@@ -190,8 +190,7 @@ fn tasks_of_every_kind_are_planned_and_read_back() {
 
 #[test]
 fn plans_are_listed_newest_first_filtered_and_paginated() {
-    let (_dir, db) = temp_db();
-    let s = Server::start(&db, &[]);
+    let s = App::new();
     let mut posted = vec![];
     for k in 0..7 {
         let name = if k % 2 == 0 {
@@ -275,8 +274,7 @@ fn plans_are_listed_newest_first_filtered_and_paginated() {
 
 #[test]
 fn events_stream_state_progress_then_done_and_a_late_client_gets_state_then_done() {
-    let (_dir, db) = temp_db();
-    let s = Server::start(&db, &[]);
+    let s = App::new();
     let task = with_options(
         blocks_task(&hard_problem(5)),
         json!({ "wait_ms": 0, "time_limit_ms": 1200, "use_experience": false }),
@@ -557,8 +555,7 @@ fn two_servers_on_one_file_share_plans_and_precedents() {
 
 #[test]
 fn plans_are_validated() {
-    let (_dir, db) = temp_db();
-    let s = Server::start(&db, &[]);
+    let s = App::new();
     let validate = |plan: Value| {
         let mut body = tower();
         body["plan"] = plan;
@@ -609,8 +606,10 @@ fn plans_are_validated() {
 
 #[test]
 fn health_metrics_and_openapi() {
-    let (_dir, db) = temp_db();
-    let s = Server::start(&db, &["--workers", "2", "--queue", "7"]);
+    let s = App::configured(|c, _| {
+        c.workers = 2;
+        c.queue = 7;
+    });
     let r = s.get("/api/health");
     assert_eq!(r.status, 200);
     let h = r.json();
@@ -677,8 +676,10 @@ fn health_metrics_and_openapi() {
 
 #[test]
 fn every_error_status_has_the_error_shape() {
-    let (_dir, db) = temp_db();
-    let s = Server::start(&db, &["--max-time-limit-ms", "5000"]);
+    let s = App::configured(|c, _| {
+        c.max_time_limit = Duration::from_millis(5000);
+        c.default_time_limit = c.default_time_limit.min(c.max_time_limit);
+    });
 
     // 400: not JSON.
     let r = s.post_raw("/api/tasks", b"{\"domain\": \"(define\", ");
@@ -757,8 +758,10 @@ fn every_error_status_has_the_error_shape() {
 
 #[test]
 fn a_token_guards_write_routes_and_the_body_limit_holds() {
-    let (_dir, db) = temp_db();
-    let s = Server::start(&db, &["--api-token", "s3cret", "--body-limit", "8192"]);
+    let s = App::configured(|_, h| {
+        h.api_token = Some("s3cret".into());
+        h.body_limit = 8192;
+    });
     let auth = [("Authorization", "Bearer s3cret"), ("Content-Type", "application/json")];
     let body = tower().to_string();
     assert!(body.len() < 8192);
@@ -828,8 +831,10 @@ fn a_token_guards_write_routes_and_the_body_limit_holds() {
 
 #[test]
 fn a_full_queue_answers_503_with_retry_after() {
-    let (_dir, db) = temp_db();
-    let s = Server::start(&db, &["--queue", "1", "--workers", "1"]);
+    let s = App::configured(|c, _| {
+        c.queue = 1;
+        c.workers = 1;
+    });
     let running = start_hard(&s, 21);
     let r = s.post_json("/api/tasks", &hard_task(22));
     assert_eq!(r.status, 202, "{}", r.text());
@@ -942,8 +947,7 @@ fn a_killed_servers_plan_is_interrupted_at_the_next_start() {
 /// JSON: a spatial plan's map and the precedents a plan left.
 #[test]
 fn the_web_page_and_what_it_reads_of_plans() {
-    let (_dir, db) = temp_db();
-    let s = Server::start(&db, &[]);
+    let s = App::new();
     for page in ["/", "/plans/1", "/precedents", "/precedents/abc", "/submit"] {
         let r = s.get(page);
         assert_eq!(r.status, 200, "{page}");
@@ -1012,8 +1016,7 @@ fn the_web_page_and_what_it_reads_of_plans() {
 
 #[test]
 fn feedback_on_a_coalition_plan_changes_who_does_the_role_next_time() {
-    let (_dir, db) = temp_db();
-    let s = Server::start(&db, &[]);
+    let s = App::new();
     let task = json!({
         "domain": fixture("blocks-ma/domain.pddl"),
         "problem": fixture("blocks-ma/p03-three.pddl"),
@@ -1102,8 +1105,7 @@ fn feedback_on_a_coalition_plan_changes_who_does_the_role_next_time() {
 /// larger is lowered to the share).
 #[test]
 fn a_task_may_set_its_memory_limit() {
-    let (_dir, db) = temp_db();
-    let s = Server::start(&db, &[]);
+    let s = App::new();
     for mb in [16, 1_000_000] {
         let r = s.post_json(
             "/api/tasks",

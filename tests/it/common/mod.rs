@@ -2,6 +2,7 @@
 //! tasks, and conversions between engine plans and validator steps.
 #![allow(dead_code)]
 
+pub mod app;
 pub mod server;
 
 use hiermap::engine::Plan;

@@ -116,29 +116,46 @@ impl Server {
     pub fn kill9(&mut self) {
         self.stop_with(libc::SIGKILL, Duration::from_secs(10));
     }
+}
 
-    pub fn request(&self, method: &str, path: &str, headers: &[(&str, &str)], body: Option<&[u8]>) -> Response {
+impl Api for Server {
+    fn request(&self, method: &str, path: &str, headers: &[(&str, &str)], body: Option<&[u8]>) -> Response {
         request(&self.addr, method, path, headers, body)
     }
+}
 
-    pub fn get(&self, path: &str) -> Response {
+impl Drop for Server {
+    fn drop(&mut self) {
+        if self.child.try_wait().ok().flatten().is_none() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+/// Requests to the API, in-process ([`super::app::App`]) or over a socket ([`Server`]).
+pub trait Api {
+    /// One request; the answer with its body read whole.
+    fn request(&self, method: &str, path: &str, headers: &[(&str, &str)], body: Option<&[u8]>) -> Response;
+
+    fn get(&self, path: &str) -> Response {
         self.request("GET", path, &[], None)
     }
 
-    pub fn delete(&self, path: &str) -> Response {
+    fn delete(&self, path: &str) -> Response {
         self.request("DELETE", path, &[], None)
     }
 
-    pub fn post_json(&self, path: &str, body: &Value) -> Response {
+    fn post_json(&self, path: &str, body: &Value) -> Response {
         self.post_raw(path, body.to_string().as_bytes())
     }
 
-    pub fn post_raw(&self, path: &str, body: &[u8]) -> Response {
+    fn post_raw(&self, path: &str, body: &[u8]) -> Response {
         self.request("POST", path, &[("Content-Type", "application/json")], Some(body))
     }
 
     /// Polls `GET path` until `done` holds for its JSON, within `within`; the last answer.
-    pub fn poll(&self, path: &str, within: Duration, done: impl Fn(&Value) -> bool) -> Value {
+    fn poll(&self, path: &str, within: Duration, done: impl Fn(&Value) -> bool) -> Value {
         let deadline = Instant::now() + within;
         loop {
             let r = self.get(path);
@@ -156,26 +173,17 @@ impl Server {
     }
 
     /// Polls the plan until its status is final; the plan.
-    pub fn wait_final(&self, id: i64, within: Duration) -> Value {
+    fn wait_final(&self, id: i64, within: Duration) -> Value {
         self.poll(&format!("/api/plans/{id}"), within, |v| {
             !matches!(v["status"].as_str(), Some("queued" | "running"))
         })
     }
 
     /// The server-sent events of `path`, read in order until the stream ends.
-    pub fn events(&self, path: &str) -> (Response, Vec<SseEvent>) {
+    fn events(&self, path: &str) -> (Response, Vec<SseEvent>) {
         let r = self.get(path);
         let events = parse_sse(&r.text());
         (r, events)
-    }
-}
-
-impl Drop for Server {
-    fn drop(&mut self) {
-        if self.child.try_wait().ok().flatten().is_none() {
-            let _ = self.child.kill();
-            let _ = self.child.wait();
-        }
     }
 }
 
