@@ -637,7 +637,7 @@ fn fd_plan_cost(line: &str) -> Option<u64> {
 }
 
 /// Over every set run with `--fd`: coverage side by side, and on the tasks both solved, the
-/// summed wall time and plan cost of each (the figures issue 17 is judged by).
+/// summed wall time and plan cost of each.
 fn print_fd_totals(ours: &[Row], theirs: &[Row]) {
     let fd: HashMap<(&str, &str), &Row> = theirs.iter().map(|r| ((r.set.as_str(), r.task.as_str()), r)).collect();
     let (mut both, mut ours_s, mut fd_s, mut ours_cost, mut fd_cost) = (0, 0.0, 0.0, 0u64, 0u64);
