@@ -7,24 +7,29 @@ use crate::engine::coalition::select::Outcome;
 use crate::engine::plan::{Plan, StepKind};
 use serde::{Deserialize, Serialize};
 
-/// A report on how a plan went.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+/// How a plan went when it was carried out.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
+#[schema(as = FeedbackRequest, example = json!({"outcome": "failure", "step": 2, "agent": "a2", "note": "dropped the block"}))]
 pub struct Report {
-    /// "success" or "failure".
     pub outcome: Verdict,
-    /// The step (1-based, as the plan numbers them) the report is about.
+    /// The step (1-based, as the plan numbers them) the report is about: its agent at its
+    /// action. Without it, `agent` alone means each of that agent's actions; neither, every
+    /// agent's actions (a success) or no role in particular (a failure).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 1)]
     pub step: Option<usize>,
-    /// The agent the report is about.
+    /// The agent the report is about (with `step`: the agent doing it).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub agent: Option<String>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(max_length = 4096)]
     pub note: Option<String>,
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "lowercase")]
+#[schema(as = FeedbackOutcome)]
 pub enum Verdict {
     Success,
     Failure,

@@ -12,7 +12,9 @@ pub use crate::engine::experience::{Column, RoleAtom};
 use crate::engine::plan;
 pub use crate::engine::plan::Plan as EnginePlan;
 pub use crate::engine::spatial::map::MapView;
+pub use crate::feedback::{Report as FeedbackRequest, Verdict as FeedbackOutcome};
 pub use crate::service::Progress;
+pub use crate::store::InteractionRow as Interaction;
 pub use crate::store::Status as PlanState;
 pub use crate::store::{PlanUse, PrecedentPage as PrecedentList, PrecedentSummary};
 use serde::{Deserialize, Serialize};
@@ -177,34 +179,9 @@ pub struct Plan {
     pub coalition: Option<crate::engine::coalition::Coalition>,
 }
 
-/// How a plan went when it was carried out.
-#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
-#[serde(deny_unknown_fields)]
-#[schema(example = json!({"outcome": "failure", "step": 2, "agent": "a2", "note": "dropped the block"}))]
-pub struct FeedbackRequest {
-    pub outcome: FeedbackOutcome,
-    /// The step (1-based, as the plan numbers them) the report is about: its agent at its
-    /// action. Without it, `agent` alone means each of that agent's actions; neither, every
-    /// agent's actions (a success) or no role in particular (a failure).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(minimum = 1)]
-    pub step: Option<u64>,
-    /// The agent the report is about (with `step`: the agent doing it).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub agent: Option<String>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(max_length = 4096)]
-    pub note: Option<String>,
-}
-
-#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq, Eq)]
-#[serde(rename_all = "lowercase")]
-pub enum FeedbackOutcome {
-    Success,
-    Failure,
-}
-
 /// A report as kept, with the interactions it records (what later role assignment reads).
+// The store's `FeedbackRow` with its report's fields inline (a flattened report would
+// document it as allOf a schema that denies the other fields).
 #[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct FeedbackRecord {
@@ -219,17 +196,6 @@ pub struct FeedbackRecord {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub note: Option<String>,
     pub interactions: Vec<Interaction>,
-}
-
-/// How an agent fared at an action.
-#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct Interaction {
-    pub agent: String,
-    pub action: String,
-    /// The step as it was done, without its agent (`stack c b`).
-    pub what: String,
-    pub success: bool,
 }
 
 /// A plan without engine JSON yet (queued or running), or without any (failed,

@@ -8,7 +8,7 @@ use serde::Serialize;
 /// Interactions read per planning call: the latest this many of a domain.
 const INTERACTIONS_READ: i64 = 10_000;
 
-/// A report as stored.
+/// A report as stored (documented as the API's `FeedbackRecord`).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct FeedbackRow {
     pub id: i64,
@@ -20,10 +20,13 @@ pub struct FeedbackRow {
     pub interactions: Vec<InteractionRow>,
 }
 
-#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
+/// How an agent fared at an action.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, serde::Deserialize, utoipa::ToSchema)]
+#[schema(as = Interaction)]
 pub struct InteractionRow {
     pub agent: String,
     pub action: String,
+    /// The step as it was done, without its agent (`stack c b`).
     pub what: String,
     pub success: bool,
 }
