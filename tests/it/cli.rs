@@ -1,46 +1,13 @@
 //! The real `hiermap` binary: the plan JSON contract, the text and IPC formats, exit codes
 //! (0 solved/valid, 1 not solved/invalid, 2 bad input) and `file:line:col` on stderr.
 
+use crate::common::bin::{code, hiermap, hiermap_stdin, stderr, stdout};
 use crate::common::fixture_path;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
-
-fn hiermap(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_hiermap"))
-        .args(args)
-        .stdin(Stdio::null())
-        .output()
-        .expect("the binary runs")
-}
-
-fn hiermap_stdin(args: &[&str], input: &str) -> Output {
-    use std::io::Write;
-    let mut child = Command::new(env!("CARGO_BIN_EXE_hiermap"))
-        .args(args)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("the binary runs");
-    child.stdin.take().unwrap().write_all(input.as_bytes()).unwrap();
-    child.wait_with_output().unwrap()
-}
 
 fn fx(rel: &str) -> String {
     fixture_path(rel).to_str().unwrap().to_string()
-}
-
-fn code(o: &Output) -> i32 {
-    o.status.code().expect("exited normally")
-}
-
-fn stdout(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
 fn plan_json(domain: &str, problem: &str, extra: &[&str]) -> (i32, Value, String) {

@@ -1,45 +1,12 @@
 //! `hiermap experience …` on the real binary and real SQLite files: list, show, export and
 //! import (into an empty base, twice), malformed documents, prune, delete, unknown ids.
 
+use crate::common::bin::{code, hiermap, hiermap_stdin, stderr, stdout};
 use crate::common::fixture_path;
 use hiermap::engine::generate::BLOCKS_DOMAIN;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
 use tempfile::TempDir;
-
-fn hiermap(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_hiermap"))
-        .args(args)
-        .stdin(Stdio::null())
-        .output()
-        .expect("the binary runs")
-}
-
-fn hiermap_stdin(args: &[&str], input: &str) -> Output {
-    use std::io::Write;
-    let mut child = Command::new(env!("CARGO_BIN_EXE_hiermap"))
-        .args(args)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("the binary runs");
-    child.stdin.take().unwrap().write_all(input.as_bytes()).unwrap();
-    child.wait_with_output().unwrap()
-}
-
-fn code(o: &Output) -> i32 {
-    o.status.code().expect("exited normally")
-}
-
-fn stdout(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
 
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()

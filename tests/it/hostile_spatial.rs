@@ -3,6 +3,7 @@
 //! and nothing from the file reaches an SVG picture unescaped. The maps are the project's own,
 //! built here.
 
+use crate::common::bin::hiermap;
 use hiermap::engine::budget::{Budget, Exhausted};
 use hiermap::engine::experience::NO_PRECEDENTS;
 use hiermap::engine::plan::PlanStatus;
@@ -11,7 +12,6 @@ use hiermap::engine::spatial::search::Space;
 use hiermap::engine::spatial::task::{MAX_WALLS, load_within};
 use hiermap::engine::spatial::{LoadError, load, plan_spatial, plan_spatial_within};
 use serde_json::{Value, json};
-use std::process::Command;
 use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
@@ -89,13 +89,6 @@ fn scattered(n: usize) -> Value {
         walls.push(json!([x, y, x + 0.5, y + 0.5]));
     }
     t
-}
-
-fn hiermap(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_hiermap"))
-        .args(args)
-        .output()
-        .expect("the binary runs")
 }
 
 /// Writes the domain and `task` into a fresh folder; their paths.

@@ -1,14 +1,7 @@
 //! The real binary on spatial tasks of the project's own: plan JSON with states, SVG, and
 //! bad input named by file and JSON path.
 
-use std::process::Command;
-
-fn hiermap(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_hiermap"))
-        .args(args)
-        .output()
-        .expect("the binary runs")
-}
+use crate::common::bin::hiermap;
 
 const DOMAIN: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/spatial/domain.json");
 const TASK: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/spatial/two-rooms.json");

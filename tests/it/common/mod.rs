@@ -3,6 +3,7 @@
 #![allow(dead_code)]
 
 pub mod app;
+pub mod bin;
 pub mod server;
 
 use hiermap::engine::Plan;
