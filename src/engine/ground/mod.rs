@@ -562,6 +562,13 @@ fn start_atoms(problem: &Problem, ctx: &Ctx, fluent: &[bool]) -> Result<StartAto
     Ok((atoms, init_atoms, static_init))
 }
 
+/// Whether a variant is to be instantiated this round, clearing its `active` mark: it was
+/// woken, and a variant without positive conditions gains nothing after the first round.
+fn due(active: &mut bool, first_round: bool, lits: &[Lit]) -> bool {
+    let woken = std::mem::replace(active, false);
+    woken && (first_round || lits.iter().any(|l| matches!(l, Lit::Pos(_))))
+}
+
 /// Relaxed reachability from the start situation: rounds of instantiating the action and
 /// rule variants whose conditions gained facts, until no predicate gains one.
 struct Reachability<'r> {
@@ -645,12 +652,8 @@ impl<'r> Reachability<'r> {
     fn action_round(&mut self, vi: usize, problem: &Problem) -> Result<(), PddlError> {
         let (ctx, budget) = (self.ctx, self.ctx.budget);
         let domain = ctx.domain;
-        if !self.active[vi] {
-            return Ok(());
-        }
-        self.active[vi] = false;
         let v = &self.variants[vi];
-        if !self.first_round && !v.lits.iter().any(|l| matches!(l, Lit::Pos(_))) {
+        if !due(&mut self.active[vi], self.first_round, &v.lits) {
             return Ok(());
         }
         let mut found: Vec<Vec<u32>> = vec![];
@@ -697,12 +700,8 @@ impl<'r> Reachability<'r> {
     fn axiom_round(&mut self, xi: usize) -> Result<(), PddlError> {
         let (ctx, budget) = (self.ctx, self.ctx.budget);
         let domain = ctx.domain;
-        if !self.axiom_active[xi] {
-            return Ok(());
-        }
-        self.axiom_active[xi] = false;
         let v = &self.axiom_variants[xi];
-        if !self.first_round && !v.lits.iter().any(|l| matches!(l, Lit::Pos(_))) {
+        if !due(&mut self.axiom_active[xi], self.first_round, &v.lits) {
             return Ok(());
         }
         let rule = v.rule(domain);
