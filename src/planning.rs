@@ -9,7 +9,7 @@ use crate::engine::pddl::{Domain, Problem};
 use crate::engine::plan::{Plan, PlanStatus};
 use crate::engine::spatial::{self, SpatialTask};
 use crate::engine::{EngineError, Hooks, PlanOptions, planner};
-use crate::store::{Store, StoreError};
+use crate::store::{Store, StoreError, Wanted};
 use std::time::{Duration, Instant};
 
 /// Precedents fetched per task: the most used of its goal's shape.
@@ -74,8 +74,13 @@ impl Experience {
         let mut keys = atoms.goal_preds();
         keys.sort();
         keys.dedup();
-        self.store
-            .candidates_blocking(&lifted.fingerprint, &atoms.goal_key(), &keys, CANDIDATES)
+        self.store.candidates(Wanted {
+            domain: &lifted.fingerprint,
+            goal_key: &atoms.goal_key(),
+            start_key: None,
+            goal_keys: &keys,
+            limit: CANDIDATES,
+        })
     }
 }
 
@@ -172,13 +177,13 @@ pub fn plan_learning(
                         return vec![];
                     }
                     let t0 = Instant::now();
-                    let found = x.store.candidates_blocking_from(
-                        &spatial::precedent::domain_of(space.task),
-                        &spatial::precedent::goal_key(space),
-                        Some(&spatial::precedent::start_key(space, &space.start())),
-                        &[],
-                        CANDIDATES,
-                    );
+                    let found = x.store.candidates(Wanted {
+                        domain: &spatial::precedent::domain_of(space.task),
+                        goal_key: &spatial::precedent::goal_key(space),
+                        start_key: Some(&spatial::precedent::start_key(space, &space.start())),
+                        goal_keys: &[],
+                        limit: CANDIDATES,
+                    });
                     retrieval += t0.elapsed();
                     found.unwrap_or_else(|e| {
                         failed = Some(e);
@@ -212,13 +217,13 @@ pub fn plan_learning(
                 let t0 = Instant::now();
                 let key = spatial::precedent::goal_key(&space);
                 let start = spatial::precedent::start_key(&space, &space.start());
-                candidates = x.store.candidates_blocking_from(
-                    &spatial::precedent::domain_of(t),
-                    &key,
-                    Some(&start),
-                    &[],
-                    CANDIDATES,
-                )?;
+                candidates = x.store.candidates(Wanted {
+                    domain: &spatial::precedent::domain_of(t),
+                    goal_key: &key,
+                    start_key: Some(&start),
+                    goal_keys: &[],
+                    limit: CANDIDATES,
+                })?;
                 replay_space = Some(space);
                 retrieval = t0.elapsed();
             }

@@ -27,7 +27,7 @@ use hiermap::engine::spatial::task::{Kind, Object};
 use hiermap::engine::spatial::{self, SpatialTask};
 use hiermap::engine::{Hooks, PlanOptions, planner};
 use hiermap::planning::{self, Experience, Use};
-use hiermap::store::Store;
+use hiermap::store::{Store, Wanted};
 use nalgebra::{Point2, Vector2};
 use serde::Serialize;
 use std::collections::HashSet;
@@ -1356,11 +1356,13 @@ fn scale(lab: &mut Lab, n: usize, quick: bool) -> Result<Scale, BenchError> {
         };
         let (fingerprint, key) = (experience::domain_fingerprint(&domain), atoms.goal_key());
         let t = Instant::now();
-        let got = lab.rt.block_on(
-            big.x
-                .store
-                .precedents_with_goal(&fingerprint, &key, planning::CANDIDATES),
-        );
+        let got = big.x.store.candidates(Wanted {
+            domain: &fingerprint,
+            goal_key: &key,
+            start_key: None,
+            goal_keys: &[],
+            limit: planning::CANDIDATES,
+        });
         query_ms.push(t.elapsed().as_secs_f64() * 1000.0);
         got.map_err(|e| BenchError::Io(e.to_string()))?;
     }
@@ -1370,7 +1372,7 @@ fn scale(lab: &mut Lab, n: usize, quick: bool) -> Result<Scale, BenchError> {
         p99_ms: percentile(&query_ms, 99.0),
     };
     println!(
-        "of which the store query alone (precedents_with_goal, up to {} rows decoded), {} calls on shapes in the base: \
+        "of which the store query alone (whole plans of the goal's shape, up to {} decoded), {} calls on shapes in the base: \
          p50 {:.3} ms, p99 {:.3} ms",
         planning::CANDIDATES,
         query.calls,

@@ -6,7 +6,6 @@
 
 use super::{Store, StoreError};
 use crate::engine::experience::Precedent;
-use sqlx::Connection;
 
 impl Store {
     /// Inserts `precedents` in one transaction; a precedent already stored (same id) has its
@@ -25,13 +24,10 @@ impl Store {
 
     /// Closes the base's connections (waiting for them), so that its files may be removed.
     pub async fn close(&self) {
-        self.readers.close();
+        self.retrieval.close();
         let (tx, rx) = tokio::sync::oneshot::channel();
         if self.writer.send(super::writer::Op::Close(tx)).is_ok() {
             let _ = rx.await;
-        }
-        if let Some(reader) = self.reader.lock().await.take() {
-            let _ = reader.close().await;
         }
         self.pool.close().await;
     }
@@ -76,19 +72,27 @@ mod tests {
             2
         );
         assert_eq!(store.precedent_count().await.unwrap(), 2);
-        let found = store.precedents_with_goal("d[p/1]", &p.goal_key(), 16).await.unwrap();
-        assert_eq!(found, vec![p.clone()]);
+        let find = |goal_key: String, goal_keys: &'static [&'static str]| {
+            let store = store.clone();
+            tokio::task::spawn_blocking(move || {
+                let keys: Vec<String> = goal_keys.iter().map(|k| k.to_string()).collect();
+                let found = store.candidates(crate::store::Wanted {
+                    domain: "d[p/1]",
+                    goal_key: &goal_key,
+                    start_key: None,
+                    goal_keys: &keys,
+                    limit: 16,
+                });
+                found.unwrap().iter().map(|p| (**p).clone()).collect::<Vec<_>>()
+            })
+        };
+        assert_eq!(find(p.goal_key(), &[]).await.unwrap(), vec![p.clone()]);
         // A part of a plan is found by its keys; a whole plan by its goal's shape.
         let mut part = q.clone();
         part.label = "so that q".into();
         store.save_precedents(std::slice::from_ref(&part)).await.unwrap();
-        let by_keys = store.parts_for("d[p/1]", &["q".to_string()], 16).await.unwrap();
-        assert_eq!(by_keys, vec![part.clone()]);
-        let both = store
-            .candidates("d[p/1]", &q.goal_key(), &["q".to_string()], 16)
-            .await
-            .unwrap();
-        assert_eq!(both.iter().map(|p| (**p).clone()).collect::<Vec<_>>(), vec![q, part]);
+        assert_eq!(find(String::new(), &["q"]).await.unwrap(), vec![part.clone()]);
+        assert_eq!(find(q.goal_key(), &["q"]).await.unwrap(), vec![q, part]);
         let saved: i64 = sqlx::query_scalar("SELECT saved FROM precedents WHERE id = ?1")
             .bind(precedent_id(&p))
             .fetch_one(&store.pool)

@@ -5,36 +5,22 @@
 use crate::engine::experience::{KnownId, Precedent, precedent_id};
 use crate::engine::plan::Plan;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
-use sqlx::{Connection, Row, SqliteConnection, SqlitePool};
+use sqlx::{Row, SqlitePool};
 use std::str::FromStr;
 use std::time::{Duration, Instant};
-
-/// The parts of plans of domain ?1 whose keys are all in the JSON array ?3, at most ?4, most
-/// used first: rowid `r` and the order columns. The domain's key sets are few; each within
-/// ?3 gives its most used parts from the index `precedents_parts_by_keyset`.
-macro_rules! parts_sql {
-    () => {
-        "SELECT q.rowid AS r, q.used, q.saved, q.id FROM part_keysets s
-         JOIN precedents q ON q.rowid IN (SELECT x.rowid FROM precedents x
-                                           WHERE x.domain = s.domain AND x.keyset = s.keyset AND x.label != ''
-                                           ORDER BY x.used DESC, x.saved DESC, x.id LIMIT ?4)
-         WHERE s.domain = ?1
-           AND NOT EXISTS (SELECT 1 FROM json_each(s.keyset) e WHERE e.value NOT IN (SELECT value FROM json_each(?3)))
-         ORDER BY q.used DESC, q.saved DESC, q.id LIMIT ?4"
-    };
-}
 
 mod admin;
 mod bulk;
 mod export;
 mod feedback;
 mod plans;
-mod reader;
+mod retrieval;
 mod status;
 mod writer;
 pub use export::{EXPORT_CHUNK, ExportSink, ExportSummary};
 pub use feedback::{FeedbackRow, InteractionRow};
 pub use plans::{Finished, NewPlan, PlanFilter, PlanRow, PlanSummaryRow};
+pub use retrieval::Wanted;
 pub use status::Status;
 pub use writer::{PlanRef, PlanSlot};
 
@@ -60,6 +46,9 @@ pub enum StoreError {
     /// The sink of a streamed export failed (its reader left, its disk is full).
     #[error("experience base: writing the export: {0}")]
     Export(std::io::Error),
+    /// The store was closed (the server is stopping).
+    #[error("experience base: closed")]
+    Closed,
     #[error("experience base: cannot start the writer thread: {0}")]
     Thread(#[from] std::io::Error),
     /// The file is not (or not a version of) a hiermap base: refused before anything in it
@@ -76,26 +65,11 @@ const BUSY_TIMEOUT: Duration = Duration::from_secs(30);
 #[derive(Clone)]
 pub struct Store {
     pool: SqlitePool,
-    /// Decoded precedents by id. A precedent's id is the hash of its structure, so an entry
-    /// can never go stale; only the counters change, and planning does not read them. `None`:
-    /// a row that failed to decode or failed the check, skipped without reading it again.
-    cache: std::sync::Arc<std::sync::Mutex<rustc_hash::FxHashMap<String, Option<std::sync::Arc<Precedent>>>>>,
-    /// A connection of its own for retrieval, the one read of every planning call: one round
-    /// trip to its SQLite thread per call, where a pooled connection costs a ping before it is
-    /// handed out and a task (and another ping) on the runtime to take it back, and the pool
-    /// opens its connections lazily, in the middle of planning calls. A caller that finds it
-    /// busy (another thread retrieving) uses the pool. It reads in autocommit mode, so it
-    /// sees what other clients of the file committed before each call. `None` once closed.
-    reader: std::sync::Arc<tokio::sync::Mutex<Option<SqliteConnection>>>,
-    /// Read-only connections for [`Store::candidates_blocking`], which reads on the calling
-    /// thread (see `reader.rs`).
-    readers: std::sync::Arc<reader::Readers>,
+    /// The read side: retrieval's connections and decoded precedents.
+    retrieval: std::sync::Arc<retrieval::Retrieval>,
     /// The writer of plan rows (a thread owning a connection; see `writer`).
     writer: tokio::sync::mpsc::UnboundedSender<writer::Op>,
 }
-
-/// Most decoded precedents kept in memory (the cache is emptied when it would grow past).
-const CACHE_LIMIT: usize = 4096;
 
 impl Store {
     /// Opens (creating if missing) the database at `url` and applies the migrations.
@@ -154,12 +128,6 @@ impl Store {
             migrator.run(&mut *tx).await?;
             tx.commit().await?;
         }
-        let reader = SqliteConnection::connect_with(&opts)
-            .await
-            .map_err(|source| StoreError::Open {
-                url: url.to_string(),
-                source,
-            })?;
         let writer = writer::spawn(
             writer::connect(&opts, in_memory)?,
             if in_memory {
@@ -170,9 +138,7 @@ impl Store {
         )?;
         let store = Store {
             pool,
-            cache: Default::default(),
-            reader: std::sync::Arc::new(tokio::sync::Mutex::new(Some(reader))),
-            readers: std::sync::Arc::new(reader::Readers::new(url, &opts)),
+            retrieval: std::sync::Arc::new(retrieval::Retrieval::new(&opts, in_memory)),
             writer,
         };
         store.key_unkeyed().await?;
@@ -199,152 +165,6 @@ impl Store {
                 .await?;
         }
         Ok(())
-    }
-
-    /// Precedents of a domain whose effects have the shape `goal_key` (the task's goal
-    /// shape), most used first: an indexed lookup, whatever the size of the base.
-    pub async fn precedents_with_goal(
-        &self,
-        domain: &str,
-        goal_key: &str,
-        limit: u32,
-    ) -> Result<Vec<Precedent>, StoreError> {
-        let rows = sqlx::query(
-            "SELECT roles, conditions, effects, columns, label, words FROM precedents
-             WHERE domain = ?1 AND goal_key = ?2 ORDER BY used DESC, saved DESC, id LIMIT ?3",
-        )
-        .bind(domain)
-        .bind(goal_key)
-        .bind(limit as i64)
-        .fetch_all(&self.pool)
-        .await?;
-        Ok(rows
-            .iter()
-            .filter_map(|r| usable(precedent_of_row(r, domain)))
-            .collect())
-    }
-
-    /// The candidates for a task: whole plans of its goal's shape, then parts of plans whose
-    /// effects name only predicates in `goal_keys` (each kind most used first, at most
-    /// `limit` of each). One query, index-driven whatever the size of the base: whole plans
-    /// by their goal shape; parts through the key sets of the domain's parts
-    /// (`part_keysets`), each set within `goal_keys` read most used first from its index,
-    /// `limit` at most per set. It returns the structure of each candidate too, decoded only
-    /// for those not decoded before (a precedent's id is the hash of its structure).
-    pub async fn candidates(
-        &self,
-        domain: &str,
-        goal_key: &str,
-        goal_keys: &[String],
-        limit: u32,
-    ) -> Result<Vec<std::sync::Arc<Precedent>>, StoreError> {
-        self.candidates_from(domain, goal_key, None, goal_keys, limit).await
-    }
-
-    /// [`Store::candidates`], offering first (before the most used) the whole plans whose
-    /// conditions have the shape `start_key` of the task's start ([`Precedent::start_key`]).
-    pub async fn candidates_from(
-        &self,
-        domain: &str,
-        goal_key: &str,
-        start_key: Option<&str>,
-        goal_keys: &[String],
-        limit: u32,
-    ) -> Result<Vec<std::sync::Arc<Precedent>>, StoreError> {
-        // One row (the ids in order) for the common case where every candidate was decoded
-        // before: a result of many rows comes back from SQLite's thread row by row, and each
-        // row can cost the caller a wake-up, which on busy cores is what makes retrieval slow.
-        let query = sqlx::query_scalar::<_, String>(CANDIDATES_SQL)
-            .bind(domain)
-            .bind(goal_key)
-            .bind(serde_json::to_string(goal_keys).expect("keys serialise"))
-            .bind(limit as i64)
-            .bind(start_key);
-        let ids = match self.reader.try_lock() {
-            Ok(mut reader) if reader.is_some() => query.fetch_one(reader.as_mut().expect("open")).await?,
-            _ => query.fetch_one(&self.pool).await?,
-        };
-        let ids: Vec<String> =
-            serde_json::from_str(&ids).map_err(|e| StoreError::Corrupt(format!("candidate ids: {e}")))?;
-        let missing = self.missing(&ids);
-        if !missing.is_empty() {
-            let rows = sqlx::query(MISSING_SQL)
-                .bind(serde_json::to_string(&missing).expect("ids serialise"))
-                .fetch_all(&self.pool)
-                .await?;
-            let mut decoded: Vec<(String, Option<Precedent>)> = vec![];
-            for r in &rows {
-                let id = r.try_get::<String, _>("id")?;
-                decoded.push((id, usable(precedent_of_row(r, domain))));
-            }
-            self.remember(decoded);
-        }
-        Ok(self.cached(&ids))
-    }
-
-    /// The ids among `ids` not decoded yet.
-    fn missing<'a>(&self, ids: &'a [String]) -> Vec<&'a String> {
-        let cache = self.cache.lock().expect("cache lock");
-        ids.iter().filter(|id| !cache.contains_key(*id)).collect()
-    }
-
-    /// Keeps decoded precedents by id (emptying the cache when it would grow past its limit).
-    fn remember(&self, decoded: Vec<(String, Option<Precedent>)>) {
-        let mut cache = self.cache.lock().expect("cache lock");
-        if cache.len() + decoded.len() > CACHE_LIMIT {
-            cache.clear();
-        }
-        cache.extend(decoded.into_iter().map(|(id, p)| (id, p.map(std::sync::Arc::new))));
-    }
-
-    /// Keeps the precedents a plan of this process leaves as if decoded: they are the
-    /// engine's own (their words made from the plan's trace, known to fit), so a later
-    /// replay of them here need not compare their words again. A row edited afterwards is
-    /// not read while this copy is kept; a process that did not make it decodes and checks it.
-    pub(crate) fn remember_made(&self, precedents: &[Precedent]) {
-        self.remember(
-            precedents
-                .iter()
-                .map(|p| {
-                    let id = precedent_id(p);
-                    let mut p = p.clone();
-                    p.known_id = KnownId::new(id.clone());
-                    (id, Some(p))
-                })
-                .collect(),
-        );
-    }
-
-    /// The decoded precedents of `ids`, in order. A precedent deleted between the two
-    /// queries (or evicted since) is simply not offered.
-    fn cached(&self, ids: &[String]) -> Vec<std::sync::Arc<Precedent>> {
-        let cache = self.cache.lock().expect("cache lock");
-        ids.iter().filter_map(|id| cache.get(id).cloned().flatten()).collect()
-    }
-
-    /// Precedents of parts of plans in a domain whose effects name only predicates in
-    /// `goal_keys`, most used first.
-    pub async fn parts_for(
-        &self,
-        domain: &str,
-        goal_keys: &[String],
-        limit: u32,
-    ) -> Result<Vec<Precedent>, StoreError> {
-        let rows = sqlx::query(concat!(
-            "SELECT p.roles, p.conditions, p.effects, p.columns, p.label, p.words FROM (",
-            parts_sql!(),
-            ") c JOIN precedents p ON p.rowid = c.r ORDER BY c.used DESC, c.saved DESC, c.id"
-        ))
-        .bind(domain)
-        .bind("") // ?2: not used
-        .bind(serde_json::to_string(goal_keys).expect("keys serialise"))
-        .bind(limit as i64)
-        .fetch_all(&self.pool)
-        .await?;
-        Ok(rows
-            .iter()
-            .filter_map(|r| usable(precedent_of_row(r, domain)))
-            .collect())
     }
 
     /// Saves a planned task, its plan and (if any) its precedent in one immediate
@@ -469,34 +289,6 @@ fn refuse_foreign(path: &std::path::Path, migrator: &sqlx::migrate::Migrator) ->
     }
     Ok(())
 }
-
-/// [`Store::candidates`]' query: domain ?1, goal shape ?2, goal keys ?3 (a JSON array), limit
-/// ?4, start shape ?5 (NULL: none); one row, the candidates' ids as a JSON array: whole plans
-/// of the start's shape (at most two), then the most used whole plans, then parts. Each
-/// part names its index: the planner, seeing `label = ''` match the partial start index,
-/// would otherwise read the goal's rows through it and sort them all by use.
-const CANDIDATES_SQL: &str = concat!(
-    "SELECT json_group_array(id ORDER BY kind, used DESC, saved DESC, id) FROM (
-         SELECT min(kind) AS kind, used, saved, id FROM (
-             SELECT -1 AS kind, used, saved, id FROM (
-                 SELECT used, saved, id FROM precedents INDEXED BY precedents_by_start
-                 WHERE domain = ?1 AND goal_key = ?2 AND start_key = ?5 AND label = ''
-                 ORDER BY used DESC, saved DESC, id LIMIT 2)
-             UNION ALL
-             SELECT 0, used, saved, id FROM (
-                 SELECT used, saved, id FROM precedents INDEXED BY precedents_by_goal_order
-                 WHERE domain = ?1 AND goal_key = ?2 AND label = ''
-                 ORDER BY used DESC, saved DESC, id LIMIT ?4))
-         GROUP BY id
-         UNION ALL
-         SELECT 1, used, saved, id FROM (",
-    parts_sql!(),
-    "))"
-);
-
-/// The structural columns of the precedents whose ids are in the JSON array ?1.
-const MISSING_SQL: &str = "SELECT id, roles, conditions, effects, columns, label, words FROM precedents
-                           WHERE id IN (SELECT value FROM json_each(?1))";
 
 /// A precedent's row (or `saved` raised of the one already there), giving `saved`.
 const INSERT_PRECEDENT_SQL: &str = "INSERT INTO precedents (id, domain, roles, conditions, effects, columns, goal_key, label, words, keyset, start_key)
@@ -666,6 +458,44 @@ mod tests {
         }
     }
 
+    /// The candidates of `wanted` read on a blocking thread, as a planning caller reads them.
+    async fn candidates(
+        store: &Store,
+        domain: &str,
+        goal_key: &str,
+        start_key: Option<&str>,
+        goal_keys: &[String],
+        limit: u32,
+    ) -> Result<Vec<Arc<Precedent>>, StoreError> {
+        let (store, domain, goal_key, start_key, goal_keys) = (
+            store.clone(),
+            domain.to_string(),
+            goal_key.to_string(),
+            start_key.map(str::to_string),
+            goal_keys.to_vec(),
+        );
+        tokio::task::spawn_blocking(move || {
+            store.candidates(Wanted {
+                domain: &domain,
+                goal_key: &goal_key,
+                start_key: start_key.as_deref(),
+                goal_keys: &goal_keys,
+                limit,
+            })
+        })
+        .await
+        .unwrap()
+    }
+
+    /// The parts among the candidates (asked with a goal shape no whole plan has).
+    async fn parts_offered(store: &Store, domain: &str, goal_keys: &[String], limit: u32) -> Vec<Precedent> {
+        owned(
+            &candidates(store, domain, "no whole plan", None, goal_keys, limit)
+                .await
+                .unwrap(),
+        )
+    }
+
     async fn set_used(store: &Store, p: &Precedent, used: i64) {
         sqlx::query("UPDATE precedents SET used = ?1 WHERE id = ?2")
             .bind(used)
@@ -699,22 +529,14 @@ mod tests {
             set_used(&store, p, 10 + k as i64).await;
         }
         let key = mine.goal_key();
-        let by_use = store.candidates(DOMAIN, &key, &[], 8).await.unwrap();
+        let by_use = candidates(&store, DOMAIN, &key, None, &[], 8).await.unwrap();
         assert_eq!(by_use.len(), 8);
         assert!(!by_use.iter().any(|p| **p == mine), "by use alone it is not offered");
         let start = mine.start_key();
-        let got = store.candidates_from(DOMAIN, &key, Some(&start), &[], 8).await.unwrap();
+        let got = candidates(&store, DOMAIN, &key, Some(&start), &[], 8).await.unwrap();
         assert_eq!(*got[0], mine, "the precedent of the task's start comes first");
         assert_eq!(got.len(), 9, "then the most used, as before");
         assert_eq!(&got[1..], &by_use[..]);
-        let blocking = {
-            let (store, key, start) = (store.clone(), key.clone(), start.clone());
-            tokio::task::spawn_blocking(move || store.candidates_blocking_from(DOMAIN, &key, Some(&start), &[], 8))
-                .await
-                .unwrap()
-                .unwrap()
-        };
-        assert_eq!(blocking, got);
         store.close().await;
         // A base written before start keys existed is keyed when opened.
         let reopened = Store::open(&format!("sqlite://{}", dir.path().join("s.db").display()))
@@ -728,10 +550,7 @@ mod tests {
         let reopened = Store::open(&format!("sqlite://{}", dir.path().join("s.db").display()))
             .await
             .unwrap();
-        let got = reopened
-            .candidates_from(DOMAIN, &key, Some(&start), &[], 8)
-            .await
-            .unwrap();
+        let got = candidates(&reopened, DOMAIN, &key, Some(&start), &[], 8).await.unwrap();
         assert_eq!(*got[0], mine);
         reopened.close().await;
     }
@@ -770,12 +589,11 @@ mod tests {
             for limit in [1, 2, 4, 100] {
                 let want: Vec<Precedent> = expected.iter().take(limit).cloned().collect();
                 assert_eq!(
-                    store.parts_for(DOMAIN, &keys, limit as u32).await.unwrap(),
+                    parts_offered(&store, DOMAIN, &keys, limit as u32).await,
                     want,
                     "goal {goal:?}, limit {limit}"
                 );
-                let got = store
-                    .candidates(DOMAIN, &whole.goal_key(), &keys, limit as u32)
+                let got = candidates(&store, DOMAIN, &whole.goal_key(), None, &keys, limit as u32)
                     .await
                     .unwrap();
                 assert_eq!(*got[0], whole);
@@ -787,87 +605,114 @@ mod tests {
         other.domain = "e[p/1]".into();
         store.save_precedents(std::slice::from_ref(&other)).await.unwrap();
         assert_eq!(
-            store.parts_for("e[p/1]", &["p".to_string()], 8).await.unwrap(),
+            parts_offered(&store, "e[p/1]", &["p".to_string()], 8).await,
             vec![other]
         );
-        // The retrieval connection answers, and so does the pool when it is busy.
-        let busy = store.reader.lock().await;
-        let got = store.candidates(DOMAIN, &whole.goal_key(), &[], 8).await.unwrap();
-        drop(busy);
-        assert_eq!(got, store.candidates(DOMAIN, &whole.goal_key(), &[], 8).await.unwrap());
         store.close().await;
     }
 
-    /// `store.candidates_blocking(...)` on a blocking thread, as a planning caller runs it.
     async fn blocking(store: &Store, goal_key: &str, keys: &[String], limit: u32) -> Vec<Arc<Precedent>> {
-        let (store, goal_key, keys) = (store.clone(), goal_key.to_string(), keys.to_vec());
-        tokio::task::spawn_blocking(move || store.candidates_blocking(DOMAIN, &goal_key, &keys, limit))
-            .await
-            .unwrap()
-            .unwrap()
+        candidates(store, DOMAIN, goal_key, None, keys, limit).await.unwrap()
     }
 
+    /// What retrieval should offer from `all` (precedents with their `used` counts, each
+    /// saved once): whole plans of `shape`, most used first (ties by id), at most `limit`; then
+    /// parts whose key set is within `keys`, at most `limit` a key set, most used first, at
+    /// most `limit` in all.
+    fn offered(all: &[(Precedent, i64)], shape: &str, keys: &[String], limit: usize) -> Vec<Precedent> {
+        let by_use = |v: &mut Vec<&(Precedent, i64)>| {
+            v.sort_by(|a, b| b.1.cmp(&a.1).then_with(|| precedent_id(&a.0).cmp(&precedent_id(&b.0))))
+        };
+        let mut whole: Vec<&(Precedent, i64)> = all
+            .iter()
+            .filter(|(p, _)| !p.is_part() && p.goal_key() == shape)
+            .collect();
+        by_use(&mut whole);
+        whole.truncate(limit);
+        let mut sets: Vec<Vec<String>> = all.iter().filter(|(p, _)| p.is_part()).map(|(p, _)| p.keys()).collect();
+        sets.sort();
+        sets.dedup();
+        let mut parts = vec![];
+        for set in sets.iter().filter(|set| set.iter().all(|k| keys.contains(k))) {
+            let mut of_set: Vec<&(Precedent, i64)> =
+                all.iter().filter(|(p, _)| p.is_part() && p.keys() == *set).collect();
+            by_use(&mut of_set);
+            parts.extend(of_set.into_iter().take(limit));
+        }
+        by_use(&mut parts);
+        parts.truncate(limit);
+        whole.into_iter().chain(parts).map(|(p, _)| p.clone()).collect()
+    }
+
+    /// Retrieval offers what the rules say, from a file and from an in-memory base, read
+    /// cold (decoding each row) and warm (from the decoded precedents), by the client that
+    /// wrote the rows and by another.
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-    async fn blocking_and_async_candidates_agree() {
+    async fn candidates_are_the_most_used_of_their_shape_and_key_sets() {
         let dir = tempfile::tempdir().unwrap();
-        let url = format!("sqlite://{}", dir.path().join("r.db").display());
-        let store = Store::open(&url).await.unwrap();
-        // Whole plans of two goal shapes and parts of several key sets, with used counts that
-        // tie and that differ.
-        let mut all = vec![];
-        for k in 0..5 {
-            all.push((precedent(&["p", "q"], "", &format!("pq-{k}")), k % 3));
-            all.push((precedent(&["r"], "", &format!("r-{k}")), k % 2));
-        }
-        let sets: [&[&str]; 5] = [&["p"], &["q"], &["p", "q"], &["q", "r"], &[]];
-        for (i, set) in sets.iter().enumerate() {
-            for k in 0..4 {
-                all.push((precedent(set, "so that", &format!("{i}-{k}")), (i + k) as i64 % 3));
+        let file = format!("sqlite://{}", dir.path().join("r.db").display());
+        for url in [file.as_str(), "sqlite::memory:"] {
+            let store = Store::open(url).await.unwrap();
+            // Whole plans of two goal shapes and parts of several key sets, with used counts
+            // that tie and that differ.
+            let mut all = vec![];
+            for k in 0..5 {
+                all.push((precedent(&["p", "q"], "", &format!("pq-{k}")), k % 3));
+                all.push((precedent(&["r"], "", &format!("r-{k}")), k % 2));
             }
-        }
-        let precedents: Vec<Precedent> = all.iter().map(|(p, _)| p.clone()).collect();
-        store.save_precedents(&precedents).await.unwrap();
-        for (p, used) in &all {
-            set_used(&store, p, *used).await;
-        }
-        let shapes = [
-            precedent(&["p", "q"], "", "").goal_key(),
-            precedent(&["r"], "", "").goal_key(),
-            "no such shape".to_string(),
-        ];
-        let goals: [&[&str]; 5] = [&[], &["p"], &["p", "q"], &["q", "r"], &["p", "q", "r"]];
-        // Cold: each store decodes what it has not seen (the async one through sqlx, the
-        // blocking one through its reader); then warm, from their caches.
-        let other = Store::open(&url).await.unwrap();
-        for round in ["cold", "warm"] {
-            for shape in &shapes {
-                for goal in goals {
-                    let keys: Vec<String> = goal.iter().map(|s| s.to_string()).collect();
-                    for limit in [1, 3, 8] {
-                        let want = store.candidates(DOMAIN, shape, &keys, limit).await.unwrap();
-                        let got = blocking(&other, shape, &keys, limit).await;
-                        assert_eq!(got, want, "{round}: shape {shape}, goal {goal:?}, limit {limit}");
-                        assert_eq!(blocking(&store, shape, &keys, limit).await, want);
-                        // Decoded with the row's id, as sqlx's path does.
-                        for p in &got {
-                            assert_eq!(
-                                format!("{:?}", p.known_id),
-                                format!("{:?}", KnownId::new(crate::engine::experience::structure_id(p)))
-                            );
+            let sets: [&[&str]; 5] = [&["p"], &["q"], &["p", "q"], &["q", "r"], &[]];
+            for (i, set) in sets.iter().enumerate() {
+                for k in 0..4 {
+                    all.push((precedent(set, "so that", &format!("{i}-{k}")), (i + k) as i64 % 3));
+                }
+            }
+            let precedents: Vec<Precedent> = all.iter().map(|(p, _)| p.clone()).collect();
+            store.save_precedents(&precedents).await.unwrap();
+            for (p, used) in &all {
+                set_used(&store, p, *used).await;
+            }
+            let shapes = [
+                precedent(&["p", "q"], "", "").goal_key(),
+                precedent(&["r"], "", "").goal_key(),
+                "no such shape".to_string(),
+            ];
+            let goals: [&[&str]; 5] = [&[], &["p"], &["p", "q"], &["q", "r"], &["p", "q", "r"]];
+            // An in-memory base has no other client: it is read by its own twice.
+            let other = if url == file {
+                Store::open(url).await.unwrap()
+            } else {
+                store.clone()
+            };
+            for round in ["cold", "warm"] {
+                for shape in &shapes {
+                    for goal in goals {
+                        let keys: Vec<String> = goal.iter().map(|s| s.to_string()).collect();
+                        for limit in [1, 3, 8] {
+                            let want = offered(&all, shape, &keys, limit as usize);
+                            let got = blocking(&other, shape, &keys, limit).await;
+                            let at = format!("{url} {round}: shape {shape}, goal {goal:?}, limit {limit}");
+                            assert_eq!(owned(&got), want, "{at}");
+                            assert_eq!(owned(&blocking(&store, shape, &keys, limit).await), want, "{at}");
+                            // Decoded with the row's id.
+                            for p in &got {
+                                assert_eq!(
+                                    format!("{:?}", p.known_id),
+                                    format!("{:?}", KnownId::new(crate::engine::experience::structure_id(p)))
+                                );
+                            }
+                            assert!(!want.is_empty() || shape == "no such shape", "{at}");
                         }
-                        assert!(!want.is_empty() || (shape == "no such shape" && goal.is_empty()));
                     }
                 }
             }
+            if url == file {
+                other.close().await;
+            }
+            // A closed store's readers are gone.
+            store.close().await;
+            let r = candidates(&store, DOMAIN, &shapes[0], None, &[], 8).await;
+            assert!(matches!(r, Err(StoreError::Closed)), "{r:?}");
         }
-        other.close().await;
-        // A closed store's readers are gone; a read fails as the closed pool does.
-        store.close().await;
-        let closed = store.clone();
-        let r = tokio::task::spawn_blocking(move || closed.candidates_blocking(DOMAIN, &shapes[0], &[], 8))
-            .await
-            .unwrap();
-        assert!(matches!(r, Err(StoreError::Sql(sqlx::Error::PoolClosed))), "{r:?}");
     }
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -976,24 +821,20 @@ mod tests {
         let keys = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
         assert_eq!(
             owned(
-                &store
-                    .candidates(DOMAIN, &whole.goal_key(), &keys(&["p", "q"]), 8)
+                &candidates(&store, DOMAIN, &whole.goal_key(), None, &keys(&["p", "q"]), 8)
                     .await
                     .unwrap()
             ),
             vec![whole.clone(), part.clone()]
         );
         assert_eq!(
-            store.parts_for(DOMAIN, &keys(&["p"]), 8).await.unwrap(),
+            parts_offered(&store, DOMAIN, &keys(&["p"]), 8).await,
             Vec::<Precedent>::new()
         );
         // A part saved after the migration joins the old ones of its key set.
         let new = precedent(&["p", "q"], "so that", "new part");
         store.save_precedents(std::slice::from_ref(&new)).await.unwrap();
-        assert_eq!(
-            store.parts_for(DOMAIN, &keys(&["p", "q", "r"]), 8).await.unwrap().len(),
-            3
-        );
+        assert_eq!(parts_offered(&store, DOMAIN, &keys(&["p", "q", "r"]), 8).await.len(), 3);
         store.close().await;
     }
 }

@@ -325,7 +325,7 @@ fn answer(op: Op, r: Result<Done, StoreError>) {
 
 /// The error of a write sent to a writer that has stopped (the store was closed).
 pub(crate) fn gone() -> StoreError {
-    StoreError::Sql(sqlx::Error::PoolClosed)
+    StoreError::Closed
 }
 
 /// Opens the writer's connection to the base sqlx's `opts` open (the same file, or the same
