@@ -352,7 +352,5 @@ fn show_text(d: &PrecedentDetail) -> String {
 
 /// The export form of the precedent with `used_by` beside it.
 fn show_json(d: &PrecedentDetail) -> serde_json::Value {
-    let mut v = d.stored.to_json();
-    v["used_by"] = serde_json::to_value(&d.used_by).expect("plan uses serialise");
-    v
+    serde_json::to_value(d).expect("precedents serialise")
 }

@@ -1,13 +1,41 @@
 //! Health, Prometheus metrics, the OpenAPI document, and the JSON answers of unknown routes.
 
-use super::schema::{ErrorBody, Health, HealthStatus, QueueLoad};
+use super::schema::ErrorBody;
 use super::{ApiError, AppState};
 use crate::service::{PLANNING_BUCKETS, Status};
 use axum::extract::State;
 use axum::http::{StatusCode, Uri, header};
 use axum::response::{IntoResponse, Response};
+use serde::{Deserialize, Serialize};
 use std::fmt::Write;
 use std::sync::atomic::Ordering;
+use utoipa::ToSchema;
+
+#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum HealthStatus {
+    Ok,
+    Stopping,
+}
+
+/// What `GET /api/health` answers.
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Health {
+    pub status: HealthStatus,
+    pub version: String,
+    pub uptime_s: f64,
+    pub queue: QueueLoad,
+    pub workers: u64,
+}
+
+#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct QueueLoad {
+    pub waiting: u64,
+    pub running: u64,
+    pub capacity: u64,
+}
 
 #[utoipa::path(
     get,

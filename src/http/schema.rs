@@ -1,22 +1,26 @@
 //! The JSON shapes of the API as OpenAPI schemas.
 //!
-//! The engine's plan types (and the store's plan status, the service's progress) derive
-//! their schemas where they are defined; the API's shapes here are made of them instead of
-//! copying them. Where the store or the
-//! service hands over JSON (a precedent, the export document), the tests below serialise
-//! real values, read them back into these structs (which deny unknown fields) and write
-//! them again: a field added, removed or renamed on either side fails them, so the
-//! document cannot drift from what the server sends.
+//! The engine's types (plans, precedents, their words), the store's (a plan's status and
+//! kind, a stored precedent, an exported plan) and the service's progress derive their
+//! schemas where they are defined; the API's shapes here are made of them instead of copying
+//! them. The tests below serialise real values, read them back into the documented types
+//! (those here deny unknown fields) and write them again, so the document cannot drift from
+//! what the server sends.
 
 pub use crate::engine::experience::{Column, RoleAtom};
+pub use crate::engine::experience::{Piece, Template, Words};
 use crate::engine::plan;
 pub use crate::engine::plan::Plan as EnginePlan;
 pub use crate::engine::spatial::map::MapView;
 pub use crate::feedback::{Report as FeedbackRequest, Verdict as FeedbackOutcome};
 pub use crate::service::Progress;
 pub use crate::store::InteractionRow as Interaction;
+pub use crate::store::PlanKind as JobKind;
 pub use crate::store::Status as PlanState;
-pub use crate::store::{PlanUse, PrecedentPage as PrecedentList, PrecedentSummary};
+pub use crate::store::{
+    PlanRecord, PlanUse, PrecedentDetail, PrecedentPage as PrecedentList, PrecedentSummary,
+    StoredPrecedent as Precedent,
+};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use utoipa::ToSchema;
@@ -123,33 +127,6 @@ pub(crate) fn validate_example() -> Value {
 
 // ---------------------------------------------------------------------------------------
 // Plans
-
-/// The kind of a posted task.
-#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq, Eq)]
-pub enum JobKind {
-    #[serde(rename = "pddl")]
-    Pddl,
-    #[serde(rename = "spatial")]
-    Spatial,
-    #[serde(rename = "multi-agent")]
-    MultiAgent,
-}
-
-impl JobKind {
-    pub fn name(self) -> &'static str {
-        match self {
-            JobKind::Pddl => "pddl",
-            JobKind::Spatial => "spatial",
-            JobKind::MultiAgent => "multi-agent",
-        }
-    }
-
-    pub fn parse(s: &str) -> Option<JobKind> {
-        [JobKind::Pddl, JobKind::Spatial, JobKind::MultiAgent]
-            .into_iter()
-            .find(|k| k.name() == s)
-    }
-}
 
 /// A plan with its engine JSON (the CLI's `--format json`) and the fields the API adds:
 /// `id`, `name`, `created_at`, `status`, and when known `finished_at`, `error`, `progress`.
@@ -294,126 +271,12 @@ pub struct ValidateResult {
 }
 
 // ---------------------------------------------------------------------------------------
-// Health
-
-#[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq, Eq)]
-#[serde(rename_all = "lowercase")]
-pub enum HealthStatus {
-    Ok,
-    Stopping,
-}
-
-#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct Health {
-    pub status: HealthStatus,
-    pub version: String,
-    pub uptime_s: f64,
-    pub queue: QueueLoad,
-    pub workers: u64,
-}
-
-#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct QueueLoad {
-    pub waiting: u64,
-    pub running: u64,
-    pub capacity: u64,
-}
-
-// ---------------------------------------------------------------------------------------
 // Precedents and the experience base
-
-/// Text with roles in it: `["I unstack ", 0, " ", 1, "."]` (a number is a role's index).
-#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
-pub struct Template(pub Vec<Piece>);
-
-#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
-#[serde(untagged)]
-pub enum Piece {
-    Text(String),
-    Role(u32),
-}
-
-/// A plan's explanation in role terms.
-#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct Words {
-    pub steps: Vec<Template>,
-    pub summary: Template,
-    /// Sub-plans: [from, to, label].
-    pub parts: Vec<(u64, u64, Template)>,
-    /// Facts the plan touches, with their truth at the start.
-    pub touched: Vec<(RoleAtom, bool)>,
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub goal_order: Vec<u32>,
-}
-
-/// A precedent as the base keeps and exports it: its id and counters, then its structure.
-#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct Precedent {
-    pub id: String,
-    /// Times a plan produced it.
-    pub saved: i64,
-    /// Times it was reused.
-    pub used: i64,
-    pub created_at: String,
-    /// The domain's fingerprint.
-    pub domain: String,
-    /// Role types, by role index.
-    pub roles: Vec<String>,
-    pub conditions: Vec<RoleAtom>,
-    pub effects: Vec<RoleAtom>,
-    pub columns: Vec<Column>,
-    #[serde(default, skip_serializing_if = "String::is_empty")]
-    pub label: String,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub words: Option<Words>,
-}
-
-/// A precedent with the plans that reused it.
-#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct PrecedentDetail {
-    pub id: String,
-    pub saved: i64,
-    pub used: i64,
-    pub created_at: String,
-    pub domain: String,
-    pub roles: Vec<String>,
-    pub conditions: Vec<RoleAtom>,
-    pub effects: Vec<RoleAtom>,
-    pub columns: Vec<Column>,
-    #[serde(default, skip_serializing_if = "String::is_empty")]
-    pub label: String,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub words: Option<Words>,
-    pub used_by: Vec<PlanUse>,
-}
 
 #[derive(Serialize, Deserialize, ToSchema, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ExportFormat {
     #[serde(rename = "hiermap-experience")]
     HiermapExperience,
-}
-
-/// A stored plan with its task, as exported.
-#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct PlanRecord {
-    pub kind: JobKind,
-    pub domain: String,
-    pub problem: String,
-    /// UTC, such as 2026-01-31T12:00:00.000Z.
-    #[schema(pattern = r"^[0-9]{4}-[0-9]{2}-[0-9]{2}T[0-9]{2}:[0-9]{2}:[0-9]{2}(\.[0-9]+)?Z$")]
-    pub created_at: String,
-    /// A finished plan's status (never queued or running).
-    pub status: PlanState,
-    pub length: i64,
-    pub planning_ms: f64,
-    pub reused: bool,
-    pub body: EnginePlan,
 }
 
 /// The experience base in the export format (docs/experience-format.md).

@@ -17,12 +17,9 @@ pub const EXPORT_FORMAT: &str = "hiermap-experience";
 /// The version of the export document this build writes and reads.
 pub const EXPORT_VERSION: u64 = 1;
 /// The task kinds of an exported plan.
-const PLAN_KINDS: [&str; 3] = ["pddl", "spatial", "multi-agent"];
 /// The status of an imported plan that said it was solved but whose steps the validator
 /// could not pass here (the record lacks its task's text, or the steps fail it).
 pub const UNVERIFIED: &str = "unverified";
-/// Keys an exported precedent carries beside the `Precedent` fields.
-const META_KEYS: [&str; 4] = ["id", "saved", "used", "created_at"];
 
 /// One line of the precedents list: a precedent's id, domain, size and counters.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, serde::Deserialize, utoipa::ToSchema)]
@@ -55,38 +52,25 @@ pub struct PrecedentPage {
     pub next_cursor: Option<String>,
 }
 
-/// A stored precedent with its counters.
-#[derive(Clone, Debug, PartialEq)]
+/// A stored precedent with its counters, as the base exports it: `id`, `saved`, `used`,
+/// `created_at`, then every field of the precedent as serde writes it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+#[schema(as = Precedent)]
 pub struct StoredPrecedent {
     pub id: String,
-    pub precedent: Precedent,
     /// Times a plan produced it.
     pub saved: i64,
     /// Times it was reused.
     pub used: i64,
     pub created_at: String,
+    #[serde(flatten)]
+    pub precedent: Precedent,
 }
 
 impl StoredPrecedent {
-    /// The export form: `id`, `saved`, `used`, `created_at`, then every field of the
-    /// precedent as serde writes it.
+    /// The export form.
     pub fn to_json(&self) -> Value {
-        let mut m = Map::new();
-        m.insert("id".into(), Value::String(self.id.clone()));
-        m.insert("saved".into(), Value::from(self.saved));
-        m.insert("used".into(), Value::from(self.used));
-        m.insert("created_at".into(), Value::String(self.created_at.clone()));
-        let Value::Object(fields) = serde_json::to_value(&self.precedent).expect("precedents serialise") else {
-            unreachable!("a struct with named fields serialises to a JSON object")
-        };
-        for (k, v) in fields {
-            debug_assert!(
-                !META_KEYS.contains(&k.as_str()),
-                "precedent field {k} collides with a counter"
-            );
-            m.insert(k, v);
-        }
-        Value::Object(m)
+        serde_json::to_value(self).expect("precedents serialise")
     }
 }
 
@@ -99,8 +83,9 @@ pub struct PlanUse {
 }
 
 /// A precedent with the plans that reused it.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct PrecedentDetail {
+    #[serde(flatten)]
     pub stored: StoredPrecedent,
     pub used_by: Vec<PlanUse>,
 }
@@ -129,18 +114,25 @@ pub struct PruneReport {
     pub kept: i64,
 }
 
-/// A stored plan with its task, as exported.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// A stored plan with its task, as exported. Kind and status stay text here, so that an
+/// import names the place of a wrong one.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct PlanRecord {
+    #[schema(value_type = super::PlanKind)]
     pub kind: String,
     pub domain: String,
     pub problem: String,
+    /// UTC, such as 2026-01-31T12:00:00.000Z.
+    #[schema(pattern = r"^[0-9]{4}-[0-9]{2}-[0-9]{2}T[0-9]{2}:[0-9]{2}:[0-9]{2}(\.[0-9]+)?Z$")]
     pub created_at: String,
+    /// A finished plan's status (never queued or running).
+    #[schema(value_type = super::Status)]
     pub status: String,
     pub length: i64,
     pub planning_ms: f64,
     pub reused: bool,
     /// The plan JSON as the base keeps it.
+    #[schema(value_type = crate::engine::plan::Plan)]
     pub body: Value,
 }
 
@@ -283,10 +275,12 @@ impl ExperienceDoc {
                     .map(|(i, p)| {
                         let at = format!("$.plans[{i}]");
                         let r: PlanRecord = typed(p, &at)?;
-                        if !PLAN_KINDS.contains(&r.kind.as_str()) {
+                        if super::PlanKind::parse(&r.kind).is_none() {
+                            let kinds: Vec<&str> =
+                                super::PlanKind::ALL.into_iter().map(super::PlanKind::name).collect();
                             return Err(err(
                                 &format!("{at}.kind"),
-                                format!("expected one of {}, found \"{}\"", PLAN_KINDS.join(", "), r.kind),
+                                format!("expected one of {}, found \"{}\"", kinds.join(", "), r.kind),
                             ));
                         }
                         if !super::Status::parse(&r.status).is_some_and(super::Status::is_final) {
@@ -796,7 +790,11 @@ mod tests {
         let Value::Object(fields) = serde_json::to_value(sample()).unwrap() else {
             panic!("a precedent serialises to an object")
         };
-        assert!(fields.keys().all(|k| !META_KEYS.contains(&k.as_str())));
+        assert!(
+            fields
+                .keys()
+                .all(|k| !["id", "saved", "used", "created_at"].contains(&k.as_str()))
+        );
     }
 
     #[test]

@@ -53,7 +53,8 @@ pub struct Column {
 }
 
 /// The sign of a complex action, stored structurally.
-#[derive(Clone, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, utoipa::ToSchema)]
+#[schema(as = PrecedentStructure)]
 pub struct Precedent {
     /// The domain's fingerprint (its predicates and actions); only tasks of that domain use it.
     pub domain: String,

@@ -10,11 +10,15 @@ use serde::{Deserialize, Serialize};
 /// with the original's on every fact the plan touches (`touched`, with the truth each had at
 /// the start): the replay then runs through the same situations, up to the renaming, and its
 /// causal links and so its words are the same.
-#[derive(Clone, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, utoipa::ToSchema)]
+#[schema(description = "A plan's explanation in role terms.")]
 pub struct Words {
+    /// One sentence a step.
     pub steps: Vec<Template>,
     pub summary: Template,
+    /// Sub-plans: [from, to, label].
     pub parts: Vec<(usize, usize, Template)>,
+    /// Facts the plan touches, with their truth at the start.
     pub touched: Vec<(RoleAtom, bool)>,
     /// The order in which the summary lists the effects (indices), when it is the same for
     /// every binding: the renaming-free order depends on the roles only, unless two effects
@@ -39,7 +43,7 @@ pub struct Template {
 }
 
 /// A piece of a template as JSON has it: a text or a role's index.
-#[derive(Clone, Debug, PartialEq, Eq, Hash, Serialize)]
+#[derive(Clone, Debug, PartialEq, Eq, Hash, Serialize, utoipa::ToSchema)]
 #[serde(untagged)]
 pub enum Piece {
     Text(String),
@@ -133,6 +137,26 @@ impl Template {
         }
         out.push_str(&self.text[at..]);
         out
+    }
+}
+
+/// Documented as JSON has it: an array of [`Piece`]s.
+impl utoipa::PartialSchema for Template {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        utoipa::openapi::schema::ArrayBuilder::new()
+            .items(utoipa::openapi::Ref::from_schema_name("Piece"))
+            .description(Some(
+                "Text with roles in it: `[\"I unstack \", 0, \" \", 1, \".\"]` (a number is a role's index).",
+            ))
+            .into()
+    }
+}
+
+impl utoipa::ToSchema for Template {
+    fn schemas(schemas: &mut Vec<(String, utoipa::openapi::RefOr<utoipa::openapi::schema::Schema>)>) {
+        use utoipa::{PartialSchema, ToSchema};
+        schemas.push((Piece::name().into(), Piece::schema()));
+        <Piece as ToSchema>::schemas(schemas);
     }
 }
 
