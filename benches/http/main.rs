@@ -222,6 +222,33 @@ fn check_post(r: &Reply, t: &mut Tally, name: &str) {
     }
 }
 
+/// `n` clients made by `client(k, end)` on one thread until `secs` have passed: their
+/// tallies merged, and the seconds they took.
+fn run_clients<F: std::future::Future<Output = Tally> + 'static>(
+    rt: &tokio::runtime::Runtime,
+    n: usize,
+    secs: u64,
+    client: impl Fn(usize, Instant) -> F,
+) -> (Tally, f64) {
+    rt.block_on(async {
+        let local_set = tokio::task::LocalSet::new();
+        let started = Instant::now();
+        let end = started + Duration::from_secs(secs);
+        let handles: Vec<_> = (0..n).map(|k| local_set.spawn_local(client(k, end))).collect();
+        let mut all = Tally::default();
+        local_set
+            .run_until(async {
+                for h in handles {
+                    if let Ok(t) = h.await {
+                        all.merge(t);
+                    }
+                }
+            })
+            .await;
+        (all, started.elapsed().as_secs_f64())
+    })
+}
+
 /// Posts `requests` round-robin (client `k` starting at task `k`) until `end`.
 async fn post_client(addr: SocketAddr, tasks: std::rc::Rc<Vec<Posted>>, k: usize, end: Instant) -> Tally {
     let mut c = Conn::new(addr);
@@ -498,25 +525,7 @@ fn bench(args: &HttpBenchArgs) -> Result<usize, String> {
     flush();
     let n = args.clients as usize;
     let tasks = std::rc::Rc::new(tasks);
-    let post = clients.block_on(async {
-        let local_set = tokio::task::LocalSet::new();
-        let started = Instant::now();
-        let end = started + Duration::from_secs(post_s);
-        let handles: Vec<_> = (0..n)
-            .map(|k| local_set.spawn_local(post_client(addr, tasks.clone(), k, end)))
-            .collect();
-        let mut all = Tally::default();
-        local_set
-            .run_until(async {
-                for h in handles {
-                    if let Ok(t) = h.await {
-                        all.merge(t);
-                    }
-                }
-            })
-            .await;
-        (all, started.elapsed().as_secs_f64())
-    });
+    let post = run_clients(&clients, n, post_s, |k, end| post_client(addr, tasks.clone(), k, end));
     let (post_tally, post_secs) = post;
     let mut ids = post_tally.ids.clone();
     ids.sort_unstable();
@@ -534,25 +543,7 @@ fn bench(args: &HttpBenchArgs) -> Result<usize, String> {
         .map(|id| get_request(&host, &format!("/api/plans/{id}")))
         .collect();
     let reads = std::rc::Rc::new(reads);
-    let get = clients.block_on(async {
-        let local_set = tokio::task::LocalSet::new();
-        let started = Instant::now();
-        let end = started + Duration::from_secs(get_s);
-        let handles: Vec<_> = (0..n)
-            .map(|k| local_set.spawn_local(get_client(addr, reads.clone(), k, end)))
-            .collect();
-        let mut all = Tally::default();
-        local_set
-            .run_until(async {
-                for h in handles {
-                    if let Ok(t) = h.await {
-                        all.merge(t);
-                    }
-                }
-            })
-            .await;
-        (all, started.elapsed().as_secs_f64())
-    });
+    let get = run_clients(&clients, n, get_s, |k, end| get_client(addr, reads.clone(), k, end));
     let get = phase("GET /api/plans/{id}", args.clients, get.1, get.0, false);
     print_phase(&get);
     drop(local);

@@ -10,7 +10,7 @@ use super::pddl::{Domain, PddlError, Problem};
 use super::plan::{Plan, PlanStats, PlanStatus, Step, StepKind, Subplan, TaskKind};
 use super::search::{self, Limits, Progress, Status, improve};
 use super::task::{ActionId, GroundTask};
-use super::validate::{self, StepRef};
+use super::validate;
 use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
@@ -425,7 +425,7 @@ fn check_plan(
     steps: &[Step],
     budget: &Budget,
 ) -> Result<(), EngineError> {
-    let refs = step_refs(steps);
+    let refs = validate::action_steps(steps);
     let report = validate::validate_in(domain, problem, &refs, budget).map_err(PddlError::from)?;
     if let Some(f) = report.failure {
         return Err(EngineError::InvalidPlan(format!(
@@ -627,21 +627,9 @@ fn reuse_without_grounding(
     Some(plan)
 }
 
-/// A step list as the validator reads it.
-fn step_refs(steps: &[Step]) -> Vec<StepRef> {
-    steps
-        .iter()
-        .filter(|s| s.kind == StepKind::Action)
-        .map(|s| StepRef {
-            action: s.action.clone(),
-            args: s.args.clone(),
-        })
-        .collect()
-}
-
 /// The validator's trace of a valid single-agent plan (all a precedent needs).
 fn trace_of(domain: &Domain, problem: &Problem, plan: &Plan) -> Option<explain::Trace> {
-    match validate::validate_traced(domain, problem, &step_refs(&plan.steps)) {
+    match validate::validate_traced(domain, problem, &validate::action_steps(&plan.steps)) {
         (r, Some(trace)) if r.valid => Some(trace),
         _ => None,
     }

@@ -23,12 +23,9 @@ use axum::response::{IntoResponse, Response};
     responses(
         (status = 201, description = "The report and the interactions it records", body = FeedbackRecord),
         (status = 400, description = "The body is not JSON, or the path cannot be read", body = ErrorBody),
-        (status = 401, description = "A token is configured and the request lacks it", body = ErrorBody),
         (status = 404, description = "No such plan", body = ErrorBody),
-        (status = 405, description = "The path does not take this method", body = ErrorBody),
         (status = 408, description = "The request took too long", body = ErrorBody),
         (status = 409, description = "The plan is not finished, or not solved", body = ErrorBody),
-        (status = 413, description = "The body is over the limit", body = ErrorBody),
         (status = 415, description = "The body is not JSON", body = ErrorBody),
         (status = 422, description = "The report does not fit the plan (its step or agent), or has the wrong shape", body = ErrorBody),
     )

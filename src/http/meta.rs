@@ -44,7 +44,6 @@ pub struct QueueLoad {
     tag = "meta",
     responses(
         (status = 200, description = "Serving", body = Health),
-        (status = 405, description = "The path does not take this method", body = ErrorBody),
         (status = 503, description = "Stopping (the body still says how)", body = Health),
     )
 )]
@@ -81,18 +80,23 @@ pub async fn health(State(s): State<AppState>) -> Response {
     tag = "meta",
     responses(
         (status = 200, description = "Prometheus text exposition (version 0.0.4)", content_type = "text/plain", body = String),
-        (status = 405, description = "The path does not take this method", body = ErrorBody),
         (status = 408, description = "The request took too long", body = ErrorBody),
     )
 )]
 /// Prometheus text: requests by route and status, planning time, precedent reuse, queue.
 pub async fn metrics(State(s): State<AppState>) -> Response {
     let mut out = String::new();
-    let _ = writeln!(
-        out,
-        "# HELP hiermap_http_requests_total HTTP requests by method, route and status."
+    /// A metric's HELP and TYPE lines.
+    fn head(out: &mut String, name: &str, kind: &str, help: &str) {
+        let _ = writeln!(out, "# HELP {name} {help}");
+        let _ = writeln!(out, "# TYPE {name} {kind}");
+    }
+    head(
+        &mut out,
+        "hiermap_http_requests_total",
+        "counter",
+        "HTTP requests by method, route and status.",
     );
-    let _ = writeln!(out, "# TYPE hiermap_http_requests_total counter");
     let mut rows: Vec<_> = s
         .inner
         .requests
@@ -110,48 +114,42 @@ pub async fn metrics(State(s): State<AppState>) -> Response {
         );
     }
     let m = s.service.metrics();
-    let _ = writeln!(out, "# HELP hiermap_plans_total Plans finished, by status.");
-    let _ = writeln!(out, "# TYPE hiermap_plans_total counter");
+    head(&mut out, "hiermap_plans_total", "counter", "Plans finished, by status.");
     for (k, st) in Status::ALL.iter().enumerate() {
-        let _ = writeln!(
-            out,
-            "hiermap_plans_total{{status=\"{}\"}} {}",
-            st.name(),
-            m.finished[k].load(Ordering::Relaxed)
-        );
+        let n = m.finished[k].load(Ordering::Relaxed);
+        let _ = writeln!(out, "hiermap_plans_total{{status=\"{}\"}} {n}", st.name());
     }
-    let _ = writeln!(
-        out,
-        "# HELP hiermap_precedent_hits_total Plans that reused a precedent."
+    head(
+        &mut out,
+        "hiermap_precedent_hits_total",
+        "counter",
+        "Plans that reused a precedent.",
     );
-    let _ = writeln!(out, "# TYPE hiermap_precedent_hits_total counter");
     let _ = writeln!(out, "hiermap_precedent_hits_total {}", m.reused.load(Ordering::Relaxed));
-    let _ = writeln!(
-        out,
-        "# HELP hiermap_planning_ms Planning time of finished plans (stats.planning_ms)."
+    head(
+        &mut out,
+        "hiermap_planning_ms",
+        "histogram",
+        "Planning time of finished plans (stats.planning_ms).",
     );
-    let _ = writeln!(out, "# TYPE hiermap_planning_ms histogram");
     for (k, b) in PLANNING_BUCKETS.iter().enumerate() {
-        let _ = writeln!(
-            out,
-            "hiermap_planning_ms_bucket{{le=\"{b}\"}} {}",
-            m.planning_ms_buckets[k].load(Ordering::Relaxed)
-        );
+        let n = m.planning_ms_buckets[k].load(Ordering::Relaxed);
+        let _ = writeln!(out, "hiermap_planning_ms_bucket{{le=\"{b}\"}} {n}");
     }
     let count = m.planning_ms_count.load(Ordering::Relaxed);
     let _ = writeln!(out, "hiermap_planning_ms_bucket{{le=\"+Inf\"}} {count}");
-    let _ = writeln!(
-        out,
-        "hiermap_planning_ms_sum {}",
-        m.planning_us_sum.load(Ordering::Relaxed) as f64 / 1000.0
-    );
+    let sum = m.planning_us_sum.load(Ordering::Relaxed) as f64 / 1000.0;
+    let _ = writeln!(out, "hiermap_planning_ms_sum {sum}");
     let _ = writeln!(out, "hiermap_planning_ms_count {count}");
     let (waiting, running) = s.service.load();
-    let _ = writeln!(out, "# HELP hiermap_queue_depth Tasks waiting for a planning thread.");
-    let _ = writeln!(out, "# TYPE hiermap_queue_depth gauge");
+    head(
+        &mut out,
+        "hiermap_queue_depth",
+        "gauge",
+        "Tasks waiting for a planning thread.",
+    );
     let _ = writeln!(out, "hiermap_queue_depth {waiting}");
-    let _ = writeln!(out, "# HELP hiermap_plans_running Plans being planned now.");
-    let _ = writeln!(out, "# TYPE hiermap_plans_running gauge");
+    head(&mut out, "hiermap_plans_running", "gauge", "Plans being planned now.");
     let _ = writeln!(out, "hiermap_plans_running {running}");
     (
         [(header::CONTENT_TYPE, "text/plain; version=0.0.4; charset=utf-8")],
@@ -167,7 +165,6 @@ pub async fn metrics(State(s): State<AppState>) -> Response {
     tag = "meta",
     responses(
         (status = 200, description = "This document (OpenAPI 3.1)", body = Object),
-        (status = 405, description = "The path does not take this method", body = ErrorBody),
         (status = 408, description = "The request took too long", body = ErrorBody),
     )
 )]

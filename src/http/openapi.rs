@@ -76,9 +76,10 @@ pub fn document() -> serde_json::Value {
     doc
 }
 
-/// The answers every route can give before its handler runs (see `guard.rs` and
-/// `extract::body`): 421 for a foreign `Host`, 403 for a cross-site write, 415 and 408 for a
-/// JSON body of another type or read too slowly.
+/// The answers every route can give before its handler runs (see `guard.rs`, `authorize`
+/// and `extract::body`): 421 for a foreign `Host`, 405 for a method the path does not take,
+/// 403 for a cross-site write, 401 for a write without the token, 413, 415 and 408 for a
+/// JSON body over the limit, of another type or read too slowly.
 fn add_guard_answers(doc: &mut serde_json::Value) {
     let error = |description: &str| {
         serde_json::json!({
@@ -92,6 +93,10 @@ fn add_guard_answers(doc: &mut serde_json::Value) {
     for ops in paths.values_mut().filter_map(|v| v.as_object_mut()) {
         for (method, op) in ops.iter_mut() {
             let takes_body = op.get("requestBody").is_some();
+            let needs_token = op
+                .get("security")
+                .and_then(|s| s.as_array())
+                .is_some_and(|s| s.iter().any(|r| r.get("bearer").is_some()));
             let Some(responses) = op.get_mut("responses").and_then(|r| r.as_object_mut()) else {
                 continue;
             };
@@ -101,14 +106,19 @@ fn add_guard_answers(doc: &mut serde_json::Value) {
                 }
             };
             add("421", "The `Host` is not a name this server answers to");
+            add("405", "The path does not take this method");
             if !matches!(method.as_str(), "get" | "head" | "options") {
                 add(
                     "403",
                     "A write from another site's page (its `Origin` is not this server)",
                 );
             }
+            if needs_token {
+                add("401", "A token is configured and the request lacks it");
+            }
             if takes_body {
                 add("408", "The request took too long");
+                add("413", "The body is over the limit");
                 add("415", "The body is not `Content-Type: application/json`");
             }
             responses.sort_keys();

@@ -2,7 +2,7 @@
 //! follow one's events, cancel or delete it.
 
 use super::extract::{Params, PlanId};
-use super::schema::{CancelAccepted, ErrorBody, JobKind, PlanList, PlanResult, PlanSummary, SseEvent};
+use super::schema::{CancelAccepted, ErrorBody, JobKind, PlanList, PlanResult, SseEvent};
 use super::{ApiError, AppState};
 use crate::service::{Cancel, Job, Snapshot, Status};
 use crate::store::{PlanFilter, PlanRow};
@@ -157,7 +157,6 @@ fn json_response(body: Bytes) -> Response {
         (status = 200, description = "The plan", body = PlanResult),
         (status = 400, description = "The path cannot be read", body = ErrorBody),
         (status = 404, description = "No such plan", body = ErrorBody),
-        (status = 405, description = "The path does not take this method", body = ErrorBody),
         (status = 408, description = "The request took too long", body = ErrorBody),
     )
 )]
@@ -208,7 +207,6 @@ fn query_error(param: &str, message: String) -> ApiError {
                 ("cancel_first" = (operation_id = "cancel_plan", parameters(("id" = "$response.body#/plans/0/id")))),
             )),
         (status = 400, description = "The query cannot be read", body = ErrorBody),
-        (status = 405, description = "The path does not take this method", body = ErrorBody),
         (status = 408, description = "The request took too long", body = ErrorBody),
         (status = 422, description = "A parameter is out of range (`details.path` names it)", body = ErrorBody),
     )
@@ -222,9 +220,7 @@ pub async fn list(State(s): State<AppState>, Params(q): Params) -> Result<Respon
         None => None,
         Some(k) => Some(
             JobKind::parse(k)
-                .ok_or_else(|| query_error("kind", format!("unknown kind '{k}' (pddl, spatial or multi-agent)")))?
-                .name()
-                .to_string(),
+                .ok_or_else(|| query_error("kind", format!("unknown kind '{k}' (pddl, spatial or multi-agent)")))?,
         ),
     };
     let limit = match q.get("limit") {
@@ -259,29 +255,11 @@ pub async fn list(State(s): State<AppState>, Params(q): Params) -> Result<Respon
             p.status = job.snapshot().status;
         }
     }
-    let plans = plans.into_iter().map(summary).collect::<Result<_, _>>()?;
     let page = PlanList {
         plans,
         next_cursor: next.map(|n| n.to_string()),
     };
     Ok(axum::Json(page).into_response())
-}
-
-/// A line of the plans list from its row; a kind the API does not know is a fault of the
-/// base.
-fn summary(r: crate::store::PlanSummaryRow) -> Result<PlanSummary, ApiError> {
-    let kind = JobKind::parse(&r.kind)
-        .ok_or_else(|| ApiError::Internal(format!("plan {}: unknown kind '{}'", r.id, r.kind)))?;
-    Ok(PlanSummary {
-        id: r.id,
-        name: r.name,
-        kind,
-        status: r.status,
-        created_at: r.created_at,
-        length: r.length,
-        planning_ms: r.planning_ms,
-        reused: r.reused,
-    })
 }
 
 /// Asks a queued or running plan to stop.
@@ -295,9 +273,7 @@ fn summary(r: crate::store::PlanSummaryRow) -> Result<PlanSummary, ApiError> {
     responses(
         (status = 202, description = "Cancellation asked; the plan ends `cancelled`", body = CancelAccepted),
         (status = 400, description = "The path cannot be read", body = ErrorBody),
-        (status = 401, description = "A token is configured and the request lacks it", body = ErrorBody),
         (status = 404, description = "No such plan", body = ErrorBody),
-        (status = 405, description = "The path does not take this method", body = ErrorBody),
         (status = 408, description = "The request took too long", body = ErrorBody),
         (status = 409, description = "The plan has already finished", body = ErrorBody),
     )
@@ -339,9 +315,7 @@ pub async fn cancel(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Res
     responses(
         (status = 204, description = "Deleted"),
         (status = 400, description = "The path cannot be read", body = ErrorBody),
-        (status = 401, description = "A token is configured and the request lacks it", body = ErrorBody),
         (status = 404, description = "No such plan", body = ErrorBody),
-        (status = 405, description = "The path does not take this method", body = ErrorBody),
         (status = 408, description = "The request took too long", body = ErrorBody),
     )
 )]
@@ -395,7 +369,6 @@ fn done_json(id: i64, status: Status, plan: Option<&Value>, error: Option<&str>)
             content_type = "text/event-stream", body = SseEvent),
         (status = 400, description = "The path cannot be read", body = ErrorBody),
         (status = 404, description = "No such plan", body = ErrorBody),
-        (status = 405, description = "The path does not take this method", body = ErrorBody),
     )
 )]
 pub async fn events(

@@ -29,7 +29,6 @@ use std::time::Duration;
                 ("delete_first" = (operation_id = "delete_precedent", parameters(("id" = "$response.body#/precedents/0/id")))),
             )),
         (status = 400, description = "The query cannot be read", body = ErrorBody),
-        (status = 405, description = "The path does not take this method", body = ErrorBody),
         (status = 408, description = "The request took too long", body = ErrorBody),
         (status = 422, description = "A parameter is out of range (`details.path` names it)", body = ErrorBody),
     )
@@ -69,7 +68,6 @@ pub async fn list(State(s): State<AppState>, Params(q): Params) -> Result<Respon
         (status = 200, description = "The precedent", body = PrecedentDetail),
         (status = 400, description = "The path cannot be read", body = ErrorBody),
         (status = 404, description = "No such precedent", body = ErrorBody),
-        (status = 405, description = "The path does not take this method", body = ErrorBody),
         (status = 408, description = "The request took too long", body = ErrorBody),
     )
 )]
@@ -96,9 +94,7 @@ pub async fn get_one(State(s): State<AppState>, PathText(id): PathText) -> Resul
     responses(
         (status = 204, description = "Deleted"),
         (status = 400, description = "The path cannot be read", body = ErrorBody),
-        (status = 401, description = "A token is configured and the request lacks it", body = ErrorBody),
         (status = 404, description = "No such precedent", body = ErrorBody),
-        (status = 405, description = "The path does not take this method", body = ErrorBody),
         (status = 408, description = "The request took too long", body = ErrorBody),
     )
 )]
@@ -123,7 +119,6 @@ pub async fn delete(State(s): State<AppState>, PathText(id): PathText) -> Result
     responses(
         (status = 200, description = "The experience base in the export format", body = ExperienceExport),
         (status = 400, description = "The query cannot be read", body = ErrorBody),
-        (status = 405, description = "The path does not take this method", body = ErrorBody),
         (status = 408, description = "The request took too long", body = ErrorBody),
     )
 )]
@@ -218,10 +213,7 @@ impl ExportSink for ResponseSink {
     responses(
         (status = 200, description = "What the import did", body = ImportResult),
         (status = 400, description = "The body is not JSON", body = ErrorBody),
-        (status = 401, description = "A token is configured and the request lacks it", body = ErrorBody),
-        (status = 405, description = "The path does not take this method", body = ErrorBody),
         (status = 408, description = "The request took too long", body = ErrorBody),
-        (status = 413, description = "The body is over the limit", body = ErrorBody),
         (status = 422, description = "Not an export document (the message starts with the JSON path of the fault)", body = ErrorBody),
         (status = 503, description = "The memory budget cannot take the document now, or the server is stopping", body = ErrorBody,
             headers(("Retry-After" = u64, description = "Seconds to wait before trying again"))),

@@ -16,6 +16,7 @@ pub use crate::feedback::{Report as FeedbackRequest, Verdict as FeedbackOutcome}
 pub use crate::service::Progress;
 pub use crate::store::InteractionRow as Interaction;
 pub use crate::store::PlanKind as JobKind;
+pub use crate::store::PlanSummaryRow as PlanSummary;
 pub use crate::store::Status as PlanState;
 pub use crate::store::{
     PlanRecord, PlanUse, PrecedentDetail, PrecedentPage as PrecedentList, PrecedentSummary,
@@ -201,20 +202,6 @@ pub enum PlanResult {
     Pending(PlanPending),
 }
 
-/// One line of the plans list.
-#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct PlanSummary {
-    pub id: i64,
-    pub name: String,
-    pub kind: JobKind,
-    pub status: PlanState,
-    pub created_at: String,
-    pub length: i64,
-    pub planning_ms: f64,
-    pub reused: bool,
-}
-
 /// A page of plans, newest first.
 #[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -311,15 +298,8 @@ pub struct ImportPrecedent {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(pattern = r"^[0-9]{4}-[0-9]{2}-[0-9]{2}T[0-9]{2}:[0-9]{2}:[0-9]{2}(\.[0-9]+)?Z$")]
     pub created_at: Option<String>,
-    pub domain: String,
-    pub roles: Vec<String>,
-    pub conditions: Vec<RoleAtom>,
-    pub effects: Vec<RoleAtom>,
-    pub columns: Vec<Column>,
-    #[serde(default, skip_serializing_if = "String::is_empty")]
-    pub label: String,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub words: Option<Words>,
+    #[serde(flatten)]
+    pub precedent: crate::engine::experience::Precedent,
 }
 
 /// An export document to add to this base.
@@ -444,7 +424,7 @@ mod tests {
                 let row = PlanRow {
                     id: 7,
                     name: "n".into(),
-                    kind: "pddl".into(),
+                    kind: JobKind::Pddl,
                     status: Status::Solved,
                     created_at: "2026-01-31T12:00:00.000Z".into(),
                     finished_at: finished_at.map(str::to_string),
@@ -494,7 +474,7 @@ mod tests {
         let row = PlanRow {
             id: 8,
             name: "n".into(),
-            kind: "spatial".into(),
+            kind: JobKind::Spatial,
             status: Status::Failed,
             created_at: "2026-01-31T12:00:00.000Z".into(),
             finished_at: Some("2026-01-31T12:00:00.000Z".into()),
@@ -511,7 +491,7 @@ mod tests {
         let summary = PlanSummaryRow {
             id: 1,
             name: "n".into(),
-            kind: "multi-agent".into(),
+            kind: JobKind::MultiAgent,
             status: Status::Timeout,
             created_at: "2026-01-31T12:00:00.000Z".into(),
             length: 3,

@@ -50,10 +50,7 @@ pub struct ValidateRequest {
     responses(
         (status = 200, description = "The verdict", body = ValidateResult),
         (status = 400, description = "The body is not JSON", body = ErrorBody),
-        (status = 401, description = "A token is configured and the request lacks it", body = ErrorBody),
-        (status = 405, description = "The path does not take this method", body = ErrorBody),
         (status = 408, description = "The request took too long", body = ErrorBody),
-        (status = 413, description = "The body is over the limit", body = ErrorBody),
         (status = 422, description = "JSON of the wrong shape, a task the engine cannot read, or a plan that cannot be read", body = ErrorBody),
     )
 )]

@@ -28,7 +28,6 @@ const READ_INLINE: usize = 32 * 1024;
         (status = 200, description = "The map of the plan's task", body = MapView),
         (status = 400, description = "The path cannot be read", body = ErrorBody),
         (status = 404, description = "No such plan, or not a spatial one", body = ErrorBody),
-        (status = 405, description = "The path does not take this method", body = ErrorBody),
         (status = 408, description = "The request took too long", body = ErrorBody),
     )
 )]
@@ -49,7 +48,7 @@ pub async fn map(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Respon
     }
     let row = super::plans::stored_plan(&s, id).await?;
     // A spatial coalition's plan is listed as multi-agent: its task says which it is.
-    if row.kind == "pddl" {
+    if row.kind == crate::store::PlanKind::Pddl {
         return Err(ApiError::NotFound(format!(
             "plan {id} is not a spatial plan: it has no map"
         )));
@@ -101,7 +100,6 @@ fn json_body(body: Bytes) -> Response {
         (status = 200, description = "The precedents the plan left", body = PlanPrecedents),
         (status = 400, description = "The path cannot be read", body = ErrorBody),
         (status = 404, description = "No such plan", body = ErrorBody),
-        (status = 405, description = "The path does not take this method", body = ErrorBody),
         (status = 408, description = "The request took too long", body = ErrorBody),
     )
 )]

@@ -366,14 +366,7 @@ fn solves(r: &PlanRecord, body: &crate::engine::plan::Plan, budget: &Budget) -> 
     if body.steps.iter().any(|s| s.kind != StepKind::Action) {
         return false;
     }
-    let steps: Vec<validate::StepRef> = body
-        .steps
-        .iter()
-        .map(|s| validate::StepRef {
-            action: s.action.clone(),
-            args: s.args.clone(),
-        })
-        .collect();
+    let steps = validate::action_steps(&body.steps);
     let Ok(report) = validate::validate_in(&domain, &problem, &steps, budget) else {
         return false;
     };
@@ -754,31 +747,16 @@ impl Store {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::experience::{Column, RoleAtom, precedent_id};
+    use crate::engine::experience::precedent_id;
 
     fn sample() -> Precedent {
-        Precedent {
-            domain: "blocks[clear/1,on/2,unstack:2]".into(),
-            roles: vec!["block".into(), "block".into()],
-            conditions: vec![RoleAtom {
-                pred: "on".into(),
-                roles: vec![0, 1],
-            }],
-            effects: vec![RoleAtom {
-                pred: "clear".into(),
-                roles: vec![1],
-            }],
-            columns: vec![Column {
-                action: "unstack".into(),
-                roles: vec![0, 1],
-                agent: None,
-                params: vec![],
-                ..Default::default()
-            }],
-            label: String::new(),
-            words: None,
-            known_id: Default::default(),
-        }
+        crate::store::fixture::precedent(
+            "blocks[clear/1,on/2,unstack:2]",
+            &["block", "block"],
+            &[("on", &[0, 1])],
+            &[("clear", &[1])],
+            "unstack",
+        )
     }
 
     fn doc_text(entries: Value) -> String {

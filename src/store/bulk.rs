@@ -37,28 +37,9 @@ impl Store {
 mod tests {
     use super::*;
     use crate::engine::experience::precedent_id;
-    use crate::engine::experience::{Column, RoleAtom};
 
     fn precedent(pred: &str) -> Precedent {
-        Precedent {
-            domain: "d[p/1]".into(),
-            roles: vec!["block".into()],
-            conditions: vec![],
-            effects: vec![RoleAtom {
-                pred: pred.into(),
-                roles: vec![0],
-            }],
-            columns: vec![Column {
-                action: "a".into(),
-                roles: vec![0],
-                agent: None,
-                params: vec![],
-                ..Default::default()
-            }],
-            label: String::new(),
-            words: None,
-            known_id: Default::default(),
-        }
+        crate::store::fixture::precedent("d[p/1]", &["block"], &[], &[(pred, &[0])], "a")
     }
 
     #[tokio::test]

@@ -31,6 +31,8 @@ impl PlanKind {
     }
 }
 
+text_column!(PlanKind, "task kind");
+
 #[cfg(test)]
 mod tests {
     use super::PlanKind;

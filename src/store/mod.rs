@@ -9,6 +9,29 @@ use sqlx::{Row, SqlitePool};
 use std::str::FromStr;
 use std::time::{Duration, Instant};
 
+/// `sqlx` reading of a text column as `$t`, through `$t::parse`: a name the program does not
+/// know is a fault of the file, said as such (not read as some other value).
+macro_rules! text_column {
+    ($t:ty, $what:literal) => {
+        impl sqlx::Type<sqlx::Sqlite> for $t {
+            fn type_info() -> sqlx::sqlite::SqliteTypeInfo {
+                <str as sqlx::Type<sqlx::Sqlite>>::type_info()
+            }
+
+            fn compatible(ty: &sqlx::sqlite::SqliteTypeInfo) -> bool {
+                <str as sqlx::Type<sqlx::Sqlite>>::compatible(ty)
+            }
+        }
+
+        impl<'r> sqlx::Decode<'r, sqlx::Sqlite> for $t {
+            fn decode(value: sqlx::sqlite::SqliteValueRef<'r>) -> Result<Self, sqlx::error::BoxDynError> {
+                let s = <&str as sqlx::Decode<sqlx::Sqlite>>::decode(value)?;
+                <$t>::parse(s).ok_or_else(|| format!(concat!("unknown ", $what, " \"{}\""), s).into())
+            }
+        }
+    };
+}
+
 mod admin;
 mod bulk;
 mod export;
@@ -421,10 +444,49 @@ mod erased {
     }
 }
 
+/// Precedents for the store's tests.
+#[cfg(test)]
+pub(crate) mod fixture {
+    use crate::engine::experience::{Column, Precedent, RoleAtom};
+
+    /// A whole plan's precedent of `domain` over roles of types `roles`, from `conditions` to
+    /// `effects` (predicates over role indices) by one action `action` over every role.
+    pub fn precedent(
+        domain: &str,
+        roles: &[&str],
+        conditions: &[(&str, &[u32])],
+        effects: &[(&str, &[u32])],
+        action: &str,
+    ) -> Precedent {
+        let atoms = |v: &[(&str, &[u32])]| {
+            v.iter()
+                .map(|(pred, roles)| RoleAtom {
+                    pred: pred.to_string(),
+                    roles: roles.to_vec(),
+                })
+                .collect()
+        };
+        Precedent {
+            domain: domain.into(),
+            roles: roles.iter().map(|r| r.to_string()).collect(),
+            conditions: atoms(conditions),
+            effects: atoms(effects),
+            columns: vec![Column {
+                action: action.into(),
+                roles: (0..roles.len() as u32).collect(),
+                ..Default::default()
+            }],
+            label: String::new(),
+            words: None,
+            known_id: Default::default(),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::experience::{Column, RoleAtom};
+    use crate::engine::experience::RoleAtom;
     use std::sync::Arc;
 
     /// Shared precedents as values, to compare with those a test made.
@@ -436,28 +498,10 @@ mod tests {
 
     /// A precedent whose effects name `preds` (a part if `label` is not empty).
     fn precedent(preds: &[&str], label: &str, salt: &str) -> Precedent {
-        Precedent {
-            domain: DOMAIN.into(),
-            roles: vec!["block".into()],
-            conditions: vec![],
-            effects: preds
-                .iter()
-                .map(|p| RoleAtom {
-                    pred: p.to_string(),
-                    roles: vec![0],
-                })
-                .collect(),
-            columns: vec![Column {
-                action: format!("a-{salt}"),
-                roles: vec![0],
-                agent: None,
-                params: vec![],
-                ..Default::default()
-            }],
-            label: label.into(),
-            words: None,
-            known_id: Default::default(),
-        }
+        let effects: Vec<(&str, &[u32])> = preds.iter().map(|p| (*p, &[0][..])).collect();
+        let mut p = fixture::precedent(DOMAIN, &["block"], &[], &effects, &format!("a-{salt}"));
+        p.label = label.into();
+        p
     }
 
     /// The candidates of `wanted` read on a blocking thread, as a planning caller reads them.

@@ -2,19 +2,18 @@
 //! listed newest first with a cursor, and the server instances that own unfinished ones.
 
 use super::writer::{PlanRef, PlanSlot};
-use super::{NOW, Status, Store, StoreError, writer};
+use super::{NOW, PlanKind, Status, Store, StoreError, writer};
 use crate::engine::experience::Precedent;
 use crate::engine::plan::Plan;
-use serde::Serialize;
-use sqlx::Row;
+use serde::{Deserialize, Serialize};
 use tokio::sync::oneshot;
 
 /// A plan row: what the API returns about a plan besides the plan itself.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, sqlx::FromRow)]
 pub struct PlanRow {
     pub id: i64,
     pub name: String,
-    pub kind: String,
+    pub kind: PlanKind,
     pub status: Status,
     pub created_at: String,
     pub finished_at: Option<String>,
@@ -28,11 +27,13 @@ pub struct PlanRow {
 }
 
 /// One line of the plans list.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, sqlx::FromRow, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+#[schema(as = PlanSummary)]
 pub struct PlanSummaryRow {
     pub id: i64,
     pub name: String,
-    pub kind: String,
+    pub kind: PlanKind,
     pub status: Status,
     pub created_at: String,
     pub length: i64,
@@ -44,7 +45,7 @@ pub struct PlanSummaryRow {
 #[derive(Clone, Debug, Default)]
 pub struct PlanFilter {
     pub status: Option<Status>,
-    pub kind: Option<String>,
+    pub kind: Option<PlanKind>,
     /// Part of the name (case-insensitive).
     pub q: Option<String>,
     pub limit: u32,
@@ -190,35 +191,20 @@ impl Store {
     }
 
     pub async fn plan_row(&self, id: i64) -> Result<Option<PlanRow>, StoreError> {
-        let row = sqlx::query(
-            "SELECT p.id, p.name, p.kind, p.status, p.created_at, p.finished_at, p.error, p.body,
+        Ok(sqlx::query_as(
+            "SELECT p.id, p.name, p.kind, p.status, p.created_at, p.finished_at, p.error, NULLIF(p.body, '') AS body,
                     COALESCE(r.request, p.request) AS request
              FROM plans p LEFT JOIN plan_requests r ON r.plan_id = p.id WHERE p.id = ?1",
         )
         .bind(id)
         .fetch_optional(&self.pool)
-        .await?;
-        row.map(|r| {
-            let body: String = r.try_get("body")?;
-            Ok(PlanRow {
-                id: r.try_get("id")?,
-                name: r.try_get("name")?,
-                kind: r.try_get("kind")?,
-                status: r.try_get("status")?,
-                created_at: r.try_get("created_at")?,
-                finished_at: r.try_get("finished_at")?,
-                error: r.try_get("error")?,
-                body: (!body.is_empty()).then_some(body),
-                request: r.try_get("request")?,
-            })
-        })
-        .transpose()
+        .await?)
     }
 
     /// Plans newest first, filtered; at most `limit`, and the cursor of the next page.
     pub async fn list_plans(&self, f: &PlanFilter) -> Result<(Vec<PlanSummaryRow>, Option<i64>), StoreError> {
         let limit = f.limit.clamp(1, 500) as i64;
-        let rows = sqlx::query(
+        let mut out: Vec<PlanSummaryRow> = sqlx::query_as(
             "SELECT id, name, kind, status, created_at, length, planning_ms, reused FROM plans
              WHERE (?1 IS NULL OR id < ?1) AND (?2 IS NULL OR status = ?2) AND (?3 IS NULL OR kind = ?3)
                AND (?4 IS NULL OR instr(lower(name), lower(?4)) > 0)
@@ -226,26 +212,11 @@ impl Store {
         )
         .bind(f.before)
         .bind(f.status.map(Status::name))
-        .bind(&f.kind)
+        .bind(f.kind.map(PlanKind::name))
         .bind(&f.q)
         .bind(limit + 1)
         .fetch_all(&self.pool)
         .await?;
-        let mut out = rows
-            .iter()
-            .map(|r| {
-                Ok(PlanSummaryRow {
-                    id: r.try_get("id")?,
-                    name: r.try_get("name")?,
-                    kind: r.try_get("kind")?,
-                    status: r.try_get("status")?,
-                    created_at: r.try_get("created_at")?,
-                    length: r.try_get("length")?,
-                    planning_ms: r.try_get("planning_ms")?,
-                    reused: r.try_get("reused")?,
-                })
-            })
-            .collect::<Result<Vec<_>, sqlx::Error>>()?;
         let next = (out.len() as i64 > limit).then(|| {
             out.truncate(limit as usize);
             out.last().map(|p| p.id)

@@ -76,24 +76,7 @@ impl std::fmt::Display for Status {
     }
 }
 
-impl sqlx::Type<sqlx::Sqlite> for Status {
-    fn type_info() -> sqlx::sqlite::SqliteTypeInfo {
-        <str as sqlx::Type<sqlx::Sqlite>>::type_info()
-    }
-
-    fn compatible(ty: &sqlx::sqlite::SqliteTypeInfo) -> bool {
-        <str as sqlx::Type<sqlx::Sqlite>>::compatible(ty)
-    }
-}
-
-/// A row's status column: a status the program does not know is a fault of the file, said
-/// as such (not read as some other status).
-impl<'r> sqlx::Decode<'r, sqlx::Sqlite> for Status {
-    fn decode(value: sqlx::sqlite::SqliteValueRef<'r>) -> Result<Self, sqlx::error::BoxDynError> {
-        let s = <&str as sqlx::Decode<sqlx::Sqlite>>::decode(value)?;
-        Status::parse(s).ok_or_else(|| format!("unknown plan status \"{s}\"").into())
-    }
-}
+text_column!(Status, "plan status");
 
 #[cfg(test)]
 mod tests {

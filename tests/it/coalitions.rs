@@ -331,20 +331,15 @@ fn a_block_one_agent_cannot_take_all_the_way_is_handed_over_on_a_table_both_reac
             _ => assert!(x >= 290.0 - 1e-6, "step {}: r2 at x = {x}", s.index),
         }
     }
-    let put = p.steps.iter().find(|s| s.action == "put-down").unwrap();
-    assert!(
-        put.explanation.ends_with(
-            "A hand-over: I cannot bring block-a to table-3 myself, so I leave it on table-2 for r2 to pick up."
-        ),
-        "{}",
-        put.explanation
+    explained(
+        &p,
+        "put-down",
+        "A hand-over: I cannot bring block-a to table-3 myself, so I leave it on table-2 for r2 to pick up.",
     );
-    let pick = p.steps.iter().rfind(|s| s.action == "pick-up").unwrap();
-    assert!(
-        pick.explanation
-            .ends_with("A hand-over: r1 left block-a on table-2 for me to carry on to table-3."),
-        "{}",
-        pick.explanation
+    explained(
+        &p,
+        "pick-up",
+        "A hand-over: r1 left block-a on table-2 for me to carry on to table-3.",
     );
     let told = &p.steps.last().unwrap().explanation;
     assert!(told.contains("leave block-a on table-2 for r2"), "{told}");
@@ -480,20 +475,12 @@ fn a_block_an_agent_must_end_holding_is_handed_to_it_and_blocks_that_need_opposi
         .find(|s| s.agent == "r2" && s.state.is_some())
         .unwrap();
     assert_eq!(last_state.state.as_ref().unwrap().holding.as_deref(), Some("block-a"));
-    let pick = p.steps.iter().rfind(|s| s.action == "pick-up").unwrap();
+    let pick = explained(&p, "pick-up", "A hand-over: r1 left block-a on table-2 for me to hold.");
     assert_eq!(pick.agent, "r2");
-    assert!(
-        pick.explanation
-            .ends_with("A hand-over: r1 left block-a on table-2 for me to hold."),
-        "{}",
-        pick.explanation
-    );
-    let put = p.steps.iter().find(|s| s.action == "put-down").unwrap();
-    assert!(
-        put.explanation
-            .ends_with("A hand-over: I cannot bring block-a to r2 myself, so I leave it on table-2 for r2 to pick up."),
-        "{}",
-        put.explanation
+    explained(
+        &p,
+        "put-down",
+        "A hand-over: I cannot bring block-a to r2 myself, so I leave it on table-2 for r2 to pick up.",
     );
 
     // Two blocks crossing in opposite directions: each could pass in one order, but not both.
@@ -526,4 +513,17 @@ fn a_block_an_agent_must_end_holding_is_handed_to_it_and_blocks_that_need_opposi
         p.explanation,
         "No plan: the goal puts block-a at (450.0, 150.0), where no table stands: a block can only rest on a table."
     );
+}
+
+/// The step of `p` doing `action` whose explanation ends with `ends`: the first put-down (a
+/// hand-over's leaving), the last of any other action (its taking over).
+fn explained<'a>(p: &'a hiermap::engine::Plan, action: &str, ends: &str) -> &'a hiermap::engine::plan::Step {
+    let step = if action == "put-down" {
+        p.steps.iter().find(|s| s.action == action)
+    } else {
+        p.steps.iter().rfind(|s| s.action == action)
+    };
+    let step = step.unwrap_or_else(|| panic!("no {action} step"));
+    assert!(step.explanation.ends_with(ends), "{}", step.explanation);
+    step
 }

@@ -9,13 +9,7 @@ use hiermap::engine::validate::{StepRef, validate};
 use hiermap::engine::{Hooks, PlanOptions, plan_pddl};
 
 fn refs(p: &hiermap::engine::Plan) -> Vec<StepRef> {
-    p.steps
-        .iter()
-        .map(|s| StepRef {
-            action: s.action.clone(),
-            args: s.args.clone(),
-        })
-        .collect()
+    hiermap::engine::validate::action_steps(&p.steps)
 }
 
 #[test]

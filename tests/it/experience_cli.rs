@@ -347,47 +347,37 @@ fn malformed_documents_exit_2_with_the_json_path_and_change_nothing() {
     let target = b.url("target.db");
     let import = |text: &str| hiermap_stdin(&["experience", "--db", &target, "import", "-"], text);
 
-    let mut bad = doc.clone();
-    bad["precedents"][1]["columns"][0]["action"] = Value::from(5);
-    let o = import(&bad.to_string());
-    assert_eq!(code(&o), 2, "{}", stderr(&o));
-    assert!(
-        stderr(&o).contains("stdin: $.precedents[1].columns[0].action: invalid type: integer `5`, expected a string"),
-        "{}",
-        stderr(&o)
-    );
-    assert!(stdout(&o).is_empty());
-    assert!(!b.path("target.db").exists(), "a refused document creates no base");
-
-    let mut bad = doc.clone();
-    bad["precedents"][0].as_object_mut().unwrap().remove("roles");
-    let o = import(&bad.to_string());
-    assert_eq!(code(&o), 2);
-    assert!(
-        stderr(&o).contains("precedents[0]: missing field `roles`"),
-        "{}",
-        stderr(&o)
-    );
-
-    let mut bad = doc.clone();
-    bad["precedents"][0]["effects"][0]["roles"][0] = Value::from(99);
-    let o = import(&bad.to_string());
-    assert_eq!(code(&o), 2);
-    assert!(
-        stderr(&o).contains("precedents[0].effects[0].roles[0]: role 99"),
-        "{}",
-        stderr(&o)
-    );
-
-    let mut bad = doc.clone();
-    bad["version"] = Value::from(99);
-    let o = import(&bad.to_string());
-    assert_eq!(code(&o), 2);
-    assert!(
-        stderr(&o).contains("version: this hiermap reads version 1"),
-        "{}",
-        stderr(&o)
-    );
+    // Each a document edited at one place, and what the refusal says.
+    type Edit = fn(&mut Value);
+    let edits: [(Edit, &str); 4] = [
+        (
+            |d| d["precedents"][1]["columns"][0]["action"] = Value::from(5),
+            "stdin: $.precedents[1].columns[0].action: invalid type: integer `5`, expected a string",
+        ),
+        (
+            |d| {
+                d["precedents"][0].as_object_mut().unwrap().remove("roles");
+            },
+            "precedents[0]: missing field `roles`",
+        ),
+        (
+            |d| d["precedents"][0]["effects"][0]["roles"][0] = Value::from(99),
+            "precedents[0].effects[0].roles[0]: role 99",
+        ),
+        (
+            |d| d["version"] = Value::from(99),
+            "version: this hiermap reads version 1",
+        ),
+    ];
+    for (edit, said) in edits {
+        let mut bad = doc.clone();
+        edit(&mut bad);
+        let o = import(&bad.to_string());
+        assert_eq!(code(&o), 2, "{}", stderr(&o));
+        assert!(stderr(&o).contains(said), "{}", stderr(&o));
+        assert!(stdout(&o).is_empty());
+        assert!(!b.path("target.db").exists(), "a refused document creates no base");
+    }
 
     let o = import("{\"format\": \"hiermap-experience\", \"version\": 1, \"precedents\": {}}");
     assert_eq!(code(&o), 2);

@@ -129,27 +129,17 @@ fn every_step_names_its_conditions_its_producers_and_its_reason() {
                 s.starts_with(&format!("{} {}", actor(&t, a), action_phrase(&t, a))),
                 "{ctx}"
             );
-            // The condition facts, positive and negative.
-            for &f in &act.pre {
-                assert!(s.contains(&phrase(&t, f)), "{ctx}: misses condition {}", t.fact_name(f));
-            }
-            for &f in &act.pre_neg {
-                assert!(
-                    s.contains(&negate(&phrase(&t, f))),
-                    "{ctx}: misses negative condition {}",
-                    t.fact_name(f)
-                );
-            }
-            // What it changes.
-            for &f in &act.add {
-                assert!(s.contains(&phrase(&t, f)), "{ctx}: misses effect {}", t.fact_name(f));
-            }
-            for &f in &act.del {
-                assert!(
-                    s.contains(&negate(&phrase(&t, f))),
-                    "{ctx}: misses deleted {}",
-                    t.fact_name(f)
-                );
+            // The condition facts, positive and negative, and what it changes.
+            for (facts, negated, what) in [
+                (&act.pre, false, "condition"),
+                (&act.pre_neg, true, "negative condition"),
+                (&act.add, false, "effect"),
+                (&act.del, true, "deleted"),
+            ] {
+                for &f in facts {
+                    let said = if negated { negate(&phrase(&t, f)) } else { phrase(&t, f) };
+                    assert!(s.contains(&said), "{ctx}: misses {what} {}", t.fact_name(f));
+                }
             }
             // The producers of its conditions.
             let mut from: Vec<usize> = vec![];

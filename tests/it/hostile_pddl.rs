@@ -141,23 +141,25 @@ fn deep_nesting_is_an_input_error_with_the_place_of_the_first_too_deep_paren() {
     }
 }
 
-#[test]
-fn six_parameters_over_200_objects_stop_in_time_and_memory() {
-    let d = dir("six");
-    let dom = write(
-        &d,
-        "domain.pddl",
-        format!(
-            "{OBJ_DOMAIN_HEAD}
-  (:action six :parameters (?a ?b ?c ?d ?e ?f - obj) :precondition (and) :effect (p ?a ?b ?c ?d ?e ?f)))"
-        ),
-    );
+/// The plan of the objects domain with `action` over 200 objects, which must stop within
+/// its 2 s (named `name`).
+fn over_200_objects(name: &str, action: &str) -> Value {
+    let d = dir(name);
+    let dom = write(&d, "domain.pddl", format!("{OBJ_DOMAIN_HEAD}\n  {action})"));
     let prob = write(&d, "problem.pddl", objects_problem(200));
     let r = hiermap(
         &["plan", &dom, &prob, "--format", "json", "--time-limit-ms", "2000"],
         &[],
     );
-    let plan = assert_timeout_in_time(&r, 2000, "6 parameters");
+    assert_timeout_in_time(&r, 2000, name)
+}
+
+#[test]
+fn six_parameters_over_200_objects_stop_in_time_and_memory() {
+    let plan = over_200_objects(
+        "six",
+        "(:action six :parameters (?a ?b ?c ?d ?e ?f - obj) :precondition (and) :effect (p ?a ?b ?c ?d ?e ?f))",
+    );
     assert!(
         matches!(plan["stats"]["stopped_by"].as_str(), Some("memory" | "time")),
         "{plan}"
@@ -166,21 +168,10 @@ fn six_parameters_over_200_objects_stop_in_time_and_memory() {
 
 #[test]
 fn a_four_variable_forall_over_200_objects_stops_in_time_and_memory() {
-    let d = dir("forall");
-    let dom = write(
-        &d,
-        "domain.pddl",
-        format!(
-            "{OBJ_DOMAIN_HEAD}
-  (:action all :parameters () :precondition (forall (?a ?b ?c ?d - obj) (r ?a ?b ?c ?d)) :effect (goal-reached)))"
-        ),
+    let plan = over_200_objects(
+        "forall",
+        "(:action all :parameters () :precondition (forall (?a ?b ?c ?d - obj) (r ?a ?b ?c ?d)) :effect (goal-reached))",
     );
-    let prob = write(&d, "problem.pddl", objects_problem(200));
-    let r = hiermap(
-        &["plan", &dom, &prob, "--format", "json", "--time-limit-ms", "2000"],
-        &[],
-    );
-    let plan = assert_timeout_in_time(&r, 2000, "forall");
     assert_eq!(plan["stats"]["stopped_by"], "memory", "{plan}");
 }
 

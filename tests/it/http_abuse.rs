@@ -261,12 +261,23 @@ fn raw_request(addr: &str, text: &str) -> String {
     String::from_utf8_lossy(&out).into_owned()
 }
 
+/// `hiermap serve` on a free port with the base at `db`.
+fn serve_on(db: &std::path::Path) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_hiermap"));
+    c.args([
+        "serve",
+        "--addr",
+        "127.0.0.1:0",
+        "--db",
+        &format!("sqlite://{}", db.display()),
+    ]);
+    c
+}
+
 /// `hiermap serve` with `args` must stop at once with exit 2 and a message naming `what`.
 fn refused(args: &[&str], what: &str) {
     let (_dir, db) = temp_db();
-    let url = format!("sqlite://{}", db.display());
-    let out = Command::new(env!("CARGO_BIN_EXE_hiermap"))
-        .args(["serve", "--addr", "127.0.0.1:0", "--db", &url])
+    let out = serve_on(&db)
         .args(args)
         .env_remove("HIERMAP_API_TOKEN")
         .output()
@@ -307,17 +318,7 @@ fn an_empty_token_and_out_of_range_flags_are_refused_at_start() {
     }
     // The environment's value too.
     let (_dir, db) = temp_db();
-    let out = Command::new(env!("CARGO_BIN_EXE_hiermap"))
-        .args([
-            "serve",
-            "--addr",
-            "127.0.0.1:0",
-            "--db",
-            &format!("sqlite://{}", db.display()),
-        ])
-        .env("HIERMAP_API_TOKEN", "")
-        .output()
-        .unwrap();
+    let out = serve_on(&db).env("HIERMAP_API_TOKEN", "").output().unwrap();
     assert_eq!(out.status.code(), Some(2));
 }
 
@@ -360,7 +361,7 @@ fn cancel_is_answered_202_only_for_plans_that_end_cancelled() {
     let s = Server::start(&db, &["--workers", "1"]);
     // A finished plan: 409, and it stays as it ended.
     let id = s.post_json("/api/tasks", &tower()).json()["id"].as_i64().unwrap();
-    let r = s.request("POST", &format!("/api/plans/{id}/cancel"), &[], None);
+    let r = s.cancel(id);
     assert_eq!(r.status, 409, "{}", r.text());
     assert_eq!(r.error()["code"], "conflict");
     assert_eq!(s.get(&format!("/api/plans/{id}")).json()["status"], "solved");
@@ -371,7 +372,7 @@ fn cancel_is_answered_202_only_for_plans_that_end_cancelled() {
         task["options"] = json!({ "wait_ms": 0, "use_experience": k % 2 == 0 });
         let r = s.post_json("/api/tasks", &task);
         let id = r.json()["id"].as_i64().unwrap();
-        let c = s.request("POST", &format!("/api/plans/{id}/cancel"), &[], None);
+        let c = s.cancel(id);
         let end = s.wait_final(id, LONG);
         match c.status {
             202 => {
@@ -387,7 +388,7 @@ fn cancel_is_answered_202_only_for_plans_that_end_cancelled() {
     }
     // A running plan: 202, then cancelled; asked again while it stops: 202 again or 409.
     let hard = start_hard(&s, 3);
-    let r = s.request("POST", &format!("/api/plans/{hard}/cancel"), &[], None);
+    let r = s.cancel(hard);
     assert_eq!(r.status, 202);
     accepted += 1;
     assert_eq!(s.wait_final(hard, LONG)["status"], "cancelled");
@@ -451,11 +452,7 @@ fn tasks_past_the_memory_budget_get_503_with_retry_after() {
     small["options"] = json!({ "wait_ms": 0 });
     assert_eq!(s.post_json("/api/tasks", &small).status, 202);
     // Once the queued and running tasks are done, their memory is free again.
-    assert_eq!(
-        s.request("POST", &format!("/api/plans/{running}/cancel"), &[], None)
-            .status,
-        202
-    );
+    assert_eq!(s.cancel(running).status, 202);
     let queued = first.json()["id"].as_i64().unwrap();
     s.wait_final(queued, LONG);
     let again = s.post_json("/api/tasks", &big);
@@ -488,16 +485,7 @@ fn a_foreign_database_file_is_refused_and_left_byte_identical() {
     drop(conn);
     for file in [&other, &text, &sqlx_app] {
         let before = std::fs::read(file).unwrap();
-        let out = Command::new(env!("CARGO_BIN_EXE_hiermap"))
-            .args([
-                "serve",
-                "--addr",
-                "127.0.0.1:0",
-                "--db",
-                &format!("sqlite://{}", file.display()),
-            ])
-            .output()
-            .unwrap();
+        let out = serve_on(file).output().unwrap();
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(!out.status.success(), "{}: served", file.display());
         assert!(err.contains("not a hiermap experience base"), "{err}");
@@ -647,7 +635,7 @@ fn an_import_past_the_memory_budget_gets_503() {
         200,
         "small ones still fit"
     );
-    let cancel = s.request("POST", &format!("/api/plans/{running}/cancel"), &[], None);
+    let cancel = s.cancel(running);
     assert_eq!(cancel.status, 202);
     s.wait_final(running, LONG);
     assert_eq!(

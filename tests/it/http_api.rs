@@ -348,7 +348,7 @@ fn a_long_plan_is_cancelled_quickly_then_deleted() {
     let s = Server::start(&db, &["--workers", "1"]);
     let id = start_hard(&s, 7);
     let asked = Instant::now();
-    let r = s.request("POST", &format!("/api/plans/{id}/cancel"), &[], None);
+    let r = s.cancel(id);
     assert_eq!(r.status, 202, "{}", r.text());
     assert_eq!(r.json()["id"], id);
     let p = s.wait_final(id, LONG);
@@ -356,7 +356,7 @@ fn a_long_plan_is_cancelled_quickly_then_deleted() {
     assert_eq!(p["status"], "cancelled", "{p}");
     assert!(took < Duration::from_secs(3), "cancelled in {took:?}");
 
-    let r = s.request("POST", &format!("/api/plans/{id}/cancel"), &[], None);
+    let r = s.cancel(id);
     assert_eq!(r.status, 409, "cancelling a finished plan: {}", r.text());
     assert_eq!(r.error()["code"], "conflict");
     let r = s.request("POST", "/api/plans/777777/cancel", &[], None);
@@ -364,11 +364,7 @@ fn a_long_plan_is_cancelled_quickly_then_deleted() {
 
     // A solved plan cannot be cancelled either; deleting it: 204, then it is gone.
     let solved = plan_now(&s, &tower())["id"].as_i64().unwrap();
-    assert_eq!(
-        s.request("POST", &format!("/api/plans/{solved}/cancel"), &[], None)
-            .status,
-        409
-    );
+    assert_eq!(s.cancel(solved).status, 409);
     for gone in [id, solved] {
         let r = s.delete(&format!("/api/plans/{gone}"));
         assert_eq!(r.status, 204, "{}", r.text());
@@ -525,11 +521,7 @@ fn two_servers_on_one_file_share_plans_and_precedents() {
     let seen = b.poll(&format!("/api/plans/{running}"), LONG, |v| v["status"] != "queued");
     assert_eq!(seen["status"], "running");
     assert_eq!(a.get(&format!("/api/plans/{running}")).json()["status"], "running");
-    assert_eq!(
-        a.request("POST", &format!("/api/plans/{running}/cancel"), &[], None)
-            .status,
-        202
-    );
+    assert_eq!(a.cancel(running).status, 202);
     assert_eq!(a.wait_final(running, LONG)["status"], "cancelled");
 
     let first = plan_now(&a, &tower());
@@ -859,14 +851,10 @@ fn a_full_queue_answers_503_with_retry_after() {
     );
 
     // A queued plan cancelled is done at once; then the running one.
-    let r = s.request("POST", &format!("/api/plans/{queued}/cancel"), &[], None);
+    let r = s.cancel(queued);
     assert_eq!(r.status, 202);
     assert_eq!(s.get(&format!("/api/plans/{queued}")).json()["status"], "cancelled");
-    assert_eq!(
-        s.request("POST", &format!("/api/plans/{running}/cancel"), &[], None)
-            .status,
-        202
-    );
+    assert_eq!(s.cancel(running).status, 202);
     assert_eq!(s.wait_final(running, LONG)["status"], "cancelled");
     // Room again.
     let p = plan_now(&s, &tower());
@@ -936,7 +924,7 @@ fn a_killed_servers_plan_is_interrupted_at_the_next_start() {
         started.elapsed()
     );
     assert_eq!(s.get(&format!("/api/plans/{done}")).json()["status"], "solved");
-    let r = s.request("POST", &format!("/api/plans/{running}/cancel"), &[], None);
+    let r = s.cancel(running);
     assert_eq!(r.status, 409, "an interrupted plan is finished");
     let listed = s.get("/api/plans?status=interrupted").json();
     assert_eq!(listed["plans"][0]["id"], running);

@@ -22,6 +22,36 @@ fn domain_err(rel: &str) -> PddlError {
     }
 }
 
+/// Which error a file is refused with.
+#[derive(Debug)]
+enum Kind {
+    Syntax,
+    Invalid,
+    Unsupported,
+}
+
+/// The error of the domain file `rel`: of the kind `kind`, at line:column `at`, its message
+/// saying `says`.
+fn domain_refused(rel: &str, kind: Kind, at: (u32, u32), says: &str) -> PddlError {
+    let e = domain_err(rel);
+    match kind {
+        Kind::Syntax => assert!(matches!(e, PddlError::Syntax { .. }), "{rel}: {e:?}"),
+        Kind::Invalid => assert!(matches!(e, PddlError::Invalid { .. }), "{rel}: {e:?}"),
+        Kind::Unsupported => assert!(matches!(e, PddlError::Unsupported { .. }), "{rel}: {e:?}"),
+    }
+    assert_eq!(e.pos(), pos(at.0, at.1), "{rel}");
+    assert!(e.message().contains(says), "{rel}: {}", e.message());
+    e
+}
+
+/// The error of the gripper problem file `rel`: at line:column `at` of the problem, its
+/// message saying `says`.
+fn problem_refused(rel: &str, at: (u32, u32), says: &str) {
+    let e = problem_err("gripper/domain.pddl", rel);
+    assert_eq!(e.pos(), ppos(at.0, at.1), "{rel}");
+    assert!(e.message().contains(says), "{rel}: {}", e.message());
+}
+
 fn problem_err(domain: &str, rel: &str) -> PddlError {
     let d = parse_domain(&fixture(domain)).expect("the domain parses");
     match parse_problem(&fixture(rel), &d) {
@@ -461,84 +491,76 @@ fn faults_in_action_costs_are_refused_at_their_place() {
 
 #[test]
 fn unbalanced_parentheses_point_at_the_unclosed_list() {
-    let e = domain_err("bad/unbalanced.pddl");
-    assert!(matches!(e, PddlError::Syntax { .. }), "{e:?}");
-    assert_eq!(e.pos(), pos(6, 19));
-    assert!(e.message().contains("never closed"), "{}", e.message());
+    let e = domain_refused("bad/unbalanced.pddl", Kind::Syntax, (6, 19), "never closed");
     assert!(e.to_string().starts_with("6:19: syntax error:"), "{e}");
 }
 
 #[test]
 fn an_extra_closing_parenthesis_is_named() {
-    let e = domain_err("bad/extra-paren.pddl");
-    assert!(matches!(e, PddlError::Syntax { .. }), "{e:?}");
-    assert_eq!(e.pos(), pos(3, 65));
+    domain_refused("bad/extra-paren.pddl", Kind::Syntax, (3, 65), "");
 }
 
 #[test]
 fn unknown_predicate_names_its_atom() {
-    let e = domain_err("bad/unknown-predicate.pddl");
-    assert!(matches!(e, PddlError::Invalid { .. }), "{e:?}");
-    assert_eq!(e.pos(), pos(6, 28));
-    assert!(e.message().contains("unknown predicate 'r'"), "{}", e.message());
+    let e = domain_refused(
+        "bad/unknown-predicate.pddl",
+        Kind::Invalid,
+        (6, 28),
+        "unknown predicate 'r'",
+    );
     assert!(e.message().contains("in a"), "the action is named: {}", e.message());
     assert_eq!(e.to_string(), format!("6:28: {}", e.message()));
 }
 
 #[test]
 fn wrong_arity_names_its_atom() {
-    let e = domain_err("bad/wrong-arity.pddl");
-    assert!(matches!(e, PddlError::Invalid { .. }), "{e:?}");
-    assert_eq!(e.pos(), pos(8, 13));
-    assert!(
-        e.message().contains("'on' takes 2 argument(s), found 1"),
-        "{}",
-        e.message()
+    domain_refused(
+        "bad/wrong-arity.pddl",
+        Kind::Invalid,
+        (8, 13),
+        "'on' takes 2 argument(s), found 1",
     );
 }
 
 #[test]
 fn durative_actions_are_refused_where_they_start() {
-    let e = domain_err("bad/durative.pddl");
-    assert!(matches!(e, PddlError::Unsupported { .. }), "{e:?}");
-    assert_eq!(e.pos(), pos(4, 3));
-    assert!(e.message().contains("durative"), "{}", e.message());
+    let e = domain_refused("bad/durative.pddl", Kind::Unsupported, (4, 3), "durative");
     assert!(e.to_string().starts_with("4:3: unsupported:"), "{e}");
 }
 
 #[test]
 fn numeric_fluents_requirement_is_refused_at_its_name() {
-    let e = domain_err("bad/numeric-fluents.pddl");
-    assert!(matches!(e, PddlError::Unsupported { .. }), "{e:?}");
-    assert_eq!(e.pos(), pos(3, 18));
-    assert!(e.message().contains(":numeric-fluents"), "{}", e.message());
+    domain_refused(
+        "bad/numeric-fluents.pddl",
+        Kind::Unsupported,
+        (3, 18),
+        ":numeric-fluents",
+    );
 }
 
 #[test]
 fn unknown_requirement_is_refused_at_its_name() {
-    let e = domain_err("bad/unknown-requirement.pddl");
-    assert!(matches!(e, PddlError::Unsupported { .. }), "{e:?}");
-    assert_eq!(e.pos(), pos(3, 26));
-    assert!(
-        e.message().contains("unknown requirement :teleportation"),
-        "{}",
-        e.message()
+    domain_refused(
+        "bad/unknown-requirement.pddl",
+        Kind::Unsupported,
+        (3, 26),
+        "unknown requirement :teleportation",
     );
 }
 
 #[test]
 fn unbound_variable_names_its_atom() {
-    let e = domain_err("bad/unbound-variable.pddl");
-    assert!(matches!(e, PddlError::Invalid { .. }), "{e:?}");
-    assert_eq!(e.pos(), pos(9, 23));
-    assert!(e.message().contains("unbound variable '?y'"), "{}", e.message());
+    domain_refused(
+        "bad/unbound-variable.pddl",
+        Kind::Invalid,
+        (9, 23),
+        "unbound variable '?y'",
+    );
 }
 
 #[test]
 fn problem_with_an_unknown_object_in_init() {
-    let e = problem_err("gripper/domain.pddl", "bad/problem-unknown-object.pddl");
-    assert_eq!(e.pos(), ppos(5, 10));
-    assert!(e.message().contains("unknown object 'ball9'"), "{}", e.message());
+    problem_refused("bad/problem-unknown-object.pddl", (5, 10), "unknown object 'ball9'");
 }
 
 #[test]
@@ -554,23 +576,21 @@ fn problem_for_another_domain() {
 
 #[test]
 fn problem_with_an_undeclared_type() {
-    let e = problem_err("gripper/domain.pddl", "bad/problem-undeclared-type.pddl");
-    assert_eq!(e.pos(), ppos(3, 26));
-    assert!(e.message().contains("'sphere'"), "{}", e.message());
+    problem_refused("bad/problem-undeclared-type.pddl", (3, 26), "'sphere'");
 }
 
 #[test]
 fn problem_without_a_goal() {
-    let e = problem_err("gripper/domain.pddl", "bad/problem-no-goal.pddl");
-    assert_eq!(e.pos(), ppos(2, 1));
-    assert!(e.message().contains("no (:goal"), "{}", e.message());
+    problem_refused("bad/problem-no-goal.pddl", (2, 1), "no (:goal");
 }
 
 #[test]
 fn problem_goal_with_an_unknown_predicate() {
-    let e = problem_err("gripper/domain.pddl", "bad/problem-unknown-goal-predicate.pddl");
-    assert_eq!(e.pos(), ppos(6, 15));
-    assert!(e.message().contains("unknown predicate 'at-ball'"), "{}", e.message());
+    problem_refused(
+        "bad/problem-unknown-goal-predicate.pddl",
+        (6, 15),
+        "unknown predicate 'at-ball'",
+    );
 }
 
 // ---------------------------------------------------------------- refusals written inline

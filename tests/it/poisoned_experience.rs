@@ -8,7 +8,7 @@
 
 use hiermap::engine::generate::BLOCKS_DOMAIN;
 use hiermap::engine::pddl::{self, Domain, Problem};
-use hiermap::engine::plan::{Plan, PlanStatus, StepKind};
+use hiermap::engine::plan::{Plan, PlanStatus};
 use hiermap::engine::spatial::{self, SpatialTask};
 use hiermap::engine::validate::{self, StepRef};
 use hiermap::engine::{Hooks, PlanOptions};
@@ -82,14 +82,7 @@ fn plan_spatial(b: &Base, t: &SpatialTask) -> Plan {
 
 /// The plan's steps as the validator reads them.
 fn steps(plan: &Plan) -> Vec<StepRef> {
-    plan.steps
-        .iter()
-        .filter(|s| s.kind == StepKind::Action)
-        .map(|s| StepRef {
-            action: s.action.clone(),
-            args: s.args.clone(),
-        })
-        .collect()
+    hiermap::engine::validate::action_steps(&plan.steps)
 }
 
 /// A solved plan is exactly what the validator passes: every returned step, no more, and

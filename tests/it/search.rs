@@ -176,25 +176,20 @@ fn time_limit_stops_an_eager_search_between_evaluations() {
 #[test]
 fn cancel_flag_stops_the_search() {
     let t = blocks_task(12, 7);
-    let cancel = AtomicBool::new(true);
-    let out = synthesize(
-        &t,
-        Limits {
-            cancel: Some(&cancel),
-            ..limits()
-        },
-    );
+    let with_cancel = |set: bool| {
+        let cancel = AtomicBool::new(set);
+        synthesize(
+            &t,
+            Limits {
+                cancel: Some(&cancel),
+                ..limits()
+            },
+        )
+    };
+    let out = with_cancel(true);
     assert_eq!(out.status, Status::Cancelled);
     assert!(out.plan.is_empty());
-    let cancel = AtomicBool::new(false);
-    let out = synthesize(
-        &t,
-        Limits {
-            cancel: Some(&cancel),
-            ..limits()
-        },
-    );
-    assert_eq!(out.status, Status::Solved);
+    assert_eq!(with_cancel(false).status, Status::Solved);
 }
 
 #[test]

@@ -184,34 +184,28 @@ fn disjunctive_and_implied_preconditions() {
 
 #[test]
 fn quantified_preconditions() {
-    // exists: the robot must be where the gear is.
-    let (_, unsat) = assert_fails(
-        W,
-        "workshop/p01.pddl",
-        &["pick r1 hammer bench", "repair r1 gear"],
-        Some(2),
-    );
-    assert_eq!(unsat, vec!["(exists …)"]);
-    let r = check(
-        W,
-        "workshop/p01.pddl",
-        &["pick r1 hammer bench", "move r1 bench shelf", "repair r1 gear"],
-    );
-    assert_eq!(r.failure.unwrap().step, None);
-    // forall: every part at the booth must be painted first.
-    let (_, unsat) = assert_fails(
-        W,
-        "workshop/p01.pddl",
-        &["move r1 bench booth", "cleanup r1 booth"],
-        Some(2),
-    );
-    assert_eq!(unsat, vec!["(forall …)"]);
-    let r = check(
-        W,
-        "workshop/p01.pddl",
-        &["move r1 bench booth", "paint r1 cog booth", "cleanup r1 booth"],
-    );
-    assert_eq!(r.failure.unwrap().step, None);
+    // Each: a plan failing its step 2 on the quantified condition, and the plan that meets
+    // the condition first (then fails only on the goal).
+    let cases: [(&[&str], &str, &[&str]); 2] = [
+        // exists: the robot must be where the gear is.
+        (
+            &["pick r1 hammer bench", "repair r1 gear"],
+            "(exists …)",
+            &["pick r1 hammer bench", "move r1 bench shelf", "repair r1 gear"],
+        ),
+        // forall: every part at the booth must be painted first.
+        (
+            &["move r1 bench booth", "cleanup r1 booth"],
+            "(forall …)",
+            &["move r1 bench booth", "paint r1 cog booth", "cleanup r1 booth"],
+        ),
+    ];
+    for (failing, condition, met) in cases {
+        let (_, unsat) = assert_fails(W, "workshop/p01.pddl", failing, Some(2));
+        assert_eq!(unsat, vec![condition]);
+        let r = check(W, "workshop/p01.pddl", met);
+        assert_eq!(r.failure.unwrap().step, None);
+    }
     // forall over no matching part: an empty station can be tidied at once.
     let r = check(W, "workshop/p01.pddl", &["cleanup r1 bench"]);
     assert_eq!(r.failure.unwrap().step, None);

@@ -245,6 +245,19 @@ impl Binder<'_> {
         Some(fresh)
     }
 
+    /// Binds `roles` to `args` and goes on with `then`: true when `then` answers (the
+    /// binding stays); otherwise the binding is undone.
+    fn bind_then(&mut self, roles: &[u32], args: &[u32], then: impl FnOnce(&mut Self) -> bool) -> bool {
+        let Some(fresh) = self.unify(roles, args) else {
+            return false;
+        };
+        if then(self) {
+            return true;
+        }
+        self.undo(&fresh);
+        false
+    }
+
     fn undo(&mut self, fresh: &[u32]) {
         for &r in fresh {
             if let Some(o) = self.role_obj[r as usize].take() {
@@ -278,11 +291,8 @@ impl Binder<'_> {
             .iter()
             .filter(|e| &e.pred == pred && e.roles.len() == args.len())
         {
-            if let Some(fresh) = self.unify(&e.roles, args) {
-                if self.goals(done, fan, left - 1) {
-                    return true;
-                }
-                self.undo(&fresh);
+            if self.bind_then(&e.roles, args, |b| b.goals(done, fan, left - 1)) {
+                return true;
             }
         }
         done[i] = false;
@@ -304,11 +314,8 @@ impl Binder<'_> {
             .iter()
             .filter(|(pred, a)| *pred == e.pred && a.len() == e.roles.len())
         {
-            if let Some(fresh) = self.unify(&e.roles, args) {
-                if self.effects_into_goal(i + 1) {
-                    return true;
-                }
-                self.undo(&fresh);
+            if self.bind_then(&e.roles, args, |b| b.effects_into_goal(i + 1)) {
+                return true;
             }
         }
         false
@@ -335,11 +342,8 @@ impl Binder<'_> {
             return false;
         };
         for args in cands.iter().filter(|a| a.len() == c.roles.len()) {
-            if let Some(fresh) = self.unify(&c.roles, args) {
-                if self.conditions(i + 1) {
-                    return true;
-                }
-                self.undo(&fresh);
+            if self.bind_then(&c.roles, args, |b| b.conditions(i + 1)) {
+                return true;
             }
         }
         false
@@ -373,11 +377,8 @@ impl Binder<'_> {
             return true;
         }
         for o in 0..self.t.objects.len() as u32 {
-            if let Some(fresh) = self.unify(&[r as u32], &[o]) {
-                if self.rest(r + 1) {
-                    return true;
-                }
-                self.undo(&fresh);
+            if self.bind_then(&[r as u32], &[o], |b| b.rest(r + 1)) {
+                return true;
             }
         }
         false

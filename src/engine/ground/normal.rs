@@ -135,6 +135,19 @@ fn always(d: &[Vec<Lit>]) -> bool {
     d.iter().any(Vec::is_empty)
 }
 
+/// Adds the alternatives `part` to the disjunction `out`, within its limit; true when one of
+/// them always holds (and so does the disjunction).
+fn add_alternatives(out: &mut Vec<Vec<Lit>>, part: Vec<Vec<Lit>>, pos: Pos) -> Result<bool, PddlError> {
+    if always(&part) {
+        return Ok(true);
+    }
+    out.extend(part);
+    if out.len() > MAX_DISJUNCTS {
+        return Err(too_many(pos));
+    }
+    Ok(false)
+}
+
 fn dedupe(c: &mut Vec<Lit>) {
     if c.len() < 2 {
         return;
@@ -196,14 +209,8 @@ pub fn dnf(f: &Formula, neg: bool, env: &mut Env, names: &dyn Names, pos: Pos) -
         (Formula::Or(gs), false) | (Formula::And(gs), true) => {
             let mut out = vec![];
             for g in gs {
-                let part = dnf(g, neg, env, names, pos)?;
-                if always(&part) {
-                    // One alternative always holds: so does the disjunction.
+                if add_alternatives(&mut out, dnf(g, neg, env, names, pos)?, pos)? {
                     return Ok(vec![vec![]]);
-                }
-                out.extend(part);
-                if out.len() > MAX_DISJUNCTS {
-                    return Err(too_many(pos));
                 }
             }
             out
@@ -269,13 +276,8 @@ pub fn dnf(f: &Formula, neg: bool, env: &mut Env, names: &dyn Names, pos: Pos) -
                     }
                     let r = dnf(g, neg, env, names, pos);
                     env.scope.truncate(n);
-                    let part = r?;
-                    if always(&part) {
+                    if add_alternatives(&mut out, r?, pos)? {
                         return Ok(vec![vec![]]);
-                    }
-                    out.extend(part);
-                    if out.len() > MAX_DISJUNCTS {
-                        return Err(too_many(pos));
                     }
                 }
                 out

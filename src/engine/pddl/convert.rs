@@ -813,21 +813,34 @@ fn check_terms<'a>(d: &Index, terms: impl Iterator<Item = &'a Term>, scope: &[&s
 }
 
 pub(super) fn check_formula<'a>(d: &Index, f: &'a Formula, scope: &mut Vec<&'a str>, ctx: &str) -> R<()> {
-    match f {
-        Formula::True => Ok(()),
+    each_leaf(f, scope, &mut |leaf, scope| match leaf {
         Formula::Atom(a) => check_atom(d, a, scope, ctx),
         Formula::Eq(x, y, pos) => check_terms(d, [x, y].into_iter(), scope, *pos, ctx),
-        Formula::Not(g) => check_formula(d, g, scope, ctx),
-        Formula::And(gs) | Formula::Or(gs) => gs.iter().try_for_each(|g| check_formula(d, g, scope, ctx)),
+        _ => Ok(()),
+    })
+}
+
+/// Calls `leaf` on each atom and equality of `f` with the variables in scope there (those of
+/// `scope`, then of each quantifier around it, which must not shadow one another).
+fn each_leaf<'a>(
+    f: &'a Formula,
+    scope: &mut Vec<&'a str>,
+    leaf: &mut dyn FnMut(&'a Formula, &[&'a str]) -> R<()>,
+) -> R<()> {
+    match f {
+        Formula::True => Ok(()),
+        Formula::Atom(_) | Formula::Eq(..) => leaf(f, scope),
+        Formula::Not(g) => each_leaf(g, scope, leaf),
+        Formula::And(gs) | Formula::Or(gs) => gs.iter().try_for_each(|g| each_leaf(g, scope, leaf)),
         Formula::Imply(a, b) => {
-            check_formula(d, a, scope, ctx)?;
-            check_formula(d, b, scope, ctx)
+            each_leaf(a, scope, leaf)?;
+            each_leaf(b, scope, leaf)
         }
         Formula::Forall(vs, g) | Formula::Exists(vs, g) => {
             let n = scope.len();
             scope.extend(vs.iter().map(|v| v.name.as_str()));
             scope_fits(scope, vs)?;
-            let r = check_formula(d, g, scope, ctx);
+            let r = each_leaf(g, scope, leaf);
             scope.truncate(n);
             r
         }
@@ -1160,29 +1173,16 @@ fn check_goal<'a>(
     f: &'a Formula,
     scope: &mut Vec<&'a str>,
 ) -> R<()> {
-    let known = |n: &str| names.contains(n);
-    match f {
-        Formula::Atom(a) => {
-            check_atom(d, a, scope, "problem goal")?;
-            if let Some(Term::Const(c)) = a.args.iter().find(|t| matches!(t, Term::Const(c) if !known(c))) {
-                return Err(PddlError::invalid(a.pos, format!("unknown object '{c}' in the goal")));
-            }
-            Ok(())
+    each_leaf(f, scope, &mut |leaf, scope| {
+        let Formula::Atom(a) = leaf else { return Ok(()) };
+        check_atom(d, a, scope, "problem goal")?;
+        if let Some(Term::Const(c)) = a
+            .args
+            .iter()
+            .find(|t| matches!(t, Term::Const(c) if !names.contains(c.as_str())))
+        {
+            return Err(PddlError::invalid(a.pos, format!("unknown object '{c}' in the goal")));
         }
-        Formula::True | Formula::Eq(..) => Ok(()),
-        Formula::Not(g) => check_goal(d, names, g, scope),
-        Formula::And(gs) | Formula::Or(gs) => gs.iter().try_for_each(|g| check_goal(d, names, g, scope)),
-        Formula::Imply(a, b) => {
-            check_goal(d, names, a, scope)?;
-            check_goal(d, names, b, scope)
-        }
-        Formula::Forall(vs, g) | Formula::Exists(vs, g) => {
-            let n = scope.len();
-            scope.extend(vs.iter().map(|v| v.name.as_str()));
-            scope_fits(scope, vs)?;
-            let r = check_goal(d, names, g, scope);
-            scope.truncate(n);
-            r
-        }
-    }
+        Ok(())
+    })
 }

@@ -768,6 +768,17 @@ mod tests {
         }
     }
 
+    /// Each step of `m` applies by the rules and the last reaches the goal.
+    fn reaches_the_goal(space: &Space, start: &State, m: &Mended) {
+        let mut s = start.clone();
+        for (a, after) in &m.steps {
+            let to_goal = space.onto_goal(&s, after);
+            s = space.apply(&s, *a, to_goal).expect("applies");
+            assert!(space.same(&s, after));
+        }
+        assert!(space.is_goal(&s));
+    }
+
     #[test]
     fn a_way_blocked_in_the_middle_is_mended_by_a_detour() {
         let p = precedent_for(&task(0.0));
@@ -788,14 +799,7 @@ mod tests {
                 "{:?}",
                 m.reused
             );
-            // Each step applies by the rules and the last reaches the goal.
-            let mut s = start.clone();
-            for (a, after) in &m.steps {
-                let to_goal = space.onto_goal(&s, after);
-                s = space.apply(&s, *a, to_goal).expect("applies");
-                assert!(space.same(&s, after));
-            }
-            assert!(space.is_goal(&s));
+            reaches_the_goal(&space, &start, &m);
             // No situation twice.
             let mut seen = vec![start.clone()];
             for (_, x) in &m.steps {
@@ -828,14 +832,7 @@ mod tests {
             let acts: Vec<(Act, bool)> = p.columns.iter().map(|c| step_of(c, &[]).unwrap()).collect();
             let mut sit = vec![start.clone(); acts.len() + 1];
             follow(&space, &acts, &mut sit, 0).unwrap();
-            // Each step applies by the rules and the last reaches the goal.
-            let mut s = start.clone();
-            for (a, after) in &m.steps {
-                let to_goal = space.onto_goal(&s, after);
-                s = space.apply(&s, *a, to_goal).expect("applies");
-                assert!(space.same(&s, after));
-            }
-            assert!(space.is_goal(&s));
+            reaches_the_goal(&space, &start, &m);
             // Some of the precedent's steps are taken after a detour, where the agent stands
             // off every situation of the precedent's way (an exact rejoin cannot be that).
             let after_detour = m.reused.iter().position(|&r| !r).expect("a detour");

@@ -127,6 +127,19 @@ pub struct StepRef {
     pub args: Vec<String>,
 }
 
+/// The action steps of a plan as the validator reads them (a message between agents is no
+/// action).
+pub fn action_steps(steps: &[crate::engine::plan::Step]) -> Vec<StepRef> {
+    steps
+        .iter()
+        .filter(|s| s.kind == crate::engine::plan::StepKind::Action)
+        .map(|s| StepRef {
+            action: s.action.clone(),
+            args: s.args.clone(),
+        })
+        .collect()
+}
+
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct Failure {
     /// 1-based step number; `None` when every step applies but the goal is not reached.

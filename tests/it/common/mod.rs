@@ -82,14 +82,7 @@ pub fn step_refs(task: &GroundTask, plan: &[ActionId]) -> Vec<StepRef> {
 
 /// The action steps of a [`Plan`] as validator steps (communication is no action).
 pub fn plan_refs(plan: &Plan) -> Vec<StepRef> {
-    plan.steps
-        .iter()
-        .filter(|s| s.kind == hiermap::engine::plan::StepKind::Action)
-        .map(|s| StepRef {
-            action: s.action.clone(),
-            args: s.args.clone(),
-        })
-        .collect()
+    hiermap::engine::validate::action_steps(&plan.steps)
 }
 
 /// A validator step from text like `"pick ball1 rooma left"`.

@@ -146,6 +146,11 @@ pub trait Api {
         self.request("DELETE", path, &[], None)
     }
 
+    /// `POST /api/plans/{id}/cancel`.
+    fn cancel(&self, id: i64) -> Response {
+        self.request("POST", &format!("/api/plans/{id}/cancel"), &[], None)
+    }
+
     fn post_json(&self, path: &str, body: &Value) -> Response {
         self.post_raw(path, body.to_string().as_bytes())
     }
