@@ -77,9 +77,10 @@ pub fn document() -> serde_json::Value {
 }
 
 /// The answers every route can give before its handler runs (see `guard.rs`, `authorize`
-/// and `extract::body`): 421 for a foreign `Host`, 405 for a method the path does not take,
-/// 403 for a cross-site write, 401 for a write without the token, 413, 415 and 408 for a
-/// JSON body over the limit, of another type or read too slowly.
+/// and `extract`): 421 for a foreign `Host`, 405 for a method the path does not take, 400
+/// for a path parameter that cannot be read (where the route says nothing else of 400), 403
+/// for a cross-site write, 401 for a write without the token, 413, 415 and 408 for a JSON
+/// body over the limit, of another type or read too slowly.
 fn add_guard_answers(doc: &mut serde_json::Value) {
     let error = |description: &str| {
         serde_json::json!({
@@ -93,6 +94,10 @@ fn add_guard_answers(doc: &mut serde_json::Value) {
     for ops in paths.values_mut().filter_map(|v| v.as_object_mut()) {
         for (method, op) in ops.iter_mut() {
             let takes_body = op.get("requestBody").is_some();
+            let has_path_params = op
+                .get("parameters")
+                .and_then(|p| p.as_array())
+                .is_some_and(|p| p.iter().any(|p| p["in"] == "path"));
             let needs_token = op
                 .get("security")
                 .and_then(|s| s.as_array())
@@ -107,6 +112,9 @@ fn add_guard_answers(doc: &mut serde_json::Value) {
             };
             add("421", "The `Host` is not a name this server answers to");
             add("405", "The path does not take this method");
+            if has_path_params {
+                add("400", "The path cannot be read");
+            }
             if !matches!(method.as_str(), "get" | "head" | "options") {
                 add(
                     "403",

@@ -141,7 +141,8 @@ pub(super) async fn stored_plan(s: &AppState, id: i64) -> Result<PlanRow, ApiErr
         .ok_or_else(|| ApiError::NotFound(format!("no plan {id}")))
 }
 
-fn json_response(body: Bytes) -> Response {
+/// A JSON body already serialised.
+pub(super) fn json_response(body: Bytes) -> Response {
     ([(header::CONTENT_TYPE, "application/json")], body).into_response()
 }
 
@@ -155,7 +156,6 @@ fn json_response(body: Bytes) -> Response {
     params(("id" = i64, Path, minimum = 1, example = 1, description = "The plan's id")),
     responses(
         (status = 200, description = "The plan", body = PlanResult),
-        (status = 400, description = "The path cannot be read", body = ErrorBody),
         (status = 404, description = "No such plan", body = ErrorBody),
         (status = 408, description = "The request took too long", body = ErrorBody),
     )
@@ -272,7 +272,6 @@ pub async fn list(State(s): State<AppState>, Params(q): Params) -> Result<Respon
     security((), ("bearer" = [])),
     responses(
         (status = 202, description = "Cancellation asked; the plan ends `cancelled`", body = CancelAccepted),
-        (status = 400, description = "The path cannot be read", body = ErrorBody),
         (status = 404, description = "No such plan", body = ErrorBody),
         (status = 408, description = "The request took too long", body = ErrorBody),
         (status = 409, description = "The plan has already finished", body = ErrorBody),
@@ -314,7 +313,6 @@ pub async fn cancel(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Res
     security((), ("bearer" = [])),
     responses(
         (status = 204, description = "Deleted"),
-        (status = 400, description = "The path cannot be read", body = ErrorBody),
         (status = 404, description = "No such plan", body = ErrorBody),
         (status = 408, description = "The request took too long", body = ErrorBody),
     )
@@ -367,7 +365,6 @@ fn done_json(id: i64, status: Status, plan: Option<&Value>, error: Option<&str>)
     responses(
         (status = 200, description = "Server-sent events: `state` first, `progress` while planning, `done` last",
             content_type = "text/event-stream", body = SseEvent),
-        (status = 400, description = "The path cannot be read", body = ErrorBody),
         (status = 404, description = "No such plan", body = ErrorBody),
     )
 )]

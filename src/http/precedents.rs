@@ -66,7 +66,6 @@ pub async fn list(State(s): State<AppState>, Params(q): Params) -> Result<Respon
     params(("id" = String, Path, description = "The precedent's id")),
     responses(
         (status = 200, description = "The precedent", body = PrecedentDetail),
-        (status = 400, description = "The path cannot be read", body = ErrorBody),
         (status = 404, description = "No such precedent", body = ErrorBody),
         (status = 408, description = "The request took too long", body = ErrorBody),
     )
@@ -93,7 +92,6 @@ pub async fn get_one(State(s): State<AppState>, PathText(id): PathText) -> Resul
     security((), ("bearer" = [])),
     responses(
         (status = 204, description = "Deleted"),
-        (status = 400, description = "The path cannot be read", body = ErrorBody),
         (status = 404, description = "No such precedent", body = ErrorBody),
         (status = 408, description = "The request took too long", body = ErrorBody),
     )

@@ -10,7 +10,6 @@ use crate::service::task::{Parsed, parse_raw};
 use axum::Json;
 use axum::body::Bytes;
 use axum::extract::State;
-use axum::http::header;
 use axum::response::{IntoResponse, Response};
 
 /// Requests up to this size are read on the async thread (as `POST /api/tasks` does).
@@ -26,14 +25,13 @@ const READ_INLINE: usize = 32 * 1024;
     params(("id" = i64, Path, minimum = 1, example = 1, description = "The plan's id")),
     responses(
         (status = 200, description = "The map of the plan's task", body = MapView),
-        (status = 400, description = "The path cannot be read", body = ErrorBody),
         (status = 404, description = "No such plan, or not a spatial one", body = ErrorBody),
         (status = 408, description = "The request took too long", body = ErrorBody),
     )
 )]
 pub async fn map(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Response, ApiError> {
     if let Some(b) = cached_map(&s, id) {
-        return Ok(json_body(b));
+        return Ok(super::plans::json_response(b));
     }
     // Builds are bounded (each parses a whole task); one waiting for its turn may find the
     // body another build of the same plan has just kept.
@@ -44,7 +42,7 @@ pub async fn map(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Respon
         .await
         .map_err(|_| ApiError::Internal("the map builds' semaphore is closed".into()))?;
     if let Some(b) = cached_map(&s, id) {
-        return Ok(json_body(b));
+        return Ok(super::plans::json_response(b));
     }
     let row = super::plans::stored_plan(&s, id).await?;
     // A spatial coalition's plan is listed as multi-agent: its task says which it is.
@@ -77,15 +75,11 @@ pub async fn map(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Respon
     if s.service.store().plan_row(id).await?.is_some() {
         s.inner.maps.lock().expect("map cache").put(id, body.clone());
     }
-    Ok(json_body(body))
+    Ok(super::plans::json_response(body))
 }
 
 fn cached_map(s: &AppState, id: i64) -> Option<Bytes> {
     s.inner.maps.lock().expect("map cache").get(id).cloned()
-}
-
-fn json_body(body: Bytes) -> Response {
-    ([(header::CONTENT_TYPE, "application/json")], body).into_response()
 }
 
 /// The precedents a plan left: its whole plan and its parts (none for a plan replayed
@@ -98,7 +92,6 @@ fn json_body(body: Bytes) -> Response {
     params(("id" = i64, Path, minimum = 1, example = 1, description = "The plan's id")),
     responses(
         (status = 200, description = "The precedents the plan left", body = PlanPrecedents),
-        (status = 400, description = "The path cannot be read", body = ErrorBody),
         (status = 404, description = "No such plan", body = ErrorBody),
         (status = 408, description = "The request took too long", body = ErrorBody),
     )

@@ -71,6 +71,17 @@ pub struct Env<'a> {
 }
 
 impl Env<'_> {
+    /// `f` with the variables `vs` bound to the objects `objs` in scope.
+    fn with_objects<R>(&mut self, vs: &[TypedName], objs: &[u32], f: impl FnOnce(&mut Self) -> R) -> R {
+        let n = self.scope.len();
+        for (v, o) in vs.iter().zip(objs) {
+            self.scope.push((v.name.clone(), T::Obj(*o)));
+        }
+        let r = f(self);
+        self.scope.truncate(n);
+        r
+    }
+
     fn lookup(&self, t: &Term, names: &dyn Names, pos: Pos) -> Result<T, PddlError> {
         match t {
             Term::Var(v) => self
@@ -237,13 +248,7 @@ pub fn dnf(f: &Formula, neg: bool, env: &mut Env, names: &dyn Names, pos: Pos) -
             let mut parts = vec![];
             let mut held = 0usize;
             for combo in combos(vs, names)? {
-                let n = env.scope.len();
-                for (v, o) in vs.iter().zip(&combo) {
-                    env.scope.push((v.name.clone(), T::Obj(*o)));
-                }
-                let r = dnf(g, neg, env, names, pos);
-                env.scope.truncate(n);
-                let r = r?;
+                let r = env.with_objects(vs, &combo, |env| dnf(g, neg, env, names, pos))?;
                 // The parts are all held before they are joined: their size is what counts.
                 held = held.saturating_add(r.iter().map(Vec::len).sum::<usize>());
                 names.budget().fits(held.saturating_mul(LIT_BYTES))?;
@@ -270,13 +275,8 @@ pub fn dnf(f: &Formula, neg: bool, env: &mut Env, names: &dyn Names, pos: Pos) -
             } else {
                 let mut out = vec![];
                 for combo in combos(vs, names)? {
-                    let n = env.scope.len();
-                    for (v, o) in vs.iter().zip(&combo) {
-                        env.scope.push((v.name.clone(), T::Obj(*o)));
-                    }
-                    let r = dnf(g, neg, env, names, pos);
-                    env.scope.truncate(n);
-                    if add_alternatives(&mut out, r?, pos)? {
+                    let r = env.with_objects(vs, &combo, |env| dnf(g, neg, env, names, pos))?;
+                    if add_alternatives(&mut out, r, pos)? {
                         return Ok(vec![vec![]]);
                     }
                 }

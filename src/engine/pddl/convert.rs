@@ -54,6 +54,19 @@ pub(super) fn list_of<'a>(e: &'a SExpr, what: &str) -> R<&'a [SExpr]> {
     })
 }
 
+/// A section `(:keyword body…)` of a domain or problem (`what`): its keyword ("" when it has
+/// none), its items and its body (the items after the keyword).
+type Section<'a> = (&'a str, &'a [SExpr], &'a [SExpr]);
+fn section<'a>(e: &'a SExpr, what: &str) -> R<Section<'a>> {
+    let items = list_of(e, what)?;
+    let head = items
+        .first()
+        .map(|h| atom_of(h, "a section keyword"))
+        .transpose()?
+        .unwrap_or("");
+    Ok((head, items, &items[1.min(items.len())..]))
+}
+
 /// `(define (domain NAME) …)` or `(define (problem NAME) …)`: returns the name and sections.
 fn define<'a>(e: &'a SExpr, kind: &str) -> R<(String, &'a [SExpr])> {
     let items = list_of(e, "(define …)")?;
@@ -441,13 +454,7 @@ pub fn domain(exprs: &[SExpr]) -> R<Domain> {
         pos: top.pos(),
     };
     for s in sections {
-        let items = list_of(s, "a domain section")?;
-        let head = items
-            .first()
-            .map(|h| atom_of(h, "a section keyword"))
-            .transpose()?
-            .unwrap_or("");
-        let body = &items[1.min(items.len())..];
+        let (head, items, body) = section(s, "a domain section")?;
         match head {
             ":requirements" => d.requirements = check_requirements(body)?,
             ":types" => {
@@ -904,13 +911,7 @@ pub fn problem(exprs: &[SExpr], d: &Domain) -> R<Problem> {
     };
     let mut saw_goal = false;
     for s in sections {
-        let items = list_of(s, "a problem section")?;
-        let head = items
-            .first()
-            .map(|h| atom_of(h, "a section keyword"))
-            .transpose()?
-            .unwrap_or("");
-        let body = &items[1.min(items.len())..];
+        let (head, _, body) = section(s, "a problem section")?;
         match head {
             ":domain" => {
                 let dn = body

@@ -779,19 +779,29 @@ mod tests {
         assert!(space.is_goal(&s));
     }
 
+    /// Runs `check` on the first of the tasks moved by `dxs` where `p` does not replay as it
+    /// is: its space, start, `p` mended there, and what is left of a budget of 10,000.
+    fn mended_where_replay_fails(p: &Precedent, dxs: &[f64], check: impl FnOnce(&Space, &State, Mended, u64)) {
+        for &dx in dxs {
+            let t = task(dx);
+            let space = Space::for_replay(&t).unwrap();
+            let start = space.start();
+            if replay(&space, &start, p).is_some() {
+                continue;
+            }
+            let mut budget = 10_000;
+            let m = mend(&space, &start, p, &mut budget).expect("mended");
+            check(&space, &start, m, budget);
+            return;
+        }
+        panic!("no moved variant where the replay fails");
+    }
+
     #[test]
     fn a_way_blocked_in_the_middle_is_mended_by_a_detour() {
         let p = precedent_for(&task(0.0));
         // Start and goal moved right: the old way between the tables now grazes one.
-        for dx in [8.0, 4.0, 16.0] {
-            let t = task(dx);
-            let space = Space::for_replay(&t).unwrap();
-            let start = space.start();
-            if replay(&space, &start, &p).is_some() {
-                continue;
-            }
-            let mut budget = 10_000;
-            let m = mend(&space, &start, &p, &mut budget).expect("mended");
+        mended_where_replay_fails(&p, &[8.0, 4.0, 16.0], |space, start, m, budget| {
             assert!(budget < 10_000, "the detours spent from the budget");
             assert_eq!(m.steps.len(), m.reused.len());
             assert!(
@@ -799,7 +809,7 @@ mod tests {
                 "{:?}",
                 m.reused
             );
-            reaches_the_goal(&space, &start, &m);
+            reaches_the_goal(space, start, &m);
             // No situation twice.
             let mut seen = vec![start.clone()];
             for (_, x) in &m.steps {
@@ -808,10 +818,8 @@ mod tests {
             }
             // Without budget, no detour.
             let mut none = 0;
-            assert!(mend(&space, &start, &p, &mut none).is_none());
-            return;
-        }
-        panic!("no moved variant where the replay fails");
+            assert!(mend(space, start, &p, &mut none).is_none());
+        });
     }
 
     #[test]
@@ -819,20 +827,12 @@ mod tests {
         let p = precedent_for(&task(0.0));
         // Start and goal moved by less than a cell: the precedent's way, shifted with them,
         // grazes a table; the detours come back to it where its steps apply again.
-        for dx in [8.0, 5.0, 13.0] {
-            let t = task(dx);
-            let space = Space::for_replay(&t).unwrap();
-            let start = space.start();
-            if replay(&space, &start, &p).is_some() {
-                continue;
-            }
-            let mut budget = 10_000;
-            let m = mend(&space, &start, &p, &mut budget).expect("mended");
+        mended_where_replay_fails(&p, &[8.0, 5.0, 13.0], |space, start, m, _| {
             // The precedent's own situations here, as if each of its steps applied.
             let acts: Vec<(Act, bool)> = p.columns.iter().map(|c| step_of(c, &[]).unwrap()).collect();
             let mut sit = vec![start.clone(); acts.len() + 1];
-            follow(&space, &acts, &mut sit, 0).unwrap();
-            reaches_the_goal(&space, &start, &m);
+            follow(space, &acts, &mut sit, 0).unwrap();
+            reaches_the_goal(space, start, &m);
             // Some of the precedent's steps are taken after a detour, where the agent stands
             // off every situation of the precedent's way (an exact rejoin cannot be that).
             let after_detour = m.reused.iter().position(|&r| !r).expect("a detour");
@@ -840,8 +840,6 @@ mod tests {
                 .filter(|&i| m.reused[i])
                 .any(|i| !sit.iter().any(|x| space.same_place(x, &m.steps[i].1)));
             assert!(off_way, "{:?}", m.reused);
-            return;
-        }
-        panic!("no moved variant where the replay fails");
+        });
     }
 }
