@@ -48,7 +48,7 @@ impl Default for Use {
 /// The experience base of a caller that plans on plain threads: the store and a handle to
 /// the runtime its connections live on (store calls block the calling thread, never an
 /// async worker). Retrieval reads on the calling thread itself
-/// ([`Store::candidates_blocking`]); saves go through the runtime. The runtime must be a multi-thread one: `Handle::block_on` cannot drive
+/// ([`Store::candidates`]); saves go through the runtime. The runtime must be a multi-thread one: `Handle::block_on` cannot drive
 /// a current-thread runtime's I/O, and a store call would wait for ever.
 #[derive(Clone)]
 pub struct Experience {
