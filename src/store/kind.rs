@@ -39,10 +39,8 @@ mod tests {
 
     #[test]
     fn names_parse_back_and_serialise_as_themselves() {
-        for k in PlanKind::ALL {
-            assert_eq!(PlanKind::parse(k.name()), Some(k));
-            assert_eq!(serde_json::to_value(k).unwrap(), k.name());
-        }
+        let back = |k: PlanKind| PlanKind::parse(k.name()) == Some(k) && serde_json::to_value(k).unwrap() == k.name();
+        assert!(PlanKind::ALL.into_iter().all(back));
         assert_eq!(PlanKind::parse("PDDL"), None);
     }
 }

@@ -376,14 +376,17 @@ fn validate_reports_the_first_failing_step() {
         "bad.ipc",
         "(pick ball1 rooma left)\n(pick ball2 rooma left)\n(move rooma roomb)\n",
     );
-    let o = hiermap(&["validate", &d, &p, s(&bad)]);
-    assert_eq!(code(&o), 1);
-    let out = stdout(&o);
-    assert!(out.starts_with("INVALID step 2:"), "{out}");
-    assert!(out.contains("(free left)"), "{out}");
-    let o = hiermap(&["validate", &d, &p, s(&bad), "--json"]);
-    assert_eq!(code(&o), 1);
-    let v: Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let invalid = |plan: &std::path::Path, starts: &str, names: &str| {
+        let o = hiermap(&["validate", &d, &p, s(plan)]);
+        assert_eq!(code(&o), 1);
+        let out = stdout(&o);
+        assert!(out.starts_with(starts), "{out}");
+        assert!(out.contains(names), "{out}");
+        let o = hiermap(&["validate", &d, &p, s(plan), "--json"]);
+        assert_eq!(code(&o), 1);
+        serde_json::from_str::<Value>(&stdout(&o)).unwrap()
+    };
+    let v = invalid(&bad, "INVALID step 2:", "(free left)");
     assert_eq!(v["valid"], false);
     assert_eq!(v["steps"], 3);
     assert_eq!(v["failure"]["step"], 2);
@@ -394,13 +397,7 @@ fn validate_reports_the_first_failing_step() {
         "short.ipc",
         "(pick ball1 rooma left)\n(move rooma roomb)\n(drop ball1 roomb left)\n",
     );
-    let o = hiermap(&["validate", &d, &p, s(&short)]);
-    assert_eq!(code(&o), 1);
-    let out = stdout(&o);
-    assert!(out.starts_with("INVALID:"), "{out}");
-    assert!(out.contains("(at ball2 roomb)"), "{out}");
-    let o = hiermap(&["validate", &d, &p, s(&short), "--json"]);
-    let v: Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let v = invalid(&short, "INVALID:", "(at ball2 roomb)");
     assert!(v["failure"]["step"].is_null());
     // A capability constraint broken by a plan from another problem.
     let md = fx("blocks-ma/domain.pddl");

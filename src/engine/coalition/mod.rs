@@ -270,18 +270,14 @@ pub fn settle(task: &GroundTask, courses: &[Vec<ActionId>], seed: u64, outcomes:
     Some(Settled {
         plan: plans[winner].clone(),
         speaker,
-        report: Coalition {
-            agents: names.clone(),
-            speaker: sy.name(speaker).to_string(),
-            communication: communication.into(),
+        report: d.into_report(
+            names.clone(),
+            sy.name(speaker).to_string(),
+            communication,
             candidates,
-            choices: d.choices,
-            votes: d.votes,
-            winner,
-            tie_broken: d.tie_broken,
             seed,
             why,
-        },
+        ),
     })
 }
 
@@ -306,6 +302,32 @@ pub struct Decision {
     pub winner: usize,
     pub votes: Vec<usize>,
     pub tie_broken: bool,
+}
+
+impl Decision {
+    /// The plan JSON's record of this decision, with the rest of what it says.
+    pub fn into_report(
+        self,
+        agents: Vec<String>,
+        speaker: String,
+        communication: &str,
+        candidates: Vec<Candidate>,
+        seed: u64,
+        why: String,
+    ) -> Coalition {
+        Coalition {
+            agents,
+            speaker,
+            communication: communication.into(),
+            candidates,
+            choices: self.choices,
+            votes: self.votes,
+            winner: self.winner,
+            tie_broken: self.tie_broken,
+            seed,
+            why,
+        }
+    }
 }
 
 /// Each agent (`names[k]`) chooses among its own candidates (`own[k]`, ids into `all`) by

@@ -174,6 +174,12 @@ pub fn resemblance(space: &Space, start: &State, p: &Precedent) -> usize {
 /// Binds `p`'s roles through its effects to the task's goal relations and replays its
 /// columns by the domain's rules; returns the steps when they reach the goal.
 pub fn replay(space: &Space, start: &State, p: &Precedent) -> Option<Vec<(Act, State)>> {
+    first_binding(space, p, |b| run(space, start, p, b))
+}
+
+/// The first answer of `f` over the bindings of `p`'s roles through its effects to the
+/// task's goal relations.
+fn first_binding<T>(space: &Space, p: &Precedent, mut f: impl FnMut(&[Option<usize>]) -> Option<T>) -> Option<T> {
     let goal = goal_atoms(space);
     // A precedent read from outside is checked where it is read; again here, so that no
     // caller replays one whose role indices do not fit.
@@ -183,7 +189,7 @@ pub fn replay(space: &Space, start: &State, p: &Precedent) -> Option<Vec<(Act, S
     let mut binding: Vec<Option<usize>> = vec![None; p.roles.len()];
     let mut result = None;
     bind(space, &goal, p, 0, &mut binding, &mut |b| {
-        result = run(space, start, p, b);
+        result = f(b);
         result.is_some()
     });
     result
@@ -289,19 +295,13 @@ pub struct Mended {
 /// `budget` situations in all (what they spend is taken off `budget`); `None` when the
 /// precedent does not reach the goal here or the detours find no way within the budget.
 pub fn mend(space: &Space, start: &State, p: &Precedent, budget: &mut u64) -> Option<Mended> {
-    let goal = goal_atoms(space);
-    if goal.len() != p.effects.len() || p.check().is_err() {
-        return None;
-    }
-    let mut binding: Vec<Option<usize>> = vec![None; p.roles.len()];
-    let mut result = None;
-    bind(space, &goal, p, 0, &mut binding, &mut |b| {
+    first_binding(space, p, |b| {
         if *budget > 0 {
-            result = mend_bound(space, start, p, b, budget);
+            mend_bound(space, start, p, b, budget)
+        } else {
+            None
         }
-        result.is_some()
-    });
-    result
+    })
 }
 
 /// Situations of the precedent's way a detour may rejoin: the next so many where its

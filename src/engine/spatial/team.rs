@@ -13,7 +13,7 @@ use super::task::SpatialTask;
 use crate::engine::EngineError;
 use crate::engine::budget::{Budget, Exhausted};
 use crate::engine::coalition::select::{Figures, Shape};
-use crate::engine::coalition::{Candidate, Coalition, decide};
+use crate::engine::coalition::{Candidate, decide};
 use crate::engine::experience::Precedent;
 use crate::engine::plan::{Plan, PlanStats, PlanStatus, Step, StepKind, Subplan, TaskKind};
 use nalgebra::Point2;
@@ -339,23 +339,13 @@ impl Team<'_> {
             .map(|(p, &k)| format!("{}: {}", names[k], p.explanation))
             .collect();
         let explanation = format!("{} {why}", summaries.join(" Then "));
-        let report = Coalition {
-            agents: names.clone(),
-            communication: communication(names).into(),
-            speaker,
-            candidates: candidates
-                .iter()
-                .zip(&all)
-                .enumerate()
-                .map(|(id, (c, (s, f)))| candidate_report(names, id, &c.order, s, f))
-                .collect(),
-            choices: d.choices,
-            votes: d.votes,
-            winner,
-            tie_broken: d.tie_broken,
-            seed,
-            why,
-        };
+        let reports = candidates
+            .iter()
+            .zip(&all)
+            .enumerate()
+            .map(|(id, (c, (s, f)))| candidate_report(names, id, &c.order, s, f))
+            .collect();
+        let report = d.into_report(names.clone(), speaker, communication(names), reports, seed, why);
         stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
         let plan = Plan {
             status: PlanStatus::Solved,
