@@ -197,16 +197,13 @@ fn run_inner(args: ExperienceArgs) -> Result<(), Failure> {
 
 /// Refuses a base that is not there, rather than creating an empty one by mistake.
 fn must_exist(url: &str) -> Result<(), Failure> {
-    use std::str::FromStr;
-    let opts = sqlx::sqlite::SqliteConnectOptions::from_str(url).map_err(|e| bad(format!("--db {url}: {e}")))?;
-    let file = opts.get_filename();
-    if file.exists() {
-        Ok(())
-    } else {
-        Err(bad(format!(
+    match crate::store::missing_file(url) {
+        Err(e) => Err(bad(format!("--db {url}: {e}"))),
+        Ok(Some(file)) => Err(bad(format!(
             "--db {url}: no experience base there ({} does not exist)",
             file.display()
-        )))
+        ))),
+        Ok(None) => Ok(()),
     }
 }
 

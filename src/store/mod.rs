@@ -84,6 +84,23 @@ pub enum StoreError {
 
 pub const DEFAULT_URL: &str = "sqlite://hiermap.db";
 
+/// The file a base's `url` names when that file does not exist (`None`: it exists, or the
+/// base is in memory), so that a caller can refuse a missing base rather than create an
+/// empty one by mistake.
+pub fn missing_file(url: &str) -> Result<Option<std::path::PathBuf>, StoreError> {
+    let opts = SqliteConnectOptions::from_str(url).map_err(|source| StoreError::Open {
+        url: url.to_string(),
+        source,
+    })?;
+    let file = opts.get_filename();
+    Ok((!in_memory(url) && !file.exists()).then(|| file.to_path_buf()))
+}
+
+/// Whether `url` names an in-memory base (sqlx's `sqlite::memory:` or `mode=memory`).
+fn in_memory(url: &str) -> bool {
+    url.contains(":memory:") || url.contains("mode=memory")
+}
+
 /// How long a client waits for another's lock before failing.
 const BUSY_TIMEOUT: Duration = Duration::from_secs(30);
 
@@ -104,7 +121,7 @@ impl Store {
             source,
         })?;
         let migrator = sqlx::migrate!("./migrations");
-        let in_memory = url.contains(":memory:") || url.contains("mode=memory");
+        let in_memory = in_memory(url);
         if !in_memory {
             refuse_foreign(opts.get_filename(), &migrator)?;
         }
