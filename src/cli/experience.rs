@@ -198,7 +198,8 @@ fn run_inner(args: ExperienceArgs) -> Result<(), Failure> {
 /// Refuses a base that is not there, rather than creating an empty one by mistake.
 fn must_exist(url: &str) -> Result<(), Failure> {
     match crate::store::missing_file(url) {
-        Err(e) => Err(bad(format!("--db {url}: {e}"))),
+        // The store's error names the URL.
+        Err(e) => Err(bad(format!("--db: {e}"))),
         Ok(Some(file)) => Err(bad(format!(
             "--db {url}: no experience base there ({} does not exist)",
             file.display()
