@@ -5,13 +5,11 @@ use serde::{Deserialize, Serialize};
 
 /// The kind of a planned task.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "kebab-case")]
 #[schema(as = JobKind)]
 pub enum PlanKind {
-    #[serde(rename = "pddl")]
     Pddl,
-    #[serde(rename = "spatial")]
     Spatial,
-    #[serde(rename = "multi-agent")]
     MultiAgent,
 }
 
