@@ -8,6 +8,7 @@
 
 use clap::Parser;
 use hiermap::engine::generate::{BLOCKS_DOMAIN, blocks_problem};
+use program::{BenchError, io_error};
 use serde::Serialize;
 use serde_json::Value;
 use std::collections::HashMap;
@@ -71,34 +72,7 @@ const OURS: &str = "hiermap";
 const FD: &str = "fast-downward";
 
 pub fn run(args: BenchArgs) -> i32 {
-    match bench(&args) {
-        Ok(()) => 0,
-        Err(e) => {
-            eprintln!("bench engine: {e}");
-            e.exit_code()
-        }
-    }
-}
-
-#[derive(Debug, thiserror::Error)]
-enum BenchError {
-    #[error("{0}")]
-    Usage(String),
-    #[error("{0}")]
-    Io(String),
-}
-
-impl BenchError {
-    fn exit_code(&self) -> i32 {
-        match self {
-            BenchError::Usage(_) => 2,
-            BenchError::Io(_) => 1,
-        }
-    }
-}
-
-fn io_error(what: &str) -> impl Fn(io::Error) -> BenchError + '_ {
-    move |e| BenchError::Io(format!("{what}: {e}"))
+    program::exit_code("engine", bench(&args).map(|()| 0), false)
 }
 
 /// One planning task: a domain and a problem file.
@@ -951,10 +925,11 @@ fn write_json(out: &Path, file: fs::File, rows: &[Row]) -> Result<(), BenchError
         .map_err(io_error(&out.display().to_string()))
 }
 
-/// `cargo bench` passes `--bench` to a program of its own harness: not one of ours.
+#[path = "../support/program.rs"]
+mod program;
+
 fn main() {
-    let args = std::env::args_os().filter(|a| a != "--bench");
-    std::process::exit(run(BenchArgs::parse_from(args)));
+    std::process::exit(run(BenchArgs::parse_from(program::args())));
 }
 
 // These run in the integration tests, which build this file as a module; the bench target

@@ -29,6 +29,7 @@ use hiermap::engine::{Hooks, PlanOptions, planner};
 use hiermap::planning::{self, Experience, Use};
 use hiermap::store::{Store, Wanted};
 use nalgebra::{Point2, Vector2};
+use program::{BenchError, FIG2, FIG2_DOMAIN};
 use serde::Serialize;
 use std::collections::HashSet;
 use std::fmt::Write as _;
@@ -79,52 +80,8 @@ const RETRIEVAL_P99_TARGET_MS: f64 = 1.0;
 /// An unrelated task with the big base takes at most this much longer than with an empty one.
 const UNRELATED_TOLERANCE: f64 = 0.10;
 
-const FIG2_DOMAIN: &str = include_str!("../../examples/fig2/domain.json");
-const FIG2: [(&str, &str); 5] = [
-    ("around a table", include_str!("../../examples/fig2/task1.json")),
-    ("several obstacles", include_str!("../../examples/fig2/task2.json")),
-    (
-        "out of a corridor into a large room",
-        include_str!("../../examples/fig2/task3.json"),
-    ),
-    (
-        "through a corridor into a small room",
-        include_str!("../../examples/fig2/task4.json"),
-    ),
-    (
-        "a block from table to table",
-        include_str!("../../examples/fig2/task5.json"),
-    ),
-];
-
 pub fn run(args: ExperienceBenchArgs) -> i32 {
-    match bench(&args) {
-        Ok(missed) if args.strict && missed > 0 => 1,
-        Ok(_) => 0,
-        Err(e) => {
-            eprintln!("bench experience: {e}");
-            e.exit_code()
-        }
-    }
-}
-
-#[derive(Debug, thiserror::Error)]
-enum BenchError {
-    #[error("{0}")]
-    Usage(String),
-    #[error("{0}")]
-    Data(String),
-    #[error("{0}")]
-    Io(String),
-}
-
-impl BenchError {
-    fn exit_code(&self) -> i32 {
-        match self {
-            BenchError::Usage(_) => 2,
-            BenchError::Data(_) | BenchError::Io(_) => 1,
-        }
-    }
+    program::exit_code("experience", bench(&args), args.strict)
 }
 
 /// A task of either kind, parsed once.
@@ -477,7 +434,7 @@ fn flush() {
 }
 
 /// Cold and warm figures of one task or variant over its pairs.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Default, Serialize)]
 struct Pairs {
     cold: Vec<Run>,
     warm: Vec<Run>,
@@ -553,10 +510,7 @@ fn same_task(lab: &mut Lab, tasks: &[Named], pairs: u64) -> Result<Vec<SameRow>,
     );
     let mut rows = vec![];
     for t in tasks {
-        let mut p = Pairs {
-            cold: vec![],
-            warm: vec![],
-        };
+        let mut p = Pairs::default();
         for _ in 0..pairs {
             let base = lab.fresh("same")?;
             p.cold.push(lab.plan(Some(&base), &t.job, Use::default()));
@@ -835,6 +789,18 @@ struct Variant {
     variant: Job,
 }
 
+impl Variant {
+    fn of(label: &'static str, base: &str, detail: String, task: &Named, variant: Job) -> Variant {
+        Variant {
+            label,
+            base: base.to_string(),
+            detail,
+            original: task.job.clone(),
+            variant,
+        }
+    }
+}
+
 fn variants(lab: &Lab, tasks: &Tasks, quick: bool) -> Result<(Vec<Variant>, Vec<String>), BenchError> {
     let mut out = vec![];
     let mut skipped = vec![];
@@ -850,28 +816,22 @@ fn variants(lab: &Lab, tasks: &Tasks, quick: bool) -> Result<(Vec<Variant>, Vec<
         }
         let Job::Pddl { problem, .. } = &t.job else { continue };
         let base = format!("blocks/{}", t.name);
-        let renamed = pddl_renamed(text, problem, 17 + k as u64);
-        out.push(Variant {
-            label: "(a) blocks: renamed",
-            base: base.clone(),
-            detail: format!("{} objects renamed", problem.objects.len()),
-            original: t.job.clone(),
-            variant: Job::Pddl {
+        let of = |label, detail, text: &str, what: &str| -> Result<Variant, BenchError> {
+            let problem = parse_problem(text, d, &format!("{base} {what}"))?;
+            let variant = Job::Pddl {
                 domain: d.clone(),
-                problem: parse_problem(&renamed, d, &format!("{base} renamed"))?,
-            },
-        });
+                problem,
+            };
+            Ok(Variant::of(label, &base, detail, t, variant))
+        };
+        let renamed = pddl_renamed(text, problem, 17 + k as u64);
+        let detail = format!("{} objects renamed", problem.objects.len());
+        out.push(of("(a) blocks: renamed", detail, &renamed, "renamed")?);
         match pddl_extra_block(text) {
-            Some(extra) => out.push(Variant {
-                label: "(b) blocks: +1 block",
-                base: base.clone(),
-                detail: format!("+ {EXTRA_BLOCK} on the table"),
-                original: t.job.clone(),
-                variant: Job::Pddl {
-                    domain: d.clone(),
-                    problem: parse_problem(&extra, d, &format!("{base} + {EXTRA_BLOCK}"))?,
-                },
-            }),
+            Some(extra) => {
+                let detail = format!("+ {EXTRA_BLOCK} on the table");
+                out.push(of("(b) blocks: +1 block", detail, &extra, &format!("+ {EXTRA_BLOCK}"))?)
+            }
             None => skipped.push(format!("(b) {base}: no (:objects or (:init section to extend")),
         }
     }
@@ -897,39 +857,33 @@ fn variants(lab: &Lab, tasks: &Tasks, quick: bool) -> Result<(Vec<Variant>, Vec<
         }
         let Job::Spatial(st) = &t.job else { continue };
         let base = format!("{}/{}", t.set, t.name);
+        let of = |label, detail, v| Variant::of(label, &base, detail, t, Job::Spatial(v));
         match spatial_renamed(st, 31 + k as u64) {
-            Some(v) => out.push(Variant {
-                label: "(c) spatial: renamed",
-                base: base.clone(),
-                detail: match st.objects.len() - 1 {
+            Some(v) => {
+                let detail = match st.objects.len() - 1 {
                     1 => "1 object renamed".to_string(),
                     n => format!("{n} objects renamed"),
-                },
-                original: t.job.clone(),
-                variant: Job::Spatial(v),
-            }),
+                };
+                out.push(of("(c) spatial: renamed", detail, v))
+            }
             None => skipped.push(format!("(c) {base}: no object besides the agent to rename")),
         }
         match spatial_moved(lab, st) {
-            Some((v, d)) => out.push(Variant {
-                label: "(d) spatial: moved",
-                base: base.clone(),
-                detail: format!("start and goal {:+.0},{:+.0}", d.x, d.y),
-                original: t.job.clone(),
-                variant: Job::Spatial(v),
-            }),
+            Some((v, d)) => out.push(of(
+                "(d) spatial: moved",
+                format!("start and goal {:+.0},{:+.0}", d.x, d.y),
+                v,
+            )),
             None => skipped.push(format!(
                 "(d) {base}: no small offset keeps start and goal free and the task solvable"
             )),
         }
         match spatial_extra_block(lab, st) {
-            Some((v, p)) => out.push(Variant {
-                label: "(e) spatial: +1 block",
-                base: base.clone(),
-                detail: format!("block-extra at {:.0},{:.0}", p.x, p.y),
-                original: t.job.clone(),
-                variant: Job::Spatial(v),
-            }),
+            Some((v, p)) => out.push(of(
+                "(e) spatial: +1 block",
+                format!("block-extra at {:.0},{:.0}", p.x, p.y),
+                v,
+            )),
             None => skipped.push(format!("(e) {base}: no free place away from the path")),
         }
     }
@@ -965,10 +919,7 @@ fn similar(lab: &mut Lab, tasks: &Tasks, pairs: u64, quick: bool) -> Result<Vec<
     );
     let mut rows = vec![];
     for v in list {
-        let mut p = Pairs {
-            cold: vec![],
-            warm: vec![],
-        };
+        let mut p = Pairs::default();
         for _ in 0..pairs {
             let with = lab.fresh("similar")?;
             let original = lab.plan(Some(&with), &v.original, Use::default());
@@ -1507,14 +1458,11 @@ fn fig2(lab: &mut Lab, pairs: u64, svg_out: &Path) -> Result<Fig2, BenchError> {
         "task", "", "cold ms", "warm ms", "ratio", "len c/w", "reused"
     );
     let mut rows = vec![];
-    for (k, (title, text)) in FIG2.iter().enumerate() {
+    for (k, (_, title, text)) in FIG2.iter().enumerate() {
         let t = spatial::load(FIG2_DOMAIN, text)
             .map_err(|e| BenchError::Data(format!("examples/fig2/task{}.json: {e}", k + 1)))?;
         let job = Job::Spatial(t);
-        let mut p = Pairs {
-            cold: vec![],
-            warm: vec![],
-        };
+        let mut p = Pairs::default();
         for _ in 0..pairs {
             let base = lab.fresh("fig2")?;
             p.cold.push(lab.plan(Some(&base), &job, Use::default()));
@@ -1845,10 +1793,11 @@ fn bench(args: &ExperienceBenchArgs) -> Result<usize, BenchError> {
     Ok(missed.len())
 }
 
-/// `cargo bench` passes `--bench` to a program of its own harness: not one of ours.
+#[path = "../support/program.rs"]
+mod program;
+
 fn main() {
-    let args = std::env::args_os().filter(|a| a != "--bench");
-    std::process::exit(run(ExperienceBenchArgs::parse_from(args)));
+    std::process::exit(run(ExperienceBenchArgs::parse_from(program::args())));
 }
 
 // These run in the integration tests, which build this file as a module; the bench target
@@ -1917,10 +1866,7 @@ mod tests {
             warm_length: 1,
             reused: 0,
             failure: None,
-            runs: Pairs {
-                cold: vec![],
-                warm: vec![],
-            },
+            runs: Pairs::default(),
         };
         let s = fig2_svg(&[row(1, 12.0, 0.4), row(2, f64::NAN, 3.0)], 3);
         assert_eq!(fmt_tick(0.01), "0.01");

@@ -20,6 +20,7 @@ use clap::Parser;
 use hiermap::http::{self, AppState, HttpConfig};
 use hiermap::service::{Config, Service};
 use hiermap::store::Store;
+use program::{FIG2, FIG2_DOMAIN, Target};
 use serde::{Deserialize, Serialize};
 use std::net::SocketAddr;
 
@@ -73,25 +74,10 @@ const POST_RPS_TARGET: f64 = 1_000.0;
 const POST_P99_TARGET_MS: f64 = 50.0;
 const GET_RPS_TARGET: f64 = 10_000.0;
 
-const FIG2_DOMAIN: &str = include_str!("../../examples/fig2/domain.json");
-const FIG2: [(&str, &str); 5] = [
-    ("fig2-1", include_str!("../../examples/fig2/task1.json")),
-    ("fig2-2", include_str!("../../examples/fig2/task2.json")),
-    ("fig2-3", include_str!("../../examples/fig2/task3.json")),
-    ("fig2-4", include_str!("../../examples/fig2/task4.json")),
-    ("fig2-5", include_str!("../../examples/fig2/task5.json")),
-];
 const SHARED_SETS: [&str; 2] = ["cellsigns", "simple"];
 
 pub fn run(args: HttpBenchArgs) -> i32 {
-    match bench(&args) {
-        Ok(missed) if args.strict && missed > 0 => 1,
-        Ok(_) => 0,
-        Err(e) => {
-            eprintln!("bench http: {e}");
-            1
-        }
-    }
+    program::exit_code("http", bench(&args).map_err(program::BenchError::Io), args.strict)
 }
 
 /// A task to post: its name and the whole HTTP request, ready to write.
@@ -125,7 +111,7 @@ fn read(path: &Path) -> Result<String, String> {
 /// The tasks: Fig. 2's five, and the shared spatial sets' when asked.
 fn tasks(args: &HttpBenchArgs, host: &str) -> Result<Vec<Posted>, String> {
     let mut out = vec![];
-    for (name, text) in FIG2 {
+    for (name, _, text) in FIG2 {
         out.push(Posted {
             name: name.to_string(),
             request: post_request(host, "/api/tasks", &task_body(FIG2_DOMAIN, text, name)?),
@@ -183,6 +169,12 @@ struct Tally {
 }
 
 impl Tally {
+    /// Keeps the latency of a request sent at `started`.
+    fn took(&mut self, started: Instant) {
+        let us = started.elapsed().as_micros().min(u32::MAX as u128) as u32;
+        self.latencies_us.push(us);
+    }
+
     fn error(&mut self, e: String) {
         self.errors += 1;
         if self.first_error.is_none() {
@@ -260,13 +252,11 @@ async fn post_client(addr: SocketAddr, tasks: std::rc::Rc<Vec<Posted>>, k: usize
         let started = Instant::now();
         match c.call(&task.request).await {
             Ok(r) => {
-                t.latencies_us
-                    .push(started.elapsed().as_micros().min(u32::MAX as u128) as u32);
+                t.took(started);
                 check_post(&r, &mut t, &task.name);
             }
             Err(e) => {
-                t.latencies_us
-                    .push(started.elapsed().as_micros().min(u32::MAX as u128) as u32);
+                t.took(started);
                 t.error(format!("{}: {e}", task.name));
                 // A refused connection would otherwise spin.
                 tokio::time::sleep(Duration::from_millis(10)).await;
@@ -286,8 +276,7 @@ async fn get_client(addr: SocketAddr, requests: std::rc::Rc<Vec<Vec<u8>>>, k: us
         i += 1;
         let started = Instant::now();
         let r = c.call(req).await;
-        t.latencies_us
-            .push(started.elapsed().as_micros().min(u32::MAX as u128) as u32);
+        t.took(started);
         match r {
             Ok(r) if r.status == 200 => {}
             Ok(r) => t.error(format!("GET: status {}", r.status)),
@@ -345,14 +334,6 @@ fn phase(route: &'static str, clients: u64, seconds: f64, mut t: Tally, reused: 
         reused: reused.then_some(t.reused),
         first_error: t.first_error,
     }
-}
-
-#[derive(Serialize)]
-struct Target {
-    what: String,
-    target: String,
-    measured: String,
-    met: bool,
 }
 
 #[derive(Serialize)]
@@ -549,36 +530,26 @@ fn bench(args: &HttpBenchArgs) -> Result<usize, String> {
     drop(local);
     let load_after = loadavg();
     let targets = vec![
-        Target {
-            what: "POST errors".into(),
-            target: "0".into(),
-            measured: post.errors.to_string(),
-            met: post.errors == 0,
-        },
-        Target {
-            what: "POST requests/s".into(),
-            target: format!(">= {POST_RPS_TARGET:.0}"),
-            measured: format!("{:.0}", post.requests_per_s),
-            met: post.requests_per_s >= POST_RPS_TARGET,
-        },
-        Target {
-            what: "POST p99 latency (ms)".into(),
-            target: format!("<= {POST_P99_TARGET_MS:.0}"),
-            measured: format!("{:.2}", post.p99_ms),
-            met: post.p99_ms <= POST_P99_TARGET_MS,
-        },
-        Target {
-            what: "GET errors".into(),
-            target: "0".into(),
-            measured: get.errors.to_string(),
-            met: get.errors == 0,
-        },
-        Target {
-            what: "GET requests/s".into(),
-            target: format!(">= {GET_RPS_TARGET:.0}"),
-            measured: format!("{:.0}", get.requests_per_s),
-            met: get.requests_per_s >= GET_RPS_TARGET,
-        },
+        Target::new("POST errors", "0", post.errors, post.errors == 0),
+        Target::new(
+            "POST requests/s",
+            format!(">= {POST_RPS_TARGET:.0}"),
+            format!("{:.0}", post.requests_per_s),
+            post.requests_per_s >= POST_RPS_TARGET,
+        ),
+        Target::new(
+            "POST p99 latency (ms)",
+            format!("<= {POST_P99_TARGET_MS:.0}"),
+            format!("{:.2}", post.p99_ms),
+            post.p99_ms <= POST_P99_TARGET_MS,
+        ),
+        Target::new("GET errors", "0", get.errors, get.errors == 0),
+        Target::new(
+            "GET requests/s",
+            format!(">= {GET_RPS_TARGET:.0}"),
+            format!("{:.0}", get.requests_per_s),
+            get.requests_per_s >= GET_RPS_TARGET,
+        ),
     ];
     println!();
     println!("  {:<24} {:>12} {:>12}  verdict", "target", "wanted", "measured");
@@ -633,8 +604,9 @@ fn print_phase(p: &Phase) {
     flush();
 }
 
-/// `cargo bench` passes `--bench` to a program of its own harness: not one of ours.
+#[path = "../support/program.rs"]
+mod program;
+
 fn main() {
-    let args = std::env::args_os().filter(|a| a != "--bench");
-    std::process::exit(run(HttpBenchArgs::parse_from(args)));
+    std::process::exit(run(HttpBenchArgs::parse_from(program::args())));
 }

@@ -20,6 +20,7 @@ mod conn;
 use clap::Parser;
 use conn::{Conn, Reply};
 use hiermap::engine::generate::{BLOCKS_DOMAIN, Rng, blocks_problem};
+use program::{FIG2, FIG2_DOMAIN, Target};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::io::BufRead;
@@ -59,24 +60,8 @@ pub struct SoakArgs {
 const RSS_LIMIT_MB: f64 = 1024.0;
 const HEALTH_LIMIT_MS: f64 = 2000.0;
 
-const FIG2_DOMAIN: &str = include_str!("../../examples/fig2/domain.json");
-const FIG2: [&str; 5] = [
-    include_str!("../../examples/fig2/task1.json"),
-    include_str!("../../examples/fig2/task2.json"),
-    include_str!("../../examples/fig2/task3.json"),
-    include_str!("../../examples/fig2/task4.json"),
-    include_str!("../../examples/fig2/task5.json"),
-];
-
 pub fn run(args: SoakArgs) -> i32 {
-    match soak(&args) {
-        Ok(missed) if args.strict && missed > 0 => 1,
-        Ok(_) => 0,
-        Err(e) => {
-            eprintln!("bench soak: {e}");
-            1
-        }
-    }
+    program::exit_code("soak", soak(&args).map_err(program::BenchError::Io), args.strict)
 }
 
 // ---------------------------------------------------------------- the server
@@ -258,7 +243,7 @@ fn duplicate_goals(n: usize) -> String {
 
 /// Fig. 2's first map with `n` more short walls along its bottom edge.
 fn many_walls(n: usize) -> Option<serde_json::Value> {
-    let mut t: serde_json::Value = serde_json::from_str(FIG2[0]).ok()?;
+    let mut t: serde_json::Value = serde_json::from_str(FIG2[0].2).ok()?;
     let walls = t.pointer_mut("/map/wall")?.as_array_mut()?;
     for i in 0..n {
         let x = (i % 500) as f64;
@@ -402,7 +387,7 @@ async fn client(addr: SocketAddr, k: u64, end: Instant, only: std::rc::Rc<Vec<Ki
         let kind = draw(&mut rng, &only);
         let (req, keep_id): (Vec<u8>, bool) = match kind {
             Kind::Fig2 => {
-                let t = FIG2[rng.below(FIG2.len())];
+                let t = FIG2[rng.below(FIG2.len())].2;
                 let body = task(
                     serde_json::from_str(FIG2_DOMAIN).unwrap_or_default(),
                     serde_json::from_str(t).unwrap_or_default(),
@@ -574,14 +559,6 @@ async fn health(addr: SocketAddr, end: Instant) -> Watch {
 // ---------------------------------------------------------------- figures
 
 #[derive(Serialize)]
-struct Target {
-    what: &'static str,
-    target: String,
-    measured: String,
-    met: bool,
-}
-
-#[derive(Serialize)]
 struct Figures {
     clients: u64,
     seconds: f64,
@@ -697,36 +674,36 @@ fn soak(args: &SoakArgs) -> Result<usize, String> {
     let hmax = h.last().copied().unwrap_or(f64::NAN);
     let growth_ok = rest <= first * 1.10 || rest - first <= 64.0;
     let targets = vec![
-        Target {
-            what: "server alive at the end",
-            target: "yes".into(),
-            measured: if alive { "yes" } else { "no" }.into(),
-            met: alive,
-        },
-        Target {
-            what: "5xx answers other than 503",
-            target: "0".into(),
-            measured: counts.server_errors.to_string(),
-            met: counts.server_errors == 0,
-        },
-        Target {
-            what: "server RSS peak",
-            target: format!("< {RSS_LIMIT_MB:.0} MB"),
-            measured: format!("{rss_peak:.0} MB"),
-            met: rss_peak < RSS_LIMIT_MB,
-        },
-        Target {
-            what: "server RSS flat in the last two thirds",
-            target: "peak after the first third ≤ its peak + 10 % (or + 64 MB)".into(),
-            measured: format!("{first:.0} MB → {rest:.0} MB (slope {slope_per_min:+.2} MB/min)"),
-            met: growth_ok,
-        },
-        Target {
-            what: "/api/health answers",
-            target: format!("every one within {HEALTH_LIMIT_MS:.0} ms"),
-            measured: format!("max {hmax:.1} ms, p99 {p99:.1} ms, {} failed", watch.health_failures),
-            met: watch.health_failures == 0 && hmax <= HEALTH_LIMIT_MS,
-        },
+        Target::new(
+            "server alive at the end",
+            "yes",
+            if alive { "yes" } else { "no" },
+            alive,
+        ),
+        Target::new(
+            "5xx answers other than 503",
+            "0",
+            counts.server_errors,
+            counts.server_errors == 0,
+        ),
+        Target::new(
+            "server RSS peak",
+            format!("< {RSS_LIMIT_MB:.0} MB"),
+            format!("{rss_peak:.0} MB"),
+            rss_peak < RSS_LIMIT_MB,
+        ),
+        Target::new(
+            "server RSS flat in the last two thirds",
+            "peak after the first third ≤ its peak + 10 % (or + 64 MB)",
+            format!("{first:.0} MB → {rest:.0} MB (slope {slope_per_min:+.2} MB/min)"),
+            growth_ok,
+        ),
+        Target::new(
+            "/api/health answers",
+            format!("every one within {HEALTH_LIMIT_MS:.0} ms"),
+            format!("max {hmax:.1} ms, p99 {p99:.1} ms, {} failed", watch.health_failures),
+            watch.health_failures == 0 && hmax <= HEALTH_LIMIT_MS,
+        ),
     ];
     println!(
         "\nanswers by kind ({} requests, {:.0}/s):",
@@ -801,10 +778,11 @@ impl Server {
     }
 }
 
-/// `cargo bench` passes `--bench` to a program of its own harness: not one of ours.
+#[path = "../support/program.rs"]
+mod program;
+
 fn main() {
-    let args = std::env::args_os().filter(|a| a != "--bench");
-    std::process::exit(run(SoakArgs::parse_from(args)));
+    std::process::exit(run(SoakArgs::parse_from(program::args())));
 }
 
 // These run in the integration tests, which build this file as a module; the bench target

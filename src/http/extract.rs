@@ -104,22 +104,33 @@ impl<S: Send + Sync> FromRequestParts<S> for Params {
     }
 }
 
-/// A text id in the path (400 in the API's shape when it is not UTF-8).
-pub struct PathText(pub String);
+/// A precedent's id in the path (400 in the API's shape when it is not UTF-8).
+#[derive(utoipa::IntoParams)]
+#[into_params(names("id"), parameter_in = Path)]
+pub struct PrecedentId(
+    /// The precedent's id
+    pub String,
+);
 
-impl<S: Send + Sync> FromRequestParts<S> for PathText {
+impl<S: Send + Sync> FromRequestParts<S> for PrecedentId {
     type Rejection = ApiError;
 
     async fn from_request_parts(parts: &mut Parts, state: &S) -> Result<Self, ApiError> {
         Path::<String>::from_request_parts(parts, state)
             .await
-            .map(|Path(p)| PathText(p))
+            .map(|Path(p)| PrecedentId(p))
             .map_err(|e| ApiError::BadRequest(e.body_text()))
     }
 }
 
-/// A numeric id in the path (404 when it is not one: no such resource).
-pub struct PlanId(pub i64);
+/// A plan's numeric id in the path (404 when it is not one: no such resource).
+#[derive(utoipa::IntoParams)]
+#[into_params(names("id"), parameter_in = Path)]
+pub struct PlanId(
+    /// The plan's id
+    #[param(minimum = 1, example = 1)]
+    pub i64,
+);
 
 impl<S: Send + Sync> FromRequestParts<S> for PlanId {
     type Rejection = ApiError;

@@ -13,18 +13,13 @@ use axum::response::{IntoResponse, Response};
 
 /// Records how a plan went.
 #[utoipa::path(
-    post,
-    operation_id = "plan_feedback",
-    path = "/api/plans/{id}/feedback",
-    tag = "plans",
-    params(("id" = i64, Path, minimum = 1, example = 1, description = "The plan's id")),
+    post, path = "/api/plans/{id}/feedback", operation_id = "plan_feedback", tag = "plans",
+    params(PlanId),
     request_body(content = FeedbackRequest, content_type = "application/json"),
     security((), ("bearer" = [])),
     responses(
         (status = 201, description = "The report and the interactions it records", body = FeedbackRecord),
-        (status = 400, description = "The body is not JSON, or the path cannot be read", body = ErrorBody),
         (status = 404, description = "No such plan", body = ErrorBody),
-        (status = 408, description = "The request took too long", body = ErrorBody),
         (status = 409, description = "The plan is not finished, or not solved", body = ErrorBody),
         (status = 415, description = "The body is not JSON", body = ErrorBody),
         (status = 422, description = "The report does not fit the plan (its step or agent), or has the wrong shape", body = ErrorBody),

@@ -1,6 +1,5 @@
 //! Health, Prometheus metrics, the OpenAPI document, and the JSON answers of unknown routes.
 
-use super::schema::ErrorBody;
 use super::{ApiError, AppState};
 use crate::service::{PLANNING_BUCKETS, Status};
 use axum::extract::State;
@@ -38,10 +37,7 @@ pub struct QueueLoad {
 }
 
 #[utoipa::path(
-    get,
-    operation_id = "health",
-    path = "/api/health",
-    tag = "meta",
+    get, path = "/api/health", operation_id = "health", tag = "meta",
     responses(
         (status = 200, description = "Serving", body = Health),
         (status = 503, description = "Stopping (the body still says how)", body = Health),
@@ -74,13 +70,9 @@ pub async fn health(State(s): State<AppState>) -> Response {
 }
 
 #[utoipa::path(
-    get,
-    operation_id = "metrics",
-    path = "/metrics",
-    tag = "meta",
+    get, path = "/metrics", operation_id = "metrics", tag = "meta",
     responses(
         (status = 200, description = "Prometheus text exposition (version 0.0.4)", content_type = "text/plain", body = String),
-        (status = 408, description = "The request took too long", body = ErrorBody),
     )
 )]
 /// Prometheus text: requests by route and status, planning time, precedent reuse, queue.
@@ -159,13 +151,9 @@ pub async fn metrics(State(s): State<AppState>) -> Response {
 }
 
 #[utoipa::path(
-    get,
-    operation_id = "openapi",
-    path = "/api/openapi.json",
-    tag = "meta",
+    get, path = "/api/openapi.json", operation_id = "openapi", tag = "meta",
     responses(
         (status = 200, description = "This document (OpenAPI 3.1)", body = Object),
-        (status = 408, description = "The request took too long", body = ErrorBody),
     )
 )]
 pub async fn openapi() -> Response {

@@ -76,11 +76,16 @@ pub fn document() -> serde_json::Value {
     doc
 }
 
+/// The operations outside the request time limit that read no body: the planning routes of
+/// `app()` wait on their own bounds.
+const UNTIMED: &[&str] = &["plan_events"];
+
 /// The answers every route can give before its handler runs (see `guard.rs`, `authorize`
 /// and `extract`): 421 for a foreign `Host`, 405 for a method the path does not take, 400
-/// for a path parameter that cannot be read (where the route says nothing else of 400), 403
-/// for a cross-site write, 401 for a write without the token, 413, 415 and 408 for a JSON
-/// body over the limit, of another type or read too slowly.
+/// for a body that is not JSON, or a path parameter or a query that cannot be read (where
+/// the route says nothing else of 400), 403 for a cross-site write, 401 for a write without the token, 413, 415 and 408
+/// for a JSON body over the limit, of another type or read too slowly; 408 too for every
+/// route under the request time limit.
 fn add_guard_answers(doc: &mut serde_json::Value) {
     let error = |description: &str| {
         serde_json::json!({
@@ -94,10 +99,13 @@ fn add_guard_answers(doc: &mut serde_json::Value) {
     for ops in paths.values_mut().filter_map(|v| v.as_object_mut()) {
         for (method, op) in ops.iter_mut() {
             let takes_body = op.get("requestBody").is_some();
-            let has_path_params = op
-                .get("parameters")
-                .and_then(|p| p.as_array())
-                .is_some_and(|p| p.iter().any(|p| p["in"] == "path"));
+            let timed = !UNTIMED.contains(&op["operationId"].as_str().unwrap_or(""));
+            let params_in = |place: &str| {
+                op.get("parameters")
+                    .and_then(|p| p.as_array())
+                    .is_some_and(|p| p.iter().any(|p| p["in"] == place))
+            };
+            let (has_path_params, has_query_params) = (params_in("path"), params_in("query"));
             let needs_token = op
                 .get("security")
                 .and_then(|s| s.as_array())
@@ -112,8 +120,17 @@ fn add_guard_answers(doc: &mut serde_json::Value) {
             };
             add("421", "The `Host` is not a name this server answers to");
             add("405", "The path does not take this method");
+            if takes_body && has_path_params {
+                add("400", "The body is not JSON, or the path cannot be read");
+            }
+            if takes_body {
+                add("400", "The body is not JSON");
+            }
             if has_path_params {
                 add("400", "The path cannot be read");
+            }
+            if has_query_params {
+                add("400", "The query cannot be read");
             }
             if !matches!(method.as_str(), "get" | "head" | "options") {
                 add(
@@ -124,8 +141,10 @@ fn add_guard_answers(doc: &mut serde_json::Value) {
             if needs_token {
                 add("401", "A token is configured and the request lacks it");
             }
-            if takes_body {
+            if takes_body || timed {
                 add("408", "The request took too long");
+            }
+            if takes_body {
                 add("413", "The body is over the limit");
                 add("415", "The body is not `Content-Type: application/json`");
             }

@@ -149,15 +149,11 @@ pub(super) fn json_response(body: Bytes) -> Response {
 /// A plan: its engine JSON with `id`, `name`, `created_at`, `status` (and `finished_at`,
 /// `error`, `progress` when known); a plan still planning has no engine JSON yet.
 #[utoipa::path(
-    get,
-    operation_id = "get_plan",
-    path = "/api/plans/{id}",
-    tag = "plans",
-    params(("id" = i64, Path, minimum = 1, example = 1, description = "The plan's id")),
+    get, path = "/api/plans/{id}", operation_id = "get_plan", tag = "plans",
+    params(PlanId),
     responses(
         (status = 200, description = "The plan", body = PlanResult),
         (status = 404, description = "No such plan", body = ErrorBody),
-        (status = 408, description = "The request took too long", body = ErrorBody),
     )
 )]
 pub async fn get_plan(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Response, ApiError> {
@@ -189,10 +185,7 @@ fn query_error(param: &str, message: String) -> ApiError {
 /// Plans newest first: `status`, `kind` (pddl, spatial, multi-agent), `q` (part of the
 /// name), `limit` (1–100, 20), `cursor` (the `next_cursor` of the page before).
 #[utoipa::path(
-    get,
-    operation_id = "list_plans",
-    path = "/api/plans",
-    tag = "plans",
+    get, path = "/api/plans", operation_id = "list_plans", tag = "plans",
     params(
         ("status" = Option<Status>, Query, description = "Only plans of this status"),
         ("kind" = Option<JobKind>, Query, description = "Only tasks of this kind"),
@@ -206,8 +199,6 @@ fn query_error(param: &str, message: String) -> ApiError {
                 ("first" = (operation_id = "get_plan", parameters(("id" = "$response.body#/plans/0/id")))),
                 ("cancel_first" = (operation_id = "cancel_plan", parameters(("id" = "$response.body#/plans/0/id")))),
             )),
-        (status = 400, description = "The query cannot be read", body = ErrorBody),
-        (status = 408, description = "The request took too long", body = ErrorBody),
         (status = 422, description = "A parameter is out of range (`details.path` names it)", body = ErrorBody),
     )
 )]
@@ -264,16 +255,12 @@ pub async fn list(State(s): State<AppState>, Params(q): Params) -> Result<Respon
 
 /// Asks a queued or running plan to stop.
 #[utoipa::path(
-    post,
-    operation_id = "cancel_plan",
-    path = "/api/plans/{id}/cancel",
-    tag = "plans",
-    params(("id" = i64, Path, minimum = 1, example = 1, description = "The plan's id")),
+    post, path = "/api/plans/{id}/cancel", operation_id = "cancel_plan", tag = "plans",
+    params(PlanId),
     security((), ("bearer" = [])),
     responses(
         (status = 202, description = "Cancellation asked; the plan ends `cancelled`", body = CancelAccepted),
         (status = 404, description = "No such plan", body = ErrorBody),
-        (status = 408, description = "The request took too long", body = ErrorBody),
         (status = 409, description = "The plan has already finished", body = ErrorBody),
     )
 )]
@@ -305,16 +292,12 @@ pub async fn cancel(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Res
 
 /// Deletes a plan (cancelling it first if it is live).
 #[utoipa::path(
-    delete,
-    operation_id = "delete_plan",
-    path = "/api/plans/{id}",
-    tag = "plans",
-    params(("id" = i64, Path, minimum = 1, example = 1, description = "The plan's id")),
+    delete, path = "/api/plans/{id}", operation_id = "delete_plan", tag = "plans",
+    params(PlanId),
     security((), ("bearer" = [])),
     responses(
         (status = 204, description = "Deleted"),
         (status = 404, description = "No such plan", body = ErrorBody),
-        (status = 408, description = "The request took too long", body = ErrorBody),
     )
 )]
 pub async fn delete(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Response, ApiError> {
@@ -357,11 +340,8 @@ fn done_json(id: i64, status: Status, plan: Option<&Value>, error: Option<&str>)
 /// Server-sent events of a plan: `state` first (the status and progress now), `progress`
 /// while it plans, `done` with the final status; a finished plan sends `state` and `done`.
 #[utoipa::path(
-    get,
-    operation_id = "plan_events",
-    path = "/api/plans/{id}/events",
-    tag = "plans",
-    params(("id" = i64, Path, minimum = 1, example = 1, description = "The plan's id")),
+    get, path = "/api/plans/{id}/events", operation_id = "plan_events", tag = "plans",
+    params(PlanId),
     responses(
         (status = 200, description = "Server-sent events: `state` first, `progress` while planning, `done` last",
             content_type = "text/event-stream", body = SseEvent),

@@ -1,6 +1,6 @@
 //! Precedents (the experience base): list, read, delete; export and import the base.
 
-use super::extract::{Params, PathText, body};
+use super::extract::{Params, PrecedentId, body};
 use super::schema::{ErrorBody, ExperienceExport, ExperienceImport, ImportResult, PrecedentDetail, PrecedentList};
 use super::{ApiError, AppState};
 use crate::engine::budget::Budget;
@@ -13,10 +13,7 @@ use std::time::Duration;
 
 /// `domain` (a fingerprint or a domain name), `limit` (1–500, 50), `cursor`.
 #[utoipa::path(
-    get,
-    operation_id = "list_precedents",
-    path = "/api/precedents",
-    tag = "experience",
+    get, path = "/api/precedents", operation_id = "list_precedents", tag = "experience",
     params(
         ("domain" = Option<String>, Query, description = "A domain fingerprint, or a domain name"),
         ("limit" = Option<u32>, Query, minimum = 1, maximum = 500, description = "Page size (default 50)"),
@@ -28,8 +25,6 @@ use std::time::Duration;
                 ("first" = (operation_id = "get_precedent", parameters(("id" = "$response.body#/precedents/0/id")))),
                 ("delete_first" = (operation_id = "delete_precedent", parameters(("id" = "$response.body#/precedents/0/id")))),
             )),
-        (status = 400, description = "The query cannot be read", body = ErrorBody),
-        (status = 408, description = "The request took too long", body = ErrorBody),
         (status = 422, description = "A parameter is out of range (`details.path` names it)", body = ErrorBody),
     )
 )]
@@ -59,18 +54,14 @@ pub async fn list(State(s): State<AppState>, Params(q): Params) -> Result<Respon
 
 /// A precedent: its conditions, effects, columns and counters, and the plans that used it.
 #[utoipa::path(
-    get,
-    operation_id = "get_precedent",
-    path = "/api/precedents/{id}",
-    tag = "experience",
-    params(("id" = String, Path, description = "The precedent's id")),
+    get, path = "/api/precedents/{id}", operation_id = "get_precedent", tag = "experience",
+    params(PrecedentId),
     responses(
         (status = 200, description = "The precedent", body = PrecedentDetail),
         (status = 404, description = "No such precedent", body = ErrorBody),
-        (status = 408, description = "The request took too long", body = ErrorBody),
     )
 )]
-pub async fn get_one(State(s): State<AppState>, PathText(id): PathText) -> Result<Response, ApiError> {
+pub async fn get_one(State(s): State<AppState>, PrecedentId(id): PrecedentId) -> Result<Response, ApiError> {
     let d = s
         .service
         .store()
@@ -84,19 +75,15 @@ pub async fn get_one(State(s): State<AppState>, PathText(id): PathText) -> Resul
 
 /// Removes a precedent from the experience base.
 #[utoipa::path(
-    delete,
-    operation_id = "delete_precedent",
-    path = "/api/precedents/{id}",
-    tag = "experience",
-    params(("id" = String, Path, description = "The precedent's id")),
+    delete, path = "/api/precedents/{id}", operation_id = "delete_precedent", tag = "experience",
+    params(PrecedentId),
     security((), ("bearer" = [])),
     responses(
         (status = 204, description = "Deleted"),
         (status = 404, description = "No such precedent", body = ErrorBody),
-        (status = 408, description = "The request took too long", body = ErrorBody),
     )
 )]
-pub async fn delete(State(s): State<AppState>, PathText(id): PathText) -> Result<Response, ApiError> {
+pub async fn delete(State(s): State<AppState>, PrecedentId(id): PrecedentId) -> Result<Response, ApiError> {
     if s.service.store().delete_precedent(&id).await? {
         Ok(StatusCode::NO_CONTENT.into_response())
     } else {
@@ -107,17 +94,12 @@ pub async fn delete(State(s): State<AppState>, PathText(id): PathText) -> Result
 /// The whole base in the export format (docs/experience-format.md); `plans=false` leaves the
 /// plans out.
 #[utoipa::path(
-    get,
-    operation_id = "export_experience",
-    path = "/api/experience/export",
-    tag = "experience",
+    get, path = "/api/experience/export", operation_id = "export_experience", tag = "experience",
     params(
         ("plans" = Option<String>, Query, description = "`false` or `0` leaves the plans out"),
     ),
     responses(
         (status = 200, description = "The experience base in the export format", body = ExperienceExport),
-        (status = 400, description = "The query cannot be read", body = ErrorBody),
-        (status = 408, description = "The request took too long", body = ErrorBody),
     )
 )]
 pub async fn export(State(s): State<AppState>, Params(q): Params) -> Result<Response, ApiError> {
@@ -202,16 +184,11 @@ impl ExportSink for ResponseSink {
 
 /// Adds an exported base to this one: new precedents inserted, known ones' counters added.
 #[utoipa::path(
-    post,
-    operation_id = "import_experience",
-    path = "/api/experience/import",
-    tag = "experience",
+    post, path = "/api/experience/import", operation_id = "import_experience", tag = "experience",
     request_body = ExperienceImport,
     security((), ("bearer" = [])),
     responses(
         (status = 200, description = "What the import did", body = ImportResult),
-        (status = 400, description = "The body is not JSON", body = ErrorBody),
-        (status = 408, description = "The request took too long", body = ErrorBody),
         (status = 422, description = "Not an export document (the message starts with the JSON path of the fault)", body = ErrorBody),
         (status = 503, description = "The memory budget cannot take the document now, or the server is stopping", body = ErrorBody,
             headers(("Retry-After" = u64, description = "Seconds to wait before trying again"))),

@@ -68,10 +68,7 @@ const NAME_LIMIT: usize = 200;
 /// Posts a task: it is read at once (422 with the place of a fault), then planned on the
 /// worker pool. Done within `wait_ms` → 201 with the plan; else 202 with its id to follow.
 #[utoipa::path(
-    post,
-    operation_id = "create_task",
-    path = "/api/tasks",
-    tag = "tasks",
+    post, path = "/api/tasks", operation_id = "create_task", tag = "tasks",
     request_body = TaskRequest,
     security((), ("bearer" = [])),
     responses(
@@ -91,7 +88,6 @@ const NAME_LIMIT: usize = 200;
                 ("cancel" = (operation_id = "cancel_plan", parameters(("id" = "$response.body#/id")))),
                 ("delete" = (operation_id = "delete_plan", parameters(("id" = "$response.body#/id")))),
             )),
-        (status = 400, description = "The body is not JSON", body = ErrorBody),
         (status = 422, description = "JSON of the wrong shape, or a task the engine cannot read (its place in `details`)", body = ErrorBody),
         (status = 503, description = "The queue is full, or the server is stopping", body = ErrorBody,
             headers(("Retry-After" = u32, description = "Seconds to wait"))),

@@ -41,16 +41,11 @@ pub struct ValidateRequest {
 
 /// Checks a plan against a task with the independent validators.
 #[utoipa::path(
-    post,
-    operation_id = "validate_plan",
-    path = "/api/validate",
-    tag = "tasks",
+    post, path = "/api/validate", operation_id = "validate_plan", tag = "tasks",
     request_body = ValidateRequest,
     security((), ("bearer" = [])),
     responses(
         (status = 200, description = "The verdict", body = ValidateResult),
-        (status = 400, description = "The body is not JSON", body = ErrorBody),
-        (status = 408, description = "The request took too long", body = ErrorBody),
         (status = 422, description = "JSON of the wrong shape, a task the engine cannot read, or a plan that cannot be read", body = ErrorBody),
     )
 )]

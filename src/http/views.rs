@@ -18,15 +18,11 @@ const READ_INLINE: usize = 32 * 1024;
 /// The map of a spatial plan's task: walls, objects, regions, named locations, the agent's
 /// start and the goal (the plan's steps carry the agent's situation after each).
 #[utoipa::path(
-    get,
-    operation_id = "plan_map",
-    path = "/api/plans/{id}/map",
-    tag = "plans",
-    params(("id" = i64, Path, minimum = 1, example = 1, description = "The plan's id")),
+    get, path = "/api/plans/{id}/map", operation_id = "plan_map", tag = "plans",
+    params(PlanId),
     responses(
         (status = 200, description = "The map of the plan's task", body = MapView),
         (status = 404, description = "No such plan, or not a spatial one", body = ErrorBody),
-        (status = 408, description = "The request took too long", body = ErrorBody),
     )
 )]
 pub async fn map(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Response, ApiError> {
@@ -85,15 +81,11 @@ fn cached_map(s: &AppState, id: i64) -> Option<Bytes> {
 /// The precedents a plan left: its whole plan and its parts (none for a plan replayed
 /// whole from a precedent, whose counters it raised instead).
 #[utoipa::path(
-    get,
-    operation_id = "plan_precedents",
-    path = "/api/plans/{id}/precedents",
-    tag = "plans",
-    params(("id" = i64, Path, minimum = 1, example = 1, description = "The plan's id")),
+    get, path = "/api/plans/{id}/precedents", operation_id = "plan_precedents", tag = "plans",
+    params(PlanId),
     responses(
         (status = 200, description = "The precedents the plan left", body = PlanPrecedents),
         (status = 404, description = "No such plan", body = ErrorBody),
-        (status = 408, description = "The request took too long", body = ErrorBody),
     )
 )]
 pub async fn left_precedents(State(s): State<AppState>, PlanId(id): PlanId) -> Result<Response, ApiError> {

@@ -489,31 +489,25 @@ fn feedback_from_the_command_line_moves_a_failed_role_to_another_agent() {
         .to_string();
     let id_text = id.to_string();
     // A step the plan does not have: exit 1 and the reason.
-    let o = hiermap(&[
-        "feedback",
-        &id_text,
-        "--outcome",
-        "failure",
-        "--step",
-        "42",
-        "--db",
-        &db,
-    ]);
+    let failed_at = |step: &str| {
+        hiermap(&[
+            "feedback",
+            &id_text,
+            "--outcome",
+            "failure",
+            "--step",
+            step,
+            "--db",
+            &db,
+        ])
+    };
+    let o = failed_at("42");
     assert_eq!(code(&o), 1);
     assert!(stderr(&o).contains("step 42"), "{}", stderr(&o));
     let o = hiermap(&["feedback", "4242", "--outcome", "success", "--db", &db]);
     assert_eq!(code(&o), 1);
     assert!(stderr(&o).contains("no plan 4242"), "{}", stderr(&o));
-    let o = hiermap(&[
-        "feedback",
-        &id_text,
-        "--outcome",
-        "failure",
-        "--step",
-        &step,
-        "--db",
-        &db,
-    ]);
+    let o = failed_at(&step);
     assert_eq!(code(&o), 0, "{}", stderr(&o));
     let rec: Value = serde_json::from_str(&stdout(&o)).unwrap();
     assert_eq!(rec["interactions"][0]["agent"], "a2");

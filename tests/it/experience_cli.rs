@@ -93,9 +93,16 @@ impl Bench {
     }
 }
 
+/// `list --format json` of a base, with more flags.
+fn list_page(url: &str, flags: &[&str]) -> Value {
+    let mut args = vec!["experience", "--db", url, "list", "--format", "json"];
+    args.extend_from_slice(flags);
+    json(&ok(&args))
+}
+
 /// `list --format json` of a base.
 fn list(url: &str) -> Vec<Value> {
-    let v = json(&ok(&["experience", "--db", url, "list", "--format", "json"]));
+    let v = list_page(url, &[]);
     assert_eq!(v["next_cursor"], Value::Null);
     v["precedents"].as_array().unwrap().clone()
 }
@@ -133,68 +140,21 @@ fn list_and_show_describe_the_stored_precedents() {
     assert!(text.contains(&used) && text.contains(&other), "{text}");
     assert!(text.contains("2 precedent(s)"), "{text}");
     // Pages: one at a time, the cursor leads to the next; the domain filter by name.
-    let page = json(&ok(&[
-        "experience",
-        "--db",
-        &url,
-        "list",
-        "--limit",
-        "1",
-        "--format",
-        "json",
-    ]));
+    let page = list_page(&url, &["--limit", "1"]);
     assert_eq!(page["precedents"].as_array().unwrap().len(), 1);
     let cursor = page["next_cursor"].as_str().unwrap().to_string();
     assert_eq!(cursor, sorted[0]);
-    let next = json(&ok(&[
-        "experience",
-        "--db",
-        &url,
-        "list",
-        "--limit",
-        "1",
-        "--cursor",
-        &cursor,
-        "--format",
-        "json",
-    ]));
+    let next = list_page(&url, &["--limit", "1", "--cursor", &cursor]);
     assert_eq!(next["precedents"][0]["id"], sorted[1].as_str());
     assert_eq!(next["next_cursor"], Value::Null);
     let text = ok(&["experience", "--db", &url, "list", "--limit", "1"]);
     assert!(text.contains(&format!("--cursor {cursor}")), "{text}");
-    let blocks = json(&ok(&[
-        "experience",
-        "--db",
-        &url,
-        "list",
-        "--domain",
-        "blocks",
-        "--format",
-        "json",
-    ]));
+    let blocks = list_page(&url, &["--domain", "blocks"]);
     assert_eq!(blocks["precedents"].as_array().unwrap().len(), 2);
     let full = all[0]["domain"].as_str().unwrap();
-    let same = json(&ok(&[
-        "experience",
-        "--db",
-        &url,
-        "list",
-        "--domain",
-        full,
-        "--format",
-        "json",
-    ]));
+    let same = list_page(&url, &["--domain", full]);
     assert_eq!(same["precedents"].as_array().unwrap().len(), 2);
-    let none = json(&ok(&[
-        "experience",
-        "--db",
-        &url,
-        "list",
-        "--domain",
-        "block",
-        "--format",
-        "json",
-    ]));
+    let none = list_page(&url, &["--domain", "block"]);
     assert!(none["precedents"].as_array().unwrap().is_empty());
     // A gripper task joins the base under its own domain.
     let g = ok(&[
@@ -207,16 +167,7 @@ fn list_and_show_describe_the_stored_precedents() {
         "json",
     ]);
     assert_eq!(json(&g)["status"], "solved");
-    let gripper = json(&ok(&[
-        "experience",
-        "--db",
-        &url,
-        "list",
-        "--domain",
-        "gripper-typed",
-        "--format",
-        "json",
-    ]));
+    let gripper = list_page(&url, &["--domain", "gripper-typed"]);
     // The gripper plan leaves its whole plan's precedent and those of its sub-plans.
     let listed = gripper["precedents"].as_array().unwrap();
     assert!(!listed.is_empty());

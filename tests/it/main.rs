@@ -32,13 +32,14 @@ mod validator;
 
 // The benchmark programs (run by `cargo bench`) are built here too: their unit tests run, and
 // a change that breaks them fails `cargo test`.
-#[allow(dead_code)]
+// Each loads benches/support/program.rs (and the load benchmarks conn.rs) as a module of
+// its own, as their programs do.
+#[allow(dead_code, clippy::duplicate_mod)]
 #[path = "../../benches/engine/main.rs"]
 mod bench_engine;
-#[allow(dead_code)]
+#[allow(dead_code, clippy::duplicate_mod)]
 #[path = "../../benches/experience/main.rs"]
 mod bench_experience;
-// Both load benches/support/conn.rs as a module of their own, as their programs do.
 #[allow(dead_code, clippy::duplicate_mod)]
 #[path = "../../benches/http/main.rs"]
 mod bench_http;
