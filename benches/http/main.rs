@@ -73,6 +73,12 @@ pub struct HttpBenchArgs {
 const POST_RPS_TARGET: f64 = 1_000.0;
 const POST_P99_TARGET_MS: f64 = 50.0;
 const GET_RPS_TARGET: f64 = 10_000.0;
+/// The base's growth per post of a task it has planned before (bytes), at most: a tenth of
+/// what a full copy of each plan cost (318 MB for 47,000 posts).
+const BYTES_PER_POST_TARGET: f64 = 31.8e6 / 50_000.0;
+/// The WAL file, at most (the store starts it over once past 32 MiB; a check every 250 ms
+/// lets it pass that by what is written meanwhile).
+const WAL_TARGET_MB: f64 = 64.0;
 
 const SHARED_SETS: [&str; 2] = ["cellsigns", "simple"];
 
@@ -348,7 +354,53 @@ struct Figures {
     warm_ms: Vec<f64>,
     post: Phase,
     get: Phase,
+    /// The in-process server's base: its growth per post and its WAL's largest size.
+    storage: Option<Storage>,
     targets: Vec<Target>,
+}
+
+#[derive(Serialize, Clone, Copy, Debug)]
+struct Storage {
+    base_mb_before: f64,
+    base_mb_after: f64,
+    bytes_per_post: f64,
+    wal_peak_mb: f64,
+}
+
+/// The sizes of a SQLite base's file and its WAL, in bytes.
+fn base_bytes(db: &Path) -> (u64, u64) {
+    let size = |p: &Path| fs::metadata(p).map_or(0, |m| m.len());
+    (size(db), size(&PathBuf::from(format!("{}-wal", db.display()))))
+}
+
+/// Samples the WAL's size every 20 ms until dropped; gives the largest seen.
+struct WalWatch {
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    thread: Option<std::thread::JoinHandle<u64>>,
+}
+
+impl WalWatch {
+    fn start(db: PathBuf) -> WalWatch {
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let flag = stop.clone();
+        let thread = std::thread::spawn(move || {
+            let mut peak = 0;
+            while !flag.load(std::sync::atomic::Ordering::Relaxed) {
+                peak = peak.max(base_bytes(&db).1);
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            peak
+        });
+        WalWatch {
+            stop,
+            thread: Some(thread),
+        }
+    }
+
+    fn peak(mut self) -> u64 {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        self.thread.take().map_or(0, |t| t.join().unwrap_or(0))
+    }
 }
 
 /// The load averages of the machine (`/proc/loadavg`), for the record.
@@ -505,6 +557,9 @@ fn bench(args: &HttpBenchArgs) -> Result<usize, String> {
     );
     flush();
     let n = args.clients as usize;
+    let db = local.as_ref().map(|l| l.dir.join("bench.db"));
+    let before = db.as_deref().map(base_bytes);
+    let wal = db.clone().map(WalWatch::start);
     let tasks = std::rc::Rc::new(tasks);
     let post = run_clients(&clients, n, post_s, |k, end| post_client(addr, tasks.clone(), k, end));
     let (post_tally, post_secs) = post;
@@ -527,6 +582,25 @@ fn bench(args: &HttpBenchArgs) -> Result<usize, String> {
     let get = run_clients(&clients, n, get_s, |k, end| get_client(addr, reads.clone(), k, end));
     let get = phase("GET /api/plans/{id}", args.clients, get.1, get.0, false);
     print_phase(&get);
+    let storage = match (db.as_deref(), before, wal) {
+        (Some(db), Some((db_before, wal_before)), Some(wal)) => {
+            let (db_after, wal_after) = base_bytes(db);
+            let mb = |b: u64| b as f64 / 1e6;
+            let s = Storage {
+                base_mb_before: mb(db_before + wal_before),
+                base_mb_after: mb(db_after),
+                // The WAL's pages are the base's once checkpointed: the file's growth counts.
+                bytes_per_post: db_after.saturating_sub(db_before) as f64 / (post.requests.max(1) as f64),
+                wal_peak_mb: mb(wal.peak().max(wal_after)),
+            };
+            println!(
+                "  base: {:.1} MB before the posts, {:.1} MB after ({:.0} bytes a post); WAL at most {:.1} MB",
+                s.base_mb_before, s.base_mb_after, s.bytes_per_post, s.wal_peak_mb
+            );
+            Some(s)
+        }
+        _ => None,
+    };
     drop(local);
     let load_after = loadavg();
     let targets = vec![
@@ -551,6 +625,21 @@ fn bench(args: &HttpBenchArgs) -> Result<usize, String> {
             get.requests_per_s >= GET_RPS_TARGET,
         ),
     ];
+    let mut targets = targets;
+    if let Some(st) = storage {
+        targets.push(Target::new(
+            "base bytes a post",
+            format!("<= {BYTES_PER_POST_TARGET:.0}"),
+            format!("{:.0}", st.bytes_per_post),
+            st.bytes_per_post <= BYTES_PER_POST_TARGET,
+        ));
+        targets.push(Target::new(
+            "WAL peak (MB)",
+            format!("<= {WAL_TARGET_MB:.0}"),
+            format!("{:.1}", st.wal_peak_mb),
+            st.wal_peak_mb <= WAL_TARGET_MB,
+        ));
+    }
     println!();
     println!("  {:<24} {:>12} {:>12}  verdict", "target", "wanted", "measured");
     for t in &targets {
@@ -576,6 +665,7 @@ fn bench(args: &HttpBenchArgs) -> Result<usize, String> {
             warm_ms,
             post,
             get,
+            storage,
             targets,
         };
         let text = serde_json::to_string_pretty(&figures).expect("figures serialise");

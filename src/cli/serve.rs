@@ -2,7 +2,7 @@
 
 use crate::http::{self, AppState, ConnLimits, HostPolicy, HttpConfig};
 use crate::service::{Config, Service};
-use crate::store::Store;
+use crate::store::{Retention, Store};
 use clap::Args;
 use std::time::Duration;
 
@@ -58,6 +58,14 @@ pub struct ServeArgs {
     /// dead and a live one marks its unfinished plans interrupted (2 to 3600).
     #[arg(long, env = "HIERMAP_LEASE_S", default_value_t = 20, value_parser = clap::value_parser!(u64).range(2..=3600))]
     pub lease_s: u64,
+    /// Finished plans are removed once posted this many days ago (1 to 36500; default: kept).
+    /// Precedents stay (see `hiermap experience prune`), and so do plans with feedback.
+    #[arg(long, env = "HIERMAP_RETAIN_DAYS", value_parser = clap::value_parser!(u32).range(1..=36_500))]
+    pub retain_days: Option<u32>,
+    /// Only the newest this many plans are kept; older finished ones are removed (1 to
+    /// 10^12; default: all). Precedents and plans with feedback stay.
+    #[arg(long, env = "HIERMAP_MAX_PLANS", value_parser = clap::value_parser!(u64).range(1..=1_000_000_000_000))]
+    pub max_plans: Option<u64>,
 }
 
 impl Default for ServeArgs {
@@ -149,6 +157,10 @@ async fn serve(args: ServeArgs) -> Result<(), String> {
         max_time_limit: Duration::from_millis(args.max_time_limit_ms),
         grace: Duration::from_secs(args.grace_s),
         lease: Duration::from_secs(args.lease_s),
+        retention: Retention {
+            days: args.retain_days,
+            max_plans: args.max_plans,
+        },
         ..Config::default()
     };
     if let Some(mb) = args.memory_budget_mb {

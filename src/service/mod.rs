@@ -9,7 +9,7 @@ use crate::engine::search::Progress as EngineProgress;
 use crate::engine::{Hooks, PlanOptions};
 use crate::planning::{self, Experience, Learned};
 pub use crate::store::Status;
-use crate::store::{Finished, NewPlan, PlanRef, PlanSlot, Store, StoreError};
+use crate::store::{Finished, NewPlan, PlanRef, PlanSlot, Retention, Store, StoreError};
 use rustc_hash::FxHashMap;
 use serde::Serialize;
 use std::collections::VecDeque;
@@ -38,6 +38,8 @@ pub struct Config {
     /// How long this server's heartbeat holds: a server silent for longer is dead, and a
     /// live one marks its unfinished plans interrupted. Renewed every quarter of it.
     pub lease: Duration,
+    /// Which finished plans the base keeps (applied every [`RETAIN_EVERY`]).
+    pub retention: Retention,
 }
 
 impl Default for Config {
@@ -52,6 +54,7 @@ impl Default for Config {
             grace: Duration::from_secs(10),
             memory_budget: default_memory_budget(),
             lease: Duration::from_secs(20),
+            retention: Retention::default(),
         }
     }
 }
@@ -383,7 +386,29 @@ impl Service {
                 }
             }
         });
+        s.spawn_retention();
         Ok(s)
+    }
+
+    /// Applies the retention now and every [`RETAIN_EVERY`], and sweeps the texts deleted
+    /// plans left (deleting through the API leaves them to this).
+    fn spawn_retention(&self) {
+        let me = self.clone();
+        self.0.rt.spawn(async move {
+            let mut tick = tokio::time::interval(RETAIN_EVERY);
+            tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+            loop {
+                tick.tick().await;
+                if me.0.stopping.load(Ordering::Relaxed) {
+                    break;
+                }
+                match me.0.store.retain(&me.0.cfg.retention).await {
+                    Ok(0) => {}
+                    Ok(n) => tracing::info!(removed = n, "retention removed finished plans"),
+                    Err(e) => tracing::warn!(error = %e, "retention"),
+                }
+            }
+        });
     }
 
     pub fn store(&self) -> &Store {
@@ -902,6 +927,9 @@ async fn sweep(store: &Store, me: &str, host: Option<&str>, lease: Duration) -> 
 
 /// The shortest lease: renewing it (a write) every quarter of it must stay cheap.
 const MIN_LEASE: Duration = Duration::from_secs(1);
+
+/// How often a server applies the retention (the first time as it starts).
+pub const RETAIN_EVERY: Duration = Duration::from_secs(60);
 /// How long a stopping server waits, after the grace period, for finished plans' commits.
 const FINISH_WAIT: Duration = Duration::from_secs(5);
 /// A plan still running after this long is recorded as running in the store.

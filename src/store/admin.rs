@@ -6,6 +6,7 @@
 //! are exported and imported without any change here. The structural columns are written
 //! exactly as [`Store::save`] writes them.
 
+use super::contents::{PlanHalves, Text, join_plan};
 use super::{NOW, Store, StoreError};
 use crate::engine::budget::Budget;
 use crate::engine::experience::Precedent;
@@ -459,7 +460,18 @@ pub(super) type PrecedentRow = (
     String,
 );
 
-pub(super) type PlanRow = (String, String, String, String, String, i64, f64, bool, String);
+pub(super) type PlanRow = (
+    String,
+    String,
+    String,
+    String,
+    String,
+    i64,
+    f64,
+    bool,
+    String,
+    Option<String>,
+);
 
 /// The counters of a precedent imported again: added, but never past the largest integer
 /// SQLite keeps (beyond it, SQLite would make the sum a float).
@@ -468,10 +480,14 @@ const SATURATING_SAVED: &str =
 const SATURATING_USED: &str =
     "CASE WHEN excluded.used > 9223372036854775807 - used THEN 9223372036854775807 ELSE used + excluded.used END";
 
-/// The exported plans with their tasks, in plan order.
+/// The exported plans (those with a plan) with their tasks, in plan order: kind, domain,
+/// problem, created_at, status, length, planning_ms, reused, the body and its stats (to
+/// join with [`join_plan`]).
 pub(super) const PLAN_EXPORT_QUERY: &str =
-    "SELECT t.kind, t.domain, t.problem, t.created_at, pl.status, pl.length, pl.planning_ms, pl.reused, pl.body
-     FROM plans pl JOIN tasks t ON t.id = pl.task_id WHERE pl.body != '' ORDER BY pl.id";
+    "SELECT t.kind, d.text, p.text, pl.created_at, pl.status, pl.length, pl.planning_ms, pl.reused, b.text, pl.stats
+     FROM plans pl JOIN tasks t ON t.id = pl.task_id JOIN contents d ON d.hash = t.domain_hash
+          JOIN contents p ON p.hash = t.problem_hash JOIN contents b ON b.hash = pl.body_hash
+     ORDER BY pl.id";
 
 pub(super) const PRECEDENT_COLUMNS: &str =
     "id, domain, roles, conditions, effects, columns, saved, used, created_at, label, words";
@@ -543,9 +559,10 @@ impl Store {
         let Some(row) = row else { return Ok(None) };
         let stored = stored_from_row(row)?;
         let used_by: Vec<(i64, String, String)> = sqlx::query_as(
-            "SELECT pl.id, t.problem, t.created_at FROM plans pl JOIN tasks t ON t.id = pl.task_id
-             WHERE CASE WHEN json_valid(pl.body) THEN
-                   EXISTS (SELECT 1 FROM json_each(pl.body, '$.stats.precedents_used') j WHERE j.value = ?1)
+            "SELECT pl.id, p.text, pl.created_at FROM plans pl JOIN tasks t ON t.id = pl.task_id
+                    JOIN contents p ON p.hash = t.problem_hash
+             WHERE CASE WHEN json_valid(pl.stats) THEN
+                   EXISTS (SELECT 1 FROM json_each(pl.stats, '$.precedents_used') j WHERE j.value = ?1)
                    ELSE 0 END
              ORDER BY pl.id",
         )
@@ -619,7 +636,8 @@ impl Store {
             Some(
                 rows.into_iter()
                     .map(
-                        |(kind, domain, problem, created_at, status, length, planning_ms, reused, body)| {
+                        |(kind, domain, problem, created_at, status, length, planning_ms, reused, body, stats)| {
+                            let body = join_plan(&body, stats.as_deref().unwrap_or("null"))?;
                             let body = serde_json::from_str(&body)
                                 .map_err(|e| StoreError::Corrupt(format!("plan of {problem}: {e}")))?;
                             Ok(PlanRecord {
@@ -698,43 +716,43 @@ impl Store {
         }
         for r in doc.plans.iter().flatten() {
             let body = serde_json::to_string(&r.body).expect("JSON values serialise");
+            let halves = PlanHalves::of_text(&body);
+            let (domain, problem) = (Text::new(r.domain.clone()), Text::new(r.problem.clone()));
             let present: Option<i64> = sqlx::query_scalar(
                 "SELECT 1 FROM plans pl JOIN tasks t ON t.id = pl.task_id
-                 WHERE t.kind = ?1 AND t.domain = ?2 AND t.problem = ?3 AND t.created_at = strftime('%Y-%m-%dT%H:%M:%fZ', ?4) AND pl.body = ?5",
+                 WHERE t.kind = ?1 AND t.domain_hash = ?2 AND t.problem_hash = ?3
+                   AND pl.created_at = strftime('%Y-%m-%dT%H:%M:%fZ', ?4) AND pl.body_hash = ?5 AND pl.stats = ?6",
             )
             .bind(&r.kind)
-            .bind(&r.domain)
-            .bind(&r.problem)
+            .bind(&domain.hash)
+            .bind(&problem.hash)
             .bind(&r.created_at)
-            .bind(&body)
+            .bind(&halves.body.hash)
+            .bind(&halves.stats)
             .fetch_optional(&mut *tx)
             .await?;
             if present.is_some() {
                 report.plans_present += 1;
                 continue;
             }
-            let task_id: i64 = sqlx::query_scalar(
-                "INSERT INTO tasks (kind, domain, problem, created_at)
-                 VALUES (?1, ?2, ?3, strftime('%Y-%m-%dT%H:%M:%fZ', ?4)) RETURNING id",
-            )
-            .bind(&r.kind)
-            .bind(&r.domain)
-            .bind(&r.problem)
-            .bind(&r.created_at)
-            .fetch_one(&mut *tx)
-            .await?;
+            for t in [&domain, &problem, &halves.body] {
+                super::contents::put(&mut tx, t).await?;
+            }
+            let task_id = super::contents::task_id(&mut tx, &r.kind, &domain, &problem).await?;
             sqlx::query(
-                "INSERT INTO plans (task_id, status, length, planning_ms, reused, body, kind, name, created_at, finished_at)
-                 SELECT ?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, t.created_at, t.created_at FROM tasks t WHERE t.id = ?1",
+                "INSERT INTO plans (task_id, status, length, planning_ms, reused, body, body_hash, stats, kind, name, created_at, finished_at)
+                 VALUES (?1, ?2, ?3, ?4, ?5, '', ?6, ?7, ?8, ?9, strftime('%Y-%m-%dT%H:%M:%fZ', ?10), strftime('%Y-%m-%dT%H:%M:%fZ', ?10))",
             )
             .bind(task_id)
             .bind(&r.status)
             .bind(r.length)
             .bind(r.planning_ms)
             .bind(r.reused)
-            .bind(body)
+            .bind(&halves.body.hash)
+            .bind(&halves.stats)
             .bind(&r.kind)
             .bind(&r.problem)
+            .bind(&r.created_at)
             .execute(&mut *tx)
             .await?;
             report.plans_added += 1;

@@ -4,6 +4,7 @@
 //! callers that want it as values).
 
 use super::admin::{PLAN_EXPORT_QUERY, PRECEDENT_COLUMNS, PlanRow, PrecedentRow, stored_from_row};
+use super::contents::join_plan;
 use super::{EXPORT_FORMAT, EXPORT_VERSION, NOW, Store, StoreError};
 use futures_util::TryStreamExt;
 use serde::Serialize;
@@ -117,9 +118,10 @@ impl Store {
         if with_plans {
             out.put(b",\"plans\":[").await?;
             let mut rows = sqlx::query_as::<_, PlanRow>(PLAN_EXPORT_QUERY).fetch(&mut *tx);
-            while let Some((kind, domain, problem, created_at, status, length, planning_ms, reused, body)) =
+            while let Some((kind, domain, problem, created_at, status, length, planning_ms, reused, body, stats)) =
                 rows.try_next().await?
             {
+                let body = join_plan(&body, stats.as_deref().unwrap_or("null"))?;
                 let body: &RawValue =
                     serde_json::from_str(&body).map_err(|e| StoreError::Corrupt(format!("plan of {problem}: {e}")))?;
                 if out.summary.plans > 0 {

@@ -4,6 +4,7 @@
 
 use crate::engine::experience::{KnownId, Precedent, precedent_id};
 use crate::engine::plan::Plan;
+use contents::{PlanHalves, Text};
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
 use sqlx::{Row, SqlitePool};
 use std::str::FromStr;
@@ -34,10 +35,12 @@ macro_rules! text_column {
 
 mod admin;
 mod bulk;
+mod contents;
 mod export;
 mod feedback;
 mod kind;
 mod plans;
+mod retention;
 mod retrieval;
 mod status;
 mod writer;
@@ -45,6 +48,7 @@ pub use export::{EXPORT_CHUNK, ExportSink, ExportSummary};
 pub use feedback::{FeedbackRow, InteractionRow};
 pub use kind::PlanKind;
 pub use plans::{Finished, NewPlan, PlanFilter, PlanRow, PlanSummaryRow};
+pub use retention::Retention;
 pub use retrieval::Wanted;
 pub use status::Status;
 pub use writer::{PlanRef, PlanSlot};
@@ -184,6 +188,7 @@ impl Store {
             writer,
         };
         store.key_unkeyed().await?;
+        contents::move_inline(&store.pool).await?;
         Ok(store)
     }
 
@@ -226,26 +231,27 @@ impl Store {
         // so a connection never returns to the pool inside an open transaction.
         let mut conn = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let result = async {
-            let task_id: i64 = sqlx::query_scalar("INSERT INTO tasks (kind, domain, problem) VALUES (?1, ?2, ?3) RETURNING id")
-                .bind(kind)
-                .bind(&plan.domain)
-                .bind(&plan.problem)
-                .fetch_one(&mut *conn)
-                .await?;
+            let (domain, problem) = (Text::new(plan.domain.clone()), Text::new(plan.problem.clone()));
+            let halves = PlanHalves::of(plan);
+            for t in [&domain, &problem, &halves.body] {
+                contents::put(&mut conn, t).await?;
+            }
+            let task_id = contents::task_id(&mut conn, kind, &domain, &problem).await?;
             let plan_id: i64 = sqlx::query_scalar(&format!(
-                "INSERT INTO plans (task_id, status, length, planning_ms, reused, body, kind, name, created_at, finished_at)
-                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, {NOW}, {NOW}) RETURNING id"
+                "INSERT INTO plans (task_id, status, length, planning_ms, reused, body, body_hash, stats, kind, name, created_at, finished_at)
+                 VALUES (?1, ?2, ?3, ?4, ?5, '', ?6, ?7, ?8, ?9, {NOW}, {NOW}) RETURNING id"
             ))
-                .bind(task_id)
-                .bind(serde_json::to_value(plan.status).expect("status serialises").as_str().unwrap_or("").to_string())
-                .bind(plan.steps.len() as i64)
-                .bind(plan.stats.planning_ms)
-                .bind(plan.stats.reused)
-                .bind(serde_json::to_string(plan).expect("plan serialises"))
-                .bind(kind)
-                .bind(&plan.problem)
-                .fetch_one(&mut *conn)
-                .await?;
+            .bind(task_id)
+            .bind(serde_json::to_value(plan.status).expect("status serialises").as_str().unwrap_or("").to_string())
+            .bind(plan.steps.len() as i64)
+            .bind(plan.stats.planning_ms)
+            .bind(plan.stats.reused)
+            .bind(&halves.body.hash)
+            .bind(&halves.stats)
+            .bind(kind)
+            .bind(&plan.problem)
+            .fetch_one(&mut *conn)
+            .await?;
             for id in &plan.stats.precedents_used {
                 sqlx::query("UPDATE precedents SET used = used + 1 WHERE id = ?1 AND used < 9223372036854775807").bind(id).execute(&mut *conn).await?;
             }
@@ -461,10 +467,39 @@ mod erased {
     }
 }
 
-/// Precedents for the store's tests.
+/// Precedents and plans for the store's tests.
 #[cfg(test)]
 pub(crate) mod fixture {
     use crate::engine::experience::{Column, Precedent, RoleAtom};
+    use crate::engine::plan::{Plan, PlanStats, PlanStatus, Step, StepKind, TaskKind};
+
+    /// A solved one-step plan of `problem` that took `planning_ms`.
+    pub fn plan(problem: &str, planning_ms: f64) -> Plan {
+        Plan {
+            status: PlanStatus::Solved,
+            kind: TaskKind::Pddl,
+            domain: "d".into(),
+            problem: problem.into(),
+            steps: vec![Step {
+                index: 1,
+                action: "a".into(),
+                args: vec![],
+                agent: "I".into(),
+                kind: StepKind::Action,
+                level: 0,
+                precedent: None,
+                explanation: "why".into(),
+                state: None,
+            }],
+            subplans: vec![],
+            explanation: "a long explanation".into(),
+            stats: PlanStats {
+                planning_ms,
+                ..Default::default()
+            },
+            coalition: None,
+        }
+    }
 
     /// A whole plan's precedent of `domain` over roles of types `roles`, from `conditions` to
     /// `effects` (predicates over role indices) by one action `action` over every role.

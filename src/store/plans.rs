@@ -1,6 +1,7 @@
 //! Plans as the server keeps them: a row from the moment a task is posted, finished in place,
 //! listed newest first with a cursor, and the server instances that own unfinished ones.
 
+use super::contents::{PlanHalves, Text, join_plan};
 use super::writer::{PlanRef, PlanSlot};
 use super::{NOW, PlanKind, Status, Store, StoreError, writer};
 use crate::engine::experience::Precedent;
@@ -116,15 +117,15 @@ impl Store {
         let op = writer::Create {
             kind: p.kind.to_string(),
             name: p.name.to_string(),
-            domain: p.domain.to_string(),
-            problem: p.problem.to_string(),
-            request: p.request.to_string(),
+            domain: Text::new(p.domain.to_string()),
+            problem: Text::new(p.problem.to_string()),
+            request: Text::new(p.request.to_string()),
             owner: p.owner.to_string(),
             slot,
         };
         let (tx, rx) = oneshot::channel();
         self.writer
-            .send(writer::Op::Create(op, tx))
+            .send(writer::Op::Create(Box::new(op), tx))
             .map_err(|_| writer::gone())?;
         Ok(async move { rx.await.map_err(|_| writer::gone())? })
     }
@@ -138,14 +139,14 @@ impl Store {
         id: PlanRef,
         f: &Finished<'_>,
     ) -> Result<impl std::future::Future<Output = Result<bool, StoreError>> + Send + use<>, StoreError> {
-        let (length, planning_ms, reused, body) = match f.plan {
+        let (length, planning_ms, reused, plan) = match f.plan {
             Some(p) => (
                 p.steps.len() as i64,
                 p.stats.planning_ms,
                 p.stats.reused,
-                serde_json::to_string(p).expect("plans serialise"),
+                Some(PlanHalves::of(p)),
             ),
-            None => (0, 0.0, false, String::new()),
+            None => (0, 0.0, false, None),
         };
         let used = match f.plan.filter(|_| f.count_uses) {
             Some(p) => p.stats.precedents_used.clone(),
@@ -157,7 +158,7 @@ impl Store {
             length,
             planning_ms,
             reused,
-            body,
+            plan,
             error: f.error.map(str::to_string),
             used,
             precedents: f.precedents.to_vec(),
@@ -191,14 +192,29 @@ impl Store {
     }
 
     pub async fn plan_row(&self, id: i64) -> Result<Option<PlanRow>, StoreError> {
-        Ok(sqlx::query_as(
-            "SELECT p.id, p.name, p.kind, p.status, p.created_at, p.finished_at, p.error, NULLIF(p.body, '') AS body,
-                    COALESCE(r.request, p.request) AS request
-             FROM plans p LEFT JOIN plan_requests r ON r.plan_id = p.id WHERE p.id = ?1",
+        /// A plan row as stored: its stats apart from its body (see `contents`).
+        #[derive(sqlx::FromRow)]
+        struct Stored {
+            #[sqlx(flatten)]
+            row: PlanRow,
+            stats: Option<String>,
+        }
+        let stored: Option<Stored> = sqlx::query_as(
+            "SELECT p.id, p.name, p.kind, p.status, p.created_at, p.finished_at, p.error, b.text AS body, p.stats,
+                    COALESCE(r.text, '') AS request
+             FROM plans p LEFT JOIN contents b ON b.hash = p.body_hash LEFT JOIN contents r ON r.hash = p.request_hash
+             WHERE p.id = ?1",
         )
         .bind(id)
         .fetch_optional(&self.pool)
-        .await?)
+        .await?;
+        let Some(Stored { mut row, stats }) = stored else {
+            return Ok(None);
+        };
+        if let Some(body) = &row.body {
+            row.body = Some(join_plan(body, stats.as_deref().unwrap_or("null"))?);
+        }
+        Ok(Some(row))
     }
 
     /// Plans newest first, filtered; at most `limit`, and the cursor of the next page.

@@ -13,10 +13,12 @@
 //! and bound, with no hand-off to another thread per statement and no SQL text to parse per
 //! write (a plan's body and request are kilobytes).
 
+use super::contents::{self, PlanHalves, Text};
 use super::{INSERT_KEY_SQL, INSERT_KEYSET_SQL, INSERT_PRECEDENT_SQL, NOW, StoreError};
 use crate::engine::experience::{Precedent, precedent_id};
-use rusqlite::{Connection, TransactionBehavior, params};
-use std::sync::{Arc, LazyLock, OnceLock};
+use rusqlite::{Connection, OptionalExtension, TransactionBehavior, params};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, LazyLock, Mutex, OnceLock};
 use tokio::sync::{mpsc, oneshot};
 
 /// The id of a plan whose row may not be committed yet: the writer fills it in when the
@@ -46,9 +48,9 @@ const BATCH: usize = 256;
 pub(crate) struct Create {
     pub kind: String,
     pub name: String,
-    pub domain: String,
-    pub problem: String,
-    pub request: String,
+    pub domain: Text,
+    pub problem: Text,
+    pub request: Text,
     pub owner: String,
     /// Filled in with the row's id once committed.
     pub slot: Option<PlanSlot>,
@@ -61,7 +63,8 @@ pub(crate) struct Finish {
     pub length: i64,
     pub planning_ms: f64,
     pub reused: bool,
-    pub body: String,
+    /// The plan, if the run made one.
+    pub plan: Option<PlanHalves>,
     pub error: Option<String>,
     /// Precedents whose `used` counter is raised.
     pub used: Vec<String>,
@@ -69,7 +72,7 @@ pub(crate) struct Finish {
 }
 
 pub(crate) enum Op {
-    Create(Create, oneshot::Sender<Result<(i64, String), StoreError>>),
+    Create(Box<Create>, oneshot::Sender<Result<(i64, String), StoreError>>),
     Start(PlanRef, oneshot::Sender<Result<(), StoreError>>),
     Finish(Box<Finish>, oneshot::Sender<Result<bool, StoreError>>),
     /// Stop after the writes before this one, closing the connection.
@@ -78,15 +81,15 @@ pub(crate) enum Op {
 
 static CREATE_SQL: LazyLock<String> = LazyLock::new(|| {
     format!(
-        "INSERT INTO plans (task_id, status, length, planning_ms, reused, body, name, kind, created_at, request, owner)
-         VALUES (?1, 'queued', 0, 0, 0, '', ?2, ?3, {NOW}, '', ?4) RETURNING id, created_at"
+        "INSERT INTO plans (task_id, status, length, planning_ms, reused, body, name, kind, created_at, request, request_hash, owner)
+         VALUES (?1, 'queued', 0, 0, 0, '', ?2, ?3, {NOW}, '', ?4, ?5) RETURNING id, created_at"
     )
 });
 
 static FINISH_SQL: LazyLock<String> = LazyLock::new(|| {
     format!(
-        "UPDATE plans SET status = ?2, length = ?3, planning_ms = ?4, reused = ?5, body = ?6, error = ?7,
-                          finished_at = {NOW}, owner = NULL
+        "UPDATE plans SET status = ?2, length = ?3, planning_ms = ?4, reused = ?5, body_hash = ?6, stats = ?7,
+                          error = ?8, finished_at = {NOW}, owner = NULL
          WHERE id = ?1"
     )
 });
@@ -106,12 +109,13 @@ pub(crate) fn spawn(conn: Connection, checkpoint: Option<Connection>) -> std::io
         Some(c) => {
             conn.pragma_update(None, "wal_autocheckpoint", 0)
                 .map_err(std::io::Error::other)?;
-            let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-            let flag = stop.clone();
+            let stop = Arc::new(AtomicBool::new(false));
+            let gate = Arc::new(Mutex::new(()));
+            let (stop_, gate_) = (stop.clone(), gate.clone());
             let handle = std::thread::Builder::new()
                 .name("store-checkpoint".into())
-                .spawn(move || checkpoints(c, &flag))?;
-            Some((handle, stop))
+                .spawn(move || checkpoints(c, &stop_, &gate_))?;
+            Some(Checkpointer { handle, stop, gate })
         }
         None => None,
     };
@@ -130,22 +134,50 @@ const CHECKPOINT_EVERY: std::time::Duration = std::time::Duration::from_millis(2
 /// write gathered behind it, waits for megabytes to be copied and synced (the tail of the
 /// latency). A passive checkpoint here copies what no reader still needs, without blocking
 /// the writer or the readers.
-fn checkpoints(conn: Connection, stop: &std::sync::atomic::AtomicBool) {
-    use std::sync::atomic::Ordering;
+///
+/// A passive checkpoint never starts the WAL over: under continuous reads and writes the
+/// file only grows. So once it is over [`WAL_CAP`], the round follows its passive checkpoint
+/// with a restarting one while it holds the writer back (`gate`): it has only the pages
+/// written meanwhile to copy, waits (in the busy handler) for the readers of older pages to
+/// finish, and starts the WAL over; the file then stays at the size it had, written again
+/// from its start.
+fn checkpoints(conn: Connection, stop: &AtomicBool, gate: &Mutex<()>) {
+    let wal = conn.path().map(|p| std::path::PathBuf::from(format!("{p}-wal")));
+    let checkpoint = |mode: &str| {
+        if let Err(e) = conn.query_row(&format!("PRAGMA wal_checkpoint({mode})"), [], |_| Ok(())) {
+            tracing::debug!(error = %e, mode, "a checkpoint failed (the next one retries)");
+        }
+    };
     while !stop.load(Ordering::Acquire) {
         std::thread::park_timeout(CHECKPOINT_EVERY);
-        if let Err(e) = conn.query_row("PRAGMA wal_checkpoint(PASSIVE)", [], |_| Ok(())) {
-            tracing::debug!(error = %e, "a checkpoint failed (the next one retries)");
+        checkpoint("PASSIVE");
+        let over = wal
+            .as_ref()
+            .and_then(|w| std::fs::metadata(w).ok())
+            .is_some_and(|m| m.len() > WAL_CAP);
+        if over {
+            let _held = gate.lock().unwrap_or_else(|e| e.into_inner());
+            checkpoint("RESTART");
         }
     }
 }
 
-type Checkpointer = Option<(
-    std::thread::JoinHandle<()>,
-    std::sync::Arc<std::sync::atomic::AtomicBool>,
-)>;
+/// The size past which the WAL is started over.
+pub(crate) const WAL_CAP: u64 = 32 << 20;
 
-fn run(mut conn: Connection, mut rx: mpsc::UnboundedReceiver<Op>, checkpointer: Checkpointer) {
+/// The size SQLite cuts the WAL file back to when it starts it over.
+const WAL_KEPT: u64 = 16 << 20;
+
+/// The checkpointing thread, as the writer sees it.
+struct Checkpointer {
+    handle: std::thread::JoinHandle<()>,
+    stop: Arc<AtomicBool>,
+    /// Held by the writer around each transaction, and by the checkpointing thread for a
+    /// checkpoint that no write may interleave with (see [`checkpoints`]).
+    gate: Arc<Mutex<()>>,
+}
+
+fn run(mut conn: Connection, mut rx: mpsc::UnboundedReceiver<Op>, checkpointer: Option<Checkpointer>) {
     let mut batch = Vec::with_capacity(BATCH);
     let mut closing = None;
     while closing.is_none() {
@@ -164,14 +196,17 @@ fn run(mut conn: Connection, mut rx: mpsc::UnboundedReceiver<Op>, checkpointer: 
             }
         }
         if !batch.is_empty() {
+            let _gate = checkpointer
+                .as_ref()
+                .map(|c| c.gate.lock().unwrap_or_else(|e| e.into_inner()));
             write(&mut conn, std::mem::take(&mut batch));
         }
     }
     drop(conn);
-    if let Some((handle, stop)) = checkpointer {
-        stop.store(true, std::sync::atomic::Ordering::Release);
-        handle.thread().unpark();
-        let _ = handle.join();
+    if let Some(c) = checkpointer {
+        c.stop.store(true, Ordering::Release);
+        c.handle.thread().unpark();
+        let _ = c.handle.join();
     }
     if let Some(reply) = closing {
         let _ = reply.send(());
@@ -227,16 +262,26 @@ fn resolve(r: &PlanRef, made: &[(PlanSlot, i64)]) -> Option<i64> {
 fn one(conn: &Connection, op: &Op, made: &mut Vec<(PlanSlot, i64)>) -> rusqlite::Result<Done> {
     match op {
         Op::Create(p, _) => {
-            let task_id: i64 = conn
-                .prepare_cached("INSERT INTO tasks (kind, domain, problem) VALUES (?1, ?2, ?3) RETURNING id")?
-                .query_row(params![p.kind, p.domain, p.problem], |r| r.get(0))?;
+            let mut put = conn.prepare_cached(contents::PUT_SQL)?;
+            for t in [&p.domain, &p.problem, &p.request] {
+                put.execute(params![t.hash, t.text])?;
+            }
+            let task = params![p.kind, p.domain.hash, p.problem.hash];
+            let found: Option<i64> = conn
+                .prepare_cached(contents::FIND_TASK_SQL)?
+                .query_row(task, |r| r.get(0))
+                .optional()?;
+            let task_id = match found {
+                Some(id) => id,
+                None => conn
+                    .prepare_cached(contents::NEW_TASK_SQL)?
+                    .query_row(task, |r| r.get(0))?,
+            };
             let row: (i64, String) = conn
                 .prepare_cached(&CREATE_SQL)?
-                .query_row(params![task_id, p.name, p.kind, p.owner], |r| {
+                .query_row(params![task_id, p.name, p.kind, p.request.hash, p.owner], |r| {
                     Ok((r.get(0)?, r.get(1)?))
                 })?;
-            conn.prepare_cached("INSERT INTO plan_requests (plan_id, request) VALUES (?1, ?2)")?
-                .execute(params![row.0, p.request])?;
             if let Some(slot) = &p.slot {
                 made.push((slot.clone(), row.0));
             }
@@ -254,9 +299,17 @@ fn one(conn: &Connection, op: &Op, made: &mut Vec<(PlanSlot, i64)>) -> rusqlite:
             let Some(id) = resolve(&f.id, made) else {
                 return Ok(Done::Finished(false));
             };
+            if let Some(plan) = &f.plan {
+                conn.prepare_cached(contents::PUT_SQL)?
+                    .execute(params![plan.body.hash, plan.body.text])?;
+            }
+            let (body_hash, stats) = match &f.plan {
+                Some(p) => (Some(&p.body.hash), Some(&p.stats)),
+                None => (None, None),
+            };
             let done = conn
                 .prepare_cached(&FINISH_SQL)?
-                .execute(params![id, f.status, f.length, ms, f.reused, f.body, f.error])?
+                .execute(params![id, f.status, f.length, ms, f.reused, body_hash, stats, f.error])?
                 == 1;
             if done {
                 let mut bump = conn.prepare_cached(
@@ -340,6 +393,7 @@ pub(crate) fn connect(opts: &sqlx::sqlite::SqliteConnectOptions, in_memory: bool
     conn.busy_timeout(super::BUSY_TIMEOUT)?;
     conn.pragma_update(None, "foreign_keys", "ON")?;
     conn.pragma_update(None, "synchronous", "NORMAL")?;
+    conn.pragma_update(None, "journal_size_limit", WAL_KEPT as i64)?;
     Ok(conn)
 }
 

@@ -184,6 +184,15 @@ async fn raw_pool(path: &Path) -> SqlitePool {
         .unwrap()
 }
 
+/// Plans of the same task share its row.
+fn distinct_problems(plans: &[Plan]) -> usize {
+    plans
+        .iter()
+        .map(|p| &p.problem)
+        .collect::<std::collections::HashSet<_>>()
+        .len()
+}
+
 async fn integrity(pool: &SqlitePool) -> Vec<String> {
     sqlx::query_scalar("PRAGMA integrity_check")
         .fetch_all(pool)
@@ -196,15 +205,20 @@ async fn snapshot(pool: &SqlitePool) -> Snapshot {
         .fetch_all(pool)
         .await
         .unwrap();
-    let bodies: Vec<(String, String)> =
-        sqlx::query_as("SELECT t.problem, p.body FROM plans p JOIN tasks t ON t.id = p.task_id ORDER BY p.id")
-            .fetch_all(pool)
-            .await
-            .unwrap();
+    // A plan's body is stored once by content, its stats in its row.
+    let bodies: Vec<(String, String, String)> = sqlx::query_as(
+        "SELECT pt.text, b.text, p.stats FROM plans p JOIN tasks t ON t.id = p.task_id
+         JOIN contents pt ON pt.hash = t.problem_hash JOIN contents b ON b.hash = p.body_hash ORDER BY p.id",
+    )
+    .fetch_all(pool)
+    .await
+    .unwrap();
     let plans = bodies
         .iter()
-        .map(|(problem, body)| {
-            let plan: Plan = serde_json::from_str(body).expect("a stored plan body is plan JSON");
+        .map(|(problem, body, stats)| {
+            let mut plan: serde_json::Value = serde_json::from_str(body).expect("a stored plan body is JSON");
+            plan["stats"] = serde_json::from_str(stats).expect("stored stats are JSON");
+            let plan: Plan = serde_json::from_value(plan).expect("a stored plan body is plan JSON");
             assert_eq!(&plan.problem, problem);
             plan
         })
@@ -380,7 +394,11 @@ fn threads_and_processes_on_one_fresh_file_lose_and_duplicate_nothing() {
         r
     });
     assert_eq!(check, vec!["ok".to_string()]);
-    assert_eq!(snap.tasks, runs as i64, "one task row per run");
+    assert_eq!(
+        snap.tasks as usize,
+        distinct_problems(&snap.plans),
+        "one task row per task planned"
+    );
     assert_eq!(snap.plans.len(), runs, "one plan row per run");
     assert!(
         beyond("the concurrent runs", &plans, &snap.plans).is_empty(),
@@ -595,7 +613,11 @@ fn writers_killed_mid_transaction_leave_an_intact_file_with_every_committed_prec
         assert_eq!(check, vec!["ok".to_string()], "after kill {kills}");
         beyond(&format!("after kill {kills}"), &committed, &snap.plans);
         assert_eq!(snap.counters, counters_of(&tasks, &snap.plans), "after kill {kills}");
-        assert_eq!(snap.tasks as usize, snap.plans.len(), "after kill {kills}");
+        assert_eq!(
+            snap.tasks as usize,
+            distinct_problems(&snap.plans),
+            "after kill {kills}"
+        );
         if kind == Kill::InTransaction && !snap.plans.iter().any(|p| p.problem == tasks.names[v]) {
             rolled_back += 1;
         }
