@@ -1,5 +1,7 @@
 # hiermap: the planning service. Build: docker build -t hiermap .
 # Run:   docker run --rm -p 8080:8080 -v hiermap-data:/data hiermap
+# The server lets running plans finish for HIERMAP_GRACE_S (8 s) when stopped, within
+# Docker's default stop timeout (10 s); give `docker stop --stop-timeout` more if you raise it.
 FROM rust:1.95-slim-bookworm AS build
 WORKDIR /src
 # Dependencies first, so that source changes do not rebuild them.
@@ -17,20 +19,25 @@ COPY web web
 RUN cargo build --release --locked --bin hiermap && strip target/release/hiermap
 
 FROM debian:bookworm-slim
-RUN apt-get update && apt-get install -y --no-install-recommends ca-certificates curl \
+RUN apt-get update && apt-get install -y --no-install-recommends ca-certificates \
     && rm -rf /var/lib/apt/lists/* \
-    && useradd --system --uid 10001 --home-dir /data --shell /usr/sbin/nologin hiermap \
-    && mkdir -p /data && chown hiermap /data
+    && groupadd --system --gid 10001 hiermap \
+    && useradd --system --uid 10001 --gid 10001 --home-dir /data --shell /usr/sbin/nologin hiermap \
+    && mkdir -p /data && chown 10001:10001 /data
 COPY --from=build /src/target/release/hiermap /usr/local/bin/hiermap
-USER hiermap
+# By number, so that a platform checking for a non-root user sees one.
+USER 10001:10001
 WORKDIR /data
 VOLUME /data
 # Inside the container the server binds every interface; the database lives on the volume.
 ENV HIERMAP_ADDR=0.0.0.0:8080 \
     HIERMAP_DB=sqlite:///data/hiermap.db \
-    HIERMAP_LOG=info
+    HIERMAP_LOG=info \
+    HIERMAP_GRACE_S=8 \
+    NO_COLOR=1
 EXPOSE 8080
-HEALTHCHECK --interval=30s --timeout=3s --start-period=5s --retries=3 \
-    CMD curl -fsS http://127.0.0.1:8080/api/health || exit 1
+# The binary asks the server itself (the image has no HTTP client): 0 while it answers 200.
+HEALTHCHECK --interval=30s --timeout=4s --start-period=5s --retries=3 \
+    CMD ["/usr/local/bin/hiermap", "health", "--timeout-s", "3"]
 ENTRYPOINT ["/usr/local/bin/hiermap"]
 CMD ["serve"]

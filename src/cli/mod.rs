@@ -3,6 +3,7 @@
 //! `benches/`, run by `cargo bench`).
 
 mod experience;
+mod health;
 mod progress;
 mod serve;
 
@@ -125,6 +126,8 @@ enum Command {
     Serve(serve::ServeArgs),
     /// Print the API's OpenAPI document (`hiermap openapi > api/openapi.json`).
     Openapi,
+    /// Ask a running server whether it is serving (exit 0), as a container health check.
+    Health(health::HealthArgs),
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -229,6 +232,7 @@ pub fn main() -> i32 {
             0
         }
         Some(Command::Experience(args)) => experience::run(args),
+        Some(Command::Health(args)) => health::run(args),
         Some(Command::Feedback {
             plan,
             outcome,

@@ -602,3 +602,26 @@ fn a_spatial_coalitions_parts_leave_precedents_that_the_same_task_replays() {
         assert!(used >= 1, "{id}");
     }
 }
+
+/// The container image: a numeric non-root user and group, plain logs, a grace period inside
+/// Docker's default stop timeout (10 s), a health check by the binary itself (the image has no
+/// curl), and no base files sent to the build.
+#[test]
+fn the_image_runs_unprivileged_with_its_own_health_check() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let docker = std::fs::read_to_string(root.join("Dockerfile")).unwrap();
+    assert!(docker.contains("\nUSER 10001:10001\n"), "{docker}");
+    assert!(docker.contains("NO_COLOR=1"));
+    let installs = docker.split("FROM ").last().unwrap();
+    assert!(!installs.contains(" curl"), "the runtime image installs no curl");
+    assert!(docker.contains(r#"CMD ["/usr/local/bin/hiermap", "health""#));
+    let grace: u64 = docker
+        .split("HIERMAP_GRACE_S=")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|v| v.parse().ok())
+        .expect("the image sets HIERMAP_GRACE_S");
+    assert!(grace < 10, "grace {grace} s");
+    let ignore = std::fs::read_to_string(root.join(".dockerignore")).unwrap();
+    assert!(ignore.lines().any(|l| l.trim() == "**/*.db"), "{ignore}");
+}

@@ -1124,3 +1124,31 @@ fn the_log_is_plain_text_when_stdout_is_not_a_terminal() {
         "colour codes in the log: {log:?}"
     );
 }
+
+/// `hiermap health` is the container's health check: 0 while a server answers, 1 once it is
+/// gone; a server bound to every interface is asked on loopback.
+#[test]
+fn the_health_command_tells_a_serving_server_from_none() {
+    let (_dir, db) = temp_db();
+    let mut s = Server::start(&db, &[]);
+    let health = |addr: &str| crate::common::bin::hiermap(&["health", "--addr", addr, "--timeout-s", "2"]);
+    let o = health(&s.addr);
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let port = s.addr.rsplit_once(':').unwrap().1.to_string();
+    assert_eq!(health(&format!("0.0.0.0:{port}")).status.code(), Some(0));
+    s.child.kill().unwrap();
+    s.child.wait().unwrap();
+    let o = health(&s.addr);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains(&s.addr), "{o:?}");
+}
+
+/// The retention flags are range-checked like every numeric flag.
+#[test]
+fn retention_flags_out_of_range_are_refused() {
+    for flag in ["--retain-days", "--max-plans"] {
+        let o = crate::common::bin::hiermap(&["serve", "--addr", "127.0.0.1:0", flag, "0"]);
+        assert_eq!(o.status.code(), Some(2), "{flag} 0: {o:?}");
+        assert!(String::from_utf8_lossy(&o.stderr).contains(flag), "{o:?}");
+    }
+}
