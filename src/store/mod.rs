@@ -40,6 +40,7 @@ mod export;
 mod feedback;
 mod kind;
 mod plans;
+pub mod postgres;
 mod retention;
 mod retrieval;
 mod status;
@@ -75,6 +76,9 @@ pub enum StoreError {
     /// The sink of a streamed export failed (its reader left, its disk is full).
     #[error("experience base: writing the export: {0}")]
     Export(std::io::Error),
+    /// A base this version cannot serve yet.
+    #[error("experience base {url}: {why}")]
+    Unsupported { url: String, why: String },
     /// The store was closed (the server is stopping).
     #[error("experience base: closed")]
     Closed,
@@ -120,11 +124,19 @@ pub struct Store {
 impl Store {
     /// Opens (creating if missing) the database at `url` and applies the migrations.
     pub async fn open(url: &str) -> Result<Self, StoreError> {
+        if postgres::is_postgres(url) {
+            return Err(StoreError::Unsupported {
+                url: postgres::redacted(url),
+                why: "this version plans on a SQLite base only (a sqlite:// URL or a file path); \
+                      the PostgreSQL schema is in migrations/postgres, its store is not built yet"
+                    .into(),
+            });
+        }
         let opts = SqliteConnectOptions::from_str(url).map_err(|source| StoreError::Open {
             url: url.to_string(),
             source,
         })?;
-        let migrator = sqlx::migrate!("./migrations");
+        let migrator = sqlx::migrate!("./migrations/sqlite");
         let in_memory = in_memory(url);
         if !in_memory {
             refuse_foreign(opts.get_filename(), &migrator)?;
@@ -850,7 +862,7 @@ mod tests {
         for name in ["0001_experience.sql", "0002_goal_key.sql", "0003_precedent_label.sql"] {
             std::fs::copy(
                 std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-                    .join("migrations")
+                    .join("migrations/sqlite")
                     .join(name),
                 old.join(name),
             )

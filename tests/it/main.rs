@@ -20,6 +20,7 @@ mod http_api;
 mod openapi;
 mod pddl_parser;
 mod poisoned_experience;
+mod postgres;
 mod property_random_blocks;
 mod regressions;
 mod search;
