@@ -460,18 +460,43 @@ pub(super) type PrecedentRow = (
     String,
 );
 
-pub(super) type PlanRow = (
-    String,
-    String,
-    String,
-    String,
-    String,
-    i64,
-    f64,
-    bool,
-    String,
-    Option<String>,
-);
+/// A plan as [`PLAN_EXPORT_QUERY`] reads it: its task, its row and its stored halves.
+#[derive(sqlx::FromRow)]
+pub(super) struct ExportedPlan {
+    pub kind: String,
+    pub domain: String,
+    pub problem: String,
+    pub created_at: String,
+    pub status: String,
+    pub length: i64,
+    pub planning_ms: f64,
+    pub reused: bool,
+    body: String,
+    stats: Option<String>,
+}
+
+impl ExportedPlan {
+    /// The plan's whole JSON text.
+    pub fn body(&self) -> Result<String, StoreError> {
+        join_plan(&self.body, self.stats.as_deref().unwrap_or("null"))
+    }
+
+    fn into_record(self) -> Result<PlanRecord, StoreError> {
+        let body = serde_json::from_str(&self.body()?)
+            .map_err(|e| StoreError::Corrupt(format!("plan of {}: {e}", self.problem)))?;
+        Ok(PlanRecord {
+            kind: self.kind,
+            domain: self.domain,
+            problem: self.problem,
+            created_at: self.created_at,
+            status: self.status,
+            length: self.length,
+            planning_ms: self.planning_ms,
+            reused: self.reused,
+            body,
+        })
+    }
+}
 
 /// The counters of a precedent imported again: added, but never past the largest integer
 /// SQLite keeps (beyond it, SQLite would make the sum a float).
@@ -484,7 +509,8 @@ const SATURATING_USED: &str =
 /// problem, created_at, status, length, planning_ms, reused, the body and its stats (to
 /// join with [`join_plan`]).
 pub(super) const PLAN_EXPORT_QUERY: &str =
-    "SELECT t.kind, d.text, p.text, pl.created_at, pl.status, pl.length, pl.planning_ms, pl.reused, b.text, pl.stats
+    "SELECT t.kind, d.text AS domain, p.text AS problem, pl.created_at, pl.status, pl.length, pl.planning_ms,
+            pl.reused, b.text AS body, pl.stats
      FROM plans pl JOIN tasks t ON t.id = pl.task_id JOIN contents d ON d.hash = t.domain_hash
           JOIN contents p ON p.hash = t.problem_hash JOIN contents b ON b.hash = pl.body_hash
      ORDER BY pl.id";
@@ -632,28 +658,11 @@ impl Store {
                 .await?;
         let precedents = rows.into_iter().map(stored_from_row).collect::<Result<Vec<_>, _>>()?;
         let plans = if with_plans {
-            let rows: Vec<PlanRow> = sqlx::query_as(PLAN_EXPORT_QUERY).fetch_all(&mut *tx).await?;
+            let rows: Vec<ExportedPlan> = sqlx::query_as(PLAN_EXPORT_QUERY).fetch_all(&mut *tx).await?;
             Some(
                 rows.into_iter()
-                    .map(
-                        |(kind, domain, problem, created_at, status, length, planning_ms, reused, body, stats)| {
-                            let body = join_plan(&body, stats.as_deref().unwrap_or("null"))?;
-                            let body = serde_json::from_str(&body)
-                                .map_err(|e| StoreError::Corrupt(format!("plan of {problem}: {e}")))?;
-                            Ok(PlanRecord {
-                                kind,
-                                domain,
-                                problem,
-                                created_at,
-                                status,
-                                length,
-                                planning_ms,
-                                reused,
-                                body,
-                            })
-                        },
-                    )
-                    .collect::<Result<Vec<_>, StoreError>>()?,
+                    .map(ExportedPlan::into_record)
+                    .collect::<Result<Vec<_>, _>>()?,
             )
         } else {
             None

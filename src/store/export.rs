@@ -3,8 +3,7 @@
 //! memory whatever the size of the base ([`Store::export`] builds the whole document, for
 //! callers that want it as values).
 
-use super::admin::{PLAN_EXPORT_QUERY, PRECEDENT_COLUMNS, PlanRow, PrecedentRow, stored_from_row};
-use super::contents::join_plan;
+use super::admin::{ExportedPlan, PLAN_EXPORT_QUERY, PRECEDENT_COLUMNS, PrecedentRow, stored_from_row};
 use super::{EXPORT_FORMAT, EXPORT_VERSION, NOW, Store, StoreError};
 use futures_util::TryStreamExt;
 use serde::Serialize;
@@ -117,25 +116,23 @@ impl Store {
         out.put(b"]").await?;
         if with_plans {
             out.put(b",\"plans\":[").await?;
-            let mut rows = sqlx::query_as::<_, PlanRow>(PLAN_EXPORT_QUERY).fetch(&mut *tx);
-            while let Some((kind, domain, problem, created_at, status, length, planning_ms, reused, body, stats)) =
-                rows.try_next().await?
-            {
-                let body = join_plan(&body, stats.as_deref().unwrap_or("null"))?;
-                let body: &RawValue =
-                    serde_json::from_str(&body).map_err(|e| StoreError::Corrupt(format!("plan of {problem}: {e}")))?;
+            let mut rows = sqlx::query_as::<_, ExportedPlan>(PLAN_EXPORT_QUERY).fetch(&mut *tx);
+            while let Some(plan) = rows.try_next().await? {
+                let body = plan.body()?;
+                let body: &RawValue = serde_json::from_str(&body)
+                    .map_err(|e| StoreError::Corrupt(format!("plan of {}: {e}", plan.problem)))?;
                 if out.summary.plans > 0 {
                     out.put(b",").await?;
                 }
                 out.put_json(&PlanOut {
-                    kind: &kind,
-                    domain: &domain,
-                    problem: &problem,
-                    created_at: &created_at,
-                    status: &status,
-                    length,
-                    planning_ms,
-                    reused,
+                    kind: &plan.kind,
+                    domain: &plan.domain,
+                    problem: &plan.problem,
+                    created_at: &plan.created_at,
+                    status: &plan.status,
+                    length: plan.length,
+                    planning_ms: plan.planning_ms,
+                    reused: plan.reused,
                     body,
                 })
                 .await?;

@@ -119,6 +119,9 @@ pub struct Store {
     retrieval: std::sync::Arc<retrieval::Retrieval>,
     /// The writer of plan rows (a thread owning a connection; see `writer`).
     writer: tokio::sync::mpsc::UnboundedSender<writer::Op>,
+    /// Set when plans were deleted since the last sweep of texts (and at open, when it is not
+    /// known): [`Store::retain`] sweeps only then.
+    orphans: std::sync::Arc<std::sync::atomic::AtomicBool>,
 }
 
 impl Store {
@@ -198,6 +201,7 @@ impl Store {
             pool,
             retrieval: std::sync::Arc::new(retrieval::Retrieval::new(&opts, in_memory)),
             writer,
+            orphans: std::sync::Arc::new(std::sync::atomic::AtomicBool::new(true)),
         };
         store.key_unkeyed().await?;
         contents::move_inline(&store.pool).await?;

@@ -254,6 +254,9 @@ impl Store {
                 .await?;
         }
         tx.commit().await?;
+        if task.is_some() {
+            self.orphans.store(true, std::sync::atomic::Ordering::Relaxed);
+        }
         Ok(task.is_some())
     }
 

@@ -26,7 +26,8 @@ const BATCH: i64 = 1000;
 
 impl Store {
     /// Removes the finished plans `r` does not keep, then the tasks and texts no plan points
-    /// at any more; returns how many plans were removed.
+    /// at any more (the texts only when some plan was deleted since the last sweep: a sweep
+    /// reads every row's hashes); returns how many plans were removed.
     pub async fn retain(&self, r: &Retention) -> Result<u64, StoreError> {
         let mut removed = 0;
         if !r.keeps_everything() {
@@ -38,7 +39,12 @@ impl Store {
                 }
             }
         }
-        self.sweep_contents().await?;
+        if (self.orphans.swap(false, std::sync::atomic::Ordering::Relaxed) || removed > 0)
+            && let Err(e) = self.sweep_contents().await
+        {
+            self.orphans.store(true, std::sync::atomic::Ordering::Relaxed);
+            return Err(e);
+        }
         Ok(removed)
     }
 
@@ -217,6 +223,28 @@ mod tests {
             max_plans: Some(3),
         };
         assert_eq!(store.retain(&again).await.unwrap(), 0);
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_deleted_plans_texts_go_at_the_next_sweep_and_shared_ones_stay() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = open(&dir).await;
+        let alone = post(&store, "alone", true).await;
+        let shared = post(&store, "shared", true).await;
+        post(&store, "shared", true).await;
+        store.retain(&Retention::default()).await.unwrap();
+        let before = count(&store, "contents").await;
+        assert!(store.delete_plan(alone).await.unwrap());
+        assert!(store.delete_plan(shared).await.unwrap());
+        assert_eq!(
+            count(&store, "contents").await,
+            before,
+            "deleting leaves the texts to the sweep"
+        );
+        store.retain(&Retention::default()).await.unwrap();
+        // The lone plan's problem, request and body go; the shared task's stay.
+        assert_eq!(count(&store, "contents").await, before - 3);
+        assert_eq!(count(&store, "tasks").await, 1);
     }
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

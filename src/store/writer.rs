@@ -139,23 +139,26 @@ const CHECKPOINT_EVERY: std::time::Duration = std::time::Duration::from_millis(2
 /// file only grows. So once it is over [`WAL_CAP`], the round follows its passive checkpoint
 /// with a restarting one while it holds the writer back (`gate`): it has only the pages
 /// written meanwhile to copy, waits (in the busy handler) for the readers of older pages to
-/// finish, and starts the WAL over; the file then stays at the size it had, written again
-/// from its start.
+/// finish, and starts the WAL over; the writer's next commit writes it again from its start
+/// (and cuts a file over `journal_size_limit` back to it). What counts is what the WAL holds (the
+/// frames the checkpoint reports), not the file's size.
 fn checkpoints(conn: Connection, stop: &AtomicBool, gate: &Mutex<()>) {
-    let wal = conn.path().map(|p| std::path::PathBuf::from(format!("{p}-wal")));
-    let checkpoint = |mode: &str| {
-        if let Err(e) = conn.query_row(&format!("PRAGMA wal_checkpoint({mode})"), [], |_| Ok(())) {
-            tracing::debug!(error = %e, mode, "a checkpoint failed (the next one retries)");
-        }
-    };
+    let page = conn
+        .query_row("PRAGMA page_size", [], |r| r.get::<_, i64>(0))
+        .unwrap_or(4096)
+        .max(512) as u64;
+    // The frames the WAL holds (its file keeps its size when it is started over).
+    let checkpoint =
+        |mode: &str| match conn.query_row(&format!("PRAGMA wal_checkpoint({mode})"), [], |r| r.get::<_, i64>(1)) {
+            Ok(frames) => frames.max(0) as u64,
+            Err(e) => {
+                tracing::debug!(error = %e, mode, "a checkpoint failed (the next one retries)");
+                0
+            }
+        };
     while !stop.load(Ordering::Acquire) {
         std::thread::park_timeout(CHECKPOINT_EVERY);
-        checkpoint("PASSIVE");
-        let over = wal
-            .as_ref()
-            .and_then(|w| std::fs::metadata(w).ok())
-            .is_some_and(|m| m.len() > WAL_CAP);
-        if over {
+        if checkpoint("PASSIVE") * page > WAL_CAP {
             let _held = gate.lock().unwrap_or_else(|e| e.into_inner());
             checkpoint("RESTART");
         }
@@ -165,8 +168,10 @@ fn checkpoints(conn: Connection, stop: &AtomicBool, gate: &Mutex<()>) {
 /// The size past which the WAL is started over.
 pub(crate) const WAL_CAP: u64 = 32 << 20;
 
-/// The size SQLite cuts the WAL file back to when it starts it over.
-const WAL_KEPT: u64 = 16 << 20;
+/// The size SQLite cuts the WAL file back to when it starts it over: above the cap, so
+/// that a file the cap keeps is written again rather than cut (freeing and growing it again
+/// costs the writer's commit tens of milliseconds), and only an overshoot is cut.
+const WAL_KEPT: u64 = 48 << 20;
 
 /// The checkpointing thread, as the writer sees it.
 struct Checkpointer {
