@@ -147,10 +147,24 @@ const MOVE_BATCH: i64 = 256;
 /// request) into contents, in batches; identical tasks become one. Runs at open, until no
 /// such row is left; safe for several processes at once (each batch is an immediate
 /// transaction that picks rows still inline).
+///
+/// Once none is left the base says so (`PRAGMA user_version`, which nothing else sets): the
+/// search reads every row, and no row of that form is written any more (a binary from before
+/// refuses the migrated base).
 pub(crate) async fn move_inline(pool: &sqlx::SqlitePool) -> Result<(), StoreError> {
+    let moved: i64 = sqlx::query_scalar("PRAGMA user_version").fetch_one(pool).await?;
+    if moved >= TEXTS_MOVED {
+        return Ok(());
+    }
     while move_tasks(pool).await? + move_plans(pool).await? > 0 {}
+    sqlx::query(&format!("PRAGMA user_version = {TEXTS_MOVED}"))
+        .execute(pool)
+        .await?;
     Ok(())
 }
+
+/// `user_version` of a base whose inline texts are all in contents.
+const TEXTS_MOVED: i64 = 1;
 
 async fn move_tasks(pool: &sqlx::SqlitePool) -> Result<usize, StoreError> {
     let mut tx = pool.begin_with("BEGIN IMMEDIATE").await?;

@@ -309,6 +309,11 @@ mod tests {
                 .await
                 .unwrap();
         }
+        // Written by hand here, after the base was opened once: the marker is taken back.
+        sqlx::query("PRAGMA user_version = 0")
+            .execute(&store.pool)
+            .await
+            .unwrap();
         // A body that is not a plan is kept as it is.
         sqlx::query("UPDATE plans SET body = 'not json' WHERE id = 3")
             .execute(&store.pool)
