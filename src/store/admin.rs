@@ -478,7 +478,7 @@ pub(super) struct ExportedPlan {
 impl ExportedPlan {
     /// The plan's whole JSON text.
     pub fn body(&self) -> Result<String, StoreError> {
-        join_plan(&self.body, self.stats.as_deref().unwrap_or("null"))
+        join_plan(&self.body, self.stats.as_deref())
     }
 
     fn into_record(self) -> Result<PlanRecord, StoreError> {

@@ -120,10 +120,10 @@ impl PlanHalves {
 }
 
 /// The plan's whole JSON from its halves: `stats` goes back in as the last field.
-pub(crate) fn join_plan(body: &str, stats: &str) -> Result<String, StoreError> {
-    if stats == "null" {
+pub(crate) fn join_plan(body: &str, stats: Option<&str>) -> Result<String, StoreError> {
+    let Some(stats) = stats.filter(|s| *s != "null") else {
         return Ok(body.to_string());
-    }
+    };
     let inner = body
         .trim_end()
         .strip_suffix('}')
@@ -132,6 +132,10 @@ pub(crate) fn join_plan(body: &str, stats: &str) -> Result<String, StoreError> {
     let comma = if inner.trim_end() == "{" { "" } else { "," };
     Ok(format!("{inner}{comma}\"stats\":{stats}}}"))
 }
+
+/// Deletes task `?1` once no plan points at it.
+pub(crate) const DROP_UNUSED_TASK_SQL: &str =
+    "DELETE FROM tasks WHERE id = ?1 AND NOT EXISTS (SELECT 1 FROM plans WHERE task_id = ?1)";
 
 /// Deletes the texts no row points at any more (after plans or tasks were deleted).
 pub(crate) const SWEEP_SQL: &str = "DELETE FROM contents WHERE hash NOT IN (
@@ -177,13 +181,12 @@ async fn move_tasks(pool: &sqlx::SqlitePool) -> Result<usize, StoreError> {
         let (domain, problem) = (Text::new(domain.clone()), Text::new(problem.clone()));
         put(&mut tx, &domain).await?;
         put(&mut tx, &problem).await?;
-        let same: Option<i64> =
-            sqlx::query_scalar("SELECT id FROM tasks WHERE kind = ?1 AND domain_hash = ?2 AND problem_hash = ?3")
-                .bind(kind)
-                .bind(&domain.hash)
-                .bind(&problem.hash)
-                .fetch_optional(&mut *tx)
-                .await?;
+        let same: Option<i64> = sqlx::query_scalar(FIND_TASK_SQL)
+            .bind(kind)
+            .bind(&domain.hash)
+            .bind(&problem.hash)
+            .fetch_optional(&mut *tx)
+            .await?;
         match same {
             Some(to) => {
                 sqlx::query("UPDATE plans SET task_id = ?1 WHERE task_id = ?2")
@@ -261,7 +264,7 @@ mod tests {
         let plan = super::super::fixture::plan("p", 1.5);
         let halves = PlanHalves::of(&plan);
         assert!(!halves.body.text.contains("stats"), "{}", halves.body.text);
-        let joined: Plan = serde_json::from_str(&join_plan(&halves.body.text, &halves.stats).unwrap()).unwrap();
+        let joined: Plan = serde_json::from_str(&join_plan(&halves.body.text, Some(&halves.stats)).unwrap()).unwrap();
         assert_eq!(joined, plan);
         let again = PlanHalves::of_text(&serde_json::to_string(&plan).unwrap());
         assert_eq!(again.body.hash, halves.body.hash);
@@ -270,13 +273,13 @@ mod tests {
 
     #[test]
     fn joining_keeps_empty_objects_and_refuses_other_text() {
-        assert_eq!(join_plan("{}", "{\"a\":1}").unwrap(), "{\"stats\":{\"a\":1}}");
-        assert_eq!(join_plan("{\"a\":1}", "null").unwrap(), "{\"a\":1}");
-        assert!(join_plan("[1]", "{}").is_err());
+        assert_eq!(join_plan("{}", Some("{\"a\":1}")).unwrap(), "{\"stats\":{\"a\":1}}");
+        assert_eq!(join_plan("{\"a\":1}", Some("null")).unwrap(), "{\"a\":1}");
+        assert!(join_plan("[1]", Some("{}")).is_err());
         // A text that is not a plan object is kept whole, and reads back whole.
         let odd = PlanHalves::of_text("not json");
-        assert_eq!(join_plan(&odd.body.text, &odd.stats).unwrap(), "not json");
-        assert!(join_plan("", "{}").is_err());
+        assert_eq!(join_plan(&odd.body.text, Some(&odd.stats)).unwrap(), "not json");
+        assert!(join_plan("", Some("{}")).is_err());
     }
 
     #[test]

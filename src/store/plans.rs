@@ -212,7 +212,7 @@ impl Store {
             return Ok(None);
         };
         if let Some(body) = &row.body {
-            row.body = Some(join_plan(body, stats.as_deref().unwrap_or("null"))?);
+            row.body = Some(join_plan(body, stats.as_deref())?);
         }
         Ok(Some(row))
     }
@@ -248,7 +248,7 @@ impl Store {
             .fetch_optional(&mut *tx)
             .await?;
         if let Some(t) = task {
-            sqlx::query("DELETE FROM tasks WHERE id = ?1 AND NOT EXISTS (SELECT 1 FROM plans WHERE task_id = ?1)")
+            sqlx::query(super::contents::DROP_UNUSED_TASK_SQL)
                 .bind(t)
                 .execute(&mut *tx)
                 .await?;

@@ -67,7 +67,7 @@ impl Store {
         .fetch_all(&mut *tx)
         .await?;
         for task in &tasks {
-            sqlx::query("DELETE FROM tasks WHERE id = ?1 AND NOT EXISTS (SELECT 1 FROM plans WHERE task_id = ?1)")
+            sqlx::query(super::contents::DROP_UNUSED_TASK_SQL)
                 .bind(task)
                 .execute(&mut *tx)
                 .await?;
