@@ -45,9 +45,11 @@ CREATE INDEX plans_by_task ON plans(task_id);
 
 -- A precedent, stored structurally: roles, conditions, effects and columns as JSON arrays of
 -- role atoms, keyed by the domain's fingerprint; counters raised in SQL.
+-- Ids, domains, labels and key sets compare by their bytes ("C"), as in SQLite: pages and
+-- ties are in the same order on both backends, whatever the database's locale.
 CREATE TABLE precedents (
-    id          TEXT PRIMARY KEY,
-    domain      TEXT NOT NULL,
+    id          TEXT COLLATE "C" PRIMARY KEY,
+    domain      TEXT COLLATE "C" NOT NULL,
     roles       TEXT NOT NULL,
     conditions  TEXT NOT NULL,
     effects     TEXT NOT NULL,
@@ -56,9 +58,9 @@ CREATE TABLE precedents (
     used        BIGINT NOT NULL DEFAULT 0,
     created_at  TEXT NOT NULL DEFAULT to_char(now() AT TIME ZONE 'UTC', 'YYYY-MM-DD"T"HH24:MI:SS.MS"Z"'),
     goal_key    TEXT NOT NULL DEFAULT '',
-    label       TEXT NOT NULL DEFAULT '',
+    label       TEXT COLLATE "C" NOT NULL DEFAULT '',
     words       TEXT NOT NULL DEFAULT '',
-    keyset      TEXT NOT NULL DEFAULT '[]',
+    keyset      TEXT COLLATE "C" NOT NULL DEFAULT '[]',
     start_key   TEXT NOT NULL DEFAULT ''
 );
 -- Retrieval: whole plans by goal shape, most used first; by start shape; parts by key set.
@@ -69,8 +71,8 @@ CREATE INDEX precedents_parts_by_keyset ON precedents(domain, keyset, used DESC,
 
 -- Retrieval index: the signs (predicates) a precedent's effects name.
 CREATE TABLE precedent_keys (
-    precedent_id  TEXT NOT NULL REFERENCES precedents(id) ON DELETE CASCADE,
-    domain        TEXT NOT NULL,
+    precedent_id  TEXT COLLATE "C" NOT NULL REFERENCES precedents(id) ON DELETE CASCADE,
+    domain        TEXT COLLATE "C" NOT NULL,
     key           TEXT NOT NULL,
     PRIMARY KEY (precedent_id, key)
 );
@@ -78,15 +80,15 @@ CREATE INDEX precedent_keys_by_domain ON precedent_keys(domain, key);
 
 -- The key sets of a domain's parts.
 CREATE TABLE part_keysets (
-    domain  TEXT NOT NULL,
-    keyset  TEXT NOT NULL,
+    domain  TEXT COLLATE "C" NOT NULL,
+    keyset  TEXT COLLATE "C" NOT NULL,
     PRIMARY KEY (domain, keyset)
 );
 
 -- The precedents each plan left (its whole plan and its parts, new or raised).
 CREATE TABLE precedent_origins (
     plan_id       BIGINT NOT NULL REFERENCES plans(id) ON DELETE CASCADE,
-    precedent_id  TEXT NOT NULL REFERENCES precedents(id) ON DELETE CASCADE,
+    precedent_id  TEXT COLLATE "C" NOT NULL REFERENCES precedents(id) ON DELETE CASCADE,
     PRIMARY KEY (plan_id, precedent_id)
 );
 CREATE INDEX precedent_origins_by_precedent ON precedent_origins(precedent_id);

@@ -13,8 +13,8 @@ use std::path::{Path, PathBuf};
 
 #[derive(Args)]
 pub struct ExperienceArgs {
-    /// The experience base (a SQLite URL).
-    #[arg(long, global = true, value_name = "URL", default_value = crate::store::DEFAULT_URL)]
+    /// The experience base: a SQLite URL or a PostgreSQL one (postgres://…).
+    #[arg(long, global = true, value_name = "URL", env = "HIERMAP_DB", default_value = crate::store::DEFAULT_URL)]
     db: String,
     #[command(subcommand)]
     command: ExperienceCommand,

@@ -56,8 +56,10 @@ enum Command {
         /// Plan from scratch, without the experience base.
         #[arg(long, conflicts_with = "db")]
         no_experience: bool,
-        /// Use and feed the experience base at this SQLite URL (`--db` alone:
-        /// sqlite://hiermap.db). Without it, plans are made from scratch and not kept.
+        /// Use and feed the experience base at this URL: a SQLite file (`sqlite://FILE`;
+        /// `--db` alone: sqlite://hiermap.db) or a PostgreSQL database
+        /// (`postgres://USER[:PASS]@HOST[:PORT]/DB`). Without it, plans are made from scratch
+        /// and not kept (HIERMAP_DB is not read here, so that a plain run stays one).
         #[arg(long, num_args = 0..=1, default_missing_value = crate::store::DEFAULT_URL)]
         db: Option<String>,
         /// Keep the plan exactly as the search found it (no redundant-step removal).
@@ -118,8 +120,8 @@ enum Command {
         agent: Option<String>,
         #[arg(long)]
         note: Option<String>,
-        /// The experience base's SQLite URL.
-        #[arg(long, default_value = crate::store::DEFAULT_URL)]
+        /// The experience base: a SQLite URL or a PostgreSQL one (postgres://…).
+        #[arg(long, env = "HIERMAP_DB", default_value = crate::store::DEFAULT_URL)]
         db: String,
     },
     /// Serve the HTTP API and the web page (what `hiermap` with no command does).

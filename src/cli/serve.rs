@@ -11,7 +11,9 @@ pub struct ServeArgs {
     /// Address to listen on (loopback unless told otherwise).
     #[arg(long, env = "HIERMAP_ADDR", default_value = "127.0.0.1:8080")]
     pub addr: String,
-    /// The experience base (SQLite URL; the file is created if missing).
+    /// The experience base: a SQLite URL (the file is created if missing) or a PostgreSQL
+    /// one, `postgres://USER[:PASS]@HOST[:PORT]/DB` (the database must exist; its schema is
+    /// built when it is empty). Servers on one PostgreSQL database share their experience.
     #[arg(long, env = "HIERMAP_DB", default_value = crate::store::DEFAULT_URL)]
     pub db: String,
     /// Planning threads (default: one per core; 1 to 1024).
@@ -185,7 +187,7 @@ async fn serve(args: ServeArgs) -> Result<(), String> {
         .min(fd_cap);
     tracing::info!(
         addr = %local,
-        db = %args.db,
+        db = %crate::store::postgres::redacted(&args.db),
         workers = service.config().workers,
         memory_budget_mb = service.config().memory_budget >> 20,
         max_connections,

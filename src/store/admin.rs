@@ -6,8 +6,9 @@
 //! are exported and imported without any change here. The structural columns are written
 //! exactly as [`Store::save`] writes them.
 
+use super::backend::{Dialect, on_pool, pg_time};
 use super::contents::{PlanHalves, Text, join_plan};
-use super::{NOW, Store, StoreError};
+use super::{Store, StoreError};
 use crate::engine::budget::Budget;
 use crate::engine::experience::Precedent;
 use serde::{Deserialize, Serialize};
@@ -501,9 +502,10 @@ impl ExportedPlan {
 /// The counters of a precedent imported again: added, but never past the largest integer
 /// SQLite keeps (beyond it, SQLite would make the sum a float).
 const SATURATING_SAVED: &str =
-    "CASE WHEN excluded.saved > 9223372036854775807 - saved THEN 9223372036854775807 ELSE saved + excluded.saved END";
-const SATURATING_USED: &str =
-    "CASE WHEN excluded.used > 9223372036854775807 - used THEN 9223372036854775807 ELSE used + excluded.used END";
+    "CASE WHEN excluded.saved > 9223372036854775807 - precedents.saved THEN 9223372036854775807
+                                     ELSE precedents.saved + excluded.saved END";
+const SATURATING_USED: &str = "CASE WHEN excluded.used > 9223372036854775807 - precedents.used THEN 9223372036854775807
+                                    ELSE precedents.used + excluded.used END";
 
 /// The exported plans (those with a plan) with their tasks, in plan order: kind, domain,
 /// problem, created_at, status, length, planning_ms, reused, the body and its stats (to
@@ -536,19 +538,28 @@ impl Store {
     /// fingerprint or its name: the fingerprint's part before `[`).
     pub async fn list_precedents(&self, q: &ListQuery) -> Result<PrecedentPage, StoreError> {
         let limit = q.limit.max(1);
-        let rows: Vec<(String, String, i64, i64, i64, i64, String)> = sqlx::query_as(
+        let sql = self.dialect().pick(
             "SELECT id, domain, json_array_length(roles), json_array_length(columns), saved, used, created_at
              FROM precedents
-             WHERE (?1 IS NULL OR domain = ?1 OR substr(domain, 1, length(?1) + 1) = ?1 || '[')
-               AND (?2 IS NULL OR id > ?2)
+             WHERE ($1 IS NULL OR domain = $1 OR substr(domain, 1, length($1) + 1) = $1 || '[')
+               AND ($2 IS NULL OR id > $2)
              ORDER BY id
-             LIMIT ?3",
-        )
-        .bind(q.domain.as_deref())
-        .bind(q.cursor.as_deref())
-        .bind(i64::from(limit) + 1)
-        .fetch_all(&self.pool)
-        .await?;
+             LIMIT $3",
+            "SELECT id, domain, CAST(json_array_length(roles::json) AS BIGINT),
+                    CAST(json_array_length(columns::json) AS BIGINT), saved, used, created_at
+             FROM precedents
+             WHERE ($1::TEXT IS NULL OR domain = $1 OR substr(domain, 1, length($1) + 1) = $1 || '[')
+               AND ($2::TEXT IS NULL OR id > $2)
+             ORDER BY id
+             LIMIT $3",
+        );
+        let rows: Vec<(String, String, i64, i64, i64, i64, String)> =
+            on_pool!(&self.pool, |pool, d| sqlx::query_as(sql)
+                .bind(q.domain.as_deref())
+                .bind(q.cursor.as_deref())
+                .bind(i64::from(limit) + 1)
+                .fetch_all(pool)
+                .await?);
         let mut precedents: Vec<PrecedentSummary> = rows
             .into_iter()
             .map(
@@ -577,24 +588,29 @@ impl Store {
 
     /// One precedent with its counters and the plans that reused it; `None` if unknown.
     pub async fn precedent(&self, id: &str) -> Result<Option<PrecedentDetail>, StoreError> {
-        let row: Option<PrecedentRow> =
-            sqlx::query_as(&format!("SELECT {PRECEDENT_COLUMNS} FROM precedents WHERE id = ?1"))
-                .bind(id)
-                .fetch_optional(&self.pool)
-                .await?;
-        let Some(row) = row else { return Ok(None) };
-        let stored = stored_from_row(row)?;
-        let used_by: Vec<(i64, String, String)> = sqlx::query_as(
+        let uses = self.dialect().pick(
             "SELECT pl.id, p.text, pl.created_at FROM plans pl JOIN tasks t ON t.id = pl.task_id
                     JOIN contents p ON p.hash = t.problem_hash
              WHERE CASE WHEN json_valid(pl.stats) THEN
-                   EXISTS (SELECT 1 FROM json_each(pl.stats, '$.precedents_used') j WHERE j.value = ?1)
+                   EXISTS (SELECT 1 FROM json_each(pl.stats, '$.precedents_used') j WHERE j.value = $1)
                    ELSE 0 END
              ORDER BY pl.id",
-        )
-        .bind(id)
-        .fetch_all(&self.pool)
-        .await?;
+            // Stats are written by this program only, as JSON.
+            "SELECT pl.id, p.text, pl.created_at FROM plans pl JOIN tasks t ON t.id = pl.task_id
+                    JOIN contents p ON p.hash = t.problem_hash
+             WHERE pl.stats IS NOT NULL AND jsonb_exists(pl.stats::jsonb -> 'precedents_used', $1)
+             ORDER BY pl.id",
+        );
+        let one = format!("SELECT {PRECEDENT_COLUMNS} FROM precedents WHERE id = $1");
+        let (row, used_by): (Option<PrecedentRow>, Vec<(i64, String, String)>) = on_pool!(&self.pool, |pool, d| {
+            let row = sqlx::query_as(&one).bind(id).fetch_optional(pool).await?;
+            if row.is_none() {
+                return Ok(None);
+            }
+            (row, sqlx::query_as(uses).bind(id).fetch_all(pool).await?)
+        });
+        let Some(row) = row else { return Ok(None) };
+        let stored = stored_from_row(row)?;
         Ok(Some(PrecedentDetail {
             stored,
             used_by: used_by
@@ -610,64 +626,87 @@ impl Store {
 
     /// Removes one precedent (its retrieval keys go with it); false if it was not there.
     pub async fn delete_precedent(&self, id: &str) -> Result<bool, StoreError> {
-        let done = sqlx::query("DELETE FROM precedents WHERE id = ?1")
-            .bind(id)
-            .execute(&self.pool)
-            .await?;
-        Ok(done.rows_affected() > 0)
+        let done = on_pool!(&self.pool, |pool, d| sqlx::query(
+            "DELETE FROM precedents WHERE id = $1"
+        )
+        .bind(id)
+        .execute(pool)
+        .await?
+        .rows_affected());
+        Ok(done > 0)
     }
 
     /// Removes the precedents that meet every criterion of `opts` (none given: none removed).
     pub async fn prune(&self, opts: &PruneOptions) -> Result<PruneReport, StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        let removed = if opts.is_empty() {
-            0
-        } else {
-            sqlx::query(
+        let sql = self.dialect().pick(
+            "DELETE FROM precedents WHERE id IN (
+               SELECT id FROM (SELECT id, used, created_at,
+                                      ROW_NUMBER() OVER (ORDER BY used DESC, saved DESC, id) AS rank
+                               FROM precedents) AS ranked
+               WHERE (NOT $1 OR used = 0)
+                 AND ($2 IS NULL OR created_at < strftime('%Y-%m-%dT%H:%M:%fZ', 'now', '-' || $2 || ' days'))
+                 AND ($3 IS NULL OR rank > $3))",
+            concat!(
                 "DELETE FROM precedents WHERE id IN (
-                   SELECT id FROM (SELECT id, used, created_at,
-                                          ROW_NUMBER() OVER (ORDER BY used DESC, saved DESC, id) AS rank
-                                   FROM precedents)
-                   WHERE (?1 = 0 OR used = 0)
-                     AND (?2 IS NULL OR created_at < strftime('%Y-%m-%dT%H:%M:%fZ', 'now', '-' || ?2 || ' days'))
-                     AND (?3 IS NULL OR rank > ?3))",
-            )
-            .bind(opts.unused)
-            .bind(opts.older_than_days.map(i64::from))
-            .bind(opts.keep_top.map(i64::from))
-            .execute(&mut *tx)
-            .await?
-            .rows_affected()
-        };
-        let kept: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM precedents")
-            .fetch_one(&mut *tx)
-            .await?;
-        tx.commit().await?;
-        Ok(PruneReport { removed, kept })
+               SELECT id FROM (SELECT id, used, created_at,
+                                      ROW_NUMBER() OVER (ORDER BY used DESC, saved DESC, id) AS rank
+                               FROM precedents) AS ranked
+               WHERE (NOT $1 OR used = 0)
+                 AND ($2::BIGINT IS NULL OR created_at < ",
+                pg_time!("clock_timestamp() - make_interval(days => $2::INT)"),
+                ")
+                 AND ($3::BIGINT IS NULL OR rank > $3))"
+            ),
+        );
+        Ok(on_pool!(&self.pool, |pool, d| {
+            let mut tx = pool.begin_with(d.begin_write()).await?;
+            let removed = if opts.is_empty() {
+                0
+            } else {
+                sqlx::query(sql)
+                    .bind(opts.unused)
+                    .bind(opts.older_than_days.map(i64::from))
+                    .bind(opts.keep_top.map(i64::from))
+                    .execute(&mut *tx)
+                    .await?
+                    .rows_affected()
+            };
+            let kept: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM precedents")
+                .fetch_one(&mut *tx)
+                .await?;
+            tx.commit().await?;
+            PruneReport { removed, kept }
+        }))
     }
 
     /// Every precedent (in id order) with its counters and, if `with_plans`, every plan, as
     /// values in memory; [`Store::export_to`] writes the same document without holding it.
     pub async fn export(&self, with_plans: bool) -> Result<ExperienceDoc, StoreError> {
+        let now = format!("SELECT {}", self.dialect().now());
+        let all = format!("SELECT {PRECEDENT_COLUMNS} FROM precedents ORDER BY id");
         // One read transaction, so precedents and plans are of one moment.
-        let mut tx = self.pool.begin().await?;
-        let exported_at: String = sqlx::query_scalar(&format!("SELECT {NOW}")).fetch_one(&mut *tx).await?;
-        let rows: Vec<PrecedentRow> =
-            sqlx::query_as(&format!("SELECT {PRECEDENT_COLUMNS} FROM precedents ORDER BY id"))
-                .fetch_all(&mut *tx)
-                .await?;
+        let (exported_at, rows, plans): (String, Vec<PrecedentRow>, Option<Vec<ExportedPlan>>) =
+            on_pool!(&self.pool, |pool, d| {
+                let mut tx = pool.begin_with(d.begin_snapshot()).await?;
+                let exported_at = sqlx::query_scalar(&now).fetch_one(&mut *tx).await?;
+                let rows = sqlx::query_as(&all).fetch_all(&mut *tx).await?;
+                let plans = if with_plans {
+                    Some(sqlx::query_as(PLAN_EXPORT_QUERY).fetch_all(&mut *tx).await?)
+                } else {
+                    None
+                };
+                tx.commit().await?;
+                (exported_at, rows, plans)
+            });
         let precedents = rows.into_iter().map(stored_from_row).collect::<Result<Vec<_>, _>>()?;
-        let plans = if with_plans {
-            let rows: Vec<ExportedPlan> = sqlx::query_as(PLAN_EXPORT_QUERY).fetch_all(&mut *tx).await?;
-            Some(
+        let plans = match plans {
+            Some(rows) => Some(
                 rows.into_iter()
                     .map(ExportedPlan::into_record)
                     .collect::<Result<Vec<_>, _>>()?,
-            )
-        } else {
-            None
+            ),
+            None => None,
         };
-        tx.commit().await?;
         Ok(ExperienceDoc {
             exported_at: Some(exported_at),
             precedents,
@@ -676,100 +715,120 @@ impl Store {
         })
     }
 
-    /// Imports a document in one immediate transaction: a precedent already present has the
+    /// Imports a document in one writing transaction: a precedent already present has the
     /// file's counters added (and the earlier creation time kept), a new one is inserted; the
     /// retrieval keys of each are rebuilt. A plan already present (same task kind, domain,
     /// problem, creation time and body) is skipped.
     pub async fn import(&self, doc: &ExperienceDoc) -> Result<ImportReport, StoreError> {
+        let d = self.dialect();
+        let (time, earlier) = match d {
+            Dialect::Sqlite => ("strftime('%Y-%m-%dT%H:%M:%fZ', {})", "min"),
+            Dialect::Postgres => (PG_TIME_OF, "LEAST"),
+        };
+        let time_of = |param: &str| time.replace("{}", param);
+        let upsert = format!(
+            "INSERT INTO precedents (id, domain, roles, conditions, effects, columns, saved, used, created_at, goal_key, label, words, keyset, start_key)
+             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, COALESCE({created}, {now}), $10, $11, $12, $13, $14)
+             ON CONFLICT(id) DO UPDATE SET saved = {SATURATING_SAVED}, used = {SATURATING_USED},
+                                           created_at = {earlier}(precedents.created_at, excluded.created_at), keyset = excluded.keyset",
+            created = time_of("NULLIF($9, '')"),
+            now = d.now(),
+        );
+        let present_plan = format!(
+            "SELECT id FROM plans pl WHERE task_id = $1 AND created_at = {} AND body_hash = $3 AND stats = $4",
+            time_of("$2")
+        );
+        let add_plan = format!(
+            "INSERT INTO plans (task_id, status, length, planning_ms, reused, body_hash, stats, kind, name, created_at, finished_at)
+             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, {at}, {at})",
+            at = time_of("$10")
+        );
         let mut report = ImportReport::default();
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        for sp in &doc.precedents {
-            let p = &sp.precedent;
-            let present: Option<i64> = sqlx::query_scalar("SELECT 1 FROM precedents WHERE id = ?1")
-                .bind(&sp.id)
-                .fetch_optional(&mut *tx)
-                .await?;
-            let [roles, conditions, effects, columns] = structural(p);
-            sqlx::query(&format!(
-                "INSERT INTO precedents (id, domain, roles, conditions, effects, columns, saved, used, created_at, goal_key, label, words, keyset, start_key)
-                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, COALESCE(strftime('%Y-%m-%dT%H:%M:%fZ', NULLIF(?9, '')), {NOW}), ?10, ?11, ?12, ?13, ?14)
-                 ON CONFLICT(id) DO UPDATE SET saved = {SATURATING_SAVED}, used = {SATURATING_USED},
-                                               created_at = min(created_at, excluded.created_at), keyset = excluded.keyset"
-            ))
-            .bind(&sp.id)
-            .bind(&p.domain)
-            .bind(roles)
-            .bind(conditions)
-            .bind(effects)
-            .bind(columns)
-            .bind(sp.saved)
-            .bind(sp.used)
-            .bind(&sp.created_at)
-            .bind(p.goal_key())
-            .bind(&p.label)
-            .bind(p.words.as_ref().map(|w| serde_json::to_string(w).expect("words serialise")).unwrap_or_default())
-            .bind(serde_json::to_string(&p.keys()).expect("keys serialise"))
-            .bind(p.start_key())
-            .execute(&mut *tx)
-            .await?;
-            sqlx::query("DELETE FROM precedent_keys WHERE precedent_id = ?1")
-                .bind(&sp.id)
-                .execute(&mut *tx)
-                .await?;
-            super::index_keys(&mut tx, &sp.id, p).await?;
-            if present.is_some() {
-                report.merged += 1;
-            } else {
-                report.imported += 1;
+        on_pool!(&self.pool, |pool, d| {
+            let mut tx = pool.begin_with(d.begin_write()).await?;
+            for sp in &doc.precedents {
+                let p = &sp.precedent;
+                let present: Option<String> = sqlx::query_scalar("SELECT id FROM precedents WHERE id = $1")
+                    .bind(&sp.id)
+                    .fetch_optional(&mut *tx)
+                    .await?;
+                let [roles, conditions, effects, columns] = structural(p);
+                sqlx::query(&upsert)
+                    .bind(&sp.id)
+                    .bind(&p.domain)
+                    .bind(roles)
+                    .bind(conditions)
+                    .bind(effects)
+                    .bind(columns)
+                    .bind(sp.saved)
+                    .bind(sp.used)
+                    .bind(&sp.created_at)
+                    .bind(p.goal_key())
+                    .bind(&p.label)
+                    .bind(
+                        p.words
+                            .as_ref()
+                            .map(|w| serde_json::to_string(w).expect("words serialise"))
+                            .unwrap_or_default(),
+                    )
+                    .bind(serde_json::to_string(&p.keys()).expect("keys serialise"))
+                    .bind(p.start_key())
+                    .execute(&mut *tx)
+                    .await?;
+                sqlx::query("DELETE FROM precedent_keys WHERE precedent_id = $1")
+                    .bind(&sp.id)
+                    .execute(&mut *tx)
+                    .await?;
+                super::index_keys((&mut *tx).into(), &sp.id, p).await?;
+                if present.is_some() {
+                    report.merged += 1;
+                } else {
+                    report.imported += 1;
+                }
             }
-        }
-        for r in doc.plans.iter().flatten() {
-            let body = serde_json::to_string(&r.body).expect("JSON values serialise");
-            let halves = PlanHalves::of_text(&body);
-            let (domain, problem) = (Text::new(r.domain.clone()), Text::new(r.problem.clone()));
-            let present: Option<i64> = sqlx::query_scalar(
-                "SELECT 1 FROM plans pl JOIN tasks t ON t.id = pl.task_id
-                 WHERE t.kind = ?1 AND t.domain_hash = ?2 AND t.problem_hash = ?3
-                   AND pl.created_at = strftime('%Y-%m-%dT%H:%M:%fZ', ?4) AND pl.body_hash = ?5 AND pl.stats = ?6",
-            )
-            .bind(&r.kind)
-            .bind(&domain.hash)
-            .bind(&problem.hash)
-            .bind(&r.created_at)
-            .bind(&halves.body.hash)
-            .bind(&halves.stats)
-            .fetch_optional(&mut *tx)
-            .await?;
-            if present.is_some() {
-                report.plans_present += 1;
-                continue;
+            for r in doc.plans.iter().flatten() {
+                let body = serde_json::to_string(&r.body).expect("JSON values serialise");
+                let halves = PlanHalves::of_text(&body);
+                let (domain, problem) = (Text::new(r.domain.clone()), Text::new(r.problem.clone()));
+                for t in [&domain, &problem, &halves.body] {
+                    super::contents::put((&mut *tx).into(), t).await?;
+                }
+                let task_id = super::contents::task_id((&mut *tx).into(), &r.kind, &domain, &problem).await?;
+                let present: Option<i64> = sqlx::query_scalar(&present_plan)
+                    .bind(task_id)
+                    .bind(&r.created_at)
+                    .bind(&halves.body.hash)
+                    .bind(&halves.stats)
+                    .fetch_optional(&mut *tx)
+                    .await?;
+                if present.is_some() {
+                    report.plans_present += 1;
+                    continue;
+                }
+                sqlx::query(&add_plan)
+                    .bind(task_id)
+                    .bind(&r.status)
+                    .bind(r.length)
+                    .bind(r.planning_ms)
+                    .bind(r.reused)
+                    .bind(&halves.body.hash)
+                    .bind(&halves.stats)
+                    .bind(&r.kind)
+                    .bind(&r.problem)
+                    .bind(&r.created_at)
+                    .execute(&mut *tx)
+                    .await?;
+                report.plans_added += 1;
             }
-            for t in [&domain, &problem, &halves.body] {
-                super::contents::put(&mut tx, t).await?;
-            }
-            let task_id = super::contents::task_id(&mut tx, &r.kind, &domain, &problem).await?;
-            sqlx::query(
-                "INSERT INTO plans (task_id, status, length, planning_ms, reused, body, body_hash, stats, kind, name, created_at, finished_at)
-                 VALUES (?1, ?2, ?3, ?4, ?5, '', ?6, ?7, ?8, ?9, strftime('%Y-%m-%dT%H:%M:%fZ', ?10), strftime('%Y-%m-%dT%H:%M:%fZ', ?10))",
-            )
-            .bind(task_id)
-            .bind(&r.status)
-            .bind(r.length)
-            .bind(r.planning_ms)
-            .bind(r.reused)
-            .bind(&halves.body.hash)
-            .bind(&halves.stats)
-            .bind(&r.kind)
-            .bind(&r.problem)
-            .bind(&r.created_at)
-            .execute(&mut *tx)
-            .await?;
-            report.plans_added += 1;
-        }
-        tx.commit().await?;
+            tx.commit().await?;
+        });
         Ok(report)
     }
 }
+
+/// A timestamp parameter `{}` as stored in PostgreSQL (UTC, ISO 8601 with milliseconds), as
+/// SQLite's `strftime` gives it.
+const PG_TIME_OF: &str = "to_char(CAST({} AS TIMESTAMPTZ) AT TIME ZONE 'UTC', 'YYYY-MM-DD\"T\"HH24:MI:SS.MS\"Z\"')";
 
 #[cfg(test)]
 mod tests {
@@ -903,8 +962,13 @@ mod tests {
     #[tokio::test(flavor = "multi_thread", worker_threads = 1)]
     async fn counters_imported_again_saturate() {
         let dir = tempfile::tempdir().unwrap();
-        let url = format!("sqlite://{}", dir.path().join("x.db").display());
-        let store = Store::open(&url).await.unwrap();
+        for url in crate::store::fixture::bases(&dir, "x").await {
+            counters_saturate_on(&url).await;
+        }
+    }
+
+    async fn counters_saturate_on(url: &str) {
+        let store = Store::open(url).await.unwrap();
         let mut entry = StoredPrecedent {
             id: String::new(),
             precedent: sample(),

@@ -4,6 +4,7 @@
 //! transaction instead of one per precedent. No task or plan rows: these precedents come
 //! without the plans that made them, as an import without plans does.
 
+use super::backend::on_pool;
 use super::{Store, StoreError};
 use crate::engine::experience::Precedent;
 
@@ -11,15 +12,17 @@ impl Store {
     /// Inserts `precedents` in one transaction; a precedent already stored (same id) has its
     /// `saved` counter raised, as [`Store::save`] does. Returns how many were new.
     pub async fn save_precedents(&self, precedents: &[Precedent]) -> Result<usize, StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        let mut new = 0;
-        for p in precedents {
-            if super::insert_precedent(&mut tx, p).await? == 1 {
-                new += 1;
+        Ok(on_pool!(&self.pool, |pool, d| {
+            let mut tx = pool.begin_with(d.begin_write()).await?;
+            let mut new = 0;
+            for p in precedents {
+                if super::insert_precedent((&mut *tx).into(), p).await? == 1 {
+                    new += 1;
+                }
             }
-        }
-        tx.commit().await?;
-        Ok(new)
+            tx.commit().await?;
+            new
+        }))
     }
 
     /// Closes the base's connections (waiting for them), so that its files may be removed.
@@ -42,11 +45,16 @@ mod tests {
         crate::store::fixture::precedent("d[p/1]", &["block"], &[], &[(pred, &[0])], "a")
     }
 
-    #[tokio::test]
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn bulk_rows_are_those_save_writes() {
         let dir = tempfile::tempdir().unwrap();
-        let url = format!("sqlite://{}", dir.path().join("b.db").display());
-        let store = Store::open(&url).await.unwrap();
+        for url in crate::store::fixture::bases(&dir, "b").await {
+            bulk_rows_on(&url).await;
+        }
+    }
+
+    async fn bulk_rows_on(url: &str) {
+        let store = Store::open(url).await.unwrap();
         let (p, q) = (precedent("p"), precedent("q"));
         assert_eq!(
             store.save_precedents(&[p.clone(), q.clone(), p.clone()]).await.unwrap(),
@@ -74,11 +82,13 @@ mod tests {
         store.save_precedents(std::slice::from_ref(&part)).await.unwrap();
         assert_eq!(find(String::new(), &["q"]).await.unwrap(), vec![part.clone()]);
         assert_eq!(find(q.goal_key(), &["q"]).await.unwrap(), vec![q, part]);
-        let saved: i64 = sqlx::query_scalar("SELECT saved FROM precedents WHERE id = ?1")
-            .bind(precedent_id(&p))
-            .fetch_one(&store.pool)
-            .await
-            .unwrap();
+        let saved: i64 = on_pool!(&store.pool, |pool, d| sqlx::query_scalar(
+            "SELECT saved FROM precedents WHERE id = $1"
+        )
+        .bind(precedent_id(&p))
+        .fetch_one(pool)
+        .await
+        .unwrap());
         assert_eq!(saved, 2);
         store.close().await;
     }

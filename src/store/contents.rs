@@ -4,6 +4,7 @@
 //! run) stay in its own row and are joined back when the plan is read.
 
 use super::StoreError;
+use super::backend::{Conn, on_conn};
 use crate::engine::plan::Plan;
 use sha2::{Digest, Sha256};
 
@@ -28,48 +29,57 @@ impl Text {
 }
 
 /// Keeps a text under its address: (hash, text). A text already there stays as it is.
-pub(crate) const PUT_SQL: &str = "INSERT INTO contents (hash, text) VALUES (?1, ?2) ON CONFLICT (hash) DO NOTHING";
+pub(crate) const PUT_SQL: &str = "INSERT INTO contents (hash, text) VALUES ($1, $2) ON CONFLICT (hash) DO NOTHING";
 
 /// The task row of (kind, domain hash, problem hash), if there is one.
 pub(crate) const FIND_TASK_SQL: &str =
-    "SELECT id FROM tasks WHERE kind = ?1 AND domain_hash = ?2 AND problem_hash = ?3";
+    "SELECT id FROM tasks WHERE kind = $1 AND domain_hash = $2 AND problem_hash = $3";
 /// A new task row of (kind, domain hash, problem hash) (the texts are in contents already);
 /// gives its id. Asked after [`FIND_TASK_SQL`] found none, in the same immediate
 /// transaction: no other writer can have made it meanwhile.
 pub(crate) const NEW_TASK_SQL: &str =
-    "INSERT INTO tasks (kind, domain, problem, domain_hash, problem_hash) VALUES (?1, '', '', ?2, ?3) RETURNING id";
+    "INSERT INTO tasks (kind, domain, problem, domain_hash, problem_hash) VALUES ($1, '', '', $2, $3) RETURNING id";
+/// [`NEW_TASK_SQL`] in PostgreSQL, where another server's transaction can make the same task
+/// meanwhile: then it gives no row (and the task is found again once that one commits).
+const PG_NEW_TASK_SQL: &str = "INSERT INTO tasks (kind, domain_hash, problem_hash) VALUES ($1, $2, $3)
+     ON CONFLICT (kind, domain_hash, problem_hash) DO NOTHING RETURNING id";
 
-/// Keeps `t` in contents through a sqlx connection (the writer thread has its own).
-pub(crate) async fn put(conn: &mut sqlx::SqliteConnection, t: &Text) -> Result<(), sqlx::Error> {
-    sqlx::query(PUT_SQL).bind(&t.hash).bind(&t.text).execute(conn).await?;
+/// Keeps `t` in contents through a sqlx connection (SQLite's writer thread has its own).
+pub(crate) async fn put(conn: Conn<'_>, t: &Text) -> Result<(), sqlx::Error> {
+    on_conn!(conn, |c, d| sqlx::query(PUT_SQL)
+        .bind(&t.hash)
+        .bind(&t.text)
+        .execute(c)
+        .await?
+        .rows_affected());
     Ok(())
 }
 
 /// The id of the task row of `kind`, `domain` and `problem` (in contents already), made if
-/// it is new, through a sqlx connection inside an immediate transaction.
-pub(crate) async fn task_id(
-    conn: &mut sqlx::SqliteConnection,
-    kind: &str,
-    domain: &Text,
-    problem: &Text,
-) -> Result<i64, sqlx::Error> {
-    let found: Option<i64> = sqlx::query_scalar(FIND_TASK_SQL)
-        .bind(kind)
-        .bind(&domain.hash)
-        .bind(&problem.hash)
-        .fetch_optional(&mut *conn)
-        .await?;
-    match found {
-        Some(id) => Ok(id),
-        None => {
-            sqlx::query_scalar(NEW_TASK_SQL)
+/// it is new, through a sqlx connection inside a writing transaction.
+pub(crate) async fn task_id(conn: Conn<'_>, kind: &str, domain: &Text, problem: &Text) -> Result<i64, sqlx::Error> {
+    on_conn!(conn, |c, d| {
+        loop {
+            let found: Option<i64> = sqlx::query_scalar(FIND_TASK_SQL)
                 .bind(kind)
                 .bind(&domain.hash)
                 .bind(&problem.hash)
-                .fetch_one(conn)
-                .await
+                .fetch_optional(&mut *c)
+                .await?;
+            if let Some(id) = found {
+                break Ok(id);
+            }
+            let made: Option<i64> = sqlx::query_scalar(d.pick(NEW_TASK_SQL, PG_NEW_TASK_SQL))
+                .bind(kind)
+                .bind(&domain.hash)
+                .bind(&problem.hash)
+                .fetch_optional(&mut *c)
+                .await?;
+            if let Some(id) = made {
+                break Ok(id);
+            }
         }
-    }
+    })
 }
 
 /// A plan's stored halves: its JSON without `stats` (kept in contents), and the stats' JSON
@@ -135,7 +145,7 @@ pub(crate) fn join_plan(body: &str, stats: Option<&str>) -> Result<String, Store
 
 /// Deletes task `?1` once no plan points at it.
 pub(crate) const DROP_UNUSED_TASK_SQL: &str =
-    "DELETE FROM tasks WHERE id = ?1 AND NOT EXISTS (SELECT 1 FROM plans WHERE task_id = ?1)";
+    "DELETE FROM tasks WHERE id = $1 AND NOT EXISTS (SELECT 1 FROM plans WHERE task_id = $1)";
 
 /// Deletes the texts no row points at any more (after plans or tasks were deleted).
 pub(crate) const SWEEP_SQL: &str = "DELETE FROM contents WHERE hash NOT IN (
@@ -179,8 +189,8 @@ async fn move_tasks(pool: &sqlx::SqlitePool) -> Result<usize, StoreError> {
             .await?;
     for (id, kind, domain, problem) in &rows {
         let (domain, problem) = (Text::new(domain.clone()), Text::new(problem.clone()));
-        put(&mut tx, &domain).await?;
-        put(&mut tx, &problem).await?;
+        put((&mut *tx).into(), &domain).await?;
+        put((&mut *tx).into(), &problem).await?;
         let same: Option<i64> = sqlx::query_scalar(FIND_TASK_SQL)
             .bind(kind)
             .bind(&domain.hash)
@@ -229,7 +239,7 @@ async fn move_plans(pool: &sqlx::SqlitePool) -> Result<usize, StoreError> {
     for (id, body, request) in &rows {
         if !body.is_empty() {
             let halves = PlanHalves::of_text(body);
-            put(&mut tx, &halves.body).await?;
+            put((&mut *tx).into(), &halves.body).await?;
             sqlx::query("UPDATE plans SET body = '', body_hash = ?1, stats = ?2 WHERE id = ?3")
                 .bind(&halves.body.hash)
                 .bind(&halves.stats)
@@ -239,7 +249,7 @@ async fn move_plans(pool: &sqlx::SqlitePool) -> Result<usize, StoreError> {
         }
         if let Some(request) = request {
             let request = Text::new(request.clone());
-            put(&mut tx, &request).await?;
+            put((&mut *tx).into(), &request).await?;
             sqlx::query("UPDATE plans SET request = '', request_hash = ?1 WHERE id = ?2")
                 .bind(&request.hash)
                 .bind(id)

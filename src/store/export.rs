@@ -4,7 +4,8 @@
 //! callers that want it as values).
 
 use super::admin::{ExportedPlan, PLAN_EXPORT_QUERY, PRECEDENT_COLUMNS, PrecedentRow, stored_from_row};
-use super::{EXPORT_FORMAT, EXPORT_VERSION, NOW, Store, StoreError};
+use super::backend::on_pool;
+use super::{EXPORT_FORMAT, EXPORT_VERSION, Store, StoreError};
 use futures_util::TryStreamExt;
 use serde::Serialize;
 use serde_json::value::RawValue;
@@ -85,66 +86,70 @@ impl Store {
         with_plans: bool,
         sink: &mut S,
     ) -> Result<ExportSummary, StoreError> {
-        let mut tx = self.pool.begin().await?;
-        let exported_at: String = sqlx::query_scalar(&format!("SELECT {NOW}")).fetch_one(&mut *tx).await?;
-        let mut out = Chunks {
-            sink,
-            buf: Vec::with_capacity(EXPORT_CHUNK + 4096),
-            summary: ExportSummary::default(),
-        };
-        let head = serde_json::json!({
-            "format": EXPORT_FORMAT,
-            "version": EXPORT_VERSION,
-            "exported_at": exported_at,
-        });
-        let mut head = serde_json::to_vec(&head).map_err(|e| StoreError::Corrupt(e.to_string()))?;
-        head.pop(); // the closing brace: the arrays follow
-        out.put(&head).await?;
-        out.put(b",\"precedents\":[").await?;
-        {
-            let query = format!("SELECT {PRECEDENT_COLUMNS} FROM precedents ORDER BY id");
-            let mut rows = sqlx::query_as::<_, PrecedentRow>(&query).fetch(&mut *tx);
-            while let Some(row) = rows.try_next().await? {
-                let p = stored_from_row(row)?;
-                if out.summary.precedents > 0 {
-                    out.put(b",").await?;
+        let now = format!("SELECT {}", self.dialect().now());
+        let query = format!("SELECT {PRECEDENT_COLUMNS} FROM precedents ORDER BY id");
+        let summary = on_pool!(&self.pool, |pool, d| {
+            let mut tx = pool.begin_with(d.begin_snapshot()).await?;
+            let exported_at: String = sqlx::query_scalar(&now).fetch_one(&mut *tx).await?;
+            let mut out = Chunks {
+                sink,
+                buf: Vec::with_capacity(EXPORT_CHUNK + 4096),
+                summary: ExportSummary::default(),
+            };
+            let head = serde_json::json!({
+                "format": EXPORT_FORMAT,
+                "version": EXPORT_VERSION,
+                "exported_at": exported_at,
+            });
+            let mut head = serde_json::to_vec(&head).map_err(|e| StoreError::Corrupt(e.to_string()))?;
+            head.pop(); // the closing brace: the arrays follow
+            out.put(&head).await?;
+            out.put(b",\"precedents\":[").await?;
+            {
+                let mut rows = sqlx::query_as::<_, PrecedentRow>(&query).fetch(&mut *tx);
+                while let Some(row) = rows.try_next().await? {
+                    let p = stored_from_row(row)?;
+                    if out.summary.precedents > 0 {
+                        out.put(b",").await?;
+                    }
+                    out.put_json(&p.to_json()).await?;
+                    out.summary.precedents += 1;
                 }
-                out.put_json(&p.to_json()).await?;
-                out.summary.precedents += 1;
             }
-        }
-        out.put(b"]").await?;
-        if with_plans {
-            out.put(b",\"plans\":[").await?;
-            let mut rows = sqlx::query_as::<_, ExportedPlan>(PLAN_EXPORT_QUERY).fetch(&mut *tx);
-            while let Some(plan) = rows.try_next().await? {
-                let body = plan.body()?;
-                let body: &RawValue = serde_json::from_str(&body)
-                    .map_err(|e| StoreError::Corrupt(format!("plan of {}: {e}", plan.problem)))?;
-                if out.summary.plans > 0 {
-                    out.put(b",").await?;
-                }
-                out.put_json(&PlanOut {
-                    kind: &plan.kind,
-                    domain: &plan.domain,
-                    problem: &plan.problem,
-                    created_at: &plan.created_at,
-                    status: &plan.status,
-                    length: plan.length,
-                    planning_ms: plan.planning_ms,
-                    reused: plan.reused,
-                    body,
-                })
-                .await?;
-                out.summary.plans += 1;
-            }
-            drop(rows);
             out.put(b"]").await?;
-        }
-        out.put(b"}").await?;
-        out.flush().await?;
-        tx.commit().await?;
-        Ok(out.summary)
+            if with_plans {
+                out.put(b",\"plans\":[").await?;
+                let mut rows = sqlx::query_as::<_, ExportedPlan>(PLAN_EXPORT_QUERY).fetch(&mut *tx);
+                while let Some(plan) = rows.try_next().await? {
+                    let body = plan.body()?;
+                    let body: &RawValue = serde_json::from_str(&body)
+                        .map_err(|e| StoreError::Corrupt(format!("plan of {}: {e}", plan.problem)))?;
+                    if out.summary.plans > 0 {
+                        out.put(b",").await?;
+                    }
+                    out.put_json(&PlanOut {
+                        kind: &plan.kind,
+                        domain: &plan.domain,
+                        problem: &plan.problem,
+                        created_at: &plan.created_at,
+                        status: &plan.status,
+                        length: plan.length,
+                        planning_ms: plan.planning_ms,
+                        reused: plan.reused,
+                        body,
+                    })
+                    .await?;
+                    out.summary.plans += 1;
+                }
+                drop(rows);
+                out.put(b"]").await?;
+            }
+            out.put(b"}").await?;
+            out.flush().await?;
+            tx.commit().await?;
+            out.summary
+        });
+        Ok(summary)
     }
 }
 

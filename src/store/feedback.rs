@@ -1,6 +1,7 @@
 //! Reports on how plans went, and the interactions they record (migration 0011).
 
-use super::{NOW, Store, StoreError};
+use super::backend::on_pool;
+use super::{Store, StoreError};
 use crate::engine::coalition::select::Outcome;
 use crate::feedback::{Report, Verdict};
 use serde::Serialize;
@@ -41,43 +42,48 @@ impl Store {
         report: &Report,
         interactions: &[Outcome],
     ) -> Result<Option<FeedbackRow>, StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        let exists: Option<i64> = sqlx::query_scalar("SELECT id FROM plans WHERE id = ?1")
-            .bind(plan_id)
-            .fetch_optional(&mut *tx)
-            .await?;
-        if exists.is_none() {
-            return Ok(None);
-        }
-        let (id, created_at): (i64, String) = sqlx::query_as(&format!(
+        let insert = format!(
             "INSERT INTO feedback (plan_id, outcome, step, agent, note, created_at)
-             VALUES (?1, ?2, ?3, ?4, ?5, {NOW}) RETURNING id, created_at"
-        ))
-        .bind(plan_id)
-        .bind(match report.outcome {
-            Verdict::Success => "success",
-            Verdict::Failure => "failure",
-        })
-        .bind(report.step.map(|s| s as i64))
-        .bind(&report.agent)
-        .bind(&report.note)
-        .fetch_one(&mut *tx)
-        .await?;
-        for o in interactions {
-            sqlx::query(
-                "INSERT INTO interactions (feedback_id, domain, agent, action, what, success)
-                 VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
-            )
-            .bind(id)
-            .bind(domain)
-            .bind(&o.agent)
-            .bind(&o.action)
-            .bind(&o.what)
-            .bind(o.success)
-            .execute(&mut *tx)
-            .await?;
-        }
-        tx.commit().await?;
+             VALUES ($1, $2, $3, $4, $5, {}) RETURNING id, created_at",
+            self.dialect().now()
+        );
+        let (id, created_at): (i64, String) = on_pool!(&self.pool, |pool, d| {
+            let mut tx = pool.begin_with(d.begin_write()).await?;
+            let exists: Option<i64> = sqlx::query_scalar("SELECT id FROM plans WHERE id = $1")
+                .bind(plan_id)
+                .fetch_optional(&mut *tx)
+                .await?;
+            if exists.is_none() {
+                return Ok(None);
+            }
+            let row: (i64, String) = sqlx::query_as(&insert)
+                .bind(plan_id)
+                .bind(match report.outcome {
+                    Verdict::Success => "success",
+                    Verdict::Failure => "failure",
+                })
+                .bind(report.step.map(|s| s as i64))
+                .bind(&report.agent)
+                .bind(&report.note)
+                .fetch_one(&mut *tx)
+                .await?;
+            for o in interactions {
+                sqlx::query(
+                    "INSERT INTO interactions (feedback_id, domain, agent, action, what, success)
+                     VALUES ($1, $2, $3, $4, $5, $6)",
+                )
+                .bind(row.0)
+                .bind(domain)
+                .bind(&o.agent)
+                .bind(&o.action)
+                .bind(&o.what)
+                .bind(o.success)
+                .execute(&mut *tx)
+                .await?;
+            }
+            tx.commit().await?;
+            row
+        });
         Ok(Some(FeedbackRow {
             id,
             plan_id,
@@ -98,16 +104,16 @@ impl Store {
     /// The interactions recorded in plans of `domain`, oldest first (the latest
     /// [`INTERACTIONS_READ`]).
     pub async fn interactions(&self, domain: &str) -> Result<Vec<Outcome>, StoreError> {
-        let rows: Vec<(String, String, String, bool)> = sqlx::query_as(
+        let rows: Vec<(String, String, String, bool)> = on_pool!(&self.pool, |pool, d| sqlx::query_as(
             "SELECT agent, action, what, success FROM (
                  SELECT id, agent, action, what, success FROM interactions
-                 WHERE domain = ?1 ORDER BY id DESC LIMIT ?2)
+                 WHERE domain = $1 ORDER BY id DESC LIMIT $2) AS latest
              ORDER BY id",
         )
         .bind(domain)
         .bind(INTERACTIONS_READ)
-        .fetch_all(&self.pool)
-        .await?;
+        .fetch_all(pool)
+        .await?);
         Ok(rows
             .into_iter()
             .map(|(agent, action, what, success)| Outcome {

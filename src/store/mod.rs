@@ -4,9 +4,9 @@
 
 use crate::engine::experience::{KnownId, Precedent, precedent_id};
 use crate::engine::plan::Plan;
+use backend::{on_conn, on_pool};
 use contents::{PlanHalves, Text};
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
-use sqlx::{Row, SqlitePool};
 use std::str::FromStr;
 use std::time::{Duration, Instant};
 
@@ -14,19 +14,23 @@ use std::time::{Duration, Instant};
 /// know is a fault of the file, said as such (not read as some other value).
 macro_rules! text_column {
     ($t:ty, $what:literal) => {
-        impl sqlx::Type<sqlx::Sqlite> for $t {
-            fn type_info() -> sqlx::sqlite::SqliteTypeInfo {
-                <str as sqlx::Type<sqlx::Sqlite>>::type_info()
+        text_column!(@ $t, $what, sqlx::Sqlite);
+        text_column!(@ $t, $what, sqlx::Postgres);
+    };
+    (@ $t:ty, $what:literal, $db:ty) => {
+        impl sqlx::Type<$db> for $t {
+            fn type_info() -> <$db as sqlx::Database>::TypeInfo {
+                <str as sqlx::Type<$db>>::type_info()
             }
 
-            fn compatible(ty: &sqlx::sqlite::SqliteTypeInfo) -> bool {
-                <str as sqlx::Type<sqlx::Sqlite>>::compatible(ty)
+            fn compatible(ty: &<$db as sqlx::Database>::TypeInfo) -> bool {
+                <str as sqlx::Type<$db>>::compatible(ty)
             }
         }
 
-        impl<'r> sqlx::Decode<'r, sqlx::Sqlite> for $t {
-            fn decode(value: sqlx::sqlite::SqliteValueRef<'r>) -> Result<Self, sqlx::error::BoxDynError> {
-                let s = <&str as sqlx::Decode<sqlx::Sqlite>>::decode(value)?;
+        impl<'r> sqlx::Decode<'r, $db> for $t {
+            fn decode(value: <$db as sqlx::Database>::ValueRef<'r>) -> Result<Self, sqlx::error::BoxDynError> {
+                let s = <&str as sqlx::Decode<$db>>::decode(value)?;
                 <$t>::parse(s).ok_or_else(|| format!(concat!("unknown ", $what, " \"{}\""), s).into())
             }
         }
@@ -34,11 +38,13 @@ macro_rules! text_column {
 }
 
 mod admin;
+pub(crate) mod backend;
 mod bulk;
 mod contents;
 mod export;
 mod feedback;
 mod kind;
+mod pg_writer;
 mod plans;
 pub mod postgres;
 mod retention;
@@ -96,6 +102,10 @@ pub const DEFAULT_URL: &str = "sqlite://hiermap.db";
 /// base is in memory), so that a caller can refuse a missing base rather than create an
 /// empty one by mistake.
 pub fn missing_file(url: &str) -> Result<Option<std::path::PathBuf>, StoreError> {
+    // A PostgreSQL database is never created by opening it: a missing one fails to connect.
+    if postgres::is_postgres(url) {
+        return Ok(None);
+    }
     let opts = SqliteConnectOptions::from_str(url).map_err(|source| StoreError::Open {
         url: url.to_string(),
         source,
@@ -114,10 +124,11 @@ const BUSY_TIMEOUT: Duration = Duration::from_secs(30);
 
 #[derive(Clone)]
 pub struct Store {
-    pool: SqlitePool,
+    pool: backend::Pool,
     /// The read side: retrieval's connections and decoded precedents.
     retrieval: std::sync::Arc<retrieval::Retrieval>,
-    /// The writer of plan rows (a thread owning a connection; see `writer`).
+    /// The writer of plan rows (a thread owning a connection for SQLite, a task for
+    /// PostgreSQL; see `writer` and `pg_writer`).
     writer: tokio::sync::mpsc::UnboundedSender<writer::Op>,
     /// Set when plans were deleted since the last sweep of texts (and at open, when it is not
     /// known): [`Store::retain`] sweeps only then.
@@ -125,15 +136,12 @@ pub struct Store {
 }
 
 impl Store {
-    /// Opens (creating if missing) the database at `url` and applies the migrations.
+    /// Opens the base at `url`: a SQLite file (created if missing) or a PostgreSQL database
+    /// (`postgres://…`, which must exist; its schema is built if it is empty), and applies
+    /// the migrations.
     pub async fn open(url: &str) -> Result<Self, StoreError> {
         if postgres::is_postgres(url) {
-            return Err(StoreError::Unsupported {
-                url: postgres::redacted(url),
-                why: "this version plans on a SQLite base only (a sqlite:// URL or a file path); \
-                      the PostgreSQL schema is in migrations/postgres, its store is not built yet"
-                    .into(),
-            });
+            return Self::open_postgres(url, &[]).await;
         }
         let opts = SqliteConnectOptions::from_str(url).map_err(|source| StoreError::Open {
             url: url.to_string(),
@@ -198,36 +206,76 @@ impl Store {
             },
         )?;
         let store = Store {
-            pool,
-            retrieval: std::sync::Arc::new(retrieval::Retrieval::new(&opts, in_memory)),
+            pool: backend::Pool::Sqlite(pool.clone()),
+            retrieval: std::sync::Arc::new(retrieval::Retrieval::sqlite(&opts, in_memory)),
             writer,
             orphans: std::sync::Arc::new(std::sync::atomic::AtomicBool::new(true)),
         };
         store.key_unkeyed().await?;
-        contents::move_inline(&store.pool).await?;
+        contents::move_inline(&pool).await?;
         Ok(store)
+    }
+
+    /// [`Store::open`] of a PostgreSQL database, with more connection settings `options`
+    /// (such as a `search_path`).
+    pub async fn open_postgres(url: &str, options: &[(&str, &str)]) -> Result<Self, StoreError> {
+        let pool = postgres::connect_and_migrate(url, options).await?;
+        let store = Store {
+            pool: backend::Pool::Postgres(pool.clone()),
+            retrieval: std::sync::Arc::new(retrieval::Retrieval::postgres(pool.clone())),
+            writer: pg_writer::spawn(pool),
+            orphans: std::sync::Arc::new(std::sync::atomic::AtomicBool::new(true)),
+        };
+        store.key_unkeyed().await?;
+        Ok(store)
+    }
+
+    /// Which SQL the base speaks.
+    pub(crate) fn dialect(&self) -> backend::Dialect {
+        self.pool.dialect()
+    }
+
+    /// The SQLite pool (the store's own tests look at rows through it).
+    #[cfg(test)]
+    pub(crate) fn sqlite(&self) -> &sqlx::SqlitePool {
+        match &self.pool {
+            backend::Pool::Sqlite(p) => p,
+            backend::Pool::Postgres(_) => panic!("a SQLite base was expected"),
+        }
     }
 
     /// Gives precedents stored before goal or start keys existed (or imported without one)
     /// their keys.
     async fn key_unkeyed(&self) -> Result<(), StoreError> {
-        let rows = sqlx::query(
-            "SELECT id, domain, roles, conditions, effects, columns, label, words FROM precedents
-             WHERE goal_key = '' OR start_key = ''",
-        )
-        .fetch_all(&self.pool)
-        .await?;
-        for r in &rows {
-            let id: String = r.try_get("id")?;
-            let p = precedent_of_row(r, &r.try_get::<String, _>("domain")?)?;
-            sqlx::query("UPDATE precedents SET goal_key = ?1, start_key = ?2 WHERE id = ?3")
-                .bind(p.goal_key())
-                .bind(p.start_key())
-                .bind(id)
-                .execute(&self.pool)
-                .await?;
-        }
-        Ok(())
+        on_pool!(&self.pool, |pool, d| {
+            let rows: Vec<admin::PrecedentRow> = sqlx::query_as(&format!(
+                "SELECT {} FROM precedents WHERE goal_key = '' OR start_key = ''",
+                admin::PRECEDENT_COLUMNS
+            ))
+            .fetch_all(pool)
+            .await?;
+            for row in rows {
+                let (id, domain) = (row.0.clone(), row.1.clone());
+                let p = precedent_of(&domain, KnownId::new(id.clone()), &|name| {
+                    Ok(match name {
+                        "roles" => row.2.clone(),
+                        "conditions" => row.3.clone(),
+                        "effects" => row.4.clone(),
+                        "columns" => row.5.clone(),
+                        "label" => row.9.clone(),
+                        "words" => row.10.clone(),
+                        other => return Err(StoreError::Corrupt(format!("no column {other}"))),
+                    })
+                })?;
+                sqlx::query("UPDATE precedents SET goal_key = $1, start_key = $2 WHERE id = $3")
+                    .bind(p.goal_key())
+                    .bind(p.start_key())
+                    .bind(id)
+                    .execute(pool)
+                    .await?;
+            }
+            Ok(())
+        })
     }
 
     /// Saves a planned task, its plan and (if any) its precedent in one immediate
@@ -243,58 +291,54 @@ impl Store {
     /// raised instead.
     /// Returns the plan's id.
     pub async fn save_all(&self, kind: &str, plan: &Plan, precedents: &[Precedent]) -> Result<i64, StoreError> {
-        // A transaction object rolls back if it is dropped (an error, a cancelled future),
-        // so a connection never returns to the pool inside an open transaction.
-        let mut conn = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        let result = async {
-            let (domain, problem) = (Text::new(plan.domain.clone()), Text::new(plan.problem.clone()));
-            let halves = PlanHalves::of(plan);
+        let (domain, problem) = (Text::new(plan.domain.clone()), Text::new(plan.problem.clone()));
+        let halves = PlanHalves::of(plan);
+        let status = serde_json::to_value(plan.status).expect("status serialises");
+        let now = self.dialect().now();
+        let insert = format!(
+            "INSERT INTO plans (task_id, status, length, planning_ms, reused, body_hash, stats, kind, name, created_at, finished_at)
+             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, {now}, {now}) RETURNING id"
+        );
+        let id = on_pool!(&self.pool, |pool, d| {
+            // A transaction object rolls back if it is dropped (an error, a cancelled future),
+            // so a connection never returns to the pool inside an open transaction.
+            let mut conn = pool.begin_with(d.begin_write()).await?;
             for t in [&domain, &problem, &halves.body] {
-                contents::put(&mut conn, t).await?;
+                contents::put((&mut *conn).into(), t).await?;
             }
-            let task_id = contents::task_id(&mut conn, kind, &domain, &problem).await?;
-            let plan_id: i64 = sqlx::query_scalar(&format!(
-                "INSERT INTO plans (task_id, status, length, planning_ms, reused, body, body_hash, stats, kind, name, created_at, finished_at)
-                 VALUES (?1, ?2, ?3, ?4, ?5, '', ?6, ?7, ?8, ?9, {NOW}, {NOW}) RETURNING id"
-            ))
-            .bind(task_id)
-            .bind(serde_json::to_value(plan.status).expect("status serialises").as_str().unwrap_or("").to_string())
-            .bind(plan.steps.len() as i64)
-            .bind(plan.stats.planning_ms)
-            .bind(plan.stats.reused)
-            .bind(&halves.body.hash)
-            .bind(&halves.stats)
-            .bind(kind)
-            .bind(&plan.problem)
-            .fetch_one(&mut *conn)
-            .await?;
+            let task_id = contents::task_id((&mut *conn).into(), kind, &domain, &problem).await?;
+            let plan_id: i64 = sqlx::query_scalar(&insert)
+                .bind(task_id)
+                .bind(status.as_str().unwrap_or("").to_string())
+                .bind(plan.steps.len() as i64)
+                .bind(plan.stats.planning_ms)
+                .bind(plan.stats.reused)
+                .bind(&halves.body.hash)
+                .bind(&halves.stats)
+                .bind(kind)
+                .bind(&plan.problem)
+                .fetch_one(&mut *conn)
+                .await?;
             for id in &plan.stats.precedents_used {
-                sqlx::query("UPDATE precedents SET used = used + 1 WHERE id = ?1 AND used < 9223372036854775807").bind(id).execute(&mut *conn).await?;
+                sqlx::query(BUMP_USED_SQL).bind(id).execute(&mut *conn).await?;
             }
             for p in precedents {
-                insert_precedent(&mut conn, p).await?;
+                insert_precedent((&mut *conn).into(), p).await?;
             }
-            Ok::<i64, sqlx::Error>(plan_id)
-        }
-        .await;
-        match result {
-            Ok(id) => {
-                conn.commit().await?;
-                self.remember_made(precedents);
-                Ok(id)
-            }
-            Err(e) => {
-                conn.rollback().await?;
-                Err(e.into())
-            }
-        }
+            conn.commit().await?;
+            plan_id
+        });
+        self.remember_made(precedents);
+        Ok(id)
     }
 
     /// Number of stored precedents.
     pub async fn precedent_count(&self) -> Result<i64, StoreError> {
-        Ok(sqlx::query_scalar("SELECT COUNT(*) FROM precedents")
-            .fetch_one(&self.pool)
-            .await?)
+        Ok(on_pool!(&self.pool, |p, d| sqlx::query_scalar(
+            "SELECT COUNT(*) FROM precedents"
+        )
+        .fetch_one(p)
+        .await?))
     }
 }
 
@@ -356,57 +400,68 @@ fn refuse_foreign(path: &std::path::Path, migrator: &sqlx::migrate::Migrator) ->
 
 /// A precedent's row (or `saved` raised of the one already there), giving `saved`.
 const INSERT_PRECEDENT_SQL: &str = "INSERT INTO precedents (id, domain, roles, conditions, effects, columns, goal_key, label, words, keyset, start_key)
-     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11)
-     ON CONFLICT(id) DO UPDATE SET saved = saved + 1
+     VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11)
+     ON CONFLICT(id) DO UPDATE SET saved = precedents.saved + 1
      RETURNING saved";
 /// A retrieval key of a precedent: (id, domain, key).
-const INSERT_KEY_SQL: &str = "INSERT OR IGNORE INTO precedent_keys (precedent_id, domain, key) VALUES (?1, ?2, ?3)";
+const INSERT_KEY_SQL: &str =
+    "INSERT INTO precedent_keys (precedent_id, domain, key) VALUES ($1, $2, $3) ON CONFLICT DO NOTHING";
 /// A key set among a domain's part key sets: (domain, keyset).
-const INSERT_KEYSET_SQL: &str = "INSERT OR IGNORE INTO part_keysets (domain, keyset) VALUES (?1, ?2)";
+const INSERT_KEYSET_SQL: &str = "INSERT INTO part_keysets (domain, keyset) VALUES ($1, $2) ON CONFLICT DO NOTHING";
+/// One more use of the precedent $1 (never past the largest integer).
+pub(crate) const BUMP_USED_SQL: &str =
+    "UPDATE precedents SET used = used + 1 WHERE id = $1 AND used < 9223372036854775807";
+/// The precedent $2 among those plan $1 left.
+pub(crate) const INSERT_ORIGIN_SQL: &str =
+    "INSERT INTO precedent_origins (plan_id, precedent_id) VALUES ($1, $2) ON CONFLICT DO NOTHING";
 
 /// Writes a precedent's row (or raises `saved` of the one already there) and its retrieval
 /// keys; returns `saved` after the write (1: it is new).
-pub(crate) async fn insert_precedent(conn: &mut sqlx::SqliteConnection, p: &Precedent) -> Result<i64, sqlx::Error> {
+pub(crate) async fn insert_precedent(conn: backend::Conn<'_>, p: &Precedent) -> Result<i64, sqlx::Error> {
     let id = precedent_id(p);
     let j = |v: &dyn erased::Json| v.json();
-    let saved: i64 = sqlx::query_scalar(INSERT_PRECEDENT_SQL)
-        .bind(&id)
-        .bind(&p.domain)
-        .bind(j(&p.roles))
-        .bind(j(&p.conditions))
-        .bind(j(&p.effects))
-        .bind(j(&p.columns))
-        .bind(p.goal_key())
-        .bind(&p.label)
-        .bind(p.words.as_ref().map(|w| j(w)).unwrap_or_default())
-        .bind(j(&p.keys()))
-        .bind(p.start_key())
-        .fetch_one(&mut *conn)
-        .await?;
-    index_keys(conn, &id, p).await?;
-    Ok(saved)
+    on_conn!(conn, |c, d| {
+        let saved: i64 = sqlx::query_scalar(INSERT_PRECEDENT_SQL)
+            .bind(&id)
+            .bind(&p.domain)
+            .bind(j(&p.roles))
+            .bind(j(&p.conditions))
+            .bind(j(&p.effects))
+            .bind(j(&p.columns))
+            .bind(p.goal_key())
+            .bind(&p.label)
+            .bind(p.words.as_ref().map(|w| j(w)).unwrap_or_default())
+            .bind(j(&p.keys()))
+            .bind(p.start_key())
+            .fetch_one(&mut *c)
+            .await?;
+        index_keys(c.into(), &id, p).await?;
+        Ok(saved)
+    })
 }
 
 /// Writes the retrieval keys of the precedent `id` (whose row holds its key set), and its key
 /// set among its domain's part key sets if it is a part.
-pub(crate) async fn index_keys(conn: &mut sqlx::SqliteConnection, id: &str, p: &Precedent) -> Result<(), sqlx::Error> {
+pub(crate) async fn index_keys(conn: backend::Conn<'_>, id: &str, p: &Precedent) -> Result<(), sqlx::Error> {
     let keys = p.keys();
-    for key in &keys {
-        sqlx::query(INSERT_KEY_SQL)
-            .bind(id)
-            .bind(&p.domain)
-            .bind(key)
-            .execute(&mut *conn)
-            .await?;
-    }
-    if p.is_part() {
-        sqlx::query(INSERT_KEYSET_SQL)
-            .bind(&p.domain)
-            .bind(serde_json::to_string(&keys).expect("keys serialise"))
-            .execute(&mut *conn)
-            .await?;
-    }
-    Ok(())
+    on_conn!(conn, |c, d| {
+        for key in &keys {
+            sqlx::query(INSERT_KEY_SQL)
+                .bind(id)
+                .bind(&p.domain)
+                .bind(key)
+                .execute(&mut *c)
+                .await?;
+        }
+        if p.is_part() {
+            sqlx::query(INSERT_KEYSET_SQL)
+                .bind(&p.domain)
+                .bind(serde_json::to_string(&keys).expect("keys serialise"))
+                .execute(&mut *c)
+                .await?;
+        }
+        Ok(())
+    })
 }
 
 /// A decoded precedent for replay, or `None` (logged) when its row does not decode or fails
@@ -424,14 +479,6 @@ pub(crate) fn usable(decoded: Result<Precedent, StoreError>) -> Option<Precedent
             None
         }
     }
-}
-
-/// A precedent from a row holding its structural columns.
-fn precedent_of_row(r: &sqlx::sqlite::SqliteRow, domain: &str) -> Result<Precedent, StoreError> {
-    // Rows are keyed by the structure's id (saves and imports compute it), so a replay can
-    // report it without hashing the structure again.
-    let known_id = r.try_get::<String, _>("id").map(KnownId::new).unwrap_or_default();
-    precedent_of(domain, known_id, &|name| Ok(r.try_get::<String, _>(name)?))
 }
 
 /// A precedent of `domain` from its structural columns as stored (JSON text), which `col`
@@ -486,6 +533,26 @@ mod erased {
 /// Precedents and plans for the store's tests.
 #[cfg(test)]
 pub(crate) mod fixture {
+    /// The bases a store test runs on: a SQLite file `name` in `dir`, and a fresh PostgreSQL
+    /// database on the server `HIERMAP_TEST_POSTGRES` names when it is set (said when not).
+    pub async fn bases(dir: &tempfile::TempDir, name: &str) -> Vec<String> {
+        let mut urls = vec![format!("sqlite://{}", dir.path().join(format!("{name}.db")).display())];
+        match std::env::var("HIERMAP_TEST_POSTGRES") {
+            Ok(server) => {
+                static NEXT: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+                let k = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                let db = format!("t_{name}_{}_{k}", std::process::id());
+                urls.push(
+                    super::postgres::create_database(&server, &db)
+                        .await
+                        .expect("a test database on HIERMAP_TEST_POSTGRES"),
+                );
+            }
+            Err(_) => eprintln!("{name}: on SQLite only (set HIERMAP_TEST_POSTGRES=URL to run it on PostgreSQL too)"),
+        }
+        urls
+    }
+
     use crate::engine::experience::{Column, Precedent, RoleAtom};
     use crate::engine::plan::{Plan, PlanStats, PlanStatus, Step, StepKind, TaskKind};
 
@@ -611,12 +678,15 @@ mod tests {
     }
 
     async fn set_used(store: &Store, p: &Precedent, used: i64) {
-        sqlx::query("UPDATE precedents SET used = ?1 WHERE id = ?2")
-            .bind(used)
-            .bind(precedent_id(p))
-            .execute(&store.pool)
-            .await
-            .unwrap();
+        on_pool!(&store.pool, |pool, d| sqlx::query(
+            "UPDATE precedents SET used = $1 WHERE id = $2"
+        )
+        .bind(used)
+        .bind(precedent_id(p))
+        .execute(pool)
+        .await
+        .unwrap()
+        .rows_affected());
     }
 
     /// Whole plans of one goal shape, more than a query offers by use: the one whose
@@ -657,7 +727,7 @@ mod tests {
             .await
             .unwrap();
         sqlx::query("UPDATE precedents SET start_key = ''")
-            .execute(&reopened.pool)
+            .execute(reopened.sqlite())
             .await
             .unwrap();
         reopened.close().await;
@@ -672,9 +742,13 @@ mod tests {
     #[tokio::test(flavor = "multi_thread", worker_threads = 1)]
     async fn parts_offered_are_those_whose_keys_are_within_the_goals() {
         let dir = tempfile::tempdir().unwrap();
-        let store = Store::open(&format!("sqlite://{}", dir.path().join("k.db").display()))
-            .await
-            .unwrap();
+        for url in fixture::bases(&dir, "k").await {
+            parts_offered_on(&url).await;
+        }
+    }
+
+    async fn parts_offered_on(url: &str) {
+        let store = Store::open(url).await.unwrap();
         let sets: [&[&str]; 7] = [&["p"], &["q"], &["r"], &["p", "q"], &["q", "r"], &["p", "q", "r"], &[]];
         let mut parts = vec![];
         for (i, set) in sets.iter().enumerate() {
@@ -764,8 +838,9 @@ mod tests {
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn candidates_are_the_most_used_of_their_shape_and_key_sets() {
         let dir = tempfile::tempdir().unwrap();
-        let file = format!("sqlite://{}", dir.path().join("r.db").display());
-        for url in [file.as_str(), "sqlite::memory:"] {
+        let mut urls = fixture::bases(&dir, "r").await;
+        urls.insert(1, "sqlite::memory:".to_string());
+        for url in urls.iter().map(String::as_str) {
             let store = Store::open(url).await.unwrap();
             // Whole plans of two goal shapes and parts of several key sets, with used counts
             // that tie and that differ.
@@ -792,7 +867,7 @@ mod tests {
             ];
             let goals: [&[&str]; 5] = [&[], &["p"], &["p", "q"], &["q", "r"], &["p", "q", "r"]];
             // An in-memory base has no other client: it is read by its own twice.
-            let other = if url == file {
+            let other = if url != "sqlite::memory:" {
                 Store::open(url).await.unwrap()
             } else {
                 store.clone()
@@ -819,7 +894,7 @@ mod tests {
                     }
                 }
             }
-            if url == file {
+            if url != "sqlite::memory:" {
                 other.close().await;
             }
             // A closed store's readers are gone.
@@ -832,9 +907,14 @@ mod tests {
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn blocking_retrieval_sees_another_clients_commit_at_once() {
         let dir = tempfile::tempdir().unwrap();
-        let url = format!("sqlite://{}", dir.path().join("c.db").display());
-        let reader = Store::open(&url).await.unwrap();
-        let writer = Store::open(&url).await.unwrap();
+        for url in fixture::bases(&dir, "c").await {
+            another_clients_commit_on(&url).await;
+        }
+    }
+
+    async fn another_clients_commit_on(url: &str) {
+        let reader = Store::open(url).await.unwrap();
+        let writer = Store::open(url).await.unwrap();
         let shape = precedent(&["p"], "", "").goal_key();
         let keys = vec!["p".to_string()];
         assert_eq!(blocking(&reader, &shape, &keys, 8).await, vec![]);
@@ -873,9 +953,10 @@ mod tests {
             .unwrap();
         }
         let url = format!("sqlite://{}", dir.path().join("old.db").display());
-        let pool = SqlitePool::connect_with(SqliteConnectOptions::from_str(&url).unwrap().create_if_missing(true))
-            .await
-            .unwrap();
+        let pool =
+            sqlx::SqlitePool::connect_with(SqliteConnectOptions::from_str(&url).unwrap().create_if_missing(true))
+                .await
+                .unwrap();
         sqlx::migrate::Migrator::new(old.as_path())
             .await
             .unwrap()
@@ -916,7 +997,7 @@ mod tests {
         pool.close().await;
         let store = Store::open(&url).await.unwrap();
         let keysets: Vec<(String, String)> = sqlx::query_as("SELECT id, keyset FROM precedents ORDER BY id")
-            .fetch_all(&store.pool)
+            .fetch_all(store.sqlite())
             .await
             .unwrap();
         for (id, keyset) in keysets {
@@ -928,7 +1009,7 @@ mod tests {
             assert_eq!(keyset, serde_json::to_string(&p.keys()).unwrap());
         }
         let sets: Vec<String> = sqlx::query_scalar("SELECT keyset FROM part_keysets ORDER BY keyset")
-            .fetch_all(&store.pool)
+            .fetch_all(store.sqlite())
             .await
             .unwrap();
         assert_eq!(sets, [r#"["p","q"]"#, r#"["r"]"#]);

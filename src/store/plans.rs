@@ -1,9 +1,10 @@
 //! Plans as the server keeps them: a row from the moment a task is posted, finished in place,
 //! listed newest first with a cursor, and the server instances that own unfinished ones.
 
+use super::backend::on_pool;
 use super::contents::{PlanHalves, Text, join_plan};
 use super::writer::{PlanRef, PlanSlot};
-use super::{NOW, PlanKind, Status, Store, StoreError, writer};
+use super::{PlanKind, Status, Store, StoreError, writer};
 use crate::engine::experience::Precedent;
 use crate::engine::plan::Plan;
 use serde::{Deserialize, Serialize};
@@ -174,21 +175,23 @@ impl Store {
     /// The precedents plan `id` left (its whole plan first, then its parts), as (id, label);
     /// `None` when there is no such plan.
     pub async fn precedents_left_by(&self, id: i64) -> Result<Option<Vec<(String, String)>>, StoreError> {
-        let exists: Option<i64> = sqlx::query_scalar("SELECT id FROM plans WHERE id = ?1")
+        on_pool!(&self.pool, |pool, d| {
+            let exists: Option<i64> = sqlx::query_scalar("SELECT id FROM plans WHERE id = $1")
+                .bind(id)
+                .fetch_optional(pool)
+                .await?;
+            if exists.is_none() {
+                return Ok(None);
+            }
+            let rows: Vec<(String, String)> = sqlx::query_as(
+                "SELECT p.id, p.label FROM precedent_origins o JOIN precedents p ON p.id = o.precedent_id
+                 WHERE o.plan_id = $1 ORDER BY p.label != '', p.label, p.id",
+            )
             .bind(id)
-            .fetch_optional(&self.pool)
+            .fetch_all(pool)
             .await?;
-        if exists.is_none() {
-            return Ok(None);
-        }
-        let rows: Vec<(String, String)> = sqlx::query_as(
-            "SELECT p.id, p.label FROM precedent_origins o JOIN precedents p ON p.id = o.precedent_id
-             WHERE o.plan_id = ?1 ORDER BY p.label != '', p.label, p.id",
-        )
-        .bind(id)
-        .fetch_all(&self.pool)
-        .await?;
-        Ok(Some(rows))
+            Ok(Some(rows))
+        })
     }
 
     pub async fn plan_row(&self, id: i64) -> Result<Option<PlanRow>, StoreError> {
@@ -199,15 +202,15 @@ impl Store {
             row: PlanRow,
             stats: Option<String>,
         }
-        let stored: Option<Stored> = sqlx::query_as(
+        let stored: Option<Stored> = on_pool!(&self.pool, |pool, d| sqlx::query_as(
             "SELECT p.id, p.name, p.kind, p.status, p.created_at, p.finished_at, p.error, b.text AS body, p.stats,
                     COALESCE(r.text, '') AS request
              FROM plans p LEFT JOIN contents b ON b.hash = p.body_hash LEFT JOIN contents r ON r.hash = p.request_hash
-             WHERE p.id = ?1",
+             WHERE p.id = $1",
         )
         .bind(id)
-        .fetch_optional(&self.pool)
-        .await?;
+        .fetch_optional(pool)
+        .await?);
         let Some(Stored { mut row, stats }) = stored else {
             return Ok(None);
         };
@@ -220,19 +223,24 @@ impl Store {
     /// Plans newest first, filtered; at most `limit`, and the cursor of the next page.
     pub async fn list_plans(&self, f: &PlanFilter) -> Result<(Vec<PlanSummaryRow>, Option<i64>), StoreError> {
         let limit = f.limit.clamp(1, 500) as i64;
-        let mut out: Vec<PlanSummaryRow> = sqlx::query_as(
+        let sql = self.dialect().pick(
             "SELECT id, name, kind, status, created_at, length, planning_ms, reused FROM plans
-             WHERE (?1 IS NULL OR id < ?1) AND (?2 IS NULL OR status = ?2) AND (?3 IS NULL OR kind = ?3)
-               AND (?4 IS NULL OR instr(lower(name), lower(?4)) > 0)
-             ORDER BY id DESC LIMIT ?5",
-        )
-        .bind(f.before)
-        .bind(f.status.map(Status::name))
-        .bind(f.kind.map(PlanKind::name))
-        .bind(&f.q)
-        .bind(limit + 1)
-        .fetch_all(&self.pool)
-        .await?;
+             WHERE ($1 IS NULL OR id < $1) AND ($2 IS NULL OR status = $2) AND ($3 IS NULL OR kind = $3)
+               AND ($4 IS NULL OR instr(lower(name), lower($4)) > 0)
+             ORDER BY id DESC LIMIT $5",
+            "SELECT id, name, kind, status, created_at, length, planning_ms, reused FROM plans
+             WHERE ($1::BIGINT IS NULL OR id < $1) AND ($2::TEXT IS NULL OR status = $2)
+               AND ($3::TEXT IS NULL OR kind = $3) AND ($4::TEXT IS NULL OR strpos(lower(name), lower($4)) > 0)
+             ORDER BY id DESC LIMIT $5",
+        );
+        let mut out: Vec<PlanSummaryRow> = on_pool!(&self.pool, |pool, d| sqlx::query_as(sql)
+            .bind(f.before)
+            .bind(f.status.map(Status::name))
+            .bind(f.kind.map(PlanKind::name))
+            .bind(&f.q)
+            .bind(limit + 1)
+            .fetch_all(pool)
+            .await?);
         let next = (out.len() as i64 > limit).then(|| {
             out.truncate(limit as usize);
             out.last().map(|p| p.id)
@@ -242,18 +250,21 @@ impl Store {
 
     /// Deletes a plan (and its task); false when there was none.
     pub async fn delete_plan(&self, id: i64) -> Result<bool, StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        let task: Option<i64> = sqlx::query_scalar("DELETE FROM plans WHERE id = ?1 RETURNING task_id")
-            .bind(id)
-            .fetch_optional(&mut *tx)
-            .await?;
-        if let Some(t) = task {
-            sqlx::query(super::contents::DROP_UNUSED_TASK_SQL)
-                .bind(t)
-                .execute(&mut *tx)
+        let task = on_pool!(&self.pool, |pool, d| {
+            let mut tx = pool.begin_with(d.begin_write()).await?;
+            let task: Option<i64> = sqlx::query_scalar("DELETE FROM plans WHERE id = $1 RETURNING task_id")
+                .bind(id)
+                .fetch_optional(&mut *tx)
                 .await?;
-        }
-        tx.commit().await?;
+            if let Some(t) = task {
+                sqlx::query(super::contents::DROP_UNUSED_TASK_SQL)
+                    .bind(t)
+                    .execute(&mut *tx)
+                    .await?;
+            }
+            tx.commit().await?;
+            task
+        });
         if task.is_some() {
             self.orphans.store(true, std::sync::atomic::Ordering::Relaxed);
         }
@@ -275,33 +286,39 @@ impl Store {
         host: Option<&str>,
         lease_s: f64,
     ) -> Result<(), StoreError> {
-        sqlx::query(
-            "INSERT INTO instances (id, pid, seen_at, host, lease_s) VALUES (?1, ?2, unixepoch('subsec'), ?3, ?4)
+        let sql = format!(
+            "INSERT INTO instances (id, pid, seen_at, host, lease_s) VALUES ($1, $2, {}, $3, $4)
              ON CONFLICT(id) DO UPDATE SET seen_at = excluded.seen_at, lease_s = excluded.lease_s",
-        )
-        .bind(id)
-        .bind(pid)
-        .bind(host)
-        .bind(lease_s)
-        .execute(&self.pool)
-        .await?;
+            self.dialect().epoch()
+        );
+        on_pool!(&self.pool, |pool, d| sqlx::query(&sql)
+            .bind(id)
+            .bind(i64::from(pid))
+            .bind(host)
+            .bind(lease_s)
+            .execute(pool)
+            .await?
+            .rows_affected());
         Ok(())
     }
 
     /// The server instances recorded on `host`: their ids and process ids.
     pub async fn instances_on(&self, host: &str) -> Result<Vec<(String, i64)>, StoreError> {
-        Ok(sqlx::query_as("SELECT id, pid FROM instances WHERE host = ?1")
-            .bind(host)
-            .fetch_all(&self.pool)
-            .await?)
+        Ok(on_pool!(&self.pool, |pool, d| sqlx::query_as(
+            "SELECT id, pid FROM instances WHERE host = $1"
+        )
+        .bind(host)
+        .fetch_all(pool)
+        .await?))
     }
 
     /// Forgets instance `id`, known to be gone: its unfinished plans count as interrupted.
     pub async fn forget_instance(&self, id: &str) -> Result<(), StoreError> {
-        sqlx::query("DELETE FROM instances WHERE id = ?1")
+        on_pool!(&self.pool, |pool, d| sqlx::query("DELETE FROM instances WHERE id = $1")
             .bind(id)
-            .execute(&self.pool)
-            .await?;
+            .execute(pool)
+            .await?
+            .rows_affected());
         Ok(())
     }
 
@@ -309,26 +326,29 @@ impl Store {
     /// their `lease_s`, or `stale_s` seconds for instances without one: a server that stopped
     /// without finishing them, or was killed), and of `me` when it stops; returns how many.
     pub async fn mark_interrupted(&self, me: Option<&str>, stale_s: f64, why: &str) -> Result<u64, StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        let n = sqlx::query(&format!(
-            "UPDATE plans SET status = 'interrupted', error = ?3, finished_at = {NOW}, owner = NULL
+        let (now, epoch) = (self.dialect().now(), self.dialect().epoch());
+        let mark = format!(
+            "UPDATE plans SET status = 'interrupted', error = $3, finished_at = {now}, owner = NULL
              WHERE finished_at IS NULL
-               AND (owner IS ?1 OR owner IS NULL
+               AND (owner IS NOT DISTINCT FROM $1 OR owner IS NULL
                     OR owner NOT IN (SELECT id FROM instances
-                                     WHERE seen_at > unixepoch('subsec') - COALESCE(lease_s, ?2)))"
-        ))
-        .bind(me)
-        .bind(stale_s)
-        .bind(why)
-        .execute(&mut *tx)
-        .await?
-        .rows_affected();
-        sqlx::query("DELETE FROM instances WHERE seen_at <= unixepoch('subsec') - COALESCE(lease_s, ?1) OR id IS ?2")
-            .bind(stale_s)
-            .bind(me)
-            .execute(&mut *tx)
-            .await?;
-        tx.commit().await?;
-        Ok(n)
+                                     WHERE seen_at > {epoch} - COALESCE(lease_s, $2)))"
+        );
+        let forget = format!(
+            "DELETE FROM instances WHERE seen_at <= {epoch} - COALESCE(lease_s, $1) OR id IS NOT DISTINCT FROM $2"
+        );
+        Ok(on_pool!(&self.pool, |pool, d| {
+            let mut tx = pool.begin_with(d.begin_write()).await?;
+            let n = sqlx::query(&mark)
+                .bind(me)
+                .bind(stale_s)
+                .bind(why)
+                .execute(&mut *tx)
+                .await?
+                .rows_affected();
+            sqlx::query(&forget).bind(stale_s).bind(me).execute(&mut *tx).await?;
+            tx.commit().await?;
+            n
+        }))
     }
 }

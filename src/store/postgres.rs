@@ -25,6 +25,8 @@ pub async fn connect_and_migrate(url: &str, options: &[(&str, &str)]) -> Result<
         .options(options.iter().copied());
     let pool = PgPoolOptions::new()
         .max_connections(8)
+        // A server that is not there fails the open within this, rather than sqlx's 30 s.
+        .acquire_timeout(std::time::Duration::from_secs(10))
         .connect_with(opts)
         .await
         .map_err(open)?;
@@ -32,8 +34,45 @@ pub async fn connect_and_migrate(url: &str, options: &[(&str, &str)]) -> Result<
     Ok(pool)
 }
 
+/// Creates the empty database `name` on the server `url` names (connecting to `url`'s own
+/// database to do it) and gives its URL: a fresh base for a test or a benchmark. `name` is
+/// letters, digits and `_` only.
+pub async fn create_database(url: &str, name: &str) -> Result<String, StoreError> {
+    use sqlx::Connection;
+    if name.is_empty() || !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
+        return Err(StoreError::Unsupported {
+            url: redacted(url),
+            why: format!("\"{name}\" is not a database name of letters, digits and _"),
+        });
+    }
+    let open = |source| StoreError::Open {
+        url: redacted(url),
+        source,
+    };
+    let mut admin = sqlx::PgConnection::connect(url).await.map_err(open)?;
+    sqlx::query(&format!("CREATE DATABASE \"{name}\""))
+        .execute(&mut admin)
+        .await?;
+    admin.close().await?;
+    // The same server and user, the new database: the path after the authority, before any
+    // query.
+    let (head, query) = url.split_once('?').map_or((url, None), |(h, q)| (h, Some(q)));
+    let authority = head.find("://").map_or(0, |i| i + 3);
+    let base = match head[authority..].find('/') {
+        Some(slash) => &head[..authority + slash],
+        None => head,
+    };
+    Ok(match query {
+        Some(q) => format!("{base}/{name}?{q}"),
+        None => format!("{base}/{name}"),
+    })
+}
+
 /// `url` without its password, for messages and logs.
 pub fn redacted(url: &str) -> String {
+    if !is_postgres(url) {
+        return url.to_string();
+    }
     match (url.find("://"), url.rfind('@')) {
         (Some(scheme), Some(at)) if at > scheme => {
             let user_pass = &url[scheme + 3..at];

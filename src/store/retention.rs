@@ -3,6 +3,7 @@
 //! shares them); precedents are kept by their own `prune` rules. A plan with feedback is
 //! kept: its interactions are experience later plans read.
 
+use super::backend::{on_pool, pg_time};
 use super::contents::SWEEP_SQL;
 use super::{Store, StoreError};
 
@@ -50,38 +51,57 @@ impl Store {
 
     async fn retain_batch(&self, r: &Retention) -> Result<u64, StoreError> {
         let max_plans = r.max_plans.map(|n| n.min(i64::MAX as u64) as i64);
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        let tasks: Vec<i64> = sqlx::query_scalar(
+        let sql = self.dialect().pick(
             "DELETE FROM plans WHERE id IN (
                  SELECT id FROM plans p
                  WHERE finished_at IS NOT NULL
                    AND NOT EXISTS (SELECT 1 FROM feedback f WHERE f.plan_id = p.id)
-                   AND ((?1 IS NOT NULL AND created_at < strftime('%Y-%m-%dT%H:%M:%fZ', 'now', '-' || ?1 || ' days'))
-                        OR (?2 IS NOT NULL AND id <= (SELECT id FROM plans ORDER BY id DESC LIMIT 1 OFFSET ?2)))
-                 ORDER BY id LIMIT ?3)
+                   AND (($1 IS NOT NULL AND created_at < strftime('%Y-%m-%dT%H:%M:%fZ', 'now', '-' || $1 || ' days'))
+                        OR ($2 IS NOT NULL AND id <= (SELECT id FROM plans ORDER BY id DESC LIMIT 1 OFFSET $2)))
+                 ORDER BY id LIMIT $3)
              RETURNING task_id",
-        )
-        .bind(r.days)
-        .bind(max_plans)
-        .bind(BATCH)
-        .fetch_all(&mut *tx)
-        .await?;
-        for task in &tasks {
-            sqlx::query(super::contents::DROP_UNUSED_TASK_SQL)
-                .bind(task)
-                .execute(&mut *tx)
+            concat!(
+                "DELETE FROM plans WHERE id IN (
+                 SELECT id FROM plans p
+                 WHERE finished_at IS NOT NULL
+                   AND NOT EXISTS (SELECT 1 FROM feedback f WHERE f.plan_id = p.id)
+                   AND (($1::BIGINT IS NOT NULL AND created_at < ",
+                pg_time!("clock_timestamp() - make_interval(days => $1::INT)"),
+                ")
+                        OR ($2::BIGINT IS NOT NULL AND id <= (SELECT id FROM plans ORDER BY id DESC LIMIT 1 OFFSET $2)))
+                 ORDER BY id LIMIT $3)
+             RETURNING task_id"
+            ),
+        );
+        let days = r.days.map(i64::from);
+        let tasks: Vec<i64> = on_pool!(&self.pool, |pool, d| {
+            let mut tx = pool.begin_with(d.begin_write()).await?;
+            let tasks: Vec<i64> = sqlx::query_scalar(sql)
+                .bind(days)
+                .bind(max_plans)
+                .bind(BATCH)
+                .fetch_all(&mut *tx)
                 .await?;
-        }
-        tx.commit().await?;
+            for task in &tasks {
+                sqlx::query(super::contents::DROP_UNUSED_TASK_SQL)
+                    .bind(task)
+                    .execute(&mut *tx)
+                    .await?;
+            }
+            tx.commit().await?;
+            tasks
+        });
         Ok(tasks.len() as u64)
     }
 
     /// Deletes the texts no plan or task points at (left by deleted plans).
     pub async fn sweep_contents(&self) -> Result<u64, StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        let n = sqlx::query(SWEEP_SQL).execute(&mut *tx).await?.rows_affected();
-        tx.commit().await?;
-        Ok(n)
+        Ok(on_pool!(&self.pool, |pool, d| {
+            let mut tx = pool.begin_with(d.begin_write()).await?;
+            let n = sqlx::query(SWEEP_SQL).execute(&mut *tx).await?.rows_affected();
+            tx.commit().await?;
+            n
+        }))
     }
 }
 
@@ -128,14 +148,14 @@ mod tests {
 
     async fn count(store: &Store, table: &str) -> i64 {
         sqlx::query_scalar(&format!("SELECT COUNT(*) FROM {table}"))
-            .fetch_one(&store.pool)
+            .fetch_one(store.sqlite())
             .await
             .unwrap()
     }
 
     async fn ids(store: &Store) -> Vec<i64> {
         sqlx::query_scalar("SELECT id FROM plans ORDER BY id")
-            .fetch_all(&store.pool)
+            .fetch_all(store.sqlite())
             .await
             .unwrap()
     }
@@ -177,7 +197,7 @@ mod tests {
             "INSERT INTO feedback (plan_id, outcome, created_at) VALUES (?1, 'success', '2026-01-01T00:00:00Z')",
         )
         .bind(with_feedback)
-        .execute(&store.pool)
+        .execute(store.sqlite())
         .await
         .unwrap();
         let kept_precedent = fixture::precedent("d", &["x"], &[], &[("p", &[0])], "a");
@@ -258,7 +278,7 @@ mod tests {
         for id in [old, shared_old] {
             sqlx::query("UPDATE plans SET created_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now', '-3 days') WHERE id = ?1")
                 .bind(id)
-                .execute(&store.pool)
+                .execute(store.sqlite())
                 .await
                 .unwrap();
         }
@@ -290,7 +310,7 @@ mod tests {
             let task: i64 = sqlx::query_scalar(
                 "INSERT INTO tasks (kind, domain, problem) VALUES ('pddl', 'the domain', 'legacy') RETURNING id",
             )
-            .fetch_one(&store.pool)
+            .fetch_one(store.sqlite())
             .await
             .unwrap();
             sqlx::query(
@@ -300,23 +320,23 @@ mod tests {
             .bind(k)
             .bind(task)
             .bind(whole(k))
-            .execute(&store.pool)
+            .execute(store.sqlite())
             .await
             .unwrap();
             sqlx::query("INSERT INTO plan_requests (plan_id, request) VALUES (?1, '{\"posted\":1}')")
                 .bind(k)
-                .execute(&store.pool)
+                .execute(store.sqlite())
                 .await
                 .unwrap();
         }
         // Written by hand here, after the base was opened once: the marker is taken back.
         sqlx::query("PRAGMA user_version = 0")
-            .execute(&store.pool)
+            .execute(store.sqlite())
             .await
             .unwrap();
         // A body that is not a plan is kept as it is.
         sqlx::query("UPDATE plans SET body = 'not json' WHERE id = 3")
-            .execute(&store.pool)
+            .execute(store.sqlite())
             .await
             .unwrap();
         store.close().await;
@@ -324,7 +344,7 @@ mod tests {
         assert_eq!(count(&store, "tasks").await, 1, "identical tasks became one");
         assert_eq!(count(&store, "plan_requests").await, 0);
         let inline: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM plans WHERE body != '' OR request != ''")
-            .fetch_one(&store.pool)
+            .fetch_one(store.sqlite())
             .await
             .unwrap();
         assert_eq!(inline, 0);

@@ -8,14 +8,21 @@
 //! in WAL mode, so these readers see what every client of it committed before each query and
 //! never block its writers; an in-memory base is opened through its shared cache.
 //!
+//! On PostgreSQL the read is one round trip on the store's pool, driven from the caller's
+//! thread by the runtime the store was opened on.
+//!
 //! Decoded precedents are kept by id: a precedent's id is the hash of its structure, so an
-//! entry can never go stale; only the counters change, and planning does not read them.
+//! entry can never go stale; only the counters change, and planning does not read them. Every
+//! read asks the base for the candidates' ids, so a precedent another client or another server
+//! saved is offered at the next read: nothing but decoded structures is cached.
 
 use super::{Store, StoreError, precedent_of};
 use crate::engine::experience::{KnownId, Precedent, precedent_id};
 use rusqlite::{Connection, OpenFlags};
 use rustc_hash::FxHashMap;
+use sqlx::{PgPool, Row};
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 
 /// Idle readers kept for reuse; a caller finding none opens one.
@@ -71,46 +78,106 @@ const CANDIDATES_SQL: &str = "SELECT json_group_array(id ORDER BY kind, used DES
            AND NOT EXISTS (SELECT 1 FROM json_each(s.keyset) e WHERE e.value NOT IN (SELECT value FROM json_each(?3)))
          ORDER BY q.used DESC, q.saved DESC, q.id LIMIT ?4))";
 
+/// [`CANDIDATES_SQL`] in PostgreSQL: each branch reads its index in order and stops at its
+/// limit (the parts through a lateral read per key set).
+const PG_CANDIDATES_SQL: &str =
+    "SELECT COALESCE(json_agg(id ORDER BY kind, used DESC, saved DESC, id)::text, '[]') FROM (
+     SELECT min(kind) AS kind, used, saved, id FROM (
+         (SELECT -1 AS kind, used, saved, id FROM precedents
+          WHERE domain = $1 AND goal_key = $2 AND start_key = $5 AND label = ''
+          ORDER BY used DESC, saved DESC, id LIMIT 2)
+         UNION ALL
+         (SELECT 0, used, saved, id FROM precedents
+          WHERE domain = $1 AND goal_key = $2 AND label = ''
+          ORDER BY used DESC, saved DESC, id LIMIT $4)) w
+     GROUP BY id, used, saved
+     UNION ALL
+     (SELECT 1, q.used, q.saved, q.id FROM part_keysets s
+      CROSS JOIN LATERAL (SELECT x.used, x.saved, x.id FROM precedents x
+                          WHERE x.domain = s.domain AND x.keyset = s.keyset AND x.label != ''
+                          ORDER BY x.used DESC, x.saved DESC, x.id LIMIT $4) q
+      WHERE s.domain = $1 AND s.keyset::jsonb <@ $3::jsonb
+      ORDER BY q.used DESC, q.saved DESC, q.id LIMIT $4)) c";
+
+/// The structural columns of the precedents whose ids are in the array $1 (PostgreSQL).
+const PG_MISSING_SQL: &str =
+    "SELECT id, roles, conditions, effects, columns, label, words FROM precedents WHERE id = ANY($1)";
+
 /// The structural columns of the precedents whose ids are in the JSON array ?1.
 const MISSING_SQL: &str = "SELECT id, roles, conditions, effects, columns, label, words FROM precedents
                            WHERE id IN (SELECT value FROM json_each(?1))";
 
-/// The read side of a store: its read-only connections and its decoded precedents.
+/// The read side of a store: its connections and its decoded precedents.
 pub(super) struct Retrieval {
-    /// What the readers open: a file's absolute path, or an in-memory base's shared name.
-    target: PathBuf,
-    in_memory: bool,
-    /// Idle readers; `None` once the store is closed.
-    idle: Mutex<Option<Vec<Connection>>>,
+    readers: Readers,
     /// Decoded precedents by id; `None`: a row that failed to decode or failed the check,
     /// skipped without reading it again.
     cache: Mutex<FxHashMap<String, Option<Arc<Precedent>>>>,
 }
 
+/// Where retrieval reads.
+enum Readers {
+    /// Read-only rusqlite connections to a SQLite base.
+    Sqlite {
+        /// What the readers open: a file's absolute path, or an in-memory base's shared name.
+        target: PathBuf,
+        in_memory: bool,
+        /// Idle readers; `None` once the store is closed.
+        idle: Mutex<Option<Vec<Connection>>>,
+    },
+    /// The store's PostgreSQL pool, and the runtime that drives its connections.
+    Postgres {
+        pool: PgPool,
+        runtime: tokio::runtime::Handle,
+        closed: AtomicBool,
+    },
+}
+
 impl Retrieval {
-    /// The read side of the base the sqlx options `opts` open, once it exists.
-    pub(super) fn new(opts: &sqlx::sqlite::SqliteConnectOptions, in_memory: bool) -> Retrieval {
+    /// The read side of the SQLite base the sqlx options `opts` open, once it exists.
+    pub(super) fn sqlite(opts: &sqlx::sqlite::SqliteConnectOptions, in_memory: bool) -> Retrieval {
         let name = opts.get_filename();
         Retrieval {
-            // An absolute path keeps the readers on the file whatever the working directory.
-            target: if in_memory {
-                name.to_path_buf()
-            } else {
-                std::fs::canonicalize(name).unwrap_or_else(|_| name.to_path_buf())
+            readers: Readers::Sqlite {
+                // An absolute path keeps the readers on the file whatever the working directory.
+                target: if in_memory {
+                    name.to_path_buf()
+                } else {
+                    std::fs::canonicalize(name).unwrap_or_else(|_| name.to_path_buf())
+                },
+                in_memory,
+                idle: Mutex::new(Some(vec![])),
             },
-            in_memory,
-            idle: Mutex::new(Some(vec![])),
+            cache: Mutex::default(),
+        }
+    }
+
+    /// The read side of a PostgreSQL base, read through `pool` on the current runtime.
+    pub(super) fn postgres(pool: PgPool) -> Retrieval {
+        Retrieval {
+            readers: Readers::Postgres {
+                pool,
+                runtime: tokio::runtime::Handle::current(),
+                closed: AtomicBool::new(false),
+            },
             cache: Mutex::default(),
         }
     }
 
     /// Drops the idle readers; later reads fail with [`StoreError::Closed`].
     pub(super) fn close(&self) {
-        self.idle.lock().expect("readers lock").take();
+        match &self.readers {
+            Readers::Sqlite { idle, .. } => drop(idle.lock().expect("readers lock").take()),
+            Readers::Postgres { closed, .. } => closed.store(true, Ordering::Release),
+        }
     }
 
-    fn checkout(&self) -> Result<Connection, StoreError> {
-        match self.idle.lock().expect("readers lock").as_mut() {
+    fn checkout(
+        target: &std::path::Path,
+        in_memory: bool,
+        idle: &Mutex<Option<Vec<Connection>>>,
+    ) -> Result<Connection, StoreError> {
+        match idle.lock().expect("readers lock").as_mut() {
             None => return Err(StoreError::Closed),
             Some(idle) => {
                 if let Some(c) = idle.pop() {
@@ -119,20 +186,70 @@ impl Retrieval {
             }
         }
         let mut flags = OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX | OpenFlags::SQLITE_OPEN_URI;
-        if self.in_memory {
+        if in_memory {
             flags |= OpenFlags::SQLITE_OPEN_MEMORY | OpenFlags::SQLITE_OPEN_SHARED_CACHE;
         }
-        let conn = Connection::open_with_flags(&self.target, flags)?;
+        let conn = Connection::open_with_flags(target, flags)?;
         conn.busy_timeout(super::BUSY_TIMEOUT)?;
         Ok(conn)
     }
 
-    fn give_back(&self, conn: Connection) {
-        if let Some(idle) = self.idle.lock().expect("readers lock").as_mut()
+    fn give_back(idle: &Mutex<Option<Vec<Connection>>>, conn: Connection) {
+        if let Some(idle) = idle.lock().expect("readers lock").as_mut()
             && idle.len() < IDLE_LIMIT
         {
             idle.push(conn);
         }
+    }
+
+    /// The candidates `wanted` names, decoded.
+    fn candidates(&self, wanted: &Wanted) -> Result<Vec<Arc<Precedent>>, StoreError> {
+        match &self.readers {
+            Readers::Sqlite {
+                target,
+                in_memory,
+                idle,
+            } => {
+                let conn = Self::checkout(target, *in_memory, idle)?;
+                let result = self.read(&conn, wanted);
+                Self::give_back(idle, conn);
+                result
+            }
+            Readers::Postgres { pool, runtime, closed } => {
+                if closed.load(Ordering::Acquire) {
+                    return Err(StoreError::Closed);
+                }
+                runtime.block_on(self.read_postgres(pool, wanted))
+            }
+        }
+    }
+
+    async fn read_postgres(&self, pool: &PgPool, wanted: &Wanted<'_>) -> Result<Vec<Arc<Precedent>>, StoreError> {
+        let keys = serde_json::to_string(wanted.goal_keys).expect("keys serialise");
+        let ids: String = sqlx::query_scalar(PG_CANDIDATES_SQL)
+            .bind(wanted.domain)
+            .bind(wanted.goal_key)
+            .bind(keys)
+            .bind(wanted.limit as i64)
+            .bind(wanted.start_key)
+            .fetch_one(pool)
+            .await?;
+        let ids: Vec<String> =
+            serde_json::from_str(&ids).map_err(|e| StoreError::Corrupt(format!("candidate ids: {e}")))?;
+        let missing: Vec<String> = self.missing(&ids).into_iter().cloned().collect();
+        if !missing.is_empty() {
+            let rows = sqlx::query(PG_MISSING_SQL).bind(&missing).fetch_all(pool).await?;
+            let mut decoded = vec![];
+            for r in &rows {
+                let id: String = r.try_get("id")?;
+                let p = super::usable(precedent_of(wanted.domain, KnownId::new(id.clone()), &|name| {
+                    Ok(r.try_get(name)?)
+                }));
+                decoded.push((id, p));
+            }
+            self.remember(decoded);
+        }
+        Ok(self.cached(&ids))
     }
 
     /// The ids among `ids` not decoded yet.
@@ -198,10 +315,7 @@ impl Store {
     ///
     /// It blocks: call it from a plain thread (or `spawn_blocking`), never from an async task.
     pub fn candidates(&self, wanted: Wanted) -> Result<Vec<Arc<Precedent>>, StoreError> {
-        let conn = self.retrieval.checkout()?;
-        let result = self.retrieval.read(&conn, &wanted);
-        self.retrieval.give_back(conn);
-        result
+        self.retrieval.candidates(&wanted)
     }
 
     /// Keeps the precedents a plan of this process leaves as if decoded: they are the

@@ -25,7 +25,7 @@ use tokio::sync::{mpsc, oneshot};
 /// create commits. Writes queued after the create name the plan by it, so a planning thread
 /// can start on a task before its row is committed (the writer takes writes in order).
 #[derive(Clone, Debug, Default)]
-pub struct PlanSlot(Arc<OnceLock<i64>>);
+pub struct PlanSlot(pub(super) Arc<OnceLock<i64>>);
 
 impl PlanSlot {
     /// The id, once the row is committed.
@@ -42,7 +42,7 @@ pub enum PlanRef {
 }
 
 /// Writes gathered into one transaction, at most.
-const BATCH: usize = 256;
+pub(super) const BATCH: usize = 256;
 
 /// A new plan row, owned (it crosses to the writer thread).
 pub(crate) struct Create {
@@ -95,7 +95,7 @@ static FINISH_SQL: LazyLock<String> = LazyLock::new(|| {
 });
 
 /// What a write gave back.
-enum Done {
+pub(super) enum Done {
     Created((i64, String)),
     Started,
     Finished(bool),
@@ -255,7 +255,7 @@ fn all(conn: &mut Connection, ops: &[Op]) -> rusqlite::Result<Vec<Done>> {
 
 /// The id `r` names: known, committed before, or made earlier in this transaction; `None`
 /// when its create failed.
-fn resolve(r: &PlanRef, made: &[(PlanSlot, i64)]) -> Option<i64> {
+pub(super) fn resolve(r: &PlanRef, made: &[(PlanSlot, i64)]) -> Option<i64> {
     match r {
         PlanRef::Id(id) => Some(*id),
         PlanRef::Slot(s) => s
@@ -369,7 +369,7 @@ fn insert_precedent(conn: &Connection, p: &Precedent) -> rusqlite::Result<String
     Ok(id)
 }
 
-fn answer(op: Op, r: Result<Done, StoreError>) {
+pub(super) fn answer(op: Op, r: Result<Done, StoreError>) {
     match (op, r) {
         (Op::Create(_, reply), Ok(Done::Created(x))) => drop(reply.send(Ok(x))),
         (Op::Start(_, reply), Ok(Done::Started)) => drop(reply.send(Ok(()))),
@@ -420,13 +420,23 @@ mod tests {
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn batched_writes_keep_every_text() {
         let dir = tempfile::tempdir().unwrap();
-        let store = Store::open(&format!("sqlite://{}", dir.path().join("w.db").display()))
-            .await
-            .unwrap();
-        // Quotes, a NUL, a backslash, non-ASCII and SQL-looking text come back as written.
+        for url in crate::store::fixture::bases(&dir, "w").await {
+            batched_writes_on(&url).await;
+        }
+    }
+
+    async fn batched_writes_on(url: &str) {
+        let store = Store::open(url).await.unwrap();
+        // Quotes, a NUL (which PostgreSQL's text cannot hold), a backslash, non-ASCII and
+        // SQL-looking text come back as written.
+        let nul = if store.dialect() == crate::store::backend::Dialect::Sqlite {
+            "a\0b"
+        } else {
+            "a\u{1}b"
+        };
         let names = [
             "it's".to_string(),
-            "a\0b".to_string(),
+            nul.to_string(),
             "'); DROP TABLE plans; --".to_string(),
             "\\ é ✓ \"x\"".to_string(),
         ];
@@ -501,9 +511,13 @@ mod tests {
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn writes_by_slot_follow_their_create() {
         let dir = tempfile::tempdir().unwrap();
-        let store = Store::open(&format!("sqlite://{}", dir.path().join("s.db").display()))
-            .await
-            .unwrap();
+        for url in crate::store::fixture::bases(&dir, "s").await {
+            writes_by_slot_on(&url).await;
+        }
+    }
+
+    async fn writes_by_slot_on(url: &str) {
+        let store = Store::open(url).await.unwrap();
         let mut pending = vec![];
         for k in 0..100 {
             let name = format!("plan {k}");

@@ -139,15 +139,20 @@ async fn counters_ids_and_texts_hold_under_concurrent_writers() {
     assert!(sqlx::query("DELETE FROM contents").execute(&a).await.is_err());
 }
 
-/// Until the PostgreSQL store exists, a postgres URL is refused with a message that says so,
+/// A PostgreSQL server that is not there fails the open with a message that names the base,
 /// without the password.
 #[tokio::test]
-async fn a_postgres_url_is_refused_clearly_for_now() {
-    let e = Store::open("postgres://me:secret@localhost:1/db")
+async fn a_postgres_base_that_is_not_there_fails_clearly() {
+    let started = std::time::Instant::now();
+    let e = Store::open("postgres://me:secret@127.0.0.1:1/db")
         .await
         .err()
-        .expect("refused");
-    assert!(matches!(e, StoreError::Unsupported { .. }), "{e}");
+        .expect("no server listens on port 1");
+    assert!(matches!(e, StoreError::Open { .. }), "{e}");
     let text = e.to_string();
-    assert!(text.contains("SQLite") && !text.contains("secret"), "{text}");
+    assert!(
+        text.contains("postgres://me:***@127.0.0.1:1/db") && !text.contains("secret"),
+        "{text}"
+    );
+    assert!(started.elapsed().as_secs() < 15, "{:?}", started.elapsed());
 }

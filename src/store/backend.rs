@@ -1,0 +1,145 @@
+//! The two backends of the experience base, SQLite and PostgreSQL, behind one store.
+//!
+//! A store method is written once: its body runs with a concrete sqlx pool (or connection)
+//! and compiles once per driver ([`on_pool!`], [`on_conn!`]); only the SQL text that differs
+//! between the dialects is chosen by [`Dialect`]. Statements use `$N` parameters, which both
+//! drivers read.
+
+use sqlx::{PgConnection, PgPool, SqliteConnection, SqlitePool};
+
+/// The connections of a base.
+#[derive(Clone, Debug)]
+pub(crate) enum Pool {
+    Sqlite(SqlitePool),
+    Postgres(PgPool),
+}
+
+/// One connection of a base (inside a transaction, usually).
+pub(crate) enum Conn<'c> {
+    Sqlite(&'c mut SqliteConnection),
+    Postgres(&'c mut PgConnection),
+}
+
+impl<'c> From<&'c mut SqliteConnection> for Conn<'c> {
+    fn from(c: &'c mut SqliteConnection) -> Self {
+        Conn::Sqlite(c)
+    }
+}
+
+impl<'c> From<&'c mut PgConnection> for Conn<'c> {
+    fn from(c: &'c mut PgConnection) -> Self {
+        Conn::Postgres(c)
+    }
+}
+
+/// The SQL dialect of a base.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Dialect {
+    Sqlite,
+    Postgres,
+}
+
+/// A time as stored in PostgreSQL (UTC, ISO 8601 with milliseconds), of the expression `$t`.
+macro_rules! pg_time {
+    ($t:literal) => {
+        concat!(
+            "to_char((",
+            $t,
+            ") AT TIME ZONE 'UTC', 'YYYY-MM-DD\"T\"HH24:MI:SS.MS\"Z\"')"
+        )
+    };
+}
+pub(crate) use pg_time;
+
+impl Dialect {
+    /// The statement `sqlite` or `postgres`: the one statement in this dialect.
+    pub fn pick(self, sqlite: &'static str, postgres: &'static str) -> &'static str {
+        match self {
+            Dialect::Sqlite => sqlite,
+            Dialect::Postgres => postgres,
+        }
+    }
+
+    /// The current time as stored (UTC, ISO 8601 with milliseconds). PostgreSQL's is the
+    /// clock's, not the transaction's start: a group commit's rows keep their own times.
+    pub fn now(self) -> &'static str {
+        self.pick(super::NOW, pg_time!("clock_timestamp()"))
+    }
+
+    /// The current time in unix seconds, with a fraction.
+    pub fn epoch(self) -> &'static str {
+        self.pick(
+            "unixepoch('subsec')",
+            "CAST(extract(epoch FROM clock_timestamp()) AS DOUBLE PRECISION)",
+        )
+    }
+
+    /// The start of a writing transaction: SQLite's takes the write lock at once (a reader
+    /// promoted to writer later can fail instead of waiting); PostgreSQL locks rows.
+    pub fn begin_write(self) -> &'static str {
+        self.pick("BEGIN IMMEDIATE", "BEGIN")
+    }
+
+    /// The start of a read of one moment (an export).
+    pub fn begin_snapshot(self) -> &'static str {
+        self.pick("BEGIN", "BEGIN ISOLATION LEVEL REPEATABLE READ READ ONLY")
+    }
+}
+
+/// Runs `$body` with `$p` the concrete sqlx pool of `$pool` and `$d` its [`Dialect`]: one
+/// body, compiled once per driver.
+macro_rules! on_pool {
+    ($pool:expr, |$p:ident, $d:ident| $body:expr) => {
+        match $pool {
+            $crate::store::backend::Pool::Sqlite($p) => {
+                #[allow(unused_variables)]
+                let $d = $crate::store::backend::Dialect::Sqlite;
+                $body
+            }
+            $crate::store::backend::Pool::Postgres($p) => {
+                #[allow(unused_variables)]
+                let $d = $crate::store::backend::Dialect::Postgres;
+                $body
+            }
+        }
+    };
+}
+pub(crate) use on_pool;
+
+/// [`on_pool!`] of one connection ([`Conn`]).
+macro_rules! on_conn {
+    ($conn:expr, |$c:ident, $d:ident| $body:expr) => {
+        match $conn {
+            $crate::store::backend::Conn::Sqlite($c) => {
+                #[allow(unused_variables)]
+                let $d = $crate::store::backend::Dialect::Sqlite;
+                $body
+            }
+            $crate::store::backend::Conn::Postgres($c) => {
+                #[allow(unused_variables)]
+                let $d = $crate::store::backend::Dialect::Postgres;
+                $body
+            }
+        }
+    };
+}
+pub(crate) use on_conn;
+
+impl Pool {
+    pub fn dialect(&self) -> Dialect {
+        match self {
+            Pool::Sqlite(_) => Dialect::Sqlite,
+            Pool::Postgres(_) => Dialect::Postgres,
+        }
+    }
+
+    pub async fn close(&self) {
+        on_pool!(self, |p, d| p.close().await)
+    }
+}
+
+/// Whether `e` is a conflict PostgreSQL resolves by aborting one side (a deadlock, a
+/// serialization failure), so that the same transaction made again succeeds.
+pub(crate) fn is_retryable(e: &sqlx::Error) -> bool {
+    matches!(e, sqlx::Error::Database(d) if matches!(d.code().as_deref(), Some("40001") | Some("40P01")))
+}
