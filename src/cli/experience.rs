@@ -101,10 +101,8 @@ pub fn run(args: ExperienceArgs) -> i32 {
 
 fn run_inner(args: ExperienceArgs) -> Result<(), Failure> {
     let url = args.db.as_str();
-    if !url.starts_with("sqlite:") {
-        return Err(bad(format!(
-            "--db {url}: expected a SQLite URL such as sqlite://hiermap.db"
-        )));
+    if let Err(why) = crate::store::check_url(url) {
+        return Err(bad(format!("--db {why}")));
     }
     // Only `import` may create a base, and only from a well-formed document; the other
     // commands read or trim a base that exists.

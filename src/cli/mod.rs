@@ -563,10 +563,8 @@ fn run_plan(domain: &Path, problem: &Path, format: Format, opts: &PlanOptions, d
     };
     // The time limit holds from the first byte read: reading is charged to it too.
     let budget = Budget::new(opts.time_limit, None, None);
-    if let Some(url) = db
-        && !url.starts_with("sqlite:")
-    {
-        eprintln!("hiermap: --db {url}: expected a SQLite URL such as sqlite://hiermap.db");
+    if let Some(Err(why)) = db.map(crate::store::check_url) {
+        eprintln!("hiermap: --db {why}");
         return 2;
     }
     let experience = match db.map(Experience::open).transpose() {

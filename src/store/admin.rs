@@ -738,9 +738,10 @@ impl Store {
             "SELECT id FROM plans pl WHERE task_id = $1 AND created_at = {} AND body_hash = $3 AND stats = $4",
             time_of("$2")
         );
+        let (body, no_body) = d.legacy_body();
         let add_plan = format!(
-            "INSERT INTO plans (task_id, status, length, planning_ms, reused, body_hash, stats, kind, name, created_at, finished_at)
-             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, {at}, {at})",
+            "INSERT INTO plans (task_id, status, length, planning_ms, reused, body_hash, stats, kind, name, created_at, finished_at{body})
+             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, {at}, {at}{no_body})",
             at = time_of("$10")
         );
         let mut report = ImportReport::default();

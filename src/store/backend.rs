@@ -80,6 +80,15 @@ impl Dialect {
         self.pick("BEGIN IMMEDIATE", "BEGIN")
     }
 
+    /// The column SQLite's plans keep from before contents (`body`, NOT NULL, empty since)
+    /// and its value, to add to an insert's lists; none in PostgreSQL.
+    pub fn legacy_body(self) -> (&'static str, &'static str) {
+        match self {
+            Dialect::Sqlite => (", body", ", ''"),
+            Dialect::Postgres => ("", ""),
+        }
+    }
+
     /// The start of a read of one moment (an export).
     pub fn begin_snapshot(self) -> &'static str {
         self.pick("BEGIN", "BEGIN ISOLATION LEVEL REPEATABLE READ READ ONLY")

@@ -98,6 +98,18 @@ pub enum StoreError {
 
 pub const DEFAULT_URL: &str = "sqlite://hiermap.db";
 
+/// Refuses what names no base this program opens (said with the URL, its password hidden).
+pub fn check_url(url: &str) -> Result<(), String> {
+    if url.starts_with("sqlite:") || postgres::is_postgres(url) {
+        Ok(())
+    } else {
+        Err(format!(
+            "{}: expected a SQLite URL such as sqlite://hiermap.db or a PostgreSQL one such as postgres://USER@HOST/DB",
+            postgres::redacted(url)
+        ))
+    }
+}
+
 /// The file a base's `url` names when that file does not exist (`None`: it exists, or the
 /// base is in memory), so that a caller can refuse a missing base rather than create an
 /// empty one by mistake.
@@ -294,10 +306,10 @@ impl Store {
         let (domain, problem) = (Text::new(plan.domain.clone()), Text::new(plan.problem.clone()));
         let halves = PlanHalves::of(plan);
         let status = serde_json::to_value(plan.status).expect("status serialises");
-        let now = self.dialect().now();
+        let (now, (body, no_body)) = (self.dialect().now(), self.dialect().legacy_body());
         let insert = format!(
-            "INSERT INTO plans (task_id, status, length, planning_ms, reused, body_hash, stats, kind, name, created_at, finished_at)
-             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, {now}, {now}) RETURNING id"
+            "INSERT INTO plans (task_id, status, length, planning_ms, reused, body_hash, stats, kind, name, created_at, finished_at{body})
+             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, {now}, {now}{no_body}) RETURNING id"
         );
         let id = on_pool!(&self.pool, |pool, d| {
             // A transaction object rolls back if it is dropped (an error, a cancelled future),

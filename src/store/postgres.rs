@@ -54,18 +54,22 @@ pub async fn create_database(url: &str, name: &str) -> Result<String, StoreError
         .execute(&mut admin)
         .await?;
     admin.close().await?;
-    // The same server and user, the new database: the path after the authority, before any
-    // query.
+    Ok(database_url(url, name))
+}
+
+/// `url` with its database replaced by `name`: the same server, user and settings.
+pub fn database_url(url: &str, name: &str) -> String {
+    // The path after the authority, before any query.
     let (head, query) = url.split_once('?').map_or((url, None), |(h, q)| (h, Some(q)));
     let authority = head.find("://").map_or(0, |i| i + 3);
     let base = match head[authority..].find('/') {
         Some(slash) => &head[..authority + slash],
         None => head,
     };
-    Ok(match query {
+    match query {
         Some(q) => format!("{base}/{name}?{q}"),
         None => format!("{base}/{name}"),
-    })
+    }
 }
 
 /// `url` without its password, for messages and logs.
@@ -98,5 +102,12 @@ mod tests {
         assert_eq!(redacted("postgres://u:secret@h:5432/db"), "postgres://u:***@h:5432/db");
         assert_eq!(redacted("postgres://u@h/db"), "postgres://u@h/db");
         assert_eq!(redacted("postgres://h/db"), "postgres://h/db");
+        assert_eq!(redacted("sqlite:///a:b@c.db"), "sqlite:///a:b@c.db");
+        assert_eq!(database_url("postgres://u@h:5/db", "t_1"), "postgres://u@h:5/t_1");
+        assert_eq!(
+            database_url("postgres://u@h/db?sslmode=disable", "x"),
+            "postgres://u@h/x?sslmode=disable"
+        );
+        assert_eq!(database_url("postgres://h", "x"), "postgres://h/x");
     }
 }

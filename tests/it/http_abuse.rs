@@ -325,7 +325,8 @@ fn an_empty_token_and_out_of_range_flags_are_refused_at_start() {
 #[test]
 fn an_internal_error_answers_an_id_not_its_details() {
     let (dir, db) = temp_db();
-    let s = Server::start(&db, &[]);
+    // The file is edited under the server: a SQLite base whatever HIERMAP_TEST_BACKEND says.
+    let s = Server::start_sqlite(&db, &[]);
     assert_eq!(s.get("/api/precedents").status, 200);
     // The base loses a table under the server's feet.
     let conn = rusqlite::Connection::open(&db).unwrap();
@@ -398,9 +399,10 @@ fn cancel_is_answered_202_only_for_plans_that_end_cancelled() {
 #[test]
 fn a_live_server_marks_a_dead_peers_plans_interrupted_when_its_lease_expires() {
     let (_dir, db) = temp_db();
-    let mut a = Server::start(&db, &["--workers", "1", "--lease-s", "2"]);
+    // The file is edited under the servers: a SQLite base whatever HIERMAP_TEST_BACKEND says.
+    let mut a = Server::start_sqlite(&db, &["--workers", "1", "--lease-s", "2"]);
     let running = start_hard(&a, 11);
-    let b = Server::start(&db, &["--lease-s", "2"]);
+    let b = Server::start_sqlite(&db, &["--lease-s", "2"]);
     // A is alive: B leaves its plan alone.
     // As if A ran on another host (its heartbeat keeps the host it started with): only its
     // lease can tell B it is dead.

@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 const LONG: Duration = Duration::from_secs(20);
 
-fn blocks_domain() -> String {
+pub(crate) fn blocks_domain() -> String {
     fixture("http/blocks-domain.pddl")
 }
 
@@ -20,11 +20,11 @@ fn blocks_task(problem: &str) -> Value {
     json!({ "domain": blocks_domain(), "problem": problem })
 }
 
-fn tower() -> Value {
+pub(crate) fn tower() -> Value {
     blocks_task(&fixture("http/tower-4.pddl"))
 }
 
-fn tower_renamed() -> Value {
+pub(crate) fn tower_renamed() -> Value {
     blocks_task(&fixture("http/tower-4-renamed.pddl"))
 }
 
@@ -59,7 +59,7 @@ fn with_options(mut task: Value, options: Value) -> Value {
 }
 
 /// The id a 201/202 answer gives, checked against its Location header.
-fn created_id(r: &Response) -> i64 {
+pub(crate) fn created_id(r: &Response) -> i64 {
     let v = r.json();
     let id = v["id"].as_i64().unwrap_or_else(|| panic!("an id: {v}"));
     assert_eq!(r.header("location"), Some(format!("/api/plans/{id}").as_str()));
@@ -76,7 +76,7 @@ fn plan_now(s: &impl Api, task: &Value) -> Value {
 }
 
 /// Posts a hard task (202) and waits until a planning thread runs it; its id.
-fn start_hard(s: &impl Api, seed: u64) -> i64 {
+pub(crate) fn start_hard(s: &impl Api, seed: u64) -> i64 {
     let r = s.post_json("/api/tasks", &hard_task(seed));
     assert_eq!(r.status, 202, "{}", r.text());
     let id = created_id(&r);
@@ -85,7 +85,7 @@ fn start_hard(s: &impl Api, seed: u64) -> i64 {
     id
 }
 
-fn precedent_ids(s: &impl Api) -> BTreeSet<String> {
+pub(crate) fn precedent_ids(s: &impl Api) -> BTreeSet<String> {
     let r = s.get("/api/precedents?limit=500");
     assert_eq!(r.status, 200, "{}", r.text());
     let v = r.json();
@@ -98,7 +98,7 @@ fn precedent_ids(s: &impl Api) -> BTreeSet<String> {
         .collect()
 }
 
-fn used_precedents(plan: &Value) -> BTreeSet<String> {
+pub(crate) fn used_precedents(plan: &Value) -> BTreeSet<String> {
     plan["stats"]["precedents_used"]
         .as_array()
         .unwrap_or_else(|| panic!("stats.precedents_used: {plan}"))

@@ -2,9 +2,16 @@
 //! names a database (`.ci/run` starts a throwaway cluster for it); each test builds its schema
 //! in a schema of its own there. Without the variable these tests are listed as ignored.
 
+use crate::common::bin::{code, hiermap, stderr, stdout};
+use crate::common::server::{Api, Server};
+use crate::common::{fixture, fixture_path, plan_refs};
+use crate::http_api::{blocks_domain, created_id, precedent_ids, start_hard, tower, tower_renamed, used_precedents};
 use hiermap::store::postgres::connect_and_migrate;
 use hiermap::store::{Store, StoreError};
+use serde_json::json;
 use sqlx::PgPool;
+use std::collections::BTreeSet;
+use std::time::{Duration, Instant};
 
 fn url() -> String {
     std::env::var("HIERMAP_TEST_POSTGRES").expect("HIERMAP_TEST_POSTGRES names a database")
@@ -155,4 +162,185 @@ async fn a_postgres_base_that_is_not_there_fails_clearly() {
         "{text}"
     );
     assert!(started.elapsed().as_secs() < 15, "{:?}", started.elapsed());
+}
+
+/// A fresh database on the test server, for a test of its own.
+fn fresh_database(tag: &str) -> String {
+    let name = format!("t_{tag}_{}", std::process::id());
+    tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap()
+        .block_on(async {
+            let admin = PgPool::connect(&url()).await.expect("the test database answers");
+            sqlx::query(&format!("DROP DATABASE IF EXISTS {name}"))
+                .execute(&admin)
+                .await
+                .unwrap();
+            admin.close().await;
+            hiermap::store::postgres::create_database(&url(), &name).await.unwrap()
+        })
+}
+
+/// `hiermap plan` of the tower with `--db url`: its JSON plan.
+fn cli_plan(url: &str, problem: &str) -> serde_json::Value {
+    let (d, p) = (fixture_path("http/blocks-domain.pddl"), fixture_path(problem));
+    let o = hiermap(&["plan", s(&d), s(&p), "--db", url, "--format", "json"]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    serde_json::from_str(&stdout(&o)).unwrap()
+}
+
+fn s(p: &std::path::Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// Whether a PDDL plan (as the API gives it) solves `problem` of the blocks domain.
+fn valid_blocks_plan(problem: &str, plan: &serde_json::Value) -> bool {
+    let d = hiermap::engine::pddl::parse_domain(&blocks_domain()).unwrap();
+    let p = hiermap::engine::pddl::parse_problem(problem, &d).unwrap();
+    let plan: hiermap::engine::Plan = serde_json::from_value(plan.clone()).unwrap();
+    hiermap::engine::validate::validate(&d, &p, &plan_refs(&plan)).valid
+}
+
+/// The acceptance run on one PostgreSQL database: two servers share what they learn
+/// (a task planned through A is reused through B, and a renamed variant too); 4 clients × 50
+/// mixed posts over both give no 5xx and only valid plans, and both list the same
+/// precedents, each once; A killed (-9) with plans acknowledged: B reads every one, and A's
+/// unfinished ones become `interrupted` within 60 s; the CLI shares the same base; an export
+/// imported into a fresh database gives the same reuse.
+#[test]
+#[cfg_attr(
+    not(hiermap_postgres),
+    ignore = "set HIERMAP_TEST_POSTGRES=URL (a PostgreSQL database) to run"
+)]
+fn two_servers_on_one_database_share_experience_and_outlive_each_other() {
+    let url = fresh_database("two");
+    let nowhere = std::path::Path::new("/nonexistent");
+    let lease = ["--workers", "2", "--lease-s", "3"];
+    let mut a = Server::start_on(&url, nowhere, &lease, &[]);
+    let b = Server::start_on(&url, nowhere, &lease, &[]);
+
+    let first = a.post_json("/api/tasks", &tower());
+    assert_eq!(first.status, 201, "{}", first.text());
+    let from_a = precedent_ids(&a);
+    assert!(!from_a.is_empty());
+    assert_eq!(precedent_ids(&b), from_a, "B reads A's precedents at once");
+    for task in [tower(), tower_renamed()] {
+        let r = b.post_json("/api/tasks", &task);
+        assert_eq!(r.status, 201, "{}", r.text());
+        let plan = r.json();
+        assert_eq!(plan["stats"]["reused"], true, "{}", plan["stats"]);
+        assert!(used_precedents(&plan).is_subset(&from_a), "{}", plan["stats"]);
+    }
+
+    // 4 clients × 50 posts, alternating servers: random blocks problems of 3 to 8 blocks
+    // (some posted twice) and the towers.
+    let servers = [&a, &b];
+    std::thread::scope(|scope| {
+        for client in 0..4u64 {
+            let servers = &servers;
+            scope.spawn(move || {
+                for k in 0..50u64 {
+                    let server = servers[((client + k) % 2) as usize];
+                    let problem = match k % 5 {
+                        0 => fixture("http/tower-4.pddl"),
+                        1 => fixture("http/tower-4-renamed.pddl"),
+                        _ => generated(3 + (k % 6), (client * 7 + k) % 23),
+                    };
+                    let r = server.post_json("/api/tasks", &json!({ "domain": blocks_domain(), "problem": problem }));
+                    assert!(r.status < 500, "client {client} post {k}: {} {}", r.status, r.text());
+                    let id = created_id(&r);
+                    let plan = if r.status == 201 {
+                        r.json()
+                    } else {
+                        server.wait_final(id, LONG)
+                    };
+                    assert_eq!(plan["status"], "solved", "client {client} post {k}: {plan}");
+                    assert!(valid_blocks_plan(&problem, &plan), "client {client} post {k}: {plan}");
+                }
+            });
+        }
+    });
+    let listed = |s: &Server| -> Vec<String> {
+        let v = s.get("/api/precedents?limit=500").json();
+        assert!(v["next_cursor"].is_null(), "{v}");
+        v["precedents"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| p["id"].as_str().unwrap().to_string())
+            .collect()
+    };
+    let (on_a, on_b) = (listed(&a), listed(&b));
+    assert_eq!(on_a, on_b, "both servers list the same precedents");
+    let unique: BTreeSet<&String> = on_a.iter().collect();
+    assert_eq!(unique.len(), on_a.len(), "each precedent once");
+
+    // A dies with two plans running and more queued behind them, all acknowledged.
+    let mut acknowledged = vec![start_hard(&a, 31), start_hard(&a, 32)];
+    for seed in 33..36 {
+        let r = a.post_json("/api/tasks", &hard_task(seed));
+        assert_eq!(r.status, 202, "{}", r.text());
+        acknowledged.push(created_id(&r));
+    }
+    a.kill9();
+    let died = Instant::now();
+    for id in &acknowledged {
+        let r = b.get(&format!("/api/plans/{id}"));
+        assert_eq!(r.status, 200, "plan {id}, acknowledged by A: {}", r.text());
+    }
+    for id in &acknowledged {
+        let p = b.poll(&format!("/api/plans/{id}"), Duration::from_secs(60), |v| {
+            v["status"] == "interrupted"
+        });
+        assert_eq!(p["status"], "interrupted", "{p}");
+    }
+    let took = died.elapsed();
+    assert!(took < Duration::from_secs(60), "{took:?}");
+    eprintln!("A's unfinished plans were interrupted {took:?} after it died");
+
+    // The CLI on the same base reuses what the servers learnt.
+    let plan = cli_plan(&url, "http/tower-4.pddl");
+    assert_eq!(plan["stats"]["reused"], true, "{}", plan["stats"]);
+
+    // The export (from the CLI and from HTTP: the same precedents, counters and times
+    // included) imported into a fresh database gives the same reuse.
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("x.json");
+    let o = hiermap(&["experience", "--db", &url, "export", s(&file)]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    let from_cli: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
+    let from_http = b.get("/api/experience/export").json();
+    assert_eq!(from_cli["precedents"], from_http["precedents"]);
+    assert_eq!(from_cli["precedents"].as_array().unwrap().len(), on_b.len());
+    let fresh = fresh_database("two_import");
+    let o = hiermap(&["experience", "--db", &fresh, "import", s(&file)]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    let again = cli_plan(&fresh, "http/tower-4-renamed.pddl");
+    assert_eq!(again["stats"]["reused"], true, "{}", again["stats"]);
+}
+
+const LONG: Duration = Duration::from_secs(30);
+
+/// A random blocks problem of `blocks` blocks (`hiermap generate blocks`).
+fn generated(blocks: u64, seed: u64) -> String {
+    let o = hiermap(&[
+        "generate",
+        "blocks",
+        "--blocks",
+        &blocks.to_string(),
+        "--seed",
+        &seed.to_string(),
+    ]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    stdout(&o)
+}
+
+/// A hard task that must not finish by itself during a test.
+fn hard_task(seed: u64) -> serde_json::Value {
+    json!({
+        "domain": blocks_domain(),
+        "problem": generated(60, seed),
+        "options": { "time_limit_ms": 120_000, "wait_ms": 0, "use_experience": false },
+    })
 }

@@ -41,7 +41,7 @@ impl App {
             .enable_all()
             .build()
             .expect("a runtime");
-        let url = format!("sqlite://{}", dir.path().join("hiermap.db").display());
+        let url = super::base_url(&dir.path().join("hiermap.db"));
         let state = rt.block_on(async {
             let store = Store::open(&url).await.expect("the store opens");
             let service = Service::start(store, tokio::runtime::Handle::current(), cfg)

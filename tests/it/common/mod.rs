@@ -15,6 +15,41 @@ use hiermap::engine::validate::StepRef;
 use std::path::PathBuf;
 
 /// Absolute path of a file under `tests/fixtures/`.
+/// The experience base of a test whose SQLite file would be `db`: that file, or, with
+/// `HIERMAP_TEST_BACKEND=postgres`, a database of its own (the same one for the same path,
+/// made if missing) on the PostgreSQL server `HIERMAP_TEST_POSTGRES` names. `.ci/run` runs
+/// the HTTP tests both ways.
+pub fn base_url(db: &std::path::Path) -> String {
+    match std::env::var("HIERMAP_TEST_BACKEND").as_deref() {
+        Err(_) | Ok("") | Ok("sqlite") => format!("sqlite://{}", db.display()),
+        Ok("postgres") => {
+            use sha2::Digest;
+            let server = std::env::var("HIERMAP_TEST_POSTGRES")
+                .expect("HIERMAP_TEST_BACKEND=postgres needs HIERMAP_TEST_POSTGRES=URL (a PostgreSQL database)");
+            let hash = sha2::Sha256::digest(db.display().to_string().as_bytes());
+            let name: String = format!(
+                "t_{}",
+                hash[..10].iter().map(|b| format!("{b:02x}")).collect::<String>()
+            );
+            let rt = tokio::runtime::Builder::new_current_thread()
+                .enable_all()
+                .build()
+                .expect("a runtime");
+            match rt.block_on(hiermap::store::postgres::create_database(&server, &name)) {
+                Ok(url) => url,
+                // Made before, for the same path (a restarted server).
+                Err(hiermap::store::StoreError::Sql(sqlx::Error::Database(e)))
+                    if e.code().as_deref() == Some("42P04") =>
+                {
+                    hiermap::store::postgres::database_url(&server, &name)
+                }
+                Err(e) => panic!("a test database on {server}: {e}"),
+            }
+        }
+        Ok(other) => panic!("HIERMAP_TEST_BACKEND={other}: sqlite or postgres"),
+    }
+}
+
 pub fn fixture_path(rel: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("tests")

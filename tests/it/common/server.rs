@@ -39,9 +39,18 @@ impl Server {
     /// [`Server::start`] with more environment variables (`HIERMAP_LOG` is `warn` unless
     /// given).
     pub fn start_with_env(db: &Path, extra: &[&str], env: &[(&str, &str)]) -> Server {
-        let url = format!("sqlite://{}", db.display());
+        Server::start_on(&super::base_url(db), db, extra, env)
+    }
+
+    /// [`Server::start`] on the SQLite file `db` (a test that reads or edits the file).
+    pub fn start_sqlite(db: &Path, extra: &[&str]) -> Server {
+        Server::start_on(&format!("sqlite://{}", db.display()), db, extra, &[])
+    }
+
+    /// [`Server::start_with_env`] on the base at `url` (`db`: the file it is, if any).
+    pub fn start_on(url: &str, db: &Path, extra: &[&str], env: &[(&str, &str)]) -> Server {
         let mut child = Command::new(env!("CARGO_BIN_EXE_hiermap"))
-            .args(["serve", "--addr", "127.0.0.1:0", "--db", &url])
+            .args(["serve", "--addr", "127.0.0.1:0", "--db", url])
             .args(extra)
             .env("HIERMAP_LOG", "warn")
             .envs(env.iter().copied())
