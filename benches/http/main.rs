@@ -55,6 +55,10 @@ pub struct HttpBenchArgs {
     /// Load the server at this address (host:port) instead of starting one in this process.
     #[arg(long)]
     addr: Option<String>,
+    /// The base of the server started here (default: a temporary SQLite file); a
+    /// `postgres://…` URL (an existing database, best an empty one) benches PostgreSQL.
+    #[arg(long, value_name = "URL")]
+    db: Option<String>,
     /// Planning threads of the server started here (default: the service's default).
     #[arg(long)]
     workers: Option<usize>,
@@ -437,7 +441,10 @@ impl Local {
             .unwrap_or_default();
         let dir = env::temp_dir().join(format!("hiermap-bench-http-{}-{nanos}", process::id()));
         fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
-        let url = format!("sqlite://{}", dir.join("bench.db").display());
+        let url = args
+            .db
+            .clone()
+            .unwrap_or_else(|| format!("sqlite://{}", dir.join("bench.db").display()));
         let workers = args.workers;
         let (addr, stop, done) = rt.block_on(async move {
             let store = Store::open(&url).await.map_err(|e| e.to_string())?;
@@ -514,7 +521,10 @@ fn bench(args: &HttpBenchArgs) -> Result<usize, String> {
     let tasks = tasks(args, &host)?;
     let server = match &args.addr {
         Some(a) => format!("external at {a}"),
-        None => format!("in-process at {addr}, temporary SQLite file"),
+        None => match &args.db {
+            Some(url) => format!("in-process at {addr}, base {}", hiermap::store::postgres::redacted(url)),
+            None => format!("in-process at {addr}, temporary SQLite file"),
+        },
     };
     println!("bench http: {server}; {} cores, load average {load_before}", cores());
     println!(
@@ -557,7 +567,15 @@ fn bench(args: &HttpBenchArgs) -> Result<usize, String> {
     );
     flush();
     let n = args.clients as usize;
-    let db = local.as_ref().map(|l| l.dir.join("bench.db"));
+    let db = local
+        .as_ref()
+        .filter(|_| args.db.is_none())
+        .map(|l| l.dir.join("bench.db"));
+    let pg = args.db.as_deref().filter(|u| hiermap::store::postgres::is_postgres(u));
+    let pg_before = match pg {
+        Some(url) => Some(clients.block_on(pg_size(url))?),
+        None => None,
+    };
     let before = db.as_deref().map(base_bytes);
     let wal = db.clone().map(WalWatch::start);
     let tasks = std::rc::Rc::new(tasks);
@@ -599,7 +617,25 @@ fn bench(args: &HttpBenchArgs) -> Result<usize, String> {
             );
             Some(s)
         }
-        _ => None,
+        _ => match (pg, pg_before) {
+            (Some(url), Some(size_before)) => {
+                let size_after = clients.block_on(pg_size(url))?;
+                let mb = |b: u64| b as f64 / 1e6;
+                let s = Storage {
+                    base_mb_before: mb(size_before),
+                    base_mb_after: mb(size_after),
+                    bytes_per_post: size_after.saturating_sub(size_before) as f64 / (post.requests.max(1) as f64),
+                    // PostgreSQL's WAL is the cluster's, recycled by its own checkpoints.
+                    wal_peak_mb: 0.0,
+                };
+                println!(
+                    "  database: {:.1} MB before the posts, {:.1} MB after ({:.0} bytes a post)",
+                    s.base_mb_before, s.base_mb_after, s.bytes_per_post
+                );
+                Some(s)
+            }
+            _ => None,
+        },
     };
     drop(local);
     let load_after = loadavg();
@@ -633,12 +669,14 @@ fn bench(args: &HttpBenchArgs) -> Result<usize, String> {
             format!("{:.0}", st.bytes_per_post),
             st.bytes_per_post <= BYTES_PER_POST_TARGET,
         ));
-        targets.push(Target::new(
-            "WAL peak (MB)",
-            format!("<= {WAL_TARGET_MB:.0}"),
-            format!("{:.1}", st.wal_peak_mb),
-            st.wal_peak_mb <= WAL_TARGET_MB,
-        ));
+        if db.is_some() {
+            targets.push(Target::new(
+                "WAL peak (MB)",
+                format!("<= {WAL_TARGET_MB:.0}"),
+                format!("{:.1}", st.wal_peak_mb),
+                st.wal_peak_mb <= WAL_TARGET_MB,
+            ));
+        }
     }
     println!();
     println!("  {:<24} {:>12} {:>12}  verdict", "target", "wanted", "measured");
@@ -673,6 +711,19 @@ fn bench(args: &HttpBenchArgs) -> Result<usize, String> {
         println!("  figures written to {}", path.display());
     }
     Ok(missed)
+}
+
+/// The size of the PostgreSQL database at `url` (its tables, indexes and TOAST), in bytes.
+async fn pg_size(url: &str) -> Result<u64, String> {
+    use sqlx::Connection;
+    let mut c = sqlx::PgConnection::connect(url)
+        .await
+        .map_err(|e| format!("--db: {e}"))?;
+    let size: i64 = sqlx::query_scalar("SELECT pg_database_size(current_database())")
+        .fetch_one(&mut c)
+        .await
+        .map_err(|e| format!("--db: {e}"))?;
+    Ok(size.max(0) as u64)
 }
 
 fn print_phase(p: &Phase) {

@@ -150,7 +150,18 @@ pub async fn create(State(s): State<AppState>, ApiJson(req, raw): ApiJson<TaskRe
             .map_err(|e| ApiError::Internal(format!("parsing a task: {e}")))?
     }
     .map_err(ApiError::InvalidTask)?;
-    let name = if name.is_empty() { parsed.names().1 } else { name };
+    let (name, name_path) = if name.is_empty() {
+        (parsed.names().1, "$.problem")
+    } else {
+        (name, "$.name")
+    };
+    // A NUL is no character of a name, and PostgreSQL's text cannot hold one.
+    if name.contains('\0') {
+        return Err(ApiError::InvalidJson {
+            path: name_path.into(),
+            message: "the plan's name holds a NUL character (U+0000)".into(),
+        });
+    }
     let opts = TaskOptions {
         time_limit,
         use_experience: o.use_experience.unwrap_or(true),

@@ -122,7 +122,7 @@ async fn one(conn: &mut PgConnection, op: &Op, made: &mut Vec<(PlanSlot, i64)>) 
             let task_id = contents::task_id(Conn::from(&mut *conn), &p.kind, &p.domain, &p.problem).await?;
             let row: (i64, String) = sqlx::query_as(CREATE_SQL)
                 .bind(task_id)
-                .bind(&p.name)
+                .bind(without_nul(&p.name))
                 .bind(&p.kind)
                 .bind(&p.request.hash)
                 .bind(&p.owner)
@@ -167,7 +167,7 @@ async fn finish(conn: &mut PgConnection, f: &Finish, made: &[(PlanSlot, i64)]) -
         .bind(f.reused)
         .bind(body_hash)
         .bind(stats)
-        .bind(&f.error)
+        .bind(f.error.as_deref().map(without_nul))
         .execute(&mut *conn)
         .await?
         .rows_affected()
@@ -186,6 +186,16 @@ async fn finish(conn: &mut PgConnection, f: &Finish, made: &[(PlanSlot, i64)]) -
         }
     }
     Ok(Done::Finished(done))
+}
+
+/// A name or a message as PostgreSQL's text can hold it: a NUL (which the API refuses in
+/// names, but a message may quote) becomes U+FFFD.
+fn without_nul(s: &str) -> std::borrow::Cow<'_, str> {
+    if s.contains('\0') {
+        std::borrow::Cow::Owned(s.replace('\0', "\u{FFFD}"))
+    } else {
+        std::borrow::Cow::Borrowed(s)
+    }
 }
 
 /// Keeps `texts` in contents in one statement.

@@ -625,3 +625,34 @@ fn the_image_runs_unprivileged_with_its_own_health_check() {
     let ignore = std::fs::read_to_string(root.join(".dockerignore")).unwrap();
     assert!(ignore.lines().any(|l| l.trim() == "**/*.db"), "{ignore}");
 }
+
+/// `compose.yaml`: PostgreSQL, two servers on one database (through the PostgreSQL service,
+/// stopped after their grace period) and a proxy in front of both.
+#[test]
+fn the_compose_file_runs_two_servers_on_one_postgres_behind_a_proxy() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let compose = std::fs::read_to_string(root.join("compose.yaml")).unwrap();
+    assert!(compose.contains("\n  postgres:\n"), "{compose}");
+    assert!(compose.contains("image: postgres:"));
+    assert!(compose.contains("HIERMAP_DB: postgres://hiermap:hiermap@postgres:5432/hiermap"));
+    assert!(
+        compose.contains("POSTGRES_DB: hiermap"),
+        "the database exists before the servers start"
+    );
+    assert!(compose.contains("condition: service_healthy"));
+    for server in ["hiermap-a", "hiermap-b"] {
+        assert!(compose.contains(&format!("\n  {server}:")), "{server}");
+        assert!(
+            compose.contains(&format!("server {server}:8080")),
+            "the proxy sends to {server}"
+        );
+    }
+    let grace: u64 = compose
+        .split("stop_grace_period: ")
+        .nth(1)
+        .and_then(|r| r.split('s').next())
+        .and_then(|v| v.trim().parse().ok())
+        .expect("a stop grace period in seconds");
+    assert!(grace > 8, "longer than the image's HIERMAP_GRACE_S: {grace}");
+    assert!(compose.contains("proxy_buffering off"), "event streams pass unbuffered");
+}

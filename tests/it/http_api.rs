@@ -594,6 +594,14 @@ fn plans_are_validated() {
     let r = s.post_json("/api/validate", &bad);
     assert_eq!(r.status, 422);
     assert_eq!(r.error()["details"]["line"], 4);
+
+    // A plan name holding a NUL is refused, whatever the base (PostgreSQL's text cannot hold
+    // one).
+    let mut named = tower();
+    named["name"] = json!("a\u{0}b");
+    let r = s.post_json("/api/tasks", &named);
+    assert_eq!(r.status, 422, "{}", r.text());
+    assert_eq!(r.error()["details"]["path"], "$.name");
 }
 
 #[test]
