@@ -62,7 +62,10 @@ CREATE TABLE precedents (
     words       TEXT NOT NULL DEFAULT '',
     keyset      TEXT COLLATE "C" NOT NULL DEFAULT '[]',
     start_key   TEXT NOT NULL DEFAULT ''
-);
+)
+-- Counters change often and are indexed (retrieval reads the most used first): every change
+-- is a new row version, so dead versions are vacuumed after a fixed number, not a fraction.
+WITH (autovacuum_vacuum_scale_factor = 0, autovacuum_vacuum_threshold = 1000);
 -- Retrieval: whole plans by goal shape, most used first; by start shape; parts by key set.
 CREATE INDEX precedents_by_goal_order ON precedents(domain, goal_key, used DESC, saved DESC, id);
 CREATE INDEX precedents_by_start ON precedents(domain, goal_key, start_key) WHERE label = '';

@@ -7,7 +7,7 @@
 use super::backend::Conn;
 use super::contents::{self, Text};
 use super::writer::{BATCH, Done, Finish, Op, PlanSlot, answer, resolve};
-use super::{BUMP_USED_SQL, INSERT_ORIGIN_SQL, StoreError, insert_precedent};
+use super::{INSERT_ORIGIN_SQL, StoreError, insert_precedent};
 use crate::engine::experience::precedent_id;
 use sqlx::{PgConnection, PgPool};
 use tokio::sync::mpsc;
@@ -23,13 +23,52 @@ const CREATE_SQL: &str = concat!(
     ", $4, $5) RETURNING id, created_at"
 );
 
-const FINISH_SQL: &str = concat!(
-    "UPDATE plans SET status = $2, length = $3, planning_ms = $4, reused = $5, body_hash = $6, stats = $7,
-                      error = $8, finished_at = ",
+/// A posted task's row in one round trip: its texts into contents ($1…$6: domain, problem and
+/// request as (hash, text)), its task found or made (kind $7), its plan row (name $8, owner
+/// $9). No row when another transaction made the same task meanwhile (this statement's
+/// snapshot does not see it): [`one`] then takes the steps one at a time.
+const CREATE_ONE_SQL: &str = concat!(
+    "WITH put AS (
+         INSERT INTO contents (hash, text) VALUES ($1, $2), ($3, $4), ($5, $6) ON CONFLICT (hash) DO NOTHING
+     ), found AS (
+         SELECT id FROM tasks WHERE kind = $7 AND domain_hash = $1 AND problem_hash = $3
+     ), made AS (
+         INSERT INTO tasks (kind, domain_hash, problem_hash)
+         SELECT $7, $1, $3 WHERE NOT EXISTS (SELECT 1 FROM found)
+         ON CONFLICT (kind, domain_hash, problem_hash) DO NOTHING RETURNING id
+     )
+     INSERT INTO plans (task_id, status, length, planning_ms, reused, name, kind, created_at, request_hash, owner)
+     SELECT t.id, 'queued', 0, 0, FALSE, $8, $7, ",
+    super::backend::pg_time!("clock_timestamp()"),
+    ", $5, $9
+     FROM (SELECT id FROM found UNION ALL SELECT id FROM made) AS t LIMIT 1
+     RETURNING id, created_at"
+);
+
+/// A plan's end in one round trip: its body into contents ($9, $10; NULL: none) and its row
+/// (id $1, status $2, length $3, planning_ms $4, reused $5, body hash $6, stats $7, error
+/// $8). Gives the rows finished (0 or 1).
+const FINISH_ONE_SQL: &str = concat!(
+    "WITH put AS (
+         INSERT INTO contents (hash, text) SELECT $9, $10 WHERE $9 IS NOT NULL ON CONFLICT (hash) DO NOTHING
+     ), done AS (
+         UPDATE plans SET status = $2, length = $3, planning_ms = $4, reused = $5, body_hash = $6, stats = $7,
+                          error = $8, finished_at = ",
     super::backend::pg_time!("clock_timestamp()"),
     ", owner = NULL
-     WHERE id = $1"
+         WHERE id = $1 RETURNING id
+     )
+     SELECT count(*) FROM done"
 );
+
+/// More uses of precedents: ids $1, how many more each $2. A transaction's finishes raise
+/// their counters in this one statement: a precedent row changes once a commit, not once a
+/// plan (each change of an indexed counter is a new row version and new index entries, which
+/// a popular precedent would pile up faster than vacuum clears them).
+const USES_SQL: &str = "UPDATE precedents p
+     SET used = CASE WHEN p.used > 9223372036854775807 - u.n THEN 9223372036854775807 ELSE p.used + u.n END
+     FROM unnest($1::TEXT[], $2::BIGINT[]) AS u(id, n)
+     WHERE p.id = u.id";
 
 /// Several texts into contents in one statement: (hash, text) pairs.
 fn put_many_sql(n: usize) -> String {
@@ -104,9 +143,15 @@ async fn all(pool: &PgPool, ops: &[Op]) -> Result<Vec<Done>, sqlx::Error> {
     let mut tx = pool.begin().await?;
     // Rows created in this transaction: their slots are filled in only once it commits.
     let mut made: Vec<(PlanSlot, i64)> = vec![];
+    let mut uses = std::collections::BTreeMap::<&str, i64>::new();
     let mut done = Vec::with_capacity(ops.len());
     for op in ops {
-        done.push(one(&mut tx, op, &mut made).await?);
+        done.push(one(&mut tx, op, &mut made, &mut uses).await?);
+    }
+    if !uses.is_empty() {
+        // In id order, so that two servers' commits lock shared rows in one order.
+        let (ids, counts): (Vec<&str>, Vec<i64>) = uses.into_iter().unzip();
+        sqlx::query(USES_SQL).bind(ids).bind(counts).execute(&mut *tx).await?;
     }
     tx.commit().await?;
     for (slot, id) in made {
@@ -115,9 +160,33 @@ async fn all(pool: &PgPool, ops: &[Op]) -> Result<Vec<Done>, sqlx::Error> {
     Ok(done)
 }
 
-async fn one(conn: &mut PgConnection, op: &Op, made: &mut Vec<(PlanSlot, i64)>) -> Result<Done, sqlx::Error> {
+/// Makes `op`; the uses of precedents a finish counts are added to `uses`.
+async fn one<'o>(
+    conn: &mut PgConnection,
+    op: &'o Op,
+    made: &mut Vec<(PlanSlot, i64)>,
+    uses: &mut std::collections::BTreeMap<&'o str, i64>,
+) -> Result<Done, sqlx::Error> {
     match op {
         Op::Create(p, _) => {
+            let row: Option<(i64, String)> = sqlx::query_as(CREATE_ONE_SQL)
+                .bind(&p.domain.hash)
+                .bind(&p.domain.text)
+                .bind(&p.problem.hash)
+                .bind(&p.problem.text)
+                .bind(&p.request.hash)
+                .bind(&p.request.text)
+                .bind(&p.kind)
+                .bind(without_nul(&p.name))
+                .bind(&p.owner)
+                .fetch_optional(&mut *conn)
+                .await?;
+            if let Some(row) = row {
+                if let Some(slot) = &p.slot {
+                    made.push((slot.clone(), row.0));
+                }
+                return Ok(Done::Created(row));
+            }
             put(conn, &[&p.domain, &p.problem, &p.request]).await?;
             let task_id = contents::task_id(Conn::from(&mut *conn), &p.kind, &p.domain, &p.problem).await?;
             let row: (i64, String) = sqlx::query_as(CREATE_SQL)
@@ -142,7 +211,15 @@ async fn one(conn: &mut PgConnection, op: &Op, made: &mut Vec<(PlanSlot, i64)>) 
             }
             Ok(Done::Started)
         }
-        Op::Finish(f, _) => finish(conn, f, made).await,
+        Op::Finish(f, _) => {
+            let done = finish(conn, f, made).await?;
+            if matches!(done, Done::Finished(true)) {
+                for id in &f.used {
+                    *uses.entry(id.as_str()).or_default() += 1;
+                }
+            }
+            Ok(done)
+        }
         Op::Close(_) => unreachable!("a close is not written"),
     }
 }
@@ -152,14 +229,11 @@ async fn finish(conn: &mut PgConnection, f: &Finish, made: &[(PlanSlot, i64)]) -
     let Some(id) = resolve(&f.id, made) else {
         return Ok(Done::Finished(false));
     };
-    if let Some(plan) = &f.plan {
-        put(conn, &[&plan.body]).await?;
-    }
-    let (body_hash, stats) = match &f.plan {
-        Some(p) => (Some(&p.body.hash), Some(&p.stats)),
-        None => (None, None),
+    let (body_hash, stats, body) = match &f.plan {
+        Some(p) => (Some(&p.body.hash), Some(&p.stats), Some(&p.body.text)),
+        None => (None, None, None),
     };
-    let done = sqlx::query(FINISH_SQL)
+    let finished: i64 = sqlx::query_scalar(FINISH_ONE_SQL)
         .bind(id)
         .bind(&f.status)
         .bind(f.length)
@@ -168,14 +242,12 @@ async fn finish(conn: &mut PgConnection, f: &Finish, made: &[(PlanSlot, i64)]) -
         .bind(body_hash)
         .bind(stats)
         .bind(f.error.as_deref().map(without_nul))
-        .execute(&mut *conn)
-        .await?
-        .rows_affected()
-        == 1;
+        .bind(body_hash)
+        .bind(body)
+        .fetch_one(&mut *conn)
+        .await?;
+    let done = finished == 1;
     if done {
-        for used in &f.used {
-            sqlx::query(BUMP_USED_SQL).bind(used).execute(&mut *conn).await?;
-        }
         for p in &f.precedents {
             insert_precedent(Conn::from(&mut *conn), p).await?;
             sqlx::query(INSERT_ORIGIN_SQL)
