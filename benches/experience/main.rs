@@ -42,7 +42,7 @@ use std::{env, fs, process};
 #[derive(Parser)]
 #[command(
     name = "cargo bench --bench experience --",
-    about = "The experience base's benchmark: same task twice, similar tasks, retrieval at scale and the paper's Fig. 2, in one process on temporary SQLite bases"
+    about = "The experience base's benchmark: same task twice, similar tasks, retrieval at scale and the paper's Fig. 2, in one process on temporary SQLite bases (or PostgreSQL databases, --postgres)"
 )]
 pub struct ExperienceBenchArgs {
     /// The shared folder holding benchmarks/ (spatial/{cellsigns,simple,medium}, pddl/blocks).
@@ -66,6 +66,11 @@ pub struct ExperienceBenchArgs {
     /// Short task lists and fewer retrieval calls: a check that the program runs, not figures.
     #[arg(long)]
     quick: bool,
+    /// Every base on a fresh database of this PostgreSQL server (`postgres://USER@HOST:PORT/DB`,
+    /// DB an existing one to connect to; each base is made beside it and dropped after)
+    /// instead of a temporary SQLite file.
+    #[arg(long, value_name = "URL")]
+    postgres: Option<String>,
     /// Time limit per planning run, in milliseconds.
     #[arg(long, default_value_t = 10_000, value_parser = clap::value_parser!(u64).range(1..=hiermap::cli::MAX_TIME_LIMIT_MS))]
     time_limit_ms: u64,
@@ -75,8 +80,10 @@ pub struct ExperienceBenchArgs {
 const SAME_TARGET: f64 = 20.0;
 /// …and on a similar task.
 const SIMILAR_TARGET: f64 = 3.0;
-/// Retrieval time per call, 99th percentile, at most (ms).
+/// Retrieval time per call, 99th percentile, at most (ms): in process on SQLite, one round
+/// trip on PostgreSQL.
 const RETRIEVAL_P99_TARGET_MS: f64 = 1.0;
+const RETRIEVAL_P99_TARGET_PG_MS: f64 = 2.0;
 /// An unrelated task with the big base takes at most this much longer than with an empty one.
 const UNRELATED_TOLERANCE: f64 = 0.10;
 
@@ -151,6 +158,7 @@ fn status_name(s: PlanStatus) -> &'static str {
 /// An experience base in a SQLite file of this run.
 struct Base {
     x: Experience,
+    /// The SQLite file, or the PostgreSQL database's name.
     file: PathBuf,
 }
 
@@ -160,10 +168,12 @@ struct Lab {
     dir: PathBuf,
     next: usize,
     opts: PlanOptions,
+    /// The PostgreSQL server the bases are made on, if not SQLite files.
+    postgres: Option<String>,
 }
 
 impl Lab {
-    fn new(time_limit_ms: u64) -> Result<Lab, BenchError> {
+    fn new(time_limit_ms: u64, postgres: Option<String>) -> Result<Lab, BenchError> {
         // A worker thread of its own: the pool returns a connection by spawning a task, which
         // a current-thread runtime would only run inside `Runtime::block_on`, never while
         // `planning::Experience` blocks on its handle.
@@ -182,14 +192,42 @@ impl Lab {
             time_limit: Some(Duration::from_millis(time_limit_ms)),
             ..PlanOptions::default()
         };
-        Ok(Lab { rt, dir, next: 0, opts })
+        Ok(Lab {
+            rt,
+            dir,
+            next: 0,
+            opts,
+            postgres,
+        })
+    }
+
+    /// The retrieval target of the bases' backend.
+    fn retrieval_target_ms(&self) -> f64 {
+        if self.postgres.is_some() {
+            RETRIEVAL_P99_TARGET_PG_MS
+        } else {
+            RETRIEVAL_P99_TARGET_MS
+        }
     }
 
     /// A new, empty base in a file of its own.
     fn fresh(&mut self, label: &str) -> Result<Base, BenchError> {
         self.next += 1;
-        let file = self.dir.join(format!("{label}-{}.db", self.next));
-        let url = format!("sqlite://{}", file.display());
+        let (file, url) = match &self.postgres {
+            Some(server) => {
+                let name = format!("bench_{}_{}_{}", label.replace('-', "_"), process::id(), self.next);
+                let url = self
+                    .rt
+                    .block_on(hiermap::store::postgres::create_database(server, &name))
+                    .map_err(|e| BenchError::Io(e.to_string()))?;
+                (PathBuf::from(name), url)
+            }
+            None => {
+                let file = self.dir.join(format!("{label}-{}.db", self.next));
+                let url = format!("sqlite://{}", file.display());
+                (file, url)
+            }
+        };
         let store = self
             .rt
             .block_on(Store::open(&url))
@@ -206,6 +244,17 @@ impl Lab {
     /// Closes a base and removes its files.
     fn discard(&self, base: Base) {
         self.rt.block_on(base.x.store.close());
+        if let Some(server) = &self.postgres {
+            let name = base.file.display().to_string();
+            let _ = self.rt.block_on(async {
+                use sqlx::Connection;
+                let mut c = sqlx::PgConnection::connect(server).await?;
+                sqlx::query(&format!("DROP DATABASE IF EXISTS \"{name}\""))
+                    .execute(&mut c)
+                    .await
+            });
+            return;
+        }
         for suffix in ["", "-wal", "-shm"] {
             let _ = fs::remove_file(format!("{}{suffix}", base.file.display()));
         }
@@ -1271,9 +1320,10 @@ fn scale(lab: &mut Lab, n: usize, quick: bool) -> Result<Scale, BenchError> {
     );
     println!(
         "retrieval_ms over {calls} planning calls, alternating the {} tasks just planned and {} new random blocks tasks \
-         (reuse on, nothing saved); target p99 <= {RETRIEVAL_P99_TARGET_MS} ms",
+         (reuse on, nothing saved); target p99 <= {} ms",
         in_base.len(),
-        others.len()
+        others.len(),
+        lab.retrieval_target_ms()
     );
     println!(
         "{:<24} {:>6} {:>9} {:>9} {:>9} {:>8} {:>8}",
@@ -1330,7 +1380,7 @@ fn scale(lab: &mut Lab, n: usize, quick: bool) -> Result<Scale, BenchError> {
         query.p50_ms,
         query.p99_ms
     );
-    let retrieval_pass = fa.p99_ms <= RETRIEVAL_P99_TARGET_MS;
+    let retrieval_pass = fa.p99_ms <= lab.retrieval_target_ms();
     println!("retrieval p99 {:.3} ms: {}", fa.p99_ms, verdict(retrieval_pass));
     // An unrelated task (no whole plan of its goal's shape in either base): with the big base
     // and with an empty one.
@@ -1704,10 +1754,16 @@ fn bench(args: &ExperienceBenchArgs) -> Result<usize, BenchError> {
         .map_err(|e| BenchError::Usage(format!("--json: {e}")))?;
     let data = Data::locate(&args.shared)?;
     let tasks = load_tasks(&data, args.quick)?;
-    let mut lab = Lab::new(args.time_limit_ms)?;
+    let mut lab = Lab::new(args.time_limit_ms, args.postgres.clone())?;
     println!(
-        "bench experience: one process, real SQLite files under {}, planning through planning::plan_task",
-        lab.dir.display()
+        "bench experience: one process, {}, planning through planning::plan_task",
+        match &lab.postgres {
+            Some(server) => format!(
+                "a fresh PostgreSQL database per base beside {}",
+                hiermap::store::postgres::redacted(server)
+            ),
+            None => format!("real SQLite files under {}", lab.dir.display()),
+        }
     );
     if cfg!(debug_assertions) {
         println!("note: this binary is not a release build: the figures say little (use target/release/hiermap)");

@@ -109,6 +109,7 @@ impl Store {
 mod tests {
     use super::*;
     use crate::engine::plan::Plan;
+    use crate::store::backend::{on_pool, pg_time};
     use crate::store::fixture::{self, plan};
     use crate::store::{Finished, NewPlan, Status};
 
@@ -147,23 +148,32 @@ mod tests {
     }
 
     async fn count(store: &Store, table: &str) -> i64 {
-        sqlx::query_scalar(&format!("SELECT COUNT(*) FROM {table}"))
-            .fetch_one(store.sqlite())
-            .await
-            .unwrap()
+        on_pool!(&store.pool, |pool, d| sqlx::query_scalar(&format!(
+            "SELECT COUNT(*) FROM {table}"
+        ))
+        .fetch_one(pool)
+        .await
+        .unwrap())
     }
 
     async fn ids(store: &Store) -> Vec<i64> {
-        sqlx::query_scalar("SELECT id FROM plans ORDER BY id")
-            .fetch_all(store.sqlite())
-            .await
-            .unwrap()
+        on_pool!(&store.pool, |pool, d| sqlx::query_scalar(
+            "SELECT id FROM plans ORDER BY id"
+        )
+        .fetch_all(pool)
+        .await
+        .unwrap())
     }
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn identical_posts_share_their_texts_and_keep_their_own_stats() {
         let dir = tempfile::tempdir().unwrap();
-        let store = open(&dir).await;
+        for url in fixture::bases(&dir, "same").await {
+            identical_posts_share_their_texts_and_keep_their_own_stats_on(Store::open(&url).await.unwrap()).await;
+        }
+    }
+
+    async fn identical_posts_share_their_texts_and_keep_their_own_stats_on(store: Store) {
         let mut posted = vec![];
         for _ in 0..20 {
             posted.push(post(&store, "same", true).await);
@@ -186,20 +196,26 @@ mod tests {
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn retention_by_count_removes_old_finished_plans_and_nothing_else() {
         let dir = tempfile::tempdir().unwrap();
-        let store = open(&dir).await;
+        for url in fixture::bases(&dir, "count").await {
+            retention_by_count_removes_old_finished_plans_and_nothing_else_on(Store::open(&url).await.unwrap()).await;
+        }
+    }
+
+    async fn retention_by_count_removes_old_finished_plans_and_nothing_else_on(store: Store) {
         let unfinished = post(&store, "p0", false).await;
         let mut finished = vec![];
         for k in 1..=8 {
             finished.push(post(&store, &format!("p{k}"), true).await);
         }
         let with_feedback = finished[0];
-        sqlx::query(
-            "INSERT INTO feedback (plan_id, outcome, created_at) VALUES (?1, 'success', '2026-01-01T00:00:00Z')",
+        on_pool!(&store.pool, |pool, d| sqlx::query(
+            "INSERT INTO feedback (plan_id, outcome, created_at) VALUES ($1, 'success', '2026-01-01T00:00:00Z')",
         )
         .bind(with_feedback)
-        .execute(store.sqlite())
+        .execute(pool)
         .await
-        .unwrap();
+        .unwrap()
+        .rows_affected());
         let kept_precedent = fixture::precedent("d", &["x"], &[], &[("p", &[0])], "a");
         store
             .save_precedents(std::slice::from_ref(&kept_precedent))
@@ -248,7 +264,12 @@ mod tests {
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn a_deleted_plans_texts_go_at_the_next_sweep_and_shared_ones_stay() {
         let dir = tempfile::tempdir().unwrap();
-        let store = open(&dir).await;
+        for url in fixture::bases(&dir, "sweep").await {
+            a_deleted_plans_texts_go_at_the_next_sweep_and_shared_ones_stay_on(Store::open(&url).await.unwrap()).await;
+        }
+    }
+
+    async fn a_deleted_plans_texts_go_at_the_next_sweep_and_shared_ones_stay_on(store: Store) {
         let alone = post(&store, "alone", true).await;
         let shared = post(&store, "shared", true).await;
         post(&store, "shared", true).await;
@@ -270,17 +291,31 @@ mod tests {
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn retention_by_age_removes_only_plans_posted_before_it() {
         let dir = tempfile::tempdir().unwrap();
-        let store = open(&dir).await;
+        for url in fixture::bases(&dir, "age").await {
+            retention_by_age_removes_only_plans_posted_before_it_on(Store::open(&url).await.unwrap()).await;
+        }
+    }
+
+    async fn retention_by_age_removes_only_plans_posted_before_it_on(store: Store) {
         let old = post(&store, "old", true).await;
         let shared_old = post(&store, "shared", true).await;
         let recent = post(&store, "recent", true).await;
         let shared_recent = post(&store, "shared", true).await;
+        let three_days_ago = store.dialect().pick(
+            "UPDATE plans SET created_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now', '-3 days') WHERE id = $1",
+            concat!(
+                "UPDATE plans SET created_at = ",
+                pg_time!("clock_timestamp() - interval '3 days'"),
+                " WHERE id = $1"
+            ),
+        );
         for id in [old, shared_old] {
-            sqlx::query("UPDATE plans SET created_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now', '-3 days') WHERE id = ?1")
+            on_pool!(&store.pool, |pool, d| sqlx::query(three_days_ago)
                 .bind(id)
-                .execute(store.sqlite())
+                .execute(pool)
                 .await
-                .unwrap();
+                .unwrap()
+                .rows_affected());
         }
         let two_days = Retention {
             days: Some(2),
