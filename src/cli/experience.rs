@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 #[derive(Args)]
 pub struct ExperienceArgs {
     /// The experience base: a SQLite URL or a PostgreSQL one (postgres://…).
-    #[arg(long, global = true, value_name = "URL", env = "HIERMAP_DB", default_value = crate::store::DEFAULT_URL)]
+    #[arg(long, global = true, value_name = "URL", env = "HIERMAP_DB", hide_env_values = true, default_value = crate::store::DEFAULT_URL)]
     db: String,
     #[command(subcommand)]
     command: ExperienceCommand,
@@ -125,7 +125,12 @@ fn run_inner(args: ExperienceArgs) -> Result<(), Failure> {
         ExperienceCommand::Show { id, format } => {
             let x = existing()?;
             let detail = x.rt.block_on(x.store.precedent(&id))?;
-            let detail = detail.ok_or_else(|| bad(format!("no precedent {id} in {url}")))?;
+            let detail = detail.ok_or_else(|| {
+                bad(format!(
+                    "no precedent {id} in {}",
+                    crate::store::postgres::redacted(url)
+                ))
+            })?;
             match format {
                 OutFormat::Json => println!("{}", serde_json::to_string_pretty(&show_json(&detail)).expect("JSON")),
                 OutFormat::Text => print!("{}", show_text(&detail)),
@@ -185,7 +190,10 @@ fn run_inner(args: ExperienceArgs) -> Result<(), Failure> {
         ExperienceCommand::Delete { id } => {
             let x = existing()?;
             if !x.rt.block_on(x.store.delete_precedent(&id))? {
-                return Err(bad(format!("no precedent {id} in {url}")));
+                return Err(bad(format!(
+                    "no precedent {id} in {}",
+                    crate::store::postgres::redacted(url)
+                )));
             }
             println!("removed {id}");
         }

@@ -121,7 +121,7 @@ enum Command {
         #[arg(long)]
         note: Option<String>,
         /// The experience base: a SQLite URL or a PostgreSQL one (postgres://…).
-        #[arg(long, env = "HIERMAP_DB", default_value = crate::store::DEFAULT_URL)]
+        #[arg(long, env = "HIERMAP_DB", hide_env_values = true, default_value = crate::store::DEFAULT_URL)]
         db: String,
     },
     /// Serve the HTTP API and the web page (what `hiermap` with no command does).
@@ -282,7 +282,7 @@ fn run_feedback(id: i64, report: &crate::feedback::Report, db: &str) -> i32 {
     let row = match x.rt.block_on(x.store.plan_row(id)) {
         Ok(Some(r)) => r,
         Ok(None) => {
-            eprintln!("hiermap: no plan {id} in {db}");
+            eprintln!("hiermap: no plan {id} in {}", crate::store::postgres::redacted(db));
             return 1;
         }
         Err(e) => {
@@ -311,7 +311,7 @@ fn run_feedback(id: i64, report: &crate::feedback::Report, db: &str) -> i32 {
             0
         }
         Ok(None) => {
-            eprintln!("hiermap: no plan {id} in {db}");
+            eprintln!("hiermap: no plan {id} in {}", crate::store::postgres::redacted(db));
             1
         }
         Err(e) => {

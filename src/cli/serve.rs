@@ -14,7 +14,7 @@ pub struct ServeArgs {
     /// The experience base: a SQLite URL (the file is created if missing) or a PostgreSQL
     /// one, `postgres://USER[:PASS]@HOST[:PORT]/DB` (the database must exist; its schema is
     /// built when it is empty). Servers on one PostgreSQL database share their experience.
-    #[arg(long, env = "HIERMAP_DB", default_value = crate::store::DEFAULT_URL)]
+    #[arg(long, env = "HIERMAP_DB", hide_env_values = true, default_value = crate::store::DEFAULT_URL)]
     pub db: String,
     /// Planning threads (default: one per core; 1 to 1024).
     #[arg(long, env = "HIERMAP_WORKERS", value_parser = clap::value_parser!(u64).range(1..=1024))]

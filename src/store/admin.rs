@@ -277,6 +277,12 @@ impl ExperienceDoc {
                     .map(|(i, p)| {
                         let at = format!("$.plans[{i}]");
                         let r: PlanRecord = typed(p, &at)?;
+                        // A NUL is no character of a task, and PostgreSQL's text cannot hold one.
+                        for (field, text) in [("domain", &r.domain), ("problem", &r.problem)] {
+                            if text.contains('\0') {
+                                return Err(err(&format!("{at}.{field}"), "holds a NUL character (U+0000)".into()));
+                            }
+                        }
                         if super::PlanKind::parse(&r.kind).is_none() {
                             let kinds: Vec<&str> =
                                 super::PlanKind::ALL.into_iter().map(super::PlanKind::name).collect();
@@ -397,7 +403,24 @@ fn is_timestamp(t: &str) -> bool {
     };
     let month = b.get(5..7).is_some_and(|m| m != b"00");
     let day = b.get(8..10).is_some_and(|d| d != b"00");
+    // A day the month has (both backends read the time as a date: PostgreSQL refuses
+    // 2026-02-31, SQLite would move it to March).
+    let field = |r: std::ops::Range<usize>| -> u32 {
+        b.get(r)
+            .and_then(|s| std::str::from_utf8(s).ok()?.parse().ok())
+            .unwrap_or(0)
+    };
+    let (year, m, d) = (field(0..4), field(5..7), field(8..10));
+    let leap = year % 4 == 0 && (year % 100 != 0 || year % 400 == 0);
+    let days_in_month = match m {
+        2 if leap => 29,
+        2 => 28,
+        4 | 6 | 9 | 11 => 30,
+        _ => 31,
+    };
     b.len() >= 20
+        && year >= 1
+        && d <= days_in_month
         && num(0..4, 9999)
         && b[4] == b'-'
         && num(5..7, 12)
@@ -601,6 +624,10 @@ impl Store {
              WHERE pl.stats IS NOT NULL AND jsonb_exists(pl.stats::jsonb -> 'precedents_used', $1)
              ORDER BY pl.id",
         );
+        // No id holds a NUL (PostgreSQL's text could not even be asked for one).
+        if id.contains('\0') {
+            return Ok(None);
+        }
         let one = format!("SELECT {PRECEDENT_COLUMNS} FROM precedents WHERE id = $1");
         let (row, used_by): (Option<PrecedentRow>, Vec<(i64, String, String)>) = on_pool!(&self.pool, |pool, d| {
             let row = sqlx::query_as(&one).bind(id).fetch_optional(pool).await?;
@@ -626,6 +653,9 @@ impl Store {
 
     /// Removes one precedent (its retrieval keys go with it); false if it was not there.
     pub async fn delete_precedent(&self, id: &str) -> Result<bool, StoreError> {
+        if id.contains('\0') {
+            return Ok(false);
+        }
         let done = on_pool!(&self.pool, |pool, d| sqlx::query(
             "DELETE FROM precedents WHERE id = $1"
         )
@@ -665,7 +695,7 @@ impl Store {
             } else {
                 sqlx::query(sql)
                     .bind(opts.unused)
-                    .bind(opts.older_than_days.map(i64::from))
+                    .bind(opts.older_than_days.map(|n| i64::from(n.min(MAX_DAYS))))
                     .bind(opts.keep_top.map(i64::from))
                     .execute(&mut *tx)
                     .await?
@@ -826,6 +856,10 @@ impl Store {
         Ok(report)
     }
 }
+
+/// Days of age beyond which everything is older (an age in days is bound as a 32-bit
+/// interval in PostgreSQL): more than 2,700 years.
+pub(super) const MAX_DAYS: u32 = 1_000_000;
 
 /// A timestamp parameter `{}` as stored in PostgreSQL (UTC, ISO 8601 with milliseconds), as
 /// SQLite's `strftime` gives it.
@@ -1007,5 +1041,9 @@ mod tests {
         assert!(!is_timestamp("2026-13-01T12:00:00Z"));
         assert!(!is_timestamp("2026-00-01T12:00:00Z"));
         assert!(!is_timestamp("2026-01-31T24:00:00Z"));
+        assert!(!is_timestamp("2026-02-29T12:00:00Z"));
+        assert!(is_timestamp("2028-02-29T12:00:00Z"));
+        assert!(!is_timestamp("2026-04-31T12:00:00Z"));
+        assert!(!is_timestamp("0000-01-01T12:00:00Z"));
     }
 }

@@ -147,8 +147,35 @@ impl Pool {
     }
 }
 
+/// `s` as PostgreSQL's text can hold it: a NUL (U+0000), which it cannot, becomes U+FFFD.
+/// Texts keep their address (the hash of what was given), so identical ones are still one.
+pub(crate) fn pg_text(s: &str) -> std::borrow::Cow<'_, str> {
+    if s.contains('\0') {
+        std::borrow::Cow::Owned(s.replace('\0', "\u{FFFD}"))
+    } else {
+        std::borrow::Cow::Borrowed(s)
+    }
+}
+
+/// [`pg_text`] in PostgreSQL, `s` itself in SQLite.
+pub(crate) fn text_in(d: Dialect, s: &str) -> std::borrow::Cow<'_, str> {
+    match d {
+        Dialect::Sqlite => std::borrow::Cow::Borrowed(s),
+        Dialect::Postgres => pg_text(s),
+    }
+}
+
 /// Whether `e` is a conflict PostgreSQL resolves by aborting one side (a deadlock, a
 /// serialization failure), so that the same transaction made again succeeds.
 pub(crate) fn is_retryable(e: &sqlx::Error) -> bool {
     matches!(e, sqlx::Error::Database(d) if matches!(d.code().as_deref(), Some("40001") | Some("40P01")))
 }
+
+/// Whether `e` is a row pointing at one another transaction removed meanwhile (a task or a
+/// text deleted under a write that found it): made again, the write makes the row anew.
+pub(crate) fn is_gone_reference(e: &sqlx::Error) -> bool {
+    matches!(e, sqlx::Error::Database(d) if d.code().as_deref() == Some("23503"))
+}
+
+/// How many times a PostgreSQL transaction aborted by a conflict is made again.
+pub(crate) const RETRIES: usize = 5;

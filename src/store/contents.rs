@@ -48,7 +48,7 @@ const PG_NEW_TASK_SQL: &str = "INSERT INTO tasks (kind, domain_hash, problem_has
 pub(crate) async fn put(conn: Conn<'_>, t: &Text) -> Result<(), sqlx::Error> {
     on_conn!(conn, |c, d| sqlx::query(PUT_SQL)
         .bind(&t.hash)
-        .bind(&t.text)
+        .bind(super::backend::text_in(d, &t.text))
         .execute(c)
         .await?
         .rows_affected());
@@ -143,9 +143,28 @@ pub(crate) fn join_plan(body: &str, stats: Option<&str>) -> Result<String, Store
     Ok(format!("{inner}{comma}\"stats\":{stats}}}"))
 }
 
-/// Deletes task `?1` once no plan points at it.
-pub(crate) const DROP_UNUSED_TASK_SQL: &str =
+/// Deletes task `$1` once no plan points at it (see [`drop_unused_task`]).
+const DROP_UNUSED_TASK_SQL: &str =
     "DELETE FROM tasks WHERE id = $1 AND NOT EXISTS (SELECT 1 FROM plans WHERE task_id = $1)";
+
+/// Deletes task `task` if no plan points at it, inside a writing transaction. In PostgreSQL
+/// the task's row is locked first: a plan another transaction is adding to it holds a lock
+/// on it (its foreign key), so this waits for that commit, and the check that follows, a
+/// statement of its own, sees that plan and keeps the task. (Checked in the same statement,
+/// the plan would not be seen, and the task's deletion would take the plan with it.) A plan
+/// added after the lock waits for this commit, finds the task gone and is made again.
+pub(crate) async fn drop_unused_task(conn: Conn<'_>, task: i64) -> Result<(), sqlx::Error> {
+    on_conn!(conn, |c, d| {
+        if d == super::backend::Dialect::Postgres {
+            sqlx::query("SELECT id FROM tasks WHERE id = $1 FOR UPDATE")
+                .bind(task)
+                .execute(&mut *c)
+                .await?;
+        }
+        sqlx::query(DROP_UNUSED_TASK_SQL).bind(task).execute(&mut *c).await?;
+        Ok(())
+    })
+}
 
 /// Deletes the texts no row points at any more (after plans or tasks were deleted).
 pub(crate) const SWEEP_SQL: &str = "DELETE FROM contents WHERE hash NOT IN (
@@ -153,6 +172,13 @@ pub(crate) const SWEEP_SQL: &str = "DELETE FROM contents WHERE hash NOT IN (
         UNION SELECT request_hash FROM plans WHERE request_hash IS NOT NULL
         UNION SELECT domain_hash FROM tasks WHERE domain_hash IS NOT NULL
         UNION SELECT problem_hash FROM tasks WHERE problem_hash IS NOT NULL)";
+/// [`SWEEP_SQL`] in PostgreSQL, as anti-joins: PostgreSQL hashes `NOT IN`'s list only while it
+/// fits in `work_mem`, and past that searches it for every row.
+pub(crate) const PG_SWEEP_SQL: &str = "DELETE FROM contents c
+     WHERE NOT EXISTS (SELECT 1 FROM plans p WHERE p.body_hash = c.hash)
+       AND NOT EXISTS (SELECT 1 FROM plans p WHERE p.request_hash = c.hash)
+       AND NOT EXISTS (SELECT 1 FROM tasks t WHERE t.domain_hash = c.hash)
+       AND NOT EXISTS (SELECT 1 FROM tasks t WHERE t.problem_hash = c.hash)";
 
 /// Rows moved into contents per transaction (other writers wait for each one).
 const MOVE_BATCH: i64 = 256;

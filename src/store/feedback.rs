@@ -1,6 +1,6 @@
 //! Reports on how plans went, and the interactions they record (migration 0011).
 
-use super::backend::on_pool;
+use super::backend::{on_pool, text_in};
 use super::{Store, StoreError};
 use crate::engine::coalition::select::Outcome;
 use crate::feedback::{Report, Verdict};
@@ -63,8 +63,8 @@ impl Store {
                     Verdict::Failure => "failure",
                 })
                 .bind(report.step.map(|s| s as i64))
-                .bind(&report.agent)
-                .bind(&report.note)
+                .bind(report.agent.as_deref().map(|a| text_in(d, a)))
+                .bind(report.note.as_deref().map(|n| text_in(d, n)))
                 .fetch_one(&mut *tx)
                 .await?;
             for o in interactions {
@@ -73,10 +73,10 @@ impl Store {
                      VALUES ($1, $2, $3, $4, $5, $6)",
                 )
                 .bind(row.0)
-                .bind(domain)
-                .bind(&o.agent)
-                .bind(&o.action)
-                .bind(&o.what)
+                .bind(text_in(d, domain))
+                .bind(text_in(d, &o.agent))
+                .bind(text_in(d, &o.action))
+                .bind(text_in(d, &o.what))
                 .bind(o.success)
                 .execute(&mut *tx)
                 .await?;
@@ -110,7 +110,7 @@ impl Store {
                  WHERE domain = $1 ORDER BY id DESC LIMIT $2) AS latest
              ORDER BY id",
         )
-        .bind(domain)
+        .bind(text_in(d, domain))
         .bind(INTERACTIONS_READ)
         .fetch_all(pool)
         .await?);

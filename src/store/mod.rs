@@ -105,7 +105,7 @@ pub fn check_url(url: &str) -> Result<(), String> {
     } else {
         Err(format!(
             "{}: expected a SQLite URL such as sqlite://hiermap.db or a PostgreSQL one such as postgres://USER@HOST/DB",
-            postgres::redacted(url)
+            postgres::hide_password(url)
         ))
     }
 }
@@ -311,35 +311,44 @@ impl Store {
             "INSERT INTO plans (task_id, status, length, planning_ms, reused, body_hash, stats, kind, name, created_at, finished_at{body})
              VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, {now}, {now}{no_body}) RETURNING id"
         );
-        let id = on_pool!(&self.pool, |pool, d| {
-            // A transaction object rolls back if it is dropped (an error, a cancelled future),
-            // so a connection never returns to the pool inside an open transaction.
-            let mut conn = pool.begin_with(d.begin_write()).await?;
-            for t in [&domain, &problem, &halves.body] {
-                contents::put((&mut *conn).into(), t).await?;
+        // A conflict with another server's transaction (PostgreSQL) is made again.
+        let mut tries = 0;
+        let id = loop {
+            let attempt = on_pool!(&self.pool, |pool, d| async {
+                // A transaction object rolls back if it is dropped (an error, a cancelled future),
+                // so a connection never returns to the pool inside an open transaction.
+                let mut conn = pool.begin_with(d.begin_write()).await?;
+                for t in [&domain, &problem, &halves.body] {
+                    contents::put((&mut *conn).into(), t).await?;
+                }
+                let task_id = contents::task_id((&mut *conn).into(), kind, &domain, &problem).await?;
+                let plan_id: i64 = sqlx::query_scalar(&insert)
+                    .bind(task_id)
+                    .bind(status.as_str().unwrap_or("").to_string())
+                    .bind(plan.steps.len() as i64)
+                    .bind(plan.stats.planning_ms)
+                    .bind(plan.stats.reused)
+                    .bind(&halves.body.hash)
+                    .bind(&halves.stats)
+                    .bind(kind)
+                    .bind(&plan.problem)
+                    .fetch_one(&mut *conn)
+                    .await?;
+                for id in &plan.stats.precedents_used {
+                    sqlx::query(BUMP_USED_SQL).bind(id).execute(&mut *conn).await?;
+                }
+                for p in precedents {
+                    insert_precedent((&mut *conn).into(), p).await?;
+                }
+                conn.commit().await?;
+                Ok::<i64, sqlx::Error>(plan_id)
             }
-            let task_id = contents::task_id((&mut *conn).into(), kind, &domain, &problem).await?;
-            let plan_id: i64 = sqlx::query_scalar(&insert)
-                .bind(task_id)
-                .bind(status.as_str().unwrap_or("").to_string())
-                .bind(plan.steps.len() as i64)
-                .bind(plan.stats.planning_ms)
-                .bind(plan.stats.reused)
-                .bind(&halves.body.hash)
-                .bind(&halves.stats)
-                .bind(kind)
-                .bind(&plan.problem)
-                .fetch_one(&mut *conn)
-                .await?;
-            for id in &plan.stats.precedents_used {
-                sqlx::query(BUMP_USED_SQL).bind(id).execute(&mut *conn).await?;
+            .await);
+            match attempt {
+                Err(e) if backend::is_retryable(&e) && tries < backend::RETRIES => tries += 1,
+                r => break r?,
             }
-            for p in precedents {
-                insert_precedent((&mut *conn).into(), p).await?;
-            }
-            conn.commit().await?;
-            plan_id
-        });
+        };
         self.remember_made(precedents);
         Ok(id)
     }
@@ -433,18 +442,19 @@ pub(crate) async fn insert_precedent(conn: backend::Conn<'_>, p: &Precedent) -> 
     let id = precedent_id(p);
     let j = |v: &dyn erased::Json| v.json();
     on_conn!(conn, |c, d| {
+        let (goal_key, start_key) = (p.goal_key(), p.start_key());
         let saved: i64 = sqlx::query_scalar(INSERT_PRECEDENT_SQL)
             .bind(&id)
-            .bind(&p.domain)
+            .bind(backend::text_in(d, &p.domain))
             .bind(j(&p.roles))
             .bind(j(&p.conditions))
             .bind(j(&p.effects))
             .bind(j(&p.columns))
-            .bind(p.goal_key())
-            .bind(&p.label)
+            .bind(backend::text_in(d, &goal_key))
+            .bind(backend::text_in(d, &p.label))
             .bind(p.words.as_ref().map(|w| j(w)).unwrap_or_default())
             .bind(j(&p.keys()))
-            .bind(p.start_key())
+            .bind(backend::text_in(d, &start_key))
             .fetch_one(&mut *c)
             .await?;
         index_keys(c.into(), &id, p).await?;
@@ -460,14 +470,14 @@ pub(crate) async fn index_keys(conn: backend::Conn<'_>, id: &str, p: &Precedent)
         for key in &keys {
             sqlx::query(INSERT_KEY_SQL)
                 .bind(id)
-                .bind(&p.domain)
-                .bind(key)
+                .bind(backend::text_in(d, &p.domain))
+                .bind(backend::text_in(d, key))
                 .execute(&mut *c)
                 .await?;
         }
         if p.is_part() {
             sqlx::query(INSERT_KEYSET_SQL)
-                .bind(&p.domain)
+                .bind(backend::text_in(d, &p.domain))
                 .bind(serde_json::to_string(&keys).expect("keys serialise"))
                 .execute(&mut *c)
                 .await?;

@@ -1,19 +1,17 @@
 //! The writer of a PostgreSQL base's plan rows: a task on the store's runtime that takes the
 //! same writes as SQLite's writer thread (see `writer`), in the order they were sent, and
 //! commits whatever has gathered in one transaction. A batch that fails is rolled back and
-//! each write made again alone; a write that another server's transaction aborted (a
-//! deadlock, a serialization failure) is made again, a few times.
+//! each write made again alone; a write that another transaction aborted (a deadlock, a
+//! serialization failure) or whose task or text another removed meanwhile is made again, a
+//! few times.
 
-use super::backend::Conn;
+use super::backend::{Conn, pg_text};
 use super::contents::{self, Text};
 use super::writer::{BATCH, Done, Finish, Op, PlanSlot, answer, resolve};
 use super::{INSERT_ORIGIN_SQL, StoreError, insert_precedent};
 use crate::engine::experience::precedent_id;
 use sqlx::{PgConnection, PgPool};
 use tokio::sync::mpsc;
-
-/// How many times a write aborted by a conflict with another server is made again.
-const RETRIES: usize = 5;
 
 /// The plan row of a posted task, without its texts (in contents).
 const CREATE_SQL: &str = concat!(
@@ -130,7 +128,12 @@ async fn write(pool: &PgPool, batch: Vec<Op>) {
         let mut tries = 0;
         let r = loop {
             match all(pool, std::slice::from_ref(&op)).await {
-                Err(e) if super::backend::is_retryable(&e) && tries < RETRIES => tries += 1,
+                Err(e)
+                    if (super::backend::is_retryable(&e) || super::backend::is_gone_reference(&e))
+                        && tries < super::backend::RETRIES =>
+                {
+                    tries += 1
+                }
                 r => break r.map(|mut d| d.remove(0)),
             }
         };
@@ -149,7 +152,8 @@ async fn all(pool: &PgPool, ops: &[Op]) -> Result<Vec<Done>, sqlx::Error> {
         done.push(one(&mut tx, op, &mut made, &mut uses).await?);
     }
     if !uses.is_empty() {
-        // In id order, so that two servers' commits lock shared rows in one order.
+        // In id order (a deadlock with another server's commit is still possible, through the
+        // precedents the batch's plans left, and is retried).
         let (ids, counts): (Vec<&str>, Vec<i64>) = uses.into_iter().unzip();
         sqlx::query(USES_SQL).bind(ids).bind(counts).execute(&mut *tx).await?;
     }
@@ -171,13 +175,13 @@ async fn one<'o>(
         Op::Create(p, _) => {
             let row: Option<(i64, String)> = sqlx::query_as(CREATE_ONE_SQL)
                 .bind(&p.domain.hash)
-                .bind(&p.domain.text)
+                .bind(pg_text(&p.domain.text))
                 .bind(&p.problem.hash)
-                .bind(&p.problem.text)
+                .bind(pg_text(&p.problem.text))
                 .bind(&p.request.hash)
-                .bind(&p.request.text)
+                .bind(pg_text(&p.request.text))
                 .bind(&p.kind)
-                .bind(without_nul(&p.name))
+                .bind(pg_text(&p.name))
                 .bind(&p.owner)
                 .fetch_optional(&mut *conn)
                 .await?;
@@ -191,7 +195,7 @@ async fn one<'o>(
             let task_id = contents::task_id(Conn::from(&mut *conn), &p.kind, &p.domain, &p.problem).await?;
             let row: (i64, String) = sqlx::query_as(CREATE_SQL)
                 .bind(task_id)
-                .bind(without_nul(&p.name))
+                .bind(pg_text(&p.name))
                 .bind(&p.kind)
                 .bind(&p.request.hash)
                 .bind(&p.owner)
@@ -241,9 +245,9 @@ async fn finish(conn: &mut PgConnection, f: &Finish, made: &[(PlanSlot, i64)]) -
         .bind(f.reused)
         .bind(body_hash)
         .bind(stats)
-        .bind(f.error.as_deref().map(without_nul))
+        .bind(f.error.as_deref().map(pg_text))
         .bind(body_hash)
-        .bind(body)
+        .bind(body.map(|b| pg_text(b)))
         .fetch_one(&mut *conn)
         .await?;
     let done = finished == 1;
@@ -260,22 +264,12 @@ async fn finish(conn: &mut PgConnection, f: &Finish, made: &[(PlanSlot, i64)]) -
     Ok(Done::Finished(done))
 }
 
-/// A name or a message as PostgreSQL's text can hold it: a NUL (which the API refuses in
-/// names, but a message may quote) becomes U+FFFD.
-fn without_nul(s: &str) -> std::borrow::Cow<'_, str> {
-    if s.contains('\0') {
-        std::borrow::Cow::Owned(s.replace('\0', "\u{FFFD}"))
-    } else {
-        std::borrow::Cow::Borrowed(s)
-    }
-}
-
 /// Keeps `texts` in contents in one statement.
 async fn put(conn: &mut PgConnection, texts: &[&Text]) -> Result<(), sqlx::Error> {
     let sql = put_many_sql(texts.len());
     let mut q = sqlx::query(&sql);
     for t in texts {
-        q = q.bind(&t.hash).bind(&t.text);
+        q = q.bind(&t.hash).bind(pg_text(&t.text));
     }
     q.execute(conn).await?;
     Ok(())

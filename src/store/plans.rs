@@ -237,7 +237,7 @@ impl Store {
             .bind(f.before)
             .bind(f.status.map(Status::name))
             .bind(f.kind.map(PlanKind::name))
-            .bind(&f.q)
+            .bind(f.q.as_deref().map(|q| super::backend::text_in(d, q)))
             .bind(limit + 1)
             .fetch_all(pool)
             .await?);
@@ -257,10 +257,7 @@ impl Store {
                 .fetch_optional(&mut *tx)
                 .await?;
             if let Some(t) = task {
-                sqlx::query(super::contents::DROP_UNUSED_TASK_SQL)
-                    .bind(t)
-                    .execute(&mut *tx)
-                    .await?;
+                super::contents::drop_unused_task((&mut *tx).into(), t).await?;
             }
             tx.commit().await?;
             task

@@ -24,7 +24,9 @@ pub async fn connect_and_migrate(url: &str, options: &[(&str, &str)]) -> Result<
         .map_err(open)?
         .options(options.iter().copied());
     let pool = PgPoolOptions::new()
-        .max_connections(8)
+        // The writer, each planning thread's retrieval, the heartbeat and the readers of the
+        // API share these.
+        .max_connections(16)
         // A server that is not there fails the open within this, rather than sqlx's 30 s.
         .acquire_timeout(std::time::Duration::from_secs(10))
         .connect_with(opts)
@@ -77,15 +79,35 @@ pub fn redacted(url: &str) -> String {
     if !is_postgres(url) {
         return url.to_string();
     }
-    match (url.find("://"), url.rfind('@')) {
+    hide_password(url)
+}
+
+/// `url` with the password of its authority (`user:PASS@`) and of a `password=` setting in its
+/// query replaced by `***`, whatever its scheme.
+pub fn hide_password(url: &str) -> String {
+    let (head, query) = url.split_once('?').map_or((url, None), |(h, q)| (h, Some(q)));
+    let head = match (head.find("://"), head.rfind('@')) {
         (Some(scheme), Some(at)) if at > scheme => {
-            let user_pass = &url[scheme + 3..at];
+            let user_pass = &head[scheme + 3..at];
             match user_pass.split_once(':') {
-                Some((user, _)) => format!("{}{user}:***{}", &url[..scheme + 3], &url[at..]),
-                None => url.to_string(),
+                Some((user, _)) => format!("{}{user}:***{}", &head[..scheme + 3], &head[at..]),
+                None => head.to_string(),
             }
         }
-        _ => url.to_string(),
+        _ => head.to_string(),
+    };
+    match query {
+        None => head,
+        Some(q) => {
+            let settings: Vec<String> = q
+                .split('&')
+                .map(|kv| match kv.split_once('=') {
+                    Some((k, _)) if k.eq_ignore_ascii_case("password") => format!("{k}=***"),
+                    _ => kv.to_string(),
+                })
+                .collect();
+            format!("{head}?{}", settings.join("&"))
+        }
     }
 }
 
@@ -103,6 +125,11 @@ mod tests {
         assert_eq!(redacted("postgres://u@h/db"), "postgres://u@h/db");
         assert_eq!(redacted("postgres://h/db"), "postgres://h/db");
         assert_eq!(redacted("sqlite:///a:b@c.db"), "sqlite:///a:b@c.db");
+        assert_eq!(
+            redacted("postgres://u@h/db?sslmode=disable&password=secret"),
+            "postgres://u@h/db?sslmode=disable&password=***"
+        );
+        assert_eq!(hide_password("postgress://u:secret@h/db"), "postgress://u:***@h/db");
         assert_eq!(database_url("postgres://u@h:5/db", "t_1"), "postgres://u@h:5/t_1");
         assert_eq!(
             database_url("postgres://u@h/db?sslmode=disable", "x"),

@@ -4,7 +4,7 @@
 //! kept: its interactions are experience later plans read.
 
 use super::backend::{on_pool, pg_time};
-use super::contents::SWEEP_SQL;
+use super::contents::{PG_SWEEP_SQL, SWEEP_SQL};
 use super::{Store, StoreError};
 
 /// What retention keeps; `None` keeps everything of that kind.
@@ -73,7 +73,7 @@ impl Store {
              RETURNING task_id"
             ),
         );
-        let days = r.days.map(i64::from);
+        let days = r.days.map(|n| i64::from(n.min(super::admin::MAX_DAYS)));
         let tasks: Vec<i64> = on_pool!(&self.pool, |pool, d| {
             let mut tx = pool.begin_with(d.begin_write()).await?;
             let tasks: Vec<i64> = sqlx::query_scalar(sql)
@@ -83,10 +83,7 @@ impl Store {
                 .fetch_all(&mut *tx)
                 .await?;
             for task in &tasks {
-                sqlx::query(super::contents::DROP_UNUSED_TASK_SQL)
-                    .bind(task)
-                    .execute(&mut *tx)
-                    .await?;
+                super::contents::drop_unused_task((&mut *tx).into(), *task).await?;
             }
             tx.commit().await?;
             tasks
@@ -98,7 +95,10 @@ impl Store {
     pub async fn sweep_contents(&self) -> Result<u64, StoreError> {
         Ok(on_pool!(&self.pool, |pool, d| {
             let mut tx = pool.begin_with(d.begin_write()).await?;
-            let n = sqlx::query(SWEEP_SQL).execute(&mut *tx).await?.rows_affected();
+            let n = sqlx::query(d.pick(SWEEP_SQL, PG_SWEEP_SQL))
+                .execute(&mut *tx)
+                .await?
+                .rows_affected();
             tx.commit().await?;
             n
         }))
@@ -332,6 +332,27 @@ mod tests {
             max_plans: None,
         };
         assert_eq!(store.retain(&four_days).await.unwrap(), 0);
+    }
+
+    /// A plan posted while the last plan of its task is deleted keeps its row: the task is
+    /// not deleted from under it (on PostgreSQL the deletion's check and the writer's insert
+    /// run in transactions of their own, at once).
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_plan_posted_while_its_tasks_last_plan_is_deleted_stays() {
+        let dir = tempfile::tempdir().unwrap();
+        for url in fixture::bases(&dir, "race").await {
+            let store = Store::open(&url).await.unwrap();
+            let mut last = post(&store, "same", true).await;
+            for round in 0..40 {
+                let (deleted, posted) = tokio::join!(store.delete_plan(last), post(&store, "same", round % 2 == 0));
+                assert!(deleted.unwrap(), "round {round}");
+                let row = store.plan_row(posted).await.unwrap();
+                assert!(row.is_some(), "{url} round {round}: plan {posted} was acknowledged");
+                assert_eq!(count(&store, "tasks").await, 1);
+                last = posted;
+            }
+            store.close().await;
+        }
     }
 
     /// A base written before contents existed: texts inline, the request in its own table,

@@ -227,11 +227,11 @@ impl Retrieval {
     async fn read_postgres(&self, pool: &PgPool, wanted: &Wanted<'_>) -> Result<Vec<Arc<Precedent>>, StoreError> {
         let keys = serde_json::to_string(wanted.goal_keys).expect("keys serialise");
         let ids: String = sqlx::query_scalar(PG_CANDIDATES_SQL)
-            .bind(wanted.domain)
-            .bind(wanted.goal_key)
+            .bind(super::backend::pg_text(wanted.domain))
+            .bind(super::backend::pg_text(wanted.goal_key))
             .bind(keys)
             .bind(wanted.limit as i64)
-            .bind(wanted.start_key)
+            .bind(wanted.start_key.map(super::backend::pg_text))
             .fetch_one(pool)
             .await?;
         let ids: Vec<String> =

@@ -427,16 +427,13 @@ mod tests {
 
     async fn batched_writes_on(url: &str) {
         let store = Store::open(url).await.unwrap();
-        // Quotes, a NUL (which PostgreSQL's text cannot hold), a backslash, non-ASCII and
-        // SQL-looking text come back as written.
-        let nul = if store.dialect() == crate::store::backend::Dialect::Sqlite {
-            "a\0b"
-        } else {
-            "a\u{1}b"
-        };
+        // Quotes, a NUL, a backslash, non-ASCII and SQL-looking text come back as written
+        // (PostgreSQL's text cannot hold a NUL: U+FFFD stands in its place there).
+        let pg = store.dialect() == crate::store::backend::Dialect::Postgres;
+        let kept = |s: &str| if pg { s.replace('\0', "\u{FFFD}") } else { s.to_string() };
         let names = [
             "it's".to_string(),
-            nul.to_string(),
+            "a\0b".to_string(),
             "'); DROP TABLE plans; --".to_string(),
             "\\ é ✓ \"x\"".to_string(),
         ];
@@ -471,10 +468,11 @@ mod tests {
         while let Some(r) = set.join_next().await {
             let (id, name, request) = r.unwrap();
             let row = store.plan_row(id).await.unwrap().unwrap();
-            assert_eq!(row.name, name);
-            assert_eq!(row.request, request);
+            assert_eq!(row.name, kept(&name));
+            // (A request the API took is JSON, which holds no raw NUL; this one does.)
+            assert_eq!(row.request, kept(&request));
             assert_eq!(row.status, super::super::Status::Failed);
-            assert_eq!(row.error.as_deref(), Some(format!("why {name}").as_str()));
+            assert_eq!(row.error.as_deref(), Some(kept(&format!("why {name}")).as_str()));
             assert!(row.finished_at.is_some());
             ids.push(id);
         }
