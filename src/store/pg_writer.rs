@@ -7,7 +7,7 @@
 
 use super::backend::{Conn, pg_text};
 use super::contents::{self, Text};
-use super::writer::{BATCH, Done, Finish, Op, PlanSlot, answer, resolve};
+use super::writer::{BATCH, Done, Finish, Op, PlanSlot, answer, gather, resolve};
 use super::{INSERT_ORIGIN_SQL, StoreError, insert_precedent};
 use crate::engine::experience::precedent_id;
 use sqlx::{PgConnection, PgPool};
@@ -90,19 +90,7 @@ async fn run(pool: PgPool, mut rx: mpsc::UnboundedReceiver<Op>) {
     let mut closing = None;
     while closing.is_none() {
         let Some(op) = rx.recv().await else { break };
-        let mut next = Some(op);
-        while let Some(op) = next.take() {
-            match op {
-                Op::Close(reply) => {
-                    closing = Some(reply);
-                    break;
-                }
-                op => batch.push(op),
-            }
-            if batch.len() < BATCH {
-                next = rx.try_recv().ok();
-            }
-        }
+        closing = gather(op, &mut rx, &mut batch);
         if !batch.is_empty() {
             write(&pool, std::mem::take(&mut batch)).await;
         }

@@ -182,24 +182,32 @@ struct Checkpointer {
     gate: Arc<Mutex<()>>,
 }
 
+/// Gathers into `batch` the write `first` and those queued behind it, at most [`BATCH`];
+/// gives the reply of a close met among them (the writes after it are not taken).
+pub(super) fn gather(
+    first: Op,
+    rx: &mut mpsc::UnboundedReceiver<Op>,
+    batch: &mut Vec<Op>,
+) -> Option<oneshot::Sender<()>> {
+    let mut next = Some(first);
+    while let Some(op) = next.take() {
+        match op {
+            Op::Close(reply) => return Some(reply),
+            op => batch.push(op),
+        }
+        if batch.len() < BATCH {
+            next = rx.try_recv().ok();
+        }
+    }
+    None
+}
+
 fn run(mut conn: Connection, mut rx: mpsc::UnboundedReceiver<Op>, checkpointer: Option<Checkpointer>) {
     let mut batch = Vec::with_capacity(BATCH);
     let mut closing = None;
     while closing.is_none() {
         let Some(op) = rx.blocking_recv() else { break };
-        let mut next = Some(op);
-        while let Some(op) = next.take() {
-            match op {
-                Op::Close(reply) => {
-                    closing = Some(reply);
-                    break;
-                }
-                op => batch.push(op),
-            }
-            if batch.len() < BATCH {
-                next = rx.try_recv().ok();
-            }
-        }
+        closing = gather(op, &mut rx, &mut batch);
         if !batch.is_empty() {
             let _gate = checkpointer
                 .as_ref()

@@ -86,6 +86,11 @@ pub(crate) fn start_hard(s: &impl Api, seed: u64) -> i64 {
 }
 
 pub(crate) fn precedent_ids(s: &impl Api) -> BTreeSet<String> {
+    precedent_list(s).into_iter().collect()
+}
+
+/// The ids of the precedents as listed, in the list's order (one page of 500).
+pub(crate) fn precedent_list(s: &impl Api) -> Vec<String> {
     let r = s.get("/api/precedents?limit=500");
     assert_eq!(r.status, 200, "{}", r.text());
     let v = r.json();

@@ -5,7 +5,9 @@
 use crate::common::bin::{code, hiermap, stderr, stdout};
 use crate::common::server::{Api, Server};
 use crate::common::{fixture, fixture_path, plan_refs};
-use crate::http_api::{blocks_domain, created_id, precedent_ids, start_hard, tower, tower_renamed, used_precedents};
+use crate::http_api::{
+    blocks_domain, created_id, precedent_ids, precedent_list, start_hard, tower, tower_renamed, used_precedents,
+};
 use hiermap::store::postgres::connect_and_migrate;
 use hiermap::store::{Store, StoreError};
 use serde_json::json;
@@ -261,17 +263,7 @@ fn two_servers_on_one_database_share_experience_and_outlive_each_other() {
             });
         }
     });
-    let listed = |s: &Server| -> Vec<String> {
-        let v = s.get("/api/precedents?limit=500").json();
-        assert!(v["next_cursor"].is_null(), "{v}");
-        v["precedents"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|p| p["id"].as_str().unwrap().to_string())
-            .collect()
-    };
-    let (on_a, on_b) = (listed(&a), listed(&b));
+    let (on_a, on_b) = (precedent_list(&a), precedent_list(&b));
     assert_eq!(on_a, on_b, "both servers list the same precedents");
     let unique: BTreeSet<&String> = on_a.iter().collect();
     assert_eq!(unique.len(), on_a.len(), "each precedent once");
