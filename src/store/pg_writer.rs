@@ -7,7 +7,7 @@
 
 use super::backend::{Conn, pg_text};
 use super::contents::{self, Text};
-use super::writer::{BATCH, Done, Finish, Op, PlanSlot, answer, gather, resolve};
+use super::writer::{BATCH, Done, Finish, Op, PlanSlot, answer, answered, gather, resolve};
 use super::{INSERT_ORIGIN_SQL, StoreError, insert_precedent};
 use crate::engine::experience::precedent_id;
 use sqlx::{PgConnection, PgPool};
@@ -100,16 +100,12 @@ async fn run(pool: PgPool, mut rx: mpsc::UnboundedReceiver<Op>) {
     }
 }
 
-async fn write(pool: &PgPool, batch: Vec<Op>) {
+async fn write(pool: &PgPool, mut batch: Vec<Op>) {
     if batch.len() > 1 {
-        match all(pool, &batch).await {
-            Ok(done) => {
-                for (op, d) in batch.into_iter().zip(done) {
-                    answer(op, Ok(d));
-                }
-                return;
-            }
-            Err(e) => tracing::debug!(error = %e, writes = batch.len(), "a group commit failed; writing one by one"),
+        let committed = all(pool, &batch).await;
+        match answered(batch, committed) {
+            None => return,
+            Some(again) => batch = again,
         }
     }
     for op in batch {

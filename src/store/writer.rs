@@ -226,16 +226,29 @@ fn run(mut conn: Connection, mut rx: mpsc::UnboundedReceiver<Op>, checkpointer: 
     }
 }
 
-fn write(conn: &mut Connection, batch: Vec<Op>) {
-    if batch.len() > 1 {
-        match all(conn, &batch) {
-            Ok(done) => {
-                for (op, d) in batch.into_iter().zip(done) {
-                    answer(op, Ok(d));
-                }
-                return;
+/// Answers the writes of a batch that committed together, or gives the batch back when its
+/// commit failed (it is written again one by one).
+pub(super) fn answered<E: std::fmt::Display>(batch: Vec<Op>, committed: Result<Vec<Done>, E>) -> Option<Vec<Op>> {
+    match committed {
+        Ok(done) => {
+            for (op, d) in batch.into_iter().zip(done) {
+                answer(op, Ok(d));
             }
-            Err(e) => tracing::debug!(error = %e, writes = batch.len(), "a group commit failed; writing one by one"),
+            None
+        }
+        Err(e) => {
+            tracing::debug!(error = %e, writes = batch.len(), "a group commit failed; writing one by one");
+            Some(batch)
+        }
+    }
+}
+
+fn write(conn: &mut Connection, mut batch: Vec<Op>) {
+    if batch.len() > 1 {
+        let committed = all(conn, &batch);
+        match answered(batch, committed) {
+            None => return,
+            Some(again) => batch = again,
         }
     }
     for op in batch {
