@@ -10,7 +10,8 @@
 #
 # Environment: SCHEMATHESIS_MAX_EXAMPLES (per operation, default 60), SCHEMATHESIS_SEED
 # (default: a random seed, printed so a failure can be replayed), SCHEMATHESIS_MAX_TIME
-# (seconds, default 150).
+# (seconds, default 150), SCHEMATHESIS_DB (the server's base, default a temporary SQLite
+# file; a postgres:// URL fuzzes the server on PostgreSQL).
 set -euo pipefail
 
 if [ $# -ne 1 ] || [ ! -x "$1" ]; then
@@ -54,7 +55,8 @@ trap cleanup EXIT
 port="$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1]); s.close()')"
 base="http://127.0.0.1:$port"
 
-HIERMAP_LOG=warn "$bin" serve --addr "127.0.0.1:$port" --db "sqlite://$work/fuzz.db" --workers 2 \
+db="${SCHEMATHESIS_DB:-sqlite://$work/fuzz.db}"
+HIERMAP_LOG=warn "$bin" serve --addr "127.0.0.1:$port" --db "$db" --workers 2 \
   --grace-s 2 >"$work/server.log" 2>&1 &
 server_pid=$!
 

@@ -6,7 +6,7 @@
 //! are exported and imported without any change here. The structural columns are written
 //! exactly as [`Store::save`] writes them.
 
-use super::backend::{Dialect, on_pool, pg_time};
+use super::backend::{Dialect, on_pool, pg_time, text_in};
 use super::contents::{PlanHalves, Text, join_plan};
 use super::{Store, StoreError};
 use crate::engine::budget::Budget;
@@ -578,8 +578,8 @@ impl Store {
         );
         let rows: Vec<(String, String, i64, i64, i64, i64, String)> =
             on_pool!(&self.pool, |pool, d| sqlx::query_as(sql)
-                .bind(q.domain.as_deref())
-                .bind(q.cursor.as_deref())
+                .bind(q.domain.as_deref().map(|s| text_in(d, s)))
+                .bind(q.cursor.as_deref().map(|s| text_in(d, s)))
                 .bind(i64::from(limit) + 1)
                 .fetch_all(pool)
                 .await?);
@@ -784,9 +784,10 @@ impl Store {
                     .fetch_optional(&mut *tx)
                     .await?;
                 let [roles, conditions, effects, columns] = structural(p);
+                let (goal_key, start_key) = (p.goal_key(), p.start_key());
                 sqlx::query(&upsert)
                     .bind(&sp.id)
-                    .bind(&p.domain)
+                    .bind(text_in(d, &p.domain))
                     .bind(roles)
                     .bind(conditions)
                     .bind(effects)
@@ -794,8 +795,8 @@ impl Store {
                     .bind(sp.saved)
                     .bind(sp.used)
                     .bind(&sp.created_at)
-                    .bind(p.goal_key())
-                    .bind(&p.label)
+                    .bind(text_in(d, &goal_key))
+                    .bind(text_in(d, &p.label))
                     .bind(
                         p.words
                             .as_ref()
@@ -803,7 +804,7 @@ impl Store {
                             .unwrap_or_default(),
                     )
                     .bind(serde_json::to_string(&p.keys()).expect("keys serialise"))
-                    .bind(p.start_key())
+                    .bind(text_in(d, &start_key))
                     .execute(&mut *tx)
                     .await?;
                 sqlx::query("DELETE FROM precedent_keys WHERE precedent_id = $1")
@@ -845,7 +846,7 @@ impl Store {
                     .bind(&halves.body.hash)
                     .bind(&halves.stats)
                     .bind(&r.kind)
-                    .bind(&r.problem)
+                    .bind(text_in(d, &r.problem))
                     .bind(&r.created_at)
                     .execute(&mut *tx)
                     .await?;

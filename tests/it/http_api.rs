@@ -607,6 +607,16 @@ fn plans_are_validated() {
     let r = s.post_json("/api/tasks", &named);
     assert_eq!(r.status, 422, "{}", r.text());
     assert_eq!(r.error()["details"]["path"], "$.name");
+    // Filters, cursors and ids holding one find nothing, on either base.
+    for path in [
+        "/api/plans?q=a%00b",
+        "/api/precedents?domain=%00d",
+        "/api/precedents?cursor=%00",
+    ] {
+        let r = s.get(path);
+        assert_eq!(r.status, 200, "{path}: {}", r.text());
+    }
+    assert_eq!(s.get("/api/precedents/a%00b").status, 404);
 }
 
 #[test]
