@@ -95,17 +95,17 @@ impl Dialect {
     }
 }
 
-/// Runs `$body` with `$p` the concrete sqlx pool of `$pool` and `$d` its [`Dialect`]: one
-/// body, compiled once per driver.
-macro_rules! on_pool {
-    ($pool:expr, |$p:ident, $d:ident| $body:expr) => {
-        match $pool {
-            $crate::store::backend::Pool::Sqlite($p) => {
+/// Runs `$body` with `$x` the concrete value inside `$e` (a [`Pool`] or a [`Conn`], named by
+/// `$enum`) and `$d` its [`Dialect`]: one body, compiled once per driver.
+macro_rules! on_backend {
+    ($enum:ident, $e:expr, |$x:ident, $d:ident| $body:expr) => {
+        match $e {
+            $crate::store::backend::$enum::Sqlite($x) => {
                 #[allow(unused_variables)]
                 let $d = $crate::store::backend::Dialect::Sqlite;
                 $body
             }
-            $crate::store::backend::Pool::Postgres($p) => {
+            $crate::store::backend::$enum::Postgres($x) => {
                 #[allow(unused_variables)]
                 let $d = $crate::store::backend::Dialect::Postgres;
                 $body
@@ -113,23 +113,20 @@ macro_rules! on_pool {
         }
     };
 }
+pub(crate) use on_backend;
+
+/// [`on_backend!`] of a [`Pool`]: `$p` the concrete sqlx pool.
+macro_rules! on_pool {
+    ($pool:expr, |$p:ident, $d:ident| $body:expr) => {
+        $crate::store::backend::on_backend!(Pool, $pool, |$p, $d| $body)
+    };
+}
 pub(crate) use on_pool;
 
-/// [`on_pool!`] of one connection ([`Conn`]).
+/// [`on_backend!`] of a [`Conn`]: `$c` the concrete connection.
 macro_rules! on_conn {
     ($conn:expr, |$c:ident, $d:ident| $body:expr) => {
-        match $conn {
-            $crate::store::backend::Conn::Sqlite($c) => {
-                #[allow(unused_variables)]
-                let $d = $crate::store::backend::Dialect::Sqlite;
-                $body
-            }
-            $crate::store::backend::Conn::Postgres($c) => {
-                #[allow(unused_variables)]
-                let $d = $crate::store::backend::Dialect::Postgres;
-                $body
-            }
-        }
+        $crate::store::backend::on_backend!(Conn, $conn, |$c, $d| $body)
     };
 }
 pub(crate) use on_conn;

@@ -234,18 +234,13 @@ impl Retrieval {
             .bind(wanted.start_key.map(super::backend::pg_text))
             .fetch_one(pool)
             .await?;
-        let ids: Vec<String> =
-            serde_json::from_str(&ids).map_err(|e| StoreError::Corrupt(format!("candidate ids: {e}")))?;
+        let ids = candidate_ids(&ids)?;
         let missing: Vec<String> = self.missing(&ids).into_iter().cloned().collect();
         if !missing.is_empty() {
             let rows = sqlx::query(PG_MISSING_SQL).bind(&missing).fetch_all(pool).await?;
             let mut decoded = vec![];
             for r in &rows {
-                let id: String = r.try_get("id")?;
-                let p = super::usable(precedent_of(wanted.domain, KnownId::new(id.clone()), &|name| {
-                    Ok(r.try_get(name)?)
-                }));
-                decoded.push((id, p));
+                decoded.push(decode(wanted.domain, r.try_get("id")?, &|name| Ok(r.try_get(name)?)));
             }
             self.remember(decoded);
         }
@@ -286,25 +281,31 @@ impl Retrieval {
             ],
             |r| r.get(0),
         )?;
-        let ids: Vec<String> =
-            serde_json::from_str(&ids).map_err(|e| StoreError::Corrupt(format!("candidate ids: {e}")))?;
+        let ids = candidate_ids(&ids)?;
         let missing = self.missing(&ids);
         if !missing.is_empty() {
             let mut stmt = conn.prepare_cached(MISSING_SQL)?;
             let mut rows = stmt.query([serde_json::to_string(&missing).expect("ids serialise")])?;
             let mut decoded = vec![];
             while let Some(r) = rows.next()? {
-                let id: String = r.get("id")?;
-                // Kept even when skipped (`None`), so a refused row is not read again.
-                let p = super::usable(precedent_of(wanted.domain, KnownId::new(id.clone()), &|name| {
-                    Ok(r.get(name)?)
-                }));
-                decoded.push((id, p));
+                decoded.push(decode(wanted.domain, r.get("id")?, &|name| Ok(r.get(name)?)));
             }
             self.remember(decoded);
         }
         Ok(self.cached(&ids))
     }
+}
+
+/// The candidates' ids from the query's one JSON array.
+fn candidate_ids(text: &str) -> Result<Vec<String>, StoreError> {
+    serde_json::from_str(text).map_err(|e| StoreError::Corrupt(format!("candidate ids: {e}")))
+}
+
+/// The row of precedent `id` of `domain` (its columns read by `col`) decoded for the cache:
+/// kept even when skipped (`None`), so a refused row is not read again.
+fn decode(domain: &str, id: String, col: &dyn Fn(&str) -> Result<String, StoreError>) -> (String, Option<Precedent>) {
+    let p = super::usable(precedent_of(domain, KnownId::new(id.clone()), col));
+    (id, p)
 }
 
 impl Store {

@@ -14,7 +14,9 @@
 //! write (a plan's body and request are kilobytes).
 
 use super::contents::{self, PlanHalves, Text};
-use super::{INSERT_KEY_SQL, INSERT_KEYSET_SQL, INSERT_PRECEDENT_SQL, NOW, StoreError};
+use super::{
+    BUMP_USED_SQL, INSERT_KEY_SQL, INSERT_KEYSET_SQL, INSERT_ORIGIN_SQL, INSERT_PRECEDENT_SQL, NOW, StoreError,
+};
 use crate::engine::experience::{Precedent, precedent_id};
 use rusqlite::{Connection, OptionalExtension, TransactionBehavior, params};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -338,15 +340,11 @@ fn one(conn: &Connection, op: &Op, made: &mut Vec<(PlanSlot, i64)>) -> rusqlite:
                 .execute(params![id, f.status, f.length, ms, f.reused, body_hash, stats, f.error])?
                 == 1;
             if done {
-                let mut bump = conn.prepare_cached(
-                    "UPDATE precedents SET used = used + 1 WHERE id = ?1 AND used < 9223372036854775807",
-                )?;
+                let mut bump = conn.prepare_cached(BUMP_USED_SQL)?;
                 for used in &f.used {
                     bump.execute([used])?;
                 }
-                let mut origin = conn.prepare_cached(
-                    "INSERT OR IGNORE INTO precedent_origins (plan_id, precedent_id) VALUES (?1, ?2)",
-                )?;
+                let mut origin = conn.prepare_cached(INSERT_ORIGIN_SQL)?;
                 for p in &f.precedents {
                     origin.execute(params![id, insert_precedent(conn, p)?])?;
                 }
