@@ -170,10 +170,16 @@ pub async fn create(State(s): State<AppState>, ApiJson(req, raw): ApiJson<TaskRe
         memory_limit,
     };
     let request = std::str::from_utf8(&raw).unwrap_or_default();
-    let job = s.service.submit(parsed, name, opts, request, admission).await?;
+    let submitted = std::time::Instant::now();
+    let job = s.service.submit(parsed, name, opts, request, admission, wait).await?;
     let location = HeaderValue::from_str(&format!("/api/plans/{}", job.id())).expect("a path is a header value");
     let mut rx = job.subscribe();
-    let done = tokio::time::timeout(wait, rx.wait_for(|x| x.status.is_final())).await;
+    // The wait counts from the submission (the row's commit may have waited for the plan).
+    let done = tokio::time::timeout(
+        wait.saturating_sub(submitted.elapsed()),
+        rx.wait_for(|x| x.status.is_final()),
+    )
+    .await;
     let snapshot = match done {
         Ok(Ok(x)) => x.clone(),
         _ => job.snapshot(),

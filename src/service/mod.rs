@@ -474,7 +474,9 @@ impl Service {
     }
 
     /// Accepts a task: its row in the store (queued) and a place in the queue. `admission`
-    /// is the share of the memory budget taken for it ([`Service::admit`]).
+    /// is the share of the memory budget taken for it ([`Service::admit`]); `wait`, how long
+    /// the client waits for the plan (the row's commit may then wait a part of that for
+    /// the plan's finish, to write both at once: [`HOLD_MAX`]).
     pub async fn submit(
         &self,
         parsed: Parsed,
@@ -482,6 +484,7 @@ impl Service {
         opts: TaskOptions,
         request: &str,
         admission: Admission,
+        wait: Duration,
     ) -> Result<Arc<Job>, ServiceError> {
         if self.is_stopping() {
             return Err(ServiceError::ShuttingDown);
@@ -507,6 +510,7 @@ impl Service {
                 problem: &problem,
                 request,
                 owner: &self.0.instance,
+                hold: wait.div_f64(2.0).min(HOLD_MAX),
             },
             Some(slot.clone()),
         );
@@ -932,6 +936,10 @@ const MIN_LEASE: Duration = Duration::from_secs(1);
 pub const RETAIN_EVERY: Duration = Duration::from_secs(60);
 /// How long a stopping server waits, after the grace period, for finished plans' commits.
 const FINISH_WAIT: Duration = Duration::from_secs(5);
+/// How long a posted task's row may wait, at most, for the plan's finish to be committed
+/// with it (half the client's wait, if less): under load a plan waits for a planning
+/// thread for tens of milliseconds.
+pub const HOLD_MAX: Duration = Duration::from_millis(50);
 /// A plan still running after this long is recorded as running in the store.
 const RECORD_RUNNING_AFTER: Duration = Duration::from_millis(50);
 /// Progress updates of a running plan, at most one per this long.

@@ -1,7 +1,8 @@
 //! Texts stored once, by content address: a task's domain and problem, the request as
 //! posted, and a plan's JSON without its stats. Rows hold the SHA-256 of their texts, so the
 //! plans of identical posts share one copy; a plan's stats (timings that differ on every
-//! run) stay in its own row and are joined back when the plan is read.
+//! run) stay in its own row, without their default fields (`stats`), and are joined back when
+//! the plan is read.
 
 use super::StoreError;
 use super::backend::{Conn, on_conn};
@@ -99,7 +100,7 @@ impl PlanHalves {
         match whole.find(&field) {
             Some(at) => PlanHalves {
                 body: Text::new(format!("{}{}", &whole[..at], &whole[at + field.len()..])),
-                stats,
+                stats: super::stats::compact(&stats),
             },
             None => PlanHalves::of_text(&whole),
         }
@@ -124,12 +125,12 @@ impl PlanHalves {
             .unwrap_or(serde_json::Value::Null);
         PlanHalves {
             body: Text::new(v.to_string()),
-            stats: stats.to_string(),
+            stats: super::stats::compact(&stats.to_string()),
         }
     }
 }
 
-/// The plan's whole JSON from its halves: `stats` goes back in as the last field.
+/// The plan's whole JSON from its halves: `stats`, whole again, goes back in as the last field.
 pub(crate) fn join_plan(body: &str, stats: Option<&str>) -> Result<String, StoreError> {
     let Some(stats) = stats.filter(|s| *s != "null") else {
         return Ok(body.to_string());
@@ -140,6 +141,7 @@ pub(crate) fn join_plan(body: &str, stats: Option<&str>) -> Result<String, Store
         .filter(|b| b.starts_with('{'))
         .ok_or_else(|| StoreError::Corrupt("a stored plan body is not a JSON object".into()))?;
     let comma = if inner.trim_end() == "{" { "" } else { "," };
+    let stats = super::stats::expand(stats);
     Ok(format!("{inner}{comma}\"stats\":{stats}}}"))
 }
 

@@ -49,6 +49,7 @@ mod plans;
 pub mod postgres;
 mod retention;
 mod retrieval;
+mod stats;
 mod status;
 mod writer;
 pub use export::{EXPORT_CHUNK, ExportSink, ExportSummary};
@@ -234,7 +235,7 @@ impl Store {
         let pool = postgres::connect_and_migrate(url, options).await?;
         let store = Store {
             pool: backend::Pool::Postgres(pool.clone()),
-            retrieval: std::sync::Arc::new(retrieval::Retrieval::postgres(pool.clone())),
+            retrieval: std::sync::Arc::new(retrieval::Retrieval::postgres(&pool)),
             writer: pg_writer::spawn(pool),
             orphans: std::sync::Arc::new(std::sync::atomic::AtomicBool::new(true)),
         };

@@ -63,6 +63,11 @@ pub struct NewPlan<'a> {
     pub problem: &'a str,
     pub request: &'a str,
     pub owner: &'a str,
+    /// How long the row may wait for the plan's finish, to be written with it, finished,
+    /// in one commit (zero: committed with the writes gathered now). A client that waits
+    /// for the plan sees one commit instead of two; the row is committed by then either
+    /// way. PostgreSQL's writer holds rows; SQLite's, whose commits cost little, does not.
+    pub hold: std::time::Duration,
 }
 
 /// How a plan ended.
@@ -122,6 +127,7 @@ impl Store {
             problem: Text::new(p.problem.to_string()),
             request: Text::new(p.request.to_string()),
             owner: p.owner.to_string(),
+            hold_until: (!p.hold.is_zero()).then(|| std::time::Instant::now() + p.hold),
             slot,
         };
         let (tx, rx) = oneshot::channel();

@@ -130,6 +130,7 @@ mod tests {
                 problem,
                 request: &request,
                 owner: "me",
+                hold: std::time::Duration::ZERO,
             })
             .await
             .unwrap();

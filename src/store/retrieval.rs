@@ -22,7 +22,6 @@ use rusqlite::{Connection, OpenFlags};
 use rustc_hash::FxHashMap;
 use sqlx::{PgPool, Row};
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 
 /// Idle readers kept for reuse; a caller finding none opens one.
@@ -125,12 +124,32 @@ enum Readers {
         /// Idle readers; `None` once the store is closed.
         idle: Mutex<Option<Vec<Connection>>>,
     },
-    /// The store's PostgreSQL pool, and the runtime that drives its connections.
+    /// Connections of their own to a PostgreSQL base, each driven by a runtime of its own on
+    /// the planning thread that reads: a read through the store's pool would wait for the
+    /// server's runtime to poll its socket, and under load that runtime is busy with requests
+    /// (the planning threads idled, waiting for it, a millisecond a read).
     Postgres {
-        pool: PgPool,
-        runtime: tokio::runtime::Handle,
-        closed: AtomicBool,
+        opts: Box<sqlx::postgres::PgConnectOptions>,
+        /// Idle readers; `None` once the store is closed.
+        idle: Mutex<Option<Vec<PgReader>>>,
     },
+}
+
+/// A PostgreSQL reader: its connection and the single-threaded runtime that drives it.
+struct PgReader {
+    conn: sqlx::PgConnection,
+    /// Always there; taken when the reader is dropped.
+    runtime: Option<tokio::runtime::Runtime>,
+}
+
+impl Drop for PgReader {
+    fn drop(&mut self) {
+        // A runtime dropped in the normal way blocks, which panics in an async context (a
+        // store closed or dropped by the server's tasks).
+        if let Some(rt) = self.runtime.take() {
+            rt.shutdown_background();
+        }
+    }
 }
 
 impl Retrieval {
@@ -152,13 +171,12 @@ impl Retrieval {
         }
     }
 
-    /// The read side of a PostgreSQL base, read through `pool` on the current runtime.
-    pub(super) fn postgres(pool: PgPool) -> Retrieval {
+    /// The read side of a PostgreSQL base: readers connected as `pool`'s connections are.
+    pub(super) fn postgres(pool: &PgPool) -> Retrieval {
         Retrieval {
             readers: Readers::Postgres {
-                pool,
-                runtime: tokio::runtime::Handle::current(),
-                closed: AtomicBool::new(false),
+                opts: Box::new((*pool.connect_options()).clone()),
+                idle: Mutex::new(Some(vec![])),
             },
             cache: Mutex::default(),
         }
@@ -168,7 +186,7 @@ impl Retrieval {
     pub(super) fn close(&self) {
         match &self.readers {
             Readers::Sqlite { idle, .. } => drop(idle.lock().expect("readers lock").take()),
-            Readers::Postgres { closed, .. } => closed.store(true, Ordering::Release),
+            Readers::Postgres { idle, .. } => drop(idle.lock().expect("readers lock").take()),
         }
     }
 
@@ -215,16 +233,43 @@ impl Retrieval {
                 Self::give_back(idle, conn);
                 result
             }
-            Readers::Postgres { pool, runtime, closed } => {
-                if closed.load(Ordering::Acquire) {
-                    return Err(StoreError::Closed);
+            Readers::Postgres { opts, idle } => {
+                let mut reader = match idle.lock().expect("readers lock").as_mut() {
+                    None => return Err(StoreError::Closed),
+                    Some(idle) => idle.pop(),
+                };
+                if reader.is_none() {
+                    let runtime = tokio::runtime::Builder::new_current_thread()
+                        .enable_all()
+                        .build()
+                        .map_err(|e| StoreError::Sql(sqlx::Error::Io(e)))?;
+                    let conn = runtime.block_on(sqlx::ConnectOptions::connect(&**opts))?;
+                    reader = Some(PgReader {
+                        conn,
+                        runtime: Some(runtime),
+                    });
                 }
-                runtime.block_on(self.read_postgres(pool, wanted))
+                let mut reader = reader.expect("a reader");
+                let PgReader { runtime, conn } = &mut reader;
+                let runtime = runtime.as_ref().expect("a reader's runtime");
+                let result = runtime.block_on(self.read_postgres(conn, wanted));
+                // A reader whose read failed may have lost its connection: it is not kept.
+                if result.is_ok()
+                    && let Some(idle) = idle.lock().expect("readers lock").as_mut()
+                    && idle.len() < IDLE_LIMIT
+                {
+                    idle.push(reader);
+                }
+                result
             }
         }
     }
 
-    async fn read_postgres(&self, pool: &PgPool, wanted: &Wanted<'_>) -> Result<Vec<Arc<Precedent>>, StoreError> {
+    async fn read_postgres(
+        &self,
+        conn: &mut sqlx::PgConnection,
+        wanted: &Wanted<'_>,
+    ) -> Result<Vec<Arc<Precedent>>, StoreError> {
         let keys = serde_json::to_string(wanted.goal_keys).expect("keys serialise");
         let ids: String = sqlx::query_scalar(PG_CANDIDATES_SQL)
             .bind(super::backend::pg_text(wanted.domain))
@@ -232,12 +277,12 @@ impl Retrieval {
             .bind(keys)
             .bind(wanted.limit as i64)
             .bind(wanted.start_key.map(super::backend::pg_text))
-            .fetch_one(pool)
+            .fetch_one(&mut *conn)
             .await?;
         let ids = candidate_ids(&ids)?;
         let missing: Vec<String> = self.missing(&ids).into_iter().cloned().collect();
         if !missing.is_empty() {
-            let rows = sqlx::query(PG_MISSING_SQL).bind(&missing).fetch_all(pool).await?;
+            let rows = sqlx::query(PG_MISSING_SQL).bind(&missing).fetch_all(&mut *conn).await?;
             let mut decoded = vec![];
             for r in &rows {
                 decoded.push(decode(wanted.domain, r.try_get("id")?, &|name| Ok(r.try_get(name)?)));

@@ -54,6 +54,8 @@ pub(crate) struct Create {
     pub problem: Text,
     pub request: Text,
     pub owner: String,
+    /// Until when the row may wait for its finish (see `NewPlan::hold`).
+    pub hold_until: Option<std::time::Instant>,
     /// Filled in with the row's id once committed.
     pub slot: Option<PlanSlot>,
 }
@@ -433,6 +435,7 @@ mod tests {
             problem: name,
             request,
             owner: "me",
+            hold: std::time::Duration::ZERO,
         }
     }
 
@@ -521,6 +524,98 @@ mod tests {
         store.close().await;
         // Closed: writes fail instead of waiting for ever.
         assert!(store.create_plan(&new_plan("after", "{}")).await.is_err());
+    }
+
+    /// A create that may wait for its finish (`NewPlan::hold`) is committed with it as soon
+    /// as the finish comes (PostgreSQL: written once, finished), by its deadline without
+    /// one, and at once when the store closes.
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn held_creates_are_committed_with_their_finish_or_by_their_deadline() {
+        let dir = tempfile::tempdir().unwrap();
+        for url in crate::store::fixture::bases(&dir, "h").await {
+            held_creates_on(&url).await;
+        }
+    }
+
+    async fn held_creates_on(url: &str) {
+        use std::time::{Duration, Instant};
+        let store = Store::open(url).await.unwrap();
+        let pg = store.dialect() == crate::store::backend::Dialect::Postgres;
+        let held = |name: &'static str, hold: Duration| NewPlan {
+            hold,
+            ..new_plan(name, "{}")
+        };
+        let f = |error: &'static str| Finished {
+            status: super::super::Status::Failed,
+            plan: None,
+            error: Some(error),
+            precedents: &[],
+            count_uses: false,
+        };
+        // Finishes that come: the creates do not wait out their (long) hold.
+        let t0 = Instant::now();
+        let mut pending = vec![];
+        for k in 0..20 {
+            let slot = PlanSlot::default();
+            let created = store
+                .send_create(&held("finished", Duration::from_secs(60)), Some(slot.clone()))
+                .unwrap();
+            if k % 3 == 0 {
+                // A start queued behind a held create waits with it.
+                let start = store.start(PlanRef::Slot(slot.clone()));
+                drop(tokio::time::timeout(Duration::from_millis(1), start).await);
+            }
+            let finished = store.send_finish(PlanRef::Slot(slot.clone()), &f("done")).unwrap();
+            pending.push((created, finished));
+        }
+        for (created, finished) in pending {
+            let (id, _) = created.await.unwrap();
+            assert!(finished.await.unwrap());
+            let row = store.plan_row(id).await.unwrap().unwrap();
+            assert_eq!(row.status, super::super::Status::Failed);
+            assert_eq!(row.error.as_deref(), Some("done"));
+            if pg {
+                // Written once: created and finished by the same statement.
+                assert_eq!(row.finished_at.as_deref(), Some(row.created_at.as_str()), "{url}");
+            }
+        }
+        assert!(t0.elapsed() < Duration::from_secs(30), "{:?}", t0.elapsed());
+        // No finish: committed, queued, once its hold is over.
+        let slot = PlanSlot::default();
+        let t0 = Instant::now();
+        let created = store
+            .send_create(&held("alone", Duration::from_millis(300)), Some(slot.clone()))
+            .unwrap();
+        let (id, _) = tokio::time::timeout(Duration::from_secs(20), created)
+            .await
+            .expect("committed by its deadline")
+            .unwrap();
+        if pg {
+            assert!(t0.elapsed() >= Duration::from_millis(300), "{:?}", t0.elapsed());
+        }
+        assert_eq!(
+            store.plan_row(id).await.unwrap().unwrap().status,
+            super::super::Status::Queued
+        );
+        assert!(
+            store
+                .send_finish(PlanRef::Slot(slot), &f("later"))
+                .unwrap()
+                .await
+                .unwrap()
+        );
+        assert_eq!(
+            store.plan_row(id).await.unwrap().unwrap().error.as_deref(),
+            Some("later")
+        );
+        // Held when the store closes: committed before the close returns.
+        let created = store
+            .send_create(&held("closing", Duration::from_secs(60)), Some(PlanSlot::default()))
+            .unwrap();
+        let t0 = Instant::now();
+        store.close().await;
+        assert!(t0.elapsed() < Duration::from_secs(30));
+        assert!(created.await.is_ok());
     }
 
     /// Writes queued after a create name its row by slot before it commits: in the same

@@ -217,7 +217,14 @@ async fn snapshot(pool: &SqlitePool) -> Snapshot {
         .iter()
         .map(|(problem, body, stats)| {
             let mut plan: serde_json::Value = serde_json::from_str(body).expect("a stored plan body is JSON");
-            plan["stats"] = serde_json::from_str(stats).expect("stored stats are JSON");
+            // The row keeps only the stats' fields that differ from a default's.
+            let mut whole = serde_json::to_value(hiermap::engine::plan::PlanStats::default()).unwrap();
+            let stored: serde_json::Map<String, serde_json::Value> =
+                serde_json::from_str(stats).expect("stored stats are a JSON object");
+            for (k, v) in stored {
+                whole[k] = v;
+            }
+            plan["stats"] = whole;
             let plan: Plan = serde_json::from_value(plan).expect("a stored plan body is plan JSON");
             assert_eq!(&plan.problem, problem);
             plan
