@@ -131,7 +131,7 @@ pub(crate) fn spawn(conn: Connection, checkpoint: Option<Connection>) -> std::io
 }
 
 /// How often the checkpointing thread copies committed pages from the WAL into the base.
-const CHECKPOINT_EVERY: std::time::Duration = std::time::Duration::from_millis(250);
+const CHECKPOINT_EVERY: std::time::Duration = std::time::Duration::from_millis(50);
 
 /// Checkpoints the base every [`CHECKPOINT_EVERY`] until `stop`. SQLite's own checkpoint
 /// runs inside the commit that crosses 1000 WAL pages: under load that commit, and every
@@ -170,7 +170,7 @@ fn checkpoints(conn: Connection, stop: &AtomicBool, gate: &Mutex<()>) {
 }
 
 /// The size past which the WAL is started over.
-pub(crate) const WAL_CAP: u64 = 32 << 20;
+pub(crate) const WAL_CAP: u64 = 16 << 20;
 
 /// The size SQLite cuts the WAL file back to when it starts it over: above the cap, so
 /// that a file the cap keeps is written again rather than cut (freeing and growing it again
