@@ -80,8 +80,8 @@ const GET_RPS_TARGET: f64 = 10_000.0;
 /// The base's growth per post of a task it has planned before (bytes), at most: a tenth of
 /// what a full copy of each plan cost (318 MB for 47,000 posts).
 const BYTES_PER_POST_TARGET: f64 = 31.8e6 / 50_000.0;
-/// The WAL file, at most: the store starts it over once it holds 32 MiB (checked every
-/// 250 ms) and cuts a file over 48 MiB back to that.
+/// The WAL file, at most: the store starts it over once it holds 16 MiB (checked every
+/// 50 ms) and cuts a file over 48 MiB back to that.
 const WAL_TARGET_MB: f64 = 64.0;
 
 const SHARED_SETS: [&str; 2] = ["cellsigns", "simple"];
