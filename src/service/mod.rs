@@ -542,22 +542,33 @@ impl Service {
         });
         self.0.queue.lock().expect("queue").push_back(job.clone());
         self.0.ready.notify_one();
-        let (id, created_at) = match created.await {
-            Ok(x) => x,
-            Err(e) => {
-                // Its planning thread finds it cancelled; its writes find no row.
-                job.cancel.store(true, Ordering::SeqCst);
-                return Err(e.into());
+        // Once the row commits the plan is live: on a task of its own, so that a client
+        // leaving meanwhile (this future dropped) does not leave a running plan unknown.
+        let (me, j) = (self.clone(), job.clone());
+        let registered = tokio::spawn(async move {
+            let (id, created_at) = match created.await {
+                Ok(x) => x,
+                Err(e) => {
+                    // Its planning thread finds it cancelled; its writes find no row.
+                    j.cancel.store(true, Ordering::SeqCst);
+                    return Err(e);
+                }
+            };
+            let _ = j.created_at.set(created_at);
+            // Live until finished; a plan that finished meanwhile has already left (checked
+            // under the lock its finish takes to leave).
+            let mut live = me.0.live.lock().expect("live");
+            if !j.snapshot().status.is_final() {
+                live.insert(id, j.clone());
             }
-        };
-        let _ = job.created_at.set(created_at);
-        // Live until finished; a plan that finished meanwhile has already left (checked
-        // under the lock its finish takes to leave).
-        let mut live = self.0.live.lock().expect("live");
-        if !job.snapshot().status.is_final() {
-            live.insert(id, job.clone());
+            Ok(())
+        });
+        match registered.await {
+            Ok(r) => r?,
+            Err(e) if e.is_panic() => std::panic::resume_unwind(e.into_panic()),
+            // Cancelled: the runtime is stopping.
+            Err(_) => return Err(ServiceError::ShuttingDown),
         }
-        drop(live);
         Ok(job)
     }
 

@@ -765,7 +765,9 @@ impl Store {
             now = d.now(),
         );
         let present_plan = format!(
-            "SELECT id FROM plans pl WHERE task_id = $1 AND created_at = {} AND body_hash = $3 AND stats = $4",
+            // The stats as stored now ($4), or whole ($5): a row written before they were kept
+            // without their default fields.
+            "SELECT id FROM plans pl WHERE task_id = $1 AND created_at = {} AND body_hash = $3 AND stats IN ($4, $5)",
             time_of("$2")
         );
         let (body, no_body) = d.legacy_body();
@@ -831,6 +833,7 @@ impl Store {
                     .bind(&r.created_at)
                     .bind(&halves.body.hash)
                     .bind(&halves.stats)
+                    .bind(super::stats::expand(&halves.stats).as_ref())
                     .fetch_optional(&mut *tx)
                     .await?;
                 if present.is_some() {
@@ -1029,6 +1032,44 @@ mod tests {
             (page.precedents[0].saved, page.precedents[0].used),
             (i64::MAX, i64::MAX)
         );
+    }
+
+    /// A plan imported again is found present whether its row keeps the stats as they are
+    /// stored now (without their default fields) or whole, as rows written before do.
+    #[tokio::test(flavor = "multi_thread", worker_threads = 1)]
+    async fn a_plan_imported_again_is_present_whatever_form_its_stats_have() {
+        let dir = tempfile::tempdir().unwrap();
+        for url in crate::store::fixture::bases(&dir, "ix").await {
+            imported_again_on(&url).await;
+        }
+    }
+
+    async fn imported_again_on(url: &str) {
+        use crate::store::backend::on_pool;
+        let store = Store::open(url).await.unwrap();
+        let plan = crate::store::fixture::plan("p", 1.5);
+        let text = serde_json::json!({"format": EXPORT_FORMAT, "version": 1, "precedents": [], "plans": [{
+            "kind": "pddl", "domain": "d", "problem": "p", "created_at": "2026-01-31T12:00:00.000Z",
+            "status": "solved", "length": 1, "planning_ms": 1.5, "reused": false,
+            "body": serde_json::to_value(&plan).unwrap(),
+        }]})
+        .to_string();
+        let doc = ExperienceDoc::parse(&text).unwrap();
+        assert_eq!(store.import(&doc).await.unwrap().plans_added, 1);
+        let again = store.import(&doc).await.unwrap();
+        assert_eq!((again.plans_added, again.plans_present), (0, 1), "{url}");
+        // The row as an earlier version wrote it: its stats whole.
+        let whole = serde_json::to_string(&plan.stats).unwrap();
+        let changed = on_pool!(&store.pool, |pool, d| sqlx::query("UPDATE plans SET stats = $1")
+            .bind(&whole)
+            .execute(pool)
+            .await
+            .unwrap()
+            .rows_affected());
+        assert_eq!(changed, 1);
+        let again = store.import(&doc).await.unwrap();
+        assert_eq!((again.plans_added, again.plans_present), (0, 1), "{url}");
+        store.close().await;
     }
 
     #[test]

@@ -956,6 +956,23 @@ mod tests {
         // Two threads reading at once each take a reader of their own.
         let (a, b) = tokio::join!(blocking(&reader, &shape, &keys, 8), blocking(&reader, &shape, &keys, 8));
         assert_eq!(a, b);
+        if reader.dialect() == backend::Dialect::Postgres {
+            // The server ends every other connection (as a restart would): the idle readers'
+            // next read is made again on a new connection.
+            let backend::Pool::Postgres(pool) = &writer.pool else {
+                unreachable!()
+            };
+            let ended: Vec<bool> = sqlx::query_scalar(
+                "SELECT pg_terminate_backend(pid) FROM pg_stat_activity
+                 WHERE datname = current_database() AND pid <> pg_backend_pid() AND backend_type = 'client backend'",
+            )
+            .fetch_all(pool)
+            .await
+            .unwrap();
+            assert!(ended.len() >= 2, "{ended:?}");
+            let (c, d) = tokio::join!(blocking(&reader, &shape, &keys, 8), blocking(&reader, &shape, &keys, 8));
+            assert_eq!((&c, &d), (&a, &a));
+        }
         writer.close().await;
         reader.close().await;
     }

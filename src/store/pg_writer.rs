@@ -7,7 +7,7 @@
 
 use super::backend::{Conn, pg_text};
 use super::contents::{self, Text};
-use super::writer::{Create, Done, Finish, Op, PlanRef, PlanSlot, answer, answered, gather, resolve};
+use super::writer::{BATCH, Create, Done, Finish, Op, PlanRef, PlanSlot, answer, answered, gather, resolve};
 use super::{INSERT_ORIGIN_SQL, StoreError, insert_precedent};
 use crate::engine::experience::precedent_id;
 use sqlx::{PgConnection, PgPool};
@@ -142,10 +142,13 @@ async fn run(pool: PgPool, mut rx: mpsc::UnboundedReceiver<Op>) {
                 Err(_) => None,
             },
         };
-        let mut batch = std::mem::take(&mut held);
+        // The new writes, as many as a batch takes, behind the held ones.
+        let mut fresh = Vec::with_capacity(BATCH);
         if let Some(op) = first {
-            closing = gather(op, &mut rx, &mut batch);
+            closing = gather(op, &mut rx, &mut fresh);
         }
+        let mut batch = std::mem::take(&mut held);
+        batch.append(&mut fresh);
         if closing.is_none() && !senders_gone {
             (batch, held) = hold(batch, std::time::Instant::now());
         }
@@ -169,23 +172,36 @@ fn held_until(held: &[Op]) -> Option<std::time::Instant> {
 }
 
 /// Splits `batch` into the writes to make now and those to hold: the creates that may still
-/// wait (at `now`) and whose finish is not in the batch, and every later write naming them.
+/// wait (at `now`) and whose finish is not in the batch, the newest [`BATCH`] of them at most
+/// (so that held creates never crowd out a batch), and every later write naming them.
 fn hold(batch: Vec<Op>, now: std::time::Instant) -> (Vec<Op>, Vec<Op>) {
     let finishes = finishes_of_creates(&batch);
-    let mut slots: Vec<PlanSlot> = vec![];
+    let waiting = |k: usize, op: &Op| match op {
+        Op::Create(p, _) => p.slot.is_some() && finishes[k].is_none() && p.hold_until.is_some_and(|t| t > now),
+        _ => false,
+    };
+    let mut skip = batch
+        .iter()
+        .enumerate()
+        .filter(|&(k, op)| waiting(k, op))
+        .count()
+        .saturating_sub(BATCH);
+    let mut slots = rustc_hash::FxHashSet::default();
     let mut keep = vec![false; batch.len()];
     for (k, op) in batch.iter().enumerate() {
         keep[k] = match op {
-            Op::Create(p, _) => match &p.slot {
-                Some(slot) if finishes[k].is_none() && p.hold_until.is_some_and(|t| t > now) => {
-                    slots.push(slot.clone());
+            Op::Create(p, _) if waiting(k, op) => {
+                if skip > 0 {
+                    skip -= 1;
+                    false
+                } else {
+                    slots.insert(slot_key(p.slot.as_ref().expect("a held create has a slot")));
                     true
                 }
-                _ => false,
-            },
-            Op::Start(PlanRef::Slot(s), _) => slots.iter().any(|x| std::sync::Arc::ptr_eq(&x.0, &s.0)),
+            }
+            Op::Start(PlanRef::Slot(s), _) => slots.contains(&slot_key(s)),
             Op::Finish(f, _) => match &f.id {
-                PlanRef::Slot(s) => slots.iter().any(|x| std::sync::Arc::ptr_eq(&x.0, &s.0)),
+                PlanRef::Slot(s) => slots.contains(&slot_key(s)),
                 PlanRef::Id(_) => false,
             },
             _ => false,
@@ -281,19 +297,32 @@ async fn all(pool: &PgPool, ops: &[Op]) -> Result<Vec<Done>, sqlx::Error> {
     Ok(done.into_iter().map(|d| d.expect("every write was made")).collect())
 }
 
+/// A slot's identity (the cell its create fills).
+fn slot_key(s: &PlanSlot) -> usize {
+    std::sync::Arc::as_ptr(&s.0) as usize
+}
+
 /// For each create of `ops` with a slot, the index of the first finish of that plan after it.
 fn finishes_of_creates(ops: &[Op]) -> Vec<Option<usize>> {
     let mut out = vec![None; ops.len()];
-    for (i, op) in ops.iter().enumerate() {
-        let Op::Create(p, _) = op else { continue };
-        let Some(slot) = &p.slot else { continue };
-        out[i] = ops.iter().enumerate().skip(i + 1).find_map(|(j, o)| match o {
-            Op::Finish(f, _) => match &f.id {
-                PlanRef::Slot(s) if std::sync::Arc::ptr_eq(&s.0, &slot.0) => Some(j),
-                _ => None,
-            },
-            _ => None,
-        });
+    // The creates met so far whose finish is not, by slot.
+    let mut open = rustc_hash::FxHashMap::default();
+    for (k, op) in ops.iter().enumerate() {
+        match op {
+            Op::Create(p, _) => {
+                if let Some(slot) = &p.slot {
+                    open.insert(slot_key(slot), k);
+                }
+            }
+            Op::Finish(f, _) => {
+                if let PlanRef::Slot(s) = &f.id
+                    && let Some(i) = open.remove(&slot_key(s))
+                {
+                    out[i] = Some(k);
+                }
+            }
+            _ => {}
+        }
     }
     out
 }

@@ -127,7 +127,9 @@ impl Store {
             problem: Text::new(p.problem.to_string()),
             request: Text::new(p.request.to_string()),
             owner: p.owner.to_string(),
-            hold_until: (!p.hold.is_zero()).then(|| std::time::Instant::now() + p.hold),
+            hold_until: (!p.hold.is_zero())
+                .then(|| std::time::Instant::now().checked_add(p.hold))
+                .flatten(),
             slot,
         };
         let (tx, rx) = oneshot::channel();

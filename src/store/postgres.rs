@@ -13,6 +13,9 @@ pub fn is_postgres(url: &str) -> bool {
     lower.starts_with("postgres://") || lower.starts_with("postgresql://")
 }
 
+/// How long a connection may take to open before the open fails.
+pub(crate) const CONNECT_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(10);
+
 /// Connects to the database at `url` (`options` are more connection settings, such as a
 /// `search_path`) and builds or updates the schema.
 pub async fn connect_and_migrate(url: &str, options: &[(&str, &str)]) -> Result<PgPool, StoreError> {
@@ -24,11 +27,11 @@ pub async fn connect_and_migrate(url: &str, options: &[(&str, &str)]) -> Result<
         .map_err(open)?
         .options(options.iter().copied());
     let pool = PgPoolOptions::new()
-        // The writer, each planning thread's retrieval, the heartbeat and the readers of the
-        // API share these.
+        // The writer, the heartbeat and the readers of the API share these (retrieval has
+        // connections of its own, one a planning thread: `retrieval`).
         .max_connections(16)
         // A server that is not there fails the open within this, rather than sqlx's 30 s.
-        .acquire_timeout(std::time::Duration::from_secs(10))
+        .acquire_timeout(CONNECT_TIMEOUT)
         .connect_with(opts)
         .await
         .map_err(open)?;

@@ -142,6 +142,42 @@ struct PgReader {
     runtime: Option<tokio::runtime::Runtime>,
 }
 
+impl PgReader {
+    /// A new connection to the base `opts` names, within [`super::postgres::CONNECT_TIMEOUT`].
+    fn connect(opts: &sqlx::postgres::PgConnectOptions) -> Result<PgReader, StoreError> {
+        let runtime = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .map_err(|e| StoreError::Sql(sqlx::Error::Io(e)))?;
+        let conn = runtime
+            .block_on(async {
+                tokio::time::timeout(super::postgres::CONNECT_TIMEOUT, sqlx::ConnectOptions::connect(opts)).await
+            })
+            .map_err(|_| {
+                StoreError::Sql(sqlx::Error::Io(std::io::Error::new(
+                    std::io::ErrorKind::TimedOut,
+                    format!("no connection within {:?}", super::postgres::CONNECT_TIMEOUT),
+                )))
+            })??;
+        Ok(PgReader {
+            conn,
+            runtime: Some(runtime),
+        })
+    }
+
+    /// The candidates `wanted` names, read on this reader's connection.
+    fn read(&mut self, retrieval: &Retrieval, wanted: &Wanted) -> Result<Vec<Arc<Precedent>>, StoreError> {
+        let runtime = self.runtime.as_ref().expect("a reader's runtime");
+        runtime.block_on(retrieval.read_postgres(&mut self.conn, wanted))
+    }
+}
+
+/// PostgreSQL readers kept for reuse, at most: one a planning thread, as many as cores (a
+/// reader beyond them connects and authenticates on every read).
+fn pg_idle_limit() -> usize {
+    std::thread::available_parallelism().map_or(IDLE_LIMIT, |n| n.get().max(IDLE_LIMIT))
+}
+
 impl Drop for PgReader {
     fn drop(&mut self) {
         // A runtime dropped in the normal way blocks, which panics in an async context (a
@@ -234,29 +270,26 @@ impl Retrieval {
                 result
             }
             Readers::Postgres { opts, idle } => {
-                let mut reader = match idle.lock().expect("readers lock").as_mut() {
+                let reused = match idle.lock().expect("readers lock").as_mut() {
                     None => return Err(StoreError::Closed),
                     Some(idle) => idle.pop(),
                 };
-                if reader.is_none() {
-                    let runtime = tokio::runtime::Builder::new_current_thread()
-                        .enable_all()
-                        .build()
-                        .map_err(|e| StoreError::Sql(sqlx::Error::Io(e)))?;
-                    let conn = runtime.block_on(sqlx::ConnectOptions::connect(&**opts))?;
-                    reader = Some(PgReader {
-                        conn,
-                        runtime: Some(runtime),
-                    });
+                let was_reused = reused.is_some();
+                let mut reader = match reused {
+                    Some(r) => r,
+                    None => PgReader::connect(opts)?,
+                };
+                let mut result = reader.read(self, wanted);
+                // An idle connection may have been closed meanwhile (the server restarted, or
+                // ended it): the read is made again, once, on a new one.
+                if was_reused && result.is_err() {
+                    reader = PgReader::connect(opts)?;
+                    result = reader.read(self, wanted);
                 }
-                let mut reader = reader.expect("a reader");
-                let PgReader { runtime, conn } = &mut reader;
-                let runtime = runtime.as_ref().expect("a reader's runtime");
-                let result = runtime.block_on(self.read_postgres(conn, wanted));
                 // A reader whose read failed may have lost its connection: it is not kept.
                 if result.is_ok()
                     && let Some(idle) = idle.lock().expect("readers lock").as_mut()
-                    && idle.len() < IDLE_LIMIT
+                    && idle.len() < pg_idle_limit()
                 {
                     idle.push(reader);
                 }

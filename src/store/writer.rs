@@ -618,6 +618,93 @@ mod tests {
         assert!(created.await.is_ok());
     }
 
+    /// More creates held at once than a batch takes: the oldest are committed (queued) at
+    /// once, not kept, and every one is finished once its finish comes.
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn creates_held_beyond_a_batch_are_committed_at_once() {
+        use std::time::Duration;
+        let dir = tempfile::tempdir().unwrap();
+        for url in crate::store::fixture::bases(&dir, "hb").await {
+            let store = Store::open(&url).await.unwrap();
+            let n = 2 * super::BATCH + 50;
+            let mut pending = vec![];
+            for _ in 0..n {
+                let slot = PlanSlot::default();
+                let p = NewPlan {
+                    hold: Duration::from_secs(120),
+                    ..new_plan("many", "{}")
+                };
+                let created = tokio::spawn(store.send_create(&p, Some(slot.clone())).unwrap());
+                pending.push((slot, created));
+            }
+            // All but a batch's worth commit without waiting out their hold.
+            let t0 = std::time::Instant::now();
+            while pending.iter().filter(|(s, _)| s.get().is_some()).count() < n - super::BATCH {
+                assert!(t0.elapsed() < Duration::from_secs(30), "{url}: held beyond a batch");
+                tokio::time::sleep(Duration::from_millis(10)).await;
+            }
+            let f = Finished {
+                status: super::super::Status::Solved,
+                plan: None,
+                error: None,
+                precedents: &[],
+                count_uses: false,
+            };
+            let finishes: Vec<_> = pending
+                .iter()
+                .map(|(s, _)| store.send_finish(PlanRef::Slot(s.clone()), &f).unwrap())
+                .collect();
+            for ((_, created), finished) in pending.into_iter().zip(finishes) {
+                let (id, _) = created.await.unwrap().unwrap();
+                assert!(finished.await.unwrap());
+                assert_eq!(
+                    store.plan_row(id).await.unwrap().unwrap().status,
+                    super::super::Status::Solved
+                );
+            }
+            store.close().await;
+        }
+    }
+
+    /// Two stores on one base create the same new tasks at the same moment: each plan has
+    /// its row, under one task (on PostgreSQL, the statement that does not see the other's
+    /// task makes its rows again one at a time).
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn two_stores_creating_the_same_new_tasks_at_once_make_every_row() {
+        let dir = tempfile::tempdir().unwrap();
+        for url in crate::store::fixture::bases(&dir, "tw").await {
+            let (a, b) = (Store::open(&url).await.unwrap(), Store::open(&url).await.unwrap());
+            for round in 0..20 {
+                let name = format!("task {round}");
+                let mut set = tokio::task::JoinSet::new();
+                for k in 0..8 {
+                    let (store, name) = (if k % 2 == 0 { a.clone() } else { b.clone() }, name.clone());
+                    set.spawn(async move { store.create_plan(&new_plan(&name, "{}")).await.unwrap().0 });
+                }
+                let mut ids = vec![];
+                while let Some(id) = set.join_next().await {
+                    ids.push(id.unwrap());
+                }
+                ids.sort_unstable();
+                ids.dedup();
+                assert_eq!(ids.len(), 8, "{url}: round {round}");
+                for id in ids {
+                    let row = b.plan_row(id).await.unwrap().unwrap();
+                    assert_eq!(row.name, name);
+                }
+            }
+            let tasks = crate::store::backend::on_pool!(&a.pool, |pool, d| sqlx::query_scalar::<_, i64>(
+                "SELECT COUNT(*) FROM tasks"
+            )
+            .fetch_one(pool)
+            .await
+            .unwrap());
+            assert_eq!(tasks, 20, "{url}");
+            a.close().await;
+            b.close().await;
+        }
+    }
+
     /// Writes queued after a create name its row by slot before it commits: in the same
     /// batch or a later one, the start and the finish land on the right row.
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
