@@ -246,13 +246,17 @@ impl Lab {
         self.rt.block_on(base.x.store.close());
         if let Some(server) = &self.postgres {
             let name = base.file.display().to_string();
-            let _ = self.rt.block_on(async {
+            let dropped = self.rt.block_on(async {
                 use sqlx::Connection;
                 let mut c = sqlx::PgConnection::connect(server).await?;
-                sqlx::query(&format!("DROP DATABASE IF EXISTS \"{name}\""))
+                // FORCE: a connection the store's pool closes on its way out may not be gone yet.
+                sqlx::query(&format!("DROP DATABASE IF EXISTS \"{name}\" WITH (FORCE)"))
                     .execute(&mut c)
                     .await
             });
+            if let Err(e) = dropped {
+                eprintln!("note: database {name} was not dropped: {e}");
+            }
             return;
         }
         for suffix in ["", "-wal", "-shm"] {

@@ -948,8 +948,8 @@ pub const RETAIN_EVERY: Duration = Duration::from_secs(60);
 /// How long a stopping server waits, after the grace period, for finished plans' commits.
 const FINISH_WAIT: Duration = Duration::from_secs(5);
 /// How long a posted task's row may wait, at most, for the plan's finish to be committed
-/// with it (half the client's wait, if less): under load a plan waits for a planning
-/// thread for tens of milliseconds.
+/// with it (half the client's wait, if less): long enough to cover the wait for a planning
+/// thread under load, short enough to be lost in a client's wait.
 pub const HOLD_MAX: Duration = Duration::from_millis(50);
 /// A plan still running after this long is recorded as running in the store.
 const RECORD_RUNNING_AFTER: Duration = Duration::from_millis(50);

@@ -127,11 +127,14 @@ enum Readers {
     /// Connections of their own to a PostgreSQL base, each driven by a runtime of its own on
     /// the planning thread that reads: a read through the store's pool would wait for the
     /// server's runtime to poll its socket, and under load that runtime is busy with requests
-    /// (the planning threads idled, waiting for it, a millisecond a read).
+    /// (the planning threads would idle, waiting for it).
     Postgres {
         opts: Box<sqlx::postgres::PgConnectOptions>,
         /// Idle readers; `None` once the store is closed.
         idle: Mutex<Option<Vec<PgReader>>>,
+        /// Idle readers kept, at most: one a planning thread, as many as cores (a reader
+        /// beyond them connects and authenticates on every read).
+        keep: usize,
     },
 }
 
@@ -172,12 +175,6 @@ impl PgReader {
     }
 }
 
-/// PostgreSQL readers kept for reuse, at most: one a planning thread, as many as cores (a
-/// reader beyond them connects and authenticates on every read).
-fn pg_idle_limit() -> usize {
-    std::thread::available_parallelism().map_or(IDLE_LIMIT, |n| n.get().max(IDLE_LIMIT))
-}
-
 impl Drop for PgReader {
     fn drop(&mut self) {
         // A runtime dropped in the normal way blocks, which panics in an async context (a
@@ -213,6 +210,7 @@ impl Retrieval {
             readers: Readers::Postgres {
                 opts: Box::new((*pool.connect_options()).clone()),
                 idle: Mutex::new(Some(vec![])),
+                keep: std::thread::available_parallelism().map_or(IDLE_LIMIT, |n| n.get().max(IDLE_LIMIT)),
             },
             cache: Mutex::default(),
         }
@@ -269,7 +267,7 @@ impl Retrieval {
                 Self::give_back(idle, conn);
                 result
             }
-            Readers::Postgres { opts, idle } => {
+            Readers::Postgres { opts, idle, keep } => {
                 let reused = match idle.lock().expect("readers lock").as_mut() {
                     None => return Err(StoreError::Closed),
                     Some(idle) => idle.pop(),
@@ -289,7 +287,7 @@ impl Retrieval {
                 // A reader whose read failed may have lost its connection: it is not kept.
                 if result.is_ok()
                     && let Some(idle) = idle.lock().expect("readers lock").as_mut()
-                    && idle.len() < pg_idle_limit()
+                    && idle.len() < *keep
                 {
                     idle.push(reader);
                 }

@@ -1,6 +1,6 @@
 //! A plan's stats as its row keeps them: only the fields that differ from a default
-//! [`PlanStats`]. A reused plan's counters are all zero, and its stats were over half of its
-//! row; read back, the stats are whole again, field for field and in their order.
+//! [`PlanStats`]. A reused plan's counters are all zero, and written whole its stats are
+//! most of its row; read back, the stats are whole again, field for field and in their order.
 
 use crate::engine::plan::PlanStats;
 use serde_json::{Map, Value};
