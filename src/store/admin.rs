@@ -1000,10 +1000,7 @@ mod tests {
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 1)]
     async fn counters_imported_again_saturate() {
-        let dir = tempfile::tempdir().unwrap();
-        for url in crate::store::fixture::bases(&dir, "x").await {
-            counters_saturate_on(&url).await;
-        }
+        crate::store::fixture::on_every_base("x", |url| async move { counters_saturate_on(&url).await }).await;
     }
 
     async fn counters_saturate_on(url: &str) {
@@ -1038,10 +1035,7 @@ mod tests {
     /// stored now (without their default fields) or whole, as rows written before do.
     #[tokio::test(flavor = "multi_thread", worker_threads = 1)]
     async fn a_plan_imported_again_is_present_whatever_form_its_stats_have() {
-        let dir = tempfile::tempdir().unwrap();
-        for url in crate::store::fixture::bases(&dir, "ix").await {
-            imported_again_on(&url).await;
-        }
+        crate::store::fixture::on_every_base("ix", |url| async move { imported_again_on(&url).await }).await;
     }
 
     async fn imported_again_on(url: &str) {

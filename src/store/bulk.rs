@@ -47,10 +47,7 @@ mod tests {
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn bulk_rows_are_those_save_writes() {
-        let dir = tempfile::tempdir().unwrap();
-        for url in crate::store::fixture::bases(&dir, "b").await {
-            bulk_rows_on(&url).await;
-        }
+        crate::store::fixture::on_every_base("b", |url| async move { bulk_rows_on(&url).await }).await;
     }
 
     async fn bulk_rows_on(url: &str) {

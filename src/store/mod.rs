@@ -556,6 +556,14 @@ mod erased {
 /// Precedents and plans for the store's tests.
 #[cfg(test)]
 pub(crate) mod fixture {
+    /// Runs `test` on each base [`bases`] gives, one after the other.
+    pub async fn on_every_base<F: std::future::Future<Output = ()>>(name: &str, test: impl Fn(String) -> F) {
+        let dir = tempfile::tempdir().unwrap();
+        for url in bases(&dir, name).await {
+            test(url).await;
+        }
+    }
+
     /// The bases a store test runs on: a SQLite file `name` in `dir`, and a fresh PostgreSQL
     /// database on the server `HIERMAP_TEST_POSTGRES` names when it is set (said when not).
     pub async fn bases(dir: &tempfile::TempDir, name: &str) -> Vec<String> {
@@ -764,10 +772,7 @@ mod tests {
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 1)]
     async fn parts_offered_are_those_whose_keys_are_within_the_goals() {
-        let dir = tempfile::tempdir().unwrap();
-        for url in fixture::bases(&dir, "k").await {
-            parts_offered_on(&url).await;
-        }
+        fixture::on_every_base("k", |url| async move { parts_offered_on(&url).await }).await;
     }
 
     async fn parts_offered_on(url: &str) {
@@ -929,10 +934,7 @@ mod tests {
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn blocking_retrieval_sees_another_clients_commit_at_once() {
-        let dir = tempfile::tempdir().unwrap();
-        for url in fixture::bases(&dir, "c").await {
-            another_clients_commit_on(&url).await;
-        }
+        fixture::on_every_base("c", |url| async move { another_clients_commit_on(&url).await }).await;
     }
 
     async fn another_clients_commit_on(url: &str) {

@@ -441,10 +441,7 @@ mod tests {
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn batched_writes_keep_every_text() {
-        let dir = tempfile::tempdir().unwrap();
-        for url in crate::store::fixture::bases(&dir, "w").await {
-            batched_writes_on(&url).await;
-        }
+        crate::store::fixture::on_every_base("w", |url| async move { batched_writes_on(&url).await }).await;
     }
 
     async fn batched_writes_on(url: &str) {
@@ -531,10 +528,7 @@ mod tests {
     /// one, and at once when the store closes.
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn held_creates_are_committed_with_their_finish_or_by_their_deadline() {
-        let dir = tempfile::tempdir().unwrap();
-        for url in crate::store::fixture::bases(&dir, "h").await {
-            held_creates_on(&url).await;
-        }
+        crate::store::fixture::on_every_base("h", |url| async move { held_creates_on(&url).await }).await;
     }
 
     async fn held_creates_on(url: &str) {
@@ -709,10 +703,7 @@ mod tests {
     /// batch or a later one, the start and the finish land on the right row.
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn writes_by_slot_follow_their_create() {
-        let dir = tempfile::tempdir().unwrap();
-        for url in crate::store::fixture::bases(&dir, "s").await {
-            writes_by_slot_on(&url).await;
-        }
+        crate::store::fixture::on_every_base("s", |url| async move { writes_by_slot_on(&url).await }).await;
     }
 
     async fn writes_by_slot_on(url: &str) {
