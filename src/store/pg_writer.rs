@@ -7,7 +7,7 @@
 
 use super::backend::{Conn, pg_text};
 use super::contents::{self, Text};
-use super::writer::{BATCH, Create, Done, Finish, Op, PlanRef, PlanSlot, answer, answered, gather, resolve};
+use super::writer::{BATCH, Create, Done, Finish, Op, PlanRef, PlanSlot, answer, answered, finite_ms, gather, resolve};
 use super::{INSERT_ORIGIN_SQL, StoreError, insert_precedent};
 use crate::engine::experience::precedent_id;
 use sqlx::{PgConnection, PgPool};
@@ -481,11 +481,6 @@ fn count_uses<'o>(f: &'o Finish, uses: &mut std::collections::BTreeMap<&'o str, 
 /// The plan a finish, if any, leaves.
 fn body_of(f: Option<&Finish>) -> Option<&super::contents::PlanHalves> {
     f.and_then(|f| f.plan.as_ref())
-}
-
-/// A planning time the row can hold (a NaN or an infinity is kept as 0).
-fn finite_ms(ms: f64) -> f64 {
-    if ms.is_finite() { ms } else { 0.0 }
 }
 
 /// Writes finish `f`: its row (unless `row` is false: its create wrote the row finished),

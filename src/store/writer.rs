@@ -98,6 +98,11 @@ static FINISH_SQL: LazyLock<String> = LazyLock::new(|| {
     )
 });
 
+/// A planning time a row can hold (a NaN or an infinity is kept as 0).
+pub(super) fn finite_ms(ms: f64) -> f64 {
+    if ms.is_finite() { ms } else { 0.0 }
+}
+
 /// What a write gave back.
 pub(super) enum Done {
     Created((i64, String)),
@@ -325,7 +330,7 @@ fn one(conn: &Connection, op: &Op, made: &mut Vec<(PlanSlot, i64)>) -> rusqlite:
             Ok(Done::Started)
         }
         Op::Finish(f, _) => {
-            let ms = if f.planning_ms.is_finite() { f.planning_ms } else { 0.0 };
+            let ms = finite_ms(f.planning_ms);
             let Some(id) = resolve(&f.id, made) else {
                 return Ok(Done::Finished(false));
             };
