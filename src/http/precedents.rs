@@ -1,7 +1,9 @@
 //! Precedents (the experience base): list, read, delete; export and import the base.
 
 use super::extract::{Params, PrecedentId, body};
-use super::schema::{ErrorBody, ExperienceExport, ExperienceImport, ImportResult, PrecedentDetail, PrecedentList};
+use super::schema::{
+    ErrorBody, ExperienceDocument, ImportPrecedent, ImportResult, Precedent, PrecedentDetail, PrecedentList,
+};
 use super::{ApiError, AppState};
 use crate::engine::budget::Budget;
 use crate::store::{ExperienceDoc, ExportSink, ListQuery, StoreError};
@@ -99,7 +101,7 @@ pub async fn delete(State(s): State<AppState>, PrecedentId(id): PrecedentId) -> 
         ("plans" = Option<String>, Query, description = "`false` or `0` leaves the plans out"),
     ),
     responses(
-        (status = 200, description = "The experience base in the export format", body = ExperienceExport),
+        (status = 200, description = "The experience base in the export format", body = ExperienceDocument<Precedent>),
     )
 )]
 pub async fn export(State(s): State<AppState>, Params(q): Params) -> Result<Response, ApiError> {
@@ -185,7 +187,7 @@ impl ExportSink for ResponseSink {
 /// Adds an exported base to this one: new precedents inserted, known ones' counters added.
 #[utoipa::path(
     post, path = "/api/experience/import", operation_id = "import_experience", tag = "experience",
-    request_body = ExperienceImport,
+    request_body = ExperienceDocument<ImportPrecedent>,
     security((), ("bearer" = [])),
     responses(
         (status = 200, description = "What the import did", body = ImportResult),

@@ -266,20 +266,26 @@ pub enum ExportFormat {
     HiermapExperience,
 }
 
-/// The experience base in the export format (docs/experience-format.md).
+/// The experience base in the export format (docs/experience-format.md): an export holds
+/// whole precedents ([`ExperienceExport`]); an import may leave out their ids, counters and
+/// creation times ([`ExperienceImport`]).
 #[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct ExperienceExport {
+pub struct ExperienceDocument<P> {
     pub format: ExportFormat,
     #[schema(minimum = 1, maximum = 1)]
     pub version: u64,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub exported_at: Option<String>,
-    pub precedents: Vec<Precedent>,
+    pub precedents: Vec<P>,
     /// Left out with `plans=false`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub plans: Option<Vec<PlanRecord>>,
 }
+
+/// The experience base as `GET /api/experience/export` answers it.
+pub type ExperienceExport = ExperienceDocument<Precedent>;
+/// An export document to add to this base.
+pub type ExperienceImport = ExperienceDocument<ImportPrecedent>;
 
 /// An exported precedent to import: its structure, and optionally its id (recomputed from
 /// the structure), counters and creation time.
@@ -300,19 +306,6 @@ pub struct ImportPrecedent {
     pub created_at: Option<String>,
     #[serde(flatten)]
     pub precedent: crate::engine::experience::Precedent,
-}
-
-/// An export document to add to this base.
-#[derive(Serialize, Deserialize, ToSchema, Clone, Debug, PartialEq)]
-pub struct ExperienceImport {
-    pub format: ExportFormat,
-    #[schema(minimum = 1, maximum = 1)]
-    pub version: u64,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub exported_at: Option<String>,
-    pub precedents: Vec<ImportPrecedent>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub plans: Option<Vec<PlanRecord>>,
 }
 
 /// What an import did.

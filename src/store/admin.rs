@@ -1000,70 +1000,70 @@ mod tests {
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 1)]
     async fn counters_imported_again_saturate() {
-        crate::store::fixture::on_every_base("x", |url| async move { counters_saturate_on(&url).await }).await;
-    }
-
-    async fn counters_saturate_on(url: &str) {
-        let store = Store::open(url).await.unwrap();
-        let mut entry = StoredPrecedent {
-            id: String::new(),
-            precedent: sample(),
-            saved: i64::MAX,
-            used: i64::MAX,
-            created_at: "2026-01-31T12:00:00Z".into(),
-        }
-        .to_json();
-        entry.as_object_mut().unwrap().remove("id");
-        let doc = ExperienceDoc::parse(&doc_text(serde_json::json!([entry]))).unwrap();
-        store.import(&doc).await.unwrap();
-        store.import(&doc).await.unwrap();
-        let page = store
-            .list_precedents(&ListQuery {
-                domain: None,
-                limit: 10,
-                cursor: None,
-            })
-            .await
-            .unwrap();
-        assert_eq!(
-            (page.precedents[0].saved, page.precedents[0].used),
-            (i64::MAX, i64::MAX)
-        );
+        crate::store::fixture::on_every_base("x", |url| async move {
+            let url = url.as_str();
+            let store = Store::open(url).await.unwrap();
+            let mut entry = StoredPrecedent {
+                id: String::new(),
+                precedent: sample(),
+                saved: i64::MAX,
+                used: i64::MAX,
+                created_at: "2026-01-31T12:00:00Z".into(),
+            }
+            .to_json();
+            entry.as_object_mut().unwrap().remove("id");
+            let doc = ExperienceDoc::parse(&doc_text(serde_json::json!([entry]))).unwrap();
+            store.import(&doc).await.unwrap();
+            store.import(&doc).await.unwrap();
+            let page = store
+                .list_precedents(&ListQuery {
+                    domain: None,
+                    limit: 10,
+                    cursor: None,
+                })
+                .await
+                .unwrap();
+            assert_eq!(
+                (page.precedents[0].saved, page.precedents[0].used),
+                (i64::MAX, i64::MAX)
+            );
+        })
+        .await;
     }
 
     /// A plan imported again is found present whether its row keeps the stats as they are
     /// stored now (without their default fields) or whole, as rows written before do.
     #[tokio::test(flavor = "multi_thread", worker_threads = 1)]
     async fn a_plan_imported_again_is_present_whatever_form_its_stats_have() {
-        crate::store::fixture::on_every_base("ix", |url| async move { imported_again_on(&url).await }).await;
-    }
-
-    async fn imported_again_on(url: &str) {
-        use crate::store::backend::on_pool;
-        let store = Store::open(url).await.unwrap();
-        let plan = crate::store::fixture::plan("p", 1.5);
-        let text = serde_json::json!({"format": EXPORT_FORMAT, "version": 1, "precedents": [], "plans": [{
-            "kind": "pddl", "domain": "d", "problem": "p", "created_at": "2026-01-31T12:00:00.000Z",
-            "status": "solved", "length": 1, "planning_ms": 1.5, "reused": false,
-            "body": serde_json::to_value(&plan).unwrap(),
-        }]})
-        .to_string();
-        let doc = ExperienceDoc::parse(&text).unwrap();
-        assert_eq!(store.import(&doc).await.unwrap().plans_added, 1);
-        let again = store.import(&doc).await.unwrap();
-        assert_eq!((again.plans_added, again.plans_present), (0, 1), "{url}");
-        // The row as an earlier version wrote it: its stats whole.
-        let whole = serde_json::to_string(&plan.stats).unwrap();
-        let changed = on_pool!(&store.pool, |pool, d| sqlx::query("UPDATE plans SET stats = $1")
-            .bind(&whole)
-            .execute(pool)
-            .await
-            .unwrap()
-            .rows_affected());
-        assert_eq!(changed, 1);
-        let again = store.import(&doc).await.unwrap();
-        assert_eq!((again.plans_added, again.plans_present), (0, 1), "{url}");
-        store.close().await;
+        crate::store::fixture::on_every_base("ix", |url| async move {
+            let url = url.as_str();
+            use crate::store::backend::on_pool;
+            let store = Store::open(url).await.unwrap();
+            let plan = crate::store::fixture::plan("p", 1.5);
+            let text = serde_json::json!({"format": EXPORT_FORMAT, "version": 1, "precedents": [], "plans": [{
+                "kind": "pddl", "domain": "d", "problem": "p", "created_at": "2026-01-31T12:00:00.000Z",
+                "status": "solved", "length": 1, "planning_ms": 1.5, "reused": false,
+                "body": serde_json::to_value(&plan).unwrap(),
+            }]})
+            .to_string();
+            let doc = ExperienceDoc::parse(&text).unwrap();
+            assert_eq!(store.import(&doc).await.unwrap().plans_added, 1);
+            let again = store.import(&doc).await.unwrap();
+            assert_eq!((again.plans_added, again.plans_present), (0, 1), "{url}");
+            // The row as an earlier version wrote it: its stats whole.
+            let whole = serde_json::to_string(&plan.stats).unwrap();
+            let changed = on_pool!(&store.pool, |pool, d| sqlx::query("UPDATE plans SET stats = $1")
+                .bind(&whole)
+                .execute(pool)
+                .await
+                .unwrap()
+                .rows_affected());
+            assert_eq!(changed, 1);
+            let again = store.import(&doc).await.unwrap();
+            assert_eq!((again.plans_added, again.plans_present), (0, 1), "{url}");
+            store.close().await;
+        })
+        .await;
     }
 
     #[test]

@@ -47,46 +47,46 @@ mod tests {
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn bulk_rows_are_those_save_writes() {
-        crate::store::fixture::on_every_base("b", |url| async move { bulk_rows_on(&url).await }).await;
-    }
-
-    async fn bulk_rows_on(url: &str) {
-        let store = Store::open(url).await.unwrap();
-        let (p, q) = (precedent("p"), precedent("q"));
-        assert_eq!(
-            store.save_precedents(&[p.clone(), q.clone(), p.clone()]).await.unwrap(),
-            2
-        );
-        assert_eq!(store.precedent_count().await.unwrap(), 2);
-        let find = |goal_key: String, goal_keys: &'static [&'static str]| {
-            let store = store.clone();
-            tokio::task::spawn_blocking(move || {
-                let keys: Vec<String> = goal_keys.iter().map(|k| k.to_string()).collect();
-                let found = store.candidates(crate::store::Wanted {
-                    domain: "d[p/1]",
-                    goal_key: &goal_key,
-                    start_key: None,
-                    goal_keys: &keys,
-                    limit: 16,
-                });
-                found.unwrap().iter().map(|p| (**p).clone()).collect::<Vec<_>>()
-            })
-        };
-        assert_eq!(find(p.goal_key(), &[]).await.unwrap(), vec![p.clone()]);
-        // A part of a plan is found by its keys; a whole plan by its goal's shape.
-        let mut part = q.clone();
-        part.label = "so that q".into();
-        store.save_precedents(std::slice::from_ref(&part)).await.unwrap();
-        assert_eq!(find(String::new(), &["q"]).await.unwrap(), vec![part.clone()]);
-        assert_eq!(find(q.goal_key(), &["q"]).await.unwrap(), vec![q, part]);
-        let saved: i64 = on_pool!(&store.pool, |pool, d| sqlx::query_scalar(
-            "SELECT saved FROM precedents WHERE id = $1"
-        )
-        .bind(precedent_id(&p))
-        .fetch_one(pool)
-        .await
-        .unwrap());
-        assert_eq!(saved, 2);
-        store.close().await;
+        crate::store::fixture::on_every_base("b", |url| async move {
+            let url = url.as_str();
+            let store = Store::open(url).await.unwrap();
+            let (p, q) = (precedent("p"), precedent("q"));
+            assert_eq!(
+                store.save_precedents(&[p.clone(), q.clone(), p.clone()]).await.unwrap(),
+                2
+            );
+            assert_eq!(store.precedent_count().await.unwrap(), 2);
+            let find = |goal_key: String, goal_keys: &'static [&'static str]| {
+                let store = store.clone();
+                tokio::task::spawn_blocking(move || {
+                    let keys: Vec<String> = goal_keys.iter().map(|k| k.to_string()).collect();
+                    let found = store.candidates(crate::store::Wanted {
+                        domain: "d[p/1]",
+                        goal_key: &goal_key,
+                        start_key: None,
+                        goal_keys: &keys,
+                        limit: 16,
+                    });
+                    found.unwrap().iter().map(|p| (**p).clone()).collect::<Vec<_>>()
+                })
+            };
+            assert_eq!(find(p.goal_key(), &[]).await.unwrap(), vec![p.clone()]);
+            // A part of a plan is found by its keys; a whole plan by its goal's shape.
+            let mut part = q.clone();
+            part.label = "so that q".into();
+            store.save_precedents(std::slice::from_ref(&part)).await.unwrap();
+            assert_eq!(find(String::new(), &["q"]).await.unwrap(), vec![part.clone()]);
+            assert_eq!(find(q.goal_key(), &["q"]).await.unwrap(), vec![q, part]);
+            let saved: i64 = on_pool!(&store.pool, |pool, d| sqlx::query_scalar(
+                "SELECT saved FROM precedents WHERE id = $1"
+            )
+            .bind(precedent_id(&p))
+            .fetch_one(pool)
+            .await
+            .unwrap());
+            assert_eq!(saved, 2);
+            store.close().await;
+        })
+        .await;
     }
 }

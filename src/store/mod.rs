@@ -772,59 +772,59 @@ mod tests {
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 1)]
     async fn parts_offered_are_those_whose_keys_are_within_the_goals() {
-        fixture::on_every_base("k", |url| async move { parts_offered_on(&url).await }).await;
-    }
-
-    async fn parts_offered_on(url: &str) {
-        let store = Store::open(url).await.unwrap();
-        let sets: [&[&str]; 7] = [&["p"], &["q"], &["r"], &["p", "q"], &["q", "r"], &["p", "q", "r"], &[]];
-        let mut parts = vec![];
-        for (i, set) in sets.iter().enumerate() {
-            for k in 0..3 {
-                parts.push((precedent(set, "so that", &format!("{i}-{k}")), (i * 3 + k) as i64 % 5));
+        fixture::on_every_base("k", |url| async move {
+            let url = url.as_str();
+            let store = Store::open(url).await.unwrap();
+            let sets: [&[&str]; 7] = [&["p"], &["q"], &["r"], &["p", "q"], &["q", "r"], &["p", "q", "r"], &[]];
+            let mut parts = vec![];
+            for (i, set) in sets.iter().enumerate() {
+                for k in 0..3 {
+                    parts.push((precedent(set, "so that", &format!("{i}-{k}")), (i * 3 + k) as i64 % 5));
+                }
             }
-        }
-        let whole = precedent(&["p", "q"], "", "whole");
-        let mut all: Vec<Precedent> = parts.iter().map(|(p, _)| p.clone()).collect();
-        all.push(whole.clone());
-        store.save_precedents(&all).await.unwrap();
-        for (p, used) in &parts {
-            set_used(&store, p, *used).await;
-        }
-        let goals: [&[&str]; 6] = [&[], &["p"], &["q"], &["p", "q"], &["p", "r"], &["p", "q", "r", "s"]];
-        for goal in goals {
-            let keys: Vec<String> = goal.iter().map(|s| s.to_string()).collect();
-            // Every part whose keys are all among the goal's, most used first (ties: saved,
-            // then id).
-            let mut expected: Vec<&(Precedent, i64)> = parts
-                .iter()
-                .filter(|(p, _)| p.keys().iter().all(|k| keys.contains(k)))
-                .collect();
-            expected.sort_by(|a, b| b.1.cmp(&a.1).then_with(|| precedent_id(&a.0).cmp(&precedent_id(&b.0))));
-            let expected: Vec<Precedent> = expected.into_iter().map(|(p, _)| p.clone()).collect();
-            for limit in [1, 2, 4, 100] {
-                let want: Vec<Precedent> = expected.iter().take(limit).cloned().collect();
-                assert_eq!(
-                    parts_offered(&store, DOMAIN, &keys, limit as u32).await,
-                    want,
-                    "goal {goal:?}, limit {limit}"
-                );
-                let got = candidates(&store, DOMAIN, &whole.goal_key(), None, &keys, limit as u32)
-                    .await
-                    .unwrap();
-                assert_eq!(*got[0], whole);
-                assert_eq!(owned(&got[1..]), want, "goal {goal:?}, limit {limit}");
+            let whole = precedent(&["p", "q"], "", "whole");
+            let mut all: Vec<Precedent> = parts.iter().map(|(p, _)| p.clone()).collect();
+            all.push(whole.clone());
+            store.save_precedents(&all).await.unwrap();
+            for (p, used) in &parts {
+                set_used(&store, p, *used).await;
             }
-        }
-        // Another domain's parts are not offered.
-        let mut other = precedent(&["p"], "so that", "other");
-        other.domain = "e[p/1]".into();
-        store.save_precedents(std::slice::from_ref(&other)).await.unwrap();
-        assert_eq!(
-            parts_offered(&store, "e[p/1]", &["p".to_string()], 8).await,
-            vec![other]
-        );
-        store.close().await;
+            let goals: [&[&str]; 6] = [&[], &["p"], &["q"], &["p", "q"], &["p", "r"], &["p", "q", "r", "s"]];
+            for goal in goals {
+                let keys: Vec<String> = goal.iter().map(|s| s.to_string()).collect();
+                // Every part whose keys are all among the goal's, most used first (ties: saved,
+                // then id).
+                let mut expected: Vec<&(Precedent, i64)> = parts
+                    .iter()
+                    .filter(|(p, _)| p.keys().iter().all(|k| keys.contains(k)))
+                    .collect();
+                expected.sort_by(|a, b| b.1.cmp(&a.1).then_with(|| precedent_id(&a.0).cmp(&precedent_id(&b.0))));
+                let expected: Vec<Precedent> = expected.into_iter().map(|(p, _)| p.clone()).collect();
+                for limit in [1, 2, 4, 100] {
+                    let want: Vec<Precedent> = expected.iter().take(limit).cloned().collect();
+                    assert_eq!(
+                        parts_offered(&store, DOMAIN, &keys, limit as u32).await,
+                        want,
+                        "goal {goal:?}, limit {limit}"
+                    );
+                    let got = candidates(&store, DOMAIN, &whole.goal_key(), None, &keys, limit as u32)
+                        .await
+                        .unwrap();
+                    assert_eq!(*got[0], whole);
+                    assert_eq!(owned(&got[1..]), want, "goal {goal:?}, limit {limit}");
+                }
+            }
+            // Another domain's parts are not offered.
+            let mut other = precedent(&["p"], "so that", "other");
+            other.domain = "e[p/1]".into();
+            store.save_precedents(std::slice::from_ref(&other)).await.unwrap();
+            assert_eq!(
+                parts_offered(&store, "e[p/1]", &["p".to_string()], 8).await,
+                vec![other]
+            );
+            store.close().await;
+        })
+        .await;
     }
 
     async fn blocking(store: &Store, goal_key: &str, keys: &[String], limit: u32) -> Vec<Arc<Precedent>> {
@@ -934,49 +934,49 @@ mod tests {
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn blocking_retrieval_sees_another_clients_commit_at_once() {
-        fixture::on_every_base("c", |url| async move { another_clients_commit_on(&url).await }).await;
-    }
-
-    async fn another_clients_commit_on(url: &str) {
-        let reader = Store::open(url).await.unwrap();
-        let writer = Store::open(url).await.unwrap();
-        let shape = precedent(&["p"], "", "").goal_key();
-        let keys = vec!["p".to_string()];
-        assert_eq!(blocking(&reader, &shape, &keys, 8).await, vec![]);
-        let mut seen = vec![];
-        for k in 0..6 {
-            // Alternately a whole plan and a part, each written by the other client.
-            let label = if k % 2 == 0 { "" } else { "so that" };
-            let p = precedent(&["p"], label, &format!("other-{k}"));
-            writer.save_precedents(std::slice::from_ref(&p)).await.unwrap();
-            seen.push(p);
-            let got = blocking(&reader, &shape, &keys, 8).await;
-            let mut want: Vec<&Precedent> = seen.iter().collect();
-            want.sort_by_key(|p| (p.is_part(), precedent_id(p)));
-            assert_eq!(got.iter().map(|p| &**p).collect::<Vec<_>>(), want, "after write {k}");
-        }
-        // Two threads reading at once each take a reader of their own.
-        let (a, b) = tokio::join!(blocking(&reader, &shape, &keys, 8), blocking(&reader, &shape, &keys, 8));
-        assert_eq!(a, b);
-        if reader.dialect() == backend::Dialect::Postgres {
-            // The server ends every other connection (as a restart would): the idle readers'
-            // next read is made again on a new connection.
-            let backend::Pool::Postgres(pool) = &writer.pool else {
-                unreachable!()
-            };
-            let ended: Vec<bool> = sqlx::query_scalar(
-                "SELECT pg_terminate_backend(pid) FROM pg_stat_activity
-                 WHERE datname = current_database() AND pid <> pg_backend_pid() AND backend_type = 'client backend'",
-            )
-            .fetch_all(pool)
-            .await
-            .unwrap();
-            assert!(ended.len() >= 2, "{ended:?}");
-            let (c, d) = tokio::join!(blocking(&reader, &shape, &keys, 8), blocking(&reader, &shape, &keys, 8));
-            assert_eq!((&c, &d), (&a, &a));
-        }
-        writer.close().await;
-        reader.close().await;
+        fixture::on_every_base("c", |url| async move {
+            let url = url.as_str();
+            let reader = Store::open(url).await.unwrap();
+            let writer = Store::open(url).await.unwrap();
+            let shape = precedent(&["p"], "", "").goal_key();
+            let keys = vec!["p".to_string()];
+            assert_eq!(blocking(&reader, &shape, &keys, 8).await, vec![]);
+            let mut seen = vec![];
+            for k in 0..6 {
+                // Alternately a whole plan and a part, each written by the other client.
+                let label = if k % 2 == 0 { "" } else { "so that" };
+                let p = precedent(&["p"], label, &format!("other-{k}"));
+                writer.save_precedents(std::slice::from_ref(&p)).await.unwrap();
+                seen.push(p);
+                let got = blocking(&reader, &shape, &keys, 8).await;
+                let mut want: Vec<&Precedent> = seen.iter().collect();
+                want.sort_by_key(|p| (p.is_part(), precedent_id(p)));
+                assert_eq!(got.iter().map(|p| &**p).collect::<Vec<_>>(), want, "after write {k}");
+            }
+            // Two threads reading at once each take a reader of their own.
+            let (a, b) = tokio::join!(blocking(&reader, &shape, &keys, 8), blocking(&reader, &shape, &keys, 8));
+            assert_eq!(a, b);
+            if reader.dialect() == backend::Dialect::Postgres {
+                // The server ends every other connection (as a restart would): the idle readers'
+                // next read is made again on a new connection.
+                let backend::Pool::Postgres(pool) = &writer.pool else {
+                    unreachable!()
+                };
+                let ended: Vec<bool> = sqlx::query_scalar(
+                    "SELECT pg_terminate_backend(pid) FROM pg_stat_activity
+                     WHERE datname = current_database() AND pid <> pg_backend_pid() AND backend_type = 'client backend'",
+                )
+                .fetch_all(pool)
+                .await
+                .unwrap();
+                assert!(ended.len() >= 2, "{ended:?}");
+                let (c, d) = tokio::join!(blocking(&reader, &shape, &keys, 8), blocking(&reader, &shape, &keys, 8));
+                assert_eq!((&c, &d), (&a, &a));
+            }
+            writer.close().await;
+            reader.close().await;
+        })
+        .await;
     }
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 1)]

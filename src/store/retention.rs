@@ -168,171 +168,159 @@ mod tests {
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn identical_posts_share_their_texts_and_keep_their_own_stats() {
-        let dir = tempfile::tempdir().unwrap();
-        for url in fixture::bases(&dir, "same").await {
-            identical_posts_share_their_texts_and_keep_their_own_stats_on(Store::open(&url).await.unwrap()).await;
-        }
-    }
-
-    async fn identical_posts_share_their_texts_and_keep_their_own_stats_on(store: Store) {
-        let mut posted = vec![];
-        for _ in 0..20 {
-            posted.push(post(&store, "same", true).await);
-        }
-        // One domain, one problem, one request, one plan body; one task row.
-        assert_eq!(count(&store, "contents").await, 4);
-        assert_eq!(count(&store, "tasks").await, 1);
-        assert_eq!(count(&store, "plans").await, 20);
-        for id in posted {
-            let row = store.plan_row(id).await.unwrap().unwrap();
-            let read: Plan = serde_json::from_str(row.body.as_deref().unwrap()).unwrap();
-            assert_eq!(read, plan("same", id as f64), "plan {id} reads back with its own stats");
-            assert!(row.request.contains("\"same\""), "{}", row.request);
-        }
-        post(&store, "other", true).await;
-        assert_eq!(count(&store, "contents").await, 7, "a new problem, request and body");
-        assert_eq!(count(&store, "tasks").await, 2);
+        fixture::on_every_base("same", |url| async move {
+            let store = Store::open(&url).await.unwrap();
+            let mut posted = vec![];
+            for _ in 0..20 {
+                posted.push(post(&store, "same", true).await);
+            }
+            // One domain, one problem, one request, one plan body; one task row.
+            assert_eq!(count(&store, "contents").await, 4);
+            assert_eq!(count(&store, "tasks").await, 1);
+            assert_eq!(count(&store, "plans").await, 20);
+            for id in posted {
+                let row = store.plan_row(id).await.unwrap().unwrap();
+                let read: Plan = serde_json::from_str(row.body.as_deref().unwrap()).unwrap();
+                assert_eq!(read, plan("same", id as f64), "plan {id} reads back with its own stats");
+                assert!(row.request.contains("\"same\""), "{}", row.request);
+            }
+            post(&store, "other", true).await;
+            assert_eq!(count(&store, "contents").await, 7, "a new problem, request and body");
+            assert_eq!(count(&store, "tasks").await, 2);
+        })
+        .await;
     }
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn retention_by_count_removes_old_finished_plans_and_nothing_else() {
-        let dir = tempfile::tempdir().unwrap();
-        for url in fixture::bases(&dir, "count").await {
-            retention_by_count_removes_old_finished_plans_and_nothing_else_on(Store::open(&url).await.unwrap()).await;
-        }
-    }
-
-    async fn retention_by_count_removes_old_finished_plans_and_nothing_else_on(store: Store) {
-        let unfinished = post(&store, "p0", false).await;
-        let mut finished = vec![];
-        for k in 1..=8 {
-            finished.push(post(&store, &format!("p{k}"), true).await);
-        }
-        let with_feedback = finished[0];
-        on_pool!(&store.pool, |pool, d| sqlx::query(
-            "INSERT INTO feedback (plan_id, outcome, created_at) VALUES ($1, 'success', '2026-01-01T00:00:00Z')",
-        )
-        .bind(with_feedback)
-        .execute(pool)
-        .await
-        .unwrap()
-        .rows_affected());
-        let kept_precedent = fixture::precedent("d", &["x"], &[], &[("p", &[0])], "a");
-        store
-            .save_precedents(std::slice::from_ref(&kept_precedent))
+        fixture::on_every_base("count", |url| async move {
+            let store = Store::open(&url).await.unwrap();
+            let unfinished = post(&store, "p0", false).await;
+            let mut finished = vec![];
+            for k in 1..=8 {
+                finished.push(post(&store, &format!("p{k}"), true).await);
+            }
+            let with_feedback = finished[0];
+            on_pool!(&store.pool, |pool, d| sqlx::query(
+                "INSERT INTO feedback (plan_id, outcome, created_at) VALUES ($1, 'success', '2026-01-01T00:00:00Z')",
+            )
+            .bind(with_feedback)
+            .execute(pool)
             .await
-            .unwrap();
-        assert_eq!(
-            store.retain(&Retention::default()).await.unwrap(),
-            0,
-            "keeps everything"
-        );
-        let removed = store
-            .retain(&Retention {
+            .unwrap()
+            .rows_affected());
+            let kept_precedent = fixture::precedent("d", &["x"], &[], &[("p", &[0])], "a");
+            store
+                .save_precedents(std::slice::from_ref(&kept_precedent))
+                .await
+                .unwrap();
+            assert_eq!(
+                store.retain(&Retention::default()).await.unwrap(),
+                0,
+                "keeps everything"
+            );
+            let removed = store
+                .retain(&Retention {
+                    days: None,
+                    max_plans: Some(3),
+                })
+                .await
+                .unwrap();
+            // The newest three stay, and so do the unfinished plan and the one with feedback: of
+            // the nine, four go.
+            assert_eq!(removed, 4);
+            let mut want = vec![unfinished, with_feedback];
+            want.extend(&finished[5..]);
+            assert_eq!(ids(&store).await, want);
+            assert_eq!(
+                count(&store, "tasks").await,
+                5,
+                "the removed plans' tasks went with them"
+            );
+            // Each kept plan's problem, request and body, and the one domain.
+            assert_eq!(count(&store, "contents").await, 1 + 3 * 4 + 2);
+            assert_eq!(store.precedent_count().await.unwrap(), 1, "precedents are not plans");
+            for id in &want[1..] {
+                assert!(
+                    store.plan_row(*id).await.unwrap().unwrap().body.is_some(),
+                    "plan {id} whole"
+                );
+            }
+            // Again: nothing more to remove.
+            let again = Retention {
                 days: None,
                 max_plans: Some(3),
-            })
-            .await
-            .unwrap();
-        // The newest three stay, and so do the unfinished plan and the one with feedback: of
-        // the nine, four go.
-        assert_eq!(removed, 4);
-        let mut want = vec![unfinished, with_feedback];
-        want.extend(&finished[5..]);
-        assert_eq!(ids(&store).await, want);
-        assert_eq!(
-            count(&store, "tasks").await,
-            5,
-            "the removed plans' tasks went with them"
-        );
-        // Each kept plan's problem, request and body, and the one domain.
-        assert_eq!(count(&store, "contents").await, 1 + 3 * 4 + 2);
-        assert_eq!(store.precedent_count().await.unwrap(), 1, "precedents are not plans");
-        for id in &want[1..] {
-            assert!(
-                store.plan_row(*id).await.unwrap().unwrap().body.is_some(),
-                "plan {id} whole"
-            );
-        }
-        // Again: nothing more to remove.
-        let again = Retention {
-            days: None,
-            max_plans: Some(3),
-        };
-        assert_eq!(store.retain(&again).await.unwrap(), 0);
+            };
+            assert_eq!(store.retain(&again).await.unwrap(), 0);
+        })
+        .await;
     }
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn a_deleted_plans_texts_go_at_the_next_sweep_and_shared_ones_stay() {
-        let dir = tempfile::tempdir().unwrap();
-        for url in fixture::bases(&dir, "sweep").await {
-            a_deleted_plans_texts_go_at_the_next_sweep_and_shared_ones_stay_on(Store::open(&url).await.unwrap()).await;
-        }
-    }
-
-    async fn a_deleted_plans_texts_go_at_the_next_sweep_and_shared_ones_stay_on(store: Store) {
-        let alone = post(&store, "alone", true).await;
-        let shared = post(&store, "shared", true).await;
-        post(&store, "shared", true).await;
-        store.retain(&Retention::default()).await.unwrap();
-        let before = count(&store, "contents").await;
-        assert!(store.delete_plan(alone).await.unwrap());
-        assert!(store.delete_plan(shared).await.unwrap());
-        assert_eq!(
-            count(&store, "contents").await,
-            before,
-            "deleting leaves the texts to the sweep"
-        );
-        store.retain(&Retention::default()).await.unwrap();
-        // The lone plan's problem, request and body go; the shared task's stay.
-        assert_eq!(count(&store, "contents").await, before - 3);
-        assert_eq!(count(&store, "tasks").await, 1);
+        fixture::on_every_base("sweep", |url| async move {
+            let store = Store::open(&url).await.unwrap();
+            let alone = post(&store, "alone", true).await;
+            let shared = post(&store, "shared", true).await;
+            post(&store, "shared", true).await;
+            store.retain(&Retention::default()).await.unwrap();
+            let before = count(&store, "contents").await;
+            assert!(store.delete_plan(alone).await.unwrap());
+            assert!(store.delete_plan(shared).await.unwrap());
+            assert_eq!(
+                count(&store, "contents").await,
+                before,
+                "deleting leaves the texts to the sweep"
+            );
+            store.retain(&Retention::default()).await.unwrap();
+            // The lone plan's problem, request and body go; the shared task's stay.
+            assert_eq!(count(&store, "contents").await, before - 3);
+            assert_eq!(count(&store, "tasks").await, 1);
+        })
+        .await;
     }
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn retention_by_age_removes_only_plans_posted_before_it() {
-        let dir = tempfile::tempdir().unwrap();
-        for url in fixture::bases(&dir, "age").await {
-            retention_by_age_removes_only_plans_posted_before_it_on(Store::open(&url).await.unwrap()).await;
-        }
-    }
-
-    async fn retention_by_age_removes_only_plans_posted_before_it_on(store: Store) {
-        let old = post(&store, "old", true).await;
-        let shared_old = post(&store, "shared", true).await;
-        let recent = post(&store, "recent", true).await;
-        let shared_recent = post(&store, "shared", true).await;
-        let three_days_ago = store.dialect().pick(
-            "UPDATE plans SET created_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now', '-3 days') WHERE id = $1",
-            concat!(
-                "UPDATE plans SET created_at = ",
-                pg_time!("clock_timestamp() - interval '3 days'"),
-                " WHERE id = $1"
-            ),
-        );
-        for id in [old, shared_old] {
-            on_pool!(&store.pool, |pool, d| sqlx::query(three_days_ago)
-                .bind(id)
-                .execute(pool)
-                .await
-                .unwrap()
-                .rows_affected());
-        }
-        let two_days = Retention {
-            days: Some(2),
-            max_plans: None,
-        };
-        assert_eq!(store.retain(&two_days).await.unwrap(), 2);
-        assert_eq!(ids(&store).await, vec![recent, shared_recent]);
-        // The task and texts `shared` has in common with a kept plan stay.
-        let row = store.plan_row(shared_recent).await.unwrap().unwrap();
-        assert!(row.body.is_some() && row.request.contains("shared"));
-        assert_eq!(count(&store, "tasks").await, 2);
-        let four_days = Retention {
-            days: Some(4),
-            max_plans: None,
-        };
-        assert_eq!(store.retain(&four_days).await.unwrap(), 0);
+        fixture::on_every_base("age", |url| async move {
+            let store = Store::open(&url).await.unwrap();
+            let old = post(&store, "old", true).await;
+            let shared_old = post(&store, "shared", true).await;
+            let recent = post(&store, "recent", true).await;
+            let shared_recent = post(&store, "shared", true).await;
+            let three_days_ago = store.dialect().pick(
+                "UPDATE plans SET created_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now', '-3 days') WHERE id = $1",
+                concat!(
+                    "UPDATE plans SET created_at = ",
+                    pg_time!("clock_timestamp() - interval '3 days'"),
+                    " WHERE id = $1"
+                ),
+            );
+            for id in [old, shared_old] {
+                on_pool!(&store.pool, |pool, d| sqlx::query(three_days_ago)
+                    .bind(id)
+                    .execute(pool)
+                    .await
+                    .unwrap()
+                    .rows_affected());
+            }
+            let two_days = Retention {
+                days: Some(2),
+                max_plans: None,
+            };
+            assert_eq!(store.retain(&two_days).await.unwrap(), 2);
+            assert_eq!(ids(&store).await, vec![recent, shared_recent]);
+            // The task and texts `shared` has in common with a kept plan stay.
+            let row = store.plan_row(shared_recent).await.unwrap().unwrap();
+            assert!(row.body.is_some() && row.request.contains("shared"));
+            assert_eq!(count(&store, "tasks").await, 2);
+            let four_days = Retention {
+                days: Some(4),
+                max_plans: None,
+            };
+            assert_eq!(store.retain(&four_days).await.unwrap(), 0);
+        })
+        .await;
     }
 
     /// A plan posted while the last plan of its task is deleted keeps its row: the task is

@@ -446,86 +446,86 @@ mod tests {
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn batched_writes_keep_every_text() {
-        crate::store::fixture::on_every_base("w", |url| async move { batched_writes_on(&url).await }).await;
-    }
-
-    async fn batched_writes_on(url: &str) {
-        let store = Store::open(url).await.unwrap();
-        // Quotes, a NUL, a backslash, non-ASCII and SQL-looking text come back as written
-        // (PostgreSQL's text cannot hold a NUL: U+FFFD stands in its place there).
-        let pg = store.dialect() == crate::store::backend::Dialect::Postgres;
-        let kept = |s: &str| if pg { s.replace('\0', "\u{FFFD}") } else { s.to_string() };
-        let names = [
-            "it's".to_string(),
-            "a\0b".to_string(),
-            "'); DROP TABLE plans; --".to_string(),
-            "\\ é ✓ \"x\"".to_string(),
-        ];
-        let mut set = tokio::task::JoinSet::new();
-        for k in 0..200 {
-            let (store, name) = (store.clone(), names[k % names.len()].clone());
-            set.spawn(async move {
-                let request = format!("{{\"name\": \"{}\"}}", name.replace('"', "\\\""));
-                let (id, _) = store.create_plan(&new_plan(&name, &request)).await.unwrap();
-                if k % 3 == 0 {
-                    store.start_plan(id).await.unwrap();
-                }
-                let error = format!("why {name}");
-                let done = store
-                    .finish_plan(
-                        id,
-                        &Finished {
-                            status: super::super::Status::Failed,
-                            plan: None,
-                            error: Some(&error),
-                            precedents: &[],
-                            count_uses: false,
-                        },
-                    )
-                    .await
-                    .unwrap();
-                assert!(done);
-                (id, name, request)
-            });
-        }
-        let mut ids = vec![];
-        while let Some(r) = set.join_next().await {
-            let (id, name, request) = r.unwrap();
-            let row = store.plan_row(id).await.unwrap().unwrap();
-            assert_eq!(row.name, kept(&name));
-            // (A request the API took is JSON, which holds no raw NUL; this one does.)
-            assert_eq!(row.request, kept(&request));
-            assert_eq!(row.status, super::super::Status::Failed);
-            assert_eq!(row.error.as_deref(), Some(kept(&format!("why {name}")).as_str()));
-            assert!(row.finished_at.is_some());
-            ids.push(id);
-        }
-        ids.sort_unstable();
-        ids.dedup();
-        assert_eq!(ids.len(), 200);
-        // A finish of a row deleted meanwhile writes nothing and says so.
-        let (id, _) = store.create_plan(&new_plan("gone", "{}")).await.unwrap();
-        assert!(store.delete_plan(id).await.unwrap());
-        let f = Finished {
-            status: super::super::Status::Solved,
-            plan: None,
-            error: None,
-            precedents: &[],
-            count_uses: true,
-        };
-        assert!(!store.finish_plan(id, &f).await.unwrap());
-        assert!(store.plan_row(id).await.unwrap().is_none());
-        // A start after the finish leaves the finished row alone.
-        let (id, _) = store.create_plan(&new_plan("late start", "{}")).await.unwrap();
-        assert!(store.finish_plan(id, &f).await.unwrap());
-        store.start_plan(id).await.unwrap();
-        assert_eq!(
-            store.plan_row(id).await.unwrap().unwrap().status,
-            super::super::Status::Solved
-        );
-        store.close().await;
-        // Closed: writes fail instead of waiting for ever.
-        assert!(store.create_plan(&new_plan("after", "{}")).await.is_err());
+        crate::store::fixture::on_every_base("w", |url| async move {
+            let url = url.as_str();
+            let store = Store::open(url).await.unwrap();
+            // Quotes, a NUL, a backslash, non-ASCII and SQL-looking text come back as written
+            // (PostgreSQL's text cannot hold a NUL: U+FFFD stands in its place there).
+            let pg = store.dialect() == crate::store::backend::Dialect::Postgres;
+            let kept = |s: &str| if pg { s.replace('\0', "\u{FFFD}") } else { s.to_string() };
+            let names = [
+                "it's".to_string(),
+                "a\0b".to_string(),
+                "'); DROP TABLE plans; --".to_string(),
+                "\\ é ✓ \"x\"".to_string(),
+            ];
+            let mut set = tokio::task::JoinSet::new();
+            for k in 0..200 {
+                let (store, name) = (store.clone(), names[k % names.len()].clone());
+                set.spawn(async move {
+                    let request = format!("{{\"name\": \"{}\"}}", name.replace('"', "\\\""));
+                    let (id, _) = store.create_plan(&new_plan(&name, &request)).await.unwrap();
+                    if k % 3 == 0 {
+                        store.start_plan(id).await.unwrap();
+                    }
+                    let error = format!("why {name}");
+                    let done = store
+                        .finish_plan(
+                            id,
+                            &Finished {
+                                status: super::super::Status::Failed,
+                                plan: None,
+                                error: Some(&error),
+                                precedents: &[],
+                                count_uses: false,
+                            },
+                        )
+                        .await
+                        .unwrap();
+                    assert!(done);
+                    (id, name, request)
+                });
+            }
+            let mut ids = vec![];
+            while let Some(r) = set.join_next().await {
+                let (id, name, request) = r.unwrap();
+                let row = store.plan_row(id).await.unwrap().unwrap();
+                assert_eq!(row.name, kept(&name));
+                // (A request the API took is JSON, which holds no raw NUL; this one does.)
+                assert_eq!(row.request, kept(&request));
+                assert_eq!(row.status, super::super::Status::Failed);
+                assert_eq!(row.error.as_deref(), Some(kept(&format!("why {name}")).as_str()));
+                assert!(row.finished_at.is_some());
+                ids.push(id);
+            }
+            ids.sort_unstable();
+            ids.dedup();
+            assert_eq!(ids.len(), 200);
+            // A finish of a row deleted meanwhile writes nothing and says so.
+            let (id, _) = store.create_plan(&new_plan("gone", "{}")).await.unwrap();
+            assert!(store.delete_plan(id).await.unwrap());
+            let f = Finished {
+                status: super::super::Status::Solved,
+                plan: None,
+                error: None,
+                precedents: &[],
+                count_uses: true,
+            };
+            assert!(!store.finish_plan(id, &f).await.unwrap());
+            assert!(store.plan_row(id).await.unwrap().is_none());
+            // A start after the finish leaves the finished row alone.
+            let (id, _) = store.create_plan(&new_plan("late start", "{}")).await.unwrap();
+            assert!(store.finish_plan(id, &f).await.unwrap());
+            store.start_plan(id).await.unwrap();
+            assert_eq!(
+                store.plan_row(id).await.unwrap().unwrap().status,
+                super::super::Status::Solved
+            );
+            store.close().await;
+            // Closed: writes fail instead of waiting for ever.
+            assert!(store.create_plan(&new_plan("after", "{}")).await.is_err());
+        })
+        .await;
     }
 
     /// A create that may wait for its finish (`NewPlan::hold`) is committed with it as soon
@@ -533,88 +533,88 @@ mod tests {
     /// one, and at once when the store closes.
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn held_creates_are_committed_with_their_finish_or_by_their_deadline() {
-        crate::store::fixture::on_every_base("h", |url| async move { held_creates_on(&url).await }).await;
-    }
-
-    async fn held_creates_on(url: &str) {
-        use std::time::{Duration, Instant};
-        let store = Store::open(url).await.unwrap();
-        let pg = store.dialect() == crate::store::backend::Dialect::Postgres;
-        let held = |name: &'static str, hold: Duration| NewPlan {
-            hold,
-            ..new_plan(name, "{}")
-        };
-        let f = |error: &'static str| Finished {
-            status: super::super::Status::Failed,
-            plan: None,
-            error: Some(error),
-            precedents: &[],
-            count_uses: false,
-        };
-        // Finishes that come: the creates do not wait out their (long) hold.
-        let t0 = Instant::now();
-        let mut pending = vec![];
-        for k in 0..20 {
+        crate::store::fixture::on_every_base("h", |url| async move {
+            let url = url.as_str();
+            use std::time::{Duration, Instant};
+            let store = Store::open(url).await.unwrap();
+            let pg = store.dialect() == crate::store::backend::Dialect::Postgres;
+            let held = |name: &'static str, hold: Duration| NewPlan {
+                hold,
+                ..new_plan(name, "{}")
+            };
+            let f = |error: &'static str| Finished {
+                status: super::super::Status::Failed,
+                plan: None,
+                error: Some(error),
+                precedents: &[],
+                count_uses: false,
+            };
+            // Finishes that come: the creates do not wait out their (long) hold.
+            let t0 = Instant::now();
+            let mut pending = vec![];
+            for k in 0..20 {
+                let slot = PlanSlot::default();
+                let created = store
+                    .send_create(&held("finished", Duration::from_secs(60)), Some(slot.clone()))
+                    .unwrap();
+                if k % 3 == 0 {
+                    // A start queued behind a held create waits with it.
+                    let start = store.start(PlanRef::Slot(slot.clone()));
+                    drop(tokio::time::timeout(Duration::from_millis(1), start).await);
+                }
+                let finished = store.send_finish(PlanRef::Slot(slot.clone()), &f("done")).unwrap();
+                pending.push((created, finished));
+            }
+            for (created, finished) in pending {
+                let (id, _) = created.await.unwrap();
+                assert!(finished.await.unwrap());
+                let row = store.plan_row(id).await.unwrap().unwrap();
+                assert_eq!(row.status, super::super::Status::Failed);
+                assert_eq!(row.error.as_deref(), Some("done"));
+                if pg {
+                    // Written once: created and finished by the same statement.
+                    assert_eq!(row.finished_at.as_deref(), Some(row.created_at.as_str()), "{url}");
+                }
+            }
+            assert!(t0.elapsed() < Duration::from_secs(30), "{:?}", t0.elapsed());
+            // No finish: committed, queued, once its hold is over.
             let slot = PlanSlot::default();
+            let t0 = Instant::now();
             let created = store
-                .send_create(&held("finished", Duration::from_secs(60)), Some(slot.clone()))
+                .send_create(&held("alone", Duration::from_millis(300)), Some(slot.clone()))
                 .unwrap();
-            if k % 3 == 0 {
-                // A start queued behind a held create waits with it.
-                let start = store.start(PlanRef::Slot(slot.clone()));
-                drop(tokio::time::timeout(Duration::from_millis(1), start).await);
-            }
-            let finished = store.send_finish(PlanRef::Slot(slot.clone()), &f("done")).unwrap();
-            pending.push((created, finished));
-        }
-        for (created, finished) in pending {
-            let (id, _) = created.await.unwrap();
-            assert!(finished.await.unwrap());
-            let row = store.plan_row(id).await.unwrap().unwrap();
-            assert_eq!(row.status, super::super::Status::Failed);
-            assert_eq!(row.error.as_deref(), Some("done"));
-            if pg {
-                // Written once: created and finished by the same statement.
-                assert_eq!(row.finished_at.as_deref(), Some(row.created_at.as_str()), "{url}");
-            }
-        }
-        assert!(t0.elapsed() < Duration::from_secs(30), "{:?}", t0.elapsed());
-        // No finish: committed, queued, once its hold is over.
-        let slot = PlanSlot::default();
-        let t0 = Instant::now();
-        let created = store
-            .send_create(&held("alone", Duration::from_millis(300)), Some(slot.clone()))
-            .unwrap();
-        let (id, _) = tokio::time::timeout(Duration::from_secs(20), created)
-            .await
-            .expect("committed by its deadline")
-            .unwrap();
-        if pg {
-            assert!(t0.elapsed() >= Duration::from_millis(300), "{:?}", t0.elapsed());
-        }
-        assert_eq!(
-            store.plan_row(id).await.unwrap().unwrap().status,
-            super::super::Status::Queued
-        );
-        assert!(
-            store
-                .send_finish(PlanRef::Slot(slot), &f("later"))
-                .unwrap()
+            let (id, _) = tokio::time::timeout(Duration::from_secs(20), created)
                 .await
-                .unwrap()
-        );
-        assert_eq!(
-            store.plan_row(id).await.unwrap().unwrap().error.as_deref(),
-            Some("later")
-        );
-        // Held when the store closes: committed before the close returns.
-        let created = store
-            .send_create(&held("closing", Duration::from_secs(60)), Some(PlanSlot::default()))
-            .unwrap();
-        let t0 = Instant::now();
-        store.close().await;
-        assert!(t0.elapsed() < Duration::from_secs(30));
-        assert!(created.await.is_ok());
+                .expect("committed by its deadline")
+                .unwrap();
+            if pg {
+                assert!(t0.elapsed() >= Duration::from_millis(300), "{:?}", t0.elapsed());
+            }
+            assert_eq!(
+                store.plan_row(id).await.unwrap().unwrap().status,
+                super::super::Status::Queued
+            );
+            assert!(
+                store
+                    .send_finish(PlanRef::Slot(slot), &f("later"))
+                    .unwrap()
+                    .await
+                    .unwrap()
+            );
+            assert_eq!(
+                store.plan_row(id).await.unwrap().unwrap().error.as_deref(),
+                Some("later")
+            );
+            // Held when the store closes: committed before the close returns.
+            let created = store
+                .send_create(&held("closing", Duration::from_secs(60)), Some(PlanSlot::default()))
+                .unwrap();
+            let t0 = Instant::now();
+            store.close().await;
+            assert!(t0.elapsed() < Duration::from_secs(30));
+            assert!(created.await.is_ok());
+        })
+        .await;
     }
 
     /// More creates held at once than a batch takes: the oldest are committed (queued) at
@@ -708,49 +708,49 @@ mod tests {
     /// batch or a later one, the start and the finish land on the right row.
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn writes_by_slot_follow_their_create() {
-        crate::store::fixture::on_every_base("s", |url| async move { writes_by_slot_on(&url).await }).await;
-    }
-
-    async fn writes_by_slot_on(url: &str) {
-        let store = Store::open(url).await.unwrap();
-        let mut pending = vec![];
-        for k in 0..100 {
-            let name = format!("plan {k}");
-            let slot = PlanSlot::default();
-            let created = store.send_create(&new_plan(&name, "{}"), Some(slot.clone())).unwrap();
-            let error = format!("end of {k}");
+        crate::store::fixture::on_every_base("s", |url| async move {
+            let url = url.as_str();
+            let store = Store::open(url).await.unwrap();
+            let mut pending = vec![];
+            for k in 0..100 {
+                let name = format!("plan {k}");
+                let slot = PlanSlot::default();
+                let created = store.send_create(&new_plan(&name, "{}"), Some(slot.clone())).unwrap();
+                let error = format!("end of {k}");
+                let f = Finished {
+                    status: super::super::Status::Failed,
+                    plan: None,
+                    error: Some(&error),
+                    precedents: &[],
+                    count_uses: false,
+                };
+                if k % 2 == 0 {
+                    store.start(PlanRef::Slot(slot.clone())).await.unwrap();
+                }
+                let finished = store.send_finish(PlanRef::Slot(slot.clone()), &f).unwrap();
+                pending.push((name, slot, created, finished));
+            }
+            for (name, slot, created, finished) in pending {
+                let (id, _) = created.await.unwrap();
+                assert!(finished.await.unwrap(), "{name}: finished");
+                assert_eq!(slot.get(), Some(id));
+                let row = store.plan_row(id).await.unwrap().unwrap();
+                assert_eq!(row.name, name);
+                assert_eq!(row.status, super::super::Status::Failed);
+                assert_eq!(row.error.unwrap(), name.replace("plan", "end of"));
+            }
+            // A slot no create fills names no row: its writes change nothing.
             let f = Finished {
-                status: super::super::Status::Failed,
+                status: super::super::Status::Solved,
                 plan: None,
-                error: Some(&error),
+                error: None,
                 precedents: &[],
                 count_uses: false,
             };
-            if k % 2 == 0 {
-                store.start(PlanRef::Slot(slot.clone())).await.unwrap();
-            }
-            let finished = store.send_finish(PlanRef::Slot(slot.clone()), &f).unwrap();
-            pending.push((name, slot, created, finished));
-        }
-        for (name, slot, created, finished) in pending {
-            let (id, _) = created.await.unwrap();
-            assert!(finished.await.unwrap(), "{name}: finished");
-            assert_eq!(slot.get(), Some(id));
-            let row = store.plan_row(id).await.unwrap().unwrap();
-            assert_eq!(row.name, name);
-            assert_eq!(row.status, super::super::Status::Failed);
-            assert_eq!(row.error.unwrap(), name.replace("plan", "end of"));
-        }
-        // A slot no create fills names no row: its writes change nothing.
-        let f = Finished {
-            status: super::super::Status::Solved,
-            plan: None,
-            error: None,
-            precedents: &[],
-            count_uses: false,
-        };
-        let orphan = store.send_finish(PlanRef::Slot(PlanSlot::default()), &f).unwrap();
-        assert!(!orphan.await.unwrap());
-        store.close().await;
+            let orphan = store.send_finish(PlanRef::Slot(PlanSlot::default()), &f).unwrap();
+            assert!(!orphan.await.unwrap());
+            store.close().await;
+        })
+        .await;
     }
 }

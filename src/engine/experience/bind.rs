@@ -210,6 +210,17 @@ impl Binder<'_> {
         self.steps > MATCH_BUDGET
     }
 
+    /// Where a walk over a list of `len` items stands at item `i`: past its end it answers
+    /// what `next` answers from its own start; out of steps it gives up (`true` ends the
+    /// search); else `None`, go on with item `i`.
+    fn walked(&mut self, i: usize, len: usize, next: fn(&mut Self, usize) -> bool) -> Option<bool> {
+        if i == len {
+            Some(next(self, 0))
+        } else {
+            self.tick().then_some(true)
+        }
+    }
+
     /// Binds the roles of `a` to `args`; returns the roles newly bound, or None on a clash.
     fn unify(&mut self, roles: &[u32], args: &[u32]) -> Option<Vec<u32>> {
         let mut fresh = vec![];
@@ -300,14 +311,10 @@ impl Binder<'_> {
     }
 
     fn effects_into_goal(&mut self, i: usize) -> bool {
-        let p = self.p;
-        if i == p.effects.len() {
-            return self.conditions(0);
+        if let Some(answer) = self.walked(i, self.p.effects.len(), Self::conditions) {
+            return answer;
         }
-        if self.tick() {
-            return true;
-        }
-        let e = &p.effects[i];
+        let e = &self.p.effects[i];
         let t = self.t;
         for (_, args) in t
             .goal
@@ -322,14 +329,10 @@ impl Binder<'_> {
     }
 
     fn conditions(&mut self, i: usize) -> bool {
-        let p = self.p;
-        if i == p.conditions.len() {
-            return self.rest(0);
+        if let Some(answer) = self.walked(i, self.p.conditions.len(), Self::rest) {
+            return answer;
         }
-        if self.tick() {
-            return true;
-        }
-        let c = &p.conditions[i];
+        let c = &self.p.conditions[i];
         let bound: Option<Vec<u32>> = c
             .roles
             .iter()

@@ -306,21 +306,23 @@ struct Rule<'a> {
 
 impl Variant {
     fn rule<'a>(&'a self, domain: &Domain) -> Rule<'a> {
-        Rule {
-            vars: &self.vars,
-            lits: &self.lits,
-            nparams: domain.actions[self.schema as usize].params.len(),
-        }
+        Rule::of(
+            &self.vars,
+            &self.lits,
+            domain.actions[self.schema as usize].params.len(),
+        )
     }
 }
 
 impl AxiomVariant {
     fn rule<'a>(&'a self, domain: &Domain) -> Rule<'a> {
-        Rule {
-            vars: &self.vars,
-            lits: &self.lits,
-            nparams: domain.axioms[self.axiom as usize].params.len(),
-        }
+        Rule::of(&self.vars, &self.lits, domain.axioms[self.axiom as usize].params.len())
+    }
+}
+
+impl<'a> Rule<'a> {
+    fn of(vars: &'a [Vec<String>], lits: &'a [Lit], nparams: usize) -> Self {
+        Rule { vars, lits, nparams }
     }
 }
 
