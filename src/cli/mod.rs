@@ -62,9 +62,15 @@ enum Command {
         /// and not kept (HIERMAP_DB is not read here, so that a plain run stays one).
         #[arg(long, num_args = 0..=1, default_missing_value = crate::store::DEFAULT_URL)]
         db: Option<String>,
-        /// Keep the plan exactly as the search found it (no redundant-step removal).
+        /// Keep the plan exactly as the search found it (no anytime improvement, no
+        /// redundant-step removal).
         #[arg(long)]
         no_improve: bool,
+        /// Time to look for cheaper plans after the first one, in milliseconds (default:
+        /// the least of a quarter of the time limit, ten times what the first plan took, and
+        /// 200 ms; 0: none).
+        #[arg(long, value_name = "MS", value_parser = clap::value_parser!(u64).range(0..=MAX_TIME_LIMIT_MS))]
+        improve_ms: Option<u64>,
         /// Search strategy switches, comma-separated, each optionally prefixed with `no-`:
         /// lazy, explore, newest-first, disturbance, climb, agenda (e.g. `no-explore,climb`).
         /// A strategy given alone searches alone; several joined by `+` search in turns, the
@@ -183,6 +189,7 @@ pub fn main() -> i32 {
             no_experience: _,
             db,
             no_improve,
+            improve_ms,
             strategy,
             seed,
             memory_limit_mb,
@@ -199,6 +206,7 @@ pub fn main() -> i32 {
                 time_limit: Some(Duration::from_millis(time_limit_ms)),
                 node_limit,
                 improve: !no_improve,
+                improve_ms,
                 strategy,
                 companions,
                 seed,

@@ -89,6 +89,13 @@ pub struct PlanStats {
     pub actions: usize,
     /// Steps removed by plan improvement after search.
     pub improved_by: usize,
+    /// Planning time when the first plan was found, before anytime improvement (null when
+    /// no search found one).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub first_solution_ms: Option<f64>,
+    /// How many times anytime improvement found a cheaper plan than the one before.
+    #[serde(default)]
+    pub improvements: u32,
     /// A solved PDDL plan's cost: the sum of its actions' `total-cost` increases under
     /// `(:metric minimize (total-cost))`, else its length.
     #[serde(default, skip_serializing_if = "Option::is_none")]

@@ -19,8 +19,11 @@ use std::time::{Duration, Instant};
 pub struct PlanOptions {
     pub time_limit: Option<Duration>,
     pub node_limit: Option<u64>,
-    /// Remove redundant steps after search (on by default).
+    /// Improve the first plan: cheaper plans by anytime search within `improve_ms`, then
+    /// redundant steps removed (on by default).
     pub improve: bool,
+    /// Time anytime improvement may take after the first plan (`None`: [`default_improve`]).
+    pub improve_ms: Option<u64>,
     /// The lead search strategy, and those that search beside it in turns.
     pub strategy: search::Strategy,
     pub companions: Vec<search::Strategy>,
@@ -43,12 +46,28 @@ impl Default for PlanOptions {
             time_limit: Some(Duration::from_secs(60)),
             node_limit: None,
             improve: true,
+            improve_ms: None,
             strategy: search::Strategy::default(),
             companions: search::Strategy::companions(),
             precedents: vec![],
             interactions: vec![],
             seed: 0,
             memory_limit: None,
+        }
+    }
+}
+
+/// The work anytime improvement may do ([`search::portfolio::WORK_PER_MS`] to a
+/// millisecond): `improve_ms` when given; by default a quarter of the time limit, ten times
+/// the work the first plan took, and 200 ms, whichever is least — small tasks stay within
+/// milliseconds, large ones keep most of their time for finding a plan at all.
+pub fn improve_work(improve_ms: Option<u64>, time_limit: Option<Duration>, first_work: u64) -> u64 {
+    let per_ms = search::portfolio::WORK_PER_MS;
+    match improve_ms {
+        Some(ms) => ms.saturating_mul(per_ms),
+        None => {
+            let quarter = time_limit.map_or(u64::MAX, |l| (l.as_millis() as u64 / 4).saturating_mul(per_ms));
+            quarter.min(first_work.saturating_mul(10)).min(200 * per_ms)
         }
     }
 }
@@ -210,6 +229,26 @@ fn plan_budgeted(
     // Steps that came from parts keep their place, so improvement runs only on a plan made
     // entirely by search.
     if solved && opts.improve && prefix.is_empty() {
+        stats.first_solution_ms = Some(t0.elapsed().as_secs_f64() * 1000.0);
+        let mut closeness = search::Closeness::new(&task);
+        let first_work = outcome.stats.evaluated.saturating_mul(closeness.size());
+        let work = improve_work(opts.improve_ms, opts.time_limit, first_work);
+        if work > 0 {
+            let index = search::ActivationIndex::new(&task);
+            // The work bound decides; the time is a backstop for a slow machine.
+            let backstop = Duration::from_millis(2 * work / search::portfolio::WORK_PER_MS + 1);
+            let bounds = search::anytime::Bounds {
+                work,
+                until: Instant::now() + budget.remaining().map_or(backstop, |r| r.min(backstop)),
+                cancel: hooks.cancel,
+                memory_bytes: budget.memory_left(),
+            };
+            let better = search::anytime::improve(&task, &index, &mut closeness, plan, &bounds);
+            stats.improvements = better.improvements;
+            stats.expanded += better.expanded;
+            stats.evaluated += better.evaluated;
+            plan = better.plan;
+        }
         let better = improve::eliminate_redundant(&task, &plan);
         stats.improved_by = plan.len() - better.len();
         plan = better;

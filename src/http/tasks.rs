@@ -55,6 +55,11 @@ pub struct OptionsRequest {
     /// `stats.stopped_by` `memory`.
     #[schema(minimum = 16, maximum = 1048576)]
     pub memory_limit_mb: Option<u64>,
+    /// Time to look for cheaper plans once one is found, in ms (default: the least of a
+    /// quarter of the time limit, ten times what the first plan took, and 200; 0: none; at
+    /// most the time limit). `stats.first_solution_ms` and `stats.improvements` say what it
+    /// came to.
+    pub improve_ms: Option<u64>,
 }
 
 /// Tasks posted in at most this many bytes are parsed on the async thread: a task this small
@@ -128,6 +133,18 @@ pub async fn create(State(s): State<AppState>, ApiJson(req, raw): ApiJson<TaskRe
             });
         }
     };
+    let improve_ms = match o.improve_ms {
+        Some(ms) if ms > time_limit.as_millis() as u64 => {
+            return Err(ApiError::InvalidJson {
+                path: "$.options.improve_ms".into(),
+                message: format!(
+                    "{ms} is out of range: 0 to the time limit, {} ms",
+                    time_limit.as_millis()
+                ),
+            });
+        }
+        ms => ms,
+    };
     let name = req.name.unwrap_or_default();
     if name.chars().count() > NAME_LIMIT {
         return Err(ApiError::InvalidJson {
@@ -168,6 +185,7 @@ pub async fn create(State(s): State<AppState>, ApiJson(req, raw): ApiJson<TaskRe
         save_experience: o.save_experience.unwrap_or(true),
         seed: o.seed.unwrap_or(0),
         memory_limit,
+        improve_ms,
     };
     let request = std::str::from_utf8(&raw).unwrap_or_default();
     let submitted = std::time::Instant::now();

@@ -142,6 +142,8 @@ pub struct TaskOptions {
     /// The client's memory limit for the run, in bytes; never above the server's own share
     /// for one run ([`Service::run_allowance`]).
     pub memory_limit: Option<usize>,
+    /// Time to look for cheaper plans after the first (`None`: the engine's default).
+    pub improve_ms: Option<u64>,
 }
 
 /// A task accepted by the service, while it is queued or running.
@@ -769,6 +771,7 @@ impl Service {
         };
         let plan_opts = PlanOptions {
             time_limit: Some(opts.time_limit),
+            improve_ms: opts.improve_ms,
             seed: opts.seed,
             memory_limit: Some(
                 opts.memory_limit

@@ -333,7 +333,12 @@ fn an_empty_plan_is_explained() {
 fn plan_steps_carry_the_explanations() {
     for (dp, pp) in TASKS {
         let (d, p, mut t) = load_task(dp, pp);
-        let plan = plan_pddl(&d, &p, &PlanOptions::default(), Hooks::default()).unwrap();
+        // The search's own plan (no cheaper one searched for), which `solve` finds again.
+        let opts = PlanOptions {
+            improve_ms: Some(0),
+            ..PlanOptions::default()
+        };
+        let plan = plan_pddl(&d, &p, &opts, Hooks::default()).unwrap();
         let actions: Vec<&hiermap::engine::plan::Step> =
             plan.steps.iter().filter(|s| s.kind == StepKind::Action).collect();
         // A coalition's plan is its chosen role assignment, told by the agent whose plan won.

@@ -690,6 +690,23 @@ fn health_metrics_and_openapi() {
 }
 
 #[test]
+fn a_plan_says_when_its_first_plan_came_and_how_often_it_improved() {
+    let s = App::configured(|_, _| {});
+    let r = s.post_json(
+        "/api/tasks",
+        &with_options(tower(), json!({ "improve_ms": 50, "use_experience": false })),
+    );
+    assert_eq!(r.status, 201, "{}", r.text());
+    let stats = &r.json()["stats"];
+    assert!(
+        stats["first_solution_ms"].as_f64().is_some_and(|ms| ms > 0.0),
+        "{}",
+        r.text()
+    );
+    assert!(stats["improvements"].as_u64().is_some(), "{}", r.text());
+}
+
+#[test]
 fn every_error_status_has_the_error_shape() {
     let s = App::configured(|c, _| {
         c.max_time_limit = Duration::from_millis(5000);
@@ -754,6 +771,13 @@ fn every_error_status_has_the_error_shape() {
         assert_eq!(r.status, 422, "{mb}: {}", r.text());
         assert_eq!(r.error()["details"]["path"], "$.options.memory_limit_mb");
     }
+    // The improvement time: at most the time limit; within it the plan says what it did.
+    let r = s.post_json(
+        "/api/tasks",
+        &with_options(tower(), json!({ "time_limit_ms": 1000, "improve_ms": 1001 })),
+    );
+    assert_eq!(r.status, 422, "{}", r.text());
+    assert_eq!(r.error()["details"]["path"], "$.options.improve_ms");
     // 404 for unknown routes, 405 for known routes with the wrong method, both as JSON.
     for path in ["/nope", "/api", "/api/plans/1/nothing"] {
         let r = s.get(path);

@@ -10,7 +10,9 @@ use hiermap::engine::search::closeness::INFINITE;
 use hiermap::engine::search::situation::{
     SituationStore, applicable, apply, apply_effects, clear, from_facts, has, set, true_facts, words_for,
 };
-use hiermap::engine::search::{ActivationIndex, Closeness, Limits, Progress, Status, Strategy, improve, synthesize};
+use hiermap::engine::search::{
+    ActivationIndex, Closeness, Limits, Progress, Status, Strategy, anytime, improve, portfolio, synthesize,
+};
 use hiermap::engine::task::{ActionId, CondEffect, GroundAction, GroundTask};
 use hiermap::engine::validate::validate;
 use std::sync::atomic::AtomicBool;
@@ -605,4 +607,96 @@ fn the_portfolio_proves_an_unsolvable_task_unsolvable() {
     let (_, _, ex) = load_task("exclusive/domain.pddl", "exclusive/p01.pddl");
     let out = synthesize(&ex, limits());
     assert_eq!(out.status, Status::Unsolvable);
+}
+
+fn is_plan(t: &GroundTask, plan: &[ActionId]) -> bool {
+    let mut s = from_facts(&t.init, words_for(t.facts.len()));
+    let mut next = vec![];
+    for &a in plan {
+        if !applicable(&s, &t.actions[a as usize]) {
+            return false;
+        }
+        apply(t, &s, &t.actions[a as usize], &mut next);
+        std::mem::swap(&mut s, &mut next);
+    }
+    t.goal.iter().all(|&f| has(&s, f)) && t.goal_neg.iter().all(|&f| !has(&s, f))
+}
+
+fn improve_within(t: &GroundTask, plan: Vec<ActionId>, work: u64) -> anytime::Improved {
+    let index = ActivationIndex::new(t);
+    let mut closeness = Closeness::new(t);
+    let bounds = anytime::Bounds {
+        work,
+        until: std::time::Instant::now() + Duration::from_secs(30),
+        cancel: None,
+        memory_bytes: 1 << 30,
+    };
+    anytime::improve(t, &index, &mut closeness, plan, &bounds)
+}
+
+#[test]
+fn anytime_improvement_finds_cheaper_valid_plans_the_same_way_every_run() {
+    let mut found = 0;
+    for seed in 0..6 {
+        let t = blocks_task(9, seed);
+        let first = synthesize(&t, limits());
+        assert_eq!(first.status, Status::Solved);
+        let work = 20 * portfolio::WORK_PER_MS;
+        let better = improve_within(&t, first.plan.clone(), work);
+        assert!(is_plan(&t, &better.plan), "seed {seed}");
+        assert_eq!(better.cost, anytime::cost_of(&t, &better.plan));
+        assert!(better.cost <= first.plan.len() as u64, "seed {seed}");
+        assert_eq!(
+            (better.improvements > 0),
+            (better.cost < first.plan.len() as u64),
+            "seed {seed}"
+        );
+        found += better.improvements;
+        assert_eq!(
+            improve_within(&t, first.plan.clone(), work),
+            better,
+            "seed {seed}: nondeterministic"
+        );
+    }
+    assert!(found > 0, "no cheaper plan on any of the tasks");
+}
+
+#[test]
+fn anytime_improvement_without_work_keeps_the_plan() {
+    let t = blocks_task(7, 1);
+    let first = synthesize(&t, limits());
+    let kept = improve_within(&t, first.plan.clone(), 0);
+    assert_eq!(kept.plan, first.plan);
+    assert_eq!(kept.improvements, 0);
+}
+
+/// Going straight costs 10; three steps round cost 3: improvement counts costs, not steps.
+const ROADS: &str = "(define (domain roads) (:requirements :strips :typing :action-costs)
+  (:types place)
+  (:predicates (at ?p - place) (road ?a ?b - place))
+  (:functions (length ?a ?b - place) (total-cost))
+  (:action drive :parameters (?a ?b - place)
+    :precondition (and (at ?a) (road ?a ?b))
+    :effect (and (at ?b) (not (at ?a)) (increase (total-cost) (length ?a ?b)))))";
+const ROUND: &str = "(define (problem round) (:domain roads)
+  (:objects s x y g - place)
+  (:init (at s) (road s g) (road s x) (road x y) (road y g)
+    (= (length s g) 10) (= (length s x) 1) (= (length x y) 1) (= (length y g) 1) (= (total-cost) 0))
+  (:goal (at g)) (:metric minimize (total-cost)))";
+
+#[test]
+fn anytime_improvement_counts_action_costs() {
+    let d = parse_domain(ROADS).unwrap();
+    let p = parse_problem(ROUND, &d).unwrap();
+    let t = ground(&d, &p).unwrap();
+    let straight: Vec<ActionId> = vec![
+        (0..t.actions.len() as u32)
+            .find(|&a| t.action_name(a) == "(drive s g)")
+            .unwrap(),
+    ];
+    assert!(is_plan(&t, &straight));
+    let better = improve_within(&t, straight, 10 * portfolio::WORK_PER_MS);
+    assert_eq!(better.cost, 3);
+    assert_eq!(better.plan.len(), 3);
+    assert_eq!(better.improvements, 1);
 }

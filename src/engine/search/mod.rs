@@ -10,6 +10,7 @@
 
 pub mod activation;
 pub mod agenda;
+pub mod anytime;
 pub mod best_first;
 pub mod climb;
 pub mod closeness;

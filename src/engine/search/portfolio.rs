@@ -24,6 +24,9 @@ use std::time::{Duration, Instant};
 /// so this is a fifth of a second, and a turn a twentieth, on any task — and, unlike time,
 /// the same on every run.
 pub const ALONE_WORK: u64 = 50_000_000;
+/// Work done in a millisecond, by the same count (for budgets given in time that must give
+/// the same result on every run).
+pub const WORK_PER_MS: u64 = ALONE_WORK / 200;
 /// Work a strategy does per turn, times the number of times it is listed.
 pub const SLICE_WORK: u64 = 12_500_000;
 
