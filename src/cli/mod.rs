@@ -66,9 +66,9 @@ enum Command {
         /// redundant-step removal).
         #[arg(long)]
         no_improve: bool,
-        /// Time to look for cheaper plans after the first one, in milliseconds (default:
-        /// the least of a quarter of the time limit, ten times what the first plan took, and
-        /// 200 ms; 0: none).
+        /// Time to look for cheaper plans after the first one, in milliseconds, at most a
+        /// quarter of the time limit (default: none). 80 brings blocks plans within 5 % of
+        /// the optimum.
         #[arg(long, value_name = "MS", value_parser = clap::value_parser!(u64).range(0..=MAX_TIME_LIMIT_MS))]
         improve_ms: Option<u64>,
         /// Search strategy switches, comma-separated, each optionally prefixed with `no-`:

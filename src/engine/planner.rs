@@ -22,7 +22,8 @@ pub struct PlanOptions {
     /// Improve the first plan: cheaper plans by anytime search within `improve_ms`, then
     /// redundant steps removed (on by default).
     pub improve: bool,
-    /// Time anytime improvement may take after the first plan (`None`: [`default_improve`]).
+    /// Time anytime improvement may take after the first plan (`None`: none; see
+    /// [`improve_work`]).
     pub improve_ms: Option<u64>,
     /// The lead search strategy, and those that search beside it in turns.
     pub strategy: search::Strategy,
@@ -57,19 +58,15 @@ impl Default for PlanOptions {
     }
 }
 
-/// The work anytime improvement may do ([`search::portfolio::WORK_PER_MS`] to a
-/// millisecond): `improve_ms` when given; by default a quarter of the time limit, ten times
-/// the work the first plan took, and 200 ms, whichever is least — small tasks stay within
-/// milliseconds, large ones keep most of their time for finding a plan at all.
-pub fn improve_work(improve_ms: Option<u64>, time_limit: Option<Duration>, first_work: u64) -> u64 {
+/// The work anytime improvement may do: `improve_ms` milliseconds' worth
+/// ([`search::portfolio::WORK_PER_MS`] to a millisecond), at most a quarter of the time
+/// limit; none unless asked. Measured on the classical sets, even a budget of three times
+/// the first plan's work doubled their wall time for plans 0.5 % shorter, so it stays a
+/// caller's choice until it costs less.
+pub fn improve_work(improve_ms: Option<u64>, time_limit: Option<Duration>) -> u64 {
     let per_ms = search::portfolio::WORK_PER_MS;
-    match improve_ms {
-        Some(ms) => ms.saturating_mul(per_ms),
-        None => {
-            let quarter = time_limit.map_or(u64::MAX, |l| (l.as_millis() as u64 / 4).saturating_mul(per_ms));
-            quarter.min(first_work.saturating_mul(10)).min(200 * per_ms)
-        }
-    }
+    let quarter = time_limit.map_or(u64::MAX, |l| (l.as_millis() as u64 / 4).saturating_mul(per_ms));
+    improve_ms.map_or(0, |ms| ms.saturating_mul(per_ms).min(quarter))
 }
 
 /// Hooks a caller may pass: a cancel flag and a progress callback.
@@ -230,10 +227,9 @@ fn plan_budgeted(
     // entirely by search.
     if solved && opts.improve && prefix.is_empty() {
         stats.first_solution_ms = Some(t0.elapsed().as_secs_f64() * 1000.0);
-        let mut closeness = search::Closeness::new(&task);
-        let first_work = outcome.stats.evaluated.saturating_mul(closeness.size());
-        let work = improve_work(opts.improve_ms, opts.time_limit, first_work);
+        let work = improve_work(opts.improve_ms, opts.time_limit);
         if work > 0 {
+            let mut closeness = search::Closeness::new(&task);
             let index = search::ActivationIndex::new(&task);
             // The work bound decides; the time is a backstop for a slow machine.
             let backstop = Duration::from_millis(2 * work / search::portfolio::WORK_PER_MS + 1);

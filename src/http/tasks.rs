@@ -55,10 +55,9 @@ pub struct OptionsRequest {
     /// `stats.stopped_by` `memory`.
     #[schema(minimum = 16, maximum = 1048576)]
     pub memory_limit_mb: Option<u64>,
-    /// Time to look for cheaper plans once one is found, in ms (default: the least of a
-    /// quarter of the time limit, ten times what the first plan took, and 200; 0: none; at
-    /// most the time limit). `stats.first_solution_ms` and `stats.improvements` say what it
-    /// came to.
+    /// Time to look for cheaper plans once one is found, in ms (default 0: none; at most the
+    /// time limit, and a quarter of it is used at most). `stats.first_solution_ms` and
+    /// `stats.improvements` say what it came to.
     pub improve_ms: Option<u64>,
 }
 

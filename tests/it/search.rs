@@ -700,3 +700,14 @@ fn anytime_improvement_counts_action_costs() {
     assert_eq!(better.plan.len(), 3);
     assert_eq!(better.improvements, 1);
 }
+
+#[test]
+fn improvement_is_off_unless_asked_and_takes_a_quarter_of_the_time_limit_at_most() {
+    use hiermap::engine::planner::improve_work;
+    let per_ms = portfolio::WORK_PER_MS;
+    assert_eq!(improve_work(None, Some(Duration::from_secs(10))), 0);
+    assert_eq!(improve_work(Some(0), Some(Duration::from_secs(10))), 0);
+    assert_eq!(improve_work(Some(100), Some(Duration::from_secs(10))), 100 * per_ms);
+    assert_eq!(improve_work(Some(10_000), Some(Duration::from_secs(1))), 250 * per_ms);
+    assert_eq!(improve_work(Some(u64::MAX), None), u64::MAX);
+}
