@@ -268,7 +268,7 @@ fn plan_budgeted(
         task.agents.insert(0, c.speaker);
     }
     if solved {
-        stats.cost = Some(plan.iter().map(|&a| task.actions[a as usize].cost).sum());
+        stats.cost = Some(search::anytime::cost_of(&task, &plan));
     }
     // Only a solved plan has explaining left to do under the budget; a search that ended by
     // its limit keeps its figures (a spent budget here would replace them with zeros).

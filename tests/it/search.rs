@@ -8,7 +8,7 @@ use hiermap::engine::ground::ground;
 use hiermap::engine::pddl::{parse_domain, parse_problem};
 use hiermap::engine::search::closeness::INFINITE;
 use hiermap::engine::search::situation::{
-    SituationStore, applicable, apply, apply_effects, clear, from_facts, has, set, true_facts, words_for,
+    SituationStore, applicable, apply, apply_effects, at_goal, clear, from_facts, has, set, true_facts, words_for,
 };
 use hiermap::engine::search::{
     ActivationIndex, Closeness, Limits, Progress, Status, Strategy, anytime, improve, portfolio, synthesize,
@@ -619,7 +619,7 @@ fn is_plan(t: &GroundTask, plan: &[ActionId]) -> bool {
         apply(t, &s, &t.actions[a as usize], &mut next);
         std::mem::swap(&mut s, &mut next);
     }
-    t.goal.iter().all(|&f| has(&s, f)) && t.goal_neg.iter().all(|&f| !has(&s, f))
+    at_goal(t, &s)
 }
 
 fn improve_within(t: &GroundTask, plan: Vec<ActionId>, work: u64) -> anytime::Improved {

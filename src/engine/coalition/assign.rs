@@ -4,7 +4,7 @@
 //! forbids, so every alternative is one that agent may perform. Assignments are checked step
 //! by step from the start situation and must reach the goal.
 
-use crate::engine::search::situation::{applicable, apply, from_facts, has, words_for};
+use crate::engine::search::situation::{applicable, apply, at_goal, from_facts, words_for};
 use crate::engine::symbol::Sym;
 use crate::engine::task::{ActionId, GroundTask};
 use rustc_hash::FxHashMap;
@@ -118,7 +118,7 @@ pub fn assignments(
         std::mem::swap(&mut states[depth + 1], &mut scratch);
         if depth + 1 == n {
             let end = &states[n];
-            if task.goal.iter().all(|&f| has(end, f)) && task.goal_neg.iter().all(|&f| !has(end, f)) {
+            if at_goal(task, end) {
                 out.push(chosen.clone());
             }
             continue;

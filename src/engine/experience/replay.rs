@@ -6,7 +6,7 @@ use super::words::Filled;
 use super::{ObjectTypes, Precedent};
 use crate::engine::explain::Trace;
 use crate::engine::pddl::ast::{Domain, Problem};
-use crate::engine::search::situation::{applicable, apply, from_facts, has, words_for};
+use crate::engine::search::situation::{applicable, apply, at_goal, from_facts, has, words_for};
 use crate::engine::task::{ActionId, GroundTask};
 use crate::engine::validate::{self, Report, StepRef};
 use rustc_hash::FxHashMap;
@@ -162,7 +162,7 @@ pub fn reuse(task: &GroundTask, index: &ActionIndex, p: &Precedent, types: &Obje
         let Some((plan, s)) = replay_ground(task, index, p, b, &start) else {
             return false;
         };
-        let ok = task.goal.iter().all(|&f| has(&s, f)) && task.goal_neg.iter().all(|&f| !has(&s, f));
+        let ok = at_goal(task, &s);
         if ok {
             result = Some(plan);
         }

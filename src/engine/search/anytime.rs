@@ -10,7 +10,7 @@
 
 use super::ActivationIndex;
 use super::closeness::{Closeness, INFINITE};
-use super::situation::{SituationStore, apply, from_facts, has, words_for};
+use super::situation::{SituationStore, apply, at_goal, from_facts, path_to, words_for};
 use crate::engine::task::{ActionId, GroundTask};
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
@@ -164,10 +164,6 @@ impl<'t, 's> Weighted<'t, 's> {
         }
     }
 
-    fn is_goal(&self, s: &[u64]) -> bool {
-        self.task.goal.iter().all(|&f| has(s, f)) && self.task.goal_neg.iter().all(|&f| !has(s, f))
-    }
-
     fn bytes(&self) -> usize {
         self.seen.store.bytes() + self.nodes.len() * NODE_BYTES
     }
@@ -219,7 +215,7 @@ impl<'t, 's> Weighted<'t, 's> {
                 continue;
             }
             current.copy_from_slice(self.seen.store.get(id));
-            let at_goal = self.is_goal(&current);
+            let at_goal = at_goal(task, &current);
             if !self.promising(g, at_goal, best.cost) {
                 continue;
             }
@@ -255,13 +251,10 @@ impl<'t, 's> Weighted<'t, 's> {
         End::Exhausted
     }
 
-    fn extract(&self, mut id: u32) -> Vec<ActionId> {
-        let mut plan = vec![];
-        while self.nodes[id as usize].parent != u32::MAX {
-            plan.push(self.nodes[id as usize].action);
-            id = self.nodes[id as usize].parent;
-        }
-        plan.reverse();
-        plan
+    fn extract(&self, id: u32) -> Vec<ActionId> {
+        path_to(id, |k| {
+            let n = &self.nodes[k as usize];
+            (n.parent != u32::MAX).then_some((n.parent, n.action))
+        })
     }
 }

@@ -3,7 +3,7 @@
 //! portfolio ([`super::portfolio`]) interleaves several of them that way.
 
 use super::closeness::{Closeness, INFINITE};
-use super::situation::{SituationStore, apply, from_facts, has, words_for};
+use super::situation::{SituationStore, apply, from_facts, has, meets, path_to, words_for};
 use super::{ActivationIndex, Goal, Limits, Progress, Stats, Status, Strategy, climb, explore};
 use crate::engine::task::{ActionId, GroundTask};
 use std::cmp::Reverse;
@@ -151,7 +151,7 @@ impl<'t> BestFirst<'t> {
     }
 
     fn is_goal(&self, s: &[u64]) -> bool {
-        self.goal.pos.iter().all(|&f| has(s, f)) && self.goal.neg.iter().all(|&f| !has(s, f))
+        meets(s, &self.goal.pos, &self.goal.neg)
     }
 
     /// The first call's work: the start's evaluation, and the climb when the strategy asks
@@ -339,14 +339,11 @@ impl<'t> BestFirst<'t> {
         }
     }
 
-    fn extract(&self, mut id: u32) -> Vec<ActionId> {
-        let mut plan = vec![];
-        while self.nodes[id as usize].parent != u32::MAX {
-            plan.push(self.nodes[id as usize].action);
-            id = self.nodes[id as usize].parent;
-        }
-        plan.reverse();
-        plan
+    fn extract(&self, id: u32) -> Vec<ActionId> {
+        path_to(id, |k| {
+            let n = &self.nodes[k as usize];
+            (n.parent != u32::MAX).then_some((n.parent, n.action))
+        })
     }
 }
 

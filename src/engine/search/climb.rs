@@ -5,7 +5,7 @@
 //! search takes over.
 
 use super::closeness::{Closeness, INFINITE};
-use super::situation::{SituationStore, applicable, apply, from_facts, has, words_for};
+use super::situation::{SituationStore, applicable, apply, at_goal, from_facts, words_for};
 use super::{ActivationIndex, Limits, Stats, Status};
 use crate::engine::task::{ActionId, GroundTask};
 use std::collections::VecDeque;
@@ -31,7 +31,7 @@ pub fn climb(
     stats: &mut Stats,
 ) -> Climb {
     let words = words_for(task.facts.len());
-    let is_goal = |s: &[u64]| task.goal.iter().all(|&f| has(s, f)) && task.goal_neg.iter().all(|&f| !has(s, f));
+    let is_goal = |s: &[u64]| at_goal(task, s);
     let mut current = from_facts(&task.init, words);
     let mut preferred = vec![];
     let mut h = closeness.estimate(&current, &mut preferred);

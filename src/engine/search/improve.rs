@@ -2,7 +2,7 @@
 //! plan without it (and without the later steps that then become inapplicable) still
 //! reaches the goal. Shorter plans, same validity; the validator checks the result anyway.
 
-use super::situation::{applicable, apply, from_facts, has, words_for};
+use super::situation::{applicable, apply, at_goal, from_facts, words_for};
 use crate::engine::task::{ActionId, GroundTask};
 
 fn reaches_goal(task: &GroundTask, plan: &[ActionId], skip: &mut [bool]) -> bool {
@@ -21,7 +21,7 @@ fn reaches_goal(task: &GroundTask, plan: &[ActionId], skip: &mut [bool]) -> bool
         apply(task, &s, act, &mut next);
         std::mem::swap(&mut s, &mut next);
     }
-    task.goal.iter().all(|&f| has(&s, f)) && task.goal_neg.iter().all(|&f| !has(&s, f))
+    at_goal(task, &s)
 }
 
 /// Removes redundant steps until none can be removed.

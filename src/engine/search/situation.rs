@@ -1,7 +1,7 @@
 //! Situations as bitsets over fact ids, stored in one flat arena with a hash table on top
 //! for duplicate detection: no per-node allocation, no cloning of the world model.
 
-use crate::engine::task::{FactId, GroundAction, GroundTask};
+use crate::engine::task::{ActionId, FactId, GroundAction, GroundTask};
 use hashbrown::HashTable;
 use std::hash::{BuildHasher, Hasher};
 
@@ -33,6 +33,30 @@ pub fn from_facts(facts: &[FactId], words: usize) -> Vec<u64> {
         set(&mut b, f);
     }
     b
+}
+
+/// Whether `s` holds every fact of `pos` and none of `neg`.
+#[inline]
+pub fn meets(s: &Bits, pos: &[FactId], neg: &[FactId]) -> bool {
+    pos.iter().all(|&f| has(s, f)) && neg.iter().all(|&f| !has(s, f))
+}
+
+/// Whether `s` is a goal situation of `task`.
+#[inline]
+pub fn at_goal(task: &GroundTask, s: &Bits) -> bool {
+    meets(s, &task.goal, &task.goal_neg)
+}
+
+/// The actions on the path from a search tree's root to node `id`, in order; `step` gives a
+/// node's parent and the action that led to it, `None` at the root.
+pub fn path_to(mut id: u32, step: impl Fn(u32) -> Option<(u32, ActionId)>) -> Vec<ActionId> {
+    let mut plan = vec![];
+    while let Some((parent, action)) = step(id) {
+        plan.push(action);
+        id = parent;
+    }
+    plan.reverse();
+    plan
 }
 
 /// Is `a` applicable in `s` (all positive conditions true, all negative ones false)?
