@@ -446,9 +446,10 @@ fn parse_strategy(text: &str) -> Result<Strategy, String> {
             "disturbance" => s.disturbance = on,
             "climb" => s.climb_first = on,
             "agenda" => s.agenda = on,
+            "landmarks" => s.landmarks = on,
             other => {
                 return Err(format!(
-                    "unknown switch '{other}' (lazy, explore, newest-first, disturbance, climb, agenda)"
+                    "unknown switch '{other}' (lazy, explore, newest-first, disturbance, climb, agenda, landmarks)"
                 ));
             }
         }

@@ -255,6 +255,7 @@ fn every_strategy_finds_valid_plans() {
             disturbance: bits & 8 != 0,
             climb_first: bits & 16 != 0,
             agenda: bits & 32 != 0,
+            landmarks: bits.count_ones() % 2 == 1,
         };
         for (p, t) in &tasks {
             let out = synthesize(t, Limits { strategy, ..limits() });
@@ -518,15 +519,36 @@ fn redundant_steps_are_eliminated() {
 fn a_search_resumed_turn_after_turn_finds_what_one_run_finds() {
     use hiermap::engine::search::Goal;
     use hiermap::engine::search::best_first::{Beside, BestFirst, Step};
-    for strategy in [Strategy::default(), Strategy::eager(), Strategy::eager_explore()] {
+    use hiermap::engine::search::landmarks::Landmarks;
+    let with_landmarks = Strategy {
+        landmarks: true,
+        ..Strategy::default()
+    };
+    for strategy in [
+        Strategy::default(),
+        Strategy::eager(),
+        Strategy::eager_explore(),
+        with_landmarks,
+    ] {
         let t = blocks_task(14, 5);
         let index = ActivationIndex::new(&t);
+        let landmarks = Landmarks::discover(&t, &Closeness::new(&t));
         let start = from_facts(&t.init, words_for(t.facts.len()));
         let goal = Goal {
             pos: t.goal.clone(),
             neg: t.goal_neg.clone(),
         };
-        let search = || BestFirst::new(&t, &index, &start, goal.clone(), Closeness::new(&t), strategy);
+        let search = || {
+            BestFirst::new(
+                &t,
+                &index,
+                &start,
+                goal.clone(),
+                Closeness::new(&t),
+                strategy,
+                Some(&landmarks),
+            )
+        };
         let beside = Beside {
             started: std::time::Instant::now(),
             expanded: 0,
@@ -710,4 +732,128 @@ fn improvement_is_off_unless_asked_and_takes_a_quarter_of_the_time_limit_at_most
     assert_eq!(improve_work(Some(100), Some(Duration::from_secs(10))), 100 * per_ms);
     assert_eq!(improve_work(Some(10_000), Some(Duration::from_secs(1))), 250 * per_ms);
     assert_eq!(improve_work(Some(u64::MAX), None), u64::MAX);
+}
+
+/// Whether `task` has a plan that never makes `fact` true (breadth-first over its situations;
+/// `None` when it passes `cap` situations).
+fn plan_avoiding(task: &GroundTask, fact: u32, cap: usize) -> Option<bool> {
+    let words = words_for(task.facts.len());
+    let start = from_facts(&task.init, words);
+    let mut store = SituationStore::new(words);
+    store.insert(&start);
+    let mut queue = std::collections::VecDeque::from([start]);
+    let mut next = vec![];
+    while let Some(s) = queue.pop_front() {
+        if at_goal(task, &s) {
+            return Some(true);
+        }
+        for a in &task.actions {
+            if !applicable(&s, a) {
+                continue;
+            }
+            apply(task, &s, a, &mut next);
+            if has(&next, fact) {
+                continue;
+            }
+            if store.insert(&next).1 {
+                if store.len() > cap {
+                    return None;
+                }
+                queue.push_back(next.clone());
+            }
+        }
+    }
+    Some(false)
+}
+
+/// Every landmark found is one: with it never made true, no plan exists (checked by a
+/// breadth-first search over the real task, deletes and all), and every ordering points
+/// from a fact that holds right before its landmark is first reached in a plan found.
+#[test]
+fn every_landmark_is_reached_by_every_plan() {
+    use hiermap::engine::search::landmarks::Landmarks;
+    let mut tasks: Vec<(String, GroundTask)> = (0..6)
+        .map(|seed| (format!("blocks 5/{seed}"), blocks_task(5, seed)))
+        .collect();
+    for (dp, pp) in SOLVABLE {
+        tasks.push((pp.to_string(), load_task(dp, pp).2));
+    }
+    let (mut checked, mut ordered) = (0, 0);
+    for (name, t) in &tasks {
+        let landmarks = Landmarks::discover(t, &Closeness::new(t));
+        assert!(
+            t.goal.iter().all(|g| landmarks.facts().contains(g)),
+            "{name}: a goal fact is no landmark"
+        );
+        for &l in landmarks.facts() {
+            if t.init.binary_search(&l).is_ok() {
+                continue;
+            }
+            let avoided = plan_avoiding(t, l, 200_000).unwrap_or_else(|| panic!("{name}: too large to check"));
+            assert!(!avoided, "{name}: a plan avoids landmark {}", t.fact_name(l));
+            checked += 1;
+        }
+        // In a plan found, each landmark's orderings hold when it is first reached.
+        let out = synthesize(t, limits());
+        assert_eq!(out.status, Status::Solved, "{name}");
+        let mut s = from_facts(&t.init, words_for(t.facts.len()));
+        let mut next = vec![];
+        let mut first = vec![true; landmarks.len()];
+        for &a in &out.plan {
+            apply(t, &s, &t.actions[a as usize], &mut next);
+            for (i, &l) in landmarks.facts().iter().enumerate() {
+                if has(&next, l) && !has(&s, l) && std::mem::take(&mut first[i]) {
+                    for &p in landmarks.before(i) {
+                        let pf = landmarks.facts()[p as usize];
+                        assert!(has(&s, pf), "{name}: {} before {}", t.fact_name(pf), t.fact_name(l));
+                        ordered += 1;
+                    }
+                }
+            }
+            std::mem::swap(&mut s, &mut next);
+        }
+    }
+    assert!(
+        checked >= 40 && ordered >= 10,
+        "{checked} landmarks checked, {ordered} orderings"
+    );
+}
+
+/// The landmark count: landmarks not reached yet, plus reached ones lost and needed again
+/// (a goal, or a fact ordered before a landmark still to come); 0 at the goal.
+#[test]
+fn the_landmark_count_falls_to_zero_along_a_plan() {
+    use hiermap::engine::search::landmarks::Landmarks;
+    let t = blocks_task(8, 3);
+    let landmarks = Landmarks::discover(&t, &Closeness::new(&t));
+    let out = synthesize(&t, limits());
+    assert_eq!(out.status, Status::Solved);
+    let mut s = from_facts(&t.init, words_for(t.facts.len()));
+    let mut reached = vec![];
+    landmarks.reached(None, &s, &mut reached);
+    let first = landmarks.count(&s, &reached);
+    let not_true = landmarks.facts().iter().filter(|&&f| !has(&s, f)).count() as u32;
+    assert_eq!(
+        first, not_true,
+        "at the start every landmark not true is still to reach"
+    );
+    let (mut next, mut reached_next) = (vec![], vec![]);
+    for &a in &out.plan {
+        apply(&t, &s, &t.actions[a as usize], &mut next);
+        landmarks.reached(Some((&s, &reached)), &next, &mut reached_next);
+        // Reached stays reached.
+        assert!(reached.iter().zip(&reached_next).all(|(&a, &b)| a & !b == 0));
+        std::mem::swap(&mut s, &mut next);
+        std::mem::swap(&mut reached, &mut reached_next);
+    }
+    assert_eq!(
+        landmarks.count(&s, &reached),
+        0,
+        "the goal has every landmark reached and none needed"
+    );
+    // A goal fact lost again counts again.
+    let g = t.goal[0];
+    let mut lost = s.clone();
+    clear(&mut lost, g);
+    assert_eq!(landmarks.count(&lost, &reached), 1);
 }

@@ -3,6 +3,7 @@
 //! portfolio ([`super::portfolio`]) interleaves several of them that way.
 
 use super::closeness::{Closeness, INFINITE};
+use super::landmarks::Landmarks;
 use super::situation::{SituationStore, apply, from_facts, has, meets, path_to, words_for};
 use super::{ActivationIndex, Goal, Limits, Progress, Stats, Status, Strategy, climb, explore};
 use crate::engine::task::{ActionId, GroundTask};
@@ -46,6 +47,22 @@ pub struct Beside {
     pub bytes: usize,
 }
 
+/// The landmark count beside the closeness (LAMA's second heuristic and its lists).
+struct LandmarkLists<'t> {
+    landmarks: &'t Landmarks,
+    words: usize,
+    /// Node → the landmarks its path reached.
+    reached: Vec<u64>,
+    open_all: BinaryHeap<Entry>,
+    open_pref: BinaryHeap<Entry>,
+    /// Picks so far per list (closeness all, closeness preferred, count all, count
+    /// preferred), lowered for the preferred lists on progress: the least is taken next.
+    picks: [i64; 4],
+    best: u32,
+    here: Vec<u64>,
+    next: Vec<u64>,
+}
+
 pub struct BestFirst<'t> {
     task: &'t GroundTask,
     index: &'t ActivationIndex,
@@ -56,6 +73,9 @@ pub struct BestFirst<'t> {
     nodes: Vec<Node>,
     open_all: BinaryHeap<Entry>,
     open_pref: BinaryHeap<Entry>,
+    /// With landmarks: the landmark count's lists (all, and those reaching a landmark next),
+    /// the landmarks each node's path reached (`words` a node), and the lists' turns.
+    lm: Option<LandmarkLists<'t>>,
     explore: explore::TypeBuckets,
     seq: u64,
     best: u32,
@@ -81,10 +101,26 @@ impl<'t> BestFirst<'t> {
         goal: Goal,
         closeness: Closeness,
         cfg: Strategy,
+        landmarks: Option<&'t Landmarks>,
     ) -> Self {
         let words = words_for(task.facts.len());
         let mut store = SituationStore::new(words);
         store.insert(start);
+        let lm = landmarks.filter(|l| cfg.landmarks && !l.is_empty()).map(|landmarks| {
+            let mut reached = vec![];
+            landmarks.reached(None, start, &mut reached);
+            LandmarkLists {
+                landmarks,
+                words: landmarks.words(),
+                reached,
+                open_all: BinaryHeap::new(),
+                open_pref: BinaryHeap::new(),
+                picks: [0; 4],
+                best: INFINITE,
+                here: vec![],
+                next: vec![],
+            }
+        });
         BestFirst {
             task,
             index,
@@ -100,6 +136,7 @@ impl<'t> BestFirst<'t> {
             }],
             open_all: BinaryHeap::new(),
             open_pref: BinaryHeap::new(),
+            lm,
             explore: explore::TypeBuckets::new(task.facts.len() as u64 * 31 + task.actions.len() as u64),
             seq: 0,
             best: INFINITE,
@@ -123,7 +160,12 @@ impl<'t> BestFirst<'t> {
 
     /// Memory the search holds now.
     pub fn bytes(&self) -> usize {
-        self.store.bytes() + self.nodes.len() * NODE_OVERHEAD
+        self.store.bytes()
+            + self.nodes.len() * NODE_OVERHEAD
+            + self
+                .lm
+                .as_ref()
+                .map_or(0, |l| l.reached.len() * 8 + (l.open_all.len() + l.open_pref.len()) * 24)
     }
 
     /// The statistics so far, with the time spent and the memory held.
@@ -189,6 +231,12 @@ impl<'t> BestFirst<'t> {
         self.open_all.push(Reverse((h0, additive, 0, 0)));
         self.open_pref.push(Reverse((h0, additive, 0, 0)));
         self.best = h0;
+        if let Some(lm) = self.lm.as_mut() {
+            let n = lm.landmarks.count(&self.current, &lm.reached[..lm.words]) + neg_open(&self.goal, &self.current);
+            lm.open_all.push(Reverse((n, additive, 0, 0)));
+            lm.open_pref.push(Reverse((n, additive, 0, 0)));
+            lm.best = n;
+        }
         None
     }
 
@@ -222,7 +270,14 @@ impl<'t> BestFirst<'t> {
                 return Step::Paused;
             }
             let Some(id) = self.pop() else {
-                if self.open_all.is_empty() && self.open_pref.is_empty() && self.explore.is_empty() {
+                if self.open_all.is_empty()
+                    && self.open_pref.is_empty()
+                    && self.explore.is_empty()
+                    && self
+                        .lm
+                        .as_ref()
+                        .is_none_or(|l| l.open_all.is_empty() && l.open_pref.is_empty())
+                {
                     return Step::Ended(Status::Unsolvable, vec![]);
                 }
                 continue;
@@ -236,12 +291,20 @@ impl<'t> BestFirst<'t> {
             self.current.copy_from_slice(self.store.get(id));
             // Evaluate the situation: its distance and the actions activated by the goal.
             let h_here = self.closeness.estimate(&self.current, &mut self.preferred);
+            let mut lm_here = 0;
+            if let Some(lm) = self.lm.as_mut() {
+                let at = id as usize * lm.words;
+                lm.here.clear();
+                lm.here.extend_from_slice(&lm.reached[at..at + lm.words]);
+                lm_here = lm.landmarks.count(&self.current, &lm.here) + neg_open(&self.goal, &self.current);
+            }
             if lazy {
                 self.stats.evaluated += 1;
                 if h_here == INFINITE {
                     continue;
                 }
                 self.improved(h_here);
+                self.improved_count(lm_here);
             }
             self.index.applicable(task, &self.current, &mut self.succ);
             let g = self.nodes[id as usize].g + 1;
@@ -263,6 +326,31 @@ impl<'t> BestFirst<'t> {
                     return Step::Ended(Status::Solved, self.extract(nid));
                 }
                 let is_pref = self.preferred.binary_search(&a).is_ok();
+                // The landmarks the child's path reached, and whether it reaches one next.
+                let mut lm_pref = false;
+                if let Some(lm) = self.lm.as_mut() {
+                    let LandmarkLists {
+                        landmarks, here, next, ..
+                    } = lm;
+                    landmarks.reached(Some((&self.current, here)), &self.next, next);
+                    lm_pref = self
+                        .next
+                        .iter()
+                        .zip(&self.current)
+                        .enumerate()
+                        .any(|(w, (&now, &was))| {
+                            let mut x = now & !was;
+                            while x != 0 {
+                                let f = w as u32 * 64 + x.trailing_zeros();
+                                x &= x - 1;
+                                if landmarks.progresses(f, &self.next, here) {
+                                    return true;
+                                }
+                            }
+                            false
+                        });
+                    lm.reached.extend_from_slice(&lm.next);
+                }
                 let (h, tie) = if lazy {
                     let disturbance = if self.cfg.disturbance {
                         self.closeness.disturbance(&task.actions[a as usize]).min(0xffff)
@@ -282,6 +370,13 @@ impl<'t> BestFirst<'t> {
                     self.improved(h);
                     (h, self.closeness.last_additive)
                 };
+                let count = match self.lm.as_ref() {
+                    Some(lm) if !lazy => lm.landmarks.count(&self.next, &lm.next) + neg_open(&self.goal, &self.next),
+                    _ => lm_here,
+                };
+                if !lazy {
+                    self.improved_count(count);
+                }
                 self.seq += 1;
                 let order = if self.cfg.newest_first {
                     u64::MAX - self.seq
@@ -295,6 +390,12 @@ impl<'t> BestFirst<'t> {
                 if is_pref {
                     self.open_pref.push(Reverse((h, tie, order, nid)));
                 }
+                if let Some(lm) = self.lm.as_mut() {
+                    lm.open_all.push(Reverse((count, tie, order, nid)));
+                    if lm_pref {
+                        lm.open_pref.push(Reverse((count, tie, order, nid)));
+                    }
+                }
             }
         }
     }
@@ -303,6 +404,23 @@ impl<'t> BestFirst<'t> {
     /// boosted; with exploration on, every third pick is a random (distance, depth) group.
     fn pop(&mut self) -> Option<u32> {
         let explore_now = self.cfg.explore && self.turn % 3 == 2 && !self.explore.is_empty();
+        if let Some(lm) = self.lm.as_mut()
+            && !explore_now
+        {
+            self.turn += 1;
+            // The four lists in turns, the least picked first (FD's alternation).
+            let lists = [
+                &mut self.open_all,
+                &mut self.open_pref,
+                &mut lm.open_all,
+                &mut lm.open_pref,
+            ];
+            let k = (0..4)
+                .filter(|&k| !lists[k].is_empty())
+                .min_by_key(|&k| (lm.picks[k], k))?;
+            lm.picks[k] += 1;
+            return lists[k].pop().map(|Reverse(e)| e.3);
+        }
         let use_pref = !self.open_pref.is_empty() && (self.boost > 0 || self.turn % 2 == 1 || self.open_all.is_empty());
         self.turn += 1;
         if explore_now {
@@ -320,6 +438,24 @@ impl<'t> BestFirst<'t> {
         if h < self.best {
             self.best = h;
             self.boost += PREFERRED_BOOST;
+            self.boost_lists();
+        }
+    }
+
+    /// A new best landmark count boosts the preferred lists as a new best distance does.
+    fn improved_count(&mut self, n: u32) {
+        if let Some(lm) = self.lm.as_mut()
+            && n < lm.best
+        {
+            lm.best = n;
+            self.boost_lists();
+        }
+    }
+
+    fn boost_lists(&mut self) {
+        if let Some(lm) = self.lm.as_mut() {
+            lm.picks[1] -= PREFERRED_BOOST;
+            lm.picks[3] -= PREFERRED_BOOST;
         }
     }
 
@@ -345,6 +481,11 @@ impl<'t> BestFirst<'t> {
             (n.parent != u32::MAX).then_some((n.parent, n.action))
         })
     }
+}
+
+/// Goal facts `s` has that the goal wants false (the landmarks are facts to reach).
+fn neg_open(goal: &Goal, s: &[u64]) -> u32 {
+    goal.neg.iter().filter(|&&f| has(s, f)).count() as u32
 }
 
 /// Goal facts `s` does not have as the goal wants them.

@@ -41,11 +41,13 @@ pub struct Closeness {
     // Scratch, reused by every evaluation.
     cost: Vec<u32>,
     supporter: Vec<u32>,
-    unsat: Vec<u32>,
-    op_cost: Vec<u32>,
+    /// Per relaxed action: (conditions not yet reached, the sum of their costs so far), side
+    /// by side so that reaching a condition touches one cache line, not two.
+    progress: Vec<(u32, u32)>,
     /// Bucket queue: facts by activation cost (costs are small integers).
     buckets: Vec<Vec<u32>>,
-    pre_len: Vec<u32>,
+    /// `progress` at the start of an estimate: (number of conditions, 0).
+    fresh: Vec<(u32, u32)>,
     is_goal: Vec<bool>,
     marked_op: Vec<u32>,
     marked_fact: Vec<u32>,
@@ -153,7 +155,7 @@ impl Closeness {
             }
         }
         let nops = ops.len();
-        let pre_len: Vec<u32> = ops.iter().map(|o| o.pre.1 - o.pre.0).collect();
+        let fresh: Vec<(u32, u32)> = ops.iter().map(|o| (o.pre.1 - o.pre.0, 0)).collect();
         let mut is_goal = vec![false; nf];
         for &g in goal {
             is_goal[g as usize] = true;
@@ -171,12 +173,11 @@ impl Closeness {
             goal_neg: goal_neg.to_vec(),
             cost: vec![INFINITE; nf],
             supporter: vec![u32::MAX; nf],
-            unsat: vec![0; nops],
-            op_cost: vec![0; nops],
+            progress: vec![(0, 0); nops],
             buckets: vec![],
             rp_uses: vec![0; nf],
             rp_touched: vec![],
-            pre_len: vec![],
+            fresh: vec![],
             is_goal: vec![],
             marked_op: vec![0; nops],
             marked_fact: vec![0; nf],
@@ -185,9 +186,37 @@ impl Closeness {
             calls: 0,
             last_additive: 0,
         };
-        c.pre_len = pre_len;
+        c.fresh = fresh;
         c.is_goal = is_goal;
         c
+    }
+
+    /// How many relaxed actions there are (ids `0..ops()`).
+    pub(super) fn ops(&self) -> usize {
+        self.ops.len()
+    }
+
+    /// Relaxed action `k`'s conditions.
+    pub(super) fn op_pre(&self, k: usize) -> &[u32] {
+        let (a, b) = self.ops[k].pre;
+        &self.pre[a as usize..b as usize]
+    }
+
+    /// The facts relaxed action `k` adds.
+    pub(super) fn op_add(&self, k: usize) -> &[u32] {
+        let (a, b) = self.ops[k].add;
+        &self.add[a as usize..b as usize]
+    }
+
+    /// The relaxed actions having fact `f` as a condition.
+    pub(super) fn op_uses(&self, f: u32) -> &[u32] {
+        let (a, b) = (self.uses_start[f as usize], self.uses_start[f as usize + 1]);
+        &self.uses[a as usize..b as usize]
+    }
+
+    /// The relaxed actions without conditions.
+    pub(super) fn ops_without_pre(&self) -> &[u32] {
+        &self.no_pre
     }
 
     /// How much one estimate walks at most: relaxed actions, their conditions and effects.
@@ -228,8 +257,7 @@ impl Closeness {
         self.calls += 1;
         preferred.clear();
         self.cost.fill(INFINITE);
-        self.unsat.copy_from_slice(&self.pre_len);
-        self.op_cost.fill(0);
+        self.progress.copy_from_slice(&self.fresh);
         for b in &mut self.buckets {
             b.clear();
         }
@@ -267,10 +295,11 @@ impl Closeness {
                 );
                 for j in a..b {
                     let k = self.uses[j] as usize;
-                    self.op_cost[k] = self.op_cost[k].saturating_add(c as u32);
-                    self.unsat[k] -= 1;
-                    if self.unsat[k] == 0 {
-                        let oc = self.op_cost[k];
+                    let p = &mut self.progress[k];
+                    p.1 = p.1.saturating_add(c as u32);
+                    p.0 -= 1;
+                    if p.0 == 0 {
+                        let oc = p.1;
                         self.fire(k as u32, oc);
                     }
                 }

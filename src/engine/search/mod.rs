@@ -16,6 +16,7 @@ pub mod climb;
 pub mod closeness;
 pub mod explore;
 pub mod improve;
+pub mod landmarks;
 pub mod mutex;
 pub mod portfolio;
 pub mod situation;
@@ -45,6 +46,9 @@ pub struct Strategy {
     pub climb_first: bool,
     /// Reach ordered goals one group at a time (the goal agenda) before a single search.
     pub agenda: bool,
+    /// Count landmarks beside the closeness (LAMA): two more open lists, by the number of
+    /// landmarks still to reach, taken in turns with the closeness's.
+    pub landmarks: bool,
 }
 
 impl Default for Strategy {
@@ -57,6 +61,7 @@ impl Default for Strategy {
             disturbance: true,
             climb_first: false,
             agenda: false,
+            landmarks: false,
         }
     }
 }
@@ -73,6 +78,7 @@ impl Strategy {
             disturbance: false,
             climb_first: false,
             agenda: false,
+            landmarks: false,
         }
     }
 
@@ -94,6 +100,7 @@ impl Strategy {
             disturbance: false,
             climb_first: false,
             agenda: true,
+            landmarks: false,
         }
     }
 

@@ -12,6 +12,7 @@
 
 use super::best_first::{Beside, BestFirst, Step};
 use super::closeness::Closeness;
+use super::landmarks::Landmarks;
 use super::situation::{apply, from_facts, words_for};
 use super::{ActivationIndex, Goal, Limits, Outcome, Stats, Status, Strategy, agenda};
 use crate::engine::task::{ActionId, FactId, GroundTask};
@@ -48,10 +49,15 @@ pub fn synthesize(task: &GroundTask, mut limits: Limits) -> Outcome {
         neg: task.goal_neg.clone(),
     };
     let closeness = Closeness::for_goal(task, &goal.pos, &goal.neg);
+    let wants_landmarks = std::iter::once(&limits.strategy)
+        .chain(&limits.companions)
+        .any(|s| s.landmarks);
+    let landmarks = wants_landmarks.then(|| Landmarks::discover(task, &closeness));
     let ctx = Ctx {
         task,
         index: &index,
         goal,
+        landmarks: landmarks.as_ref(),
         closeness,
         t0,
         deadline,
@@ -117,6 +123,9 @@ struct Ctx<'t> {
     goal: Goal,
     /// Built once for the task's goal, copied for each complete search.
     closeness: Closeness,
+    /// The task's landmarks, when a strategy counts them (complete searches only: a goal
+    /// agenda's group has other landmarks).
+    landmarks: Option<&'t Landmarks>,
     t0: Instant,
     deadline: Option<Instant>,
 }
@@ -245,6 +254,7 @@ impl<'t> Runner<'t> {
             ctx.goal.clone(),
             ctx.closeness.clone(),
             self.strategy,
+            ctx.landmarks,
         );
         self.phase = Phase::Complete(Box::new(search));
     }
@@ -393,7 +403,7 @@ fn group_search<'t>(
         climb_first: false,
         ..strategy
     };
-    BestFirst::new(ctx.task, ctx.index, state, goal, closeness, strategy)
+    BestFirst::new(ctx.task, ctx.index, state, goal, closeness, strategy, None)
 }
 
 fn earliest(a: Option<Instant>, b: Option<Instant>) -> Option<Instant> {
