@@ -72,7 +72,9 @@ enum Command {
         #[arg(long, value_name = "MS", value_parser = clap::value_parser!(u64).range(0..=MAX_TIME_LIMIT_MS))]
         improve_ms: Option<u64>,
         /// Search strategy switches, comma-separated, each optionally prefixed with `no-`:
-        /// lazy, explore, newest-first, disturbance, climb, agenda (e.g. `no-explore,climb`).
+        /// lazy, explore, newest-first, disturbance, climb, agenda, landmarks (e.g.
+        /// `no-explore,climb`; unnamed switches are the lead's: lazy, newest-first,
+        /// disturbance, landmarks).
         /// A strategy given alone searches alone; several joined by `+` search in turns, the
         /// first leading (e.g. `lazy+no-lazy,no-newest-first`). Default: the lead strategy
         /// with its companions.

@@ -391,6 +391,8 @@ impl<'t> BestFirst<'t> {
                     self.open_pref.push(Reverse((h, tie, order, nid)));
                 }
                 if let Some(lm) = self.lm.as_mut() {
+                    // Equal counts: the closer first, then the closeness lists' own order.
+                    let tie = (h.min(0x7fff) << 17) | (tie & 0x1_ffff);
                     lm.open_all.push(Reverse((count, tie, order, nid)));
                     if lm_pref {
                         lm.open_pref.push(Reverse((count, tie, order, nid)));

@@ -61,7 +61,7 @@ impl Default for Strategy {
             disturbance: true,
             climb_first: false,
             agenda: false,
-            landmarks: false,
+            landmarks: true,
         }
     }
 }
@@ -106,15 +106,12 @@ impl Strategy {
 
     /// The strategies that search beside the default one once it has searched alone for a
     /// while: each solves quickly tasks on which the others stall. The plateau strategy is
-    /// listed twice (two turns to the others' one): it solves the most of the tasks the
-    /// default leaves (measured on the IPC tasks that took the default over 5 s).
+    /// listed twice (two turns to the other's one): it solves the most of the tasks the
+    /// default leaves. Measured on the 185 IPC tasks of the 19 domains that take the longest:
+    /// with landmarks in the default, plain eager evaluation solved nothing the others did
+    /// not solve sooner, and leaving it out saved 5 % of the time.
     pub fn companions() -> Vec<Strategy> {
-        vec![
-            Strategy::eager(),
-            Strategy::eager_explore(),
-            Strategy::plateau(),
-            Strategy::plateau(),
-        ]
+        vec![Strategy::eager_explore(), Strategy::plateau(), Strategy::plateau()]
     }
 }
 
