@@ -333,22 +333,7 @@ impl<'t> BestFirst<'t> {
                         landmarks, here, next, ..
                     } = lm;
                     landmarks.reached(Some((&self.current, here)), &self.next, next);
-                    lm_pref = self
-                        .next
-                        .iter()
-                        .zip(&self.current)
-                        .enumerate()
-                        .any(|(w, (&now, &was))| {
-                            let mut x = now & !was;
-                            while x != 0 {
-                                let f = w as u32 * 64 + x.trailing_zeros();
-                                x &= x - 1;
-                                if landmarks.progresses(f, &self.next, here) {
-                                    return true;
-                                }
-                            }
-                            false
-                        });
+                    lm_pref = landmarks.reaches_next(&self.current, &self.next, here);
                     lm.reached.extend_from_slice(&lm.next);
                 }
                 let (h, tie) = if lazy {

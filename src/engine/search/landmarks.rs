@@ -10,7 +10,7 @@
 //! closeness beside the relaxed-plan one that sees progress the other misses on plateaus.
 
 use super::closeness::Closeness;
-use super::situation::{Bits, has, true_facts};
+use super::situation::{Bits, became_true, has, true_facts};
 use crate::engine::task::{FactId, GroundTask};
 
 /// Discovery stops when it has walked this much (the closeness's relaxed actions, their
@@ -172,13 +172,8 @@ impl Landmarks {
             Some((before, reached)) => {
                 out.extend_from_slice(reached);
                 // Only facts that became true can be landmarks newly reached.
-                for (w, (&now, &was)) in s.iter().zip(before).enumerate() {
-                    let mut x = now & !was;
-                    while x != 0 {
-                        let f = w as u32 * 64 + x.trailing_zeros();
-                        x &= x - 1;
-                        self.mark(f, out);
-                    }
+                for f in became_true(before, s) {
+                    self.mark(f, out);
                 }
             }
         }
@@ -200,10 +195,14 @@ impl Landmarks {
             .count() as u32
     }
 
-    /// Whether a new fact of `s` (reached along a path that reached `reached` before it) is
-    /// a landmark to be reached next: not reached yet with every landmark ordered before it
-    /// reached, or needed again.
-    pub fn progresses(&self, f: FactId, s: &Bits, reached: &[u64]) -> bool {
+    /// Whether the step from `before` (reached along a path that reached `reached`) to `s`
+    /// makes a landmark true that is to be reached next: not reached yet with every landmark
+    /// ordered before it reached, or needed again.
+    pub fn reaches_next(&self, before: &Bits, s: &Bits, reached: &[u64]) -> bool {
+        became_true(before, s).any(|f| self.progresses(f, s, reached))
+    }
+
+    fn progresses(&self, f: FactId, s: &Bits, reached: &[u64]) -> bool {
         let l = self.of_fact[f as usize];
         if l == NONE {
             return false;

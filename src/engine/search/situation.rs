@@ -111,8 +111,18 @@ pub fn apply_effects(s: &Bits, a: &GroundAction, out: &mut Vec<u64>) {
     }
 }
 
+/// The facts true in `now` and not in `before`.
+pub fn became_true<'a>(before: &'a Bits, now: &'a Bits) -> impl Iterator<Item = FactId> + 'a {
+    set_bits(now.iter().zip(before).map(|(&n, &b)| n & !b))
+}
+
 pub fn true_facts(s: &Bits) -> impl Iterator<Item = FactId> + '_ {
-    s.iter().enumerate().flat_map(|(w, &word)| {
+    set_bits(s.iter().copied())
+}
+
+/// The positions of the bits set in a sequence of words.
+fn set_bits(words: impl Iterator<Item = u64>) -> impl Iterator<Item = FactId> {
+    words.enumerate().flat_map(|(w, word)| {
         let mut x = word;
         std::iter::from_fn(move || {
             if x == 0 {
