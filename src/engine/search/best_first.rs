@@ -50,7 +50,6 @@ pub struct Beside {
 /// The landmark count beside the closeness (LAMA's second heuristic and its lists).
 struct LandmarkLists<'t> {
     landmarks: &'t Landmarks,
-    words: usize,
     /// Node → the landmarks its path reached.
     reached: Vec<u64>,
     open_all: BinaryHeap<Entry>,
@@ -111,7 +110,6 @@ impl<'t> BestFirst<'t> {
             landmarks.reached(None, start, &mut reached);
             LandmarkLists {
                 landmarks,
-                words: landmarks.words(),
                 reached,
                 open_all: BinaryHeap::new(),
                 open_pref: BinaryHeap::new(),
@@ -232,7 +230,7 @@ impl<'t> BestFirst<'t> {
         self.open_pref.push(Reverse((h0, additive, 0, 0)));
         self.best = h0;
         if let Some(lm) = self.lm.as_mut() {
-            let n = lm.landmarks.count(&self.current, &lm.reached[..lm.words]) + neg_open(&self.goal, &self.current);
+            let n = landmark_count(lm.landmarks, &self.goal, &self.current, &lm.reached);
             lm.open_all.push(Reverse((n, additive, 0, 0)));
             lm.open_pref.push(Reverse((n, additive, 0, 0)));
             lm.best = n;
@@ -293,10 +291,11 @@ impl<'t> BestFirst<'t> {
             let h_here = self.closeness.estimate(&self.current, &mut self.preferred);
             let mut lm_here = 0;
             if let Some(lm) = self.lm.as_mut() {
-                let at = id as usize * lm.words;
+                let words = lm.landmarks.words();
+                let at = id as usize * words;
                 lm.here.clear();
-                lm.here.extend_from_slice(&lm.reached[at..at + lm.words]);
-                lm_here = lm.landmarks.count(&self.current, &lm.here) + neg_open(&self.goal, &self.current);
+                lm.here.extend_from_slice(&lm.reached[at..at + words]);
+                lm_here = landmark_count(lm.landmarks, &self.goal, &self.current, &lm.here);
             }
             if lazy {
                 self.stats.evaluated += 1;
@@ -356,7 +355,7 @@ impl<'t> BestFirst<'t> {
                     (h, self.closeness.last_additive)
                 };
                 let count = match self.lm.as_ref() {
-                    Some(lm) if !lazy => lm.landmarks.count(&self.next, &lm.next) + neg_open(&self.goal, &self.next),
+                    Some(lm) if !lazy => landmark_count(lm.landmarks, &self.goal, &self.next, &lm.next),
                     _ => lm_here,
                 };
                 if !lazy {
@@ -470,14 +469,18 @@ impl<'t> BestFirst<'t> {
     }
 }
 
-/// Goal facts `s` has that the goal wants false (the landmarks are facts to reach).
+/// The landmark count of `s` reached along a path that reached `reached`, plus the goal's
+/// facts `s` has and must not (landmarks are facts to reach; these are not among them).
+fn landmark_count(landmarks: &Landmarks, goal: &Goal, s: &[u64], reached: &[u64]) -> u32 {
+    landmarks.count(s, reached) + neg_open(goal, s)
+}
+
+/// Goal facts `s` has that the goal wants false.
 fn neg_open(goal: &Goal, s: &[u64]) -> u32 {
     goal.neg.iter().filter(|&&f| has(s, f)).count() as u32
 }
 
 /// Goal facts `s` does not have as the goal wants them.
 fn open_goals(goal: &Goal, s: &[u64]) -> u32 {
-    let pos = goal.pos.iter().filter(|&&f| !has(s, f)).count();
-    let neg = goal.neg.iter().filter(|&&f| has(s, f)).count();
-    (pos + neg) as u32
+    goal.pos.iter().filter(|&&f| !has(s, f)).count() as u32 + neg_open(goal, s)
 }

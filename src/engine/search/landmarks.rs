@@ -26,7 +26,8 @@ pub struct Landmarks {
     fact: Vec<FactId>,
     /// Fact → its landmark, or `NONE`.
     of_fact: Vec<u32>,
-    is_goal: Vec<bool>,
+    /// Landmarks `0..goals` are the goal's facts.
+    goals: usize,
     /// CSR landmark → the landmarks ordered right before it.
     before_start: Vec<u32>,
     before: Vec<u32>,
@@ -45,23 +46,10 @@ impl Landmarks {
             init[f as usize] = true;
         }
         // Fact → relaxed actions adding it.
-        let mut count = vec![0u32; nf + 1];
-        for k in 0..closeness.ops() {
-            for &f in closeness.op_add(k) {
-                count[f as usize + 1] += 1;
-            }
-        }
-        for i in 1..count.len() {
-            count[i] += count[i - 1];
-        }
-        let adders_start = count.clone();
-        let mut adders = vec![0u32; count[nf] as usize];
-        for k in 0..closeness.ops() {
-            for &f in closeness.op_add(k) {
-                adders[count[f as usize] as usize] = k as u32;
-                count[f as usize] += 1;
-            }
-        }
+        let (adders_start, adders) = csr(
+            nf,
+            (0..closeness.ops()).flat_map(|k| closeness.op_add(k).iter().map(move |&f| (f, k as u32))),
+        );
 
         let mut fact: Vec<FactId> = vec![];
         let mut of_fact = vec![NONE; nf];
@@ -122,12 +110,10 @@ impl Landmarks {
         let n = fact.len();
         let (after_start, after) = csr(n, orderings.iter().copied());
         let (before_start, before) = csr(n, orderings.iter().map(|&(a, b)| (b, a)));
-        let mut is_goal = vec![false; n];
-        is_goal[..goals].fill(true);
         Landmarks {
             fact,
             of_fact,
-            is_goal,
+            goals,
             before_start,
             before,
             after_start,
@@ -220,7 +206,7 @@ impl Landmarks {
         if has(s, self.fact[l]) {
             return false;
         }
-        if self.is_goal[l] {
+        if l < self.goals {
             return true;
         }
         let (a, b) = (self.after_start[l] as usize, self.after_start[l + 1] as usize);
