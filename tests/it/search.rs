@@ -562,7 +562,8 @@ fn a_search_resumed_turn_after_turn_finds_what_one_run_finds() {
         let mut turns = search();
         let mut paused = 0;
         let resumed = loop {
-            let until = turns.stats.evaluated + 7;
+            // A turn of one unit of work: one expansion (the check comes before each).
+            let until = turns.work() + 1;
             match turns.run(&mut limits(), None, Some(until), beside) {
                 Step::Paused => paused += 1,
                 Step::Ended(st, p) => break (st, p),

@@ -17,6 +17,7 @@ use super::sign::MatrixId;
 use super::task::{CondEffect, GroundTask};
 use normal::{Env, LAtom, Lit, Names, T, dnf};
 use rustc_hash::{FxHashMap, FxHashSet};
+use smallvec::SmallVec;
 
 /// Upper bound on ground actions; beyond it grounding stops with a clear error.
 pub const MAX_GROUND_ACTIONS: usize = 2_000_000;
@@ -336,25 +337,39 @@ struct PendingAxiom {
 /// Atoms seen so far, reachable or not, with per-predicate lists of the reachable ones.
 #[derive(Default)]
 struct Atoms {
-    index: FxHashMap<(u32, Box<[u32]>), u32>,
+    /// Atom ids by key: the predicate followed by the arguments (one slice, so a lookup
+    /// borrows a stack buffer instead of allocating a key).
+    index: FxHashMap<Box<[u32]>, u32>,
     list: Vec<(u32, Box<[u32]>)>,
     reachable: Vec<bool>,
     by_pred: Vec<Vec<u32>>,
+    /// The reachable atoms of (predicate, argument position, object), in the order they
+    /// were reached: what a join scans when that argument is already bound.
+    by_arg: FxHashMap<(u32, u32, u32), Vec<u32>>,
+}
+
+/// A lookup key for [`Atoms::index`], on the stack for the usual short atoms.
+fn atom_key(pred: u32, args: &[u32]) -> SmallVec<[u32; 8]> {
+    let mut k = SmallVec::with_capacity(args.len() + 1);
+    k.push(pred);
+    k.extend_from_slice(args);
+    k
 }
 
 impl Atoms {
     fn id(&mut self, pred: u32, args: &[u32]) -> u32 {
-        if let Some(&i) = self.index.get(&(pred, args.into())) {
+        let key = atom_key(pred, args);
+        if let Some(&i) = self.index.get(key.as_slice()) {
             return i;
         }
         let i = self.list.len() as u32;
         self.list.push((pred, args.into()));
-        self.index.insert((pred, args.into()), i);
+        self.index.insert(key.as_slice().into(), i);
         self.reachable.push(false);
         i
     }
     fn get(&self, pred: u32, args: &[u32]) -> Option<u32> {
-        self.index.get(&(pred, Box::<[u32]>::from(args))).copied()
+        self.index.get(atom_key(pred, args).as_slice()).copied()
     }
     fn is_reachable(&self, pred: u32, args: &[u32]) -> bool {
         self.get(pred, args).is_some_and(|i| self.reachable[i as usize])
@@ -367,7 +382,24 @@ impl Atoms {
         }
         self.reachable[i as usize] = true;
         self.by_pred[pred as usize].push(i);
+        for (k, &o) in args.iter().enumerate() {
+            self.by_arg.entry((pred, k as u32, o)).or_default().push(i);
+        }
         true
+    }
+    /// The reachable atoms of `pred` that can match a condition whose arguments are bound
+    /// as `bound` says (`None` = free): the shortest per-argument list, or all of them.
+    fn candidates(&self, pred: u32, bound: impl Iterator<Item = Option<u32>>) -> &[u32] {
+        let mut best: &[u32] = &self.by_pred[pred as usize];
+        for (k, o) in bound.enumerate() {
+            if let Some(o) = o {
+                let list = self.by_arg.get(&(pred, k as u32, o)).map_or(&[][..], Vec::as_slice);
+                if list.len() < best.len() {
+                    best = list;
+                }
+            }
+        }
+        best
     }
 }
 
@@ -406,7 +438,9 @@ fn pending_bytes(p: &Pending) -> usize {
 
 /// Rough bytes one atom takes in the atom table (its key twice, its lists).
 fn atom_bytes(arity: usize) -> usize {
-    2 * (std::mem::size_of::<(u32, Box<[u32]>)>() + 16 + 4 * arity) + 16
+    // The list and the index each hold the arguments; the by-argument index holds the id
+    // once per argument (with its share of a list and a map entry).
+    2 * (std::mem::size_of::<(u32, Box<[u32]>)>() + 16 + 4 * arity) + 16 + 48 * arity
 }
 
 /// Grounds a parsed task.
@@ -901,14 +935,15 @@ impl Join<'_> {
     fn join(&self, done: &mut [bool], b: &mut Vec<Option<u32>>, out: &mut Vec<Vec<u32>>) -> Result<(), Exhausted> {
         let Join { ctx, atoms, pos, .. } = *self;
         ctx.budget.tick()?;
-        let mut marked = vec![];
+        let mut marked: SmallVec<[usize; 8]> = SmallVec::new();
         let mut holds = true;
+        let mut args: SmallVec<[u32; 8]> = SmallVec::new();
         for (i, a) in pos.iter().enumerate() {
             if done[i] {
                 continue;
             }
-            let args: Option<Vec<u32>> = a.args.iter().map(|&t| resolve(t, b)).collect();
-            if let Some(args) = args {
+            args.clear();
+            if a.args.iter().all(|&t| resolve(t, b).map(|o| args.push(o)).is_some()) {
                 done[i] = true;
                 marked.push(i);
                 if !atoms.is_reachable(a.pred, &args) {
@@ -949,9 +984,11 @@ impl Join<'_> {
             let a = pos[i];
             done[i] = true;
             let mut r = Ok(());
-            for &fid in &atoms.by_pred[a.pred as usize] {
+            let candidates = atoms.candidates(a.pred, a.args.iter().map(|&t| resolve(t, b)));
+            // The variables this condition binds, unbound again after each candidate.
+            let mut newly: SmallVec<[usize; 8]> = SmallVec::new();
+            for &fid in candidates {
                 let args = &atoms.list[fid as usize].1;
-                let saved = b.clone();
                 let mut ok = true;
                 for (k, &t) in a.args.iter().enumerate() {
                     let o = args[k];
@@ -962,6 +999,7 @@ impl Join<'_> {
                             None => {
                                 if fits[x as usize][o as usize] {
                                     b[x as usize] = Some(o);
+                                    newly.push(x as usize);
                                 } else {
                                     ok = false;
                                 }
@@ -975,7 +1013,9 @@ impl Join<'_> {
                 if ok {
                     r = self.join(done, b, out);
                 }
-                *b = saved;
+                for x in newly.drain(..) {
+                    b[x] = None;
+                }
                 if r.is_err() {
                     break;
                 }

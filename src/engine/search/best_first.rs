@@ -4,15 +4,22 @@
 
 use super::closeness::{Closeness, INFINITE};
 use super::landmarks::Landmarks;
-use super::situation::{SituationStore, apply, from_facts, has, meets, path_to, words_for};
+use super::open_list::OpenList;
+use super::situation::{SituationStore, apply, fingerprint, from_facts, has, meets, path_to, words_for};
 use super::{ActivationIndex, Goal, Limits, Progress, Stats, Status, Strategy, climb, explore};
 use crate::engine::task::{ActionId, GroundTask};
-use std::cmp::Reverse;
-use std::collections::BinaryHeap;
+use rustc_hash::FxHashSet;
 use std::time::{Duration, Instant};
 
-/// Rough bytes per search node beyond its situation bits: node record, open-list entries.
-const NODE_OVERHEAD: usize = 16 + 2 * 24 + 8;
+/// Bytes of a search node's record beyond its situation bits.
+const NODE_BYTES: usize = 16;
+
+/// Work (in the portfolio's units, see [`super::portfolio::ALONE_WORK`]) of making one
+/// successor: applying the action, testing the goal, ordering it into the lists. On tasks
+/// with hundreds of applicable actions this, not the evaluations, is most of a deferred
+/// search's time, so turns that counted only evaluations gave such a search many times
+/// its share.
+pub const SUCCESSOR_WORK: u64 = 24;
 
 /// Expansions the goal-activated list gets first after each improvement (as in FD's boost).
 const PREFERRED_BOOST: i64 = 1000;
@@ -24,8 +31,31 @@ struct Node {
     expanded: bool,
 }
 
-/// An open-list entry: (distance, tie-breaker, insertion order, node).
-type Entry = Reverse<(u32, u32, u64, u32)>;
+/// What an open-list entry stands for: a stored node (`action` = [`NO_ACTION`]), or, with
+/// deferred evaluation, the successor of a node by an action, made into a node only when it
+/// is taken out (most are never taken: storing each would cost its situation's bits).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Item {
+    node: u32,
+    action: ActionId,
+}
+
+const NO_ACTION: ActionId = u32::MAX;
+
+/// Tie-breaker bit of a deferred successor whose situation was (most likely) made before.
+const AGAIN: u32 = 1 << 30;
+
+impl Item {
+    fn node(node: u32) -> Self {
+        Item {
+            node,
+            action: NO_ACTION,
+        }
+    }
+}
+
+/// Open entries by (distance, tie-breaker), equal ones in insertion order or newest first.
+type Open = OpenList<Item>;
 
 /// What one call of [`BestFirst::run`] came to.
 #[derive(Debug, PartialEq)]
@@ -52,14 +82,24 @@ struct LandmarkLists<'t> {
     landmarks: &'t Landmarks,
     /// Node → the landmarks its path reached.
     reached: Vec<u64>,
-    open_all: BinaryHeap<Entry>,
-    open_pref: BinaryHeap<Entry>,
+    open_all: Open,
+    open_pref: Open,
     /// Picks so far per list (closeness all, closeness preferred, count all, count
     /// preferred), lowered for the preferred lists on progress: the least is taken next.
     picks: [i64; 4],
     best: u32,
     here: Vec<u64>,
     next: Vec<u64>,
+}
+
+impl LandmarkLists<'_> {
+    /// `here` := the landmarks the path to `node` reached.
+    fn load_here(&mut self, node: u32) {
+        let words = self.landmarks.words();
+        let at = node as usize * words;
+        self.here.clear();
+        self.here.extend_from_slice(&self.reached[at..at + words]);
+    }
 }
 
 pub struct BestFirst<'t> {
@@ -70,13 +110,16 @@ pub struct BestFirst<'t> {
     closeness: Closeness,
     store: SituationStore,
     nodes: Vec<Node>,
-    open_all: BinaryHeap<Entry>,
-    open_pref: BinaryHeap<Entry>,
+    open_all: Open,
+    open_pref: Open,
     /// With landmarks: the landmark count's lists (all, and those reaching a landmark next),
     /// the landmarks each node's path reached (`words` a node), and the lists' turns.
     lm: Option<LandmarkLists<'t>>,
     explore: explore::TypeBuckets,
-    seq: u64,
+    /// With deferred evaluation: fingerprints of the successors made so far. A situation
+    /// made again is not dropped (a fingerprint can collide) but goes behind the others:
+    /// with newest-first ties a state's later, deeper way would otherwise be taken first.
+    made: FxHashSet<u64>,
     best: u32,
     boost: i64,
     turn: u64,
@@ -111,8 +154,8 @@ impl<'t> BestFirst<'t> {
             LandmarkLists {
                 landmarks,
                 reached,
-                open_all: BinaryHeap::new(),
-                open_pref: BinaryHeap::new(),
+                open_all: Open::new(cfg.newest_first),
+                open_pref: Open::new(cfg.newest_first),
                 picks: [0; 4],
                 best: INFINITE,
                 here: vec![],
@@ -132,11 +175,15 @@ impl<'t> BestFirst<'t> {
                 g: 0,
                 expanded: false,
             }],
-            open_all: BinaryHeap::new(),
-            open_pref: BinaryHeap::new(),
+            open_all: Open::new(cfg.newest_first),
+            open_pref: Open::new(cfg.newest_first),
             lm,
+            made: if cfg.lazy {
+                std::iter::once(fingerprint(start)).collect()
+            } else {
+                FxHashSet::default()
+            },
             explore: explore::TypeBuckets::new(task.facts.len() as u64 * 31 + task.actions.len() as u64),
-            seq: 0,
             best: INFINITE,
             boost: 0,
             turn: 0,
@@ -156,14 +203,29 @@ impl<'t> BestFirst<'t> {
         self.busy
     }
 
+    /// Work done so far, in the portfolio's units: evaluations times the closeness's size,
+    /// plus [`SUCCESSOR_WORK`] per successor made.
+    pub fn work(&self) -> u64 {
+        self.stats.work
+    }
+
     /// Memory the search holds now.
     pub fn bytes(&self) -> usize {
+        let lists = self.open_all.bytes()
+            + self.open_pref.bytes()
+            + self.lm.as_ref().map_or(0, |l| l.open_all.bytes() + l.open_pref.bytes());
         self.store.bytes()
-            + self.nodes.len() * NODE_OVERHEAD
-            + self
-                .lm
-                .as_ref()
-                .map_or(0, |l| l.reached.len() * 8 + (l.open_all.len() + l.open_pref.len()) * 24)
+            + self.nodes.len() * NODE_BYTES
+            + lists
+            + self.explore.len() * 8
+            + self.made.capacity() * 9
+            + self.lm.as_ref().map_or(0, |l| l.reached.len() * 8)
+    }
+
+    /// One evaluation's work.
+    fn evaluation(&mut self) {
+        self.stats.evaluated += 1;
+        self.stats.work += self.closeness.size();
     }
 
     /// The statistics so far, with the time spent and the memory held.
@@ -175,17 +237,17 @@ impl<'t> BestFirst<'t> {
         s
     }
 
-    /// Works until the search ends or `until_evaluated` evaluations are made in all (`None`:
-    /// until it ends).
+    /// Works until the search ends or has done `until_work` work in all (`None`: until it
+    /// ends; see [`BestFirst::work`]).
     pub fn run(
         &mut self,
         limits: &mut Limits,
         deadline: Option<Instant>,
-        until_evaluated: Option<u64>,
+        until_work: Option<u64>,
         beside: Beside,
     ) -> Step {
         let t = Instant::now();
-        let step = self.work(limits, deadline, until_evaluated, beside);
+        let step = self.search(limits, deadline, until_work, beside);
         self.busy += t.elapsed();
         step
     }
@@ -200,7 +262,7 @@ impl<'t> BestFirst<'t> {
         self.started = true;
         self.current.copy_from_slice(self.store.get(0));
         let h0 = self.closeness.estimate(&self.current, &mut self.preferred);
-        self.stats.evaluated += 1;
+        self.evaluation();
         if self.is_goal(&self.current) {
             return Some(Step::Ended(Status::Solved, vec![]));
         }
@@ -226,23 +288,23 @@ impl<'t> BestFirst<'t> {
             }
         }
         let additive = self.closeness.last_additive;
-        self.open_all.push(Reverse((h0, additive, 0, 0)));
-        self.open_pref.push(Reverse((h0, additive, 0, 0)));
+        self.open_all.push(h0, additive, Item::node(0));
+        self.open_pref.push(h0, additive, Item::node(0));
         self.best = h0;
         if let Some(lm) = self.lm.as_mut() {
             let n = landmark_count(lm.landmarks, &self.goal, &self.current, &lm.reached);
-            lm.open_all.push(Reverse((n, additive, 0, 0)));
-            lm.open_pref.push(Reverse((n, additive, 0, 0)));
+            lm.open_all.push(n, additive, Item::node(0));
+            lm.open_pref.push(n, additive, Item::node(0));
             lm.best = n;
         }
         None
     }
 
-    fn work(
+    fn search(
         &mut self,
         limits: &mut Limits,
         deadline: Option<Instant>,
-        until_evaluated: Option<u64>,
+        until_work: Option<u64>,
         beside: Beside,
     ) -> Step {
         if !self.started
@@ -264,10 +326,10 @@ impl<'t> BestFirst<'t> {
             if limits.nodes.is_some_and(|n| self.stats.expanded + beside.expanded >= n) {
                 return Step::Ended(Status::NodeLimit, vec![]);
             }
-            if until_evaluated.is_some_and(|u| self.stats.evaluated >= u) {
+            if until_work.is_some_and(|u| self.stats.work >= u) {
                 return Step::Paused;
             }
-            let Some(id) = self.pop() else {
+            let Some(item) = self.pop() else {
                 if self.open_all.is_empty()
                     && self.open_pref.is_empty()
                     && self.explore.is_empty()
@@ -278,6 +340,9 @@ impl<'t> BestFirst<'t> {
                 {
                     return Step::Ended(Status::Unsolvable, vec![]);
                 }
+                continue;
+            };
+            let Some(id) = self.node_of(item) else {
                 continue;
             };
             if self.nodes[id as usize].expanded {
@@ -291,14 +356,11 @@ impl<'t> BestFirst<'t> {
             let h_here = self.closeness.estimate(&self.current, &mut self.preferred);
             let mut lm_here = 0;
             if let Some(lm) = self.lm.as_mut() {
-                let words = lm.landmarks.words();
-                let at = id as usize * words;
-                lm.here.clear();
-                lm.here.extend_from_slice(&lm.reached[at..at + words]);
+                lm.load_here(id);
                 lm_here = landmark_count(lm.landmarks, &self.goal, &self.current, &lm.here);
             }
             if lazy {
-                self.stats.evaluated += 1;
+                self.evaluation();
                 if h_here == INFINITE {
                     continue;
                 }
@@ -309,31 +371,50 @@ impl<'t> BestFirst<'t> {
             let g = self.nodes[id as usize].g + 1;
             for i in 0..self.succ.len() {
                 let a = self.succ[i];
+                self.stats.work += SUCCESSOR_WORK;
                 apply(task, &self.current, &task.actions[a as usize], &mut self.next);
-                let (nid, fresh) = self.store.insert(&self.next);
-                if !fresh {
-                    continue;
-                }
+                // Deferred evaluation stores a successor only when it is taken out.
+                let mut again = false;
+                let item = if lazy {
+                    if self.next == self.current {
+                        continue;
+                    }
+                    again = !self.made.insert(fingerprint(&self.next));
+                    Item { node: id, action: a }
+                } else {
+                    let (nid, fresh) = self.store.insert(&self.next);
+                    if !fresh {
+                        continue;
+                    }
+                    self.nodes.push(Node {
+                        parent: id,
+                        action: a,
+                        g,
+                        expanded: false,
+                    });
+                    Item::node(nid)
+                };
                 self.stats.generated += 1;
-                self.nodes.push(Node {
-                    parent: id,
-                    action: a,
-                    g,
-                    expanded: false,
-                });
                 if self.is_goal(&self.next) {
-                    return Step::Ended(Status::Solved, self.extract(nid));
+                    let mut plan = self.extract(id);
+                    plan.push(a);
+                    return Step::Ended(Status::Solved, plan);
                 }
                 let is_pref = self.preferred.binary_search(&a).is_ok();
-                // The landmarks the child's path reached, and whether it reaches one next.
+                // Whether the child reaches a landmark next, and (measured now) the landmarks
+                // its path reached. A successor made before goes to one list only.
                 let mut lm_pref = false;
-                if let Some(lm) = self.lm.as_mut() {
+                if let Some(lm) = self.lm.as_mut()
+                    && !again
+                {
                     let LandmarkLists {
                         landmarks, here, next, ..
                     } = lm;
-                    landmarks.reached(Some((&self.current, here)), &self.next, next);
                     lm_pref = landmarks.reaches_next(&self.current, &self.next, here);
-                    lm.reached.extend_from_slice(&lm.next);
+                    if !lazy {
+                        landmarks.reached(Some((&self.current, here)), &self.next, next);
+                        lm.reached.extend_from_slice(&lm.next);
+                    }
                 }
                 let (h, tie) = if lazy {
                     let disturbance = if self.cfg.disturbance {
@@ -347,7 +428,7 @@ impl<'t> BestFirst<'t> {
                         return Step::Ended(st, vec![]);
                     }
                     let h = self.closeness.estimate(&self.next, &mut self.scratch_pref);
-                    self.stats.evaluated += 1;
+                    self.evaluation();
                     if h == INFINITE {
                         continue;
                     }
@@ -361,34 +442,77 @@ impl<'t> BestFirst<'t> {
                 if !lazy {
                     self.improved_count(count);
                 }
-                self.seq += 1;
-                let order = if self.cfg.newest_first {
-                    u64::MAX - self.seq
-                } else {
-                    self.seq
-                };
-                self.open_all.push(Reverse((h, tie, order, nid)));
+                if again {
+                    // Most likely made before (a fingerprint can collide, so it is kept):
+                    // behind every situation of its distance not made before, in one list.
+                    self.open_all.push(h, tie | AGAIN, item);
+                    continue;
+                }
+                self.open_all.push(h, tie, item);
                 if self.cfg.explore {
-                    self.explore.push(h, g, nid);
+                    self.explore.push(h, g, item);
                 }
                 if is_pref {
-                    self.open_pref.push(Reverse((h, tie, order, nid)));
+                    self.open_pref.push(h, tie, item);
                 }
                 if let Some(lm) = self.lm.as_mut() {
                     // Equal counts: the closer first, then the closeness lists' own order.
                     let tie = (h.min(0x7fff) << 17) | (tie & 0x1_ffff);
-                    lm.open_all.push(Reverse((count, tie, order, nid)));
+                    lm.open_all.push(count, tie, item);
                     if lm_pref {
-                        lm.open_pref.push(Reverse((count, tie, order, nid)));
+                        lm.open_pref.push(count, tie, item);
                     }
                 }
             }
         }
     }
 
+    /// The node an entry stands for, made now for a deferred successor; `None` when that
+    /// successor's situation was stored before (reached another way).
+    fn node_of(&mut self, item: Item) -> Option<u32> {
+        if item.action == NO_ACTION {
+            return Some(item.node);
+        }
+        let parent = item.node;
+        self.current.copy_from_slice(self.store.get(parent));
+        apply(
+            self.task,
+            &self.current,
+            &self.task.actions[item.action as usize],
+            &mut self.next,
+        );
+        let (nid, fresh) = self.store.insert(&self.next);
+        let g = self.nodes[parent as usize].g + 1;
+        if !fresh {
+            // Reached again by a shorter path (a deeper way can be taken out first): the
+            // plan goes the shorter way. g stays strictly increasing along parent links (the
+            // node's children keep their larger g), so no cycle can form.
+            let node = &mut self.nodes[nid as usize];
+            if g < node.g {
+                node.parent = parent;
+                node.action = item.action;
+                node.g = g;
+            }
+            return None;
+        }
+        self.nodes.push(Node {
+            parent,
+            action: item.action,
+            g,
+            expanded: false,
+        });
+        if let Some(lm) = self.lm.as_mut() {
+            lm.load_here(parent);
+            lm.landmarks
+                .reached(Some((&self.current, &lm.here)), &self.next, &mut lm.next);
+            lm.reached.extend_from_slice(&lm.next);
+        }
+        Some(nid)
+    }
+
     /// The next situation to expand. The lists alternate, the goal-activated one first while
     /// boosted; with exploration on, every third pick is a random (distance, depth) group.
-    fn pop(&mut self) -> Option<u32> {
+    fn pop(&mut self) -> Option<Item> {
         let explore_now = self.cfg.explore && self.turn % 3 == 2 && !self.explore.is_empty();
         if let Some(lm) = self.lm.as_mut()
             && !explore_now
@@ -405,7 +529,7 @@ impl<'t> BestFirst<'t> {
                 .filter(|&k| !lists[k].is_empty())
                 .min_by_key(|&k| (lm.picks[k], k))?;
             lm.picks[k] += 1;
-            return lists[k].pop().map(|Reverse(e)| e.3);
+            return lists[k].pop();
         }
         let use_pref = !self.open_pref.is_empty() && (self.boost > 0 || self.turn % 2 == 1 || self.open_all.is_empty());
         self.turn += 1;
@@ -413,9 +537,9 @@ impl<'t> BestFirst<'t> {
             self.explore.pop()
         } else if use_pref {
             self.boost -= 1;
-            self.open_pref.pop().map(|Reverse(e)| e.3)
+            self.open_pref.pop()
         } else {
-            self.open_all.pop().map(|Reverse(e)| e.3)
+            self.open_all.pop()
         }
     }
 

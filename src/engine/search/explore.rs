@@ -3,12 +3,14 @@
 //! picks into best-first search gets it off the long plateaus of the relaxed distance
 //! without losing determinism (same input → same seed → same plan).
 
+use super::best_first::Item;
 use crate::engine::generate::Rng;
 use rustc_hash::FxHashMap;
 
 pub struct TypeBuckets {
     index: FxHashMap<(u32, u32), usize>,
-    buckets: Vec<Vec<u32>>,
+    buckets: Vec<Vec<Item>>,
+    len: usize,
     keys: Vec<(u32, u32)>,
     rng: Rng,
 }
@@ -18,12 +20,14 @@ impl TypeBuckets {
         TypeBuckets {
             index: Default::default(),
             buckets: vec![],
+            len: 0,
             keys: vec![],
             rng: Rng::new(seed),
         }
     }
 
-    pub fn push(&mut self, h: u32, g: u32, id: u32) {
+    pub fn push(&mut self, h: u32, g: u32, id: Item) {
+        self.len += 1;
         let k = (h, g);
         let i = *self.index.entry(k).or_insert_with(|| {
             self.buckets.push(vec![]);
@@ -37,10 +41,16 @@ impl TypeBuckets {
         self.buckets.is_empty()
     }
 
-    pub fn pop(&mut self) -> Option<u32> {
+    /// Situations held.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    pub fn pop(&mut self) -> Option<Item> {
         if self.buckets.is_empty() {
             return None;
         }
+        self.len -= 1;
         let b = self.rng.below(self.buckets.len());
         let bucket = &mut self.buckets[b];
         let j = self.rng.below(bucket.len());

@@ -18,6 +18,7 @@ pub mod explore;
 pub mod improve;
 pub mod landmarks;
 pub mod mutex;
+pub mod open_list;
 pub mod portfolio;
 pub mod situation;
 
@@ -190,6 +191,9 @@ pub struct Stats {
     pub generated: u64,
     pub evaluated: u64,
     pub heuristic_calls: u64,
+    /// Work done, in the portfolio's units (see [`portfolio::ALONE_WORK`]): what turns are
+    /// counted in.
+    pub work: u64,
     pub search_ms: f64,
     pub store_bytes: usize,
     /// Groups of the goal agenda (0 when it was not used).
@@ -223,6 +227,7 @@ impl Stats {
         self.generated += o.generated;
         self.evaluated += o.evaluated;
         self.heuristic_calls += o.heuristic_calls;
+        self.work += o.work;
         self.store_bytes = self.store_bytes.max(o.store_bytes);
     }
 }

@@ -20,10 +20,11 @@ use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 /// Work the lead strategy does alone before the others join. Work is counted in what
-/// evaluations walk: evaluations times the closeness's size ([`Closeness::size`]). One unit
-/// takes 2.5–5 ns on the IPC tasks whether an evaluation takes microseconds or milliseconds,
-/// so this is a fifth of a second, and a turn a twentieth, on any task — and, unlike time,
-/// the same on every run.
+/// evaluations walk: evaluations times the closeness's size ([`Closeness::size`]), plus a
+/// fixed amount per successor made
+/// ([`SUCCESSOR_WORK`](super::best_first::SUCCESSOR_WORK)). One unit takes 2.5–5 ns on the IPC
+/// tasks whether an evaluation takes microseconds or milliseconds, so this is a fifth of a
+/// second, and a turn a twentieth, on any task — and, unlike time, the same on every run.
 pub const ALONE_WORK: u64 = 50_000_000;
 /// Work done in a millisecond, by the same count (for budgets given in time that must give
 /// the same result on every run).
@@ -71,15 +72,12 @@ pub fn synthesize(task: &GroundTask, mut limits: Limits) -> Outcome {
         }
     }
     let mut last_failure = Status::MemoryLimit;
-    let size = ctx.closeness.size().max(1);
-    let alone = (ALONE_WORK / size).max(1);
-    let slice = (SLICE_WORK / size).max(1);
     loop {
         // The lead alone first; then whoever has had least of its share.
-        let lead_alone = runners[0].live && runners[0].evaluated() < alone;
+        let lead_alone = runners[0].live && runners[0].work() < ALONE_WORK;
         let Some(k) = (0..runners.len())
             .filter(|&k| runners[k].live && (k == 0 || !lead_alone))
-            .min_by_key(|&k| (runners[k].evaluated() / runners[k].weight, k))
+            .min_by_key(|&k| (runners[k].work() / runners[k].weight, k))
         else {
             return ctx.outcome(last_failure, vec![], &runners, None);
         };
@@ -95,9 +93,9 @@ pub fn synthesize(task: &GroundTask, mut limits: Limits) -> Outcome {
             beside.bytes += r.bytes();
         }
         let until = if k == 0 && lead_alone {
-            alone
+            ALONE_WORK
         } else {
-            runners[k].evaluated() + slice * runners[k].weight
+            runners[k].work() + SLICE_WORK * runners[k].weight
         };
         // The part of the time this runner can expect: its weight among the live ones'.
         let weights: u64 = runners.iter().filter(|r| r.live).map(|r| r.weight).sum();
@@ -219,8 +217,9 @@ impl<'t> Runner<'t> {
         s
     }
 
-    fn evaluated(&self) -> u64 {
-        self.done.evaluated + self.search().map_or(0, |s| s.stats.evaluated)
+    /// Work done in all its searches (see [`BestFirst::work`]).
+    fn work(&self) -> u64 {
+        self.done.work + self.search().map_or(0, BestFirst::work)
     }
 
     fn expanded(&self) -> u64 {
@@ -266,7 +265,7 @@ impl<'t> Runner<'t> {
         // Its own searches that ended count with the others'.
         beside.expanded += self.done.expanded;
         beside.generated += self.done.generated;
-        let before = self.done.evaluated;
+        let before = self.done.work;
         match &mut self.phase {
             Phase::Agenda(run) => {
                 let now = Instant::now();

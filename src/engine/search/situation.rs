@@ -3,7 +3,7 @@
 
 use crate::engine::task::{ActionId, FactId, GroundAction, GroundTask};
 use hashbrown::HashTable;
-use std::hash::{BuildHasher, Hasher};
+use std::hash::Hasher;
 
 /// A borrowed situation: the fact bits.
 pub type Bits = [u64];
@@ -145,7 +145,15 @@ pub struct SituationStore {
     words: usize,
     bits: Vec<u64>,
     table: HashTable<(u32, u32)>,
-    hasher: rustc_hash::FxBuildHasher,
+}
+
+/// A situation's 64-bit hash (the store keeps it folded to 32 bits).
+pub fn fingerprint(s: &Bits) -> u64 {
+    let mut h = rustc_hash::FxHasher::default();
+    for &w in s {
+        h.write_u64(w);
+    }
+    h.finish()
 }
 
 /// The table's 64-bit hash from a stored 32-bit one (the table needs well-mixed high bits).
@@ -159,16 +167,11 @@ impl SituationStore {
             words,
             bits: vec![],
             table: HashTable::new(),
-            hasher: Default::default(),
         }
     }
 
     fn hash(&self, s: &Bits) -> u32 {
-        let mut h = self.hasher.build_hasher();
-        for &w in s {
-            h.write_u64(w);
-        }
-        let h = h.finish();
+        let h = fingerprint(s);
         (h ^ (h >> 32)) as u32
     }
 
