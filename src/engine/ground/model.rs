@@ -9,8 +9,10 @@ use crate::engine::pddl::PddlError;
 use crate::engine::pddl::ast::{ActionSchema, Domain, Effect, Problem, Term};
 use crate::engine::search::situation::{from_facts, true_facts, words_for};
 use crate::engine::sign::{EventSpec, Link, MatrixId, Network, SignId, SignKind, WorldModel};
+use crate::engine::symbol::Sym;
 use crate::engine::task::{Fact, GroundAction, GroundTask};
 use rustc_hash::{FxHashMap, FxHashSet};
+use smallvec::SmallVec;
 
 /// The fact a disjunctive goal's alternatives achieve, and their hidden action.
 const GOAL_REACHED: &str = "goal reached";
@@ -382,15 +384,21 @@ impl Assembly<'_> {
         &self,
         b: &mut Builder,
         table: &FactTable,
-        pending: Vec<Pending>,
+        mut pending: Vec<Pending>,
     ) -> Result<Vec<GroundAction>, PddlError> {
         let mut costs = super::costs::ActionCosts::new(self.domain, self.problem, &self.ctx.objects);
         let mut actions: Vec<GroundAction> = vec![];
-        let mut seen: FxHashSet<ActionKey> = FxHashSet::default();
-        for p in pending {
+        let mut seen = Seen::default();
+        // Taken from the back so the pending list's room is given back as the actions grow
+        // (on tasks with half a million actions it is tens of megabytes).
+        pending.reverse();
+        while let Some(p) = pending.pop() {
             self.ctx.budget.tick()?;
-            if let Some(a) = self.action(b, table, &mut costs, &mut seen, &p)? {
+            if let Some(a) = self.action(b, table, &mut costs, &mut seen, &actions, &p)? {
                 actions.push(a);
+            }
+            if pending.capacity() > 1024 && pending.len() < pending.capacity() / 4 {
+                pending.shrink_to_fit();
             }
         }
         Ok(actions)
@@ -403,7 +411,8 @@ impl Assembly<'_> {
         b: &mut Builder,
         table: &FactTable,
         costs: &mut super::costs::ActionCosts,
-        seen: &mut FxHashSet<ActionKey>,
+        seen: &mut Seen,
+        actions: &[GroundAction],
         p: &Pending,
     ) -> Result<Option<GroundAction>, PddlError> {
         let (problem, ctx, atoms) = (self.problem, self.ctx, self.g.atoms);
@@ -444,18 +453,6 @@ impl Assembly<'_> {
         if add.is_empty() && del.is_empty() && cond.iter().all(|c| c.add.is_empty() && c.del.is_empty()) {
             return Ok(None);
         }
-        if cond.is_empty()
-            && !seen.insert((
-                v.schema,
-                p.args.clone(),
-                pre.clone(),
-                pre_neg.clone(),
-                add.clone(),
-                del.clone(),
-            ))
-        {
-            return Ok(None); // the same ground action from another disjunct of the precondition
-        }
         // A cost function without a value for these objects: never validly applied.
         let Some(cost) = costs.of(v.schema, &p.args) else {
             return Ok(None);
@@ -473,19 +470,21 @@ impl Assembly<'_> {
             Some(i) => Some(p.args[i]),
             None => p.args.iter().copied().find(|o| self.g.agents.contains(o)),
         };
-        let matrix = self.action_meaning(b, table, v, &p.args);
-        let name = b.wm.symbols.intern(&schema.name);
         let args: Box<[_]> = p
             .args
             .iter()
             .map(|&o| b.wm.symbols.intern(&ctx.objects.names[o as usize]))
             .collect();
-        let agent = agent.map(|o| b.wm.symbols.intern(&ctx.objects.names[o as usize]));
+        // The same ground action from another disjunct of the precondition is made once.
+        if cond.is_empty() && !seen.insert((v.schema, &args, &pre, &pre_neg, &add, &del), actions) {
+            return Ok(None);
+        }
+        let matrix = self.action_meaning(b, table, v, &p.args);
         Ok(Some(GroundAction {
             schema: v.schema,
-            name,
+            name: b.wm.symbols.intern(&schema.name),
             args,
-            agent,
+            agent: agent.map(|o| b.wm.symbols.intern(&ctx.objects.names[o as usize])),
             pre,
             pre_neg,
             add,
@@ -504,41 +503,30 @@ impl Assembly<'_> {
         let atom_terms = &b.atom_terms;
         let role_var = &b.role_var[si];
         let obj_signs = &b.obj_signs;
-        let mut links: FxHashMap<Link, Link> = Default::default();
-        let sig_links: Vec<Link> =
-            b.wm.cause(v.matrix)
-                .chain(b.wm.effect(v.matrix))
-                .flat_map(|(ls, _)| ls.iter().copied())
-                .collect();
-        for l in sig_links {
-            let to = if let Some(m) = l.matrix {
+        let owner = b.action_signs[si];
+        let (atoms, facts) = (self.g.atoms, table);
+        let bind = |l: &Link| -> Link {
+            if let Some(m) = l.matrix {
                 let (pred, terms) = &atom_terms[&m];
-                let args: Vec<u32> = terms
+                let args: SmallVec<[u32; 8]> = terms
                     .iter()
                     .map(|t| match *t {
                         T::Obj(o) => o,
                         T::Var(x) => binding.get(x as usize).copied().unwrap_or(u32::MAX),
                     })
                     .collect();
-                match self
-                    .g
-                    .atoms
-                    .get(*pred, &args)
-                    .and_then(|a| table.meaning_of_atom.get(&a))
-                {
+                match atoms.get(*pred, &args).and_then(|a| facts.meaning_of_atom.get(&a)) {
                     Some(&fm) => Link::to(l.sign, fm),
                     None => Link::any(l.sign),
                 }
             } else {
                 match role_var.get(&l.sign) {
                     Some(&x) => Link::any(obj_signs[binding[x as usize] as usize]),
-                    None => l,
+                    None => *l,
                 }
-            };
-            links.insert(l, to);
-        }
-        let owner = b.action_signs[si];
-        b.wm.instantiate(v.matrix, owner, |l| links.get(l).copied().unwrap_or(*l))
+            }
+        };
+        b.wm.instantiate(v.matrix, owner, bind)
     }
 
     /// The start and goal situations' meanings.
@@ -577,8 +565,39 @@ impl Assembly<'_> {
 /// One alternative of the goal: the facts that must hold and those that must not.
 type Alternative = (Vec<u32>, Vec<u32>);
 
-/// A ground action's identity: schema, arguments, conditions and effects.
-type ActionKey = (u32, Vec<u32>, Vec<u32>, Vec<u32>, Vec<u32>, Vec<u32>);
+/// The ground actions made so far, by their identity (schema, arguments, conditions and
+/// effects): the table holds only action indices, the identity is read from the action.
+/// The ground actions made so far, by their identity (schema, arguments, conditions and
+/// effects): the table holds each action's hash and index; the identity is read from the
+/// action.
+#[derive(Default)]
+struct Seen(hashbrown::HashTable<(u64, u32)>);
+
+/// What makes two ground actions the same one.
+type ActionKey<'a> = (u32, &'a [Sym], &'a [u32], &'a [u32], &'a [u32], &'a [u32]);
+
+impl Seen {
+    fn key(a: &GroundAction) -> ActionKey<'_> {
+        (a.schema, &a.args, &a.pre, &a.pre_neg, &a.add, &a.del)
+    }
+
+    /// Records the action `key` names, which will be `actions[actions.len()]`; false if an
+    /// equal one is among `actions` already.
+    fn insert(&mut self, key: ActionKey, actions: &[GroundAction]) -> bool {
+        use std::hash::{Hash, Hasher};
+        let mut h = rustc_hash::FxHasher::default();
+        key.hash(&mut h);
+        let hash = h.finish();
+        let same = |&(h, i): &(u64, u32)| h == hash && Self::key(&actions[i as usize]) == key;
+        match self.0.entry(hash, same, |&(h, _)| h) {
+            hashbrown::hash_table::Entry::Occupied(_) => false,
+            hashbrown::hash_table::Entry::Vacant(v) => {
+                v.insert((hash, actions.len() as u32));
+                true
+            }
+        }
+    }
+}
 
 /// The goal's facts. A disjunctive goal gets one hidden action per alternative, each
 /// achieving a "goal" fact, which is then the goal.

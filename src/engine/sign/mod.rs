@@ -15,8 +15,22 @@ use std::ops::Range;
 #[derive(Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Debug)]
 pub struct SignId(pub u32);
 
+/// A matrix's index in the world model, kept as index + 1 so that a link's
+/// `Option<MatrixId>` takes no room beside it (a link is 8 bytes, not 12; ground tasks hold
+/// millions of them).
 #[derive(Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Debug)]
-pub struct MatrixId(pub u32);
+pub struct MatrixId(std::num::NonZeroU32);
+
+impl MatrixId {
+    pub fn index(self) -> usize {
+        self.0.get() as usize - 1
+    }
+
+    fn at(index: usize) -> Self {
+        let n = u32::try_from(index + 1).expect("fewer than 2^32 matrices");
+        MatrixId(std::num::NonZeroU32::new(n).expect("index + 1 is not zero"))
+    }
+}
 
 /// The three semantic networks of the paper.
 #[derive(Clone, Copy, PartialEq, Eq, Hash, Debug)]
@@ -66,11 +80,20 @@ impl Link {
     }
 }
 
-#[derive(Clone, Debug)]
-struct EventData {
-    links: Range<u32>,
-    /// The event is negated: a negative condition, or a delete effect.
-    negated: bool,
+/// An event: where its links start in the link arena (they end where the next event's
+/// start), and in the top bit whether it is negated (a negative condition, or a delete).
+#[derive(Clone, Copy, Debug)]
+struct EventData(u32);
+
+const NEGATED: u32 = 1 << 31;
+
+impl EventData {
+    fn start(self) -> usize {
+        (self.0 & !NEGATED) as usize
+    }
+    fn negated(self) -> bool {
+        self.0 & NEGATED != 0
+    }
 }
 
 #[derive(Clone, Debug)]
@@ -204,7 +227,7 @@ impl WorldModel {
     }
 
     pub fn matrix(&self, m: MatrixId) -> &CausalMatrix {
-        &self.matrices[m.0 as usize]
+        &self.matrices[m.index()]
     }
 
     /// Adds a causal matrix to `sign` on `network`, recording back-links in the linked signs.
@@ -215,14 +238,20 @@ impl WorldModel {
         cause: &[EventSpec],
         effect: &[EventSpec],
     ) -> MatrixId {
-        let id = MatrixId(self.matrices.len() as u32);
         let c = self.push_events(cause);
         let e = self.push_events(effect);
-        let mut linked: Vec<SignId> = cause
-            .iter()
-            .chain(effect)
-            .flat_map(|ev| ev.links.iter().map(|l| l.sign))
-            .collect();
+        self.finish_matrix(sign, network, c, e)
+    }
+
+    /// Records a matrix whose events (`cause` then `effect`) were just pushed, with the
+    /// back-links of the signs they link to.
+    fn finish_matrix(&mut self, sign: SignId, network: Network, cause: Range<u32>, effect: Range<u32>) -> MatrixId {
+        let id = MatrixId::at(self.matrices.len());
+        let first = self
+            .events
+            .get(cause.start as usize)
+            .map_or(self.links.len(), |e| e.start());
+        let mut linked: Vec<SignId> = self.links[first..].iter().map(|l| l.sign).collect();
         linked.sort_unstable();
         linked.dedup();
         for l in linked {
@@ -231,8 +260,8 @@ impl WorldModel {
         self.matrices.push(CausalMatrix {
             sign,
             network,
-            cause: c,
-            effect: e,
+            cause,
+            effect,
         });
         self.signs[sign.0 as usize].matrices[network as usize].push(id);
         id
@@ -241,14 +270,17 @@ impl WorldModel {
     fn push_events(&mut self, events: &[EventSpec]) -> Range<u32> {
         let start = self.events.len() as u32;
         for ev in events {
-            let ls = self.links.len() as u32;
+            self.push_event_head(ev.negated);
             self.links.extend_from_slice(&ev.links);
-            self.events.push(EventData {
-                links: ls..self.links.len() as u32,
-                negated: ev.negated,
-            });
         }
         start..self.events.len() as u32
+    }
+
+    /// Starts an event whose links are pushed next.
+    fn push_event_head(&mut self, negated: bool) {
+        let at = u32::try_from(self.links.len()).ok().filter(|&n| n < NEGATED);
+        let at = at.expect("fewer than 2^31 links");
+        self.events.push(EventData(if negated { at | NEGATED } else { at }));
     }
 
     /// The cause events of `m`, each as (links, negated).
@@ -262,9 +294,11 @@ impl WorldModel {
     }
 
     fn events_in(&self, r: Range<u32>) -> impl Iterator<Item = (&[Link], bool)> + '_ {
-        self.events[r.start as usize..r.end as usize]
-            .iter()
-            .map(|e| (&self.links[e.links.start as usize..e.links.end as usize], e.negated))
+        (r.start as usize..r.end as usize).map(|i| {
+            let e = self.events[i];
+            let end = self.events.get(i + 1).map_or(self.links.len(), |n| n.start());
+            (&self.links[e.start()..end], e.negated())
+        })
     }
 
     /// Instantiates a significance into a personal meaning: a copy of the matrix on the
@@ -276,18 +310,25 @@ impl WorldModel {
         owner: SignId,
         mut bind: impl FnMut(&Link) -> Link,
     ) -> MatrixId {
-        let copy = |w: &WorldModel, r: Range<u32>, bind: &mut dyn FnMut(&Link) -> Link| -> Vec<EventSpec> {
-            w.events_in(r)
-                .map(|(ls, neg)| EventSpec {
-                    links: ls.iter().map(&mut *bind).collect(),
-                    negated: neg,
-                })
-                .collect()
+        // Copied in place, event by event: no event list is built (grounding makes one
+        // meaning per ground action, hundreds of thousands on some tasks).
+        let mut copy = |w: &mut WorldModel, r: Range<u32>| -> Range<u32> {
+            let start = w.events.len() as u32;
+            for i in r.start as usize..r.end as usize {
+                let e = w.events[i];
+                let end = w.events.get(i + 1).map_or(w.links.len(), |n| n.start());
+                w.push_event_head(e.negated());
+                for k in e.start()..end {
+                    let l = bind(&w.links[k]);
+                    w.links.push(l);
+                }
+            }
+            start..w.events.len() as u32
         };
         let m = self.matrix(significance).clone();
-        let cause = copy(self, m.cause, &mut bind);
-        let effect = copy(self, m.effect, &mut bind);
-        self.add_matrix(owner, Network::Meaning, &cause, &effect)
+        let cause = copy(self, m.cause);
+        let effect = copy(self, m.effect);
+        self.finish_matrix(owner, Network::Meaning, cause, effect)
     }
 
     /// Do two events resonate? Same size, and every link of `b` has a partner in `a` naming

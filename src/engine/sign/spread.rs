@@ -20,7 +20,7 @@ impl WorldModel {
         let mut seen_s = vec![false; self.sign_count()];
         let mut seen_m = vec![false; self.matrix_count()];
         let mut frontier = vec![m];
-        seen_m[m.0 as usize] = true;
+        seen_m[m.index()] = true;
         for _ in 0..depth {
             let mut next = vec![];
             for &x in &frontier {
@@ -35,8 +35,8 @@ impl WorldModel {
                             None => self.sign(l.sign).matrices[Network::Significance as usize].clone(),
                         };
                         for mm in below {
-                            if !seen_m[mm.0 as usize] {
-                                seen_m[mm.0 as usize] = true;
+                            if !seen_m[mm.index()] {
+                                seen_m[mm.index()] = true;
                                 act.matrices.push(mm);
                                 next.push(mm);
                             }
@@ -61,10 +61,10 @@ impl WorldModel {
             let mut next = vec![];
             for &s in &frontier {
                 for &m in &self.sign(s).used_in[network as usize] {
-                    if seen_m[m.0 as usize] {
+                    if seen_m[m.index()] {
                         continue;
                     }
-                    seen_m[m.0 as usize] = true;
+                    seen_m[m.index()] = true;
                     act.matrices.push(m);
                     let owner = self.matrix(m).sign;
                     if !seen_s[owner.0 as usize] {

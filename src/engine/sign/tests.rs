@@ -441,6 +441,13 @@ fn instantiate_binds_roles_to_objects() {
     let c2: Vec<(Vec<Link>, bool)> = w.wm.cause(sig).map(|(l, n)| (l.to_vec(), n)).collect();
     assert_eq!(c1, c2);
     assert_eq!(w.wm.matrix(copy).network, Network::Meaning);
+    // A copy of the newest matrix (whose last event ends the arena) keeps every event, the
+    // negated delete last.
+    let again = w.wm.instantiate(copy, act, |l| *l);
+    let e1: Vec<(Vec<Link>, bool)> = w.wm.effect(again).map(|(l, n)| (l.to_vec(), n)).collect();
+    let e2: Vec<(Vec<Link>, bool)> = w.wm.effect(sig).map(|(l, n)| (l.to_vec(), n)).collect();
+    assert_eq!(e1, e2);
+    assert_eq!(e1.last().map(|e| e.1), Some(true));
 }
 
 // ---------------------------------------------------------------- spreading activity
