@@ -778,3 +778,33 @@ fn a_refused_domain_condition_names_the_domain_file() {
     assert_eq!(e.file(), Some(hiermap::engine::pddl::PddlFile::Domain), "{e}");
     assert_eq!(e.pos().map(|p| p.line), Some(3), "{e}");
 }
+
+#[test]
+fn a_binding_reached_over_several_rounds_is_made_once() {
+    // `light` needs two `at` atoms that become reachable one round after the other, so its
+    // join is walked again in every round; each binding must become one action (its
+    // conditional effect keeps duplicates from being merged later).
+    let domain = "(define (domain line) (:requirements :strips :typing :conditional-effects)
+      (:types cell)
+      (:predicates (at ?c - cell) (next ?a ?b - cell) (lit ?c - cell) (done))
+      (:action walk :parameters (?a ?b - cell)
+        :precondition (and (at ?a) (next ?a ?b)) :effect (and (at ?b) (not (at ?a))))
+      (:action light :parameters (?a ?b - cell)
+        :precondition (and (at ?a) (at ?b) (next ?a ?b))
+        :effect (and (lit ?a) (when (lit ?b) (done)))))";
+    let problem = "(define (problem five) (:domain line) (:objects c0 c1 c2 c3 c4 c5 - cell)
+      (:init (at c0) (next c0 c1) (next c1 c2) (next c2 c3) (next c3 c4) (next c4 c5))
+      (:goal (done)))";
+    let t = ground_inline(domain, problem);
+    let names: Vec<String> = (0..t.actions.len() as u32).map(|a| t.action_name(a)).collect();
+    let unique: BTreeSet<&String> = names.iter().collect();
+    assert_eq!(unique.len(), names.len(), "an action made twice: {names:?}");
+    let lights: BTreeSet<&str> = names
+        .iter()
+        .filter(|n| n.starts_with("(light"))
+        .map(String::as_str)
+        .collect();
+    let expected: BTreeSet<String> = (0..5).map(|i| format!("(light c{i} c{})", i + 1)).collect();
+    assert_eq!(lights, expected.iter().map(String::as_str).collect());
+    assert_eq!(names.iter().filter(|n| n.starts_with("(walk")).count(), 5);
+}

@@ -341,12 +341,17 @@ struct Atoms {
     /// borrows a stack buffer instead of allocating a key).
     index: FxHashMap<Box<[u32]>, u32>,
     list: Vec<(u32, Box<[u32]>)>,
-    reachable: Vec<bool>,
+    /// Per atom: its place in the order atoms were reached ([`NOT_REACHED`] if not yet). A
+    /// join knows from it whether a binding uses an atom reached since the last join.
+    seq: Vec<u32>,
+    reached: u32,
     by_pred: Vec<Vec<u32>>,
     /// The reachable atoms of (predicate, argument position, object), in the order they
     /// were reached: what a join scans when that argument is already bound.
     by_arg: FxHashMap<(u32, u32, u32), Vec<u32>>,
 }
+
+const NOT_REACHED: u32 = u32::MAX;
 
 /// A lookup key for [`Atoms::index`], on the stack for the usual short atoms.
 fn atom_key(pred: u32, args: &[u32]) -> SmallVec<[u32; 8]> {
@@ -365,22 +370,29 @@ impl Atoms {
         let i = self.list.len() as u32;
         self.list.push((pred, args.into()));
         self.index.insert(key.as_slice().into(), i);
-        self.reachable.push(false);
+        self.seq.push(NOT_REACHED);
         i
     }
     fn get(&self, pred: u32, args: &[u32]) -> Option<u32> {
         self.index.get(atom_key(pred, args).as_slice()).copied()
     }
-    fn is_reachable(&self, pred: u32, args: &[u32]) -> bool {
-        self.get(pred, args).is_some_and(|i| self.reachable[i as usize])
+    fn is_reached(&self, atom: u32) -> bool {
+        self.seq[atom as usize] != NOT_REACHED
+    }
+    /// When the atom was reached, if it was.
+    fn reached_at(&self, pred: u32, args: &[u32]) -> Option<u32> {
+        self.get(pred, args)
+            .map(|i| self.seq[i as usize])
+            .filter(|&q| q != NOT_REACHED)
     }
     /// Marks an atom reachable; true if it was not before.
     fn reach(&mut self, pred: u32, args: &[u32]) -> bool {
         let i = self.id(pred, args);
-        if self.reachable[i as usize] {
+        if self.is_reached(i) {
             return false;
         }
-        self.reachable[i as usize] = true;
+        self.seq[i as usize] = self.reached;
+        self.reached += 1;
         self.by_pred[pred as usize].push(i);
         for (k, &o) in args.iter().enumerate() {
             self.by_arg.entry((pred, k as u32, o)).or_default().push(i);
@@ -623,8 +635,10 @@ struct Reachability<'r> {
     axiom_active: Vec<bool>,
     pending: Vec<Pending>,
     pending_axioms: Vec<PendingAxiom>,
-    seen: FxHashSet<(u32, Box<[u32]>)>,
-    seen_axioms: FxHashSet<(u32, Box<[u32]>)>,
+    /// Per variant: how many atoms were reached when its bindings were last enumerated
+    /// (-1: never). A binding is new when one of its conditions' atoms was reached since.
+    since: Vec<i64>,
+    since_axioms: Vec<i64>,
     first_round: bool,
 }
 
@@ -638,6 +652,7 @@ impl<'r> Reachability<'r> {
         atoms: Atoms,
     ) -> Result<Self, PddlError> {
         let axiom_variants = axiom_variants(ctx.domain, ctx)?;
+        let since_axioms = vec![-1; axiom_variants.len()];
         let mut axioms_using: Vec<Vec<u32>> = vec![vec![]; ctx.domain.predicates.len()];
         for (i, v) in axiom_variants.iter().enumerate() {
             for l in &v.lits {
@@ -662,8 +677,8 @@ impl<'r> Reachability<'r> {
             active: vec![true; variants.len()],
             pending: vec![],
             pending_axioms: vec![],
-            seen: Default::default(),
-            seen_axioms: Default::default(),
+            since: vec![-1; variants.len()],
+            since_axioms,
             first_round: true,
         })
     }
@@ -693,13 +708,11 @@ impl<'r> Reachability<'r> {
             return Ok(());
         }
         let mut found: Vec<Vec<u32>> = vec![];
-        enumerate(ctx, &self.atoms, self.init, &v.rule(domain), &mut found)?;
+        let reached = i64::from(self.atoms.reached);
+        enumerate(ctx, &self.atoms, self.init, &v.rule(domain), self.since[vi], &mut found)?;
+        self.since[vi] = reached;
         for binding in found {
             budget.tick()?;
-            if !self.seen.insert((vi as u32, binding.clone().into())) {
-                continue;
-            }
-            budget.charge(binding_bytes(binding.len()))?;
             let atoms_before = self.atoms.list.len();
             let p = instantiate(
                 ctx,
@@ -742,16 +755,15 @@ impl<'r> Reachability<'r> {
         }
         let rule = v.rule(domain);
         let mut found: Vec<Vec<u32>> = vec![];
-        enumerate(ctx, &self.atoms, self.init, &rule, &mut found)?;
+        let reached = i64::from(self.atoms.reached);
+        enumerate(ctx, &self.atoms, self.init, &rule, self.since_axioms[xi], &mut found)?;
+        self.since_axioms[xi] = reached;
         for binding in found {
             budget.tick()?;
-            if !self.seen_axioms.insert((xi as u32, binding.clone().into())) {
-                continue;
-            }
             let atoms_before = self.atoms.list.len();
             let p = ground_axiom(ctx, &mut self.atoms, v, &rule, &binding)?;
             let new_atoms = self.atom_bytes_since(atoms_before);
-            budget.charge(new_atoms + binding_bytes(binding.len()) + 4 * (p.pre.len() + p.pre_neg.len()) + 64)?;
+            budget.charge(new_atoms + 4 * (p.pre.len() + p.pre_neg.len()) + 64)?;
             let (pr, args) = self.atoms.list[p.head as usize].clone();
             self.atoms.reach(pr, &args);
             self.pending_axioms.push(p);
@@ -846,12 +858,15 @@ fn agents_of(domain: &Domain, ctx: &Ctx) -> Vec<u32> {
     out
 }
 
-/// All bindings of a variant's variables under which its positive conditions are reachable.
+/// All bindings of a variant's variables under which its positive conditions are reachable,
+/// and (`since` ≥ 0) at least one of their atoms was reached as the `since`-th or later:
+/// the bindings an earlier enumeration, when `since` atoms were reached, did not find.
 fn enumerate(
     ctx: &Ctx,
     atoms: &Atoms,
     init: &FxHashSet<u32>,
     v: &Rule,
+    since: i64,
     out: &mut Vec<Vec<u32>>,
 ) -> Result<(), Exhausted> {
     let pos: Vec<&LAtom> = v
@@ -893,8 +908,9 @@ fn enumerate(
         pos: &pos,
         fits: &fits,
         used: &used,
+        since,
     };
-    join.join(&mut done, &mut binding, out)
+    join.join(&mut done, &mut binding, -1, out)
 }
 
 fn lit_vars(l: &Lit) -> Vec<u32> {
@@ -926,13 +942,22 @@ struct Join<'j> {
     fits: &'j [Vec<bool>],
     /// Per variable: is it a parameter or read by a condition.
     used: &'j [bool],
+    /// Only bindings using an atom reached this late or later are wanted.
+    since: i64,
 }
 
 impl Join<'_> {
     /// Positive conditions whose arguments are all bound are checked in a loop here, so the
     /// recursion below goes one level per condition that binds a variable (at most one per
     /// variable), never one per condition: a precondition of thousands of atoms stays shallow.
-    fn join(&self, done: &mut [bool], b: &mut Vec<Option<u32>>, out: &mut Vec<Vec<u32>>) -> Result<(), Exhausted> {
+    /// `newest`: the latest reach order among the atoms matched so far (-1: none).
+    fn join(
+        &self,
+        done: &mut [bool],
+        b: &mut Vec<Option<u32>>,
+        mut newest: i64,
+        out: &mut Vec<Vec<u32>>,
+    ) -> Result<(), Exhausted> {
         let Join { ctx, atoms, pos, .. } = *self;
         ctx.budget.tick()?;
         let mut marked: SmallVec<[usize; 8]> = SmallVec::new();
@@ -946,13 +971,20 @@ impl Join<'_> {
             if a.args.iter().all(|&t| resolve(t, b).map(|o| args.push(o)).is_some()) {
                 done[i] = true;
                 marked.push(i);
-                if !atoms.is_reachable(a.pred, &args) {
-                    holds = false;
-                    break;
+                match atoms.reached_at(a.pred, &args) {
+                    Some(q) => newest = newest.max(i64::from(q)),
+                    None => {
+                        holds = false;
+                        break;
+                    }
                 }
             }
         }
-        let r = if holds { self.join_open(done, b, out) } else { Ok(()) };
+        let r = if holds {
+            self.join_open(done, b, newest, out)
+        } else {
+            Ok(())
+        };
         for i in marked {
             done[i] = false;
         }
@@ -960,7 +992,13 @@ impl Join<'_> {
     }
 
     /// [`Join::join`] once every pending condition has an unbound argument.
-    fn join_open(&self, done: &mut [bool], b: &mut Vec<Option<u32>>, out: &mut Vec<Vec<u32>>) -> Result<(), Exhausted> {
+    fn join_open(
+        &self,
+        done: &mut [bool],
+        b: &mut Vec<Option<u32>>,
+        newest: i64,
+        out: &mut Vec<Vec<u32>>,
+    ) -> Result<(), Exhausted> {
         let Join {
             ctx,
             atoms,
@@ -969,6 +1007,7 @@ impl Join<'_> {
             pos,
             fits,
             used,
+            since,
         } = *self;
         let fluent = &ctx.fluent;
         // Pick the pending atom with the most bound arguments (then the fewest reachable facts).
@@ -1011,7 +1050,7 @@ impl Join<'_> {
                     }
                 }
                 if ok {
-                    r = self.join(done, b, out);
+                    r = self.join(done, b, newest.max(i64::from(atoms.seq[fid as usize])), out);
                 }
                 for x in newly.drain(..) {
                     b[x] = None;
@@ -1028,7 +1067,7 @@ impl Join<'_> {
             let mut r = Ok(());
             for o in ctx.objects_of(&v.vars[x]) {
                 b[x] = Some(o);
-                r = self.join(done, b, out);
+                r = self.join(done, b, newest, out);
                 if r.is_err() {
                     break;
                 }
@@ -1050,6 +1089,9 @@ impl Join<'_> {
             if !ok {
                 return Ok(());
             }
+        }
+        if newest < since {
+            return Ok(()); // found by the earlier enumeration
         }
         // The bindings are held until they are instantiated: they count against the budget
         // before they grow past it (checked every few hundred, as the clock is).

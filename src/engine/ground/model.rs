@@ -313,7 +313,7 @@ impl Assembly<'_> {
         };
         for (i, (pred, args)) in atoms.list.iter().enumerate() {
             ctx.budget.tick()?;
-            if !atoms.reachable[i] {
+            if !atoms.is_reached(i as u32) {
                 continue;
             }
             if ctx.fluent[*pred as usize] {
