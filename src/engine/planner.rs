@@ -227,27 +227,7 @@ fn plan_budgeted(
     // entirely by search.
     if solved && opts.improve && prefix.is_empty() {
         stats.first_solution_ms = Some(t0.elapsed().as_secs_f64() * 1000.0);
-        let work = improve_work(opts.improve_ms, opts.time_limit);
-        if work > 0 {
-            let mut closeness = search::Closeness::new(&task);
-            let index = search::ActivationIndex::new(&task);
-            // The work bound decides; the time is a backstop for a slow machine.
-            let backstop = Duration::from_millis(2 * work / search::portfolio::WORK_PER_MS + 1);
-            let bounds = search::anytime::Bounds {
-                work,
-                until: Instant::now() + budget.remaining().map_or(backstop, |r| r.min(backstop)),
-                cancel: hooks.cancel,
-                memory_bytes: budget.memory_left(),
-            };
-            let better = search::anytime::improve(&task, &index, &mut closeness, plan, &bounds);
-            stats.improvements = better.improvements;
-            stats.expanded += better.expanded;
-            stats.evaluated += better.evaluated;
-            plan = better.plan;
-        }
-        let better = improve::eliminate_redundant(&task, &plan);
-        stats.improved_by = plan.len() - better.len();
-        plan = better;
+        plan = improve_plan(&task, opts, budget, hooks.cancel, plan, &mut stats);
     }
     // A coalition settles on who does what; the agent whose plan won speaks as I.
     let settled = (solved && task.agents.len() > 1)
@@ -388,6 +368,39 @@ fn compose_parts(
 }
 
 /// The search's figures and the task's size.
+/// Looks for a cheaper plan than the first (anytime search within the improvement work),
+/// then drops redundant steps; the figures go to `stats`.
+fn improve_plan(
+    task: &GroundTask,
+    opts: &PlanOptions,
+    budget: &Budget,
+    cancel: Option<&AtomicBool>,
+    mut plan: Vec<ActionId>,
+    stats: &mut PlanStats,
+) -> Vec<ActionId> {
+    let work = improve_work(opts.improve_ms, opts.time_limit);
+    if work > 0 {
+        let mut closeness = search::Closeness::new(task);
+        let index = search::ActivationIndex::new(task);
+        // The work bound decides; the time is a backstop for a slow machine.
+        let backstop = Duration::from_millis(2 * work / search::portfolio::WORK_PER_MS + 1);
+        let bounds = search::anytime::Bounds {
+            work,
+            until: Instant::now() + budget.remaining().map_or(backstop, |r| r.min(backstop)),
+            cancel,
+            memory_bytes: budget.memory_left(),
+        };
+        let better = search::anytime::improve(task, &index, &mut closeness, plan, &bounds);
+        stats.improvements = better.improvements;
+        stats.expanded += better.expanded;
+        stats.evaluated += better.evaluated;
+        plan = better.plan;
+    }
+    let better = improve::eliminate_redundant(task, &plan);
+    stats.improved_by = plan.len() - better.len();
+    better
+}
+
 fn search_stats(outcome: &search::Outcome, grounding_ms: f64, task: &GroundTask) -> PlanStats {
     let s = &outcome.stats;
     PlanStats {

@@ -31,6 +31,17 @@ struct Node {
     expanded: bool,
 }
 
+/// The node being expanded, as its successors see it.
+#[derive(Clone, Copy)]
+struct Here {
+    id: u32,
+    /// The successors' path length.
+    g: u32,
+    /// Its distance and landmark count (what deferred evaluation gives its successors).
+    h: u32,
+    landmarks: u32,
+}
+
 /// What an open-list entry stands for: a stored node (`action` = [`NO_ACTION`]), or, with
 /// deferred evaluation, the successor of a node by an action, made into a node only when it
 /// is taken out (most are never taken: storing each would cost its situation's bits).
@@ -312,32 +323,12 @@ impl<'t> BestFirst<'t> {
         {
             return step;
         }
-        let task = self.task;
-        let lazy = self.cfg.lazy;
         loop {
-            // Every expansion: one evaluation on a large task can take milliseconds, and an
-            // eager expansion evaluates every child.
-            if let Some(st) = limits.interrupted(deadline) {
-                return Step::Ended(st, vec![]);
-            }
-            if limits.memory_bytes.is_some_and(|m| self.bytes() + beside.bytes > m) {
-                return Step::Ended(Status::MemoryLimit, vec![]);
-            }
-            if limits.nodes.is_some_and(|n| self.stats.expanded + beside.expanded >= n) {
-                return Step::Ended(Status::NodeLimit, vec![]);
-            }
-            if until_work.is_some_and(|u| self.stats.work >= u) {
-                return Step::Paused;
+            if let Some(step) = self.halted(limits, deadline, until_work, beside) {
+                return step;
             }
             let Some(item) = self.pop() else {
-                if self.open_all.is_empty()
-                    && self.open_pref.is_empty()
-                    && self.explore.is_empty()
-                    && self
-                        .lm
-                        .as_ref()
-                        .is_none_or(|l| l.open_all.is_empty() && l.open_pref.is_empty())
-                {
+                if self.exhausted() {
                     return Step::Ended(Status::Unsolvable, vec![]);
                 }
                 continue;
@@ -351,124 +342,181 @@ impl<'t> BestFirst<'t> {
             self.nodes[id as usize].expanded = true;
             self.stats.expanded += 1;
             self.tell(limits, id, beside);
-            self.current.copy_from_slice(self.store.get(id));
-            // Evaluate the situation: its distance and the actions activated by the goal.
-            let h_here = self.closeness.estimate(&self.current, &mut self.preferred);
-            let mut lm_here = 0;
-            if let Some(lm) = self.lm.as_mut() {
-                lm.load_here(id);
-                lm_here = landmark_count(lm.landmarks, &self.goal, &self.current, &lm.here);
-            }
-            if lazy {
-                self.evaluation();
-                if h_here == INFINITE {
-                    continue;
-                }
-                self.improved(h_here);
-                self.improved_count(lm_here);
-            }
-            self.index.applicable(task, &self.current, &mut self.succ);
-            let g = self.nodes[id as usize].g + 1;
+            let Some(here) = self.evaluate_here(id) else {
+                continue;
+            };
+            self.index.applicable(self.task, &self.current, &mut self.succ);
             for i in 0..self.succ.len() {
                 let a = self.succ[i];
-                self.stats.work += SUCCESSOR_WORK;
-                apply(task, &self.current, &task.actions[a as usize], &mut self.next);
-                // Deferred evaluation stores a successor only when it is taken out.
-                let mut again = false;
-                let item = if lazy {
-                    if self.next == self.current {
-                        continue;
-                    }
-                    again = !self.made.insert(fingerprint(&self.next));
-                    Item { node: id, action: a }
-                } else {
-                    let (nid, fresh) = self.store.insert(&self.next);
-                    if !fresh {
-                        continue;
-                    }
-                    self.nodes.push(Node {
-                        parent: id,
-                        action: a,
-                        g,
-                        expanded: false,
-                    });
-                    Item::node(nid)
-                };
-                self.stats.generated += 1;
-                if self.is_goal(&self.next) {
-                    let mut plan = self.extract(id);
-                    plan.push(a);
-                    return Step::Ended(Status::Solved, plan);
-                }
-                let is_pref = self.preferred.binary_search(&a).is_ok();
-                // Whether the child reaches a landmark next, and (measured now) the landmarks
-                // its path reached. A successor made before goes to one list only.
-                let mut lm_pref = false;
-                if let Some(lm) = self.lm.as_mut()
-                    && !again
-                {
-                    let LandmarkLists {
-                        landmarks, here, next, ..
-                    } = lm;
-                    lm_pref = landmarks.reaches_next(&self.current, &self.next, here);
-                    if !lazy {
-                        landmarks.reached(Some((&self.current, here)), &self.next, next);
-                        lm.reached.extend_from_slice(&lm.next);
-                    }
-                }
-                let (h, tie) = if lazy {
-                    let disturbance = if self.cfg.disturbance {
-                        self.closeness.disturbance(&task.actions[a as usize]).min(0xffff)
-                    } else {
-                        0
-                    };
-                    (h_here, (u32::from(!is_pref) << 16) | disturbance)
-                } else {
-                    if let Some(st) = limits.interrupted(deadline) {
-                        return Step::Ended(st, vec![]);
-                    }
-                    let h = self.closeness.estimate(&self.next, &mut self.scratch_pref);
-                    self.evaluation();
-                    if h == INFINITE {
-                        continue;
-                    }
-                    self.improved(h);
-                    (h, self.closeness.last_additive)
-                };
-                let count = match self.lm.as_ref() {
-                    Some(lm) if !lazy => landmark_count(lm.landmarks, &self.goal, &self.next, &lm.next),
-                    _ => lm_here,
-                };
-                if !lazy {
-                    self.improved_count(count);
-                }
-                if again {
-                    // Most likely made before (a fingerprint can collide, so it is kept):
-                    // behind every situation of its distance not made before, in one list.
-                    self.open_all.push(h, tie | AGAIN, item);
-                    continue;
-                }
-                self.open_all.push(h, tie, item);
-                if self.cfg.explore {
-                    self.explore.push(h, g, item);
-                }
-                if is_pref {
-                    self.open_pref.push(h, tie, item);
-                }
-                if let Some(lm) = self.lm.as_mut() {
-                    // Equal counts: the closer first, then the closeness lists' own order.
-                    let tie = (h.min(0x7fff) << 17) | (tie & 0x1_ffff);
-                    lm.open_all.push(count, tie, item);
-                    if lm_pref {
-                        lm.open_pref.push(count, tie, item);
-                    }
+                if let Some(step) = self.generate(here, a, limits, deadline) {
+                    return step;
                 }
             }
         }
     }
 
-    /// The node an entry stands for, made now for a deferred successor; `None` when that
-    /// successor's situation was stored before (reached another way).
+    /// Checked before every expansion: one evaluation on a large task can take milliseconds,
+    /// and an eager expansion evaluates every child.
+    fn halted(
+        &self,
+        limits: &mut Limits,
+        deadline: Option<Instant>,
+        until_work: Option<u64>,
+        beside: Beside,
+    ) -> Option<Step> {
+        if let Some(st) = limits.interrupted(deadline) {
+            return Some(Step::Ended(st, vec![]));
+        }
+        if limits.memory_bytes.is_some_and(|m| self.bytes() + beside.bytes > m) {
+            return Some(Step::Ended(Status::MemoryLimit, vec![]));
+        }
+        if limits.nodes.is_some_and(|n| self.stats.expanded + beside.expanded >= n) {
+            return Some(Step::Ended(Status::NodeLimit, vec![]));
+        }
+        if until_work.is_some_and(|u| self.stats.work >= u) {
+            return Some(Step::Paused);
+        }
+        None
+    }
+
+    /// Every open list is empty: the space is exhausted.
+    fn exhausted(&self) -> bool {
+        self.open_all.is_empty()
+            && self.open_pref.is_empty()
+            && self.explore.is_empty()
+            && self
+                .lm
+                .as_ref()
+                .is_none_or(|l| l.open_all.is_empty() && l.open_pref.is_empty())
+    }
+
+    /// Loads node `id`'s situation into `current` and evaluates it: its distance, the actions
+    /// activated by the goal, its landmark count. `None` when deferred evaluation finds it a
+    /// dead end.
+    fn evaluate_here(&mut self, id: u32) -> Option<Here> {
+        self.current.copy_from_slice(self.store.get(id));
+        let h = self.closeness.estimate(&self.current, &mut self.preferred);
+        let mut landmarks = 0;
+        if let Some(lm) = self.lm.as_mut() {
+            lm.load_here(id);
+            landmarks = landmark_count(lm.landmarks, &self.goal, &self.current, &lm.here);
+        }
+        if self.cfg.lazy {
+            self.evaluation();
+            if h == INFINITE {
+                return None;
+            }
+            self.improved(h);
+            self.improved_count(landmarks);
+        }
+        Some(Here {
+            id,
+            g: self.nodes[id as usize].g + 1,
+            h,
+            landmarks,
+        })
+    }
+
+    /// Makes the successor of `here` by action `a` (into `next`) and puts it on the open
+    /// lists; a `Step` when that ends the search (a goal reached, or a limit while an eager
+    /// search evaluates it).
+    fn generate(&mut self, here: Here, a: ActionId, limits: &mut Limits, deadline: Option<Instant>) -> Option<Step> {
+        let (task, lazy, id) = (self.task, self.cfg.lazy, here.id);
+        self.stats.work += SUCCESSOR_WORK;
+        apply(task, &self.current, &task.actions[a as usize], &mut self.next);
+        // Deferred evaluation stores a successor only when it is taken out.
+        let mut again = false;
+        let item = if lazy {
+            if self.next == self.current {
+                return None;
+            }
+            again = !self.made.insert(fingerprint(&self.next));
+            Item { node: id, action: a }
+        } else {
+            let (nid, fresh) = self.store.insert(&self.next);
+            if !fresh {
+                return None;
+            }
+            self.nodes.push(Node {
+                parent: id,
+                action: a,
+                g: here.g,
+                expanded: false,
+            });
+            Item::node(nid)
+        };
+        self.stats.generated += 1;
+        if self.is_goal(&self.next) {
+            let mut plan = self.extract(id);
+            plan.push(a);
+            return Some(Step::Ended(Status::Solved, plan));
+        }
+        let is_pref = self.preferred.binary_search(&a).is_ok();
+        // Whether the child reaches a landmark next, and (measured now) the landmarks its path
+        // reached. A successor made before goes to one list only.
+        let mut lm_pref = false;
+        if let Some(lm) = self.lm.as_mut()
+            && !again
+        {
+            let LandmarkLists {
+                landmarks, here, next, ..
+            } = lm;
+            lm_pref = landmarks.reaches_next(&self.current, &self.next, here);
+            if !lazy {
+                landmarks.reached(Some((&self.current, here)), &self.next, next);
+                lm.reached.extend_from_slice(&lm.next);
+            }
+        }
+        let (h, tie) = if lazy {
+            let disturbance = if self.cfg.disturbance {
+                self.closeness.disturbance(&task.actions[a as usize]).min(0xffff)
+            } else {
+                0
+            };
+            (here.h, (u32::from(!is_pref) << 16) | disturbance)
+        } else {
+            if let Some(st) = limits.interrupted(deadline) {
+                return Some(Step::Ended(st, vec![]));
+            }
+            let h = self.closeness.estimate(&self.next, &mut self.scratch_pref);
+            self.evaluation();
+            if h == INFINITE {
+                return None;
+            }
+            self.improved(h);
+            (h, self.closeness.last_additive)
+        };
+        let count = match self.lm.as_ref() {
+            Some(lm) if !lazy => landmark_count(lm.landmarks, &self.goal, &self.next, &lm.next),
+            _ => here.landmarks,
+        };
+        if !lazy {
+            self.improved_count(count);
+        }
+        if again {
+            // Most likely made before (a fingerprint can collide, so it is kept): behind every
+            // situation of its distance not made before, in one list.
+            self.open_all.push(h, tie | AGAIN, item);
+            return None;
+        }
+        self.open_all.push(h, tie, item);
+        if self.cfg.explore {
+            self.explore.push(h, here.g, item);
+        }
+        if is_pref {
+            self.open_pref.push(h, tie, item);
+        }
+        if let Some(lm) = self.lm.as_mut() {
+            // Equal counts: the closer first, then the closeness lists' own order.
+            let tie = (h.min(0x7fff) << 17) | (tie & 0x1_ffff);
+            lm.open_all.push(count, tie, item);
+            if lm_pref {
+                lm.open_pref.push(count, tie, item);
+            }
+        }
+        None
+    }
+
     fn node_of(&mut self, item: Item) -> Option<u32> {
         if item.action == NO_ACTION {
             return Some(item.node);
