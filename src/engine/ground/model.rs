@@ -566,8 +566,6 @@ impl Assembly<'_> {
 type Alternative = (Vec<u32>, Vec<u32>);
 
 /// The ground actions made so far, by their identity (schema, arguments, conditions and
-/// effects): the table holds only action indices, the identity is read from the action.
-/// The ground actions made so far, by their identity (schema, arguments, conditions and
 /// effects): the table holds each action's hash and index; the identity is read from the
 /// action.
 #[derive(Default)]

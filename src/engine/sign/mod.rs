@@ -294,11 +294,15 @@ impl WorldModel {
     }
 
     fn events_in(&self, r: Range<u32>) -> impl Iterator<Item = (&[Link], bool)> + '_ {
-        (r.start as usize..r.end as usize).map(|i| {
-            let e = self.events[i];
-            let end = self.events.get(i + 1).map_or(self.links.len(), |n| n.start());
-            (&self.links[e.start()..end], e.negated())
-        })
+        (r.start as usize..r.end as usize).map(|i| (&self.links[self.event_links(i)], self.events[i].negated()))
+    }
+
+    /// Where event `i`'s links lie in the link arena: from its start to the next event's (or
+    /// the arena's end). Events pushed after it start where its links end, so this holds
+    /// while a copy of it is being pushed too.
+    fn event_links(&self, i: usize) -> Range<usize> {
+        let end = self.events.get(i + 1).map_or(self.links.len(), |n| n.start());
+        self.events[i].start()..end
     }
 
     /// Instantiates a significance into a personal meaning: a copy of the matrix on the
@@ -315,10 +319,9 @@ impl WorldModel {
         let mut copy = |w: &mut WorldModel, r: Range<u32>| -> Range<u32> {
             let start = w.events.len() as u32;
             for i in r.start as usize..r.end as usize {
-                let e = w.events[i];
-                let end = w.events.get(i + 1).map_or(w.links.len(), |n| n.start());
-                w.push_event_head(e.negated());
-                for k in e.start()..end {
+                let links = w.event_links(i);
+                w.push_event_head(w.events[i].negated());
+                for k in links {
                     let l = bind(&w.links[k]);
                     w.links.push(l);
                 }
