@@ -147,20 +147,34 @@ pub fn plan_pddl_in(
     hooks: Hooks,
     budget: &Budget,
 ) -> Result<Plan, EngineError> {
-    match plan_budgeted(domain, problem, lifted, opts, hooks, budget) {
+    let run = Run {
+        domain,
+        problem,
+        opts,
+        budget,
+    };
+    match plan_budgeted(run, lifted, hooks) {
         Err(EngineError::Pddl(PddlError::Stopped(why))) => Ok(stopped_plan(&domain.name, &problem.name, why, budget)),
         r => r,
     }
 }
 
-fn plan_budgeted(
-    domain: &Domain,
-    problem: &Problem,
-    lifted: Option<&experience::Lifted>,
-    opts: &PlanOptions,
-    hooks: Hooks,
-    budget: &Budget,
-) -> Result<Plan, EngineError> {
+/// What one PDDL planning run reads throughout: the task, the options and the budget.
+#[derive(Clone, Copy)]
+struct Run<'a> {
+    domain: &'a Domain,
+    problem: &'a Problem,
+    opts: &'a PlanOptions,
+    budget: &'a Budget<'a>,
+}
+
+fn plan_budgeted(run: Run<'_>, lifted: Option<&experience::Lifted>, hooks: Hooks) -> Result<Plan, EngineError> {
+    let Run {
+        domain,
+        problem,
+        opts,
+        budget,
+    } = run;
     let t0 = budget.started();
     budget.check().map_err(PddlError::from)?;
     let own;
@@ -173,7 +187,7 @@ fn plan_budgeted(
         None => None,
     };
     if let Some(l) = lifted
-        && let Some(plan) = reuse_without_grounding(domain, problem, l, opts, t0)
+        && let Some(plan) = reuse_without_grounding(run, l, t0)
     {
         return Ok(plan);
     }
@@ -282,17 +296,26 @@ fn plan_budgeted(
         _ => unsolved_explanation(status, &stats),
     };
     stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
-    Ok(Plan {
+    let mut plan = pddl_plan(run, status, (steps, explanation, subplans), stats);
+    plan.coalition = coalition;
+    Ok(plan)
+}
+
+/// A PDDL plan of the run's task from its steps, explanation and sub-plans (no coalition
+/// report: a caller with one sets it).
+fn pddl_plan(run: Run, status: PlanStatus, words: (Vec<Step>, String, Vec<Subplan>), stats: PlanStats) -> Plan {
+    let (steps, explanation, subplans) = words;
+    Plan {
         status,
         kind: TaskKind::Pddl,
-        domain: domain.name.clone(),
-        problem: problem.name.clone(),
+        domain: run.domain.name.clone(),
+        problem: run.problem.name.clone(),
         steps,
         subplans,
         explanation,
         stats,
-        coalition,
-    })
+        coalition: None,
+    }
 }
 
 /// Activity spreads upward from the start situation to the precedents whose conditions it
@@ -622,13 +645,10 @@ fn assemble(
 /// Case-based planning without grounding: the first precedent whose roles bind to this
 /// task and whose replay in the validator reaches the goal is the plan. Single-agent
 /// precedents only (a coalition's plan needs the grounded agents).
-fn reuse_without_grounding(
-    domain: &Domain,
-    problem: &Problem,
-    lifted: &experience::Lifted,
-    opts: &PlanOptions,
-    t0: Instant,
-) -> Option<Plan> {
+fn reuse_without_grounding(run: Run, lifted: &experience::Lifted, t0: Instant) -> Option<Plan> {
+    let Run {
+        domain, problem, opts, ..
+    } = run;
     if opts.precedents.is_empty() || domain.is_multi_agent() {
         return None;
     }
@@ -660,17 +680,7 @@ fn reuse_without_grounding(
         planning_ms: t0.elapsed().as_secs_f64() * 1000.0,
         ..Default::default()
     };
-    let mut plan = Plan {
-        status: PlanStatus::Solved,
-        kind: TaskKind::Pddl,
-        domain: domain.name.clone(),
-        problem: problem.name.clone(),
-        steps,
-        subplans,
-        explanation,
-        stats,
-        coalition: None,
-    };
+    let mut plan = pddl_plan(run, PlanStatus::Solved, (steps, explanation, subplans), stats);
     plan.stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
     Some(plan)
 }

@@ -72,6 +72,7 @@ impl Modify for BearerToken {
 pub fn document() -> serde_json::Value {
     let mut doc = serde_json::to_value(ApiDoc::openapi()).expect("the OpenAPI document serialises");
     fix_links(&mut doc);
+    add_plan_links(&mut doc);
     add_guard_answers(&mut doc);
     doc
 }
@@ -149,6 +150,24 @@ fn add_guard_answers(doc: &mut serde_json::Value) {
                 add("415", "The body is not `Content-Type: application/json`");
             }
             responses.sort_keys();
+        }
+    }
+}
+
+/// The operations a posted task's answer (201 planned, 202 still going) leads to, each
+/// given the plan's `id` from the body.
+fn add_plan_links(doc: &mut serde_json::Value) {
+    let link = |op: &str| serde_json::json!({ "operationId": op, "parameters": { "id": "$response.body#/id" } });
+    let links = serde_json::json!({
+        "plan": link("get_plan"),
+        "events": link("plan_events"),
+        "cancel": link("cancel_plan"),
+        "delete": link("delete_plan"),
+    });
+    for code in ["201", "202"] {
+        let answer = format!("/paths/~1api~1tasks/post/responses/{code}");
+        if let Some(r) = doc.pointer_mut(&answer).and_then(|r| r.as_object_mut()) {
+            r.insert("links".into(), links.clone());
         }
     }
 }

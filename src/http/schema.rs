@@ -78,34 +78,25 @@ pub enum ErrorCode {
 // ---------------------------------------------------------------------------------------
 // Requests
 
+/// A string or an object, each described (the API's fields that take either).
+fn string_or_object(string: &'static str, object: &'static str) -> impl Into<RefOr<Schema>> {
+    let item = |t: Type, d: &'static str| ObjectBuilder::new().schema_type(t).description(Some(d));
+    OneOfBuilder::new()
+        .item(item(Type::String, string))
+        .item(item(Type::Object, object))
+}
+
 /// PDDL text, or a spatial domain or task object.
 pub(crate) fn task_text_or_object() -> impl Into<RefOr<Schema>> {
-    OneOfBuilder::new()
-        .item(
-            ObjectBuilder::new()
-                .schema_type(Type::String)
-                .description(Some("PDDL text")),
-        )
-        .item(
-            ObjectBuilder::new()
-                .schema_type(Type::Object)
-                .description(Some("A spatial domain or task (docs/spatial-format.md)")),
-        )
+    string_or_object("PDDL text", "A spatial domain or task (docs/spatial-format.md)")
 }
 
 /// Plan JSON (an object with `steps`), or IPC text (one `(action args…)` per line).
 pub(crate) fn plan_json_or_ipc() -> impl Into<RefOr<Schema>> {
-    OneOfBuilder::new()
-        .item(
-            ObjectBuilder::new()
-                .schema_type(Type::String)
-                .description(Some("IPC text: one `(action arg …)` per line")),
-        )
-        .item(
-            ObjectBuilder::new()
-                .schema_type(Type::Object)
-                .description(Some("Plan JSON: an object with `steps` (the shape of a `Plan`)")),
-        )
+    string_or_object(
+        "IPC text: one `(action arg …)` per line",
+        "Plan JSON: an object with `steps` (the shape of a `Plan`)",
+    )
 }
 
 /// A small blocks task: the example of the API document.
@@ -405,6 +396,7 @@ mod tests {
             best_distance: 2,
             level: Some(1),
             elapsed_ms: 1.5,
+            goals_open: Some(2),
         };
         for l in learned() {
             let mut plan = l.plan.clone();

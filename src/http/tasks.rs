@@ -77,21 +77,9 @@ const NAME_LIMIT: usize = 200;
     security((), ("bearer" = [])),
     responses(
         (status = 201, description = "Planned within `wait_ms`: the plan (any final status)", body = PlanResult,
-            headers(("Location" = String, description = "The plan's URL")),
-            links(
-                ("plan" = (operation_id = "get_plan", parameters(("id" = "$response.body#/id")))),
-                ("events" = (operation_id = "plan_events", parameters(("id" = "$response.body#/id")))),
-                ("cancel" = (operation_id = "cancel_plan", parameters(("id" = "$response.body#/id")))),
-                ("delete" = (operation_id = "delete_plan", parameters(("id" = "$response.body#/id")))),
-            )),
+            headers(("Location" = String, description = "The plan's URL"))),
         (status = 202, description = "Accepted, still queued or running: follow it at `Location`", body = PlanPending,
-            headers(("Location" = String, description = "The plan's URL")),
-            links(
-                ("plan" = (operation_id = "get_plan", parameters(("id" = "$response.body#/id")))),
-                ("events" = (operation_id = "plan_events", parameters(("id" = "$response.body#/id")))),
-                ("cancel" = (operation_id = "cancel_plan", parameters(("id" = "$response.body#/id")))),
-                ("delete" = (operation_id = "delete_plan", parameters(("id" = "$response.body#/id")))),
-            )),
+            headers(("Location" = String, description = "The plan's URL"))),
         (status = 422, description = "JSON of the wrong shape, or a task the engine cannot read (its place in `details`)", body = ErrorBody),
         (status = 503, description = "The queue is full, or the server is stopping", body = ErrorBody,
             headers(("Retry-After" = u32, description = "Seconds to wait"))),

@@ -5,13 +5,11 @@
 pub mod task;
 
 use crate::engine::plan::Plan;
-use crate::engine::search::Progress as EngineProgress;
 use crate::engine::{Hooks, PlanOptions};
 use crate::planning::{self, Experience, Learned};
 pub use crate::store::Status;
 use crate::store::{Finished, NewPlan, PlanRef, PlanSlot, Retention, Store, StoreError};
 use rustc_hash::FxHashMap;
-use serde::Serialize;
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
@@ -109,18 +107,8 @@ pub fn error_id() -> String {
     )
 }
 
-/// Search progress of a running plan.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, serde::Deserialize, utoipa::ToSchema)]
-pub struct Progress {
-    pub expanded: u64,
-    pub generated: u64,
-    /// Goal facts still missing in the best situation so far (lower is closer).
-    pub best_distance: u32,
-    /// Clarification level of the focus of attention (spatial tasks), when known.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub level: Option<u32>,
-    pub elapsed_ms: f64,
-}
+/// Search progress of a running plan: the engine's, its time counted from the plan's start.
+pub use crate::engine::search::Progress;
 
 /// What is known of a live plan now.
 #[derive(Clone, Debug)]
@@ -754,17 +742,14 @@ impl Service {
         };
         let started = Instant::now();
         let mut last = Instant::now();
-        let mut on_progress = |p: &EngineProgress| {
+        let mut on_progress = |p: &Progress| {
             // Waiting clients and event streams need a few updates a second, not one per node.
             if last.elapsed() >= PROGRESS_EVERY {
                 last = Instant::now();
                 job.state.send_modify(|s| {
                     s.progress = Some(Progress {
-                        expanded: p.expanded,
-                        generated: p.generated,
-                        best_distance: p.best_distance,
-                        level: p.level,
                         elapsed_ms: started.elapsed().as_secs_f64() * 1000.0,
+                        ..p.clone()
                     })
                 });
             }

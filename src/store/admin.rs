@@ -1000,9 +1000,7 @@ mod tests {
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 1)]
     async fn counters_imported_again_saturate() {
-        crate::store::fixture::on_every_base("x", |url| async move {
-            let url = url.as_str();
-            let store = Store::open(url).await.unwrap();
+        crate::store::fixture::on_every_store("x", |store, _| async move {
             let mut entry = StoredPrecedent {
                 id: String::new(),
                 precedent: sample(),
@@ -1035,10 +1033,9 @@ mod tests {
     /// stored now (without their default fields) or whole, as rows written before do.
     #[tokio::test(flavor = "multi_thread", worker_threads = 1)]
     async fn a_plan_imported_again_is_present_whatever_form_its_stats_have() {
-        crate::store::fixture::on_every_base("ix", |url| async move {
+        crate::store::fixture::on_every_store("ix", |store, url| async move {
             let url = url.as_str();
             use crate::store::backend::on_pool;
-            let store = Store::open(url).await.unwrap();
             let plan = crate::store::fixture::plan("p", 1.5);
             let text = serde_json::json!({"format": EXPORT_FORMAT, "version": 1, "precedents": [], "plans": [{
                 "kind": "pddl", "domain": "d", "problem": "p", "created_at": "2026-01-31T12:00:00.000Z",

@@ -47,9 +47,7 @@ mod tests {
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn bulk_rows_are_those_save_writes() {
-        crate::store::fixture::on_every_base("b", |url| async move {
-            let url = url.as_str();
-            let store = Store::open(url).await.unwrap();
+        crate::store::fixture::on_every_store("b", |store, _| async move {
             let (p, q) = (precedent("p"), precedent("q"));
             assert_eq!(
                 store.save_precedents(&[p.clone(), q.clone(), p.clone()]).await.unwrap(),

@@ -60,24 +60,18 @@ pub(crate) async fn put(conn: Conn<'_>, t: &Text) -> Result<(), sqlx::Error> {
 /// it is new, through a sqlx connection inside a writing transaction.
 pub(crate) async fn task_id(conn: Conn<'_>, kind: &str, domain: &Text, problem: &Text) -> Result<i64, sqlx::Error> {
     on_conn!(conn, |c, d| {
-        loop {
-            let found: Option<i64> = sqlx::query_scalar(FIND_TASK_SQL)
-                .bind(kind)
-                .bind(&domain.hash)
-                .bind(&problem.hash)
-                .fetch_optional(&mut *c)
-                .await?;
-            if let Some(id) = found {
-                break Ok(id);
-            }
-            let made: Option<i64> = sqlx::query_scalar(d.pick(NEW_TASK_SQL, PG_NEW_TASK_SQL))
-                .bind(kind)
-                .bind(&domain.hash)
-                .bind(&problem.hash)
-                .fetch_optional(&mut *c)
-                .await?;
-            if let Some(id) = made {
-                break Ok(id);
+        // Found, else made; made is empty when another writer made it first: find it then.
+        'found: loop {
+            for sql in [FIND_TASK_SQL, d.pick(NEW_TASK_SQL, PG_NEW_TASK_SQL)] {
+                let id: Option<i64> = sqlx::query_scalar(sql)
+                    .bind(kind)
+                    .bind(&domain.hash)
+                    .bind(&problem.hash)
+                    .fetch_optional(&mut *c)
+                    .await?;
+                if let Some(id) = id {
+                    break 'found Ok(id);
+                }
             }
         }
     })
@@ -232,10 +226,7 @@ async fn move_tasks(pool: &sqlx::SqlitePool) -> Result<usize, StoreError> {
                     .bind(id)
                     .execute(&mut *tx)
                     .await?;
-                sqlx::query("DELETE FROM tasks WHERE id = ?1")
-                    .bind(id)
-                    .execute(&mut *tx)
-                    .await?;
+                by_id(&mut tx, "DELETE FROM tasks WHERE id = ?1", *id).await?;
             }
             None => {
                 sqlx::query(
@@ -251,6 +242,11 @@ async fn move_tasks(pool: &sqlx::SqlitePool) -> Result<usize, StoreError> {
     }
     tx.commit().await?;
     Ok(rows.len())
+}
+
+/// Runs `sql`, whose one parameter is a row's id.
+async fn by_id(tx: &mut sqlx::SqliteConnection, sql: &str, id: i64) -> Result<(), sqlx::Error> {
+    sqlx::query(sql).bind(id).execute(tx).await.map(drop)
 }
 
 async fn move_plans(pool: &sqlx::SqlitePool) -> Result<usize, StoreError> {
@@ -283,10 +279,7 @@ async fn move_plans(pool: &sqlx::SqlitePool) -> Result<usize, StoreError> {
                 .bind(id)
                 .execute(&mut *tx)
                 .await?;
-            sqlx::query("DELETE FROM plan_requests WHERE plan_id = ?1")
-                .bind(id)
-                .execute(&mut *tx)
-                .await?;
+            by_id(&mut tx, "DELETE FROM plan_requests WHERE plan_id = ?1", *id).await?;
         }
     }
     tx.commit().await?;

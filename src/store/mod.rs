@@ -564,6 +564,25 @@ pub(crate) mod fixture {
         }
     }
 
+    /// Runs `test` on a store opened on each base [`bases`] gives (and the base's URL, for a
+    /// test that opens it again).
+    pub async fn on_every_store<F: std::future::Future<Output = ()>>(
+        name: &str,
+        test: impl Fn(super::Store, String) -> F,
+    ) {
+        let test = &test;
+        on_every_base(name, move |url| async move {
+            let store = super::Store::open(&url).await.unwrap();
+            test(store, url).await
+        })
+        .await
+    }
+
+    /// Runs a statement of no parameters on a SQLite store, as a test writes a base by hand.
+    pub async fn sql(store: &super::Store, statement: &str) {
+        sqlx::query(statement).execute(store.sqlite()).await.unwrap();
+    }
+
     /// The bases a store test runs on: a SQLite file `name` in `dir`, and a fresh PostgreSQL
     /// database on the server `HIERMAP_TEST_POSTGRES` names when it is set (said when not).
     pub async fn bases(dir: &tempfile::TempDir, name: &str) -> Vec<String> {
@@ -757,10 +776,7 @@ mod tests {
         let reopened = Store::open(&format!("sqlite://{}", dir.path().join("s.db").display()))
             .await
             .unwrap();
-        sqlx::query("UPDATE precedents SET start_key = ''")
-            .execute(reopened.sqlite())
-            .await
-            .unwrap();
+        fixture::sql(&reopened, "UPDATE precedents SET start_key = ''").await;
         reopened.close().await;
         let reopened = Store::open(&format!("sqlite://{}", dir.path().join("s.db").display()))
             .await
@@ -772,9 +788,7 @@ mod tests {
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 1)]
     async fn parts_offered_are_those_whose_keys_are_within_the_goals() {
-        fixture::on_every_base("k", |url| async move {
-            let url = url.as_str();
-            let store = Store::open(url).await.unwrap();
+        fixture::on_every_store("k", |store, _| async move {
             let sets: [&[&str]; 7] = [&["p"], &["q"], &["r"], &["p", "q"], &["q", "r"], &["p", "q", "r"], &[]];
             let mut parts = vec![];
             for (i, set) in sets.iter().enumerate() {

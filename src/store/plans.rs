@@ -80,6 +80,19 @@ pub struct Finished<'a> {
     pub count_uses: bool,
 }
 
+impl Finished<'_> {
+    /// An end with nothing else to keep: no plan, no error, no precedents.
+    pub fn bare(status: Status) -> Self {
+        Finished {
+            status,
+            plan: None,
+            error: None,
+            precedents: &[],
+            count_uses: false,
+        }
+    }
+}
+
 /// The lease of [`Store::heartbeat`], in seconds.
 const DEFAULT_LEASE_S: f64 = 20.0;
 

@@ -168,8 +168,7 @@ mod tests {
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn identical_posts_share_their_texts_and_keep_their_own_stats() {
-        fixture::on_every_base("same", |url| async move {
-            let store = Store::open(&url).await.unwrap();
+        fixture::on_every_store("same", |store, _| async move {
             let mut posted = vec![];
             for _ in 0..20 {
                 posted.push(post(&store, "same", true).await);
@@ -193,8 +192,7 @@ mod tests {
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn retention_by_count_removes_old_finished_plans_and_nothing_else() {
-        fixture::on_every_base("count", |url| async move {
-            let store = Store::open(&url).await.unwrap();
+        fixture::on_every_store("count", |store, _| async move {
             let unfinished = post(&store, "p0", false).await;
             let mut finished = vec![];
             for k in 1..=8 {
@@ -258,8 +256,7 @@ mod tests {
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn a_deleted_plans_texts_go_at_the_next_sweep_and_shared_ones_stay() {
-        fixture::on_every_base("sweep", |url| async move {
-            let store = Store::open(&url).await.unwrap();
+        fixture::on_every_store("sweep", |store, _| async move {
             let alone = post(&store, "alone", true).await;
             let shared = post(&store, "shared", true).await;
             post(&store, "shared", true).await;
@@ -282,8 +279,7 @@ mod tests {
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn retention_by_age_removes_only_plans_posted_before_it() {
-        fixture::on_every_base("age", |url| async move {
-            let store = Store::open(&url).await.unwrap();
+        fixture::on_every_store("age", |store, _| async move {
             let old = post(&store, "old", true).await;
             let shared_old = post(&store, "shared", true).await;
             let recent = post(&store, "recent", true).await;
@@ -375,15 +371,9 @@ mod tests {
                 .unwrap();
         }
         // Written by hand here, after the base was opened once: the marker is taken back.
-        sqlx::query("PRAGMA user_version = 0")
-            .execute(store.sqlite())
-            .await
-            .unwrap();
+        fixture::sql(&store, "PRAGMA user_version = 0").await;
         // A body that is not a plan is kept as it is.
-        sqlx::query("UPDATE plans SET body = 'not json' WHERE id = 3")
-            .execute(store.sqlite())
-            .await
-            .unwrap();
+        fixture::sql(&store, "UPDATE plans SET body = 'not json' WHERE id = 3").await;
         store.close().await;
         let store = open(&dir).await;
         assert_eq!(count(&store, "tasks").await, 1, "identical tasks became one");

@@ -446,9 +446,7 @@ mod tests {
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn batched_writes_keep_every_text() {
-        crate::store::fixture::on_every_base("w", |url| async move {
-            let url = url.as_str();
-            let store = Store::open(url).await.unwrap();
+        crate::store::fixture::on_every_store("w", |store, _| async move {
             // Quotes, a NUL, a backslash, non-ASCII and SQL-looking text come back as written
             // (PostgreSQL's text cannot hold a NUL: U+FFFD stands in its place there).
             let pg = store.dialect() == crate::store::backend::Dialect::Postgres;
@@ -505,11 +503,8 @@ mod tests {
             let (id, _) = store.create_plan(&new_plan("gone", "{}")).await.unwrap();
             assert!(store.delete_plan(id).await.unwrap());
             let f = Finished {
-                status: super::super::Status::Solved,
-                plan: None,
-                error: None,
-                precedents: &[],
                 count_uses: true,
+                ..Finished::bare(super::super::Status::Solved)
             };
             assert!(!store.finish_plan(id, &f).await.unwrap());
             assert!(store.plan_row(id).await.unwrap().is_none());
@@ -533,10 +528,9 @@ mod tests {
     /// one, and at once when the store closes.
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn held_creates_are_committed_with_their_finish_or_by_their_deadline() {
-        crate::store::fixture::on_every_base("h", |url| async move {
+        crate::store::fixture::on_every_store("h", |store, url| async move {
             let url = url.as_str();
             use std::time::{Duration, Instant};
-            let store = Store::open(url).await.unwrap();
             let pg = store.dialect() == crate::store::backend::Dialect::Postgres;
             let held = |name: &'static str, hold: Duration| NewPlan {
                 hold,
@@ -642,13 +636,7 @@ mod tests {
                 assert!(t0.elapsed() < Duration::from_secs(30), "{url}: held beyond a batch");
                 tokio::time::sleep(Duration::from_millis(10)).await;
             }
-            let f = Finished {
-                status: super::super::Status::Solved,
-                plan: None,
-                error: None,
-                precedents: &[],
-                count_uses: false,
-            };
+            let f = Finished::bare(super::super::Status::Solved);
             let finishes: Vec<_> = pending
                 .iter()
                 .map(|(s, _)| store.send_finish(PlanRef::Slot(s.clone()), &f).unwrap())
@@ -708,9 +696,7 @@ mod tests {
     /// batch or a later one, the start and the finish land on the right row.
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn writes_by_slot_follow_their_create() {
-        crate::store::fixture::on_every_base("s", |url| async move {
-            let url = url.as_str();
-            let store = Store::open(url).await.unwrap();
+        crate::store::fixture::on_every_store("s", |store, _| async move {
             let mut pending = vec![];
             for k in 0..100 {
                 let name = format!("plan {k}");
@@ -740,13 +726,7 @@ mod tests {
                 assert_eq!(row.error.unwrap(), name.replace("plan", "end of"));
             }
             // A slot no create fills names no row: its writes change nothing.
-            let f = Finished {
-                status: super::super::Status::Solved,
-                plan: None,
-                error: None,
-                precedents: &[],
-                count_uses: false,
-            };
+            let f = Finished::bare(super::super::Status::Solved);
             let orphan = store.send_finish(PlanRef::Slot(PlanSlot::default()), &f).unwrap();
             assert!(!orphan.await.unwrap());
             store.close().await;

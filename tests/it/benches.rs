@@ -5,6 +5,7 @@
 //! test says on stderr that its full run was skipped.
 
 use crate::bench_experience::{ExperienceBenchArgs, run};
+use crate::common::items;
 use clap::Parser;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -13,8 +14,7 @@ fn shared() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared")
 }
 
-fn quick(svg: &Path, json: &Path, extra: &[&str]) -> i32 {
-    let shared = shared();
+fn quick(shared: &Path, svg: &Path, json: &Path, extra: &[&str]) -> i32 {
     let mut args = vec![
         "experience",
         "--quick",
@@ -37,7 +37,7 @@ fn quick(svg: &Path, json: &Path, extra: &[&str]) -> i32 {
 fn a_quick_run_writes_every_section_and_the_figure() {
     let dir = tempfile::tempdir().unwrap();
     let (svg, json) = (dir.path().join("out/fig2.svg"), dir.path().join("figures.json"));
-    let code = quick(&svg, &json, &[]);
+    let code = quick(&shared(), &svg, &json, &[]);
     if !shared().exists() {
         eprintln!("SKIPPED: the experience benchmark's full run needs ../shared beside the repository");
         assert_eq!(code, 1, "no data must be a failure of the program");
@@ -62,19 +62,14 @@ fn a_quick_run_writes_every_section_and_the_figure() {
         assert!(similar.contains(variant), "no {variant:?} row in {similar}");
     }
     // Blocks tasks planned twice reuse their precedent on the warm run.
-    let blocks: Vec<&Value> = figures["same_task"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .filter(|r| r["set"] == "blocks")
-        .collect();
+    let blocks: Vec<&Value> = items(&figures["same_task"]).filter(|r| r["set"] == "blocks").collect();
     assert!(!blocks.is_empty());
     assert!(blocks.iter().all(|r| r["reused"] == 1 && r["warm_not_longer"] == true));
 
     // --strict: exit 1 exactly when a target of that run was missed (timings differ from
     // run to run, so its own figures tell).
     let strict_json = dir.path().join("strict.json");
-    let strict = quick(&svg, &strict_json, &["--strict"]);
+    let strict = quick(&shared(), &svg, &strict_json, &["--strict"]);
     let strict_figures: Value = serde_json::from_str(&std::fs::read_to_string(&strict_json).unwrap()).unwrap();
     let missed = !strict_figures["missed"].as_array().unwrap().is_empty();
     assert_eq!(strict, i32::from(missed));
@@ -85,14 +80,7 @@ fn without_the_benchmark_data_the_program_fails() {
     let dir = tempfile::tempdir().unwrap();
     let nowhere = dir.path().join("nowhere");
     let svg = dir.path().join("fig2.svg");
-    let code = run(ExperienceBenchArgs::parse_from([
-        "experience",
-        "--quick",
-        "--shared",
-        nowhere.to_str().unwrap(),
-        "--svg",
-        svg.to_str().unwrap(),
-    ]));
+    let code = quick(&nowhere, &svg, &dir.path().join("figures.json"), &[]);
     assert_eq!(code, 1);
     assert!(!svg.exists());
 }

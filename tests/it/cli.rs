@@ -3,6 +3,7 @@
 
 use crate::common::bin::{code, hiermap, hiermap_stdin, stderr, stdout};
 use crate::common::fixture_path;
+use crate::common::items;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 
@@ -108,12 +109,7 @@ fn multi_agent_plans_name_their_agents() {
     let (c, v, err) = plan_json(&fx("ma-logistics/domain.pddl"), &fx("ma-logistics/p01.pddl"), &[]);
     assert_eq!(c, 0, "{err}");
     assert_contract(&v);
-    let agents: std::collections::BTreeSet<&str> = v["steps"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|s| s["agent"].as_str().unwrap())
-        .collect();
+    let agents: std::collections::BTreeSet<&str> = items(&v["steps"]).map(|s| s["agent"].as_str().unwrap()).collect();
     // Each action names the truck doing it; the plan ends with the speaker's message.
     assert_eq!(agents, ["t1", "t2"].into_iter().collect());
     let steps = v["steps"].as_array().unwrap();
@@ -138,12 +134,7 @@ fn multi_agent_plans_name_their_agents() {
     assert_contract(&v);
     // The capability constraints hold: a2 handles only c and d.
     for st in v["steps"].as_array().unwrap().iter().filter(|s| s["kind"] == "action") {
-        let args: Vec<&str> = st["args"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|a| a.as_str().unwrap())
-            .collect();
+        let args: Vec<&str> = items(&st["args"]).map(|a| a.as_str().unwrap()).collect();
         if args[0] == "a2" {
             assert!(["c", "d"].contains(&args[1]), "{st}");
             assert_eq!(st["agent"], "a2");
@@ -480,10 +471,7 @@ fn feedback_from_the_command_line_moves_a_failed_role_to_another_agent() {
         (v, id)
     };
     let (first, id) = plan(&db);
-    let step = first["steps"]
-        .as_array()
-        .unwrap()
-        .iter()
+    let step = items(&first["steps"])
         .find(|s| s["action"] == "stack" && s["agent"] == "a2")
         .expect("a2 stacks in the first plan")["index"]
         .to_string();
@@ -513,10 +501,7 @@ fn feedback_from_the_command_line_moves_a_failed_role_to_another_agent() {
     assert_eq!(rec["interactions"][0]["agent"], "a2");
     assert_eq!(rec["interactions"][0]["success"], false);
     let (second, _) = plan(&db);
-    let stackers: std::collections::BTreeSet<&str> = second["steps"]
-        .as_array()
-        .unwrap()
-        .iter()
+    let stackers: std::collections::BTreeSet<&str> = items(&second["steps"])
         .filter(|s| s["action"] == "stack")
         .map(|s| s["agent"].as_str().unwrap())
         .collect();
@@ -603,13 +588,17 @@ fn a_spatial_coalitions_parts_leave_precedents_that_the_same_task_replays() {
     }
 }
 
+/// A file of the repository, as text.
+fn repo_file(name: &str) -> String {
+    std::fs::read_to_string(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(name)).unwrap()
+}
+
 /// The container image: a numeric non-root user and group, plain logs, a grace period inside
 /// Docker's default stop timeout (10 s), a health check by the binary itself (the image has no
 /// curl), and no base files sent to the build.
 #[test]
 fn the_image_runs_unprivileged_with_its_own_health_check() {
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    let docker = std::fs::read_to_string(root.join("Dockerfile")).unwrap();
+    let docker = repo_file("Dockerfile");
     assert!(docker.contains("\nUSER 10001:10001\n"), "{docker}");
     assert!(docker.contains("NO_COLOR=1"));
     let installs = docker.split("FROM ").last().unwrap();
@@ -622,7 +611,7 @@ fn the_image_runs_unprivileged_with_its_own_health_check() {
         .and_then(|v| v.parse().ok())
         .expect("the image sets HIERMAP_GRACE_S");
     assert!(grace < 10, "grace {grace} s");
-    let ignore = std::fs::read_to_string(root.join(".dockerignore")).unwrap();
+    let ignore = repo_file(".dockerignore");
     assert!(ignore.lines().any(|l| l.trim() == "**/*.db"), "{ignore}");
 }
 
@@ -630,8 +619,7 @@ fn the_image_runs_unprivileged_with_its_own_health_check() {
 /// stopped after their grace period) and a proxy in front of both.
 #[test]
 fn the_compose_file_runs_two_servers_on_one_postgres_behind_a_proxy() {
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    let compose = std::fs::read_to_string(root.join("compose.yaml")).unwrap();
+    let compose = repo_file("compose.yaml");
     assert!(compose.contains("\n  postgres:\n"), "{compose}");
     assert!(compose.contains("image: postgres:"));
     assert!(compose.contains("HIERMAP_DB: postgres://hiermap:hiermap@postgres:5432/hiermap"));

@@ -22,20 +22,15 @@ fn refused(args: &[&str], flag: &str) {
 fn benchmark_flags_out_of_range_are_refused() {
     use clap::Parser;
     let max = u64::MAX.to_string();
-    let e = crate::bench_experience::ExperienceBenchArgs::try_parse_from(["experience", "--time-limit-ms", &max])
-        .err()
-        .expect("refused");
-    assert!(
-        e.to_string().contains("--time-limit-ms") && e.to_string().contains("is not in"),
-        "{e}"
-    );
-    let e = crate::bench_http::HttpBenchArgs::try_parse_from(["http", "--duration-s", &max])
-        .err()
-        .expect("refused");
-    assert!(
-        e.to_string().contains("--duration-s") && e.to_string().contains("is not in"),
-        "{e}"
-    );
+    let refusal = |parsed: Result<(), clap::Error>, flag: &str| {
+        let e = parsed.expect_err("refused").to_string();
+        assert!(e.contains(flag) && e.contains("is not in"), "{e}");
+    };
+    let experience =
+        crate::bench_experience::ExperienceBenchArgs::try_parse_from(["experience", "--time-limit-ms", &max]);
+    refusal(experience.map(drop), "--time-limit-ms");
+    let http = crate::bench_http::HttpBenchArgs::try_parse_from(["http", "--duration-s", &max]);
+    refusal(http.map(drop), "--duration-s");
 }
 
 #[test]

@@ -257,11 +257,7 @@ fn two_agents_on_one_map_take_turns_without_colliding_and_one_notifies_the_other
         last.explanation
     );
     // The block reached its table: someone put it down there.
-    assert!(
-        p.steps
-            .iter()
-            .any(|s| s.action == "put-down" && s.args == ["block-a", "table-3"])
-    );
+    assert!(has_step(&p, "put-down", &["block-a", "table-3"]));
     // Each agent's steps are one uninterrupted run.
     let runs = p
         .steps
@@ -493,12 +489,9 @@ fn a_block_an_agent_must_end_holding_is_handed_to_it_and_blocks_that_need_opposi
             r#""block-a": {"x": 520, "y": 150, "r": 5}"#,
             r#""block-a": {"x": 520, "y": 150, "r": 5}, "block-b": {"x": 80, "y": 150, "r": 5}"#,
         );
-    let t = load_spatial(&swap).unwrap();
-    let p = plan_loaded(&t);
-    assert_eq!(p.status, hiermap::engine::plan::PlanStatus::Unsolvable);
-    assert_eq!(
-        p.explanation,
-        "No plan: each block can be handed on in some order of r1 and r2, but no one order suits them all (the agents act one after another)."
+    unsolvable_because(
+        &swap,
+        "No plan: each block can be handed on in some order of r1 and r2, but no one order suits them all (the agents act one after another).",
     );
 
     // A goal block where no table stands: unsolvable, said plainly (not a failed check).
@@ -506,13 +499,17 @@ fn a_block_an_agent_must_end_holding_is_handed_to_it_and_blocks_that_need_opposi
         r#""block-a": {"x": 520, "y": 150, "r": 5}"#,
         r#""block-a": {"x": 450, "y": 150, "r": 5}"#,
     );
-    let t = load_spatial(&off).unwrap();
-    let p = plan_loaded(&t);
-    assert_eq!(p.status, hiermap::engine::plan::PlanStatus::Unsolvable);
-    assert_eq!(
-        p.explanation,
-        "No plan: the goal puts block-a at (450.0, 150.0), where no table stands: a block can only rest on a table."
+    unsolvable_because(
+        &off,
+        "No plan: the goal puts block-a at (450.0, 150.0), where no table stands: a block can only rest on a table.",
     );
+}
+
+/// The spatial task `text` is planned `unsolvable`, and its explanation is `why`.
+fn unsolvable_because(text: &str, why: &str) {
+    let p = plan_loaded(&load_spatial(text).unwrap());
+    assert_eq!(p.status, hiermap::engine::plan::PlanStatus::Unsolvable);
+    assert_eq!(p.explanation, why);
 }
 
 /// The step of `p` doing `action` whose explanation ends with `ends`: the first put-down (a

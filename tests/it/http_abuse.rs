@@ -3,6 +3,7 @@
 //! peer's plans, the memory budget, foreign database files and out-of-range flags.
 
 use crate::common::fixture;
+use crate::common::items;
 use crate::common::server::{Api, Server, request, temp_db};
 use serde_json::{Value, json};
 use std::io::{Read, Write};
@@ -604,12 +605,7 @@ fn an_import_whose_plans_cannot_be_checked_in_time_keeps_them_unverified() {
     assert!(took < Duration::from_secs(12), "the import took {took:?}");
     assert!(watcher.join().unwrap() < Duration::from_secs(2));
     let plans = b.get("/api/plans?limit=5").json();
-    let statuses: Vec<&Value> = plans["plans"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|p| &p["status"])
-        .collect();
+    let statuses: Vec<&Value> = items(&plans["plans"]).map(|p| &p["status"]).collect();
     assert_eq!(statuses, [&json!("unverified")], "{plans}");
 }
 

@@ -4,6 +4,7 @@
 
 use crate::common::app::App;
 use crate::common::fixture;
+use crate::common::items;
 use crate::common::server::{Api, Response, Server, metric, temp_db};
 use serde_json::{Value, json};
 use std::collections::BTreeSet;
@@ -756,20 +757,20 @@ fn every_error_status_has_the_error_shape() {
     assert_eq!(r.status, 422);
     assert_eq!(r.error()["details"]["field"], "problem");
 
-    // 422: the time limit out of range (1 ms to --max-time-limit-ms).
-    for ms in [0, 5001, 10_000_000] {
-        let r = s.post_json("/api/tasks", &with_options(tower(), json!({ "time_limit_ms": ms })));
-        assert_eq!(r.status, 422, "{ms}: {}", r.text());
-        assert_eq!(r.error()["details"]["path"], "$.options.time_limit_ms");
-    }
-    let r = s.post_json("/api/tasks", &with_options(tower(), json!({ "wait_ms": 3_600_000 })));
-    assert_eq!(r.status, 422);
-    assert_eq!(r.error()["details"]["path"], "$.options.wait_ms");
-    // The memory limit: 16 MB to 1 TB (a larger one than the server's share is lowered).
-    for mb in [0, 15, 2_000_000] {
-        let r = s.post_json("/api/tasks", &with_options(tower(), json!({ "memory_limit_mb": mb })));
-        assert_eq!(r.status, 422, "{mb}: {}", r.text());
-        assert_eq!(r.error()["details"]["path"], "$.options.memory_limit_mb");
+    // 422 at the option's path: the time limit out of range (1 ms to --max-time-limit-ms), the
+    // wait over an hour, the memory limit out of 16 MB to 1 TB (a larger one than the server's
+    // share is lowered).
+    let out_of_range: [(&str, &[u64]); 3] = [
+        ("time_limit_ms", &[0, 5001, 10_000_000]),
+        ("wait_ms", &[3_600_000]),
+        ("memory_limit_mb", &[0, 15, 2_000_000]),
+    ];
+    for (option, values) in out_of_range {
+        for &v in values {
+            let r = s.post_json("/api/tasks", &with_options(tower(), json!({ option: v })));
+            assert_eq!(r.status, 422, "{option} {v}: {}", r.text());
+            assert_eq!(r.error()["details"]["path"], format!("$.options.{option}"));
+        }
     }
     // The improvement time: at most the time limit; within it the plan says what it did.
     let r = s.post_json(
@@ -1023,12 +1024,7 @@ fn the_web_page_and_what_it_reads_of_plans() {
     let start = &plan["steps"][0]["state"];
     assert!(start["x"].is_number(), "steps carry the agent's situation: {start}");
     let left = s.get(&format!("/api/plans/{id}/precedents")).json();
-    let left: Vec<&str> = left["precedents"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|p| p["id"].as_str().unwrap())
-        .collect();
+    let left: Vec<&str> = items(&left["precedents"]).map(|p| p["id"].as_str().unwrap()).collect();
     assert!(!left.is_empty(), "a cold plan leaves its precedent");
     for p in &left {
         assert_eq!(s.get(&format!("/api/precedents/{p}")).status, 200);
@@ -1111,10 +1107,7 @@ fn feedback_on_a_coalition_plan_changes_who_does_the_role_next_time() {
 
     // The same task again: a3 stacks, and the plan says why.
     let second = plan_now(&s, &task);
-    let stackers: BTreeSet<&str> = second["steps"]
-        .as_array()
-        .unwrap()
-        .iter()
+    let stackers: BTreeSet<&str> = items(&second["steps"])
         .filter(|st| st["action"] == "stack")
         .map(|st| st["agent"].as_str().unwrap())
         .collect();

@@ -6,6 +6,7 @@
 //! the poison. Rows edited in the base directly are as untrusted as an import. Random
 //! mutations of the document (seeded) never panic the import or a later plan.
 
+use crate::common::items;
 use hiermap::engine::generate::BLOCKS_DOMAIN;
 use hiermap::engine::pddl::{self, Domain, Problem};
 use hiermap::engine::plan::{Plan, PlanStatus};
@@ -206,10 +207,7 @@ fn every_poison_is_refused_with_its_path_or_plans_honestly() {
     drop(b);
 
     // A touched fact with objects (the hand's facts have none).
-    let touched = doc["precedents"][w]["words"]["touched"]
-        .as_array()
-        .unwrap()
-        .iter()
+    let touched = items(&doc["precedents"][w]["words"]["touched"])
         .position(|t| !t[0]["roles"].as_array().unwrap().is_empty())
         .unwrap();
     let cases: Vec<(&str, Value, String)> = vec![
@@ -376,12 +374,7 @@ fn imported_plans_said_solved_are_solved_only_when_the_validator_passes_them() {
     let again = b.rt.block_on(b.x.store.export(true)).unwrap().to_json();
     let b2 = import(dir.path(), "plans2.db", &again).unwrap();
     let rows = b2.rt.block_on(b2.x.store.export(true)).unwrap().to_json();
-    let solved = rows["plans"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .filter(|r| r["status"] == "solved")
-        .count();
+    let solved = items(&rows["plans"]).filter(|r| r["status"] == "solved").count();
     assert_eq!(solved, 1);
 }
 

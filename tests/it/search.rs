@@ -518,7 +518,7 @@ fn redundant_steps_are_eliminated() {
 #[test]
 fn a_search_resumed_turn_after_turn_finds_what_one_run_finds() {
     use hiermap::engine::search::Goal;
-    use hiermap::engine::search::best_first::{Beside, BestFirst, Step};
+    use hiermap::engine::search::best_first::{Beside, BestFirst, Step, Stint};
     use hiermap::engine::search::landmarks::Landmarks;
     let with_landmarks = Strategy {
         landmarks: true,
@@ -555,8 +555,13 @@ fn a_search_resumed_turn_after_turn_finds_what_one_run_finds() {
             generated: 0,
             bytes: 0,
         };
+        let stint = |until_work| Stint {
+            deadline: None,
+            until_work,
+            beside,
+        };
         let mut whole = search();
-        let Step::Ended(Status::Solved, plan) = whole.run(&mut limits(), None, None, beside) else {
+        let Step::Ended(Status::Solved, plan) = whole.run(&mut limits(), stint(None)) else {
             panic!("{strategy:?}: not solved in one run")
         };
         let mut turns = search();
@@ -564,7 +569,7 @@ fn a_search_resumed_turn_after_turn_finds_what_one_run_finds() {
         let resumed = loop {
             // A turn of one unit of work: one expansion (the check comes before each).
             let until = turns.work() + 1;
-            match turns.run(&mut limits(), None, Some(until), beside) {
+            match turns.run(&mut limits(), stint(Some(until))) {
                 Step::Paused => paused += 1,
                 Step::Ended(st, p) => break (st, p),
             }

@@ -1,6 +1,7 @@
 //! Loading every variant of the spatial task format, refusing bad files with the JSON path
 //! of the fault, and planning small maps of the project's own.
 
+use crate::common::has_step;
 use hiermap::engine::plan::PlanStatus;
 use hiermap::engine::spatial::focus::{focus, region_of};
 use hiermap::engine::spatial::generate::DOMAIN_JSON;
@@ -118,16 +119,8 @@ fn plans_pass_around_walls_and_carry_blocks() {
     }
     let t = load(DOMAIN_JSON, NEW_STYLE).unwrap();
     let plan = plan_spatial(&t, Some(Duration::from_secs(5)), None, None).unwrap();
-    assert!(
-        plan.steps
-            .iter()
-            .any(|s| s.action == "pick-up" && s.args == ["block-c"])
-    );
-    assert!(
-        plan.steps
-            .iter()
-            .any(|s| s.action == "put-down" && s.args == ["block-c", "table-7"])
-    );
+    assert!(has_step(&plan, "pick-up", &["block-c"]));
+    assert!(has_step(&plan, "put-down", &["block-c", "table-7"]));
 }
 
 #[test]

@@ -2,6 +2,7 @@
 //! tests/fixtures/spatial, made for these tests) once gave a wrong answer. Every plan is
 //! checked step by step; an unsolvable answer must say why.
 
+use crate::common::has_step;
 use hiermap::engine::plan::PlanStatus;
 use hiermap::engine::spatial::generate::DOMAIN_JSON;
 use hiermap::engine::spatial::{load, plan_spatial};
@@ -25,7 +26,7 @@ fn solved(name: &str) -> hiermap::engine::plan::Plan {
 #[test]
 fn a_block_that_the_goal_does_not_name_can_be_moved_out_of_the_way() {
     let p = solved("nongoal2");
-    assert!(p.steps.iter().any(|s| s.action == "pick-up" && s.args == ["block-x"]));
+    assert!(has_step(&p, "pick-up", &["block-x"]));
 }
 
 #[test]
@@ -38,11 +39,7 @@ fn equally_near_tables_are_taken_in_file_order() {
 #[test]
 fn names_without_a_dash_are_typed_by_their_beginning() {
     let p = solved("nodash");
-    assert!(
-        p.steps
-            .iter()
-            .any(|s| s.action == "put-down" && s.args == ["block1", "table1"])
-    );
+    assert!(has_step(&p, "put-down", &["block1", "table1"]));
 }
 
 #[test]

@@ -151,15 +151,7 @@ pub(super) fn for_each_binding(p: &Precedent, t: &TaskAtoms, replay: &mut dyn Fn
     if need.values().any(|&n| n > 0) {
         return;
     }
-    let mut b = Binder {
-        p,
-        t,
-        steps: 0,
-        budget: BINDING_BUDGET,
-        role_obj: vec![None; p.roles.len()],
-        obj_used: vec![false; t.objects.len()],
-        replay,
-    };
+    let mut b = Binder::new(p, t, replay);
     let fan: Vec<usize> = t
         .goal
         .iter()
@@ -180,15 +172,7 @@ pub(super) fn for_each_part_binding(p: &Precedent, t: &TaskAtoms, replay: &mut d
     if p.effects.len() > t.goal.len() || p.conditions.len() > t.start_len {
         return;
     }
-    let mut b = Binder {
-        p,
-        t,
-        steps: 0,
-        budget: BINDING_BUDGET,
-        role_obj: vec![None; p.roles.len()],
-        obj_used: vec![false; t.objects.len()],
-        replay,
-    };
+    let mut b = Binder::new(p, t, replay);
     b.effects_into_goal(0);
 }
 
@@ -201,6 +185,21 @@ struct Binder<'a> {
     role_obj: Vec<Option<u32>>,
     obj_used: Vec<bool>,
     replay: &'a mut dyn FnMut(&[String], &[u32]) -> bool,
+}
+
+impl<'a> Binder<'a> {
+    /// No role bound yet, the whole budget ahead.
+    fn new(p: &'a Precedent, t: &'a TaskAtoms, replay: &'a mut dyn FnMut(&[String], &[u32]) -> bool) -> Self {
+        Binder {
+            p,
+            t,
+            steps: 0,
+            budget: BINDING_BUDGET,
+            role_obj: vec![None; p.roles.len()],
+            obj_used: vec![false; t.objects.len()],
+            replay,
+        }
+    }
 }
 
 impl Binder<'_> {

@@ -46,16 +46,32 @@ fn role(path: impl FnOnce() -> String, r: u32, n: usize) -> Result<(), Fault> {
     Ok(())
 }
 
+/// An item (at the path `at` gives): its name (the field `field`, a `what` name) is not
+/// empty and its roles name roles of the `n`.
+fn named_roles(at: &dyn Fn() -> String, field: (&str, &str, &str), roles: &[u32], n: usize) -> Result<(), Fault> {
+    let (field, what, name) = field;
+    if name.is_empty() {
+        return Err(fault(format!("{}.{field}", at()), format!("an empty {what} name")));
+    }
+    size(|| format!("{}.roles", at()), roles.len())?;
+    for (k, &r) in roles.iter().enumerate() {
+        role(|| format!("{}.roles[{k}]", at()), r, n)?;
+    }
+    Ok(())
+}
+
+/// A list of `got` items where `want` belong; `says` tells what they are for.
+fn counted(path: &str, got: usize, want: usize, says: impl FnOnce() -> String) -> Result<(), Fault> {
+    if got != want {
+        return Err(fault(path, format!("{got} {}", says())));
+    }
+    Ok(())
+}
+
 fn atoms(name: &str, list: &[RoleAtom], n: usize) -> Result<(), Fault> {
     size(|| name.to_string(), list.len())?;
     for (j, a) in list.iter().enumerate() {
-        if a.pred.is_empty() {
-            return Err(fault(format!("{name}[{j}].pred"), "an empty predicate name"));
-        }
-        size(|| format!("{name}[{j}].roles"), a.roles.len())?;
-        for (k, &r) in a.roles.iter().enumerate() {
-            role(|| format!("{name}[{j}].roles[{k}]"), r, n)?;
-        }
+        named_roles(&|| format!("{name}[{j}]"), ("pred", "predicate", &a.pred), &a.roles, n)?;
     }
     Ok(())
 }
@@ -66,13 +82,12 @@ fn columns(list: &[Column], n: usize) -> Result<(), Fault> {
         return Err(fault("columns", "no action to replay (a precedent has at least one)"));
     }
     for (j, c) in list.iter().enumerate() {
-        if c.action.is_empty() {
-            return Err(fault(format!("columns[{j}].action"), "an empty action name"));
-        }
-        size(|| format!("columns[{j}].roles"), c.roles.len())?;
-        for (k, &r) in c.roles.iter().enumerate() {
-            role(|| format!("columns[{j}].roles[{k}]"), r, n)?;
-        }
+        named_roles(
+            &|| format!("columns[{j}]"),
+            ("action", "action", &c.action),
+            &c.roles,
+            n,
+        )?;
         if let Some(a) = c.agent {
             role(|| format!("columns[{j}].agent"), a, n)?;
         }
@@ -97,15 +112,9 @@ impl Precedent {
         columns(&self.columns, n)?;
         let Some(w) = &self.words else { return Ok(()) };
         let steps = self.columns.iter().filter(|c| !c.communicate).count();
-        if w.steps.len() != steps {
-            return Err(fault(
-                "words.steps",
-                format!(
-                    "{} sentences for {steps} steps (one sentence per column that is an action)",
-                    w.steps.len()
-                ),
-            ));
-        }
+        counted("words.steps", w.steps.len(), steps, || {
+            format!("sentences for {steps} steps (one sentence per column that is an action)")
+        })?;
         let template = |path: &dyn Fn() -> String, t: &super::Template| -> Result<(), Fault> {
             size(path, t.role_count())?;
             match t.roles().find(|&r| r as usize >= n) {
@@ -136,25 +145,19 @@ impl Precedent {
         }
         size(|| "words.touched".into(), w.touched.len())?;
         for (j, (a, _)) in w.touched.iter().enumerate() {
-            if a.pred.is_empty() {
-                return Err(fault(format!("words.touched[{j}][0].pred"), "an empty predicate name"));
-            }
-            for (k, &r) in a.roles.iter().enumerate() {
-                role(|| format!("words.touched[{j}][0].roles[{k}]"), r, n)?;
-            }
+            named_roles(
+                &|| format!("words.touched[{j}][0]"),
+                ("pred", "predicate", &a.pred),
+                &a.roles,
+                n,
+            )?;
         }
         if !w.goal_order.is_empty() {
             let e = self.effects.len();
             let mut seen = vec![false; e];
-            if w.goal_order.len() != e {
-                return Err(fault(
-                    "words.goal_order",
-                    format!(
-                        "{} indices for {e} effects (an order of all of them)",
-                        w.goal_order.len()
-                    ),
-                ));
-            }
+            counted("words.goal_order", w.goal_order.len(), e, || {
+                format!("indices for {e} effects (an order of all of them)")
+            })?;
             for (j, &k) in w.goal_order.iter().enumerate() {
                 match seen.get_mut(k as usize) {
                     Some(s) if !*s => *s = true,

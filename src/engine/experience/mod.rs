@@ -80,6 +80,22 @@ pub struct Precedent {
     pub known_id: KnownId,
 }
 
+/// Equality and hashing that ignore the value: for what a precedent carries beside its
+/// structure (two precedents of one structure are equal whatever their marks say).
+macro_rules! ignored_by_comparison {
+    ($t:ty) => {
+        impl PartialEq for $t {
+            fn eq(&self, _: &Self) -> bool {
+                true
+            }
+        }
+        impl Eq for $t {}
+        impl std::hash::Hash for $t {
+            fn hash<H: std::hash::Hasher>(&self, _: &mut H) {}
+        }
+    };
+}
+
 /// What is known of a precedent's words: made by the engine from the plan's trace (they
 /// fit), or read from outside and not yet compared with a fresh explanation (unknown), or
 /// compared once on a replay (the answer). Words are used for a replay only once known to
@@ -111,15 +127,7 @@ impl WordsFit {
     }
 }
 
-impl PartialEq for WordsFit {
-    fn eq(&self, _: &Self) -> bool {
-        true
-    }
-}
-impl Eq for WordsFit {}
-impl std::hash::Hash for WordsFit {
-    fn hash<H: std::hash::Hasher>(&self, _: &mut H) {}
-}
+ignored_by_comparison!(WordsFit);
 
 /// A precedent's id as its maker knew it: ignored by comparison and hashing, so two
 /// precedents of the same structure are equal whether or not one knows its id.
@@ -133,15 +141,7 @@ impl KnownId {
     }
 }
 
-impl PartialEq for KnownId {
-    fn eq(&self, _: &Self) -> bool {
-        true
-    }
-}
-impl Eq for KnownId {}
-impl std::hash::Hash for KnownId {
-    fn hash<H: std::hash::Hasher>(&self, _: &mut H) {}
-}
+ignored_by_comparison!(KnownId);
 
 /// No precedents, for a call that offers none (a slice of a type the planners accept).
 pub const NO_PRECEDENTS: &[Precedent] = &[];
@@ -343,11 +343,12 @@ impl Precedent {
 
     /// The shape of its effects, invariant under renaming (see [`goal_key`]).
     pub fn goal_key(&self) -> String {
-        let atoms: Vec<(&str, Vec<u32>)> = self
-            .effects
-            .iter()
-            .map(|a| (a.pred.as_str(), a.roles.clone()))
-            .collect();
+        self.key_of(&self.effects)
+    }
+
+    /// The shape of some of its atoms, in its roles' types.
+    fn key_of(&self, atoms: &[RoleAtom]) -> String {
+        let atoms: Vec<(&str, Vec<u32>)> = atoms.iter().map(|a| (a.pred.as_str(), a.roles.clone())).collect();
         shape_key(&atoms, |r| self.role_type(r))
     }
 
@@ -360,12 +361,7 @@ impl Precedent {
     /// The shape of its conditions, invariant under renaming: a task whose start has this
     /// shape in the same terms is likely the same situation (see [`shape_key`]).
     pub fn start_key(&self) -> String {
-        let atoms: Vec<(&str, Vec<u32>)> = self
-            .conditions
-            .iter()
-            .map(|a| (a.pred.as_str(), a.roles.clone()))
-            .collect();
-        shape_key(&atoms, |r| self.role_type(r))
+        self.key_of(&self.conditions)
     }
 
     /// Does any column name an acting agent?

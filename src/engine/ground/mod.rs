@@ -523,7 +523,14 @@ fn ground_once(domain: &Domain, problem: &Problem, budget: &Budget) -> Result<Gr
             });
         }
     }
-    let mut reach = Reachability::new(&ctx, &wm, &variants, &flat_effects, &init_set, atoms)?;
+    let sources = Sources {
+        ctx: &ctx,
+        wm: &wm,
+        variants: &variants,
+        flat_effects: &flat_effects,
+        init: &init_set,
+    };
+    let mut reach = Reachability::new(sources, atoms)?;
     reach.run(problem)?;
     let caps = capabilities::Caps::new(problem, &ctx)?;
     let grounded = model::Grounded {
@@ -620,11 +627,7 @@ fn due(active: &mut bool, first_round: bool, lits: &[Lit]) -> bool {
 /// Relaxed reachability from the start situation: rounds of instantiating the action and
 /// rule variants whose conditions gained facts, until no predicate gains one.
 struct Reachability<'r> {
-    ctx: &'r Ctx<'r>,
-    wm: &'r model::Builder,
-    variants: &'r [Variant],
-    flat_effects: &'r [Vec<FlatEffect>],
-    init: &'r FxHashSet<u32>,
+    src: Sources<'r>,
     atoms: Atoms,
     variant_of_matrix: FxHashMap<MatrixId, u32>,
     axiom_variants: Vec<AxiomVariant>,
@@ -642,15 +645,20 @@ struct Reachability<'r> {
     first_round: bool,
 }
 
+/// What the rounds of [`Reachability`] read and never change.
+#[derive(Clone, Copy)]
+struct Sources<'r> {
+    ctx: &'r Ctx<'r>,
+    wm: &'r model::Builder,
+    variants: &'r [Variant],
+    flat_effects: &'r [Vec<FlatEffect>],
+    /// The start atoms.
+    init: &'r FxHashSet<u32>,
+}
+
 impl<'r> Reachability<'r> {
-    fn new(
-        ctx: &'r Ctx<'r>,
-        wm: &'r model::Builder,
-        variants: &'r [Variant],
-        flat_effects: &'r [Vec<FlatEffect>],
-        init: &'r FxHashSet<u32>,
-        atoms: Atoms,
-    ) -> Result<Self, PddlError> {
+    fn new(src: Sources<'r>, atoms: Atoms) -> Result<Self, PddlError> {
+        let Sources { ctx, variants, .. } = src;
         let axiom_variants = axiom_variants(ctx.domain, ctx)?;
         let since_axioms = vec![-1; axiom_variants.len()];
         let mut axioms_using: Vec<Vec<u32>> = vec![vec![]; ctx.domain.predicates.len()];
@@ -664,11 +672,7 @@ impl<'r> Reachability<'r> {
             }
         }
         Ok(Reachability {
-            ctx,
-            wm,
-            variants,
-            flat_effects,
-            init,
+            src,
             atoms,
             variant_of_matrix: variants.iter().enumerate().map(|(i, v)| (v.matrix, i as u32)).collect(),
             axiom_active: vec![true; axiom_variants.len()],
@@ -686,7 +690,7 @@ impl<'r> Reachability<'r> {
     fn run(&mut self, problem: &Problem) -> Result<(), PddlError> {
         loop {
             let before: Vec<usize> = self.atoms.by_pred.iter().map(Vec::len).collect();
-            for vi in 0..self.variants.len() {
+            for vi in 0..self.src.variants.len() {
                 self.action_round(vi, problem)?;
             }
             for xi in 0..self.axiom_variants.len() {
@@ -701,15 +705,22 @@ impl<'r> Reachability<'r> {
 
     /// Instantiates action variant `vi` on every new binding of its conditions.
     fn action_round(&mut self, vi: usize, problem: &Problem) -> Result<(), PddlError> {
-        let (ctx, budget) = (self.ctx, self.ctx.budget);
+        let (ctx, budget) = (self.src.ctx, self.src.ctx.budget);
         let domain = ctx.domain;
-        let v = &self.variants[vi];
+        let v = &self.src.variants[vi];
         if !due(&mut self.active[vi], self.first_round, &v.lits) {
             return Ok(());
         }
         let mut found: Vec<Vec<u32>> = vec![];
         let reached = i64::from(self.atoms.reached);
-        enumerate(ctx, &self.atoms, self.init, &v.rule(domain), self.since[vi], &mut found)?;
+        enumerate(
+            ctx,
+            &self.atoms,
+            self.src.init,
+            &v.rule(domain),
+            self.since[vi],
+            &mut found,
+        )?;
         self.since[vi] = reached;
         for binding in found {
             budget.tick()?;
@@ -717,10 +728,10 @@ impl<'r> Reachability<'r> {
             let p = instantiate(
                 ctx,
                 &mut self.atoms,
-                self.init,
+                self.src.init,
                 v,
                 &binding,
-                &self.flat_effects[v.schema as usize],
+                &self.src.flat_effects[v.schema as usize],
                 &domain.actions[v.schema as usize],
             )?;
             budget.charge(self.atom_bytes_since(atoms_before))?;
@@ -747,7 +758,7 @@ impl<'r> Reachability<'r> {
 
     /// Grounds rule variant `xi` on every new binding of its body.
     fn axiom_round(&mut self, xi: usize) -> Result<(), PddlError> {
-        let (ctx, budget) = (self.ctx, self.ctx.budget);
+        let (ctx, budget) = (self.src.ctx, self.src.ctx.budget);
         let domain = ctx.domain;
         let v = &self.axiom_variants[xi];
         if !due(&mut self.axiom_active[xi], self.first_round, &v.lits) {
@@ -756,7 +767,14 @@ impl<'r> Reachability<'r> {
         let rule = v.rule(domain);
         let mut found: Vec<Vec<u32>> = vec![];
         let reached = i64::from(self.atoms.reached);
-        enumerate(ctx, &self.atoms, self.init, &rule, self.since_axioms[xi], &mut found)?;
+        enumerate(
+            ctx,
+            &self.atoms,
+            self.src.init,
+            &rule,
+            self.since_axioms[xi],
+            &mut found,
+        )?;
         self.since_axioms[xi] = reached;
         for binding in found {
             budget.tick()?;
@@ -790,7 +808,7 @@ impl<'r> Reachability<'r> {
         for (p, &n) in before.iter().enumerate() {
             if self.atoms.by_pred[p].len() > n {
                 any = true;
-                for m in self.wm.action_significances_using(p as u32) {
+                for m in self.src.wm.action_significances_using(p as u32) {
                     if let Some(&vi) = self.variant_of_matrix.get(&m) {
                         self.active[vi as usize] = true;
                     }

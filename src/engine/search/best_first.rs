@@ -88,6 +88,16 @@ pub struct Beside {
     pub bytes: usize,
 }
 
+/// One turn's share of the limits: until when and until how much work it may run, and what
+/// the other searches have used.
+#[derive(Clone, Copy, Debug)]
+pub struct Stint {
+    pub deadline: Option<Instant>,
+    /// The work at which the turn pauses (`None`: it runs until the search ends).
+    pub until_work: Option<u64>,
+    pub beside: Beside,
+}
+
 /// The landmark count beside the closeness (LAMA's second heuristic and its lists).
 struct LandmarkLists<'t> {
     landmarks: &'t Landmarks,
@@ -248,17 +258,11 @@ impl<'t> BestFirst<'t> {
         s
     }
 
-    /// Works until the search ends or has done `until_work` work in all (`None`: until it
-    /// ends; see [`BestFirst::work`]).
-    pub fn run(
-        &mut self,
-        limits: &mut Limits,
-        deadline: Option<Instant>,
-        until_work: Option<u64>,
-        beside: Beside,
-    ) -> Step {
+    /// Works until the search ends or has done `stint.until_work` work in all (see
+    /// [`BestFirst::work`]).
+    pub fn run(&mut self, limits: &mut Limits, stint: Stint) -> Step {
         let t = Instant::now();
-        let step = self.search(limits, deadline, until_work, beside);
+        let step = self.search(limits, stint);
         self.busy += t.elapsed();
         step
     }
@@ -311,20 +315,15 @@ impl<'t> BestFirst<'t> {
         None
     }
 
-    fn search(
-        &mut self,
-        limits: &mut Limits,
-        deadline: Option<Instant>,
-        until_work: Option<u64>,
-        beside: Beside,
-    ) -> Step {
+    fn search(&mut self, limits: &mut Limits, stint: Stint) -> Step {
+        let Stint { deadline, beside, .. } = stint;
         if !self.started
             && let Some(step) = self.start(limits, deadline)
         {
             return step;
         }
         loop {
-            if let Some(step) = self.halted(limits, deadline, until_work, beside) {
+            if let Some(step) = self.halted(limits, stint) {
                 return step;
             }
             let Some(item) = self.pop() else {
@@ -357,13 +356,12 @@ impl<'t> BestFirst<'t> {
 
     /// Checked before every expansion: one evaluation on a large task can take milliseconds,
     /// and an eager expansion evaluates every child.
-    fn halted(
-        &self,
-        limits: &mut Limits,
-        deadline: Option<Instant>,
-        until_work: Option<u64>,
-        beside: Beside,
-    ) -> Option<Step> {
+    fn halted(&self, limits: &mut Limits, stint: Stint) -> Option<Step> {
+        let Stint {
+            deadline,
+            until_work,
+            beside,
+        } = stint;
         if let Some(st) = limits.interrupted(deadline) {
             return Some(Step::Ended(st, vec![]));
         }

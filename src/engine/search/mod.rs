@@ -161,17 +161,20 @@ impl Default for Limits<'_> {
     }
 }
 
-#[derive(Clone, Debug, Default, PartialEq)]
+/// Search progress of a running plan (what the CLI's live line and the API's events show).
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
 pub struct Progress {
     pub expanded: u64,
     pub generated: u64,
     /// Goal facts still missing (spatial tasks: steps still to go, estimated) in the best
-    /// situation so far.
+    /// situation so far (lower is closer).
     pub best_distance: u32,
     pub elapsed_ms: f64,
     /// Clarification level of the focus of attention where the search is (spatial tasks).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub level: Option<u32>,
     /// Goal facts not yet true in the situation being expanded (PDDL tasks).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub goals_open: Option<u32>,
 }
 

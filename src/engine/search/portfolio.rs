@@ -10,7 +10,7 @@
 //! is solved quickly. Turns are counted in work, not time, so the same task gives the same
 //! plan on every run.
 
-use super::best_first::{Beside, BestFirst, Step};
+use super::best_first::{Beside, BestFirst, Step, Stint};
 use super::closeness::Closeness;
 use super::landmarks::Landmarks;
 use super::situation::{apply, from_facts, words_for};
@@ -271,9 +271,15 @@ impl<'t> Runner<'t> {
                 let now = Instant::now();
                 let left = run.budget.map(|b| b.saturating_sub(run.spent + run.search.busy()));
                 let deadline = earliest(left.map(|l| now + l), ctx.deadline);
-                let step = run
-                    .search
-                    .run(limits, deadline, Some(until.saturating_sub(before)), beside);
+                let until_work = Some(until.saturating_sub(before));
+                let step = run.search.run(
+                    limits,
+                    Stint {
+                        deadline,
+                        until_work,
+                        beside,
+                    },
+                );
                 match step {
                     Step::Paused => Turn::Paused,
                     Step::Ended(Status::Solved, plan) => {
@@ -298,7 +304,12 @@ impl<'t> Runner<'t> {
                 }
             }
             Phase::Complete(search) => {
-                match search.run(limits, ctx.deadline, Some(until.saturating_sub(before)), beside) {
+                let stint = Stint {
+                    deadline: ctx.deadline,
+                    until_work: Some(until.saturating_sub(before)),
+                    beside,
+                };
+                match search.run(limits, stint) {
                     Step::Paused => Turn::Paused,
                     Step::Ended(Status::Solved, plan) => Turn::Solved(plan),
                     Step::Ended(Status::Unsolvable, _) => Turn::Unsolvable,

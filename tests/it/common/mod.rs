@@ -50,6 +50,16 @@ pub fn base_url(db: &std::path::Path) -> String {
     }
 }
 
+/// Whether some step of `plan` does `action` with `args`.
+pub fn has_step(plan: &Plan, action: &str, args: &[&str]) -> bool {
+    plan.steps.iter().any(|s| s.action == action && s.args == args)
+}
+
+/// The elements of a JSON array (a test's failure when it is not one).
+pub fn items(v: &serde_json::Value) -> std::slice::Iter<'_, serde_json::Value> {
+    v.as_array().unwrap_or_else(|| panic!("not an array: {v}")).iter()
+}
+
 pub fn fixture_path(rel: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("tests")
