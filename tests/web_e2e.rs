@@ -137,14 +137,25 @@ async fn wait_until(c: &Client, what: &str, script: &str) {
     }
 }
 
+/// Runs `script` in the page and gives what it returns.
+async fn run_js(c: &Client, script: &str) -> serde_json::Value {
+    c.execute(script, vec![]).await.unwrap()
+}
+
+/// Moves the page's step slider to step `n`, as a user dragging it would.
+async fn slide_to(c: &Client, n: impl std::fmt::Display) {
+    let script = format!(
+        "const s = document.getElementById('step-slider'); s.value = '{n}'; s.dispatchEvent(new Event('input'));"
+    );
+    run_js(c, &script).await;
+}
+
 async fn agent_at(c: &Client) -> (f64, f64) {
-    let v = c
-        .execute(
-            "const a = document.getElementById('agent'); return [Number(a.dataset.x), Number(a.dataset.y)];",
-            vec![],
-        )
-        .await
-        .unwrap();
+    let v = run_js(
+        c,
+        "const a = document.getElementById('agent'); return [Number(a.dataset.x), Number(a.dataset.y)];",
+    )
+    .await;
     (v[0].as_f64().unwrap(), v[1].as_f64().unwrap())
 }
 
@@ -214,9 +225,9 @@ fn the_web_page_in_a_real_browser() {
         for _ in 0..steps.len() / 2 {
             slider.send_keys(ARROW_RIGHT).await.unwrap();
         }
-        c.execute("document.querySelector('h2').scrollIntoView()", vec![]).await.unwrap();
+        run_js(&c, "document.querySelector('h2').scrollIntoView()").await;
         shot(&c, "07-plan-half-way").await;
-        let nulls = c.execute("return document.getElementById('main').innerText.includes('null')", vec![]).await.unwrap();
+        let nulls = run_js(&c, "return document.getElementById('main').innerText.includes('null')").await;
         assert_eq!(nulls, json!(false), "no stray null on the page");
 
         // The precedent the plan left.
@@ -256,7 +267,7 @@ fn the_web_page_in_a_real_browser() {
         c.goto(&format!("{base}/plans/{xss_id}")).await.unwrap();
         wait_for(&c, "#story").await;
         assert_eq!(text_of(&c, "h1").await, name);
-        let ran = c.execute("return window.__xss === undefined", vec![]).await.unwrap();
+        let ran = run_js(&c, "return window.__xss === undefined").await;
         assert_eq!(ran, json!(true), "no script of the name ran");
 
         // A coalition's plan: a colour per agent on its steps, the message, the auction.
@@ -287,13 +298,7 @@ fn the_web_page_in_a_real_browser() {
             assert!(class.split(' ').any(|c| c == format!("agent-{k}")), "{class} for {st}");
         }
         // Different agents, different colours (computed, not just classes).
-        let colours = c
-            .execute(
-                "return [...new Set([...document.querySelectorAll('#story .step')].map(e => getComputedStyle(e).borderLeftColor))].length",
-                vec![],
-            )
-            .await
-            .unwrap();
+        let colours = run_js(&c, "return [...new Set([...document.querySelectorAll('#story .step')].map(e => getComputedStyle(e).borderLeftColor))].length").await;
         let acting: std::collections::BTreeSet<&str> =
             ma["steps"].as_array().unwrap().iter().map(|s| s["agent"].as_str().unwrap()).collect();
         assert_eq!(colours, json!(acting.len()), "a colour per agent");
@@ -322,19 +327,8 @@ fn the_web_page_in_a_real_browser() {
             (s["state"]["x"].as_f64().unwrap(), s["state"]["y"].as_f64().unwrap())
         };
         let n = steps.len();
-        c.execute(
-            &format!("const s = document.getElementById('step-slider'); s.value = '{n}'; s.dispatchEvent(new Event('input'));"),
-            vec![],
-        )
-        .await
-        .unwrap();
-        let others = c
-            .execute(
-                "return [...document.querySelectorAll('#map-svg .agent.other')].map(g => [g.dataset.name, g.getAttribute('transform')])",
-                vec![],
-            )
-            .await
-            .unwrap();
+        slide_to(&c, n).await;
+        let others = run_js(&c, "return [...document.querySelectorAll('#map-svg .agent.other')].map(g => [g.dataset.name, g.getAttribute('transform')])").await;
         let others = others.as_array().unwrap();
         assert_eq!(others.len(), 1, "{others:?}");
         let name = others[0][0].as_str().unwrap();
@@ -353,13 +347,7 @@ fn the_web_page_in_a_real_browser() {
         let ho = r.json();
         c.goto(&format!("{base}/plans/{}", ho["id"].as_i64().unwrap())).await.unwrap();
         wait_for(&c, "#capabilities").await;
-        let areas = c
-            .execute(
-                "return [...document.querySelectorAll('#map-svg .area')].map(g => [g.dataset.agent, g.getAttribute('class'), g.querySelectorAll('rect').length])",
-                vec![],
-            )
-            .await
-            .unwrap();
+        let areas = run_js(&c, "return [...document.querySelectorAll('#map-svg .area')].map(g => [g.dataset.agent, g.getAttribute('class'), g.querySelectorAll('rect').length])").await;
         assert_eq!(
             areas,
             json!([["r1", "area agent-0", 1], ["r2", "area agent-1", 1]]),
@@ -375,19 +363,8 @@ fn the_web_page_in_a_real_browser() {
             .unwrap();
         assert_eq!(put["args"], json!(["block-a", "table-2"]));
         let k = put["index"].as_i64().unwrap();
-        c.execute(
-            &format!("const s = document.getElementById('step-slider'); s.value = '{k}'; s.dispatchEvent(new Event('input'));"),
-            vec![],
-        )
-        .await
-        .unwrap();
-        let block = c
-            .execute(
-                "return document.querySelector('#map-svg .block[data-name=\"block-a\"]').getAttribute('transform')",
-                vec![],
-            )
-            .await
-            .unwrap();
+        slide_to(&c, k).await;
+        let block = run_js(&c, "return document.querySelector('#map-svg .block[data-name=\"block-a\"]').getAttribute('transform')").await;
         assert_eq!(block, json!("translate(300 150)"), "block-a on table-2 after the hand-over's put-down");
         shot(&c, "07d-hand-over").await;
 
@@ -395,10 +372,7 @@ fn the_web_page_in_a_real_browser() {
         c.set_window_size(390, 844).await.unwrap();
         c.goto(&format!("{base}/plans/{id}")).await.unwrap();
         wait_for(&c, "#map-svg").await;
-        let fits = c
-            .execute("return document.documentElement.scrollWidth <= window.innerWidth + 1", vec![])
-            .await
-            .unwrap();
+        let fits = run_js(&c, "return document.documentElement.scrollWidth <= window.innerWidth + 1").await;
         shot(&c, "08-phone").await;
         assert_eq!(fits, json!(true), "the plan page is wider than a phone");
 

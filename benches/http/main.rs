@@ -251,52 +251,51 @@ fn run_clients<F: std::future::Future<Output = Tally> + 'static>(
     })
 }
 
-/// Posts `requests` round-robin (client `k` starting at task `k`) until `end`.
-async fn post_client(addr: SocketAddr, tasks: std::rc::Rc<Vec<Posted>>, k: usize, end: Instant) -> Tally {
+/// One client on its own connection: sends `items`' requests round-robin (client `k`
+/// starting at item `k`) until `end`, each answer judged by `check`.
+async fn client<T>(
+    addr: SocketAddr,
+    items: std::rc::Rc<Vec<T>>,
+    (k, end): (usize, Instant),
+    request: fn(&T) -> &[u8],
+    check: fn(&mut Tally, &T, Result<Reply, String>),
+) -> Tally {
     let mut c = Conn::new(addr);
     let mut t = Tally::default();
     let mut i = k;
     while Instant::now() < end {
-        let task = &tasks[i % tasks.len()];
+        let item = &items[i % items.len()];
         i += 1;
         let started = Instant::now();
-        match c.call(&task.request).await {
-            Ok(r) => {
-                t.took(started);
-                check_post(&r, &mut t, &task.name);
-            }
-            Err(e) => {
-                t.took(started);
-                t.error(format!("{}: {e}", task.name));
-                // A refused connection would otherwise spin.
-                tokio::time::sleep(Duration::from_millis(10)).await;
-            }
+        let r = c.call(request(item)).await;
+        t.took(started);
+        let failed = r.is_err();
+        check(&mut t, item, r);
+        if failed {
+            // A refused connection would otherwise spin.
+            tokio::time::sleep(Duration::from_millis(10)).await;
         }
     }
     t
 }
 
-/// Reads plans `requests` round-robin until `end`.
+/// Posts tasks round-robin until `end`.
+async fn post_client(addr: SocketAddr, tasks: std::rc::Rc<Vec<Posted>>, k: usize, end: Instant) -> Tally {
+    let check = |t: &mut Tally, task: &Posted, r: Result<Reply, String>| match r {
+        Ok(r) => check_post(&r, t, &task.name),
+        Err(e) => t.error(format!("{}: {e}", task.name)),
+    };
+    client(addr, tasks, (k, end), |task| &task.request, check).await
+}
+
+/// Reads plans round-robin until `end`.
 async fn get_client(addr: SocketAddr, requests: std::rc::Rc<Vec<Vec<u8>>>, k: usize, end: Instant) -> Tally {
-    let mut c = Conn::new(addr);
-    let mut t = Tally::default();
-    let mut i = k;
-    while Instant::now() < end {
-        let req = &requests[i % requests.len()];
-        i += 1;
-        let started = Instant::now();
-        let r = c.call(req).await;
-        t.took(started);
-        match r {
-            Ok(r) if r.status == 200 => {}
-            Ok(r) => t.error(format!("GET: status {}", r.status)),
-            Err(e) => {
-                t.error(format!("GET: {e}"));
-                tokio::time::sleep(Duration::from_millis(10)).await;
-            }
-        }
-    }
-    t
+    let check = |t: &mut Tally, _: &Vec<u8>, r: Result<Reply, String>| match r {
+        Ok(r) if r.status == 200 => {}
+        Ok(r) => t.error(format!("GET: status {}", r.status)),
+        Err(e) => t.error(format!("GET: {e}")),
+    };
+    client(addr, requests, (k, end), |req| req, check).await
 }
 
 // ---------------------------------------------------------------- figures
@@ -641,41 +640,21 @@ fn bench(args: &HttpBenchArgs) -> Result<usize, String> {
     let load_after = loadavg();
     let targets = vec![
         Target::new("POST errors", "0", post.errors, post.errors == 0),
-        Target::new(
-            "POST requests/s",
-            format!(">= {POST_RPS_TARGET:.0}"),
-            format!("{:.0}", post.requests_per_s),
-            post.requests_per_s >= POST_RPS_TARGET,
-        ),
-        Target::new(
-            "POST p99 latency (ms)",
-            format!("<= {POST_P99_TARGET_MS:.0}"),
-            format!("{:.2}", post.p99_ms),
-            post.p99_ms <= POST_P99_TARGET_MS,
-        ),
+        Target::at_least("POST requests/s", POST_RPS_TARGET, post.requests_per_s, 0),
+        Target::at_most("POST p99 latency (ms)", POST_P99_TARGET_MS, post.p99_ms, 2),
         Target::new("GET errors", "0", get.errors, get.errors == 0),
-        Target::new(
-            "GET requests/s",
-            format!(">= {GET_RPS_TARGET:.0}"),
-            format!("{:.0}", get.requests_per_s),
-            get.requests_per_s >= GET_RPS_TARGET,
-        ),
+        Target::at_least("GET requests/s", GET_RPS_TARGET, get.requests_per_s, 0),
     ];
     let mut targets = targets;
     if let Some(st) = storage {
-        targets.push(Target::new(
+        targets.push(Target::at_most(
             "base bytes a post",
-            format!("<= {BYTES_PER_POST_TARGET:.0}"),
-            format!("{:.0}", st.bytes_per_post),
-            st.bytes_per_post <= BYTES_PER_POST_TARGET,
+            BYTES_PER_POST_TARGET,
+            st.bytes_per_post,
+            0,
         ));
         if db.is_some() {
-            targets.push(Target::new(
-                "WAL peak (MB)",
-                format!("<= {WAL_TARGET_MB:.0}"),
-                format!("{:.1}", st.wal_peak_mb),
-                st.wal_peak_mb <= WAL_TARGET_MB,
-            ));
+            targets.push(Target::at_most("WAL peak (MB)", WAL_TARGET_MB, st.wal_peak_mb, 1));
         }
     }
     println!();

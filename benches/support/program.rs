@@ -100,4 +100,24 @@ impl Target {
             met,
         }
     }
+
+    /// A figure that must reach `target` (shown with `decimals` places).
+    pub fn at_least(what: &str, target: f64, measured: f64, decimals: usize) -> Target {
+        Target::new(
+            what,
+            format!(">= {target:.0}"),
+            format!("{measured:.decimals$}"),
+            measured >= target,
+        )
+    }
+
+    /// A figure that must stay within `target` (shown with `decimals` places).
+    pub fn at_most(what: &str, target: f64, measured: f64, decimals: usize) -> Target {
+        Target::new(
+            what,
+            format!("<= {target:.0}"),
+            format!("{measured:.decimals$}"),
+            measured <= target,
+        )
+    }
 }

@@ -332,7 +332,6 @@ pub struct LeftPrecedent {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::plan::Plan as EnginePlanValue;
     use crate::engine::{Hooks, PlanOptions, generate, pddl, spatial};
     use crate::planning::{self, Learned};
     use crate::service::{Progress as ServiceProgress, Snapshot, Status};
@@ -384,10 +383,6 @@ mod tests {
         vec![blocks, room]
     }
 
-    fn engine_json(p: &EnginePlanValue) -> Value {
-        serde_json::to_value(p).unwrap()
-    }
-
     #[test]
     fn plans_match_their_schemas() {
         let progress = ServiceProgress {
@@ -400,10 +395,10 @@ mod tests {
         };
         for l in learned() {
             let mut plan = l.plan.clone();
-            round_trips::<EnginePlan>(&engine_json(&plan));
+            round_trips::<EnginePlan>(&json!(plan));
             plan.stats.stopped_by = Some("time".into());
             plan.stats.peak_rss_kb = Some(1000);
-            round_trips::<EnginePlan>(&engine_json(&plan));
+            round_trips::<EnginePlan>(&json!(plan));
             // A finished plan, as the store gives it back.
             for (finished_at, error) in [(None, None), (Some("2026-01-31T12:00:01.000Z"), Some("why"))] {
                 let row = PlanRow {
@@ -510,7 +505,7 @@ mod tests {
                 length: l.plan.steps.len() as i64,
                 planning_ms: l.plan.stats.planning_ms,
                 reused: false,
-                body: engine_json(&l.plan),
+                body: json!(l.plan),
             });
         }
         for sp in &stored {

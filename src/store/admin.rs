@@ -1065,18 +1065,23 @@ mod tests {
 
     #[test]
     fn timestamps() {
-        assert!(is_timestamp("2026-01-31T12:00:00Z"));
-        assert!(is_timestamp("2026-01-31T12:00:00.123Z"));
-        assert!(!is_timestamp("2026-01-31T12:00:00."));
-        assert!(!is_timestamp("2026-01-31 12:00:00Z"));
-        assert!(!is_timestamp("2026-01-31T12:00:00.Z"));
-        assert!(!is_timestamp("2026-01-31"));
-        assert!(!is_timestamp("2026-13-01T12:00:00Z"));
-        assert!(!is_timestamp("2026-00-01T12:00:00Z"));
-        assert!(!is_timestamp("2026-01-31T24:00:00Z"));
-        assert!(!is_timestamp("2026-02-29T12:00:00Z"));
-        assert!(is_timestamp("2028-02-29T12:00:00Z"));
-        assert!(!is_timestamp("2026-04-31T12:00:00Z"));
-        assert!(!is_timestamp("0000-01-01T12:00:00Z"));
+        let cases = [
+            ("2026-01-31T12:00:00Z", true),
+            ("2026-01-31T12:00:00.123Z", true),
+            ("2026-01-31T12:00:00.", false),
+            ("2026-01-31 12:00:00Z", false),
+            ("2026-01-31T12:00:00.Z", false),
+            ("2026-01-31", false),
+            ("2026-13-01T12:00:00Z", false),
+            ("2026-00-01T12:00:00Z", false),
+            ("2026-01-31T24:00:00Z", false),
+            ("2026-02-29T12:00:00Z", false),
+            ("2028-02-29T12:00:00Z", true),
+            ("2026-04-31T12:00:00Z", false),
+            ("0000-01-01T12:00:00Z", false),
+        ];
+        for (text, is) in cases {
+            assert_eq!(is_timestamp(text), is, "{text}");
+        }
     }
 }

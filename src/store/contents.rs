@@ -58,23 +58,32 @@ pub(crate) async fn put(conn: Conn<'_>, t: &Text) -> Result<(), sqlx::Error> {
 
 /// The id of the task row of `kind`, `domain` and `problem` (in contents already), made if
 /// it is new, through a sqlx connection inside a writing transaction.
-pub(crate) async fn task_id(conn: Conn<'_>, kind: &str, domain: &Text, problem: &Text) -> Result<i64, sqlx::Error> {
-    on_conn!(conn, |c, d| {
-        // Found, else made; made is empty when another writer made it first: find it then.
-        'found: loop {
-            for sql in [FIND_TASK_SQL, d.pick(NEW_TASK_SQL, PG_NEW_TASK_SQL)] {
-                let id: Option<i64> = sqlx::query_scalar(sql)
-                    .bind(kind)
-                    .bind(&domain.hash)
-                    .bind(&problem.hash)
-                    .fetch_optional(&mut *c)
-                    .await?;
-                if let Some(id) = id {
-                    break 'found Ok(id);
-                }
+pub(crate) async fn task_id(mut conn: Conn<'_>, kind: &str, domain: &Text, problem: &Text) -> Result<i64, sqlx::Error> {
+    let make = conn.dialect().pick(NEW_TASK_SQL, PG_NEW_TASK_SQL);
+    // Found, else made; made is empty when another writer made it first: find it then.
+    loop {
+        for sql in [FIND_TASK_SQL, make] {
+            if let Some(id) = task_row(conn.reborrow(), sql, kind, domain, problem).await? {
+                return Ok(id);
             }
         }
-    })
+    }
+}
+
+/// The id `sql` (finding or making a task row) gives for `kind`, `domain` and `problem`.
+async fn task_row(
+    conn: Conn<'_>,
+    sql: &str,
+    kind: &str,
+    domain: &Text,
+    problem: &Text,
+) -> Result<Option<i64>, sqlx::Error> {
+    on_conn!(conn, |c, _d| sqlx::query_scalar(sql)
+        .bind(kind)
+        .bind(&domain.hash)
+        .bind(&problem.hash)
+        .fetch_optional(c)
+        .await)
 }
 
 /// A plan's stored halves: its JSON without `stats` (kept in contents), and the stats' JSON
@@ -213,12 +222,7 @@ async fn move_tasks(pool: &sqlx::SqlitePool) -> Result<usize, StoreError> {
         let (domain, problem) = (Text::new(domain.clone()), Text::new(problem.clone()));
         put((&mut *tx).into(), &domain).await?;
         put((&mut *tx).into(), &problem).await?;
-        let same: Option<i64> = sqlx::query_scalar(FIND_TASK_SQL)
-            .bind(kind)
-            .bind(&domain.hash)
-            .bind(&problem.hash)
-            .fetch_optional(&mut *tx)
-            .await?;
+        let same = task_row((&mut *tx).into(), FIND_TASK_SQL, kind, &domain, &problem).await?;
         match same {
             Some(to) => {
                 sqlx::query("UPDATE plans SET task_id = ?1 WHERE task_id = ?2")

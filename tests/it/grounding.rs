@@ -38,6 +38,11 @@ fn ground_inline(domain: &str, problem: &str) -> GroundTask {
     ground(&d, &p).unwrap()
 }
 
+/// A problem of the `SMALL` domain, grounded: `sections` from `(:objects …)` on.
+fn small_task(sections: &str) -> GroundTask {
+    ground_inline(SMALL, &format!("(define (problem s) (:domain small) {sections})"))
+}
+
 #[test]
 fn gripper_grounds_only_what_is_reachable() {
     let (_, _, t) = load_task("gripper/domain.pddl", "gripper/p01.pddl");
@@ -500,10 +505,7 @@ const SMALL: &str = "(define (domain small)
 
 #[test]
 fn useless_contradictory_and_statically_blocked_actions_are_dropped() {
-    let t = ground_inline(
-        SMALL,
-        "(define (problem s) (:domain small) (:objects t1 t2 t3 - thing) (:init (p) (blocked t2)) (:goal (and (r t1) (r t3))))",
-    );
+    let t = small_task("(:objects t1 t2 t3 - thing) (:init (p) (blocked t2)) (:goal (and (r t1) (r t3)))");
     assert!(
         !has_action(&t, "(nothing)"),
         "an action that changes nothing is dropped"
@@ -519,39 +521,26 @@ fn useless_contradictory_and_statically_blocked_actions_are_dropped() {
     // The static negative condition is not kept as a condition.
     assert!(t.actions[action_id(&t, "(mark t1)") as usize].pre_neg.is_empty());
     assert!(!t.trivially_unsolvable);
-    let t = ground_inline(
-        SMALL,
-        "(define (problem s) (:domain small) (:objects t1 t2 - thing) (:init (p) (blocked t2)) (:goal (r t2)))",
-    );
+    let t = small_task("(:objects t1 t2 - thing) (:init (p) (blocked t2)) (:goal (r t2))");
     assert!(t.trivially_unsolvable);
 }
 
 #[test]
 fn static_goal_parts_are_decided_at_grounding() {
-    let ok = ground_inline(
-        SMALL,
-        "(define (problem s) (:domain small) (:objects t1 t2 - thing) (:init (p) (blocked t2)) (:goal (and (blocked t2) (not (blocked t1)) (r t1))))",
+    let ok = small_task(
+        "(:objects t1 t2 - thing) (:init (p) (blocked t2)) (:goal (and (blocked t2) (not (blocked t1)) (r t1)))",
     );
     assert!(!ok.trivially_unsolvable);
     assert_eq!(fact_names(&ok, &ok.goal), set(&["(r t1)"]));
-    let bad = ground_inline(
-        SMALL,
-        "(define (problem s) (:domain small) (:objects t1 t2 - thing) (:init (p) (blocked t2)) (:goal (and (blocked t1) (r t1))))",
-    );
+    let bad = small_task("(:objects t1 t2 - thing) (:init (p) (blocked t2)) (:goal (and (blocked t1) (r t1)))");
     assert!(bad.trivially_unsolvable);
 }
 
 #[test]
 fn quantified_goals_are_expanded() {
-    let t = ground_inline(
-        SMALL,
-        "(define (problem s) (:domain small) (:objects t1 t3 - thing) (:init (p)) (:goal (forall (?t - thing) (r ?t))))",
-    );
+    let t = small_task("(:objects t1 t3 - thing) (:init (p)) (:goal (forall (?t - thing) (r ?t)))");
     assert_eq!(fact_names(&t, &t.goal), set(&["(r t1)", "(r t3)"]));
-    let t = ground_inline(
-        SMALL,
-        "(define (problem s) (:domain small) (:objects t1 t3 - thing) (:init (p) (blocked t1)) (:goal (exists (?t - thing) (r ?t))))",
-    );
+    let t = small_task("(:objects t1 t3 - thing) (:init (p) (blocked t1)) (:goal (exists (?t - thing) (r ?t)))");
     // One alternative is impossible (t1 is blocked), so a single conjunctive goal remains.
     assert_eq!(fact_names(&t, &t.goal), set(&["(r t3)"]));
     assert!(t.actions.iter().all(|a| !a.hidden));

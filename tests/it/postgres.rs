@@ -43,10 +43,7 @@ async fn open(schema: &str) -> PgPool {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-#[cfg_attr(
-    not(hiermap_postgres),
-    ignore = "set HIERMAP_TEST_POSTGRES=URL (a PostgreSQL database) to run"
-)]
+#[cfg_attr(not(hiermap_postgres), ignore = "needs HIERMAP_TEST_POSTGRES=URL")]
 async fn two_servers_starting_at_once_on_an_empty_database_both_come_up() {
     let schema = fresh_schema("start").await;
     let (a, b) = tokio::join!(open(&schema), open(&schema));
@@ -77,10 +74,7 @@ async fn two_servers_starting_at_once_on_an_empty_database_both_come_up() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-#[cfg_attr(
-    not(hiermap_postgres),
-    ignore = "set HIERMAP_TEST_POSTGRES=URL (a PostgreSQL database) to run"
-)]
+#[cfg_attr(not(hiermap_postgres), ignore = "needs HIERMAP_TEST_POSTGRES=URL")]
 async fn counters_ids_and_texts_hold_under_concurrent_writers() {
     let schema = fresh_schema("writes").await;
     let (a, b) = tokio::join!(open(&schema), open(&schema));
@@ -211,10 +205,7 @@ fn valid_blocks_plan(problem: &str, plan: &serde_json::Value) -> bool {
 /// unfinished ones become `interrupted` within 60 s; the CLI shares the same base; an export
 /// imported into a fresh database gives the same reuse.
 #[test]
-#[cfg_attr(
-    not(hiermap_postgres),
-    ignore = "set HIERMAP_TEST_POSTGRES=URL (a PostgreSQL database) to run"
-)]
+#[cfg_attr(not(hiermap_postgres), ignore = "needs HIERMAP_TEST_POSTGRES=URL")]
 fn two_servers_on_one_database_share_experience_and_outlive_each_other() {
     let url = fresh_database("two");
     let nowhere = std::path::Path::new("/nonexistent");

@@ -13,6 +13,7 @@
 
 #![cfg(unix)]
 
+use crate::common::server::temp_db;
 use hiermap::engine::Plan;
 use hiermap::engine::experience::precedent_id;
 use hiermap::engine::generate::{BLOCKS_DOMAIN, Rng, blocks_problem};
@@ -282,8 +283,7 @@ const DISTINCT_TASKS: usize = 12;
 #[test]
 fn threads_and_processes_on_one_fresh_file_lose_and_duplicate_nothing() {
     let t0 = Instant::now();
-    let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("experience.db");
+    let (dir, db) = temp_db();
     let url = format!("sqlite://{}", db.display());
     let mut tasks = Tasks::new(dir.path());
     for k in 0..DISTINCT_TASKS {
@@ -551,9 +551,8 @@ const KILLS: usize = 20;
 #[test]
 fn writers_killed_mid_transaction_leave_an_intact_file_with_every_committed_precedent() {
     let t0 = Instant::now();
-    let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("experience.db");
-    let shm = dir.path().join("experience.db-shm");
+    let (dir, db) = temp_db();
+    let shm = db.with_extension("db-shm");
     let url = format!("sqlite://{}", db.display());
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()

@@ -296,50 +296,56 @@ mod tests {
         }
     }
 
+    /// Each rule decides where the rules before it tie: (the agent choosing, the two plans,
+    /// the winner and the rule that picked it).
     #[test]
-    fn the_shortest_plan_wins_first() {
-        let all = set(
-            vec![
-                shape(&[("a1", "x"), ("a2", "y"), ("a1", "z")]),
-                shape(&[("a2", "x"), ("a1", "y")]),
-            ],
-            &[],
-        );
-        assert_eq!(choose("a1", 0, &all, &[0, 1]), Some((1, Some(Rule::Shortest))));
-    }
-
-    #[test]
-    fn among_equally_short_plans_the_longest_run_wins() {
-        let all = set(
-            vec![
-                shape(&[("a1", "x"), ("a2", "y"), ("a1", "z")]),
-                shape(&[("a2", "x"), ("a2", "y"), ("a1", "z")]),
-            ],
-            &[],
-        );
-        assert_eq!(choose("a1", 0, &all, &[0, 1]), Some((1, Some(Rule::LongestRun))));
-    }
-
-    #[test]
-    fn then_the_fewest_agents() {
-        let all = set(
-            vec![
-                shape(&[("a1", "x"), ("a1", "y"), ("a2", "z"), ("a3", "w")]),
-                shape(&[("a1", "x"), ("a1", "y"), ("a2", "z"), ("a2", "w")]),
-            ],
-            &[],
-        );
-        assert_eq!(choose("a3", 0, &all, &[0, 1]), Some((1, Some(Rule::FewestAgents))));
-    }
-
-    #[test]
-    fn then_a_plan_the_planning_agent_takes_part_in() {
-        let all = set(
-            vec![shape(&[("a2", "x"), ("a2", "y")]), shape(&[("a1", "x"), ("a1", "y")])],
-            &[],
-        );
-        assert_eq!(choose("a1", 0, &all, &[0, 1]), Some((1, Some(Rule::PlannerInvolved))));
-        assert_eq!(choose("a2", 0, &all, &[0, 1]), Some((0, Some(Rule::PlannerInvolved))));
+    fn the_rules_decide_in_their_order() {
+        type Case<'a> = (&'a str, [&'a [(&'a str, &'a str)]; 2], (usize, Rule));
+        let cases: [Case; 5] = [
+            // The shortest plan first.
+            (
+                "a1",
+                [&[("a1", "x"), ("a2", "y"), ("a1", "z")], &[("a2", "x"), ("a1", "y")]],
+                (1, Rule::Shortest),
+            ),
+            // Among equally short plans, the longest run of one agent.
+            (
+                "a1",
+                [
+                    &[("a1", "x"), ("a2", "y"), ("a1", "z")],
+                    &[("a2", "x"), ("a2", "y"), ("a1", "z")],
+                ],
+                (1, Rule::LongestRun),
+            ),
+            // Then the fewest agents.
+            (
+                "a3",
+                [
+                    &[("a1", "x"), ("a1", "y"), ("a2", "z"), ("a3", "w")],
+                    &[("a1", "x"), ("a1", "y"), ("a2", "z"), ("a2", "w")],
+                ],
+                (1, Rule::FewestAgents),
+            ),
+            // Then a plan the planning agent takes part in.
+            (
+                "a1",
+                [&[("a2", "x"), ("a2", "y")], &[("a1", "x"), ("a1", "y")]],
+                (1, Rule::PlannerInvolved),
+            ),
+            (
+                "a2",
+                [&[("a2", "x"), ("a2", "y")], &[("a1", "x"), ("a1", "y")]],
+                (0, Rule::PlannerInvolved),
+            ),
+        ];
+        for (agent, plans, (winner, rule)) in cases {
+            let all = set(plans.iter().map(|p| shape(p)).collect(), &[]);
+            assert_eq!(
+                choose(agent, 0, &all, &[0, 1]),
+                Some((winner, Some(rule))),
+                "{agent} {plans:?}"
+            );
+        }
     }
 
     #[test]

@@ -711,16 +711,8 @@ impl<'r> Reachability<'r> {
         if !due(&mut self.active[vi], self.first_round, &v.lits) {
             return Ok(());
         }
-        let mut found: Vec<Vec<u32>> = vec![];
         let reached = i64::from(self.atoms.reached);
-        enumerate(
-            ctx,
-            &self.atoms,
-            self.src.init,
-            &v.rule(domain),
-            self.since[vi],
-            &mut found,
-        )?;
+        let found = self.bindings_since(&v.rule(domain), self.since[vi])?;
         self.since[vi] = reached;
         for binding in found {
             budget.tick()?;
@@ -765,16 +757,8 @@ impl<'r> Reachability<'r> {
             return Ok(());
         }
         let rule = v.rule(domain);
-        let mut found: Vec<Vec<u32>> = vec![];
         let reached = i64::from(self.atoms.reached);
-        enumerate(
-            ctx,
-            &self.atoms,
-            self.src.init,
-            &rule,
-            self.since_axioms[xi],
-            &mut found,
-        )?;
+        let found = self.bindings_since(&rule, self.since_axioms[xi])?;
         self.since_axioms[xi] = reached;
         for binding in found {
             budget.tick()?;
@@ -793,6 +777,13 @@ impl<'r> Reachability<'r> {
             }
         }
         Ok(())
+    }
+
+    /// The bindings of `rule` that use an atom reached since `since` (-1: all of them).
+    fn bindings_since(&self, rule: &Rule, since: i64) -> Result<Vec<Vec<u32>>, Exhausted> {
+        let mut found = vec![];
+        enumerate(self.src.ctx, &self.atoms, self.src.init, rule, since, &mut found)?;
+        Ok(found)
     }
 
     /// The bytes of the atoms made since there were `before`.

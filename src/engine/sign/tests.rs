@@ -276,20 +276,16 @@ fn inclusion_of_ground_situations_is_the_subset_relation() {
             pick(&mut rng)
         };
         // Fresh fact meanings for each situation: inclusion works by resonance, not identity.
-        let ea: Vec<EventSpec> = a
-            .iter()
-            .map(|&i| {
-                let m = w.fact(facts[i].0, &facts[i].1);
-                w.ev(m)
-            })
-            .collect();
-        let eb: Vec<EventSpec> = b
-            .iter()
-            .map(|&i| {
-                let m = w.fact(facts[i].0, &facts[i].1);
-                w.ev(m)
-            })
-            .collect();
+        let events = |w: &mut World, picked: &[usize]| -> Vec<EventSpec> {
+            picked
+                .iter()
+                .map(|&i| {
+                    let m = w.fact(facts[i].0, &facts[i].1);
+                    w.ev(m)
+                })
+                .collect()
+        };
+        let (ea, eb) = (events(&mut w, &a), events(&mut w, &b));
         let sa = w.situation(ea);
         let sb = w.situation(eb);
         let subset = b.iter().all(|x| a.contains(x));
