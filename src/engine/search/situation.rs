@@ -1,7 +1,7 @@
 //! Situations as bitsets over fact ids, stored in one flat arena with a hash table on top
 //! for duplicate detection: no per-node allocation, no cloning of the world model.
 
-use crate::engine::task::{ActionId, CondEffect, FactId, GroundAction, GroundTask};
+use crate::engine::task::{ActionId, FactId, GroundAction, GroundTask};
 use hashbrown::HashTable;
 use std::hash::Hasher;
 
@@ -91,19 +91,18 @@ pub fn apply_effects(s: &Bits, a: &GroundAction, out: &mut Vec<u64>) {
         .iter()
         .map(|c| c.pre.iter().all(|&f| has(s, f)) && c.pre_neg.iter().all(|&f| !has(s, f)))
         .collect();
-    // The effects that fire, deletes before adds (an add wins over a delete of one fact).
-    let fired = |list: fn(&CondEffect) -> &[FactId]| {
-        a.cond
-            .iter()
-            .zip(&fire)
-            .filter(|(_, x)| **x)
-            .flat_map(move |(c, _)| list(c).iter())
-    };
-    for &f in a.del.iter().chain(fired(|c| &c.del)) {
+    // Deletes before adds: an add wins over a delete of the same fact.
+    for &f in &a.del {
         clear(out, f);
     }
-    for &f in a.add.iter().chain(fired(|c| &c.add)) {
+    for (c, _) in a.cond.iter().zip(&fire).filter(|(_, on)| **on) {
+        c.del.iter().for_each(|&f| clear(out, f));
+    }
+    for &f in &a.add {
         set(out, f);
+    }
+    for (c, _) in a.cond.iter().zip(&fire).filter(|(_, on)| **on) {
+        c.add.iter().for_each(|&f| set(out, f));
     }
 }
 
