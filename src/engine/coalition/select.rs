@@ -234,6 +234,16 @@ mod tests {
         }
     }
 
+    /// An outcome of `agent` at `action` (what was done left empty: the rules do not read it).
+    fn o(agent: &str, action: &str, success: bool) -> Outcome {
+        Outcome {
+            agent: agent.into(),
+            action: action.into(),
+            success,
+            what: String::new(),
+        }
+    }
+
     fn set(shapes: Vec<Shape>, outcomes: &[Outcome]) -> Vec<(Shape, Figures)> {
         shapes
             .into_iter()
@@ -253,23 +263,7 @@ mod tests {
             ("", "tick"),
             ("a2", "stack"),
         ]);
-        let f = Figures::of(
-            &s,
-            &[
-                Outcome {
-                    agent: "a2".into(),
-                    action: "stack".into(),
-                    success: false,
-                    what: String::new(),
-                },
-                Outcome {
-                    agent: "a1".into(),
-                    action: "pick".into(),
-                    success: true,
-                    what: String::new(),
-                },
-            ],
-        );
+        let f = Figures::of(&s, &[o("a2", "stack", false), o("a1", "pick", true)]);
         assert_eq!(
             (f.length, f.longest_run, f.agents, f.failed_roles, f.proven_roles),
             (5, 2, 2, 1, 1)
@@ -278,12 +272,6 @@ mod tests {
 
     #[test]
     fn only_the_latest_outcome_of_each_agent_at_each_action_is_kept() {
-        let o = |agent: &str, action: &str, success: bool| Outcome {
-            agent: agent.into(),
-            action: action.into(),
-            success,
-            what: String::new(),
-        };
         let all = vec![
             o("a2", "stack", false),
             o("a3", "stack", true),
@@ -386,12 +374,7 @@ mod tests {
 
     #[test]
     fn a_failed_role_is_avoided_before_any_other_rule_and_proven_agents_break_ties() {
-        let failed = [Outcome {
-            agent: "a2".into(),
-            action: "stack".into(),
-            success: false,
-            what: "stack c b".into(),
-        }];
+        let failed = [o("a2", "stack", false)];
         // The plan avoiding a2's stack is longer, and still chosen.
         let all = set(
             vec![
@@ -402,15 +385,7 @@ mod tests {
         );
         assert_eq!(choose("a2", 0, &all, &[0, 1]), Some((1, Some(Rule::AvoidsFailures))));
         // A later success at the same action wins the agent back.
-        let again = [
-            failed[0].clone(),
-            Outcome {
-                agent: "a2".into(),
-                action: "stack".into(),
-                success: true,
-                what: "stack c b".into(),
-            },
-        ];
+        let again = [failed[0].clone(), o("a2", "stack", true)];
         let all = set(
             vec![
                 shape(&[("a2", "pick"), ("a2", "stack")]),

@@ -618,24 +618,22 @@ fn situations(t: &GroundTask, seed: u64) -> Vec<Vec<u64>> {
     out
 }
 
+/// A file of the test fixtures, as text compiled in.
+macro_rules! fixture {
+    ($path:literal) => {
+        include_str!(concat!("../../../tests/fixtures/", $path))
+    };
+}
+
 #[test]
 fn sign_goal_test_agrees_with_the_bitset_goal_test() {
-    let gripper = (
-        include_str!("../../../tests/fixtures/gripper/domain.pddl"),
-        include_str!("../../../tests/fixtures/gripper/p04-six.pddl"),
-    );
-    let workshop = (
-        include_str!("../../../tests/fixtures/workshop/domain.pddl"),
-        include_str!("../../../tests/fixtures/workshop/p01.pddl"),
-    );
+    let gripper = (fixture!("gripper/domain.pddl"), fixture!("gripper/p04-six.pddl"));
+    let workshop = (fixture!("workshop/domain.pddl"), fixture!("workshop/p01.pddl"));
     let lights = (
-        include_str!("../../../tests/fixtures/workshop/domain.pddl"),
-        include_str!("../../../tests/fixtures/workshop/p04-lights-off.pddl"),
+        fixture!("workshop/domain.pddl"),
+        fixture!("workshop/p04-lights-off.pddl"),
     );
-    let either = (
-        include_str!("../../../tests/fixtures/workshop/domain.pddl"),
-        include_str!("../../../tests/fixtures/workshop/p02-or.pddl"),
-    );
+    let either = (fixture!("workshop/domain.pddl"), fixture!("workshop/p02-or.pddl"));
     let mut tasks: Vec<GroundTask> = vec![blocks_task(4, 1), blocks_task(6, 9)];
     for (d, p) in [gripper, workshop, lights, either] {
         tasks.push(fixture_task(d, p));
