@@ -168,8 +168,10 @@ pub async fn create(State(s): State<AppState>, ApiJson(req, raw): ApiJson<TaskRe
     }
     let opts = TaskOptions {
         time_limit,
-        use_experience: o.use_experience.unwrap_or(true),
-        save_experience: o.save_experience.unwrap_or(true),
+        experience: crate::planning::Use {
+            reuse: o.use_experience.unwrap_or(true),
+            save: o.save_experience.unwrap_or(true),
+        },
         seed: o.seed.unwrap_or(0),
         memory_limit,
         improve_ms,

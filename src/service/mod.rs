@@ -123,8 +123,8 @@ pub struct Snapshot {
 #[derive(Clone, Debug)]
 pub struct TaskOptions {
     pub time_limit: Duration,
-    pub use_experience: bool,
-    pub save_experience: bool,
+    /// Whether the run reuses the base's precedents, and saves its own.
+    pub experience: planning::Use,
     /// Multi-agent tasks: the seed of the coalition vote's tie-breaks.
     pub seed: u64,
     /// The client's memory limit for the run, in bytes; never above the server's own share
@@ -768,7 +768,7 @@ impl Service {
             cancel: Some(&job.cancel),
             progress: Some(&mut on_progress),
         };
-        let base = opts.use_experience.then_some(&experience);
+        let base = opts.experience.reuse.then_some(&experience);
         let task = match &parsed {
             Parsed::Pddl { domain, problem } => planning::Task::Pddl { domain, problem },
             Parsed::Spatial(t) => planning::Task::Spatial(t),
@@ -823,7 +823,7 @@ impl Service {
                     vec![],
                 ),
             };
-        let save = opts.save_experience;
+        let save = opts.experience.save;
         let precedents = if save { precedents } else { vec![] };
         // The write is queued here, in order; its commit is waited for on the runtime, so
         // this thread takes the next task meanwhile (a commit gathers the writes of many

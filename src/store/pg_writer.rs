@@ -388,25 +388,25 @@ async fn create_many(
         .bind(
             creates
                 .iter()
-                .map(|(_, _, f)| f.map_or("queued", |f| f.status.as_str()))
+                .map(|(_, _, f)| f.map_or("queued", |f| f.status.name()))
                 .collect::<Vec<_>>(),
         )
         .bind(
             creates
                 .iter()
-                .map(|(_, _, f)| f.map_or(0, |f| f.length))
+                .map(|(_, _, f)| f.map_or(0, |f| f.figures.length))
                 .collect::<Vec<_>>(),
         )
         .bind(
             creates
                 .iter()
-                .map(|(_, _, f)| f.map_or(0.0, |f| finite_ms(f.planning_ms)))
+                .map(|(_, _, f)| f.map_or(0.0, |f| finite_ms(f.figures.planning_ms)))
                 .collect::<Vec<_>>(),
         )
         .bind(
             creates
                 .iter()
-                .map(|(_, _, f)| f.is_some_and(|f| f.reused))
+                .map(|(_, _, f)| f.is_some_and(|f| f.figures.reused))
                 .collect::<Vec<_>>(),
         )
         .bind(
@@ -486,7 +486,7 @@ fn body_of(f: Option<&Finish>) -> Option<&super::contents::PlanHalves> {
 /// Writes finish `f`: its row (unless `row` is false: its create wrote the row finished),
 /// then the precedents it left and their origin.
 async fn finish(conn: &mut PgConnection, f: &Finish, made: &[(PlanSlot, i64)], row: bool) -> Result<Done, sqlx::Error> {
-    let ms = finite_ms(f.planning_ms);
+    let ms = finite_ms(f.figures.planning_ms);
     let Some(id) = resolve(&f.id, made) else {
         return Ok(Done::Finished(false));
     };
@@ -499,10 +499,10 @@ async fn finish(conn: &mut PgConnection, f: &Finish, made: &[(PlanSlot, i64)], r
     };
     let finished: i64 = sqlx::query_scalar(FINISH_ONE_SQL)
         .bind(id)
-        .bind(&f.status)
-        .bind(f.length)
+        .bind(f.status.name())
+        .bind(f.figures.length)
         .bind(ms)
-        .bind(f.reused)
+        .bind(f.figures.reused)
         .bind(body_hash)
         .bind(stats)
         .bind(f.error.as_deref().map(pg_text))

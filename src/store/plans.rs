@@ -161,25 +161,15 @@ impl Store {
         id: PlanRef,
         f: &Finished<'_>,
     ) -> Result<impl std::future::Future<Output = Result<bool, StoreError>> + Send + use<>, StoreError> {
-        let (length, planning_ms, reused, plan) = match f.plan {
-            Some(p) => (
-                p.steps.len() as i64,
-                p.stats.planning_ms,
-                p.stats.reused,
-                Some(PlanHalves::of(p)),
-            ),
-            None => (0, 0.0, false, None),
-        };
+        let plan = f.plan.map(PlanHalves::of);
         let used = match f.plan.filter(|_| f.count_uses) {
             Some(p) => p.stats.precedents_used.clone(),
             None => vec![],
         };
         let op = writer::Finish {
             id,
-            status: f.status.to_string(),
-            length,
-            planning_ms,
-            reused,
+            status: f.status,
+            figures: writer::Figures::of(f.plan),
             plan,
             error: f.error.map(str::to_string),
             used,

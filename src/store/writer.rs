@@ -60,13 +60,30 @@ pub(crate) struct Create {
     pub slot: Option<PlanSlot>,
 }
 
-/// The end of a plan, owned, its plan JSON already serialised by the caller.
-pub(crate) struct Finish {
-    pub id: PlanRef,
-    pub status: String,
+/// What a plan's row keeps of its plan beside the text: the steps, the time it took, and
+/// whether it came from experience (zeros without a plan).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(crate) struct Figures {
     pub length: i64,
     pub planning_ms: f64,
     pub reused: bool,
+}
+
+impl Figures {
+    pub fn of(plan: Option<&crate::engine::Plan>) -> Figures {
+        plan.map_or_else(Figures::default, |p| Figures {
+            length: p.steps.len() as i64,
+            planning_ms: p.stats.planning_ms,
+            reused: p.stats.reused,
+        })
+    }
+}
+
+/// The end of a plan, owned, its plan JSON already serialised by the caller.
+pub(crate) struct Finish {
+    pub id: PlanRef,
+    pub status: super::Status,
+    pub figures: Figures,
     /// The plan, if the run made one.
     pub plan: Option<PlanHalves>,
     pub error: Option<String>,
@@ -330,7 +347,7 @@ fn one(conn: &Connection, op: &Op, made: &mut Vec<(PlanSlot, i64)>) -> rusqlite:
             Ok(Done::Started)
         }
         Op::Finish(f, _) => {
-            let ms = finite_ms(f.planning_ms);
+            let ms = finite_ms(f.figures.planning_ms);
             let Some(id) = resolve(&f.id, made) else {
                 return Ok(Done::Finished(false));
             };
@@ -342,10 +359,16 @@ fn one(conn: &Connection, op: &Op, made: &mut Vec<(PlanSlot, i64)>) -> rusqlite:
                 Some(p) => (Some(&p.body.hash), Some(&p.stats)),
                 None => (None, None),
             };
-            let done = conn
-                .prepare_cached(&FINISH_SQL)?
-                .execute(params![id, f.status, f.length, ms, f.reused, body_hash, stats, f.error])?
-                == 1;
+            let done = conn.prepare_cached(&FINISH_SQL)?.execute(params![
+                id,
+                f.status.name(),
+                f.figures.length,
+                ms,
+                f.figures.reused,
+                body_hash,
+                stats,
+                f.error
+            ])? == 1;
             if done {
                 let mut bump = conn.prepare_cached(BUMP_USED_SQL)?;
                 for used in &f.used {
