@@ -390,7 +390,6 @@ fn compose_parts(
     (Some(rest), prefix)
 }
 
-/// The search's figures and the task's size.
 /// Looks for a cheaper plan than the first (anytime search within the improvement work),
 /// then drops redundant steps; the figures go to `stats`.
 fn improve_plan(
@@ -424,6 +423,7 @@ fn improve_plan(
     better
 }
 
+/// The search's figures and the task's size.
 fn search_stats(outcome: &search::Outcome, grounding_ms: f64, task: &GroundTask) -> PlanStats {
     let s = &outcome.stats;
     PlanStats {
@@ -680,9 +680,12 @@ fn reuse_without_grounding(run: Run, lifted: &experience::Lifted, t0: Instant) -
         planning_ms: t0.elapsed().as_secs_f64() * 1000.0,
         ..Default::default()
     };
-    let mut plan = pddl_plan(run, PlanStatus::Solved, (steps, explanation, subplans), stats);
-    plan.stats.planning_ms = t0.elapsed().as_secs_f64() * 1000.0;
-    Some(plan)
+    Some(pddl_plan(
+        run,
+        PlanStatus::Solved,
+        (steps, explanation, subplans),
+        stats,
+    ))
 }
 
 /// The validator's trace of a valid single-agent plan (all a precedent needs).

@@ -424,7 +424,7 @@ mod tests {
             ] {
                 let snap = Snapshot {
                     status,
-                    progress: Some(progress.clone()),
+                    progress: Some(progress),
                     plan: with_plan.then(|| Arc::new(plan.clone())),
                     error: None,
                 };

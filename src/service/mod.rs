@@ -749,7 +749,7 @@ impl Service {
                 job.state.send_modify(|s| {
                     s.progress = Some(Progress {
                         elapsed_ms: started.elapsed().as_secs_f64() * 1000.0,
-                        ..p.clone()
+                        ..*p
                     })
                 });
             }

@@ -80,6 +80,7 @@ pub struct Finished<'a> {
     pub count_uses: bool,
 }
 
+#[cfg(test)]
 impl Finished<'_> {
     /// An end with nothing else to keep: no plan, no error, no precedents.
     pub fn bare(status: Status) -> Self {

@@ -198,7 +198,7 @@ fn cancel_flag_stops_the_search() {
 fn progress_is_reported_while_expanding() {
     let t = blocks_task(9, 3);
     let mut seen: Vec<Progress> = vec![];
-    let mut record = |p: &Progress| seen.push(p.clone());
+    let mut record = |p: &Progress| seen.push(*p);
     let out = synthesize(
         &t,
         Limits {

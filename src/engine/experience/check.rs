@@ -46,11 +46,11 @@ fn role(path: impl FnOnce() -> String, r: u32, n: usize) -> Result<(), Fault> {
     Ok(())
 }
 
-/// An item (at the path `at` gives): its name (the field `field`, a `what` name) is not
-/// empty and its roles name roles of the `n`.
-fn named_roles(at: &dyn Fn() -> String, field: (&str, &str, &str), roles: &[u32], n: usize) -> Result<(), Fault> {
-    let (field, what, name) = field;
+/// An atom or column (at the path `at` gives): its name (`name`, in the field `field`) is
+/// not empty and its roles name roles of the `n`.
+fn named_roles(at: &dyn Fn() -> String, field: &str, name: &str, roles: &[u32], n: usize) -> Result<(), Fault> {
     if name.is_empty() {
+        let what = if field == "pred" { "predicate" } else { field };
         return Err(fault(format!("{}.{field}", at()), format!("an empty {what} name")));
     }
     size(|| format!("{}.roles", at()), roles.len())?;
@@ -71,7 +71,7 @@ fn counted(path: &str, got: usize, want: usize, says: impl FnOnce() -> String) -
 fn atoms(name: &str, list: &[RoleAtom], n: usize) -> Result<(), Fault> {
     size(|| name.to_string(), list.len())?;
     for (j, a) in list.iter().enumerate() {
-        named_roles(&|| format!("{name}[{j}]"), ("pred", "predicate", &a.pred), &a.roles, n)?;
+        named_roles(&|| format!("{name}[{j}]"), "pred", &a.pred, &a.roles, n)?;
     }
     Ok(())
 }
@@ -82,12 +82,7 @@ fn columns(list: &[Column], n: usize) -> Result<(), Fault> {
         return Err(fault("columns", "no action to replay (a precedent has at least one)"));
     }
     for (j, c) in list.iter().enumerate() {
-        named_roles(
-            &|| format!("columns[{j}]"),
-            ("action", "action", &c.action),
-            &c.roles,
-            n,
-        )?;
+        named_roles(&|| format!("columns[{j}]"), "action", &c.action, &c.roles, n)?;
         if let Some(a) = c.agent {
             role(|| format!("columns[{j}].agent"), a, n)?;
         }
@@ -145,12 +140,7 @@ impl Precedent {
         }
         size(|| "words.touched".into(), w.touched.len())?;
         for (j, (a, _)) in w.touched.iter().enumerate() {
-            named_roles(
-                &|| format!("words.touched[{j}][0]"),
-                ("pred", "predicate", &a.pred),
-                &a.roles,
-                n,
-            )?;
+            named_roles(&|| format!("words.touched[{j}][0]"), "pred", &a.pred, &a.roles, n)?;
         }
         if !w.goal_order.is_empty() {
             let e = self.effects.len();

@@ -162,7 +162,7 @@ impl Default for Limits<'_> {
 }
 
 /// Search progress of a running plan (what the CLI's live line and the API's events show).
-#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
 pub struct Progress {
     pub expanded: u64,
     pub generated: u64,

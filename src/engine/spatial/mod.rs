@@ -667,7 +667,7 @@ mod tests {
         let read = |f: &str| std::fs::read_to_string(format!("{dir}/examples/spatial/{f}")).unwrap();
         let t = load(&read("domain.json"), &read("two-rooms.json")).unwrap();
         let mut seen: Vec<crate::engine::search::Progress> = vec![];
-        let mut tell = |p: &crate::engine::search::Progress| seen.push(p.clone());
+        let mut tell = |p: &crate::engine::search::Progress| seen.push(*p);
         let (plan, _) = plan_spatial_in(
             &t,
             None,
