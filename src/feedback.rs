@@ -152,6 +152,7 @@ mod tests {
             precedent: None,
             explanation: String::new(),
             state: None,
+            t: None,
         }
     }
 

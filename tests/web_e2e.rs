@@ -305,6 +305,27 @@ fn the_web_page_in_a_real_browser() {
         let rows = c.find_all(Locator::Css("#candidates tbody tr")).await.unwrap();
         assert_eq!(rows.len(), ma["coalition"]["candidates"].as_array().unwrap().len());
         assert!(text_of(&c, "#why").await.contains("chose plan"));
+        // The steps in time: a row per time step, each action step in its agent's column;
+        // rows whose steps run together are marked.
+        let span = ma["stats"]["makespan"].as_u64().expect("a coalition plan's makespan");
+        let timeline = c.find_all(Locator::Css("#timeline tbody tr")).await.unwrap();
+        assert_eq!(timeline.len() as u64, span);
+        let acts: Vec<&Value> = ma["steps"].as_array().unwrap().iter().filter(|s| s["kind"] == "action").collect();
+        let together = acts
+            .iter()
+            .filter(|s| acts.iter().filter(|o| o["t"] == s["t"]).count() > 1)
+            .map(|s| s["t"].as_u64().unwrap())
+            .collect::<std::collections::BTreeSet<_>>();
+        let marked = c.find_all(Locator::Css("#timeline tbody tr.together")).await.unwrap();
+        assert_eq!(marked.len(), together.len(), "rows of steps that run together");
+        for st in &acts {
+            let row = &timeline[st["t"].as_u64().unwrap() as usize];
+            let k = agents.iter().position(|a| st["agent"] == *a).unwrap();
+            let cell = row.find(Locator::Css(&format!("td:nth-child({})", k + 2))).await.unwrap();
+            let text = cell.text().await.unwrap();
+            assert!(text.contains(&format!("{}. {}", st["index"], st["action"].as_str().unwrap())), "{text} for {st}");
+        }
+        assert!(text_of(&c, "#makespan").await.contains(&format!("in {span} time step")));
         shot(&c, "07b-coalition").await;
 
         // Two agents on one map: each has its marker, and at the end each stands where its

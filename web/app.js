@@ -311,7 +311,30 @@ function coalitionView(c, steps, colours) {
       .map((t, i) => h("th", { class: i >= 2 && i <= 6 ? "num" : "" }, t)))),
     h("tbody", {}, rows))));
   out.push(h("ul", { class: "choices" }, c.choices.map((ch) => h("li", {}, agentChip(ch.agent, colours), " ", ch.reason))));
+  out.push(...timelineView(c.agents, steps, colours));
   return out;
+}
+
+/** The coalition's steps in time: a row per time step, a column per agent; steps in one row
+ * run together. */
+function timelineView(agents, steps, colours) {
+  const acts = steps.filter((s) => s.kind !== "communicate" && s.t !== undefined && s.t !== null);
+  if (!acts.length) return [];
+  const span = Math.max(...acts.map((s) => s.t)) + 1;
+  const rows = [];
+  for (let t = 0; t < span; t++) {
+    const now = acts.filter((s) => s.t === t);
+    rows.push(h("tr", { class: now.length > 1 ? "together" : "" },
+      h("td", { class: "num" }, String(t)),
+      agents.map((a) => h("td", { class: `mono small ${colours.get(a) || ""}` },
+        now.filter((s) => s.agent === a).map((s, i) => [i ? "; " : "", `${s.index}. ${s.action} ${(s.args || []).join(" ")}`])))));
+  }
+  return [h("h2", {}, "In time"),
+    h("p", { class: "legend", id: "makespan" },
+      `${acts.length} steps in ${span} time step${span === 1 ? "" : "s"}: the steps of a row run together.`),
+    h("div", { class: "table-wrap" }, h("table", { id: "timeline" },
+      h("thead", {}, h("tr", {}, h("th", { class: "num" }, "time"), agents.map((a) => h("th", {}, agentChip(a, colours))))),
+      h("tbody", {}, rows)))];
 }
 
 /** The steps as a story, the sub-plans as collapsible groups (nested by their ranges; a
@@ -351,6 +374,7 @@ function stepItem(s, colours = new Map()) {
     h("span", { class: "why" }, s.explanation || ""),
     h("span", { class: "meta" },
       colour ? ["agent ", agentChip(s.agent, colours)] : `agent ${s.agent}`, s.level !== undefined ? ` · level ${s.level}` : "",
+      colour && s.t !== undefined && s.t !== null ? ` · time ${s.t}` : "",
       s.kind && s.kind !== "action" ? ` · ${s.kind}` : "",
       s.precedent ? [" · from precedent ", link(`/precedents/${encodeURIComponent(s.precedent)}`, s.precedent)] : ""));
 }

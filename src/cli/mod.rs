@@ -62,13 +62,13 @@ enum Command {
         /// and not kept (HIERMAP_DB is not read here, so that a plain run stays one).
         #[arg(long, num_args = 0..=1, default_missing_value = crate::store::DEFAULT_URL)]
         db: Option<String>,
-        /// Keep the plan exactly as the search found it (no anytime improvement, no
-        /// redundant-step removal).
+        /// Keep the plan exactly as the search found it (no redundant-step removal, no
+        /// search for cheaper plans near it).
         #[arg(long)]
         no_improve: bool,
-        /// Time to look for cheaper plans after the first one, in milliseconds, at most a
-        /// quarter of the time limit (default: none). 80 brings blocks plans within 5 % of
-        /// the optimum.
+        /// Time to look for cheaper plans near the first one, in milliseconds, at most a
+        /// quarter of the time limit (default: five times the first plan's search, at most
+        /// 200 ms; 0: none).
         #[arg(long, value_name = "MS", value_parser = clap::value_parser!(u64).range(0..=MAX_TIME_LIMIT_MS))]
         improve_ms: Option<u64>,
         /// Search strategy switches, comma-separated, each optionally prefixed with `no-`:

@@ -9,6 +9,7 @@ pub mod ground;
 pub mod pddl;
 pub mod plan;
 pub mod planner;
+pub mod schedule;
 pub mod search;
 pub mod sign;
 pub mod symbol;

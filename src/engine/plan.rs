@@ -47,6 +47,11 @@ pub struct Step {
     /// Spatial tasks: the acting agent's state after the step.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub state: Option<StepState>,
+    /// PDDL plans: the earliest time the step can start (0 first) when independent steps
+    /// run together — an agent does one thing at a time, and a step waits for the steps
+    /// that make or break what it needs. Steps of one time may run in any order.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub t: Option<u32>,
 }
 
 /// The agent's state after a spatial step.
@@ -87,19 +92,23 @@ pub struct PlanStats {
     pub heuristic_calls: u64,
     pub facts: usize,
     pub actions: usize,
-    /// Steps removed by plan improvement after search.
+    /// Steps fewer than the search's first plan, after improvement.
     pub improved_by: usize,
-    /// Planning time when the first plan was found, before anytime improvement (null when
+    /// Planning time when the first plan was found, before improvement (null when
     /// no search found one).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub first_solution_ms: Option<f64>,
-    /// How many times anytime improvement found a cheaper plan than the one before.
+    /// How many times improvement found a cheaper plan than the one before.
     #[serde(default)]
     pub improvements: u32,
     /// A solved PDDL plan's cost: the sum of its actions' `total-cost` increases under
     /// `(:metric minimize (total-cost))`, else its length.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cost: Option<u64>,
+    /// A solved PDDL plan's time steps when independent steps run together (see
+    /// [`Step::t`]; the step count for one agent, fewer when a coalition's agents act at once).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub makespan: Option<u32>,
     /// Groups of the goal agenda, when the goals had a useful order (0 otherwise).
     pub agenda_entries: usize,
     pub agenda_solved: bool,

@@ -8,6 +8,7 @@ use super::explain;
 use super::ground::{ground, ground_in};
 use super::pddl::{Domain, PddlError, Problem};
 use super::plan::{Plan, PlanStats, PlanStatus, Step, StepKind, Subplan, TaskKind};
+use super::schedule;
 use super::search::{self, Limits, Progress, Status, improve};
 use super::task::{ActionId, GroundTask};
 use super::validate;
@@ -19,11 +20,11 @@ use std::time::{Duration, Instant};
 pub struct PlanOptions {
     pub time_limit: Option<Duration>,
     pub node_limit: Option<u64>,
-    /// Improve the first plan: cheaper plans by anytime search within `improve_ms`, then
-    /// redundant steps removed (on by default).
+    /// Improve the first plan: redundant steps removed, then cheaper plans looked for near
+    /// it within `improve_ms` (on by default).
     pub improve: bool,
-    /// Time anytime improvement may take after the first plan (`None`: none; see
-    /// [`improve_work`]).
+    /// Time improvement may take after the first plan (`None`: a default share of the first
+    /// plan's; see [`improve_work`]).
     pub improve_ms: Option<u64>,
     /// The lead search strategy, and those that search beside it in turns.
     pub strategy: search::Strategy,
@@ -58,16 +59,32 @@ impl Default for PlanOptions {
     }
 }
 
-/// The work anytime improvement may do: `improve_ms` milliseconds' worth
-/// ([`search::portfolio::WORK_PER_MS`] to a millisecond), at most a quarter of the time
-/// limit; none unless asked. Measured on the classical sets, even a budget of three times
-/// the first plan's work doubled their wall time for plans 0.5 % shorter, so it stays a
-/// caller's choice until it costs less.
-pub fn improve_work(improve_ms: Option<u64>, time_limit: Option<Duration>) -> u64 {
+/// The work improvement may do after a first plan that took `first_work` (in the
+/// portfolio's units; [`search::portfolio::WORK_PER_MS`] to a millisecond): `improve_ms`
+/// milliseconds' worth when asked, else [`DEFAULT_IMPROVE_FACTOR`] times the first plan's work, at most
+/// [`DEFAULT_IMPROVE_MS`]; never more than a quarter of the time limit. The default keeps a
+/// task that planned in a millisecond within a few more, and, being counted in work rather
+/// than time, improves the same task the same way on every run.
+pub fn improve_work(improve_ms: Option<u64>, first_work: u64, time_limit: Option<Duration>) -> u64 {
     let per_ms = search::portfolio::WORK_PER_MS;
     let quarter = time_limit.map_or(u64::MAX, |l| (l.as_millis() as u64 / 4).saturating_mul(per_ms));
-    improve_ms.map_or(0, |ms| ms.saturating_mul(per_ms).min(quarter))
+    let asked = improve_ms.map_or_else(
+        || {
+            first_work
+                .saturating_mul(DEFAULT_IMPROVE_FACTOR)
+                .min(DEFAULT_IMPROVE_MS * per_ms)
+        },
+        |ms| ms.saturating_mul(per_ms),
+    );
+    asked.min(quarter)
 }
+
+/// The most improvement does by default, in milliseconds' worth of work.
+pub const DEFAULT_IMPROVE_MS: u64 = 200;
+/// Improvement's default work, in multiples of the first plan's. Measured on the 26 blocks
+/// tasks with a known optimum: 3× gives 1.07× the optimal total, 5× 1.03×, 10× 1.01× but
+/// over 100 ms on the largest; 5× keeps every one of them within about 60 ms.
+pub const DEFAULT_IMPROVE_FACTOR: u64 = 5;
 
 /// Hooks a caller may pass: a cancel flag and a progress callback.
 #[derive(Default)]
@@ -241,7 +258,10 @@ fn plan_budgeted(run: Run<'_>, lifted: Option<&experience::Lifted>, hooks: Hooks
     // entirely by search.
     if solved && opts.improve && prefix.is_empty() {
         stats.first_solution_ms = Some(t0.elapsed().as_secs_f64() * 1000.0);
-        plan = improve_plan(&task, opts, budget, hooks.cancel, plan, &mut stats);
+        let work = improve_work(opts.improve_ms, outcome.stats.work, opts.time_limit);
+        let first = plan.len();
+        plan = improve_plan(&task, work, budget, hooks.cancel, plan, &mut stats);
+        stats.improved_by = first.saturating_sub(plan.len());
     }
     // A coalition settles on who does what; the agent whose plan won speaks as I.
     let settled = (solved && task.agents.len() > 1)
@@ -262,7 +282,7 @@ fn plan_budgeted(run: Run<'_>, lifted: Option<&experience::Lifted>, hooks: Hooks
         task.agents.insert(0, c.speaker);
     }
     if solved {
-        stats.cost = Some(search::anytime::cost_of(&task, &plan));
+        stats.cost = Some(search::neighbourhood::cost_of(&task, &plan));
     }
     // Only a solved plan has explaining left to do under the budget; a search that ended by
     // its limit keeps its figures (a spent budget here would replace them with zeros).
@@ -289,6 +309,7 @@ fn plan_budgeted(run: Run<'_>, lifted: Option<&experience::Lifted>, hooks: Hooks
         c.report
     });
     if solved {
+        stats.makespan = Some(set_times(&task, &plan, &mut steps));
         check_plan(domain, problem, &mut task, &plan, &steps, budget)?;
     }
     let explanation = match status {
@@ -390,37 +411,35 @@ fn compose_parts(
     (Some(rest), prefix)
 }
 
-/// Looks for a cheaper plan than the first (anytime search within the improvement work),
-/// then drops redundant steps; the figures go to `stats`.
+/// Drops the first plan's redundant steps, then looks for cheaper plans near it within the
+/// improvement work (plan-neighbourhood search), and drops what became redundant; the
+/// figures go to `stats`.
 fn improve_plan(
     task: &GroundTask,
-    opts: &PlanOptions,
+    work: u64,
     budget: &Budget,
     cancel: Option<&AtomicBool>,
-    mut plan: Vec<ActionId>,
+    plan: Vec<ActionId>,
     stats: &mut PlanStats,
 ) -> Vec<ActionId> {
-    let work = improve_work(opts.improve_ms, opts.time_limit);
+    // Elimination first: the neighbourhood of a plan without detours is smaller and closer.
+    let mut plan = improve::eliminate_redundant(task, &plan);
     if work > 0 {
-        let mut closeness = search::Closeness::new(task);
-        let index = search::ActivationIndex::new(task);
-        // The work bound decides; the time is a backstop for a slow machine.
-        let backstop = Duration::from_millis(2 * work / search::portfolio::WORK_PER_MS + 1);
-        let bounds = search::anytime::Bounds {
+        // The work bound decides; the time is a backstop for a slow or busy machine.
+        let backstop = Duration::from_millis(4 * work / search::portfolio::WORK_PER_MS + 20);
+        let bounds = search::neighbourhood::Bounds {
             work,
             until: Instant::now() + budget.remaining().map_or(backstop, |r| r.min(backstop)),
             cancel,
             memory_bytes: budget.memory_left(),
         };
-        let better = search::anytime::improve(task, &index, &mut closeness, plan, &bounds);
-        stats.improvements = better.improvements;
-        stats.expanded += better.expanded;
-        stats.evaluated += better.evaluated;
-        plan = better.plan;
+        let index = search::ActivationIndex::new(task);
+        let short = search::neighbourhood::shorten(task, &index, plan, &bounds);
+        stats.improvements = short.improvements;
+        stats.expanded += short.expanded;
+        plan = improve::eliminate_redundant(task, &short.plan);
     }
-    let better = improve::eliminate_redundant(task, &plan);
-    stats.improved_by = plan.len() - better.len();
-    better
+    plan
 }
 
 /// The search's figures and the task's size.
@@ -483,7 +502,30 @@ fn name_the_agents(task: &GroundTask, plan: &[ActionId], c: &coalition::Settled,
         precedent: None,
         explanation: coalition::message(task, &visible, c.speaker),
         state: None,
+        t: None,
     });
+}
+
+/// Each step's earliest time when independent steps run together (a coalition's message
+/// comes after them all); the plan's makespan.
+fn set_times(task: &GroundTask, plan: &[ActionId], steps: &mut [Step]) -> u32 {
+    let times = schedule::earliest_times(task, plan);
+    let visible = plan
+        .iter()
+        .zip(&times)
+        .filter(|(a, _)| !task.actions[**a as usize].hidden)
+        .map(|(_, &t)| t);
+    let (actions, said): (Vec<&mut Step>, Vec<&mut Step>) =
+        steps.iter_mut().partition(|s| s.kind != StepKind::Communicate);
+    let mut span = 0;
+    for (st, t) in actions.into_iter().zip(visible) {
+        st.t = Some(t);
+        span = span.max(t + 1);
+    }
+    for st in said {
+        st.t = Some(span);
+    }
+    span
 }
 
 /// Every plan is checked by the independent simulator before anyone sees it, and by the
@@ -627,6 +669,8 @@ fn assemble(
             precedent: None,
             explanation,
             state: None,
+            // One actor, one step at a time; a coalition's plan gets its times later.
+            t: Some(i as u32),
         })
         .collect();
     let subplans = parts
@@ -676,6 +720,7 @@ fn reuse_without_grounding(run: Run, lifted: &experience::Lifted, t0: Instant) -
     }
     let stats = PlanStats {
         reused: true,
+        makespan: Some(steps.len() as u32),
         precedents_used: vec![id],
         planning_ms: t0.elapsed().as_secs_f64() * 1000.0,
         ..Default::default()

@@ -55,9 +55,10 @@ pub struct OptionsRequest {
     /// `stats.stopped_by` `memory`.
     #[schema(minimum = 16, maximum = 1048576)]
     pub memory_limit_mb: Option<u64>,
-    /// Time to look for cheaper plans once one is found, in ms (default 0: none; at most the
-    /// time limit, and a quarter of it is used at most). `stats.first_solution_ms` and
-    /// `stats.improvements` say what it came to.
+    /// Time to look for cheaper plans near the first one found, in ms (default: five times
+    /// the first plan's search, at most 200 ms; 0: none; at most the time limit, and a
+    /// quarter of it is used at most). `stats.first_solution_ms` and `stats.improvements`
+    /// say what it came to.
     pub improve_ms: Option<u64>,
 }
 

@@ -623,6 +623,7 @@ pub(crate) mod fixture {
                 precedent: None,
                 explanation: "why".into(),
                 state: None,
+                t: None,
             }],
             subplans: vec![],
             explanation: "a long explanation".into(),

@@ -3,7 +3,7 @@
 
 use crate::common::bin::{code, hiermap, hiermap_stdin, stderr, stdout};
 use crate::common::fixture_path;
-use crate::common::items;
+use crate::common::{items, repo_file};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 
@@ -586,11 +586,6 @@ fn a_spatial_coalitions_parts_leave_precedents_that_the_same_task_replays() {
             .unwrap();
         assert!(used >= 1, "{id}");
     }
-}
-
-/// A file of the repository, as text.
-fn repo_file(name: &str) -> String {
-    std::fs::read_to_string(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(name)).unwrap()
 }
 
 /// The container image: a numeric non-root user and group, plain logs, a grace period inside

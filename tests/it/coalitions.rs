@@ -3,8 +3,9 @@
 
 use crate::common::*;
 use hiermap::engine::coalition::select::Outcome;
+use hiermap::engine::pddl::{Domain, Problem, parse_domain, parse_problem};
 use hiermap::engine::plan::{Plan, StepKind};
-use hiermap::engine::validate::validate;
+use hiermap::engine::validate::{self, validate};
 use hiermap::engine::{Hooks, PlanOptions, plan_pddl};
 
 const DOMAIN: &str = "blocks-ma/domain.pddl";
@@ -523,4 +524,81 @@ fn explained<'a>(p: &'a hiermap::engine::Plan, action: &str, ends: &str) -> &'a 
     let step = step.unwrap_or_else(|| panic!("no {action} step"));
     assert!(step.explanation.ends_with(ends), "{}", step.explanation);
     step
+}
+
+/// The coalition tasks of the fixtures, and the API's example as a file pair.
+fn coalition_tasks() -> Vec<(Domain, Problem, String)> {
+    let mut out = vec![];
+    for (d, p) in [
+        (DOMAIN, "blocks-ma/p01.pddl"),
+        (DOMAIN, "blocks-ma/p02-free.pddl"),
+        (DOMAIN, "blocks-ma/p03-three.pddl"),
+        ("ma-logistics/domain.pddl", "ma-logistics/p01.pddl"),
+    ] {
+        let (dd, pp) = load(d, p);
+        out.push((dd, pp, p.to_string()));
+    }
+    let example: serde_json::Value = serde_json::from_str(&repo_file("api/examples/multi-agent.json")).unwrap();
+    let d = parse_domain(example["domain"].as_str().unwrap()).unwrap();
+    let p = parse_problem(example["problem"].as_str().unwrap(), &d).unwrap();
+    out.push((d, p, "api/examples/multi-agent.json".into()));
+    out
+}
+
+#[test]
+fn a_coalitions_steps_get_times_at_which_any_order_of_steps_together_is_valid() {
+    let mut together = 0;
+    for (d, p, name) in coalition_tasks() {
+        let plan = plan_pddl(&d, &p, &PlanOptions::default(), Hooks::default()).unwrap();
+        let span = plan.stats.makespan.expect("a solved plan's makespan");
+        let (said, acts) = plan.steps.split_last().unwrap();
+        assert_eq!(said.t, Some(span), "{name}: the message comes after every step");
+        assert!(span as usize <= acts.len(), "{name}");
+        let times: Vec<u32> = acts.iter().map(|s| s.t.expect("every step has its time")).collect();
+        assert_eq!(times.iter().max().map(|t| t + 1), Some(span), "{name}");
+        for agent in plan.coalition.as_ref().unwrap().agents.iter() {
+            let mine: Vec<u32> = acts
+                .iter()
+                .filter(|s| &s.agent == agent)
+                .map(|s| s.t.unwrap())
+                .collect();
+            assert!(
+                mine.windows(2).all(|w| w[0] < w[1]),
+                "{name}: {agent} does one thing at a time"
+            );
+        }
+        together += times.len() - times.iter().collect::<std::collections::BTreeSet<_>>().len();
+        // Steps of one time run in any order: by time, and within a time last first.
+        let mut order: Vec<usize> = (0..acts.len()).collect();
+        order.sort_by_key(|&k| (times[k], std::cmp::Reverse(k)));
+        let refs = validate::action_steps(acts);
+        let reordered: Vec<_> = order.iter().map(|&k| refs[k].clone()).collect();
+        assert!(validate(&d, &p, &reordered).valid, "{name}: {order:?}");
+    }
+    assert!(together > 0, "no two agents acted at once on any task");
+}
+
+#[test]
+fn a_coalitions_plan_has_no_step_it_can_do_without() {
+    for (d, p, name) in coalition_tasks() {
+        let plan = plan_pddl(&d, &p, &PlanOptions::default(), Hooks::default()).unwrap();
+        let refs = plan_refs(&plan);
+        for k in 0..refs.len() {
+            let mut without = refs.clone();
+            without.remove(k);
+            assert!(
+                !validate(&d, &p, &without).valid,
+                "{name}: step {} is not needed",
+                k + 1
+            );
+        }
+    }
+}
+
+#[test]
+fn the_api_example_coalition_takes_six_steps_two_at_once() {
+    let (d, p, _) = coalition_tasks().pop().unwrap();
+    let plan = plan_pddl(&d, &p, &PlanOptions::default(), Hooks::default()).unwrap();
+    assert_eq!(plan_refs(&plan).len(), 6, "{:?}", plan_refs(&plan));
+    assert!(plan.stats.makespan.unwrap() < 6, "a1 and a2 work at the same time");
 }

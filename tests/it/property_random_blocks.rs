@@ -127,13 +127,15 @@ fn unimproved_and_plateau_strategy_plans_validate_too() {
             let unimproved = plan(&d, &p, &raw);
             assert!(validate(&d, &p, &plan_refs(&unimproved)).valid, "blocks {n}/{seed}");
             assert_eq!(unimproved.stats.improved_by, 0);
-            // The same search, then cheaper plans searched for, then redundant steps removed:
-            // with no cheaper plan found the counts add up; with one, it is shorter (unit costs).
-            let before_removal = improved.steps.len() + improved.stats.improved_by;
-            if improved.stats.improvements == 0 {
-                assert_eq!(before_removal, unimproved.steps.len(), "blocks {n}/{seed}");
-            } else {
-                assert!(before_removal < unimproved.steps.len(), "blocks {n}/{seed}");
+            // The same search, then redundant steps removed and shorter plans searched for:
+            // `improved_by` counts the steps it saved, and a shorter plan found saves some.
+            assert_eq!(
+                improved.steps.len() + improved.stats.improved_by,
+                unimproved.steps.len(),
+                "blocks {n}/{seed}"
+            );
+            if improved.stats.improvements > 0 {
+                assert!(improved.steps.len() < unimproved.steps.len(), "blocks {n}/{seed}");
             }
             let fb = plan(&d, &p, &plateau);
             assert!(

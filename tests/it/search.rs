@@ -11,7 +11,7 @@ use hiermap::engine::search::situation::{
     SituationStore, applicable, apply, apply_effects, at_goal, clear, from_facts, has, set, true_facts, words_for,
 };
 use hiermap::engine::search::{
-    ActivationIndex, Closeness, Limits, Progress, Status, Strategy, anytime, improve, portfolio, synthesize,
+    ActivationIndex, Closeness, Limits, Progress, Status, Strategy, improve, neighbourhood, portfolio, synthesize,
 };
 use hiermap::engine::task::{ActionId, CondEffect, GroundAction, GroundTask};
 use hiermap::engine::validate::validate;
@@ -650,54 +650,6 @@ fn is_plan(t: &GroundTask, plan: &[ActionId]) -> bool {
     at_goal(t, &s)
 }
 
-fn improve_within(t: &GroundTask, plan: Vec<ActionId>, work: u64) -> anytime::Improved {
-    let index = ActivationIndex::new(t);
-    let mut closeness = Closeness::new(t);
-    let bounds = anytime::Bounds {
-        work,
-        until: std::time::Instant::now() + Duration::from_secs(30),
-        cancel: None,
-        memory_bytes: 1 << 30,
-    };
-    anytime::improve(t, &index, &mut closeness, plan, &bounds)
-}
-
-#[test]
-fn anytime_improvement_finds_cheaper_valid_plans_the_same_way_every_run() {
-    let mut found = 0;
-    for seed in 0..6 {
-        let t = blocks_task(9, seed);
-        let first = synthesize(&t, limits());
-        assert_eq!(first.status, Status::Solved);
-        let work = 20 * portfolio::WORK_PER_MS;
-        let better = improve_within(&t, first.plan.clone(), work);
-        assert!(is_plan(&t, &better.plan), "seed {seed}");
-        assert_eq!(better.cost, anytime::cost_of(&t, &better.plan));
-        assert!(better.cost <= first.plan.len() as u64, "seed {seed}");
-        assert_eq!(
-            (better.improvements > 0),
-            (better.cost < first.plan.len() as u64),
-            "seed {seed}"
-        );
-        found += better.improvements;
-        assert_eq!(
-            improve_within(&t, first.plan.clone(), work),
-            better,
-            "seed {seed}: nondeterministic"
-        );
-    }
-    assert!(found > 0, "no cheaper plan on any of the tasks");
-}
-
-#[test]
-fn anytime_improvement_without_work_keeps_the_plan() {
-    let t = blocks_task(7, 1);
-    let first = synthesize(&t, limits());
-    let kept = improve_within(&t, first.plan.clone(), 0);
-    assert_eq!(kept.plan, first.plan);
-    assert_eq!(kept.improvements, 0);
-}
-
 /// Going straight costs 10; three steps round cost 3: improvement counts costs, not steps.
 const ROADS: &str = "(define (domain roads) (:requirements :strips :typing :action-costs)
   (:types place)
@@ -713,7 +665,115 @@ const ROUND: &str = "(define (problem round) (:domain roads)
   (:goal (at g)) (:metric minimize (total-cost)))";
 
 #[test]
-fn anytime_improvement_counts_action_costs() {
+fn improvement_by_default_is_five_times_the_first_plans_work_within_200_ms_and_a_quarter_of_the_limit() {
+    use hiermap::engine::planner::{DEFAULT_IMPROVE_MS, improve_work};
+    let per_ms = portfolio::WORK_PER_MS;
+    let ten_s = Some(Duration::from_secs(10));
+    assert_eq!(improve_work(None, 1000, ten_s), 5000);
+    assert_eq!(
+        improve_work(None, 0, ten_s),
+        0,
+        "a plan found for nothing is not worked on"
+    );
+    assert_eq!(improve_work(None, u64::MAX, ten_s), DEFAULT_IMPROVE_MS * per_ms);
+    assert_eq!(
+        improve_work(None, u64::MAX, Some(Duration::from_millis(400))),
+        100 * per_ms
+    );
+    assert_eq!(improve_work(Some(0), 1000, ten_s), 0);
+    assert_eq!(improve_work(Some(100), 1000, ten_s), 100 * per_ms);
+    assert_eq!(
+        improve_work(Some(10_000), 1000, Some(Duration::from_secs(1))),
+        250 * per_ms
+    );
+    assert_eq!(improve_work(Some(u64::MAX), 1000, None), u64::MAX);
+}
+
+fn shorten_within(t: &GroundTask, plan: Vec<ActionId>, work: u64) -> neighbourhood::Shortened {
+    let bounds = neighbourhood::Bounds {
+        work,
+        until: std::time::Instant::now() + Duration::from_secs(30),
+        cancel: None,
+        memory_bytes: 1 << 30,
+    };
+    neighbourhood::shorten(t, &ActivationIndex::new(t), plan, &bounds)
+}
+
+/// The length of a shortest plan, breadth first over every situation.
+fn shortest_plan(t: &GroundTask) -> Option<usize> {
+    let words = words_for(t.facts.len());
+    let mut store = SituationStore::new(words);
+    store.insert(&from_facts(&t.init, words));
+    let (mut layer, mut depth, mut next) = (vec![from_facts(&t.init, words)], 0, vec![]);
+    while !layer.is_empty() {
+        let mut after = vec![];
+        for s in &layer {
+            if at_goal(t, s) {
+                return Some(depth);
+            }
+            for a in t.actions.iter().filter(|a| applicable(s, a)) {
+                apply(t, s, a, &mut next);
+                if store.insert(&next).1 {
+                    after.push(next.clone());
+                }
+            }
+        }
+        (layer, depth) = (after, depth + 1);
+    }
+    None
+}
+
+#[test]
+fn neighbourhood_search_finds_shorter_valid_plans_the_same_way_every_run() {
+    let (mut found, mut first_total, mut total) = (0, 0, 0);
+    for seed in 0..6 {
+        let t = blocks_task(9, seed);
+        let first = synthesize(&t, limits());
+        assert_eq!(first.status, Status::Solved);
+        let work = 10 * portfolio::WORK_PER_MS;
+        let short = shorten_within(&t, first.plan.clone(), work);
+        assert!(is_plan(&t, &short.plan), "seed {seed}");
+        assert_eq!(short.cost, neighbourhood::cost_of(&t, &short.plan));
+        assert!(short.cost <= first.plan.len() as u64, "seed {seed}");
+        assert_eq!(
+            short.improvements > 0,
+            short.cost < first.plan.len() as u64,
+            "seed {seed}"
+        );
+        // The work bound holds, give or take the last graph's cheapest-path search.
+        assert!(short.work <= work + work / 4, "seed {seed}: {} of {work}", short.work);
+        assert_eq!(
+            shorten_within(&t, first.plan.clone(), work),
+            short,
+            "seed {seed}: nondeterministic"
+        );
+        found += short.improvements;
+        first_total += first.plan.len();
+        total += short.plan.len();
+    }
+    assert!(found > 0, "no shorter plan on any of the tasks");
+    assert!(total < first_total, "{total} steps against {first_total}");
+}
+
+#[test]
+fn neighbourhood_search_that_holds_every_situation_proves_its_plan_shortest() {
+    for seed in 0..4 {
+        let t = blocks_task(4, seed);
+        let first = synthesize(&t, limits());
+        let short = shorten_within(&t, first.plan.clone(), u64::MAX / 4);
+        assert!(short.optimal, "seed {seed}: 4 blocks are a few hundred situations");
+        assert_eq!(Some(short.plan.len()), shortest_plan(&t), "seed {seed}");
+        assert!(is_plan(&t, &short.plan));
+    }
+}
+
+#[test]
+fn neighbourhood_search_without_work_keeps_the_plan_and_counts_action_costs() {
+    let t = blocks_task(7, 1);
+    let first = synthesize(&t, limits());
+    let kept = shorten_within(&t, first.plan.clone(), 0);
+    assert_eq!((kept.plan, kept.improvements), (first.plan, 0));
+
     let d = parse_domain(ROADS).unwrap();
     let p = parse_problem(ROUND, &d).unwrap();
     let t = ground(&d, &p).unwrap();
@@ -722,22 +782,9 @@ fn anytime_improvement_counts_action_costs() {
             .find(|&a| t.action_name(a) == "(drive s g)")
             .unwrap(),
     ];
-    assert!(is_plan(&t, &straight));
-    let better = improve_within(&t, straight, 10 * portfolio::WORK_PER_MS);
-    assert_eq!(better.cost, 3);
-    assert_eq!(better.plan.len(), 3);
-    assert_eq!(better.improvements, 1);
-}
-
-#[test]
-fn improvement_is_off_unless_asked_and_takes_a_quarter_of_the_time_limit_at_most() {
-    use hiermap::engine::planner::improve_work;
-    let per_ms = portfolio::WORK_PER_MS;
-    assert_eq!(improve_work(None, Some(Duration::from_secs(10))), 0);
-    assert_eq!(improve_work(Some(0), Some(Duration::from_secs(10))), 0);
-    assert_eq!(improve_work(Some(100), Some(Duration::from_secs(10))), 100 * per_ms);
-    assert_eq!(improve_work(Some(10_000), Some(Duration::from_secs(1))), 250 * per_ms);
-    assert_eq!(improve_work(Some(u64::MAX), None), u64::MAX);
+    let round = shorten_within(&t, straight, 10 * portfolio::WORK_PER_MS);
+    assert_eq!((round.cost, round.plan.len(), round.improvements), (3, 3, 1));
+    assert!(round.optimal);
 }
 
 /// Whether `task` has a plan that never makes `fact` true (breadth-first over its situations;

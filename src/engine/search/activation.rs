@@ -49,11 +49,14 @@ impl ActivationIndex {
         ActivationIndex { start, actions, always }
     }
 
-    /// Appends the actions applicable in `s` to `out`, in ascending id order (deterministic).
-    pub fn applicable(&self, task: &GroundTask, s: &Bits, out: &mut Vec<ActionId>) {
+    /// Appends the actions applicable in `s` to `out`, in ascending id order (deterministic);
+    /// returns how many candidates were checked (the work it took).
+    pub fn applicable(&self, task: &GroundTask, s: &Bits, out: &mut Vec<ActionId>) -> usize {
         out.clear();
+        let mut checked = self.always.len();
         for f in true_facts(s) {
             let (a, b) = (self.start[f as usize] as usize, self.start[f as usize + 1] as usize);
+            checked += b - a;
             for &act in &self.actions[a..b] {
                 if applicable(s, &task.actions[act as usize]) {
                     out.push(act);
@@ -66,5 +69,6 @@ impl ActivationIndex {
             }
         }
         out.sort_unstable();
+        checked
     }
 }

@@ -10,7 +10,6 @@
 
 pub mod activation;
 pub mod agenda;
-pub mod anytime;
 pub mod best_first;
 pub mod climb;
 pub mod closeness;
@@ -18,6 +17,7 @@ pub mod explore;
 pub mod improve;
 pub mod landmarks;
 pub mod mutex;
+pub mod neighbourhood;
 pub mod open_list;
 pub mod portfolio;
 pub mod situation;

@@ -211,4 +211,11 @@ impl SituationStore {
     pub fn bytes(&self) -> usize {
         self.bits.len() * 8 + self.table.capacity() * 8
     }
+
+    /// Forgets every situation and keeps the memory for the next ones (fresh pages cost a
+    /// fault each: more than the situations' making on a search that starts over often).
+    pub fn clear(&mut self) {
+        self.bits.clear();
+        self.table.clear();
+    }
 }

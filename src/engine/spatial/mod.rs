@@ -610,6 +610,7 @@ fn render(
             precedent: precedent.filter(|(_, r)| r[i]).map(|(id, _)| id.to_string()),
             explanation,
             state: Some(state_of(space, s, &f)),
+            t: None,
         });
         prev = s.clone();
         prev_focus = f;

@@ -427,6 +427,7 @@ impl Team<'_> {
             precedent: None,
             explanation: message,
             state: None,
+            t: None,
         });
         (steps, subplans)
     }

@@ -73,6 +73,11 @@ pub fn fixture(rel: &str) -> String {
     std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("cannot read {}: {e}", p.display()))
 }
 
+/// A file of the repository, as text.
+pub fn repo_file(name: &str) -> String {
+    std::fs::read_to_string(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(name)).unwrap()
+}
+
 /// Parses a fixture domain and problem.
 pub fn load(domain: &str, problem: &str) -> (Domain, Problem) {
     let d = parse_domain(&fixture(domain)).unwrap_or_else(|e| panic!("{domain}: {e}"));
