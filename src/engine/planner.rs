@@ -81,6 +81,10 @@ pub fn improve_work(improve_ms: Option<u64>, first_work: u64, time_limit: Option
 
 /// The most improvement does by default, in milliseconds' worth of work.
 pub const DEFAULT_IMPROVE_MS: u64 = 200;
+/// Memory improvement may hold at most: its graphs are cheaper plans' only source, and on
+/// large situations (40 blocks: 280 bytes each) a larger graph costs more in fresh pages than
+/// it finds.
+pub const IMPROVE_MEMORY_BYTES: usize = 64 << 20;
 /// Improvement's default work, in multiples of the first plan's. Measured on the 26 blocks
 /// tasks with a known optimum: 3× gives 1.07× the optimal total, 5× 1.03×, 10× 1.01× but
 /// over 100 ms on the largest; 5× keeps every one of them within about 60 ms.
@@ -431,7 +435,7 @@ fn improve_plan(
             work,
             until: Instant::now() + budget.remaining().map_or(backstop, |r| r.min(backstop)),
             cancel,
-            memory_bytes: budget.memory_left(),
+            memory_bytes: budget.memory_left().min(IMPROVE_MEMORY_BYTES),
         };
         let index = search::ActivationIndex::new(task);
         let short = search::neighbourhood::shorten(task, &index, plan, &bounds);
