@@ -602,3 +602,28 @@ fn the_api_example_coalition_takes_six_steps_two_at_once() {
     assert_eq!(plan_refs(&plan).len(), 6, "{:?}", plan_refs(&plan));
     assert!(plan.stats.makespan.unwrap() < 6, "a1 and a2 work at the same time");
 }
+
+/// a2 may finish only once the derived `ready` holds, and a1's lighting is what makes it hold.
+const RELAY: &str = "(define (domain relay) (:requirements :strips :typing :multi-agent :derived-predicates)
+  (:types agent)
+  (:predicates (lit ?a - agent) (ready) (done ?a - agent))
+  (:derived (ready) (exists (?x - agent) (lit ?x)))
+  (:action light :parameters (?a - agent) :precondition (not (lit ?a)) :effect (lit ?a))
+  (:action finish :parameters (?a - agent) :precondition (ready) :effect (done ?a)))";
+const RELAY_TASK: &str = "(define (problem relay-2) (:domain relay) (:objects a1 a2 - agent)
+  (:init) (:goal (done a2)))";
+
+#[test]
+fn a_step_that_reads_a_derived_fact_waits_for_the_steps_it_is_derived_from() {
+    let d = parse_domain(RELAY).unwrap();
+    let p = parse_problem(RELAY_TASK, &d).unwrap();
+    let t = hiermap::engine::ground::ground(&d, &p).unwrap();
+    let id = |name: &str| (0..t.actions.len() as u32).find(|&a| t.action_name(a) == name).unwrap();
+    let plan = [id("(light a1)"), id("(finish a2)")];
+    assert_eq!(hiermap::engine::schedule::earliest_times(&t, &plan), vec![0, 1]);
+    // And the planner's plan says so too.
+    let planned = plan_pddl(&d, &p, &PlanOptions::default(), Hooks::default()).unwrap();
+    let acts: Vec<_> = planned.steps.iter().filter(|s| s.kind == StepKind::Action).collect();
+    assert_eq!(acts.len(), 2, "{:?}", plan_refs(&planned));
+    assert_eq!((acts[0].t, acts[1].t), (Some(0), Some(1)));
+}

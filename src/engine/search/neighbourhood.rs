@@ -89,6 +89,11 @@ pub fn shorten(task: &GroundTask, index: &ActivationIndex, plan: Vec<ActionId>, 
                 best.plan = plan;
                 best.cost = cost;
                 best.improvements += 1;
+                if end == Grown::Complete {
+                    // The whole space is in the graph: nothing is cheaper than its cheapest.
+                    best.optimal = true;
+                    break;
+                }
                 // The next graph grows around the new plan, from its own situations.
                 graph.around(&best.plan);
             }
