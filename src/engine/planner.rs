@@ -441,7 +441,12 @@ fn improve_plan(
         let short = search::neighbourhood::shorten(task, &index, plan, &bounds);
         stats.improvements = short.improvements;
         stats.expanded += short.expanded;
-        plan = improve::eliminate_redundant(task, &short.plan);
+        // The plan was irredundant already unless a cheaper one replaced it.
+        plan = if short.improvements > 0 {
+            improve::eliminate_redundant(task, &short.plan)
+        } else {
+            short.plan
+        };
     }
     plan
 }
